@@ -1,0 +1,352 @@
+"""Design parameters: one frozen dataclass, validated in one place, with a content hash.
+
+Every field is SI (metres, kilograms, N m/rad); angles are degrees and their names end in `_deg`.
+Frames: the knee parts are described in the shank frame of a left leg (origin on the KFE axis at the
+KFE drive output face, x forward, y outward, z up at q = 0). See `kneedesign.geometry`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import MISSING, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from . import MODEL_VERSION
+from .errors import InputFileError, ParameterError
+from .paths import cad_dir
+
+#: Radius of the ANYmal C KFE drive housing [m] (anymal_c_lumped.yaml, thigh collision cylinder r 0.05).
+KFE_DRIVE_RADIUS_M = 0.05
+#: SLS design-guide minimum wall [m] (materials.yaml, pa12_sls.min_wall_thickness).
+SLS_MIN_WALL_M = 0.8e-3
+MATERIAL_CHOICES = ("pa12_sls", "pa11_sls", "aluminium_6061_t6", "cfrp_tube", "polyurethane_90a")
+
+
+def _p(default, unit: str, lo=None, hi=None, doc: str = "", lo_open: bool = False, group: str = "",
+       choices: tuple | None = None, knee: bool = True):
+    return field(default=default, metadata=dict(unit=unit, lo=lo, hi=hi, doc=doc, lo_open=lo_open,
+                                                group=group, choices=choices, knee=knee))
+
+
+@dataclass(frozen=True)
+class Design:
+    """All parameters of one design. Construct through `load_design` or `Design(...)`; both validate."""
+
+    knee: bool = _p(True, "-", doc="fit the knee modification (bracket, wheel, tilted shin, foot)",
+                    group="assembly", knee=False)
+    shin_tilt_deg: float = _p(7.0, "deg", -20.0, 30.0, "outward shin tilt about the leg's forward axis",
+                              group="shin")
+    # --- knee wheel -------------------------------------------------------------------------------
+    wheel_radius_m: float = _p(0.10, "m", KFE_DRIVE_RADIUS_M, 0.20,
+                               "outer (tread) radius; must exceed the KFE drive radius 0.05 m",
+                               lo_open=True, group="wheel")
+    wheel_width_m: float = _p(0.04, "m", 0.01, 0.10, "tread width along the axle", group="wheel")
+    wheel_tread_edge_radius_m: float = _p(0.02, "m", 0.0, 0.05,
+                                          "tyre-profile edge radius; width/2 = fully rounded",
+                                          lo_open=True, group="wheel")
+    wheel_rim_thickness_m: float = _p(0.008, "m", SLS_MIN_WALL_M, 0.05, "radial rim thickness", group="wheel")
+    wheel_hub_radius_m: float = _p(0.025, "m", 0.01, 0.08, "hub outer radius", group="wheel")
+    wheel_web_thickness_m: float = _p(0.008, "m", SLS_MIN_WALL_M, 0.05, "spoke/web thickness along the axle",
+                                      group="wheel")
+    wheel_spoke_count: int = _p(6, "-", 0, 16, "number of spokes; 0 = solid web with lightening holes",
+                                group="wheel")
+    wheel_spoke_width_m: float = _p(0.012, "m", 0.002, 0.05, "spoke width", group="wheel")
+    wheel_hole_count: int = _p(0, "-", 0, 16, "lightening holes in a solid web (spoke count 0)", group="wheel")
+    wheel_grouser_count: int = _p(0, "-", 0, 48, "grousers (sand lugs) on the tread; 0 = none", group="wheel")
+    wheel_grouser_height_m: float = _p(0.004, "m", 0.0, 0.02, "grouser height above the tread", group="wheel")
+    wheel_grouser_width_m: float = _p(0.004, "m", 0.001, 0.02, "grouser width along the tread", group="wheel")
+    wheel_lateral_offset_m: float = _p(0.06, "m", 0.0, 0.20,
+                                       "wheel centre plane outboard of the KFE drive output face",
+                                       group="bracket")
+    wheel_radial_offset_m: float = _p(0.0, "m", 0.0, 0.05, "wheel centre offset from the KFE axis toward the foot",
+                                      group="bracket")
+    wheel_material: str = _p("pa12_sls", "-", doc="wheel material (cad/materials.toml)", group="wheel",
+                             choices=MATERIAL_CHOICES)
+    # --- knee bracket (SLS printed) ---------------------------------------------------------------
+    bracket_flange_radius_m: float = _p(0.045, "m", 0.02, 0.08, "flange radius on the KFE drive output",
+                                        group="bracket")
+    bracket_flange_thickness_m: float = _p(0.006, "m", SLS_MIN_WALL_M, 0.03, "flange thickness", group="bracket")
+    bracket_bolt_circle_radius_m: float = _p(0.033, "m", 0.005, 0.075, "bolt-circle radius", group="bracket")
+    bracket_bolt_count: int = _p(6, "-", 3, 16, "bolts on the bolt circle", group="bracket")
+    bracket_bolt_diameter_m: float = _p(0.004, "m", 0.002, 0.01, "bolt clearance-hole diameter (M4)",
+                                        group="bracket")
+    bracket_wall_thickness_m: float = _p(0.004, "m", SLS_MIN_WALL_M, 0.02,
+                                         "wall thickness of arm and clamp (SLS minimum 0.8 mm)", group="bracket")
+    bracket_clamp_offset_m: float = _p(0.06, "m", KFE_DRIVE_RADIUS_M, 0.20,
+                                       "KFE axis to the top of the shin clamp, along the shin", group="bracket")
+    bracket_clamp_length_m: float = _p(0.04, "m", 0.01, 0.10, "shin clamp length", group="bracket")
+    bracket_material: str = _p("pa12_sls", "-", doc="bracket material (cad/materials.toml)", group="bracket",
+                               choices=MATERIAL_CHOICES)
+    # --- shin and foot ----------------------------------------------------------------------------
+    shin_length_m: float = _p(0.34, "m", 0.20, 0.50, "KFE axis to the foot frame, along the shin", group="shin")
+    shin_outer_diameter_m: float = _p(0.025, "m", 0.01, 0.05, "shin tube outer diameter", group="shin")
+    shin_inner_diameter_m: float = _p(0.021, "m", 0.0, 0.048, "shin tube inner diameter (0 = solid)",
+                                      group="shin")
+    shin_lateral_offset_m: float = _p(0.0, "m", -0.05, 0.10,
+                                      "shin axis at the KFE axis, outboard of the drive output face",
+                                      group="shin")
+    shin_material: str = _p("cfrp_tube", "-", doc="shin tube material (cad/materials.toml)", group="shin",
+                            choices=MATERIAL_CHOICES)
+    foot_radius_m: float = _p(0.03, "m", 0.015, 0.06, "foot sphere radius (ANYmal C: 0.03)", group="shin")
+    foot_mass_kg: float = _p(0.25, "kg", 0.01, 1.0, "foot module mass (ANYmal C: 0.25)", group="shin")
+    # --- description and poses -------------------------------------------------------------------
+    actuator_kp: float = _p(80.0, "N m/rad", 0.0, 2000.0, "position-actuator stiffness (MJCF)",
+                            group="description", knee=False)
+    actuator_kv: float = _p(2.0, "N m s/rad", 0.0, 200.0, "position-actuator damping (MJCF)",
+                            group="description", knee=False)
+    crawl_clearance_m: float = _p(0.02, "m", 0.0, 0.20, "crawl pose: base and drives at least this high",
+                                  group="description", knee=False)
+    mesh_segments: int = _p(96, "-", 16, 256, "segments per full circle in part meshes", group="geometry")
+    # not a parameter: the preset or config the design came from (names the output folder)
+    preset: str = field(default="paper", compare=False, metadata=dict(param=False))
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    # ------------------------------------------------------------------------------------------
+    def as_dict(self) -> dict[str, Any]:
+        """Every parameter (SI, angles in degrees), in declaration order."""
+        return {f.name: getattr(self, f.name) for f in param_fields()}
+
+    def hashed_dict(self) -> dict[str, Any]:
+        """The parameters that shape the build: knee parameters drop out when `knee` is off."""
+        return {f.name: getattr(self, f.name) for f in param_fields()
+                if self.knee or not f.metadata["knee"]}
+
+    @property
+    def hash(self) -> str:
+        """Content hash of the parameters and the model version (sha256 hex)."""
+        blob = json.dumps({"model_version": MODEL_VERSION, "params": self.hashed_dict()},
+                          sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()
+
+    @property
+    def robot_name(self) -> str:
+        return "anymal_c_knee" if self.knee else "anymal_c"
+
+    @property
+    def shin_tilt_rad(self) -> float:
+        return math.radians(self.shin_tilt_deg)
+
+    def with_(self, **changes) -> "Design":
+        return replace(self, **changes)
+
+
+def param_fields():
+    return [f for f in fields(Design) if f.metadata.get("param", True)]
+
+
+PARAMS = {f.name: f for f in param_fields()}
+
+
+def _range_text(f) -> str:
+    m = f.metadata
+    if m["choices"]:
+        return "one of " + ", ".join(m["choices"])
+    if f.type in ("bool", bool):
+        return "true or false"
+    lo = "(" if m["lo_open"] else "["
+    unit = "" if m["unit"] == "-" else f" {m['unit']}"
+    return f"{lo}{m['lo']:g}, {m['hi']:g}]{unit}"
+
+
+def range_text(name: str) -> str:
+    """Valid range of a parameter as shown in errors and `kneedesign params`."""
+    return _range_text(PARAMS[name])
+
+
+def validate(d: Design) -> None:
+    """Check every range and every cross-parameter rule; raise ParameterError on the first problem."""
+    for f in param_fields():
+        v = getattr(d, f.name)
+        m = f.metadata
+        if m["choices"]:
+            if v not in m["choices"]:
+                raise ParameterError(f"{f.name}={v!r} is not valid: {_range_text(f)}")
+            continue
+        if f.type in ("bool", bool):
+            if not isinstance(v, bool):
+                raise ParameterError(f"{f.name}={v!r} is not valid: true or false")
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ParameterError(f"{f.name}={v!r} is not a number (valid range {_range_text(f)})")
+        if f.type in ("int", int) and int(v) != v:
+            raise ParameterError(f"{f.name}={v!r} is not an integer (valid range {_range_text(f)})")
+        lo, hi = m["lo"], m["hi"]
+        if (v <= lo if m["lo_open"] else v < lo) or v > hi:
+            extra = ""
+            if f.name == "wheel_radius_m":
+                extra = " (must be above the KFE drive radius 0.05 m)"
+            elif lo == SLS_MIN_WALL_M:
+                extra = " (SLS minimum wall 0.8 mm)"
+            raise ParameterError(f"{f.name}={v:g} is out of range: valid {_range_text(f)}{extra}")
+    if not d.knee:
+        return
+    _cross_checks(d)
+
+
+def _cross_checks(d: Design) -> None:
+    def bad(name: str, msg: str):
+        raise ParameterError(f"{name}={getattr(d, name):g} {msg}")
+
+    if d.wheel_tread_edge_radius_m > d.wheel_width_m / 2 + 1e-12:
+        bad("wheel_tread_edge_radius_m", f"is out of range: valid (0, {d.wheel_width_m / 2:g}] m "
+            "(at most half the wheel width; half = fully rounded)")
+    rim_inner = d.wheel_radius_m - d.wheel_rim_thickness_m
+    if rim_inner < d.wheel_hub_radius_m + 0.005:
+        bad("wheel_rim_thickness_m", f"is out of range: valid [{SLS_MIN_WALL_M:g}, "
+            f"{d.wheel_radius_m - d.wheel_hub_radius_m - 0.005:.4g}] m (rim must leave 5 mm above the hub)")
+    if d.wheel_web_thickness_m > d.wheel_width_m:
+        bad("wheel_web_thickness_m", f"is out of range: valid [{SLS_MIN_WALL_M:g}, {d.wheel_width_m:g}] m "
+            "(at most the wheel width)")
+    if d.wheel_grouser_count and d.wheel_radius_m + d.wheel_grouser_height_m > 0.2 + 1e-12:
+        bad("wheel_grouser_height_m", f"is out of range: wheel radius plus grousers must stay <= 0.2 m")
+    # the flange must carry the bolt holes with at least the SLS minimum wall outside them
+    edge = d.bracket_flange_radius_m - d.bracket_bolt_diameter_m / 2 - SLS_MIN_WALL_M
+    if d.bracket_bolt_circle_radius_m > edge + 1e-12:
+        bad("bracket_bolt_circle_radius_m", f"cuts the flange edge: valid [0.005, {edge:.4g}] m "
+            f"(flange radius {d.bracket_flange_radius_m:g} m minus bolt radius minus 0.8 mm wall)")
+    inner = d.bracket_bolt_diameter_m / 2 + SLS_MIN_WALL_M + 0.004  # keep the centre bore wall
+    if d.bracket_bolt_circle_radius_m < inner:
+        bad("bracket_bolt_circle_radius_m", f"is out of range: valid [{inner:.4g}, {edge:.4g}] m")
+    pitch = 2 * d.bracket_bolt_circle_radius_m * math.sin(math.pi / d.bracket_bolt_count)
+    if pitch < d.bracket_bolt_diameter_m + SLS_MIN_WALL_M:
+        bad("bracket_bolt_count", f"holes overlap on the bolt circle: valid [3, "
+            f"{int(math.pi / math.asin(min(1, (d.bracket_bolt_diameter_m + SLS_MIN_WALL_M) / (2 * d.bracket_bolt_circle_radius_m))))}]")
+    if d.shin_inner_diameter_m > d.shin_outer_diameter_m - 2 * SLS_MIN_WALL_M + 1e-12:
+        bad("shin_inner_diameter_m", f"is out of range: valid [0, {d.shin_outer_diameter_m - 2 * SLS_MIN_WALL_M:.4g}] m "
+            "(tube wall at least 0.8 mm)")
+    if d.bracket_clamp_offset_m + d.bracket_clamp_length_m > d.shin_length_m - d.foot_radius_m - 0.0225:
+        bad("bracket_clamp_offset_m", f"is out of range: clamp must end above the foot, valid "
+            f"[0.05, {d.shin_length_m - d.foot_radius_m - 0.0225 - d.bracket_clamp_length_m:.4g}] m")
+    if d.wheel_lateral_offset_m - d.wheel_width_m / 2 < d.bracket_flange_thickness_m:
+        bad("wheel_lateral_offset_m", f"is out of range: the wheel must sit outboard of the flange, valid "
+            f"[{d.bracket_flange_thickness_m + d.wheel_width_m / 2:.4g}, 0.2] m")
+    if d.wheel_radius_m - d.wheel_radial_offset_m <= KFE_DRIVE_RADIUS_M:
+        bad("wheel_radial_offset_m", f"is out of range: the wheel must still cover the KFE drive, valid "
+            f"[0, {d.wheel_radius_m - KFE_DRIVE_RADIUS_M:.4g}) m")
+
+
+# ---------------------------------------------------------------------------------------------
+# Parsing user input
+def coerce(name: str, value: Any) -> Any:
+    """Turn a CLI/TOML value into the parameter's type; unknown names and non-numbers raise."""
+    if name not in PARAMS:
+        raise ParameterError(f"unknown parameter {name!r} (run `kneedesign params` for the list)")
+    f = PARAMS[name]
+    if f.metadata["choices"]:
+        return str(value)
+    if f.type in ("bool", bool):
+        if isinstance(value, bool):
+            return value
+        s = str(value).strip().lower()
+        if s in ("1", "true", "yes", "on"):
+            return True
+        if s in ("0", "false", "no", "off"):
+            return False
+        raise ParameterError(f"{name}={value!r} is not valid: true or false")
+    try:
+        if isinstance(value, bool):
+            raise ValueError
+        num = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name}={value!r} is not a number (valid range {_range_text(f)})") from None
+    if f.type in ("int", int):
+        if not math.isfinite(num) or num != int(num):
+            raise ParameterError(f"{name}={value!r} is not an integer (valid range {_range_text(f)})")
+        return int(num)
+    return num
+
+
+def preset_path(name: str) -> Path:
+    return cad_dir() / "presets" / f"{name}.toml"
+
+
+def preset_names() -> list[str]:
+    return sorted(p.stem for p in (cad_dir() / "presets").glob("*.toml"))
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise InputFileError(f"{path}: file not found") from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputFileError(f"{path}: {e}") from None
+
+
+def _key_line(path: Path, key: str) -> str:
+    try:
+        for i, line in enumerate(Path(path).read_text().splitlines(), 1):
+            if line.split("=")[0].strip() == key:
+                return f"{path}:{i}: "
+    except OSError:
+        pass
+    return f"{path}: "
+
+
+def load_design(preset: str | None = "paper", config: Path | None = None,
+                overrides: dict[str, Any] | None = None) -> Design:
+    """Design from a preset, then a TOML config file, then explicit overrides (each may be absent).
+
+    A config file may name its own base with `preset = "..."`.
+    """
+    values: dict[str, Any] = {}
+    name = preset or "paper"
+    sources: list[tuple[Path, dict]] = []
+    if config is not None:
+        cfg = _read_toml(Path(config))
+        base = cfg.pop("preset", None)
+        if base is not None:
+            name = str(base)
+        sources.append((Path(config), cfg))
+    if name not in preset_names():
+        raise ParameterError(f"preset={name!r} is not valid: one of {', '.join(preset_names())}")
+    sources.insert(0, (preset_path(name), _read_toml(preset_path(name))))
+    for path, raw in sources:
+        for k, v in raw.items():
+            try:
+                values[k] = coerce(k, v)
+            except ParameterError as e:
+                raise ParameterError(_key_line(path, k) + str(e)) from None
+    for k, v in (overrides or {}).items():
+        values[k] = coerce(k, v)
+    label = Path(config).stem if config is not None else name
+    return Design(**values, preset=label)
+
+
+def defaults() -> dict[str, Any]:
+    return {f.name: f.default for f in param_fields() if f.default is not MISSING}
+
+
+# ---------------------------------------------------------------------------------------------
+# CLI glue shared by every subcommand that takes a design
+def add_design_options(p: argparse.ArgumentParser) -> None:
+    """Add `--tilt --preset --config --set` to a subcommand parser."""
+    g = p.add_argument_group("design options")
+    g.add_argument("--tilt", metavar="DEG", help="outward shin tilt [deg] (shin_tilt_deg), valid [-20, 30]")
+    g.add_argument("--preset", metavar="NAME", help="design preset in cad/presets/ (default: paper)")
+    g.add_argument("--config", metavar="FILE", type=Path, help="TOML file of parameters (may name a preset)")
+    g.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="set_",
+                   help="override one parameter (repeatable); see `kneedesign params`")
+
+
+def design_from_args(args: argparse.Namespace) -> Design:
+    """Design from the options added by `add_design_options`."""
+    if args.preset and args.config:
+        raise ParameterError("--preset and --config are exclusive (a config file may set `preset = ...`)")
+    overrides: dict[str, Any] = {}
+    for item in args.set_:
+        if "=" not in item:
+            raise ParameterError(f"--set {item!r} is not KEY=VALUE")
+        k, v = item.split("=", 1)
+        overrides[k.strip()] = v.strip()
+    if args.tilt is not None:
+        overrides["shin_tilt_deg"] = args.tilt
+    return load_design(args.preset, args.config, overrides)
