@@ -1,0 +1,127 @@
+"""URDF -> MJCF through the MuJoCo compiler and MjSpec edits.
+
+Adds a free joint, 12 position actuators (kp/kv from the design), foot and knee sites, IMU-like and
+Playground-style sensors, Menagerie-style visual/collision classes, `stand`/`crawl` keyframes, and a
+`scene.xml` with floor and light. Visual geoms are massless and never collide; masses come only from
+the URDF inertials (`inertiafromgeom="false"`), so MJCF mass equals URDF mass.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from ..params import Design
+from .model import JOINT_NAMES, LEGS
+
+MUJOCO_EXT = ('<mujoco><compiler discardvisual="false" fusestatic="false" strippath="true" '
+              'inertiafromgeom="false" balanceinertia="false" angle="radian" meshdir="{meshdir}"/></mujoco>')
+
+
+def urdf_to_spec(urdf_text: str, meshdir: Path):
+    """Compile our URDF into an MjSpec (meshes read from `meshdir`)."""
+    import mujoco
+
+    ext = MUJOCO_EXT.format(meshdir=str(meshdir))
+    text = re.sub(r"(<robot[^>]*>)", lambda m: m.group(1) + ext, urdf_text, count=1)
+    return mujoco.MjSpec.from_string(text)
+
+
+def build_mjcf(urdf_text: str, d: Design, meshdir_abs: Path, meshdir_rel: str, keyframes: dict,
+               foot_sites: dict, knee_sites: dict) -> tuple[str, float]:
+    """MJCF text of the robot and its total mass [kg].
+
+    keyframes: name -> (base_height_m, q dict); foot_sites / knee_sites: leg -> (body, pos in body).
+    """
+    import mujoco
+
+    meshdir = str(meshdir_abs)
+    spec = urdf_to_spec(urdf_text, meshdir_abs)
+    spec.modelname = d.robot_name
+    spec.compiler.degree = False
+    # Menagerie-style classes
+    main = spec.default
+    vis = spec.add_default("visual", main)
+    vis.geom.contype = 0
+    vis.geom.conaffinity = 0
+    vis.geom.group = 2
+    vis.geom.density = 0
+    col = spec.add_default("collision", main)
+    col.geom.group = 3
+    foot_cls = spec.add_default("foot", col)
+    foot_cls.geom.priority = 1
+    foot_cls.geom.condim = 3
+    foot_cls.geom.friction = [0.8, 0.02, 0.01]
+    for g in spec.geoms:
+        visual = g.contype == 0 and g.conaffinity == 0
+        g.classname = vis if visual else (foot_cls if g.type == mujoco.mjtGeom.mjGEOM_SPHERE and
+                                          g.parent.name.endswith("_FOOT") else col)
+        g.group = 2 if visual else 3
+        if visual:
+            g.density = 0
+            g.mass = 0
+            g.rgba = [0.85, 0.45, 0.1, 1] if g.type == mujoco.mjtGeom.mjGEOM_MESH else [0.3, 0.3, 0.33, 1]
+        else:
+            g.rgba = [0.2, 0.6, 0.9, 0.4]
+            if g.parent.name.endswith("_FOOT"):
+                g.priority, g.condim, g.friction = 1, 3, [0.8, 0.02, 0.01]
+    base = spec.body("base")
+    base.add_freejoint(name="root")
+    base.pos = [0, 0, keyframes["stand"][0]]
+    base.add_site(name="imu", pos=[0, 0, 0], size=[0.01, 0, 0])
+    for leg, (body, pos) in foot_sites.items():
+        spec.body(body).add_site(name=f"{leg}_foot", pos=list(map(float, pos)), size=[0.01, 0, 0])
+    for leg, (body, pos) in knee_sites.items():
+        spec.body(body).add_site(name=f"{leg}_knee", pos=list(map(float, pos)), size=[0.01, 0, 0])
+    for name in JOINT_NAMES:
+        act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_position(kp=d.actuator_kp, kv=d.actuator_kv)
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = [-80.0, 80.0]  # ANYmal C effort limit (anymal_c_lumped.yaml)
+    S = mujoco.mjtSensor
+    site = mujoco.mjtObj.mjOBJ_SITE
+    for name, typ in (("imu_acc", S.mjSENS_ACCELEROMETER), ("imu_gyro", S.mjSENS_GYRO),
+                      ("local_linvel", S.mjSENS_VELOCIMETER), ("imu_quat", S.mjSENS_FRAMEQUAT),
+                      ("upvector", S.mjSENS_FRAMEZAXIS), ("global_linvel", S.mjSENS_FRAMELINVEL),
+                      ("global_angvel", S.mjSENS_FRAMEANGVEL), ("position", S.mjSENS_FRAMEPOS)):
+        spec.add_sensor(name=name, type=typ, objtype=site, objname="imu")
+    # contacts the drives make with the base at the hip are structural, as in the Menagerie model
+    for leg in LEGS:
+        spec.add_exclude(bodyname1="base", bodyname2=f"{leg}_THIGH")
+    model = spec.compile()
+    for name, (h, q) in keyframes.items():
+        qpos = np.zeros(model.nq)
+        qpos[:7] = [0, 0, h, 1, 0, 0, 0]
+        for j, v in q.items():
+            qpos[model.jnt_qposadr[model.joint(j).id]] = v
+        ctrl = np.array([q.get(n, 0.0) for n in JOINT_NAMES])
+        spec.add_key(name=name, qpos=qpos.tolist(), ctrl=ctrl.tolist())
+    xml = spec.to_xml()
+    # the compile needed the absolute folder; the file ships the relative one
+    xml = xml.replace(f'meshdir="{meshdir}', 'meshdir="' + meshdir_rel).replace(str(meshdir), meshdir_rel)
+    return xml, float(np.sum(model.body_mass))
+
+
+def scene_xml(robot_file: str, name: str) -> str:
+    """A scene with floor, light and sky that includes the robot file (same folder)."""
+    return f"""<mujoco model="{name} scene">
+  <include file="{robot_file}"/>
+  <statistic center="0 0 0.25" extent="1.4"/>
+  <visual>
+    <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
+    <global azimuth="140" elevation="-20" offwidth="1280" offheight="960"/>
+  </visual>
+  <asset>
+    <texture type="skybox" builtin="gradient" rgb1="0.3 0.5 0.7" rgb2="0 0 0" width="512" height="3072"/>
+    <texture type="2d" name="groundplane" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3"
+      markrgb="0.8 0.8 0.8" width="300" height="300"/>
+    <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5" reflectance="0.2"/>
+  </asset>
+  <worldbody>
+    <light pos="0 0 3" dir="0 0 -1" directional="true"/>
+    <geom name="floor" size="0 0 0.05" type="plane" material="groundplane" condim="3"/>
+  </worldbody>
+</mujoco>
+"""
