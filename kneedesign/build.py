@@ -1,0 +1,249 @@
+"""The build pipeline: parameters -> parts -> meshes -> URDF -> poses -> MJCF -> design report.
+
+`build_design(design, out_dir)` writes (all paths relative inside OUT):
+
+    OUT/design.json                 params, hash, mass, cog_height_m, checks, files
+    OUT/urdf/<robot>.urdf           mesh paths ../meshes/<part>.stl
+    OUT/mjcf/<robot>.xml, scene.xml meshdir ../meshes
+    OUT/meshes/<part>.stl           metres; knee_wheel in its own frame, the rest in the shank frame
+    OUT/images/*.png                knee assembly and crawl pose (unless render=False)
+
+Everything is built in a temporary folder and renamed into place; a finished build is cached under
+`$KNEEDESIGN_CACHE/builds/<hash>` and an unchanged design is copied from there.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import MODEL_VERSION, __version__
+from .fsutil import copy_tree_atomic, replace_dir, temp_dir_beside, write_bytes, write_text
+from .params import Design
+from .paths import cache_dir
+
+#: ANYmal C total mass of the public description [kg] (anymal_c_lumped.yaml, sanity.total_mass)
+STOCK_MASS_KG = 52.13485
+MESH_DIR_REL = "../meshes"
+
+
+@dataclass
+class BuildResult:
+    out_dir: Path
+    design_json: dict
+    from_cache: bool = False
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def failed_checks(self) -> list[dict]:
+        return [c for c in self.design_json.get("checks", []) if not c["pass"]]
+
+
+def default_out_dir(d: Design) -> Path:
+    return Path("build") / f"{d.preset}-{d.hash[:8]}"
+
+
+def _cache_entry(d: Design, render: bool) -> Path:
+    return cache_dir() / "builds" / f"{d.hash}{'' if render else '-norender'}"
+
+
+def build_design(d: Design, out_dir: Path | None = None, progress: bool = True, render: bool = True,
+                 use_cache: bool = True) -> BuildResult:
+    """Build one design into `out_dir` (default build/<preset>-<hash8>/)."""
+    out = Path(out_dir) if out_dir is not None else default_out_dir(d)
+    entry = _cache_entry(d, render)
+    if use_cache and (entry / "design.json").is_file():
+        copy_tree_atomic(entry, out)
+        return BuildResult(out, json.loads((out / "design.json").read_text()), from_cache=True)
+    tmp = temp_dir_beside(out)
+    try:
+        report = _build_into(d, tmp, progress=progress, render=render)
+        replace_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if use_cache:
+        try:
+            copy_tree_atomic(out, entry)
+        except OSError:
+            pass  # a read-only cache must not fail the build
+    return BuildResult(out, report)
+
+
+class _Steps:
+    """Progress display for the build steps (rich, on stderr)."""
+
+    def __init__(self, enabled: bool, total: int):
+        self.enabled = enabled
+        self.total = total
+        if enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self.progress = Progress(TextColumn("[bold]build[/]"), BarColumn(), TextColumn("{task.description}"),
+                                     TimeElapsedColumn(), console=Console(stderr=True), transient=True)
+            self.task = None
+
+    def __enter__(self):
+        if self.enabled:
+            self.progress.__enter__()
+            self.task = self.progress.add_task("start", total=self.total)
+        return self
+
+    def __exit__(self, *exc):
+        if self.enabled:
+            self.progress.__exit__(*exc)
+
+    def step(self, text: str):
+        if self.enabled:
+            self.progress.update(self.task, advance=1, description=text)
+
+
+def _hull_vertices(mesh):
+    return mesh.convex_hull.vertices
+
+
+def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
+    import numpy as np
+
+    from .describe.mjcf import build_mjcf, scene_xml
+    from .describe.model import LEGS, RobotModel
+    from .describe.poses import crawl_pose, stand_pose
+    from .describe.urdf import render_urdf, xacro_args
+    from .geometry.mesh import transformed
+
+    robot = d.robot_name
+    files = {"urdf": f"urdf/{robot}.urdf", "mjcf": f"mjcf/{robot}.xml", "scene": "mjcf/scene.xml", "meshes": {}}
+    checks: list[dict] = []
+    mass_parts: dict = {}
+    mesh_vertices: dict = {}
+    with _Steps(progress, 7) as steps:
+        steps.step("parts (manifold3d)")
+        parts = lay = None
+        if d.knee:
+            from .geometry.assembly import build_parts, interferences, shank_mass
+            from .geometry.layout import knee_layout
+
+            lay = knee_layout(d)
+            parts = build_parts(d)
+            steps.step("meshes and mass properties")
+            wc = lay.wheel_center_m
+            for name, part in parts.items():
+                mesh = part.mesh.copy()
+                if name == "knee_wheel":
+                    mesh.apply_translation(-wc)
+                rel = f"meshes/{name}.stl"
+                write_bytes(out / rel, mesh.export(file_type="stl"))
+                files["meshes"][name] = rel
+                mesh_vertices[f"{MESH_DIR_REL}/{name}.stl"] = _hull_vertices(mesh)
+                mass_parts[name] = part.mass.as_json() | {"material": part.material,
+                                                          "volume_m3": float(part.mesh.volume)}
+            overlaps = interferences(d)
+            checks.append({"name": "parts_do_not_interfere", "pass": bool(not overlaps),
+                           "detail": "; ".join(f"{a} and {b} overlap by {v * 1e9:.0f} mm^3" for a, b, v in overlaps)
+                           or "no overlap between knee parts"})
+            shank = shank_mass(parts)
+            wheel = transformed(parts["knee_wheel"].mass, np.eye(3), -wc)
+            collision = knee_collision(d, parts, out)
+            urdf_args = xacro_args(d, shank, wheel, wc, MESH_DIR_REL, collision.get("urdf_file"))
+            mjcf_args = xacro_args(d, shank, wheel, wc, MESH_DIR_REL, collision.get("mjcf_file"))
+        else:
+            steps.step("stock ANYmal C: no knee parts")
+            collision = {}
+            urdf_args = mjcf_args = xacro_args(d)
+        steps.step("URDF (xacro)")
+        urdf = render_urdf(urdf_args)
+        write_text(out / files["urdf"], urdf)
+        model = RobotModel(urdf)
+        steps.step("poses: stand and crawl")
+        stand = stand_pose(model, mesh_vertices)
+        crawl_err = None
+        try:
+            crawl = crawl_pose(model, mesh_vertices, _wheel_radius(parts, lay) if d.knee else None,
+                               d.crawl_clearance_m)
+        except Exception as e:  # a design without a crawl pose is a failed check, not a crash
+            from .errors import DesignCheckError
+
+            if not isinstance(e, DesignCheckError):
+                raise
+            crawl, crawl_err = None, str(e)
+        checks.append({"name": "crawl_pose_exists", "pass": bool(crawl is not None),
+                       "detail": crawl_err or f"base at {crawl.base_height_m:.4f} m"})
+        if crawl is not None:
+            checks.append({"name": "crawl_cog_below_stand", "pass": bool(crawl.cog_height_m < stand.cog_height_m),
+                           "detail": f"crawl {crawl.cog_height_m:.4f} m vs stand {stand.cog_height_m:.4f} m"})
+        steps.step("MJCF (MuJoCo compiler)")
+        mj_urdf = urdf if mjcf_args == urdf_args else render_urdf(mjcf_args)
+        keys = {"stand": (stand.base_height_m, stand.q)}
+        if crawl is not None:
+            keys["crawl"] = (crawl.base_height_m, crawl.q)
+        foot_sites, knee_sites = _sites(model, LEGS, d.knee)
+        meshdir_abs = (out / "meshes").resolve()
+        mjcf, mj_mass = build_mjcf(mj_urdf, d, meshdir_abs, MESH_DIR_REL, keys, foot_sites, knee_sites)
+        write_text(out / files["mjcf"], mjcf)
+        write_text(out / files["scene"], scene_xml(Path(files["mjcf"]).name, robot))
+        urdf_mass = model.total_mass_kg
+        checks.append({"name": "mjcf_mass_equals_urdf", "pass": bool(abs(mj_mass - urdf_mass) < 1e-6),
+                       "detail": f"MJCF {mj_mass:.6f} kg, URDF {urdf_mass:.6f} kg"})
+        steps.step("images")
+        if render:
+            from .render import render_design_images
+
+            files["images"] = render_design_images(out, files, d)
+        report = {
+            "kneedesign_version": __version__,
+            "model_version": MODEL_VERSION,
+            "robot": robot,
+            "preset": d.preset,
+            "hash": d.hash,
+            "params": d.as_dict(),
+            "mass": {"total_kg": float(urdf_mass), "added_kg": float(urdf_mass - STOCK_MASS_KG),
+                     "stock_total_kg": STOCK_MASS_KG, "parts": mass_parts,
+                     "mjcf_total_kg": mj_mass},
+            "cog_height_m": {"stand": float(stand.cog_height_m), "crawl": float(crawl.cog_height_m) if crawl else None},
+            "poses": {"stand": stand.as_json(), "crawl": crawl.as_json() if crawl else None},
+            "checks": checks,
+            "files": files,
+        }
+        if collision.get("report") is not None:
+            report["decomposition"] = collision["report"]
+        if lay is not None:
+            report["layout_m"] = {k: [float(x) for x in np.ravel(getattr(lay, k))] for k in
+                                  ("wheel_center_m", "shin_pivot_m", "shin_axis", "clamp_center_m",
+                                   "foot_frame_m", "foot_sphere_center_m")}
+        steps.step("design.json")
+        write_text(out / "design.json", json.dumps(report, indent=2, sort_keys=False) + "\n")
+    return report
+
+
+def _wheel_radius(parts, lay) -> float:
+    """Largest distance of the wheel surface from its axle [m] (tread, or grouser tips)."""
+    import numpy as np
+
+    v = parts["knee_wheel"].mesh.vertices - lay.wheel_center_m
+    return float(np.max(np.hypot(v[:, 0], v[:, 2])))
+
+
+def _sites(model, legs, knee: bool):
+    """Foot site at the foot-sphere centre (in the FOOT body); knee site at the wheel centre."""
+    foot, kn = {}, {}
+    for leg in legs:
+        (sph,) = [g for g in model.links[f"{leg}_FOOT"].collisions if g.kind == "sphere"]
+        foot[leg] = (f"{leg}_FOOT", sph.T_link[:3, 3])
+        if knee:
+            kn[leg] = (f"{leg}_KNEE_WHEEL", (0.0, 0.0, 0.0))
+        else:  # stock: the knee contact is the shank top at the KFE axis
+            kn[leg] = (f"{leg}_SHANK", (0.0, 0.0, 0.0))
+    return foot, kn
+
+
+# --- collision hook (decomposition stage) -------------------------------------------------------
+def knee_collision(d: Design, parts: dict, out: Path) -> dict:
+    """Collision geometry of the knee parts for the URDF and the MJCF.
+
+    Returns {"urdf_file": xacro file or None, "mjcf_file": xacro file or None, "report": dict or None}.
+    None means the part meshes themselves (robot_description/urdf/knee_collision_mesh.xacro).
+    """
+    return {"urdf_file": None, "mjcf_file": None, "report": None}
