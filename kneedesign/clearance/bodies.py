@@ -140,15 +140,24 @@ def mesh_body(
     return Body(name, exact, fcl_pieces, support, center, radius, kind)
 
 
-def _pieces_cover(mesh: trimesh.Trimesh, pieces: Sequence[trimesh.Trimesh], tol_m: float = 1e-4) -> bool:
-    """True when every vertex of ``mesh`` lies inside (within tol_m of) some convex piece."""
-    covered = np.zeros(len(mesh.vertices), bool)
+def _pieces_cover(
+    mesh: trimesh.Trimesh, pieces: Sequence[trimesh.Trimesh], tol_m: float = 1e-4, max_points: int = 600
+) -> bool:
+    """True when the vertices of ``mesh`` lie inside (within tol_m of) some convex piece.
+
+    A sanity check of the caller's pieces on an evenly strided subset of at most ``max_points``
+    vertices (the full check costs vertices x hull faces).
+    """
+    left = np.asarray(mesh.vertices, float)
+    left = left[:: max(1, len(left) // max_points)]
     for p in pieces:
         # convex piece: inside <=> on the inner side of every face plane
         normals = p.face_normals
         offsets = np.einsum("ij,ij->i", normals, p.triangles[:, 0, :])
-        signed = mesh.vertices @ normals.T - offsets
-        covered |= np.all(signed <= tol_m, axis=1)
-        if covered.all():
+        keep = []
+        for chunk in np.array_split(left, max(1, len(left) // 1024)):
+            keep.append(chunk[np.any(chunk @ normals.T - offsets > tol_m, axis=1)])
+        left = np.vstack(keep)
+        if len(left) == 0:
             return True
-    return bool(covered.all())
+    return False

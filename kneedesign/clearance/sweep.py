@@ -27,7 +27,6 @@ from typing import Iterable, Sequence
 
 import fcl
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from kneedesign.clearance.bodies import Body
 from kneedesign.errors import GeometryError
@@ -43,7 +42,7 @@ class Tolerances:
     Attributes:
         angle_tol_rad: resolution of the free-range ends (default 0.01 rad); ends are bisected to a tenth.
         contact_tol_m: a pair closer than this at the nominal angle is "in contact" (default 0.1 mm).
-        mount_depth_tol_m: a pair in contact at nominal whose convex pieces interpenetrate deeper than
+        mount_depth_tol_m: a pair in contact at nominal whose exact shapes interpenetrate deeper than
             this is a collision, not a mounting interface (default 1 mm).
         distance_tol_m: absolute accuracy of the minimum clearance (default 0.2 mm).
         distance_rtol: relative accuracy of the minimum clearance (default 2 %).
@@ -101,6 +100,9 @@ class _PairData:
     i: int  # moving index
     j: int  # static index
     lipschitz_m: float  # max speed of any point of the moving body [m/rad]
+    rho_static_m: float  # largest distance of the static body from the axis [m]
+    invariant: bool  # static body is a solid of revolution about the axis: distance is constant
+    axial_gap_m: float  # gap between the bodies' extents along the axis (rotation-invariant bound) [m]
     a_m2: float  # squared centre distance = a - b cos(delta - beta)
     b_m2: float
     beta_rad: float
@@ -109,16 +111,16 @@ class _PairData:
 
 
 _DIST_REQ = fcl.DistanceRequest()
-_SIGNED_REQ = fcl.DistanceRequest(enable_signed_distance=True)
 _COLL_REQ = fcl.CollisionRequest()
+_CONTACT_REQ = fcl.CollisionRequest(num_max_contacts=100_000, enable_contact=True)
 
 
 def _tf(pose: np.ndarray) -> fcl.Transform:
     return fcl.Transform(np.ascontiguousarray(pose[:3, :3]), np.ascontiguousarray(pose[:3, 3]))
 
 
-def _dist(a: fcl.CollisionObject, b: fcl.CollisionObject, signed: bool = False) -> float:
-    return float(fcl.distance(a, b, _SIGNED_REQ if signed else _DIST_REQ, fcl.DistanceResult()))
+def _dist(a: fcl.CollisionObject, b: fcl.CollisionObject) -> float:
+    return float(fcl.distance(a, b, _DIST_REQ, fcl.DistanceResult()))
 
 
 def _collide(a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
@@ -154,6 +156,9 @@ class RevoluteSweep:
         self.axis = axis / np.linalg.norm(axis)
         self.point = np.asarray(axis_point_m, float).reshape(3)
         self.q_ref = float(q_ref_rad)
+        ax, ay, az = self.axis
+        self._k = np.array([[0.0, -az, ay], [az, 0.0, -ax], [-ay, ax, 0.0]])
+        self._k2 = self._k @ self._k
         self.tol = tolerances
         self.stats = {"collide": 0, "piece_distance": 0, "exact_distance": 0}  # query counters
         self.moving = [self._obj(b, p) for b, p in moving]
@@ -196,20 +201,42 @@ class RevoluteSweep:
         zu, zw = u @ a, w @ a
         up, wp = u - zu * a, w - zw * a
         beta = math.atan2(float(np.cross(up, wp) @ a), float(up @ wp))
-        pair = _PairData(
-            i, j, max(lipschitz, 1e-9),
+        static_w = so.body.support_m @ so.pose_ref[:3, :3].T + so.pose_ref[:3, 3] - p
+        rho_static = float(np.linalg.norm(np.cross(static_w, a), axis=1).max())
+        ym, ys = support_w @ a, static_w @ a
+        axial_gap = max(0.0, float(ys.min() - ym.max()), float(ym.min() - ys.max()))
+        return _PairData(
+            i, j, max(lipschitz, 1e-9), rho_static, self._coaxial(so), axial_gap,
             float((zu - zw) ** 2 + up @ up + wp @ wp), float(2 * np.linalg.norm(up) * np.linalg.norm(wp)),
             beta, mo.body.radius_m + so.body.radius_m,
         )
-        return pair
+
+    def _coaxial(self, o: _Obj, tol: float = 1e-9) -> bool:
+        """True for a sphere centred on the axis or a cylinder about the axis (rotation-invariant)."""
+        c = o.pose_ref[:3, 3] - self.point
+        on_axis = np.linalg.norm(c - (c @ self.axis) * self.axis) < tol
+        if o.body.kind == "sphere":
+            return bool(on_axis)
+        if o.body.kind == "cylinder":
+            return bool(on_axis and abs(abs(o.pose_ref[:3, 2] @ self.axis) - 1.0) < tol)
+        return False
+
+    def _rate(self, pr: _PairData, d_m: float) -> float:
+        """Bound on how fast the pair distance can fall while it is below d_m [m/rad].
+
+        Closest points of the moving body lie within d_m of the static body, hence at most
+        rho_static + d_m from the axis, and move no faster than that per radian.
+        """
+        return min(pr.lipschitz_m, pr.rho_static_m + d_m)
 
     def names(self, pair: _PairData) -> Pair:
         return (self.moving[pair.i].body.name, self.static[pair.j].body.name)
 
     def pose(self, i: int, q_rad: float) -> np.ndarray:
         """4x4 pose of moving body ``i`` at joint angle ``q_rad``."""
+        dq = q_rad - self.q_ref
         rot = np.eye(4)
-        rot[:3, :3] = Rotation.from_rotvec(self.axis * (q_rad - self.q_ref)).as_matrix()
+        rot[:3, :3] += math.sin(dq) * self._k + (1.0 - math.cos(dq)) * self._k2  # Rodrigues
         rot[:3, 3] = self.point - rot[:3, :3] @ self.point
         return rot @ self.moving[i].pose_ref
 
@@ -224,6 +251,8 @@ class RevoluteSweep:
     def _sphere_windows(self, pr: _PairData, q_lo: float, q_hi: float) -> list[tuple[float, float]]:
         """Sub-intervals of [q_lo, q_hi] in which the bounding spheres of the pair overlap."""
         r2 = pr.r_sum_m**2
+        if pr.axial_gap_m > 0.0:
+            return []
         if pr.b_m2 < 1e-15:
             return [(q_lo, q_hi)] if pr.a_m2 <= r2 else []
         k = (pr.a_m2 - r2) / pr.b_m2
@@ -247,14 +276,14 @@ class RevoluteSweep:
         return out
 
     def _sphere_lb(self, pr: _PairData, q_lo: float, q_hi: float) -> float:
-        """Lower bound on the pair distance over [q_lo, q_hi] from the bounding spheres [m]."""
+        """Lower bound on the pair distance over [q_lo, q_hi] [m]: bounding spheres and axial gap."""
         centre = self.q_ref + pr.beta_rad
         n = math.ceil((q_lo - centre) / _TWO_PI)
         if centre + n * _TWO_PI <= q_hi:
             cos_max = 1.0
         else:
             cos_max = max(math.cos(q_lo - centre), math.cos(q_hi - centre))
-        return math.sqrt(max(pr.a_m2 - pr.b_m2 * cos_max, 0.0)) - pr.r_sum_m
+        return max(math.sqrt(max(pr.a_m2 - pr.b_m2 * cos_max, 0.0)) - pr.r_sum_m, pr.axial_gap_m)
 
     # ------------------------------------------------------- pair queries
     def _lb(self, pr: _PairData, q: float) -> float:
@@ -278,10 +307,15 @@ class RevoluteSweep:
         return max(_dist(mo.exact, so.exact), 0.0)
 
     def _depth(self, pr: _PairData, q: float) -> float:
-        """Penetration depth of the convex pieces at q [m] (0 when they do not overlap)."""
+        """Largest penetration depth of the exact geometries' contacts at q [m] (0 when apart).
+
+        For meshes FCL reports one contact per intersecting triangle; the deepest one is taken.
+        """
         mo, so = self._set(pr.i, q), self.static[pr.j]
-        d = min(_dist(a, b, signed=True) for a in mo.pieces for b in so.pieces)
-        return max(-d, 0.0)
+        res = fcl.CollisionResult()
+        if fcl.collide(mo.exact, so.exact, _CONTACT_REQ, res) == 0:
+            return 0.0
+        return max((float(c.penetration_depth) for c in res.contacts), default=0.0)
 
     def _by_names(self, pairs: Iterable[Pair]) -> set[frozenset]:
         return {frozenset(p) for p in pairs}
@@ -292,7 +326,7 @@ class RevoluteSweep:
 
     # ------------------------------------------------------------- public
     def contacts_at(self, q_rad: float, exclude: Iterable[Pair] = ()) -> list[tuple[Pair, float, float]]:
-        """Pairs within ``contact_tol_m`` at q: list of (pair, exact distance [m], piece depth [m])."""
+        """Pairs within ``contact_tol_m`` at q: list of (pair, exact distance [m], penetration depth [m])."""
         out = []
         for pr in self._active(exclude):
             if self._sphere_lb(pr, q_rad, q_rad) > self.tol.contact_tol_m:
@@ -307,8 +341,8 @@ class RevoluteSweep:
     def split_contacts(self, q_nominal_rad: float) -> tuple[list[Pair], list[Pair]]:
         """Pairs in contact at the nominal angle, split into (mounting interfaces, collisions).
 
-        A pair touching at nominal (distance <= contact_tol_m) is a mounting interface when its
-        convex pieces interpenetrate by no more than ``mount_depth_tol_m``; deeper overlap is a
+        A pair touching at nominal (distance <= contact_tol_m) is a mounting interface when the
+        exact geometries interpenetrate by no more than ``mount_depth_tol_m``; deeper overlap is a
         collision already present at the nominal pose.
         """
         mounting, colliding = [], []
@@ -326,8 +360,16 @@ class RevoluteSweep:
 
     def clearance_at(self, q_rad: float, exclude: Iterable[Pair] = ()) -> Clearance:
         """Exact smallest distance over all non-excluded pairs at q (0 when colliding)."""
-        lbs = [(self._lb(pr, q_rad), q_rad, pr) for pr in self._active(exclude)]
-        return self._exact_best(lbs, Clearance(math.inf, None, q_rad))
+        best = Clearance(math.inf, None, q_rad)
+        for pr in sorted(self._active(exclude), key=lambda pr: self._sphere_lb(pr, q_rad, q_rad)):
+            if self._sphere_lb(pr, q_rad, q_rad) >= best.distance_m:
+                break
+            if self._lb(pr, q_rad) >= best.distance_m:
+                continue
+            d = self._exact(pr, q_rad)
+            if d < best.distance_m:
+                best = Clearance(d, self.names(pr), q_rad)
+        return best
 
     def free_range(
         self, q_nominal_rad: float, q_min_rad: float, q_max_rad: float, exclude: Iterable[Pair] = ()
@@ -377,8 +419,11 @@ class RevoluteSweep:
         q = start
         if self._collides(pr, q):
             return (q, q)
+        if pr.invariant:
+            return None
         while s * (stop - q) > 0:
-            step = max(self._lb(pr, q) / pr.lipschitz_m, h_min)
+            d = self._lb(pr, q)
+            step = max(d / self._rate(pr, d), h_min)
             q_next = q + s * step
             if s * (q_next - stop) > 0:
                 q_next = stop
@@ -399,32 +444,30 @@ class RevoluteSweep:
     def min_clearance(self, q_lo_rad: float, q_hi_rad: float, exclude: Iterable[Pair] = ()) -> Clearance:
         """Smallest distance over [q_lo, q_hi] and all non-excluded pairs.
 
-        Branch-and-bound on the convex-piece distance (accurate to max(distance_tol_m,
-        distance_rtol * value)); the reported distance is the exact one at the minimising angle of
-        the best pairs. 0 means a collision inside the range.
+        Per pair, a branch-and-bound on the convex-piece distance (a lower bound of the exact one)
+        finds its minimising angle, where the exact distance is taken; pairs whose bound cannot beat
+        the best exact distance so far (less max(distance_tol_m, distance_rtol * value)) are skipped.
+        0 means a collision inside the range.
         """
         if q_hi_rad < q_lo_rad:
             raise GeometryError(f"q_hi_rad={q_hi_rad:.4f} must be >= q_lo_rad={q_lo_rad:.4f}")
-        active = sorted(self._active(exclude), key=lambda pr: self._sphere_lb(pr, q_lo_rad, q_hi_rad))
-        best_lb = math.inf
-        candidates: list[tuple[float, float, _PairData]] = []  # (piece distance, angle, pair)
+        # constant-distance pairs first: one query each gives an early incumbent
+        active = sorted(self._active(exclude),
+                        key=lambda pr: (not pr.invariant, self._sphere_lb(pr, q_lo_rad, q_hi_rad)))
+        best = Clearance(math.inf, None, None)
         for pr in active:
-            if self._sphere_lb(pr, q_lo_rad, q_hi_rad) >= best_lb - self._eps(best_lb):
+            if self._sphere_lb(pr, q_lo_rad, q_hi_rad) >= best.distance_m - self._eps(best.distance_m):
+                if pr.invariant:
+                    continue
                 break
-            val, q = self._pair_min(pr, q_lo_rad, q_hi_rad, best_lb)
-            if val is not None:
-                candidates.append((val, q, pr))
-                best_lb = min(best_lb, val)
-        return self._exact_best(candidates, Clearance(math.inf, None, None))
-
-    def _exact_best(self, candidates: list[tuple[float, float, _PairData]], best: Clearance) -> Clearance:
-        """Exact distances of (lower bound, angle, pair) candidates in bound order, pruned by the best."""
-        for bound, q, pr in sorted(candidates, key=lambda t: t[0]):
-            if bound >= best.distance_m:
-                break
+            val, q = self._pair_min(pr, q_lo_rad, q_hi_rad, best.distance_m)
+            if val is None:
+                continue
             d = self._exact(pr, q)
             if d < best.distance_m:
                 best = Clearance(d, self.names(pr), q)
+            if best.distance_m <= 0.0:
+                break
         return best
 
     def _eps(self, value: float) -> float:
@@ -435,16 +478,22 @@ class RevoluteSweep:
 
         Returns (minimum found, angle) or (None, nan) when the pair cannot beat ``incumbent``.
         """
-        lip = pr.lipschitz_m
+        if pr.invariant:
+            val = self._lb(pr, a)
+            return (val, a) if val < incumbent else (None, math.nan)
         n0 = max(1, math.ceil((b - a) / 0.25))
         grid = np.linspace(a, b, n0 + 1)
         vals = [self._lb(pr, float(q)) for q in grid]
         k = int(np.argmin(vals))
         best, best_q = vals[k], float(grid[k])
+        # bound g = min(f, cap) instead of f: its slope is limited by closest points within cap
+        cap = min(best, incumbent)
+        lip = self._rate(pr, cap)
         heap = []
 
         def push(q1: float, f1: float, q2: float, f2: float) -> None:
-            bound = max(0.5 * (f1 + f2 - lip * (q2 - q1)), self._sphere_lb(pr, q1, q2))
+            g1, g2 = min(f1, cap), min(f2, cap)
+            bound = max(0.5 * (g1 + g2 - lip * (q2 - q1)), self._sphere_lb(pr, q1, q2))
             heapq.heappush(heap, (bound, q1, f1, q2, f2))
 
         for q1, f1, q2, f2 in zip(grid[:-1], vals[:-1], grid[1:], vals[1:]):
