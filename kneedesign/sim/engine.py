@@ -1,0 +1,534 @@
+"""Scenario engine: run cases (slope, heading, friction, mass, posture, push, tilt ramp) of one MJCF.
+
+Public API (what a study sweeper calls)::
+
+    results = run_cases(model, cases, sample_hz=100.0, duration_s=4.0, nthread=2, keep_trace=False)
+
+- ``model``: path to an MJCF file (str/Path), an ``mujoco.MjSpec`` or a compiled ``mujoco.MjModel``.
+  The floor must be a world plane geom; the robot has one free joint.
+- ``cases``: list of :class:`Case` (frozen). Returns one :class:`CaseResult` per case, same order;
+  ``CaseResult.metrics()`` gives the issue's metric names as a JSON-ready dict.
+- Results do not depend on batching: a case run alone and inside a batch give identical metrics.
+- A case that diverges (non-finite state, MuJoCo's automatic reset, runaway velocity) comes back
+  with ``status="diverged"`` and a reason; a bad case (e.g. unknown joint) with ``status="error"``.
+
+Method. One compiled model serves every case: each case gets its own copy (identical sizes) with
+its gravity, friction and base mass, and ``mujoco.rollout`` steps all cases open-loop on
+``nthread`` threads (one MjData each), recording every state. Slopes rotate gravity instead of
+the floor, so the floor stays the plane z = 0 and "height above the slope" is world z.
+A slope of angle ``slope_rad`` rises towards the uphill direction, which is at ``-heading_rad``
+from the robot's forward axis (+x): heading 0 faces uphill, +pi/2 puts uphill on the robot's right
+(the robot is yawed +90 deg from uphill), pi faces downhill. The tilt table ramps the slope from
+0 with per-body forces m_i (g(t) - g(0)) applied at the body CoMs (exactly a change of gravity),
+and the push is a world force on the base; both enter rollout as ``xfrc_applied`` controls.
+
+At ``sample_hz`` the recorded state is restored and ``mj_forward`` recomputes contacts (warmstart
+zeroed, so the result depends on the state only). The GIA is
+
+.. math:: a_{gi} = g - a_{com} = -(F_{contact} + F_{push}) / m_{total},
+
+which holds because gravity, the push and the ground are the only external forces; a test checks
+it against the finite-differenced CoM velocity. Margins come from :mod:`kneedesign.stability`.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Sequence
+
+import mujoco
+import mujoco.rollout
+import numpy as np
+
+from kneedesign.errors import InputFileError, ParameterError
+from kneedesign.sim.contacts import LEGS, GeomClasses, classify_geoms, ground_contacts
+from kneedesign.stability import margins_batch, pad_contacts
+
+G_M_S2 = 9.81
+TUMBLE_TILT_RAD = math.radians(60.0)
+"""Base tilt (angle of its z axis from the floor normal, i.e. roll or pitch) that counts as tumbled."""
+GIIM_HOLD_S = 0.2
+"""GIIM must stay negative this long to count as tumbling on the tilt table."""
+SLIP_FAIL_M = 0.05
+"""CoM displacement along the slope that counts as sliding."""
+SLIP_ONSET_M = 0.005
+"""The slide onset angle is the slope at the last sample with slip below this."""
+MAX_SPEED = 50.0
+"""Any |qvel| component above this [m/s or rad/s] marks a diverged rollout."""
+NO_CREEP_IMPRATIO = 100.0
+"""Friction-to-normal impedance ratio used with elliptic cones when ``no_creep`` is on."""
+INITIAL_DROP_M = 0.002
+"""Postured robots start this far above their resting height and settle onto the ground."""
+
+
+# ----------------------------------------------------------------------------------- dataclasses
+@dataclass(frozen=True)
+class Posture:
+    """Joint targets held by the position actuators and the resting base height (level base).
+
+    Attributes:
+        name: e.g. "stand", "crawl", "crouch".
+        q_rad: ((joint name, angle [rad]), ...) for the actuated joints.
+        base_height_m: base origin height above flat ground at rest [m].
+    """
+
+    name: str
+    q_rad: tuple[tuple[str, float], ...]
+    base_height_m: float
+
+    @classmethod
+    def from_dict(cls, name: str, q: dict[str, float], base_height_m: float) -> "Posture":
+        return cls(name=name, q_rad=tuple(sorted((k, float(v)) for k, v in q.items())), base_height_m=float(base_height_m))
+
+
+@dataclass(frozen=True)
+class Push:
+    """A constant world-frame force on the base over a time window."""
+
+    force_n: tuple[float, float, float]
+    start_s: float
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class Case:
+    """One scenario. All fields SI; see the module docstring for the slope/heading convention.
+
+    Attributes:
+        name: label carried into the result.
+        slope_rad: constant slope in [0, pi/2); with ``tilt_rate_rad_s`` > 0, the ramp's end angle.
+        heading_rad: robot yaw relative to the uphill direction.
+        friction: sliding friction coefficient mu set on every geom (contact mu = max of the pair).
+        base_mass_delta_kg: added to the free body's mass (inertia scaled in proportion).
+        posture: joint targets and base height; None keeps the model's qpos0 and zero controls.
+        joint_noise_rad: ((joint, offset [rad]), ...) added to the initial joint angles.
+        push: optional force impulse on the base.
+        tilt_rate_rad_s: > 0 makes a tilt-table case: slope 0 until ``settle_s``, then rising at this
+            rate up to ``slope_rad``.
+        settle_s: samples before this time are not scored (the robot settles) [s].
+        seed: provenance of randomised fields (not used by the engine).
+    """
+
+    name: str = "case"
+    slope_rad: float = 0.0
+    heading_rad: float = 0.0
+    friction: float = 0.8
+    base_mass_delta_kg: float = 0.0
+    posture: Posture | None = None
+    joint_noise_rad: tuple[tuple[str, float], ...] = ()
+    push: Push | None = None
+    tilt_rate_rad_s: float = 0.0
+    settle_s: float = 0.3
+    seed: int | None = None
+
+    def __post_init__(self):
+        checks = [
+            ("slope_rad", self.slope_rad, 0.0 <= self.slope_rad < math.pi / 2, "[0, pi/2)"),
+            ("heading_rad", self.heading_rad, math.isfinite(self.heading_rad), "finite"),
+            ("friction", self.friction, 0.0 < self.friction <= 10.0, "(0, 10]"),
+            ("base_mass_delta_kg", self.base_mass_delta_kg, -20.0 < self.base_mass_delta_kg < 100.0, "(-20, 100)"),
+            ("tilt_rate_rad_s", self.tilt_rate_rad_s, 0.0 <= self.tilt_rate_rad_s <= 1.0, "[0, 1]"),
+            ("settle_s", self.settle_s, self.settle_s >= 0.0, ">= 0"),
+        ]
+        for name, value, ok, rng in checks:
+            if not ok:
+                raise ParameterError(f"Case.{name}={value}: valid range {rng}")
+
+    def slope_at(self, t_s: np.ndarray) -> np.ndarray:
+        """Slope angle [rad] at times ``t_s``."""
+        t_s = np.asarray(t_s, float)
+        if self.tilt_rate_rad_s <= 0.0:
+            return np.full(t_s.shape, self.slope_rad)
+        return np.clip((t_s - self.settle_s) * self.tilt_rate_rad_s, 0.0, self.slope_rad)
+
+
+def gravity_vector(slope_rad: float | np.ndarray, heading_rad: float) -> np.ndarray:
+    """World gravity [m/s^2] for a floor tilted by ``slope_rad`` with uphill at -heading from +x.
+
+    Returns shape (3,) for a scalar slope or (k, 3) for an array.
+    """
+    slope = np.asarray(slope_rad, float)
+    uphill = np.array([math.cos(heading_rad), -math.sin(heading_rad), 0.0])
+    g = G_M_S2 * (-np.sin(slope)[..., None] * uphill - np.cos(slope)[..., None] * np.array([0.0, 0.0, 1.0]))
+    return g
+
+
+@dataclass(frozen=True)
+class Trace:
+    """Sampled time series of one case (arrays over K samples; scored samples have t >= settle_s)."""
+
+    t_s: np.ndarray
+    slope_rad: np.ndarray
+    giim_rad: np.ndarray
+    giam_m_s2: np.ndarray
+    reward_rad: np.ndarray
+    cog_height_m: np.ndarray
+    slip_m: np.ndarray
+    tilt_rad: np.ndarray
+    foot: np.ndarray  # (K, 4) bool, LF RF LH RH
+    knee: np.ndarray  # (K, 4) bool
+    base_contact: np.ndarray  # (K,) bool
+    gia_m_s2: np.ndarray  # (K, 3)
+    com_m: np.ndarray  # (K, 3)
+    com_vel_m_s: np.ndarray  # (K, 3) whole-body CoM velocity
+    contacts_m: np.ndarray  # (K, N, 3), NaN-padded loaded contact points
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """Metrics of one case. Metric names are the issue's (see :meth:`metrics`)."""
+
+    case: Case
+    status: str  # "ok" | "diverged" | "error"
+    reason: str = ""
+    cog_height_m: float = math.nan
+    giim_min_rad: float = math.nan
+    giim_mean_rad: float = math.nan
+    giim_p5_rad: float = math.nan
+    giam_min: float = math.nan
+    reward_mean: float = math.nan
+    base_contact: bool = False
+    tumbled: bool = False
+    slip_m: float = math.nan
+    failure_mode: str | None = None  # tilt table: "tumble" | "slide" | None (survived the ramp)
+    failure_slope_rad: float | None = None
+    trace: Trace | None = field(default=None, compare=False, repr=False)
+
+    def metrics(self) -> dict:
+        """JSON-ready metrics (angles also in degrees under *_deg keys)."""
+        out = {
+            "name": self.case.name, "status": self.status, "reason": self.reason,
+            "cog_height_m": self.cog_height_m, "giim_min_rad": self.giim_min_rad,
+            "giim_mean_rad": self.giim_mean_rad, "giim_p5_rad": self.giim_p5_rad, "giam_min": self.giam_min,
+            "reward_mean": self.reward_mean, "base_contact": self.base_contact, "tumbled": self.tumbled,
+            "slip_m": self.slip_m,
+            "giim_min_deg": math.degrees(self.giim_min_rad), "giim_mean_deg": math.degrees(self.giim_mean_rad),
+        }
+        if self.case.tilt_rate_rad_s > 0.0:
+            out["failure_mode"] = self.failure_mode
+            out["failure_slope_deg"] = None if self.failure_slope_rad is None else math.degrees(self.failure_slope_rad)
+        return {k: (float(v) if isinstance(v, (np.floating, float)) and not isinstance(v, bool) else v) for k, v in out.items()}
+
+
+# ------------------------------------------------------------------------------------ model prep
+def load_model(model) -> mujoco.MjModel:
+    """Compile ``model`` (path, MjSpec or MjModel)."""
+    if isinstance(model, mujoco.MjModel):
+        return model
+    if isinstance(model, mujoco.MjSpec):
+        return model.compile()
+    path = Path(model)
+    if not path.is_file():
+        raise InputFileError(f"{path}: MJCF file not found")
+    try:
+        return mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as exc:
+        raise InputFileError(f"{path}: {str(exc).splitlines()[0]}") from exc
+
+
+@dataclass(frozen=True)
+class _ModelInfo:
+    free_body: int
+    qpos_adr: int  # free joint qpos address
+    classes: GeomClasses
+    floor_normal: np.ndarray
+    floor_point: np.ndarray
+
+
+def _model_info(model: mujoco.MjModel) -> _ModelInfo:
+    free = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
+    if len(free) != 1:
+        raise InputFileError(f"model has {len(free)} free joints; the engine needs exactly one (the robot base)")
+    classes = classify_geoms(model)
+    floors = np.flatnonzero(classes.floor)
+    if len(floors) == 0:
+        raise InputFileError("model has no world plane geom (the floor)")
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    f = floors[0]
+    normal = data.geom_xmat[f].reshape(3, 3)[:, 2].copy()
+    return _ModelInfo(free_body=int(model.jnt_bodyid[free[0]]), qpos_adr=int(model.jnt_qposadr[free[0]]),
+                      classes=classes, floor_normal=normal, floor_point=data.geom_xpos[f].copy())
+
+
+def _case_model(base: mujoco.MjModel, info: _ModelInfo, case: Case, no_creep: bool) -> mujoco.MjModel:
+    m = copy.copy(base)
+    if no_creep:
+        m.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+        m.opt.impratio = NO_CREEP_IMPRATIO
+    slope0 = float(case.slope_at(np.array(0.0)))
+    m.opt.gravity[:] = gravity_vector(slope0, case.heading_rad)
+    m.geom_friction[:, 0] = case.friction
+    b = info.free_body
+    if case.base_mass_delta_kg:
+        mass = m.body_mass[b]
+        if mass + case.base_mass_delta_kg <= 0.0:
+            raise ParameterError(f"Case.base_mass_delta_kg={case.base_mass_delta_kg}: base mass {mass:.3f} kg would be <= 0")
+        m.body_inertia[b] *= (mass + case.base_mass_delta_kg) / mass
+        m.body_mass[b] = mass + case.base_mass_delta_kg
+        mujoco.mj_setConst(m, mujoco.MjData(m))
+    return m
+
+
+def _initial_state(model: mujoco.MjModel, info: _ModelInfo, case: Case) -> tuple[np.ndarray, np.ndarray]:
+    """Full-physics initial state and the constant ctrl vector of a case."""
+    data = mujoco.MjData(model)
+    ctrl = np.zeros(model.nu)
+    if case.posture is not None:
+        targets = dict(case.posture.q_rad)
+        for a in range(model.nu):
+            if model.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
+                continue
+            jname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(model.actuator_trnid[a, 0]))
+            if jname in targets:
+                ctrl[a] = targets[jname]
+        for jname, q in list(targets.items()) + list(case.joint_noise_rad):
+            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jname)
+            if jid < 0:
+                raise ParameterError(f"posture {case.posture.name}: joint {jname!r} not in the model")
+        for jname, q in targets.items():
+            data.qpos[model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jname)]] = q
+        for jname, dq in case.joint_noise_rad:
+            data.qpos[model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jname)]] += dq
+        a = info.qpos_adr
+        data.qpos[a:a + 3] = info.floor_point + info.floor_normal * (case.posture.base_height_m + INITIAL_DROP_M)
+        data.qpos[a + 3:a + 7] = [1.0, 0.0, 0.0, 0.0]
+    data.ctrl[:] = ctrl
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data, state, spec)
+    return state, ctrl
+
+
+def _xfrc_schedule(model: mujoco.MjModel, info: _ModelInfo, case: Case, t_step: np.ndarray):
+    """(nstep, nbody, 6) xfrc_applied for the tilt ramp and the push, or None when not needed."""
+    need_tilt = case.tilt_rate_rad_s > 0.0
+    if not need_tilt and case.push is None:
+        return None
+    xfrc = np.zeros((len(t_step), model.nbody, 6))
+    if need_tilt:
+        dg = gravity_vector(case.slope_at(t_step), case.heading_rad) - gravity_vector(case.slope_at(np.array(0.0)), case.heading_rad)
+        xfrc[:, :, :3] = dg[:, None, :] * model.body_mass[None, :, None]
+    if case.push is not None:
+        on = (t_step >= case.push.start_s) & (t_step < case.push.start_s + case.push.duration_s)
+        xfrc[on, info.free_body, :3] += np.asarray(case.push.force_n)
+    return xfrc
+
+
+# ---------------------------------------------------------------------------------------- runner
+def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s: float = 4.0,
+              nthread: int | None = None, keep_trace: bool = False, no_creep: bool = True) -> list[CaseResult]:
+    """Simulate every case of one model and score it. See the module docstring.
+
+    Args:
+        model: MJCF path, MjSpec or MjModel.
+        cases: the scenarios.
+        sample_hz: rate at which contacts and margins are evaluated [Hz]; rounded to whole steps.
+        duration_s: simulated time per case [s].
+        nthread: rollout threads (default: os.cpu_count()).
+        keep_trace: attach the sampled :class:`Trace` to each result.
+        no_creep: set elliptic friction cones with impratio = NO_CREEP_IMPRATIO on every case model.
+            MuJoCo's default soft pyramidal friction lets a loaded contact creep (a box on a 10 deg
+            ramp with mu = 0.8 drifts by centimetres), which would read as sliding on the tilt table.
+    """
+    if not cases:
+        return []
+    if not (0.0 < sample_hz <= 10_000.0):
+        raise ParameterError(f"sample_hz={sample_hz}: valid range (0, 10000]")
+    if not (0.0 < duration_s <= 600.0):
+        raise ParameterError(f"duration_s={duration_s}: valid range (0, 600]")
+    base = load_model(model)
+    info = _model_info(base)
+    dt = base.opt.timestep
+    nstep = max(1, int(round(duration_s / dt)))
+    stride = max(1, int(round(1.0 / (sample_hz * dt))))
+    t_step = dt * np.arange(1, nstep + 1)  # time after each recorded step
+
+    results: list[CaseResult | None] = [None] * len(cases)
+    prepared = []
+    for i, case in enumerate(cases):
+        try:
+            m = _case_model(base, info, case, no_creep)
+            state0, ctrl = _initial_state(m, info, case)
+            xfrc = _xfrc_schedule(m, info, case, t_step - dt)  # control of step k acts from t_k - dt
+            prepared.append((i, m, state0, ctrl, xfrc))
+        except ParameterError as exc:
+            results[i] = CaseResult(case=case, status="error", reason=str(exc))
+
+    # Cases with and without xfrc controls go through separate rollout calls (different control specs).
+    nthread = nthread or os.cpu_count() or 1
+    groups = [[p for p in prepared if p[4] is None], [p for p in prepared if p[4] is not None]]
+    for group in groups:
+        if not group:
+            continue
+        states = _rollout(group, nstep, nthread)
+        for (i, m, state0, ctrl, xfrc), traj in zip(group, states):
+            results[i] = _score(m, info, cases[i], traj, ctrl, xfrc, stride, keep_trace)
+    return results  # type: ignore[return-value]
+
+
+def _rollout(group, nstep: int, nthread: int) -> np.ndarray:
+    models = [p[1] for p in group]
+    nu = models[0].nu
+    with_xfrc = group[0][4] is not None
+    spec = mujoco.mjtState.mjSTATE_CTRL
+    if with_xfrc:
+        spec |= mujoco.mjtState.mjSTATE_XFRC_APPLIED
+        control = np.concatenate([np.broadcast_to(p[3], (nstep, nu))[None] for p in group], axis=0)
+        control = np.concatenate([control, np.stack([p[4].reshape(nstep, -1) for p in group])], axis=2)
+    else:
+        control = np.stack([np.broadcast_to(p[3], (1, nu)) for p in group])
+    initial = np.stack([p[2] for p in group])
+    datas = [mujoco.MjData(models[0]) for _ in range(min(nthread, len(group)))]
+    warm = np.zeros((len(group), models[0].nv))
+    with mujoco.rollout.Rollout(nthread=len(datas) if len(datas) > 1 else 0) as pool:
+        state, _ = pool.rollout(models, datas, initial, control, control_spec=int(spec), nstep=nstep,
+                                initial_warmstart=warm)
+    return state
+
+
+def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, ctrl: np.ndarray,
+           xfrc, stride: int, keep_trace: bool) -> CaseResult:
+    """Sample, score and detect divergence / tilt-table failure for one recorded trajectory."""
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    nq, nv = m.nq, m.nv
+    t_all = traj[:, 0]
+    qpos = traj[:, 1:1 + nq]
+    qvel = traj[:, 1 + nq:1 + nq + nv]
+    diverged = ""
+    finite = np.all(np.isfinite(traj), axis=1)
+    if not finite.all():
+        diverged = f"non-finite state at t={t_all[np.argmin(finite)] if finite.any() else 0.0:.3f} s"
+    elif np.any(np.diff(t_all) <= 0.0):
+        diverged = f"MuJoCo reset the simulation (bad acceleration) near t={t_all[np.argmax(np.diff(t_all) <= 0)]:.3f} s"
+    elif np.max(np.abs(qvel)) > MAX_SPEED:
+        k = int(np.argmax(np.max(np.abs(qvel), axis=1) > MAX_SPEED))
+        diverged = f"|qvel| above {MAX_SPEED} at t={t_all[k]:.3f} s"
+    if diverged:
+        return CaseResult(case=case, status="diverged", reason=diverged)
+
+    # Base tilt from the recorded quaternions at every step: angle of base z from the floor normal.
+    a = info.qpos_adr
+    quat = qpos[:, a + 3:a + 7]
+    quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    zaxis = np.stack([2 * (quat[:, 1] * quat[:, 3] + quat[:, 0] * quat[:, 2]),
+                      2 * (quat[:, 2] * quat[:, 3] - quat[:, 0] * quat[:, 1]),
+                      1 - 2 * (quat[:, 1] ** 2 + quat[:, 2] ** 2)], axis=1)
+    tilt_all = np.arccos(np.clip(zaxis @ info.floor_normal, -1.0, 1.0))
+
+    idx = np.arange(stride - 1, len(traj), stride)
+    data = mujoco.MjData(m)
+    mass = float(m.body_mass.sum())
+    weight = mass * G_M_S2
+    k_count = len(idx)
+    com = np.empty((k_count, 3))
+    com_vel = np.empty((k_count, 3))
+    gia = np.empty((k_count, 3))
+    foot = np.zeros((k_count, 4), bool)
+    knee = np.zeros((k_count, 4), bool)
+    base_c = np.zeros(k_count, bool)
+    points = []
+    for s, k in enumerate(idx):
+        mujoco.mj_setState(m, data, traj[k], spec)
+        data.ctrl[:] = ctrl
+        if xfrc is not None:
+            # The state after step k is integrated next with the controls of step k+1.
+            data.xfrc_applied[:] = xfrc[min(k + 1, len(xfrc) - 1)]
+        push_force = _push_at(case, data.time)
+        data.qacc_warmstart[:] = 0.0
+        mujoco.mj_forward(m, data)
+        gc = ground_contacts(m, data, info.classes, weight)
+        com[s] = data.subtree_com[0]
+        if keep_trace:
+            mujoco.mj_subtreeVel(m, data)
+            com_vel[s] = data.subtree_linvel[0]
+        gia[s] = -(gc.force_n + push_force) / mass
+        foot[s], knee[s], base_c[s] = gc.foot, gc.knee, gc.base
+        points.append(gc.points_m)
+    t = t_all[idx]
+    contacts = pad_contacts(points)
+    mg = margins_batch(contacts, com, gia)
+    height = (com - info.floor_point) @ info.floor_normal
+    scored = t >= case.settle_s - 1e-12
+    if not scored.any():
+        return CaseResult(case=case, status="error", reason=f"no sample after settle_s={case.settle_s} s")
+    ref = com[np.argmax(scored)]
+    planar = (com - ref) - np.outer((com - ref) @ info.floor_normal, info.floor_normal)
+    slip = np.where(scored, np.linalg.norm(planar, axis=1), 0.0)
+    tilt = tilt_all[idx]
+    slope = case.slope_at(t)
+
+    failure_mode = None
+    failure_slope = None
+    tumbled_all = tilt_all > TUMBLE_TILT_RAD
+    base_hit = base_c
+    if case.tilt_rate_rad_s > 0.0:
+        failure_mode, failure_slope, stop = _tilt_failure(t, scored, mg.giim, slip, tilt, slope, stride * m.opt.timestep)
+        if stop is not None:  # metrics up to the failure only
+            scored = scored & (t <= t[stop])
+            tumbled_all = tumbled_all[: idx[stop] + 1]
+            base_hit = base_c[: stop + 1]
+    giim = mg.giim[scored]
+    result = CaseResult(
+        case=case, status="ok",
+        cog_height_m=float(height[scored].mean()),
+        giim_min_rad=float(giim.min()), giim_mean_rad=float(giim.mean()),
+        giim_p5_rad=float(np.percentile(giim, 5)),
+        giam_min=float(mg.giam[scored].min()), reward_mean=float(mg.reward[scored].mean()),
+        base_contact=bool(base_hit.any()), tumbled=bool(tumbled_all.any()),
+        slip_m=float(slip[scored].max()),
+        failure_mode=failure_mode, failure_slope_rad=failure_slope,
+    )
+    if keep_trace:
+        result = replace(result, trace=Trace(
+            t_s=t, slope_rad=slope, giim_rad=mg.giim, giam_m_s2=mg.giam, reward_rad=mg.reward,
+            cog_height_m=height, slip_m=slip, tilt_rad=tilt, foot=foot, knee=knee, base_contact=base_c,
+            gia_m_s2=gia, com_m=com, com_vel_m_s=com_vel, contacts_m=contacts))
+    return result
+
+
+def _push_at(case: Case, t_s: float) -> np.ndarray:
+    """World push force on the base acting from time t_s [N]."""
+    p = case.push
+    if p is None or not (p.start_s <= t_s < p.start_s + p.duration_s):
+        return np.zeros(3)
+    return np.asarray(p.force_n, float)
+
+
+def _tilt_failure(t, scored, giim, slip, tilt, slope, dt_sample):
+    """First failure on the tilt table: (mode, onset slope [rad], sample index) or (None, None, None).
+
+    Tumble: GIIM < 0 held for GIIM_HOLD_S (onset = first sample of that run) or base tilt past
+    TUMBLE_TILT_RAD (onset = that sample). Slide: slip > SLIP_FAIL_M (onset = last sample with slip
+    below SLIP_ONSET_M). The earlier detection wins.
+    """
+    hold = max(1, int(round(GIIM_HOLD_S / dt_sample)))
+    neg = (giim < 0.0) & scored
+    tumble_at = None
+    run = 0
+    for k in range(len(t)):
+        run = run + 1 if neg[k] else 0
+        if run >= hold:
+            tumble_at = (k, k - hold + 1)  # (detected, onset)
+            break
+    tilted = np.flatnonzero((tilt > TUMBLE_TILT_RAD) & scored)
+    if len(tilted) and (tumble_at is None or tilted[0] < tumble_at[0]):
+        tumble_at = (int(tilted[0]), int(tilted[0]))
+    slid = np.flatnonzero((slip > SLIP_FAIL_M) & scored)
+    slide_at = None
+    if len(slid):
+        k = int(slid[0])
+        below = np.flatnonzero((slip[:k] < SLIP_ONSET_M) & scored[:k])
+        slide_at = (k, int(below[-1]) if len(below) else k)
+    if tumble_at is None and slide_at is None:
+        return None, None, None
+    if slide_at is None or (tumble_at is not None and tumble_at[0] <= slide_at[0]):
+        return "tumble", float(slope[tumble_at[1]]), tumble_at[0]
+    return "slide", float(slope[slide_at[1]]), slide_at[0]
+
+
+__all__ = ["Case", "CaseResult", "Posture", "Push", "Trace", "gravity_vector", "load_model", "run_cases", "LEGS"]
