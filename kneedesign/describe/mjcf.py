@@ -41,6 +41,8 @@ def build_mjcf(urdf_text: str, d: Design, meshdir_abs: Path, meshdir_rel: str, k
     spec = urdf_to_spec(urdf_text, meshdir_abs)
     spec.modelname = d.robot_name
     spec.compiler.degree = False
+    # implicit in the actuator damping: stiff position servos stay stable at the default 2 ms step
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     # Menagerie-style classes
     main = spec.default
     vis = spec.add_default("visual", main)
@@ -98,10 +100,48 @@ def build_mjcf(urdf_text: str, d: Design, meshdir_abs: Path, meshdir_rel: str, k
             qpos[model.jnt_qposadr[model.joint(j).id]] = v
         ctrl = np.array([q.get(n, 0.0) for n in JOINT_NAMES])
         spec.add_key(name=name, qpos=qpos.tolist(), ctrl=ctrl.tolist())
-    xml = spec.to_xml()
+    model = spec.compile()
+    xml = _full_precision(spec.to_xml(), model)
     # the compile needed the absolute folder; the file ships the relative one
     xml = xml.replace(f'meshdir="{meshdir}', 'meshdir="' + meshdir_rel).replace(str(meshdir), meshdir_rel)
     return xml, float(np.sum(model.body_mass))
+
+
+def _fmt(v) -> str:
+    return " ".join(f"{float(x):.12g}" for x in np.ravel(v))
+
+
+def _full_precision(xml: str, model) -> str:
+    """MjSpec.to_xml writes 6 significant digits; put back the compiled body poses and inertials.
+
+    Keeps MJCF masses equal to the URDF's (52.13485 kg would otherwise become 52.13484 kg).
+    """
+    import xml.etree.ElementTree as ET
+
+    import mujoco
+
+    root = ET.fromstring(xml)
+    for body in root.iter("body"):
+        name = body.get("name")
+        if name is None:
+            continue
+        i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if "pos" in body.attrib:
+            body.set("pos", _fmt(model.body_pos[i]))
+        if "quat" in body.attrib:
+            body.set("quat", _fmt(model.body_quat[i]))
+        inertial = body.find("inertial")
+        if inertial is not None:
+            inertial.attrib.pop("fullinertia", None)
+            inertial.set("pos", _fmt(model.body_ipos[i]))
+            inertial.set("quat", _fmt(model.body_iquat[i]))
+            inertial.set("mass", f"{model.body_mass[i]:.12g}")
+            inertial.set("diaginertia", _fmt(model.body_inertia[i]))
+    for k, key in enumerate(root.iter("key")):
+        key.set("qpos", _fmt(model.key_qpos[k]))
+        key.set("ctrl", _fmt(model.key_ctrl[k]))
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="unicode") + "\n"
 
 
 def scene_xml(robot_file: str, name: str) -> str:

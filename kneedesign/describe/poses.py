@@ -92,6 +92,10 @@ def _leg_geometry(model: RobotModel, leg: str, mesh_vertices, wheel_radius_m: fl
     if wheel_radius_m is not None:
         out["c_wheel"] = (fr[f"{leg}_KNEE_WHEEL"][:3, 3] - kfe)[[0, 2]]
         out["r_wheel"] = wheel_radius_m
+        wheel = model.links[f"{leg}_KNEE_WHEEL"]
+        pts = [(g.T_link[:3, :3] @ mesh_vertices[g.filename].T + g.T_link[:3, 3:4]).T
+               for g in wheel.collisions if g.kind == "mesh" and mesh_vertices and g.filename in mesh_vertices]
+        out["wheel_xz"] = np.concatenate(pts)[:, [0, 2]] if pts else None
     return out
 
 
@@ -108,12 +112,18 @@ def _knee_leg_ik(g, h, knee_in: bool, foot_out: bool, front: bool):
     if abs(cw[0]) > 1e-9 or abs(cf[0]) > 1e-9:
         raise NotImplementedError("crawl solver assumes knee parts symmetric in x")
     den = cw[1] - cf[1]
-    cphi = (g["r_wheel"] - g["r_foot"]) / den
-    if abs(cphi) > 1:
-        return None
     sgn_front = 1.0 if front else -1.0
-    phi = math.acos(cphi) * (-1.0 if foot_out else 1.0) * sgn_front
-    z_k = g["r_wheel"] - cphi * cw[1]
+    r_wheel = g["r_wheel"]
+    for _ in range(4):  # a faceted wheel: its depth below the axle depends on how far it has turned
+        cphi = (r_wheel - g["r_foot"]) / den
+        if abs(cphi) > 1:
+            return None
+        phi = math.acos(cphi) * (-1.0 if foot_out else 1.0) * sgn_front
+        if g.get("wheel_xz") is None:
+            break
+        v = g["wheel_xz"]
+        r_wheel = float(-np.min(-math.sin(phi) * v[:, 0] + math.cos(phi) * v[:, 1]))
+    z_k = r_wheel - cphi * cw[1]
     t = g["thigh"]
     c1 = (z_k - (h + g["hfe"][1])) / t[1]
     if abs(c1) > 1 or abs(t[0]) > 1e-9:
