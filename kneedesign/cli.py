@@ -61,6 +61,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
     pr = sub.add_parser("params", help="list every parameter with unit, default and valid range")
     pr.add_argument("--json", action="store_true", help="machine-readable output")
+    pr.add_argument("--markdown", action="store_true", help="a Markdown table (the README's)")
     pr.set_defaults(func=cmd_params)
 
     mods = [STAGE_CLIS[command]] if command in STAGE_CLIS else (
@@ -82,6 +83,9 @@ def cmd_params(args) -> int:
     if args.json:
         print(json.dumps([dict(name=r[0], unit=r[1], default=r[2], range=r[3], doc=r[4]) for r in rows], indent=1))
         return 0
+    if args.markdown:
+        print(params_markdown())
+        return 0
     from rich.console import Console
     from rich.table import Table
 
@@ -92,6 +96,14 @@ def cmd_params(args) -> int:
         t.add_row(r[0], r[1], f"{r[2]}", r[3], r[4])
     Console(width=160).print(t)
     return 0
+
+
+def params_markdown() -> str:
+    d = defaults()
+    lines = ["| parameter | unit | default | valid | meaning |", "| --- | --- | --- | --- | --- |"]
+    for name, f in PARAMS.items():
+        lines.append(f"| `{name}` | {f.metadata['unit']} | {d[name]} | {range_text(name)} | {f.metadata['doc']} |")
+    return "\n".join(lines)
 
 
 def cmd_build(args) -> int:

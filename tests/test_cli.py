@@ -101,3 +101,13 @@ def test_strict_exits_3_on_a_failed_design_check(tmp_path):
     assert "parts_do_not_interfere" in r.stderr
     r = run(["build", "--tilt", "30", "--out", str(out), "--no-render", "--quiet"], cwd=tmp_path)
     assert r.returncode == 0
+
+
+def test_readme_parameter_table_is_current():
+    from pathlib import Path
+
+    from kneedesign.cli import params_markdown
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = text.split("<!-- params:start -->\n", 1)[1].split("\n<!-- params:end -->", 1)[0]
+    assert block == params_markdown(), "README parameter table is stale: regenerate with `kneedesign params --markdown`"
