@@ -202,14 +202,14 @@ def crawl_pose(model: RobotModel, mesh_vertices=None, wheel_radius_m: float | No
         return q
 
     best = None
+    step = 0.005
     for br in branches:
-        hs = np.arange(0.0, 0.8, 0.002)
-        ok = [h for h in hs if feasible(h, br) is not None]
-        if not ok:
+        # lowest feasible base height on a coarse grid, then bisection on the feasibility edge
+        lo_ok = next((h for h in np.arange(step, 0.8, step) if feasible(h, br) is not None), None)
+        if lo_ok is None:
             continue
-        lo_ok = ok[0]
-        lo_bad = lo_ok - 0.002
-        for _ in range(30):  # refine the lower edge of the feasible set
+        lo_bad = lo_ok - step
+        for _ in range(24):
             mid = 0.5 * (lo_ok + lo_bad)
             if feasible(mid, br) is not None:
                 lo_ok = mid
