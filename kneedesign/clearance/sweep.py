@@ -93,6 +93,12 @@ class _Obj:
     pieces: list[fcl.CollisionObject]
     pose_ref: np.ndarray  # 4x4 pose at q_ref (moving) or fixed pose (static)
     q_set: float | None = None
+    # cylindrical summary about the sweep axis (set by RevoluteSweep._summarise)
+    rho_max_m: float = 0.0  # largest distance of the body from the axis
+    axial_m: tuple[float, float] = (0.0, 0.0)  # extent along the axis
+    centre_axial_m: float = 0.0  # bounding-sphere centre: coordinate along the axis
+    centre_perp_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # and its part normal to the axis
+    coaxial: bool = False  # a solid of revolution about the axis
 
 
 @dataclass
@@ -168,6 +174,8 @@ class RevoluteSweep:
             raise GeometryError(f"body names must be unique, got duplicates in {sorted(names)}")
         for o in self.static:
             self._place(o, o.pose_ref)
+        for o in self.moving + self.static:
+            self._summarise(o)
         skip_set = {frozenset(p) for p in skip}
         self.pairs = [
             self._pair(i, j)
@@ -191,23 +199,28 @@ class RevoluteSweep:
         for p in o.pieces:
             p.setTransform(tf)
 
+    def _summarise(self, o: _Obj) -> None:
+        """Radial reach, axial extent and bounding-sphere centre of a body about the axis."""
+        a, p = self.axis, self.point
+        rel = o.body.support_m @ o.pose_ref[:3, :3].T + o.pose_ref[:3, 3] - p
+        ax = rel @ a
+        o.rho_max_m = float(np.sqrt(np.maximum(np.einsum("ij,ij->i", rel, rel) - ax**2, 0.0)).max())
+        o.axial_m = (float(ax.min()), float(ax.max()))
+        u = o.pose_ref[:3, :3] @ o.body.center_m + o.pose_ref[:3, 3] - p
+        o.centre_axial_m = float(u @ a)
+        o.centre_perp_m = tuple(float(x) for x in u - o.centre_axial_m * a)
+        o.coaxial = self._coaxial(o)
+
     def _pair(self, i: int, j: int) -> _PairData:
         mo, so = self.moving[i], self.static[j]
-        a, p = self.axis, self.point
-        support_w = mo.body.support_m @ mo.pose_ref[:3, :3].T + mo.pose_ref[:3, 3] - p
-        lipschitz = float(np.linalg.norm(np.cross(support_w, a), axis=1).max())
-        u = mo.pose_ref[:3, :3] @ mo.body.center_m + mo.pose_ref[:3, 3] - p
-        w = so.pose_ref[:3, :3] @ so.body.center_m + so.pose_ref[:3, 3] - p
-        zu, zw = u @ a, w @ a
-        up, wp = u - zu * a, w - zw * a
-        beta = math.atan2(float(np.cross(up, wp) @ a), float(up @ wp))
-        static_w = so.body.support_m @ so.pose_ref[:3, :3].T + so.pose_ref[:3, 3] - p
-        rho_static = float(np.linalg.norm(np.cross(static_w, a), axis=1).max())
-        ym, ys = support_w @ a, static_w @ a
-        axial_gap = max(0.0, float(ys.min() - ym.max()), float(ym.min() - ys.max()))
+        (ux, uy, uz), (wx, wy, wz), (ax, ay, az) = mo.centre_perp_m, so.centre_perp_m, self.axis
+        triple = ax * (uy * wz - uz * wy) + ay * (uz * wx - ux * wz) + az * (ux * wy - uy * wx)
+        uu, ww = ux * ux + uy * uy + uz * uz, wx * wx + wy * wy + wz * wz
+        beta = math.atan2(triple, ux * wx + uy * wy + uz * wz)  # angle turning u onto w about the axis
+        axial_gap = max(0.0, so.axial_m[0] - mo.axial_m[1], mo.axial_m[0] - so.axial_m[1])
         return _PairData(
-            i, j, max(lipschitz, 1e-9), rho_static, self._coaxial(so), axial_gap,
-            float((zu - zw) ** 2 + up @ up + wp @ wp), float(2 * np.linalg.norm(up) * np.linalg.norm(wp)),
+            i, j, max(mo.rho_max_m, 1e-9), so.rho_max_m, so.coaxial, axial_gap,
+            (mo.centre_axial_m - so.centre_axial_m) ** 2 + uu + ww, 2.0 * math.sqrt(uu * ww),
             beta, mo.body.radius_m + so.body.radius_m,
         )
 

@@ -1,0 +1,270 @@
+"""The clearance report of one design: KFE range of motion, HFE sweep in the crawl pose, pose checks.
+
+Angles in the report are joint angles [rad] in the **front-leg (LF) sign convention**: front legs as
+they are, hind legs mirrored (q_LF = -q_hind), so stand is KFE -0.8 rad for every leg. Per-leg
+entries (``legs``) keep each leg's own sign. Ranges are searched within one turn, [-pi, pi]: an end
+at +-pi means the joint folds completely that way without a collision.
+
+Geometry: the manufactured knee part meshes (exact, through BVHs) and the stock collision primitives
+of our URDF. Pairs touching at the nominal pose (within 0.1 mm, at most 1 mm deep) are mounting
+interfaces (e.g. the bracket flange on the KFE drive output face) and are left out of every test.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+from typing import Mapping
+
+import numpy as np
+
+from kneedesign.clearance.robot import LEGS, RobotScene, fold_sign, knee_bodies
+from kneedesign.clearance.sweep import Clearance, FreeRange, Pair, RevoluteSweep, Tolerances
+
+#: Default required KFE range [deg], front-leg convention: the full fold both ways. The stock ANYmal C
+#: collision model folds completely (its shank sits outboard of the thigh; closest approach 3.4 mm,
+#: foot sphere to thigh top), and this range holds the stand (-45.8 deg) and crawl poses.
+KFE_REQUIRED_DEFAULT_DEG = (-180.0, 180.0)
+#: Design fields holding the required range (read with the defaults above when absent).
+KFE_REQUIRED_FIELDS = ("kfe_required_min_deg", "kfe_required_max_deg")
+SWEEP_LIMITS_RAD = (-math.pi, math.pi)
+
+
+def required_range_rad(design) -> tuple[float, float]:
+    """Required KFE range [rad] (front-leg convention) from the design, or the default."""
+    lo = getattr(design, KFE_REQUIRED_FIELDS[0], KFE_REQUIRED_DEFAULT_DEG[0])
+    hi = getattr(design, KFE_REQUIRED_FIELDS[1], KFE_REQUIRED_DEFAULT_DEG[1])
+    return math.radians(lo), math.radians(hi)
+
+
+def _mirror(lo: float, hi: float, sign: float) -> tuple[float, float]:
+    return (lo, hi) if sign > 0 else (-hi, -lo)
+
+
+def _pair(p: Pair | None) -> list[str] | None:
+    return None if p is None else [p[0], p[1]]
+
+
+def _f(x: float | None) -> float | None:
+    return None if x is None else float(x)
+
+
+# ---------------------------------------------------------------------------------------- inputs
+def _model_and_parts(design, parts, model):
+    """Parts (knee designs) and the RobotModel of the URDF the build writes."""
+    from kneedesign.describe.model import RobotModel
+    from kneedesign.describe.urdf import render_urdf, xacro_args
+
+    if design.knee and parts is None:
+        from kneedesign.geometry.assembly import build_parts
+
+        parts = build_parts(design)
+    if model is None:
+        if design.knee:
+            from kneedesign.geometry.assembly import shank_mass
+            from kneedesign.geometry.layout import knee_layout
+            from kneedesign.geometry.mesh import transformed
+
+            wc = knee_layout(design).wheel_center_m
+            wheel = transformed(parts["knee_wheel"].mass, np.eye(3), -wc)
+            model = RobotModel(render_urdf(xacro_args(design, shank_mass(parts), wheel, wc)))
+        else:
+            model = RobotModel(render_urdf(xacro_args(design)))
+    return parts, model
+
+
+def _mesh_vertices(design, parts) -> dict[str, np.ndarray]:
+    """Hull vertices of the knee meshes keyed by their URDF file names (wheel in its own frame)."""
+    if not design.knee:
+        return {}
+    from kneedesign.geometry.layout import knee_layout
+
+    wc = knee_layout(design).wheel_center_m
+    out = {}
+    for name, part in parts.items():
+        v = np.asarray(part.mesh.convex_hull.vertices, float)
+        out[f"../meshes/{name}.stl"] = v - wc if name == "knee_wheel" else v
+    return out
+
+
+def _poses(design, model, parts):
+    """(stand, crawl or None, crawl failure text or None) from `kneedesign.describe.poses`."""
+    from kneedesign.describe.poses import crawl_pose, stand_pose
+    from kneedesign.errors import DesignCheckError
+
+    mv = _mesh_vertices(design, parts)
+    stand = stand_pose(model, mv)
+    try:
+        wheel_r = None
+        if design.knee:
+            from kneedesign.geometry.layout import knee_layout
+
+            v = parts["knee_wheel"].mesh.vertices - knee_layout(design).wheel_center_m
+            wheel_r = float(np.max(np.hypot(v[:, 0], v[:, 2])))
+        return stand, crawl_pose(model, mv, wheel_r, design.crawl_clearance_m), None
+    except DesignCheckError as e:
+        return stand, None, str(e)
+
+
+# ---------------------------------------------------------------------------------------- checks
+def _joint_check(sweep: RevoluteSweep, q0: float, lo_req: float | None, hi_req: float | None) -> dict:
+    """Free range about q0 within one turn, mounting pairs, and the minimum clearance.
+
+    The minimum clearance covers [lo_req, hi_req] when given (0 and the limiting pair when that
+    range is not free), else the nominal angle only.
+    """
+    mounting, colliding = sweep.split_contacts(q0)
+    rng: FreeRange = sweep.free_range(q0, *SWEEP_LIMITS_RAD, exclude=mounting)
+    if lo_req is None:
+        clr = sweep.clearance_at(q0, exclude=mounting)
+    elif rng.contains(lo_req, hi_req):
+        clr = sweep.min_clearance(lo_req, hi_req, exclude=mounting)
+    elif rng.lo_rad > lo_req and rng.lo_pair is not None:
+        clr = Clearance(0.0, rng.lo_pair, rng.lo_hit_rad)
+    else:
+        clr = Clearance(0.0, rng.hi_pair, rng.hi_hit_rad)
+    return {"q0": q0, "range": rng, "clearance": clr, "mounting": mounting, "colliding": colliding,
+            "stats": dict(sweep.stats)}
+
+
+def _leg_json(res: dict) -> dict:
+    rng, clr = res["range"], res["clearance"]
+    return {
+        "nominal_rad": float(res["q0"]),
+        "free_range_rad": [float(rng.lo_rad), float(rng.hi_rad)],
+        "limited_by": [_pair(rng.lo_pair), _pair(rng.hi_pair)],
+        "min_clearance_m": float(clr.distance_m),
+        "closest_pair": _pair(clr.pair),
+        "closest_angle_rad": _f(clr.angle_rad),
+        "mounting_pairs": [_pair(p) for p in res["mounting"]],
+        "nominal_collisions": [_pair(p) for p in res["colliding"]],
+    }
+
+
+def _union(results: Mapping[str, dict], key: str) -> list[list[str]]:
+    """Sorted union of the per-leg pair lists under ``key``."""
+    return [list(p) for p in sorted({tuple(p) for r in results.values() for p in r[key]})]
+
+
+def _combine(results: Mapping[str, dict]) -> dict:
+    """Intersect per-leg ranges in the front-leg convention; the smallest clearance wins."""
+    lo, hi = -math.inf, math.inf
+    lo_by = hi_by = None
+    best = None
+    for leg, res in results.items():
+        s = fold_sign(leg)
+        rng, clr = res["range"], res["clearance"]
+        a, b = _mirror(rng.lo_rad, rng.hi_rad, s)
+        a_by, b_by = (rng.lo_pair, rng.hi_pair) if s > 0 else (rng.hi_pair, rng.lo_pair)
+        if a > lo:
+            lo, lo_by = a, a_by
+        if b < hi:
+            hi, hi_by = b, b_by
+        if best is None or clr.distance_m < best[0].distance_m:
+            best = (clr, None if clr.angle_rad is None else s * clr.angle_rad)
+    return {"range": [float(lo), float(hi)], "limited_by": [_pair(lo_by), _pair(hi_by)],
+            "clearance": best[0], "angle": best[1]}
+
+
+def _pose_check(scene: RobotScene, q: Mapping[str, float], exclude: list[Pair]) -> dict:
+    """Every leg's distal parts against the rest of the robot at one pose."""
+    best, collisions = Clearance(math.inf, None, None), []
+    for leg in LEGS:
+        sw = scene.kfe_sweep(leg, q)
+        qk = float(q.get(f"{leg}_KFE", 0.0))
+        collisions += sw.colliding_at(qk, exclude=exclude)
+        c = sw.clearance_at(qk, exclude=exclude)
+        if c.distance_m < best.distance_m:
+            best = c
+    return {"min_clearance_m": float(best.distance_m), "closest_pair": _pair(best.pair),
+            "collisions": sorted(_pair(p) for p in collisions)}
+
+
+# ---------------------------------------------------------------------------------------- report
+def clearance_report(design, parts=None, model=None, poses=None, tolerances: Tolerances = Tolerances()) -> dict:
+    """The `clearance` section of design.json.
+
+    Args:
+        design: `kneedesign.params.Design`.
+        parts: knee parts (`build_parts(design)`); built when None (knee designs only).
+        model: `RobotModel` of the design's URDF; rendered when None.
+        poses: optional (stand, crawl) `Pose` objects; computed when None (crawl may be None).
+        tolerances: search tolerances (angle ends to 0.01 rad by default).
+
+    Returns:
+        dict with kfe_nominal_rad, kfe_required_range_rad, kfe_free_range_rad, min_clearance_m,
+        closest_pair, mounting_pairs, full_rom, hfe, poses, legs (see the module docstring).
+    """
+    parts, model = _model_and_parts(design, parts, model)
+    if poses is None:
+        stand, crawl, crawl_err = _poses(design, model, parts)
+    else:
+        (stand, crawl), crawl_err = poses, None
+    scene = RobotScene(model, knee_bodies(parts) if design.knee else None, tolerances)
+    req_lo, req_hi = required_range_rad(design)
+
+    kfe: dict[str, dict] = {}
+    for leg in LEGS:
+        s = fold_sign(leg)
+        q0 = float(stand.q[f"{leg}_KFE"])
+        lo, hi = _mirror(req_lo, req_hi, s)
+        kfe[leg] = _joint_check(scene.kfe_sweep(leg, {f"{leg}_KFE": q0}), q0, lo, hi)
+    comb = _combine(kfe)
+    mounting = [tuple(p) for p in _union(kfe, "mounting")]
+    free = comb["range"]
+    full_rom = bool(free[0] <= req_lo and req_hi <= free[1])
+
+    hfe = {"pose": "crawl", "available": crawl is not None}
+    if crawl is None:
+        hfe["reason"] = crawl_err
+    else:
+        res = {leg: _joint_check(scene.hfe_sweep(leg, crawl.q), float(crawl.q[f"{leg}_HFE"]), None, None)
+               for leg in LEGS}
+        hc = _combine(res)
+        hfe.update({
+            "nominal_rad": float(crawl.q["LF_HFE"]),
+            "free_range_rad": hc["range"],
+            "limited_by": hc["limited_by"],
+            "clearance_at_nominal_m": float(hc["clearance"].distance_m),
+            "closest_pair": _pair(hc["clearance"].pair),
+            "mounting_pairs": _union(res, "mounting"),
+            "nominal_collisions": _union(res, "colliding"),
+            "legs": {leg: _leg_json(r) for leg, r in res.items()},
+        })
+
+    pose_checks = {"stand": _pose_check(scene, stand.q, mounting)}
+    pose_checks["crawl"] = _pose_check(scene, crawl.q, mounting) if crawl is not None else None
+    covers = {"stand": req_lo <= float(stand.q["LF_KFE"]) <= req_hi}
+    covers["crawl"] = None if crawl is None else bool(req_lo <= float(crawl.q["LF_KFE"]) <= req_hi)
+
+    clr = comb["clearance"]
+    return {
+        "kfe_nominal_rad": float(stand.q["LF_KFE"]),
+        "kfe_required_range_rad": [req_lo, req_hi],
+        "kfe_free_range_rad": free,
+        "kfe_free_range_limited_by": comb["limited_by"],
+        "min_clearance_m": float(clr.distance_m),
+        "closest_pair": _pair(clr.pair),
+        "closest_angle_rad": _f(comb["angle"]),
+        "mounting_pairs": [list(p) for p in mounting],
+        "nominal_collisions": _union(kfe, "colliding"),
+        "full_rom": full_rom,
+        "required_covers_poses": covers,
+        "hfe": hfe,
+        "poses": pose_checks,
+        "legs": {leg: _leg_json(r) for leg, r in kfe.items()},
+        "sign_convention": "front-leg: LF/RF as is, LH/RH mirrored (q_LF = -q_hind)",
+        "sweep_limits_rad": list(SWEEP_LIMITS_RAD),
+        "tolerances": asdict(tolerances),
+        "geometry": "knee part meshes (FCL BVH) + stock URDF collision primitives",
+    }
+
+
+def clearance_check(report: dict) -> dict:
+    """A build check entry (name, pass, detail) for `full_rom`, for design.json `checks`."""
+    lo, hi = report["kfe_free_range_rad"]
+    rlo, rhi = report["kfe_required_range_rad"]
+    detail = (f"KFE free [{math.degrees(lo):.1f}, {math.degrees(hi):.1f}] deg vs required "
+              f"[{math.degrees(rlo):.1f}, {math.degrees(rhi):.1f}] deg; min clearance "
+              f"{report['min_clearance_m'] * 1000:.1f} mm ({' - '.join(report['closest_pair'] or ['none'])})")
+    return {"name": "kfe_full_rom", "pass": bool(report["full_rom"]), "detail": detail}
