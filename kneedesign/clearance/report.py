@@ -13,7 +13,7 @@ interfaces (e.g. the bracket flange on the KFE drive output face) and are left o
 from __future__ import annotations
 
 import math
-from dataclasses import asdict
+from dataclasses import asdict, dataclass, field
 from typing import Mapping
 
 import numpy as np
@@ -28,6 +28,8 @@ KFE_REQUIRED_DEFAULT_DEG = (-180.0, 180.0)
 #: Design fields holding the required range (read with the defaults above when absent).
 KFE_REQUIRED_FIELDS = ("kfe_required_min_deg", "kfe_required_max_deg")
 SWEEP_LIMITS_RAD = (-math.pi, math.pi)
+#: Clearances closer than this count as equal; the first leg in LF, RF, LH, RH order is named [m].
+TIE_M = 1e-6
 
 
 def required_range_rad(design) -> tuple[float, float]:
@@ -123,8 +125,7 @@ def _joint_check(sweep: RevoluteSweep, q0: float, lo_req: float | None, hi_req: 
         clr = Clearance(0.0, rng.lo_pair, rng.lo_hit_rad)
     else:
         clr = Clearance(0.0, rng.hi_pair, rng.hi_hit_rad)
-    return {"q0": q0, "range": rng, "clearance": clr, "mounting": mounting, "colliding": colliding,
-            "stats": dict(sweep.stats)}
+    return {"q0": q0, "range": rng, "clearance": clr, "mounting": mounting, "colliding": colliding}
 
 
 def _leg_json(res: dict) -> dict:
@@ -160,7 +161,7 @@ def _combine(results: Mapping[str, dict]) -> dict:
             lo, lo_by = a, a_by
         if b < hi:
             hi, hi_by = b, b_by
-        if best is None or clr.distance_m < best[0].distance_m:
+        if best is None or clr.distance_m < best[0].distance_m - TIE_M:
             best = (clr, None if clr.angle_rad is None else s * clr.angle_rad)
     return {"range": [float(lo), float(hi)], "limited_by": [_pair(lo_by), _pair(hi_by)],
             "clearance": best[0], "angle": best[1]}
@@ -174,13 +175,79 @@ def _pose_check(scene: RobotScene, q: Mapping[str, float], exclude: list[Pair]) 
         qk = float(q.get(f"{leg}_KFE", 0.0))
         collisions += sw.colliding_at(qk, exclude=exclude)
         c = sw.clearance_at(qk, exclude=exclude)
-        if c.distance_m < best.distance_m:
+        if c.distance_m < best.distance_m - TIE_M:
             best = c
     return {"min_clearance_m": float(best.distance_m), "closest_pair": _pair(best.pair),
             "collisions": sorted(_pair(p) for p in collisions)}
 
 
 # ---------------------------------------------------------------------------------------- report
+@dataclass
+class Analysis:
+    """Everything the clearance report is made from (kept for tables and plots).
+
+    Attributes:
+        design: the design.
+        scene: robot collision scene.
+        stand, crawl: poses (crawl None when the design has none; see ``crawl_error``).
+        required_rad: required KFE range, front-leg convention.
+        kfe: per leg, the KFE check (`_joint_check` dict, with its sweep under ``"sweep"``).
+        hfe: per leg, the HFE check in the crawl pose (empty without a crawl pose).
+    """
+
+    design: object
+    scene: RobotScene
+    stand: object
+    crawl: object | None
+    crawl_error: str | None
+    required_rad: tuple[float, float]
+    kfe: dict[str, dict] = field(default_factory=dict)
+    hfe: dict[str, dict] = field(default_factory=dict)
+
+    @property
+    def mounting(self) -> list[Pair]:
+        return [tuple(p) for p in _union(self.kfe, "mounting")]
+
+
+def analyse(design, parts=None, model=None, poses=None, tolerances: Tolerances = Tolerances()) -> Analysis:
+    """Run every sweep of the clearance report (see `clearance_report` for the arguments)."""
+    parts, model = _model_and_parts(design, parts, model)
+    if poses is None:
+        stand, crawl, crawl_err = _poses(design, model, parts)
+    else:
+        (stand, crawl), crawl_err = poses, None
+        if crawl is None:
+            crawl_err = "no crawl pose given"
+    scene = RobotScene(model, knee_bodies(parts) if design.knee else None, tolerances)
+    an = Analysis(design, scene, stand, crawl, crawl_err, required_range_rad(design))
+    for leg in LEGS:
+        q0 = float(stand.q[f"{leg}_KFE"])
+        lo, hi = _mirror(*an.required_rad, fold_sign(leg))
+        sweep = scene.kfe_sweep(leg, {f"{leg}_KFE": q0})
+        an.kfe[leg] = _joint_check(sweep, q0, lo, hi) | {"sweep": sweep}
+    if crawl is not None:
+        for leg in LEGS:
+            sweep = scene.hfe_sweep(leg, crawl.q)
+            an.hfe[leg] = _joint_check(sweep, float(crawl.q[f"{leg}_HFE"]), None, None) | {"sweep": sweep}
+    return an
+
+
+def kfe_profile(an: Analysis, angles_rad) -> list[Clearance]:
+    """Smallest clearance over all legs at each KFE angle (front-leg convention), others at zero.
+
+    The returned angles are in the front-leg convention; mounting pairs are left out.
+    """
+    out = []
+    for q in np.asarray(angles_rad, float):
+        best = Clearance(math.inf, None, float(q))
+        for leg, res in an.kfe.items():
+            c = res["sweep"].clearance_at(fold_sign(leg) * float(q), exclude=res["mounting"])
+            if c.distance_m < best.distance_m - TIE_M:
+                best = Clearance(c.distance_m, c.pair, float(q))
+        out.append(best)
+    return out
+
+
 def clearance_report(design, parts=None, model=None, poses=None, tolerances: Tolerances = Tolerances()) -> dict:
     """The `clearance` section of design.json.
 
@@ -195,67 +262,55 @@ def clearance_report(design, parts=None, model=None, poses=None, tolerances: Tol
         dict with kfe_nominal_rad, kfe_required_range_rad, kfe_free_range_rad, min_clearance_m,
         closest_pair, mounting_pairs, full_rom, hfe, poses, legs (see the module docstring).
     """
-    parts, model = _model_and_parts(design, parts, model)
-    if poses is None:
-        stand, crawl, crawl_err = _poses(design, model, parts)
-    else:
-        (stand, crawl), crawl_err = poses, None
-    scene = RobotScene(model, knee_bodies(parts) if design.knee else None, tolerances)
-    req_lo, req_hi = required_range_rad(design)
+    return report_of(analyse(design, parts, model, poses, tolerances))
 
-    kfe: dict[str, dict] = {}
-    for leg in LEGS:
-        s = fold_sign(leg)
-        q0 = float(stand.q[f"{leg}_KFE"])
-        lo, hi = _mirror(req_lo, req_hi, s)
-        kfe[leg] = _joint_check(scene.kfe_sweep(leg, {f"{leg}_KFE": q0}), q0, lo, hi)
-    comb = _combine(kfe)
-    mounting = [tuple(p) for p in _union(kfe, "mounting")]
+
+def report_of(an: Analysis) -> dict:
+    """The design.json `clearance` section of an analysis."""
+    req_lo, req_hi = an.required_rad
+    comb = _combine(an.kfe)
     free = comb["range"]
-    full_rom = bool(free[0] <= req_lo and req_hi <= free[1])
-
-    hfe = {"pose": "crawl", "available": crawl is not None}
-    if crawl is None:
-        hfe["reason"] = crawl_err
+    mounting = an.mounting
+    hfe = {"pose": "crawl", "available": an.crawl is not None}
+    if an.crawl is None:
+        hfe["reason"] = an.crawl_error
     else:
-        res = {leg: _joint_check(scene.hfe_sweep(leg, crawl.q), float(crawl.q[f"{leg}_HFE"]), None, None)
-               for leg in LEGS}
-        hc = _combine(res)
+        hc = _combine(an.hfe)
         hfe.update({
-            "nominal_rad": float(crawl.q["LF_HFE"]),
+            "nominal_rad": float(an.crawl.q["LF_HFE"]),
             "free_range_rad": hc["range"],
             "limited_by": hc["limited_by"],
             "clearance_at_nominal_m": float(hc["clearance"].distance_m),
             "closest_pair": _pair(hc["clearance"].pair),
-            "mounting_pairs": _union(res, "mounting"),
-            "nominal_collisions": _union(res, "colliding"),
-            "legs": {leg: _leg_json(r) for leg, r in res.items()},
+            "mounting_pairs": _union(an.hfe, "mounting"),
+            "nominal_collisions": _union(an.hfe, "colliding"),
+            "legs": {leg: _leg_json(r) for leg, r in an.hfe.items()},
         })
-
-    pose_checks = {"stand": _pose_check(scene, stand.q, mounting)}
-    pose_checks["crawl"] = _pose_check(scene, crawl.q, mounting) if crawl is not None else None
-    covers = {"stand": req_lo <= float(stand.q["LF_KFE"]) <= req_hi}
-    covers["crawl"] = None if crawl is None else bool(req_lo <= float(crawl.q["LF_KFE"]) <= req_hi)
-
+    pose_checks = {"stand": _pose_check(an.scene, an.stand.q, mounting),
+                   "crawl": _pose_check(an.scene, an.crawl.q, mounting) if an.crawl is not None else None}
+    covers = {"stand": bool(req_lo <= float(an.stand.q["LF_KFE"]) <= req_hi),
+              "crawl": None if an.crawl is None else bool(req_lo <= float(an.crawl.q["LF_KFE"]) <= req_hi)}
     clr = comb["clearance"]
     return {
-        "kfe_nominal_rad": float(stand.q["LF_KFE"]),
+        "kfe_nominal_rad": float(an.stand.q["LF_KFE"]),
         "kfe_required_range_rad": [req_lo, req_hi],
+        "kfe_poses_rad": {"stand": float(an.stand.q["LF_KFE"]),
+                          "crawl": None if an.crawl is None else float(an.crawl.q["LF_KFE"])},
         "kfe_free_range_rad": free,
         "kfe_free_range_limited_by": comb["limited_by"],
         "min_clearance_m": float(clr.distance_m),
         "closest_pair": _pair(clr.pair),
         "closest_angle_rad": _f(comb["angle"]),
         "mounting_pairs": [list(p) for p in mounting],
-        "nominal_collisions": _union(kfe, "colliding"),
-        "full_rom": full_rom,
+        "nominal_collisions": _union(an.kfe, "colliding"),
+        "full_rom": bool(free[0] <= req_lo and req_hi <= free[1]),
         "required_covers_poses": covers,
         "hfe": hfe,
         "poses": pose_checks,
-        "legs": {leg: _leg_json(r) for leg, r in kfe.items()},
+        "legs": {leg: _leg_json(r) for leg, r in an.kfe.items()},
         "sign_convention": "front-leg: LF/RF as is, LH/RH mirrored (q_LF = -q_hind)",
         "sweep_limits_rad": list(SWEEP_LIMITS_RAD),
-        "tolerances": asdict(tolerances),
+        "tolerances": asdict(an.scene.tol),
         "geometry": "knee part meshes (FCL BVH) + stock URDF collision primitives",
     }
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Iterable, Sequence
 
 import fcl
@@ -113,7 +113,7 @@ class _PairData:
     b_m2: float
     beta_rad: float
     r_sum_m: float
-    windows: list[tuple[float, float]] = field(default_factory=list)  # in joint angle [rad], sorted
+    exact_m: float | None = None  # cached exact distance of an invariant pair [m]
 
 
 _DIST_REQ = fcl.DistanceRequest()
@@ -311,7 +311,15 @@ class RevoluteSweep:
         return _collide(self._set(pr.i, q).exact, self.static[pr.j].exact)
 
     def _exact(self, pr: _PairData, q: float) -> float:
-        """Exact distance at q [m]; 0 when colliding."""
+        """Exact distance at q [m]; 0 when colliding (cached for rotation-invariant pairs)."""
+        if pr.invariant and pr.exact_m is not None:
+            return pr.exact_m
+        d = self._exact_uncached(pr, q)
+        if pr.invariant:
+            pr.exact_m = d
+        return d
+
+    def _exact_uncached(self, pr: _PairData, q: float) -> float:
         mo, so = self._set(pr.i, q), self.static[pr.j]
         self.stats["collide"] += 1
         if _collide(mo.exact, so.exact):
