@@ -55,9 +55,9 @@ GIIM_HOLD_S = 0.2
 """GIIM must stay negative this long to count as tumbling on the tilt table."""
 SLIP_FAIL_M = 0.05
 """CoM displacement along the slope that counts as sliding."""
-SLIP_ONSET_M = 0.005
-"""The slide onset angle is the slope at the last sample with slip below this."""
-MAX_SPEED = 50.0
+SLIP_ONSET_SPEED_M_S = 0.01
+"""The slide onset angle is the slope at the last sample whose in-plane CoM speed was below this."""
+MAX_SPEED = 500.0
 """Any |qvel| component above this [m/s or rad/s] marks a diverged rollout."""
 NO_CREEP_IMPRATIO = 100.0
 """Friction-to-normal impedance ratio used with elliptic cones when ``no_creep`` is on."""
@@ -110,6 +110,8 @@ class Case:
         tilt_rate_rad_s: > 0 makes a tilt-table case: slope 0 until ``settle_s``, then rising at this
             rate up to ``slope_rad``.
         settle_s: samples before this time are not scored (the robot settles) [s].
+        hold_kp_nm_rad: position gain set on every position-servo actuator (bias = -kp q, damping
+            kept); None keeps the model's gains.
         seed: provenance of randomised fields (not used by the engine).
     """
 
@@ -123,6 +125,7 @@ class Case:
     push: Push | None = None
     tilt_rate_rad_s: float = 0.0
     settle_s: float = 0.3
+    hold_kp_nm_rad: float | None = None
     seed: int | None = None
 
     def __post_init__(self):
@@ -133,6 +136,8 @@ class Case:
             ("base_mass_delta_kg", self.base_mass_delta_kg, -20.0 < self.base_mass_delta_kg < 100.0, "(-20, 100)"),
             ("tilt_rate_rad_s", self.tilt_rate_rad_s, 0.0 <= self.tilt_rate_rad_s <= 1.0, "[0, 1]"),
             ("settle_s", self.settle_s, self.settle_s >= 0.0, ">= 0"),
+            ("hold_kp_nm_rad", self.hold_kp_nm_rad, self.hold_kp_nm_rad is None or 0.0 < self.hold_kp_nm_rad <= 1e5,
+             "None or (0, 1e5]"),
         ]
         for name, value, ok, rng in checks:
             if not ok:
@@ -176,6 +181,7 @@ class Trace:
     com_m: np.ndarray  # (K, 3)
     com_vel_m_s: np.ndarray  # (K, 3) whole-body CoM velocity
     contacts_m: np.ndarray  # (K, N, 3), NaN-padded loaded contact points
+    qpos: np.ndarray  # (K, nq) sampled generalized positions (for rendering)
 
 
 @dataclass(frozen=True)
@@ -263,6 +269,11 @@ def _case_model(base: mujoco.MjModel, info: _ModelInfo, case: Case, no_creep: bo
     slope0 = float(case.slope_at(np.array(0.0)))
     m.opt.gravity[:] = gravity_vector(slope0, case.heading_rad)
     m.geom_friction[:, 0] = case.friction
+    if case.hold_kp_nm_rad is not None:
+        # Position servos: gain kp on ctrl, bias (0, -kp, -kv) on (1, q, qdot).
+        servo = (m.actuator_biastype == mujoco.mjtBias.mjBIAS_AFFINE) & np.isclose(m.actuator_biasprm[:, 1], -m.actuator_gainprm[:, 0])
+        m.actuator_gainprm[servo, 0] = case.hold_kp_nm_rad
+        m.actuator_biasprm[servo, 1] = -case.hold_kp_nm_rad
     b = info.free_body
     if case.base_mass_delta_kg:
         mass = m.body_mass[b]
@@ -399,17 +410,10 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, ct
     t_all = traj[:, 0]
     qpos = traj[:, 1:1 + nq]
     qvel = traj[:, 1 + nq:1 + nq + nv]
-    diverged = ""
-    finite = np.all(np.isfinite(traj), axis=1)
-    if not finite.all():
-        diverged = f"non-finite state at t={t_all[np.argmin(finite)] if finite.any() else 0.0:.3f} s"
-    elif np.any(np.diff(t_all) <= 0.0):
-        diverged = f"MuJoCo reset the simulation (bad acceleration) near t={t_all[np.argmax(np.diff(t_all) <= 0)]:.3f} s"
-    elif np.max(np.abs(qvel)) > MAX_SPEED:
-        k = int(np.argmax(np.max(np.abs(qvel), axis=1) > MAX_SPEED))
-        diverged = f"|qvel| above {MAX_SPEED} at t={t_all[k]:.3f} s"
-    if diverged:
+    bad_at, diverged = _first_bad_step(t_all, traj, qvel)
+    if bad_at is not None and case.tilt_rate_rad_s <= 0.0:
         return CaseResult(case=case, status="diverged", reason=diverged)
+    n_good = len(traj) if bad_at is None else bad_at  # tilt table: score what came before
 
     # Base tilt from the recorded quaternions at every step: angle of base z from the floor normal.
     a = info.qpos_adr
@@ -420,7 +424,9 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, ct
                       1 - 2 * (quat[:, 1] ** 2 + quat[:, 2] ** 2)], axis=1)
     tilt_all = np.arccos(np.clip(zaxis @ info.floor_normal, -1.0, 1.0))
 
-    idx = np.arange(stride - 1, len(traj), stride)
+    idx = np.arange(stride - 1, n_good, stride)
+    if len(idx) == 0:
+        return CaseResult(case=case, status="diverged", reason=diverged)
     data = mujoco.MjData(m)
     mass = float(m.body_mass.sum())
     weight = mass * G_M_S2
@@ -455,6 +461,8 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, ct
     height = (com - info.floor_point) @ info.floor_normal
     scored = t >= case.settle_s - 1e-12
     if not scored.any():
+        if diverged:
+            return CaseResult(case=case, status="diverged", reason=diverged)
         return CaseResult(case=case, status="error", reason=f"no sample after settle_s={case.settle_s} s")
     ref = com[np.argmax(scored)]
     planar = (com - ref) - np.outer((com - ref) @ info.floor_normal, info.floor_normal)
@@ -464,17 +472,25 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, ct
 
     failure_mode = None
     failure_slope = None
-    tumbled_all = tilt_all > TUMBLE_TILT_RAD
+    tumbled_all = tilt_all[:n_good] > TUMBLE_TILT_RAD
     base_hit = base_c
+    reason = ""
     if case.tilt_rate_rad_s > 0.0:
-        failure_mode, failure_slope, stop = _tilt_failure(t, scored, mg.giim, slip, tilt, slope, stride * m.opt.timestep)
+        dt_sample = stride * m.opt.timestep
+        speed = np.zeros(len(t))
+        speed[1:] = np.linalg.norm(np.diff(planar, axis=0), axis=1) / dt_sample
+        failure_mode, failure_slope, stop = _tilt_failure(scored, mg.giim, slip, speed, tilt, slope, dt_sample)
+        if stop is None and diverged:
+            return CaseResult(case=case, status="diverged", reason=diverged)
         if stop is not None:  # metrics up to the failure only
             scored = scored & (t <= t[stop])
             tumbled_all = tumbled_all[: idx[stop] + 1]
             base_hit = base_c[: stop + 1]
+            if diverged:
+                reason = f"after the failure: {diverged}"
     giim = mg.giim[scored]
     result = CaseResult(
-        case=case, status="ok",
+        case=case, status="ok", reason=reason,
         cog_height_m=float(height[scored].mean()),
         giim_min_rad=float(giim.min()), giim_mean_rad=float(giim.mean()),
         giim_p5_rad=float(np.percentile(giim, 5)),
@@ -487,7 +503,7 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, ct
         result = replace(result, trace=Trace(
             t_s=t, slope_rad=slope, giim_rad=mg.giim, giam_m_s2=mg.giam, reward_rad=mg.reward,
             cog_height_m=height, slip_m=slip, tilt_rad=tilt, foot=foot, knee=knee, base_contact=base_c,
-            gia_m_s2=gia, com_m=com, com_vel_m_s=com_vel, contacts_m=contacts))
+            gia_m_s2=gia, com_m=com, com_vel_m_s=com_vel, contacts_m=contacts, qpos=qpos[idx].copy()))
     return result
 
 
@@ -499,18 +515,35 @@ def _push_at(case: Case, t_s: float) -> np.ndarray:
     return np.asarray(p.force_n, float)
 
 
-def _tilt_failure(t, scored, giim, slip, tilt, slope, dt_sample):
+def _first_bad_step(t_all: np.ndarray, traj: np.ndarray, qvel: np.ndarray) -> tuple[int | None, str]:
+    """Index of the first diverged recorded step and why, or (None, "")."""
+    finite = np.all(np.isfinite(traj), axis=1)
+    reset = np.zeros(len(t_all), bool)
+    reset[1:] = np.diff(t_all) <= 0.0
+    fast = np.zeros(len(t_all), bool)
+    fast[finite] = np.max(np.abs(qvel[finite]), axis=1) > MAX_SPEED
+    checks = [(~finite, "non-finite state"), (reset, "MuJoCo reset the simulation (bad acceleration)"),
+              (fast, f"|qvel| above {MAX_SPEED:g}")]
+    first = [(int(np.argmax(flag)), text) for flag, text in checks if flag.any()]
+    if not first:
+        return None, ""
+    k, text = min(first)
+    t_bad = t_all[k - 1] if k > 0 else 0.0
+    return k, f"{text} after t={t_bad:.3f} s"
+
+
+def _tilt_failure(scored, giim, slip, speed, tilt, slope, dt_sample):
     """First failure on the tilt table: (mode, onset slope [rad], sample index) or (None, None, None).
 
     Tumble: GIIM < 0 held for GIIM_HOLD_S (onset = first sample of that run) or base tilt past
-    TUMBLE_TILT_RAD (onset = that sample). Slide: slip > SLIP_FAIL_M (onset = last sample with slip
-    below SLIP_ONSET_M). The earlier detection wins.
+    TUMBLE_TILT_RAD (onset = that sample). Slide: slip > SLIP_FAIL_M (onset = the last sample before
+    it whose in-plane CoM speed was below SLIP_ONSET_SPEED_M_S). The earlier detection wins.
     """
     hold = max(1, int(round(GIIM_HOLD_S / dt_sample)))
     neg = (giim < 0.0) & scored
     tumble_at = None
     run = 0
-    for k in range(len(t)):
+    for k in range(len(neg)):
         run = run + 1 if neg[k] else 0
         if run >= hold:
             tumble_at = (k, k - hold + 1)  # (detected, onset)
@@ -522,8 +555,8 @@ def _tilt_failure(t, scored, giim, slip, tilt, slope, dt_sample):
     slide_at = None
     if len(slid):
         k = int(slid[0])
-        below = np.flatnonzero((slip[:k] < SLIP_ONSET_M) & scored[:k])
-        slide_at = (k, int(below[-1]) if len(below) else k)
+        calm = np.flatnonzero((speed[:k] < SLIP_ONSET_SPEED_M_S) & scored[:k])
+        slide_at = (k, int(calm[-1]) if len(calm) else k)
     if tumble_at is None and slide_at is None:
         return None, None, None
     if slide_at is None or (tumble_at is not None and tumble_at[0] <= slide_at[0]):

@@ -1,0 +1,179 @@
+"""`kneedesign simulate` (one slope case, its metrics) and `kneedesign tilt-table` (failure angle and mode).
+
+Both build the design first (cached), then run the build's ``mjcf/scene.xml`` in MuJoCo with the
+posture held by the position actuators. Exit 0 when the simulation ran (the metrics say whether the
+robot failed), 1 when it diverged or errored, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before any `import mujoco`, for --render
+
+import json  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from kneedesign.errors import ParameterError  # noqa: E402
+
+POSTURE_CHOICES = ("stand", "crawl", "crouch")
+
+
+def register(subparsers) -> None:
+    """Add the `simulate` and `tilt-table` subcommands."""
+    s = _add_command(
+        subparsers, "simulate", cmd_simulate,
+        "simulate one posture on a slope and print GIIM/GIAM/reward and failure metrics",
+        "Hold a posture with the position actuators on a slope (gravity rotated; heading 0 faces uphill, "
+        "90 puts uphill on the robot's right) and print the stability metrics.")
+    s.add_argument("--slope", type=float, default=0.0, metavar="DEG", help="slope [deg], valid [0, 89] (default 0)")
+    s.add_argument("--duration", type=float, default=4.0, metavar="S", help="simulated time [s], valid (0, 600] (default 4)")
+    s.add_argument("--render", action="store_true",
+                   help="also write snapshot.png of the final state on the slope (offscreen MuJoCo, MUJOCO_GL=egl)")
+    t = _add_command(
+        subparsers, "tilt-table", cmd_tilt_table,
+        "ramp the slope from 0 until the posture tumbles or slides; print angle and mode",
+        "Simulated tilt table: slope 0 while the robot settles, then rising at --rate until GIIM < 0 for 0.2 s "
+        "or the base rolls/pitches past 60 deg (tumble), or the CoM moves 0.05 m along the slope (slide).")
+    t.add_argument("--rate", type=float, default=1.0, metavar="DEG/S", help="ramp rate [deg/s], valid (0, 10] (default 1)")
+    t.add_argument("--max-slope", type=float, default=50.0, metavar="DEG", help="end of the ramp [deg], valid (0, 89] (default 50)")
+
+
+def _add_command(subparsers, name: str, func, help_text: str, description: str):
+    from kneedesign.params import add_design_options
+
+    p = subparsers.add_parser(name, help=help_text, description=description)
+    add_design_options(p)
+    _scenario_options(p)
+    p.add_argument("--out", type=Path, metavar="DIR", help="write metrics.json and contact_map.png (Fig. 6 style) here")
+    p.set_defaults(func=func)
+    return p
+
+
+def _scenario_options(p) -> None:
+    g = p.add_argument_group("scenario")
+    g.add_argument("--posture", choices=POSTURE_CHOICES, default="crawl", help="held posture (default crawl)")
+    g.add_argument("--heading", type=float, default=0.0, metavar="DEG", help="robot yaw from uphill [deg] (default 0)")
+    g.add_argument("--friction", type=float, default=0.8, metavar="MU", help="friction coefficient, valid (0, 10] (default 0.8)")
+    g.add_argument("--mass-delta", type=float, default=0.0, metavar="KG", help="added base mass [kg] (default 0)")
+    g.add_argument("--kp", type=float, metavar="NM_PER_RAD", help="posture-hold gain (default: the MJCF's actuator gain)")
+    g.add_argument("--sample-hz", type=float, default=100.0, metavar="HZ", help="margin sampling rate (default 100)")
+    g.add_argument("--build-dir", type=Path, metavar="DIR", help="use this existing build instead of building")
+    g.add_argument("--json", action="store_true", help="print the metrics as JSON")
+
+
+def _in_range(name: str, value: float, lo: float, hi: float, lo_open: bool = False) -> float:
+    ok = (lo < value if lo_open else lo <= value) and value <= hi and math.isfinite(value)
+    if not ok:
+        raise ParameterError(f"{name}={value:g} is out of range: valid {'(' if lo_open else '['}{lo:g}, {hi:g}]")
+    return value
+
+
+def _prepare(args):
+    """Build (or reuse) the design; return (scene path, postures, label)."""
+    from kneedesign.errors import InputFileError
+    from kneedesign.sim.engine import load_model
+    from kneedesign.sim.postures import load_postures
+
+    if args.build_dir is not None:
+        out = Path(args.build_dir)
+        label = out.name
+    else:
+        from kneedesign.build import build_design
+        from kneedesign.params import design_from_args
+
+        design = design_from_args(args)
+        out = build_design(design, progress=False, render=False).out_dir
+        label = f"{design.preset}-{design.hash[:8]}"
+    scene = out / "mjcf" / "scene.xml"
+    if not scene.is_file():
+        raise InputFileError(f"{scene}: not found (not a kneedesign build folder?)")
+    postures = load_postures(out, load_model(scene))
+    if args.posture not in postures:
+        raise ParameterError(f"--posture {args.posture}: this build has only {', '.join(sorted(postures))}")
+    return scene, postures, label
+
+
+def _case(args, postures, slope_rad: float):
+    from kneedesign.sim.engine import Case
+
+    _in_range("--friction", args.friction, 0.0, 10.0, lo_open=True)
+    _in_range("--sample-hz", args.sample_hz, 0.0, 10_000.0, lo_open=True)
+    if args.kp is not None:
+        _in_range("--kp", args.kp, 0.0, 1e5, lo_open=True)
+    return Case(name=f"{args.posture}", slope_rad=slope_rad, heading_rad=math.radians(args.heading),
+                friction=args.friction, base_mass_delta_kg=args.mass_delta, posture=postures[args.posture],
+                hold_kp_nm_rad=args.kp)
+
+
+def _print_metrics(metrics: dict, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(metrics, indent=1))
+        return
+    width = max(len(k) for k in metrics)
+    for k, v in metrics.items():
+        text = f"{v:.4g}" if isinstance(v, float) else str(v)
+        print(f"{k:<{width}}  {text}")
+
+
+def _write_outputs(out: Path, result, label: str) -> None:
+    from kneedesign.sim.figures import contact_map_figure
+
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / ".metrics.json.tmp"
+    tmp.write_text(json.dumps({"build": label, **result.metrics()}, indent=1) + "\n")
+    os.replace(tmp, out / "metrics.json")
+    contact_map_figure(result, out / "contact_map.png")
+
+
+def cmd_simulate(args) -> int:
+    from kneedesign.sim.engine import gravity_vector, run_cases
+
+    slope = math.radians(_in_range("--slope", args.slope, 0.0, 89.0))
+    _in_range("--duration", args.duration, 0.0, 600.0, lo_open=True)
+    scene, postures, label = _prepare(args)
+    case = _case(args, postures, slope)
+    (result,) = run_cases(scene, [case], sample_hz=args.sample_hz, duration_s=args.duration, keep_trace=True)
+    _print_metrics(result.metrics(), args.json)
+    if result.status != "ok":
+        sys.stderr.write(f"simulation {result.status}: {result.reason}\n")
+        return 1
+    out = args.out
+    if args.render and out is None:
+        out = Path("runs") / "simulate" / label / f"{args.posture}_slope{args.slope:g}_heading{args.heading:g}"
+    if out is not None:
+        _write_outputs(out, result, label)
+        if args.render:
+            from kneedesign.sim.render import render_snapshot
+
+            render_snapshot(scene, result.trace.qpos[-1], gravity_vector(slope, case.heading_rad), out / "snapshot.png")
+        print(f"wrote {out}/")
+    return 0
+
+
+def cmd_tilt_table(args) -> int:
+    from kneedesign.sim.tilt import run_tilt_table, tilt_case
+
+    rate = math.radians(_in_range("--rate", args.rate, 0.0, 10.0, lo_open=True))
+    max_slope = math.radians(_in_range("--max-slope", args.max_slope, 0.0, 89.0, lo_open=True))
+    scene, postures, label = _prepare(args)
+    case = tilt_case(_case(args, postures, 0.0), rate_rad_s=rate, max_slope_rad=max_slope)
+    (result,) = run_tilt_table(scene, [case], sample_hz=args.sample_hz, keep_trace=args.out is not None)
+    metrics = result.metrics()
+    if args.json:
+        _print_metrics(metrics, True)
+    elif result.status == "ok":
+        if result.failure_mode is None:
+            print(f"{args.posture}: survived the ramp to {args.max_slope:g} deg (mu {args.friction:g}, heading {args.heading:g} deg)")
+        else:
+            print(f"{args.posture}: {result.failure_mode} at {math.degrees(result.failure_slope_rad):.1f} deg "
+                  f"(mu {args.friction:g}, heading {args.heading:g} deg)")
+    if result.status != "ok":
+        sys.stderr.write(f"simulation {result.status}: {result.reason}\n")
+        return 1
+    if args.out is not None:
+        _write_outputs(args.out, result, label)
+        print(f"wrote {args.out}/")
+    return 0
