@@ -6,17 +6,17 @@ import mujoco
 import numpy as np
 import pytest
 
-from kneedesign.sim.contacts import classify_geoms, contact_forces_world, ground_contacts
+from kneedesign.sim.contacts import ContactArrays, classify_geoms, contact_forces_world, ground_contacts
 from kneedesign.sim.engine import Case, Push, gravity_vector, run_cases
 
 L, W, H = 0.10, 0.30, 0.20  # box half-length (x), half-width (y), half-height = CoG height [m]
 MASS = 10.0
 
 
-def box_xml(timestep=0.002, cone=""):
+def box_xml(timestep=0.002, cone="", condim=3):
     return f"""<mujoco><option timestep="{timestep}" {cone}/><worldbody>
-<geom name="floor" type="plane" size="5 5 .1"/>
-<body name="box" pos="0 0 {H}"><freejoint/><geom name="shell" type="box" size="{L} {W} {H}" mass="{MASS}"/></body>
+<geom name="floor" type="plane" size="5 5 .1" condim="{condim}"/>
+<body name="box" pos="0 0 {H}"><freejoint/><geom name="shell" type="box" size="{L} {W} {H}" mass="{MASS}" condim="{condim}"/></body>
 </worldbody></mujoco>"""
 
 
@@ -122,9 +122,10 @@ def test_bad_case_is_an_error_not_a_crash(box_path):
     assert res[0].status == "error" and "base_mass_delta_kg" in res[0].reason and res[1].status == "ok"
 
 
+@pytest.mark.parametrize("condim", [1, 3, 4, 6])
 @pytest.mark.parametrize("cone", ['cone="pyramidal"', 'cone="elliptic"'])
-def test_vectorised_contact_forces_equal_mj_contact_force(cone):
-    m = mujoco.MjModel.from_xml_string(box_xml(cone=cone))
+def test_vectorised_contact_forces_equal_mj_contact_force(cone, condim):
+    m = mujoco.MjModel.from_xml_string(box_xml(cone=cone, condim=condim))
     m.opt.gravity[:] = gravity_vector(0.2, 0.3)
     d = mujoco.MjData(m)
     for _ in range(200):
@@ -136,7 +137,14 @@ def test_vectorised_contact_forces_equal_mj_contact_force(cone):
         mujoco.mj_contactForce(m, d, i, f6)
         ref = d.contact.frame[i].reshape(3, 3).T @ f6[:3]
         np.testing.assert_allclose(ours[i], ref, atol=1e-9)
-    gc = ground_contacts(m, d, classify_geoms(m), MASS * 9.81)
-    # At rest the ground carries the weight: total contact force = -m g.
-    np.testing.assert_allclose(gc.force_n, -MASS * m.opt.gravity, rtol=1e-3, atol=1e-3)
-    assert len(gc.points_m) >= 4 and gc.base is False and gc.other is True
+    gc = ground_contacts(ContactArrays.of(d), 1, classify_geoms(m), MASS * 9.81, "elliptic" in cone)
+    if condim > 1:  # at rest the ground carries the weight: total contact force = -m g
+        np.testing.assert_allclose(gc.force_n[0], -MASS * m.opt.gravity, rtol=1e-3, atol=1e-3)
+    else:  # frictionless: the force is normal to the floor
+        np.testing.assert_allclose(gc.force_n[0, :2], 0.0, atol=1e-9)
+    assert (~np.isnan(gc.points_m[0, :, 0])).sum() >= 4 and not gc.base[0] and gc.other[0]
+    # Several states at once: the same contacts twice give the same per-sample results.
+    two = ground_contacts(ContactArrays.concatenate([ContactArrays.of(d, 0), ContactArrays.of(d, 1)]), 2,
+                          classify_geoms(m), MASS * 9.81, "elliptic" in cone)
+    np.testing.assert_allclose(two.force_n, np.vstack([gc.force_n, gc.force_n]))
+    np.testing.assert_array_equal(two.points_m[1], gc.points_m[0])

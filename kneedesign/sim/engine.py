@@ -23,7 +23,12 @@ from the robot's forward axis (+x): heading 0 faces uphill, +pi/2 puts uphill on
 and the push is a world force on the base; both enter rollout as ``xfrc_applied`` controls.
 
 At ``sample_hz`` the recorded state is restored and ``mj_forward`` recomputes contacts (warmstart
-zeroed, so the result depends on the state only). The GIA is
+zeroed, so the result depends on the state only); the contact arrays of all samples are then
+classified at once. Chosen by measurement (``benchmarks/sim_throughput.py``, 8 crawl cases, 2 s):
+at 100 Hz this scoring costs about 0.6-1x the rollout time, while MuJoCo contact sensors on the
+feet, knees and base add only 13-22 % to the rollout but are evaluated and recorded at every step
+(7 MB per case against 0.3 MB of states) and cannot name the touching geom without one sensor per
+body. The cost of scoring falls in proportion to ``sample_hz``. The GIA is
 
 .. math:: a_{gi} = g - a_{com} = -(F_{contact} + F_{push}) / m_{total},
 
@@ -45,8 +50,8 @@ import mujoco.rollout
 import numpy as np
 
 from kneedesign.errors import InputFileError, ParameterError
-from kneedesign.sim.contacts import LEGS, GeomClasses, classify_geoms, ground_contacts
-from kneedesign.stability import margins_batch, pad_contacts
+from kneedesign.sim.contacts import LEGS, ContactArrays, GeomClasses, classify_geoms, ground_contacts
+from kneedesign.stability import margins_batch
 
 G_M_S2 = 9.81
 TUMBLE_TILT_RAD = math.radians(60.0)
@@ -433,30 +438,32 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, ct
     k_count = len(idx)
     com = np.empty((k_count, 3))
     com_vel = np.empty((k_count, 3))
-    gia = np.empty((k_count, 3))
-    foot = np.zeros((k_count, 4), bool)
-    knee = np.zeros((k_count, 4), bool)
-    base_c = np.zeros(k_count, bool)
-    points = []
+    push = np.zeros((k_count, 3))
+    parts = []
+    # MjData attribute access is slow (~10 us each): take the fixed-size views once, and only copy
+    # the contact arrays out per sample; contacts are classified for all samples at once below.
+    ctrl_view, xfrc_view, warm_view = data.ctrl, data.xfrc_applied, data.qacc_warmstart
+    subtree_com, subtree_vel = data.subtree_com, data.subtree_linvel
     for s, k in enumerate(idx):
         mujoco.mj_setState(m, data, traj[k], spec)
-        data.ctrl[:] = ctrl
+        ctrl_view[:] = ctrl
         if xfrc is not None:
             # The state after step k is integrated next with the controls of step k+1.
-            data.xfrc_applied[:] = xfrc[min(k + 1, len(xfrc) - 1)]
-        push_force = _push_at(case, data.time)
-        data.qacc_warmstart[:] = 0.0
+            xfrc_view[:] = xfrc[min(k + 1, len(xfrc) - 1)]
+        push[s] = _push_at(case, float(traj[k, 0]))
+        warm_view[:] = 0.0
         mujoco.mj_forward(m, data)
-        gc = ground_contacts(m, data, info.classes, weight)
-        com[s] = data.subtree_com[0]
+        parts.append(ContactArrays.of(data, s))
+        com[s] = subtree_com[0]
         if keep_trace:
             mujoco.mj_subtreeVel(m, data)
-            com_vel[s] = data.subtree_linvel[0]
-        gia[s] = -(gc.force_n + push_force) / mass
-        foot[s], knee[s], base_c[s] = gc.foot, gc.knee, gc.base
-        points.append(gc.points_m)
+            com_vel[s] = subtree_vel[0]
+    gc = ground_contacts(ContactArrays.concatenate(parts), k_count, info.classes, weight,
+                         m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC)
+    gia = -(gc.force_n + push) / mass
+    foot, knee, base_c = gc.foot, gc.knee, gc.base
     t = t_all[idx]
-    contacts = pad_contacts(points)
+    contacts = gc.points_m
     mg = margins_batch(contacts, com, gia)
     height = (com - info.floor_point) @ info.floor_normal
     scored = t >= case.settle_s - 1e-12
