@@ -1,0 +1,154 @@
+"""Study figures (matplotlib, Agg): `cog_vs_giim.png` and `giim_vs_slope.png`.
+
+- cog_vs_giim: mean CoG height above the slope [m] against mean GIIM [deg], one point per
+  design x posture, one panel per slope. The Pareto front maximises both: a higher GIIM is safer
+  against tumbling, a higher CoG keeps the body clear of the ground (the knee's trade-off is to give
+  up height for margin). Front points are ringed and joined.
+- giim_vs_slope: mean GIIM [deg] against slope per design x posture (line, +-1 std band), with the
+  failure ratio (base contact or tumble) as bars on the right axis, like Fig. 7 of the paper.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from kneedesign.studies.summary import groups, pareto_front, slope_stats
+
+MARKERS = {"stand": "o", "crawl": "s", "crouch": "^"}
+
+
+def _save(fig, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, format="png", dpi=110)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _colors(labels: list[str]) -> dict[str, tuple]:
+    import matplotlib
+
+    cmap = matplotlib.colormaps["tab10" if len(labels) <= 10 else "tab20"]
+    return {lab: cmap(i % cmap.N) for i, lab in enumerate(labels)}
+
+
+def _legend_handles(labels, colors, postures):
+    from matplotlib.lines import Line2D
+
+    hs = [Line2D([], [], color=colors[lab], marker="o", ls="", label=lab) for lab in labels]
+    hs += [Line2D([], [], color="0.3", marker=MARKERS.get(p, "D"), ls="", mfc="none", label=p) for p in postures]
+    return hs
+
+
+def plot_cog_vs_giim(rows: list[dict], path: Path, title: str = "") -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    stats = slope_stats(rows)
+    slopes = sorted({s.slope_deg for s in stats})
+    labels = list(dict.fromkeys(lab for lab, _ in groups(rows)))
+    postures = list(dict.fromkeys(p for _, p in groups(rows)))
+    colors = _colors(labels)
+    n = len(slopes)
+    ncol = min(4, n)
+    nrow = math.ceil(n / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol + 0.4, 3.2 * nrow + 1.2), squeeze=False,
+                             sharex=True, sharey=True)
+    for k, slope in enumerate(slopes):
+        ax = axes[k // ncol][k % ncol]
+        pts = [s for s in stats if s.slope_deg == slope]
+        x = np.degrees([s.giim_mean_rad for s in pts])
+        y = np.array([s.cog_height_m for s in pts])
+        front = pareto_front(x, y)
+        for s, xi, yi in zip(pts, x, y):
+            ax.plot(xi, yi, MARKERS.get(s.posture, "D"), color=colors[s.label], ms=6)
+        if front.any():
+            order = np.argsort(x[front])
+            fx, fy = x[front][order], y[front][order]
+            ax.plot(fx, fy, "-", color="k", lw=0.8, zorder=0)
+            ax.plot(fx, fy, "o", ms=12, mfc="none", mec="k", mew=1.0)
+        ax.axvline(0.0, color="0.6", lw=0.6, ls=":")
+        ax.set_title(f"slope {slope:g}°", fontsize=10)
+        ax.grid(alpha=0.3)
+    for k in range(n, nrow * ncol):
+        axes[k // ncol][k % ncol].set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("mean GIIM [deg]")
+    for row in axes:
+        row[0].set_ylabel("mean CoG height [m]")
+    from matplotlib.lines import Line2D
+
+    hs = _legend_handles(labels, colors, postures)
+    hs.append(Line2D([], [], color="k", marker="o", mfc="none", ms=10, lw=0.8, label="Pareto front (max GIIM, max height)"))
+    fig.legend(handles=hs, loc="lower center", ncol=min(5, len(hs)), fontsize=8, frameon=False)
+    fig.suptitle(f"{title + ': ' if title else ''}CoG height vs GIIM per design x posture", fontsize=11)
+    fig.tight_layout(rect=(0, 0.04 + 0.03 * math.ceil(len(hs) / 5), 1, 0.96))
+    _save(fig, Path(path))
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_giim_vs_slope(rows: list[dict], path: Path, title: str = "") -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    stats = slope_stats(rows)
+    gs = groups(rows)
+    labels = list(dict.fromkeys(lab for lab, _ in gs))
+    colors = _colors(labels)
+    slopes = np.array(sorted({s.slope_deg for s in stats}))
+    step = float(np.min(np.diff(slopes))) if len(slopes) > 1 else 5.0
+    width = 0.8 * step / max(1, len(gs))
+    fig, ax = plt.subplots(figsize=(9, 5))
+    ax2 = ax.twinx()
+    for j, (lab, post) in enumerate(gs):
+        ss = [s for s in stats if s.label == lab and s.posture == post]
+        sx = np.array([s.slope_deg for s in ss])
+        m = np.degrees([s.giim_mean_rad for s in ss])
+        sd = np.degrees([s.giim_std_rad for s in ss])
+        fr = np.array([s.failure_ratio for s in ss])
+        c = colors[lab]
+        ls = "-" if post in ("crawl",) else ("--" if post == "stand" else ":")
+        ax.plot(sx, m, ls, marker=MARKERS.get(post, "D"), color=c, label=f"{lab} / {post}", zorder=3)
+        ax.fill_between(sx, m - sd, m + sd, color=c, alpha=0.12, lw=0, zorder=2)
+        off = (j - (len(gs) - 1) / 2) * width
+        ax2.bar(sx + off, np.nan_to_num(fr), width=width, color=c, alpha=0.35, edgecolor=c, hatch=None if post == "crawl" else "//",
+                zorder=1)
+    ax.axhline(0.0, color="0.5", lw=0.7, ls=":")
+    ax.set_xlabel("slope [deg]")
+    ax.set_ylabel("mean GIIM [deg] (line, ±1 std)")
+    ax2.set_ylabel("failure ratio: base contact or tumble (bars)")
+    ax2.set_ylim(0.0, 1.0)
+    ax.set_zorder(ax2.get_zorder() + 1)
+    ax.patch.set_visible(False)
+    ax.set_xticks(slopes)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right", ncol=1 if len(gs) <= 6 else 2)
+    ax.set_title(f"{title + ': ' if title else ''}GIIM and failure ratio vs slope", fontsize=11)
+    fig.tight_layout()
+    _save(fig, Path(path))
+    plt.close(fig)
+    return Path(path)
+
+
+def write_plots(rows: list[dict], plots_dir: Path, title: str = "") -> list[Path]:
+    """Both figures into plots_dir (nothing when no case finished ok)."""
+    ok = [r for r in rows if r["status"] == "ok"]
+    if not ok:
+        return []
+    plots_dir = Path(plots_dir)
+    return [plot_cog_vs_giim(ok, plots_dir / "cog_vs_giim.png", title),
+            plot_giim_vs_slope(ok, plots_dir / "giim_vs_slope.png", title)]

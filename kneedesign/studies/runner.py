@@ -1,0 +1,430 @@
+"""Run a study into an output folder: lock, resume, build designs, run case batches, store, export.
+
+Layout of OUT::
+
+    OUT/study.toml          copy of the definition
+    OUT/results.sqlite      table `cases` (one row per finished case) and `meta`
+    OUT/results.csv         the same rows (rewritten at the end of each run and by `kneedesign report`)
+    OUT/designs/<d>/        one build per design (design.json, mjcf/, meshes/)
+    OUT/plots/*.png         figures (kneedesign.studies.plots)
+
+Execution. Designs are built once each (the build cache makes a known design a copy) and in
+parallel. Each design's pending cases are cut into batches of ``batch_size`` that go through
+`kneedesign.sim.engine.run_cases` (mujoco.rollout threads). Batches run on one of three executors:
+in this process (``workers=1``: ``lanes`` batches at a time, so one batch's scoring overlaps another's
+rollout), a local process pool (``workers>1``), or a Dask cluster (``scheduler=ADDRESS``, through
+``Client.get_executor()``). Only this process writes the store.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import time
+from collections import deque
+from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, wait
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from kneedesign.errors import InputFileError, KneedesignError, ParameterError
+from kneedesign.fsutil import write_text
+from kneedesign.studies.spec import JOINTS, Plan, PlannedCase, StudySpec, draws, expand, load_study
+from kneedesign.studies.store import (RESULTS_CSV, RESULTS_DB, STUDY_COPY, OutLock, ResultStore,
+                                      all_columns, write_csv)
+from kneedesign.studies.worker import BatchResult, BatchTask, BuiltDesign, build_one, design_params, init_process, run_batch
+
+#: Reference throughput for dry-run estimates: simulated steps per second per core, scoring included,
+#: measured on this 2-core machine with the foundation ANYmal C MJCF (timestep 2 ms, 50 Hz sampling).
+REF_STEPS_PER_CORE_S = 2500.0
+REF_TIMESTEP_S = 0.002
+REF_BUILD_S = 6.0
+"""Cold build of one design [s] (for estimates)."""
+MAX_RETRIES = 1
+"""A batch whose worker process died is resubmitted this many times before its cases become errors."""
+
+
+@dataclass(frozen=True)
+class SweepSummary:
+    """What a sweep did. Times in seconds."""
+
+    out_dir: Path
+    n_designs: int
+    n_cases: int
+    n_skipped: int
+    n_run: int
+    n_failed: int
+    build_wall_s: float
+    cases_wall_s: float
+    wall_s: float
+    n_stale: int = 0
+
+
+@dataclass(frozen=True)
+class DryRun:
+    n_designs: int
+    n_cases: int
+    n_done: int
+    estimate_s: float
+    basis: str
+
+
+def default_out(spec: StudySpec) -> Path:
+    return Path("runs") / spec.name
+
+
+def cpu_count() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+# ------------------------------------------------------------------------------- plan -> tasks
+def engine_case(pc: PlannedCase, built: BuiltDesign, spec: StudySpec):
+    """The engine's Case of a planned case (angles to radians, seeded joint noise)."""
+    from kneedesign.sim.engine import Case
+
+    if pc.posture not in built.postures:
+        raise ParameterError(f"posture {pc.posture!r} is not available for this design "
+                             f"(has: {', '.join(sorted(built.postures)) or 'none'})")
+    _, noise = draws(pc.seed, pc.joint_noise_deg)
+    return Case(name=pc.case_id[:16], slope_rad=math.radians(pc.slope_deg), heading_rad=math.radians(pc.heading_deg),
+                friction=pc.friction, base_mass_delta_kg=pc.base_mass_delta_kg, posture=built.postures[pc.posture],
+                joint_noise_rad=tuple(zip(JOINTS, map(float, noise))) if pc.joint_noise_deg > 0 else (),
+                settle_s=spec.settle_s, hold_kp_nm_rad=spec.hold_kp_nm_rad, seed=pc.seed)
+
+
+def case_row(plan: Plan, pc: PlannedCase, result: dict, wall_s: float) -> dict:
+    """The `cases` row of one finished case."""
+    sd = plan.designs[pc.design_index]
+    return {"case_id": pc.case_id, "design_hash": sd.hash, "design_label": sd.label, "design_index": sd.index,
+            "preset": sd.design.preset, **sd.design.as_dict(), **pc.params(),
+            **plan.spec.settings, **result, "wall_s": wall_s}
+
+
+def _error_result(reason: str) -> dict:
+    from kneedesign.studies.worker import _error
+
+    return _error(reason)
+
+
+# ----------------------------------------------------------------------------------- executors
+class _Executor:
+    """One of: threads in this process, a local process pool, a Dask client's executor."""
+
+    def __init__(self, workers: int, threads: int | None, scheduler: str | None, lanes: int | None):
+        self.scheduler = scheduler
+        self.client = None
+        cpus = cpu_count()
+        if scheduler:
+            try:
+                from distributed import Client
+            except ImportError as e:  # pragma: no cover - dask is a dependency
+                raise ParameterError(f"--scheduler needs dask.distributed ({e})") from None
+            try:
+                self.client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError, ValueError) as e:
+                raise ParameterError(f"--scheduler {scheduler}: cannot connect ({type(e).__name__}: {e})") from None
+            self.slots = max(1, sum(self.client.nthreads().values()))
+            self.nthread = threads or 1
+            self.kind = f"dask {scheduler} ({self.slots} worker threads)"
+            self._make = self.client.get_executor
+        elif workers > 1:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            self.slots = workers
+            self.nthread = threads or max(1, cpus // workers)
+            self.kind = f"{workers} worker processes x {self.nthread} rollout threads"
+            self._make = lambda: ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
+                                                     initializer=init_process)
+        else:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self.slots = lanes or 2
+            self.nthread = threads or cpus
+            self.kind = f"this process, {self.slots} lanes x {self.nthread} rollout threads"
+            self._make = lambda: ThreadPoolExecutor(self.slots, thread_name_prefix="sweep")
+        self.ex = self._make()
+
+    def submit(self, fn, *args):
+        return self.ex.submit(fn, *args)
+
+    def renew(self) -> None:
+        """Replace a broken executor (a worker process died)."""
+        try:
+            self.ex.shutdown(wait=False, cancel_futures=True)
+        except TypeError:
+            self.ex.shutdown(wait=False)
+        self.ex = self._make()
+
+    def close(self) -> None:
+        try:
+            self.ex.shutdown(wait=True)
+        finally:
+            if self.client is not None:
+                self.client.close()
+
+
+def _build_designs(plan: Plan, out: Path, need: list[int], ex: _Executor | None, log) -> dict[int, BuiltDesign]:
+    """Build the designs `need` (indices) into OUT/designs/, in parallel; failures come back as errors."""
+    jobs = {}
+    for i in need:
+        sd = plan.designs[i]
+        jobs[i] = (design_params(sd.design), sd.hash, str(out / "designs" / f"d{i:03d}-{sd.design.preset}-{sd.hash[:8]}"))
+    todo = [i for i in need if not (Path(jobs[i][2]) / "design.json").is_file()]
+    built: dict[int, BuiltDesign] = {}
+    if todo:
+        log(f"building {len(todo)} design(s)")
+    if ex is not None and ex.client is not None:
+        futs = {i: ex.submit(build_one, *jobs[i]) for i in need}
+        return {i: f.result() for i, f in futs.items()}
+    if len(todo) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(min(len(todo), cpu_count()), mp_context=mp.get_context("spawn"),
+                                 initializer=init_process) as pool:
+            futs = {i: pool.submit(build_one, *jobs[i]) for i in todo}
+            built.update({i: f.result() for i, f in futs.items()})
+    for i in need:  # the rest: already built (or a single one), quick in this process
+        if i not in built:
+            built[i] = build_one(*jobs[i])
+    return built
+
+
+# ------------------------------------------------------------------------------------- running
+def _open_store(spec: StudySpec, out: Path, resume: bool, log) -> ResultStore:
+    db = out / RESULTS_DB
+    existed = db.is_file()
+    store = ResultStore(db)
+    meta = store.meta()
+    if existed and meta:
+        same = meta.get("definition_hash") == spec.definition_hash
+        n = store.count()
+        if resume and not same:
+            store.close()
+            raise InputFileError(
+                f"{spec.path}: the study definition differs from the one in {db} ({n} results, study "
+                f"{meta.get('name')!r}); rerun with --no-resume to discard them, or choose another --out")
+        if not resume:
+            log(f"--no-resume: discarding {n} previous result(s) in {out}")
+            store.clear()
+            (out / RESULTS_CSV).unlink(missing_ok=True)
+            shutil.rmtree(out / "plots", ignore_errors=True)
+    from kneedesign import MODEL_VERSION, __version__
+
+    if not store.meta():
+        store.set_meta({"definition_hash": spec.definition_hash, "name": spec.name, "kneedesign_version": __version__,
+                        "model_version": MODEL_VERSION, "created_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+    write_text(out / STUDY_COPY, spec.text)
+    return store
+
+
+def run_study(study: StudySpec | Path | str, out: Path | None = None, workers: int = 1, threads: int | None = None,
+              scheduler: str | None = None, resume: bool = True, progress: bool = True, plots: bool = True,
+              lanes: int | None = None, log: Callable[[str], None] | None = None) -> SweepSummary:
+    """Run (or resume) a study into `out`. See the module docstring.
+
+    Args:
+        study: a StudySpec or the path of a study TOML file.
+        out: output folder (default runs/<study name>/).
+        workers: local worker processes (1 = this process).
+        threads: mujoco.rollout threads per batch (default: cores / workers; 1 on Dask).
+        scheduler: Dask scheduler address (tcp://host:port); overrides workers.
+        resume: skip finished cases; False discards OUT's previous results.
+        progress: show a progress bar (stderr).
+        plots: write OUT/plots/ at the end.
+        lanes: batches run at once in this process when workers == 1 (default 2).
+        log: where one-line messages go (default: stderr).
+    """
+    t_start = time.perf_counter()
+    spec = study if isinstance(study, StudySpec) else load_study(study)
+    if workers < 1:
+        raise ParameterError(f"--workers={workers}: valid range [1, 256]")
+    if threads is not None and threads < 1:
+        raise ParameterError(f"--threads={threads}: valid range [1, 256]")
+    plan = expand(spec)
+    out = Path(out) if out is not None else default_out(spec)
+    log = log or _stderr
+    with OutLock(out):
+        store = _open_store(spec, out, resume, log)
+        try:
+            return _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, log, t_start)
+        finally:
+            store.close()
+
+
+def _stderr(msg: str) -> None:
+    import sys
+
+    sys.stderr.write(msg + "\n")
+
+
+def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, log, t_start) -> SweepSummary:
+    spec = plan.spec
+    finished = store.finished_ids()
+    planned_ids = {c.case_id for c in plan.cases}
+    stale = len(finished - planned_ids)
+    if stale:
+        log(f"note: {stale} stored result(s) are not part of this plan (design model version changed?); kept")
+    pending = [c for c in plan.cases if c.case_id not in finished]
+    need = sorted({c.design_index for c in pending})
+    n_failed = 0
+    ex = _Executor(workers, threads, scheduler, lanes) if pending else None
+    try:
+        t0 = time.perf_counter()
+        built = _build_designs(plan, out, need, ex, log) if pending else {}
+        build_wall = time.perf_counter() - t0
+        batches, immediate = [], []
+        for i in need:
+            b = built[i]
+            mine = [c for c in pending if c.design_index == i]
+            if b.error:
+                immediate += [(c, _error_result(b.error)) for c in mine]
+                continue
+            ready = []
+            for c in mine:
+                try:
+                    ready.append((c, engine_case(c, b, spec)))
+                except KneedesignError as e:
+                    immediate.append((c, _error_result(str(e))))
+            for k in range(0, len(ready), spec.batch_size):
+                chunk = ready[k:k + spec.batch_size]
+                batches.append(BatchTask(b, tuple(c.case_id for c, _ in chunk), tuple(e for _, e in chunk),
+                                         spec.sample_hz, spec.duration_s, ex.nthread))
+        by_id = {c.case_id: c for c in pending}
+        t1 = time.perf_counter()
+        with _Progress(progress, len(plan.cases), len(finished), ex.kind if ex else "") as bar:
+            for c, r in immediate:
+                store.add(case_row(plan, c, r, 0.0))
+                n_failed += 1
+                bar.advance()
+            n_failed += _drain(ex, batches, store, plan, by_id, bar) if batches else 0
+        cases_wall = time.perf_counter() - t1
+    finally:
+        if ex is not None:
+            ex.close()
+    rows = store.rows()
+    write_csv(rows, out / RESULTS_CSV, [n for n, _ in all_columns()])
+    if plots and rows:
+        from kneedesign.studies.plots import write_plots
+
+        write_plots(rows, out / "plots", title=spec.name)
+    return SweepSummary(out_dir=out, n_designs=len(plan.designs), n_cases=len(plan.cases), n_skipped=len(finished & planned_ids),
+                        n_run=len(pending), n_failed=n_failed, build_wall_s=build_wall if pending else 0.0,
+                        cases_wall_s=cases_wall if pending else 0.0, wall_s=time.perf_counter() - t_start, n_stale=stale)
+
+
+def _drain(ex: _Executor, batches: list[BatchTask], store: ResultStore, plan: Plan, by_id: dict, bar) -> int:
+    """Submit batches (a bounded number in flight) and store each result as it arrives."""
+    queue = deque(batches)
+    inflight: dict = {}
+    retries: dict[int, int] = {}
+    limit = 2 * ex.slots
+    n_failed = 0
+    while queue or inflight:
+        while queue and len(inflight) < limit:
+            task = queue.popleft()
+            inflight[ex.submit(run_batch, task)] = task
+        done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
+        broken = False
+        for fut in done:
+            task = inflight.pop(fut)
+            try:
+                res: BatchResult = fut.result()
+            except BrokenExecutor as e:
+                broken = True
+                k = id(task)
+                if retries.get(k, 0) < MAX_RETRIES:
+                    retries[k] = retries.get(k, 0) + 1
+                    queue.appendleft(task)
+                    continue
+                res = BatchResult(task.case_ids, tuple(_error_result(f"worker process died: {e}") for _ in task.cases), 0.0, "")
+            except Exception as e:  # noqa: BLE001 - e.g. a Dask worker lost; the sweep goes on
+                res = BatchResult(task.case_ids, tuple(_error_result(f"{type(e).__name__}: {e}") for _ in task.cases), 0.0, "")
+            for cid, r in zip(res.case_ids, res.results):
+                store.add(case_row(plan, by_id[cid], r, res.wall_s))
+                n_failed += r["status"] != "ok"
+                bar.advance()
+        if broken:
+            for fut, task in list(inflight.items()):  # the other futures of a broken pool fail too
+                queue.appendleft(task)
+            inflight.clear()
+            ex.renew()
+    return n_failed
+
+
+class _Progress:
+    """rich progress bar on stderr: cases done / total, rate and ETA (a no-op when disabled)."""
+
+    def __init__(self, enabled: bool, total: int, done: int, kind: str):
+        self.enabled, self.total, self.done0, self.kind = enabled, total, done, kind
+        self.n = 0
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.console import Console
+            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
+                                       TimeRemainingColumn)
+
+            self._p = Progress(TextColumn("[bold]cases"), BarColumn(), MofNCompleteColumn(),
+                               TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TextColumn("ETA"),
+                               TimeRemainingColumn(), TextColumn("{task.fields[kind]}"),
+                               console=Console(stderr=True), transient=False)
+            self._p.__enter__()
+            self._task = self._p.add_task("cases", total=self.total, completed=self.done0, rate="",
+                                          kind=self.kind)
+            self._t0 = time.perf_counter()
+        return self
+
+    def advance(self):
+        self.n += 1
+        if self.enabled:
+            rate = self.n / max(1e-9, time.perf_counter() - self._t0)
+            self._p.update(self._task, advance=1, rate=f"{rate:.2f} cases/s")
+
+    def __exit__(self, *exc):
+        if self.enabled:
+            self._p.__exit__(*exc)
+
+
+# ------------------------------------------------------------------------------------- dry run
+def dry_run(study: StudySpec | Path | str, out: Path | None = None, workers: int = 1,
+            threads: int | None = None) -> DryRun:
+    """Count designs and cases (and those already in OUT) and estimate the duration. Writes nothing."""
+    spec = study if isinstance(study, StudySpec) else load_study(study)
+    plan = expand(spec)
+    out = Path(out) if out is not None else default_out(spec)
+    done, walls = set(), []
+    db = out / RESULTS_DB
+    if db.is_file():
+        import sqlite3
+
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+        try:
+            meta = dict(con.execute("SELECT key, value FROM meta"))
+            if meta.get("definition_hash") == spec.definition_hash:
+                for cid, w in con.execute("SELECT case_id, wall_s FROM cases"):
+                    done.add(cid)
+                    if w:
+                        walls.append(float(w))
+        except sqlite3.DatabaseError:
+            pass
+        finally:
+            con.close()
+    todo = [c for c in plan.cases if c.case_id not in done]
+    cores = cpu_count()
+    lanes = max(1, workers)
+    if len(walls) >= 8:
+        per_case = sum(walls) / len(walls) / lanes  # wall_s is a per-worker share of its batch time
+        basis = f"{len(walls)} finished cases in {out}"
+    else:
+        steps = spec.duration_s / REF_TIMESTEP_S
+        per_case = steps / (REF_STEPS_PER_CORE_S * cores)
+        basis = f"reference rate {REF_STEPS_PER_CORE_S:g} steps/s per core x {cores} cores"
+    n_builds = len({c.design_index for c in todo})
+    est = len(todo) * per_case + REF_BUILD_S * math.ceil(n_builds / cores)
+    return DryRun(len(plan.designs), len(plan.cases), len(plan.cases) - len(todo), est, basis)

@@ -1,0 +1,497 @@
+"""Study definitions: parse and validate a study TOML file, expand it into designs and cases.
+
+A study is a Cartesian product of designs and, per design, of case parameters::
+
+    [study]
+    name = "cog_vs_giim"
+    duration_s = 4.0          # simulated time per case [s]
+    sample_hz = 50            # margin sampling rate [Hz]
+    seed = 0                  # study seed: drawn values and per-case randomisation
+    settle_s = 0.3            # samples before this time are not scored [s]
+    batch_size = 8            # cases per mujoco.rollout batch (one design per batch)
+    hold_kp_nm_rad = 2000     # servo gain holding the posture (default: the MJCF's actuator_kp)
+
+    [designs]                 # Cartesian product; any key of `kneedesign params`, or preset(s)
+    preset = "paper"
+    shin_tilt_deg = [0, 7]
+
+    [cases]                   # Cartesian product per design
+    posture = ["stand", "crawl"]
+    slope_deg = [0, 10, 20, 30]
+    friction = [0.3, 0.8, 1.25]       # a list, {min, max, samples} drawn once with the study seed,
+    base_mass_delta_kg = [0]          #   or {min, max}: drawn anew for every case (paper-style)
+    heading_deg = [0]
+    seeds = 1                         # repeats with different randomisation seeds
+    joint_noise_deg = 0.0             # std of the initial joint-angle noise [deg]
+
+`designs` may instead be an array of tables (``[[designs]]``): the union of the groups, each a
+Cartesian product of its own keys, with an optional ``label`` and ``posture`` (the postures this
+group runs, replacing ``[cases].posture``), e.g. the stock robot standing against the paper design
+crawling.
+
+Randomisation. A case's seed is a hash of the study seed, the repeat index and the case's fixed
+(non-drawn) values, excluding design and posture, so every design x posture sees the same
+randomised conditions (common random numbers). From that seed, `numpy.random.default_rng` draws, in
+this order, one uniform for each of friction, base mass, heading and slope (used only by the keys
+given as ``{min, max}``), then 12 normal joint offsets (``joint_noise_deg``).
+
+Every error is an :class:`InputFileError` naming the file, line, table and key.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from kneedesign.errors import InputFileError, ParameterError
+
+POSTURES = ("stand", "crawl", "crouch")
+LEGS = ("LF", "RF", "LH", "RH")
+JOINTS = tuple(f"{leg}_{j}" for leg in LEGS for j in ("HAA", "HFE", "KFE"))
+
+#: [study] keys: (type, default, lo, hi, lo_open, doc)
+STUDY_KEYS: dict[str, tuple] = {
+    "name": (str, None, None, None, False, "study name (default: the file name)"),
+    "description": (str, "", None, None, False, "free text"),
+    "duration_s": (float, 4.0, 0.0, 600.0, True, "simulated time per case [s]"),
+    "sample_hz": (float, 50.0, 0.0, 10_000.0, True, "margin sampling rate [Hz]"),
+    "settle_s": (float, 0.3, 0.0, 600.0, False, "samples before this time are not scored [s]"),
+    "seed": (int, 0, 0, 2**63 - 1, False, "study seed"),
+    "batch_size": (int, 8, 1, 10_000, False, "cases per rollout batch"),
+    "hold_kp_nm_rad": (float, None, 0.0, 1e5, True, "servo gain holding the posture [N m/rad] (default: the MJCF's)"),
+}
+
+#: numeric [cases] axes: (lo, hi, lo_open, hi_open, unit)
+CASE_AXES: dict[str, tuple] = {
+    "slope_deg": (0.0, 89.0, False, False, "deg"),
+    "friction": (0.0, 10.0, True, False, "-"),
+    "base_mass_delta_kg": (-20.0, 100.0, True, True, "kg"),
+    "heading_deg": (-360.0, 720.0, False, False, "deg"),
+}
+CASE_DEFAULTS = {"posture": ("stand",), "slope_deg": (0.0,), "friction": (0.8,),
+                 "base_mass_delta_kg": (0.0,), "heading_deg": (0.0,)}
+CASE_OTHER_KEYS = ("posture", "seeds", "joint_noise_deg")
+GROUP_SPECIAL_KEYS = ("preset", "label", "posture")
+
+
+# ------------------------------------------------------------------------------ line numbers
+_HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.\-\" ]+?)\s*\]\]?")
+_KEY = re.compile(r"^\s*(\"[^\"]*\"|[A-Za-z0-9_\-]+)\s*[.=]")
+
+
+class _Lines:
+    """Line numbers of the tables and keys of a TOML text (for error messages)."""
+
+    def __init__(self, text: str):
+        self._at: dict[tuple, int] = {}
+        table, index, counts = "", None, {}
+        for no, line in enumerate(text.splitlines(), 1):
+            h = _HEADER.match(line)
+            if h:
+                table = h.group(2).replace('"', "").replace(" ", "")
+                if h.group(1) == "[[":
+                    counts[table] = counts.get(table, -1) + 1
+                    index = counts[table]
+                else:
+                    index = None
+                self._at.setdefault((table, index, None), no)
+                continue
+            k = _KEY.match(line)
+            if k:
+                self._at.setdefault((table, index, k.group(1).strip('"')), no)
+
+    def line(self, table: str, key: str | None = None, index: int | None = None) -> int | None:
+        return self._at.get((table, index, key)) or self._at.get((table, index, None))
+
+
+# ---------------------------------------------------------------------------- spec dataclasses
+@dataclass(frozen=True)
+class Axis:
+    """One numeric case parameter.
+
+    Attributes:
+        values: the Cartesian values (a list, or drawn once with the study seed); None when drawn.
+        draw: (lo, hi) of a uniform drawn anew for every case; None for a Cartesian axis.
+    """
+
+    values: tuple[float, ...] | None = None
+    draw: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class DesignGroup:
+    """One Cartesian group of designs: presets x parameter lists, optionally restricted postures."""
+
+    presets: tuple[str, ...]
+    params: tuple[tuple[str, tuple[Any, ...]], ...]
+    label: str | None
+    postures: tuple[str, ...] | None
+    index: int | None  # position in [[designs]], None for a plain [designs] table
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """A parsed, validated study. Degrees only in `*_deg` fields (they are TOML-facing)."""
+
+    path: Path
+    text: str
+    name: str
+    description: str
+    duration_s: float
+    sample_hz: float
+    settle_s: float
+    seed: int
+    batch_size: int
+    hold_kp_nm_rad: float | None
+    groups: tuple[DesignGroup, ...]
+    postures: tuple[str, ...]
+    axes: tuple[tuple[str, Axis], ...]  # CASE_AXES order
+    seeds: int
+    joint_noise_deg: float
+
+    @property
+    def definition(self) -> dict:
+        """Normalised definition (what the results depend on; comments and layout drop out)."""
+        return {
+            "name": self.name, "duration_s": self.duration_s, "sample_hz": self.sample_hz,
+            "settle_s": self.settle_s, "seed": self.seed, "hold_kp_nm_rad": self.hold_kp_nm_rad,
+            "groups": [{"presets": g.presets, "params": g.params, "label": g.label, "postures": g.postures}
+                       for g in self.groups],
+            "postures": self.postures, "axes": [(k, a.values, a.draw) for k, a in self.axes],
+            "seeds": self.seeds, "joint_noise_deg": self.joint_noise_deg,
+        }
+
+    @property
+    def definition_hash(self) -> str:
+        """sha256 hex of :attr:`definition` (batch size is excluded: it does not change results)."""
+        blob = json.dumps(self.definition, sort_keys=True, separators=(",", ":"), default=list)
+        return hashlib.sha256(blob.encode()).hexdigest()
+
+    @property
+    def settings(self) -> dict:
+        """Simulation settings shared by every case (part of each case_id)."""
+        out = {"duration_s": self.duration_s, "sample_hz": self.sample_hz, "settle_s": self.settle_s}
+        if self.hold_kp_nm_rad is not None:  # absent when unset, so old case ids stay valid
+            out["hold_kp_nm_rad"] = self.hold_kp_nm_rad
+        return out
+
+    def axis(self, name: str) -> Axis:
+        return dict(self.axes)[name]
+
+
+# ------------------------------------------------------------------------------------- parsing
+class _Ctx:
+    def __init__(self, path: Path, text: str):
+        self.path, self.lines = path, _Lines(text)
+
+    def fail(self, table: str, key: str | None, msg: str, index: int | None = None) -> InputFileError:
+        line = self.lines.line(table, key, index)
+        where = f"{self.path}:{line}" if line else f"{self.path}"
+        tab = f"[{table}]" if index is None else f"[[{table}]] #{index + 1}"
+        name = f"{tab} {key}" if key else tab
+        return InputFileError(f"{where}: {name}: {msg}")
+
+
+def _number(ctx, table, key, v, lo, hi, lo_open=False, hi_open=False, integer=False, index=None) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ctx.fail(table, key, f"{v!r} is not a number", index)
+    if integer and int(v) != v:
+        raise ctx.fail(table, key, f"{v!r} is not an integer", index)
+    bad_lo = v <= lo if lo_open else v < lo
+    bad_hi = v >= hi if hi_open else v > hi
+    if bad_lo or bad_hi:
+        rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+        raise ctx.fail(table, key, f"{v:g} is out of range: valid {rng}", index)
+    return int(v) if integer else float(v)
+
+
+def _as_list(ctx, table, key, v, index=None) -> list:
+    vals = v if isinstance(v, list) else [v]
+    if not vals:
+        raise ctx.fail(table, key, "empty list: the Cartesian product would be empty", index)
+    return vals
+
+
+def _parse_axis(ctx, key: str, raw, seed: int) -> Axis:
+    lo, hi, lo_open, hi_open, _ = CASE_AXES[key]
+    if isinstance(raw, dict):
+        unknown = sorted(set(raw) - {"min", "max", "samples"})
+        if unknown:
+            raise ctx.fail("cases", key, f"unknown key {unknown[0]!r} in the range table (valid: min, max, samples)")
+        for need in ("min", "max"):
+            if need not in raw:
+                raise ctx.fail("cases", key, f"range table needs {need!r} (and optionally samples)")
+        a = _number(ctx, "cases", key, raw["min"], lo, hi, lo_open, hi_open)
+        b = _number(ctx, "cases", key, raw["max"], lo, hi, lo_open, hi_open)
+        if b < a:
+            raise ctx.fail("cases", key, f"max={b:g} is below min={a:g}")
+        if "samples" not in raw:
+            return Axis(draw=(a, b))
+        n = _number(ctx, "cases", key, raw["samples"], 1, 100_000, integer=True)
+        import numpy as np
+
+        rng = np.random.default_rng([seed, list(CASE_AXES).index(key)])
+        return Axis(values=tuple(sorted(round(float(x), 6) for x in rng.uniform(a, b, n))))
+    vals = _as_list(ctx, "cases", key, raw)
+    return Axis(values=tuple(_number(ctx, "cases", key, x, lo, hi, lo_open, hi_open) for x in vals))
+
+
+def _parse_postures(ctx, table, raw, index=None) -> tuple[str, ...]:
+    vals = _as_list(ctx, table, "posture", raw, index)
+    for p in vals:
+        if p not in POSTURES:
+            raise ctx.fail(table, "posture", f"{p!r} is not valid: one of {', '.join(POSTURES)}", index)
+    return tuple(dict.fromkeys(vals))
+
+
+def _parse_group(ctx, raw: dict, index: int | None) -> DesignGroup:
+    from kneedesign.params import PARAMS, coerce, preset_names
+
+    presets = tuple(str(p) for p in _as_list(ctx, "designs", "preset", raw.get("preset", "paper"), index))
+    for p in presets:
+        if p not in preset_names():
+            raise ctx.fail("designs", "preset", f"{p!r} is not valid: one of {', '.join(preset_names())}", index)
+    params = []
+    for key, v in raw.items():
+        if key in GROUP_SPECIAL_KEYS:
+            continue
+        if key not in PARAMS:
+            raise ctx.fail("designs", key, "unknown key (any key of `kneedesign params`, preset, label, posture)", index)
+        vals = []
+        for x in _as_list(ctx, "designs", key, v, index):
+            try:
+                vals.append(coerce(key, x))
+            except ParameterError as e:
+                raise ctx.fail("designs", key, str(e), index) from None
+        params.append((key, tuple(vals)))
+    label = raw.get("label")
+    if label is not None and not isinstance(label, str):
+        raise ctx.fail("designs", "label", f"{label!r} is not a string", index)
+    postures = _parse_postures(ctx, "designs", raw["posture"], index) if "posture" in raw else None
+    return DesignGroup(presets=presets, params=tuple(params), label=label, postures=postures, index=index)
+
+
+def load_study(path: Path | str) -> StudySpec:
+    """Read and validate a study TOML file (see the module docstring); raises InputFileError."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise InputFileError(f"{path}: study file not found") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputFileError(f"{path}: cannot read ({e})") from None
+    return parse_study(text, path)
+
+
+def parse_study(text: str, path: Path | str = Path("<study>")) -> StudySpec:
+    """Validate the study in `text` (error messages name `path`)."""
+    path = Path(path)
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputFileError(f"{path}: {e}") from None
+    ctx = _Ctx(path, text)
+    for table in raw:
+        if table not in ("study", "designs", "cases"):
+            raise ctx.fail(table, None, "unknown table (valid: [study], [designs], [cases])")
+    study = raw.get("study", {})
+    if not isinstance(study, dict):
+        raise ctx.fail("study", None, "must be a table")
+    vals: dict[str, Any] = {}
+    for key, v in study.items():
+        if key not in STUDY_KEYS:
+            raise ctx.fail("study", key, f"unknown key (valid: {', '.join(STUDY_KEYS)})")
+    for key, (typ, default, lo, hi, lo_open, _doc) in STUDY_KEYS.items():
+        v = study.get(key, default)
+        if typ is str:
+            if v is not None and not isinstance(v, str):
+                raise ctx.fail("study", key, f"{v!r} is not a string")
+            vals[key] = v
+        elif v is None:
+            vals[key] = None
+        else:
+            vals[key] = _number(ctx, "study", key, v, lo, hi, lo_open, integer=typ is int)
+    name = vals["name"] or path.stem
+    if not re.fullmatch(r"[A-Za-z0-9_.\-]+", name):
+        raise ctx.fail("study", "name", f"{name!r}: use letters, digits, '_', '-', '.' only")
+
+    designs = raw.get("designs", {"preset": "paper"})
+    if isinstance(designs, dict):
+        groups = (_parse_group(ctx, designs, None),)
+    elif isinstance(designs, list) and designs and all(isinstance(g, dict) for g in designs):
+        groups = tuple(_parse_group(ctx, g, i) for i, g in enumerate(designs))
+    else:
+        raise ctx.fail("designs", None, "must be a table or a non-empty array of tables ([[designs]])")
+
+    cases = raw.get("cases", {})
+    if not isinstance(cases, dict):
+        raise ctx.fail("cases", None, "must be a table")
+    for key in cases:
+        if key not in CASE_AXES and key not in CASE_OTHER_KEYS:
+            raise ctx.fail("cases", key, f"unknown key (valid: {', '.join([*CASE_OTHER_KEYS[:1], *CASE_AXES, *CASE_OTHER_KEYS[1:]])})")
+    postures = _parse_postures(ctx, "cases", cases["posture"]) if "posture" in cases else CASE_DEFAULTS["posture"]
+    axes = tuple((k, _parse_axis(ctx, k, cases[k], vals["seed"]) if k in cases else Axis(values=CASE_DEFAULTS[k]))
+                 for k in CASE_AXES)
+    seeds = _number(ctx, "cases", "seeds", cases.get("seeds", 1), 1, 1_000_000, integer=True)
+    noise = _number(ctx, "cases", "joint_noise_deg", cases.get("joint_noise_deg", 0.0), 0.0, 10.0)
+    if vals["settle_s"] >= vals["duration_s"]:
+        raise ctx.fail("study", "settle_s", f"{vals['settle_s']:g} must be below duration_s={vals['duration_s']:g}")
+    return StudySpec(path=path, text=text, name=name, description=vals["description"],
+                     duration_s=vals["duration_s"], sample_hz=vals["sample_hz"], settle_s=vals["settle_s"],
+                     seed=vals["seed"], batch_size=vals["batch_size"], hold_kp_nm_rad=vals["hold_kp_nm_rad"], groups=groups, postures=postures,
+                     axes=axes, seeds=seeds, joint_noise_deg=noise)
+
+
+# ----------------------------------------------------------------------------------- expansion
+@dataclass(frozen=True)
+class StudyDesign:
+    """One design of a study: its parameters, a short label and the postures it runs."""
+
+    index: int
+    label: str
+    design: Any  # kneedesign.params.Design (kept Any so this module imports light)
+    postures: tuple[str, ...]
+
+    @property
+    def hash(self) -> str:
+        return self.design.hash
+
+
+@dataclass(frozen=True)
+class PlannedCase:
+    """One case of the plan. Angles in degrees (they are stored and shown as such)."""
+
+    case_id: str
+    design_index: int
+    posture: str
+    slope_deg: float
+    friction: float
+    base_mass_delta_kg: float
+    heading_deg: float
+    seed: int
+    joint_noise_deg: float
+
+    def params(self) -> dict:
+        return {"posture": self.posture, "slope_deg": self.slope_deg, "friction": self.friction,
+                "base_mass_delta_kg": self.base_mass_delta_kg, "heading_deg": self.heading_deg,
+                "seed": self.seed, "joint_noise_deg": self.joint_noise_deg}
+
+
+@dataclass(frozen=True)
+class Plan:
+    spec: StudySpec
+    designs: tuple[StudyDesign, ...]
+    cases: tuple[PlannedCase, ...]
+
+
+_SHORT = {"shin_tilt_deg": ("tilt", 1.0, "°"), "wheel_radius_m": ("r", 1000.0, " mm"),
+          "wheel_lateral_offset_m": ("lat", 1000.0, " mm"), "shin_length_m": ("shin", 1000.0, " mm"),
+          "wheel_width_m": ("w", 1000.0, " mm"), "crawl_clearance_m": ("clear", 1000.0, " mm")}
+
+
+def _label(preset: str, varied: list[tuple[str, Any]], base: str | None) -> str:
+    parts = []
+    for k, v in varied:
+        if k in _SHORT and isinstance(v, (int, float)) and not isinstance(v, bool):
+            short, scale, unit = _SHORT[k]
+            parts.append(f"{short} {v * scale:g}{unit}")
+        else:
+            parts.append(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}")
+    head = base if base is not None else preset
+    return " ".join([head, *parts]) if parts else head
+
+
+def expand_designs(spec: StudySpec) -> tuple[StudyDesign, ...]:
+    """Every distinct design of the study (groups in order, duplicates merged by hash)."""
+    from kneedesign.params import load_design
+
+    ctx = _Ctx(spec.path, spec.text)
+    found: dict[str, StudyDesign] = {}
+    for g in spec.groups:
+        keys = [k for k, _ in g.params]
+        shown = [k for k, vs in g.params if len(vs) > 1 or g.label is None]
+        for preset in g.presets:
+            for combo in itertools.product(*(vs for _, vs in g.params)):
+                overrides = dict(zip(keys, combo))
+                try:
+                    d = load_design(preset, overrides=overrides)
+                except ParameterError as e:
+                    msg = str(e)
+                    key = next((k for k in keys if msg.startswith(k)), None)
+                    raise ctx.fail("designs", key, f"preset {preset!r} with {overrides}: {msg}", g.index) from None
+                varied = [(k, overrides[k]) for k in shown]
+                label = _label(preset, varied, g.label if g.label is not None else None)
+                postures = g.postures or spec.postures
+                if d.hash in found:
+                    old = found[d.hash]
+                    found[d.hash] = StudyDesign(old.index, old.label, old.design,
+                                                tuple(dict.fromkeys(old.postures + postures)))
+                else:
+                    found[d.hash] = StudyDesign(len(found), label, d, postures)
+    labels = [sd.label for sd in found.values()]
+    if len(set(labels)) != len(labels):  # make labels unique (they name plot series)
+        found = {h: StudyDesign(sd.index, f"{sd.label} #{sd.hash[:6]}", sd.design, sd.postures)
+                 for h, sd in found.items()}
+    return tuple(found.values())
+
+
+def case_id(design_hash: str, params: dict, settings: dict) -> str:
+    """Content hash (sha256 hex) of a design hash, the case parameters and the simulation settings."""
+    blob = json.dumps({"design": design_hash, "case": params, **settings}, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def case_seed(study_seed: int, repeat: int, fixed: dict) -> int:
+    """Randomisation seed of a case (independent of design and posture), 32-bit."""
+    blob = json.dumps([study_seed, repeat, fixed], sort_keys=True, separators=(",", ":"))
+    return int.from_bytes(hashlib.sha256(blob.encode()).digest()[:4], "little")
+
+
+def draws(seed: int, joint_noise_deg: float):
+    """(uniforms (4,), joint noise [rad] (12,)) of a case seed; see the module docstring."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    u = rng.uniform(size=4)
+    noise = rng.normal(0.0, math.radians(joint_noise_deg), size=len(JOINTS)) if joint_noise_deg > 0 else np.zeros(len(JOINTS))
+    return u, noise
+
+
+def expand(spec: StudySpec) -> Plan:
+    """The full plan: designs x postures x case axes x repeats, in a deterministic order."""
+    designs = expand_designs(spec)
+    names = list(CASE_AXES)
+    axes = [spec.axis(k) for k in names]
+    fixed_lists = [a.values if a.values is not None else (None,) for a in axes]
+    conditions = []  # (values per axis, seed), shared by every design x posture
+    for combo in itertools.product(*fixed_lists):
+        fixed = dict(zip(names, combo))
+        for r in range(spec.seeds):
+            seed = case_seed(spec.seed, r, fixed)
+            u, _ = draws(seed, 0.0)
+            vals = {}
+            for i, (k, a) in enumerate(zip(names, axes)):
+                if a.draw is not None:
+                    lo, hi = a.draw
+                    vals[k] = round(lo + (hi - lo) * float(u[i]), 6)
+                else:
+                    vals[k] = fixed[k]
+            conditions.append((vals, seed))
+    cases, seen = [], set()
+    for sd in designs:
+        for posture in sd.postures:
+            for vals, seed in conditions:
+                params = {"posture": posture, **vals, "seed": seed, "joint_noise_deg": spec.joint_noise_deg}
+                cid = case_id(sd.hash, params, spec.settings)
+                if cid in seen:  # a value listed twice
+                    continue
+                seen.add(cid)
+                cases.append(PlannedCase(case_id=cid, design_index=sd.index, **params))
+    return Plan(spec=spec, designs=designs, cases=tuple(cases))

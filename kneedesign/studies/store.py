@@ -1,0 +1,199 @@
+"""Results store of a study: `OUT/results.sqlite` (table `cases`, one row per finished case), the
+CSV export and the folder lock.
+
+Rows are inserted with ``INSERT OR IGNORE`` and committed one by one, so a row, once written, is never
+rewritten, and a run killed at any moment loses only the cases that had not been stored yet (SQLite
+transactions are atomic; WAL journal). Only the coordinating process writes; workers return results.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import fcntl
+import io
+import math
+import os
+import sqlite3
+from pathlib import Path
+from typing import Any, Iterable
+
+from kneedesign.errors import KneedesignError
+from kneedesign.fsutil import write_text
+
+RESULTS_DB = "results.sqlite"
+RESULTS_CSV = "results.csv"
+STUDY_COPY = "study.toml"
+LOCK_FILE = ".sweep.lock"
+
+#: Per-case metrics of the stability issue (kneedesign.sim.engine.CaseResult), with SQLite types.
+METRIC_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("cog_height_m", "REAL"), ("giim_min_rad", "REAL"), ("giim_mean_rad", "REAL"), ("giim_p5_rad", "REAL"),
+    ("giam_min", "REAL"), ("reward_mean", "REAL"), ("base_contact", "INTEGER"), ("tumbled", "INTEGER"),
+    ("slip_m", "REAL"),
+)
+CASE_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("posture", "TEXT"), ("slope_deg", "REAL"), ("friction", "REAL"), ("base_mass_delta_kg", "REAL"),
+    ("heading_deg", "REAL"), ("seed", "INTEGER"), ("joint_noise_deg", "REAL"), ("duration_s", "REAL"),
+    ("sample_hz", "REAL"), ("settle_s", "REAL"), ("hold_kp_nm_rad", "REAL"),
+)
+HEAD_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("case_id", "TEXT PRIMARY KEY"), ("design_hash", "TEXT NOT NULL"), ("design_label", "TEXT"),
+    ("design_index", "INTEGER"), ("preset", "TEXT"),
+)
+TAIL_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("status", "TEXT NOT NULL"), ("reason", "TEXT"), *METRIC_COLUMNS, ("wall_s", "REAL"), ("finished_at", "TEXT"),
+)
+BOOL_COLUMNS = {"base_contact", "tumbled", "knee"}
+
+
+class SweepLockError(KneedesignError):
+    """Another sweep holds the output folder (exit 2)."""
+
+
+def design_columns() -> tuple[tuple[str, str], ...]:
+    """One column per design parameter (`kneedesign params`), typed from the Design field."""
+    from kneedesign.params import PARAMS
+
+    out = []
+    for name, f in PARAMS.items():
+        t = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "str")
+        out.append((name, {"bool": "INTEGER", "int": "INTEGER", "float": "REAL"}.get(t, "TEXT")))
+    return tuple(out)
+
+
+def all_columns() -> tuple[tuple[str, str], ...]:
+    return HEAD_COLUMNS + design_columns() + CASE_COLUMNS + TAIL_COLUMNS
+
+
+def _sql_value(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None  # SQLite has no NaN; NULL reads back as NaN
+    if isinstance(v, bool):
+        return int(v)
+    if hasattr(v, "item"):  # numpy scalar
+        return _sql_value(v.item())
+    return v
+
+
+class ResultStore:
+    """The `cases` table of one study folder (plus a `meta` key/value table)."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+        self._db.execute("PRAGMA journal_mode=WAL")
+        self._db.execute("PRAGMA synchronous=NORMAL")
+        cols = all_columns()
+        self._db.execute(f"CREATE TABLE IF NOT EXISTS cases ({', '.join(f'{n} {t}' for n, t in cols)})")
+        self._db.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT)")
+        have = {r[1] for r in self._db.execute("PRAGMA table_info(cases)")}
+        for n, t in cols:  # a newer kneedesign may have more design parameters
+            if n not in have:
+                self._db.execute(f"ALTER TABLE cases ADD COLUMN {n} {t.replace(' PRIMARY KEY', '').replace(' NOT NULL', '')}")
+        self.columns = [r[1] for r in self._db.execute("PRAGMA table_info(cases)")]
+
+    # -- meta ---------------------------------------------------------------------------------
+    def meta(self) -> dict[str, str]:
+        return dict(self._db.execute("SELECT key, value FROM meta"))
+
+    def set_meta(self, items: dict[str, Any]) -> None:
+        with self._db:
+            self._db.execute("BEGIN")
+            self._db.executemany("INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)",
+                                 [(k, str(v)) for k, v in items.items()])
+
+    # -- rows ---------------------------------------------------------------------------------
+    def finished_ids(self) -> set[str]:
+        return {r[0] for r in self._db.execute("SELECT case_id FROM cases")}
+
+    def count(self) -> int:
+        return int(self._db.execute("SELECT COUNT(*) FROM cases").fetchone()[0])
+
+    def add(self, row: dict[str, Any]) -> bool:
+        """Insert one finished case and commit; an existing case_id is left untouched (returns False)."""
+        row = dict(row)
+        row.setdefault("finished_at", _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds"))
+        unknown = set(row) - set(self.columns)
+        if unknown:
+            raise KeyError(f"no such result column(s): {sorted(unknown)}")
+        names = list(row)
+        sql = f"INSERT OR IGNORE INTO cases ({', '.join(names)}) VALUES ({', '.join('?' * len(names))})"
+        cur = self._db.execute(sql, [_sql_value(row[n]) for n in names])  # autocommit: one row, one commit
+        return cur.rowcount == 1
+
+    def rows(self) -> list[dict[str, Any]]:
+        """Every row, in insertion order, with NULL metrics as NaN and booleans as bool."""
+        cur = self._db.execute("SELECT * FROM cases ORDER BY rowid")
+        names = [d[0] for d in cur.description]
+        metric_names = {n for n, _ in METRIC_COLUMNS} - BOOL_COLUMNS
+        out = []
+        for r in cur:
+            d = dict(zip(names, r))
+            for n in metric_names:
+                if d.get(n) is None:
+                    d[n] = math.nan
+            for n in BOOL_COLUMNS:
+                if d.get(n) is not None:
+                    d[n] = bool(d[n])
+            out.append(d)
+        return out
+
+    def clear(self) -> None:
+        with self._db:
+            self._db.execute("BEGIN")
+            self._db.execute("DELETE FROM cases")
+            self._db.execute("DELETE FROM meta")
+
+    def close(self) -> None:
+        self._db.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def write_csv(rows: Iterable[dict[str, Any]], path: Path, columns: list[str] | None = None) -> None:
+    """Write rows to a CSV file atomically (NaN as empty cells)."""
+    rows = list(rows)
+    columns = columns or (list(rows[0]) if rows else [n for n, _ in all_columns()])
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=columns, extrasaction="ignore", lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()})
+    write_text(path, buf.getvalue())
+
+
+class OutLock:
+    """Exclusive lock on a study folder (``OUT/.sweep.lock``, flock: released when the process dies)."""
+
+    def __init__(self, out_dir: Path):
+        self.path = Path(out_dir) / LOCK_FILE
+        self._fd: int | None = None
+
+    def __enter__(self) -> "OutLock":
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
+            os.close(fd)
+            raise SweepLockError(f"{self.path.parent}: another sweep (pid {holder}) is writing into this folder; "
+                                 "wait for it to finish or choose another --out") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        os.set_inheritable(fd, False)
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc):
+        if self._fd is not None:
+            os.ftruncate(self._fd, 0)
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None

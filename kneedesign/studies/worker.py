@@ -1,0 +1,193 @@
+"""What runs on a worker (this process, a local process pool or a Dask worker): build a design, run a
+batch of cases. Tasks and results are small picklable dataclasses; the MJCF travels as a build folder
+path, and a worker that cannot see that folder (a remote Dask worker) rebuilds the design from its
+parameters into its own cache.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+#: Keys of CaseResult.metrics() stored per case (the stability issue's names).
+METRIC_KEYS = ("cog_height_m", "giim_min_rad", "giim_mean_rad", "giim_p5_rad", "giam_min", "reward_mean",
+               "base_contact", "tumbled", "slip_m")
+
+
+@dataclass(frozen=True)
+class BuiltDesign:
+    """A built design as the coordinator needs it.
+
+    Attributes:
+        hash: design hash (sha256 hex).
+        params: `Design.as_dict()` plus `preset`.
+        build_dir: build folder (design.json, mjcf/scene.xml).
+        postures: name -> kneedesign.sim.engine.Posture.
+        error: one-line reason when the build failed (then postures is empty).
+    """
+
+    hash: str
+    params: dict
+    build_dir: str
+    postures: dict = field(default_factory=dict)
+    error: str = ""
+
+
+@dataclass(frozen=True)
+class BatchTask:
+    """Cases of one design run together through `kneedesign.sim.engine.run_cases`."""
+
+    design: BuiltDesign
+    case_ids: tuple[str, ...]
+    cases: tuple  # kneedesign.sim.engine.Case
+    sample_hz: float
+    duration_s: float
+    nthread: int
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    case_ids: tuple[str, ...]
+    results: tuple[dict, ...]  # per case: status, reason and METRIC_KEYS
+    wall_s: float
+    worker: str
+
+
+def _design(params: dict):
+    from kneedesign.params import Design
+
+    p = dict(params)
+    preset = p.pop("preset", "paper")
+    return Design(**p, preset=preset)
+
+
+def _scene_path(build_dir: Path, design_hash: str) -> Path | None:
+    """Scene MJCF of a finished build of this design in build_dir, else None."""
+    try:
+        j = json.loads((build_dir / "design.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if j.get("hash") != design_hash:
+        return None
+    scene = build_dir / j.get("files", {}).get("scene", "mjcf/scene.xml")
+    return scene if scene.is_file() else None
+
+
+def build_one(params: dict, design_hash: str, build_dir: str) -> BuiltDesign:
+    """Build (or reuse) one design into build_dir and read its postures. Never raises for a bad design."""
+    try:
+        d = _design(params)
+        if d.hash != design_hash:
+            raise ValueError(f"design hash {d.hash[:12]} != expected {design_hash[:12]} (different kneedesign versions?)")
+        out = Path(build_dir)
+        if _scene_path(out, d.hash) is None:
+            from kneedesign.build import build_design
+
+            build_design(d, out, progress=False, render=False)
+        model = _model(build_dir, d.hash, json.dumps(params, sort_keys=True))
+        return BuiltDesign(d.hash, dict(params), str(out), _postures(out, model))
+    except Exception as e:  # noqa: BLE001 - a bad design becomes failed rows, the sweep goes on
+        msg = str(e).splitlines()[0] if str(e) else ""
+        return BuiltDesign(design_hash, dict(params), str(build_dir), {}, error=f"build failed: {type(e).__name__}: {msg}")
+
+
+def _postures(build_dir: Path, model) -> dict:
+    """Postures of a build; a pose the build could not solve (null in design.json) is left out.
+
+    `kneedesign.sim.postures.load_postures` fails on a null pose, so this reads design.json itself and
+    uses the engine's pieces for the rest.
+    """
+    from kneedesign.sim.engine import Posture
+    from kneedesign.sim.postures import crouch_q, resting_posture
+
+    poses = json.loads((build_dir / "design.json").read_text()).get("poses") or {}
+    out = {name: Posture.from_dict(name, p["q_rad"], p["base_height_m"])
+           for name, p in poses.items() if name in ("stand", "crawl") and p}
+    out["crouch"] = resting_posture(model, "crouch", crouch_q())
+    return out
+
+
+@lru_cache(maxsize=4)
+def _model(build_dir: str, design_hash: str, params_json: str):
+    """Compiled MjModel of a design, per worker process (rebuilt locally if build_dir is not visible)."""
+    import mujoco
+
+    scene = _scene_path(Path(build_dir), design_hash)
+    if scene is None:
+        from kneedesign.build import build_design
+        from kneedesign.paths import cache_dir
+
+        local = cache_dir() / "study-builds" / design_hash
+        if _scene_path(local, design_hash) is None:
+            build_design(_design(json.loads(params_json)), local, progress=False, render=False)
+        scene = _scene_path(local, design_hash)
+    return mujoco.MjModel.from_xml_path(str(scene))
+
+
+def _clean(metrics: dict) -> dict:
+    out = {"status": metrics.get("status", "error"), "reason": metrics.get("reason", "") or ""}
+    for k in METRIC_KEYS:
+        v = metrics.get(k)
+        if k in ("base_contact", "tumbled"):
+            out[k] = None if v is None or out["status"] != "ok" else bool(v)
+        else:
+            out[k] = math.nan if v is None else float(v)
+    return out
+
+
+def _error(reason: str) -> dict:
+    return _clean({"status": "error", "reason": reason.splitlines()[0] if reason else "error"})
+
+
+def run_batch(task: BatchTask) -> BatchResult:
+    """Run one batch; a failing batch is retried case by case so one bad case cannot sink the others."""
+    from kneedesign.sim.engine import run_cases
+
+    t0 = time.perf_counter()
+    worker = f"{os.uname().nodename}:{os.getpid()}"
+    d = task.design
+    try:
+        model = _model(d.build_dir, d.hash, json.dumps(d.params, sort_keys=True))
+    except Exception as e:  # noqa: BLE001 - a worker must report, not die
+        return BatchResult(task.case_ids, tuple(_error(f"model: {type(e).__name__}: {e}") for _ in task.cases),
+                           (time.perf_counter() - t0) / max(1, len(task.cases)), worker)
+    try:
+        res = run_cases(model, list(task.cases), sample_hz=task.sample_hz, duration_s=task.duration_s,
+                        nthread=task.nthread)
+        out = tuple(_clean(r.metrics()) for r in res)
+    except Exception:  # noqa: BLE001
+        out = []
+        for c in task.cases:
+            try:
+                out.append(_clean(run_cases(model, [c], sample_hz=task.sample_hz, duration_s=task.duration_s,
+                                            nthread=1)[0].metrics()))
+            except Exception as e:  # noqa: BLE001
+                out.append(_error(f"{type(e).__name__}: {e}"))
+        out = tuple(out)
+    wall = time.perf_counter() - t0
+    return BatchResult(task.case_ids, out, wall / max(1, len(task.cases)), worker)
+
+
+def init_process() -> None:
+    """Process-pool initializer: die with the parent (a SIGKILLed sweep must not leave workers behind)."""
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        if os.getppid() == 1:  # parent already gone
+            os._exit(1)
+    except (OSError, AttributeError):
+        pass
+
+
+def design_params(design: Any) -> dict:
+    """Picklable parameters of a Design (`as_dict()` plus its preset label)."""
+    return {**design.as_dict(), "preset": design.preset}
