@@ -18,6 +18,7 @@ from typing import Sequence
 import fcl
 import numpy as np
 import trimesh
+from scipy.spatial import ConvexHull
 
 from kneedesign.errors import GeometryError
 
@@ -136,12 +137,14 @@ def mesh_body(
         exact, kind = _fcl_bvh(mesh), "mesh"
         fcl_pieces = tuple(_fcl_convex(p) for p in piece_meshes)
     support = np.vstack([p.vertices for p in piece_meshes])
+    if len(support) > 64:  # only the extreme points matter for radii and extents
+        support = support[ConvexHull(support).vertices]
     center, radius = _sphere_of(support)
     return Body(name, exact, fcl_pieces, support, center, radius, kind)
 
 
 def _pieces_cover(
-    mesh: trimesh.Trimesh, pieces: Sequence[trimesh.Trimesh], tol_m: float = 1e-4, max_points: int = 600
+    mesh: trimesh.Trimesh, pieces: Sequence[trimesh.Trimesh], tol_m: float = 1e-4, max_points: int = 300
 ) -> bool:
     """True when the vertices of ``mesh`` lie inside (within tol_m of) some convex piece.
 
@@ -151,13 +154,16 @@ def _pieces_cover(
     left = np.asarray(mesh.vertices, float)
     left = left[:: max(1, len(left) // max_points)]
     for p in pieces:
+        lo, hi = p.bounds
+        near = np.all((left >= lo - tol_m) & (left <= hi + tol_m), axis=1)
+        if not near.any():
+            continue
         # convex piece: inside <=> on the inner side of every face plane
         normals = p.face_normals
         offsets = np.einsum("ij,ij->i", normals, p.triangles[:, 0, :])
-        keep = []
-        for chunk in np.array_split(left, max(1, len(left) // 1024)):
-            keep.append(chunk[np.any(chunk @ normals.T - offsets > tol_m, axis=1)])
-        left = np.vstack(keep)
+        inside = np.all(left[near] @ normals.T - offsets <= tol_m, axis=1)
+        idx = np.flatnonzero(near)[inside]
+        left = np.delete(left, idx, axis=0)
         if len(left) == 0:
             return True
     return False

@@ -4,16 +4,19 @@ Method (no dense collision sampling):
 
 1. **Bounding-volume culling.** For every (moving, static) pair the bounding spheres give, in closed
    form, the angle windows in which the pair can touch at all (the moving sphere centre runs on a
-   circle about the axis). Outside its windows a pair is never queried.
-2. **Conservative advancement.** Any point of moving body *i* travels at most ``L_i`` metres per
-   radian (``L_i`` = its largest distance from the axis), so a pair at distance ``d`` cannot touch
-   within ``d / L_i`` rad. The distance comes from the convex pieces (a lower bound on the exact
+   circle about the axis); pairs whose extents along the axis do not overlap never touch (rotation
+   keeps axial coordinates). Outside its windows a pair is never queried. A static solid of
+   revolution about the axis (a coaxial drive housing) is at a constant distance: queried once.
+2. **Conservative advancement.** While a pair is closer than ``d``, its closest points lie within
+   ``rho_static + d`` of the axis, so the distance falls by at most ``min(L_i, rho_static + d)`` per
+   radian (``L_i`` = largest distance of the moving body from the axis): the pair cannot touch
+   within ``d`` divided by that rate. ``d`` comes from the convex pieces (a lower bound on the exact
    distance, fast GJK). Steps never shrink below ``angle_tol_rad / 2``; each sample is checked with an
    exact collision query (mesh BVH), and the first colliding sample is bisected to
    ``angle_tol_rad / 10``.
 3. **Minimum clearance** over an angle range is a per-pair Lipschitz branch-and-bound (Piyavskii
-   bound, tightened by the bounding-sphere bound) on the piece distance, then the exact distance
-   at the minimising angle.
+   bound with the same slope bound, tightened by the sphere and axial bounds) on the piece distance,
+   then the exact distance at the minimising angle.
 
 Angles are joint angles [rad]. Poses are 4x4 homogeneous transforms in one common (static) frame.
 """
