@@ -119,7 +119,7 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
     checks: list[dict] = []
     mass_parts: dict = {}
     mesh_vertices: dict = {}
-    with _Steps(progress, 7) as steps:
+    with _Steps(progress, 8) as steps:
         steps.step("parts (manifold3d)")
         parts = lay = None
         if d.knee:
@@ -174,6 +174,17 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
         if crawl is not None:
             checks.append({"name": "crawl_cog_below_stand", "pass": bool(crawl.cog_height_m < stand.cog_height_m),
                            "detail": f"crawl {crawl.cog_height_m:.4f} m vs stand {stand.cog_height_m:.4f} m"})
+        steps.step("range-of-motion clearance (FCL)")
+        from .clearance.report import clearance_check, clearance_report
+
+        clearance = clearance_report(d, parts, model, (stand, crawl))
+        checks.append(clearance_check(clearance))
+        for pose_name, pc in clearance["poses"].items():
+            if pc is not None:
+                hits = [" - ".join(p) for p in pc["collisions"]]
+                checks.append({"name": f"{pose_name}_pose_collision_free", "pass": not hits,
+                               "detail": ("collides: " + ", ".join(hits)) if hits else
+                               f"min clearance {pc['min_clearance_m'] * 1000:.1f} mm"})
         steps.step("MJCF (MuJoCo compiler)")
         mj_urdf = urdf if mjcf_args == urdf_args else render_urdf(mjcf_args)
         keys = {"stand": (stand.base_height_m, stand.q)}
@@ -205,6 +216,7 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
             "cog_height_m": {"stand": float(stand.cog_height_m), "crawl": float(crawl.cog_height_m) if crawl else None},
             "poses": {"stand": stand.as_json(), "crawl": crawl.as_json() if crawl else None},
             "checks": checks,
+            "clearance": clearance,
             "files": files,
         }
         if collision.get("report") is not None:

@@ -101,6 +101,11 @@ class Design:
                             group="description", knee=False)
     crawl_clearance_m: float = _p(0.02, "m", 0.0, 0.20, "crawl pose: base and drives at least this high",
                                   group="description", knee=False)
+    kfe_required_min_deg: float = _p(-180.0, "deg", -180.0, 180.0,
+                                     "required KFE range, low end (front-leg sign; the stock leg folds fully)",
+                                     group="checks", knee=False)
+    kfe_required_max_deg: float = _p(180.0, "deg", -180.0, 180.0, "required KFE range, high end (front-leg sign)",
+                                     group="checks", knee=False)
     mesh_segments: int = _p(96, "-", 16, 256, "segments per full circle in part meshes", group="geometry")
     # not a parameter: the preset or config the design came from (names the output folder)
     preset: str = field(default="paper", compare=False, metadata=dict(param=False))
@@ -185,6 +190,9 @@ def validate(d: Design) -> None:
             elif lo == SLS_MIN_WALL_M:
                 extra = " (SLS minimum wall 0.8 mm)"
             raise ParameterError(f"{f.name}={v:g} is out of range: valid {_range_text(f)}{extra}")
+    if d.kfe_required_min_deg >= d.kfe_required_max_deg:
+        raise ParameterError(f"kfe_required_min_deg={d.kfe_required_min_deg:g} is out of range: valid "
+                             f"[-180, {d.kfe_required_max_deg:g}) deg (below kfe_required_max_deg)")
     if not d.knee:
         return
     _cross_checks(d)
