@@ -66,6 +66,8 @@ MAX_SPEED = 500.0
 """Any |qvel| component above this [m/s or rad/s] marks a diverged rollout."""
 NO_CREEP_IMPRATIO = 100.0
 """Friction-to-normal impedance ratio used with elliptic cones when ``no_creep`` is on."""
+MAX_BATCH_CASES = 32
+"""Cases per rollout call (their recorded states are held in memory together)."""
 INITIAL_DROP_M = 0.002
 """Postured robots start this far above their resting height and settle onto the ground."""
 
@@ -182,6 +184,7 @@ class Trace:
     foot: np.ndarray  # (K, 4) bool, LF RF LH RH
     knee: np.ndarray  # (K, 4) bool
     base_contact: np.ndarray  # (K,) bool
+    other_contact: np.ndarray  # (K,) bool, another robot geom (shank, thigh...) touches
     gia_m_s2: np.ndarray  # (K, 3)
     com_m: np.ndarray  # (K, 3)
     com_vel_m_s: np.ndarray  # (K, 3) whole-body CoM velocity
@@ -377,10 +380,10 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
 
     # Cases with and without xfrc controls go through separate rollout calls (different control specs).
     nthread = nthread or os.cpu_count() or 1
-    groups = [[p for p in prepared if p[4] is None], [p for p in prepared if p[4] is not None]]
+    # Chunks bound the memory of the recorded states (cases x steps x state size).
+    by_spec = [[p for p in prepared if p[4] is None], [p for p in prepared if p[4] is not None]]
+    groups = [g[i:i + MAX_BATCH_CASES] for g in by_spec for i in range(0, len(g), MAX_BATCH_CASES)]
     for group in groups:
-        if not group:
-            continue
         states = _rollout(group, nstep, nthread)
         for (i, m, state0, ctrl, xfrc), traj in zip(group, states):
             results[i] = _score(m, info, cases[i], traj, ctrl, xfrc, stride, keep_trace)
@@ -510,6 +513,7 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, ct
         result = replace(result, trace=Trace(
             t_s=t, slope_rad=slope, giim_rad=mg.giim, giam_m_s2=mg.giam, reward_rad=mg.reward,
             cog_height_m=height, slip_m=slip, tilt_rad=tilt, foot=foot, knee=knee, base_contact=base_c,
+            other_contact=gc.other,
             gia_m_s2=gia, com_m=com, com_vel_m_s=com_vel, contacts_m=contacts, qpos=qpos[idx].copy()))
     return result
 

@@ -58,9 +58,14 @@ def render_snapshot(model_path: Path, qpos: np.ndarray, gravity: np.ndarray, pat
     data = mujoco.MjData(model)
     data.qpos[:] = qpos
     mujoco.mj_forward(model, data)
-    with mujoco.Renderer(model, height=height, width=width) as renderer:
-        renderer.update_scene(data, camera="kneedesign_slope_view")
-        pixels = renderer.render()
+    try:
+        with mujoco.Renderer(model, height=height, width=width) as renderer:
+            renderer.update_scene(data, camera="kneedesign_slope_view")
+            pixels = renderer.render()
+    except mujoco.FatalError:
+        # MuJoCo picks its GL backend when first imported; if that happened before MUJOCO_GL=egl was
+        # set (e.g. a window-system backend on a headless machine), render in a fresh process.
+        return _render_in_subprocess(model_path, qpos, gravity, path, width, height, distance_m)
     import matplotlib.image
 
     path = Path(path)
@@ -69,3 +74,31 @@ def render_snapshot(model_path: Path, qpos: np.ndarray, gravity: np.ndarray, pat
     matplotlib.image.imsave(tmp, pixels)
     os.replace(tmp, path)
     return path
+
+
+def _render_in_subprocess(model_path, qpos, gravity, path, width, height, distance_m) -> Path:
+    import subprocess
+    import sys
+    import tempfile
+
+    from kneedesign.errors import KneedesignError
+
+    with tempfile.TemporaryDirectory() as tmp:
+        state = Path(tmp) / "state.npz"
+        np.savez(state, qpos=np.asarray(qpos, float), gravity=np.asarray(gravity, float))
+        env = dict(os.environ, MUJOCO_GL="egl")
+        cmd = [sys.executable, "-m", "kneedesign.sim.render", str(model_path), str(state), str(path),
+               str(width), str(height), str(distance_m)]
+        proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if proc.returncode != 0:
+        last = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        raise KneedesignError(f"offscreen rendering failed (MUJOCO_GL=egl): {last}")
+    return Path(path)
+
+
+if __name__ == "__main__":
+    import sys
+
+    _model, _state, _out, _w, _h, _d = sys.argv[1:7]
+    _npz = np.load(_state)
+    render_snapshot(Path(_model), _npz["qpos"], _npz["gravity"], Path(_out), int(_w), int(_h), float(_d))
