@@ -1,0 +1,123 @@
+"""Export orchestration: build the design, derive one target's files, move the finished folder into place.
+
+Every export is written into a temporary folder beside DIR (same file system) and renamed into place only
+when it is complete, so a failure never leaves half an export. A non-empty DIR is replaced only with
+`force=True`, and never when it is the working directory, the home folder or a git checkout.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import re
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .. import __version__
+from ..errors import ParameterError
+from ..fsutil import replace_dir, temp_dir_beside, write_text
+from ..params import Design
+
+TARGETS = ("legged_gym", "isaaclab", "mjcf", "stl")
+MANIFEST = "export.json"
+_BUILD_SUBDIR = "_build"
+_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,63}$")
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    """A finished export.
+
+    Attributes:
+        target: one of TARGETS.
+        out_dir: the export folder.
+        files: every file written, relative to out_dir, sorted.
+        manifest: the content of out_dir/export.json.
+    """
+
+    target: str
+    out_dir: Path
+    files: tuple[str, ...]
+    manifest: dict = field(repr=False)
+
+
+def check_robot_name(name: str) -> str:
+    """A robot name usable as a file, folder, Python and URDF name; else ParameterError."""
+    if not _NAME_RE.match(name):
+        raise ParameterError(f"--name {name!r} is not valid: a letter, then letters, digits or '_' (at most 64)")
+    return name
+
+
+def check_out_dir(out: Path, force: bool) -> None:
+    """Refuse a DIR that is a file, a non-empty folder (without force) or a folder never to replace."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"--out {out}: exists and is not a folder")
+    if not out.is_dir() or not any(out.iterdir()):
+        return
+    if not force:
+        raise ParameterError(f"--out {out}: folder is not empty (use --force to replace it)")
+    res = out.resolve()
+    if res in (Path.cwd().resolve(), Path.home().resolve(), Path(res.anchor)) or (res / ".git").exists():
+        raise ParameterError(f"--out {out}: refusing to replace the working directory, home or a git "
+                             "checkout; export into a new folder and copy from there")
+
+
+def export_design(d: Design, target: str, out_dir: Path, force: bool = False, name: str | None = None,
+                  progress: bool = False) -> ExportResult:
+    """Build `d` and write the `target` export into `out_dir` (atomically).
+
+    Args:
+        d: the design.
+        target: "legged_gym", "isaaclab", "mjcf" or "stl".
+        out_dir: export folder; must be absent or empty unless `force`.
+        force: replace a non-empty out_dir as a whole.
+        name: robot name in the export (default `d.robot_name`).
+        progress: show the build's progress bar.
+    """
+    from ..build import build_design
+
+    if target not in TARGETS:
+        raise ParameterError(f"--target {target!r} is not valid: one of {', '.join(TARGETS)}")
+    name = check_robot_name(name or d.robot_name)
+    out = Path(out_dir)
+    check_out_dir(out, force)
+    writer = importlib.import_module(f"{__package__}.{target}")
+    if hasattr(writer, "check"):
+        writer.check(d)  # refuse before building
+    staging = temp_dir_beside(out)
+    try:
+        build = build_design(d, staging / _BUILD_SUBDIR, progress=progress, render=False)
+        info = writer.write(build, d, staging, name)
+        shutil.rmtree(staging / _BUILD_SUBDIR)
+        files = sorted(p.relative_to(staging).as_posix() for p in staging.rglob("*") if p.is_file())
+        manifest = {
+            "target": target,
+            "robot": name,
+            "design_hash": d.hash,
+            "preset": d.preset,
+            "kneedesign_version": __version__,
+            "params": d.as_dict(),
+            "files": files,
+            **info,
+        }
+        write_text(staging / MANIFEST, json.dumps(manifest, indent=2) + "\n")
+        replace_dir(staging, out)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return ExportResult(target, out, tuple(sorted(files + [MANIFEST])), manifest)
+
+
+def camel(name: str) -> str:
+    """anymal_c_knee -> AnymalCKnee (class names in the generated Python snippets)."""
+    return "".join(p[:1].upper() + p[1:] for p in name.split("_") if p)
+
+
+def crawl_or_stand(design_json: dict) -> tuple[str, dict]:
+    """The crawl pose of the build (design.json), or the stand pose when the design has none."""
+    poses = design_json["poses"]
+    if poses.get("crawl"):
+        return "crawl", poses["crawl"]
+    return "stand", poses["stand"]
