@@ -203,3 +203,17 @@ def test_rom_cli_strict_exit_codes(tmp_path):
     assert good.returncode == 0, good.stderr
     wrong = _run("rom", "--step-deg", "0")
     assert wrong.returncode == 2 and wrong.stderr.count("\n") == 1
+
+
+def test_build_strict_exit_codes_follow_full_rom(tmp_path):
+    import json
+
+    bad = _run("build", "--tilt", "0", "--strict", "--no-render", "--quiet", "--out", str(tmp_path / "t0"))
+    assert bad.returncode == 3, bad.stderr
+    assert "check failed: kfe_full_rom" in bad.stderr
+    rep = json.loads((tmp_path / "t0" / "design.json").read_text())["clearance"]
+    assert rep["full_rom"] is False
+    good = _run("build", "--tilt", "7", "--strict", "--no-render", "--quiet", "--out", str(tmp_path / "t7"))
+    assert good.returncode == 0, good.stderr
+    rep = json.loads((tmp_path / "t7" / "design.json").read_text())["clearance"]
+    assert rep["full_rom"] is True and rep["kfe_free_range_rad"][0] <= rep["kfe_required_range_rad"][0]
