@@ -94,6 +94,9 @@ def test_randomisation_is_seeded_and_in_range(build):
     assert mu.min() >= 0.3 and mu.max() <= 1.25 and np.abs(dm).max() <= 5.0 and mu.std() > 0.1
     assert all(len(c.joint_noise_rad) == 12 and c.push is not None for c in a)
     assert all(math.hypot(*c.push.force_n[:2]) == pytest.approx(40.0) for c in a)
+    # Cases serialise to JSON (for a study's records) and stay hashable (for caching by case).
+    assert json.loads(json.dumps(a[0].as_dict()))["posture"]["name"] == "crawl"
+    assert len({hash(c) for c in a}) == 16
 
 
 def test_cli_simulate_prints_metrics_and_writes_figures(build, tmp_path, capsys):

@@ -170,6 +170,8 @@ def cmd_tilt_table(args) -> int:
         else:
             print(f"{args.posture}: {result.failure_mode} at {math.degrees(result.failure_slope_rad):.1f} deg "
                   f"(mu {args.friction:g}, heading {args.heading:g} deg)")
+        if result.base_contact:
+            print(f"{args.posture}: the base or a drive touched the ground before the failure")
     if result.status != "ok":
         sys.stderr.write(f"simulation {result.status}: {result.reason}\n")
         return 1

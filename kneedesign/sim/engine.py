@@ -150,6 +150,17 @@ class Case:
             if not ok:
                 raise ParameterError(f"Case.{name}={value}: valid range {rng}")
 
+    def as_dict(self) -> dict:
+        """JSON-ready description (SI; the posture as its name, joint angles and base height)."""
+        out = {k: getattr(self, k) for k in ("name", "slope_rad", "heading_rad", "friction", "base_mass_delta_kg",
+                                              "tilt_rate_rad_s", "settle_s", "hold_kp_nm_rad", "seed")}
+        out["posture"] = None if self.posture is None else {
+            "name": self.posture.name, "q_rad": dict(self.posture.q_rad), "base_height_m": self.posture.base_height_m}
+        out["joint_noise_rad"] = dict(self.joint_noise_rad)
+        out["push"] = None if self.push is None else {
+            "force_n": list(self.push.force_n), "start_s": self.push.start_s, "duration_s": self.push.duration_s}
+        return out
+
     def slope_at(self, t_s: np.ndarray) -> np.ndarray:
         """Slope angle [rad] at times ``t_s``."""
         t_s = np.asarray(t_s, float)
