@@ -18,7 +18,7 @@ from typing import Mapping
 
 import numpy as np
 
-from kneedesign.clearance.robot import LEGS, RobotScene, fold_sign, knee_bodies
+from kneedesign.clearance.robot import LEGS, RobotScene, fold_sign, knee_bodies, wrap_pi
 from kneedesign.clearance.sweep import Clearance, FreeRange, Pair, RevoluteSweep, Tolerances
 
 #: Default required KFE range [deg], front-leg convention: the full fold both ways. The stock ANYmal C
@@ -113,8 +113,9 @@ def _joint_check(sweep: RevoluteSweep, q0: float, lo_req: float | None, hi_req: 
     """Free range about q0 within one turn, mounting pairs, and the minimum clearance.
 
     The minimum clearance covers [lo_req, hi_req] when given (0 and the limiting pair when that
-    range is not free), else the nominal angle only.
+    range is not free), else the nominal angle only. q0 is wrapped into [-pi, pi] (same pose).
     """
+    q0 = wrap_pi(q0)
     mounting, colliding = sweep.split_contacts(q0)
     rng: FreeRange = sweep.free_range(q0, *SWEEP_LIMITS_RAD, exclude=mounting)
     if lo_req is None:
@@ -277,7 +278,7 @@ def report_of(an: Analysis) -> dict:
     else:
         hc = _combine(an.hfe)
         hfe.update({
-            "nominal_rad": float(an.crawl.q["LF_HFE"]),
+            "nominal_rad": wrap_pi(float(an.crawl.q["LF_HFE"])),
             "free_range_rad": hc["range"],
             "limited_by": hc["limited_by"],
             "clearance_at_nominal_m": float(hc["clearance"].distance_m),
@@ -288,14 +289,14 @@ def report_of(an: Analysis) -> dict:
         })
     pose_checks = {"stand": _pose_check(an.scene, an.stand.q, mounting),
                    "crawl": _pose_check(an.scene, an.crawl.q, mounting) if an.crawl is not None else None}
-    covers = {"stand": bool(req_lo <= float(an.stand.q["LF_KFE"]) <= req_hi),
-              "crawl": None if an.crawl is None else bool(req_lo <= float(an.crawl.q["LF_KFE"]) <= req_hi)}
+    poses_q = {"stand": wrap_pi(float(an.stand.q["LF_KFE"])),
+               "crawl": None if an.crawl is None else wrap_pi(float(an.crawl.q["LF_KFE"]))}
+    covers = {k: None if v is None else bool(req_lo <= v <= req_hi) for k, v in poses_q.items()}
     clr = comb["clearance"]
     return {
-        "kfe_nominal_rad": float(an.stand.q["LF_KFE"]),
+        "kfe_nominal_rad": poses_q["stand"],
         "kfe_required_range_rad": [req_lo, req_hi],
-        "kfe_poses_rad": {"stand": float(an.stand.q["LF_KFE"]),
-                          "crawl": None if an.crawl is None else float(an.crawl.q["LF_KFE"])},
+        "kfe_poses_rad": poses_q,
         "kfe_free_range_rad": free,
         "kfe_free_range_limited_by": comb["limited_by"],
         "min_clearance_m": float(clr.distance_m),
