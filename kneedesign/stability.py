@@ -154,7 +154,7 @@ def margins(contacts, com, gia) -> Margins:
 
     This is the reference implementation: it finds hull edges by their definition (every other point
     lies strictly left of the directed edge, or on the segment), while :func:`margins_batch` gift-wraps
-    from every vertex at once, so the two cross-check each other.
+    (vectorised over sets, walking the hull from its leftmost point), so the two cross-check each other.
     """
     contacts = np.asarray(contacts, dtype=float).reshape(-1, 3)
     com = _check("com", com, (3,), 1)
@@ -246,10 +246,10 @@ def _margins_chunk(contacts: np.ndarray, valid: np.ndarray, com: np.ndarray, gia
     pts, xy = both[..., :3], both[..., 3:]
     n = pts.shape[1]
 
-    # Gift wrapping from every point at once. Directions p_j - p_i are ordered by a pseudo-angle
-    # measured from the direction p_i -> centroid (inside the cone of a hull vertex). The candidate
-    # successor s of i is the most clockwise point (ties: the farthest, so points on an edge are
-    # skipped); i is a hull vertex iff every other point lies strictly left of i -> s or on [i, s].
+    # Gift wrapping, vectorised. For every point i the candidate CCW successor is the most clockwise
+    # other point, ordered by a pseudo-angle measured from the direction p_i -> centroid (inside the
+    # cone of a hull vertex); ties within COLLINEAR_SIN go to the farthest point, so points on an
+    # edge are skipped. The hull is then walked from its leftmost point along the successors.
     x, y = xy[..., 0], xy[..., 1]
     n_keep = keep.sum(axis=1)
     cx = np.where(keep, x, 0.0).sum(axis=1) / np.maximum(n_keep, 1)
@@ -259,16 +259,21 @@ def _margins_chunk(contacts: np.ndarray, valid: np.ndarray, com: np.ndarray, gia
     dy = y[:, None, :] - y[:, :, None]
     other = keep[:, None, :] & ~np.eye(n, dtype=bool)[None]
     pseudo = np.where(other, _pseudo_angle(rx * dx + ry * dy, rx * dy - ry * dx), np.inf)
-    j_lo = np.argmin(pseudo, axis=2)[..., None]
-    lo_x, lo_y = np.take_along_axis(dx, j_lo, axis=2), np.take_along_axis(dy, j_lo, axis=2)
-    dist2 = dx * dx + dy * dy
-    lo2 = np.take_along_axis(dist2, j_lo, axis=2)
-    cross = lo_x * dy - lo_y * dx
-    straight = cross * cross <= COLLINEAR_SIN**2 * lo2 * dist2
-    ahead = lo_x * dx + lo_y * dy > 0.0
-    tied = other & straight & ahead
-    succ = np.argmax(np.where(tied, dist2, -1.0), axis=2)  # (T, N)
-    vertex = keep & np.all(~other | (cross > 0.0) & ~straight | tied, axis=2)
+    lo = pseudo.min(axis=2, keepdims=True)
+    tied = pseudo <= lo + COLLINEAR_SIN
+    succ = np.argmax(np.where(tied, dx * dx + dy * dy, -1.0), axis=2)  # (T, N)
+
+    rows = np.arange(len(pts))
+    start = np.lexsort((np.where(keep, y, np.inf), np.where(keep, x, np.inf)), axis=1)[:, 0]
+    vertex = np.zeros(keep.shape, dtype=bool)
+    cur = start.copy()
+    walking = n_keep >= 2
+    for _ in range(n):
+        vertex[rows[walking], cur[walking]] = True
+        cur = succ[rows, cur]
+        walking &= cur != start
+        if not walking.any():
+            break
 
     pb = np.take_along_axis(pts, succ[..., None], axis=1)
     angle, accel = _face_terms(pts, pb, com[:, None, :], gia[:, None, :])

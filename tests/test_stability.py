@@ -181,7 +181,7 @@ def random_sets(rng, count):
 
 def test_batched_equals_per_sample():
     rng = np.random.default_rng(42)
-    sets, coms, gias = random_sets(rng, 600)
+    sets, coms, gias = random_sets(rng, 2000)
     padded = pad_contacts(sets, n_max=12)
     # Scatter the padding among the rows: order of rows must not matter.
     for t in range(len(padded)):
