@@ -94,32 +94,41 @@ def test_knee_wheels_collide_as_spheres_that_cover_the_tread(exports, design):
         assert np.all(np.abs(c[:, 1]) + r <= w / 2 + 1e-9)     # within the tread width
 
 
-def test_urdf_readers_agree_on_masses_and_feet(exports, build):
-    """yourdfpy and pinocchio read the exported URDF like the build's own model reads the build's URDF."""
+def test_urdf_readers_agree_on_masses_and_feet(exports, build, design):
+    """yourdfpy and pinocchio read the exported URDF; masses and feet agree with the build's own model."""
     import pinocchio as pin
     import yourdfpy
 
     path = lg_urdf(exports)
-    build_urdf = (build.out_dir / build.design_json["files"]["urdf"]).read_text()
-    ref = RobotModel(build_urdf)
+    build_urdf = build.out_dir / build.design_json["files"]["urdf"]
+    ref = RobotModel(build_urdf.read_text())
     total = build.design_json["mass"]["total_kg"]
-    # yourdfpy: per-link masses and the total
+    # link masses: the build's, except that the foot module moved from the shank to the FOOT link
+    expect = {name: link.mass_kg for name, link in ref.links.items()}
+    for leg in LEGS:
+        expect[f"{leg}_SHANK"] -= design.foot_mass_kg
+        expect[f"{leg}_FOOT"] += design.foot_mass_kg
     y = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=True)
     y_mass = {lk.name: (lk.inertial.mass if lk.inertial is not None else 0.0) for lk in y.robot.links}
-    assert set(y_mass) == set(ref.links)
-    for name, link in ref.links.items():
-        assert y_mass[name] == pytest.approx(link.mass_kg, abs=1e-12), name
+    assert y_mass.keys() == expect.keys()
+    for name, m_kg in expect.items():
+        assert y_mass[name] == pytest.approx(m_kg, abs=1e-12), name
+    assert min(y_mass.values()) > 0  # no massless link for PhysX to fill in
     assert sum(y_mass.values()) == pytest.approx(total, abs=1e-9)
-    # pinocchio (free-flyer root): each joint body carries its link plus the fixed-joint links below it
+    # pinocchio (free-flyer root) merges fixed-joint links into the joint bodies: each lower leg must be the
+    # same rigid body as in the build (mass, CoM, inertia), whichever link holds the foot
     m = pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
+    m_ref = pin.buildModelFromUrdf(str(build_urdf), pin.JointModelFreeFlyer())
     assert sum(i.mass for i in m.inertias) == pytest.approx(total, abs=1e-9)
+    for jn in JOINT_NAMES:
+        a, b = m.inertias[m.getJointId(jn)], m_ref.inertias[m_ref.getJointId(jn)]
+        assert a.mass == pytest.approx(b.mass, abs=1e-12), jn
+        assert np.abs(a.lever - b.lever).max() < 1e-9 and np.abs(a.inertia - b.inertia).max() < 1e-9, jn
     for leg in LEGS:
-        for jn, links in (("HAA", ["HIP"]), ("HFE", ["THIGH"]), ("KFE", ["SHANK", "KNEE_WHEEL", "FOOT"])):
-            expect = sum(ref.links[f"{leg}_{ln}"].mass_kg for ln in links)
-            assert m.inertias[m.getJointId(f"{leg}_{jn}")].mass == pytest.approx(expect, abs=1e-12)
+        kfe = m.inertias[m.getJointId(f"{leg}_KFE")].mass
+        assert kfe == pytest.approx(sum(y_mass[f"{leg}_{n}"] for n in ("SHANK", "KNEE_WHEEL", "FOOT")), abs=1e-12)
     data = m.createData()
-    q0 = pin.neutral(m)  # base at the origin, identity orientation, joints at 0
-    pin.framesForwardKinematics(m, data, q0)
+    pin.framesForwardKinematics(m, data, pin.neutral(m))  # base at the origin, joints at 0
     frames = ref.fk({})
     for leg in LEGS:
         p_ref = frames[f"{leg}_FOOT"][:3, 3]
@@ -387,3 +396,27 @@ def test_manifest_names_the_design(exports, design):
         assert set(man["files"]) | {"export.json"} == set(res.files)
         assert all((res.out_dir / f).is_file() for f in res.files)
         assert math.isclose(man["params"]["shin_tilt_deg"], design.shin_tilt_deg)
+
+
+def test_stock_robot_exports_with_a_custom_name(tmp_path, _private_cache):
+    """knee = false: feet only, no knee wheels; the robot name carries through file names and models."""
+    import mujoco
+
+    from kneedesign.errors import GeometryError
+    from kneedesign.export.common import export_design
+
+    d = load_design("stock")
+    lg = export_design(d, "legged_gym", tmp_path / "lg", name="anymal_stock")
+    urdf = urdf_root(lg.out_dir / "resources/robots/anymal_stock/urdf/anymal_stock.urdf")
+    assert urdf.get("name") == "anymal_stock"
+    bodies = _isaac_gym_bodies(urdf)
+    ns = _load_legged_gym_config(lg.out_dir / "anymal_stock_config.py")
+    assert len([b for b in bodies if ns["AnymalStockCfg"].asset.foot_name in b]) == 4
+    assert not [b for b in bodies if ns["KNEE_NAME"] in b]
+    mj = export_design(d, "mjcf", tmp_path / "mj", name="anymal_stock")
+    m = mujoco.MjModel.from_xml_path(str(mj.out_dir / "anymal_stock/scene_mjx.xml"))
+    colliding = {m.geom(g).name for g in range(m.ngeom) if m.geom_contype[g] or m.geom_conaffinity[g]}
+    assert colliding == {"floor"} | {f"{leg}_{p}" for leg in LEGS for p in ("foot", "shank_top")}
+    with pytest.raises(GeometryError, match="no parts to print"):
+        export_design(d, "stl", tmp_path / "stl")
+    assert not (tmp_path / "stl").exists()

@@ -20,7 +20,7 @@ from ..describe.model import JOINT_NAMES
 from ..fsutil import write_text
 from ..params import Design
 from .common import crawl_or_stand
-from .urdf import TrainingUrdf, copy_meshes, training_urdf
+from .urdf import TrainingUrdf, copy_meshes, foot_mass_props, training_urdf
 
 FOOT_BODY_REGEX = ".*_FOOT"
 KNEE_BODY_REGEX = ".*_KNEE_WHEEL"
@@ -28,13 +28,13 @@ KNEE_BODY_REGEX = ".*_KNEE_WHEEL"
 PENALISED_BODY_REGEX = "base|.*_HIP|.*_THIGH"
 #: legged_gym's ANYmal C PD gains [N m/rad, N m s/rad]; effort and velocity limits of the URDF
 STIFFNESS, DAMPING, EFFORT_LIMIT_NM, VELOCITY_LIMIT_RAD_S = 80.0, 2.0, 80.0, 7.5
-#: density for links without an inertial (the FOOT frames) [kg/m^3]: tiny but positive for PhysX
+#: density for links without an inertial [kg/m^3] (only the stock robot's FOOT links): tiny but positive for PhysX
 LINK_DENSITY_KG_M3 = 1.0e-3
 
 
 def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
     src_urdf = build.out_dir / build.design_json["files"]["urdf"]
-    tu = training_urdf(src_urdf.read_text(), d, name)
+    tu = training_urdf(src_urdf.read_text(), d, name, foot_mass_props(build.design_json))
     urdf_rel = f"{name}/urdf/{name}.urdf"
     write_text(dst / urdf_rel, tu.text)
     copy_meshes(tu.mesh_files, src_urdf.parent, (dst / urdf_rel).parent)
@@ -95,7 +95,7 @@ def _urdf_file_cfg():
         merge_fixed_joints=False,
         self_collision=False,
         activate_contact_sensors=True,
-        # the FOOT links have no inertial: a tiny density keeps their mass negligible (the foot mass is in the shank)
+        # only for links without an inertial (none with the knee; the stock robot's FOOT links): negligible mass
         link_density={LINK_DENSITY_KG_M3!r},
         joint_drive=sim_utils.UrdfConverterCfg.JointDriveCfg(
             drive_type="force",

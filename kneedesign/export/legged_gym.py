@@ -22,7 +22,7 @@ from ..describe.model import JOINT_NAMES, LEGS
 from ..fsutil import write_text
 from ..params import Design
 from .common import camel, crawl_or_stand
-from .urdf import TrainingUrdf, copy_meshes, training_urdf
+from .urdf import TrainingUrdf, copy_meshes, foot_mass_props, training_urdf
 
 FOOT_NAME = "FOOT"
 KNEE_NAME = "KNEE_WHEEL"
@@ -43,7 +43,7 @@ def robot_paths(name: str) -> tuple[str, str]:
 def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
     urdf_rel, _ = robot_paths(name)
     src_urdf = build.out_dir / build.design_json["files"]["urdf"]
-    tu = training_urdf(src_urdf.read_text(), d, name)
+    tu = training_urdf(src_urdf.read_text(), d, name, foot_mass_props(build.design_json))
     write_text(dst / urdf_rel, tu.text)
     copy_meshes(tu.mesh_files, src_urdf.parent, (dst / urdf_rel).parent)
     pose_name, pose = crawl_or_stand(build.design_json)
@@ -143,6 +143,10 @@ class {cls}CfgPPO(LeggedRobotCfgPPO):
 
 def readme_text(name: str, d: Design, tu: TrainingUrdf, pose_name: str) -> str:
     urdf_rel, mesh_rel = robot_paths(name)
+    foot_line = (f"the foot module ({d.foot_mass_kg * 1000:g} g) sits on `<LEG>_FOOT` as in ANYbotics' URDF (the "
+                 "build lumps it into the shank; each leg's mass, CoM and inertia are unchanged)." if d.knee else
+                 "`<LEG>_FOOT` has no inertial (the stock foot is lumped into the shank); Isaac Gym gives it "
+                 "`asset.density` (0.001 kg/m^3), a negligible mass.")
     knee = (f"- Knee wheels: links `<LEG>_{KNEE_NAME}` on fixed joints with `dont_collapse=\"true\"`, colliding as "
             f"{tu.spheres.note}.\n") if d.knee else "- Stock ANYmal C: no knee wheels.\n"
     return f"""# {name} for legged_gym (Isaac Gym)
@@ -162,6 +166,6 @@ Exported by kneedesign {__version__} from design `{d.hash[:8]}` (preset `{d.pres
 - Feet: links `<LEG>_FOOT` (`foot_name = "{FOOT_NAME}"`), spheres r = {d.foot_radius_m * 1000:.0f} mm.
 {knee}- Penalised contacts (substring match): {", ".join(f"`{s}`" for s in PENALIZE_CONTACTS_ON)} = base and drives (HFE
   drive on `<LEG>_HIP`, KFE drive on `<LEG>_THIGH`); termination on `base`.
-- Default joint angles: the design's {pose_name} pose. Links without an inertial (`<LEG>_FOOT`) get Isaac
-  Gym's `asset.density` (0.001 kg/m^3): their mass is negligible and the foot mass stays in the shank.
+- Default joint angles: the design's {pose_name} pose.
+- Masses: {foot_line}
 """

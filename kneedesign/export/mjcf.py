@@ -106,14 +106,18 @@ def mjx_variant(root: ET.Element, d: Design, spheres: SphereSet | None, name: st
     knee_bodies = {knee_body(d, leg): leg for leg in LEGS}
     for body in mjx.iter("body"):
         bname = body.get("name")
-        for g in list(body.findall("geom")):
-            if not _is_collision(g) or g.get("class") == "foot":
-                continue
-            if not d.knee and bname in knee_bodies and g.get("name", "").endswith("_shank_top"):
-                g.set("class", "knee")  # the stock knee contact: the top of the shank
+        for g in body.findall("geom"):
+            if _is_collision(g):  # contact filtering comes from the classes only
+                g.attrib.pop("contype", None)
+                g.attrib.pop("conaffinity", None)
+        cols = [g for g in body.findall("geom") if _is_collision(g) and g.get("class") != "foot"]
+        build_spheres = d.knee and bname in knee_bodies and cols and all(g.get("type") == "sphere" for g in cols)
+        for g in cols:
+            if build_spheres or (not d.knee and bname in knee_bodies and g.get("name", "").endswith("_shank_top")):
+                g.set("class", "knee")  # the build's knee spheres, or the stock knee contact (shank top)
                 continue
             body.remove(g)
-        if d.knee and bname in knee_bodies:
+        if d.knee and bname in knee_bodies and not build_spheres:
             leg = knee_bodies[bname]
             for k, (c, r) in enumerate(zip(spheres.for_leg(leg[0] == "L"), spheres.radii_m)):
                 ET.SubElement(body, "geom", {"name": f"{leg}_knee_wheel_{k:02d}", "class": "knee", "type": "sphere",

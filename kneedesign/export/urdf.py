@@ -5,7 +5,10 @@ guarantees (anchors.md, "Consumers of our exports"):
 - mesh paths relative to the URDF (`../meshes/<part>.stl`), never `package://`;
 - feet and knee wheels on fixed joints with `dont_collapse="true"` (legged_gym collapses the rest);
 - knee-wheel links collide as spheres only, and their names hold no `SHANK` or `THIGH` (legged_gym
-  matches contact bodies by substring).
+  matches contact bodies by substring);
+- no massless link: the build lumps the foot into the shank's inertial and leaves `<LEG>_FOOT` without
+  one, which PhysX (Isaac Gym, Isaac Lab) fills from a default density. The foot's share moves to the
+  FOOT link, as in ANYbotics' URDF; each leg's total mass, CoM and inertia stay exactly the same.
 """
 
 from __future__ import annotations
@@ -14,8 +17,11 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from ..describe.model import LEGS
 from ..errors import GeometryError
+from ..geometry.mesh import MassProps, combine, transformed
 from ..params import Design
 from .spheres import SphereSet, from_urdf_link, tread_rings
 
@@ -62,10 +68,71 @@ def knee_spheres(root: ET.Element, d: Design) -> SphereSet | None:
     return from_urdf_link(lf) or tread_rings(d)
 
 
-def training_urdf(urdf_text: str, d: Design, robot_name: str) -> TrainingUrdf:
-    """Check and adapt the build's URDF for Isaac Gym / Isaac Lab; raise GeometryError on a bad model."""
+def read_inertial(link: ET.Element) -> MassProps | None:
+    """Mass properties of a URDF link in its frame (None without an inertial); origin rpy must be zero."""
+    el = link.find("inertial")
+    if el is None:
+        return None
+    o = el.find("origin")
+    if o is not None and any(float(v) != 0 for v in o.get("rpy", "0 0 0").split()):
+        raise GeometryError(f"link {link.get('name')}: rotated inertial origins are not supported")
+    c = [float(v) for v in (o.get("xyz", "0 0 0") if o is not None else "0 0 0").split()]
+    i = {k: float(v) for k, v in el.find("inertia").attrib.items()}
+    I = np.array([[i["ixx"], i["ixy"], i["ixz"]], [i["ixy"], i["iyy"], i["iyz"]], [i["ixz"], i["iyz"], i["izz"]]])
+    return MassProps(float(el.find("mass").get("value")), np.array(c), I)
+
+
+def write_inertial(link: ET.Element, mp: MassProps) -> None:
+    """Replace (or add, as the first child) the link's inertial."""
+    old = link.find("inertial")
+    if old is not None:
+        link.remove(old)
+    el = ET.Element("inertial")
+    ET.SubElement(el, "origin", xyz=_fmt(mp.com_m), rpy="0 0 0")
+    ET.SubElement(el, "mass", value=f"{mp.mass_kg:.12g}")
+    I = mp.inertia_kgm2
+    ET.SubElement(el, "inertia", {k: f"{I[a, b]:.12g}" for k, (a, b) in
+                                  {"ixx": (0, 0), "ixy": (0, 1), "ixz": (0, 2), "iyy": (1, 1), "iyz": (1, 2),
+                                   "izz": (2, 2)}.items()})
+    link.insert(0, el)
+
+
+def move_foot_mass(root: ET.Element, foot: MassProps) -> None:
+    """Move the foot's mass properties (left-leg shank frame) from each SHANK inertial to its FOOT link."""
+    links = {el.get("name"): el for el in root.findall("link")}
+    origins = {j.find("child").get("link"): j.find("origin") for j in root.findall("joint")}
+    for leg in LEGS:
+        sy = 1.0 if leg[0] == "L" else -1.0
+        f = transformed(foot, np.diag([sy, sy, 1.0]), np.zeros(3))  # right legs: the parts turned about z
+        shank, foot_link = links[f"{leg}_SHANK"], links[f"{leg}_FOOT"]
+        if read_inertial(foot_link) is not None:
+            continue  # the build already gives the foot its own inertial
+        o = origins[f"{leg}_FOOT"]
+        if any(float(v) != 0 for v in o.get("rpy", "0 0 0").split()):
+            raise GeometryError(f"{leg}_FOOT_FIXED is rotated: cannot move the foot inertial")
+        p = np.array([float(v) for v in o.get("xyz").split()])
+        # the shank without the foot: lumping with a negative mass undoes the build's lumping exactly
+        rest = combine([read_inertial(shank), MassProps(-f.mass_kg, f.com_m, -f.inertia_kgm2)])
+        if rest.mass_kg <= 0 or np.linalg.eigvalsh(rest.inertia_kgm2).min() <= 0:
+            raise GeometryError(f"{leg}_SHANK: its inertial does not contain the foot's")
+        write_inertial(shank, rest)
+        write_inertial(foot_link, MassProps(f.mass_kg, f.com_m - p, f.inertia_kgm2))
+
+
+def training_urdf(urdf_text: str, d: Design, robot_name: str, foot: MassProps | None = None) -> TrainingUrdf:
+    """Check and adapt the build's URDF for Isaac Gym / Isaac Lab; raise GeometryError on a bad model.
+
+    Args:
+        urdf_text: the build's URDF.
+        d: the design.
+        robot_name: name of the robot in the URDF.
+        foot: the foot's mass properties in the shank frame of a left leg (design.json mass.parts.foot),
+            to move them from the shank to the FOOT link; None keeps the build's inertials.
+    """
     root = ET.fromstring(urdf_text)
     root.set("name", robot_name)
+    if foot is not None:
+        move_foot_mass(root, foot)
     spheres = knee_spheres(root, d)
     links = {el.get("name"): el for el in root.findall("link")}
     if spheres is not None:
@@ -98,6 +165,14 @@ def training_urdf(urdf_text: str, d: Design, robot_name: str) -> TrainingUrdf:
     ET.indent(root, space="  ")
     text = '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
     return TrainingUrdf(text, tuple(sorted(set(meshes))), spheres, tuple(links))
+
+
+def foot_mass_props(design_json: dict) -> MassProps | None:
+    """The foot part's mass properties from design.json (shank frame, left leg), None for the stock robot."""
+    f = design_json["mass"]["parts"].get("foot")
+    if f is None:
+        return None
+    return MassProps(f["mass_kg"], np.array(f["com_m"], float), np.array(f["inertia_kgm2"], float))
 
 
 def copy_meshes(mesh_files, src_urdf_dir: Path, dst_urdf_dir: Path) -> list[Path]:
