@@ -34,6 +34,16 @@ body. The cost of scoring falls in proportion to ``sample_hz``. The GIA is
 
 which holds because gravity, the push and the ground are the only external forces; a test checks
 it against the finite-differenced CoM velocity. Margins come from :mod:`kneedesign.stability`.
+
+Metrics (over the samples with t >= ``Case.settle_s``): ``cog_height_m`` mean CoM height above the
+floor plane; ``giim_min_rad``, ``giim_mean_rad``, ``giim_p5_rad``, ``giam_min`` [m/s^2],
+``reward_mean`` [rad]; ``base_contact`` the base or a drive touched the floor in any sample;
+``tumbled`` the base z axis tilted more than 60 deg from the floor normal at any recorded step;
+``slip_m`` the largest in-plane CoM displacement from its position at ``settle_s`` (this includes
+the posture leaning under a compliant hold, not only sliding feet). Tilt-table cases are scored up
+to their failure, and a divergence after the failure does not void it (it goes into ``reason``).
+By default (``no_creep``) every case model uses elliptic friction cones with impratio 100:
+MuJoCo's default soft pyramidal friction lets loaded contacts creep, which reads as sliding.
 """
 
 from __future__ import annotations
@@ -50,7 +60,7 @@ import mujoco.rollout
 import numpy as np
 
 from kneedesign.errors import InputFileError, ParameterError
-from kneedesign.sim.contacts import LEGS, ContactArrays, GeomClasses, classify_geoms, ground_contacts
+from kneedesign.sim.contacts import ContactArrays, GeomClasses, classify_geoms, ground_contacts
 from kneedesign.stability import margins_batch
 
 G_M_S2 = 9.81
@@ -586,4 +596,4 @@ def _tilt_failure(scored, giim, slip, speed, tilt, slope, dt_sample):
     return "slide", float(slope[slide_at[1]]), slide_at[0]
 
 
-__all__ = ["Case", "CaseResult", "Posture", "Push", "Trace", "gravity_vector", "load_model", "run_cases", "LEGS"]
+__all__ = ["Case", "CaseResult", "Posture", "Push", "Trace", "gravity_vector", "load_model", "run_cases"]
