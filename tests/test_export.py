@@ -269,11 +269,27 @@ def test_mjcf_compiles_from_any_cwd_with_the_urdf_mass(exports, tmp_path, monkey
     assert sorted(p.name for p in (folder / "assets").iterdir()) == sorted(files)
 
 
+def test_mjcf_is_the_builds_model_physically(exports, build):
+    """The XML edits (assets, sites, sensors, position tags) change no mass, inertia, geom or actuator."""
+    import mujoco
+
+    a = mujoco.MjModel.from_xml_path(str(exports["mjcf"].out_dir / NAME / f"{NAME}.xml"))
+    b = mujoco.MjModel.from_xml_path(str(build.out_dir / build.design_json["files"]["mjcf"]))
+    for field in ("body_mass", "body_inertia", "body_ipos", "body_iquat", "body_pos", "body_quat", "geom_type",
+                  "geom_size", "geom_pos", "geom_quat", "geom_contype", "geom_conaffinity", "geom_friction",
+                  "key_qpos", "key_ctrl", "jnt_range", "actuator_gainprm", "actuator_biasprm",
+                  "actuator_biastype", "actuator_gaintype", "actuator_forcerange", "actuator_trnid", "opt.timestep"):
+        x, y = (getattr(getattr(m, field.split(".")[0]), field.split(".")[1]) if "." in field else getattr(m, field)
+                for m in (a, b))
+        assert np.array_equal(x, y), field
+
+
 def test_mjcf_is_menagerie_style_with_playground_sensors(exports):
     import mujoco
 
     folder = exports["mjcf"].out_dir / NAME
     root = ET.parse(folder / f"{NAME}.xml").getroot()
+    assert [e.tag for e in root.find("actuator")] == ["position"] * 12
     vis = root.find(".//default[@class='visual']/geom").attrib
     assert (vis["group"], vis["contype"], vis["conaffinity"]) == ("2", "0", "0")
     assert root.find(".//default[@class='collision']/geom").get("group") == "3"

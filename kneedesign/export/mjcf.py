@@ -90,6 +90,29 @@ def add_sensors(root: ET.Element, d: Design) -> None:
                           objname=f"{leg}_{part}")
 
 
+def position_actuators(root: ET.Element) -> int:
+    """Rewrite the build's affine `general` servos as Menagerie-style `position` actuators; returns the count.
+
+    `general` with gainprm="kp" and biasprm="0 -kp -kv" is what `position kp kv` compiles to.
+    """
+    act = root.find("actuator")
+    n = 0
+    for i, g in enumerate(list(act) if act is not None else []):
+        if g.tag != "general" or g.get("biastype") != "affine":
+            continue
+        gain = [float(v) for v in g.get("gainprm", "1").split()]
+        bias = [float(v) for v in g.get("biasprm", "0 0 0").split()] + [0.0, 0.0, 0.0]
+        if len(gain) != 1 or bias[0] != 0 or bias[1] != -gain[0] or any(bias[3:]):
+            continue
+        attrs = {k: v for k, v in g.attrib.items() if k not in ("gainprm", "biasprm", "biastype", "gaintype",
+                                                                   "dyntype", "input")}
+        attrs.update(kp=f"{gain[0]:.12g}", kv=f"{-bias[2]:.12g}")
+        act.remove(g)
+        act.insert(i, ET.Element("position", attrs))
+        n += 1
+    return n
+
+
 def _is_collision(g: ET.Element) -> bool:
     return g.get("class") != "visual" and not (g.get("contype") == "0" and g.get("conaffinity") == "0")
 
@@ -169,6 +192,7 @@ def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
             raise GeometryError(f"mesh {f} referenced by the build's MJCF is missing")
         shutil.copyfile(src_meshdir / f, out / "assets" / new)
         mesh.set("file", new)
+    position_actuators(root)
     add_sensors(root, d)
     spheres = knee_spheres(ET.fromstring((build.out_dir / files["urdf"]).read_text()), d)
     mjx = mjx_variant(root, d, spheres, name)
@@ -180,7 +204,15 @@ def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
     masses = check_compiles(out, build.design_json["mass"]["total_kg"])
     write_text(out / "README.md", readme_text(name, d, spheres, masses))
     return {"knee_collision_mjx": spheres.note if spheres else None,
-            "knee_collision_full": "the build's knee collision geometry", "total_mass_kg": masses}
+            "knee_collision_full": _collision_summary(root, knee_body(d, "LF")), "total_mass_kg": masses}
+
+
+def _collision_summary(root: ET.Element, body: str) -> str:
+    """E.g. "1 mesh geom (MuJoCo collides its convex hull)" for the full model's knee body."""
+    geoms = [g for g in _body(root, body).findall("geom") if _is_collision(g)]
+    kinds = sorted({g.get("type", "sphere") for g in geoms})
+    text = f"{len(geoms)} {'/'.join(kinds)} geom(s) on {body} (the build's)"
+    return text + (": MuJoCo collides each mesh as its convex hull" if "mesh" in kinds else "")
 
 
 def check_compiles(folder: Path, mass_kg: float) -> dict[str, float]:
