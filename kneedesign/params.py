@@ -95,9 +95,9 @@ class Design:
     foot_radius_m: float = _p(0.03, "m", 0.015, 0.06, "foot sphere radius (ANYmal C: 0.03)", group="shin")
     foot_mass_kg: float = _p(0.25, "kg", 0.01, 1.0, "foot module mass (ANYmal C: 0.25)", group="shin")
     # --- description and poses -------------------------------------------------------------------
-    actuator_kp: float = _p(500.0, "N m/rad", 0.0, 5000.0, "position-actuator stiffness (MJCF)",
+    actuator_kp: float = _p(2000.0, "N m/rad", 0.0, 5000.0, "position-actuator stiffness (MJCF)",
                             group="description", knee=False)
-    actuator_kv: float = _p(10.0, "N m s/rad", 0.0, 500.0, "position-actuator damping (MJCF)",
+    actuator_kv: float = _p(20.0, "N m s/rad", 0.0, 500.0, "position-actuator damping (MJCF)",
                             group="description", knee=False)
     crawl_clearance_m: float = _p(0.02, "m", 0.0, 0.20, "crawl pose: base and drives at least this high",
                                   group="description", knee=False)
