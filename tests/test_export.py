@@ -72,9 +72,15 @@ def test_feet_and_knee_wheels_are_fixed_joints_that_do_not_collapse(exports):
 
 
 def test_knee_wheels_collide_as_spheres_that_cover_the_tread(exports, design):
-    """Only spheres; the union reaches the tread radius everywhere on the mid plane within 1 mm."""
+    """Only spheres; on the mid plane the union reaches the tread radius everywhere within 1 mm.
+
+    Rings made by the export never reach beyond the tread; the decomposition stage's fitted spheres may
+    protrude by their allowance (at most 2 % of the wheel diameter).
+    """
     root = urdf_root(lg_urdf(exports))
     R, w = design.wheel_radius_m, design.wheel_width_m
+    own = exports["legged_gym"].manifest["knee_collision_source"] == "tread_rings"
+    allowance = 0.0 if own else 0.02 * 2 * R
     theta = np.linspace(0, 2 * np.pi, 3601)
     u = np.stack([np.cos(theta), np.zeros_like(theta), np.sin(theta)], axis=1)
     for leg in LEGS:
@@ -89,9 +95,11 @@ def test_knee_wheels_collide_as_spheres_that_cover_the_tread(exports, design):
         perp2 = (c ** 2).sum(1)[:, None] - cu ** 2
         reach = np.where(perp2 <= r[:, None] ** 2, cu + np.sqrt(np.maximum(r[:, None] ** 2 - perp2, 0)), -np.inf)
         outer = reach.max(axis=0)
-        assert outer.max() == pytest.approx(R, abs=1e-9)      # never beyond the tread
         assert outer.min() >= R - 1.0e-3                        # ripple at most 1 mm
-        assert np.all(np.abs(c[:, 1]) + r <= w / 2 + 1e-9)     # within the tread width
+        assert outer.max() <= R + allowance + 1e-9              # no farther out than allowed
+        if own:
+            assert outer.max() == pytest.approx(R, abs=1e-9)    # the rings touch the tread exactly
+        assert np.all(np.abs(c[:, 1]) + r <= w / 2 + allowance + 1e-9)   # within the tread width
 
 
 def test_urdf_readers_agree_on_masses_and_feet(exports, build, design):
@@ -319,6 +327,8 @@ def test_mjx_variant_settles_in_the_crawl_pose_on_feet_and_knees_only(exports, d
     assert "floor" in colliding
     assert {n for n in colliding if n != "floor"} == (
         {f"{leg}_foot" for leg in LEGS} | {n for n in colliding if re.fullmatch(r"(LF|RF|LH|RH)_knee_wheel_\d+", n)})
+    used = {int(i) for i in m.geom_dataid[m.geom_type == mujoco.mjtGeom.mjGEOM_MESH]}
+    assert used == set(range(m.nmesh))  # no collision-only mesh left over
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, m.key("crawl").id)
     z0 = d.qpos[2]

@@ -42,7 +42,8 @@ def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
     write_text(dst / f"{name}_cfg.py", cfg_text(name, d, tu, urdf_rel, pose_name, pose,
                                                 build.design_json["poses"]["stand"]))
     write_text(dst / "README.md", readme_text(name, d, tu, urdf_rel))
-    return {"knee_collision": tu.spheres.note if tu.spheres else None, "default_pose": pose_name,
+    return {"knee_collision": tu.spheres.note if tu.spheres else None,
+            "knee_collision_source": tu.spheres.source if tu.spheres else None, "default_pose": pose_name,
             "foot_body_regex": FOOT_BODY_REGEX, "knee_body_regex": KNEE_BODY_REGEX if d.knee else None,
             "penalised_body_regex": PENALISED_BODY_REGEX}
 

@@ -49,7 +49,8 @@ def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
     pose_name, pose = crawl_or_stand(build.design_json)
     write_text(dst / f"{name}_config.py", config_text(name, d, tu, pose_name, pose))
     write_text(dst / "README.md", readme_text(name, d, tu, pose_name))
-    return {"knee_collision": tu.spheres.note if tu.spheres else None, "default_pose": pose_name,
+    return {"knee_collision": tu.spheres.note if tu.spheres else None,
+            "knee_collision_source": tu.spheres.source if tu.spheres else None, "default_pose": pose_name,
             "foot_name": FOOT_NAME, "knee_name": KNEE_NAME,
             "penalize_contacts_on": list(PENALIZE_CONTACTS_ON),
             "terminate_after_contacts_on": list(TERMINATE_AFTER_CONTACTS_ON)}

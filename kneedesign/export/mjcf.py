@@ -146,6 +146,11 @@ def mjx_variant(root: ET.Element, d: Design, spheres: SphereSet | None, name: st
                 ET.SubElement(body, "geom", {"name": f"{leg}_knee_wheel_{k:02d}", "class": "knee", "type": "sphere",
                                              "size": f"{float(r):.12g}", "pos": _fmt(c),
                                              "rgba": "0.2 0.6 0.9 0.4"})
+    used = {g.get("mesh") for g in mjx.iter("geom")}
+    asset = mjx.find("asset")
+    for mesh in list(asset.findall("mesh")) if asset is not None else []:
+        if mesh.get("name") not in used:
+            asset.remove(mesh)  # collision-only meshes (hull pieces) are gone with their geoms
     return mjx
 
 
@@ -202,9 +207,10 @@ def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
     write_text(out / "scene.xml", add_scene_sensors(scene_xml(robot_file, name), d, mjx=False))
     write_text(out / "scene_mjx.xml", add_scene_sensors(scene_xml(mjx_file, f"{name}_mjx"), d, mjx=True))
     masses = check_compiles(out, build.design_json["mass"]["total_kg"])
-    write_text(out / "README.md", readme_text(name, d, spheres, masses))
-    return {"knee_collision_mjx": spheres.note if spheres else None,
-            "knee_collision_full": _collision_summary(root, knee_body(d, "LF")), "total_mass_kg": masses}
+    full = _collision_summary(root, knee_body(d, "LF"))
+    write_text(out / "README.md", readme_text(name, d, spheres, masses, full))
+    return {"knee_collision_mjx": spheres.note if spheres else None, "knee_collision_full": full,
+            "total_mass_kg": masses}
 
 
 def _collision_summary(root: ET.Element, body: str) -> str:
@@ -233,9 +239,9 @@ def check_compiles(folder: Path, mass_kg: float) -> dict[str, float]:
     return masses
 
 
-def readme_text(name: str, d: Design, spheres: SphereSet | None, masses: dict) -> str:
-    knee = (f"`<LEG>_KNEE_WHEEL` bodies: in `{name}.xml` the build's knee collision geometry; in "
-            f"`{name}_mjx.xml` {spheres.note}") if d.knee else "the stock shank tops (`<LEG>_shank_top`)"
+def readme_text(name: str, d: Design, spheres: SphereSet | None, masses: dict, full: str) -> str:
+    knee = (f"`<LEG>_KNEE_WHEEL` bodies: in `{name}.xml` {full}; in `{name}_mjx.xml` {spheres.note}"
+            if d.knee else "the stock shank tops (`<LEG>_shank_top`)")
     return f"""# {name} (MuJoCo)
 
 Exported by kneedesign {__version__} from design `{d.hash[:8]}` (preset `{d.preset}`, shin tilt
