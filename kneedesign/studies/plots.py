@@ -20,6 +20,7 @@ import numpy as np
 from kneedesign.studies.summary import groups, pareto_front, slope_stats
 
 MARKERS = {"stand": "o", "crawl": "s", "crouch": "^"}
+LINESTYLES = {"stand": "--", "crawl": "-", "crouch": ":"}
 
 
 def _save(fig, path: Path) -> None:
@@ -71,26 +72,29 @@ def plot_cog_vs_giim(rows: list[dict], path: Path, title: str = "") -> Path:
         x = np.degrees([s.giim_mean_rad for s in pts])
         y = np.array([s.cog_height_m for s in pts])
         front = pareto_front(x, y)
-        for s, xi, yi in zip(pts, x, y):
-            ax.plot(xi, yi, MARKERS.get(s.posture, "D"), color=colors[s.label], ms=6)
         if front.any():
             order = np.argsort(x[front])
             fx, fy = x[front][order], y[front][order]
-            ax.plot(fx, fy, "-", color="k", lw=0.8, zorder=0)
-            ax.plot(fx, fy, "o", ms=12, mfc="none", mec="k", mew=1.0)
+            ax.plot(fx, fy, "--", color="0.4", lw=0.8, zorder=1)
+            ax.plot(fx, fy, "o", ms=10, mfc="none", mec="k", mew=0.7, zorder=2)
+        for s, xi, yi in zip(pts, x, y):
+            ax.plot(xi, yi, MARKERS.get(s.posture, "D"), color=colors[s.label], ms=5, zorder=3)
         ax.axvline(0.0, color="0.6", lw=0.6, ls=":")
         ax.set_title(f"slope {slope:g}°", fontsize=10)
         ax.grid(alpha=0.3)
     for k in range(n, nrow * ncol):
         axes[k // ncol][k % ncol].set_visible(False)
-    for ax in axes[-1]:
-        ax.set_xlabel("mean GIIM [deg]")
+    for c in range(ncol):  # x labels on the lowest visible panel of each column
+        last = axes[(max(k for k in range(n) if k % ncol == c)) // ncol][c]
+        last.xaxis.set_tick_params(labelbottom=True)
+        last.set_xlabel("mean GIIM [deg]")
     for row in axes:
         row[0].set_ylabel("mean CoG height [m]")
     from matplotlib.lines import Line2D
 
     hs = _legend_handles(labels, colors, postures)
-    hs.append(Line2D([], [], color="k", marker="o", mfc="none", ms=10, lw=0.8, label="Pareto front (max GIIM, max height)"))
+    hs.append(Line2D([], [], color="0.4", ls="--", marker="o", mfc="none", mec="k", ms=9, lw=0.8,
+                     label="Pareto front (max GIIM, max height)"))
     fig.legend(handles=hs, loc="lower center", ncol=min(5, len(hs)), fontsize=8, frameon=False)
     fig.suptitle(f"{title + ': ' if title else ''}CoG height vs GIIM per design x posture", fontsize=11)
     fig.tight_layout(rect=(0, 0.04 + 0.03 * math.ceil(len(hs) / 5), 1, 0.96))
@@ -104,41 +108,55 @@ def plot_giim_vs_slope(rows: list[dict], path: Path, title: str = "") -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     stats = slope_stats(rows)
     gs = groups(rows)
     labels = list(dict.fromkeys(lab for lab, _ in gs))
+    postures = list(dict.fromkeys(p for _, p in gs))
     colors = _colors(labels)
+    # Many series: one column per posture, so each panel compares designs within a posture.
+    columns = [[g for g in gs if g[1] == p] for p in postures] if len(gs) > 6 and len(postures) > 1 else [gs]
     slopes = np.array(sorted({s.slope_deg for s in stats}))
     step = float(np.min(np.diff(slopes))) if len(slopes) > 1 else 5.0
-    width = 0.8 * step / max(1, len(gs))
-    fig, ax = plt.subplots(figsize=(9, 5))
-    ax2 = ax.twinx()
-    for j, (lab, post) in enumerate(gs):
-        ss = [s for s in stats if s.label == lab and s.posture == post]
-        sx = np.array([s.slope_deg for s in ss])
-        m = np.degrees([s.giim_mean_rad for s in ss])
-        sd = np.degrees([s.giim_std_rad for s in ss])
-        fr = np.array([s.failure_ratio for s in ss])
-        c = colors[lab]
-        ls = "-" if post in ("crawl",) else ("--" if post == "stand" else ":")
-        ax.plot(sx, m, ls, marker=MARKERS.get(post, "D"), color=c, label=f"{lab} / {post}", zorder=3)
-        ax.fill_between(sx, m - sd, m + sd, color=c, alpha=0.12, lw=0, zorder=2)
-        off = (j - (len(gs) - 1) / 2) * width
-        ax2.bar(sx + off, np.nan_to_num(fr), width=width, color=c, alpha=0.35, edgecolor=c, hatch=None if post == "crawl" else "//",
-                zorder=1)
-    ax.axhline(0.0, color="0.5", lw=0.7, ls=":")
-    ax.set_xlabel("slope [deg]")
-    ax.set_ylabel("mean GIIM [deg] (line, ±1 std)")
-    ax2.set_ylabel("failure ratio: base contact or tumble (bars)")
-    ax2.set_ylim(0.0, 1.0)
-    ax.set_zorder(ax2.get_zorder() + 1)
-    ax.patch.set_visible(False)
-    ax.set_xticks(slopes)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper right", ncol=1 if len(gs) <= 6 else 2)
-    ax.set_title(f"{title + ': ' if title else ''}GIIM and failure ratio vs slope", fontsize=11)
-    fig.tight_layout()
+    ncol = len(columns)
+    wide = len(gs) + len(postures) > 8
+    fig, axes = plt.subplots(2, ncol, figsize=(6.5 * ncol + (2.5 if wide else 1.0), 6.2), squeeze=False, sharex=True, sharey="row",
+                             gridspec_kw={"height_ratios": (2.2, 1.0)})
+    for c, col in enumerate(columns):
+        ax, axb = axes[0][c], axes[1][c]
+        width = 0.8 * step / max(1, len(col))
+        for j, (lab, post) in enumerate(col):
+            ss = [s for s in stats if s.label == lab and s.posture == post]
+            sx = np.array([s.slope_deg for s in ss])
+            m = np.degrees([s.giim_mean_rad for s in ss])
+            sd = np.degrees([s.giim_std_rad for s in ss])
+            fr = np.array([s.failure_ratio for s in ss])
+            color = colors[lab]
+            ax.plot(sx, m, LINESTYLES.get(post, "-"), marker=MARKERS.get(post, "D"), ms=4, color=color, zorder=3)
+            if len(col) <= 4:
+                ax.fill_between(sx, m - sd, m + sd, color=color, alpha=0.15, lw=0, zorder=2)
+            off = (j - (len(col) - 1) / 2) * width
+            axb.bar(sx + off, np.nan_to_num(fr), width=width, color=color, alpha=0.8)
+        ax.axhline(0.0, color="0.5", lw=0.7, ls=":")
+        ax.grid(alpha=0.3)
+        axb.grid(alpha=0.3, axis="y")
+        axb.set_ylim(0.0, 1.0)
+        axb.set_xticks(slopes)
+        axb.set_xlabel("slope [deg]")
+        if ncol > 1:
+            ax.set_title(f"{col[0][1]}", fontsize=10)
+    axes[0][0].set_ylabel("mean GIIM [deg]" + (" (±1 std)" if all(len(c) <= 4 for c in columns) else ""))
+    axes[1][0].set_ylabel("failure ratio\n(base contact or tumble)")
+    hs = [Line2D([], [], color=colors[lab], lw=6, label=lab) for lab in labels]
+    hs += [Line2D([], [], color="0.3", ls=LINESTYLES.get(p, "-"), marker=MARKERS.get(p, "D"), label=p) for p in postures]
+    fig.suptitle(f"{title + ': ' if title else ''}GIIM and failure ratio vs slope", fontsize=11)
+    if len(hs) <= 8:  # few series: the legend fits in the GIIM panel
+        axes[0][0].legend(handles=hs, loc="lower left", fontsize=8, framealpha=0.8)
+        fig.tight_layout(rect=(0, 0, 1, 0.97))
+    else:
+        fig.legend(handles=hs, loc="center right", fontsize=8, frameon=False)
+        fig.tight_layout(rect=(0, 0, 1 - 2.3 / fig.get_figwidth(), 0.97))
     _save(fig, Path(path))
     plt.close(fig)
     return Path(path)

@@ -41,6 +41,8 @@ REF_STEPS_PER_CORE_S = 2500.0
 REF_TIMESTEP_S = 0.002
 REF_BUILD_S = 6.0
 """Cold build of one design [s] (for estimates)."""
+DEFAULT_LANES = 2
+"""Batches in flight in this process (workers == 1): one batch's scoring overlaps another's rollout."""
 MAX_RETRIES = 1
 """A batch whose worker process died is resubmitted this many times before its cases become errors."""
 
@@ -143,7 +145,7 @@ class _Executor:
         else:
             from concurrent.futures import ThreadPoolExecutor
 
-            self.slots = lanes or 2
+            self.slots = lanes or DEFAULT_LANES
             self.nthread = threads or cpus
             self.kind = f"this process, {self.slots} lanes x {self.nthread} rollout threads"
             self._make = lambda: ThreadPoolExecutor(self.slots, thread_name_prefix="sweep")
@@ -417,7 +419,7 @@ def dry_run(study: StudySpec | Path | str, out: Path | None = None, workers: int
             con.close()
     todo = [c for c in plan.cases if c.case_id not in done]
     cores = cpu_count()
-    lanes = max(1, workers)
+    lanes = workers if workers > 1 else DEFAULT_LANES
     if len(walls) >= 8:
         per_case = sum(walls) / len(walls) / lanes  # wall_s is a per-worker share of its batch time
         basis = f"{len(walls)} finished cases in {out}"
