@@ -147,6 +147,7 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
             shank = shank_mass(parts)
             wheel = transformed(parts["knee_wheel"].mass, np.eye(3), -wc)
             collision = knee_collision(d, parts, out)
+            mesh_vertices.update(collision.get("mesh_vertices", {}))  # hull pieces, for the pose solver
             urdf_args = xacro_args(d, shank, wheel, wc, MESH_DIR_REL, collision.get("urdf_file"))
             mjcf_args = xacro_args(d, shank, wheel, wc, MESH_DIR_REL, collision.get("mjcf_file"))
         else:
@@ -158,10 +159,13 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
         write_text(out / files["urdf"], urdf)
         model = RobotModel(urdf)
         steps.step("poses: stand and crawl")
-        stand = stand_pose(model, mesh_vertices)
+        # poses sit on the MJCF's collision geometry: its keyframes must touch the ground exactly
+        mj_urdf = urdf if mjcf_args == urdf_args else render_urdf(mjcf_args)
+        pose_model = model if mj_urdf is urdf else RobotModel(mj_urdf)
+        stand = stand_pose(pose_model, mesh_vertices)
         crawl_err = None
         try:
-            crawl = crawl_pose(model, mesh_vertices, _wheel_radius(parts, lay) if d.knee else None,
+            crawl = crawl_pose(pose_model, mesh_vertices, _wheel_radius(parts, lay) if d.knee else None,
                                d.crawl_clearance_m)
         except Exception as e:  # a design without a crawl pose is a failed check, not a crash
             from .errors import DesignCheckError
@@ -186,7 +190,6 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
                                "detail": ("collides: " + ", ".join(hits)) if hits else
                                f"min clearance {pc['min_clearance_m'] * 1000:.1f} mm"})
         steps.step("MJCF (MuJoCo compiler)")
-        mj_urdf = urdf if mjcf_args == urdf_args else render_urdf(mjcf_args)
         keys = {"stand": (stand.base_height_m, stand.q)}
         if crawl is not None:
             keys["crawl"] = (crawl.base_height_m, crawl.q)
@@ -255,7 +258,13 @@ def _sites(model, legs, knee: bool):
 def knee_collision(d: Design, parts: dict, out: Path) -> dict:
     """Collision geometry of the knee parts for the URDF and the MJCF.
 
-    Returns {"urdf_file": xacro file or None, "mjcf_file": xacro file or None, "report": dict or None}.
-    None means the part meshes themselves (robot_description/urdf/knee_collision_mesh.xacro).
+    Returns {"urdf_file": xacro file or None, "mjcf_file": xacro file or None, "report": dict or None,
+    "mesh_vertices": hull-piece vertices by URDF file name}. None means the part meshes themselves
+    (robot_description/urdf/knee_collision_mesh.xacro). Spheres or convex hulls per the design's
+    `urdf_collision` / `mjcf_collision` (defaults: spheres for the URDF, hulls for the MJCF).
     """
-    return {"urdf_file": None, "mjcf_file": None, "report": None}
+    from .decompose.wiring import write_knee_collision
+    from .geometry.layout import knee_layout
+
+    return write_knee_collision(parts, out, knee_layout(d).wheel_center_m,
+                                getattr(d, "urdf_collision", "spheres"), getattr(d, "mjcf_collision", "hulls"))

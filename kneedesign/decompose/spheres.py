@@ -116,32 +116,38 @@ def _planes(convex: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
     return planes[:, :3], planes[:, 3]
 
 
-def inside_distance(target: trimesh.Trimesh, points_m: np.ndarray, convex: bool | None = None) -> np.ndarray:
-    """Distance [m] from points to the target's boundary, positive inside and negative outside.
+class InsideDistance:
+    """Distance [m] from points to a target's boundary, positive inside and negative outside.
 
     For convex targets the smallest distance to a face plane (exact inside, a lower bound of the
     magnitude outside); otherwise an FCL distance query (never above the exact distance, at most
-    ``SurfaceDistance.TOLERANCE_M`` below it).
+    ``SurfaceDistance.TOLERANCE_M`` below it). Built once per target; the target is not modified.
     """
-    points_m = np.asarray(points_m, float).reshape(-1, 3)
-    if convex is None:
-        convex = bool(target.is_convex)
-    if convex:
-        key = "kneedesign_planes"
-        if key not in target.metadata:  # face planes of the (immutable here) target, computed once
-            target.metadata[key] = _planes(target)
-        normals, offsets = target.metadata[key]
+
+    def __init__(self, target: trimesh.Trimesh, convex: bool | None = None):
+        self.target = target
+        self.convex = bool(target.is_convex) if convex is None else bool(convex)
+        if self.convex:
+            self._normals, self._offsets = _planes(target)
+        else:
+            self._surface = SurfaceDistance(target)
+
+    def __call__(self, points_m: np.ndarray) -> np.ndarray:
+        points_m = np.asarray(points_m, float).reshape(-1, 3)
+        if not self.convex:
+            inside = self.target.contains(points_m)
+            dist = self._surface(points_m)
+            return np.where(inside, dist, -dist)
         out = np.empty(len(points_m))
         for start in range(0, len(points_m), 2048):
             chunk = points_m[start : start + 2048]
-            out[start : start + 2048] = (offsets[None, :] - chunk @ normals.T).min(axis=1)
+            out[start : start + 2048] = (self._offsets[None, :] - chunk @ self._normals.T).min(axis=1)
         return out
-    key = "kneedesign_surface_distance"
-    if key not in target.metadata:
-        target.metadata[key] = SurfaceDistance(target)
-    inside = target.contains(points_m)
-    dist = target.metadata[key](points_m)
-    return np.where(inside, dist, -dist)
+
+
+def inside_distance(target: trimesh.Trimesh, points_m: np.ndarray, convex: bool | None = None) -> np.ndarray:
+    """Signed distance [m] to the target's boundary, positive inside (see :class:`InsideDistance`)."""
+    return InsideDistance(target, convex)(points_m)
 
 
 def _gap0(samples_m: np.ndarray, centers_m: np.ndarray, inscribed_m: np.ndarray) -> np.ndarray:
@@ -219,7 +225,7 @@ def _ring_centers(tread: Tread, radius_m: float, height_m: float, n: int, phase:
     return origin + height_m * axis + radius_m * (np.outer(np.cos(theta), u) + np.outer(np.sin(theta), v))
 
 
-def _medial_rings(target: trimesh.Trimesh, tread: Tread, heights_m: np.ndarray, convex: bool) -> np.ndarray:
+def _medial_rings(dist: InsideDistance, tread: Tread, heights_m: np.ndarray) -> np.ndarray:
     """For each axial height, the ring radius of the largest inscribed sphere that touches the tread.
 
     Returns:
@@ -228,15 +234,16 @@ def _medial_rings(target: trimesh.Trimesh, tread: Tread, heights_m: np.ndarray, 
     origin, axis, u, _ = _axis_frame(tread)
     radii = np.linspace(0.2 * tread.radius_m, tread.radius_m, 161)
     pts = origin + heights_m[:, None, None] * axis + radii[None, :, None] * u
-    local = target
-    if convex:
+    local = dist
+    if dist.convex:
         # the probes lie in the half-plane of +u: only faces facing that way, or the flat sides, can be
         # nearest (the target is near-axisymmetric); the final radii use every face
+        target = dist.target
         normals = np.asarray(target.face_normals)
         radial = normals - np.outer(normals @ axis, axis)
         near = (normals @ u >= 0.7 * np.linalg.norm(radial, axis=1)) | (np.linalg.norm(radial, axis=1) < 0.3)
-        local = trimesh.Trimesh(target.vertices, target.faces[near], process=False)
-    d = inside_distance(local, pts.reshape(-1, 3), convex).reshape(len(heights_m), len(radii))
+        local = InsideDistance(trimesh.Trimesh(target.vertices, target.faces[near], process=False), convex=True)
+    d = local(pts.reshape(-1, 3)).reshape(len(heights_m), len(radii))
     rows = []
     tol = 2e-3 * tread.radius_m
     for h, dh in zip(heights_m, d):
@@ -283,7 +290,7 @@ def _family_combos(kind: str, max_count: int, saturating: bool) -> np.ndarray:
     return n
 
 
-def _fit_rings(target, tread, focus_m, goal, max_count, convex) -> tuple[list, float]:
+def _fit_rings(dist, tread, focus_m, goal, max_count) -> tuple[list, float]:
     """Search ring layouts; returns ([(ring row, count, phase), ...], allowance).
 
     Stage 1 scores every family (ring positions and phases) with budget-filling counts; stage 2 searches
@@ -300,7 +307,7 @@ def _fit_rings(target, tread, focus_m, goal, max_count, convex) -> tuple[list, f
     half = 0.5 * (y.max() - y.min())
     offsets = np.linspace(0.0, 0.9 * half, 10)
     heights = np.r_[y_mid + offsets, y_mid - offsets[1:]]
-    rings = _medial_rings(target, tread, heights, convex)
+    rings = _medial_rings(dist, tread, heights)
     if len(rings) == 0:
         raise ParameterError("spheres method=rings: no point of the target lies on the tread rings")
     by_offset = {round(h - y_mid, 9): row for row, h in zip(rings, rings[:, 1])}
@@ -346,6 +353,13 @@ def _fit_rings(target, tread, focus_m, goal, max_count, convex) -> tuple[list, f
     return best[3], float(best[2])
 
 
+def _ring_error_met(layout, focus_m, tread, dist, goal) -> bool:
+    """Whether a ring layout meets the max-error goal (gap quantile within twice the error)."""
+    centers = np.vstack([_ring_centers(tread, ring[0], ring[1], int(n), phase) for ring, n, phase in layout])
+    g0 = _gap0(focus_m, centers, dist(centers))
+    return bool(np.quantile(g0, goal.share) - goal.eps_m <= goal.allowance_m)
+
+
 # --- greedy --------------------------------------------------------------------------------------------
 
 
@@ -372,29 +386,29 @@ def _greedy_order(centers, inscribed, focus_m, reach_m, max_count, share) -> lis
     return order
 
 
-def _candidates(target, focus_m, normals, rng, convex, n_seeds=1000) -> tuple[np.ndarray, np.ndarray]:
+def _candidates(dist, focus_m, normals, rng, n_seeds=1000) -> tuple[np.ndarray, np.ndarray]:
     """Candidate centres on inward normals at several depths, with their inscribed radii (> 0).
 
     Centres outside the target, and centres far past the medial axis (nearest surface sample much closer
     than the depth), are dropped before the exact distance query.
     """
     pick = rng.choice(len(focus_m), min(n_seeds, len(focus_m)), replace=False)
-    half_extent = 0.5 * float(np.ptp(target.bounds, axis=0).max())
+    half_extent = 0.5 * float(np.ptp(dist.target.bounds, axis=0).max())
     depths = half_extent * np.geomspace(0.6, 0.01, 10)
     centers = (focus_m[pick][None, :, :] - depths[:, None, None] * normals[pick][None, :, :]).reshape(-1, 3)
     depth = np.repeat(depths, len(pick))
     upper, _ = cKDTree(focus_m).query(centers)
     keep = upper >= 0.5 * depth
-    if not convex:
-        keep &= target.contains(centers)
+    if not dist.convex:
+        keep &= dist.target.contains(centers)
     centers = centers[keep]
-    inscribed = inside_distance(target, centers, convex)
+    inscribed = dist(centers)
     keep = inscribed > 1e-5
     return centers[keep], inscribed[keep]
 
 
-def _fit_greedy(target, focus_m, normals, goal, max_count, rng, convex) -> tuple[np.ndarray, np.ndarray, float]:
-    centers, inscribed = _candidates(target, focus_m, normals, rng, convex)
+def _fit_greedy(dist, focus_m, normals, goal, max_count, rng) -> tuple[np.ndarray, np.ndarray, float]:
+    centers, inscribed = _candidates(dist, focus_m, normals, rng)
     if len(centers) == 0:
         raise ParameterError("spheres method=greedy: no candidate centre lies inside the target")
     if goal.mode == "min_protrusion":
@@ -433,7 +447,7 @@ def fit_spheres(target: trimesh.Trimesh, tread: Tread | None = None, options: Sp
         method = "rings" if tread is not None else "greedy"
     if method == "rings" and tread is None:
         raise ParameterError("spheres method=rings: needs the wheel's tread (axis, centre, radius)")
-    convex = bool(target.is_convex)
+    dist = InsideDistance(target)
     rng = np.random.default_rng(options.seed)
     samples, face_index = trimesh.sample.sample_surface(target, options.n_fit_samples, seed=rng)
     focus = tread.mask(samples) if tread is not None else np.ones(len(samples), bool)
@@ -442,9 +456,15 @@ def fit_spheres(target: trimesh.Trimesh, tread: Tread | None = None, options: Sp
     size_m = 2.0 * tread.radius_m if tread is not None else float(np.ptp(target.bounds, axis=0).max())
     goal = _resolve_goal(options, size_m)
     if method == "rings":
-        layout, allowance = _fit_rings(target, tread, focus_m, goal, options.max_count, convex)
+        budgets = [options.max_count]
+        if goal.mode == "max_error":  # the fewest spheres: widen the budget only as far as needed
+            budgets = [b for b in (16, 32, 64, 128, 256) if b < options.max_count] + [options.max_count]
+        for budget in budgets:
+            layout, allowance = _fit_rings(dist, tread, focus_m, goal, budget)
+            if goal.mode != "max_error" or _ring_error_met(layout, focus_m, tread, dist, goal):
+                break
         centers = np.vstack([_ring_centers(tread, ring[0], ring[1], int(n), phase) for ring, n, phase in layout])
-        inscribed = inside_distance(target, centers, convex)
+        inscribed = dist(centers)
         # the search used each ring's inscribed radius at one angle; recompute the allowance exactly
         if goal.mode == "min_protrusion":
             key, needed = _score(_gap0(focus_m, centers, inscribed)[None, :], np.array([len(centers)]), goal)
@@ -456,7 +476,7 @@ def fit_spheres(target: trimesh.Trimesh, tread: Tread | None = None, options: Sp
             ]
         }
     else:
-        centers, inscribed, allowance = _fit_greedy(target, focus_m, normals, goal, options.max_count, rng, convex)
+        centers, inscribed, allowance = _fit_greedy(dist, focus_m, normals, goal, options.max_count, rng)
         info = {}
     keep = inscribed > 0.0  # a centre outside the target never appears
     return SphereSet(

@@ -16,7 +16,7 @@ import numpy as np
 from ..params import Design
 from .model import JOINT_NAMES, LEGS
 
-MUJOCO_EXT = ('<mujoco><compiler discardvisual="false" fusestatic="false" strippath="true" '
+MUJOCO_EXT = ('<mujoco><compiler discardvisual="false" fusestatic="false" strippath="false" '
               'inertiafromgeom="false" balanceinertia="false" angle="radian" meshdir="{meshdir}"/></mujoco>')
 
 

@@ -95,6 +95,9 @@ def _leg_geometry(model: RobotModel, leg: str, mesh_vertices, wheel_radius_m: fl
         wheel = model.links[f"{leg}_KNEE_WHEEL"]
         pts = [(g.T_link[:3, :3] @ mesh_vertices[g.filename].T + g.T_link[:3, 3:4]).T
                for g in wheel.collisions if g.kind == "mesh" and mesh_vertices and g.filename in mesh_vertices]
+        ring = np.linspace(0.0, 2.0 * math.pi, 256, endpoint=False)  # sphere colliders: their xz outline
+        pts += [g.T_link[:3, 3] + g.size[0] * np.c_[np.cos(ring), np.zeros_like(ring), np.sin(ring)]
+                for g in wheel.collisions if g.kind == "sphere"]
         out["wheel_xz"] = np.concatenate(pts)[:, [0, 2]] if pts else None
     return out
 

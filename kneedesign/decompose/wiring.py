@@ -1,0 +1,131 @@
+"""Write the knee parts' collision geometry into a build: hull STLs and the xacro collision macros.
+
+The robot xacro includes a file defining ``knee_wheel_collision(leg, sy)`` (link ``<LEG>_KNEE_WHEEL``,
+wheel frame) and ``knee_shank_collision(leg, sy)`` (link ``<LEG>_SHANK``: bracket and shin). This module
+writes one such file per collision kind:
+
+- ``spheres``: ``<sphere>`` collisions; right legs (sy = -1) mirror x and y (the meshes' 180 deg turn
+  about z);
+- ``hulls``: ``<mesh>`` collisions on ``OUT/collision/<part>_<k>.stl`` (unique basenames, wheel pieces
+  in the wheel frame), referenced as ``../collision/<part>_<k>.stl`` from ``OUT/urdf`` and ``OUT/mjcf``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from kneedesign.decompose.parts import DecomposeOptions, decompose_parts
+from kneedesign.errors import ParameterError
+from kneedesign.fsutil import write_bytes, write_text
+
+COLLISION_KINDS = ("spheres", "hulls")
+COLLISION_DIR = "collision"
+HULL_REF = "../" + COLLISION_DIR  # from OUT/urdf and OUT/mjcf
+
+
+def _num(x: float) -> str:
+    return f"{float(x):.9g}"
+
+
+def _sphere_lines(leg_part: str, centers_m: np.ndarray, radii_m: np.ndarray) -> list[str]:
+    lines = []
+    for k, (c, r) in enumerate(zip(centers_m, radii_m)):
+        lines += [
+            f'    <collision name="${{leg}}_{leg_part}_sphere_{k}">',
+            f'      <origin xyz="${{sy*{_num(c[0])}}} ${{sy*{_num(c[1])}}} {_num(c[2])}" rpy="0 0 0"/>',
+            f'      <geometry><sphere radius="{_num(r)}"/></geometry>',
+            "    </collision>",
+        ]
+    return lines
+
+
+def _hull_lines(leg_part: str, files: list[str]) -> list[str]:
+    lines = []
+    for k, name in enumerate(files):
+        lines += [
+            f'    <collision name="${{leg}}_{leg_part}_hull_{k}">',
+            '      <origin xyz="0 0 0" rpy="0 0 ${0 if sy > 0 else pi}"/>',
+            f'      <geometry><mesh filename="{HULL_REF}/{name}"/></geometry>',
+            "    </collision>",
+        ]
+    return lines
+
+
+def collision_xacro(kind: str, geometry: dict[str, dict]) -> str:
+    """Text of a knee collision xacro file.
+
+    Args:
+        kind: "spheres" or "hulls".
+        geometry: part -> {"centers_m", "radii_m"} (spheres) or {"files"} (hulls), in the link frames of
+            a left leg (wheel: wheel frame; bracket and shin: shank frame).
+    """
+    if kind not in COLLISION_KINDS:
+        raise ParameterError(f"collision kind={kind!r}: valid options {', '.join(COLLISION_KINDS)}")
+
+    def body(part: str) -> list[str]:
+        g = geometry[part]
+        return _sphere_lines(part, g["centers_m"], g["radii_m"]) if kind == "spheres" else _hull_lines(part, g["files"])
+
+    lines = [
+        '<?xml version="1.0"?>',
+        f"<!-- Knee collision geometry ({kind}), written by kneedesign.decompose. -->",
+        '<robot xmlns:xacro="http://www.ros.org/wiki/xacro">',
+        '  <xacro:macro name="knee_wheel_collision" params="leg sy">',
+        *body("knee_wheel"),
+        "  </xacro:macro>",
+        '  <xacro:macro name="knee_shank_collision" params="leg sy">',
+        *body("knee_bracket"),
+        *body("shin"),
+        "  </xacro:macro>",
+        "</robot>",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def write_knee_collision(parts: dict, out: Path, wheel_center_m, urdf_kind: str = "spheres",
+                         mjcf_kind: str = "hulls", options: DecomposeOptions | None = None) -> dict:
+    """Decompose the knee parts and write their collision geometry into the build folder ``out``.
+
+    Args:
+        parts: name -> foundation ``Part`` (shank frame).
+        out: the build folder (OUT).
+        wheel_center_m: the wheel link's origin in the shank frame [m].
+        urdf_kind, mjcf_kind: "spheres" or "hulls" for the URDF and for the MJCF.
+
+    Returns:
+        {"urdf_file", "mjcf_file": absolute xacro paths, "report": the decomposition block,
+         "mesh_vertices": {"../collision/<file>": (n, 3) vertices in the link frame}}.
+    """
+    for label, kind in (("urdf_collision", urdf_kind), ("mjcf_collision", mjcf_kind)):
+        if kind not in COLLISION_KINDS:
+            raise ParameterError(f"{label}={kind!r}: valid options {', '.join(COLLISION_KINDS)}")
+    result = decompose_parts(parts, options)
+    out = Path(out)
+    offsets = {"knee_wheel": np.asarray(wheel_center_m, float), "knee_bracket": np.zeros(3), "shin": np.zeros(3)}
+    geometry = {"spheres": {}, "hulls": {}}
+    mesh_vertices = {}
+    report = {"urdf_collision": urdf_kind, "mjcf_collision": mjcf_kind}
+    for name, pc in result["parts"].items():
+        shift = offsets[name]
+        geometry["spheres"][name] = {"centers_m": pc.spheres.centers_m - shift, "radii_m": pc.spheres.radii_m}
+        files = []
+        for k, hull in enumerate(pc.hulls.hulls):
+            piece = hull.copy()
+            piece.apply_translation(-shift)
+            fname = f"{name}_{k}.stl"
+            write_bytes(out / COLLISION_DIR / fname, piece.export(file_type="stl"))
+            files.append(fname)
+            mesh_vertices[f"{HULL_REF}/{fname}"] = np.asarray(piece.vertices)
+        geometry["hulls"][name] = {"files": files}
+        entry = result["report"][name]
+        entry["hulls"]["files"] = [f"{COLLISION_DIR}/{f}" for f in files]
+        report[name] = entry
+    paths = {}
+    for kind in sorted({urdf_kind, mjcf_kind}):
+        path = out / COLLISION_DIR / f"knee_collision_{kind}.xacro"
+        write_text(path, collision_xacro(kind, geometry[kind]))
+        paths[kind] = str(path.resolve())
+    return {"urdf_file": paths[urdf_kind], "mjcf_file": paths[mjcf_kind], "report": report,
+            "mesh_vertices": mesh_vertices}
