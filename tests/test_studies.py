@@ -186,6 +186,25 @@ def test_sigkill_then_resume_loses_nothing(tmp_path, paper_build):
         assert after[cid] == row  # untouched, wall time and finish stamp included
 
 
+def same_rows(a: dict, b: dict) -> None:
+    assert set(a) == set(b)
+    for cid, ra in a.items():
+        for k, v in ra.items():
+            if k in VOLATILE:
+                continue
+            if isinstance(v, float) and math.isnan(v):
+                assert math.isnan(b[cid][k]), k
+            else:
+                assert b[cid][k] == v, (k, v, b[cid][k])
+
+
+def test_worker_processes_give_the_same_rows(small, tmp_path):
+    study, _, rows = small
+    s = run_study(study, tmp_path / "w2", workers=2, progress=False, plots=False)
+    assert s.n_run == N_SMALL
+    same_rows(rows, rows_of(tmp_path / "w2"))
+
+
 def test_dask_path_gives_the_same_rows(small, tmp_path):
     distributed = pytest.importorskip("distributed")
     study, out, rows = small
@@ -193,16 +212,4 @@ def test_dask_path_gives_the_same_rows(small, tmp_path):
                                   protocol="tcp://") as cluster:
         s = run_study(study, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False, plots=False)
     assert s.n_run == N_SMALL
-    got = rows_of(tmp_path / "dask")
-    assert set(got) == set(rows)
-
-    def strip(r):
-        return {k: v for k, v in r.items() if k not in VOLATILE}
-
-    for cid, r in rows.items():
-        a, b = strip(r), strip(got[cid])
-        for k in a:
-            if isinstance(a[k], float) and math.isnan(a[k]):
-                assert math.isnan(b[k])
-            else:
-                assert a[k] == b[k], (k, a[k], b[k])
+    same_rows(rows, rows_of(tmp_path / "dask"))
