@@ -150,18 +150,18 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
             mesh_vertices.update(collision.get("mesh_vertices", {}))  # hull pieces, for the pose solver
             urdf_args = xacro_args(d, shank, wheel, wc, MESH_DIR_REL, collision.get("urdf_file"))
             mjcf_args = xacro_args(d, shank, wheel, wc, MESH_DIR_REL, collision.get("mjcf_file"))
+            # poses sit on the MJCF's collision geometry (condensed): its keyframes touch the ground exactly
+            pose_args = xacro_args(d, shank, wheel, wc, MESH_DIR_REL, collision.get("pose_file"))
         else:
             steps.step("stock ANYmal C: no knee parts")
             collision = {}
-            urdf_args = mjcf_args = xacro_args(d)
+            urdf_args = mjcf_args = pose_args = xacro_args(d)
         steps.step("URDF (xacro)")
         urdf = render_urdf(urdf_args)
         write_text(out / files["urdf"], urdf)
         model = RobotModel(urdf)
         steps.step("poses: stand and crawl")
-        # poses sit on the MJCF's collision geometry: its keyframes must touch the ground exactly
-        mj_urdf = urdf if mjcf_args == urdf_args else render_urdf(mjcf_args)
-        pose_model = model if mj_urdf is urdf else RobotModel(mj_urdf)
+        pose_model = model if pose_args == urdf_args else RobotModel(render_urdf(pose_args))
         stand = stand_pose(pose_model, mesh_vertices)
         crawl_err = None
         try:
@@ -190,6 +190,7 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
                                "detail": ("collides: " + ", ".join(hits)) if hits else
                                f"min clearance {pc['min_clearance_m'] * 1000:.1f} mm"})
         steps.step("MJCF (MuJoCo compiler)")
+        mj_urdf = urdf if mjcf_args == urdf_args else render_urdf(mjcf_args)
         keys = {"stand": (stand.base_height_m, stand.q)}
         if crawl is not None:
             keys["crawl"] = (crawl.base_height_m, crawl.q)

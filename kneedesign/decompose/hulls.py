@@ -173,16 +173,22 @@ def sort_hulls(hulls: list[trimesh.Trimesh]) -> list[trimesh.Trimesh]:
     return sorted(hulls, key=key)
 
 
-def excess_volume_ratio(hulls: list[trimesh.Trimesh], part: trimesh.Trimesh) -> float:
-    """V(union of hulls - part) / V(part), by manifold booleans."""
+def volume_errors(hulls: list[trimesh.Trimesh], part: trimesh.Trimesh) -> tuple[float, float]:
+    """(V(union of hulls - part), V(part - union of hulls)) / V(part), by manifold booleans."""
     union = m3.Manifold.batch_boolean([to_manifold(h) for h in hulls], m3.OpType.Add)
-    return float((union - to_manifold(part)).volume()) / float(part.volume)
+    solid = to_manifold(part)
+    volume = float(part.volume)
+    return float((union - solid).volume()) / volume, float((solid - union).volume()) / volume
+
+
+def excess_volume_ratio(hulls: list[trimesh.Trimesh], part: trimesh.Trimesh) -> float:
+    """V(union of hulls - part) / V(part)."""
+    return volume_errors(hulls, part)[0]
 
 
 def uncovered_ratio(hulls: list[trimesh.Trimesh], part: trimesh.Trimesh) -> float:
     """V(part - union of hulls) / V(part)."""
-    union = m3.Manifold.batch_boolean([to_manifold(h) for h in hulls], m3.OpType.Add)
-    return float((to_manifold(part) - union).volume()) / float(part.volume)
+    return volume_errors(hulls, part)[1]
 
 
 # --- exact pieces ----------------------------------------------------------------------------------
@@ -378,7 +384,13 @@ def _ring_sector_counts(rings: list, budget: int, ring_excess: float, max_vertic
 
 
 def exact_pieces(part: trimesh.Trimesh, primitives: list, options: HullOptions) -> list[trimesh.Trimesh] | None:
-    """Convex pieces of a part built from convex primitives and rings, or None when they do not apply.
+    """Convex pieces of a part built from convex primitives and rings, or None (see :func:`_exact_pieces`)."""
+    found = _exact_pieces(part, primitives, options)
+    return None if found is None else found[0]
+
+
+def _exact_pieces(part: trimesh.Trimesh, primitives: list, options: HullOptions):
+    """(pieces, excess volume ratio) of a part built from convex primitives and rings, or None.
 
     Each piece is taken from the part's own material inside the primitive (part ∩ primitive), so holes
     cut through a ring (a bore) stay open. None when a primitive is neither convex nor a ring, when the
@@ -426,9 +438,10 @@ def exact_pieces(part: trimesh.Trimesh, primitives: list, options: HullOptions) 
             pieces.extend(sectors)
     if len(pieces) > options.max_hulls:
         return None
-    if uncovered_ratio(pieces, part) > _COVER_TOL:
+    excess, uncovered = volume_errors(pieces, part)
+    if uncovered > _COVER_TOL:
         return None
-    return pieces
+    return pieces, excess
 
 
 # --- CoACD in a child process ----------------------------------------------------------------------
@@ -551,7 +564,8 @@ def convex_decomposition(
             return HullSet(tuple(_from_arrays(arrays)), meta["method"], meta["excess_volume_ratio"],
                            tuple(meta["warnings"]), options.excess_target)
     notes: list[str] = []
-    exact = exact_pieces(part, primitives, options) if primitives else None
+    found = _exact_pieces(part, primitives, options) if primitives else None
+    exact = None if found is None else found[0]
     if exact is not None and options.method != "coacd":
         pieces, method = exact, "exact"
     elif exact is None and options.method == "exact":
@@ -568,8 +582,9 @@ def convex_decomposition(
             notes.append(f"{exc}; fell back to {'the exact pieces' if exact is not None else 'one convex hull'}")
     if notes:
         warnings.warn(notes[-1], RuntimeWarning, stacklevel=2)
+    excess = found[1] if pieces is exact else excess_volume_ratio(pieces, part)
     pieces = sort_hulls(pieces)
-    result = HullSet(tuple(pieces), method, excess_volume_ratio(pieces, part), tuple(notes), options.excess_target)
+    result = HullSet(tuple(pieces), method, excess, tuple(notes), options.excess_target)
     if use_cache and not notes:  # a fallback is not cached: the next build retries CoACD
         meta = {"method": method, "excess_volume_ratio": result.excess_volume_ratio, "warnings": notes}
         cache.store(key, _to_arrays(pieces), meta)

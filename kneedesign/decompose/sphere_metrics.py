@@ -143,7 +143,7 @@ def sphere_set_metrics(
     target: trimesh.Trimesh,
     tread: Tread | None = None,
     n_surface: int = 20000,
-    n_directions: int = 400,
+    n_directions: int = 256,
     seed: int = 0,
 ) -> dict:
     """Measure a sphere set against its target solid.

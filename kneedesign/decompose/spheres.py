@@ -22,11 +22,12 @@ Modes (one of them):
 
 from __future__ import annotations
 
+import heapq
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
 import trimesh
-from scipy import sparse
 from scipy.spatial import cKDTree
 
 from kneedesign.decompose.meshutil import SurfaceDistance
@@ -34,6 +35,7 @@ from kneedesign.decompose.sphere_metrics import COVERAGE_EPS_M, Tread
 from kneedesign.errors import ParameterError
 
 _RING_SEARCH_SAMPLES = 2500
+_GREEDY_COVER_SAMPLES = 5000
 _FIT_MARGIN = 0.003  # fit a little above the coverage target: the fit samples are not the metric samples
 
 
@@ -363,30 +365,53 @@ def _ring_error_met(layout, focus_m, tread, dist, goal) -> bool:
 # --- greedy --------------------------------------------------------------------------------------------
 
 
-def _greedy_order(centers, inscribed, focus_m, reach_m, max_count, share) -> list[int]:
-    """Greedy set cover: indices of candidates in pick order, stopping at ``share`` or ``max_count``."""
-    tree = cKDTree(focus_m)
-    lists = tree.query_ball_point(centers, inscribed + reach_m)
-    rows = np.repeat(np.arange(len(centers)), [len(x) for x in lists])
-    cols = np.concatenate([np.asarray(x, int) for x in lists]) if len(rows) else np.zeros(0, int)
-    cover = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(centers), len(focus_m)))
-    cover_t = cover.T.tocsr()
-    uncovered = np.ones(len(focus_m))
-    gains = cover @ uncovered
+def _cover_pairs(centers, inscribed, focus_m, max_reach_m):
+    """(candidate, sample, gap) triples for every sample within ``inscribed + max_reach_m`` of a centre.
+
+    Candidates come out in ascending order; gap = |sample - centre| - inscribed radius [m].
+    """
+    lists = cKDTree(focus_m).query_ball_point(centers, inscribed + max_reach_m)
+    lengths = np.fromiter(map(len, lists), np.int64, len(lists))
+    cols = np.fromiter(itertools.chain.from_iterable(lists), np.int64, int(lengths.sum()))
+    rows = np.repeat(np.arange(len(centers)), lengths)
+    gaps = np.linalg.norm(focus_m[cols] - centers[rows], axis=1) - inscribed[rows]
+    return rows, cols, gaps
+
+
+def _greedy_order(pairs, n_candidates, n_samples, reach_m, max_count, share) -> list[int]:
+    """Greedy set cover: indices of candidates in pick order, stopping at ``share`` or ``max_count``.
+
+    A candidate covers the samples whose gap is within ``reach_m``. Lazy evaluation: a candidate's gain
+    only shrinks as samples get covered, so a stale gain on top of the heap is recomputed and pushed
+    back until the top one is current. Ties go to the lower index.
+    """
+    rows, cols, gaps = pairs
+    keep = gaps <= reach_m
+    rows, cols = rows[keep], cols[keep]
+    ptr = np.searchsorted(rows, np.arange(n_candidates + 1))
+    sizes = np.diff(ptr)
+    covered = np.zeros(n_samples, bool)
+    heap = [(-int(n), int(i)) for i, n in enumerate(sizes) if n]
+    heapq.heapify(heap)
     order: list[int] = []
-    while len(order) < max_count and 1.0 - uncovered.mean() < share:
-        i = int(np.argmax(gains))
-        if gains[i] <= 0.0:
-            break
+    need = share * n_samples
+    n_covered = 0
+    while heap and len(order) < max_count and n_covered < need:
+        neg, i = heapq.heappop(heap)
+        members = cols[ptr[i] : ptr[i + 1]]
+        gain = int(np.count_nonzero(~covered[members]))
+        if gain == 0:
+            continue
+        if gain < -neg:  # stale: re-queue with its current gain
+            heapq.heappush(heap, (-gain, i))
+            continue
         order.append(i)
-        cols_i = cover.indices[cover.indptr[i] : cover.indptr[i + 1]]
-        newly = cols_i[uncovered[cols_i] > 0.0]
-        uncovered[newly] = 0.0
-        gains -= np.asarray(cover_t[newly].sum(axis=0)).ravel()
+        covered[members] = True
+        n_covered += gain
     return order
 
 
-def _candidates(dist, focus_m, normals, rng, n_seeds=1000) -> tuple[np.ndarray, np.ndarray]:
+def _candidates(dist, focus_m, normals, rng, n_seeds=700) -> tuple[np.ndarray, np.ndarray]:
     """Candidate centres on inward normals at several depths, with their inscribed radii (> 0).
 
     Centres outside the target, and centres far past the medial axis (nearest surface sample much closer
@@ -416,8 +441,12 @@ def _fit_greedy(dist, focus_m, normals, goal, max_count, rng) -> tuple[np.ndarra
     else:
         trials = np.array([goal.allowance_m])
     best = None
+    cover_m = focus_m  # the set cover runs on a subset; every candidate set is scored on all samples
+    if len(cover_m) > _GREEDY_COVER_SAMPLES:
+        cover_m = focus_m[np.random.default_rng(0).choice(len(focus_m), _GREEDY_COVER_SAMPLES, replace=False)]
+    pairs = _cover_pairs(centers, inscribed, cover_m, goal.eps_m + float(trials.max()))
     for allowance in trials:
-        order = _greedy_order(centers, inscribed, focus_m, goal.eps_m + allowance, max_count, goal.share)
+        order = _greedy_order(pairs, len(centers), len(cover_m), goal.eps_m + allowance, max_count, goal.share)
         g0 = _gap0(focus_m, centers[order], inscribed[order])[None, :]
         key, needed = _score(g0, np.array([len(order)]), goal)
         if best is None or key[0] < best[0]:

@@ -41,6 +41,15 @@ def _sphere_lines(leg_part: str, centers_m: np.ndarray, radii_m: np.ndarray) -> 
     return lines
 
 
+def _points_lines(leg_part: str, name: str) -> list[str]:
+    return [
+        f'    <collision name="${{leg}}_{leg_part}_pieces">',
+        '      <origin xyz="0 0 0" rpy="0 0 ${0 if sy > 0 else pi}"/>',
+        f'      <geometry><mesh filename="{HULL_REF}/{name}"/></geometry>',
+        "    </collision>",
+    ]
+
+
 def _hull_lines(leg_part: str, files: list[str]) -> list[str]:
     lines = []
     for k, name in enumerate(files):
@@ -57,16 +66,19 @@ def collision_xacro(kind: str, geometry: dict[str, dict]) -> str:
     """Text of a knee collision xacro file.
 
     Args:
-        kind: "spheres" or "hulls".
-        geometry: part -> {"centers_m", "radii_m"} (spheres) or {"files"} (hulls), in the link frames of
-            a left leg (wheel: wheel frame; bracket and shin: shank frame).
+        kind: "spheres", "hulls" or "points" (one mesh per part standing for all its hull pieces: the
+            pose solver only needs their vertices; the file is never written).
+        geometry: part -> {"centers_m", "radii_m"} (spheres), {"files"} (hulls) or {"points"} (points),
+            in the link frames of a left leg (wheel: wheel frame; bracket and shin: shank frame).
     """
-    if kind not in COLLISION_KINDS:
+    if kind not in (*COLLISION_KINDS, "points"):
         raise ParameterError(f"collision kind={kind!r}: valid options {', '.join(COLLISION_KINDS)}")
 
     def body(part: str) -> list[str]:
         g = geometry[part]
-        return _sphere_lines(part, g["centers_m"], g["radii_m"]) if kind == "spheres" else _hull_lines(part, g["files"])
+        if kind == "spheres":
+            return _sphere_lines(part, g["centers_m"], g["radii_m"])
+        return _hull_lines(part, g["files"]) if kind == "hulls" else _points_lines(part, g["points"])
 
     lines = [
         '<?xml version="1.0"?>',
@@ -95,8 +107,9 @@ def write_knee_collision(parts: dict, out: Path, wheel_center_m, urdf_kind: str 
         urdf_kind, mjcf_kind: "spheres" or "hulls" for the URDF and for the MJCF.
 
     Returns:
-        {"urdf_file", "mjcf_file": absolute xacro paths, "report": the decomposition block,
-         "mesh_vertices": {"../collision/<file>": (n, 3) vertices in the link frame}}.
+        {"urdf_file", "mjcf_file": absolute xacro paths, "pose_file": the MJCF's collision condensed for
+         the pose solver (hulls: one vertex set per part, same lowest points), "report": the
+         decomposition block, "mesh_vertices": {"../collision/<file>": (n, 3) vertices, link frame}}.
     """
     for label, kind in (("urdf_collision", urdf_kind), ("mjcf_collision", mjcf_kind)):
         if kind not in COLLISION_KINDS:
@@ -104,7 +117,7 @@ def write_knee_collision(parts: dict, out: Path, wheel_center_m, urdf_kind: str 
     result = decompose_parts(parts, options)
     out = Path(out)
     offsets = {"knee_wheel": np.asarray(wheel_center_m, float), "knee_bracket": np.zeros(3), "shin": np.zeros(3)}
-    geometry = {"spheres": {}, "hulls": {}}
+    geometry = {"spheres": {}, "hulls": {}, "points": {}}
     mesh_vertices = {}
     report = {"urdf_collision": urdf_kind, "mjcf_collision": mjcf_kind}
     for name, pc in result["parts"].items():
@@ -119,13 +132,17 @@ def write_knee_collision(parts: dict, out: Path, wheel_center_m, urdf_kind: str 
             files.append(fname)
             mesh_vertices[f"{HULL_REF}/{fname}"] = np.asarray(piece.vertices)
         geometry["hulls"][name] = {"files": files}
+        points = f"{name}_pieces.vertices"
+        geometry["points"][name] = {"points": points}
+        mesh_vertices[f"{HULL_REF}/{points}"] = np.vstack([mesh_vertices[f"{HULL_REF}/{f}"] for f in files])
         entry = result["report"][name]
         entry["hulls"]["files"] = [f"{COLLISION_DIR}/{f}" for f in files]
         report[name] = entry
     paths = {}
-    for kind in sorted({urdf_kind, mjcf_kind}):
+    pose_kind = "points" if mjcf_kind == "hulls" else mjcf_kind
+    for kind in sorted({urdf_kind, mjcf_kind, pose_kind}):
         path = out / COLLISION_DIR / f"knee_collision_{kind}.xacro"
         write_text(path, collision_xacro(kind, geometry[kind]))
         paths[kind] = str(path.resolve())
-    return {"urdf_file": paths[urdf_kind], "mjcf_file": paths[mjcf_kind], "report": report,
-            "mesh_vertices": mesh_vertices}
+    return {"urdf_file": paths[urdf_kind], "mjcf_file": paths[mjcf_kind], "pose_file": paths[pose_kind],
+            "report": report, "mesh_vertices": mesh_vertices}
