@@ -137,6 +137,18 @@ def _full_precision(xml: str, model) -> str:
             inertial.set("quat", _fmt(model.body_iquat[i]))
             inertial.set("mass", f"{model.body_mass[i]:.12g}")
             inertial.set("diaginertia", _fmt(model.body_inertia[i]))
+    for tag, obj in (("site", mujoco.mjtObj.mjOBJ_SITE), ("geom", mujoco.mjtObj.mjOBJ_GEOM)):
+        for el in root.iter(tag):
+            name = el.get("name")
+            i = mujoco.mj_name2id(model, obj, name) if name else -1
+            if i < 0 or (tag == "geom" and model.geom_type[i] == mujoco.mjtGeom.mjGEOM_MESH):
+                continue  # compiled mesh geoms carry the mesh's own centring: keep the written pose
+            arr = model.site_pos if tag == "site" else model.geom_pos
+            qarr = model.site_quat if tag == "site" else model.geom_quat
+            if "pos" in el.attrib:
+                el.set("pos", _fmt(arr[i]))
+            if "quat" in el.attrib:
+                el.set("quat", _fmt(qarr[i]))
     for k, key in enumerate(root.iter("key")):
         key.set("qpos", _fmt(model.key_qpos[k]))
         key.set("ctrl", _fmt(model.key_ctrl[k]))
