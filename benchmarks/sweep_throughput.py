@@ -4,7 +4,8 @@ Raw: the per-case models and initial states the engine builds (rotated gravity, 
 no-creep cones, posture held by constant position targets), stepped by one `mujoco.rollout.Rollout`
 call with THREADS threads. Sweep: the same cases as a study run by `kneedesign.studies.runner.run_study`
 (contacts and margins sampled at SAMPLE_HZ, one SQLite row committed per case) with the same total
-number of threads. Simulated steps per wall-clock second of each; the last line is JSON.
+number of threads. For reference it also times `run_cases` alone with the same lanes and batches
+(the engine's scoring without the study layer). Simulated steps per wall-clock second of each; the last line is JSON.
 
     python benchmarks/sweep_throughput.py [--cases 16] [--duration 4] [--threads 2] [--lanes 2]
 """
@@ -74,6 +75,23 @@ def raw_rollout(scene: Path, build_dir: Path, plan_cases, duration_s: float, nth
     return time.perf_counter() - t0, nstep * len(models)
 
 
+def engine_only(scene: Path, build_dir: Path, plan_cases, duration_s: float, lanes: int, nthread: int,
+                batch: int) -> float:
+    """Wall time [s] of the same cases through run_cases alone (same lanes and batches, no store)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    base = mujoco.MjModel.from_xml_path(str(scene))
+    postures = _postures(build_dir, base)
+    cases = [engine.Case(slope_rad=math.radians(pc.slope_deg), heading_rad=math.radians(pc.heading_deg),
+                         friction=pc.friction, posture=postures[pc.posture]) for pc in plan_cases]
+    chunks = [cases[k:k + batch] for k in range(0, len(cases), batch)]
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(lanes) as ex:
+        list(ex.map(lambda c: engine.run_cases(base, c, sample_hz=SAMPLE_HZ, duration_s=duration_s, nthread=nthread),
+                    chunks))
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=16)
@@ -92,7 +110,7 @@ def main() -> None:
 
         cases = expand(spec).cases[: args.cases]
         nthread = max(1, args.threads // args.lanes)
-        raw, sweep = [], []
+        raw, sweep, eng = [], [], []
         for k in range(args.repeat):  # alternate, so a busy neighbour on the machine hits both alike
             raw_s, steps = raw_rollout(b.out_dir / "mjcf" / "scene.xml", b.out_dir, cases, args.duration, args.threads)
             raw.append(steps / raw_s)
@@ -100,12 +118,17 @@ def main() -> None:
                           log=lambda m: None)
             assert s.n_run >= len(cases) and s.n_failed == 0
             sweep.append(steps * s.n_run / len(cases) / s.cases_wall_s)
-            print(f"run {k}: raw {raw[-1]:,.0f} steps/s, sweep {sweep[-1]:,.0f} steps/s")
+            eng.append(steps / engine_only(b.out_dir / "mjcf" / "scene.xml", b.out_dir, cases, args.duration,
+                                           args.lanes, nthread, args.batch))
+            print(f"run {k}: raw {raw[-1]:,.0f} steps/s, sweep {sweep[-1]:,.0f} steps/s, "
+                  f"engine alone {eng[-1]:,.0f} steps/s")
         raw_rate, sweep_rate = float(np.median(raw)), float(np.median(sweep))
         ratio = float(np.median(np.array(sweep) / np.array(raw)))  # paired: each sweep against its raw neighbour
         print(f"raw rollout: {len(cases)} cases x {args.duration:g} s, {args.threads} threads: {raw_rate:,.0f} steps/s")
         print(f"sweep: {args.lanes} lanes x {nthread} threads, batch {args.batch}, {SAMPLE_HZ:g} Hz margins, "
               f"SQLite rows: {sweep_rate:,.0f} steps/s")
+        print(f"engine alone (run_cases, same lanes and batches, no store): {float(np.median(eng)):,.0f} steps/s, "
+              f"paired ratio to raw {float(np.median(np.array(eng) / np.array(raw))):.3f}")
         print(json.dumps({"raw_steps_per_s": round(raw_rate, 1), "sweep_steps_per_s": round(sweep_rate, 1),
                           "ratio": round(ratio, 3)}))
 

@@ -33,7 +33,8 @@ from kneedesign.fsutil import write_text
 from kneedesign.studies.spec import JOINTS, Plan, PlannedCase, StudySpec, draws, expand, load_study
 from kneedesign.studies.store import (RESULTS_CSV, RESULTS_DB, STUDY_COPY, OutLock, ResultStore,
                                       all_columns, write_csv)
-from kneedesign.studies.worker import BatchResult, BatchTask, BuiltDesign, build_one, design_params, init_process, run_batch
+from kneedesign.studies.worker import (BatchResult, BatchTask, BuiltDesign, build_one, design_params, error_result,
+                                       init_process, run_batch)
 
 #: Reference throughput for dry-run estimates: simulated steps per second per core, scoring included,
 #: measured on this 2-core machine with the foundation ANYmal C MJCF (timestep 2 ms, 50 Hz sampling).
@@ -104,12 +105,6 @@ def case_row(plan: Plan, pc: PlannedCase, result: dict, wall_s: float) -> dict:
     return {"case_id": pc.case_id, "design_hash": sd.hash, "design_label": sd.label, "design_index": sd.index,
             "preset": sd.design.preset, **sd.design.as_dict(), **pc.params(),
             **plan.spec.settings, **result, "wall_s": wall_s}
-
-
-def _error_result(reason: str) -> dict:
-    from kneedesign.studies.worker import _error
-
-    return _error(reason)
 
 
 # ----------------------------------------------------------------------------------- executors
@@ -285,14 +280,14 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
             b = built[i]
             mine = [c for c in pending if c.design_index == i]
             if b.error:
-                immediate += [(c, _error_result(b.error)) for c in mine]
+                immediate += [(c, error_result(b.error)) for c in mine]
                 continue
             ready = []
             for c in mine:
                 try:
                     ready.append((c, engine_case(c, b, spec)))
                 except KneedesignError as e:
-                    immediate.append((c, _error_result(str(e))))
+                    immediate.append((c, error_result(str(e))))
             for k in range(0, len(ready), spec.batch_size):
                 chunk = ready[k:k + spec.batch_size]
                 batches.append(BatchTask(b, tuple(c.case_id for c, _ in chunk), tuple(e for _, e in chunk),
@@ -344,9 +339,9 @@ def _drain(ex: _Executor, batches: list[BatchTask], store: ResultStore, plan: Pl
                     retries[k] = retries.get(k, 0) + 1
                     queue.appendleft(task)
                     continue
-                res = BatchResult(task.case_ids, tuple(_error_result(f"worker process died: {e}") for _ in task.cases), 0.0, "")
+                res = BatchResult(task.case_ids, tuple(error_result(f"worker process died: {e}") for _ in task.cases), 0.0, "")
             except Exception as e:  # noqa: BLE001 - e.g. a Dask worker lost; the sweep goes on
-                res = BatchResult(task.case_ids, tuple(_error_result(f"{type(e).__name__}: {e}") for _ in task.cases), 0.0, "")
+                res = BatchResult(task.case_ids, tuple(error_result(f"{type(e).__name__}: {e}") for _ in task.cases), 0.0, "")
             for cid, r in zip(res.case_ids, res.results):
                 store.add(case_row(plan, by_id[cid], r, res.wall_s))
                 n_failed += r["status"] != "ok"

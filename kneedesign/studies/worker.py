@@ -141,7 +141,8 @@ def _clean(metrics: dict) -> dict:
     return out
 
 
-def _error(reason: str) -> dict:
+def error_result(reason: str) -> dict:
+    """The stored result of a case that could not be simulated (status error, one-line reason)."""
     return _clean({"status": "error", "reason": reason.splitlines()[0] if reason else "error"})
 
 
@@ -155,7 +156,7 @@ def run_batch(task: BatchTask) -> BatchResult:
     try:
         model = _model(d.build_dir, d.hash, json.dumps(d.params, sort_keys=True))
     except Exception as e:  # noqa: BLE001 - a worker must report, not die
-        return BatchResult(task.case_ids, tuple(_error(f"model: {type(e).__name__}: {e}") for _ in task.cases),
+        return BatchResult(task.case_ids, tuple(error_result(f"model: {type(e).__name__}: {e}") for _ in task.cases),
                            (time.perf_counter() - t0) / max(1, len(task.cases)), worker)
     try:
         res = run_cases(model, list(task.cases), sample_hz=task.sample_hz, duration_s=task.duration_s,
@@ -168,7 +169,7 @@ def run_batch(task: BatchTask) -> BatchResult:
                 out.append(_clean(run_cases(model, [c], sample_hz=task.sample_hz, duration_s=task.duration_s,
                                             nthread=1)[0].metrics()))
             except Exception as e:  # noqa: BLE001
-                out.append(_error(f"{type(e).__name__}: {e}"))
+                out.append(error_result(f"{type(e).__name__}: {e}"))
         out = tuple(out)
     wall = time.perf_counter() - t0
     return BatchResult(task.case_ids, out, wall / max(1, len(task.cases)), worker)
