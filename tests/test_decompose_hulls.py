@@ -62,7 +62,10 @@ def _part_samples(mesh: trimesh.Trimesh, n: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     surface, _ = trimesh.sample.sample_surface(mesh, n, seed=rng)
     box = rng.uniform(mesh.bounds[0], mesh.bounds[1], size=(4 * n, 3))
-    return np.vstack([surface, box[mesh.contains(box)]])
+    inside = box[mesh.contains(box)]
+    # ray-parity containment misfires on faces parallel to its ray (a hex bore); confirm by distance
+    inside = inside[trimesh.proximity.signed_distance(mesh, inside) > 0]
+    return np.vstack([surface, inside])
 
 
 def _outside_all(points: np.ndarray, pieces, tol_m: float) -> np.ndarray:

@@ -83,10 +83,14 @@ class PartCollision:
 
 
 def wheel_tread(part) -> Tread:
-    """The wheel's tread band from its ring primitives' axis; R is the farthest vertex from the axis."""
-    rings = [p for p in part.primitives if getattr(p, "kind", None) == "ring"]
+    """The wheel's tread band from its primitives' axle axis; R is the farthest vertex from the axis.
+
+    Every wheel primitive carries the axle (`axis_point`, `axis`); ring primitives are preferred.
+    """
+    rings = sorted((p for p in part.primitives if getattr(p, "axis", None) is not None),
+                   key=lambda p: getattr(p, "kind", None) != "ring")
     if not rings:
-        raise ParameterError(f"part {part.name!r}: no ring primitive gives the wheel axis")
+        raise ParameterError(f"part {part.name!r}: no primitive gives the wheel axis")
     axis = np.asarray(rings[0].axis, float)
     axis /= np.linalg.norm(axis)
     point = np.asarray(rings[0].axis_point, float)
