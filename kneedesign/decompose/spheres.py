@@ -195,8 +195,10 @@ def _score(g0: np.ndarray, count: np.ndarray, goal: _Goal) -> tuple[np.ndarray, 
     count = np.asarray(count, float)
     if goal.mode == "fixed":
         coverage = (g0 <= goal.eps_m + goal.allowance_m).mean(axis=1)
-        # more coverage first; within 0.001 of coverage, fewer spheres
-        return -np.floor(coverage * 1000.0) * 1e4 + count, np.full(len(count), goal.allowance_m)
+        # more coverage first (exactly: a larger budget only adds layouts, so coverage never drops),
+        # then fewer spheres
+        hits = np.round(coverage * g0.shape[1])
+        return -hits * 1e4 + count, np.full(len(count), goal.allowance_m)
     needed = np.maximum(np.quantile(g0, goal.share, axis=1) - goal.eps_m, 0.0)
     if goal.mode == "max_error":
         ok = needed <= goal.allowance_m
@@ -348,7 +350,9 @@ def _fit_rings(dist, tread, focus_m, goal, max_count) -> tuple[list, float]:
         raise ParameterError(f"spheres method=rings: max_count={max_count} is below 3 spheres")
     stage1.sort(key=lambda item: (item[0], item[1]))
     best = None
-    for _, order, family in stage1[:3]:
+    # every family gets the full count search: a larger budget then only adds layouts, so the chosen
+    # coverage never drops as the budget grows (pruning to the best few families broke that)
+    for _, order, family in stage1:
         key, allowance, counts = evaluate(family, _family_combos(family[0], max_count, saturating=False))
         if best is None or (key, order) < (best[0], best[1]):
             best = (key, order, allowance, [(ring, int(n), phase) for (ring, phase), n in zip(family[1], counts)])
