@@ -45,8 +45,25 @@ def default_out_dir(d: Design) -> Path:
     return Path("build") / f"{d.preset}-{d.hash[:8]}"
 
 
+def code_fingerprint() -> str:
+    """Hash of the code and model sources a build depends on (so a changed kneedesign never reuses
+    a build made by older code under the same design hash)."""
+    import hashlib
+
+    from .paths import data_root
+
+    root = Path(__file__).resolve().parent
+    files = sorted(root.rglob("*.py")) + sorted((data_root() / "robot_description").rglob("*.xacro")) + \
+        sorted((data_root() / "cad").rglob("*.toml"))
+    h = hashlib.sha256()
+    for f in files:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 def _cache_entry(d: Design, render: bool) -> Path:
-    return cache_dir() / "builds" / f"{d.hash}{'' if render else '-norender'}"
+    return cache_dir() / "builds" / f"{d.hash}-{code_fingerprint()[:12]}{'' if render else '-norender'}"
 
 
 def build_design(d: Design, out_dir: Path | None = None, progress: bool = True, render: bool = True,
