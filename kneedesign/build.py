@@ -285,4 +285,4 @@ def knee_collision(d: Design, parts: dict, out: Path) -> dict:
     from .geometry.layout import knee_layout
 
     return write_knee_collision(parts, out, knee_layout(d).wheel_center_m,
-                                getattr(d, "urdf_collision", "spheres"), getattr(d, "mjcf_collision", "hulls"))
+                                d.urdf_collision, d.mjcf_collision)

@@ -106,6 +106,10 @@ class Design:
                                      group="checks", knee=False)
     kfe_required_max_deg: float = _p(180.0, "deg", -180.0, 180.0, "required KFE range, high end (front-leg sign)",
                                      group="checks", knee=False)
+    urdf_collision: str = _p("spheres", "-", doc="knee-part collision in the URDF (Isaac Gym collides spheres fastest)",
+                             group="collision", choices=("spheres", "hulls"))
+    mjcf_collision: str = _p("hulls", "-", doc="knee-part collision in the MJCF", group="collision",
+                             choices=("hulls", "spheres"))
     mesh_segments: int = _p(96, "-", 16, 256, "segments per full circle in part meshes", group="geometry")
     # not a parameter: the preset or config the design came from (names the output folder)
     preset: str = field(default="paper", compare=False, metadata=dict(param=False))
@@ -213,7 +217,7 @@ def _cross_checks(d: Design) -> None:
         bad("wheel_web_thickness_m", f"is out of range: valid [{SLS_MIN_WALL_M:g}, {d.wheel_width_m:g}] m "
             "(at most the wheel width)")
     if d.wheel_grouser_count and d.wheel_radius_m + d.wheel_grouser_height_m > 0.2 + 1e-12:
-        bad("wheel_grouser_height_m", f"is out of range: wheel radius plus grousers must stay <= 0.2 m")
+        bad("wheel_grouser_height_m", "is out of range: wheel radius plus grousers must stay <= 0.2 m")
     # the flange must carry the bolt holes with at least the SLS minimum wall outside them
     edge = d.bracket_flange_radius_m - d.bracket_bolt_diameter_m / 2 - SLS_MIN_WALL_M
     if d.bracket_bolt_circle_radius_m > edge + 1e-12:
@@ -343,6 +347,10 @@ def add_design_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--config", metavar="FILE", type=Path, help="TOML file of parameters (may name a preset)")
     g.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="set_",
                    help="override one parameter (repeatable); see `kneedesign params`")
+    g.add_argument("--urdf-collision", choices=("spheres", "hulls"),
+                   help="knee-part collision in the URDF (urdf_collision, default spheres)")
+    g.add_argument("--mjcf-collision", choices=("hulls", "spheres"),
+                   help="knee-part collision in the MJCF (mjcf_collision, default hulls)")
 
 
 def design_from_args(args: argparse.Namespace) -> Design:
@@ -357,4 +365,7 @@ def design_from_args(args: argparse.Namespace) -> Design:
         overrides[k.strip()] = v.strip()
     if args.tilt is not None:
         overrides["shin_tilt_deg"] = args.tilt
+    for flag in ("urdf_collision", "mjcf_collision"):
+        if getattr(args, flag, None) is not None:
+            overrides[flag] = getattr(args, flag)
     return load_design(args.preset, args.config, overrides)

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from kneedesign import build as build_module
-from kneedesign.decompose import wiring
 from kneedesign.params import load_design
 
 LEGS = ("LF", "RF", "LH", "RH")
@@ -23,16 +22,8 @@ def cache_dir(tmp_path_factory):
 
 def _build(out, cache_dir, monkeypatch, mjcf_kind: str):
     monkeypatch.setenv("KNEEDESIGN_CACHE", str(cache_dir))
-    original = wiring.write_knee_collision
-
-    def hook(d, parts, out_dir):
-        from kneedesign.geometry.layout import knee_layout
-
-        return original(parts, out_dir, knee_layout(d).wheel_center_m, "spheres", mjcf_kind)
-
-    monkeypatch.setattr(build_module, "knee_collision", hook)
-    return build_module.build_design(load_design("paper", None, {"shin_tilt_deg": 7.0}), out, progress=False,
-                                     render=False, use_cache=False)
+    d = load_design("paper", None, {"shin_tilt_deg": 7.0, "mjcf_collision": mjcf_kind})
+    return build_module.build_design(d, out, progress=False, render=False, use_cache=False)
 
 
 def _module_build(tmp_path_factory, cache_dir, mjcf_kind: str):

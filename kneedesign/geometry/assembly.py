@@ -7,7 +7,6 @@ frame; the wheel's own frame is its centre (`KneeLayout.wheel_center_m`), axle a
 from __future__ import annotations
 
 import manifold3d as mf
-import numpy as np
 
 from ..errors import GeometryError
 from ..materials import load_materials

@@ -6,7 +6,6 @@ Shank frame of a left leg (see `layout`). Units: metres.
 from __future__ import annotations
 
 import manifold3d as mf
-import numpy as np
 
 from ..params import KFE_DRIVE_RADIUS_M, Design
 from .layout import DRIVE_GAP_M, KneeLayout
