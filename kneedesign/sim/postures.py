@@ -80,8 +80,8 @@ def load_postures(build_dir: Path, model: mujoco.MjModel) -> dict[str, Posture]:
         raise InputFileError(f"{path}: no 'poses' table ({exc})") from exc
     out = {}
     for name in ("stand", "crawl"):
-        if name in poses:
-            p = poses[name]
+        p = poses.get(name)
+        if p is not None:  # a design whose crawl check failed has no crawl pose
             out[name] = Posture.from_dict(name, p["q_rad"], p["base_height_m"])
     out["crouch"] = resting_posture(model, "crouch", crouch_q())
     return out
