@@ -2,8 +2,10 @@
 
 Column convention (CSV and NPZ keys): ``time_s``; for each leg L in LF, RF, LH, RH and joint J in HAA, HFE, KFE
 ``{L}_{J}_pos_rad`` and ``{L}_{J}_tau_Nm``; optional contact forces in the world frame
-``{L}_knee_force_{x,y,z}_N`` and ``{L}_foot_force_{x,y,z}_N`` (all twelve of a kind or none). Extra columns
-are ignored. Arrays are ordered (T, leg, joint) with legs LF, RF, LH, RH and joints HAA, HFE, KFE.
+``{L}_knee_force_{x,y,z}_N`` and ``{L}_foot_force_{x,y,z}_N`` (all twelve of a kind or none), and the
+optional base orientation ``base_quat_{w,x,y,z}`` (world <- base, used to turn world-frame contact forces
+into the legs; without it the base is taken as level). Extra columns are ignored. Arrays are ordered
+(T, leg, joint) with legs LF, RF, LH, RH and joints HAA, HFE, KFE.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ POS_COLUMNS = tuple(f"{n}_pos_rad" for n in JOINT_NAMES)
 TAU_COLUMNS = tuple(f"{n}_tau_Nm" for n in JOINT_NAMES)
 KNEE_COLUMNS = tuple(f"{leg}_knee_force_{a}_N" for leg in LEGS for a in AXES)
 FOOT_COLUMNS = tuple(f"{leg}_foot_force_{a}_N" for leg in LEGS for a in AXES)
+BASE_COLUMNS = ("base_quat_w", "base_quat_x", "base_quat_y", "base_quat_z")
 REQUIRED_COLUMNS = ("time_s",) + POS_COLUMNS + TAU_COLUMNS
 
 
@@ -66,6 +69,7 @@ class LoadLog:
         tau_Nm: (T, 4, 3) joint torques [N m], same layout.
         knee_force_N: optional (T, 4, 3) ground contact force on each knee wheel, world frame [N].
         foot_force_N: optional (T, 4, 3) ground contact force on each foot, world frame [N].
+        base_quat_wxyz: optional (T, 4) unit quaternion world <- base (w, x, y, z).
         source: where the log came from (file name), for messages.
     """
 
@@ -74,6 +78,7 @@ class LoadLog:
     tau_Nm: np.ndarray
     knee_force_N: np.ndarray | None = None
     foot_force_N: np.ndarray | None = None
+    base_quat_wxyz: np.ndarray | None = None
     source: str = field(default="")
 
     def __post_init__(self) -> None:
@@ -91,6 +96,16 @@ class LoadLog:
             v = getattr(self, name)
             if v is not None:
                 object.__setattr__(self, name, _as_leg_array(v, n, name))
+        if self.base_quat_wxyz is not None:
+            qt = np.array(self.base_quat_wxyz, float)
+            if qt.shape != (n, 4):
+                raise ParameterError(f"LoadLog.base_quat_wxyz: shape {qt.shape}, expected ({n}, 4)")
+            norm = np.linalg.norm(qt, axis=1)
+            if np.any(norm < 1e-9):
+                raise ParameterError("LoadLog.base_quat_wxyz: zero quaternion")
+            qt = qt / norm[:, None]
+            qt.setflags(write=False)
+            object.__setattr__(self, "base_quat_wxyz", qt)
 
     @property
     def n_samples(self) -> int:
@@ -115,6 +130,7 @@ class LoadLog:
             self.tau_Nm * f,
             None if self.knee_force_N is None else self.knee_force_N * f,
             None if self.foot_force_N is None else self.foot_force_N * f,
+            self.base_quat_wxyz,
             self.source,
         )
 
@@ -131,6 +147,9 @@ class LoadLog:
                 flat = arr.reshape(n, 12)
                 for i, c in enumerate(cols):
                     out[c] = flat[:, i]
+        if self.base_quat_wxyz is not None:
+            for i, c in enumerate(BASE_COLUMNS):
+                out[c] = self.base_quat_wxyz[:, i]
         return out
 
 
@@ -161,7 +180,17 @@ def _check_time(path: Path, t: np.ndarray, where) -> None:
         )
 
 
-def _build(path: Path, cols: Mapping[str, np.ndarray], knee: bool, foot: bool) -> LoadLog:
+def _check_quat(path: Path, q: np.ndarray | None, where) -> None:
+    if q is None:
+        return
+    bad = np.flatnonzero(np.abs(np.linalg.norm(q, axis=1) - 1.0) > 1e-3)
+    if bad.size:
+        i = int(bad[0])
+        raise InputFileError(f"{path}: {where(i)}: base_quat_w/x/y/z is not a unit quaternion (norm "
+                             f"{float(np.linalg.norm(q[i])):.6g})")
+
+
+def _build(path: Path, cols: Mapping[str, np.ndarray], knee: bool, foot: bool, base: bool) -> LoadLog:
     n = cols["time_s"].size
     stack = lambda names: np.stack([cols[c] for c in names], axis=-1).reshape(n, 4, 3)  # noqa: E731
     return LoadLog(
@@ -170,6 +199,7 @@ def _build(path: Path, cols: Mapping[str, np.ndarray], knee: bool, foot: bool) -
         tau_Nm=stack(TAU_COLUMNS),
         knee_force_N=stack(KNEE_COLUMNS) if knee else None,
         foot_force_N=stack(FOOT_COLUMNS) if foot else None,
+        base_quat_wxyz=np.stack([cols[c] for c in BASE_COLUMNS], axis=-1) if base else None,
         source=str(path),
     )
 
@@ -202,7 +232,9 @@ def read_csv(path: str | os.PathLike) -> LoadLog:
             raise _missing(path, missing)
         knee = _optional_group(path, seen, KNEE_COLUMNS)
         foot = _optional_group(path, seen, FOOT_COLUMNS)
-        wanted = list(REQUIRED_COLUMNS) + (list(KNEE_COLUMNS) if knee else []) + (list(FOOT_COLUMNS) if foot else [])
+        base = _optional_group(path, seen, BASE_COLUMNS)
+        wanted = (list(REQUIRED_COLUMNS) + (list(KNEE_COLUMNS) if knee else []) + (list(FOOT_COLUMNS) if foot else [])
+                  + (list(BASE_COLUMNS) if base else []))
         index = [header.index(c) for c in wanted]
         rows: list[list[str]] = []
         lines: list[int] = []
@@ -234,10 +266,12 @@ def read_csv(path: str | os.PathLike) -> LoadLog:
                         f"non-numeric value {cell.strip()!r} (expected a finite number)"
                     )
     _check_time(path, data[:, 0], lambda i: f"line {lines[i]}")
-    return _build(path, {c: data[:, k] for k, c in enumerate(wanted)}, knee, foot)
+    _check_quat(path, np.column_stack([data[:, wanted.index(c)] for c in BASE_COLUMNS]) if base else None,
+                lambda i: f"line {lines[i]}")
+    return _build(path, {c: data[:, k] for k, c in enumerate(wanted)}, knee, foot, base)
 
 
-_ARRAY_KEYS = ("pos_rad", "tau_Nm", "knee_force_N", "foot_force_N")
+_ARRAY_KEYS = ("pos_rad", "tau_Nm", "knee_force_N", "foot_force_N", "base_quat_wxyz")
 
 
 def read_npz(path: str | os.PathLike) -> LoadLog:
@@ -279,24 +313,29 @@ def read_npz(path: str | os.PathLike) -> LoadLog:
         for k in _ARRAY_KEYS:
             if k in raw:
                 a = numeric(k)
-                if a.shape != (n, 4, 3):
-                    raise InputFileError(f"{path}: key {k!r}: shape {a.shape}, expected ({n}, 4, 3)")
+                want = (n, 4) if k == "base_quat_wxyz" else (n, 4, 3)
+                if a.shape != want:
+                    raise InputFileError(f"{path}: key {k!r}: shape {a.shape}, expected {want}")
                 arrays[k] = a
         _check_time(path, t, lambda i: f"sample {i}")
+        _check_quat(path, arrays.get("base_quat_wxyz"), lambda i: f"sample {i}")
         return LoadLog(t, source=str(path), **arrays)
     missing = [c for c in REQUIRED_COLUMNS if c not in raw]
     if missing:
         raise _missing(path, missing, "key")
     knee = _optional_group(path, raw, KNEE_COLUMNS, "key")
     foot = _optional_group(path, raw, FOOT_COLUMNS, "key")
+    base = _optional_group(path, raw, BASE_COLUMNS, "key")
     cols = {"time_s": t}
-    for c in REQUIRED_COLUMNS[1:] + (KNEE_COLUMNS if knee else ()) + (FOOT_COLUMNS if foot else ()):
+    for c in (REQUIRED_COLUMNS[1:] + (KNEE_COLUMNS if knee else ()) + (FOOT_COLUMNS if foot else ())
+              + (BASE_COLUMNS if base else ())):
         a = numeric(c).reshape(-1)
         if a.size != n:
             raise InputFileError(f"{path}: key {c!r}: {a.size} samples, 'time_s' has {n}")
         cols[c] = a
     _check_time(path, t, lambda i: f"sample {i}")
-    return _build(path, cols, knee, foot)
+    _check_quat(path, np.column_stack([cols[c] for c in BASE_COLUMNS]) if base else None, lambda i: f"sample {i}")
+    return _build(path, cols, knee, foot, base)
 
 
 def read_bag(path: str | os.PathLike, topic: str = "/joint_states") -> LoadLog:

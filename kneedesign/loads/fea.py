@@ -1,0 +1,665 @@
+"""Linear-elastic finite elements of one part: tetgen mesh, scikit-fem P2 tetrahedra, unit-load superposition.
+
+Why P2 (10-node) tetrahedra: linear (P1) tetrahedra lock in bending. On a 100 x 10 x 10 mm cantilever P1 is
+still 5 % stiff at 34 k elements (21 k DOF) and its element-constant stress is 2 % off, while P2 is within
+1 % in deflection and 0.1 % in bending stress at 1.9 k elements (10 k DOF), solved in a fraction of the
+time. Thin printed walls bend, so P2 is the better buy per degree of freedom.
+
+How loads enter: a load acts on a *region* of the boundary (a set of surface triangles) as a traction
+distributed like a rigid bolted/pinned joint would spread it,
+
+.. math:: t(x) = F / A + \\omega \\times (x - c), \\qquad J \\omega = M_c,
+
+with A, c, J the area, centroid and polar area-inertia tensor of the region and M_c the moment about c.
+Its resultant is exactly F and its moment exactly M. Fixed regions clamp every displacement component.
+The stiffness is factorised once (SuperLU, minimum-degree ordering in symmetric mode) and solved once per
+unit load component (3 forces + 3 moments per region); any load case is then a superposition
+`sigma = sum_k c_k sigma_k`, so new load cases cost microseconds per element.
+
+Stresses: P2 stress is linear inside a tetrahedron and von Mises is a convex function of the stress, so
+the element maximum is at one of its four vertices; stresses are sampled there.
+
+Peak "away from singular points": a linear-elastic stress at a clamped edge, at the rim of a traction
+patch or at a sharp re-entrant edge grows without bound under refinement, so the peak used for the
+safety factor leaves out every element with a vertex within `singular_radius_m` of such an edge
+(rims of loaded regions, and free concave surface edges sharper than `SHARP_EDGE_DEG`) or of a fixed
+surface: a rigid clamp is not a model of the bolted joint's bearing stresses, which this check does not
+claim to resolve. The raw peak is reported beside it.
+
+Frames and units: whatever frame the surface mesh is in (for the knee parts the shank frame), SI units
+(m, N, Pa).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+import scipy.sparse as sp
+import trimesh
+from scipy.spatial import cKDTree
+from scipy.sparse.linalg import splu
+
+from ..errors import GeometryError, ParameterError
+
+#: free concave surface edges whose dihedral turn exceeds this are singular (the polygon edges of a
+#: free bore of 24+ segments turn by 15 deg or less and are not; edges inside a region are not tested)
+SHARP_EDGE_DEG = 20.0
+#: default exclusion radius around singular edges and fixed surfaces [m] (half the default 4 mm wall)
+SINGULAR_RADIUS_M = 2.0e-3
+#: voigt order of the stored stress components
+VOIGT = ("xx", "yy", "zz", "yz", "xz", "xy")
+COMPONENTS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+
+
+# ------------------------------------------------------------------------------------------- meshing
+def tet_mesh(surface: trimesh.Trimesh, max_edge_m: float | None = None, radius_edge_ratio: float = 2.0
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Quality tetrahedral mesh of a closed surface with tetgen.
+
+    Args:
+        surface: watertight triangle mesh [m].
+        max_edge_m: cap on the tetrahedron size (volume of a regular tet of this edge); None = no cap.
+        radius_edge_ratio: tetgen quality bound (-q).
+
+    Returns:
+        nodes (n, 3) [m], tets (m, 4) vertex indices, positively oriented.
+
+    Raises:
+        GeometryError: the surface is not watertight or tetgen fails on it.
+    """
+    import tetgen
+
+    if not surface.is_watertight:
+        raise GeometryError("FEA surface mesh is not watertight")
+    switches = f"pq{radius_edge_ratio:g}Q"
+    if max_edge_m is not None:
+        if not max_edge_m > 0:
+            raise ParameterError(f"max_edge_m={max_edge_m!r} must be > 0")
+        switches += f"a{max_edge_m ** 3 / (6 * math.sqrt(2)):.6e}"
+    tg = tetgen.TetGen(np.ascontiguousarray(surface.vertices, float), np.ascontiguousarray(surface.faces, np.int32))
+    try:
+        nodes, tets, *_ = tg.tetrahedralize(switches=switches)
+    except RuntimeError as err:
+        raise GeometryError(f"tetgen failed on the FEA surface: {err}") from None
+    nodes = np.asarray(nodes, float)
+    tets = np.asarray(tets, np.int64)
+    used = np.unique(tets)
+    if used.size != len(nodes):  # drop unused input points
+        remap = np.full(len(nodes), -1)
+        remap[used] = np.arange(used.size)
+        nodes, tets = nodes[used], remap[tets]
+    return nodes, _orient(nodes, tets)
+
+
+def _orient(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    p = nodes[tets]
+    vol = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0])
+    tets = tets.copy()
+    tets[vol < 0] = tets[vol < 0][:, [0, 2, 1, 3]]
+    return tets
+
+
+# ------------------------------------------------------------------------------------------- regions
+@dataclass(frozen=True)
+class Region:
+    """A set of boundary triangles: those whose centroid lies in a ball, or in a cylinder shell.
+
+    Attributes:
+        name: label used for loads.
+        centers_m: one or more centres [m] (ball centres, or points on cylinder axes).
+        radius_m: ball radius, or outer radial distance from the axis [m].
+        axis: cylinder axis (unit vector); None selects balls.
+        half_length_m: cylinder half length along the axis from each centre [m].
+        inner_radius_m: cylinder shell inner radial distance [m] (0 = full cylinder).
+    """
+
+    name: str
+    centers_m: tuple[tuple[float, float, float], ...]
+    radius_m: float
+    axis: tuple[float, float, float] | None = None
+    half_length_m: float = math.inf
+    inner_radius_m: float = 0.0
+
+    @staticmethod
+    def cylinder(name: str, centers_m, axis, radius_m: float, half_length_m: float = math.inf,
+                 inner_radius_m: float = 0.0) -> "Region":
+        c = np.atleast_2d(np.asarray(centers_m, float))
+        a = np.asarray(axis, float)
+        a = a / np.linalg.norm(a)
+        return Region(name, tuple(map(tuple, c.tolist())), float(radius_m), tuple(a.tolist()),
+                      float(half_length_m), float(inner_radius_m))
+
+    @staticmethod
+    def slab(name: str, point_m, normal, half_thickness_m: float) -> "Region":
+        """Triangles whose centroid is within `half_thickness_m` of the plane through `point_m`."""
+        return Region.cylinder(name, point_m, normal, math.inf, half_thickness_m)
+
+    @staticmethod
+    def ball(name: str, centers_m, radius_m: float) -> "Region":
+        c = np.atleast_2d(np.asarray(centers_m, float))
+        return Region(name, tuple(map(tuple, c.tolist())), float(radius_m))
+
+    def select(self, points_m: np.ndarray) -> np.ndarray:
+        """Boolean mask of the points (n, 3) inside the region."""
+        pts = np.asarray(points_m, float)
+        out = np.zeros(len(pts), bool)
+        for c in np.asarray(self.centers_m, float):
+            d = pts - c
+            if self.axis is None:
+                out |= np.einsum("ij,ij->i", d, d) <= self.radius_m ** 2
+            else:
+                a = np.asarray(self.axis)
+                s = d @ a
+                r = np.linalg.norm(d - s[:, None] * a, axis=1)
+                out |= (np.abs(s) <= self.half_length_m) & (r <= self.radius_m) & (r >= self.inner_radius_m)
+        return out
+
+
+@dataclass(frozen=True)
+class RegionLoad:
+    """Force and moment applied on a region (any frame the mesh is in).
+
+    Attributes:
+        force_N: (3,) resultant force [N].
+        moment_Nm: (3,) resultant moment about `point_m` [N m].
+        point_m: moment reference point [m]; None = the region's area centroid.
+    """
+
+    force_N: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    moment_Nm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    point_m: tuple[float, float, float] | None = None
+
+
+def von_mises(s: np.ndarray) -> np.ndarray:
+    """Von Mises stress of voigt stresses (..., 6) [Pa]."""
+    xx, yy, zz, yz, xz, xy = np.moveaxis(s, -1, 0)
+    return np.sqrt(np.maximum(0.5 * ((xx - yy) ** 2 + (yy - zz) ** 2 + (zz - xx) ** 2)
+                              + 3.0 * (yz ** 2 + xz ** 2 + xy ** 2), 0.0))
+
+
+# ------------------------------------------------------------------------------------------- unit stresses
+@dataclass(frozen=True, eq=False)
+class UnitStresses:
+    """What a load case needs from a solved model: the stress of every unit load component.
+
+    Attributes:
+        nodes_m: (n, 3) mesh vertices [m].
+        tets: (m, 4) vertex indices.
+        region_names: the load regions, in order.
+        region_centroids_m: (r, 3) area centroids (the unit moments act about these).
+        unit_stress_pa: (6 r, m, 4, 6) voigt stress at the four vertices of each element for a unit
+            force [1 N] / moment [1 N m] component, components ordered Fx Fy Fz Mx My Mz per region.
+        excluded: (m,) elements near singular edges, left out of the peak.
+        singular_radius_m: exclusion radius used.
+    """
+
+    nodes_m: np.ndarray
+    tets: np.ndarray
+    region_names: tuple[str, ...]
+    region_centroids_m: np.ndarray
+    unit_stress_pa: np.ndarray
+    excluded: np.ndarray
+    singular_radius_m: float
+
+    @property
+    def n_elements(self) -> int:
+        return int(len(self.tets))
+
+    def coefficients(self, loads: Mapping[str, RegionLoad]) -> np.ndarray:
+        """Unit-component weights (6 r,) of a load case {region name: RegionLoad}."""
+        unknown = set(loads) - set(self.region_names)
+        if unknown:
+            raise ParameterError(f"load on unknown region {sorted(unknown)[0]!r}; regions: {', '.join(self.region_names)}")
+        c = np.zeros(6 * len(self.region_names))
+        for i, name in enumerate(self.region_names):
+            ld = loads.get(name)
+            if ld is None:
+                continue
+            f = np.asarray(ld.force_N, float)
+            m = np.asarray(ld.moment_Nm, float)
+            if ld.point_m is not None:  # moment about the centroid: M_c = M_p + (p - c) x F
+                m = m + np.cross(np.asarray(ld.point_m, float) - self.region_centroids_m[i], f)
+            c[6 * i:6 * i + 3] = f
+            c[6 * i + 3:6 * i + 6] = m
+        return c
+
+    def stress(self, coeffs: np.ndarray) -> np.ndarray:
+        """(m, 4, 6) voigt stress [Pa] of the load with unit weights `coeffs` (6 r,)."""
+        return np.tensordot(np.asarray(coeffs, float), self.unit_stress_pa, axes=(0, 0))
+
+    def von_mises_vertices(self, coeffs: np.ndarray) -> np.ndarray:
+        """(m, 4) von Mises stress [Pa] at each element's vertices."""
+        return von_mises(self.stress(coeffs))
+
+    def von_mises_many(self, coeffs: np.ndarray) -> np.ndarray:
+        """(n_cases, m) element-maximum von Mises stress for a batch of weight vectors (n_cases, 6 r)."""
+        c = np.atleast_2d(np.asarray(coeffs, float))
+        flat = self.unit_stress_pa.reshape(len(self.unit_stress_pa), -1)
+        s = (c @ flat).reshape(len(c), self.n_elements, 4, 6)
+        return von_mises(s).max(axis=2)
+
+    def peak(self, coeffs: np.ndarray) -> "Peak":
+        """Peak von Mises away from singular edges, its location, and the raw peak."""
+        vm = self.von_mises_vertices(coeffs)
+        raw = float(vm.max()) if vm.size else 0.0
+        keep = vm.copy()
+        keep[self.excluded] = -1.0
+        if not np.any(~self.excluded):
+            keep = vm
+        e, q = np.unravel_index(int(np.argmax(keep)), keep.shape)
+        return Peak(float(keep[e, q]), self.nodes_m[self.tets[e, q]].copy(), raw, int(e))
+
+    # --- cache -------------------------------------------------------------------------------
+    def save(self, path, **meta) -> None:
+        """Write to an .npz (stress as float32) atomically; `meta` entries are stored as strings."""
+        import os
+        import tempfile
+        from pathlib import Path
+
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp.npz", dir=path.parent)
+        os.close(fd)
+        try:
+            np.savez(tmp, nodes_m=self.nodes_m, tets=self.tets, region_names=np.array(self.region_names),
+                     region_centroids_m=self.region_centroids_m,
+                     unit_stress_pa=self.unit_stress_pa.astype(np.float32), excluded=self.excluded,
+                     singular_radius_m=self.singular_radius_m,
+                     **{f"meta_{k}": np.array(str(v)) for k, v in meta.items()})
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+    @staticmethod
+    def load(path) -> tuple["UnitStresses", dict[str, str]]:
+        with np.load(path, allow_pickle=False) as z:
+            us = UnitStresses(z["nodes_m"], z["tets"], tuple(str(x) for x in z["region_names"]),
+                              z["region_centroids_m"], z["unit_stress_pa"].astype(float), z["excluded"],
+                              float(z["singular_radius_m"]))
+            meta = {k[5:]: str(z[k]) for k in z.files if k.startswith("meta_")}
+        return us, meta
+
+
+@dataclass(frozen=True)
+class Peak:
+    """Peak von Mises stress of one load case."""
+
+    von_mises_pa: float          # away from singular edges
+    location_m: np.ndarray       # where (a mesh vertex) [m]
+    raw_von_mises_pa: float      # over every element
+    element: int
+
+
+# ------------------------------------------------------------------------------------------- model
+class ElasticModel:
+    """P2 linear-elastic model of one part with clamped and loaded boundary regions.
+
+    Builds the mesh objects, assembles and factorises the stiffness once, and solves for every unit
+    load component. State: the factorisation (reused by `solve_rhs`) and the unit fields.
+
+    Args:
+        nodes_m, tets: tetrahedral mesh [m] (e.g. from `tet_mesh`).
+        youngs_modulus_pa, poisson_ratio: isotropic material.
+        fixed: regions clamped in all three directions.
+        loaded: regions that carry loads (6 unit components each).
+        singular_radius_m: exclusion radius around singular edges for the peak stress [m].
+
+    Raises:
+        GeometryError: a region selects no boundary triangle, or the model is not held (singular).
+    """
+
+    def __init__(self, nodes_m: np.ndarray, tets: np.ndarray, youngs_modulus_pa: float, poisson_ratio: float,
+                 fixed: Sequence[Region], loaded: Sequence[Region], singular_radius_m: float = SINGULAR_RADIUS_M):
+        from skfem import ElementTetP2, MeshTet
+
+        if not (youngs_modulus_pa > 0 and -1 < poisson_ratio < 0.5):
+            raise ParameterError(f"material E={youngs_modulus_pa!r} Pa, nu={poisson_ratio!r}: need E > 0, -1 < nu < 0.5")
+        self.timings: dict[str, float] = {}
+        t0 = time.perf_counter()
+        self.nodes_m = np.asarray(nodes_m, float)
+        self.tets = _orient(self.nodes_m, np.asarray(tets, np.int64))
+        self.mesh = MeshTet(np.ascontiguousarray(self.nodes_m.T), np.ascontiguousarray(self.tets.T))
+        self.element = ElementTetP2()
+        self.E, self.nu = float(youngs_modulus_pa), float(poisson_ratio)
+        self.lam = self.E * self.nu / ((1 + self.nu) * (1 - 2 * self.nu))
+        self.mu = self.E / (2 * (1 + self.nu))
+        self.fixed = tuple(fixed)
+        self.loaded = tuple(loaded)
+        self.singular_radius_m = float(singular_radius_m)
+        self._boundary()
+        self.timings["mesh"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        self._assemble()
+        self.timings["assemble"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        self._factorise()
+        self.timings["factorise"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        self._unit_solutions()
+        self.timings["solve"] = time.perf_counter() - t0
+
+    # --- set-up ------------------------------------------------------------------------------
+    @property
+    def n_elements(self) -> int:
+        return int(len(self.tets))
+
+    @property
+    def n_dofs(self) -> int:
+        return 3 * self.n_nodes
+
+    def _boundary(self) -> None:
+        m = self.mesh
+        bf = m.boundary_facets()
+        tri = m.facets[:, bf].T.copy()
+        el = m.f2t[0, bf]
+        p = self.nodes_m
+        opp = self.tets[el].sum(axis=1) - tri.sum(axis=1)  # the vertex of the tet not on the facet
+        n = np.cross(p[tri[:, 1]] - p[tri[:, 0]], p[tri[:, 2]] - p[tri[:, 0]])
+        inward = np.einsum("ij,ij->i", n, p[opp] - p[tri[:, 0]]) > 0
+        tri[inward] = tri[inward][:, [0, 2, 1]]
+        self.boundary_facets = bf
+        self.boundary_tris = tri
+        cen = p[tri].mean(axis=1)
+        self.region_facets: dict[str, np.ndarray] = {}
+        names = [r.name for r in self.fixed + self.loaded]
+        if len(set(names)) != len(names):
+            raise ParameterError(f"region names must be unique: {', '.join(names)}")
+        for r in self.fixed + self.loaded:
+            mask = r.select(cen)
+            if not mask.any():
+                raise GeometryError(f"region {r.name!r} selects no surface of the FEA mesh")
+            self.region_facets[r.name] = np.flatnonzero(mask)
+
+    def _scalar_basis(self, quadrature=None, intorder: int = 2):
+        from skfem import Basis
+
+        if quadrature is None:
+            return Basis(self.mesh, self.element, intorder=intorder)
+        return Basis(self.mesh, self.element, quadrature=quadrature)
+
+    def _assemble(self) -> None:
+        b = self._scalar_basis(intorder=2)
+        self.basis = b
+        self.n_nodes = int(b.N)
+        self.element_dofs = np.asarray(b.element_dofs.T, np.int64)  # (m, 10) scalar P2 node numbers
+        G = np.stack([b.basis[i][0].grad for i in range(b.Nbfun)])  # (10, 3, m, q)
+        G = np.ascontiguousarray(G.transpose(2, 3, 0, 1))           # (m, q, 10, 3)
+        Gw = G * np.asarray(b.dx)[:, :, None, None]
+        ne, nb = G.shape[0], G.shape[2]
+        vd = (3 * self.element_dofs[:, :, None] + np.arange(3)).reshape(ne, 3 * nb)
+        rows, cols, vals = [], [], []
+        eye = np.eye(3)
+        for lo in range(0, ne, 4000):  # chunks keep the (chunk, 30, 30) blocks small
+            g, gw = G[lo:lo + 4000], Gw[lo:lo + 4000]
+            dot = np.einsum("eqai,eqbi->eab", gw, g)
+            Ke = (self.lam * np.einsum("eqai,eqbj->eaibj", gw, g)
+                  + self.mu * np.einsum("eqaj,eqbi->eaibj", gw, g)
+                  + self.mu * dot[:, :, None, :, None] * eye[None, None, :, None, :])
+            v = vd[lo:lo + 4000]
+            rows.append(np.repeat(v, 3 * nb, axis=1).ravel())
+            cols.append(np.tile(v, (1, 3 * nb)).ravel())
+            vals.append(Ke.reshape(-1))
+        n = self.n_dofs
+        self.K = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+        # fixed DOFs: every P2 node on a fixed facet
+        fixed_nodes = []
+        for r in self.fixed:
+            fixed_nodes.append(b.get_dofs(facets=self.boundary_facets[self.region_facets[r.name]]).all())
+        fixed_nodes = np.unique(np.concatenate(fixed_nodes)) if fixed_nodes else np.zeros(0, int)
+        is_fixed = np.zeros(n, bool)
+        is_fixed[(3 * fixed_nodes[:, None] + np.arange(3)).ravel()] = True
+        self.free = np.flatnonzero(~is_fixed)
+        self.fixed_nodes = fixed_nodes
+        # load moments per region: m0 = int phi dA, m1_j = int phi x_j dA (scalar P2 node vectors)
+        from skfem import FacetBasis, LinearForm, asm
+
+        @LinearForm
+        def f0(v, w):
+            return v
+
+        fx = [LinearForm(lambda v, w, j=j: v * w.x[j]) for j in range(3)]
+
+        self.region_props: dict[str, dict] = {}
+        X = b.doflocs.T  # (N, 3) P2 node coordinates
+        for r in self.loaded:
+            fb = FacetBasis(self.mesh, self.element, facets=self.boundary_facets[self.region_facets[r.name]],
+                            intorder=3)
+            m0 = asm(f0, fb)
+            m1 = np.stack([asm(fx[j], fb) for j in range(3)], axis=1)  # (N, 3)
+            A = float(m0.sum())
+            c = m1.sum(axis=0) / A
+            Sxx = X.T @ m1  # int x_i x_j dA (P2 interpolates x exactly)
+            S = 0.5 * (Sxx + Sxx.T) - A * np.outer(c, c)
+            J = np.trace(S) * np.eye(3) - S
+            self.region_props[r.name] = {"area_m2": A, "centroid_m": c, "J_m4": J, "m0": m0, "m1": m1}
+
+    def _factorise(self) -> None:
+        # single-precision LU (about twice as fast as double) plus one step of iterative refinement in
+        # double precision in `solve_rhs`: residuals ~1e-8 of the load
+        self._Kff = self.K[self.free][:, self.free].tocsc()
+        try:
+            self.lu = splu(self._Kff.astype(np.float32), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+        except RuntimeError as err:  # "Factor is exactly singular": the part is not held
+            raise GeometryError(f"FEA stiffness is singular ({err}); is the fixed region holding the part?") from None
+
+    def unit_rhs(self) -> np.ndarray:
+        """(n_dofs, 6 r) load vectors of the unit components of every loaded region."""
+        cols = []
+        for r in self.loaded:
+            pr = self.region_props[r.name]
+            m0, m1, c, A = pr["m0"], pr["m1"], pr["centroid_m"], pr["area_m2"]
+            Jinv = np.linalg.pinv(pr["J_m4"])
+            for k in range(3):  # unit force: uniform traction e_k / A
+                f = np.zeros((self.n_nodes, 3))
+                f[:, k] = m0 / A
+                cols.append(f.ravel())
+            rel = m1 - np.outer(m0, c)  # int phi (x - c) dA
+            for k in range(3):  # unit moment: t = w x (x - c), J w = e_k
+                w = Jinv[:, k]
+                W = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+                cols.append((rel @ W.T).ravel())
+        return np.stack(cols, axis=1)
+
+    def solve_rhs(self, F: np.ndarray) -> np.ndarray:
+        """Displacements (n_dofs, k) for load vectors F (n_dofs, k), reusing the factorisation."""
+        F = np.asarray(F, float).reshape(self.n_dofs, -1)
+        U = np.zeros_like(F)
+        b = np.ascontiguousarray(F[self.free])
+        x = self.lu.solve(b.astype(np.float32)).astype(float)
+        for _ in range(2):
+            r = b - self._Kff @ x
+            if np.linalg.norm(r) <= 1e-9 * max(np.linalg.norm(b), 1e-300):
+                break
+            x += self.lu.solve(r.astype(np.float32)).astype(float)
+        if not np.all(np.isfinite(x)) or np.linalg.norm(b - self._Kff @ x) > 1e-4 * max(np.linalg.norm(b), 1e-300):
+            raise GeometryError("FEA solve did not converge; is the fixed region holding the part?")
+        U[self.free] = x
+        return U
+
+    def _unit_solutions(self) -> None:
+        self.unit_displacement = self.solve_rhs(self.unit_rhs())  # (n_dofs, 6 r)
+        # gradients of the P2 basis at the reference vertices (0,0,0), (1,0,0), (0,1,0), (0,0,1)
+        Xv = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+        bv = self._scalar_basis(quadrature=(Xv, np.full(4, 1.0 / 24)))
+        Gv = np.stack([bv.basis[i][0].grad for i in range(bv.Nbfun)])  # (10, 3, m, 4)
+        self._grad_vertices = np.ascontiguousarray(Gv.transpose(2, 3, 0, 1))  # (m, 4, 10, 3)
+        self.unit_stress_pa = self.stress_from_displacement(self.unit_displacement)
+        self.excluded = self._singular_elements()
+
+    def stress_from_displacement(self, U: np.ndarray) -> np.ndarray:
+        """Voigt stress (k, m, 4, 6) [Pa] at element vertices for displacement columns U (n_dofs, k)."""
+        U = np.asarray(U, float).reshape(self.n_dofs, -1)
+        k = U.shape[1]
+        out = np.empty((k, self.n_elements, 4, 6))
+        ue_all = U.reshape(self.n_nodes, 3, k)
+        for j in range(k):
+            ue = ue_all[self.element_dofs, :, j]  # (m, 10, 3)
+            g = np.einsum("eai,eqaj->eqij", ue, self._grad_vertices)  # du_i/dx_j
+            eps = 0.5 * (g + g.transpose(0, 1, 3, 2))
+            tr = eps[..., 0, 0] + eps[..., 1, 1] + eps[..., 2, 2]
+            s = 2 * self.mu * eps
+            for i in range(3):
+                s[..., i, i] += self.lam * tr
+            out[j] = np.stack([s[..., 0, 0], s[..., 1, 1], s[..., 2, 2], s[..., 1, 2], s[..., 0, 2], s[..., 0, 1]],
+                              axis=-1)
+        return out
+
+    def _singular_elements(self) -> np.ndarray:
+        """Elements with a vertex within `singular_radius_m` of a singular surface edge."""
+        tri = self.boundary_tris
+        surf = trimesh.Trimesh(self.nodes_m, tri, process=False)
+        adj = surf.face_adjacency
+        edges = surf.face_adjacency_edges
+        sharp = (~surf.face_adjacency_convex) & (surf.face_adjacency_angles > math.radians(SHARP_EDGE_DEG))
+        regions = self.fixed + self.loaded
+        in_region = np.zeros((len(tri), len(regions)), bool)
+        for i, r in enumerate(regions):
+            in_region[self.region_facets[r.name], i] = True
+        rim = np.any(in_region[adj[:, 0]] != in_region[adj[:, 1]], axis=1)
+        free = ~in_region[adj[:, 0]].any(axis=1) & ~in_region[adj[:, 1]].any(axis=1)
+        seg = edges[(sharp & free) | rim]
+        if self.fixed:  # every edge of a fixed surface
+            fixed_tris = tri[np.concatenate([self.region_facets[r.name] for r in self.fixed])]
+            seg = np.vstack([seg, fixed_tris[:, [0, 1]], fixed_tris[:, [1, 2]], fixed_tris[:, [2, 0]]])
+        if len(seg) == 0 or self.singular_radius_m <= 0:
+            return np.zeros(self.n_elements, bool)
+        a, b = self.nodes_m[seg[:, 0]], self.nodes_m[seg[:, 1]]
+        step = self.singular_radius_m / 4
+        n = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / step).astype(int))
+        t = np.concatenate([np.linspace(0, 1, k + 1) for k in n])
+        ia = np.repeat(np.arange(len(seg)), n + 1)
+        samples = a[ia] + t[:, None] * (b - a)[ia]
+        d, _ = cKDTree(samples).query(self.nodes_m, distance_upper_bound=2 * self.singular_radius_m)
+        near_node = d < self.singular_radius_m - step / 2
+        return near_node[self.tets].any(axis=1)
+
+    # --- results -----------------------------------------------------------------------------
+    def unit_stresses(self) -> UnitStresses:
+        names = tuple(r.name for r in self.loaded)
+        cen = np.array([self.region_props[n]["centroid_m"] for n in names]).reshape(-1, 3)
+        return UnitStresses(self.nodes_m, self.tets, names, cen, self.unit_stress_pa, self.excluded,
+                            self.singular_radius_m)
+
+    def displacement(self, coeffs: np.ndarray) -> np.ndarray:
+        """(n_p2_nodes, 3) displacement [m] for unit weights `coeffs` (6 r,)."""
+        return (self.unit_displacement @ np.asarray(coeffs, float)).reshape(self.n_nodes, 3)
+
+    def displacement_at(self, points_m: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
+        """(n, 3) displacement [m] interpolated at points inside the mesh."""
+        P = self.basis.probes(np.asarray(points_m, float).T)
+        return np.asarray(P @ self.displacement(coeffs))
+
+
+# ------------------------------------------------------------------------------------------- convergence
+@dataclass(frozen=True)
+class ConvergenceLevel:
+    elements: int
+    dofs: int
+    peaks_pa: tuple[float, ...]   # per case, away from singular edges
+    change: float                 # max relative change of the governing peaks vs the previous level
+    seconds: float
+
+
+@dataclass
+class Converged:
+    """Result of `converge`: the finest model, its unit stresses and the refinement history."""
+
+    model: ElasticModel
+    unit: UnitStresses
+    levels: list[ConvergenceLevel] = field(default_factory=list)
+    converged: bool = False
+
+    @property
+    def elements(self) -> int:
+        return self.model.n_elements
+
+
+def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_pa: float, poisson_ratio: float,
+             fixed: Sequence[Region], loaded: Sequence[Region], cases: Sequence[Mapping[str, RegionLoad]],
+             tol: float = 0.05, max_levels: int = 4, near_peak: float = 0.97, zone_sizes: float = 0.75,
+             max_zones: int = 32,
+             bisections: int = 3, singular_radius_m: float = SINGULAR_RADIUS_M, time_budget_s: float | None = None,
+             progress: Callable[[str], None] | None = None) -> Converged:
+    """Refine the mesh around the stress peaks until they settle.
+
+    Level 0 is the mesh `build()` returns. Each further level runs `bisections` rounds of conforming
+    longest-edge bisection (three rounds halve the edge length) on the elements within `zone_sizes`
+    local element sizes of a peak: the peak of every governing case and every element whose stress is
+    within `near_peak` of it (so a competing hot spot is refined too), at most `max_zones` of them. Singular zones are never refined
+    on purpose. Governing cases are those whose peak is at least 10 % of the largest one. Converged when
+    the largest relative change of a governing peak between two levels is below `tol`.
+
+    Args:
+        build: returns (nodes, tets) of the level-0 mesh.
+        cases: load cases (region name -> RegionLoad), used to judge convergence.
+        time_budget_s: stop refining (unconverged) when the next level would likely exceed it [s].
+
+    Returns:
+        Converged with the finest model, history and flag.
+    """
+    t_start = time.perf_counter()
+    nodes, tets = build()
+    levels: list[ConvergenceLevel] = []
+    prev = None
+    model = unit = None
+    for level in range(max_levels + 1):
+        t0 = time.perf_counter()
+        model = ElasticModel(nodes, tets, youngs_modulus_pa, poisson_ratio, fixed, loaded, singular_radius_m)
+        unit = model.unit_stresses()
+        C = np.array([unit.coefficients(c) for c in cases]).reshape(len(cases), -1)
+        vm = unit.von_mises_many(C) if len(C) else np.zeros((0, model.n_elements))  # (cases, m)
+        kept = np.where(unit.excluded[None, :], -1.0, vm)
+        peaks = kept.max(axis=1) if len(C) else np.zeros(0)
+        top = float(peaks.max()) if peaks.size else 0.0
+        gov = peaks >= 0.1 * top if top > 0 else np.zeros(len(peaks), bool)
+        change = float(np.max(np.abs(peaks[gov] - prev[gov]) / peaks[gov])) if prev is not None and gov.any() else math.inf
+        dt = time.perf_counter() - t0
+        levels.append(ConvergenceLevel(model.n_elements, model.n_dofs, tuple(map(float, peaks)), change, dt))
+        if progress:
+            progress(f"level {level}: {model.n_elements} elements, {model.n_dofs} DOF, "
+                     f"peak {top / 1e6:.3g} MPa, change {change:.1%}, {dt:.1f} s")
+        if top == 0.0 or change < tol:
+            return Converged(model, unit, levels, True)
+        if level == max_levels:
+            break
+        if time_budget_s is not None and time.perf_counter() - t_start + 3.0 * dt > time_budget_s:
+            break
+        score = np.max(np.where(gov[:, None], kept / np.maximum(peaks, 1e-300)[:, None], -1.0), axis=0)
+        hot = np.flatnonzero(score >= near_peak)
+        hot = hot[np.argsort(-score[hot], kind="stable")[:max_zones]]
+        centers = model.nodes_m[model.tets[hot]].mean(axis=1)
+        radii = zone_sizes * np.cbrt(np.abs(_volumes(model.nodes_m, model.tets[hot])) * 6 * math.sqrt(2))
+        mesh = model.mesh
+        skfem_log = logging.getLogger("skfem")
+        old_level = skfem_log.level
+        skfem_log.setLevel(logging.ERROR)  # skfem warns about array layout while refining
+        try:
+            for _ in range(bisections):
+                near = _near(mesh.p[:, mesh.t].mean(axis=1).T, centers, radii)
+                if not near.any():
+                    break
+                mesh = mesh.refined(np.flatnonzero(near))
+        finally:
+            skfem_log.setLevel(old_level)
+        nodes, tets = mesh.p.T.copy(), mesh.t.T.astype(np.int64).copy()
+        prev = peaks
+    return Converged(model, unit, levels, False)
+
+
+def _volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    p = nodes[tets]
+    return np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0]) / 6.0
+
+
+def _near(points: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """Points whose nearest centre is within that centre's radius."""
+    if len(centers) == 0:
+        return np.zeros(len(points), bool)
+    d, i = cKDTree(centers).query(points)
+    return d <= radii[i]

@@ -1,0 +1,159 @@
+"""Finite-element validation against beam and bar theory, load distribution and linearity."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from kneedesign.errors import GeometryError
+from kneedesign.loads.fea import ElasticModel, Region, RegionLoad, converge, tet_mesh, von_mises
+
+L, B, H = 0.1, 0.01, 0.01           # cantilever 100 x 10 x 10 mm along x, root at x = 0
+E, NU = 1.65e9, 0.4                 # PA12
+I = B * H ** 3 / 12
+ROOT = Region.slab("root", (0, 0, 0), (1, 0, 0), 1e-7)
+TIP = Region.slab("tip", (L, 0, 0), (1, 0, 0), 1e-7)
+
+
+def _bar(length=L):
+    box = trimesh.creation.box(extents=(length, B, H))
+    box.apply_translation((length / 2, 0, 0))
+    return box
+
+
+@pytest.fixture(scope="module")
+def cantilever():
+    nodes, tets = tet_mesh(_bar(), max_edge_m=0.004)
+    model = ElasticModel(nodes, tets, E, NU, [ROOT], [TIP])
+    return model, model.unit_stresses()
+
+
+def _top_fiber(model, stress, x_lo, x_hi):
+    """sigma_xx at element vertices on the top face z = +H/2 with x in [x_lo, x_hi]."""
+    X = model.nodes_m[model.tets]  # (m, 4, 3)
+    sel = (np.abs(X[..., 2] - H / 2) < 1e-9) & (X[..., 0] >= x_lo) & (X[..., 0] <= x_hi)
+    return X[..., 0][sel], stress[..., 0][sel]
+
+
+def test_cantilever_tip_deflection_matches_euler_bernoulli(cantilever):
+    model, unit = cantilever
+    P = 10.0
+    c = unit.coefficients({"tip": RegionLoad((0.0, 0.0, -P))})
+    uz = model.displacement_at(np.array([[L, 0.0, 0.0]]), c)[0, 2]
+    expected = -P * L ** 3 / (3 * E * I)
+    assert uz == pytest.approx(expected, rel=0.05)
+
+
+def test_cantilever_root_stress_matches_mc_over_i(cantilever):
+    model, unit = cantilever
+    P = 10.0
+    c = unit.coefficients({"tip": RegionLoad((0.0, 0.0, -P))})
+    x, sxx = _top_fiber(model, unit.stress(c), 0.2 * L, 0.8 * L)
+    # beam theory: sigma_xx(top) = P (L - x) c / I; its value at the root is M c / I with M = P L
+    slope, root = np.polyfit(x, sxx, 1)
+    assert root == pytest.approx(P * L * (H / 2) / I, rel=0.05)
+    assert slope == pytest.approx(-P * (H / 2) / I, rel=0.05)
+    mid = np.abs(x - L / 2) < 0.004
+    assert np.mean(sxx[mid]) == pytest.approx(P * (L / 2) * (H / 2) / I, rel=0.05)
+
+
+def test_pure_moment_gives_uniform_bending_stress(cantilever):
+    model, unit = cantilever
+    M = 0.5  # N m about +y at the tip bends the top fibre into tension
+    c = unit.coefficients({"tip": RegionLoad(moment_Nm=(0.0, M, 0.0))})
+    _, sxx = _top_fiber(model, unit.stress(c), 0.2 * L, 0.8 * L)
+    assert np.median(sxx) == pytest.approx(M * (H / 2) / I, rel=0.05)
+    assert np.percentile(np.abs(sxx - M * (H / 2) / I), 90) < 0.05 * M * (H / 2) / I
+
+
+def test_bar_in_tension_matches_f_over_a():
+    length = 0.05
+    nodes, tets = tet_mesh(_bar(length), max_edge_m=0.004)
+    tip = Region.slab("tip", (length, 0, 0), (1, 0, 0), 1e-7)
+    model = ElasticModel(nodes, tets, E, NU, [ROOT], [tip])
+    unit = model.unit_stresses()
+    F = 200.0
+    c = unit.coefficients({"tip": RegionLoad((F, 0.0, 0.0))})
+    s = unit.stress(c)
+    X = model.nodes_m[model.tets]
+    mid = (X[..., 0] > 0.3 * length) & (X[..., 0] < 0.7 * length)
+    assert np.mean(s[..., 0][mid]) == pytest.approx(F / (B * H), rel=0.02)
+    assert np.max(np.abs(s[..., 0][mid] - F / (B * H))) < 0.05 * F / (B * H)
+    ux = model.displacement_at(np.array([[length, 0.0, 0.0]]), c)[0, 0]
+    assert ux == pytest.approx(F * length / (E * B * H), rel=0.05)
+
+
+def test_unit_loads_have_exact_resultants(cantilever):
+    model, _ = cantilever
+    F = model.unit_rhs().reshape(model.n_nodes, 3, 6)
+    X = model.basis.doflocs.T
+    c = model.region_props["tip"]["centroid_m"]
+    for k in range(6):
+        force = F[:, :, k].sum(axis=0)
+        moment = np.cross(X - c, F[:, :, k]).sum(axis=0)
+        e = np.eye(3)
+        np.testing.assert_allclose(force, e[k] if k < 3 else 0.0, atol=1e-9)
+        np.testing.assert_allclose(moment, e[k - 3] if k >= 3 else 0.0, atol=1e-9)
+
+
+def test_moment_reference_point_is_honoured(cantilever):
+    _, unit = cantilever
+    # a force at a point off the centroid equals the force at the centroid plus its moment
+    p = np.array([L, 0.003, 0.004])
+    f = np.array([1.0, -2.0, 3.0])
+    a = unit.coefficients({"tip": RegionLoad(tuple(f), point_m=tuple(p))})
+    c = unit.region_centroids_m[0]
+    b = unit.coefficients({"tip": RegionLoad(tuple(f), tuple(np.cross(p - c, f)))})
+    np.testing.assert_allclose(a, b, atol=1e-12)
+
+
+def test_linearity_double_load_doubles_stress_and_zero_gives_zero(cantilever):
+    model, unit = cantilever
+    c = unit.coefficients({"tip": RegionLoad((3.0, -2.0, 5.0), (0.1, 0.2, -0.05))})
+    vm1 = unit.von_mises_vertices(c)
+    vm2 = unit.von_mises_vertices(2 * c)
+    np.testing.assert_allclose(vm2, 2 * vm1, rtol=1e-12)
+    assert unit.peak(2 * c).von_mises_pa == pytest.approx(2 * unit.peak(c).von_mises_pa, rel=1e-12)
+    assert np.all(unit.von_mises_vertices(np.zeros_like(c)) == 0.0)
+    # superposition agrees with a direct solve of the combined load vector
+    U = model.solve_rhs(model.unit_rhs() @ c)
+    np.testing.assert_allclose(model.stress_from_displacement(U)[0], unit.stress(c), rtol=1e-8,
+                               atol=1e-8 * np.abs(unit.stress(c)).max())
+
+
+def test_von_mises_of_known_states():
+    s = np.array([[100.0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 50.0], [70.0, 70.0, 70.0, 0, 0, 0]])
+    np.testing.assert_allclose(von_mises(s), [100.0, 50.0 * np.sqrt(3), 0.0], atol=1e-9)
+
+
+def test_singular_zone_is_at_the_root_edges(cantilever):
+    model, unit = cantilever
+    X = model.nodes_m[model.tets]
+    near_root = X[..., 0].min(axis=1) < model.singular_radius_m - 1e-9
+    assert unit.excluded[near_root].mean() > 0.5
+    mid = X[..., 0].min(axis=1) > 0.3 * L
+    mid &= X[..., 0].max(axis=1) < 0.7 * L
+    assert not unit.excluded[mid].any()
+
+
+def test_convergence_loop_refines_until_the_peak_settles():
+    res = converge(lambda: tet_mesh(_bar(), max_edge_m=0.008), E, NU, [ROOT], [TIP],
+                   [{"tip": RegionLoad((0.0, 0.0, -10.0))}], tol=0.05, max_levels=3)
+    assert res.converged
+    counts = [lv.elements for lv in res.levels]
+    assert counts == sorted(counts) and len(counts) >= 2
+    assert res.levels[-1].change < 0.05
+    # the settled peak is the beam's bending stress a little away from the clamped root
+    peak = res.levels[-1].peaks_pa[0]
+    assert 0.8 * 6e6 < peak < 1.2 * 6e6
+
+
+def test_region_that_selects_nothing_is_an_error():
+    nodes, tets = tet_mesh(_bar(), max_edge_m=0.01)
+    with pytest.raises(GeometryError, match="selects no surface"):
+        ElasticModel(nodes, tets, E, NU, [ROOT], [Region.ball("nowhere", (1.0, 1.0, 1.0), 0.001)])
+
+
+def test_unheld_part_is_an_error():
+    nodes, tets = tet_mesh(_bar(), max_edge_m=0.01)
+    with pytest.raises(GeometryError):
+        ElasticModel(nodes, tets, E, NU, [], [TIP])
