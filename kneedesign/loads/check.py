@@ -1,0 +1,594 @@
+"""The load check: recorded and corner load cases -> FEA of the knee bracket and the shin tube -> safety factors.
+
+Parts and frames: the left-leg parts in the shank frame (see `kneedesign.geometry.layout`).
+- `knee_bracket` (PA12): clamped at the KFE flange bolt holes; the wheel's ground force enters at the axle
+  (wheel mount), the shin's load at the clamp bore; the KFE torque is what these loads put on the flange,
+  carried by the clamped bolts.
+- `shin` tube: clamped over the clamp length, the foot force enters at its lower end.
+
+Strength: the material's tensile strength, the weaker Z (build direction) value for SLS parts unless the
+build orientation is given as "xy". Fatigue of the cyclic (recorded) cases: a stance-swing cycle runs from
+zero to the recorded stress, i.e. amplitude = mean = sigma / 2, checked with Goodman against the
+fully-reversed endurance limit S_e and the strength S_u: n_f = 1 / (sigma_a / S_e + sigma_m / S_u).
+Parts without an endurance value get no fatigue factor (null).
+
+Convergence and caching: each part's mesh is refined for the corner cases (which depend on the design
+only), so the solved unit-load stresses are cached under `$KNEEDESIGN_CACHE/loadcheck/` keyed by the
+design hash, the corner-case file and the FEA settings; a new log for an unchanged design reuses them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from ..errors import InputFileError, ParameterError
+from ..paths import cache_dir, cad_dir
+from . import fea
+from .logs import LEGS, LoadLog, read_log
+from .statics import PartLoads, contact_points, leg_kinematics, part_loads
+
+#: bump when anything that changes cached FEA results changes
+FEA_VERSION = "1"
+#: polygon segments per full circle of the analysed meshes (the design's own value if lower)
+FEA_SEGMENTS = 32
+#: level-0 element size cap [m]
+LEVEL0_MAX_EDGE_M = 0.008
+GRAVITY_M_S2 = 9.81
+#: recorded cases kept: the extreme sample of every contact-force component (both signs) and of the magnitudes
+MAX_RECORDED_CASES = 16
+#: the shin tube is analysed from the clamp top to this many outer diameters below the clamp; the foot
+#: load is applied, statically equivalent, on that cut (Saint-Venant: the bending stress near the clamp,
+#: where the moment is largest, does not depend on how the load enters three diameters away)
+SHIN_PIECE_DIAMETERS = 3.0
+#: stress pictures written for the worst cases
+N_PICTURES = 3
+ORIENTATIONS = ("z", "xy")
+
+
+# ----------------------------------------------------------------------------------------- corner cases
+@dataclass(frozen=True)
+class CornerCase:
+    """One corner case of `cad/load_cases.toml` (see the file's header for the meaning)."""
+
+    name: str
+    contact: str
+    description: str = ""
+    weight_factor: float = 0.0
+    impact_factor: float = 1.0
+    base_roll_deg: float = 0.0
+    shank_pitch_deg: tuple[float, ...] = (0.0,)
+    kfe_torque_Nm: float | None = None
+
+
+def corner_cases_path() -> Path:
+    return cad_dir() / "load_cases.toml"
+
+
+def load_corner_cases(path: Path | None = None) -> tuple[CornerCase, ...]:
+    """Parse the corner-case file; one-line InputFileError on bad content."""
+    path = Path(path) if path is not None else corner_cases_path()
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputFileError(f"{path}: file not found") from None
+    except tomllib.TOMLDecodeError as err:
+        raise InputFileError(f"{path}: {err}") from None
+    cases = []
+    allowed = {"name", "description", "contact", "weight_factor", "impact_factor", "base_roll_deg",
+               "shank_pitch_deg", "kfe_torque_Nm"}
+    for i, c in enumerate(raw.get("case", [])):
+        where = f"{path}: case {i + 1}"
+        unknown = set(c) - allowed
+        if unknown:
+            raise InputFileError(f"{where}: unknown key {sorted(unknown)[0]!r} (allowed: {', '.join(sorted(allowed))})")
+        if "name" not in c or not str(c["name"]).strip():
+            raise InputFileError(f"{where}: missing key 'name'")
+        if c.get("contact") not in ("knee", "foot"):
+            raise InputFileError(f"{where} ({c['name']}): contact={c.get('contact')!r}, expected 'knee' or 'foot'")
+        pitch = c.get("shank_pitch_deg", [0.0])
+        pitch = tuple(float(p) for p in (pitch if isinstance(pitch, list) else [pitch]))
+        try:
+            case = CornerCase(name=str(c["name"]), contact=c["contact"], description=str(c.get("description", "")),
+                              weight_factor=float(c.get("weight_factor", 0.0)),
+                              impact_factor=float(c.get("impact_factor", 1.0)),
+                              base_roll_deg=float(c.get("base_roll_deg", 0.0)), shank_pitch_deg=pitch,
+                              kfe_torque_Nm=None if c.get("kfe_torque_Nm") is None else float(c["kfe_torque_Nm"]))
+        except (TypeError, ValueError) as err:
+            raise InputFileError(f"{where} ({c['name']}): {err}") from None
+        if case.kfe_torque_Nm is None and not case.weight_factor > 0:
+            raise InputFileError(f"{where} ({case.name}): give weight_factor > 0 or kfe_torque_Nm")
+        if case.kfe_torque_Nm is not None and case.contact != "foot":
+            raise InputFileError(f"{where} ({case.name}): kfe_torque_Nm needs contact = 'foot'")
+        cases.append(case)
+    names = [c.name for c in cases]
+    if len(set(names)) != len(names):
+        raise InputFileError(f"{path}: duplicate case names")
+    return tuple(cases)
+
+
+# ----------------------------------------------------------------------------------------- geometry
+@dataclass(frozen=True, eq=False)
+class KneeSetup:
+    """Design-dependent pieces of the check (part frame = left-leg shank frame)."""
+
+    design: object
+    layout: object
+    parts: dict
+    kinematics: dict
+    mass_kg: float
+    wheel_radius_m: float
+
+    @property
+    def wheel_center_m(self) -> np.ndarray:
+        return np.asarray(self.layout.wheel_center_m, float)
+
+    @property
+    def foot_center_m(self) -> np.ndarray:
+        return np.asarray(self.layout.foot_sphere_center_m, float)
+
+
+def knee_setup(design) -> KneeSetup:
+    """Parts (at the FEA resolution), URDF kinematics and the robot mass of a knee design."""
+    from ..describe.model import RobotModel
+    from ..describe.urdf import render_urdf, xacro_args
+    from ..geometry.assembly import build_parts, shank_mass
+    from ..geometry.layout import knee_layout
+    from ..geometry.mesh import transformed
+
+    if not design.knee:
+        raise ParameterError("knee=false: the stock ANYmal C has no knee parts to check (set knee=true)")
+    d = design.with_(mesh_segments=min(design.mesh_segments, FEA_SEGMENTS))
+    lay = knee_layout(d)
+    parts = build_parts(d)
+    wc = lay.wheel_center_m
+    urdf = render_urdf(xacro_args(d, shank_mass(parts), transformed(parts["knee_wheel"].mass, np.eye(3), -wc), wc))
+    model = RobotModel(urdf)
+    v = parts["knee_wheel"].mesh.vertices - wc
+    wheel_r = float(np.max(np.hypot(v[:, 0], v[:, 2])))
+    return KneeSetup(d, lay, parts, leg_kinematics(model, wheel_r), float(model.total_mass_kg), wheel_r)
+
+
+def bracket_regions(setup: KneeSetup) -> tuple[list[fea.Region], list[fea.Region]]:
+    """Fixed bolt holes; load regions `wheel` (axle between the wheel faces) and `clamp` (shin bore)."""
+    from ..geometry.wheel import hub_bore_radius_m
+
+    d, lay = setup.design, setup.layout
+    tf = d.bracket_flange_thickness_m
+    tol = 1e-4
+    bolts = fea.Region.cylinder("bolts", np.asarray(lay.bolt_positions_m) + [0.0, tf / 2, 0.0], (0, 1, 0),
+                                d.bracket_bolt_diameter_m / 2 * 1.05 + tol, tf / 2 + tol)
+    y_in = d.wheel_lateral_offset_m - d.wheel_width_m / 2
+    y_out = d.wheel_lateral_offset_m + d.wheel_width_m / 2
+    wc = setup.wheel_center_m
+    wheel = fea.Region.cylinder("wheel", [wc[0], (y_in + y_out) / 2, wc[2]], (0, 1, 0),
+                                hub_bore_radius_m(d) * 1.05 + tol, (y_out - y_in) / 2 + tol)
+    ro = d.shin_outer_diameter_m / 2
+    clamp = fea.Region.cylinder("clamp", lay.point_on_shin(lay.clamp_top_s_m + d.bracket_clamp_length_m / 2),
+                                lay.shin_axis, ro * 1.05 + tol, d.bracket_clamp_length_m / 2 + tol)
+    return [bolts], [wheel, clamp]
+
+
+def shin_cut_s_m(setup: KneeSetup) -> float:
+    """Distance along the shin axis from the pivot to the lower end of the analysed tube piece [m]."""
+    d, lay = setup.design, setup.layout
+    return min(lay.shin_end_s_m, lay.clamp_top_s_m + d.bracket_clamp_length_m
+               + SHIN_PIECE_DIAMETERS * d.shin_outer_diameter_m)
+
+
+def shin_piece(setup: KneeSetup):
+    """The analysed piece of the shin tube (same section and frame as the `shin` part), a trimesh."""
+    from ..geometry.mesh import cylinder, to_trimesh
+
+    d, lay = setup.design, setup.layout
+    s0, s1 = lay.clamp_top_s_m, shin_cut_s_m(setup)
+    tube = cylinder(lay.point_on_shin(s0), lay.shin_axis, s1 - s0, d.shin_outer_diameter_m / 2, d.mesh_segments)
+    if d.shin_inner_diameter_m > 0:
+        tube = tube - cylinder(lay.point_on_shin(s0 - 0.01), lay.shin_axis, s1 - s0 + 0.02,
+                               d.shin_inner_diameter_m / 2, d.mesh_segments)
+    return to_trimesh(tube, "shin piece")
+
+
+def shin_regions(setup: KneeSetup) -> tuple[list[fea.Region], list[fea.Region]]:
+    """Tube clamped over the clamp length (outer surface); load region `end` = the lower cut face."""
+    d, lay = setup.design, setup.layout
+    ro, ri = d.shin_outer_diameter_m / 2, d.shin_inner_diameter_m / 2
+    tol = 1e-4
+    clamp = fea.Region.cylinder("clamped", lay.point_on_shin(lay.clamp_top_s_m + d.bracket_clamp_length_m / 2),
+                                lay.shin_axis, ro + tol, d.bracket_clamp_length_m / 2 + tol,
+                                inner_radius_m=ro * math.cos(math.pi / FEA_SEGMENTS) - tol)
+    end = fea.Region.cylinder("end", lay.point_on_shin(shin_cut_s_m(setup)), lay.shin_axis, ro + tol, tol,
+                              inner_radius_m=max(0.0, ri - tol))
+    return [clamp], [end]
+
+
+# ----------------------------------------------------------------------------------------- load cases
+@dataclass(frozen=True)
+class PartCase:
+    """A load case in the part frame: the loads on each part's regions.
+
+    Attributes:
+        name: corner:<name> or recorded:<time>.
+        bracket: {region: RegionLoad} on the bracket (`wheel`, `clamp`).
+        shin: {region: RegionLoad} on the shin tube (`end`), empty without a foot load.
+        cyclic: a recorded (cyclic) load, checked for fatigue.
+    """
+
+    name: str
+    bracket: Mapping[str, fea.RegionLoad]
+    shin: Mapping[str, fea.RegionLoad]
+    cyclic: bool = False
+
+
+def _rot_x(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def _rot_y(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def _contact_loads(setup: KneeSetup, contact: str, force: np.ndarray, down: np.ndarray) -> PartCase:
+    """Loads of one contact force (part frame) on the bracket and the shin."""
+    kin = setup.kinematics["LF"]  # part frame = LF shank frame
+    f = np.asarray(force, float)[None, :]
+    p = contact_points(kin, f, np.asarray(down, float)[None, :], contact)[0]
+    load = fea.RegionLoad(tuple(f[0]), (0.0, 0.0, 0.0), tuple(p))
+    if contact == "knee":
+        return PartCase("", {"wheel": load}, {})
+    return PartCase("", {"clamp": load}, {"end": load})
+
+
+def corner_variants(case: CornerCase, setup: KneeSetup) -> list[PartCase]:
+    """Every orientation (or torque sense) of a corner case, as part-frame loads."""
+    out = []
+    if case.kfe_torque_Nm is not None:
+        r = setup.foot_center_m
+        lever = math.hypot(r[0], r[2])
+        t = np.array([-r[2], 0.0, r[0]]) / lever  # unit, normal to the KFE-foot line in the x-z plane
+        for sense in (1.0, -1.0):
+            # moment about +y of F at r: (r x F)_y = r_z F_x - r_x F_z = -lever |F| for F along t
+            f = -sense * case.kfe_torque_Nm / lever * t
+            out.append(_contact_loads(setup, "foot", f, np.array([0.0, 0.0, -1.0])))
+        return out
+    magnitude = case.weight_factor * case.impact_factor * setup.mass_kg * GRAVITY_M_S2
+    for pitch in case.shank_pitch_deg:
+        R_ws = _rot_x(math.radians(case.base_roll_deg)) @ _rot_y(math.radians(pitch))
+        f = R_ws.T @ np.array([0.0, 0.0, magnitude])
+        down = R_ws.T @ np.array([0.0, 0.0, -1.0])
+        out.append(_contact_loads(setup, case.contact, f, down))
+    return out
+
+
+def recorded_cases(loads: PartLoads, max_cases: int = MAX_RECORDED_CASES) -> list[PartCase]:
+    """The worst samples of a log: for every contact-force component (knee and foot, x y z, both signs)
+    and for each force magnitude, the (sample, leg) with the extreme value. Named recorded:<time>."""
+    valid = loads.valid
+    picks: list[tuple[int, int]] = []
+    comps = []
+    for arr in (loads.knee_force_N, loads.foot_force_N):
+        for k in range(3):
+            comps += [arr[..., k], -arr[..., k]]
+        comps.append(np.linalg.norm(arr, axis=-1))
+    for v in comps:
+        v = np.where(valid, v, -np.inf)
+        if not np.isfinite(v).any() or v.max() <= 0:
+            continue
+        t, leg = np.unravel_index(int(np.argmax(v)), v.shape)
+        if (t, leg) not in picks:
+            picks.append((int(t), int(leg)))
+    out, names = [], set()
+    for t, leg in picks[:max_cases]:
+        name = f"recorded:{loads.time_s[t]:.3f}"
+        if name in names:
+            name += f"/{LEGS[leg]}"
+        names.add(name)
+        fk, pk = loads.knee_force_N[t, leg], loads.knee_point_m[t, leg]
+        ff, pf = loads.foot_force_N[t, leg], loads.foot_point_m[t, leg]
+        br = {}
+        if np.any(fk):
+            br["wheel"] = fea.RegionLoad(tuple(fk), (0.0, 0.0, 0.0), tuple(pk))
+        sh = {}
+        if np.any(ff):
+            br["clamp"] = fea.RegionLoad(tuple(ff), (0.0, 0.0, 0.0), tuple(pf))
+            sh["end"] = br["clamp"]
+        out.append(PartCase(name, br, sh, cyclic=True))
+    return out
+
+
+# ----------------------------------------------------------------------------------------- FEA of a part
+@dataclass
+class PartModel:
+    """A part's solved unit-load stresses and its material."""
+
+    name: str
+    unit: fea.UnitStresses
+    converged: bool
+    levels: list[dict]
+    strength_pa: float
+    endurance_pa: float | None
+    material: str
+    from_cache: bool = False
+    seconds: float = 0.0
+
+    @property
+    def elements(self) -> int:
+        return self.unit.n_elements
+
+
+def _strength(material, orientation: str) -> float:
+    if orientation not in ORIENTATIONS:
+        raise ParameterError(f"build orientation {orientation!r} is not valid: one of {', '.join(ORIENTATIONS)}")
+    s = material.tensile_strength_z_pa if orientation == "z" and material.tensile_strength_z_pa else None
+    s = s or material.tensile_strength_xy_pa or material.yield_strength_pa
+    if not s:
+        raise ParameterError(f"material {material.name!r} has no tensile strength to check against")
+    return float(s)
+
+
+def cache_key(design, part: str, corner_text: str) -> str:
+    blob = json.dumps({"fea": FEA_VERSION, "design": design.hash, "part": part, "segments": FEA_SEGMENTS,
+                       "edge": LEVEL0_MAX_EDGE_M, "radius": fea.SINGULAR_RADIUS_M, "shin": SHIN_PIECE_DIAMETERS,
+                       "corner": hashlib.sha256(corner_text.encode()).hexdigest()}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mapping[str, fea.RegionLoad]],
+                 key: str | None, orientation: str, time_budget_s: float,
+                 progress: Callable[[str], None] | None = None, use_cache: bool = True) -> PartModel:
+    """Solve (or load from the cache) the unit-load stresses of `knee_bracket` or `shin`."""
+    from ..materials import load_materials
+
+    part = setup.parts["knee_bracket" if name == "bracket" else "shin"]
+    surface = part.mesh if name == "bracket" else shin_piece(setup)
+    mat = load_materials()[part.material]
+    strength = _strength(mat, orientation)
+    path = cache_dir() / "loadcheck" / f"{key}-{name}.npz" if key else None
+    t0 = time.perf_counter()
+    if use_cache and path is not None and path.is_file():
+        try:
+            unit, meta = fea.UnitStresses.load(path)
+            return PartModel(name, unit, meta.get("converged") == "True", json.loads(meta.get("levels", "[]")),
+                             strength, mat.fatigue_endurance_pa, mat.name, True, time.perf_counter() - t0)
+        except (OSError, ValueError, KeyError):
+            pass  # a damaged cache entry is recomputed
+    fixed, loaded = (bracket_regions if name == "bracket" else shin_regions)(setup)
+    say = (lambda s: progress(f"{name}: {s}")) if progress else None
+    res = fea.converge(lambda: fea.tet_mesh(surface, LEVEL0_MAX_EDGE_M), mat.youngs_modulus_pa, mat.poisson_ratio,
+                       fixed, loaded, convergence_cases, time_budget_s=time_budget_s, progress=say)
+    levels = [{"elements": lv.elements, "dofs": lv.dofs, "max_peak_pa": max(lv.peaks_pa, default=0.0),
+               "change": None if not math.isfinite(lv.change) else lv.change, "seconds": lv.seconds}
+              for lv in res.levels]
+    if path is not None:
+        try:
+            res.unit.save(path, converged=res.converged, levels=json.dumps(levels))
+        except OSError:
+            pass  # a read-only cache must not fail the check
+    return PartModel(name, res.unit, res.converged, levels, strength, mat.fatigue_endurance_pa, mat.name, False,
+                     time.perf_counter() - t0)
+
+
+# ----------------------------------------------------------------------------------------- evaluation
+def _goodman(sigma_pa: float, endurance_pa: float | None, strength_pa: float) -> float | None:
+    if endurance_pa is None:
+        return None
+    if sigma_pa <= 0:
+        return math.inf
+    return 1.0 / (0.5 * sigma_pa / endurance_pa + 0.5 * sigma_pa / strength_pa)
+
+
+def evaluate(model: PartModel, variants: Sequence[Mapping[str, fea.RegionLoad]]) -> tuple[fea.Peak, int]:
+    """Worst peak over load variants (and which variant)."""
+    peaks = [model.unit.peak(model.unit.coefficients(v)) for v in variants]
+    i = int(np.argmax([p.von_mises_pa for p in peaks]))
+    return peaks[i], i
+
+
+def _entry(name: str, peak: fea.Peak, model: PartModel, cyclic: bool, required_sf: float) -> dict:
+    sigma = peak.von_mises_pa
+    sf = model.strength_pa / sigma if sigma > 0 else math.inf
+    fsf = _goodman(sigma, model.endurance_pa, model.strength_pa) if cyclic else None
+    ok = sf >= required_sf and (fsf is None or fsf >= required_sf)
+    return {"name": name, "max_von_mises_pa": float(sigma), "safety_factor": float(sf),
+            "fatigue_safety_factor": None if fsf is None else float(fsf), "pass": bool(ok),
+            "location_m": [float(x) for x in peak.location_m]}
+
+
+@dataclass(frozen=True)
+class LoadCheckResult:
+    """The loadcheck.json content and, for the terminal, per-part mesh details."""
+
+    report: dict
+    details: dict
+
+
+def run_loadcheck(design, loads_path, out_dir, required_sf: float = 2.0, **kwargs) -> dict:
+    """The lead's hook (`kneedesign build --strict --loads FILE`): `check_design(...).report`."""
+    return check_design(design, loads_path, out_dir, required_sf, **kwargs).report
+
+
+def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientation: str = "z",
+                 topic: str = "/joint_states", corner_path: Path | None = None,
+                 progress: Callable[[str], None] | None = None, pictures: bool = True, use_cache: bool = True,
+                 time_budget_s: float = 45.0, log: LoadLog | None = None) -> LoadCheckResult:
+    """Check the knee bracket and the shin tube of `design` against a joint-load log and the corner cases.
+
+    Writes OUT/loadcheck.json and OUT/stress_<case>.png (worst cases) only when everything was read and
+    solved; bad input raises before anything is written.
+
+    Args:
+        design: a knee `Design`.
+        loads_path: CSV, NPZ or ROS bag (ignored when `log` is given).
+        out_dir: output folder.
+        required_sf: required static and fatigue safety factor.
+        orientation: SLS build orientation of the load path, "z" (weaker, default) or "xy".
+        time_budget_s: wall-time budget of the mesh refinement of each part [s].
+
+    Returns:
+        LoadCheckResult (report = the loadcheck.json content).
+    """
+    if not (isinstance(required_sf, (int, float)) and math.isfinite(required_sf) and required_sf > 0):
+        raise ParameterError(f"required_sf={required_sf!r} is not valid: a number > 0")
+    if orientation not in ORIENTATIONS:
+        raise ParameterError(f"build orientation {orientation!r} is not valid: one of {', '.join(ORIENTATIONS)}")
+    say = progress or (lambda s: None)
+    t_start = time.perf_counter()
+    log = log if log is not None else read_log(loads_path, topic)
+    corner_file = Path(corner_path) if corner_path is not None else corner_cases_path()
+    corners = load_corner_cases(corner_file)
+    setup = knee_setup(design)
+    say(f"setup (parts, URDF, mass {setup.mass_kg:.2f} kg): {time.perf_counter() - t_start:.1f} s")
+    pl = part_loads(log, setup.kinematics)
+    variants = {c.name: corner_variants(c, setup) for c in corners}
+    recorded = recorded_cases(pl)
+    text = corner_file.read_text()
+    br_conv = [v.bracket for vs in variants.values() for v in vs if v.bracket]
+    sh_conv = [v.shin for vs in variants.values() for v in vs if v.shin]
+    models = {"bracket": analyse_part("bracket", setup, br_conv, cache_key(design, "bracket", text), orientation,
+                                      time_budget_s, say, use_cache)}
+    if sh_conv or any(r.shin for r in recorded):
+        models["shin"] = analyse_part("shin", setup, sh_conv, cache_key(design, "shin", text), orientation,
+                                      time_budget_s, say, use_cache)
+    cases, worst_loads = [], {}
+    for c in corners:
+        for part, key in (("bracket", "bracket"), ("shin", "shin")):
+            vs = [getattr(v, key) for v in variants[c.name] if getattr(v, key)]
+            if not vs or part not in models:
+                continue
+            peak, i = evaluate(models[part], vs)
+            name = f"corner:{c.name}" + ("" if part == "bracket" else "/shin")
+            cases.append(_entry(name, peak, models[part], False, required_sf))
+            worst_loads[name] = (part, vs[i])
+    for r in recorded:
+        for part in ("bracket", "shin"):
+            loads = r.bracket if part == "bracket" else r.shin
+            if not loads or part not in models:
+                continue
+            peak, _ = evaluate(models[part], [loads])
+            name = r.name + ("" if part == "bracket" else "/shin")
+            cases.append(_entry(name, peak, models[part], True, required_sf))
+            worst_loads[name] = (part, loads)
+    factors = [min(c["safety_factor"], c["fatigue_safety_factor"] if c["fatigue_safety_factor"] is not None
+                   else math.inf) for c in cases]
+    min_sf = min(factors) if factors else math.inf
+    report = {
+        "cases": cases,
+        "min_safety_factor": float(min_sf) if math.isfinite(min_sf) else None,
+        "required_safety_factor": float(required_sf),
+        "pass": bool(all(c["pass"] for c in cases)),
+        "mesh": {"elements": int(sum(m.elements for m in models.values())),
+                 "converged": bool(all(m.converged for m in models.values()))},
+    }
+    out = Path(out_dir)
+    from ..fsutil import write_bytes, write_text
+
+    if pictures:
+        order = np.argsort(factors, kind="stable")[:N_PICTURES]
+        for i in order:
+            name = cases[i]["name"]
+            part, loads = worst_loads[name]
+            png = stress_picture(models[part], loads, f"{name}  ({models[part].material}, "
+                                 f"SF {factors[i]:.2f})")
+            write_bytes(out / f"stress_{safe_name(name)}.png", png)
+    write_text(out / "loadcheck.json", json.dumps(report, indent=2) + "\n")
+    say(f"load check done in {time.perf_counter() - t_start:.1f} s")
+    details = {"models": {k: {"elements": m.elements, "converged": m.converged, "levels": m.levels,
+                          "from_cache": m.from_cache, "seconds": m.seconds, "material": m.material,
+                          "strength_pa": m.strength_pa} for k, m in models.items()},
+               "load_source": pl.source, "samples": log.n_samples,
+               "seconds": time.perf_counter() - t_start}
+    return LoadCheckResult(report, details)
+
+
+def safe_name(case_name: str) -> str:
+    """A file-name-safe form of a case name (corner:x -> corner_x)."""
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in case_name)
+
+
+# ----------------------------------------------------------------------------------------- pictures
+def _surface(unit: fea.UnitStresses) -> np.ndarray:
+    """Boundary triangles (k, 3) of the tetrahedral mesh."""
+    t = unit.tets
+    faces = np.concatenate([t[:, [0, 1, 2]], t[:, [0, 1, 3]], t[:, [0, 2, 3]], t[:, [1, 2, 3]]])
+    key = np.sort(faces, axis=1)
+    _, idx, counts = np.unique(key, axis=0, return_index=True, return_counts=True)
+    return faces[idx[counts == 1]]
+
+
+def stress_picture(model: PartModel, loads: Mapping[str, fea.RegionLoad], title: str) -> bytes:
+    """PNG of the part's surface coloured by von Mises stress (two views), peak marked."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PolyCollection
+
+    unit = model.unit
+    c = unit.coefficients(loads)
+    vm = unit.von_mises_vertices(c)  # (m, 4)
+    nodal = np.zeros(len(unit.nodes_m))
+    np.maximum.at(nodal, unit.tets.ravel(), np.where(np.repeat(unit.excluded, 4), 0.0, vm.ravel()))
+    peak = unit.peak(c)
+    tri = _surface(unit)
+    val = nodal[tri].mean(axis=1) / 1e6
+    fig, axes = plt.subplots(1, 2, figsize=(10, 5), dpi=110)
+    vmax = max(peak.von_mises_pa / 1e6, 1e-9)
+    views = [("view from outboard (+y)", (0, 2), 1), ("view from the front (+x)", (1, 2), 0)]
+    for ax, (label, (i, j), depth_axis) in zip(axes, views):
+        P = unit.nodes_m[tri] * 1000
+        order = np.argsort(P[:, :, depth_axis].mean(axis=1))  # painter's algorithm: far to near
+        pc = PolyCollection(P[order][:, :, [i, j]], array=val[order], cmap="viridis", edgecolors="none")
+        pc.set_clim(0, vmax)
+        ax.add_collection(pc)
+        ax.plot(peak.location_m[i] * 1000, peak.location_m[j] * 1000, "r+", ms=14, mew=2)
+        ax.autoscale_view()
+        ax.set_aspect("equal")
+        ax.set_xlabel("xyz"[i] + " [mm]")
+        ax.set_ylabel("xyz"[j] + " [mm]")
+        ax.set_title(label, fontsize=9)
+    fig.colorbar(pc, ax=axes, label="von Mises [MPa] (singular zones blank)", shrink=0.8)
+    fig.suptitle(title + f"\npeak {peak.von_mises_pa / 1e6:.1f} MPa at {np.round(peak.location_m * 1000, 1)} mm "
+                 "(shank frame)", fontsize=10)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def print_table(report: dict, details: dict | None = None, console=None) -> None:
+    """Rich table of the cases to the terminal."""
+    from rich.console import Console
+    from rich.table import Table
+
+    console = console or Console()
+    t = Table(title=f"load check (required safety factor {report['required_safety_factor']:g})")
+    for col in ("case", "von Mises [MPa]", "SF", "fatigue SF", "pass", "location [mm]"):
+        t.add_column(col, justify="left" if col in ("case", "location [mm]") else "right")
+    for c in report["cases"]:
+        fsf = c["fatigue_safety_factor"]
+        t.add_row(c["name"], f"{c['max_von_mises_pa'] / 1e6:.2f}", f"{c['safety_factor']:.2f}",
+                  "-" if fsf is None else f"{fsf:.2f}", "[green]yes[/]" if c["pass"] else "[red]NO[/]",
+                  " ".join(f"{x * 1000:.1f}" for x in c["location_m"]))
+    console.print(t)
+    m = report["mesh"]
+    extra = ""
+    if details:
+        parts = ", ".join(f"{k} {v['elements']} ({'converged' if v['converged'] else 'NOT converged'}"
+                          f"{', cached' if v['from_cache'] else ''})" for k, v in details["models"].items())
+        extra = f" [{parts}; loads from {details['load_source']}, {details['samples']} samples, {details['seconds']:.1f} s]"
+    mins = report["min_safety_factor"]
+    console.print(f"min safety factor {'-' if mins is None else f'{mins:.2f}'}; mesh {m['elements']} elements, "
+                  f"{'converged' if m['converged'] else 'NOT converged'}{extra}; "
+                  f"{'[green]PASS[/]' if report['pass'] else '[red]FAIL[/]'}")

@@ -1,0 +1,95 @@
+"""`kneedesign loadcheck` and `kneedesign record` subcommands."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    """Add the `loadcheck` and `record` subcommands."""
+    from ..params import add_design_options
+
+    lc = subparsers.add_parser(
+        "loadcheck", help="check the knee bracket and shin against recorded loads and corner cases (FEA)",
+        description="Finite-element check of the knee bracket (PA12) and shin tube: the worst samples of a "
+                    "joint-load log (CSV, NPZ, ROS 1/2 bag) and the corner cases of cad/load_cases.toml. "
+                    "Writes OUT/loadcheck.json and OUT/stress_<case>.png; exit 0 pass, 3 below the required "
+                    "safety factor, 2 bad input.")
+    add_design_options(lc)
+    lc.add_argument("--loads", type=Path, required=True, metavar="FILE",
+                    help="joint-load log: .csv, .npz, .bag, .db3, .mcap or a ROS 2 bag folder")
+    lc.add_argument("--out", type=Path, metavar="DIR", help="output folder (default build/<preset>-<hash8>/)")
+    lc.add_argument("--required-sf", type=float, default=2.0, metavar="SF",
+                    help="required static and fatigue safety factor, > 0 (default 2.0)")
+    lc.add_argument("--orientation", choices=("z", "xy"), default="z",
+                    help="SLS build orientation of the load path: z = weaker build direction (default), xy")
+    lc.add_argument("--topic", default="/joint_states", help="JointState topic in a bag (default /joint_states)")
+    lc.add_argument("--corner-cases", type=Path, metavar="FILE", help="corner cases TOML (default cad/load_cases.toml)")
+    lc.add_argument("--time-budget", type=float, default=45.0, metavar="S",
+                    help="wall time allowed for the mesh refinement of each part [s] (default 45)")
+    lc.add_argument("--no-cache", action="store_true", help="re-solve even if the design's FEA is cached")
+    lc.add_argument("--no-pictures", action="store_true", help="skip the stress_<case>.png pictures")
+    lc.add_argument("--quiet", action="store_true", help="no progress and no table")
+    lc.set_defaults(func=cmd_loadcheck)
+
+    rec = subparsers.add_parser(
+        "record", help="record joint loads and contact forces of a MuJoCo scenario to a loadcheck CSV",
+        description="Simulate the built MJCF holding a posture (stand, crawl, slope, drop onto the knees) and "
+                    "write time, joint angles, joint torques, base orientation and foot/knee contact forces.")
+    add_design_options(rec)
+    rec.add_argument("--scenario", choices=("stand", "crawl", "slope", "drop"), required=True)
+    rec.add_argument("--out", type=Path, required=True, metavar="FILE.csv", help="CSV to write")
+    rec.add_argument("--duration", type=float, default=2.0, metavar="S", help="simulated time [s], valid (0, 600]")
+    rec.add_argument("--rate", type=float, default=200.0, metavar="HZ", help="sample rate [Hz], valid (0, 2000]")
+    rec.add_argument("--drop-height", type=float, default=0.1, metavar="M",
+                     help="drop: release height above the resting crawl height [m], valid [0, 1] (default 0.1)")
+    rec.add_argument("--slope", type=float, default=30.0, metavar="DEG",
+                     help="slope: lateral slope [deg], valid [0, 90) (default 30)")
+    rec.add_argument("--build-dir", type=Path, metavar="DIR", help="use this build folder (default: build it)")
+    rec.set_defaults(func=cmd_record)
+
+
+def cmd_loadcheck(args: argparse.Namespace) -> int:
+    from ..build import default_out_dir
+    from ..params import design_from_args
+    from .check import check_design, print_table
+
+    d = design_from_args(args)
+    out = args.out if args.out is not None else default_out_dir(d)
+    progress = None
+    if not args.quiet:
+        def progress(s: str) -> None:
+            sys.stderr.write(s + "\n")
+    res = check_design(d, args.loads, out, args.required_sf, orientation=args.orientation, topic=args.topic,
+                       corner_path=args.corner_cases, progress=progress, pictures=not args.no_pictures,
+                       use_cache=not args.no_cache, time_budget_s=args.time_budget)
+    if not args.quiet:
+        from rich.console import Console
+
+        print_table(res.report, res.details, Console(width=140))
+        sys.stdout.write(f"wrote {out / 'loadcheck.json'}\n")
+    return 0 if res.report["pass"] else 3
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    from ..params import design_from_args
+    from .logs import write_csv
+    from .record import record_scenario
+
+    d = design_from_args(args)
+    if args.build_dir is not None:
+        scene = Path(args.build_dir) / "mjcf" / "scene.xml"
+    else:
+        from ..build import build_design
+
+        scene = build_design(d, progress=False, render=False).out_dir / "mjcf" / "scene.xml"
+    if not scene.is_file():
+        from ..errors import InputFileError
+
+        raise InputFileError(f"{scene}: file not found (build the design first)")
+    log = record_scenario(scene, args.scenario, args.duration, args.rate, args.drop_height, args.slope)
+    write_csv(log, args.out)
+    sys.stdout.write(f"wrote {args.out} ({log.n_samples} samples, {log.time_s[-1]:.2f} s)\n")
+    return 0

@@ -1,0 +1,88 @@
+"""Record joint loads and contact forces from MuJoCo scenarios into a `LoadLog` (the loadcheck CSV).
+
+Runs plain MuJoCo on the design's built MJCF (`OUT/mjcf/scene.xml`, floor + robot) with the position
+actuators holding a keyframe posture:
+
+- ``stand``: the legged_gym stance on flat ground;
+- ``crawl``: the crawl posture (knees on the ground);
+- ``slope``: the crawl posture across a slope (gravity rotated about the base x axis, downhill on the
+  robot's right), so the world frame of the log is the slope frame, z along the slope normal;
+- ``drop``: the crawl posture released from `drop_height_m` above its resting height onto the knees.
+
+Per sample: joint angles, actuator forces (the joint torques), the base orientation, and the ground force
+on each foot and knee wheel (summed over their contacts, world frame).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ParameterError
+from .logs import JOINT_NAMES, LEGS, LoadLog
+
+SCENARIOS = ("stand", "crawl", "slope", "drop")
+
+
+def record_scenario(scene_xml: Path, scenario: str, duration_s: float = 2.0, rate_hz: float = 200.0,
+                    drop_height_m: float = 0.1, slope_deg: float = 30.0) -> LoadLog:
+    """Simulate one scenario and return its log (time starts at 0 s).
+
+    Raises:
+        ParameterError: unknown scenario or out-of-range option.
+    """
+    import mujoco
+
+    from ..sim.contacts import classify_geoms, contact_forces_world
+
+    if scenario not in SCENARIOS:
+        raise ParameterError(f"scenario={scenario!r} is not valid: one of {', '.join(SCENARIOS)}")
+    if not 0 < duration_s <= 600:
+        raise ParameterError(f"duration={duration_s!r} s is out of range: valid (0, 600]")
+    if not 0 < rate_hz <= 2000:
+        raise ParameterError(f"rate={rate_hz!r} Hz is out of range: valid (0, 2000]")
+    if not 0 <= drop_height_m <= 1.0:
+        raise ParameterError(f"drop height={drop_height_m!r} m is out of range: valid [0, 1]")
+    if not 0 <= slope_deg < 90:
+        raise ParameterError(f"slope={slope_deg!r} deg is out of range: valid [0, 90)")
+    m = mujoco.MjModel.from_xml_path(str(scene_xml))
+    d = mujoco.MjData(m)
+    key = m.key("stand" if scenario == "stand" else "crawl")
+    mujoco.mj_resetDataKeyframe(m, d, key.id)
+    if scenario == "slope":
+        a = math.radians(slope_deg)
+        m.opt.gravity[:] = (0.0, -9.81 * math.sin(a), -9.81 * math.cos(a))
+    if scenario == "drop":
+        d.qpos[2] += drop_height_m
+    mujoco.mj_forward(m, d)
+    jq = np.array([m.jnt_qposadr[m.joint(n).id] for n in JOINT_NAMES])
+    act = np.array([m.actuator(n).id for n in JOINT_NAMES])
+    free = next(j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE)
+    qa = m.jnt_qposadr[free]
+    cls = classify_geoms(m)
+    steps = max(1, int(round(1.0 / (rate_hz * m.opt.timestep))))  # sample period: a whole number of steps
+    n = max(1, int(round(duration_s / (steps * m.opt.timestep))))
+    t, pos, tau, quat = np.zeros(n), np.zeros((n, 12)), np.zeros((n, 12)), np.zeros((n, 4))
+    knee, foot = np.zeros((n, 4, 3)), np.zeros((n, 4, 3))
+    for k in range(n):
+        mujoco.mj_step(m, d, nstep=steps)
+        t[k] = d.time
+        pos[k] = d.qpos[jq]
+        tau[k] = d.actuator_force[act]
+        quat[k] = d.qpos[qa + 3:qa + 7]
+        if d.ncon:
+            g = np.array(d.contact.geom).reshape(-1, 2)
+            f = contact_forces_world(m, d)  # force geom1 applies to geom2
+            on_robot = np.where(cls.floor[g[:, 0]][:, None], f, np.where(cls.floor[g[:, 1]][:, None], -f, 0.0))
+            robot_geom = np.where(cls.floor[g[:, 0]], g[:, 1], g[:, 0])
+            ground = cls.floor[g[:, 0]] | cls.floor[g[:, 1]]
+            for arr, legs in ((foot, cls.foot_leg), (knee, cls.knee_leg)):
+                leg = np.where(ground, legs[robot_geom], -1)
+                for i in range(len(LEGS)):
+                    arr[k, i] = on_robot[leg == i].sum(axis=0)
+    if not np.all(np.isfinite(pos)):
+        raise ParameterError(f"scenario {scenario!r} diverged in MuJoCo")
+    return LoadLog(t - t[0], pos.reshape(n, 4, 3), tau.reshape(n, 4, 3), knee, foot, quat,
+                   source=f"kneedesign record --scenario {scenario}")

@@ -1,0 +1,274 @@
+"""Load logs (CSV, NPZ, ROS 2 bags), statics, `kneedesign record` round trip, bad input and linearity."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kneedesign.errors import InputFileError, ParameterError
+from kneedesign.loads.logs import JOINT_NAMES, LoadLog, read_csv, read_log, write_csv
+from kneedesign.loads.statics import contact_force_from_torque, part_loads, torque_from_contact_force
+from kneedesign.params import load_design
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _random_log(n=40, seed=0, forces=True) -> LoadLog:
+    rng = np.random.default_rng(seed)
+    return LoadLog(np.arange(n) * 0.01 + 1.0, rng.uniform(-1, 1, (n, 4, 3)), rng.normal(0, 20, (n, 4, 3)),
+                   rng.normal(0, 100, (n, 4, 3)) if forces else None, rng.normal(0, 100, (n, 4, 3)) if forces else None)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    from kneedesign.loads.check import knee_setup
+
+    return knee_setup(load_design())
+
+
+# ------------------------------------------------------------------------------------------ logs
+def test_csv_round_trip_is_exact(tmp_path):
+    log = _random_log()
+    back = read_csv(write_csv(log, tmp_path / "a.csv"))
+    for k in ("time_s", "pos_rad", "tau_Nm", "knee_force_N", "foot_force_N"):
+        np.testing.assert_array_equal(getattr(back, k), getattr(log, k))
+    assert not list(tmp_path.glob(".*tmp"))  # the atomic writer leaves no temporary file
+
+
+def test_npz_with_column_keys_or_arrays(tmp_path):
+    log = _random_log()
+    np.savez(tmp_path / "cols.npz", **log.columns())
+    np.savez(tmp_path / "arr.npz", time_s=log.time_s, pos_rad=log.pos_rad, tau_Nm=log.tau_Nm)
+    a, b = read_log(tmp_path / "cols.npz"), read_log(tmp_path / "arr.npz")
+    np.testing.assert_array_equal(a.foot_force_N, log.foot_force_N)
+    np.testing.assert_array_equal(b.tau_Nm, log.tau_Nm)
+    assert b.knee_force_N is None
+    assert a.tau_dict()["RH_KFE"][3] == log.tau_Nm[3, 3, 2]
+
+
+def _write_ros2_bag(path: Path, storage, times_s, pos, eff, topic="/joint_states"):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    JointState = ts.types["sensor_msgs/msg/JointState"]
+    Header = ts.types["std_msgs/msg/Header"]
+    Time = ts.types["builtin_interfaces/msg/Time"]
+    plugin = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}[storage]
+    names = list(JOINT_NAMES)[::-1] + ["unrelated_joint"]  # order differs from ours, extra joint ignored
+    with Writer(path, version=9, storage_plugin=plugin) as w:
+        conn = w.add_connection(topic, "sensor_msgs/msg/JointState", typestore=ts)
+        other = w.add_connection("/imu_like", "std_msgs/msg/Header", typestore=ts)
+        for t, p, e in zip(times_s, pos, eff):
+            sec = int(np.floor(t))
+            msg = JointState(header=Header(stamp=Time(sec=sec, nanosec=int(round((t - sec) * 1e9))), frame_id=""),
+                             name=names, position=np.append(p[::-1], 9.0), velocity=np.zeros(13),
+                             effort=np.append(e[::-1], -9.0))
+            w.write(conn, int(t * 1e9), ts.serialize_cdr(msg, conn.msgtype))
+            w.write(other, int(t * 1e9), ts.serialize_cdr(Header(stamp=Time(sec=sec, nanosec=0), frame_id="x"),
+                                                          other.msgtype))
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_ros2_bag_is_read(tmp_path, storage):
+    rng = np.random.default_rng(1)
+    t = 100.0 + 0.02 * np.arange(6)
+    pos, eff = rng.uniform(-1, 1, (6, 12)), rng.normal(0, 30, (6, 12))
+    bag = tmp_path / "bag"
+    _write_ros2_bag(bag, storage, t, pos, eff)
+    for path in (bag, next(bag.glob("*.db3" if storage == "sqlite3" else "*.mcap"))):
+        log = read_log(path)
+        np.testing.assert_allclose(log.time_s, t - t[0], atol=1e-9)
+        np.testing.assert_array_equal(log.pos_rad.reshape(6, 12), pos)
+        np.testing.assert_array_equal(log.tau_Nm.reshape(6, 12), eff)
+    with pytest.raises(InputFileError, match=r"no topic '/js'; the bag has: /imu_like .*, /joint_states"):
+        read_log(bag, topic="/js")
+
+
+# ------------------------------------------------------------------------------------------ statics
+def test_foot_force_recovered_from_the_torques_it_generates(setup):
+    rng = np.random.default_rng(2)
+    for leg, kin in setup.kinematics.items():
+        q = np.column_stack([rng.uniform(-0.4, 0.4, 50), rng.uniform(-1.2, 1.2, 50), rng.uniform(0.6, 2.2, 50)])
+        if leg in ("LH", "RH"):
+            q[:, 1:] *= -1
+        F = rng.normal(0, 200, (50, 3)) + [0, 0, 300]
+        p = kin.foot_center_m - [0, 0, kin.foot_radius_m]
+        tau = torque_from_contact_force(kin, q, F, p)
+        F2, ok = contact_force_from_torque(kin, q, tau, p)
+        assert ok.all()
+        np.testing.assert_allclose(F2, F, atol=1e-8 * np.abs(F).max())
+
+
+def test_jacobian_matches_finite_differences(setup):
+    kin = setup.kinematics["RF"]
+    q = np.array([[0.1, 0.5, -1.0]])
+    p = kin.foot_center_m
+
+    def pos(qq):
+        R, o, _, _ = kin.chain(qq)
+        return o + R[0] @ p
+
+    J = kin.jacobian(q, p)[0]
+    fd = np.column_stack([(pos(q + 1e-6 * e) - pos(q - 1e-6 * e))[0] / 2e-6 for e in np.eye(3)])
+    np.testing.assert_allclose(J, fd, atol=1e-8)
+
+
+def test_part_loads_from_torques_and_mirroring(setup):
+    # a level robot standing: a vertical ground force on each foot, torques from statics
+    n = 5
+    q = np.tile(np.array([0.0, 0.4, -0.8, 0.0, 0.4, -0.8, 0.0, -0.4, 0.8, 0.0, -0.4, 0.8]), (n, 1)).reshape(n, 4, 3)
+    F = np.array([[10.0, 20.0, 150.0]])
+    tau = np.zeros((n, 4, 3))
+    for i, leg in enumerate(("LF", "RF", "LH", "RH")):
+        kin = setup.kinematics[leg]
+        R, _, _, _ = kin.chain(q[:, i])
+        down = np.einsum("tji,j->ti", R, [0, 0, -1.0])
+        p = kin.foot_center_m - kin.foot_radius_m * down
+        tau[:, i] = torque_from_contact_force(kin, q[:, i], np.repeat(F, n, 0), p)
+    pl = part_loads(LoadLog(np.arange(n) * 0.1, q, tau), setup.kinematics)
+    for i, leg in enumerate(("LF", "RF", "LH", "RH")):
+        kin = setup.kinematics[leg]
+        R, _, _, _ = kin.chain(q[:, i])
+        expect = kin.to_part(np.einsum("tji,tj->ti", R, np.repeat(F, n, 0)))
+        np.testing.assert_allclose(pl.foot_force_N[:, i], expect, atol=1e-6)
+    # right legs are mirrored into the left part frame: the lateral component flips sign
+    assert pl.foot_force_N[0, 0, 1] == pytest.approx(-pl.foot_force_N[0, 1, 1], abs=1e-6)
+
+
+# ------------------------------------------------------------------------------------------ record
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    from kneedesign.build import build_design
+
+    return build_design(load_design(), tmp_path_factory.mktemp("build") / "out", progress=False,
+                        render=False).out_dir
+
+
+def test_recorded_log_round_trips_through_the_csv_reader(built, tmp_path):
+    from kneedesign.loads.record import record_scenario
+
+    log = record_scenario(built / "mjcf" / "scene.xml", "crawl", duration_s=0.3, rate_hz=100)
+    back = read_csv(write_csv(log, tmp_path / "crawl.csv"))
+    for k in ("time_s", "pos_rad", "tau_Nm", "knee_force_N", "foot_force_N", "base_quat_wxyz"):
+        np.testing.assert_array_equal(getattr(back, k), getattr(log, k))
+    # physics sanity: resting on knees and feet, the ground carries the robot's weight
+    total_z = back.knee_force_N[-1, :, 2].sum() + back.foot_force_N[-1, :, 2].sum()
+    from kneedesign.loads.check import knee_setup
+
+    assert total_z == pytest.approx(knee_setup(load_design()).mass_kg * 9.81, rel=0.1)
+    assert back.knee_force_N[-1, :, 2].min() > 0  # crawl: every knee wheel is on the ground
+
+
+def test_record_cli_writes_the_csv(built, tmp_path):
+    out = tmp_path / "stand.csv"
+    r = subprocess.run([sys.executable, "-m", "kneedesign.cli", "record", "--scenario", "stand", "--duration", "0.1",
+                        "--build-dir", str(built), "--out", str(out)], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    log = read_csv(out)
+    assert log.n_samples >= 20 and log.foot_force_N is not None
+
+
+# ------------------------------------------------------------------------------------------ bad input
+def _csv_lines(tmp_path):
+    p = write_csv(_random_log(10, forces=False), tmp_path / "good.csv")
+    return p.read_text().splitlines()
+
+
+def _bad_cases(tmp_path):
+    lines = _csv_lines(tmp_path)
+    header = lines[0].split(",")
+    col = header.index("LF_HFE_tau_Nm")
+    missing = [",".join(h if h != "RH_KFE_tau_Nm" else "RH_KFE_torque" for h in header)] + lines[1:]
+    row = lines[4].split(",")
+    row[col] = "abc"
+    nonnum = lines[:4] + [",".join(row)] + lines[5:]
+    back = lines[1].split(",")
+    nonmono = lines[:6] + [",".join([back[0]] + lines[6].split(",")[1:])] + lines[7:]
+    cases = {"missing.csv": (missing, "missing column 'RH_KFE_tau_Nm'"),
+             "nonnum.csv": (nonnum, rf"line 5, column {col + 1} \('LF_HFE_tau_Nm'\): non-numeric value 'abc'"),
+             "nonmono.csv": (nonmono, r"line 7: time_s .* is not after the previous sample")}
+    out = {}
+    for name, (text, msg) in cases.items():
+        (tmp_path / name).write_text("\n".join(text) + "\n")
+        out[tmp_path / name] = msg
+    bag = tmp_path / "bag"
+    _write_ros2_bag(bag, "sqlite3", [1.0, 1.1], np.zeros((2, 12)), np.zeros((2, 12)), topic="/other_states")
+    out[bag] = "no topic '/joint_states'; the bag has: /imu_like .*, /other_states"
+    return out
+
+
+def test_bad_input_raises_one_line_errors(tmp_path):
+    for path, msg in _bad_cases(tmp_path).items():
+        with pytest.raises(InputFileError, match=msg) as e:
+            read_log(path)
+        assert "\n" not in str(e.value)
+
+
+def test_bad_input_through_the_cli_exits_2_and_writes_nothing(tmp_path):
+    for path, msg in _bad_cases(tmp_path).items():
+        out = tmp_path / f"out-{path.stem}"
+        r = subprocess.run([sys.executable, "-m", "kneedesign.cli", "loadcheck", "--loads", str(path), "--out",
+                            str(out), "--quiet"], capture_output=True, text=True, cwd=ROOT)
+        assert r.returncode == 2, (path, r.stdout, r.stderr)
+        assert "Traceback" not in r.stderr
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and __import__("re").search(msg, lines[0]), lines
+        assert not out.exists()
+
+
+def test_bad_required_sf_is_a_parameter_error(tmp_path):
+    from kneedesign.loads.check import check_design
+
+    with pytest.raises(ParameterError, match="required_sf"):
+        check_design(load_design(), tmp_path / "x.csv", tmp_path, required_sf=0.0)
+
+
+def test_corner_case_file_errors(tmp_path):
+    from kneedesign.loads.check import load_corner_cases
+
+    p = tmp_path / "c.toml"
+    p.write_text('[[case]]\nname = "x"\ncontact = "elbow"\n')
+    with pytest.raises(InputFileError, match="contact='elbow'"):
+        load_corner_cases(p)
+    assert [c.name for c in load_corner_cases()] == [
+        "full_weight_one_knee", "drop_on_knees", "slope30_lateral_in", "slope30_lateral_out",
+        "kfe_peak_torque_foot_blocked"]
+
+
+# ------------------------------------------------------------------------------------------ linearity
+def test_doubling_every_recorded_load_halves_every_safety_factor(tmp_path, monkeypatch, setup):
+    from kneedesign.loads.check import check_design
+
+    monkeypatch.setenv("KNEEDESIGN_CACHE", str(tmp_path / "cache"))
+    rng = np.random.default_rng(3)
+    n = 30
+    q = np.tile(np.array([0.0, 0.4, -0.8, 0.0, 0.4, -0.8, 0.0, -0.4, 0.8, 0.0, -0.4, 0.8]), (n, 1)).reshape(n, 4, 3)
+    log = LoadLog(np.arange(n) * 0.01, q, rng.normal(0, 20, (n, 4, 3)), rng.normal(0, 150, (n, 4, 3)),
+                  rng.normal(0, 150, (n, 4, 3)))
+    kw = dict(pictures=False, time_budget_s=1.0)  # level-0 mesh only: linearity does not need convergence
+    one = check_design(load_design(), None, tmp_path / "one", log=log, **kw).report
+    two = check_design(load_design(), None, tmp_path / "two", log=log.scaled(2.0), **kw).report
+    assert (tmp_path / "one" / "loadcheck.json").is_file()
+    assert json.loads((tmp_path / "one" / "loadcheck.json").read_text()) == one
+    rec1 = {c["name"]: c for c in one["cases"] if c["name"].startswith("recorded:")}
+    rec2 = {c["name"]: c for c in two["cases"] if c["name"].startswith("recorded:")}
+    assert rec1 and rec1.keys() == rec2.keys()
+    for name, c in rec1.items():
+        assert rec2[name]["safety_factor"] == pytest.approx(c["safety_factor"] / 2, rel=1e-9)
+        assert rec2[name]["max_von_mises_pa"] == pytest.approx(2 * c["max_von_mises_pa"], rel=1e-9)
+        if c["fatigue_safety_factor"] is not None:
+            assert rec2[name]["fatigue_safety_factor"] == pytest.approx(c["fatigue_safety_factor"] / 2, rel=1e-9)
+    corner1 = [c for c in one["cases"] if c["name"].startswith("corner:")]
+    corner2 = [c for c in two["cases"] if c["name"].startswith("corner:")]
+    assert corner1 == corner2  # corner cases do not depend on the log
+    zero = check_design(load_design(), None, tmp_path / "zero", log=log.scaled(0.0), **kw).report
+    assert not [c for c in zero["cases"] if c["name"].startswith("recorded:")]  # no load, no recorded case
+    assert set(one) == {"cases", "min_safety_factor", "required_safety_factor", "pass", "mesh"}
+    assert set(one["mesh"]) == {"elements", "converged"}
+    for c in one["cases"]:
+        assert set(c) == {"name", "max_von_mises_pa", "safety_factor", "fatigue_safety_factor", "pass", "location_m"}
