@@ -374,8 +374,8 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
             res.unit.save(path, converged=res.converged, levels=json.dumps(levels))
         except OSError:
             pass  # a read-only cache must not fail the check
-    return PartModel(name, res.unit, res.converged, levels, strength, mat.fatigue_endurance_pa, mat.name, False,
-                     time.perf_counter() - t0)
+    return PartModel(name, res.unit.rounded(), res.converged, levels, strength, mat.fatigue_endurance_pa, mat.name,
+                     False, time.perf_counter() - t0)
 
 
 # ----------------------------------------------------------------------------------------- evaluation
@@ -420,7 +420,7 @@ def run_loadcheck(design, loads_path, out_dir, required_sf: float = 2.0, **kwarg
 def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientation: str = "z",
                  topic: str = "/joint_states", corner_path: Path | None = None,
                  progress: Callable[[str], None] | None = None, pictures: bool = True, use_cache: bool = True,
-                 time_budget_s: float = 45.0, log: LoadLog | None = None) -> LoadCheckResult:
+                 time_budget_s: float = 50.0, log: LoadLog | None = None) -> LoadCheckResult:
     """Check the knee bracket and the shin tube of `design` against a joint-load log and the corner cases.
 
     Writes OUT/loadcheck.json and OUT/stress_<case>.png (worst cases) only when everything was read and
@@ -432,7 +432,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         out_dir: output folder.
         required_sf: required static and fatigue safety factor.
         orientation: SLS build orientation of the load path, "z" (weaker, default) or "xy".
-        time_budget_s: wall-time budget of the mesh refinement of each part [s].
+        time_budget_s: wall-time budget of the bracket's mesh refinement [s]; the shin gets 40 % of it.
 
     Returns:
         LoadCheckResult (report = the loadcheck.json content).
@@ -458,7 +458,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
                                       time_budget_s, say, use_cache)}
     if sh_conv or any(r.shin for r in recorded):
         models["shin"] = analyse_part("shin", setup, sh_conv, cache_key(design, "shin", text), orientation,
-                                      time_budget_s, say, use_cache)
+                                      0.4 * time_budget_s, say, use_cache)
     cases, worst_loads = [], {}
     for c in corners:
         for part, key in (("bracket", "bracket"), ("shin", "shin")):

@@ -255,6 +255,13 @@ class UnitStresses:
         return Peak(float(keep[e, q]), self.nodes_m[self.tets[e, q]].copy(), raw, int(e))
 
     # --- cache -------------------------------------------------------------------------------
+    def rounded(self) -> "UnitStresses":
+        """The same with the stresses rounded to float32, as `save`/`load` keep them (so a fresh and a
+        cached result agree to the last digit)."""
+        return UnitStresses(self.nodes_m, self.tets, self.region_names, self.region_centroids_m,
+                            self.unit_stress_pa.astype(np.float32).astype(float), self.excluded,
+                            self.singular_radius_m)
+
     def save(self, path, **meta) -> None:
         """Write to an .npz (stress as float32) atomically; `meta` entries are stored as strings."""
         import os
@@ -474,7 +481,7 @@ class ElasticModel:
         x = self.lu.solve(b.astype(np.float32)).astype(float)
         for _ in range(2):
             r = b - self._Kff @ x
-            if np.linalg.norm(r) <= 1e-9 * max(np.linalg.norm(b), 1e-300):
+            if np.linalg.norm(r) <= 1e-7 * max(np.linalg.norm(b), 1e-300):
                 break
             x += self.lu.solve(r.astype(np.float32)).astype(float)
         if not np.all(np.isfinite(x)) or np.linalg.norm(b - self._Kff @ x) > 1e-4 * max(np.linalg.norm(b), 1e-300):
@@ -583,7 +590,7 @@ class Converged:
 def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_pa: float, poisson_ratio: float,
              fixed: Sequence[Region], loaded: Sequence[Region], cases: Sequence[Mapping[str, RegionLoad]],
              tol: float = 0.05, max_levels: int = 4, near_peak: float = 0.97, zone_sizes: float = 0.75,
-             max_zones: int = 32,
+             max_zones: int = 32, governing_fraction: float = 0.5,
              bisections: int = 3, singular_radius_m: float = SINGULAR_RADIUS_M, time_budget_s: float | None = None,
              progress: Callable[[str], None] | None = None) -> Converged:
     """Refine the mesh around the stress peaks until they settle.
@@ -592,8 +599,9 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
     longest-edge bisection (three rounds halve the edge length) on the elements within `zone_sizes`
     local element sizes of a peak: the peak of every governing case and every element whose stress is
     within `near_peak` of it (so a competing hot spot is refined too), at most `max_zones` of them. Singular zones are never refined
-    on purpose. Governing cases are those whose peak is at least 10 % of the largest one. Converged when
-    the largest relative change of a governing peak between two levels is below `tol`.
+    on purpose. Governing cases are those whose peak is at least `governing_fraction` of the largest one
+    (the ones that can set the minimum safety factor). Converged when the largest relative change of a
+    governing peak between two levels is below `tol`.
 
     Args:
         build: returns (nodes, tets) of the level-0 mesh.
@@ -617,7 +625,7 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
         kept = np.where(unit.excluded[None, :], -1.0, vm)
         peaks = kept.max(axis=1) if len(C) else np.zeros(0)
         top = float(peaks.max()) if peaks.size else 0.0
-        gov = peaks >= 0.1 * top if top > 0 else np.zeros(len(peaks), bool)
+        gov = peaks >= governing_fraction * top if top > 0 else np.zeros(len(peaks), bool)
         change = float(np.max(np.abs(peaks[gov] - prev[gov]) / peaks[gov])) if prev is not None and gov.any() else math.inf
         dt = time.perf_counter() - t0
         levels.append(ConvergenceLevel(model.n_elements, model.n_dofs, tuple(map(float, peaks)), change, dt))
@@ -628,7 +636,7 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
             return Converged(model, unit, levels, True)
         if level == max_levels:
             break
-        if time_budget_s is not None and time.perf_counter() - t_start + 3.0 * dt > time_budget_s:
+        if time_budget_s is not None and time.perf_counter() - t_start + 2.0 * dt > time_budget_s:
             break
         score = np.max(np.where(gov[:, None], kept / np.maximum(peaks, 1e-300)[:, None], -1.0), axis=0)
         hot = np.flatnonzero(score >= near_peak)
