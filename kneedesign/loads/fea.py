@@ -81,11 +81,19 @@ def tet_mesh(surface: trimesh.Trimesh, max_edge_m: float | None = None, radius_e
         if not max_edge_m > 0:
             raise ParameterError(f"max_edge_m={max_edge_m!r} must be > 0")
         switches += f"a{max_edge_m ** 3 / (6 * math.sqrt(2)):.6e}"
+    import os
+    import tempfile
+
     tg = tetgen.TetGen(np.ascontiguousarray(surface.vertices, float), np.ascontiguousarray(surface.faces, np.int32))
-    try:
-        nodes, tets, *_ = tg.tetrahedralize(switches=switches)
-    except RuntimeError as err:
-        raise GeometryError(f"tetgen failed on the FEA surface: {err}") from None
+    cwd = os.getcwd()
+    with tempfile.TemporaryDirectory(prefix="kneedesign-tetgen-") as tmp:
+        os.chdir(tmp)  # on failure tetgen writes its "skipped" files into the working directory
+        try:
+            nodes, tets, *_ = tg.tetrahedralize(switches=switches)
+        except RuntimeError as err:
+            raise GeometryError(f"tetgen failed on the FEA surface: {err}") from None
+        finally:
+            os.chdir(cwd)
     nodes = np.asarray(nodes, float)
     tets = np.asarray(tets, np.int64)
     used = np.unique(tets)
