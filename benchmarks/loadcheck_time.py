@@ -47,7 +47,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--loads", type=Path, help="joint-load log for the cold run (default: synthetic)")
     ap.add_argument("--keep-cache", action="store_true", help="use the normal $KNEEDESIGN_CACHE")
-    ap.add_argument("--time-budget", type=float, default=50.0, help="bracket refinement budget [s]")
+    ap.add_argument("--time-budget", type=float, default=90.0, help="bracket refinement budget [s]")
     args = ap.parse_args()
     if not args.keep_cache:
         os.environ["KNEEDESIGN_CACHE"] = tempfile.mkdtemp(prefix="kneedesign-bench-")

@@ -420,7 +420,7 @@ def run_loadcheck(design, loads_path, out_dir, required_sf: float = 2.0, **kwarg
 def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientation: str = "z",
                  topic: str = "/joint_states", corner_path: Path | None = None,
                  progress: Callable[[str], None] | None = None, pictures: bool = True, use_cache: bool = True,
-                 time_budget_s: float = 50.0, log: LoadLog | None = None) -> LoadCheckResult:
+                 time_budget_s: float = 90.0, log: LoadLog | None = None) -> LoadCheckResult:
     """Check the knee bracket and the shin tube of `design` against a joint-load log and the corner cases.
 
     Writes OUT/loadcheck.json and OUT/stress_<case>.png (worst cases) only when everything was read and

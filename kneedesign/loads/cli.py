@@ -27,8 +27,8 @@ def register(subparsers) -> None:
                     help="SLS build orientation of the load path: z = weaker build direction (default), xy")
     lc.add_argument("--topic", default="/joint_states", help="JointState topic in a bag (default /joint_states)")
     lc.add_argument("--corner-cases", type=Path, metavar="FILE", help="corner cases TOML (default cad/load_cases.toml)")
-    lc.add_argument("--time-budget", type=float, default=50.0, metavar="S",
-                    help="wall time for the bracket's mesh refinement [s], the shin gets 40 %% (default 50)")
+    lc.add_argument("--time-budget", type=float, default=90.0, metavar="S",
+                    help="wall time for the bracket's mesh refinement [s], the shin gets 40 %% (default 90)")
     lc.add_argument("--no-cache", action="store_true", help="re-solve even if the design's FEA is cached")
     lc.add_argument("--no-pictures", action="store_true", help="skip the stress_<case>.png pictures")
     lc.add_argument("--quiet", action="store_true", help="no progress and no table")
