@@ -13,15 +13,13 @@ from .fsutil import write_bytes
 
 
 def _png(rgb) -> bytes:
+    """PNG bytes of an RGB image (Pillow, which matplotlib already needs; no pyplot import)."""
     import io
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.image
+    from PIL import Image
 
     buf = io.BytesIO()
-    matplotlib.image.imsave(buf, rgb, format="png")
+    Image.fromarray(rgb).save(buf, format="PNG", optimize=False)
     return buf.getvalue()
 
 

@@ -82,17 +82,25 @@ def tet_mesh(surface: trimesh.Trimesh, max_edge_m: float | None = None, radius_e
             raise ParameterError(f"max_edge_m={max_edge_m!r} must be > 0")
         switches += f"a{max_edge_m ** 3 / (6 * math.sqrt(2)):.6e}"
     import os
+    import sys
     import tempfile
 
     tg = tetgen.TetGen(np.ascontiguousarray(surface.vertices, float), np.ascontiguousarray(surface.faces, np.int32))
     cwd = os.getcwd()
     with tempfile.TemporaryDirectory(prefix="kneedesign-tetgen-") as tmp:
         os.chdir(tmp)  # on failure tetgen writes its "skipped" files into the working directory
+        # tetgen prints "parsing switches"/"success" from C on fd 1: keep the terminal table clean
+        sys.stdout.flush()
+        saved, devnull = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 1)
         try:
             nodes, tets, *_ = tg.tetrahedralize(switches=switches)
         except RuntimeError as err:
             raise GeometryError(f"tetgen failed on the FEA surface: {err}") from None
         finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+            os.close(devnull)
             os.chdir(cwd)
     nodes = np.asarray(nodes, float)
     tets = np.asarray(tets, np.int64)
