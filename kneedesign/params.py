@@ -24,6 +24,8 @@ from .paths import cad_dir
 KFE_DRIVE_RADIUS_M = 0.05
 #: SLS design-guide minimum wall [m] (materials.yaml, pa12_sls.min_wall_thickness).
 SLS_MIN_WALL_M = 0.8e-3
+#: Smallest bore worth modelling [m]; a thinner one is a meshing artefact, not a tube.
+MIN_BORE_M = 1e-3
 MATERIAL_CHOICES = ("pa12_sls", "pa11_sls", "aluminium_6061_t6", "cfrp_tube", "polyurethane_90a")
 
 
@@ -230,6 +232,9 @@ def _cross_checks(d: Design) -> None:
     if pitch < d.bracket_bolt_diameter_m + SLS_MIN_WALL_M:
         bad("bracket_bolt_count", f"holes overlap on the bolt circle: valid [3, "
             f"{int(math.pi / math.asin(min(1, (d.bracket_bolt_diameter_m + SLS_MIN_WALL_M) / (2 * d.bracket_bolt_circle_radius_m))))}]")
+    if 0.0 < d.shin_inner_diameter_m < MIN_BORE_M:
+        bad("shin_inner_diameter_m", f"is out of range: valid 0 (solid) or [{MIN_BORE_M:g}, "
+            f"{d.shin_outer_diameter_m - 2 * SLS_MIN_WALL_M:.4g}] m")
     if d.shin_inner_diameter_m > d.shin_outer_diameter_m - 2 * SLS_MIN_WALL_M + 1e-12:
         bad("shin_inner_diameter_m", f"is out of range: valid [0, {d.shin_outer_diameter_m - 2 * SLS_MIN_WALL_M:.4g}] m "
             "(tube wall at least 0.8 mm)")

@@ -45,3 +45,12 @@ def tilt0_build(tmp_path_factory, _private_cache):
 
     d = load_design("paper", overrides={"shin_tilt_deg": 0.0})
     return build_design(d, tmp_path_factory.mktemp("tilt0") / "out", progress=False, render=False)
+
+
+# Property tests: CI runs a fixed (derandomised) set of examples so a run is reproducible; set
+# HYPOTHESIS_PROFILE=explore to search new random examples while developing.
+from hypothesis import settings as _hyp_settings  # noqa: E402
+
+_hyp_settings.register_profile("ci", derandomize=True)
+_hyp_settings.register_profile("explore", derandomize=False)
+_hyp_settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -43,7 +44,7 @@ def designs(draw):
         assume(False)
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+@settings(max_examples=int(os.environ.get("KD_EXAMPLES", 25)), deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
 @given(designs())
 def test_every_part_is_a_watertight_manifold_with_positive_volume(d):
     parts = build_parts(d)
@@ -99,3 +100,21 @@ def test_tilt_moves_the_shin_outwards_about_the_forward_axis():
     d = load_design("paper")
     assert lay7.foot_frame_m[1] - lay0.foot_frame_m[1] == pytest.approx(d.shin_length_m * math.sin(math.radians(7)))
     assert lay7.foot_frame_m[0] == pytest.approx(lay0.foot_frame_m[0])  # no fore-aft change
+
+
+def test_a_hairline_shin_bore_is_rejected_not_meshed():
+    # found by hypothesis: a 5e-324 m bore made manifold3d fail with InvalidConstruction
+    with pytest.raises(ParameterError, match="shin_inner_diameter_m"):
+        Design(shin_inner_diameter_m=5e-324)
+    assert build_parts(Design(shin_inner_diameter_m=0.0, mesh_segments=16))["shin"].mesh.is_watertight
+
+
+def test_rotation_onto_any_axis_is_orthonormal_even_next_to_minus_z():
+    # found by hypothesis: a 1e-7 deg tilt put the shin axis next to -z and divided by 1 + cos = 0
+    from kneedesign.geometry.mesh import rotation_z_to
+
+    axes = list(np.random.default_rng(0).normal(size=(50, 3))) + [[1e-8, 0, -1], [0, 1e-7, -1], [0, 0, -1], [0, 0, 1]]
+    for a in axes:
+        R = rotation_z_to(a)
+        np.testing.assert_allclose(R @ [0, 0, 1], np.asarray(a) / np.linalg.norm(a), atol=1e-12)
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)

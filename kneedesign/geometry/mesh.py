@@ -68,11 +68,12 @@ def rotation_z_to(axis) -> np.ndarray:
     a = a / np.linalg.norm(a)
     z = np.array([0.0, 0.0, 1.0])
     v = np.cross(z, a)
-    c = float(np.dot(z, a))
-    if np.linalg.norm(v) < 1e-12:
+    s, c = float(np.linalg.norm(v)), float(np.dot(z, a))
+    if s < 1e-15:
         return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx * (1.0 / (1.0 + c))
+    k = v / s  # Rodrigues about the unit axis k by atan2(s, c): stable even for a ~ -z
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + s * K + (1.0 - c) * K @ K
 
 
 def transform(solid: mf.Manifold, R: np.ndarray, t) -> mf.Manifold:
