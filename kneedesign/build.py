@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import shutil
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from . import MODEL_VERSION, __version__
@@ -34,7 +34,6 @@ class BuildResult:
     out_dir: Path
     design_json: dict
     from_cache: bool = False
-    warnings: list[str] = field(default_factory=list)
 
     @property
     def failed_checks(self) -> list[dict]:
@@ -118,10 +117,6 @@ class _Steps:
             self.progress.update(self.task, advance=1, description=text)
 
 
-def _hull_vertices(mesh):
-    return mesh.convex_hull.vertices
-
-
 def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
     import numpy as np
 
@@ -140,7 +135,7 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
         steps.step("parts (manifold3d)")
         parts = lay = None
         if d.knee:
-            from .geometry.assembly import build_parts, interferences, shank_mass
+            from .geometry.assembly import build_parts, interferences, shank_mass, wheel_outer_radius_m
             from .geometry.layout import knee_layout
 
             lay = knee_layout(d)
@@ -154,7 +149,7 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
                 rel = f"meshes/{name}.stl"
                 write_bytes(out / rel, mesh.export(file_type="stl"))
                 files["meshes"][name] = rel
-                mesh_vertices[f"{MESH_DIR_REL}/{name}.stl"] = _hull_vertices(mesh)
+                mesh_vertices[f"{MESH_DIR_REL}/{name}.stl"] = mesh.convex_hull.vertices
                 mass_parts[name] = part.mass.as_json() | {"material": part.material,
                                                           "volume_m3": float(part.mesh.volume)}
             overlaps = interferences(d)
@@ -182,8 +177,8 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
         stand = stand_pose(pose_model, mesh_vertices)
         crawl_err = None
         try:
-            crawl = crawl_pose(pose_model, mesh_vertices, _wheel_radius(parts, lay) if d.knee else None,
-                               d.crawl_clearance_m)
+            crawl = crawl_pose(pose_model, mesh_vertices, wheel_outer_radius_m(parts, lay) if d.knee else None,
+                               d.crawl_clearance_m, stand=stand)
         except Exception as e:  # a design without a crawl pose is a failed check, not a crash
             from .errors import DesignCheckError
 
@@ -249,14 +244,6 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
         steps.step("design.json")
         write_text(out / "design.json", json.dumps(report, indent=2, sort_keys=False) + "\n")
     return report
-
-
-def _wheel_radius(parts, lay) -> float:
-    """Largest distance of the wheel surface from its axle [m] (tread, or grouser tips)."""
-    import numpy as np
-
-    v = parts["knee_wheel"].mesh.vertices - lay.wheel_center_m
-    return float(np.max(np.hypot(v[:, 0], v[:, 2])))
 
 
 def _sites(model, legs, knee: bool):

@@ -99,11 +99,11 @@ def _poses(design, model, parts):
     try:
         wheel_r = None
         if design.knee:
+            from kneedesign.geometry.assembly import wheel_outer_radius_m
             from kneedesign.geometry.layout import knee_layout
 
-            v = parts["knee_wheel"].mesh.vertices - knee_layout(design).wheel_center_m
-            wheel_r = float(np.max(np.hypot(v[:, 0], v[:, 2])))
-        return stand, crawl_pose(model, mv, wheel_r, design.crawl_clearance_m), None
+            wheel_r = wheel_outer_radius_m(parts, knee_layout(design))
+        return stand, crawl_pose(model, mv, wheel_r, design.crawl_clearance_m, stand=stand), None
     except DesignCheckError as e:
         return stand, None, str(e)
 

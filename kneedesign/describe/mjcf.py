@@ -16,6 +16,8 @@ import numpy as np
 from ..params import Design
 from .model import JOINT_NAMES, LEGS
 
+#: Foot contact (priority, condim, friction), as the Menagerie ANYmal C foot class
+FOOT_CONTACT = (1, 3, [0.8, 0.02, 0.01])
 MUJOCO_EXT = ('<mujoco><compiler discardvisual="false" fusestatic="false" strippath="false" '
               'inertiafromgeom="false" balanceinertia="false" angle="radian" meshdir="{meshdir}"/></mujoco>')
 
@@ -53,13 +55,12 @@ def build_mjcf(urdf_text: str, d: Design, meshdir_abs: Path, meshdir_rel: str, k
     col = spec.add_default("collision", main)
     col.geom.group = 3
     foot_cls = spec.add_default("foot", col)
-    foot_cls.geom.priority = 1
-    foot_cls.geom.condim = 3
-    foot_cls.geom.friction = [0.8, 0.02, 0.01]
+    foot_cls.geom.priority, foot_cls.geom.condim, foot_cls.geom.friction = FOOT_CONTACT
+    # assigning a class does not re-apply its defaults to geoms the URDF import made: set them too
     for g in spec.geoms:
         visual = g.contype == 0 and g.conaffinity == 0
-        g.classname = vis if visual else (foot_cls if g.type == mujoco.mjtGeom.mjGEOM_SPHERE and
-                                          g.parent.name.endswith("_FOOT") else col)
+        foot = not visual and g.type == mujoco.mjtGeom.mjGEOM_SPHERE and g.parent.name.endswith("_FOOT")
+        g.classname = vis if visual else (foot_cls if foot else col)
         g.group = 2 if visual else 3
         if visual:
             g.density = 0
@@ -67,8 +68,8 @@ def build_mjcf(urdf_text: str, d: Design, meshdir_abs: Path, meshdir_rel: str, k
             g.rgba = [0.85, 0.45, 0.1, 1] if g.type == mujoco.mjtGeom.mjGEOM_MESH else [0.3, 0.3, 0.33, 1]
         else:
             g.rgba = [0.2, 0.6, 0.9, 0.4]
-            if g.parent.name.endswith("_FOOT"):
-                g.priority, g.condim, g.friction = 1, 3, [0.8, 0.02, 0.01]
+            if foot:
+                g.priority, g.condim, g.friction = FOOT_CONTACT
     base = spec.body("base")
     base.add_freejoint(name="root")
     base.pos = [0, 0, keyframes["stand"][0]]

@@ -45,10 +45,6 @@ def stand_q() -> dict[str, float]:
     return q
 
 
-def _is_contact_geom(link: str) -> bool:
-    return link.endswith("_FOOT") or link.endswith("_KNEE_WHEEL")
-
-
 def _is_base_or_drive(link: str, geom_name: str) -> bool:
     return link == "base" or geom_name.endswith("_drive")
 
@@ -161,7 +157,7 @@ def _stock_leg_ik(g, h, x_foot, front: bool):
 
 
 def crawl_pose(model: RobotModel, mesh_vertices=None, wheel_radius_m: float | None = None,
-               clearance_m: float = 0.02) -> Pose:
+               clearance_m: float = 0.02, stand: Pose | None = None) -> Pose:
     """Lowest level-base pose with every knee wheel and foot on the ground, base and drives >= clearance.
 
     Without knee wheels (stock robot) the feet stay at their stand-pose x and the legs fold.
@@ -169,7 +165,7 @@ def crawl_pose(model: RobotModel, mesh_vertices=None, wheel_radius_m: float | No
     """
     knee = wheel_radius_m is not None
     geo = {leg: _leg_geometry(model, leg, mesh_vertices, wheel_radius_m) for leg in LEGS}
-    stand = stand_pose(model, mesh_vertices)
+    stand = stand if stand is not None else stand_pose(model, mesh_vertices)  # the caller's, if it has one
     st_frames = model.fk(stand.q)
     x_stand = {leg: (st_frames[f"{leg}_FOOT"][:3, 3][0]) for leg in LEGS}
     branches = [(True, True), (False, False), (False, True), (True, False)] if knee else [None]

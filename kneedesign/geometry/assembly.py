@@ -7,6 +7,7 @@ frame; the wheel's own frame is its centre (`KneeLayout.wheel_center_m`), axle a
 from __future__ import annotations
 
 import manifold3d as mf
+import numpy as np
 
 from ..errors import GeometryError
 from ..materials import load_materials
@@ -74,3 +75,9 @@ def interferences(d: Design) -> list[tuple[str, str, float]]:
 def shank_mass(parts: dict[str, Part]) -> MassProps:
     """Mass properties of the modified shank link: bracket + shin + foot (the wheel has its own link)."""
     return combine([parts[n].mass for n in ("knee_bracket", "shin", "foot")])
+
+
+def wheel_outer_radius_m(parts: dict[str, Part], lay: KneeLayout) -> float:
+    """Largest distance of the wheel surface from its axle [m] (tread, or grouser tips)."""
+    v = parts["knee_wheel"].mesh.vertices - lay.wheel_center_m
+    return float(np.hypot(v[:, 0], v[:, 2]).max())

@@ -23,20 +23,16 @@ def _revolve_about_y(cs: mf.CrossSection, segments: int) -> mf.Manifold:
     return transform(solid, R, (0, 0, 0))
 
 
-def rim_profile(d: Design, r_min: float | None = None) -> mf.CrossSection:
-    """Tyre cross-section in (r, y): [r_min, R] x [-w/2, w/2] with the outer corners rounded by e.
+def barrel_profile(d: Design) -> mf.CrossSection:
+    """Tyre cross-section in (r, y) from the axle out: [0, R] x [-w/2, w/2], outer corners rounded by e.
 
-    With r_min = 0 it is the profile of the convex "barrel" the rim segments are cut from.
+    Revolved, it is the convex "barrel" the rim segments are cut from.
     """
     R, w, e = d.wheel_radius_m, d.wheel_width_m, d.wheel_tread_edge_radius_m
-    r_in = d.wheel_radius_m - d.wheel_rim_thickness_m if r_min is None else r_min
-    seg = TREAD_PROFILE_SEGMENTS
     hw = w / 2
-    corners = [mf.CrossSection.circle(e, seg).translate((R - e, s * (hw - e))) for s in (-1, 1)]
-    inner = mf.CrossSection.square((1e-4, w)).translate((min(r_in, R - e) - 1e-3, -hw))
-    rounded = mf.CrossSection.batch_hull(corners + [inner])
-    keep = mf.CrossSection.square((R - r_in + 1e-3, w)).translate((r_in, -hw))
-    return rounded ^ keep
+    corners = [mf.CrossSection.circle(e, TREAD_PROFILE_SEGMENTS).translate((R - e, s * (hw - e))) for s in (-1, 1)]
+    axle_side = mf.CrossSection.square((1e-4, w)).translate((0.0, -hw))
+    return mf.CrossSection.batch_hull(corners + [axle_side])
 
 
 def hub_bore_radius_m(d: Design) -> float:
@@ -107,7 +103,7 @@ def wheel_solid(d: Design) -> tuple[mf.Manifold, list[Primitive]]:
     r_in = R - d.wheel_rim_thickness_m
     hub_r, bore_r = d.wheel_hub_radius_m, hub_bore_radius_m(d)
     n_rim = rim_segment_count(d)
-    barrel = _revolve_about_y(rim_profile(d, r_min=0.0), STATIONS_PER_RIM_SEGMENT * n_rim)
+    barrel = _revolve_about_y(barrel_profile(d), STATIONS_PER_RIM_SEGMENT * n_rim)
     rim = _facet_segments(barrel, r_in, n_rim, w, 1.5 * R)
     hub_solid = cylinder((0, -w / 2, 0), Y_AXIS, w, hub_r, HUB_FACETS * max(2, seg // (2 * HUB_FACETS)))
     hub = _facet_segments(hub_solid, bore_r, HUB_FACETS, w, 1.5 * hub_r)
