@@ -103,7 +103,9 @@ class LoadLog:
             norm = np.linalg.norm(qt, axis=1)
             if np.any(norm < 1e-9):
                 raise ParameterError("LoadLog.base_quat_wxyz: zero quaternion")
-            qt = qt / norm[:, None]
+            # renormalise only rows that are off unit length: dividing a unit quaternion by its own
+            # norm moves it by an ulp, so a log would not survive a write/read round trip unchanged
+            qt = qt / np.where(np.abs(norm - 1.0) > 1e-12, norm, 1.0)[:, None]
             qt.setflags(write=False)
             object.__setattr__(self, "base_quat_wxyz", qt)
 
