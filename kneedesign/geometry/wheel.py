@@ -31,8 +31,9 @@ def barrel_profile(d: Design) -> mf.CrossSection:
     R, w, e = d.wheel_radius_m, d.wheel_width_m, d.wheel_tread_edge_radius_m
     hw = w / 2
     corners = [mf.CrossSection.circle(e, TREAD_PROFILE_SEGMENTS).translate((R - e, s * (hw - e))) for s in (-1, 1)]
-    axle_side = mf.CrossSection.square((1e-4, w)).translate((0.0, -hw))
-    return mf.CrossSection.batch_hull(corners + [axle_side])
+    beyond_axle = mf.CrossSection.square((1e-4, w)).translate((-1e-3, -hw))
+    rounded = mf.CrossSection.batch_hull(corners + [beyond_axle])
+    return rounded ^ mf.CrossSection.square((R + 1e-3, w)).translate((0.0, -hw))  # clipped at the axle
 
 
 def hub_bore_radius_m(d: Design) -> float:
