@@ -54,9 +54,11 @@ seeds = {seeds}
 
 
 def raw_rollout(scene: Path, build_dir: Path, plan_cases, duration_s: float, nthread: int) -> tuple[float, int]:
-    """Wall time [s] and total steps of the raw rollout of the engine's per-case models."""
+    """Wall time [s] and total steps of the raw rollout of the engine's per-case models.
+
+    The models are the MJCF's own, without the contact sensors the engine adds for its scoring."""
     base = mujoco.MjModel.from_xml_path(str(scene))
-    info = engine._model_info(base)
+    info = engine._model_info(engine.load_model(scene))
     postures = _postures(build_dir, base)
     models, states, ctrls = [], [], []
     for pc in plan_cases:
@@ -80,7 +82,7 @@ def engine_only(scene: Path, build_dir: Path, plan_cases, duration_s: float, lan
     """Wall time [s] of the same cases through run_cases alone (same lanes and batches, no store)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    base = mujoco.MjModel.from_xml_path(str(scene))
+    base = engine.load_model(scene)
     postures = _postures(build_dir, base)
     cases = [engine.Case(slope_rad=math.radians(pc.slope_deg), heading_rad=math.radians(pc.heading_deg),
                          friction=pc.friction, posture=postures[pc.posture]) for pc in plan_cases]

@@ -6,8 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from kneedesign.sim.contacts import ContactArrays, classify_geoms, contact_forces_world, ground_contacts
-from kneedesign.sim.engine import Case, Push, gravity_vector, run_cases
+from kneedesign.sim.contacts import (CONTACT_FORCE_MIN_FRACTION, contact_forces_world, ground_contacts_from_sensors,
+                                     sensor_layout)
+from kneedesign.sim.engine import Case, Push, gravity_vector, load_model, run_cases
 
 L, W, H = 0.10, 0.30, 0.20  # box half-length (x), half-width (y), half-height = CoG height [m]
 MASS = 10.0
@@ -124,27 +125,55 @@ def test_bad_case_is_an_error_not_a_crash(box_path):
 
 @pytest.mark.parametrize("condim", [1, 3, 4, 6])
 @pytest.mark.parametrize("cone", ['cone="pyramidal"', 'cone="elliptic"'])
-def test_vectorised_contact_forces_equal_mj_contact_force(cone, condim):
-    m = mujoco.MjModel.from_xml_string(box_xml(cone=cone, condim=condim))
+def test_contact_forces_and_sensed_contacts_equal_mj_contact_force(cone, condim):
+    m = load_model(mujoco.MjSpec.from_string(box_xml(cone=cone, condim=condim)))
     m.opt.gravity[:] = gravity_vector(0.2, 0.3)
     d = mujoco.MjData(m)
     for _ in range(200):
         mujoco.mj_step(m, d)
+    mujoco.mj_forward(m, d)  # contacts and sensors of the same state
     assert d.ncon >= 4
     ours = contact_forces_world(m, d)
     f6 = np.zeros(6)
+    ref = np.zeros((d.ncon, 3))
     for i in range(d.ncon):
         mujoco.mj_contactForce(m, d, i, f6)
-        ref = d.contact.frame[i].reshape(3, 3).T @ f6[:3]
-        np.testing.assert_allclose(ours[i], ref, atol=1e-9)
-    gc = ground_contacts(ContactArrays.of(d), 1, classify_geoms(m), MASS * 9.81, "elliptic" in cone)
+        ref[i] = d.contact.frame[i].reshape(3, 3).T @ f6[:3]
+    np.testing.assert_allclose(ours, ref, atol=1e-9)
+    # The recorded sensors: the floor's force on the box is minus the sum of what the box applies,
+    # and the support points are the contacts carrying load.
+    gc = ground_contacts_from_sensors(d.sensordata[None], sensor_layout(m), MASS * 9.81)
+    box_is_geom2 = m.geom_bodyid[d.contact.geom[:, 1]] > 0
+    on_box = np.where(box_is_geom2[:, None], ref, -ref)
+    np.testing.assert_allclose(gc.force_n[0], on_box.sum(axis=0), atol=1e-6)
     if condim > 1:  # at rest the ground carries the weight: total contact force = -m g
         np.testing.assert_allclose(gc.force_n[0], -MASS * m.opt.gravity, rtol=1e-3, atol=1e-3)
     else:  # frictionless: the force is normal to the floor
         np.testing.assert_allclose(gc.force_n[0, :2], 0.0, atol=1e-9)
-    assert (~np.isnan(gc.points_m[0, :, 0])).sum() >= 4 and not gc.base[0] and gc.other[0]
-    # Several states at once: the same contacts twice give the same per-sample results.
-    two = ground_contacts(ContactArrays.concatenate([ContactArrays.of(d, 0), ContactArrays.of(d, 1)]), 2,
-                          classify_geoms(m), MASS * 9.81, "elliptic" in cone)
+    loaded = np.abs(on_box[:, 2]) > CONTACT_FORCE_MIN_FRACTION * MASS * 9.81
+    sensed = gc.points_m[0][~np.isnan(gc.points_m[0, :, 0])]
+    assert len(sensed) == loaded.sum() >= 4
+    np.testing.assert_allclose(np.sort(sensed, axis=0), np.sort(d.contact.pos[loaded], axis=0), atol=1e-12)
+    assert not gc.base[0] and gc.other[0] and not gc.foot.any()  # the box is neither base nor foot
+    # Several rows at once: the same state twice gives the same per-sample results.
+    two = ground_contacts_from_sensors(np.vstack([d.sensordata, d.sensordata]), sensor_layout(m), MASS * 9.81)
     np.testing.assert_allclose(two.force_n, np.vstack([gc.force_n, gc.force_n]))
     np.testing.assert_array_equal(two.points_m[1], gc.points_m[0])
+
+
+def test_a_compiled_model_without_the_sensors_is_refused(box_path):
+    from kneedesign.errors import InputFileError
+
+    with pytest.raises(InputFileError, match="contact sensors"):
+        run_cases(mujoco.MjModel.from_xml_path(str(box_path)), [Case()], duration_s=0.1)
+    # The sensors are passive: the sensed model steps exactly like the file's own.
+    plain, sensed = mujoco.MjModel.from_xml_path(str(box_path)), load_model(box_path)
+    assert sensed.nsensor > plain.nsensor == 0
+    states = []
+    for m in (plain, sensed):
+        m.opt.gravity[:] = gravity_vector(0.3, 0.5)
+        d = mujoco.MjData(m)
+        for _ in range(300):
+            mujoco.mj_step(m, d)
+        states.append(np.concatenate([d.qpos, d.qvel]))
+    np.testing.assert_array_equal(states[0], states[1])

@@ -1,7 +1,12 @@
-"""Ground contacts of a MuJoCo state: which bodies touch, where, and the total contact force.
+"""Ground contacts of MuJoCo states: which bodies touch, where, and the total contact force.
 
-World frame of the model (the floor is a world plane; gravity is rotated for slopes). Vectorised
-over MuJoCo's contact arrays, no per-contact Python loop.
+World frame of the model (the floor is a world plane; gravity is rotated for slopes).
+
+Two ways in. :func:`add_contact_sensors` puts MuJoCo contact sensors into a spec, so that
+``mujoco.rollout`` records the robot-floor contacts of every step as sensor data while it steps
+(no second ``mj_forward`` per sample); :func:`ground_contacts_from_sensors` reads K recorded rows
+at once. :func:`contact_forces_world` gives the world force of every contact of one MjData,
+vectorised over MuJoCo's contact arrays (no per-contact Python loop).
 """
 
 from __future__ import annotations
@@ -83,11 +88,9 @@ class GroundContacts:
 
 @dataclass(frozen=True)
 class ContactArrays:
-    """MuJoCo's contact arrays of one or more states (concatenated), copied out of MjData.
+    """MuJoCo's contact arrays of one state, copied out of MjData right after ``mj_forward``.
 
-    ``sample`` gives the state index of each contact; ``efc_address`` indexes the concatenated
-    ``efc_force``. Fetch with :meth:`of` right after ``mj_forward`` (each MjData attribute access
-    costs ~10 us, so the arrays are taken once per state).
+    ``sample`` is the state index given to :meth:`of`; ``efc_address`` indexes ``efc_force``.
     """
 
     sample: np.ndarray  # (n,)
@@ -106,20 +109,6 @@ class ContactArrays:
         return cls(sample=np.full(len(dim), sample), geom=np.array(con.geom), dim=dim,
                    efc_address=np.array(con.efc_address), frame=np.array(con.frame), pos=np.array(con.pos),
                    friction=np.array(con.friction), efc_force=np.array(data.efc_force))
-
-    @classmethod
-    def concatenate(cls, parts: "list[ContactArrays]") -> "ContactArrays":
-        offsets = np.cumsum([0] + [len(p.efc_force) for p in parts[:-1]])
-        return cls(
-            sample=np.concatenate([p.sample for p in parts]),
-            geom=np.concatenate([p.geom.reshape(-1, 2) for p in parts]).astype(int),
-            dim=np.concatenate([p.dim for p in parts]).astype(int),
-            efc_address=np.concatenate([np.where(p.efc_address >= 0, p.efc_address + o, -1)
-                                        for p, o in zip(parts, offsets)]).astype(int),
-            frame=np.concatenate([p.frame.reshape(-1, 9) for p in parts]),
-            pos=np.concatenate([p.pos.reshape(-1, 3) for p in parts]),
-            friction=np.concatenate([p.friction.reshape(-1, 5) for p in parts]),
-            efc_force=np.concatenate([p.efc_force for p in parts]))
 
 
 def _forces_world(c: ContactArrays, elliptic: bool) -> np.ndarray:
@@ -155,47 +144,128 @@ def contact_forces_world(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarr
     return _forces_world(ContactArrays.of(data), model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC)
 
 
-def ground_contacts(c: ContactArrays, n_samples: int, classes: GeomClasses, weight_n: float,
-                    elliptic: bool) -> GroundContacts:
-    """Robot-ground contacts of ``n_samples`` states from their concatenated contact arrays.
+# ------------------------------------------------------------------------------ contact sensors
+SENSOR_PREFIX = "kneedesign_"
+"""Name prefix of the sensors :func:`add_contact_sensors` adds."""
+MAX_SENSED_CONTACTS = 32
+"""Robot-floor contacts recorded per step, the most loaded first. In a normal stance there are 4 feet
+and 4 contacts per knee wheel; a robot lying on its base (a failure anyway) may have more, and then
+its least loaded contacts are left out of the support polygon."""
+_FOUND, _FORCE, _POS = 1, 2, 16  # mjtConDataField bits of a contact sensor's ``data``
+_REDUCE_MAXFORCE, _REDUCE_NETFORCE = 2, 3
+_SLOT = 7  # found, force (3, contact frame: normal first), pos (3)
 
-    Args:
-        c: contacts of the states (see :class:`ContactArrays`).
-        n_samples: K, the number of states.
-        classes: geom classification of the model.
-        weight_n: robot weight [N], for the load threshold.
-        elliptic: the model's friction cone is elliptic.
+
+@dataclass(frozen=True)
+class SensorLayout:
+    """Where the sensors of :func:`add_contact_sensors` sit in a compiled model's ``sensordata``.
+
+    Attributes:
+        contacts_adr: first value of the robot-floor contact slots (``n_slots`` x (found, force in the
+            contact frame, world position)), sorted by normal force.
+        n_slots: number of slots.
+        net_force_adr: net force the robot applies to the floor, world frame [N] (3 values).
+        com_adr, com_vel_adr: CoM [m] and CoM velocity [m/s] of the robot (the free body's subtree).
+        base_adr: "found" values of the base body and of each drive housing geom.
+        foot_adr, knee_adr: (4,) "found" value of each leg's foot / knee wheel body, -1 when absent.
     """
-    g1, g2 = c.geom[:, 0], c.geom[:, 1]
-    f12 = _forces_world(c, elliptic)
-    floor1 = classes.floor[g1] & classes.robot[g2]
-    floor2 = classes.floor[g2] & classes.robot[g1]
-    ground = floor1 | floor2
-    robot_geom = np.where(floor1, g2, g1)[ground]
-    sample = c.sample[ground]
-    # Force on the robot: +f when the robot is geom2, -f when it is geom1.
-    f_robot = np.where(floor1[ground, None], f12[ground], -f12[ground])
-    force = np.zeros((n_samples, 3))
-    np.add.at(force, sample, f_robot)
-    f_normal = np.abs(np.einsum("nk,nk->n", f_robot, c.frame[ground, :3]))
-    loaded = f_normal > CONTACT_FORCE_MIN_FRACTION * weight_n
-    # NaN-padded points: rank each loaded contact within its sample.
-    ls, lp = sample[loaded], c.pos[ground][loaded]
-    counts = np.bincount(ls, minlength=n_samples)
-    order = np.argsort(ls, kind="stable")
-    ls, lp = ls[order], lp[order]
-    rank = np.arange(len(ls)) - np.concatenate([[0], np.cumsum(counts)[:-1]])[ls]
-    points = np.full((n_samples, max(int(counts.max(initial=0)), 1), 3), np.nan)
-    points[ls, rank] = lp
-    foot = np.zeros((n_samples, 4), bool)
-    knee = np.zeros((n_samples, 4), bool)
-    fl = classes.foot_leg[robot_geom]
-    kl = classes.knee_leg[robot_geom]
-    foot[sample[fl >= 0], fl[fl >= 0]] = True
-    knee[sample[kl >= 0], kl[kl >= 0]] = True
-    is_base = classes.base[robot_geom]
-    base = np.zeros(n_samples, bool)
-    base[sample[is_base]] = True
-    other = np.zeros(n_samples, bool)
-    other[sample[(fl < 0) & (kl < 0) & ~is_base]] = True
-    return GroundContacts(points_m=points, force_n=force, foot=foot, knee=knee, base=base, other=other)
+
+    contacts_adr: int
+    n_slots: int
+    net_force_adr: int
+    com_adr: int
+    com_vel_adr: int
+    base_adr: np.ndarray
+    foot_adr: np.ndarray
+    knee_adr: np.ndarray
+
+
+def add_contact_sensors(spec: mujoco.MjSpec, n_slots: int = MAX_SENSED_CONTACTS) -> None:
+    """Add the engine's robot-floor contact, CoM and failure-detection sensors to ``spec`` (in place).
+
+    The robot is the subtree of the one free-jointed body; the floor is the first world plane geom
+    (named ``kneedesign_floor`` if it has no name). Sensors are passive: they do not change the
+    physics. A spec that already has them is left as it is.
+    """
+    if any(s.name == SENSOR_PREFIX + "contacts" for s in spec.sensors):
+        return
+    model = spec.compile()
+    classes = classify_geoms(model)
+    floors = np.flatnonzero(classes.floor)
+    free = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
+    if len(floors) == 0 or len(free) != 1:
+        return  # the engine reports these with its own message
+    floor = [g for g in spec.worldbody.geoms if g.type == mujoco.mjtGeom.mjGEOM_PLANE][0]  # = floors[0]
+    if not floor.name:
+        floor.name = SENSOR_PREFIX + "floor"
+    robot = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.jnt_bodyid[free[0]]))
+    sens, obj, con = mujoco.mjtSensor, mujoco.mjtObj, mujoco.mjtSensor.mjSENS_CONTACT
+
+    def contact(name, objtype, objname, data, reduce=_REDUCE_MAXFORCE, num=1):
+        spec.add_sensor(name=SENSOR_PREFIX + name, type=con, objtype=objtype, objname=objname,
+                        reftype=obj.mjOBJ_GEOM, refname=floor.name, intprm=[data, reduce, num])
+
+    contact("contacts", obj.mjOBJ_XBODY, robot, _FOUND | _FORCE | _POS, num=n_slots)
+    contact("net_force", obj.mjOBJ_XBODY, robot, _FORCE, reduce=_REDUCE_NETFORCE)
+    spec.add_sensor(name=SENSOR_PREFIX + "com", type=sens.mjSENS_SUBTREECOM, objtype=obj.mjOBJ_BODY, objname=robot)
+    spec.add_sensor(name=SENSOR_PREFIX + "com_vel", type=sens.mjSENS_SUBTREELINVEL, objtype=obj.mjOBJ_BODY,
+                    objname=robot)
+    collides = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+    body_name = {b: mujoco.mj_id2name(model, obj.mjOBJ_BODY, b) for b in range(model.nbody)}
+    base_bodies = sorted({int(model.geom_bodyid[g]) for g in np.flatnonzero(classes.base & collides)
+                          if body_name[int(model.geom_bodyid[g])] == "base"})
+    for b in base_bodies:
+        contact("base_body", obj.mjOBJ_BODY, body_name[b], _FOUND)
+    for g in np.flatnonzero(classes.base & collides):
+        if int(model.geom_bodyid[g]) not in base_bodies:
+            contact(f"base_geom_{mujoco.mj_id2name(model, obj.mjOBJ_GEOM, int(g))}", obj.mjOBJ_GEOM,
+                    mujoco.mj_id2name(model, obj.mjOBJ_GEOM, int(g)), _FOUND)
+    for kind, legs in (("foot", classes.foot_leg), ("knee", classes.knee_leg)):
+        for leg in range(len(LEGS)):
+            bodies = {int(model.geom_bodyid[g]) for g in np.flatnonzero((legs == leg) & collides)}
+            for b in sorted(bodies)[:1]:
+                contact(f"{kind}_{LEGS[leg]}", obj.mjOBJ_BODY, body_name[b], _FOUND)
+
+
+def sensor_layout(model: mujoco.MjModel) -> SensorLayout | None:
+    """The :class:`SensorLayout` of a model compiled from a spec with :func:`add_contact_sensors`, or None."""
+    names = {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, i): i for i in range(model.nsensor)}
+    if SENSOR_PREFIX + "contacts" not in names:
+        return None
+
+    def adr(name: str) -> int:
+        i = names.get(SENSOR_PREFIX + name)
+        return -1 if i is None else int(model.sensor_adr[i])
+
+    contacts = names[SENSOR_PREFIX + "contacts"]
+    base = [int(model.sensor_adr[i]) for n, i in names.items() if n and n.startswith(SENSOR_PREFIX + "base_")]
+    return SensorLayout(
+        contacts_adr=int(model.sensor_adr[contacts]), n_slots=int(model.sensor_dim[contacts]) // _SLOT,
+        net_force_adr=adr("net_force"), com_adr=adr("com"), com_vel_adr=adr("com_vel"),
+        base_adr=np.array(base, int), foot_adr=np.array([adr(f"foot_{leg}") for leg in LEGS]),
+        knee_adr=np.array([adr(f"knee_{leg}") for leg in LEGS]))
+
+
+def ground_contacts_from_sensors(sensordata: np.ndarray, layout: SensorLayout, weight_n: float) -> GroundContacts:
+    """Robot-ground contacts of K states from their sensor rows ((K, nsensordata), vectorised).
+
+    A sensor row computed by ``mj_forward`` at a state describes that state; in a rollout, row j
+    belongs to the state before step j (the recorded state j - 1).
+    """
+    sd = np.asarray(sensordata, float)
+    k_count = len(sd)
+    slots = sd[:, layout.contacts_adr:layout.contacts_adr + _SLOT * layout.n_slots].reshape(k_count, -1, _SLOT)
+    found = slots[:, 0, 0]
+    filled = np.arange(layout.n_slots)[None, :] < found[:, None]
+    loaded = filled & (slots[:, :, 1] > CONTACT_FORCE_MIN_FRACTION * weight_n)
+    width = max(int(loaded.sum(axis=1).max(initial=0)), 1)  # sorted by force: loaded slots come first
+    points = np.where(loaded[:, :width, None], slots[:, :width, 4:7], np.nan)
+    force = -sd[:, layout.net_force_adr:layout.net_force_adr + 3]  # the floor's force on the robot
+
+    def touching(adr: np.ndarray) -> np.ndarray:  # (K, len(adr)) contact counts, 0 for absent sensors
+        return np.where(adr >= 0, sd[:, np.maximum(adr, 0)], 0.0).reshape(k_count, len(adr))
+
+    foot, knee, base = touching(layout.foot_adr), touching(layout.knee_adr), touching(layout.base_adr)
+    named = foot.sum(axis=1) + knee.sum(axis=1) + base.sum(axis=1)
+    return GroundContacts(points_m=points, force_n=force, foot=foot > 0, knee=knee > 0, base=(base > 0).any(axis=1),
+                          other=found > named)

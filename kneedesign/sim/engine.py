@@ -22,13 +22,14 @@ from the robot's forward axis (+x): heading 0 faces uphill, +pi/2 puts uphill on
 0 with per-body forces m_i (g(t) - g(0)) applied at the body CoMs (exactly a change of gravity),
 and the push is a world force on the base; both enter rollout as ``xfrc_applied`` controls.
 
-At ``sample_hz`` the recorded state is restored and ``mj_forward`` recomputes contacts (warmstart
-zeroed, so the result depends on the state only); the contact arrays of all samples are then
-classified at once. Chosen by measurement (``benchmarks/sim_throughput.py``, 8 crawl cases, 2 s):
-at 100 Hz this scoring costs about 0.6-1x the rollout time, while MuJoCo contact sensors on the
-feet, knees and base add only 13-22 % to the rollout but are evaluated and recorded at every step
-(7 MB per case against 0.3 MB of states) and cannot name the touching geom without one sensor per
-body. The cost of scoring falls in proportion to ``sample_hz``. The GIA is
+The robot-floor contacts come from MuJoCo contact sensors that :func:`load_model` adds
+(:func:`kneedesign.sim.contacts.add_contact_sensors`): rollout records them at every step from the
+simulation's own constraint solve, and the scorer reads the rows at ``sample_hz`` (vectorised over
+all samples, no second ``mj_forward``). Chosen by measurement (``benchmarks/sweep_throughput.py``):
+re-running ``mj_forward`` on restored states and copying the contact arrays cost ~30 % of the
+rollout at 50 Hz; one contact sensor over the robot's subtree (the 32 most loaded contacts, world
+positions and normal forces), one for the net force, the CoM and its velocity, and one "touching"
+sensor per base, drive housing, foot and knee add ~10 %. The GIA is
 
 .. math:: a_{gi} = g - a_{com} = -(F_{contact} + F_{push}) / m_{total},
 
@@ -60,7 +61,8 @@ import mujoco.rollout
 import numpy as np
 
 from kneedesign.errors import InputFileError, ParameterError
-from kneedesign.sim.contacts import ContactArrays, GeomClasses, classify_geoms, ground_contacts
+from kneedesign.sim.contacts import (GeomClasses, SensorLayout, add_contact_sensors, classify_geoms,
+                                     ground_contacts_from_sensors, sensor_layout)
 from kneedesign.stability import margins_batch
 
 G_M_S2 = 9.81
@@ -77,7 +79,9 @@ MAX_SPEED = 500.0
 NO_CREEP_IMPRATIO = 100.0
 """Friction-to-normal impedance ratio used with elliptic cones when ``no_creep`` is on."""
 MAX_BATCH_CASES = 32
-"""Cases per rollout call (their recorded states are held in memory together)."""
+"""Cases per rollout call (their recorded states and sensor rows are held in memory together)."""
+MAX_BATCH_BYTES = 512 * 2**20
+"""...and fewer when their records would take more than this (long tilt-table ramps)."""
 INITIAL_DROP_M = 0.002
 """Postured robots start this far above their resting height and settle onto the ground."""
 
@@ -251,27 +255,44 @@ class CaseResult:
 
 # ------------------------------------------------------------------------------------ model prep
 def load_model(model) -> mujoco.MjModel:
-    """Compile ``model`` (path, MjSpec or MjModel)."""
+    """Compile ``model`` (MJCF path or MjSpec) with the engine's contact sensors.
+
+    The sensors (:func:`kneedesign.sim.contacts.add_contact_sensors`) are passive: the physics is that
+    of the file. A compiled MjModel is accepted when it came from here (it has the sensors).
+    """
     if isinstance(model, mujoco.MjModel):
+        if sensor_layout(model) is None:
+            raise InputFileError("run_cases needs the MJCF path or MjSpec (it adds its contact sensors), or a model "
+                                 "compiled by kneedesign.sim.engine.load_model; got an MjModel without them")
         return model
     if isinstance(model, mujoco.MjSpec):
-        return model.compile()
-    path = Path(model)
-    if not path.is_file():
-        raise InputFileError(f"{path}: MJCF file not found")
+        spec = model.copy()
+        where = "MjSpec"
+    else:
+        path = Path(model)
+        if not path.is_file():
+            raise InputFileError(f"{path}: MJCF file not found")
+        where = str(path)
+        try:
+            spec = mujoco.MjSpec.from_file(str(path))
+        except ValueError as exc:
+            raise InputFileError(f"{path}: {str(exc).splitlines()[0]}") from exc
     try:
-        return mujoco.MjModel.from_xml_path(str(path))
+        add_contact_sensors(spec)
+        return spec.compile()
     except ValueError as exc:
-        raise InputFileError(f"{path}: {str(exc).splitlines()[0]}") from exc
+        raise InputFileError(f"{where}: {str(exc).splitlines()[0]}") from exc
 
 
 @dataclass(frozen=True)
 class _ModelInfo:
     free_body: int
     qpos_adr: int  # free joint qpos address
+    robot_bodies: np.ndarray  # body ids of the free body's subtree
     classes: GeomClasses
     floor_normal: np.ndarray
     floor_point: np.ndarray
+    sensors: SensorLayout
 
 
 def _model_info(model: mujoco.MjModel) -> _ModelInfo:
@@ -286,8 +307,13 @@ def _model_info(model: mujoco.MjModel) -> _ModelInfo:
     mujoco.mj_kinematics(model, data)
     f = floors[0]
     normal = data.geom_xmat[f].reshape(3, 3)[:, 2].copy()
-    return _ModelInfo(free_body=int(model.jnt_bodyid[free[0]]), qpos_adr=int(model.jnt_qposadr[free[0]]),
-                      classes=classes, floor_normal=normal, floor_point=data.geom_xpos[f].copy())
+    layout = sensor_layout(model)
+    if layout is None:
+        raise InputFileError("model has no kneedesign contact sensors: compile it with kneedesign.sim.engine.load_model")
+    free_body = int(model.jnt_bodyid[free[0]])
+    return _ModelInfo(free_body=free_body, qpos_adr=int(model.jnt_qposadr[free[0]]),
+                      robot_bodies=np.flatnonzero(model.body_rootid == free_body), classes=classes,
+                      floor_normal=normal, floor_point=data.geom_xpos[f].copy(), sensors=layout)
 
 
 def _case_model(base: mujoco.MjModel, info: _ModelInfo, case: Case, no_creep: bool) -> mujoco.MjModel:
@@ -386,7 +412,8 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
     dt = base.opt.timestep
     nstep = max(1, int(round(duration_s / dt)))
     stride = max(1, int(round(1.0 / (sample_hz * dt))))
-    t_step = dt * np.arange(1, nstep + 1)  # time after each recorded step
+    # One step more than the duration: the sensor row of step nstep + 1 describes the final state.
+    t_step = dt * np.arange(1, nstep + 2)  # time after each recorded step
 
     results: list[CaseResult | None] = [None] * len(cases)
     prepared = []
@@ -401,17 +428,20 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
 
     # Cases with and without xfrc controls go through separate rollout calls (different control specs).
     nthread = nthread or os.cpu_count() or 1
-    # Chunks bound the memory of the recorded states (cases x steps x state size).
+    # Chunks bound the memory of the records (cases x steps x (state + sensor data)).
+    case_bytes = 8 * (nstep + 1) * (mujoco.mj_stateSize(base, mujoco.mjtState.mjSTATE_FULLPHYSICS) + base.nsensordata)
+    chunk = max(1, min(MAX_BATCH_CASES, MAX_BATCH_BYTES // case_bytes))
     by_spec = [[p for p in prepared if p[4] is None], [p for p in prepared if p[4] is not None]]
-    groups = [g[i:i + MAX_BATCH_CASES] for g in by_spec for i in range(0, len(g), MAX_BATCH_CASES)]
+    groups = [g[i:i + chunk] for g in by_spec for i in range(0, len(g), chunk)]
     for group in groups:
-        states = _rollout(group, nstep, nthread)
-        for (i, m, state0, ctrl, xfrc), traj in zip(group, states):
-            results[i] = _score(m, info, cases[i], traj, ctrl, xfrc, stride, keep_trace)
+        states, sensordata = _rollout(group, nstep + 1, nthread)
+        for (i, m, _, _, _), traj, sens in zip(group, states, sensordata):
+            results[i] = _score(m, info, cases[i], traj[:nstep], sens, stride, keep_trace)
     return results  # type: ignore[return-value]
 
 
-def _rollout(group, nstep: int, nthread: int) -> np.ndarray:
+def _rollout(group, nstep: int, nthread: int) -> tuple[np.ndarray, np.ndarray]:
+    """Recorded states (cases, nstep, nstate) and sensor data (cases, nstep, nsensordata) of a group."""
     models = [p[1] for p in group]
     nu = models[0].nu
     with_xfrc = group[0][4] is not None
@@ -426,15 +456,18 @@ def _rollout(group, nstep: int, nthread: int) -> np.ndarray:
     datas = [mujoco.MjData(models[0]) for _ in range(min(nthread, len(group)))]
     warm = np.zeros((len(group), models[0].nv))
     with mujoco.rollout.Rollout(nthread=len(datas) if len(datas) > 1 else 0) as pool:
-        state, _ = pool.rollout(models, datas, initial, control, control_spec=int(spec), nstep=nstep,
-                                initial_warmstart=warm)
-    return state
+        return pool.rollout(models, datas, initial, control, control_spec=int(spec), nstep=nstep,
+                            initial_warmstart=warm)
 
 
-def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, ctrl: np.ndarray,
-           xfrc, stride: int, keep_trace: bool) -> CaseResult:
-    """Sample, score and detect divergence / tilt-table failure for one recorded trajectory."""
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, sens: np.ndarray, stride: int,
+           keep_trace: bool) -> CaseResult:
+    """Sample, score and detect divergence / tilt-table failure for one recorded trajectory.
+
+    ``sens[j]`` was computed by MuJoCo at the start of step j + 1, at the state ``traj[j - 1]`` (the
+    state after step j) with the controls of step j + 1; samples are the rows j = stride, 2 stride,
+    ... up to ``len(traj)`` (time j dt), so ``sens`` has one row more than ``traj``.
+    """
     nq, nv = m.nq, m.nv
     t_all = traj[:, 0]
     qpos = traj[:, 1:1 + nq]
@@ -453,40 +486,22 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, ct
                       1 - 2 * (quat[:, 1] ** 2 + quat[:, 2] ** 2)], axis=1)
     tilt_all = np.arccos(np.clip(zaxis @ info.floor_normal, -1.0, 1.0))
 
-    idx = np.arange(stride - 1, n_good, stride)
+    # Sensor rows and their states (rows - 1). A step that diverged may have reset MuJoCo after its
+    # forward pass, so the row of the first bad step is not used either.
+    last_row = min(n_good if bad_at is None else n_good - 1, len(sens) - 1)
+    rows = np.arange(stride, last_row + 1, stride)
+    idx = rows - 1
     if len(idx) == 0:
         return CaseResult(case=case, status="diverged", reason=diverged)
-    data = mujoco.MjData(m)
-    mass = float(m.body_mass.sum())
-    weight = mass * G_M_S2
-    k_count = len(idx)
-    com = np.empty((k_count, 3))
-    com_vel = np.empty((k_count, 3))
-    push = np.zeros((k_count, 3))
-    parts = []
-    # MjData attribute access is slow (~10 us each): take the fixed-size views once, and only copy
-    # the contact arrays out per sample; contacts are classified for all samples at once below.
-    ctrl_view, xfrc_view, warm_view = data.ctrl, data.xfrc_applied, data.qacc_warmstart
-    subtree_com, subtree_vel = data.subtree_com, data.subtree_linvel
-    for s, k in enumerate(idx):
-        mujoco.mj_setState(m, data, traj[k], spec)
-        ctrl_view[:] = ctrl
-        if xfrc is not None:
-            # The state after step k is integrated next with the controls of step k+1.
-            xfrc_view[:] = xfrc[min(k + 1, len(xfrc) - 1)]
-        push[s] = _push_at(case, float(traj[k, 0]))
-        warm_view[:] = 0.0
-        mujoco.mj_forward(m, data)
-        parts.append(ContactArrays.of(data, s))
-        com[s] = subtree_com[0]
-        if keep_trace:
-            mujoco.mj_subtreeVel(m, data)
-            com_vel[s] = subtree_vel[0]
-    gc = ground_contacts(ContactArrays.concatenate(parts), k_count, info.classes, weight,
-                         m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC)
-    gia = -(gc.force_n + push) / mass
-    foot, knee, base_c = gc.foot, gc.knee, gc.base
+    mass = float(m.body_mass[info.robot_bodies].sum())
+    sd = sens[rows]
+    lay = info.sensors
+    gc = ground_contacts_from_sensors(sd, lay, mass * G_M_S2)
+    com = sd[:, lay.com_adr:lay.com_adr + 3]
+    com_vel = sd[:, lay.com_vel_adr:lay.com_vel_adr + 3]
     t = t_all[idx]
+    gia = -(gc.force_n + _push_at(case, t)) / mass
+    foot, knee, base_c = gc.foot, gc.knee, gc.base
     contacts = gc.points_m
     mg = margins_batch(contacts, com, gia)
     height = (com - info.floor_point) @ info.floor_normal
@@ -539,12 +554,14 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, ct
     return result
 
 
-def _push_at(case: Case, t_s: float) -> np.ndarray:
-    """World push force on the base acting from time t_s [N]."""
+def _push_at(case: Case, t_s: np.ndarray) -> np.ndarray:
+    """(K, 3) world push force on the base acting from the times ``t_s`` [N]."""
+    t_s = np.asarray(t_s, float)
     p = case.push
-    if p is None or not (p.start_s <= t_s < p.start_s + p.duration_s):
-        return np.zeros(3)
-    return np.asarray(p.force_n, float)
+    if p is None:
+        return np.zeros((len(t_s), 3))
+    on = (p.start_s <= t_s) & (t_s < p.start_s + p.duration_s)
+    return on[:, None] * np.asarray(p.force_n, float)[None, :]
 
 
 def _first_bad_step(t_all: np.ndarray, traj: np.ndarray, qvel: np.ndarray) -> tuple[int | None, str]:

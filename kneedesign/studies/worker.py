@@ -115,8 +115,9 @@ def _postures(build_dir: Path, model) -> dict:
 
 @lru_cache(maxsize=4)
 def _model(build_dir: str, design_hash: str, params_json: str):
-    """Compiled MjModel of a design, per worker process (rebuilt locally if build_dir is not visible)."""
-    import mujoco
+    """Compiled MjModel of a design with the engine's sensors, per worker process (rebuilt locally if
+    build_dir is not visible)."""
+    from kneedesign.sim.engine import load_model
 
     scene = _scene_path(Path(build_dir), design_hash)
     if scene is None:
@@ -127,7 +128,7 @@ def _model(build_dir: str, design_hash: str, params_json: str):
         if _scene_path(local, design_hash) is None:
             build_design(_design(json.loads(params_json)), local, progress=False, render=False)
         scene = _scene_path(local, design_hash)
-    return mujoco.MjModel.from_xml_path(str(scene))
+    return load_model(scene)
 
 
 def _clean(metrics: dict) -> dict:
