@@ -1,13 +1,13 @@
-"""Scenario-engine throughput, and the contact-extraction choice measured (issue 5).
+"""Scenario-engine throughput, and what its contact sensors and scoring cost (issues 5 and 6).
 
-Run: ``python benchmarks/sim_throughput.py [--build DIR] [--cases 8] [--duration 2] [--sample-hz 100]``.
+Run: ``python benchmarks/sim_throughput.py [--build DIR] [--cases 8] [--duration 2] [--sample-hz 50]``.
 
 Prints, for crawl cases on a 20 deg slope:
-1. rollout speed (physics steps/s) on 1 and 2 threads;
-2. cost of scoring from recorded states (mj_forward at sample_hz + contacts + margins) per case;
-3. the alternative: the same rollout with MuJoCo contact sensors (foot, knee and base subtrees vs
-   the floor, num=8 each) evaluated at every step, i.e. what reading contacts from sensordata costs,
-   and the memory each approach records per case.
+1. rollout speed (physics steps/s) on 1 and 2 threads of the MJCF's own models;
+2. the same rollout of the engine's models (``load_model`` adds passive contact sensors that rollout
+   records at every step): the sensors' share of the rollout;
+3. the cost of scoring the recorded rows at ``sample_hz`` (contacts, margins, metrics) per case;
+4. the memory each case records.
 Wall times: on a shared machine run it twice and read the lower figures.
 """
 
@@ -19,10 +19,10 @@ import tempfile
 import time
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from kneedesign.sim import engine
-from kneedesign.sim.contacts import LEGS
 from kneedesign.sim.engine import Case, load_model
 from kneedesign.sim.postures import load_postures
 
@@ -37,30 +37,23 @@ def _build_dir(arg: str | None) -> Path:
     return build_design(load_design("paper"), out_dir=out, progress=False, render=False).out_dir
 
 
-def _with_contact_sensors(scene: Path) -> Path:
-    """A copy of scene.xml beside it with contact sensors on every foot, knee and the base subtree."""
-    sensors = []
-    for leg in LEGS:
-        for body in (f"{leg}_FOOT", f"{leg}_KNEE_WHEEL"):
-            sensors.append(f'<contact name="{body}_c" body1="{body}" geom2="floor" num="8" '
-                           f'data="found force pos normal tangent" reduce="maxforce"/>')
-    sensors.append('<contact name="base_c" subtree1="base" geom2="floor" num="8" data="found force" reduce="netforce"/>')
-    text = scene.read_text().replace("</mujoco>", "<sensor>" + "".join(sensors) + "</sensor>\n</mujoco>")
-    out = scene.with_name("scene_contact_sensors.xml")
-    out.write_text(text)
-    return out
-
-
-def _prepare(scene: Path, cases, nstep: int, dt: float):
-    base = load_model(scene)
-    info = engine._model_info(base)
+def _prepare(base: mujoco.MjModel, info, cases, nstep: int, dt: float):
     t_step = dt * np.arange(1, nstep + 1)
     group = []
     for i, c in enumerate(cases):
         m = engine._case_model(base, info, c, no_creep=True)
         s0, ctrl = engine._initial_state(m, info, c)
         group.append((i, m, s0, ctrl, engine._xfrc_schedule(m, info, c, t_step - dt)))
-    return info, group
+    return group
+
+
+def _best_rollout(group, nstep: int, nthread: int, repeat: int = 2):
+    best, out = math.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = engine._rollout(group, nstep, nthread)
+        best = min(best, time.perf_counter() - t0)
+    return best, out
 
 
 def main() -> None:
@@ -68,55 +61,43 @@ def main() -> None:
     ap.add_argument("--build", help="existing build folder (default: build the paper preset in a temp dir)")
     ap.add_argument("--cases", type=int, default=8)
     ap.add_argument("--duration", type=float, default=2.0)
-    ap.add_argument("--sample-hz", type=float, default=100.0)
+    ap.add_argument("--sample-hz", type=float, default=50.0)
     args = ap.parse_args()
 
     out = _build_dir(args.build)
     scene = out / "mjcf" / "scene.xml"
-    postures = load_postures(out, load_model(scene))
+    sensed = load_model(scene, trace=False)  # what the sweep worker compiles
+    plain = mujoco.MjModel.from_xml_path(str(scene))
+    info = engine._model_info(sensed)
+    postures = load_postures(out, sensed)
     cases = [Case(name=f"c{i}", posture=postures["crawl"], slope_rad=math.radians(20.0), friction=0.6 + 0.05 * i,
                   hold_kp_nm_rad=2000.0) for i in range(args.cases)]
-    dt = load_model(scene).opt.timestep
+    dt = sensed.opt.timestep
     nstep = int(round(args.duration / dt))
     stride = max(1, int(round(1.0 / (args.sample_hz * dt))))
     total_steps = args.cases * nstep
     print(f"{args.cases} crawl cases x {args.duration:g} s ({nstep} steps of {dt * 1e3:g} ms), sampling at "
           f"{args.sample_hz:g} Hz (every {stride} steps)")
 
-    info, group = _prepare(scene, cases, nstep, dt)
+    plain_group = _prepare(plain, info, cases, nstep, dt)
+    sensed_group = _prepare(sensed, info, cases, nstep, dt)
+    t_plain1 = math.nan
     for nthread in (1, 2):
-        t0 = time.perf_counter()
-        states = engine._rollout(group, nstep, nthread)
-        dt_roll = time.perf_counter() - t0
-        print(f"rollout, {nthread} thread(s): {dt_roll:.2f} s -> {total_steps / dt_roll:,.0f} steps/s")
-
+        t_plain, _ = _best_rollout(plain_group, nstep, nthread)
+        t_plain1 = t_plain if nthread == 1 else t_plain1
+        t_sensed, (states, sensordata) = _best_rollout(sensed_group, nstep + 1, nthread)
+        print(f"rollout, {nthread} thread(s): MJCF's own models {total_steps / t_plain:,.0f} steps/s, with the "
+              f"engine's contact sensors {total_steps / t_sensed:,.0f} steps/s ({(t_sensed / t_plain - 1) * 100:+.1f} %)")
     t0 = time.perf_counter()
-    results = [engine._score(m, info, cases[i], traj, ctrl, xfrc, stride, keep_trace=False)
-               for (i, m, _, ctrl, xfrc), traj in zip(group, states)]
-    dt_score = time.perf_counter() - t0
-    n_samples = args.cases * len(range(stride - 1, nstep, stride))
-    print(f"scoring from recorded states (mj_forward + contacts + margins): {dt_score:.2f} s for {n_samples} samples "
-          f"-> {dt_score / n_samples * 1e6:.0f} us/sample, {dt_score / args.cases * 1e3:.0f} ms/case; "
+    results = [engine._score(m, info, cases[i], traj[:nstep], sens, stride, keep_trace=False)
+               for (i, m, _, _, _), traj, sens in zip(sensed_group, states, sensordata)]
+    t_score = time.perf_counter() - t0
+    print(f"scoring the recorded rows: {t_score / args.cases * 1e3:.1f} ms/case = "
+          f"{t_score / t_plain1 * 100:.1f} % of the plain rollout's CPU time; "
           f"statuses {sorted({r.status for r in results})}")
-
-    sensor_scene = _with_contact_sensors(scene)
-    try:
-        _, sgroup = _prepare(sensor_scene, cases, nstep, dt)
-        nsens, nstate = sgroup[0][1].nsensordata, len(group[0][2])
-        t0 = time.perf_counter()
-        engine._rollout(sgroup, nstep, 1)
-        dt_sens = time.perf_counter() - t0
-    finally:
-        sensor_scene.unlink()
-    t0 = time.perf_counter()
-    engine._rollout(group, nstep, 1)
-    dt_plain = time.perf_counter() - t0
-    print(f"contact sensors every step, 1 thread: {dt_sens:.2f} s vs {dt_plain:.2f} s without "
-          f"(+{(dt_sens - dt_plain) / args.cases * 1e3:.0f} ms/case, {(dt_sens / dt_plain - 1) * 100:+.0f} %) "
-          f"vs +{dt_score / args.cases * 1e3:.0f} ms/case for mj_forward at {args.sample_hz:g} Hz")
-    mb = 8 * nstep / 1e6
-    print(f"recorded per case: states {nstate * mb:.1f} MB; contact sensordata {nsens} values/step = {nsens * mb:.1f} MB "
-          f"(rollout records sensors at every step)")
+    mb = 8 * (nstep + 1) / 1e6
+    print(f"recorded per case: states {states.shape[-1] * mb:.1f} MB, sensor rows {sensed.nsensordata} values/step "
+          f"= {sensed.nsensordata * mb:.1f} MB")
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ import numpy as np
 from kneedesign.build import build_design
 from kneedesign.params import load_design
 from kneedesign.sim import engine
-from kneedesign.studies.runner import run_study
+from kneedesign.studies.runner import _deal, run_study
 from kneedesign.studies.spec import parse_study
 from kneedesign.studies.worker import _postures
 
@@ -82,11 +82,11 @@ def engine_only(scene: Path, build_dir: Path, plan_cases, duration_s: float, lan
     """Wall time [s] of the same cases through run_cases alone (same lanes and batches, no store)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    base = engine.load_model(scene)
+    base = engine.load_model(scene, trace=False)  # what the sweep worker compiles
     postures = _postures(build_dir, base)
     cases = [engine.Case(slope_rad=math.radians(pc.slope_deg), heading_rad=math.radians(pc.heading_deg),
                          friction=pc.friction, posture=postures[pc.posture]) for pc in plan_cases]
-    chunks = [cases[k:k + batch] for k in range(0, len(cases), batch)]
+    chunks = _deal(cases, batch, lanes)  # the sweep's batching
     t0 = time.perf_counter()
     with ThreadPoolExecutor(lanes) as ex:
         list(ex.map(lambda c: engine.run_cases(base, c, sample_hz=SAMPLE_HZ, duration_s=duration_s, nthread=nthread),

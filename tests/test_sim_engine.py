@@ -166,6 +166,10 @@ def test_a_compiled_model_without_the_sensors_is_refused(box_path):
 
     with pytest.raises(InputFileError, match="contact sensors"):
         run_cases(mujoco.MjModel.from_xml_path(str(box_path)), [Case()], duration_s=0.1)
+    from kneedesign.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="keep_trace"):  # a sweep's model has no per-foot sensors
+        run_cases(load_model(box_path, trace=False), [Case()], duration_s=0.1, keep_trace=True)
     # The sensors are passive: the sensed model steps exactly like the file's own.
     plain, sensed = mujoco.MjModel.from_xml_path(str(box_path)), load_model(box_path)
     assert sensed.nsensor > plain.nsensor == 0

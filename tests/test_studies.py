@@ -213,3 +213,21 @@ def test_dask_path_gives_the_same_rows(small, tmp_path):
         s = run_study(study, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False, plots=False)
     assert s.n_run == N_SMALL
     same_rows(rows, rows_of(tmp_path / "dask"))
+
+
+def test_batches_are_dealt_evenly_and_cover_every_case():
+    from kneedesign.studies.runner import _deal
+
+    items = [("stand", k) for k in range(8)] + [("crawl", k) for k in range(8)]
+    for batch_size, slots in ((8, 2), (3, 2), (16, 4), (100, 1), (1, 2)):
+        batches = _deal(items, batch_size, slots)
+        flat = sorted(x for b in batches for x in b)
+        assert flat == sorted(items)  # each case exactly once
+        assert max(len(b) for b in batches) <= batch_size
+        assert len(batches) >= min(len(items), slots)
+        assert max(len(b) for b in batches) - min(len(b) for b in batches) <= 1
+    # Postures are mixed: with two batches each gets half of the stand and half of the crawl cases.
+    for b in _deal(items, 8, 2):
+        assert sum(p == "crawl" for p, _ in b) == 4
+    # Few cases, more lanes than batches of batch_size: still one batch per lane.
+    assert len(_deal(items[:4], 8, 2)) == 2 and _deal([], 8, 2) == []

@@ -168,6 +168,7 @@ class SensorLayout:
         com_adr, com_vel_adr: CoM [m] and CoM velocity [m/s] of the robot (the free body's subtree).
         base_adr: "found" values of the base body and of each drive housing geom.
         foot_adr, knee_adr: (4,) "found" value of each leg's foot / knee wheel body, -1 when absent.
+        traced: the model has the per-foot and per-knee sensors (``add_contact_sensors(trace=True)``).
     """
 
     contacts_adr: int
@@ -178,14 +179,17 @@ class SensorLayout:
     base_adr: np.ndarray
     foot_adr: np.ndarray
     knee_adr: np.ndarray
+    traced: bool
 
 
-def add_contact_sensors(spec: mujoco.MjSpec, n_slots: int = MAX_SENSED_CONTACTS) -> None:
+def add_contact_sensors(spec: mujoco.MjSpec, n_slots: int = MAX_SENSED_CONTACTS, trace: bool = True) -> None:
     """Add the engine's robot-floor contact, CoM and failure-detection sensors to ``spec`` (in place).
 
     The robot is the subtree of the one free-jointed body; the floor is the first world plane geom
-    (named ``kneedesign_floor`` if it has no name). Sensors are passive: they do not change the
-    physics. A spec that already has them is left as it is.
+    (named ``kneedesign_floor`` if it has no name). ``trace`` adds a "touching" sensor per foot and
+    knee wheel (for traces and contact maps; each contact sensor costs ~0.3 % of a step) and the
+    marker ``kneedesign_trace``. Sensors are passive: they do not change the physics. A spec that
+    already has them is left as it is.
     """
     if any(s.name == SENSOR_PREFIX + "contacts" for s in spec.sensors):
         return
@@ -220,6 +224,9 @@ def add_contact_sensors(spec: mujoco.MjSpec, n_slots: int = MAX_SENSED_CONTACTS)
         if int(model.geom_bodyid[g]) not in base_bodies:
             contact(f"base_geom_{mujoco.mj_id2name(model, obj.mjOBJ_GEOM, int(g))}", obj.mjOBJ_GEOM,
                     mujoco.mj_id2name(model, obj.mjOBJ_GEOM, int(g)), _FOUND)
+    if not trace:
+        return
+    spec.add_sensor(name=SENSOR_PREFIX + "trace", type=sens.mjSENS_CLOCK)
     for kind, legs in (("foot", classes.foot_leg), ("knee", classes.knee_leg)):
         for leg in range(len(LEGS)):
             bodies = {int(model.geom_bodyid[g]) for g in np.flatnonzero((legs == leg) & collides)}
@@ -243,7 +250,7 @@ def sensor_layout(model: mujoco.MjModel) -> SensorLayout | None:
         contacts_adr=int(model.sensor_adr[contacts]), n_slots=int(model.sensor_dim[contacts]) // _SLOT,
         net_force_adr=adr("net_force"), com_adr=adr("com"), com_vel_adr=adr("com_vel"),
         base_adr=np.array(base, int), foot_adr=np.array([adr(f"foot_{leg}") for leg in LEGS]),
-        knee_adr=np.array([adr(f"knee_{leg}") for leg in LEGS]))
+        knee_adr=np.array([adr(f"knee_{leg}") for leg in LEGS]), traced=SENSOR_PREFIX + "trace" in names)
 
 
 def ground_contacts_from_sensors(sensordata: np.ndarray, layout: SensorLayout, weight_n: float) -> GroundContacts:

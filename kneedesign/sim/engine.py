@@ -25,11 +25,12 @@ and the push is a world force on the base; both enter rollout as ``xfrc_applied`
 The robot-floor contacts come from MuJoCo contact sensors that :func:`load_model` adds
 (:func:`kneedesign.sim.contacts.add_contact_sensors`): rollout records them at every step from the
 simulation's own constraint solve, and the scorer reads the rows at ``sample_hz`` (vectorised over
-all samples, no second ``mj_forward``). Chosen by measurement (``benchmarks/sweep_throughput.py``):
+all samples, no second ``mj_forward``). Chosen by measurement (``benchmarks/sim_throughput.py``):
 re-running ``mj_forward`` on restored states and copying the contact arrays cost ~30 % of the
 rollout at 50 Hz; one contact sensor over the robot's subtree (the 32 most loaded contacts, world
-positions and normal forces), one for the net force, the CoM and its velocity, and one "touching"
-sensor per base, drive housing, foot and knee add ~10 %. The GIA is
+positions and normal forces), one for the net force, the CoM and its velocity, and a "touching"
+sensor per base and drive housing add 4-6 % to the rollout, and scoring the rows ~4 %. Traces
+(``keep_trace``) add a touching sensor per foot and knee wheel. The GIA is
 
 .. math:: a_{gi} = g - a_{com} = -(F_{contact} + F_{push}) / m_{total},
 
@@ -254,11 +255,12 @@ class CaseResult:
 
 
 # ------------------------------------------------------------------------------------ model prep
-def load_model(model) -> mujoco.MjModel:
+def load_model(model, trace: bool = True) -> mujoco.MjModel:
     """Compile ``model`` (MJCF path or MjSpec) with the engine's contact sensors.
 
     The sensors (:func:`kneedesign.sim.contacts.add_contact_sensors`) are passive: the physics is that
-    of the file. A compiled MjModel is accepted when it came from here (it has the sensors).
+    of the file. ``trace=False`` leaves out the per-foot and per-knee sensors that only traces need
+    (sweeps). A compiled MjModel is accepted when it came from here (it has the sensors).
     """
     if isinstance(model, mujoco.MjModel):
         if sensor_layout(model) is None:
@@ -278,7 +280,7 @@ def load_model(model) -> mujoco.MjModel:
         except ValueError as exc:
             raise InputFileError(f"{path}: {str(exc).splitlines()[0]}") from exc
     try:
-        add_contact_sensors(spec)
+        add_contact_sensors(spec, trace=trace)
         return spec.compile()
     except ValueError as exc:
         raise InputFileError(f"{where}: {str(exc).splitlines()[0]}") from exc
@@ -407,8 +409,10 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
         raise ParameterError(f"sample_hz={sample_hz}: valid range (0, 10000]")
     if not (0.0 < duration_s <= 600.0):
         raise ParameterError(f"duration_s={duration_s}: valid range (0, 600]")
-    base = load_model(model)
+    base = load_model(model, trace=keep_trace)
     info = _model_info(base)
+    if keep_trace and not info.sensors.traced:
+        raise ParameterError("keep_trace=True needs a model compiled by load_model(..., trace=True)")
     dt = base.opt.timestep
     nstep = max(1, int(round(duration_s / dt)))
     stride = max(1, int(round(1.0 / (sample_hz * dt))))

@@ -10,7 +10,8 @@ Layout of OUT::
 
 Execution. Designs are built once each (the build cache makes a known design a copy) and in
 parallel. Each design's pending cases are cut into batches of ``batch_size`` that go through
-`kneedesign.sim.engine.run_cases` (mujoco.rollout threads). Batches run on one of three executors:
+`kneedesign.sim.engine.run_cases` (mujoco.rollout threads), dealt round-robin so that batches cost
+alike (at least one per lane or worker). Batches run on one of three executors:
 in this process (``workers=1``: ``lanes`` batches at a time, so one batch's scoring overlaps another's
 rollout), a local process pool (``workers>1``), or a Dask cluster (``scheduler=ADDRESS``, through
 ``Client.get_executor()``). Only this process writes the store.
@@ -288,8 +289,7 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
                     ready.append((c, engine_case(c, b, spec)))
                 except KneedesignError as e:
                     immediate.append((c, error_result(str(e))))
-            for k in range(0, len(ready), spec.batch_size):
-                chunk = ready[k:k + spec.batch_size]
+            for chunk in _deal(ready, spec.batch_size, ex.slots):
                 batches.append(BatchTask(b, tuple(c.case_id for c, _ in chunk), tuple(e for _, e in chunk),
                                          spec.sample_hz, spec.duration_s, ex.nthread))
         by_id = {c.case_id: c for c in pending}
@@ -313,6 +313,15 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
     return SweepSummary(out_dir=out, n_designs=len(plan.designs), n_cases=len(plan.cases), n_skipped=len(finished & planned_ids),
                         n_run=len(pending), n_failed=n_failed, build_wall_s=build_wall if pending else 0.0,
                         cases_wall_s=cases_wall if pending else 0.0, wall_s=time.perf_counter() - t_start, n_stale=stale)
+
+
+def _deal(items: list, batch_size: int, slots: int) -> list[list]:
+    """Cut ``items`` into batches of at most ``batch_size``, at least ``slots`` of them when there are
+    enough items, dealt round-robin: every batch gets the same mix of postures, slopes and frictions,
+    so batches cost about the same and parallel lanes finish together (a batch of only crawl cases
+    took 2.1x one of only stand cases on the paper design)."""
+    n = max(-(-len(items) // batch_size), min(len(items), slots))
+    return [items[j::n] for j in range(n)] if items else []
 
 
 def _drain(ex: _Executor, batches: list[BatchTask], store: ResultStore, plan: Plan, by_id: dict, bar) -> int:

@@ -128,7 +128,7 @@ def _model(build_dir: str, design_hash: str, params_json: str):
         if _scene_path(local, design_hash) is None:
             build_design(_design(json.loads(params_json)), local, progress=False, render=False)
         scene = _scene_path(local, design_hash)
-    return load_model(scene)
+    return load_model(scene, trace=False)  # sweeps keep no traces
 
 
 def _clean(metrics: dict) -> dict:
