@@ -148,9 +148,10 @@ def contact_forces_world(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarr
 SENSOR_PREFIX = "kneedesign_"
 """Name prefix of the sensors :func:`add_contact_sensors` adds."""
 MAX_SENSED_CONTACTS = 32
-"""Robot-floor contacts recorded per step, the most loaded first. In a normal stance there are 4 feet
-and 4 contacts per knee wheel; a robot lying on its base (a failure anyway) may have more, and then
-its least loaded contacts are left out of the support polygon."""
+"""Robot-floor contacts recorded per step, the most loaded first. Crawling on the paper design has up
+to 36 contacts of which at most 23 carry load (above CONTACT_FORCE_MIN_FRACTION), so the slots past
+the 23rd hold only unloaded ones; a robot lying on its base (a failure anyway, 145 contacts) keeps
+its 32 most loaded contacts in the support polygon."""
 _FOUND, _FORCE, _POS = 1, 2, 16  # mjtConDataField bits of a contact sensor's ``data``
 _REDUCE_MAXFORCE, _REDUCE_NETFORCE = 2, 3
 _SLOT = 7  # found, force (3, contact frame: normal first), pos (3)
