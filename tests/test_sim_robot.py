@@ -47,6 +47,11 @@ def test_contact_sets_match_the_postures(flat):
     for name in ("stand", "crouch"):  # feet only
         assert by[name].foot[-1].all() and not by[name].knee[-1].any(), name
     assert by["crawl"].foot[-1].all() and by["crawl"].knee[-1].all()  # knees and feet
+    # Every loaded contact made it into the support polygon: fewer than the recorded slots carry load.
+    from kneedesign.sim.contacts import MAX_SENSED_CONTACTS
+
+    for name, tr in by.items():
+        assert (~np.isnan(tr.contacts_m[..., 0])).sum(axis=1).max() < MAX_SENSED_CONTACTS, name
     # Knee contacts are lower and wider than the feet alone: crawl has the largest margin.
     giim = {r.case.name: r.giim_mean_rad for r in flat}
     assert giim["crawl"] > giim["crouch"] > giim["stand"]
