@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Mapping, Sequence
@@ -54,6 +55,9 @@ SINGULAR_RADIUS_M = 2.0e-3
 #: voigt order of the stored stress components
 VOIGT = ("xx", "yy", "zz", "yz", "xz", "xy")
 COMPONENTS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+#: guards process-wide state touched while meshing (working directory, fd 1, the skfem logger level), so
+#: parts can be analysed in threads side by side
+_PROCESS_STATE = threading.Lock()
 
 
 # ------------------------------------------------------------------------------------------- meshing
@@ -86,8 +90,8 @@ def tet_mesh(surface: trimesh.Trimesh, max_edge_m: float | None = None, radius_e
     import tempfile
 
     tg = tetgen.TetGen(np.ascontiguousarray(surface.vertices, float), np.ascontiguousarray(surface.faces, np.int32))
-    cwd = os.getcwd()
-    with tempfile.TemporaryDirectory(prefix="kneedesign-tetgen-") as tmp:
+    with _PROCESS_STATE, tempfile.TemporaryDirectory(prefix="kneedesign-tetgen-") as tmp:
+        cwd = os.getcwd()
         os.chdir(tmp)  # on failure tetgen writes its "skipped" files into the working directory
         # tetgen prints "parsing switches"/"success" from C on fd 1: keep the terminal table clean
         sys.stdout.flush()
@@ -413,23 +417,17 @@ class ElasticModel:
         self.element_dofs = np.asarray(b.element_dofs.T, np.int64)  # (m, 10) scalar P2 node numbers
         G = np.stack([b.basis[i][0].grad for i in range(b.Nbfun)])  # (10, 3, m, q)
         G = np.ascontiguousarray(G.transpose(2, 3, 0, 1))           # (m, q, 10, 3)
-        Gw = G * np.asarray(b.dx)[:, :, None, None]
-        ne, nb = G.shape[0], G.shape[2]
-        vd = (3 * self.element_dofs[:, :, None] + np.arange(3)).reshape(ne, 3 * nb)
-        rows, cols, vals = [], [], []
-        eye = np.eye(3)
-        for lo in range(0, ne, 4000):  # chunks keep the (chunk, 30, 30) blocks small
-            g, gw = G[lo:lo + 4000], Gw[lo:lo + 4000]
-            dot = np.einsum("eqai,eqbi->eab", gw, g)
-            Ke = (self.lam * np.einsum("eqai,eqbj->eaibj", gw, g)
-                  + self.mu * np.einsum("eqaj,eqbi->eaibj", gw, g)
-                  + self.mu * dot[:, :, None, :, None] * eye[None, None, :, None, :])
-            v = vd[lo:lo + 4000]
-            rows.append(np.repeat(v, 3 * nb, axis=1).ravel())
-            cols.append(np.tile(v, (1, 3 * nb)).ravel())
-            vals.append(Ke.reshape(-1))
+        ne, nq, nb, _ = G.shape
+        # T[e, a, i, b, j] = sum_q dx_q dphi_a/dx_i dphi_b/dx_j, one batched matrix product
+        X = (G * np.asarray(b.dx)[:, :, None, None]).reshape(ne, nq, 3 * nb).transpose(0, 2, 1)
+        T = np.matmul(X, G.reshape(ne, nq, 3 * nb)).reshape(ne, nb, 3, nb, 3)
+        # K_(ai)(bj) = lam T_aibj + mu T_ajbi + mu delta_ij sum_k T_akbk
+        Ke = self.lam * T + self.mu * T.transpose(0, 1, 4, 3, 2)
+        trace = T[:, :, 0, :, 0] + T[:, :, 1, :, 1] + T[:, :, 2, :, 2]
+        for i in range(3):
+            Ke[:, :, i, :, i] += self.mu * trace
+        self.K = _block_csr(self.element_dofs, Ke.transpose(0, 1, 3, 2, 4), self.n_nodes)
         n = self.n_dofs
-        self.K = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
         # fixed DOFs: every P2 node on a fixed facet
         fixed_nodes = []
         for r in self.fixed:
@@ -463,8 +461,9 @@ class ElasticModel:
             self.region_props[r.name] = {"area_m2": A, "centroid_m": c, "J_m4": J, "m0": m0, "m1": m1}
 
     def _factorise(self) -> None:
-        # single-precision LU (about twice as fast as double) plus one step of iterative refinement in
-        # double precision in `solve_rhs`: residuals ~1e-8 of the load
+        # single-precision LU (about 1.6 times as fast as double) plus iterative refinement in double
+        # precision in `solve_rhs`: one step takes the residual from ~2e-3 to ~5e-7 of the load and the
+        # displacement error to ~1e-7 (measured on the default bracket)
         self._Kff = self.K[self.free][:, self.free].tocsc()
         try:
             self.lu = splu(self._Kff.astype(np.float32), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
@@ -494,13 +493,14 @@ class ElasticModel:
         F = np.asarray(F, float).reshape(self.n_dofs, -1)
         U = np.zeros_like(F)
         b = np.ascontiguousarray(F[self.free])
+        scale = max(np.linalg.norm(b), 1e-300)
         x = self.lu.solve(b.astype(np.float32)).astype(float)
-        for _ in range(2):
-            r = b - self._Kff @ x
-            if np.linalg.norm(r) <= 1e-7 * max(np.linalg.norm(b), 1e-300):
+        for step in range(3):  # at most two refinement steps
+            residual = np.linalg.norm(r := b - self._Kff @ x) / scale
+            if residual <= 1e-6 or step == 2:
                 break
             x += self.lu.solve(r.astype(np.float32)).astype(float)
-        if not np.all(np.isfinite(x)) or np.linalg.norm(b - self._Kff @ x) > 1e-4 * max(np.linalg.norm(b), 1e-300):
+        if not (np.all(np.isfinite(x)) and residual <= 1e-4):
             raise GeometryError("FEA solve did not converge; is the fixed region holding the part?")
         U[self.free] = x
         return U
@@ -577,6 +577,34 @@ class ElasticModel:
         """(n, 3) displacement [m] interpolated at points inside the mesh."""
         P = self.basis.probes(np.asarray(points_m, float).T)
         return np.asarray(P @ self.displacement(coeffs))
+
+
+def _block_csr(element_nodes: np.ndarray, blocks: np.ndarray, n_nodes: int) -> sp.csr_matrix:
+    """Global CSR matrix (3 n, 3 n) from element 3 x 3 node blocks, duplicates summed.
+
+    Args:
+        element_nodes: (m, k) node numbers of each element.
+        blocks: (m, k, k, 3, 3) block (a, b) of each element, coupling node a to node b.
+        n_nodes: node count; DOF 3 p + i is component i of node p.
+    """
+    m, k = element_nodes.shape
+    key = (np.repeat(element_nodes, k, axis=1) * n_nodes + np.tile(element_nodes, (1, k))).ravel()
+    pairs, inverse = np.unique(key, return_inverse=True)
+    flat = blocks.reshape(m * k * k, 9)
+    summed = np.stack([np.bincount(inverse, weights=flat[:, c], minlength=len(pairs)) for c in range(9)], axis=1)
+    row, col = pairs // n_nodes, pairs % n_nodes  # sorted by row, then column
+    per_row = np.bincount(row, minlength=n_nodes)
+    indptr = np.r_[0, np.cumsum(np.repeat(3 * per_row, 3))]
+    first = np.r_[0, np.cumsum(per_row)][row]  # first block of each block's node row
+    start = indptr[3 * row[:, None] + np.arange(3)] + 3 * (np.arange(len(pairs)) - first)[:, None]  # (pairs, 3)
+    where = (start[:, :, None] + np.arange(3)).ravel()
+    data = np.empty(indptr[-1])
+    indices = np.empty(indptr[-1], np.int64)
+    data[where] = summed.ravel()
+    indices[where] = np.broadcast_to(3 * col[:, None, None] + np.arange(3), (len(pairs), 3, 3)).ravel()
+    K = sp.csr_matrix((data, indices, indptr), shape=(3 * n_nodes, 3 * n_nodes))
+    K.has_sorted_indices = True
+    return K
 
 
 # ------------------------------------------------------------------------------------------- convergence
@@ -660,17 +688,18 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
         centers = model.nodes_m[model.tets[hot]].mean(axis=1)
         radii = zone_sizes * np.cbrt(np.abs(_volumes(model.nodes_m, model.tets[hot])) * 6 * math.sqrt(2))
         mesh = model.mesh
-        skfem_log = logging.getLogger("skfem")
-        old_level = skfem_log.level
-        skfem_log.setLevel(logging.ERROR)  # skfem warns about array layout while refining
-        try:
-            for _ in range(bisections):
-                near = _near(mesh.p[:, mesh.t].mean(axis=1).T, centers, radii)
-                if not near.any():
-                    break
-                mesh = mesh.refined(np.flatnonzero(near))
-        finally:
-            skfem_log.setLevel(old_level)
+        with _PROCESS_STATE:
+            skfem_log = logging.getLogger("skfem")
+            old_level = skfem_log.level
+            skfem_log.setLevel(logging.ERROR)  # skfem warns about array layout while refining
+            try:
+                for _ in range(bisections):
+                    near = _near(mesh.p[:, mesh.t].mean(axis=1).T, centers, radii)
+                    if not near.any():
+                        break
+                    mesh = mesh.refined(np.flatnonzero(near))
+            finally:
+                skfem_log.setLevel(old_level)
         nodes, tets = mesh.p.T.copy(), mesh.t.T.astype(np.int64).copy()
         prev = peaks
     return Converged(model, unit, levels, False)
