@@ -24,6 +24,7 @@ import json
 import math
 import time
 import tomllib
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
@@ -37,7 +38,7 @@ from .logs import LEGS, LoadLog, read_log
 from .statics import PartLoads, contact_points, leg_kinematics, part_loads
 
 #: bump when anything that changes cached FEA results changes
-FEA_VERSION = "1"
+FEA_VERSION = "2"
 #: polygon segments per full circle of the analysed meshes (the design's own value if lower)
 FEA_SEGMENTS = 32
 #: level-0 element size cap [m]
@@ -454,11 +455,14 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
     text = corner_file.read_text()
     br_conv = [v.bracket for vs in variants.values() for v in vs if v.bracket]
     sh_conv = [v.shin for vs in variants.values() for v in vs if v.shin]
-    models = {"bracket": analyse_part("bracket", setup, br_conv, cache_key(design, "bracket", text), orientation,
-                                      time_budget_s, say, use_cache)}
+    jobs = {"bracket": (br_conv, time_budget_s)}
     if sh_conv or any(r.shin for r in recorded):
-        models["shin"] = analyse_part("shin", setup, sh_conv, cache_key(design, "shin", text), orientation,
-                                      0.4 * time_budget_s, say, use_cache)
+        jobs["shin"] = (sh_conv, 0.4 * time_budget_s)
+    # the parts are independent: solve them side by side (SuperLU and numpy release the GIL)
+    with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
+        futures = {name: pool.submit(analyse_part, name, setup, conv, cache_key(design, name, text), orientation,
+                                     budget, say, use_cache) for name, (conv, budget) in jobs.items()}
+        models = {name: f.result() for name, f in futures.items()}
     cases, worst_loads = [], {}
     for c in corners:
         for part, key in (("bracket", "bracket"), ("shin", "shin")):
