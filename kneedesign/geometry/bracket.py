@@ -13,6 +13,8 @@ from .mesh import Primitive, box, cylinder, to_trimesh
 from .wheel import hex_prism, hub_bore_radius_m
 
 Y_AXIS = (0.0, 1.0, 0.0)
+#: the clamp ring's decomposition primitive reaches this far into the cap disc [m]
+RING_OVERLAP_M = 1e-6
 
 
 def bracket_solid(d: Design, lay: KneeLayout) -> tuple[mf.Manifold, list[Primitive]]:
@@ -35,10 +37,17 @@ def bracket_solid(d: Design, lay: KneeLayout) -> tuple[mf.Manifold, list[Primiti
     clamp_cap = cylinder(top, axis, wall, r_c, seg)
     slab = box((-r_c, 0.0, -r_f), (r_c, t_f, -0.3 * r_f))
     arm = mf.Manifold.batch_hull([slab, clamp_cap])
-    ring = cylinder(lay.point_on_shin(lay.clamp_top_s_m - 1e-4), a, d.bracket_clamp_length_m + 1e-4, r_c, seg)
+    # the clamp ring starts exactly where the cap disc ends: an overlap of the two coincident cylinders would
+    # leave 0.1 mm slivers in the surface (and tiny elements in the FEA mesh). Its primitive, used for the
+    # decomposition, reaches RING_OVERLAP_M into the cap, so that it cuts the part through solid material
+    # instead of touching the bore's ceiling (a face-to-face touch leaves flat slivers in the intersection)
+    ring_len = d.bracket_clamp_length_m
+    ring = cylinder(lay.point_on_shin(lay.clamp_top_s_m), a, ring_len, r_c, seg)
     prims = [("convex", flange), ("convex", spacer), ("convex", axle), ("convex", cap), ("convex", arm),
              ("ring", ring)]
     body = mf.Manifold.batch_boolean([p for _, p in prims], mf.OpType.Add)
+    prims[-1] = ("ring", cylinder(lay.point_on_shin(lay.clamp_top_s_m - RING_OVERLAP_M), a, ring_len + RING_OVERLAP_M,
+                                  r_c, seg))
     bore = cylinder(lay.point_on_shin(lay.clamp_top_s_m), a, d.bracket_clamp_length_m + 0.01, r_o, seg)
     holes = [cylinder((p[0], -0.01, p[2]), Y_AXIS, t_f + 0.02, d.bracket_bolt_diameter_m / 2, max(16, seg // 4))
              for p in lay.bolt_positions_m]
