@@ -1,4 +1,4 @@
-"""Load logs (CSV, NPZ, ROS 2 bags), statics, `kneedesign record` round trip, bad input and linearity."""
+"""Load logs (CSV, NPZ, ROS 1 and ROS 2 bags), statics, `kneedesign record` round trip, bad input and linearity."""
 
 import json
 import os
@@ -50,27 +50,50 @@ def test_npz_with_column_keys_or_arrays(tmp_path):
     assert a.tau_dict()["RH_KFE"][3] == log.tau_Nm[3, 3, 2]
 
 
+def _bag_messages(ts, times_s, pos, eff):
+    """(receive time [ns], JointState, Header) per sample, in the typestore `ts` (ROS 1 or ROS 2 types).
+
+    The JointState lists our joints in reverse order plus an unrelated joint (which the reader must ignore).
+    """
+    JointState = ts.types["sensor_msgs/msg/JointState"]
+    Header = ts.types["std_msgs/msg/Header"]
+    Time = ts.types["builtin_interfaces/msg/Time"]
+    ros1 = "seq" in Header.__dataclass_fields__
+    names = list(JOINT_NAMES)[::-1] + ["unrelated_joint"]
+    for k, (t, p, e) in enumerate(zip(times_s, pos, eff)):
+        sec = int(np.floor(t))
+        head = {"seq": k} if ros1 else {}
+        msg = JointState(header=Header(**head, stamp=Time(sec=sec, nanosec=int(round((t - sec) * 1e9))), frame_id=""),
+                         name=names, position=np.append(p[::-1], 9.0), velocity=np.zeros(13),
+                         effort=np.append(e[::-1], -9.0))
+        yield int(t * 1e9), msg, Header(**head, stamp=Time(sec=sec, nanosec=0), frame_id="x")
+
+
 def _write_ros2_bag(path: Path, storage, times_s, pos, eff, topic="/joint_states"):
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
-    JointState = ts.types["sensor_msgs/msg/JointState"]
-    Header = ts.types["std_msgs/msg/Header"]
-    Time = ts.types["builtin_interfaces/msg/Time"]
     plugin = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}[storage]
-    names = list(JOINT_NAMES)[::-1] + ["unrelated_joint"]  # order differs from ours, extra joint ignored
     with Writer(path, version=9, storage_plugin=plugin) as w:
         conn = w.add_connection(topic, "sensor_msgs/msg/JointState", typestore=ts)
         other = w.add_connection("/imu_like", "std_msgs/msg/Header", typestore=ts)
-        for t, p, e in zip(times_s, pos, eff):
-            sec = int(np.floor(t))
-            msg = JointState(header=Header(stamp=Time(sec=sec, nanosec=int(round((t - sec) * 1e9))), frame_id=""),
-                             name=names, position=np.append(p[::-1], 9.0), velocity=np.zeros(13),
-                             effort=np.append(e[::-1], -9.0))
-            w.write(conn, int(t * 1e9), ts.serialize_cdr(msg, conn.msgtype))
-            w.write(other, int(t * 1e9), ts.serialize_cdr(Header(stamp=Time(sec=sec, nanosec=0), frame_id="x"),
-                                                          other.msgtype))
+        for t_ns, msg, head in _bag_messages(ts, times_s, pos, eff):
+            w.write(conn, t_ns, ts.serialize_cdr(msg, conn.msgtype))
+            w.write(other, t_ns, ts.serialize_cdr(head, other.msgtype))
+
+
+def _write_ros1_bag(path: Path, times_s, pos, eff, topic="/joint_states"):
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    with Writer(path) as w:
+        conn = w.add_connection(topic, "sensor_msgs/msg/JointState", typestore=ts)
+        other = w.add_connection("/imu_like", "std_msgs/msg/Header", typestore=ts)
+        for t_ns, msg, head in _bag_messages(ts, times_s, pos, eff):
+            w.write(conn, t_ns, ts.serialize_ros1(msg, conn.msgtype))
+            w.write(other, t_ns, ts.serialize_ros1(head, other.msgtype))
 
 
 @pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
@@ -85,6 +108,21 @@ def test_ros2_bag_is_read(tmp_path, storage):
         np.testing.assert_allclose(log.time_s, t - t[0], atol=1e-9)
         np.testing.assert_array_equal(log.pos_rad.reshape(6, 12), pos)
         np.testing.assert_array_equal(log.tau_Nm.reshape(6, 12), eff)
+    with pytest.raises(InputFileError, match=r"no topic '/js'; the bag has: /imu_like .*, /joint_states"):
+        read_log(bag, topic="/js")
+
+
+def test_ros1_bag_is_read(tmp_path):
+    rng = np.random.default_rng(2)
+    t = 1.7e9 + 0.0025 * np.arange(5)  # epoch stamps, 400 Hz
+    pos, eff = rng.uniform(-1, 1, (5, 12)), rng.normal(0, 30, (5, 12))
+    bag = tmp_path / "walk.bag"
+    _write_ros1_bag(bag, t, pos, eff)
+    log = read_log(bag)
+    np.testing.assert_allclose(log.time_s, t - t[0], atol=1e-6)
+    np.testing.assert_array_equal(log.pos_rad.reshape(5, 12), pos)
+    np.testing.assert_array_equal(log.tau_Nm.reshape(5, 12), eff)
+    assert log.knee_force_N is None and log.foot_force_N is None
     with pytest.raises(InputFileError, match=r"no topic '/js'; the bag has: /imu_like .*, /joint_states"):
         read_log(bag, topic="/js")
 
