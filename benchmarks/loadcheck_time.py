@@ -6,7 +6,8 @@ Goals (issue 7): cold <= 60 s including mesh convergence, warm <= 10 s.
     python benchmarks/loadcheck_time.py [--loads FILE] [--keep-cache]
 
 Uses a fresh temporary $KNEEDESIGN_CACHE unless --keep-cache. The default log is synthetic: the stance of
-legged_gym with foot forces swinging around a quarter of the weight, torques from statics.
+legged_gym with foot forces swinging around a quarter of the weight, torques from statics. The bracket and
+the shin are solved side by side in two threads, so the CPU time (all threads) can exceed the wall time.
 """
 
 from __future__ import annotations
@@ -61,17 +62,18 @@ def main() -> int:
     log2 = synthetic_log(setup, seed=2).scaled(1.3)
     out = Path(tempfile.mkdtemp(prefix="kneedesign-loadcheck-"))
     say = lambda s: print("   ", s, flush=True)  # noqa: E731
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     cold = check_design(d, None, out / "cold", log=log1, progress=say, time_budget_s=args.time_budget)
-    t_cold = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t_cold, c_cold = time.perf_counter() - t0, time.process_time() - c0
+    t0, c0 = time.perf_counter(), time.process_time()
     warm = check_design(d, None, out / "warm", log=log2, progress=say, time_budget_s=args.time_budget)
-    t_warm = time.perf_counter() - t0
-    for label, r, dt in (("cold", cold, t_cold), ("warm", warm, t_warm)):
+    t_warm, c_warm = time.perf_counter() - t0, time.process_time() - c0
+    for label, r, dt, cpu in (("cold", cold, t_cold, c_cold), ("warm", warm, t_warm, c_warm)):
         m = r.report["mesh"]
         parts = ", ".join(f"{k}: {v['elements']} elements, {'converged' if v['converged'] else 'NOT converged'}, "
                           f"levels {[lv['elements'] for lv in v['levels']]}" for k, v in r.details["models"].items())
-        print(f"{label}: {dt:.1f} s (goal {'60' if label == 'cold' else '10'} s) | {m['elements']} elements, "
+        print(f"{label}: {dt:.1f} s wall, {cpu:.1f} s CPU (goal {'60' if label == 'cold' else '10'} s wall) | "
+              f"{m['elements']} elements, "
               f"converged {m['converged']} | min SF {r.report['min_safety_factor']:.2f} | {parts}")
     worst = sorted(cold.report["cases"], key=lambda c: c["safety_factor"])[:5]
     for c in worst:
