@@ -259,7 +259,7 @@ def load_model(model, trace: bool = True) -> mujoco.MjModel:
     """Compile ``model`` (MJCF path or MjSpec) with the engine's contact sensors.
 
     The sensors (:func:`kneedesign.sim.contacts.add_contact_sensors`) are passive: the physics is that
-    of the file. ``trace=False`` leaves out the per-foot and per-knee sensors that only traces need
+    of the file (textures are dropped; render from the file). ``trace=False`` leaves out the per-foot and per-knee sensors that only traces need
     (sweeps). A compiled MjModel is accepted when it came from here (it has the sensors).
     """
     if isinstance(model, mujoco.MjModel):
@@ -281,9 +281,19 @@ def load_model(model, trace: bool = True) -> mujoco.MjModel:
             raise InputFileError(f"{path}: {str(exc).splitlines()[0]}") from exc
     try:
         add_contact_sensors(spec, trace=trace)
+        _drop_textures(spec)
         return spec.compile()
     except ValueError as exc:
         raise InputFileError(f"{where}: {str(exc).splitlines()[0]}") from exc
+
+
+def _drop_textures(spec: mujoco.MjSpec) -> None:
+    """Remove textures (and material references to them): the engine never renders, and every case
+    copies the model (the scene's 512 x 3072 skybox was 4.7 MB of its 8.6 MB)."""
+    for mat in spec.materials:
+        mat.textures = [""] * len(mat.textures)
+    for tex in list(spec.textures):
+        spec.delete(tex)
 
 
 @dataclass(frozen=True)
