@@ -90,10 +90,9 @@ class GroundContacts:
 class ContactArrays:
     """MuJoCo's contact arrays of one state, copied out of MjData right after ``mj_forward``.
 
-    ``sample`` is the state index given to :meth:`of`; ``efc_address`` indexes ``efc_force``.
+    ``efc_address`` indexes ``efc_force``.
     """
 
-    sample: np.ndarray  # (n,)
     geom: np.ndarray  # (n, 2)
     dim: np.ndarray
     efc_address: np.ndarray
@@ -103,10 +102,9 @@ class ContactArrays:
     efc_force: np.ndarray
 
     @classmethod
-    def of(cls, data: mujoco.MjData, sample: int = 0) -> "ContactArrays":
+    def of(cls, data: mujoco.MjData) -> "ContactArrays":
         con = data.contact
-        dim = np.array(con.dim)
-        return cls(sample=np.full(len(dim), sample), geom=np.array(con.geom), dim=dim,
+        return cls(geom=np.array(con.geom), dim=np.array(con.dim),
                    efc_address=np.array(con.efc_address), frame=np.array(con.frame), pos=np.array(con.pos),
                    friction=np.array(con.friction), efc_force=np.array(data.efc_force))
 
@@ -217,22 +215,22 @@ def add_contact_sensors(spec: mujoco.MjSpec, n_slots: int = MAX_SENSED_CONTACTS,
                     objname=robot)
     collides = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
     body_name = {b: mujoco.mj_id2name(model, obj.mjOBJ_BODY, b) for b in range(model.nbody)}
-    base_bodies = sorted({int(model.geom_bodyid[g]) for g in np.flatnonzero(classes.base & collides)
-                          if body_name[int(model.geom_bodyid[g])] == "base"})
-    for b in base_bodies:
-        contact("base_body", obj.mjOBJ_BODY, body_name[b], _FOUND)
-    for g in np.flatnonzero(classes.base & collides):
-        if int(model.geom_bodyid[g]) not in base_bodies:
-            contact(f"base_geom_{mujoco.mj_id2name(model, obj.mjOBJ_GEOM, int(g))}", obj.mjOBJ_GEOM,
-                    mujoco.mj_id2name(model, obj.mjOBJ_GEOM, int(g)), _FOUND)
+    # failure contacts: one sensor for the base body, one per drive-housing geom on the legs
+    base_geoms = np.flatnonzero(classes.base & collides)
+    on_base = np.array([body_name[int(model.geom_bodyid[g])] == "base" for g in base_geoms], bool)
+    if on_base.any():
+        contact("base_body", obj.mjOBJ_BODY, "base", _FOUND)
+    for g in base_geoms[~on_base]:
+        gname = mujoco.mj_id2name(model, obj.mjOBJ_GEOM, int(g))
+        contact(f"base_geom_{gname}", obj.mjOBJ_GEOM, gname, _FOUND)
     if not trace:
         return
     spec.add_sensor(name=SENSOR_PREFIX + "trace", type=sens.mjSENS_CLOCK)
     for kind, legs in (("foot", classes.foot_leg), ("knee", classes.knee_leg)):
         for leg in range(len(LEGS)):
-            bodies = {int(model.geom_bodyid[g]) for g in np.flatnonzero((legs == leg) & collides)}
-            for b in sorted(bodies)[:1]:
-                contact(f"{kind}_{LEGS[leg]}", obj.mjOBJ_BODY, body_name[b], _FOUND)
+            geoms = np.flatnonzero((legs == leg) & collides)
+            if len(geoms):  # the classification names one body per leg and kind
+                contact(f"{kind}_{LEGS[leg]}", obj.mjOBJ_BODY, body_name[int(model.geom_bodyid[geoms[0]])], _FOUND)
 
 
 def sensor_layout(model: mujoco.MjModel) -> SensorLayout | None:

@@ -62,7 +62,7 @@ import mujoco.rollout
 import numpy as np
 
 from kneedesign.errors import InputFileError, ParameterError
-from kneedesign.sim.contacts import (GeomClasses, SensorLayout, add_contact_sensors, classify_geoms,
+from kneedesign.sim.contacts import (SensorLayout, add_contact_sensors, classify_geoms,
                                      ground_contacts_from_sensors, sensor_layout)
 from kneedesign.stability import margins_batch
 
@@ -301,7 +301,6 @@ class _ModelInfo:
     free_body: int
     qpos_adr: int  # free joint qpos address
     robot_bodies: np.ndarray  # body ids of the free body's subtree
-    classes: GeomClasses
     floor_normal: np.ndarray
     floor_point: np.ndarray
     sensors: SensorLayout
@@ -324,7 +323,7 @@ def _model_info(model: mujoco.MjModel) -> _ModelInfo:
         raise InputFileError("model has no kneedesign contact sensors: compile it with kneedesign.sim.engine.load_model")
     free_body = int(model.jnt_bodyid[free[0]])
     return _ModelInfo(free_body=free_body, qpos_adr=int(model.jnt_qposadr[free[0]]),
-                      robot_bodies=np.flatnonzero(model.body_rootid == free_body), classes=classes,
+                      robot_bodies=np.flatnonzero(model.body_rootid == free_body),
                       floor_normal=normal, floor_point=data.geom_xpos[f].copy(), sensors=layout)
 
 
