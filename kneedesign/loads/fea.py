@@ -582,6 +582,8 @@ class ElasticModel:
 def _block_csr(element_nodes: np.ndarray, blocks: np.ndarray, n_nodes: int) -> sp.csr_matrix:
     """Global CSR matrix (3 n, 3 n) from element 3 x 3 node blocks, duplicates summed.
 
+    The blocks of equal node pairs are summed, then scipy's block-sparse-row format lays them out.
+
     Args:
         element_nodes: (m, k) node numbers of each element.
         blocks: (m, k, k, 3, 3) block (a, b) of each element, coupling node a to node b.
@@ -589,22 +591,11 @@ def _block_csr(element_nodes: np.ndarray, blocks: np.ndarray, n_nodes: int) -> s
     """
     m, k = element_nodes.shape
     key = (np.repeat(element_nodes, k, axis=1) * n_nodes + np.tile(element_nodes, (1, k))).ravel()
-    pairs, inverse = np.unique(key, return_inverse=True)
+    pairs, inverse = np.unique(key, return_inverse=True)  # sorted by row, then column
     flat = blocks.reshape(m * k * k, 9)
     summed = np.stack([np.bincount(inverse, weights=flat[:, c], minlength=len(pairs)) for c in range(9)], axis=1)
-    row, col = pairs // n_nodes, pairs % n_nodes  # sorted by row, then column
-    per_row = np.bincount(row, minlength=n_nodes)
-    indptr = np.r_[0, np.cumsum(np.repeat(3 * per_row, 3))]
-    first = np.r_[0, np.cumsum(per_row)][row]  # first block of each block's node row
-    start = indptr[3 * row[:, None] + np.arange(3)] + 3 * (np.arange(len(pairs)) - first)[:, None]  # (pairs, 3)
-    where = (start[:, :, None] + np.arange(3)).ravel()
-    data = np.empty(indptr[-1])
-    indices = np.empty(indptr[-1], np.int64)
-    data[where] = summed.ravel()
-    indices[where] = np.broadcast_to(3 * col[:, None, None] + np.arange(3), (len(pairs), 3, 3)).ravel()
-    K = sp.csr_matrix((data, indices, indptr), shape=(3 * n_nodes, 3 * n_nodes))
-    K.has_sorted_indices = True
-    return K
+    indptr = np.r_[0, np.cumsum(np.bincount(pairs // n_nodes, minlength=n_nodes))]
+    return sp.bsr_matrix((summed.reshape(-1, 3, 3), pairs % n_nodes, indptr), shape=(3 * n_nodes, 3 * n_nodes)).tocsr()
 
 
 # ------------------------------------------------------------------------------------------- convergence
