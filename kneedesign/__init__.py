@@ -6,4 +6,4 @@ import os as _os
 _os.environ.setdefault("MUJOCO_GL", "egl")
 
 __version__ = "0.1.0"
-MODEL_VERSION = "2"  # 2: faceted rim and hex hub bore (exact convex pieces)
+MODEL_VERSION = "3"  # 3: stock KFE-to-foot vector (shin pitch), FOOT inertials; 2: faceted rim, hex hub bore

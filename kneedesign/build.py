@@ -122,9 +122,8 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
 
     from .describe.mjcf import build_mjcf, scene_xml
     from .describe.model import LEGS, RobotModel
-    from .describe.poses import crawl_pose, stand_pose
-    from .describe.urdf import render_urdf, xacro_args
-    from .geometry.mesh import transformed
+    from .describe.poses import crawl_pose, stand_pose, zero_pose
+    from .describe.urdf import knee_xacro_args, render_urdf, xacro_args
 
     robot = d.robot_name
     files = {"urdf": f"urdf/{robot}.urdf", "mjcf": f"mjcf/{robot}.xml", "scene": "mjcf/scene.xml", "meshes": {}}
@@ -135,7 +134,7 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
         steps.step("parts (manifold3d)")
         parts = lay = None
         if d.knee:
-            from .geometry.assembly import build_parts, interferences, shank_mass, wheel_outer_radius_m
+            from .geometry.assembly import build_parts, interferences, wheel_outer_radius_m
             from .geometry.layout import knee_layout
 
             lay = knee_layout(d)
@@ -156,14 +155,12 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
             checks.append({"name": "parts_do_not_interfere", "pass": bool(not overlaps),
                            "detail": "; ".join(f"{a} and {b} overlap by {v * 1e9:.0f} mm^3" for a, b, v in overlaps)
                            or "no overlap between knee parts"})
-            shank = shank_mass(parts)
-            wheel = transformed(parts["knee_wheel"].mass, np.eye(3), -wc)
             collision = knee_collision(d, parts, out)
             mesh_vertices.update(collision.get("mesh_vertices", {}))  # hull pieces, for the pose solver
-            urdf_args = xacro_args(d, shank, wheel, wc, MESH_DIR_REL, collision.get("urdf_file"))
-            mjcf_args = xacro_args(d, shank, wheel, wc, MESH_DIR_REL, collision.get("mjcf_file"))
+            urdf_args = knee_xacro_args(d, parts, MESH_DIR_REL, collision.get("urdf_file"))
+            mjcf_args = knee_xacro_args(d, parts, MESH_DIR_REL, collision.get("mjcf_file"))
             # poses sit on the MJCF's collision geometry (condensed): its keyframes touch the ground exactly
-            pose_args = xacro_args(d, shank, wheel, wc, MESH_DIR_REL, collision.get("pose_file"))
+            pose_args = knee_xacro_args(d, parts, MESH_DIR_REL, collision.get("pose_file"))
         else:
             steps.step("stock ANYmal C: no knee parts")
             collision = {}
@@ -208,7 +205,9 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
             keys["crawl"] = (crawl.base_height_m, crawl.q)
         foot_sites, knee_sites = _sites(model, LEGS, d.knee)
         meshdir_abs = (out / "meshes").resolve()
-        mjcf, mj_mass = build_mjcf(mj_urdf, d, meshdir_abs, MESH_DIR_REL, keys, foot_sites, knee_sites)
+        zero = zero_pose(pose_model, mesh_vertices)  # qpos0: straight legs just touching the floor
+        mjcf, mj_mass = build_mjcf(mj_urdf, d, meshdir_abs, MESH_DIR_REL, keys, foot_sites, knee_sites,
+                                   qpos0_height_m=zero.base_height_m)
         write_text(out / files["mjcf"], mjcf)
         write_text(out / files["scene"], scene_xml(Path(files["mjcf"]).name, robot))
         urdf_mass = model.total_mass_kg

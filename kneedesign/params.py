@@ -24,6 +24,12 @@ from .paths import cad_dir
 KFE_DRIVE_RADIUS_M = 0.05
 #: SLS design-guide minimum wall [m] (materials.yaml, pa12_sls.min_wall_thickness).
 SLS_MIN_WALL_M = 0.8e-3
+#: ANYmal C KFE-to-foot vector of a front leg in its shank frame, sagittal components [m]
+#: (anymal_c_lumped.yaml, joints.LF.FOOT.xyz_A: forward 0.08795, down 0.33797; hind legs mirror x).
+STOCK_FOOT_FORWARD_M = 0.08795
+STOCK_FOOT_DROP_M = 0.33797
+#: Largest shin pitch asin(shin_forward_offset_m / shin_length_m) the layout accepts [deg].
+MAX_SHIN_PITCH_DEG = 30.0
 #: Smallest bore worth modelling [m]; a thinner one is a meshing artefact, not a tube.
 MIN_BORE_M = 1e-3
 MATERIAL_CHOICES = ("pa12_sls", "pa11_sls", "aluminium_6061_t6", "cfrp_tube", "polyurethane_90a")
@@ -85,7 +91,12 @@ class Design:
     bracket_material: str = _p("pa12_sls", "-", doc="bracket material (cad/materials.toml)", group="bracket",
                                choices=MATERIAL_CHOICES)
     # --- shin and foot ----------------------------------------------------------------------------
-    shin_length_m: float = _p(0.34, "m", 0.20, 0.50, "KFE axis to the foot frame, along the shin", group="shin")
+    # default: |(0.08795, 0.33797)| = 0.34922618 m rounded to 1 um (the stock drop to 0.2 um)
+    shin_length_m: float = _p(round(math.hypot(STOCK_FOOT_FORWARD_M, STOCK_FOOT_DROP_M), 6), "m", 0.20, 0.50,
+                              "KFE axis to the foot frame, along the shin (ANYmal C: 0.349226)", group="shin")
+    shin_forward_offset_m: float = _p(STOCK_FOOT_FORWARD_M, "m", -0.15, 0.15,
+                                      "foot frame ahead of the KFE axis at q = 0, tilt 0 (front-leg sign; "
+                                      "ANYmal C: 0.08795)", group="shin")
     shin_outer_diameter_m: float = _p(0.025, "m", 0.01, 0.05, "shin tube outer diameter", group="shin")
     shin_inner_diameter_m: float = _p(0.021, "m", 0.0, 0.048, "shin tube inner diameter (0 = solid)",
                                       group="shin")
@@ -241,6 +252,10 @@ def _cross_checks(d: Design) -> None:
     if d.bracket_clamp_offset_m + d.bracket_clamp_length_m > d.shin_length_m - d.foot_radius_m - 0.0225:
         bad("bracket_clamp_offset_m", f"is out of range: clamp must end above the foot, valid "
             f"[0.05, {d.shin_length_m - d.foot_radius_m - 0.0225 - d.bracket_clamp_length_m:.4g}] m")
+    max_fwd = d.shin_length_m * math.sin(math.radians(MAX_SHIN_PITCH_DEG))
+    if abs(d.shin_forward_offset_m) > max_fwd + 1e-12:
+        bad("shin_forward_offset_m", f"is out of range: valid [{-max_fwd:.4g}, {max_fwd:.4g}] m (shin pitched "
+            f"at most {MAX_SHIN_PITCH_DEG:g} deg: shin_length_m * sin {MAX_SHIN_PITCH_DEG:g} deg)")
     if d.wheel_lateral_offset_m - d.wheel_width_m / 2 < d.bracket_flange_thickness_m:
         bad("wheel_lateral_offset_m", f"is out of range: the wheel must sit outboard of the flange, valid "
             f"[{d.bracket_flange_thickness_m + d.wheel_width_m / 2:.4g}, 0.2] m")

@@ -19,6 +19,7 @@ import pytest
 import trimesh
 
 from kneedesign.clearance.report import clearance_report
+from kneedesign.geometry.layout import shin_pitch_rad
 from kneedesign.params import load_design
 
 LEGS = ("LF", "RF", "LH", "RH")
@@ -102,16 +103,22 @@ def tilt0(tilt0_build):
 
 
 def test_tilt0_range_agrees_with_the_exported_urdf(tilt0):
-    """Just inside each finite end nothing new collides; just beyond it the reported pair does."""
+    """Just inside the finite end nothing new collides; just beyond it the reported pair does. The other
+    way the knee folds fully (the foot, ahead of the KFE axis, swings away from the thigh)."""
     _, rep, oracle = tilt0
     lo, hi = rep["kfe_free_range_rad"]
-    assert -math.pi < lo < rep["kfe_nominal_rad"] < hi < math.pi
+    assert -math.pi < lo < rep["kfe_nominal_rad"] < hi == math.pi
     for leg in ("LF", "LH"):  # a front and a hind leg (mirrored angles)
         legrep = rep["legs"][leg]
         mounting = [tuple(p) for p in legrep["mounting_pairs"]]
         assert oracle.colliding({f"{leg}_KFE": legrep["nominal_rad"]}, leg) == set(mounting)
         for end, pair, sign in ((legrep["free_range_rad"][0], legrep["limited_by"][0], -1),
                                 (legrep["free_range_rad"][1], legrep["limited_by"][1], +1)):
+            if abs(end) == math.pi:  # folds fully this way: nothing collides up to the half turn
+                assert pair is None
+                for q in np.linspace(legrep["nominal_rad"], end, 9):
+                    assert oracle.colliding({f"{leg}_KFE": float(q)}, leg, exclude=mounting) == set(), (leg, q)
+                continue
             assert pair is not None
             inside = oracle.colliding({f"{leg}_KFE": end - sign * 0.005}, leg, exclude=mounting)
             beyond = oracle.colliding({f"{leg}_KFE": end + sign * 0.01}, leg, exclude=mounting)
@@ -123,11 +130,12 @@ def test_tilt0_is_not_full_rom_and_the_crawl_pose_collides(tilt0):
     _, rep, _ = tilt0
     assert rep["full_rom"] is False
     assert rep["min_clearance_m"] == 0.0
-    assert rep["kfe_free_range_limited_by"][1] == ["LF_foot", "LF_thigh_top"]
+    # front-leg sign: flexion (KFE < 0) brings the foot into the thigh top; extension folds fully
+    assert rep["kfe_free_range_limited_by"] == [["LF_foot", "LF_thigh_top"], None]
     assert ["LF_knee_bracket", "LF_KFE_drive"] in rep["mounting_pairs"]
     # the crawl pose folds the knee past the free end, so the pose check must see the same collision
     crawl_q = rep["kfe_poses_rad"]["crawl"]
-    assert crawl_q > rep["kfe_free_range_rad"][1]
+    assert crawl_q < rep["kfe_free_range_rad"][0]
     assert ["LF_foot", "LF_thigh_top"] in rep["poses"]["crawl"]["collisions"]
 
 
@@ -180,12 +188,14 @@ def test_large_offset_wheel_stops_the_knee_on_the_thigh():
         assert rep["legs"][leg]["limited_by"] == [[f"{leg}_knee_wheel", f"{leg}_thigh_box"]] * 2
     # closed form in the KFE plane: the disc (radius 0.15, centre on a 0.23 m circle about the axis)
     # meets the side face x = -+0.0375 of the thigh box (which starts 2.4 mm above the axis) when
-    # 0.23 sin(q) = 0.15 + 0.0375, on the branch with the centre above the axis
+    # 0.23 sin(phi) = 0.15 + 0.0375, on the branch with the centre above the axis. phi is the turn of the
+    # shank frame from straight down: q minus the shin pitch (front-leg sign), which keeps the stock foot
     theta = math.pi - math.asin((0.15 + 0.0375) / 0.23)
+    pitch = shin_pitch_rad(d)
     lo, hi = rep["legs"]["LF"]["free_range_rad"]
-    assert hi == pytest.approx(theta, abs=0.01)
-    assert lo == pytest.approx(-theta, abs=0.01)
-    assert rep["kfe_free_range_rad"] == pytest.approx([-theta, theta], abs=0.01)
+    assert hi == pytest.approx(pitch + theta, abs=0.01)
+    assert lo == pytest.approx(pitch - theta, abs=0.01)
+    assert rep["kfe_free_range_rad"] == pytest.approx([pitch - theta, pitch + theta], abs=0.01)
 
 
 # ------------------------------------------------------------------------------ CLI exit codes

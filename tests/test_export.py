@@ -111,11 +111,10 @@ def test_urdf_readers_agree_on_masses_and_feet(exports, build, design):
     build_urdf = build.out_dir / build.design_json["files"]["urdf"]
     ref = RobotModel(build_urdf.read_text())
     total = build.design_json["mass"]["total_kg"]
-    # link masses: the build's, except that the foot module moved from the shank to the FOOT link
+    # link masses: the build's (whose FOOT links already carry the foot module, as in ANYbotics' URDF)
     expect = {name: link.mass_kg for name, link in ref.links.items()}
     for leg in LEGS:
-        expect[f"{leg}_SHANK"] -= design.foot_mass_kg
-        expect[f"{leg}_FOOT"] += design.foot_mass_kg
+        assert expect[f"{leg}_FOOT"] == pytest.approx(design.foot_mass_kg if design.knee else 0.25, abs=1e-12)
     y = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=True)
     y_mass = {lk.name: (lk.inertial.mass if lk.inertial is not None else 0.0) for lk in y.robot.links}
     assert y_mass.keys() == expect.keys()

@@ -11,8 +11,8 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from kneedesign.errors import ParameterError
-from kneedesign.geometry.assembly import build_parts, shank_mass
-from kneedesign.geometry.layout import knee_layout
+from kneedesign.geometry.assembly import build_parts, distal_mass, shank_mass
+from kneedesign.geometry.layout import knee_layout, shin_pitch_rad, stock_from_shank
 from kneedesign.geometry.mesh import MassProps, combine
 from kneedesign.materials import load_materials
 from kneedesign.params import PARAMS, Design, load_design
@@ -23,7 +23,7 @@ FLOAT_KEYS = ["shin_tilt_deg", "wheel_radius_m", "wheel_width_m", "wheel_tread_e
               "bracket_flange_radius_m", "bracket_flange_thickness_m", "bracket_bolt_circle_radius_m",
               "bracket_bolt_diameter_m", "bracket_wall_thickness_m", "bracket_clamp_offset_m",
               "bracket_clamp_length_m", "shin_length_m", "shin_outer_diameter_m", "shin_inner_diameter_m",
-              "shin_lateral_offset_m"]
+              "shin_lateral_offset_m", "shin_forward_offset_m"]
 INT_KEYS = ["wheel_spoke_count", "wheel_hole_count", "wheel_grouser_count", "bracket_bolt_count"]
 
 
@@ -88,18 +88,50 @@ def test_combine_is_the_parallel_axis_theorem():
     np.testing.assert_allclose(np.diag(c.inertia_kgm2), [1.0, 1.0, 0.0])  # 4 kg at 0.5 m: 4*0.25
 
 
-def test_shank_link_lumps_bracket_shin_and_foot():
+def test_shank_link_lumps_bracket_and_shin_and_the_foot_is_its_own_link():
     parts = build_parts(load_design("paper"))
-    sm = shank_mass(parts)
-    assert sm.mass_kg == pytest.approx(sum(parts[n].mass_kg for n in ("knee_bracket", "shin", "foot")))
+    assert shank_mass(parts).mass_kg == pytest.approx(sum(parts[n].mass_kg for n in ("knee_bracket", "shin")))
+    assert distal_mass(parts).mass_kg == pytest.approx(sum(p.mass_kg for p in parts.values()))
 
 
-def test_tilt_moves_the_shin_outwards_about_the_forward_axis():
-    lay0 = knee_layout(load_design("paper", overrides={"shin_tilt_deg": 0}))
-    lay7 = knee_layout(load_design("paper", overrides={"shin_tilt_deg": 7}))
-    d = load_design("paper")
-    assert lay7.foot_frame_m[1] - lay0.foot_frame_m[1] == pytest.approx(d.shin_length_m * math.sin(math.radians(7)))
-    assert lay7.foot_frame_m[0] == pytest.approx(lay0.foot_frame_m[0])  # no fore-aft change
+def test_default_shin_keeps_the_stock_kfe_to_foot_vector_at_tilt_0():
+    # anymal_c_lumped.yaml joints.LF.FOOT.xyz_A: the foot 0.08795 m ahead of and 0.33797 m below the KFE axis
+    d = load_design("paper", overrides={"shin_tilt_deg": 0})
+    lay = knee_layout(d)
+    for front, sx in ((True, 1.0), (False, -1.0)):
+        foot = stock_from_shank(d, front) @ lay.foot_frame_m
+        # the default length is the stock one rounded to 1 um: the drop comes out within 0.2 um
+        np.testing.assert_allclose(foot[[0, 2]], [sx * 0.08795, -0.33797], atol=2e-7)
+    assert np.linalg.norm(lay.foot_frame_m - lay.shin_pivot_m) == pytest.approx(d.shin_length_m, abs=1e-15)
+    assert math.degrees(shin_pitch_rad(d)) == pytest.approx(14.587, abs=1e-3)  # atan(0.08795 / 0.33797)
+
+
+@pytest.mark.parametrize("tilt_deg", [-10.0, 7.0, 20.0])
+def test_tilted_foot_is_the_tilt0_foot_turned_about_the_axis_normal_to_the_shin(tilt_deg):
+    d0 = load_design("paper", overrides={"shin_tilt_deg": 0})
+    d = load_design("paper", overrides={"shin_tilt_deg": tilt_deg})
+    lay0, lay = knee_layout(d0), knee_layout(d)
+    th = math.radians(tilt_deg)
+    # shank frame: a turn by the tilt about x through the pivot (x is normal to the shin in the sagittal plane)
+    Rx = np.array([[1, 0, 0], [0, math.cos(th), -math.sin(th)], [0, math.sin(th), math.cos(th)]])
+    for key in ("foot_frame_m", "foot_sphere_center_m", "clamp_center_m"):
+        v0 = getattr(lay0, key) - lay0.shin_pivot_m
+        np.testing.assert_allclose(getattr(lay, key) - lay.shin_pivot_m, Rx @ v0, atol=1e-15)
+    # outwards by shin_length sin(tilt), and the stock frame's sagittal components shrink by cos(tilt)
+    assert lay.foot_frame_m[1] - lay0.foot_frame_m[1] == pytest.approx(d.shin_length_m * math.sin(th), abs=1e-15)
+    R = stock_from_shank(d)
+    np.testing.assert_allclose((R @ lay.foot_frame_m)[[0, 2]], math.cos(th) * (R @ lay0.foot_frame_m)[[0, 2]],
+                               atol=1e-15)
+    # the shin leaves the sagittal plane by exactly the tilt
+    assert math.asin(lay.shin_axis[1]) == pytest.approx(th, abs=1e-15)
+
+
+def test_shin_forward_offset_is_validated_against_the_shin_length():
+    with pytest.raises(ParameterError, match=r"shin_forward_offset_m=0\.15 is out of range: valid \[-0\.1, 0\.1\] m"):
+        Design(shin_length_m=0.2, shin_forward_offset_m=0.15)
+    with pytest.raises(ParameterError, match=r"shin_forward_offset_m=0\.2 is out of range: valid \[-0\.15, 0\.15\] m"):
+        Design(shin_forward_offset_m=0.2)
+    assert Design(shin_forward_offset_m=0.0).shin_forward_offset_m == 0.0  # the shin straight below the KFE
 
 
 def test_a_hairline_shin_bore_is_rejected_not_meshed():

@@ -55,23 +55,15 @@ def _f(x: float | None) -> float | None:
 def _model_and_parts(design, parts, model):
     """Parts (knee designs) and the RobotModel of the URDF the build writes."""
     from kneedesign.describe.model import RobotModel
-    from kneedesign.describe.urdf import render_urdf, xacro_args
+    from kneedesign.describe.urdf import knee_xacro_args, render_urdf, xacro_args
 
     if design.knee and parts is None:
         from kneedesign.geometry.assembly import build_parts
 
         parts = build_parts(design)
     if model is None:
-        if design.knee:
-            from kneedesign.geometry.assembly import shank_mass
-            from kneedesign.geometry.layout import knee_layout
-            from kneedesign.geometry.mesh import transformed
-
-            wc = knee_layout(design).wheel_center_m
-            wheel = transformed(parts["knee_wheel"].mass, np.eye(3), -wc)
-            model = RobotModel(render_urdf(xacro_args(design, shank_mass(parts), wheel, wc)))
-        else:
-            model = RobotModel(render_urdf(xacro_args(design)))
+        args = knee_xacro_args(design, parts) if design.knee else xacro_args(design)
+        model = RobotModel(render_urdf(args))
     return parts, model
 
 

@@ -27,15 +27,20 @@ def urdf_to_spec(urdf_text: str, meshdir: Path):
     import mujoco
 
     ext = MUJOCO_EXT.format(meshdir=str(meshdir))
-    text = re.sub(r"(<robot[^>]*>)", lambda m: m.group(1) + ext, urdf_text, count=1)
+    # the URDF's own <mujoco> block (for users who import the file directly) gives way to the build's
+    text = re.sub(r"<mujoco>.*?</mujoco>", "", urdf_text, flags=re.S)
+    text = re.sub(r"(<robot[^>]*>)", lambda m: m.group(1) + ext, text, count=1)
     return mujoco.MjSpec.from_string(text)
 
 
 def build_mjcf(urdf_text: str, d: Design, meshdir_abs: Path, meshdir_rel: str, keyframes: dict,
-               foot_sites: dict, knee_sites: dict) -> tuple[str, float]:
+               foot_sites: dict, knee_sites: dict, qpos0_height_m: float | None = None) -> tuple[str, float]:
     """MJCF text of the robot and its total mass [kg].
 
     keyframes: name -> (base_height_m, q dict); foot_sites / knee_sites: leg -> (body, pos in body).
+    qpos0_height_m: base height of the model's default pose (every joint at 0, legs straight); the
+    build gives the height at which the straight legs just touch a floor at z = 0, so `mj_resetData`
+    starts above the ground, not in it. None: the stand keyframe's height (feet below the floor).
     """
     import mujoco
 
@@ -72,7 +77,8 @@ def build_mjcf(urdf_text: str, d: Design, meshdir_abs: Path, meshdir_rel: str, k
                 g.priority, g.condim, g.friction = FOOT_CONTACT
     base = spec.body("base")
     base.add_freejoint(name="root")
-    base.pos = [0, 0, keyframes["stand"][0]]
+    # qpos0 keeps every joint angle at 0 (what legged_gym and Isaac Lab mean by it); the base is raised instead
+    base.pos = [0, 0, keyframes["stand"][0] if qpos0_height_m is None else qpos0_height_m]
     base.add_site(name="imu", pos=[0, 0, 0], size=[0.01, 0, 0])
     for leg, (body, pos) in foot_sites.items():
         spec.body(body).add_site(name=f"{leg}_foot", pos=list(map(float, pos)), size=[0.01, 0, 0])

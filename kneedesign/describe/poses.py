@@ -69,6 +69,11 @@ def _pose(name, model, q, mesh_vertices) -> Pose:
     return Pose(name, dict(q), h, h + com[2], bd + h)
 
 
+def zero_pose(model: RobotModel, mesh_vertices=None) -> Pose:
+    """Every joint at 0 (straight legs) resting on its lowest point: the MJCF's qpos0."""
+    return _pose("zero", model, {j: 0.0 for j in model.actuated}, mesh_vertices)
+
+
 def stand_pose(model: RobotModel, mesh_vertices=None) -> Pose:
     """legged_gym default stance (HFE +-0.4, KFE -+0.8) resting on its lowest points."""
     return _pose("stand", model, stand_q(), mesh_vertices)
@@ -77,7 +82,7 @@ def stand_pose(model: RobotModel, mesh_vertices=None) -> Pose:
 # -------------------------------------------------------------------------------------------------
 # crawl
 def _leg_geometry(model: RobotModel, leg: str, mesh_vertices, wheel_radius_m: float | None):
-    """Planar (x, z) leg data at q = 0 with the base at the origin."""
+    """Planar (x, z) leg data at q = 0 with the base at the origin (base-aligned axes)."""
     fr = model.fk({})
     hfe = fr[f"{leg}_THIGH"][:3, 3]
     kfe = fr[f"{leg}_SHANK"][:3, 3]
@@ -86,13 +91,15 @@ def _leg_geometry(model: RobotModel, leg: str, mesh_vertices, wheel_radius_m: fl
     c_foot = (fr[f"{leg}_FOOT"] @ sph.T_link)[:3, 3] - kfe
     out = {"hfe": hfe[[0, 2]], "thigh": (kfe - hfe)[[0, 2]], "c_foot": c_foot[[0, 2]], "r_foot": sph.size[0]}
     if wheel_radius_m is not None:
-        out["c_wheel"] = (fr[f"{leg}_KNEE_WHEEL"][:3, 3] - kfe)[[0, 2]]
+        T_wheel = fr[f"{leg}_KNEE_WHEEL"]
+        R = T_wheel[:3, :3]  # the shank frame (and the wheel's) may be pitched about y against the base
+        out["c_wheel"] = (T_wheel[:3, 3] - kfe)[[0, 2]]
         out["r_wheel"] = wheel_radius_m
         wheel = model.links[f"{leg}_KNEE_WHEEL"]
-        pts = [(g.T_link[:3, :3] @ mesh_vertices[g.filename].T + g.T_link[:3, 3:4]).T
+        pts = [(R @ (g.T_link[:3, :3] @ mesh_vertices[g.filename].T + g.T_link[:3, 3:4])).T
                for g in wheel.collisions if g.kind == "mesh" and mesh_vertices and g.filename in mesh_vertices]
         ring = np.linspace(0.0, 2.0 * math.pi, 256, endpoint=False)  # sphere colliders: their xz outline
-        pts += [g.T_link[:3, 3] + g.size[0] * np.c_[np.cos(ring), np.zeros_like(ring), np.sin(ring)]
+        pts += [R @ g.T_link[:3, 3] + g.size[0] * np.c_[np.cos(ring), np.zeros_like(ring), np.sin(ring)]
                 for g in wheel.collisions if g.kind == "sphere"]
         out["wheel_xz"] = np.concatenate(pts)[:, [0, 2]] if pts else None
     return out
@@ -106,23 +113,24 @@ def _rot(v, a):
 def _knee_leg_ik(g, h, knee_in: bool, foot_out: bool, front: bool):
     """HFE, KFE putting wheel and foot on the ground with the base at height h, or None."""
     cw, cf = g["c_wheel"], g["c_foot"]
-    # both contacts on the ground: z_K + [R(phi) c]_z = radius for c = wheel centre and foot centre
-    # with x-components zero (parts are symmetric in x): z_K + cos(phi) c_z = r
-    if abs(cw[0]) > 1e-9 or abs(cf[0]) > 1e-9:
-        raise NotImplementedError("crawl solver assumes knee parts symmetric in x")
-    den = cw[1] - cf[1]
+    # both contacts on the ground: z_K + [R(phi) c]_z = radius for c = wheel centre and foot centre, with
+    # [R_y(phi) c]_z = -sin(phi) c_x + cos(phi) c_z. Their difference, for d = c_wheel - c_foot:
+    # -sin(phi) d_x + cos(phi) d_z = |d| cos(phi + delta) = r_wheel - r_foot, delta = atan2(d_x, d_z)
+    d = cw - cf
+    rho = math.hypot(d[0], d[1])
+    delta = math.atan2(d[0], d[1])
     sgn_front = 1.0 if front else -1.0
     r_wheel = g["r_wheel"]
     for _ in range(4):  # a faceted wheel: its depth below the axle depends on how far it has turned
-        cphi = (r_wheel - g["r_foot"]) / den
+        cphi = (r_wheel - g["r_foot"]) / rho
         if abs(cphi) > 1:
             return None
-        phi = math.acos(cphi) * (-1.0 if foot_out else 1.0) * sgn_front
+        phi = math.acos(cphi) * (-1.0 if foot_out else 1.0) * sgn_front - delta
         if g.get("wheel_xz") is None:
             break
         v = g["wheel_xz"]
         r_wheel = float(-np.min(-math.sin(phi) * v[:, 0] + math.cos(phi) * v[:, 1]))
-    z_k = r_wheel - cphi * cw[1]
+    z_k = r_wheel - (-math.sin(phi) * cw[0] + math.cos(phi) * cw[1])
     t = g["thigh"]
     c1 = (z_k - (h + g["hfe"][1])) / t[1]
     if abs(c1) > 1 or abs(t[0]) > 1e-9:

@@ -26,22 +26,50 @@ def inertial10(mp: MassProps) -> str:
 
 def xacro_args(d: Design, shank: MassProps | None = None, wheel: MassProps | None = None,
                wheel_center_m=None, mesh_dir: str = "../meshes",
-               knee_collision_file: str | None = None) -> dict[str, str]:
-    """Mappings for the xacro file. Knee inertials (left leg) are required when `d.knee`."""
+               knee_collision_file: str | None = None, foot: MassProps | None = None) -> dict[str, str]:
+    """Mappings for the xacro file. Knee inertials (left leg) are required when `d.knee`.
+
+    Args:
+        shank: the SHANK link (bracket and shin, without the foot), shank frame.
+        wheel: the wheel, wheel frame (origin `wheel_center_m`, shank frame).
+        foot: the foot module, shank frame; the URDF puts it on the FOOT link (every leg's FOOT link
+            carries an inertial, so no importer fills a massless link from a default density).
+    """
     args = {"robot_name": d.robot_name, "knee": "true" if d.knee else "false", "mesh_dir": mesh_dir}
     if d.knee:
+        from ..geometry.layout import knee_layout, shin_pitch_rad
+        from ..geometry.mesh import transformed
+
+        if shank is None or wheel is None or foot is None or wheel_center_m is None:
+            raise TypeError("xacro_args: a knee design needs the shank, wheel and foot inertials and the wheel centre")
+        lay = knee_layout(d)
+        foot_frame = np.asarray(lay.foot_frame_m, float)
+        foot_in_frame = transformed(foot, np.eye(3), -foot_frame)  # FOOT axes are the shank frame's
         args.update({
-            "tilt_deg": f"{d.shin_tilt_deg:.12g}",
-            "shin_length": f"{d.shin_length_m:.12g}",
-            "shin_lateral_offset": f"{d.shin_lateral_offset_m:.12g}",
+            "shin_pitch": f"{shin_pitch_rad(d):.12g}",
+            "foot_xyz": _vec(foot_frame),
+            "foot_sphere_xyz": _vec(np.asarray(lay.foot_sphere_center_m, float) - foot_frame),
             "foot_radius": f"{d.foot_radius_m:.12g}",
             "wheel_xyz": _vec(wheel_center_m),
             "shank_inertial": inertial10(shank),
             "wheel_inertial": inertial10(wheel),
+            "foot_inertial": inertial10(foot_in_frame),
         })
     if knee_collision_file:
         args["knee_collision_file"] = str(knee_collision_file)
     return args
+
+
+def knee_xacro_args(d: Design, parts: dict, mesh_dir: str = "../meshes",
+                    knee_collision_file: str | None = None) -> dict[str, str]:
+    """`xacro_args` from the knee parts of `geometry.assembly.build_parts` (left-leg shank frame)."""
+    from ..geometry.assembly import shank_mass
+    from ..geometry.layout import knee_layout
+    from ..geometry.mesh import transformed
+
+    wc = knee_layout(d).wheel_center_m
+    wheel = transformed(parts["knee_wheel"].mass, np.eye(3), -wc)
+    return xacro_args(d, shank_mass(parts), wheel, wc, mesh_dir, knee_collision_file, foot=parts["foot"].mass)
 
 
 def render_urdf(mappings: dict[str, str]) -> str:

@@ -144,10 +144,8 @@ class {cls}CfgPPO(LeggedRobotCfgPPO):
 
 def readme_text(name: str, d: Design, tu: TrainingUrdf, pose_name: str) -> str:
     urdf_rel, mesh_rel = robot_paths(name)
-    foot_line = (f"the foot module ({d.foot_mass_kg * 1000:g} g) sits on `<LEG>_FOOT` as in ANYbotics' URDF (the "
-                 "build lumps it into the shank; each leg's mass, CoM and inertia are unchanged)." if d.knee else
-                 "`<LEG>_FOOT` has no inertial (the stock foot is lumped into the shank); Isaac Gym gives it "
-                 "`asset.density` (0.001 kg/m^3), a negligible mass.")
+    foot_line = (f"the foot module ({d.foot_mass_kg * 1000:g} g) sits on `<LEG>_FOOT` as in ANYbotics' URDF."
+                 if d.knee else "`<LEG>_FOOT` carries the stock foot (250 g) as in ANYbotics' URDF.")
     knee = (f"- Knee wheels: links `<LEG>_{KNEE_NAME}` on fixed joints with `dont_collapse=\"true\"`, colliding as "
             f"{tu.spheres.note}.\n") if d.knee else "- Stock ANYmal C: no knee wheels.\n"
     return f"""# {name} for legged_gym (Isaac Gym)

@@ -6,9 +6,9 @@ guarantees (anchors.md, "Consumers of our exports"):
 - feet and knee wheels on fixed joints with `dont_collapse="true"` (legged_gym collapses the rest);
 - knee-wheel links collide as spheres only, and their names hold no `SHANK` or `THIGH` (legged_gym
   matches contact bodies by substring);
-- no massless link: the build lumps the foot into the shank's inertial and leaves `<LEG>_FOOT` without
-  one, which PhysX (Isaac Gym, Isaac Lab) fills from a default density. The foot's share moves to the
-  FOOT link, as in ANYbotics' URDF; each leg's total mass, CoM and inertia stay exactly the same.
+- no massless link, which PhysX (Isaac Gym, Isaac Lab) would fill from a default density: the build
+  puts the foot module on `<LEG>_FOOT`, as ANYbotics' URDF does. A URDF whose FOOT links lack an inertial
+  gets the foot's share moved there from the shank; each leg's total mass, CoM and inertia stay the same.
 """
 
 from __future__ import annotations

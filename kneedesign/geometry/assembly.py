@@ -73,8 +73,13 @@ def interferences(d: Design) -> list[tuple[str, str, float]]:
 
 
 def shank_mass(parts: dict[str, Part]) -> MassProps:
-    """Mass properties of the modified shank link: bracket + shin + foot (the wheel has its own link)."""
-    return combine([parts[n].mass for n in ("knee_bracket", "shin", "foot")])
+    """Mass properties of the modified SHANK link: bracket + shin (wheel and foot have their own links)."""
+    return combine([parts[n].mass for n in ("knee_bracket", "shin")])
+
+
+def distal_mass(parts: dict[str, Part]) -> MassProps:
+    """Everything the KFE turns: bracket, shin, foot and wheel (shank frame)."""
+    return combine([p.mass for p in parts.values()])
 
 
 def wheel_outer_radius_m(parts: dict[str, Part], lay: KneeLayout) -> float:

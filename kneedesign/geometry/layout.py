@@ -1,8 +1,18 @@
 """Where the knee parts sit: pure functions of the design (shank frame of a LEFT leg).
 
-Shank frame: origin on the KFE axis at the KFE drive output face; x forward, y outward (away from the
-body), z up at q = 0. The KFE drive housing occupies r <= 0.05 m about the y axis for y <= 0.
-Right legs use the same geometry rotated 180 deg about z (every part is symmetric in x).
+Shank frame (the URDF's `<LEG>_SHANK` link frame): origin on the KFE axis at the KFE drive output face,
+y outward (away from the body) along the KFE axis, -z along the shin as seen from the side. With the
+knee modification it is the stock ANYmal C shank frame (axes parallel to base at q = 0) turned about the
+KFE axis by the *shin pitch* `shin_pitch_rad(d)` = asin(shin_forward_offset_m / shin_length_m), foot
+forward on front legs and backward on hind legs, so that at tilt 0 the foot frame lands on the stock
+KFE-to-foot vector (0.08795, -0.33797) m. In the shank frame every part is symmetric in x; right legs
+use the same geometry rotated 180 deg about z. The KFE drive housing occupies r <= 0.05 m about the
+y axis for y <= 0. (One bracket mesh serves every leg: on the robot its bolt circle sits turned by the
+pitch against the drive output, the front legs' one way and the hind legs' the other.)
+
+The outward tilt turns the shin about the shank frame's x axis (perpendicular to the shin in the leg's
+sagittal plane) through the pivot: the shin leaves the sagittal plane by exactly the tilt angle, the
+foot moves outwards by `shin_length_m * sin(tilt)` and its sagittal components shrink by cos(tilt).
 """
 
 from __future__ import annotations
@@ -37,6 +47,21 @@ class KneeLayout:
 
     def point_on_shin(self, s_m: float) -> np.ndarray:
         return self.shin_pivot_m + s_m * self.shin_axis
+
+
+def shin_pitch_rad(d: Design) -> float:
+    """Angle [rad] from the stock shank frame to ours about the KFE axis, front-leg sign: > 0 = foot forward.
+
+    In URDF terms the front legs' KFE joint origin turns by -pitch about +y and the hind legs' by +pitch.
+    """
+    return math.asin(d.shin_forward_offset_m / d.shin_length_m)
+
+
+def stock_from_shank(d: Design, front: bool = True) -> np.ndarray:
+    """Rotation (3, 3) taking shank-frame vectors of a left leg into the stock (base-aligned) shank frame."""
+    a = -shin_pitch_rad(d) if front else shin_pitch_rad(d)  # R_y(a): foot at -z goes to x = -sin(a) L
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def knee_layout(d: Design) -> KneeLayout:

@@ -140,10 +140,9 @@ class KneeSetup:
 def knee_setup(design) -> KneeSetup:
     """Parts (at the FEA resolution), URDF kinematics and the robot mass of a knee design."""
     from ..describe.model import RobotModel
-    from ..describe.urdf import render_urdf, xacro_args
-    from ..geometry.assembly import build_parts, shank_mass
+    from ..describe.urdf import knee_xacro_args, render_urdf
+    from ..geometry.assembly import build_parts
     from ..geometry.layout import knee_layout
-    from ..geometry.mesh import transformed
 
     if not design.knee:
         raise ParameterError("knee=false: the stock ANYmal C has no knee parts to check (set knee=true)")
@@ -151,7 +150,7 @@ def knee_setup(design) -> KneeSetup:
     lay = knee_layout(d)
     parts = build_parts(d)
     wc = lay.wheel_center_m
-    urdf = render_urdf(xacro_args(d, shank_mass(parts), transformed(parts["knee_wheel"].mass, np.eye(3), -wc), wc))
+    urdf = render_urdf(knee_xacro_args(d, parts))
     model = RobotModel(urdf)
     v = parts["knee_wheel"].mesh.vertices - wc
     wheel_r = float(np.max(np.hypot(v[:, 0], v[:, 2])))

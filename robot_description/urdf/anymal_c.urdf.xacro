@@ -6,22 +6,29 @@
 
      Args
        knee          true: bracket + wheel + tilted shin + foot replace the stock shank; false: stock ANYmal C
-       tilt_deg      outward shin tilt about the leg's forward axis [deg]
-       shin_length / shin_lateral_offset / foot_radius   [m] (knee only)
+       shin_pitch    [rad] the shank frame turns about the KFE axis by this (front-leg sign, > 0 = foot
+                     forward) against the stock one, so that the foot keeps the stock KFE-to-foot vector
+       foot_xyz      foot frame in the shank frame of a left leg [m]; foot_sphere_xyz its sphere centre in
+                     the foot frame [m]; foot_radius [m] (knee only)
        wheel_xyz     wheel centre in the shank frame of a left leg [m]
-       shank_inertial / wheel_inertial  "m cx cy cz ixx ixy ixz iyy iyz izz" (left leg; shank frame / wheel frame)
+       shank_inertial / wheel_inertial / foot_inertial  "m cx cy cz ixx ixy ixz iyy iyz izz" (left leg;
+                     shank frame without the foot / wheel frame / foot frame)
        mesh_dir, wheel_mesh, bracket_mesh, shin_mesh   generated mesh files (relative paths)
-       knee_collision_file   xacro file defining macros knee_wheel_collision / knee_shank_collision -->
+       knee_collision_file   xacro file defining macros knee_wheel_collision / knee_shank_collision
+     Every FOOT link carries the foot's own inertial (as in ANYbotics' URDF), never lumped into the shank.
+     The <mujoco> block lets MuJoCo's URDF import keep visuals and the FOOT bodies and resolve the relative
+     mesh paths; that import fixes the base to the world (the build's MJCF has the free joint). -->
 <robot xmlns:xacro="http://www.ros.org/wiki/xacro" name="$(arg robot_name)">
   <xacro:arg name="robot_name" default="anymal_c_knee"/>
   <xacro:arg name="knee" default="true"/>
-  <xacro:arg name="tilt_deg" default="7.0"/>
-  <xacro:arg name="shin_length" default="0.34"/>
-  <xacro:arg name="shin_lateral_offset" default="0.0"/>
+  <xacro:arg name="shin_pitch" default="0.254812"/>
+  <xacro:arg name="foot_xyz" default="0 0.0425596 -0.346623"/>
+  <xacro:arg name="foot_sphere_xyz" default="0 -0.00274207 0.0223323"/>
   <xacro:arg name="foot_radius" default="0.03"/>
   <xacro:arg name="wheel_xyz" default="0 0.06 0"/>
   <xacro:arg name="shank_inertial" default="0.45 0 0.03 -0.2 1e-3 0 0 1e-3 0 1e-4"/>
   <xacro:arg name="wheel_inertial" default="0.19 0 0 0 5e-4 0 0 1e-3 0 5e-4"/>
+  <xacro:arg name="foot_inertial" default="0.25 0 -0.00274207 0.0223323 9e-5 0 0 9e-5 0 9e-5"/>
   <xacro:arg name="mesh_dir" default="../meshes"/>
   <xacro:arg name="wheel_mesh" default="knee_wheel.stl"/>
   <xacro:arg name="bracket_mesh" default="knee_bracket.stl"/>
@@ -32,9 +39,9 @@
   <xacro:include filename="$(arg knee_collision_file)"/>
 
   <xacro:property name="knee" value="$(arg knee)"/>
-  <xacro:property name="tilt" value="${radians(float('$(arg tilt_deg)'))}"/>
-  <xacro:property name="shin_length" value="$(arg shin_length)"/>
-  <xacro:property name="shin_y" value="$(arg shin_lateral_offset)"/>
+  <xacro:property name="shin_pitch" value="${float('$(arg shin_pitch)') if knee else 0.0}"/>
+  <xacro:property name="foot_xyz_k" value="${[float(v) for v in '$(arg foot_xyz)'.split()]}"/>
+  <xacro:property name="foot_sphere_k" value="${[float(v) for v in '$(arg foot_sphere_xyz)'.split()]}"/>
   <xacro:property name="foot_radius" value="$(arg foot_radius)"/>
   <xacro:property name="mesh_dir" value="$(arg mesh_dir)"/>
   <xacro:property name="wheel_mesh" value="$(arg wheel_mesh)"/>
@@ -43,6 +50,7 @@
   <xacro:property name="wheel_xyz" value="${[float(v) for v in '$(arg wheel_xyz)'.split()]}"/>
   <xacro:property name="shank_in" value="${[float(v) for v in '$(arg shank_inertial)'.split()]}"/>
   <xacro:property name="wheel_in" value="${[float(v) for v in '$(arg wheel_inertial)'.split()]}"/>
+  <xacro:property name="foot_in" value="${[float(v) for v in '$(arg foot_inertial)'.split()]}"/>
   <!-- ANYmal C: foot-sphere centre 0.0225 m above the foot frame (anymal_c_facts.yaml) -->
   <xacro:property name="foot_sphere_up" value="0.0225"/>
 
@@ -75,6 +83,10 @@
     </collision>
   </xacro:macro>
 
+  <mujoco>
+    <compiler discardvisual="false" fusestatic="false" strippath="false" inertiafromgeom="false"/>
+  </mujoco>
+
   <!-- ============================== base ============================== -->
   <link name="base">
     <inertial>
@@ -101,7 +113,7 @@
 
   <!-- ============================== one leg ============================== -->
   <!-- sx = +1 front / -1 hind, sy = +1 left / -1 right -->
-  <xacro:macro name="leg" params="leg sx sy hip thigh shank haa_xyz hfe_xyz kfe_xyz foot_xyz haa_lower haa_upper">
+  <xacro:macro name="leg" params="leg sx sy hip thigh shank foot haa_xyz hfe_xyz kfe_xyz foot_xyz haa_lower haa_upper">
     <joint name="${leg}_HAA" type="revolute">
       <parent link="base"/><child link="${leg}_HIP"/>
       <origin xyz="${haa_xyz}" rpy="0 0 0"/><axis xyz="1 0 0"/>
@@ -124,13 +136,15 @@
       <!-- KFE drive housing -->
       <xacro:prim name="${leg}_KFE_drive" xyz="0 ${sy*0.0303} -0.285" rpy="1.57079633 0 0"><geometry><cylinder radius="0.05" length="0.14"/></geometry></xacro:prim>
     </link>
+    <!-- knee: the shank frame turns about the KFE axis by the shin pitch (foot forward on front legs,
+         backward on hind legs); the joint angle keeps its stock meaning (q = 0: foot at the stock place) -->
     <joint name="${leg}_KFE" type="revolute">
       <parent link="${leg}_THIGH"/><child link="${leg}_SHANK"/>
-      <origin xyz="${kfe_xyz}" rpy="0 0 0"/><axis xyz="0 1 0"/>
+      <origin xyz="${kfe_xyz}" rpy="0 ${-sx*shin_pitch} 0"/><axis xyz="0 1 0"/>
       <limit lower="${-hfe_kfe_limit}" upper="${hfe_kfe_limit}" effort="${effort_limit}" velocity="${velocity_limit}"/>
     </joint>
     <xacro:if value="${knee}">
-      <!-- modified shank: knee bracket + tilted shin tube + foot, lumped in the shank frame -->
+      <!-- modified shank: knee bracket + tilted shin tube, lumped in the shank frame (the foot is its own link) -->
       <link name="${leg}_SHANK">
         <xacro:inertial10 v="${shank_in}" sy="${sy}"/>
         <visual name="${leg}_knee_bracket_visual">
@@ -158,10 +172,11 @@
       <!-- foot frame at shin_length along the tilted shin; axes parallel to the shank frame -->
       <joint name="${leg}_FOOT_FIXED" type="fixed" dont_collapse="true">
         <parent link="${leg}_SHANK"/><child link="${leg}_FOOT"/>
-        <origin xyz="0 ${sy*(shin_y + shin_length*sin(tilt))} ${-shin_length*cos(tilt)}" rpy="0 0 0"/>
+        <origin xyz="${sy*foot_xyz_k[0]} ${sy*foot_xyz_k[1]} ${foot_xyz_k[2]}" rpy="0 0 0"/>
       </joint>
       <link name="${leg}_FOOT">
-        <xacro:prim name="${leg}_foot" xyz="0 ${-sy*foot_sphere_up*sin(tilt)} ${foot_sphere_up*cos(tilt)}" rpy="0 0 0"><geometry><sphere radius="${foot_radius}"/></geometry></xacro:prim>
+        <xacro:inertial10 v="${foot_in}" sy="${sy}"/>
+        <xacro:prim name="${leg}_foot" xyz="${sy*foot_sphere_k[0]} ${sy*foot_sphere_k[1]} ${foot_sphere_k[2]}" rpy="0 0 0"><geometry><sphere radius="${foot_radius}"/></geometry></xacro:prim>
       </link>
     </xacro:if>
     <xacro:unless value="${knee}">
@@ -176,13 +191,14 @@
         <origin xyz="${foot_xyz}" rpy="0 0 0"/>
       </joint>
       <link name="${leg}_FOOT">
+        <xacro:inertial_dict p="${foot}"/>
         <xacro:prim name="${leg}_foot" xyz="0 0 ${foot_sphere_up}" rpy="0 0 0"><geometry><sphere radius="0.03"/></geometry></xacro:prim>
       </link>
     </xacro:unless>
   </xacro:macro>
 
-  <xacro:leg leg="LF" sx="1" sy="1" hip="${LF_hip}" thigh="${LF_thigh}" shank="${LF_shank}" haa_xyz="${LF_HAA_xyz}" hfe_xyz="${LF_HFE_xyz}" kfe_xyz="${LF_KFE_xyz}" foot_xyz="${LF_FOOT_xyz}" haa_lower="${LF_HAA_lower}" haa_upper="${LF_HAA_upper}"/>
-  <xacro:leg leg="RF" sx="1" sy="-1" hip="${RF_hip}" thigh="${RF_thigh}" shank="${RF_shank}" haa_xyz="${RF_HAA_xyz}" hfe_xyz="${RF_HFE_xyz}" kfe_xyz="${RF_KFE_xyz}" foot_xyz="${RF_FOOT_xyz}" haa_lower="${RF_HAA_lower}" haa_upper="${RF_HAA_upper}"/>
-  <xacro:leg leg="LH" sx="-1" sy="1" hip="${LH_hip}" thigh="${LH_thigh}" shank="${LH_shank}" haa_xyz="${LH_HAA_xyz}" hfe_xyz="${LH_HFE_xyz}" kfe_xyz="${LH_KFE_xyz}" foot_xyz="${LH_FOOT_xyz}" haa_lower="${LH_HAA_lower}" haa_upper="${LH_HAA_upper}"/>
-  <xacro:leg leg="RH" sx="-1" sy="-1" hip="${RH_hip}" thigh="${RH_thigh}" shank="${RH_shank}" haa_xyz="${RH_HAA_xyz}" hfe_xyz="${RH_HFE_xyz}" kfe_xyz="${RH_KFE_xyz}" foot_xyz="${RH_FOOT_xyz}" haa_lower="${RH_HAA_lower}" haa_upper="${RH_HAA_upper}"/>
+  <xacro:leg leg="LF" sx="1" sy="1" hip="${LF_hip}" thigh="${LF_thigh}" shank="${LF_shank}" foot="${LF_foot}" haa_xyz="${LF_HAA_xyz}" hfe_xyz="${LF_HFE_xyz}" kfe_xyz="${LF_KFE_xyz}" foot_xyz="${LF_FOOT_xyz}" haa_lower="${LF_HAA_lower}" haa_upper="${LF_HAA_upper}"/>
+  <xacro:leg leg="RF" sx="1" sy="-1" hip="${RF_hip}" thigh="${RF_thigh}" shank="${RF_shank}" foot="${RF_foot}" haa_xyz="${RF_HAA_xyz}" hfe_xyz="${RF_HFE_xyz}" kfe_xyz="${RF_KFE_xyz}" foot_xyz="${RF_FOOT_xyz}" haa_lower="${RF_HAA_lower}" haa_upper="${RF_HAA_upper}"/>
+  <xacro:leg leg="LH" sx="-1" sy="1" hip="${LH_hip}" thigh="${LH_thigh}" shank="${LH_shank}" foot="${LH_foot}" haa_xyz="${LH_HAA_xyz}" hfe_xyz="${LH_HFE_xyz}" kfe_xyz="${LH_KFE_xyz}" foot_xyz="${LH_FOOT_xyz}" haa_lower="${LH_HAA_lower}" haa_upper="${LH_HAA_upper}"/>
+  <xacro:leg leg="RH" sx="-1" sy="-1" hip="${RH_hip}" thigh="${RH_thigh}" shank="${RH_shank}" foot="${RH_foot}" haa_xyz="${RH_HAA_xyz}" hfe_xyz="${RH_HFE_xyz}" kfe_xyz="${RH_KFE_xyz}" foot_xyz="${RH_FOOT_xyz}" haa_lower="${RH_HAA_lower}" haa_upper="${RH_HAA_upper}"/>
 </robot>
