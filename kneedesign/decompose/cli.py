@@ -1,5 +1,7 @@
 """`kneedesign decompose --part NAME [--spheres N | --max-error M]`: the sphere count / error trade-off.
 
+`kneedesign decompose --readme` prints the README's one-sentence summary of the design's decomposition.
+
 Prints, for one knee part of a design, the quality of sphere sets over a range of budgets (each with
 the smallest protrusion allowance that reaches the coverage target, capped at 2 % of the part size),
 then the set asked for and the part's convex pieces.
@@ -21,7 +23,10 @@ def register(subparsers) -> None:
         description="Fit sphere sets to a knee part over a range of counts and print coverage, protrusion and "
                     "error; then the set for --spheres N or --max-error M, and the part's convex pieces.")
     add_design_options(p)
-    p.add_argument("--part", required=True, choices=("knee_wheel", "knee_bracket", "shin"), help="knee part")
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--part", choices=("knee_wheel", "knee_bracket", "shin"), help="knee part")
+    what.add_argument("--readme", action="store_true",
+                      help="print the README's decomposition sentence for the design (every part, no table)")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--spheres", type=int, metavar="N", help="sphere budget of the chosen set (1..512)")
     group.add_argument("--max-error", type=float, metavar="M",
@@ -52,6 +57,12 @@ def cmd_decompose(args: argparse.Namespace) -> int:
     if args.spheres is not None and not 1 <= args.spheres <= 512:
         raise ParameterError(f"--spheres {args.spheres}: valid range 1..512")
     design = design_from_args(args)
+    if args.readme:
+        from kneedesign.decompose.parts import decompose_parts
+        from kneedesign.decompose.summary import readme_sentence
+
+        print(readme_sentence(decompose_parts(build_parts(design))["report"]))
+        return 0
     part = build_parts(design)[args.part]
     tread = wheel_tread(part) if args.part == "knee_wheel" else None
     target = target_mesh(part)
