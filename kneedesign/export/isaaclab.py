@@ -28,7 +28,7 @@ KNEE_BODY_REGEX = ".*_KNEE_WHEEL"
 PENALISED_BODY_REGEX = "base|.*_HIP|.*_THIGH"
 #: legged_gym's ANYmal C PD gains [N m/rad, N m s/rad]; effort and velocity limits of the URDF
 STIFFNESS, DAMPING, EFFORT_LIMIT_NM, VELOCITY_LIMIT_RAD_S = 80.0, 2.0, 80.0, 7.5
-#: density for links without an inertial [kg/m^3] (only the stock robot's FOOT links): tiny but positive for PhysX
+#: density for links without an inertial [kg/m^3] (the build gives every link one): tiny but positive for PhysX
 LINK_DENSITY_KG_M3 = 1.0e-3
 
 
@@ -96,7 +96,7 @@ def _urdf_file_cfg():
         merge_fixed_joints=False,
         self_collision=False,
         activate_contact_sensors=True,
-        # only for links without an inertial (none with the knee; the stock robot's FOOT links): negligible mass
+        # only for links without an inertial (every link of the build has one): a negligible safety net
         link_density={LINK_DENSITY_KG_M3!r},
         joint_drive=sim_utils.UrdfConverterCfg.JointDriveCfg(
             drive_type="force",

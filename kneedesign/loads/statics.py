@@ -1,7 +1,8 @@
 """From joint loads to part loads: leg kinematics, Jacobians, F = -J^-T tau, contact forces in the part frame.
 
 Frames: base (x forward, y left, z up); shank frame of each leg (origin on the KFE axis at the drive
-output face, axes parallel to base at q = 0); the *part frame* is the left-leg shank frame the knee parts
+output face; axes parallel to base at q = 0 on the stock robot, turned about the KFE axis by the shin pitch
+with the knee, see `kneedesign.geometry.layout`); the *part frame* is the left-leg shank frame the knee parts
 are built in. Right legs carry the same parts turned 180 deg about z, so their shank-frame vectors map into
 the part frame by Rz(pi): (x, y, z) -> (-x, -y, z).
 

@@ -1,8 +1,8 @@
 <?xml version="1.0"?>
 <!-- ANYmal C with optional knee wheels and an outward-tilted shin (kneedesign).
      Lumped rigid bodies of the public ANYmal C description (anymal_c_properties.xacro) in aligned link
-     frames: every joint origin is a pure translation, HAA turns about +x, HFE and KFE about +y
-     (legged_gym sign convention). No ROS needed: render with the PyPI `xacro` package; no $(find).
+     frames: every joint origin is a pure translation (with the knee, the KFE origin also turns the shank
+     frame about +y by the shin pitch), HAA turns about +x, HFE and KFE about +y (legged_gym sign convention). No ROS needed: render with the PyPI `xacro` package; no $(find).
 
      Args
        knee          true: bracket + wheel + tilted shin + foot replace the stock shank; false: stock ANYmal C
