@@ -107,20 +107,25 @@ def plot(rows: list[dict], radii: list[float], path: Path) -> None:
     for k, rad in enumerate(radii):
         rs = sorted((r for r in rows if r["wheel_radius_m"] == rad), key=lambda r: r["shin_tilt_deg"])
         t = [r["shin_tilt_deg"] for r in rs]
-        a1.plot(t, [r["kfe_free_hi_deg"] for r in rs], styles[k % 3], ms=3, label=f"wheel r = {rad * 1000:.0f} mm")
+        # the range is not symmetric (the foot sits ahead of the shin's straight-down line): both ends, as
+        # fold angles from the straight leg
+        a1.plot(t, [-r["kfe_free_lo_deg"] for r in rs], styles[k % 3], ms=3,
+                label=f"flexion end (-), r = {rad * 1000:.0f} mm")
+        a1.plot(t, [r["kfe_free_hi_deg"] for r in rs], styles[k % 3], ms=2, alpha=0.5,
+                label=f"extension end (+), r = {rad * 1000:.0f} mm")
         a2.plot(t, [r["min_clearance_mm"] for r in rs], styles[k % 3], ms=3, label=f"min clearance, r = {rad * 1000:.0f} mm")
         a2.plot(t, [r["foot_clearance_full_fold_mm"] for r in rs], styles[k % 3], ms=2, alpha=0.5,
                 label=f"foot at full fold, r = {rad * 1000:.0f} mm")
         crawl = [r["crawl_kfe_deg"] for r in rs]
         if all(c is not None for c in crawl):
-            a1.plot(t, crawl, color="tab:orange", lw=0.8, alpha=0.4 + 0.3 * k,
-                    label=f"crawl-pose KFE, r = {rad * 1000:.0f} mm")
+            a1.plot(t, [abs(c) for c in crawl], color="tab:orange", lw=0.8, alpha=0.4 + 0.3 * k,
+                    label=f"crawl-pose |KFE|, r = {rad * 1000:.0f} mm")
     a1.axhline(180, color="black", lw=0.8, ls="--", label="required: full fold (180 deg)")
     for ax in (a1, a2):
         ax.axvline(7.0, color="grey", lw=0.8, ls=":")
         ax.grid(alpha=0.3)
     a1.text(7.1, a1.get_ylim()[0] + 1, "paper: 7 deg", fontsize=8, color="grey")
-    a1.set_ylabel("free KFE range end [deg]\n(symmetric: +-)")
+    a1.set_ylabel("free KFE range end [deg]\n(magnitude, front-leg sign)")
     a1.set_title("Knee range of motion against outward shin tilt (paper preset)")
     a1.legend(fontsize=7, loc="lower right")
     a2.set_xlabel("outward shin tilt [deg]")
