@@ -1,0 +1,139 @@
+"""Closed-form leg kinematics of ANYmal C (and its knee variants), vectorised over any batch shape.
+
+Each leg is the chain base -> HAA (about +x) -> HFE (about +y) -> KFE (about +y) -> a point fixed in the shank
+frame (the foot centre, or the knee-wheel centre). Joint frames are aligned with the base at q = 0, as in the
+lumped ANYmal C description, so a leg is fully described by three offsets and the point:
+
+    p_base = haa_origin + Rx(q_haa) [ hfe_offset + Ry(q_hfe) ( kfe_offset + Ry(q_kfe) point ) ]
+
+with MuJoCo's right-handed joint rotations. Because HFE and KFE turn about the same axis, every y component after
+the HAA stays constant (``hfe_offset_y + kfe_offset_y + point_y``), which makes the inverse exact:
+
+- HAA: the one rotation about x that puts the target at that lateral offset, below the hip;
+- KFE: the law of cosines in the sagittal plane, on the branch the caller names (``knee_sign``: the sign of
+  ``q_kfe - psi``, where ``psi`` is the KFE angle at which the leg is longest; stand: front -1, hind +1);
+- HFE: the angle between the planar vectors.
+
+A point on the KFE axis (the wheel centre, with no radial offset) has two degrees of freedom: its KFE angle is
+free and is taken from ``q_kfe``. Arrays: angles ``(..., 4, 3)`` [rad] in (HAA, HFE, KFE) order per leg, positions
+``(..., 4, 3)`` [m] in the base frame, legs in :data:`LEGS` order. No Python loop over robots.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+LEGS = ("LF", "RF", "LH", "RH")
+#: Below this sagittal lever [m] a point counts as lying on the KFE axis (its KFE angle is then free).
+ON_AXIS_TOL_M = 1e-9
+
+
+@dataclass(frozen=True)
+class LegChain:
+    """Offsets of the four legs [m], shape (4, 3) each, legs in LEGS order."""
+
+    haa_origin_m: np.ndarray   # HAA joint origin in the base frame
+    hfe_offset_m: np.ndarray   # HFE joint origin in the HAA (hip) frame
+    kfe_offset_m: np.ndarray   # KFE joint origin in the HFE (thigh) frame
+
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel) -> "LegChain":
+        """Read the chain from a compiled model whose leg bodies are ``<LEG>_HIP``, ``_THIGH``, ``_SHANK``."""
+        rows = []
+        for body in ("HIP", "THIGH", "SHANK"):
+            ids = [_id(model, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_{body}") for leg in LEGS]
+            if not np.allclose(model.body_quat[ids], [1.0, 0.0, 0.0, 0.0], atol=1e-12):
+                raise ValueError(f"leg bodies *_{body} are not aligned with the base; the closed form needs them aligned")
+            rows.append(np.array(model.body_pos[ids], dtype=float))
+        for joint, axis in (("HAA", (1, 0, 0)), ("HFE", (0, 1, 0)), ("KFE", (0, 1, 0))):
+            ids = [_id(model, mujoco.mjtObj.mjOBJ_JOINT, f"{leg}_{joint}") for leg in LEGS]
+            if not np.allclose(model.jnt_axis[ids], axis) or np.any(model.jnt_pos[ids] != 0):
+                raise ValueError(f"joints *_{joint} must turn about {axis} through their body origin")
+        return cls(*rows)
+
+
+def _id(model, kind, name: str) -> int:
+    i = mujoco.mj_name2id(model, kind, name)
+    if i < 0:
+        raise ValueError(f"model has no {kind.name[6:].lower()} named {name!r}")
+    return i
+
+
+def shank_point_m(model: mujoco.MjModel, site_suffix: str) -> np.ndarray:
+    """(4, 3) position [m] of the sites ``<LEG>_<site_suffix>`` in their leg's shank frame (at any q)."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    out = np.empty((4, 3))
+    for k, leg in enumerate(LEGS):
+        shank = _id(model, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_SHANK")
+        site = _id(model, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_{site_suffix}")
+        rot = data.xmat[shank].reshape(3, 3)
+        out[k] = rot.T @ (data.site_xpos[site] - data.xpos[shank])
+    return out
+
+
+def _rot_x(v: np.ndarray, q: np.ndarray) -> np.ndarray:
+    c, s = np.cos(q), np.sin(q)
+    return np.stack([v[..., 0], c * v[..., 1] - s * v[..., 2], s * v[..., 1] + c * v[..., 2]], axis=-1)
+
+
+def _rot_y(v: np.ndarray, q: np.ndarray) -> np.ndarray:
+    c, s = np.cos(q), np.sin(q)
+    return np.stack([c * v[..., 0] + s * v[..., 2], v[..., 1], -s * v[..., 0] + c * v[..., 2]], axis=-1)
+
+
+def forward(chain: LegChain, q: np.ndarray, point_m: np.ndarray) -> np.ndarray:
+    """Positions [m] in the base frame of ``point_m`` (4, 3) in the shank frames at joint angles q (..., 4, 3)."""
+    q = np.asarray(q, dtype=float)
+    v = chain.kfe_offset_m + _rot_y(np.broadcast_to(point_m, q.shape), q[..., 2])
+    v = chain.hfe_offset_m + _rot_y(v, q[..., 1])
+    return chain.haa_origin_m + _rot_x(v, q[..., 0])
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
+def inverse(chain: LegChain, p_m: np.ndarray, point_m: np.ndarray, knee_sign: np.ndarray,
+            q_kfe: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Joint angles (..., 4, 3) [rad] that put ``point_m`` at base-frame targets ``p_m`` (..., 4, 3).
+
+    ``knee_sign`` (4,) or (..., 4) picks the knee branch (+1 or -1, see the module docstring). For a point on
+    the KFE axis the KFE angle is not determined by the target: ``q_kfe`` is returned for it. Returns the angles
+    and a boolean mask (..., 4) of targets that were reachable; unreachable ones are clipped to the nearest
+    reachable configuration along the same directions (leg fully stretched or folded).
+    """
+    p = np.asarray(p_m, dtype=float)
+    point = np.broadcast_to(np.asarray(point_m, dtype=float), p.shape)
+    v = p - chain.haa_origin_m
+    lateral = chain.hfe_offset_m[..., 1] + chain.kfe_offset_m[..., 1] + point[..., 1]
+    r = np.hypot(v[..., 1], v[..., 2])
+    reach_haa = r >= np.abs(lateral)
+    q_haa = _wrap(np.arctan2(v[..., 2], v[..., 1]) + np.arccos(np.clip(lateral / np.maximum(r, 1e-300), -1, 1)))
+    # the target in the hip frame (HAA undone), then relative to the HFE origin, in the sagittal (x, z) plane
+    hip = _rot_x(v, -q_haa)
+    wx, wz = hip[..., 0] - chain.hfe_offset_m[..., 0], hip[..., 2] - chain.hfe_offset_m[..., 2]
+    tx, tz = chain.kfe_offset_m[..., 0], chain.kfe_offset_m[..., 2]
+    sx, sz = point[..., 0], point[..., 2]
+    a, b = tx * sx + tz * sz, tx * sz - tz * sx
+    lever = np.hypot(a, b)
+    on_axis = np.hypot(sx, sz) < ON_AXIS_TOL_M
+    cos_term = 0.5 * (wx * wx + wz * wz - tx * tx - tz * tz - sx * sx - sz * sz) / np.where(on_axis, 1.0, lever)
+    reach_kfe = on_axis | (np.abs(cos_term) <= 1.0)
+    q_k = np.arctan2(b, a) + np.asarray(knee_sign) * np.arccos(np.clip(cos_term, -1.0, 1.0))
+    q_k = _wrap(np.where(on_axis, np.broadcast_to(q_kfe, q_k.shape), q_k))
+    # the thigh-frame vector to the point at that knee angle, and the HFE angle that turns it onto the target
+    c, s = np.cos(q_k), np.sin(q_k)
+    ux, uz = tx + c * sx + s * sz, tz - s * sx + c * sz
+    q_hfe = _wrap(np.arctan2(uz, ux) - np.arctan2(wz, wx))
+    return np.stack([q_haa, q_hfe, q_k], axis=-1), reach_haa & reach_kfe
+
+
+def longest_kfe_rad(chain: LegChain, point_m: np.ndarray) -> np.ndarray:
+    """(4,) KFE angle [rad] at which the leg is longest (``psi``); knee branches bend either side of it."""
+    tx, tz = chain.kfe_offset_m[..., 0], chain.kfe_offset_m[..., 2]
+    sx, sz = point_m[..., 0], point_m[..., 2]
+    return np.arctan2(tx * sz - tz * sx, tx * sx + tz * sz)
