@@ -1,0 +1,111 @@
+"""Trot: diagonal pairs, feet only, Raibert foot placement, yaw-rate and heading control; vectorised over B robots.
+
+Foot targets are written in the base frame for the *desired* attitude (level with the support: z straight down
+the base's z axis), never rotated by the measured roll and pitch, so the position servos give the base its
+attitude stiffness. Each leg's phase runs 0 -> 1 over ``period_s``; the leg is in stance for phase < ``duty``.
+In stance the foot moves backwards at the commanded velocity of its hip (linear plus yaw); in swing it moves
+from its lift-off point to the Raibert touchdown point ``+v T_stance / 2 + k (v_measured - v_command)``, with a
+half-sine lift of ``step_height_m``. The yaw rate is the command plus a heading hold on the integral of the
+commanded rate. Joint targets come from the closed-form IK of :mod:`kneedesign.gaits.kinematics`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kneedesign.gaits.kinematics import LegChain, inverse
+
+#: Phase offsets of LF, RF, LH, RH: diagonal pairs (LF+RH, RF+LH) half a period apart.
+TROT_PHASE = np.array([0.0, 0.5, 0.5, 0.0])
+#: Knee branch of the walking legs (sign of q_kfe - psi): front knees bend backwards, hind knees forwards.
+WALK_KNEE_SIGN = np.array([-1.0, -1.0, 1.0, 1.0])
+
+
+@dataclass(frozen=True)
+class TrotParams:
+    period_s: float = 0.45
+    duty: float = 0.6
+    step_height_m: float = 0.06
+    base_height_m: float = 0.48
+    stance_width_m: float = 0.0      # extra lateral foot offset, outwards of the nominal
+    raibert_gain_s: float = 0.2      # k in the touchdown term [s]
+    heading_gain_1_s: float = 1.0    # yaw rate per rad of heading error [1/s]
+    max_yaw_rate_rad_s: float = 1.0
+
+
+@dataclass(frozen=True)
+class GaitGeometry:
+    """What the gait needs of one design: the leg chain and the foot point in the shank frame."""
+
+    chain: LegChain
+    foot_m: np.ndarray          # (4, 3) foot centre in the shank frames
+    nominal_xy_m: np.ndarray    # (4, 2) foot under its hip in the base frame at q = 0
+
+
+def gait_geometry(chain: LegChain, foot_m: np.ndarray) -> GaitGeometry:
+    lateral = chain.haa_origin_m[:, 1] + chain.hfe_offset_m[:, 1] + chain.kfe_offset_m[:, 1] + foot_m[:, 1]
+    hip_x = chain.haa_origin_m[:, 0] + chain.hfe_offset_m[:, 0]
+    return GaitGeometry(chain, foot_m, np.stack([hip_x, lateral], axis=1))
+
+
+def yaw_of(quat_wxyz: np.ndarray) -> np.ndarray:
+    w, x, y, z = np.moveaxis(np.asarray(quat_wxyz, float), -1, 0)
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def heading_yaw_rate(p: TrotParams, command: np.ndarray, yaw: np.ndarray, yaw_target: np.ndarray) -> np.ndarray:
+    """(B,) yaw rate [rad/s]: command plus the heading hold, clipped."""
+    err = np.arctan2(np.sin(yaw_target - yaw), np.cos(yaw_target - yaw))
+    return np.clip(command[:, 2] + p.heading_gain_1_s * err, -p.max_yaw_rate_rad_s, p.max_yaw_rate_rad_s)
+
+
+def support_shift_m(p: TrotParams, gravity_base: np.ndarray) -> np.ndarray:
+    """(B, 2) shift [m] of every foot in the base frame that puts the support centre under the CoM along gravity.
+
+    ``gravity_base`` (B, 3) is the (filtered) unit gravity direction in the base frame; on a slope whose normal is
+    the base z axis the CoM's gravity line meets the ground ``h tan(slope)`` downhill of the base.
+    """
+    g = np.asarray(gravity_base, float)
+    return p.base_height_m * g[:, :2] / np.maximum(-g[:, 2:3], 0.2)
+
+
+def trot_foot_targets(p: TrotParams, geo: GaitGeometry, t_s: np.ndarray, command: np.ndarray,
+                      yaw_rate: np.ndarray, v_base: np.ndarray, shift_m: np.ndarray | None = None
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Foot targets (B, 4, 3) [m] in the base frame and the stance mask (B, 4).
+
+    ``command`` (B, 3) = (vx, vy, yaw rate) in the base frame; ``yaw_rate`` (B,) the rate to track;
+    ``v_base`` (B, 3) the measured base linear velocity in the base frame [m/s]; ``shift_m`` (B, 2) the support
+    shift of :func:`support_shift_m` (none on flat ground).
+    """
+    B = len(t_s)
+    phase = np.mod(t_s[:, None] / p.period_s + TROT_PHASE[None, :], 1.0)
+    stance = phase < p.duty
+    t_stance = p.duty * p.period_s
+    # hip velocity over the ground: v + w x r (planar), per leg
+    r = geo.nominal_xy_m
+    v_hip = np.stack([command[:, None, 0] - yaw_rate[:, None] * r[None, :, 1],
+                      command[:, None, 1] + yaw_rate[:, None] * r[None, :, 0]], axis=-1)      # (B, 4, 2)
+    half_stride = 0.5 * t_stance * v_hip
+    s_st = phase / p.duty
+    s_sw = np.clip((phase - p.duty) / (1.0 - p.duty), 0.0, 1.0)
+    blend = 0.5 - 0.5 * np.cos(np.pi * s_sw)                                                 # smooth 0 -> 1
+    touchdown = half_stride + p.raibert_gain_s * (v_base[:, None, :2] - command[:, None, :2])
+    offset = np.where(stance[..., None], half_stride * (1.0 - 2.0 * s_st[..., None]),
+                      (1.0 - blend[..., None]) * -half_stride + blend[..., None] * touchdown)
+    lift = np.where(stance, 0.0, p.step_height_m * np.sin(np.pi * s_sw))
+    side = np.sign(r[:, 1])
+    xy = r[None] + offset + np.stack([np.zeros(4), side * p.stance_width_m], axis=-1)[None]
+    if shift_m is not None:
+        xy = xy + shift_m[:, None, :]
+    z = np.broadcast_to(-p.base_height_m + lift, (B, 4))
+    return np.concatenate([xy, z[..., None]], axis=-1), stance
+
+
+def trot_joint_targets(p: TrotParams, geo: GaitGeometry, t_s, command, yaw_rate, v_base, shift_m=None) -> np.ndarray:
+    """(B, 12) joint position targets [rad], legs in LEGS order, (HAA, HFE, KFE) each."""
+    feet, _ = trot_foot_targets(p, geo, t_s, command, yaw_rate, v_base, shift_m)
+    q, _ = inverse(geo.chain, feet, geo.foot_m, WALK_KNEE_SIGN)
+    return q.reshape(len(t_s), 12)
