@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from kneedesign.gaits import LegChain, forward, inverse, longest_kfe_rad, shank_point_m
+from kneedesign.gaits import LegChain, forward, inverse, jacobian, longest_kfe_rad, shank_point_m
 
 
 def _model(build) -> mujoco.MjModel:
@@ -71,3 +71,16 @@ def test_unreachable_targets_are_flagged_and_clipped(robot):
     q, ok = inverse(chain, far, foot, np.array([-1, -1, 1, 1]))
     assert not ok.any()
     assert np.isfinite(q).all()
+
+
+def test_jacobian_equals_central_differences_of_forward(robot):
+    model, chain = robot
+    foot = shank_point_m(model, "foot")
+    q = _random_q(model, 200, seed=2)
+    jac = jacobian(chain, q, foot)
+    h = 1e-6
+    for j in range(3):
+        dq = np.zeros(3)
+        dq[j] = h
+        fd = (forward(chain, q + dq, foot) - forward(chain, q - dq, foot)) / (2 * h)
+        np.testing.assert_allclose(jac[..., j], fd, atol=1e-8)

@@ -27,6 +27,7 @@ def _walk(scene: str, commands: np.ndarray, duration_s: float, start_s: float = 
     nsub = round(CONTROL_S / m.opt.timestep)
     yaw0 = np.zeros(len(commands))
     base_geoms = np.flatnonzero(m.geom_bodyid == 1)
+    mass, kp = float(m.body_subtreemass[1]), float(m.actuator_gainprm[0, 0])
     touched = np.zeros(len(commands), bool)
     for k in range(round(duration_s / CONTROL_S)):
         t = data[0].time
@@ -37,7 +38,9 @@ def _walk(scene: str, commands: np.ndarray, duration_s: float, start_s: float = 
             v_base = np.einsum("bji,bj->bi", rot, np.array([d.qvel[:3] for d in data]))
             yaw = yaw_of(np.array([d.qpos[3:7] for d in data]))
             wz = heading_yaw_rate(p, commands, yaw, yaw0 + (t - start_s) * commands[:, 2])
-            q = trot_joint_targets(p, geo, np.full(len(data), t - start_s), commands, wz, v_base)
+            g_base = np.einsum("bji,j->bi", rot, m.opt.gravity)
+            q = trot_joint_targets(p, geo, np.full(len(data), t - start_s), commands, wz, v_base,
+                                   gravity_base_m_s2=g_base, mass_kg=mass, kp_nm_rad=kp)
             for d, qb in zip(data, q):
                 d.ctrl[:] = qb
         for b, d in enumerate(data):

@@ -132,6 +132,22 @@ def inverse(chain: LegChain, p_m: np.ndarray, point_m: np.ndarray, knee_sign: np
     return np.stack([q_haa, q_hfe, q_k], axis=-1), reach_haa & reach_kfe
 
 
+def jacobian(chain: LegChain, q: np.ndarray, point_m: np.ndarray) -> np.ndarray:
+    """(..., 4, 3, 3) d position / d (q_haa, q_hfe, q_kfe) of ``point_m`` in the base frame [m/rad], analytic."""
+    q = np.asarray(q, dtype=float)
+    point = np.broadcast_to(point_m, q.shape)
+    ex = np.array([1.0, 0.0, 0.0])
+    ey = np.array([0.0, 1.0, 0.0])
+    # vectors from each joint to the point, in the frame before that joint turns, and the joint axes
+    knee = _rot_y(point, q[..., 2])                               # KFE -> point, in the thigh frame
+    hip_arm = chain.kfe_offset_m + knee                           # HFE -> point, before HFE turns
+    leg = chain.hfe_offset_m + _rot_y(hip_arm, q[..., 1])         # HAA -> point, before HAA turns
+    j_haa = _rot_x(np.cross(ex, leg), q[..., 0])
+    j_hfe = _rot_x(_rot_y(np.cross(ey, hip_arm), q[..., 1]), q[..., 0])
+    j_kfe = _rot_x(_rot_y(np.cross(ey, knee), q[..., 1]), q[..., 0])
+    return np.stack([j_haa, j_hfe, j_kfe], axis=-1)
+
+
 def longest_kfe_rad(chain: LegChain, point_m: np.ndarray) -> np.ndarray:
     """(4,) KFE angle [rad] at which the leg is longest (``psi``); knee branches bend either side of it."""
     tx, tz = chain.kfe_offset_m[..., 0], chain.kfe_offset_m[..., 2]

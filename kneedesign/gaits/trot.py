@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kneedesign.gaits.kinematics import LegChain, inverse
+from kneedesign.gaits.kinematics import LegChain, inverse, jacobian
 
 #: Phase offsets of LF, RF, LH, RH: diagonal pairs (LF+RH, RF+LH) half a period apart.
 TROT_PHASE = np.array([0.0, 0.5, 0.5, 0.0])
@@ -104,8 +104,29 @@ def trot_foot_targets(p: TrotParams, geo: GaitGeometry, t_s: np.ndarray, command
     return np.concatenate([xy, z[..., None]], axis=-1), stance
 
 
-def trot_joint_targets(p: TrotParams, geo: GaitGeometry, t_s, command, yaw_rate, v_base, shift_m=None) -> np.ndarray:
-    """(B, 12) joint position targets [rad], legs in LEGS order, (HAA, HFE, KFE) each."""
-    feet, _ = trot_foot_targets(p, geo, t_s, command, yaw_rate, v_base, shift_m)
+def weight_feedforward_rad(geo: GaitGeometry, q: np.ndarray, stance: np.ndarray, gravity_base_m_s2: np.ndarray,
+                           mass_kg: float, kp_nm_rad: float) -> np.ndarray:
+    """(B, 4, 3) target offsets [rad] that make the position servos carry the weight on the stance feet.
+
+    The stance legs share ``m g`` equally; the joint torques that hold it are ``tau = J^T (m g / n)`` (g the gravity
+    vector in the base frame), and for a servo ``kp (q_target - q)`` the same torque at zero tracking error comes
+    from the offset ``tau / kp``. Without it every new stance sags under its load, which walks the robot downhill.
+    """
+    n = np.maximum(stance.sum(axis=1, keepdims=True), 1)
+    force = mass_kg * gravity_base_m_s2[:, None, :] / n[..., None] * stance[..., None]           # (B, 4, 3)
+    tau = np.einsum("blij,bli->blj", jacobian(geo.chain, q, geo.foot_m), force)
+    return tau / kp_nm_rad
+
+
+def trot_joint_targets(p: TrotParams, geo: GaitGeometry, t_s, command, yaw_rate, v_base, shift_m=None,
+                       gravity_base_m_s2=None, mass_kg: float = 0.0, kp_nm_rad: float = 1.0) -> np.ndarray:
+    """(B, 12) joint position targets [rad], legs in LEGS order, (HAA, HFE, KFE) each.
+
+    With ``gravity_base_m_s2`` (B, 3) and the robot's mass and servo gain, the stance legs get the weight
+    feed-forward of :func:`weight_feedforward_rad`.
+    """
+    feet, stance = trot_foot_targets(p, geo, t_s, command, yaw_rate, v_base, shift_m)
     q, _ = inverse(geo.chain, feet, geo.foot_m, WALK_KNEE_SIGN)
+    if gravity_base_m_s2 is not None:
+        q = q + weight_feedforward_rad(geo, q, stance, gravity_base_m_s2, mass_kg, kp_nm_rad)
     return q.reshape(len(t_s), 12)
