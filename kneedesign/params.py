@@ -18,6 +18,7 @@ from typing import Any
 
 from . import MODEL_VERSION
 from .errors import InputFileError, ParameterError
+from .fsutil import read_text_input
 from .paths import cad_dir
 
 #: Radius of the ANYmal C KFE drive housing [m] (anymal_c_lumped.yaml, thigh collision cylinder r 0.05).
@@ -27,6 +28,24 @@ SLS_MIN_WALL_M = 0.8e-3
 #: Smallest bore worth modelling [m]; a thinner one is a meshing artefact, not a tube.
 MIN_BORE_M = 1e-3
 MATERIAL_CHOICES = ("pa12_sls", "pa11_sls", "aluminium_6061_t6", "cfrp_tube", "polyurethane_90a")
+#: Every range bound is compared with this tolerance, relative to the bound (absolute below 1): derived
+#: bounds carry float rounding (flange 0.006 + half width 0.02 gives 0.026000000000000002), and a value
+#: equal to the bound an error message prints must be accepted.
+BOUND_TOL = 1e-9
+#: Physics step of every built MJCF [s]. The build writes no <option timestep>, so this is MuJoCo's
+#: default (a test checks a build against it); sampling rates above 1 / MJCF_TIMESTEP_S are refused.
+MJCF_TIMESTEP_S = 0.002
+PHYSICS_RATE_HZ = 1.0 / MJCF_TIMESTEP_S
+
+
+def _lt(a: float, bound: float) -> bool:
+    """`a` is below `bound` by more than the bound tolerance."""
+    return a < bound - BOUND_TOL * max(1.0, abs(bound))
+
+
+def _gt(a: float, bound: float) -> bool:
+    """`a` is above `bound` by more than the bound tolerance."""
+    return a > bound + BOUND_TOL * max(1.0, abs(bound))
 
 
 def _p(default, unit: str, lo=None, hi=None, doc: str = "", lo_open: bool = False, group: str = "",
@@ -118,6 +137,7 @@ class Design:
 
     def __post_init__(self) -> None:
         validate(self)
+        _normalise(self)
 
     # ------------------------------------------------------------------------------------------
     def as_dict(self) -> dict[str, Any]:
@@ -171,6 +191,17 @@ def range_text(name: str) -> str:
     return _range_text(PARAMS[name])
 
 
+def _normalise(d: Design) -> None:
+    """Numbers as their field's type, -0.0 as 0.0: equal designs hash alike (`--set x=-0`, `Design(x=7)`).
+    Every value a preset or config already gave as such keeps its hash."""
+    for f in param_fields():
+        v = getattr(d, f.name)
+        if f.type in ("float", float):
+            object.__setattr__(d, f.name, float(v) + 0.0)  # -0.0 + 0.0 == +0.0
+        elif f.type in ("int", int):
+            object.__setattr__(d, f.name, int(v))
+
+
 def validate(d: Design) -> None:
     """Check every range and every cross-parameter rule; raise ParameterError on the first problem."""
     for f in param_fields():
@@ -189,7 +220,7 @@ def validate(d: Design) -> None:
         if f.type in ("int", int) and int(v) != v:
             raise ParameterError(f"{f.name}={v!r} is not an integer (valid range {_range_text(f)})")
         lo, hi = m["lo"], m["hi"]
-        if (v <= lo if m["lo_open"] else v < lo) or v > hi:
+        if (not _gt(v, lo) if m["lo_open"] else _lt(v, lo)) or _gt(v, hi):
             extra = ""
             if f.name == "wheel_radius_m":
                 extra = " (must be above the KFE drive radius 0.05 m)"
@@ -208,43 +239,43 @@ def _cross_checks(d: Design) -> None:
     def bad(name: str, msg: str):
         raise ParameterError(f"{name}={getattr(d, name):g} {msg}")
 
-    if d.wheel_tread_edge_radius_m > d.wheel_width_m / 2 + 1e-12:
+    if _gt(d.wheel_tread_edge_radius_m, d.wheel_width_m / 2):
         bad("wheel_tread_edge_radius_m", f"is out of range: valid (0, {d.wheel_width_m / 2:g}] m "
             "(at most half the wheel width; half = fully rounded)")
     rim_inner = d.wheel_radius_m - d.wheel_rim_thickness_m
-    if rim_inner < d.wheel_hub_radius_m + 0.005:
+    if _lt(rim_inner, d.wheel_hub_radius_m + 0.005):
         bad("wheel_rim_thickness_m", f"is out of range: valid [{SLS_MIN_WALL_M:g}, "
             f"{d.wheel_radius_m - d.wheel_hub_radius_m - 0.005:.4g}] m (rim must leave 5 mm above the hub)")
-    if d.wheel_web_thickness_m > d.wheel_width_m:
+    if _gt(d.wheel_web_thickness_m, d.wheel_width_m):
         bad("wheel_web_thickness_m", f"is out of range: valid [{SLS_MIN_WALL_M:g}, {d.wheel_width_m:g}] m "
             "(at most the wheel width)")
-    if d.wheel_grouser_count and d.wheel_radius_m + d.wheel_grouser_height_m > 0.2 + 1e-12:
+    if d.wheel_grouser_count and _gt(d.wheel_radius_m + d.wheel_grouser_height_m, 0.2):
         bad("wheel_grouser_height_m", "is out of range: wheel radius plus grousers must stay <= 0.2 m")
     # the flange must carry the bolt holes with at least the SLS minimum wall outside them
     edge = d.bracket_flange_radius_m - d.bracket_bolt_diameter_m / 2 - SLS_MIN_WALL_M
-    if d.bracket_bolt_circle_radius_m > edge + 1e-12:
+    if _gt(d.bracket_bolt_circle_radius_m, edge):
         bad("bracket_bolt_circle_radius_m", f"cuts the flange edge: valid [0.005, {edge:.4g}] m "
             f"(flange radius {d.bracket_flange_radius_m:g} m minus bolt radius minus 0.8 mm wall)")
     inner = d.bracket_bolt_diameter_m / 2 + SLS_MIN_WALL_M + 0.004  # keep the centre bore wall
-    if d.bracket_bolt_circle_radius_m < inner:
+    if _lt(d.bracket_bolt_circle_radius_m, inner):
         bad("bracket_bolt_circle_radius_m", f"is out of range: valid [{inner:.4g}, {edge:.4g}] m")
     pitch = 2 * d.bracket_bolt_circle_radius_m * math.sin(math.pi / d.bracket_bolt_count)
-    if pitch < d.bracket_bolt_diameter_m + SLS_MIN_WALL_M:
+    if _lt(pitch, d.bracket_bolt_diameter_m + SLS_MIN_WALL_M):
         bad("bracket_bolt_count", f"holes overlap on the bolt circle: valid [3, "
             f"{int(math.pi / math.asin(min(1, (d.bracket_bolt_diameter_m + SLS_MIN_WALL_M) / (2 * d.bracket_bolt_circle_radius_m))))}]")
-    if 0.0 < d.shin_inner_diameter_m < MIN_BORE_M:
+    if 0.0 < d.shin_inner_diameter_m and _lt(d.shin_inner_diameter_m, MIN_BORE_M):
         bad("shin_inner_diameter_m", f"is out of range: valid 0 (solid) or [{MIN_BORE_M:g}, "
             f"{d.shin_outer_diameter_m - 2 * SLS_MIN_WALL_M:.4g}] m")
-    if d.shin_inner_diameter_m > d.shin_outer_diameter_m - 2 * SLS_MIN_WALL_M + 1e-12:
+    if _gt(d.shin_inner_diameter_m, d.shin_outer_diameter_m - 2 * SLS_MIN_WALL_M):
         bad("shin_inner_diameter_m", f"is out of range: valid [0, {d.shin_outer_diameter_m - 2 * SLS_MIN_WALL_M:.4g}] m "
             "(tube wall at least 0.8 mm)")
-    if d.bracket_clamp_offset_m + d.bracket_clamp_length_m > d.shin_length_m - d.foot_radius_m - 0.0225:
+    if _gt(d.bracket_clamp_offset_m, d.shin_length_m - d.foot_radius_m - 0.0225 - d.bracket_clamp_length_m):
         bad("bracket_clamp_offset_m", f"is out of range: clamp must end above the foot, valid "
             f"[0.05, {d.shin_length_m - d.foot_radius_m - 0.0225 - d.bracket_clamp_length_m:.4g}] m")
-    if d.wheel_lateral_offset_m - d.wheel_width_m / 2 < d.bracket_flange_thickness_m:
+    if _lt(d.wheel_lateral_offset_m, d.bracket_flange_thickness_m + d.wheel_width_m / 2):
         bad("wheel_lateral_offset_m", f"is out of range: the wheel must sit outboard of the flange, valid "
             f"[{d.bracket_flange_thickness_m + d.wheel_width_m / 2:.4g}, 0.2] m")
-    if d.wheel_radius_m - d.wheel_radial_offset_m <= KFE_DRIVE_RADIUS_M:
+    if not _gt(d.wheel_radius_m - d.wheel_radial_offset_m, KFE_DRIVE_RADIUS_M):
         bad("wheel_radial_offset_m", f"is out of range: the wheel must still cover the KFE drive, valid "
             f"[0, {d.wheel_radius_m - KFE_DRIVE_RADIUS_M:.4g}) m")
 
@@ -289,21 +320,19 @@ def preset_names() -> list[str]:
 
 
 def _read_toml(path: Path) -> dict:
+    text = read_text_input(path, "TOML file")
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise InputFileError(f"{path}: file not found") from None
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputFileError(f"{path}: {e}") from None
 
 
 def _key_line(path: Path, key: str) -> str:
     try:
-        for i, line in enumerate(Path(path).read_text().splitlines(), 1):
+        for i, line in enumerate(Path(path).read_text(encoding="utf-8-sig").splitlines(), 1):
             if line.split("=")[0].strip() == key:
                 return f"{path}:{i}: "
-    except OSError:
+    except (OSError, UnicodeDecodeError):
         pass
     return f"{path}: "
 

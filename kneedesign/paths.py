@@ -33,5 +33,6 @@ def robot_description_dir() -> Path:
 
 
 def cache_dir() -> Path:
-    """Cache root: `$KNEEDESIGN_CACHE`, default `~/.cache/kneedesign`."""
-    return Path(os.environ.get("KNEEDESIGN_CACHE", Path.home() / ".cache" / "kneedesign"))
+    """Cache root: `$KNEEDESIGN_CACHE`, default `~/.cache/kneedesign` (also when it is set but empty:
+    `Path("")` would be the working folder)."""
+    return Path(os.environ.get("KNEEDESIGN_CACHE") or Path.home() / ".cache" / "kneedesign")

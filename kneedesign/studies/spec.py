@@ -51,6 +51,8 @@ from pathlib import Path
 from typing import Any
 
 from kneedesign.errors import InputFileError, ParameterError
+from kneedesign.fsutil import read_text_input
+from kneedesign.params import PHYSICS_RATE_HZ
 
 POSTURES = ("stand", "crawl", "crouch")
 LEGS = ("LF", "RF", "LH", "RH")
@@ -61,7 +63,7 @@ STUDY_KEYS: dict[str, tuple] = {
     "name": (str, None, None, None, False, "study name (default: the file name)"),
     "description": (str, "", None, None, False, "free text"),
     "duration_s": (float, 4.0, 0.0, 600.0, True, "simulated time per case [s]"),
-    "sample_hz": (float, 50.0, 0.0, 10_000.0, True, "margin sampling rate [Hz]"),
+    "sample_hz": (float, 50.0, 0.0, PHYSICS_RATE_HZ, True, "margin sampling rate [Hz], at most the physics rate"),
     "settle_s": (float, 0.3, 0.0, 600.0, False, "samples before this time are not scored [s]"),
     "seed": (int, 0, 0, 2**63 - 1, False, "study seed"),
     "batch_size": (int, 8, 1, 10_000, False, "cases per rollout batch"),
@@ -281,13 +283,7 @@ def _parse_group(ctx, raw: dict, index: int | None) -> DesignGroup:
 def load_study(path: Path | str) -> StudySpec:
     """Read and validate a study TOML file (see the module docstring); raises InputFileError."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise InputFileError(f"{path}: study file not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputFileError(f"{path}: cannot read ({e})") from None
-    return parse_study(text, path)
+    return parse_study(read_text_input(path, "study file"), path)
 
 
 def parse_study(text: str, path: Path | str = Path("<study>")) -> StudySpec:
