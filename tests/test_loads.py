@@ -19,7 +19,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _random_log(n=40, seed=0, forces=True) -> LoadLog:
     rng = np.random.default_rng(seed)
-    return LoadLog(np.arange(n) * 0.01 + 1.0, rng.uniform(-1, 1, (n, 4, 3)), rng.normal(0, 20, (n, 4, 3)),
+    return LoadLog(np.arange(n) * 0.01 + 1.0, rng.uniform(-0.7, 0.7, (n, 4, 3)),  # inside every joint range
+                   rng.normal(0, 20, (n, 4, 3)),
                    rng.normal(0, 100, (n, 4, 3)) if forces else None, rng.normal(0, 100, (n, 4, 3)) if forces else None)
 
 
@@ -100,7 +101,7 @@ def _write_ros1_bag(path: Path, times_s, pos, eff, topic="/joint_states"):
 def test_ros2_bag_is_read(tmp_path, storage):
     rng = np.random.default_rng(1)
     t = 100.0 + 0.02 * np.arange(6)
-    pos, eff = rng.uniform(-1, 1, (6, 12)), rng.normal(0, 30, (6, 12))
+    pos, eff = rng.uniform(-0.7, 0.7, (6, 12)), rng.normal(0, 30, (6, 12))
     bag = tmp_path / "bag"
     _write_ros2_bag(bag, storage, t, pos, eff)
     for path in (bag, next(bag.glob("*.db3" if storage == "sqlite3" else "*.mcap"))):
@@ -115,7 +116,7 @@ def test_ros2_bag_is_read(tmp_path, storage):
 def test_ros1_bag_is_read(tmp_path):
     rng = np.random.default_rng(2)
     t = 1.7e9 + 0.0025 * np.arange(5)  # epoch stamps, 400 Hz
-    pos, eff = rng.uniform(-1, 1, (5, 12)), rng.normal(0, 30, (5, 12))
+    pos, eff = rng.uniform(-0.7, 0.7, (5, 12)), rng.normal(0, 30, (5, 12))
     bag = tmp_path / "walk.bag"
     _write_ros1_bag(bag, t, pos, eff)
     log = read_log(bag)

@@ -32,6 +32,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from ..errors import InputFileError, ParameterError
+from ..fsutil import read_text_input
 from ..paths import cache_dir, cad_dir
 from . import fea
 from .logs import LEGS, LoadLog, read_log
@@ -53,6 +54,8 @@ SHIN_PIECE_DIAMETERS = 3.0
 #: stress pictures written for the worst cases
 N_PICTURES = 3
 ORIENTATIONS = ("z", "xy")
+#: loadcheck.json's "recorded" entry when the log carries no load at all (so it gives no recorded case)
+NO_LOAD = "no load in log"
 
 
 # ----------------------------------------------------------------------------------------- corner cases
@@ -78,9 +81,7 @@ def load_corner_cases(path: Path | None = None) -> tuple[CornerCase, ...]:
     """Parse the corner-case file; one-line InputFileError on bad content."""
     path = Path(path) if path is not None else corner_cases_path()
     try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputFileError(f"{path}: file not found") from None
+        raw = tomllib.loads(read_text_input(path, "corner-case file"))
     except tomllib.TOMLDecodeError as err:
         raise InputFileError(f"{path}: {err}") from None
     cases = []
@@ -433,13 +434,16 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         out_dir: output folder.
         required_sf: required static and fatigue safety factor.
         orientation: SLS build orientation of the load path, "z" (weaker, default) or "xy".
-        time_budget_s: wall-time budget of the bracket's mesh refinement [s]; the shin gets 40 % of it.
+        time_budget_s: wall-time budget of the bracket's mesh refinement [s], > 0; the shin gets 40 % of it.
 
     Returns:
-        LoadCheckResult (report = the loadcheck.json content).
+        LoadCheckResult (report = the loadcheck.json content). A log without any load adds
+        ``"recorded": "no load in log"`` (it gives no recorded case).
     """
     if not (isinstance(required_sf, (int, float)) and math.isfinite(required_sf) and required_sf > 0):
         raise ParameterError(f"required_sf={required_sf!r} is not valid: a number > 0")
+    if not (isinstance(time_budget_s, (int, float)) and math.isfinite(time_budget_s) and time_budget_s > 0):
+        raise ParameterError(f"--time-budget={time_budget_s!r} s is not valid: a number > 0")
     if orientation not in ORIENTATIONS:
         raise ParameterError(f"build orientation {orientation!r} is not valid: one of {', '.join(ORIENTATIONS)}")
     say = progress or (lambda s: None)
@@ -452,7 +456,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
     pl = part_loads(log, setup.kinematics)
     variants = {c.name: corner_variants(c, setup) for c in corners}
     recorded = recorded_cases(pl)
-    text = corner_file.read_text()
+    text = read_text_input(corner_file, "corner-case file")
     br_conv = [v.bracket for vs in variants.values() for v in vs if v.bracket]
     sh_conv = [v.shin for vs in variants.values() for v in vs if v.shin]
     jobs = {"bracket": (br_conv, time_budget_s)}
@@ -493,6 +497,8 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         "mesh": {"elements": int(sum(m.elements for m in models.values())),
                  "converged": bool(all(m.converged for m in models.values()))},
     }
+    if not recorded:
+        report["recorded"] = NO_LOAD
     out = Path(out_dir)
     from ..fsutil import write_bytes, write_text
 
@@ -592,6 +598,8 @@ def print_table(report: dict, details: dict | None = None, console=None) -> None
         parts = ", ".join(f"{k} {v['elements']} ({'converged' if v['converged'] else 'NOT converged'}"
                           f"{', cached' if v['from_cache'] else ''})" for k, v in details["models"].items())
         extra = f" [{parts}; loads from {details['load_source']}, {details['samples']} samples, {details['seconds']:.1f} s]"
+    if report.get("recorded") == NO_LOAD:
+        console.print(f"recorded cases: none, {NO_LOAD}")
     mins = report["min_safety_factor"]
     console.print(f"min safety factor {'-' if mins is None else f'{mins:.2f}'}; mesh {m['elements']} elements, "
                   f"{'converged' if m['converged'] else 'NOT converged'}{extra}; "

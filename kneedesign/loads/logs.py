@@ -5,14 +5,19 @@ Column convention (CSV and NPZ keys): ``time_s``; for each leg L in LF, RF, LH, 
 ``{L}_knee_force_{x,y,z}_N`` and ``{L}_foot_force_{x,y,z}_N`` (all twelve of a kind or none), and the
 optional base orientation ``base_quat_{w,x,y,z}`` (world <- base, used to turn world-frame contact forces
 into the legs; without it the base is taken as level). Extra columns are ignored. Arrays are ordered
-(T, leg, joint) with legs LF, RF, LH, RH and joints HAA, HFE, KFE.
+(T, leg, joint) with legs LF, RF, LH, RH and joints HAA, HFE, KFE. CSV files are UTF-8, with or without
+a byte-order mark. Joint angles beyond `JOINT_ANGLE_LIMIT_RAD` are refused (degrees in a `_rad` column).
 """
 
 from __future__ import annotations
 
 import csv
+import io
+import math
 import os
 import tempfile
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
@@ -20,6 +25,7 @@ from typing import Mapping
 import numpy as np
 
 from ..errors import InputFileError, ParameterError
+from ..fsutil import read_text_input
 
 LEGS: tuple[str, ...] = ("LF", "RF", "LH", "RH")
 JOINTS: tuple[str, ...] = ("HAA", "HFE", "KFE")
@@ -34,6 +40,12 @@ KNEE_COLUMNS = tuple(f"{leg}_knee_force_{a}_N" for leg in LEGS for a in AXES)
 FOOT_COLUMNS = tuple(f"{leg}_foot_force_{a}_N" for leg in LEGS for a in AXES)
 BASE_COLUMNS = ("base_quat_w", "base_quat_x", "base_quat_y", "base_quat_z")
 REQUIRED_COLUMNS = ("time_s",) + POS_COLUMNS + TAU_COLUMNS
+#: |angle| a joint can reach [rad]. HAA: ANYmal C's stops (anymal.urdf <limit>: LF/LH [-0.72, 0.49],
+#: RF/RH [-0.49, 0.72]), taken as +-0.72 on every leg. HFE and KFE: the URDF's +-3 pi is no stop, but a
+#: leg does not turn more than a full turn (cables). A larger `_rad` value is most likely in degrees.
+JOINT_ANGLE_LIMIT_RAD = {"HAA": 0.72, "HFE": 2 * math.pi, "KFE": 2 * math.pi}
+#: slack on those limits: a simulated joint pressed against its stop reads slightly beyond it
+JOINT_LIMIT_SLACK_RAD = 0.02
 
 
 def _as_leg_array(value, n: int, what: str) -> np.ndarray:
@@ -192,6 +204,22 @@ def _check_quat(path: Path, q: np.ndarray | None, where) -> None:
                              f"{float(np.linalg.norm(q[i])):.6g})")
 
 
+def _check_angles(path: Path, pos: np.ndarray, where, label) -> None:
+    """Refuse joint angles (T, 4, 3) beyond `JOINT_ANGLE_LIMIT_RAD`, naming the column (`label(joint)`)."""
+    limit = np.array([JOINT_ANGLE_LIMIT_RAD[j] for j in JOINTS]) + JOINT_LIMIT_SLACK_RAD
+    over = np.abs(pos) > limit
+    if not over.any():
+        return
+    flat = over.reshape(len(pos), 12)
+    k = int(np.flatnonzero(flat.any(axis=0))[0])  # first offending column
+    i = int(np.argmax(np.abs(pos.reshape(len(pos), 12)[:, k])))
+    lim = limit[k % 3] - JOINT_LIMIT_SLACK_RAD
+    raise InputFileError(
+        f"{path}: {label(JOINT_NAMES[k])}: {float(pos.reshape(len(pos), 12)[i, k]):.6g} at {where(i)} is beyond "
+        f"the joint's range, valid [-{lim:.4g}, {lim:.4g}] rad ({int(flat[:, k].sum())} of {len(pos)} samples; "
+        "degrees in a _rad column?)")
+
+
 def _build(path: Path, cols: Mapping[str, np.ndarray], knee: bool, foot: bool, base: bool) -> LoadLog:
     n = cols["time_s"].size
     stack = lambda names: np.stack([cols[c] for c in names], axis=-1).reshape(n, 4, 3)  # noqa: E731
@@ -210,16 +238,13 @@ def read_csv(path: str | os.PathLike) -> LoadLog:
     """Read a CSV joint-load log (header row, comma separated, see module doc).
 
     Raises:
-        InputFileError: missing column, non-numeric or non-finite value (file line and column),
-            ragged row, no samples, or time not strictly increasing (file line).
+        InputFileError: unreadable or not UTF-8 text, missing column, non-numeric or non-finite value (file
+            line and column), ragged row, no samples, time not strictly increasing (file line), or a
+            joint angle beyond its range (column).
     """
     path = Path(path)
+    reader = csv.reader(io.StringIO(read_text_input(path, "CSV load log"), newline=""))
     try:
-        f = open(path, newline="")
-    except OSError as err:
-        raise InputFileError(f"{path}: cannot open ({err.strerror})") from None
-    with f:
-        reader = csv.reader(f)
         header = next(reader, None)
         if header is None:
             raise InputFileError(f"{path}: empty file (expected a header row with 'time_s', ...)")
@@ -249,6 +274,8 @@ def read_csv(path: str | os.PathLike) -> LoadLog:
                 )
             rows.append([row[i] for i in index])
             lines.append(reader.line_num)
+    except csv.Error as err:
+        raise InputFileError(f"{path}: line {reader.line_num + 1}: not CSV text ({err})") from None
     if not rows:
         raise InputFileError(f"{path}: no data rows after the header")
     try:
@@ -270,6 +297,8 @@ def read_csv(path: str | os.PathLike) -> LoadLog:
     _check_time(path, data[:, 0], lambda i: f"line {lines[i]}")
     _check_quat(path, np.column_stack([data[:, wanted.index(c)] for c in BASE_COLUMNS]) if base else None,
                 lambda i: f"line {lines[i]}")
+    _check_angles(path, data[:, 1:13].reshape(-1, 4, 3), lambda i: f"line {lines[i]}",
+                  lambda joint: f"column '{joint}_pos_rad'")
     return _build(path, {c: data[:, k] for k, c in enumerate(wanted)}, knee, foot, base)
 
 
@@ -288,7 +317,7 @@ def read_npz(path: str | os.PathLike) -> LoadLog:
     try:
         with np.load(path, allow_pickle=False) as z:
             raw = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as err:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as err:
         raise InputFileError(f"{path}: not a readable .npz file ({err})") from None
     if "time_s" not in raw:
         raise _missing(path, ["time_s"], "key")
@@ -321,6 +350,7 @@ def read_npz(path: str | os.PathLike) -> LoadLog:
                 arrays[k] = a
         _check_time(path, t, lambda i: f"sample {i}")
         _check_quat(path, arrays.get("base_quat_wxyz"), lambda i: f"sample {i}")
+        _check_angles(path, arrays["pos_rad"], lambda i: f"sample {i}", lambda joint: f"key 'pos_rad' ({joint})")
         return LoadLog(t, source=str(path), **arrays)
     missing = [c for c in REQUIRED_COLUMNS if c not in raw]
     if missing:
@@ -337,6 +367,8 @@ def read_npz(path: str | os.PathLike) -> LoadLog:
         cols[c] = a
     _check_time(path, t, lambda i: f"sample {i}")
     _check_quat(path, np.column_stack([cols[c] for c in BASE_COLUMNS]) if base else None, lambda i: f"sample {i}")
+    _check_angles(path, np.stack([cols[c] for c in POS_COLUMNS], axis=-1).reshape(-1, 4, 3),
+                  lambda i: f"sample {i}", lambda joint: f"key '{joint}_pos_rad'")
     return _build(path, cols, knee, foot, base)
 
 
@@ -401,6 +433,8 @@ def read_bag(path: str | os.PathLike, topic: str = "/joint_states") -> LoadLog:
             raise InputFileError(f"{path}: topic {topic!r}, message {int(bad[0][0])}: non-finite {name}")
     _check_time(path, t, lambda i: f"topic {topic!r}, message {i}")
     n = t.size
+    _check_angles(path, pos_a.reshape(n, 4, 3), lambda i: f"message {i}",
+                  lambda joint: f"topic {topic!r}, joint {joint!r} position")
     return LoadLog(t, pos_a.reshape(n, 4, 3), tau_a.reshape(n, 4, 3), source=str(path))
 
 
