@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from . import __version__
-from .errors import KneedesignError
+from .errors import KneedesignError, ParameterError
 from .params import PARAMS, add_design_options, defaults, design_from_args, preset_names, range_text
 
 #: Stage modules that add their own subcommands through `register(subparsers)`, by command name.
@@ -107,11 +107,18 @@ def params_markdown() -> str:
 
 
 def cmd_build(args) -> int:
-    from .build import build_design
+    from .build import build_design, default_out_dir
+    from .fsutil import check_out_path
 
     d = design_from_args(args)
-    if args.loads is not None and not args.loads.is_file():
-        raise KneedesignError(f"--loads {args.loads}: file not found")
+    check_out_path(args.out if args.out is not None else default_out_dir(d), "--out")
+    log = None
+    if args.loads is not None:  # read (and so validate) the log before anything is built
+        from .loads.logs import read_log
+
+        if not d.knee:
+            raise ParameterError(f"--loads {args.loads}: knee=false, the stock ANYmal C has no knee parts to check")
+        log = read_log(args.loads)
     t0 = time.perf_counter()
     res = build_design(d, args.out, progress=not args.quiet, render=not args.no_render,
                        use_cache=not args.no_cache)
@@ -120,7 +127,7 @@ def cmd_build(args) -> int:
     if args.strict and args.loads is not None:
         from .loads.check import run_loadcheck
 
-        lc = run_loadcheck(d, args.loads, res.out_dir, 2.0)
+        lc = run_loadcheck(d, args.loads, res.out_dir, 2.0, log=log)
         if not lc["pass"]:
             failed = failed + [{"name": "loadcheck", "detail": f"min safety factor {lc['min_safety_factor']:.2f}"}]
     if not args.quiet:

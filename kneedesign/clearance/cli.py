@@ -41,6 +41,10 @@ def cmd_rom(args) -> int:
     if args.plot is not None and args.plot.suffix.lower() != ".png":
         raise ParameterError(f"--plot {args.plot}: the file name must end in .png")
     design = design_from_args(args)
+    if args.plot is not None:
+        from kneedesign.fsutil import check_out_path
+
+        check_out_path(args.plot, "--plot", kind="file")
     an = analyse(design)
     rep = report_of(an)
     n = int(round(360.0 / args.step_deg))

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import ParameterError
-from ..fsutil import replace_dir, temp_dir_beside, write_text
+from ..fsutil import check_out_path, replace_dir, temp_dir_beside, write_text
 from ..params import Design
 
 TARGETS = ("legged_gym", "isaaclab", "mjcf", "stl")
@@ -50,8 +50,10 @@ def check_robot_name(name: str) -> str:
 
 
 def check_out_dir(out: Path, force: bool) -> None:
-    """Refuse a DIR that is a file, a non-empty folder (without force) or a folder never to replace."""
+    """Refuse a DIR that is a file, a non-empty folder (without force) or a folder never to replace, and
+    any DIR that cannot be written (`fsutil.check_out_path`)."""
     out = Path(out)
+    check_out_path(out, "--out")
     if out.exists() and not out.is_dir():
         raise ParameterError(f"--out {out}: exists and is not a folder")
     if not out.is_dir() or not any(out.iterdir()):

@@ -42,7 +42,8 @@ def register(subparsers) -> None:
     rec.add_argument("--scenario", choices=("stand", "crawl", "slope", "drop"), required=True)
     rec.add_argument("--out", type=Path, required=True, metavar="FILE.csv", help="CSV to write")
     rec.add_argument("--duration", type=float, default=2.0, metavar="S", help="simulated time [s], valid (0, 600]")
-    rec.add_argument("--rate", type=float, default=200.0, metavar="HZ", help="sample rate [Hz], valid (0, 2000]")
+    rec.add_argument("--rate", type=float, default=200.0, metavar="HZ",
+                     help="sample rate [Hz], valid (0, 500] (at most the physics rate)")
     rec.add_argument("--drop-height", type=float, default=0.1, metavar="M",
                      help="drop: release height above the resting crawl height [m], valid [0, 1] (default 0.1)")
     rec.add_argument("--slope", type=float, default=30.0, metavar="DEG",
@@ -53,11 +54,12 @@ def register(subparsers) -> None:
 
 def cmd_loadcheck(args: argparse.Namespace) -> int:
     from ..build import default_out_dir
+    from ..fsutil import check_out_path
     from ..params import design_from_args
     from .check import check_design, print_table
 
     d = design_from_args(args)
-    out = args.out if args.out is not None else default_out_dir(d)
+    out = check_out_path(args.out if args.out is not None else default_out_dir(d), "--out")
     progress = None
     if not args.quiet:
         def progress(s: str) -> None:
@@ -74,17 +76,21 @@ def cmd_loadcheck(args: argparse.Namespace) -> int:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
+    from ..fsutil import check_out_path
     from ..params import design_from_args
     from .logs import write_csv
-    from .record import record_scenario
+    from .record import check_options, record_scenario
 
+    check_options(args.scenario, args.duration, args.rate, args.drop_height, args.slope)
+    check_out_path(args.out, "--out", kind="file")
     d = design_from_args(args)
     if args.build_dir is not None:
         scene = Path(args.build_dir) / "mjcf" / "scene.xml"
     else:
-        from ..build import build_design
+        from ..build import build_design, default_out_dir
 
-        scene = build_design(d, progress=False, render=False).out_dir / "mjcf" / "scene.xml"
+        scene = build_design(d, check_out_path(default_out_dir(d), "build folder"), progress=False,
+                             render=False).out_dir / "mjcf" / "scene.xml"
     if not scene.is_file():
         from ..errors import InputFileError
 

@@ -21,9 +21,27 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ParameterError
+from ..params import PHYSICS_RATE_HZ
 from .logs import JOINT_NAMES, LEGS, LoadLog
 
 SCENARIOS = ("stand", "crawl", "slope", "drop")
+
+
+def check_options(scenario: str, duration_s: float, rate_hz: float, drop_height_m: float, slope_deg: float,
+                  physics_rate_hz: float = PHYSICS_RATE_HZ) -> None:
+    """Validate a scenario's options (the CLI calls this before building); ParameterError names the flag.
+
+    The sample rate may not exceed the physics rate: a sample is a whole number of steps."""
+    if scenario not in SCENARIOS:
+        raise ParameterError(f"scenario={scenario!r} is not valid: one of {', '.join(SCENARIOS)}")
+    checks = (("--duration", duration_s, "s", 0 < duration_s <= 600, "(0, 600]"),
+              ("--rate", rate_hz, "Hz", 0 < rate_hz <= physics_rate_hz * (1 + 1e-9),
+               f"(0, {physics_rate_hz:g}] (the physics rate)"),
+              ("--drop-height", drop_height_m, "m", 0 <= drop_height_m <= 1.0, "[0, 1]"),
+              ("--slope", slope_deg, "deg", 0 <= slope_deg < 90, "[0, 90)"))
+    for flag, value, unit, ok, valid in checks:
+        if not (ok and math.isfinite(value)):
+            raise ParameterError(f"{flag}={value!r} {unit} is out of range: valid {valid}")
 
 
 def record_scenario(scene_xml: Path, scenario: str, duration_s: float = 2.0, rate_hz: float = 200.0,
@@ -31,23 +49,16 @@ def record_scenario(scene_xml: Path, scenario: str, duration_s: float = 2.0, rat
     """Simulate one scenario and return its log (time starts at 0 s).
 
     Raises:
-        ParameterError: unknown scenario or out-of-range option.
+        ParameterError: unknown scenario or out-of-range option (`check_options`), also against the
+            model's own physics rate.
     """
     import mujoco
 
     from ..sim.contacts import classify_geoms, contact_forces_world
 
-    if scenario not in SCENARIOS:
-        raise ParameterError(f"scenario={scenario!r} is not valid: one of {', '.join(SCENARIOS)}")
-    if not 0 < duration_s <= 600:
-        raise ParameterError(f"duration={duration_s!r} s is out of range: valid (0, 600]")
-    if not 0 < rate_hz <= 2000:
-        raise ParameterError(f"rate={rate_hz!r} Hz is out of range: valid (0, 2000]")
-    if not 0 <= drop_height_m <= 1.0:
-        raise ParameterError(f"drop height={drop_height_m!r} m is out of range: valid [0, 1]")
-    if not 0 <= slope_deg < 90:
-        raise ParameterError(f"slope={slope_deg!r} deg is out of range: valid [0, 90)")
+    check_options(scenario, duration_s, rate_hz, drop_height_m, slope_deg)
     m = mujoco.MjModel.from_xml_path(str(scene_xml))
+    check_options(scenario, duration_s, rate_hz, drop_height_m, slope_deg, 1.0 / m.opt.timestep)
     d = mujoco.MjData(m)
     key = m.key("stand" if scenario == "stand" else "crawl")
     mujoco.mj_resetDataKeyframe(m, d, key.id)

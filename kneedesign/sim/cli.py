@@ -14,9 +14,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before any `import mujoco`, for --r
 import json  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
+from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from kneedesign.errors import ParameterError  # noqa: E402
+from kneedesign.fsutil import check_out_path  # noqa: E402
 
 POSTURE_CHOICES = ("stand", "crawl", "crouch")
 
@@ -57,60 +59,81 @@ def _scenario_options(p) -> None:
     g.add_argument("--posture", choices=POSTURE_CHOICES, default="crawl", help="held posture (default crawl)")
     g.add_argument("--heading", type=float, default=0.0, metavar="DEG", help="robot yaw from uphill [deg] (default 0)")
     g.add_argument("--friction", type=float, default=0.8, metavar="MU", help="friction coefficient, valid (0, 10] (default 0.8)")
-    g.add_argument("--mass-delta", type=float, default=0.0, metavar="KG", help="added base mass [kg] (default 0)")
+    g.add_argument("--mass-delta", type=float, default=0.0, metavar="KG",
+                   help="added base mass [kg], valid (-20, 100) (default 0)")
     g.add_argument("--kp", type=float, metavar="NM_PER_RAD", help="posture-hold gain (default: the MJCF's actuator gain)")
-    g.add_argument("--sample-hz", type=float, default=100.0, metavar="HZ", help="margin sampling rate (default 100)")
+    g.add_argument("--sample-hz", type=float, default=100.0, metavar="HZ",
+                   help="margin sampling rate [Hz], valid (0, 500], at most the physics rate (default 100)")
     g.add_argument("--build-dir", type=Path, metavar="DIR", help="use this existing build instead of building")
     g.add_argument("--json", action="store_true", help="print the metrics as JSON")
 
 
-def _in_range(name: str, value: float, lo: float, hi: float, lo_open: bool = False) -> float:
-    ok = (lo < value if lo_open else lo <= value) and value <= hi and math.isfinite(value)
+def _in_range(name: str, value: float, lo: float, hi: float, lo_open: bool = False, hi_open: bool = False) -> float:
+    ok = (lo < value if lo_open else lo <= value) and (value < hi if hi_open else value <= hi) and math.isfinite(value)
     if not ok:
-        raise ParameterError(f"{name}={value:g} is out of range: valid {'(' if lo_open else '['}{lo:g}, {hi:g}]")
+        raise ParameterError(f"{name}={value:g} is out of range: valid {'(' if lo_open else '['}{lo:g}, "
+                             f"{hi:g}{')' if hi_open else ']'}")
     return value
 
 
-def _prepare(args):
-    """Build (or reuse) the design; return (scene path, postures, label)."""
+def _target(args):
+    """(design or None with --build-dir, label) of the build the command runs; nothing is built yet."""
+    if args.build_dir is not None:
+        return None, Path(args.build_dir).name
+    from kneedesign.params import design_from_args
+
+    design = design_from_args(args)
+    return design, f"{design.preset}-{design.hash[:8]}"
+
+
+def _prepare(args, design):
+    """Build (or reuse) the design; return (scene path, postures)."""
     from kneedesign.errors import InputFileError
     from kneedesign.sim.engine import load_model
     from kneedesign.sim.postures import load_postures
 
-    if args.build_dir is not None:
+    if design is None:
         out = Path(args.build_dir)
-        label = out.name
     else:
-        from kneedesign.build import build_design
-        from kneedesign.params import design_from_args
+        from kneedesign.build import build_design, default_out_dir
+        from kneedesign.fsutil import check_out_path
 
-        design = design_from_args(args)
-        out = build_design(design, progress=False, render=False).out_dir
-        label = f"{design.preset}-{design.hash[:8]}"
+        out = build_design(design, check_out_path(default_out_dir(design), "build folder"), progress=False,
+                           render=False).out_dir
     scene = out / "mjcf" / "scene.xml"
     if not scene.is_file():
         raise InputFileError(f"{scene}: not found (not a kneedesign build folder?)")
     postures = load_postures(out, load_model(scene))
     if args.posture not in postures:
         raise ParameterError(f"--posture {args.posture}: this build has only {', '.join(sorted(postures))}")
-    return scene, postures, label
+    return scene, postures
 
 
-def _case(args, postures, slope_rad: float):
+def _case(args, slope_rad: float):
+    """The scenario's Case without its posture (set once the build is there); validates every option,
+    so it runs before anything is built."""
+    from kneedesign.params import PHYSICS_RATE_HZ
     from kneedesign.sim.engine import Case
 
     _in_range("--friction", args.friction, 0.0, 10.0, lo_open=True)
-    _in_range("--sample-hz", args.sample_hz, 0.0, 10_000.0, lo_open=True)
+    _in_range("--mass-delta", args.mass_delta, -20.0, 100.0, lo_open=True, hi_open=True)
+    if not math.isfinite(args.heading):
+        raise ParameterError(f"--heading={args.heading:g} is not valid: a finite angle [deg]")
+    _in_range("--sample-hz", args.sample_hz, 0.0, PHYSICS_RATE_HZ, lo_open=True)
     if args.kp is not None:
         _in_range("--kp", args.kp, 0.0, 1e5, lo_open=True)
     return Case(name=f"{args.posture}", slope_rad=slope_rad, heading_rad=math.radians(args.heading),
-                friction=args.friction, base_mass_delta_kg=args.mass_delta, posture=postures[args.posture],
-                hold_kp_nm_rad=args.kp)
+                friction=args.friction, base_mass_delta_kg=args.mass_delta, posture=None, hold_kp_nm_rad=args.kp)
+
+
+def _json_ready(metrics: dict) -> dict:
+    """NaN and infinities as null: `json.dumps` would write NaN, which is not JSON."""
+    return {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in metrics.items()}
 
 
 def _print_metrics(metrics: dict, as_json: bool) -> None:
     if as_json:
-        print(json.dumps(metrics, indent=1))
+        print(json.dumps(_json_ready(metrics), indent=1, allow_nan=False))
         return
     width = max(len(k) for k in metrics)
     for k, v in metrics.items():
@@ -123,7 +146,7 @@ def _write_outputs(out: Path, result, label: str) -> None:
 
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / ".metrics.json.tmp"
-    tmp.write_text(json.dumps({"build": label, **result.metrics()}, indent=1) + "\n")
+    tmp.write_text(json.dumps(_json_ready({"build": label, **result.metrics()}), indent=1, allow_nan=False) + "\n")
     os.replace(tmp, out / "metrics.json")
     contact_map_figure(result, out / "contact_map.png")
 
@@ -133,16 +156,20 @@ def cmd_simulate(args) -> int:
 
     slope = math.radians(_in_range("--slope", args.slope, 0.0, 89.0))
     _in_range("--duration", args.duration, 0.0, 600.0, lo_open=True)
-    scene, postures, label = _prepare(args)
-    case = _case(args, postures, slope)
+    case = _case(args, slope)
+    design, label = _target(args)
+    out = args.out
+    if args.render and out is None:
+        out = Path("runs") / "simulate" / label / f"{args.posture}_slope{args.slope:g}_heading{args.heading:g}"
+    if out is not None:
+        check_out_path(out, "--out")
+    scene, postures = _prepare(args, design)
+    case = replace(case, posture=postures[args.posture])
     (result,) = run_cases(scene, [case], sample_hz=args.sample_hz, duration_s=args.duration, keep_trace=True)
     _print_metrics(result.metrics(), args.json)
     if result.status != "ok":
         sys.stderr.write(f"simulation {result.status}: {result.reason}\n")
         return 1
-    out = args.out
-    if args.render and out is None:
-        out = Path("runs") / "simulate" / label / f"{args.posture}_slope{args.slope:g}_heading{args.heading:g}"
     if out is not None:
         _write_outputs(out, result, label)
         if args.render:
@@ -158,8 +185,12 @@ def cmd_tilt_table(args) -> int:
 
     rate = math.radians(_in_range("--rate", args.rate, 0.0, 10.0, lo_open=True))
     max_slope = math.radians(_in_range("--max-slope", args.max_slope, 0.0, 89.0, lo_open=True))
-    scene, postures, label = _prepare(args)
-    case = tilt_case(_case(args, postures, 0.0), rate_rad_s=rate, max_slope_rad=max_slope)
+    case = tilt_case(_case(args, 0.0), rate_rad_s=rate, max_slope_rad=max_slope)
+    design, label = _target(args)
+    if args.out is not None:
+        check_out_path(args.out, "--out")
+    scene, postures = _prepare(args, design)
+    case = replace(case, posture=postures[args.posture])
     (result,) = run_tilt_table(scene, [case], sample_hz=args.sample_hz, keep_trace=args.out is not None)
     metrics = result.metrics()
     if args.json:

@@ -423,6 +423,9 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
     if keep_trace and not info.sensors.traced:
         raise ParameterError("keep_trace=True needs a model compiled by load_model(..., trace=True)")
     dt = base.opt.timestep
+    if sample_hz * dt > 1.0 + 1e-9:  # a sample is a whole number of steps: no faster than the physics
+        raise ParameterError(f"sample_hz={sample_hz:g} is above the physics rate: valid (0, {1.0 / dt:g}] "
+                             f"(timestep {dt:g} s)")
     nstep = max(1, int(round(duration_s / dt)))
     stride = max(1, int(round(1.0 / (sample_hz * dt))))
     # One step more than the duration: the sensor row of step nstep + 1 describes the final state.

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Callable
 
 from kneedesign.errors import InputFileError, KneedesignError, ParameterError
-from kneedesign.fsutil import write_text
+from kneedesign.fsutil import check_out_path, write_text
 from kneedesign.studies.spec import JOINTS, Plan, PlannedCase, StudySpec, draws, expand, load_study
 from kneedesign.studies.store import (RESULTS_CSV, RESULTS_DB, STUDY_COPY, OutLock, ResultStore,
                                       all_columns, write_csv)
@@ -121,6 +121,7 @@ class _Executor:
                 from distributed import Client
             except ImportError as e:  # pragma: no cover - dask is a dependency
                 raise ParameterError(f"--scheduler needs dask.distributed ({e})") from None
+            _probe_tcp(scheduler)
             try:
                 self.client = Client(scheduler, timeout="10s")
             except (OSError, TimeoutError, ValueError) as e:
@@ -164,6 +165,27 @@ class _Executor:
         finally:
             if self.client is not None:
                 self.client.close()
+
+
+def _probe_tcp(address: str) -> None:
+    """A tcp:// scheduler that refuses the connection is an error at once (Dask's client would retry
+    until its timeout). Other address kinds are left to Dask."""
+    import socket
+    from urllib.parse import urlsplit
+
+    if not address.startswith("tcp://"):
+        return
+    try:
+        u = urlsplit(address)
+        host, port = u.hostname, u.port
+    except ValueError as e:
+        raise ParameterError(f"--scheduler {address}: not a tcp://host:port address ({e})") from None
+    if not host or port is None:
+        raise ParameterError(f"--scheduler {address}: not a tcp://host:port address")
+    try:
+        socket.create_connection((host, port), timeout=10).close()
+    except OSError as e:
+        raise ParameterError(f"--scheduler {address}: cannot connect ({e.strerror or e})") from None
 
 
 def _build_designs(plan: Plan, out: Path, need: list[int], ex: _Executor | None, log) -> dict[int, BuiltDesign]:
@@ -245,14 +267,20 @@ def run_study(study: StudySpec | Path | str, out: Path | None = None, workers: i
     if threads is not None and threads < 1:
         raise ParameterError(f"--threads={threads}: valid range [1, 256]")
     plan = expand(spec)
-    out = Path(out) if out is not None else default_out(spec)
+    out = check_out_path(Path(out) if out is not None else default_out(spec), "--out")
     log = log or _stderr
-    with OutLock(out):
-        store = _open_store(spec, out, resume, log)
-        try:
-            return _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, log, t_start)
-        finally:
-            store.close()
+    # a cluster is reached before OUT is touched: a bad address must not leave a store behind
+    ex = _Executor(workers, threads, scheduler, lanes) if scheduler else None
+    try:
+        with OutLock(out):
+            store = _open_store(spec, out, resume, log)
+            try:
+                return _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, log, t_start, ex)
+            finally:
+                store.close()
+    finally:
+        if ex is not None:
+            ex.close()
 
 
 def _stderr(msg: str) -> None:
@@ -261,7 +289,8 @@ def _stderr(msg: str) -> None:
     sys.stderr.write(msg + "\n")
 
 
-def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, log, t_start) -> SweepSummary:
+def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, log, t_start,
+         cluster: _Executor | None = None) -> SweepSummary:
     spec = plan.spec
     finished = store.finished_ids()
     planned_ids = {c.case_id for c in plan.cases}
@@ -271,7 +300,7 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
     pending = [c for c in plan.cases if c.case_id not in finished]
     need = sorted({c.design_index for c in pending})
     n_failed = 0
-    ex = _Executor(workers, threads, scheduler, lanes) if pending else None
+    ex = cluster or (_Executor(workers, threads, scheduler, lanes) if pending else None)
     try:
         t0 = time.perf_counter()
         built = _build_designs(plan, out, need, ex, log) if pending else {}
@@ -302,7 +331,7 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
             n_failed += _drain(ex, batches, store, plan, by_id, bar) if batches else 0
         cases_wall = time.perf_counter() - t1
     finally:
-        if ex is not None:
+        if ex is not None and ex is not cluster:  # the caller closes its cluster
             ex.close()
     rows = store.rows()
     write_csv(rows, out / RESULTS_CSV, [n for n, _ in all_columns()])
