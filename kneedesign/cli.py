@@ -111,7 +111,7 @@ def cmd_build(args) -> int:
     from .fsutil import check_out_path
 
     d = design_from_args(args)
-    check_out_path(args.out if args.out is not None else default_out_dir(d), "--out")
+    check_out_path(args.out if args.out is not None else default_out_dir(d), "--out", replaced=True)
     log = None
     if args.loads is not None:  # read (and so validate) the log before anything is built
         from .loads.logs import read_log

@@ -106,13 +106,13 @@ def read_text_input(path: Path, what: str = "file") -> str:
                              f"expected a {what}") from None
 
 
-def check_out_path(path: Path, option: str = "--out", kind: str = "dir") -> Path:
+def check_out_path(path: Path, option: str = "--out", kind: str = "dir", replaced: bool = False) -> Path:
     """Refuse an output path that cannot be written, before anything is written (ParameterError).
 
     Refused: a path below a file; a folder (`kind="dir"`) that exists as a file, or a file
-    (`kind="file"`) that exists as a folder; a folder that is the working directory or holds it
-    (`.`, `..`, `/`: an output folder is replaced as a whole); and a path whose nearest existing
-    folder cannot be written in.
+    (`kind="file"`) that exists as a folder; a folder that is `replaced` as a whole (a build, an
+    export) when it is the working directory or holds it (`.`, `..`, `/`); and a path whose nearest
+    existing folder cannot be written in.
 
     Writability is probed by creating and removing an empty folder there, not with `os.access`: as
     root, `os.access` and the kernel ignore permission bits (a folder without write permission *is*
@@ -127,7 +127,7 @@ def check_out_path(path: Path, option: str = "--out", kind: str = "dir") -> Path
             raise ParameterError(f"{option} {path}: exists and is not a folder")
         if kind == "file" and path.is_dir():
             raise ParameterError(f"{option} {path}: is a folder, expected a file name")
-    if kind == "dir":
+    if kind == "dir" and replaced:
         res, cwd = path.resolve(), Path.cwd().resolve()
         if path.name in ("", ".", "..") or res == cwd or res in cwd.parents:
             raise ParameterError(f"{option} {path}: is the working directory or holds it; the output folder "

@@ -345,10 +345,29 @@ def test_csv_with_a_utf8_bom_is_read(tmp_path):
         np.testing.assert_array_equal(getattr(b, k), getattr(a, k))
 
 
-def test_log_without_load_is_reported_in_loadcheck_json(tmp_path):
-    from kneedesign.loads.check import NO_LOAD, check_design
+class _UnitStress:
+    """Stand-in for a solved part (the FEA is not what this checks): 1 MPa per newton of load."""
 
-    res = check_design(load_design(), None, tmp_path / "o", log=_log(loads=0.0), pictures=False, time_budget_s=1.0)
+    n_elements = 1
+
+    def coefficients(self, loads):
+        return sum(float(np.linalg.norm(ld.force_N)) for ld in loads.values())
+
+    def peak(self, c):
+        from kneedesign.loads.fea import Peak
+
+        return Peak(1e6 * c, np.zeros(3), 1e6 * c, 0)
+
+
+def test_log_without_load_is_reported_in_loadcheck_json(tmp_path, monkeypatch):
+    import kneedesign.loads.check as check
+    from kneedesign.loads.check import NO_LOAD, PartModel, check_design
+
+    monkeypatch.setattr(check, "analyse_part", lambda name, *a, **k: PartModel(
+        name, _UnitStress(), True, [], 46e6, None, "pa12_sls"))
+    res = check_design(load_design(), None, tmp_path / "o", log=_log(loads=0.0), pictures=False)
+    loaded = check_design(load_design(), None, tmp_path / "l", log=_log(), pictures=False).report
+    assert "recorded" not in loaded and [c for c in loaded["cases"] if c["name"].startswith("recorded:")]
     written = json.loads((tmp_path / "o" / "loadcheck.json").read_text())
     assert written == res.report
     assert written["recorded"] == NO_LOAD == "no load in log"
@@ -398,3 +417,13 @@ def test_empty_cache_variable_is_treated_as_unset(monkeypatch):
     assert cache_dir() == Path.home() / ".cache" / "kneedesign"
     monkeypatch.delenv("KNEEDESIGN_CACHE")
     assert cache_dir() == Path.home() / ".cache" / "kneedesign"
+
+
+def test_working_directory_is_refused_only_as_a_folder_replaced_whole(tmp_path, monkeypatch):
+    from kneedesign.fsutil import check_out_path
+
+    monkeypatch.chdir(tmp_path)
+    assert check_out_path(Path("."), "--out") == Path(".")  # sweep, loadcheck, simulate add files to it
+    with pytest.raises(ParameterError, match="working directory"):
+        check_out_path(Path("."), "--out", replaced=True)  # build, export replace it as a whole
+    assert list(tmp_path.iterdir()) == []  # the writability probe leaves nothing

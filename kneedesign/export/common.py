@@ -53,7 +53,7 @@ def check_out_dir(out: Path, force: bool) -> None:
     """Refuse a DIR that is a file, a non-empty folder (without force) or a folder never to replace, and
     any DIR that cannot be written (`fsutil.check_out_path`)."""
     out = Path(out)
-    check_out_path(out, "--out")
+    check_out_path(out, "--out", replaced=True)
     if out.exists() and not out.is_dir():
         raise ParameterError(f"--out {out}: exists and is not a folder")
     if not out.is_dir() or not any(out.iterdir()):

@@ -89,8 +89,8 @@ def cmd_record(args: argparse.Namespace) -> int:
     else:
         from ..build import build_design, default_out_dir
 
-        scene = build_design(d, check_out_path(default_out_dir(d), "build folder"), progress=False,
-                             render=False).out_dir / "mjcf" / "scene.xml"
+        build_dir = check_out_path(default_out_dir(d), "build folder", replaced=True)
+        scene = build_design(d, build_dir, progress=False, render=False).out_dir / "mjcf" / "scene.xml"
     if not scene.is_file():
         from ..errors import InputFileError
 

@@ -98,8 +98,8 @@ def _prepare(args, design):
         from kneedesign.build import build_design, default_out_dir
         from kneedesign.fsutil import check_out_path
 
-        out = build_design(design, check_out_path(default_out_dir(design), "build folder"), progress=False,
-                           render=False).out_dir
+        build_dir = check_out_path(default_out_dir(design), "build folder", replaced=True)
+        out = build_design(design, build_dir, progress=False, render=False).out_dir
     scene = out / "mjcf" / "scene.xml"
     if not scene.is_file():
         raise InputFileError(f"{scene}: not found (not a kneedesign build folder?)")
