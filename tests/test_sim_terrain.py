@@ -226,6 +226,26 @@ def test_roughness_has_the_asked_amplitude_and_wavelength_and_adds_to_any_terrai
     np.testing.assert_allclose(T.heightmap(rough, 11)[0] - T.heightmap(smooth, 11)[0], h, atol=1e-12)
 
 
+def test_the_slope_frame_leaves_the_constant_incline_to_gravity():
+    grid = dict(size_x_m=3.0, size_y_m=2.0, cell_m=0.05)
+    rough = dict(amplitude_m=0.03, wavelength_m=0.4)
+    slope = T.LinearSlope(angle_deg=20.0, **grid, **rough)
+    assert slope.incline_rad == pytest.approx(math.radians(20.0)) and T.Crater(**grid, radius_m=1.0).incline_rad == 0.0
+    level, _ = T.heightmap(slope, 9, slope_frame=True)
+    np.testing.assert_array_equal(level, T.heightmap(T.Roughness(**grid, **rough), 9)[0])  # the same roughness
+    x, _ = T.grid_axes(slope)
+    np.testing.assert_allclose(T.heightmap(slope, 9)[0] - level, np.tan(slope.incline_rad) * x[None, :] + 0 * level,
+                               atol=1e-12)
+    testbed = T.Slabs(angle_deg=25.0, jitter_m=0.02, **grid)
+    np.testing.assert_array_equal(T.heightmap(testbed, 1, slope_frame=True)[0],
+                                  T.heightmap(T.Slabs(jitter_m=0.02, **grid), 1)[0])
+    crater = T.Crater(radius_m=0.9, **grid)
+    np.testing.assert_array_equal(T.heightmap(crater, 1, slope_frame=True)[0], T.heightmap(crater, 1)[0])
+    spec = mujoco.MjSpec()
+    T.add_to_spec(spec, testbed, 1, slope_frame=True)
+    assert spec.compile().hfield_size[0, 2] == pytest.approx(0.05 + 0.02, abs=0.005)  # slabs only, no 25 deg ramp
+
+
 @pytest.mark.parametrize("terrain", [
     T.Roughness(size_x_m=3.0, size_y_m=3.0),
     T.Slabs(jitter_m=0.02, size_x_m=3.0, size_y_m=3.0),

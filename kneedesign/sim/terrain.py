@@ -22,6 +22,16 @@ centred on the world origin; ``x`` is the climb direction: the slopes rise towar
 placed at the origin with yaw = ``Case.heading_rad`` has the engine's plane convention (heading 0
 faces uphill).
 
+Slope frame. A constant incline (``linear_slope``, the ``slabs`` testbed's ``angle_deg``:
+:attr:`incline_rad`) can instead be left to the engine's gravity rotation, as for ``plane``:
+``heightmap(..., slope_frame=True)`` and ``add_to_spec(..., slope_frame=True)`` leave it out, the field
+lies level in the slope's frame and every query is in that frame (the engine's present convention:
+height above the slope is z). Physically the same ground, except that roughness then stands normal to
+the slope, not vertical (the testbed is a rigid tilted container, so for ``slabs`` it is exact). It is
+much cheaper: MuJoCo tests every robot geom inside the field's height range against the prisms under
+it, and a 20 deg slope on a 12 m map made the crawling robot about 10x slower than the same roughness on a
+level field (``benchmarks/terrain_throughput.py``).
+
 Heightmaps are pure functions of the terrain's parameters and the seed (common random numbers: every
 design of a study sees the same ground). :func:`heightmap` gives the heights at the grid nodes in
 MuJoCo's layout: ``heights_m[r, c]`` is at ``x = -size[0] + c dx``, ``y = -size[1] + r dy`` (rows along
@@ -76,6 +86,8 @@ class Plane:
     name: ClassVar[str] = "plane"
     hfield: ClassVar[bool] = False
 
+    incline_rad: ClassVar[float] = 0.0  # slopes on a plane are the Case's gravity rotation
+
     def __post_init__(self) -> None:
         validate(self)
 
@@ -102,6 +114,11 @@ class _Field:
         return _as_dict(self)
 
     @property
+    def incline_rad(self) -> float:
+        """The terrain's constant incline towards +x [rad], which ``slope_frame=True`` leaves to gravity."""
+        return 0.0
+
+    @property
     def shape(self) -> tuple[int, int]:
         """(nrow, ncol) of the grid: rows along y, columns along x."""
         return int(round(self.size_y_m / self.cell_m)) + 1, int(round(self.size_x_m / self.cell_m)) + 1
@@ -119,6 +136,10 @@ class LinearSlope(_Field):
 
     name: ClassVar[str] = "linear_slope"
     angle_deg: float = _p(20.0, "deg", 0.0, 75.0, "slope angle")
+
+    @property
+    def incline_rad(self) -> float:
+        return math.radians(self.angle_deg)
 
 
 @dataclass(frozen=True)
@@ -175,6 +196,10 @@ class Slabs(_Field):
     groove_m: float = _p(0.08, "m", 0.005, 5.0, "groove width (at least one cell)")
     jitter_m: float = _p(0.0, "m", 0.0, 1.0, "seeded extra height of each slab, uniform in [0, jitter_m]")
     angle_deg: float = _p(0.0, "deg", 0.0, 75.0, "incline of the testbed (rising towards +x)")
+
+    @property
+    def incline_rad(self) -> float:
+        return math.radians(self.angle_deg)
 
 
 Terrain = Union[Plane, LinearSlope, ExponentialSlope, Crater, Roughness, Slabs]
@@ -303,13 +328,14 @@ def _slabs(t: Slabs, x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
     jitter = rng.random((iv.max() - iv.min() + 1, iu.max() - iu.min() + 1)) * t.jitter_m
     top = t.height_m + jitter[(iv - iv.min())[:, None], (iu - iu.min())[None, :]]
     groove = ((u - iu * t.spacing_m) < t.groove_m)[None, :] | ((v - iv * t.spacing_m) < t.groove_m)[:, None]
-    return np.where(groove, 0.0, top) + math.tan(math.radians(t.angle_deg)) * x[None, :]
+    return np.where(groove, 0.0, top)
 
 
-def _shape(t, x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
-    """(nrow, ncol) smooth shape of a terrain at the nodes."""
+def _shape(t, x: np.ndarray, y: np.ndarray, seed: int, slope_frame: bool) -> np.ndarray:
+    """(nrow, ncol) smooth shape of a terrain at the nodes (without the incline in the slope frame)."""
+    incline = 0.0 if slope_frame else math.tan(t.incline_rad) * x[None, :]
     if isinstance(t, LinearSlope):
-        return np.broadcast_to(math.tan(math.radians(t.angle_deg)) * x[None, :], (len(y), len(x))).copy()
+        return np.zeros((len(y), len(x))) + incline
     if isinstance(t, ExponentialSlope):
         k0, kmax, g = math.tan(math.radians(t.angle_deg)), math.tan(math.radians(t.max_angle_deg)), t.growth_m
         x_cap = g * math.log(kmax / k0)  # where tan(theta) reaches the cap
@@ -320,7 +346,7 @@ def _shape(t, x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
         r2 = (x[None, :] ** 2 + y[:, None] ** 2) / t.radius_m ** 2
         return np.where(r2 < 1.0, -t.depth_m * (1.0 - r2), 0.0)
     if isinstance(t, Slabs):
-        return _slabs(t, x, y, seed)
+        return _slabs(t, x, y, seed) + incline
     return np.zeros((len(y), len(x)))  # Roughness: flat
 
 
@@ -330,8 +356,10 @@ def _check_seed(seed) -> int:
     return int(seed)
 
 
-def heightmap(terrain, seed: int) -> tuple[np.ndarray, np.ndarray]:
+def heightmap(terrain, seed: int, slope_frame: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Heights of a heightfield terrain at its grid nodes and MuJoCo's hfield size.
+
+    ``slope_frame``: leave out the terrain's :attr:`incline_rad` (the engine rotates gravity by it).
 
     Returns:
         heights_m: (nrow, ncol) world z of the nodes [m], rows along y, columns along x (read-only).
@@ -344,7 +372,7 @@ def heightmap(terrain, seed: int) -> tuple[np.ndarray, np.ndarray]:
     if not terrain.hfield:
         raise ParameterError("terrain plane has no heightmap: the floor is the MJCF's plane and slopes rotate gravity")
     x, y = grid_axes(terrain)
-    h = _shape(terrain, x, y, seed)
+    h = _shape(terrain, x, y, seed, slope_frame)
     if terrain.amplitude_m > 0.0:
         h = h + _roughness(terrain, x, y, seed)
     h.setflags(write=False)
@@ -360,20 +388,21 @@ def _floor_geom(spec: mujoco.MjSpec):
     return planes[0] if planes else None
 
 
-def add_to_spec(spec: mujoco.MjSpec, terrain, seed: int):
+def add_to_spec(spec: mujoco.MjSpec, terrain, seed: int, slope_frame: bool = False):
     """Make the spec's floor the terrain (in place) and return the floor geom (None for ``plane``).
 
     ``plane`` leaves the spec untouched. Otherwise an hfield asset ``kneedesign_terrain`` is added and
     the floor geom (the first world plane, as the engine picks it) becomes an hfield geom on it, at
     the world origin, keeping its name, material, friction and contact settings; a spec without a floor
-    gets a new world geom named ``floor``. An unnamed floor is named ``floor``.
+    gets a new world geom named ``floor``. An unnamed floor is named ``floor``. ``slope_frame``: as in
+    :func:`heightmap` (then rotate gravity by ``terrain.incline_rad``).
     """
     seed = _check_seed(seed)
     if not terrain.hfield:
         return None
     if any(h.name == HFIELD_NAME for h in spec.hfields):
         raise ParameterError(f"spec already has a terrain (hfield {HFIELD_NAME!r}); add a terrain to a fresh spec")
-    heights, size = heightmap(terrain, seed)
+    heights, size = heightmap(terrain, seed, slope_frame)
     nrow, ncol = heights.shape
     low = float(heights.min())
     spec.add_hfield(name=HFIELD_NAME, nrow=nrow, ncol=ncol, size=size.tolist(),
