@@ -6,27 +6,42 @@
     OUT/urdf/<robot>.urdf           mesh paths ../meshes/<part>.stl
     OUT/mjcf/<robot>.xml, scene.xml meshdir ../meshes
     OUT/meshes/<part>.stl           metres; knee_wheel in its own frame, the rest in the shank frame
+    OUT/collision/*                 convex hulls and collision xacros
     OUT/images/*.png                knee assembly and crawl pose (unless render=False)
+    OUT/build-manifest.json         size and SHA-256 of every file above, written last
 
-Everything is built in a temporary folder and renamed into place; a finished build is cached under
-`$KNEEDESIGN_CACHE/builds/<hash>` and an unchanged design is copied from there.
+Everything is built in a temporary folder and moved into place when complete. OUT must be absent,
+empty or a previous build output (it has a manifest); with `force` any folder will do. Files the build
+did not write are never deleted or overwritten: a folder holding some is updated file by file, and the
+previous build's own files are replaced (those changed since only with `force`).
+
+A finished build is cached under `$KNEEDESIGN_CACHE/builds/<hash>-<code>`: the folder and its manifest
+are published by one atomic rename, and read through one open folder with every file checked against
+the manifest, so a reader gets a whole entry or none. A damaged entry is rebuilt with a one-line warning.
 """
 
 from __future__ import annotations
 
 import json
 import shutil
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 from . import MODEL_VERSION, __version__
-from .fsutil import copy_tree_atomic, replace_dir, temp_dir_beside, write_bytes, write_text
+from .errors import ParameterError
+from .fsutil import (DamagedTree, clean_stale_temps, file_digest, publish_dir, read_verified_tree, replace_dir,
+                     temp_dir_beside, tree_files, write_bytes, write_manifest, write_text, write_tree)
 from .params import Design
 from .paths import cache_dir
 
 #: ANYmal C total mass of the public description [kg] (anymal_c_lumped.yaml, sanity.total_mass)
 STOCK_MASS_KG = 52.13485
 MESH_DIR_REL = "../meshes"
+MANIFEST = "build-manifest.json"
+MANIFEST_FORMAT = "kneedesign-build/1"
+#: Folders a build writes into; a build folder of older code (no manifest) holds nothing else.
+LAYOUT_DIRS = ("urdf", "mjcf", "meshes", "collision", "images")
 
 
 @dataclass
@@ -65,27 +80,266 @@ def _cache_entry(d: Design, render: bool) -> Path:
     return cache_dir() / "builds" / f"{d.hash}-{code_fingerprint()[:12]}{'' if render else '-norender'}"
 
 
+def _warn(msg: str) -> None:
+    sys.stderr.write(f"warning: {msg}\n")
+
+
+# ------------------------------------------------------------------------------ the out folder
+@dataclass(frozen=True)
+class OutFolder:
+    """What an existing --out folder holds.
+
+    Attributes:
+        path: the folder (a symbolic link is resolved).
+        own: files a previous build wrote there, which a new build may replace.
+        foreign: files the build did not write; they are never deleted or overwritten.
+        legacy: the previous build was made by older kneedesign (no manifest): its files are only
+            overwritten by the new build's namesakes, never deleted.
+    """
+
+    path: Path
+    own: frozenset = frozenset()
+    foreign: tuple = ()
+    legacy: bool = False
+
+
+def _in_layout(f: str) -> bool:
+    return f == "design.json" or (f.split("/")[0] in LAYOUT_DIRS and not f.endswith("/"))
+
+
+def _old_manifest(out: Path) -> dict | None:
+    """The manifest of a previous build in `out`, or for a build of older code (no manifest, but its
+    design.json) one that lists the files of the build's layout, with "legacy": true. None when `out`
+    holds no build output."""
+    try:
+        man = json.loads((out / MANIFEST).read_text())
+        if man.get("format") == MANIFEST_FORMAT and isinstance(man.get("files"), dict):
+            return man
+    except (OSError, ValueError, AttributeError):
+        pass
+    try:
+        j = json.loads((out / "design.json").read_text())
+        legacy = isinstance(j, dict) and {"hash", "files", "kneedesign_version"} <= set(j)
+    except (OSError, ValueError):
+        legacy = False
+    if not legacy:
+        return None
+    return {"format": MANIFEST_FORMAT, "complete": False, "legacy": True,
+            "files": {f: None for f in tree_files(out) if _in_layout(f)}}
+
+
+def check_out_dir(out: Path, force: bool = False, writes: tuple[str, ...] = ()) -> OutFolder:
+    """Refuse an --out the build must not write into (ParameterError, one line); else say what it holds.
+
+    Refused: a file, a path under a file, the working directory (or a folder holding it), home, `/`, a git
+    checkout; a non-empty folder that is no build output, unless `force`; a file of the previous build
+    changed since, unless `force`; and, even with `force`, a file the build did not write at one of the
+    paths `writes` the new build writes. A build of older kneedesign (no manifest) counts as a build
+    output when it holds nothing else; beside other files it needs `force`.
+    """
+    out = Path(out)
+    shown = out
+    if out.is_symlink() and out.is_dir():
+        out = out.resolve()
+    if (out.is_symlink() or out.exists()) and not out.is_dir():
+        raise ParameterError(f"--out {shown}: exists and is not a folder")
+    for anc in out.absolute().parents:
+        if anc.exists():
+            if not anc.is_dir():
+                raise ParameterError(f"--out {shown}: {anc} is a file, not a folder")
+            break
+    res = out.resolve()
+    cwd = Path.cwd().resolve()
+    if res == cwd or res in cwd.parents or res == Path.home().resolve() or res == Path(res.anchor) or \
+            (res / ".git").exists():
+        raise ParameterError(f"--out {shown}: refusing to build into the working directory, home, / or a git "
+                             "checkout; choose a subfolder")
+    if not out.is_dir():
+        return OutFolder(out)
+    clean_stale_temps(out)
+    present = tree_files(out, empty_dirs=True)
+    if not present:
+        return OutFolder(out)
+    man = _old_manifest(out)
+    listed = man["files"] if man is not None else {}
+    legacy = bool(man and man.get("legacy"))
+    own = frozenset(f for f in present if f in listed or (f == MANIFEST and not legacy))
+    foreign = tuple(f for f in present if f not in own)
+    if (man is None or (legacy and foreign)) and not force:
+        example = next((f for f in foreign if not _in_layout(f)), foreign[0])
+        what = "a build of older kneedesign and other files" if man is not None else "no build output"
+        raise ParameterError(f"--out {shown}: folder is not empty and holds {what} (e.g. {example}); use --force "
+                             "to build into it (files the build did not write are kept), or choose another folder")
+    if man is not None and man.get("complete", True) and not force:
+        for f in sorted(own - {MANIFEST}):
+            if listed[f] != file_digest((out / f).read_bytes()):
+                raise ParameterError(f"--out {shown}: {f} was changed since the build wrote it; use --force to "
+                                     "replace it, or choose another folder")
+    for f in foreign:
+        parts = f.rstrip("/").split("/")
+        if f in writes or any("/".join(parts[:k]) in writes for k in range(1, len(parts))) or \
+                (not f.endswith("/") and any(w.startswith(f + "/") for w in writes)):
+            raise ParameterError(f"--out {shown}: {f} was not written by a build and the build writes "
+                                 f"{'there' if f in writes else 'a file under it'}; move it away or choose "
+                                 "another folder")
+    return OutFolder(out, own, foreign, legacy)
+
+
+def _expected_files(d: Design) -> tuple[str, ...]:
+    """Paths every build of `d` writes (known before building; checked again with the exact list)."""
+    r = d.robot_name
+    parts = ("knee_wheel", "knee_bracket", "shin", "foot") if d.knee else ()
+    return ("design.json", MANIFEST, f"urdf/{r}.urdf", f"mjcf/{r}.xml", "mjcf/scene.xml") + \
+        tuple(f"meshes/{p}.stl" for p in parts)
+
+
+def _publish_out(staging: Path, out: Path, force: bool) -> None:
+    """Move the complete build in `staging` (manifest included) into `out`."""
+    writes = tuple(tree_files(staging))
+    state = check_out_dir(out, force, writes)
+    if not state.foreign:  # absent, empty or only the previous build's files: one rename
+        replace_dir(staging, state.path)
+        return
+    out = state.path
+    new_man = json.loads((staging / MANIFEST).read_text())
+    old_only = [] if state.legacy else sorted(state.own - set(writes))
+    # a build of older code is only overwritten; the files of it that its design.json names stay the build's
+    kept = sorted(set(_legacy_named(out)) & (state.own - set(writes))) if state.legacy else []
+    # a run killed half-way leaves a folder whose manifest still names every file the build owns there
+    pending = {**new_man, "complete": False,
+               "files": {**{f: file_digest((out / f).read_bytes()) for f in old_only + kept}, **new_man["files"]}}
+    write_text(out / MANIFEST, json.dumps(pending, indent=1, sort_keys=True) + "\n")
+    for f in writes:
+        if f != MANIFEST:
+            (out / f).parent.mkdir(parents=True, exist_ok=True)
+            (staging / f).replace(out / f)
+    for f in old_only:
+        if f != MANIFEST:
+            (out / f).unlink(missing_ok=True)
+            for parent in (out / f).parents:
+                if parent == out:
+                    break
+                try:
+                    parent.rmdir()  # only when empty
+                except OSError:
+                    break
+    if kept:
+        final = {**new_man, "files": {**{f: pending["files"][f] for f in kept}, **new_man["files"]}}
+        write_text(out / MANIFEST, json.dumps(final, indent=1, sort_keys=True) + "\n")
+    else:
+        (staging / MANIFEST).replace(out / MANIFEST)
+    shutil.rmtree(staging, ignore_errors=True)
+
+
+def _legacy_named(out: Path) -> list[str]:
+    """Files of the build's layout that the design.json in `out` names (so a build wrote them)."""
+    try:
+        j = json.loads((out / "design.json").read_text())
+    except (OSError, ValueError):
+        return []
+    found: list[str] = []
+
+    def walk(v):
+        if isinstance(v, str):
+            if _in_layout(v) and (out / v).is_file():
+                found.append(v)
+        elif isinstance(v, dict):
+            for x in v.values():
+                walk(x)
+        elif isinstance(v, list):
+            for x in v:
+                walk(x)
+
+    walk(j.get("files"))
+    walk(j.get("decomposition"))
+    return found
+
+
+# ------------------------------------------------------------------------------ the build cache
+def read_build(folder: Path, design_hash: str | None = None) -> tuple[dict, dict[str, bytes]]:
+    """(design.json content, {file: bytes}) of a complete, undamaged build folder (a cache entry or an
+    output), every file checked against the manifest. Raises FileNotFoundError or DamagedTree."""
+    man, data = read_verified_tree(folder, MANIFEST)
+    if man.get("format") != MANIFEST_FORMAT or "design.json" not in data:
+        raise DamagedTree(f"{MANIFEST} is not a build manifest")
+    if design_hash is not None and man.get("design_hash") != design_hash:
+        raise DamagedTree(f"holds design {str(man.get('design_hash'))[:8]}, not {design_hash[:8]}")
+    try:
+        report = json.loads(data["design.json"])
+    except ValueError:
+        raise DamagedTree("design.json is no JSON") from None
+    data[MANIFEST] = (json.dumps(man, indent=1, sort_keys=True) + "\n").encode()
+    return report, data
+
+
+def verified_build(folder: Path, design_hash: str | None = None) -> dict | None:
+    """design.json of a complete, undamaged build in `folder`, else None."""
+    try:
+        return read_build(folder, design_hash)[0]
+    except (OSError, DamagedTree):
+        return None
+
+
+def _read_cache(entry: Path, d: Design) -> tuple[dict, dict[str, bytes]] | None:
+    try:
+        return read_build(entry, d.hash)
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    except (DamagedTree, OSError) as e:
+        _warn(f"build cache entry {entry} is damaged ({e}); rebuilding")
+        return None
+
+
+def _store_cache(staging: Path, entry: Path, d: Design) -> None:
+    """Copy the complete build in `staging` to a new cache entry and publish it by one rename (a valid
+    entry another process published meanwhile is kept)."""
+    try:
+        clean_stale_temps(entry.parent)
+        tmp = temp_dir_beside(entry)
+    except OSError:
+        return  # a read-only cache must not fail the build
+    try:
+        shutil.copytree(staging, tmp, dirs_exist_ok=True)
+        publish_dir(tmp, entry, keep_existing=lambda p: verified_build(p, d.hash) is not None)
+    except OSError:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def build_design(d: Design, out_dir: Path | None = None, progress: bool = True, render: bool = True,
-                 use_cache: bool = True) -> BuildResult:
-    """Build one design into `out_dir` (default build/<preset>-<hash8>/)."""
+                 use_cache: bool = True, force: bool = False) -> BuildResult:
+    """Build one design into `out_dir` (default build/<preset>-<hash8>/).
+
+    Args:
+        d: the design.
+        out_dir: output folder: absent, empty or a previous build output unless `force`.
+        progress: show the steps (rich, stderr).
+        render: write images/*.png.
+        use_cache: copy an unchanged design from the build cache, and cache a new build.
+        force: build into any folder; the previous build's own files are replaced even when changed.
+            Files the build did not write are kept either way.
+    """
     out = Path(out_dir) if out_dir is not None else default_out_dir(d)
+    check_out_dir(out, force, _expected_files(d))  # before anything is written
+    if out.parent.is_dir():
+        clean_stale_temps(out.parent)
     entry = _cache_entry(d, render)
-    if use_cache and (entry / "design.json").is_file():
-        copy_tree_atomic(entry, out)
-        return BuildResult(out, json.loads((out / "design.json").read_text()), from_cache=True)
+    cached = _read_cache(entry, d) if use_cache else None
     tmp = temp_dir_beside(out)
     try:
-        report = _build_into(d, tmp, progress=progress, render=render)
-        replace_dir(tmp, out)
+        if cached is not None:
+            report, data = cached
+            write_tree(tmp, data)
+        else:
+            report = _build_into(d, tmp, progress=progress, render=render)
+            write_manifest(tmp, MANIFEST, {"format": MANIFEST_FORMAT, "design_hash": d.hash,
+                                           "kneedesign_version": __version__})
+            if use_cache:
+                _store_cache(tmp, entry, d)
+        _publish_out(tmp, out, force)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    if use_cache:
-        try:
-            copy_tree_atomic(out, entry)
-        except OSError:
-            pass  # a read-only cache must not fail the build
-    return BuildResult(out, report)
+    return BuildResult(out, report, from_cache=cached is not None)
 
 
 class _Steps:

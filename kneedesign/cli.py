@@ -50,7 +50,11 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     b = sub.add_parser("build", help="build parts, URDF, MJCF and the design report",
                        description="Build one design: STL parts, URDF (xacro), MJCF + scene, design.json, images.")
     add_design_options(b)
-    b.add_argument("--out", type=Path, metavar="DIR", help="output folder (default build/<preset>-<hash8>/)")
+    b.add_argument("--out", type=Path, metavar="DIR",
+                   help="output folder (default build/<preset>-<hash8>/): absent, empty or a previous build")
+    b.add_argument("--force", action="store_true",
+                   help="build into a non-empty folder that is no build output, and replace the previous build's "
+                        "files even if changed; files the build did not write are always kept")
     b.add_argument("--strict", action="store_true", help="exit 3 when a design check fails")
     b.add_argument("--no-render", action="store_true", help="skip the PNG pictures")
     b.add_argument("--no-cache", action="store_true", help="rebuild even if the design is cached")
@@ -114,7 +118,7 @@ def cmd_build(args) -> int:
         raise KneedesignError(f"--loads {args.loads}: file not found")
     t0 = time.perf_counter()
     res = build_design(d, args.out, progress=not args.quiet, render=not args.no_render,
-                       use_cache=not args.no_cache)
+                       use_cache=not args.no_cache, force=args.force)
     dt = time.perf_counter() - t0
     failed = res.failed_checks
     if args.strict and args.loads is not None:

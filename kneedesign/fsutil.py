@@ -1,11 +1,30 @@
-"""Atomic file and folder writes: write to a temporary path, then rename."""
+"""Atomic file and folder writes, temporaries named after their process, and verified folders.
+
+- Writes go to a temporary path beside the target and are renamed into place.
+- Every temporary is named ``.<target>.tmp-<pid>-<host>-<random>`` (``.old-`` for a folder moved aside
+  before deletion), so the next run can remove the temporaries of processes that died (SIGKILL) and
+  never touches those of live processes or of other machines (`clean_stale_temps`).
+- A verified folder carries a manifest of its files' sizes and SHA-256 hashes, written last
+  (`write_manifest`); `read_verified_tree` reads it through one open folder descriptor and checks every
+  file, so a reader gets the whole folder as it was published or a `DamagedTree`, never a mix.
+"""
 
 from __future__ import annotations
 
+import errno
+import hashlib
+import json
 import os
+import re
+import secrets
 import shutil
+import socket
 import tempfile
 from pathlib import Path
+
+#: Short hash of this machine's name in temporaries (a shared folder may be written from several hosts).
+HOST_TAG = hashlib.sha256(socket.gethostname().encode()).hexdigest()[:8]
+_TEMP_RE = re.compile(r"^\.(?P<name>.+)\.(?P<kind>tmp|old)-(?P<pid>\d+)-(?P<host>[0-9a-f]{8})-[A-Za-z0-9_]+(\.tmp)?$")
 
 
 def _umask() -> int:
@@ -19,11 +38,21 @@ def _publish(tmp: str) -> None:
     os.chmod(tmp, 0o666 & ~_umask())
 
 
+def temp_prefix(name: str, kind: str = "tmp") -> str:
+    """Prefix of a temporary beside a file or folder called `name`, owned by this process."""
+    return f".{name}.{kind}-{os.getpid()}-{HOST_TAG}-"
+
+
+def is_temp_name(name: str) -> bool:
+    """True for the name of a temporary this module makes (of any process)."""
+    return _TEMP_RE.match(name) is not None
+
+
 def write_bytes(path: Path, data: bytes) -> None:
     """Write `data` to a temporary file beside `path`, then rename it into place."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=temp_prefix(path.name), suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -39,21 +68,39 @@ def write_text(path: Path, text: str) -> None:
     write_bytes(path, text.encode("utf-8"))
 
 
+def temp_file_beside(path: Path) -> Path:
+    """A fresh, closed, empty temporary file next to `path` (for writers that want a file name)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=temp_prefix(path.name), suffix=".tmp")
+    os.close(fd)
+    _publish(tmp)
+    return Path(tmp)
+
+
 def temp_dir_beside(path: Path) -> Path:
     """A fresh temporary folder next to `path` (same file system, so a rename is atomic)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.tmp-"))
+    tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=temp_prefix(path.name)))
     os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700 folders
     return tmp
+
+
+def _aside(path: Path) -> Path:
+    """A fresh name beside `path` to move it to before deleting it (a `clean_stale_temps` name)."""
+    return path.with_name(temp_prefix(path.name, "old") + secrets.token_hex(4))
 
 
 def replace_dir(src: Path, dst: Path) -> None:
     """Move the finished folder `src` to `dst`, replacing an older `dst` as late as possible."""
     src, dst = Path(src), Path(dst)
     old = None
+    if dst.is_dir() and not dst.is_symlink() and _exchange(src, dst):  # one atomic step where possible
+        _remove(src)
+        return
     if dst.exists():
-        old = dst.with_name(f".{dst.name}.old-{os.getpid()}")
+        old = _aside(dst)
         os.replace(dst, old)
     try:
         os.replace(src, dst)
@@ -65,11 +112,221 @@ def replace_dir(src: Path, dst: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
-def copy_tree_atomic(src: Path, dst: Path) -> None:
-    tmp = temp_dir_beside(dst)
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap the names `a` and `b` in one atomic step (Linux renameat2 RENAME_EXCHANGE); False where the
+    system or the file system cannot."""
     try:
-        shutil.copytree(src, tmp, dirs_exist_ok=True)
-        replace_dir(tmp, dst)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    if fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def publish_dir(src: Path, dst: Path, keep_existing=None) -> bool:
+    """Give the complete folder `src` the name `dst` atomically: a reader sees the old or the new folder.
+
+    When `dst` already exists, `keep_existing(dst)` decides: True keeps it and removes `src` (another
+    process published first); otherwise the two are swapped in one step (or, where the system cannot,
+    the old one is renamed aside first: then a reader may briefly find no `dst`, never a half one) and
+    the old one is deleted. Returns True when `src` was published.
+    """
+    src, dst = Path(src), Path(dst)
+    for _ in range(3):
+        try:
+            os.rename(src, dst)  # fails on an existing non-empty folder instead of merging into it
+            return True
+        except OSError as e:
+            if e.errno not in (errno.EEXIST, errno.ENOTEMPTY, errno.EISDIR, errno.ENOTDIR):
+                raise
+        if keep_existing is not None and keep_existing(dst):
+            shutil.rmtree(src, ignore_errors=True)
+            return False
+        try:
+            if _exchange(src, dst):
+                _remove(src)  # now the old folder
+                return True
+        except FileNotFoundError:
+            continue  # someone else moved it meanwhile: try again
+        old = _aside(dst)
+        try:
+            os.rename(dst, old)
+        except FileNotFoundError:
+            continue
+        _remove(old)
+    shutil.rmtree(src, ignore_errors=True)
+    return False
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)
+
+
+# ----------------------------------------------------------------------------- stale temporaries
+def pid_alive(pid: int) -> bool:
+    """Whether process `pid` runs on this machine (a zombie counts as dead)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        return stat[stat.rindex(")") + 2] != "Z"
+    except (OSError, ValueError, IndexError):
+        return True
+
+
+def clean_stale_temps(folder: Path) -> list[Path]:
+    """Remove the temporaries (`temp_prefix` names) in `folder` left by dead processes of this machine.
+
+    Only names this module makes are considered; those of live processes and of other hosts stay.
+    Returns what was removed.
+    """
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for e in entries:
+        m = _TEMP_RE.match(e.name)
+        if m is None or m["host"] != HOST_TAG:
+            continue
+        pid = int(m["pid"])
+        if pid == os.getpid() or pid_alive(pid):
+            continue
+        _remove(Path(e.path))
+        removed.append(Path(e.path))
+    return removed
+
+
+# ----------------------------------------------------------------------------- verified folders
+class DamagedTree(Exception):
+    """A verified folder is missing its manifest or a file differs from it (one-line reason)."""
+
+
+def file_digest(data: bytes) -> dict:
+    return {"size_bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+
+
+def tree_files(folder: Path, skip: tuple[str, ...] = (), empty_dirs: bool = False) -> list[str]:
+    """Every file below `folder` (posix paths relative to it, sorted). Symbolic links are listed as
+    entries and never followed; temporaries and the names in `skip` are left out; with `empty_dirs`,
+    empty folders are listed too, with a trailing '/'."""
+    folder = Path(folder)
+    out = []
+    for root, dirs, files in os.walk(folder):
+        base = Path(root)
+        links = [d for d in dirs if (base / d).is_symlink()]
+        dirs[:] = [d for d in dirs if not is_temp_name(d) and d not in links]
+        for f in files + links:
+            rel = (base / f).relative_to(folder).as_posix()
+            if not is_temp_name(f) and rel not in skip:
+                out.append(rel)
+        if empty_dirs and not files and not dirs and not links and base != folder:
+            out.append(base.relative_to(folder).as_posix() + "/")
+    return sorted(out)
+
+
+def write_manifest(folder: Path, name: str, extra: dict | None = None) -> dict:
+    """Write `folder/name`: sizes and hashes of every file in `folder` (call it last)."""
+    folder = Path(folder)
+    files = {rel: file_digest((folder / rel).read_bytes()) for rel in tree_files(folder, skip=(name,))}
+    man = {**(extra or {}), "files": files}
+    write_text(folder / name, json.dumps(man, indent=1, sort_keys=True) + "\n")
+    return man
+
+
+def _read_at(dir_fd: int, rel: str) -> bytes:
+    fd = os.open(rel, os.O_RDONLY | os.O_NOFOLLOW, dir_fd=dir_fd)
+    try:
+        with os.fdopen(fd, "rb") as fh:
+            fd = -1
+            return fh.read()
+    finally:
+        if fd >= 0:
+            os.close(fd)
+
+
+def _safe_rel(rel: str) -> bool:
+    p = Path(rel)
+    return bool(rel) and not p.is_absolute() and ".." not in p.parts
+
+
+def read_verified_tree(folder: Path, name: str) -> tuple[dict, dict[str, bytes]]:
+    """(manifest, {relative path: bytes}) of a verified folder, read through one folder descriptor.
+
+    Raises FileNotFoundError when `folder` does not exist and DamagedTree when its manifest is missing
+    or unreadable or a file is missing or differs from its size or hash. A folder replaced while it is
+    read (renamed aside, then deleted) is read again from its new version.
+    """
+    folder = Path(folder)
+    for attempt in range(3):
+        dir_fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+        try:
+            try:
+                man = json.loads(_read_at(dir_fd, name))
+                files = man["files"]
+                if not isinstance(files, dict) or not all(isinstance(k, str) and _safe_rel(k) for k in files):
+                    raise ValueError("bad file list")
+            except FileNotFoundError:
+                if attempt < 2 and _replaced(folder, dir_fd):
+                    continue
+                raise DamagedTree(f"no {name}") from None
+            except (OSError, ValueError, KeyError, TypeError) as e:
+                raise DamagedTree(f"{name} unreadable ({type(e).__name__})") from None
+            data, vanished = {}, False
+            for rel, want in files.items():
+                try:
+                    b = _read_at(dir_fd, rel)
+                except FileNotFoundError:
+                    vanished = True
+                    break
+                except OSError as e:
+                    raise DamagedTree(f"{rel}: {e.strerror or type(e).__name__}") from None
+                got = file_digest(b)
+                if not isinstance(want, dict) or got["size_bytes"] != want.get("size_bytes"):
+                    raise DamagedTree(f"{rel}: {got['size_bytes']} bytes, {name} says "
+                                      f"{want.get('size_bytes') if isinstance(want, dict) else '?'}")
+                if got["sha256"] != want.get("sha256"):
+                    raise DamagedTree(f"{rel}: content differs from its hash in {name}")
+                data[rel] = b
+            if vanished:
+                if attempt < 2 and _replaced(folder, dir_fd):
+                    continue
+                raise DamagedTree(f"{rel}: missing")
+            return man, data
+        finally:
+            os.close(dir_fd)
+    raise DamagedTree("replaced repeatedly while being read")  # pragma: no cover - three replacements in a row
+
+
+def _replaced(folder: Path, dir_fd: int) -> bool:
+    """True when `folder` now names another folder than the open `dir_fd` (it was replaced)."""
+    try:
+        a, b = os.stat(folder), os.fstat(dir_fd)
+    except OSError:
+        return True
+    return (a.st_dev, a.st_ino) != (b.st_dev, b.st_ino)
+
+
+def write_tree(folder: Path, data: dict[str, bytes]) -> None:
+    """Write files {relative path: bytes} into the (private, fresh) folder `folder`."""
+    folder = Path(folder)
+    for rel, b in data.items():
+        p = folder / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        with open(p, "wb") as fh:
+            fh.write(b)
