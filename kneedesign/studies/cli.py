@@ -40,7 +40,7 @@ def cmd_sweep(args) -> int:
     from kneedesign.studies.runner import dry_run, run_study
 
     if args.dry_run:
-        d = dry_run(args.study, args.out, args.workers, args.threads)
+        d = dry_run(args.study, args.out, args.workers, args.threads, resume=args.resume)
         print(f"designs: {d.n_designs}")
         print(f"cases: {d.n_cases} ({d.n_done} already finished, {d.n_cases - d.n_done} to run)")
         print(f"estimated duration: {_hms(d.estimate_s)} ({d.basis})")

@@ -12,21 +12,20 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from kneedesign.fsutil import temp_file_beside
 from kneedesign.studies.summary import groups, pareto_front, slope_stats
 
 MARKERS = {"stand": "o", "crawl": "s", "crouch": "^"}
 LINESTYLES = {"stand": "--", "crawl": "-", "crouch": ":"}
+PLOT_FILES = ("cog_vs_giim.png", "giim_vs_slope.png")
 
 
 def _save(fig, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
+    tmp = temp_file_beside(path)  # named after this process: a killed run's leftover is cleaned up later
     try:
         fig.savefig(tmp, format="png", dpi=110)
         os.replace(tmp, path)
@@ -168,5 +167,5 @@ def write_plots(rows: list[dict], plots_dir: Path, title: str = "") -> list[Path
     if not ok:
         return []
     plots_dir = Path(plots_dir)
-    return [plot_cog_vs_giim(ok, plots_dir / "cog_vs_giim.png", title),
-            plot_giim_vs_slope(ok, plots_dir / "giim_vs_slope.png", title)]
+    return [plot_cog_vs_giim(ok, plots_dir / PLOT_FILES[0], title),
+            plot_giim_vs_slope(ok, plots_dir / PLOT_FILES[1], title)]

@@ -6,6 +6,7 @@ import math
 from pathlib import Path
 
 from kneedesign.errors import InputFileError
+from kneedesign.fsutil import clean_stale_temps
 from kneedesign.studies.store import RESULTS_CSV, RESULTS_DB, ResultStore, all_columns, write_csv
 from kneedesign.studies.summary import SAFE_FAILURE_RATIO, Ranked, ranking
 
@@ -37,6 +38,8 @@ def report(out: Path, plots: bool = True, console=None) -> list[Ranked]:
     db = out / RESULTS_DB
     if not db.is_file():
         raise InputFileError(f"{db}: not found (run `kneedesign sweep STUDY.toml --out {out}` first)")
+    for folder in (out, out / "plots"):  # temporaries of killed runs (dead processes only)
+        clean_stale_temps(folder)
     with ResultStore(db) as store:
         rows = store.rows()
         name = store.meta().get("name", out.name)

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
 import time
 from collections import deque
 from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, wait
@@ -30,12 +29,12 @@ from pathlib import Path
 from typing import Callable
 
 from kneedesign.errors import InputFileError, KneedesignError, ParameterError
-from kneedesign.fsutil import write_text
+from kneedesign.fsutil import clean_stale_temps, write_text
 from kneedesign.studies.spec import JOINTS, Plan, PlannedCase, StudySpec, draws, expand, load_study
-from kneedesign.studies.store import (RESULTS_CSV, RESULTS_DB, STUDY_COPY, OutLock, ResultStore,
-                                      all_columns, write_csv)
-from kneedesign.studies.worker import (BatchResult, BatchTask, BuiltDesign, build_one, design_params, error_result,
-                                       init_process, run_batch)
+from kneedesign.studies.store import (RESULTS_CSV, RESULTS_DB, STUDY_COPY, DamagedStoreError, OutLock, ResultStore,
+                                      all_columns, check_store, move_aside, write_csv)
+from kneedesign.studies.worker import (BatchResult, BatchTask, BuiltDesign, _scene_path, build_one, design_params,
+                                       error_result, init_process, run_batch)
 
 #: Reference throughput for dry-run estimates: simulated steps per second per core, scoring included,
 #: measured on this 2-core machine with the foundation ANYmal C MJCF (timestep 2 ms, 50 Hz sampling).
@@ -172,7 +171,7 @@ def _build_designs(plan: Plan, out: Path, need: list[int], ex: _Executor | None,
     for i in need:
         sd = plan.designs[i]
         jobs[i] = (design_params(sd.design), sd.hash, str(out / "designs" / f"d{i:03d}-{sd.design.preset}-{sd.hash[:8]}"))
-    todo = [i for i in need if not (Path(jobs[i][2]) / "design.json").is_file()]
+    todo = [i for i in need if _scene_path(Path(jobs[i][2]), jobs[i][1]) is None]
     built: dict[int, BuiltDesign] = {}
     if todo:
         log(f"building {len(todo)} design(s)")
@@ -194,10 +193,24 @@ def _build_designs(plan: Plan, out: Path, need: list[int], ex: _Executor | None,
 
 
 # ------------------------------------------------------------------------------------- running
+def clean_out(out: Path) -> None:
+    """Remove the temporaries that killed runs left in OUT, OUT/designs and OUT/plots (only the tool's own,
+    only of dead processes: see kneedesign.fsutil.clean_stale_temps)."""
+    for folder in (out, out / "designs", out / "plots"):
+        clean_stale_temps(folder)
+
+
 def _open_store(spec: StudySpec, out: Path, resume: bool, log) -> ResultStore:
     db = out / RESULTS_DB
     existed = db.is_file()
-    store = ResultStore(db)
+    try:
+        store = ResultStore(db)
+    except DamagedStoreError as e:
+        if resume:
+            raise
+        aside = move_aside(db)
+        log(f"--no-resume: {db} is damaged ({e.reason}); moved it aside to {aside.name} and starting afresh")
+        store, existed = ResultStore(db), False
     meta = store.meta()
     if existed and meta:
         same = meta.get("definition_hash") == spec.definition_hash
@@ -211,7 +224,10 @@ def _open_store(spec: StudySpec, out: Path, resume: bool, log) -> ResultStore:
             log(f"--no-resume: discarding {n} previous result(s) in {out}")
             store.clear()
             (out / RESULTS_CSV).unlink(missing_ok=True)
-            shutil.rmtree(out / "plots", ignore_errors=True)
+            from kneedesign.studies.plots import PLOT_FILES
+
+            for name in PLOT_FILES:  # only the figures the sweep writes; anything else in plots/ stays
+                (out / "plots" / name).unlink(missing_ok=True)
     from kneedesign import MODEL_VERSION, __version__
 
     if not store.meta():
@@ -248,6 +264,7 @@ def run_study(study: StudySpec | Path | str, out: Path | None = None, workers: i
     out = Path(out) if out is not None else default_out(spec)
     log = log or _stderr
     with OutLock(out):
+        clean_out(out)
         store = _open_store(spec, out, resume, log)
         try:
             return _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, log, t_start)
@@ -265,6 +282,10 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
     spec = plan.spec
     finished = store.finished_ids()
     planned_ids = {c.case_id for c in plan.cases}
+    retry = len(store.retry_ids() & planned_ids)
+    if retry:
+        log(f"retrying {retry} case(s) that failed last time for a reason outside the case (build, model file "
+            "or worker)")
     stale = len(finished - planned_ids)
     if stale:
         log(f"note: {stale} stored result(s) are not part of this plan (design model version changed?); kept")
@@ -281,7 +302,7 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
             b = built[i]
             mine = [c for c in pending if c.design_index == i]
             if b.error:
-                immediate += [(c, error_result(b.error)) for c in mine]
+                immediate += [(c, error_result(b.error, retry=b.retry)) for c in mine]
                 continue
             ready = []
             for c in mine:
@@ -348,9 +369,11 @@ def _drain(ex: _Executor, batches: list[BatchTask], store: ResultStore, plan: Pl
                     retries[k] = retries.get(k, 0) + 1
                     queue.appendleft(task)
                     continue
-                res = BatchResult(task.case_ids, tuple(error_result(f"worker process died: {e}") for _ in task.cases), 0.0, "")
+                res = BatchResult(task.case_ids, tuple(error_result(f"worker process died: {e}", retry=True)
+                                                       for _ in task.cases), 0.0, "")
             except Exception as e:  # noqa: BLE001 - e.g. a Dask worker lost; the sweep goes on
-                res = BatchResult(task.case_ids, tuple(error_result(f"{type(e).__name__}: {e}") for _ in task.cases), 0.0, "")
+                res = BatchResult(task.case_ids, tuple(error_result(f"{type(e).__name__}: {e}", retry=True)
+                                                       for _ in task.cases), 0.0, "")
             for cid, r in zip(res.case_ids, res.results):
                 store.add(case_row(plan, by_id[cid], r, res.wall_s))
                 n_failed += r["status"] != "ok"
@@ -399,21 +422,27 @@ class _Progress:
 
 # ------------------------------------------------------------------------------------- dry run
 def dry_run(study: StudySpec | Path | str, out: Path | None = None, workers: int = 1,
-            threads: int | None = None) -> DryRun:
-    """Count designs and cases (and those already in OUT) and estimate the duration. Writes nothing."""
+            threads: int | None = None, resume: bool = True) -> DryRun:
+    """Count designs and cases (and those already in OUT, unless not `resume`) and estimate the
+    duration. Writes nothing; a damaged store is an error as for the sweep itself."""
     spec = study if isinstance(study, StudySpec) else load_study(study)
     plan = expand(spec)
     out = Path(out) if out is not None else default_out(spec)
     done, walls = set(), []
     db = out / RESULTS_DB
-    if db.is_file():
+    if db.is_file() and resume:
         import sqlite3
 
+        from kneedesign.studies.store import RETRY_SQL
+
+        check_store(db)
         con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
         try:
             meta = dict(con.execute("SELECT key, value FROM meta"))
             if meta.get("definition_hash") == spec.definition_hash:
-                for cid, w in con.execute("SELECT case_id, wall_s FROM cases"):
+                have = {r[1] for r in con.execute("PRAGMA table_info(cases)")}
+                where = f" WHERE NOT ({RETRY_SQL})" if "retry_on_resume" in have else ""
+                for cid, w in con.execute(f"SELECT case_id, wall_s FROM cases{where}"):
                     done.add(cid)
                     if w:
                         walls.append(float(w))

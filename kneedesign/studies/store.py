@@ -1,9 +1,14 @@
 """Results store of a study: `OUT/results.sqlite` (table `cases`, one row per finished case), the
 CSV export and the folder lock.
 
-Rows are inserted with ``INSERT OR IGNORE`` and committed one by one, so a row, once written, is never
-rewritten, and a run killed at any moment loses only the cases that had not been stored yet (SQLite
-transactions are atomic; WAL journal). Only the coordinating process writes; workers return results.
+Rows are inserted one by one and committed as they come, so a run killed at any moment loses only the
+cases that had not been stored yet (SQLite transactions are atomic; WAL journal). A row, once written, is
+never rewritten, except a row whose failure came from outside the case (``retry_on_resume``: a damaged
+or unreadable build, a lost worker): a resumed sweep runs that case again and replaces the row. Only the
+coordinating process writes; workers return results.
+
+A store that SQLite cannot read (not a database, truncated, malformed) raises `DamagedStoreError`
+(exit 2, one line); `move_aside` renames it (and its WAL files) so a fresh run never deletes it.
 """
 
 from __future__ import annotations
@@ -15,10 +20,11 @@ import io
 import math
 import os
 import sqlite3
+import time
 from pathlib import Path
 from typing import Any, Iterable
 
-from kneedesign.errors import KneedesignError
+from kneedesign.errors import InputFileError, KneedesignError
 from kneedesign.fsutil import write_text
 
 RESULTS_DB = "results.sqlite"
@@ -42,13 +48,68 @@ HEAD_COLUMNS: tuple[tuple[str, str], ...] = (
     ("design_index", "INTEGER"), ("preset", "TEXT"),
 )
 TAIL_COLUMNS: tuple[tuple[str, str], ...] = (
-    ("status", "TEXT NOT NULL"), ("reason", "TEXT"), *METRIC_COLUMNS, ("wall_s", "REAL"), ("finished_at", "TEXT"),
+    ("status", "TEXT NOT NULL"), ("reason", "TEXT"), ("retry_on_resume", "INTEGER"), *METRIC_COLUMNS, ("wall_s", "REAL"), ("finished_at", "TEXT"),
 )
 BOOL_COLUMNS = {"base_contact", "tumbled", "knee"}
+#: SQL truth of "this stored row is run again on resume". Rows of older kneedesign (retry_on_resume NULL)
+#: qualify when their design's build or model failed for another reason than the design's geometry.
+RETRY_SQL = ("COALESCE(retry_on_resume, CASE WHEN status = 'error' AND (reason LIKE 'model:%' OR "
+             "(reason LIKE 'build failed:%' AND reason NOT LIKE 'build failed: GeometryError%')) "
+             "THEN 1 ELSE 0 END) = 1")
 
 
 class SweepLockError(KneedesignError):
     """Another sweep holds the output folder (exit 2)."""
+
+
+class DamagedStoreError(InputFileError):
+    """OUT/results.sqlite cannot be read as an SQLite database (exit 2)."""
+
+    def __init__(self, path: Path, reason: str):
+        self.path, self.reason = Path(path), reason
+        super().__init__(f"{path}: damaged results store ({reason}); `kneedesign sweep STUDY.toml --out "
+                         f"{self.path.parent} --no-resume` moves it aside and starts afresh")
+
+
+def _integrity(con: sqlite3.Connection) -> None:
+    """Raise sqlite3.DatabaseError unless SQLite's quick check passes (it reads every page)."""
+    res = [r[0] for r in con.execute("PRAGMA quick_check")]
+    if res != ["ok"]:
+        raise sqlite3.DatabaseError(res[0] if res else "quick_check failed")
+
+
+def check_store(path: Path) -> None:
+    """Raise DamagedStoreError if the store at `path` (which exists) is damaged; reads only."""
+    try:
+        con = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=30.0)
+    except sqlite3.DatabaseError as e:
+        raise DamagedStoreError(path, str(e)) from None
+    try:
+        _integrity(con)
+        con.execute("SELECT COUNT(*) FROM meta").fetchone()
+    except sqlite3.OperationalError as e:
+        if "no such table" not in str(e):
+            raise DamagedStoreError(path, str(e)) from None
+    except sqlite3.DatabaseError as e:
+        raise DamagedStoreError(path, str(e)) from None
+    finally:
+        con.close()
+
+
+def move_aside(path: Path) -> Path:
+    """Rename a damaged store (and its -wal/-shm files) to `<name>.damaged-<UTC time>[-k]`; never deletes."""
+    path = Path(path)
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    k = 0
+    while True:
+        aside = path.with_name(f"{path.name}.damaged-{stamp}{f'-{k}' if k else ''}")
+        if not any(Path(f"{aside}{s}").exists() or Path(f"{aside}{s}").is_symlink() for s in ("", "-wal", "-shm")):
+            break
+        k += 1
+    for s in ("", "-wal", "-shm"):
+        if Path(f"{path}{s}").exists():
+            os.rename(f"{path}{s}", f"{aside}{s}")
+    return aside
 
 
 def design_columns() -> tuple[tuple[str, str], ...]:
@@ -82,7 +143,16 @@ class ResultStore:
     def __init__(self, path: Path):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self._open()
+        except sqlite3.DatabaseError as e:
+            if getattr(self, "_db", None) is not None:
+                self._db.close()
+            raise DamagedStoreError(self.path, str(e)) from None
+
+    def _open(self) -> None:
         self._db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+        _integrity(self._db)
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=NORMAL")
         cols = all_columns()
@@ -106,20 +176,28 @@ class ResultStore:
 
     # -- rows ---------------------------------------------------------------------------------
     def finished_ids(self) -> set[str]:
-        return {r[0] for r in self._db.execute("SELECT case_id FROM cases")}
+        """Cases that a resumed sweep skips: every stored row but those to retry (`RETRY_SQL`)."""
+        return {r[0] for r in self._db.execute(f"SELECT case_id FROM cases WHERE NOT ({RETRY_SQL})")}
+
+    def retry_ids(self) -> set[str]:
+        """Stored cases whose failure came from outside the case; a resumed sweep runs them again."""
+        return {r[0] for r in self._db.execute(f"SELECT case_id FROM cases WHERE {RETRY_SQL}")}
 
     def count(self) -> int:
         return int(self._db.execute("SELECT COUNT(*) FROM cases").fetchone()[0])
 
     def add(self, row: dict[str, Any]) -> bool:
-        """Insert one finished case and commit; an existing case_id is left untouched (returns False)."""
+        """Insert one finished case and commit; an existing case_id is left untouched (returns False)
+        unless its row is one to retry (`RETRY_SQL`), which the new row replaces."""
         row = dict(row)
         row.setdefault("finished_at", _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds"))
         unknown = set(row) - set(self.columns)
         if unknown:
             raise KeyError(f"no such result column(s): {sorted(unknown)}")
         names = list(row)
-        sql = f"INSERT OR IGNORE INTO cases ({', '.join(names)}) VALUES ({', '.join('?' * len(names))})"
+        sets = ", ".join(f"{n} = excluded.{n}" for n in names if n != "case_id")
+        sql = (f"INSERT INTO cases ({', '.join(names)}) VALUES ({', '.join('?' * len(names))}) "
+               f"ON CONFLICT(case_id) DO UPDATE SET {sets} WHERE {RETRY_SQL}")
         cur = self._db.execute(sql, [_sql_value(row[n]) for n in names])  # autocommit: one row, one commit
         return cur.rowcount == 1
 

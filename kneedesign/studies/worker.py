@@ -30,6 +30,8 @@ class BuiltDesign:
         build_dir: build folder (design.json, mjcf/scene.xml).
         postures: name -> kneedesign.sim.engine.Posture.
         error: one-line reason when the build failed (then postures is empty).
+        retry: the failure came from the environment (a damaged or unreadable file, a lost worker), not
+            from the design, so its cases are run again on resume.
     """
 
     hash: str
@@ -37,6 +39,7 @@ class BuiltDesign:
     build_dir: str
     postures: dict = field(default_factory=dict)
     error: str = ""
+    retry: bool = False
 
 
 @dataclass(frozen=True)
@@ -68,14 +71,14 @@ def _design(params: dict):
 
 
 def _scene_path(build_dir: Path, design_hash: str) -> Path | None:
-    """Scene MJCF of a finished build of this design in build_dir, else None."""
-    try:
-        j = json.loads((build_dir / "design.json").read_text())
-    except (OSError, ValueError):
+    """Scene MJCF of a complete, undamaged build of this design in build_dir (every file checked
+    against its manifest), else None."""
+    from kneedesign.build import verified_build
+
+    j = verified_build(Path(build_dir), design_hash)
+    if j is None or j.get("hash") != design_hash:
         return None
-    if j.get("hash") != design_hash:
-        return None
-    scene = build_dir / j.get("files", {}).get("scene", "mjcf/scene.xml")
+    scene = Path(build_dir) / j.get("files", {}).get("scene", "mjcf/scene.xml")
     return scene if scene.is_file() else None
 
 
@@ -86,15 +89,18 @@ def build_one(params: dict, design_hash: str, build_dir: str) -> BuiltDesign:
         if d.hash != design_hash:
             raise ValueError(f"design hash {d.hash[:12]} != expected {design_hash[:12]} (different kneedesign versions?)")
         out = Path(build_dir)
-        if _scene_path(out, d.hash) is None:
+        if _scene_path(out, d.hash) is None:  # absent, or damaged since: (re)build; the sweep owns OUT/designs
             from kneedesign.build import build_design
 
-            build_design(d, out, progress=False, render=False)
+            build_design(d, out, progress=False, render=False, force=True)
         model = _model(build_dir, d.hash, json.dumps(params, sort_keys=True))
         return BuiltDesign(d.hash, dict(params), str(out), _postures(out, model))
     except Exception as e:  # noqa: BLE001 - a bad design becomes failed rows, the sweep goes on
+        from kneedesign.errors import DesignCheckError, GeometryError
+
         msg = str(e).splitlines()[0] if str(e) else ""
-        return BuiltDesign(design_hash, dict(params), str(build_dir), {}, error=f"build failed: {type(e).__name__}: {msg}")
+        return BuiltDesign(design_hash, dict(params), str(build_dir), {}, error=f"build failed: {type(e).__name__}: {msg}",
+                           retry=not isinstance(e, (GeometryError, DesignCheckError)))
 
 
 def _postures(build_dir: Path, model) -> dict:
@@ -126,13 +132,14 @@ def _model(build_dir: str, design_hash: str, params_json: str):
 
         local = cache_dir() / "study-builds" / design_hash
         if _scene_path(local, design_hash) is None:
-            build_design(_design(json.loads(params_json)), local, progress=False, render=False)
+            build_design(_design(json.loads(params_json)), local, progress=False, render=False, force=True)
         scene = _scene_path(local, design_hash)
     return load_model(scene, trace=False)  # sweeps keep no traces
 
 
-def _clean(metrics: dict) -> dict:
-    out = {"status": metrics.get("status", "error"), "reason": metrics.get("reason", "") or ""}
+def _clean(metrics: dict, retry: bool = False) -> dict:
+    out = {"status": metrics.get("status", "error"), "reason": metrics.get("reason", "") or "",
+           "retry_on_resume": int(retry)}
     for k in METRIC_KEYS:
         v = metrics.get(k)
         if k in ("base_contact", "tumbled"):
@@ -142,9 +149,12 @@ def _clean(metrics: dict) -> dict:
     return out
 
 
-def error_result(reason: str) -> dict:
-    """The stored result of a case that could not be simulated (status error, one-line reason)."""
-    return _clean({"status": "error", "reason": reason.splitlines()[0] if reason else "error"})
+def error_result(reason: str, retry: bool = False) -> dict:
+    """The stored result of a case that could not be simulated (status error, one-line reason).
+
+    `retry`: the cause lies outside the case and the design (a damaged build file, a lost worker), so a
+    resumed sweep runs the case again."""
+    return _clean({"status": "error", "reason": reason.splitlines()[0] if reason else "error"}, retry)
 
 
 def run_batch(task: BatchTask) -> BatchResult:
@@ -157,7 +167,8 @@ def run_batch(task: BatchTask) -> BatchResult:
     try:
         model = _model(d.build_dir, d.hash, json.dumps(d.params, sort_keys=True))
     except Exception as e:  # noqa: BLE001 - a worker must report, not die
-        return BatchResult(task.case_ids, tuple(error_result(f"model: {type(e).__name__}: {e}") for _ in task.cases),
+        return BatchResult(task.case_ids, tuple(error_result(f"model: {type(e).__name__}: {e}", retry=True)
+                                                for _ in task.cases),
                            (time.perf_counter() - t0) / max(1, len(task.cases)), worker)
     try:
         res = run_cases(model, list(task.cases), sample_hz=task.sample_hz, duration_s=task.duration_s,
