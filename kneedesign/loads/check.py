@@ -22,8 +22,10 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import sys
 import time
 import tomllib
+import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -356,13 +358,11 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
     strength = _strength(mat, orientation)
     path = cache_dir() / "loadcheck" / f"{key}-{name}.npz" if key else None
     t0 = time.perf_counter()
-    if use_cache and path is not None and path.is_file():
-        try:
-            unit, meta = fea.UnitStresses.load(path)
-            return PartModel(name, unit, meta.get("converged") == "True", json.loads(meta.get("levels", "[]")),
-                             strength, mat.fatigue_endurance_pa, mat.name, True, time.perf_counter() - t0)
-        except (OSError, ValueError, KeyError):
-            pass  # a damaged cache entry is recomputed
+    cached = load_cached(path) if use_cache and path is not None else None
+    if cached is not None:
+        unit, converged, levels = cached
+        return PartModel(name, unit, converged, levels, strength, mat.fatigue_endurance_pa, mat.name, True,
+                         time.perf_counter() - t0)
     fixed, loaded = (bracket_regions if name == "bracket" else shin_regions)(setup)
     say = (lambda s: progress(f"{name}: {s}")) if progress else None
     res = fea.converge(lambda: fea.tet_mesh(surface, LEVEL0_MAX_EDGE_M), mat.youngs_modulus_pa, mat.poisson_ratio,
@@ -377,6 +377,37 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
             pass  # a read-only cache must not fail the check
     return PartModel(name, res.unit.rounded(), res.converged, levels, strength, mat.fatigue_endurance_pa, mat.name,
                      False, time.perf_counter() - t0)
+
+
+def load_cached(path: Path) -> tuple[fea.UnitStresses, bool, list[dict]] | None:
+    """(unit stresses, converged, levels) from a load-check cache file; None when there is none, and
+    None with a one-line warning when it is damaged (truncated, not a zip, arrays that do not fit), so
+    the part is solved again and the file rewritten."""
+    if not path.is_file():
+        return None
+    try:
+        unit, meta = fea.UnitStresses.load(path)
+        _check_cached(unit)
+        levels = json.loads(meta.get("levels", "[]"))
+        if not isinstance(levels, list):
+            raise ValueError("levels is not a list")
+        return unit, meta.get("converged") == "True", levels
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+        sys.stderr.write(f"warning: load-check cache {path} is damaged ({type(e).__name__}: "
+                         f"{str(e).splitlines()[0] if str(e) else ''}); recomputing\n")
+        return None
+
+
+def _check_cached(u: fea.UnitStresses) -> None:
+    """ValueError unless the arrays of a cached UnitStresses fit together (a damaged file that still
+    unzips must not give wrong stresses)."""
+    n, m, r = len(u.nodes_m), len(u.tets), len(u.region_names)
+    ok = (u.nodes_m.shape == (n, 3) and u.tets.shape == (m, 4) and m > 0 and r > 0
+          and u.region_centroids_m.shape == (r, 3) and u.unit_stress_pa.shape == (6 * r, m, 4, 6)
+          and u.excluded.shape == (m,) and int(u.tets.min()) >= 0 and int(u.tets.max()) < n
+          and bool(np.isfinite(u.unit_stress_pa).all()) and bool(np.isfinite(u.nodes_m).all()))
+    if not ok:
+        raise ValueError("arrays of inconsistent shape or value")
 
 
 # ----------------------------------------------------------------------------------------- evaluation
