@@ -319,12 +319,12 @@ def build_design(d: Design, out_dir: Path | None = None, progress: bool = True, 
             Files the build did not write are kept either way.
     """
     out = Path(out_dir) if out_dir is not None else default_out_dir(d)
-    check_out_dir(out, force, _expected_files(d))  # before anything is written
-    if out.parent.is_dir():
-        clean_stale_temps(out.parent)
+    target = check_out_dir(out, force, _expected_files(d)).path  # before anything is written
+    if target.parent.is_dir():
+        clean_stale_temps(target.parent)
     entry = _cache_entry(d, render)
     cached = _read_cache(entry, d) if use_cache else None
-    tmp = temp_dir_beside(out)
+    tmp = temp_dir_beside(target)  # beside the folder itself (a symbolic link to it is kept)
     try:
         if cached is not None:
             report, data = cached
@@ -335,7 +335,7 @@ def build_design(d: Design, out_dir: Path | None = None, progress: bool = True, 
                                            "kneedesign_version": __version__})
             if use_cache:
                 _store_cache(tmp, entry, d)
-        _publish_out(tmp, out, force)
+        _publish_out(tmp, target, force)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
