@@ -6,6 +6,8 @@ Modules: ``engine`` (cases, rollout, scoring), ``contacts`` (ground contacts and
 ``figures`` (Fig. 6-like contact map), ``render`` (offscreen snapshot), ``cli``.
 """
 
-from kneedesign.sim.engine import Case, CaseResult, Posture, Push, Trace, gravity_vector, load_model, run_cases
+from kneedesign.sim.engine import (Case, CaseResult, CaseSetup, Posture, Push, Trace, case_setups, gravity_vector,
+                                   load_model, run_cases, score_rollouts)
 
-__all__ = ["Case", "CaseResult", "Posture", "Push", "Trace", "gravity_vector", "load_model", "run_cases"]
+__all__ = ["Case", "CaseResult", "CaseSetup", "Posture", "Push", "Trace", "case_setups", "gravity_vector", "load_model",
+           "run_cases", "score_rollouts"]

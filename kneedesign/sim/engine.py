@@ -55,7 +55,7 @@ import math
 import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import mujoco
 import mujoco.rollout
@@ -626,4 +626,64 @@ def _tilt_failure(scored, giim, slip, speed, tilt, slope, dt_sample):
     return "slide", float(slope[slide_at[1]]), slide_at[0]
 
 
-__all__ = ["Case", "CaseResult", "Posture", "Push", "Trace", "gravity_vector", "load_model", "run_cases"]
+# ------------------------------------------------- public pieces of run_cases (raw-rollout baselines)
+class CaseSetup(NamedTuple):
+    """What run_cases steps for one case: the case's model copy, its initial full-physics state, the
+    constant ctrl vector, the xfrc_applied schedule ((nstep, nbody, 6), or None without a tilt ramp or
+    a push) and nstep, the steps to roll out (one more than duration / timestep: the last sensor row
+    describes the final state)."""
+
+    model: mujoco.MjModel
+    state: np.ndarray
+    ctrl: np.ndarray
+    xfrc: np.ndarray | None
+    nstep: int
+
+
+def case_setups(model, cases: Sequence[Case], duration_s: float = 4.0, no_creep: bool = True,
+                physics: mujoco.MjModel | None = None) -> list[CaseSetup]:
+    """The per-case inputs run_cases gives mujoco.rollout, for benchmarks that step them themselves.
+
+    Args:
+        model: as for :func:`run_cases` (a model from :func:`load_model` is used as is).
+        cases: the scenarios; a bad one raises ParameterError (run_cases reports it as an error row).
+        duration_s: simulated time per case [s].
+        no_creep: as for :func:`run_cases`.
+        physics: optionally the same MJCF compiled without the engine's sensors
+            (``mujoco.MjModel.from_xml_path``): the case models are copies of it instead, i.e. the
+            file's own physics and sensors (the raw-rollout baseline).
+    """
+    base = load_model(model)
+    info = _model_info(base)
+    src = base if physics is None else physics
+    if (src.nbody, src.nq, src.nv, src.nu) != (base.nbody, base.nq, base.nv, base.nu):
+        raise ParameterError("case_setups: physics= must be the same MJCF as model (bodies, joints, actuators)")
+    dt = base.opt.timestep
+    nstep = max(1, int(round(duration_s / dt)))
+    t_step = dt * np.arange(1, nstep + 2) - dt  # as run_cases: control of step k acts from t_k - dt
+    out = []
+    for case in cases:
+        m = _case_model(src, info, case, no_creep)
+        state, ctrl = _initial_state(m, info, case)
+        out.append(CaseSetup(m, state, ctrl, _xfrc_schedule(m, info, case, t_step), len(t_step)))
+    return out
+
+
+def score_rollouts(setups: Sequence[CaseSetup], cases: Sequence[Case], states: np.ndarray, sensordata: np.ndarray,
+                   sample_hz: float = 100.0, keep_trace: bool = False) -> list[CaseResult]:
+    """Score recorded rollouts as run_cases does: ``states`` (cases, nstep, nstate) and ``sensordata``
+    (cases, nstep, nsensordata) from mujoco.rollout of :func:`case_setups` made without ``physics``."""
+    if not (0.0 < sample_hz <= 10_000.0):
+        raise ParameterError(f"sample_hz={sample_hz}: valid range (0, 10000]")
+    if not setups:
+        return []
+    info = _model_info(setups[0].model)
+    if keep_trace and not info.sensors.traced:
+        raise ParameterError("keep_trace=True needs a model compiled by load_model(..., trace=True)")
+    stride = max(1, int(round(1.0 / (sample_hz * setups[0].model.opt.timestep))))
+    return [_score(s.model, info, c, traj[:s.nstep - 1], sens, stride, keep_trace)
+            for s, c, traj, sens in zip(setups, cases, states, sensordata)]
+
+
+__all__ = ["Case", "CaseResult", "CaseSetup", "Posture", "Push", "Trace", "case_setups", "gravity_vector",
+           "load_model", "run_cases", "score_rollouts"]
