@@ -221,13 +221,14 @@ def _open_store(spec: StudySpec, out: Path, resume: bool, log) -> ResultStore:
     return store
 
 
-def run_study(study: StudySpec | Path | str, out: Path | None = None, workers: int = 1, threads: int | None = None,
+def run_study(study: StudySpec | Plan | Path | str, out: Path | None = None, workers: int = 1, threads: int | None = None,
               scheduler: str | None = None, resume: bool = True, progress: bool = True, plots: bool = True,
               lanes: int | None = None, log: Callable[[str], None] | None = None) -> SweepSummary:
     """Run (or resume) a study into `out`. See the module docstring.
 
     Args:
-        study: a StudySpec or the path of a study TOML file.
+        study: a StudySpec, the path of a study TOML file, or a Plan: ``expand(spec)`` with a subset
+            of its cases (they keep their ids, so the full study resumes from them).
         out: output folder (default runs/<study name>/).
         workers: local worker processes (1 = this process).
         threads: mujoco.rollout threads per batch (default: cores / workers; 1 on Dask).
@@ -239,12 +240,13 @@ def run_study(study: StudySpec | Path | str, out: Path | None = None, workers: i
         log: where one-line messages go (default: stderr).
     """
     t_start = time.perf_counter()
-    spec = study if isinstance(study, StudySpec) else load_study(study)
+    plan = study if isinstance(study, Plan) else None
+    spec = plan.spec if plan else study if isinstance(study, StudySpec) else load_study(study)
     if workers < 1:
         raise ParameterError(f"--workers={workers}: valid range [1, 256]")
     if threads is not None and threads < 1:
         raise ParameterError(f"--threads={threads}: valid range [1, 256]")
-    plan = expand(spec)
+    plan = plan or expand(spec)
     out = Path(out) if out is not None else default_out(spec)
     log = log or _stderr
     with OutLock(out):
@@ -313,6 +315,11 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
     return SweepSummary(out_dir=out, n_designs=len(plan.designs), n_cases=len(plan.cases), n_skipped=len(finished & planned_ids),
                         n_run=len(pending), n_failed=n_failed, build_wall_s=build_wall if pending else 0.0,
                         cases_wall_s=cases_wall if pending else 0.0, wall_s=time.perf_counter() - t_start, n_stale=stale)
+
+
+def deal_batches(items: list, batch_size: int, slots: int) -> list[list]:
+    """The sweep's batching of ``items`` (see :func:`_deal`), for benchmarks that run batches themselves."""
+    return _deal(items, batch_size, slots)
 
 
 def _deal(items: list, batch_size: int, slots: int) -> list[list]:
@@ -434,3 +441,7 @@ def dry_run(study: StudySpec | Path | str, out: Path | None = None, workers: int
     n_builds = len({c.design_index for c in todo})
     est = len(todo) * per_case + REF_BUILD_S * math.ceil(n_builds / cores)
     return DryRun(len(plan.designs), len(plan.cases), len(plan.cases) - len(todo), est, basis)
+
+
+__all__ = ["DryRun", "SweepSummary", "case_row", "cpu_count", "deal_batches", "default_out", "dry_run", "engine_case",
+           "run_study"]
