@@ -86,7 +86,12 @@ def spread(values: Sequence[float], fmt: str = "{:,.0f}", unit: str = "") -> str
     f = lambda v: fmt.format(v)  # noqa: E731
     vals = list(values)
     return (f"min {f(min(vals))} / median {f(statistics.median(vals))} / max {f(max(vals))}{unit} "
-            f"({len(vals)} run{'s' if len(vals) != 1 else ''}: {', '.join(f(v) for v in vals)})")
+            f"({count(len(vals), 'run')}: {', '.join(f(v) for v in vals)})")
+
+
+def count(n: int, word: str, plural: str | None = None) -> str:
+    """'1 pass', '3 passes'."""
+    return f"{n} {word if n == 1 else plural or word + 's'}"
 
 
 def load_line() -> str:

@@ -38,7 +38,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from benchlib import add_arm_args, arm, check_arm_args, load_line, plain_model, raw_rollout, spread
+from benchlib import add_arm_args, arm, check_arm_args, count, load_line, plain_model, raw_rollout, spread
 
 from kneedesign.sim.engine import case_setups, load_model, run_cases
 from kneedesign.studies.runner import deal_batches, engine_case, run_study
@@ -150,8 +150,8 @@ def run_protocol(name: str, work: Work, warm: Work, out: Path, args, engine: boo
         for k, f in arms.items():
             runs[k].append(arm(lambda: f(work), args.min_arm_s))
         print(f"{name} run {r}: " + ", ".join(
-            f"{k} {a[-1].rate:,.0f} steps/s ({a[-1].wall_s:.1f} s, {len(a[-1].passes)} pass"
-            f"{'es' if len(a[-1].passes) > 1 else ''})" for k, a in runs.items())
+            f"{k} {a[-1].rate:,.0f} steps/s ({a[-1].wall_s:.1f} s, {count(len(a[-1].passes), 'pass', 'passes')})"
+            for k, a in runs.items())
             + f"; ratio {runs['sweep'][-1].rate / runs['raw'][-1].rate:.3f}", flush=True)
     rates = {k: [a.rate for a in v] for k, v in runs.items()}
     ratios = [s / r for s, r in zip(rates["sweep"], rates["raw"])]
