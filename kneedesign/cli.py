@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from . import __version__
-from .errors import KneedesignError
+from .errors import KneedesignError, ParameterError
 from .params import PARAMS, add_design_options, defaults, design_from_args, preset_names, range_text
 
 #: Stage modules that add their own subcommands through `register(subparsers)`, by command name.
@@ -50,7 +50,11 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     b = sub.add_parser("build", help="build parts, URDF, MJCF and the design report",
                        description="Build one design: STL parts, URDF (xacro), MJCF + scene, design.json, images.")
     add_design_options(b)
-    b.add_argument("--out", type=Path, metavar="DIR", help="output folder (default build/<preset>-<hash8>/)")
+    b.add_argument("--out", type=Path, metavar="DIR",
+                   help="output folder (default build/<preset>-<hash8>/): absent, empty or a previous build")
+    b.add_argument("--force", action="store_true",
+                   help="build into a non-empty folder that is no build output, and replace the previous build's "
+                        "files even if changed; files the build did not write are always kept")
     b.add_argument("--strict", action="store_true", help="exit 3 when a design check fails")
     b.add_argument("--no-render", action="store_true", help="skip the PNG pictures")
     b.add_argument("--no-cache", action="store_true", help="rebuild even if the design is cached")
@@ -107,20 +111,27 @@ def params_markdown() -> str:
 
 
 def cmd_build(args) -> int:
-    from .build import build_design
+    from .build import build_design, default_out_dir
+    from .fsutil import check_out_path
 
     d = design_from_args(args)
-    if args.loads is not None and not args.loads.is_file():
-        raise KneedesignError(f"--loads {args.loads}: file not found")
+    check_out_path(args.out if args.out is not None else default_out_dir(d), "--out", replaced=True)
+    log = None
+    if args.loads is not None:  # read (and so validate) the log before anything is built
+        from .loads.logs import read_log
+
+        if not d.knee:
+            raise ParameterError(f"--loads {args.loads}: knee=false, the stock ANYmal C has no knee parts to check")
+        log = read_log(args.loads)
     t0 = time.perf_counter()
     res = build_design(d, args.out, progress=not args.quiet, render=not args.no_render,
-                       use_cache=not args.no_cache)
+                       use_cache=not args.no_cache, force=args.force)
     dt = time.perf_counter() - t0
     failed = res.failed_checks
     if args.strict and args.loads is not None:
         from .loads.check import run_loadcheck
 
-        lc = run_loadcheck(d, args.loads, res.out_dir, 2.0)
+        lc = run_loadcheck(d, args.loads, res.out_dir, 2.0, log=log)
         if not lc["pass"]:
             failed = failed + [{"name": "loadcheck", "detail": f"min safety factor {lc['min_safety_factor']:.2f}"}]
     if not args.quiet:

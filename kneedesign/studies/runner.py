@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
 import time
 from collections import deque
 from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, wait
@@ -30,12 +29,12 @@ from pathlib import Path
 from typing import Callable
 
 from kneedesign.errors import InputFileError, KneedesignError, ParameterError
-from kneedesign.fsutil import write_text
+from kneedesign.fsutil import check_out_path, clean_stale_temps, write_text
 from kneedesign.studies.spec import JOINTS, Plan, PlannedCase, StudySpec, draws, expand, load_study
-from kneedesign.studies.store import (RESULTS_CSV, RESULTS_DB, STUDY_COPY, OutLock, ResultStore,
-                                      all_columns, write_csv)
-from kneedesign.studies.worker import (BatchResult, BatchTask, BuiltDesign, build_one, design_params, error_result,
-                                       init_process, run_batch)
+from kneedesign.studies.store import (RESULTS_CSV, RESULTS_DB, STUDY_COPY, DamagedStoreError, OutLock, ResultStore,
+                                      all_columns, check_store, move_aside, write_csv)
+from kneedesign.studies.worker import (BatchResult, BatchTask, BuiltDesign, _scene_path, build_one, design_params,
+                                       error_result, init_process, run_batch)
 
 #: Reference throughput for dry-run estimates: simulated steps per second per core, scoring included,
 #: measured on this 2-core machine with the foundation ANYmal C MJCF (timestep 2 ms, 50 Hz sampling).
@@ -121,6 +120,7 @@ class _Executor:
                 from distributed import Client
             except ImportError as e:  # pragma: no cover - dask is a dependency
                 raise ParameterError(f"--scheduler needs dask.distributed ({e})") from None
+            _probe_tcp(scheduler)
             try:
                 self.client = Client(scheduler, timeout="10s")
             except (OSError, TimeoutError, ValueError) as e:
@@ -166,13 +166,34 @@ class _Executor:
                 self.client.close()
 
 
+def _probe_tcp(address: str) -> None:
+    """A tcp:// scheduler that refuses the connection is an error at once (Dask's client would retry
+    until its timeout). Other address kinds are left to Dask."""
+    import socket
+    from urllib.parse import urlsplit
+
+    if not address.startswith("tcp://"):
+        return
+    try:
+        u = urlsplit(address)
+        host, port = u.hostname, u.port
+    except ValueError as e:
+        raise ParameterError(f"--scheduler {address}: not a tcp://host:port address ({e})") from None
+    if not host or port is None:
+        raise ParameterError(f"--scheduler {address}: not a tcp://host:port address")
+    try:
+        socket.create_connection((host, port), timeout=10).close()
+    except OSError as e:
+        raise ParameterError(f"--scheduler {address}: cannot connect ({e.strerror or e})") from None
+
+
 def _build_designs(plan: Plan, out: Path, need: list[int], ex: _Executor | None, log) -> dict[int, BuiltDesign]:
     """Build the designs `need` (indices) into OUT/designs/, in parallel; failures come back as errors."""
     jobs = {}
     for i in need:
         sd = plan.designs[i]
         jobs[i] = (design_params(sd.design), sd.hash, str(out / "designs" / f"d{i:03d}-{sd.design.preset}-{sd.hash[:8]}"))
-    todo = [i for i in need if not (Path(jobs[i][2]) / "design.json").is_file()]
+    todo = [i for i in need if _scene_path(Path(jobs[i][2]), jobs[i][1]) is None]
     built: dict[int, BuiltDesign] = {}
     if todo:
         log(f"building {len(todo)} design(s)")
@@ -194,10 +215,24 @@ def _build_designs(plan: Plan, out: Path, need: list[int], ex: _Executor | None,
 
 
 # ------------------------------------------------------------------------------------- running
+def clean_out(out: Path) -> None:
+    """Remove the temporaries that killed runs left in OUT, OUT/designs and OUT/plots (only the tool's own,
+    only of dead processes: see kneedesign.fsutil.clean_stale_temps)."""
+    for folder in (out, out / "designs", out / "plots"):
+        clean_stale_temps(folder)
+
+
 def _open_store(spec: StudySpec, out: Path, resume: bool, log) -> ResultStore:
     db = out / RESULTS_DB
     existed = db.is_file()
-    store = ResultStore(db)
+    try:
+        store = ResultStore(db)
+    except DamagedStoreError as e:
+        if resume:
+            raise
+        aside = move_aside(db)
+        log(f"--no-resume: {db} is damaged ({e.reason}); moved it aside to {aside.name} and starting afresh")
+        store, existed = ResultStore(db), False
     meta = store.meta()
     if existed and meta:
         same = meta.get("definition_hash") == spec.definition_hash
@@ -211,7 +246,10 @@ def _open_store(spec: StudySpec, out: Path, resume: bool, log) -> ResultStore:
             log(f"--no-resume: discarding {n} previous result(s) in {out}")
             store.clear()
             (out / RESULTS_CSV).unlink(missing_ok=True)
-            shutil.rmtree(out / "plots", ignore_errors=True)
+            from kneedesign.studies.plots import PLOT_FILES
+
+            for name in PLOT_FILES:  # only the figures the sweep writes; anything else in plots/ stays
+                (out / "plots" / name).unlink(missing_ok=True)
     from kneedesign import MODEL_VERSION, __version__
 
     if not store.meta():
@@ -221,13 +259,14 @@ def _open_store(spec: StudySpec, out: Path, resume: bool, log) -> ResultStore:
     return store
 
 
-def run_study(study: StudySpec | Path | str, out: Path | None = None, workers: int = 1, threads: int | None = None,
+def run_study(study: StudySpec | Plan | Path | str, out: Path | None = None, workers: int = 1, threads: int | None = None,
               scheduler: str | None = None, resume: bool = True, progress: bool = True, plots: bool = True,
               lanes: int | None = None, log: Callable[[str], None] | None = None) -> SweepSummary:
     """Run (or resume) a study into `out`. See the module docstring.
 
     Args:
-        study: a StudySpec or the path of a study TOML file.
+        study: a StudySpec, the path of a study TOML file, or a Plan: ``expand(spec)`` with a subset
+            of its cases (they keep their ids, so the full study resumes from them).
         out: output folder (default runs/<study name>/).
         workers: local worker processes (1 = this process).
         threads: mujoco.rollout threads per batch (default: cores / workers; 1 on Dask).
@@ -239,20 +278,28 @@ def run_study(study: StudySpec | Path | str, out: Path | None = None, workers: i
         log: where one-line messages go (default: stderr).
     """
     t_start = time.perf_counter()
-    spec = study if isinstance(study, StudySpec) else load_study(study)
+    plan = study if isinstance(study, Plan) else None
+    spec = plan.spec if plan else study if isinstance(study, StudySpec) else load_study(study)
     if workers < 1:
         raise ParameterError(f"--workers={workers}: valid range [1, 256]")
     if threads is not None and threads < 1:
         raise ParameterError(f"--threads={threads}: valid range [1, 256]")
-    plan = expand(spec)
-    out = Path(out) if out is not None else default_out(spec)
+    plan = plan or expand(spec)
+    out = check_out_path(Path(out) if out is not None else default_out(spec), "--out")
     log = log or _stderr
-    with OutLock(out):
-        store = _open_store(spec, out, resume, log)
-        try:
-            return _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, log, t_start)
-        finally:
-            store.close()
+    # a cluster is reached before OUT is touched: a bad address must not leave a store behind
+    ex = _Executor(workers, threads, scheduler, lanes) if scheduler else None
+    try:
+        with OutLock(out):
+            clean_out(out)
+            store = _open_store(spec, out, resume, log)
+            try:
+                return _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, log, t_start, ex)
+            finally:
+                store.close()
+    finally:
+        if ex is not None:
+            ex.close()
 
 
 def _stderr(msg: str) -> None:
@@ -261,17 +308,22 @@ def _stderr(msg: str) -> None:
     sys.stderr.write(msg + "\n")
 
 
-def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, log, t_start) -> SweepSummary:
+def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, log, t_start,
+         cluster: _Executor | None = None) -> SweepSummary:
     spec = plan.spec
     finished = store.finished_ids()
     planned_ids = {c.case_id for c in plan.cases}
+    retry = len(store.retry_ids() & planned_ids)
+    if retry:
+        log(f"retrying {retry} case(s) that failed last time for a reason outside the case (build, model file "
+            "or worker)")
     stale = len(finished - planned_ids)
     if stale:
         log(f"note: {stale} stored result(s) are not part of this plan (design model version changed?); kept")
     pending = [c for c in plan.cases if c.case_id not in finished]
     need = sorted({c.design_index for c in pending})
     n_failed = 0
-    ex = _Executor(workers, threads, scheduler, lanes) if pending else None
+    ex = cluster or (_Executor(workers, threads, scheduler, lanes) if pending else None)
     try:
         t0 = time.perf_counter()
         built = _build_designs(plan, out, need, ex, log) if pending else {}
@@ -281,7 +333,7 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
             b = built[i]
             mine = [c for c in pending if c.design_index == i]
             if b.error:
-                immediate += [(c, error_result(b.error)) for c in mine]
+                immediate += [(c, error_result(b.error, retry=b.retry)) for c in mine]
                 continue
             ready = []
             for c in mine:
@@ -302,7 +354,7 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
             n_failed += _drain(ex, batches, store, plan, by_id, bar) if batches else 0
         cases_wall = time.perf_counter() - t1
     finally:
-        if ex is not None:
+        if ex is not None and ex is not cluster:  # the caller closes its cluster
             ex.close()
     rows = store.rows()
     write_csv(rows, out / RESULTS_CSV, [n for n, _ in all_columns()])
@@ -313,6 +365,11 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
     return SweepSummary(out_dir=out, n_designs=len(plan.designs), n_cases=len(plan.cases), n_skipped=len(finished & planned_ids),
                         n_run=len(pending), n_failed=n_failed, build_wall_s=build_wall if pending else 0.0,
                         cases_wall_s=cases_wall if pending else 0.0, wall_s=time.perf_counter() - t_start, n_stale=stale)
+
+
+def deal_batches(items: list, batch_size: int, slots: int) -> list[list]:
+    """The sweep's batching of ``items`` (see :func:`_deal`), for benchmarks that run batches themselves."""
+    return _deal(items, batch_size, slots)
 
 
 def _deal(items: list, batch_size: int, slots: int) -> list[list]:
@@ -348,9 +405,11 @@ def _drain(ex: _Executor, batches: list[BatchTask], store: ResultStore, plan: Pl
                     retries[k] = retries.get(k, 0) + 1
                     queue.appendleft(task)
                     continue
-                res = BatchResult(task.case_ids, tuple(error_result(f"worker process died: {e}") for _ in task.cases), 0.0, "")
+                res = BatchResult(task.case_ids, tuple(error_result(f"worker process died: {e}", retry=True)
+                                                       for _ in task.cases), 0.0, "")
             except Exception as e:  # noqa: BLE001 - e.g. a Dask worker lost; the sweep goes on
-                res = BatchResult(task.case_ids, tuple(error_result(f"{type(e).__name__}: {e}") for _ in task.cases), 0.0, "")
+                res = BatchResult(task.case_ids, tuple(error_result(f"{type(e).__name__}: {e}", retry=True)
+                                                       for _ in task.cases), 0.0, "")
             for cid, r in zip(res.case_ids, res.results):
                 store.add(case_row(plan, by_id[cid], r, res.wall_s))
                 n_failed += r["status"] != "ok"
@@ -399,21 +458,27 @@ class _Progress:
 
 # ------------------------------------------------------------------------------------- dry run
 def dry_run(study: StudySpec | Path | str, out: Path | None = None, workers: int = 1,
-            threads: int | None = None) -> DryRun:
-    """Count designs and cases (and those already in OUT) and estimate the duration. Writes nothing."""
+            threads: int | None = None, resume: bool = True) -> DryRun:
+    """Count designs and cases (and those already in OUT, unless not `resume`) and estimate the
+    duration. Writes nothing; a damaged store is an error as for the sweep itself."""
     spec = study if isinstance(study, StudySpec) else load_study(study)
     plan = expand(spec)
     out = Path(out) if out is not None else default_out(spec)
     done, walls = set(), []
     db = out / RESULTS_DB
-    if db.is_file():
+    if db.is_file() and resume:
         import sqlite3
 
+        from kneedesign.studies.store import RETRY_SQL
+
+        check_store(db)
         con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
         try:
             meta = dict(con.execute("SELECT key, value FROM meta"))
             if meta.get("definition_hash") == spec.definition_hash:
-                for cid, w in con.execute("SELECT case_id, wall_s FROM cases"):
+                have = {r[1] for r in con.execute("PRAGMA table_info(cases)")}
+                where = f" WHERE NOT ({RETRY_SQL})" if "retry_on_resume" in have else ""
+                for cid, w in con.execute(f"SELECT case_id, wall_s FROM cases{where}"):
                     done.add(cid)
                     if w:
                         walls.append(float(w))
@@ -434,3 +499,7 @@ def dry_run(study: StudySpec | Path | str, out: Path | None = None, workers: int
     n_builds = len({c.design_index for c in todo})
     est = len(todo) * per_case + REF_BUILD_S * math.ceil(n_builds / cores)
     return DryRun(len(plan.designs), len(plan.cases), len(plan.cases) - len(todo), est, basis)
+
+
+__all__ = ["DryRun", "SweepSummary", "case_row", "cpu_count", "deal_batches", "default_out", "dry_run", "engine_case",
+           "run_study"]
