@@ -2,7 +2,9 @@
 
 Each leg is the chain base -> HAA (about +x) -> HFE (about +y) -> KFE (about +y) -> a point fixed in the shank
 frame (the foot centre, or the knee-wheel centre). Joint frames are aligned with the base at q = 0, as in the
-lumped ANYmal C description, so a leg is fully described by three offsets and the point:
+lumped ANYmal C description; a knee build's shank frame may also be turned about the KFE axis by a constant
+pitch (it keeps the stock foot offset), which commutes with the KFE turn and is folded into the point
+(:func:`shank_point_m` gives it in KFE-aligned axes). So a leg is fully described by three offsets and the point:
 
     p_base = haa_origin + Rx(q_haa) [ hfe_offset + Ry(q_hfe) ( kfe_offset + Ry(q_kfe) point ) ]
 
@@ -45,7 +47,11 @@ class LegChain:
         rows = []
         for body in ("HIP", "THIGH", "SHANK"):
             ids = [_id(model, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_{body}") for leg in LEGS]
-            if not np.allclose(model.body_quat[ids], [1.0, 0.0, 0.0, 0.0], atol=1e-12):
+            quat = model.body_quat[ids]
+            # the shank may be turned about the KFE axis (y): that turn is folded into shank_point_m
+            aligned = np.abs(quat[:, [1, 3]]).max() < 1e-12 if body == "SHANK" else \
+                np.allclose(quat, [1.0, 0.0, 0.0, 0.0], atol=1e-12)
+            if not aligned:
                 raise ValueError(f"leg bodies *_{body} are not aligned with the base; the closed form needs them aligned")
             rows.append(np.array(model.body_pos[ids], dtype=float))
         for joint, axis in (("HAA", (1, 0, 0)), ("HFE", (0, 1, 0)), ("KFE", (0, 1, 0))):
@@ -63,15 +69,18 @@ def _id(model, kind, name: str) -> int:
 
 
 def shank_point_m(model: mujoco.MjModel, site_suffix: str) -> np.ndarray:
-    """(4, 3) position [m] of the sites ``<LEG>_<site_suffix>`` in their leg's shank frame (at any q)."""
+    """(4, 3) position [m] of the sites ``<LEG>_<site_suffix>`` relative to their leg's KFE, in the shank frame
+    turned back by its constant pitch about the KFE axis (= the shank frame of an aligned model; at any q)."""
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     out = np.empty((4, 3))
+    pitch = np.empty(9)
     for k, leg in enumerate(LEGS):
         shank = _id(model, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_SHANK")
         site = _id(model, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_{site_suffix}")
         rot = data.xmat[shank].reshape(3, 3)
-        out[k] = rot.T @ (data.site_xpos[site] - data.xpos[shank])
+        mujoco.mju_quat2Mat(pitch, model.body_quat[shank])
+        out[k] = pitch.reshape(3, 3) @ rot.T @ (data.site_xpos[site] - data.xpos[shank])
     return out
 
 
