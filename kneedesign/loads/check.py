@@ -12,6 +12,10 @@ zero to the recorded stress, i.e. amplitude = mean = sigma / 2, checked with Goo
 fully-reversed endurance limit S_e and the strength S_u: n_f = 1 / (sigma_a / S_e + sigma_m / S_u).
 Parts without an endurance value get no fatigue factor (null).
 
+Outputs: OUT/loadcheck.json, and with pictures OUT/stress_<case>.png (worst cases) and OUT/stress_bracket.npz
+(the bracket's surface von Mises field of its worst cases, read by the design review report; see
+`stress_field_npz`).
+
 Convergence and caching: each part's mesh is refined for the corner cases (which depend on the design
 only), so the solved unit-load stresses are cached under `$KNEEDESIGN_CACHE/loadcheck/` keyed by the
 design hash, the corner-case file and the FEA settings; a new log for an unchanged design reuses them.
@@ -56,6 +60,10 @@ N_PICTURES = 3
 ORIENTATIONS = ("z", "xy")
 #: loadcheck.json's "recorded" entry when the log carries no load at all (so it gives no recorded case)
 NO_LOAD = "no load in log"
+#: the bracket's surface stress field, written beside loadcheck.json with the pictures
+STRESS_FIELD_FILE = "stress_bracket.npz"
+#: bracket cases kept in it, worst first
+STRESS_FIELD_CASES = 8
 
 
 # ----------------------------------------------------------------------------------------- corner cases
@@ -425,8 +433,9 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
                  time_budget_s: float = 90.0, log: LoadLog | None = None) -> LoadCheckResult:
     """Check the knee bracket and the shin tube of `design` against a joint-load log and the corner cases.
 
-    Writes OUT/loadcheck.json and OUT/stress_<case>.png (worst cases) only when everything was read and
-    solved; bad input raises before anything is written.
+    Writes OUT/loadcheck.json and, with `pictures`, OUT/stress_<case>.png (worst cases) and
+    OUT/stress_bracket.npz (`stress_field_npz`) only when everything was read and solved; bad input raises
+    before anything is written.
 
     Args:
         design: a knee `Design`.
@@ -510,6 +519,10 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
             png = stress_picture(models[part], loads, f"{name}  ({models[part].material}, "
                                  f"SF {factors[i]:.2f})")
             write_bytes(out / f"stress_{safe_name(name)}.png", png)
+        if "bracket" in models:
+            worst = [(cases[i], worst_loads[cases[i]["name"]][1]) for i in np.argsort(factors, kind="stable")
+                     if worst_loads[cases[i]["name"]][0] == "bracket"][:STRESS_FIELD_CASES]
+            write_bytes(out / STRESS_FIELD_FILE, stress_field_npz(models["bracket"], worst, design.hash))
     write_text(out / "loadcheck.json", json.dumps(report, indent=2) + "\n")
     say(f"load check done in {time.perf_counter() - t_start:.1f} s")
     details = {"models": {k: {"elements": m.elements, "converged": m.converged, "levels": m.levels,
@@ -535,6 +548,80 @@ def _surface(unit: fea.UnitStresses) -> np.ndarray:
     return faces[idx[counts == 1]]
 
 
+def nodal_von_mises(unit: fea.UnitStresses, coeffs: np.ndarray) -> np.ndarray:
+    """(n,) von Mises stress [Pa] at each mesh node: the largest of the elements around it, elements near
+    singular edges left out (a node that only they touch gets 0)."""
+    vm = unit.von_mises_vertices(coeffs)  # (m, 4)
+    nodal = np.zeros(len(unit.nodes_m))
+    np.maximum.at(nodal, unit.tets.ravel(), np.where(np.repeat(unit.excluded, 4), 0.0, vm.ravel()))
+    return nodal
+
+
+def stress_field_npz(model: PartModel, cases: Sequence[tuple[dict, Mapping[str, fea.RegionLoad]]],
+                     design_hash: str) -> bytes:
+    """The part's surface von Mises field for each (loadcheck.json case entry, loads), as .npz bytes.
+
+    Arrays (surface nodes only, in the part frame):
+        vertices_m (k, 3) float32; faces (t, 3) int32 (outward order not guaranteed);
+        von_mises_pa (c, k) float32, as `nodal_von_mises`; singular (k,) bool, nodes that only elements
+        near singular edges touch (their value is 0, not a stress);
+        case_names (c,) str, safety_factor (c,), fatigue_safety_factor (c,) (NaN: none), peak_von_mises_pa (c,),
+        peak_location_m (c, 3): the loadcheck.json entries (the peak may lie inside the part); part, material,
+        strength_pa, design_hash.
+    """
+    import io
+
+    unit = model.unit
+    tri = _surface(unit)
+    used, local = np.unique(tri, return_inverse=True)
+    touched = np.zeros(len(unit.nodes_m), bool)
+    touched[unit.tets[~unit.excluded].ravel()] = True
+    fields = [nodal_von_mises(unit, unit.coefficients(loads))[used] for _, loads in cases]
+    buf = io.BytesIO()
+    np.savez_compressed(
+        buf, vertices_m=unit.nodes_m[used].astype(np.float32), faces=local.reshape(-1, 3).astype(np.int32),
+        von_mises_pa=np.array(fields, np.float32).reshape(len(cases), len(used)), singular=~touched[used],
+        case_names=np.array([c["name"] for c, _ in cases], str),
+        safety_factor=np.array([c["safety_factor"] for c, _ in cases], float),
+        fatigue_safety_factor=np.array([np.nan if c["fatigue_safety_factor"] is None else c["fatigue_safety_factor"]
+                                        for c, _ in cases], float),
+        peak_von_mises_pa=np.array([c["max_von_mises_pa"] for c, _ in cases], float),
+        peak_location_m=np.array([c["location_m"] for c, _ in cases], float).reshape(len(cases), 3),
+        part=np.array(model.name), material=np.array(model.material), strength_pa=np.array(model.strength_pa),
+        design_hash=np.array(design_hash))
+    return buf.getvalue()
+
+
+def read_stress_field(path: Path) -> dict:
+    """The arrays of a `stress_field_npz` file (0-d ones as Python scalars); one-line InputFileError when
+    it is not one (damaged, truncated, or arrays that do not fit together)."""
+    import zipfile
+
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            f = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise InputFileError(f"{path}: not found") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+        raise InputFileError(f"{path}: not a readable stress field ({e})") from None
+    try:
+        v, faces, vm = f["vertices_m"], f["faces"], f["von_mises_pa"]
+        k, c = len(v), len(f["case_names"])
+        ok = (v.ndim == 2 and v.shape[1] == 3 and faces.ndim == 2 and faces.shape[1] == 3
+              and faces.dtype.kind in "iu" and (faces.size == 0 or (faces.min() >= 0 and faces.max() < k))
+              and vm.shape == (c, k) and f["singular"].shape == (k,) and f["safety_factor"].shape == (c,)
+              and f["fatigue_safety_factor"].shape == (c,) and f["peak_von_mises_pa"].shape == (c,) and f["peak_location_m"].shape == (c, 3)
+              and np.all(np.isfinite(v)) and np.all(np.isfinite(vm)))
+        for key in ("part", "material", "strength_pa", "design_hash"):
+            f[key] = f[key].item()
+    except (KeyError, ValueError, TypeError) as e:
+        raise InputFileError(f"{path}: not a stress field written by `kneedesign loadcheck` ({e})") from None
+    if not ok:
+        raise InputFileError(f"{path}: not a stress field written by `kneedesign loadcheck` (array shapes do not fit)")
+    return f
+
+
 def stress_picture(model: PartModel, loads: Mapping[str, fea.RegionLoad], title: str) -> bytes:
     """PNG of the part's surface coloured by von Mises stress (two views), peak marked."""
     import io
@@ -547,9 +634,7 @@ def stress_picture(model: PartModel, loads: Mapping[str, fea.RegionLoad], title:
 
     unit = model.unit
     c = unit.coefficients(loads)
-    vm = unit.von_mises_vertices(c)  # (m, 4)
-    nodal = np.zeros(len(unit.nodes_m))
-    np.maximum.at(nodal, unit.tets.ravel(), np.where(np.repeat(unit.excluded, 4), 0.0, vm.ravel()))
+    nodal = nodal_von_mises(unit, c)
     peak = unit.peak(c)
     tri = _surface(unit)
     val = nodal[tri].mean(axis=1) / 1e6

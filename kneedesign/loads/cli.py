@@ -30,7 +30,7 @@ def register(subparsers) -> None:
     lc.add_argument("--time-budget", type=float, default=90.0, metavar="S",
                     help="wall time for the bracket's mesh refinement [s], the shin gets 40 %% (default 90)")
     lc.add_argument("--no-cache", action="store_true", help="re-solve even if the design's FEA is cached")
-    lc.add_argument("--no-pictures", action="store_true", help="skip the stress_<case>.png pictures")
+    lc.add_argument("--no-pictures", action="store_true", help="skip the stress_<case>.png pictures and stress_bracket.npz")
     lc.add_argument("--quiet", action="store_true", help="no progress and no table")
     lc.set_defaults(func=cmd_loadcheck)
 
