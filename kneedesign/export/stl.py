@@ -127,18 +127,24 @@ def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
     check(d)
     parts = print_parts(build, d)
     mats = load_materials()
-    rows = []
-    for p in parts:
-        fn = f"{p.name}_{d.hash[:8]}.stl"
-        write_bytes(dst / fn, p.mesh_mm.export(file_type="stl"))
-        vol_m3 = p.mesh_mm.volume * 1e-9
-        ext = p.mesh_mm.extents
-        rows.append({"part": p.name, "file": fn, "material": p.material,
-                     "mass_kg": vol_m3 * mats[p.material].density_kg_m3, "volume_m3": vol_m3,
-                     "envelope_mm": [float(x) for x in ext], "down_axis": [float(x) for x in p.down_axis],
-                     "face_area_m2": p.face_area_m2})
+    rows = bom_rows(parts, d, mats)
+    for p, r in zip(parts, rows):
+        write_bytes(dst / r["file"], p.mesh_mm.export(file_type="stl"))
     write_text(dst / "bom.md", bom_text(build, d, rows, mats))
     return {"parts": rows}
+
+
+def bom_rows(parts: list[PrintPart], d: Design, mats: dict) -> list[dict]:
+    """One BOM row per printed part: part, file (the STL's name), material, mass_kg, volume_m3,
+    envelope_mm, down_axis, face_area_m2."""
+    rows = []
+    for p in parts:
+        vol_m3 = p.mesh_mm.volume * 1e-9
+        rows.append({"part": p.name, "file": f"{p.name}_{d.hash[:8]}.stl", "material": p.material,
+                     "mass_kg": vol_m3 * mats[p.material].density_kg_m3, "volume_m3": vol_m3,
+                     "envelope_mm": [float(x) for x in p.mesh_mm.extents],
+                     "down_axis": [float(x) for x in p.down_axis], "face_area_m2": p.face_area_m2})
+    return rows
 
 
 def bolt_size(hole_m: float) -> tuple[str, float]:
