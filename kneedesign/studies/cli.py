@@ -28,11 +28,19 @@ def register(subparsers) -> None:
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_sweep)
 
-    r = subparsers.add_parser("report", help="regenerate a study's figures and print its ranked designs",
+    r = subparsers.add_parser("report", help="regenerate a study's figures and print its ranked designs; "
+                                             "--html: a design review page of a build or sweep folder",
                               description="Read OUT/results.sqlite, rewrite OUT/results.csv and OUT/plots/*.png, "
-                                          "print design x posture ranked by failure ratio, safe slope and GIIM.")
-    r.add_argument("out", type=Path, metavar="OUT", help="a sweep's output folder")
+                                          "print design x posture ranked by failure ratio, safe slope and GIIM. "
+                                          "With --html, also (or, for a build or load-check folder, only) write "
+                                          "OUT/report.html: one self-contained page (works offline) with the design "
+                                          "table, masses, bill of materials, a 3D view with the FEA stress, the "
+                                          "load check and the figures.")
+    r.add_argument("out", type=Path, metavar="OUT",
+                   help="a sweep's output folder (with --html also a build or load-check folder)")
     r.add_argument("--no-plots", action="store_true", help="only print the table")
+    r.add_argument("--html", action="store_true",
+                   help="write OUT/report.html (replaces only a report.html this command wrote)")
     r.set_defaults(func=cmd_report)
 
 
@@ -61,6 +69,18 @@ def _hms(seconds: float) -> str:
 
 def cmd_report(args) -> int:
     from kneedesign.studies.report import report
+    from kneedesign.studies.store import RESULTS_DB
 
-    report(args.out, plots=not args.no_plots)
+    page = None
+    if args.html:  # read and check everything before anything is written
+        from kneedesign.report import html_report
+
+        page = html_report(args.out)
+    if not args.html or (args.out / RESULTS_DB).is_file():
+        report(args.out, plots=not args.no_plots)
+    if page is not None:
+        from kneedesign.fsutil import write_text
+
+        write_text(page[0], page[1])
+        print(f"wrote {page[0]} ({len(page[1].encode()) / 1e6:.1f} MB)")
     return 0

@@ -1,0 +1,109 @@
+"""Sections of a load-check result (`loadcheck.json`, `stress_<case>.png`, `stress_bracket.npz`)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from ..errors import InputFileError
+from .page import Cell, Fact, Section, esc, png_img, table
+
+LOADCHECK_JSON = "loadcheck.json"
+
+
+def stress_field_for(folder: Path, design_hash: str | None) -> tuple[dict | None, str]:
+    """(the folder's bracket stress field or None, an HTML note on why it is absent or not shown)."""
+    from ..loads.check import STRESS_FIELD_FILE, read_stress_field
+
+    folder = Path(folder)
+    path = folder / STRESS_FIELD_FILE
+    if not path.exists():
+        if (folder / LOADCHECK_JSON).is_file():
+            return None, (f"No <code>{STRESS_FIELD_FILE}</code> beside <code>{LOADCHECK_JSON}</code> (a load check "
+                          "run with <code>--no-pictures</code> or by an older kneedesign): run "
+                          "<code>kneedesign loadcheck --out DIR</code> again to colour the bracket.")
+        return None, ("No load check in this folder: <code>kneedesign loadcheck --loads LOG --out DIR</code> "
+                      "colours the bracket by its stress.")
+    field = read_stress_field(path)
+    if design_hash is not None and field["design_hash"] != design_hash:
+        return None, (f"<code>{STRESS_FIELD_FILE}</code> belongs to design <code>{esc(field['design_hash'][:8])}"
+                      f"</code>, not to this build (<code>{esc(design_hash[:8])}</code>): not shown.")
+    return field, ""
+
+
+def read_loadcheck(folder: Path) -> dict:
+    from .design import read_json
+
+    path = Path(folder) / LOADCHECK_JSON
+    lc = read_json(path, "load check's loadcheck.json")
+    cases = lc.get("cases")
+    if not isinstance(cases, list) or not all(isinstance(c, dict) and "name" in c for c in cases):
+        raise InputFileError(f"{path}: no 'cases' list: not a loadcheck.json written by `kneedesign loadcheck`")
+    return lc
+
+
+def _num(v, spec: str, scale: float = 1.0) -> str:
+    return "-" if v is None or not isinstance(v, (int, float)) or not math.isfinite(v) else format(v * scale, spec)
+
+
+def _governing(c: dict) -> float:
+    vals = [v for v in (c.get("safety_factor"), c.get("fatigue_safety_factor")) if isinstance(v, (int, float))]
+    return min(vals) if vals else math.inf
+
+
+def loadcheck_section(folder: Path) -> Section:
+    from ..loads.check import safe_name
+
+    folder = Path(folder)
+    lc = read_loadcheck(folder)
+    req = lc.get("required_safety_factor")
+    cases = sorted(lc["cases"], key=_governing)
+    rows = []
+    for c in cases:
+        name = str(c["name"])
+        part = "shin tube" if name.endswith("/shin") else "bracket"
+        ok = bool(c.get("pass"))
+        loc = c.get("location_m") or []
+        rows.append([Cell(name, "code"), part, _num(c.get("max_von_mises_pa"), ".2f", 1e-6),
+                     _num(c.get("safety_factor"), ".2f"), _num(c.get("fatigue_safety_factor"), ".2f"),
+                     Cell("pass" if ok else "FAIL", "ok" if ok else "bad"),
+                     " ".join(_num(x, ".1f", 1000) for x in loc)])
+    mesh = lc.get("mesh") or {}
+    passed = bool(lc.get("pass"))
+    mins = lc.get("min_safety_factor")
+    verdict = f'<span class="badge {"ok" if passed else "bad"}">{"PASS" if passed else "FAIL"}</span>'
+    summary = (f"<p>{verdict} minimum safety factor <b>{esc(_num(mins, '.2f'))}</b> against the required "
+               f"{esc(_num(req, 'g'))} (static and, for recorded cycles, Goodman fatigue); FEA mesh "
+               f"{esc(mesh.get('elements', '?'))} elements, "
+               f"{'converged' if mesh.get('converged') else '<b>not converged</b> (screening accuracy)'}.</p>")
+    if lc.get("recorded"):
+        summary += f'<p class="note">Recorded cases: none, {esc(lc["recorded"])}.</p>'
+    body = [summary, '<p class="note">Worst first. Corner cases come from <code>cad/load_cases.toml</code>, '
+            "recorded cases from the joint-load log; location of the peak in the shank frame.</p>",
+            table(("case", "part", "von Mises [MPa]", "SF", "fatigue SF", "result", "peak at x y z [mm]"), rows,
+                  numeric=(2, 3, 4))]
+    pics = []
+    for c in cases:
+        p = folder / f"stress_{safe_name(str(c['name']))}.png"
+        if p.is_file():
+            data = p.read_bytes()
+            if data[:8] == b"\x89PNG\r\n\x1a\n":
+                pics.append(png_img(data, f"stress picture {c['name']}", f"{c['name']} ({p.name})"))
+    if pics:
+        body.append('<h3>Stress pictures</h3><div class="pictures">' + "".join(pics) + "</div>")
+    fact = Fact("min safety factor", f"{_num(mins, '.2f')} / {_num(req, 'g')}", "ok" if passed else "bad")
+    return Section("loadcheck", "Load check", "\n".join(body), facts=(fact,))
+
+
+def loadcheck_sections(folder: Path, with_view: bool) -> list[Section]:
+    """The load-check table; `with_view` adds a 3D view of the bracket alone (a folder without a build)."""
+    out = []
+    if with_view:
+        from .design import view_section
+
+        field, note = stress_field_for(folder, None)
+        view = view_section(folder, None, field, note)
+        if view is not None:
+            out.append(view)
+    out.append(loadcheck_section(folder))
+    return out
