@@ -200,6 +200,11 @@ def test_a_load_check_folder_alone_and_a_stock_build(reviewed, stock_build, tmp_
     _, text = html_report(stock)
     assert 'id="view"' not in text and "Stock ANYmal C: no printed parts." in text
     assert "<script>" not in text.split("</head>")[0]  # no figure, so no plotly.js
+    j = json.loads((stock / "design.json").read_text())
+    j["params"]["wheel_radius_m"] = 0.01  # out of range: no BOM, said so, the rest of the page stays
+    (stock / "design.json").write_text(json.dumps(j))
+    _, text = html_report(stock)
+    assert "No BOM:" in text and "wheel_radius_m" in text and 'id="masses"' in text
 
 
 @pytest.mark.parametrize("damage", ["empty", "design-json", "stress-npz", "loadcheck-json"])

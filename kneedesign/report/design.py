@@ -147,8 +147,12 @@ def mass_section(j: dict) -> Section:
     return Section("masses", "Masses and checks", "\n".join(body), facts=tuple(facts))
 
 
-def bom_section(folder: Path, j: dict, design) -> Section | None:
+def bom_section(folder: Path, j: dict) -> Section:
     """The export's bill of materials (`kneedesign export stl`'s bom.md), computed from the build's meshes."""
+    try:
+        design = design_of(folder, j)
+    except InputFileError as e:  # e.g. a build by another kneedesign version: the rest of the page still helps
+        return Section("bom", "Bill of materials", f'<p class="note">No BOM: {esc(e)}</p>')
     if not design.knee:
         return Section("bom", "Bill of materials", '<p class="note">Stock ANYmal C: no printed parts.</p>')
     from ..build import BuildResult
@@ -211,8 +215,7 @@ def build_sections(folder: Path) -> list[Section]:
     from .loadcheck import stress_field_for
 
     j = read_design_json(folder)
-    design = design_of(folder, j)
     field, note = stress_field_for(folder, j["hash"])
     out = [view_section(folder, j, field, note), design_table_section(folder, j), mass_section(j),
-           bom_section(folder, j, design)]
+           bom_section(folder, j)]
     return [s for s in out if s is not None]

@@ -106,7 +106,8 @@ def giim_vs_slope_figure(rows: list[dict]):
         sd = np.array([_deg(s.giim_std_rad) for s in ss])
         name, group, color = f"{esc(lab)}, {esc(post)}", f"{lab}|{post}", colors[lab]
         if len(gs) <= 6:
-            fig.add_trace(go.Scatter(x=sx + sx[::-1], y=np.concatenate([m + sd, (m - sd)[::-1]]), fill="toself",
+            fig.add_trace(go.Scatter(x=sx + sx[::-1], y=np.concatenate([m + sd, (m - sd)[::-1]]), mode="lines",
+                                     fill="toself",
                                      fillcolor=_rgba(color, 0.15), line=dict(width=0), hoverinfo="skip",
                                      showlegend=False, legendgroup=group), row=1, col=1)
         fig.add_trace(go.Scatter(x=sx, y=m, mode="lines+markers", name=name, legendgroup=group,

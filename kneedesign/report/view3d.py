@@ -20,8 +20,8 @@ PART_LABELS = {"knee_bracket": "bracket", "knee_wheel": "wheel", "shin": "shin t
 STRESS_COLORSCALE = "Viridis"  # as the load check's stress_<case>.png pictures
 #: camera presets (plotly scene cameras; `center` shifts the view up to the knee, in scene units)
 CAMERAS = {
-    "knee, inboard": dict(eye=dict(x=1.05, y=-0.95, z=0.45), center=dict(x=0.0, y=0.0, z=0.3)),
-    "knee, outboard": dict(eye=dict(x=0.9, y=1.1, z=0.45), center=dict(x=0.0, y=0.0, z=0.3)),
+    "knee, inboard": dict(eye=dict(x=1.2, y=-1.1, z=0.5), center=dict(x=0.0, y=0.0, z=0.28)),
+    "knee, outboard": dict(eye=dict(x=1.0, y=1.25, z=0.5), center=dict(x=0.0, y=0.0, z=0.28)),
     "front": dict(eye=dict(x=2.0, y=0.0, z=0.1), center=dict(x=0.0, y=0.0, z=0.1)),
     "whole leg": dict(eye=dict(x=1.5, y=-1.3, z=0.6), center=dict(x=0.0, y=0.0, z=0.0)),
 }
@@ -59,6 +59,10 @@ def _peak_annotation(field: dict, i: int) -> list[dict]:
                  bgcolor="rgba(255,255,255,0.85)", bordercolor="#b3261e", borderwidth=1)]
 
 
+def _hover_text(vm_mpa: np.ndarray, singular: np.ndarray) -> list[str]:
+    return ["not evaluated (singular zone)" if s else f"{v:.1f} MPa" for v, s in zip(vm_mpa.tolist(), singular)]
+
+
 def assembly_figure(parts: list[PartMesh], field: dict | None = None, title: str = ""):
     """The plotly figure: every part as a mesh; with `field` (see `loads.check.stress_field_npz`) the
     bracket is the FEA surface coloured by von Mises [MPa] (0 where only singular elements touch), with
@@ -77,18 +81,19 @@ def assembly_figure(parts: list[PartMesh], field: dict | None = None, title: str
     if field is not None:
         vm = np.where(field["singular"][None, :], 0.0, field["von_mises_pa"]) / 1e6
         cmax = [max(float(field["peak_von_mises_pa"][i]) / 1e6, 1e-9) for i in range(len(vm))]
+        hover = [_hover_text(vm[i], field["singular"]) for i in range(len(vm))]
         bracket = PartMesh("knee_bracket", field["vertices_m"], field["faces"])
         traces.append(_mesh_trace(
             go, bracket, intensity=np.round(vm[0], 3).astype(np.float32), intensitymode="vertex",
             colorscale=STRESS_COLORSCALE, cmin=0.0, cmax=cmax[0], showscale=True,
             colorbar=dict(title=dict(text="von Mises [MPa]", side="right"), thickness=14, len=0.75, x=1.0),
-            name="bracket (FEA stress)",
-            hovertemplate="bracket (FEA)<br>x %{x:.1f} y %{y:.1f} z %{z:.1f} mm<extra></extra>"))
+            name="bracket (FEA stress)", text=hover[0],
+            hovertemplate="bracket (FEA)<br>von Mises %{text}<br>x %{x:.1f} y %{y:.1f} z %{z:.1f} mm<extra></extra>"))
         annotations = _peak_annotation(field, 0)
         if len(vm) > 1:
             b = len(traces) - 1
             buttons = [dict(label=esc(field["case_names"][i]), method="update",
-                            args=[{"intensity": [np.round(vm[i], 3).tolist()], "cmax": [cmax[i]]},
+                            args=[{"intensity": [np.round(vm[i], 3).tolist()], "cmax": [cmax[i]], "text": [hover[i]]},
                                   {"scene.annotations": _peak_annotation(field, i), "title.text": _case_title(field, i)},
                                   [b]])
                        for i in range(len(vm))]
