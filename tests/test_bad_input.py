@@ -203,6 +203,7 @@ BEFORE_BUILDING = {
     "simulate-mass-delta": (["simulate", "--mass-delta", "-60"], ["--mass-delta", "-60", "(-20, 100)"]),
     "simulate-sample-hz-0": (["simulate", "--sample-hz", "0"], ["--sample-hz", "(0, 500]"]),
     "simulate-sample-hz-above-physics": (["simulate", "--sample-hz", "1000"], ["--sample-hz", "1000", "(0, 500]"]),
+    "simulate-duration-within-settle": (["simulate", "--duration", "0.2"], ["--duration", "0.2", "(0.3, 600]"]),
     "tilt-table-friction": (["tilt-table", "--friction", "-1"], ["--friction", "-1", "(0, 10]"]),
     "record-duration-0": (["record", "--scenario", "stand", "--duration", "0", "--out", "x.csv"],
                           ["--duration", "(0, 600]"]),

@@ -157,6 +157,8 @@ def cmd_simulate(args) -> int:
     slope = math.radians(_in_range("--slope", args.slope, 0.0, 89.0))
     _in_range("--duration", args.duration, 0.0, 600.0, lo_open=True)
     case = _case(args, slope)
+    # nothing is scored before the robot has settled: a run that ends by then has no metrics
+    _in_range("--duration", args.duration, case.settle_s, 600.0, lo_open=True)
     design, label = _target(args)
     out = args.out
     if args.render and out is None:
