@@ -391,7 +391,26 @@ def test_non_empty_dir_is_refused_without_force(tmp_path, capsys, _private_cache
     assert rc == 2 and len(err) == 1 and "not empty" in err[0] and "--force" in err[0]
     assert [p.name for p in out.iterdir()] == ["keep.txt"]
     assert main(["export", "--target", "legged_gym", "--out", str(out), "--force", "--quiet"]) == 0
-    assert not (out / "keep.txt").exists() and (out / f"{NAME}_config.py").is_file()
+    # --force writes the export beside the user's file and never deletes it
+    assert (out / "keep.txt").read_text() == "mine" and (out / f"{NAME}_config.py").is_file()
+    # a second forced export replaces the first one's files and still keeps the user's
+    first = set(json.loads((out / "export.json").read_text())["files"])
+    assert main(["export", "--target", "stl", "--out", str(out), "--force", "--quiet"]) == 0
+    now = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    assert (out / "keep.txt").read_text() == "mine"
+    assert not (first - set(json.loads((out / "export.json").read_text())["files"])) & now
+
+
+def test_forced_export_refuses_to_overwrite_a_user_file(tmp_path, capsys, _private_cache):
+    from kneedesign.cli import main
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "README.md").write_text("my notes")
+    rc = main(["export", "--target", "legged_gym", "--out", str(out), "--force", "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "README.md" in err[0]
+    assert [p.name for p in out.iterdir()] == ["README.md"] and (out / "README.md").read_text() == "my notes"
 
 
 @pytest.mark.parametrize("existing", [False, True], ids=["new-dir", "forced-replace"])

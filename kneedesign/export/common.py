@@ -1,14 +1,17 @@
 """Export orchestration: build the design, derive one target's files, move the finished folder into place.
 
 Every export is written into a temporary folder beside DIR (same file system) and renamed into place only
-when it is complete, so a failure never leaves half an export. A non-empty DIR is replaced only with
-`force=True`, and never when it is the working directory, the home folder or a git checkout.
+when it is complete, so a failure never leaves half an export. A non-empty DIR is written into only with
+`force=True`, and never when it is the working directory, the home folder or a git checkout. Even then only
+files an earlier export wrote (listed in its `export.json`) are replaced or removed: any other file is kept,
+and an export that would overwrite one is refused.
 """
 
 from __future__ import annotations
 
 import importlib
 import json
+import os
 import re
 import shutil
 from dataclasses import dataclass, field
@@ -105,11 +108,51 @@ def export_design(d: Design, target: str, out_dir: Path, force: bool = False, na
             **info,
         }
         write_text(staging / MANIFEST, json.dumps(manifest, indent=2) + "\n")
-        replace_dir(staging, out)
+        _publish_keeping_user_files(staging, out, files + [MANIFEST])
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
     return ExportResult(target, out, tuple(sorted(files + [MANIFEST])), manifest)
+
+
+def _previous_export_files(out: Path) -> set[str]:
+    """Files the export in `out` wrote, from its export.json (none when absent or unreadable)."""
+    try:
+        listed = json.loads((out / MANIFEST).read_text(encoding="utf-8")).get("files", [])
+    except (OSError, ValueError, AttributeError):
+        return set()
+    return {f for f in listed if isinstance(f, str)} | {MANIFEST}
+
+
+def _user_files(out: Path) -> list[str]:
+    """Files in `out` that no earlier export wrote (relative, sorted)."""
+    if not out.is_dir():
+        return []
+    ours = _previous_export_files(out)
+    return sorted(r for r in (p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file() or p.is_symlink())
+                  if r not in ours)
+
+
+def _publish_keeping_user_files(staging: Path, out: Path, new_files: list[str]) -> None:
+    """Move the finished export in: as one folder when `out` holds only an earlier export, else file by file,
+    removing only the earlier export's files and keeping every other file (refused if one would be overwritten)."""
+    user = _user_files(out)
+    if not user:
+        replace_dir(staging, out)
+        return
+    clash = sorted(set(user) & set(new_files))
+    if clash:
+        raise ParameterError(f"--out {out}: the export would overwrite {clash[0]}, which it did not write; "
+                             "move that file or export into a new folder")
+    for rel in sorted(_previous_export_files(out) - set(user)):
+        target = out / rel
+        if target.is_file() or target.is_symlink():
+            target.unlink()
+    for rel in new_files:
+        target = out / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(staging / rel, target)
+    shutil.rmtree(staging, ignore_errors=True)
 
 
 def camel(name: str) -> str:
