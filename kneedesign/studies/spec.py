@@ -280,20 +280,39 @@ def _parse_group(ctx, raw: dict, index: int | None) -> DesignGroup:
     return DesignGroup(presets=presets, params=tuple(params), label=label, postures=postures, index=index)
 
 
+def parse_cases(ctx: _Ctx, cases, seed: int) -> tuple[tuple[str, ...], tuple[tuple[str, Axis], ...], int, float]:
+    """(postures, axes, seeds, joint_noise_deg) of a validated [cases] table (also `kneedesign optimize`'s)."""
+    if not isinstance(cases, dict):
+        raise ctx.fail("cases", None, "must be a table")
+    for key in cases:
+        if key not in CASE_AXES and key not in CASE_OTHER_KEYS:
+            raise ctx.fail("cases", key, f"unknown key (valid: {', '.join([*CASE_OTHER_KEYS[:1], *CASE_AXES, *CASE_OTHER_KEYS[1:]])})")
+    postures = _parse_postures(ctx, "cases", cases["posture"]) if "posture" in cases else CASE_DEFAULTS["posture"]
+    axes = tuple((k, _parse_axis(ctx, k, cases[k], seed) if k in cases else Axis(values=CASE_DEFAULTS[k]))
+                 for k in CASE_AXES)
+    seeds = _number(ctx, "cases", "seeds", cases.get("seeds", 1), 1, 1_000_000, integer=True)
+    noise = _number(ctx, "cases", "joint_noise_deg", cases.get("joint_noise_deg", 0.0), 0.0, 10.0)
+    return postures, axes, seeds, noise
+
+
 def load_study(path: Path | str) -> StudySpec:
     """Read and validate a study TOML file (see the module docstring); raises InputFileError."""
     path = Path(path)
     return parse_study(read_text_input(path, "study file"), path)
 
 
+def read_toml(text: str, path: Path) -> tuple[dict, _Ctx]:
+    """(tables, error context) of a study text; a TOML syntax error is a one-line InputFileError."""
+    try:
+        return tomllib.loads(text), _Ctx(path, text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputFileError(f"{path}: {e}") from None
+
+
 def parse_study(text: str, path: Path | str = Path("<study>")) -> StudySpec:
     """Validate the study in `text` (error messages name `path`)."""
     path = Path(path)
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputFileError(f"{path}: {e}") from None
-    ctx = _Ctx(path, text)
+    raw, ctx = read_toml(text, path)
     for table in raw:
         if table not in ("study", "designs", "cases"):
             raise ctx.fail(table, None, "unknown table (valid: [study], [designs], [cases])")
@@ -326,17 +345,7 @@ def parse_study(text: str, path: Path | str = Path("<study>")) -> StudySpec:
     else:
         raise ctx.fail("designs", None, "must be a table or a non-empty array of tables ([[designs]])")
 
-    cases = raw.get("cases", {})
-    if not isinstance(cases, dict):
-        raise ctx.fail("cases", None, "must be a table")
-    for key in cases:
-        if key not in CASE_AXES and key not in CASE_OTHER_KEYS:
-            raise ctx.fail("cases", key, f"unknown key (valid: {', '.join([*CASE_OTHER_KEYS[:1], *CASE_AXES, *CASE_OTHER_KEYS[1:]])})")
-    postures = _parse_postures(ctx, "cases", cases["posture"]) if "posture" in cases else CASE_DEFAULTS["posture"]
-    axes = tuple((k, _parse_axis(ctx, k, cases[k], vals["seed"]) if k in cases else Axis(values=CASE_DEFAULTS[k]))
-                 for k in CASE_AXES)
-    seeds = _number(ctx, "cases", "seeds", cases.get("seeds", 1), 1, 1_000_000, integer=True)
-    noise = _number(ctx, "cases", "joint_noise_deg", cases.get("joint_noise_deg", 0.0), 0.0, 10.0)
+    postures, axes, seeds, noise = parse_cases(ctx, raw.get("cases", {}), vals["seed"])
     if vals["settle_s"] >= vals["duration_s"]:
         raise ctx.fail("study", "settle_s", f"{vals['settle_s']:g} must be below duration_s={vals['duration_s']:g}")
     return StudySpec(path=path, text=text, name=name, description=vals["description"],
