@@ -27,6 +27,7 @@ STAGE_CLIS = {
     "loadcheck": "kneedesign.loads.cli",
     "record": "kneedesign.loads.cli",
     "sweep": "kneedesign.studies.cli",
+    "optimize": "kneedesign.optimize.cli",
     "report": "kneedesign.studies.cli",
     "export": "kneedesign.export.cli",
 }

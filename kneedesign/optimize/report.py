@@ -1,0 +1,355 @@
+"""The end of a run: Pareto front, converged verification of the finalists and the baseline, gains, and the
+output files (trials.csv, pareto.csv, finalists.csv/json, plots/front.png, plots/hypervolume.png).
+
+Gains over the baseline are in per cent of the baseline's value, signed so that a positive gain is better:
+``100 (b - x) / |b|`` for a minimised metric (mass), ``100 (x - b) / |b|`` for a maximised one (SF, GIIM).
+The screening error of a finalist is ``(SF_screening - SF_converged) / SF_converged``; the safety factor
+a screening trial would have needed to guarantee the required converged one on these finalists is
+``required x max(SF_screening / SF_converged)``.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from concurrent.futures import Future, wait
+from pathlib import Path
+
+import numpy as np
+
+from kneedesign.fsutil import write_bytes, write_text
+from kneedesign.optimize.evaluate import TrialResult
+from kneedesign.optimize.front import hypervolume_history, losses, nondominated_ranks
+from kneedesign.optimize.spec import CHECKS, OptimizeSpec
+
+#: metrics in every table, in this order (SI)
+METRIC_COLUMNS = ("added_mass_kg", "total_mass_kg", "min_safety_factor", "giim_mean_rad", "giim_min_rad",
+                  "cog_height_crawl_m", "min_wall_m", "cases_failed", "cases_fell", "fea_elements", "fea_converged")
+#: what gains are reported on, with the better direction
+GAIN_METRICS = (("added_mass_kg", "min"), ("min_safety_factor", "max"), ("giim_mean_rad", "max"))
+SECONDS = ("build_s", "fea_s", "sim_s", "sampler_s")
+FRONT_METRICS = ("added_mass_kg", "min_safety_factor", "giim_mean_rad")
+LABELS = {"added_mass_kg": ("added mass [kg]", 1.0), "total_mass_kg": ("robot mass [kg]", 1.0),
+          "min_safety_factor": ("min safety factor", 1.0), "giim_mean_rad": ("mean GIIM [deg]", 180 / math.pi),
+          "giim_min_rad": ("min GIIM [deg]", 180 / math.pi), "cog_height_crawl_m": ("crawl CoG height [m]", 1.0),
+          "min_wall_m": ("thinnest wall [mm]", 1000.0)}
+
+
+def _num(v) -> float:
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and v is not None else math.nan
+
+
+def _result(t) -> dict:
+    return t.user_attrs.get("result") or {}
+
+
+def feasible(t) -> bool:
+    return t.state.name == "COMPLETE" and all(v <= 0 for v in t.constraints.values())
+
+
+def trial_row(spec: OptimizeSpec, t, rank: int | None) -> dict:
+    """The trials.csv row of an Optuna FrozenTrial."""
+    ua, res = t.user_attrs, _result(t)
+    m = ua.get("metrics") or {}
+    row = {"number": t.number, "state": t.state.name, "feasible": feasible(t), "pareto_rank": rank,
+           "status": ua.get("status", ""), "reason": ua.get("reason", ""), "design_hash": ua.get("design_hash", ""),
+           "fea_level": res.get("fea_level", ""), "baseline": bool(ua.get("baseline", False))}
+    row.update({d.name: t.params.get(d.name) for d in spec.space})
+    row.update({k: _num(m.get(k)) for k in METRIC_COLUMNS})
+    checks = res.get("checks") or {}
+    row.update({f"check_{k}": checks.get(k) for k in CHECKS})
+    cons = t.constraints
+    row.update({f"c_{k}": cons.get(k) for k in _constraint_names(spec)})
+    sec = res.get("seconds") or {}
+    row.update({k: _num(sec.get(k)) for k in SECONDS})
+    row["wall_s"] = t.duration.total_seconds() if t.duration is not None else math.nan
+    row["worker"] = res.get("worker", "")
+    return row
+
+
+def _constraint_names(spec: OptimizeSpec) -> list[str]:
+    from kneedesign.optimize.runner import VALID
+
+    out = [VALID]
+    if spec.required_sf is not None:
+        out.append("min_safety_factor")
+    out += list(spec.checks)
+    if spec.min_wall_m is not None:
+        out.append("min_wall_m")
+    return out
+
+
+def _columns(spec: OptimizeSpec) -> list[str]:
+    return (["number", "state", "feasible", "pareto_rank", "status", "reason", "design_hash", "fea_level",
+             "baseline"] + [d.name for d in spec.space] + list(METRIC_COLUMNS) + [f"check_{k}" for k in CHECKS]
+            + [f"c_{k}" for k in _constraint_names(spec)] + list(SECONDS) + ["wall_s", "worker"])
+
+
+def gain_pct(x: float, base: float, direction: str) -> float | None:
+    """Per-cent gain of `x` over `base`, positive = better (see the module docstring)."""
+    if not (math.isfinite(x) and math.isfinite(base)) or base == 0:
+        return None
+    g = 100.0 * (x - base) / abs(base)
+    return float(-g if direction == "min" else g)
+
+
+def _metrics_of(res: TrialResult | None, trial=None) -> dict:
+    if res is not None:
+        return {k: _num(v) for k, v in res.metrics.items()}
+    return {k: _num(v) for k, v in (trial.user_attrs.get("metrics") or {}).items()}
+
+
+def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread: int, log) -> dict:
+    """Front, verification, baseline and output files; returns the finalists.json content."""
+    import time
+
+    from kneedesign.optimize.runner import _task
+
+    trials = study.get_trials(deepcopy=False)
+    complete = [t for t in trials if t.state.name == "COMPLETE"]
+    feas = [t for t in complete if feasible(t)]
+    dirs = [d for _, d in spec.objectives]
+    L = losses(np.array([t.values for t in feas], float).reshape(len(feas), len(dirs)), dirs)
+    ranks = nondominated_ranks(L) if len(feas) else np.zeros(0, int)
+    rank_of = {t.number: int(r) for t, r in zip(feas, ranks)}
+    order = sorted(range(len(feas)), key=lambda i: (ranks[i], L[i, 0], feas[i].number))
+    cands, seen = [], set()
+    for i in order:
+        h = feas[i].user_attrs.get("design_hash")
+        if h not in seen:
+            seen.add(h)
+            cands.append(feas[i])
+        if len(cands) >= spec.finalists:
+            break
+    verify = spec.screening and spec.needs_fea
+    t0 = time.perf_counter()
+    futures: dict[str, Future] = {}
+    if spec.finalists > 0:
+        log(f"verifying: the baseline and {len(cands)} finalist(s) with the converged FEA" if verify else
+            "evaluating the baseline")
+        futures["baseline"] = ex.submit(evaluator, _task(spec, out, -1, {}, "converged", nthread, pictures=True))
+        if verify:
+            for t in cands:
+                futures[str(t.number)] = ex.submit(evaluator, _task(spec, out, t.number, dict(t.params), "converged",
+                                                                    nthread, stages=("fea",), pictures=True))
+    if futures:
+        wait(list(futures.values()))
+    got = {}
+    for k, f in futures.items():
+        try:
+            got[k] = f.result()
+        except Exception as e:  # noqa: BLE001 - a lost worker
+            got[k] = TrialResult("error", f"worker: {type(e).__name__}: {e}".splitlines()[0])
+    verify_s = time.perf_counter() - t0
+    base = got.get("baseline")
+    base_m = _metrics_of(base) if base is not None and base.status == "ok" else {}
+    finalists, dropped = [], []
+    for t in cands:
+        scr = _metrics_of(None, t)
+        conv = dict(scr)
+        res = got.get(str(t.number))
+        entry = {"trial": t.number, "design_hash": t.user_attrs.get("design_hash"), "params": dict(t.params),
+                 "pareto_rank": rank_of.get(t.number), "screening": _clean(scr)}
+        if verify:
+            if res is None or res.status != "ok":
+                entry["converged"] = None
+                entry["reason"] = res.reason if res is not None else "not verified"
+                dropped.append(entry)
+                continue
+            for k in ("min_safety_factor", "fea_elements", "fea_converged"):
+                conv[k] = _num(res.metrics.get(k))
+            s, c = scr.get("min_safety_factor", math.nan), conv["min_safety_factor"]
+            entry["sf_error"] = (s - c) / c if math.isfinite(s) and math.isfinite(c) and c > 0 else None
+            entry["sf_cases"] = {"screening": _result(t).get("sf_cases") or {}, "converged": res.sf_cases}
+            entry["loadcheck"] = str(Path("designs") / (entry["design_hash"] or "")[:16] / "loadcheck-converged"
+                                     / "loadcheck.json")
+        entry["verified"] = verify
+        entry["converged"] = _clean(conv)  # without screening FEA the trial's own values are final
+        entry["gain_pct"] = {k: gain_pct(conv.get(k, math.nan), base_m.get(k, math.nan), d)
+                             for k, d in _gain_metrics(spec)} if base_m else {}
+        sf = conv.get("min_safety_factor", math.nan)
+        if spec.required_sf is not None and not sf >= spec.required_sf:
+            entry["reason"] = f"converged min safety factor {sf:.3f} < required {spec.required_sf:g}"
+            dropped.append(entry)
+        else:
+            finalists.append(entry)
+    key, direction = spec.objectives[0]
+    finalists.sort(key=lambda e: _sort_key(e["converged"].get(key), direction))
+    for i, e in enumerate(finalists, 1):
+        e["rank"] = i
+    errors = [e["sf_error"] for e in finalists + dropped if e.get("sf_error") is not None]
+    ratios = [1 + x for x in errors]
+    summary = {
+        "study": spec.name, "definition_hash": spec.definition_hash,
+        "objectives": [list(o) for o in spec.objectives],
+        "required_safety_factor": spec.required_sf, "screening_safety_factor": spec.screening_sf,
+        "fea_level": "screening" if spec.screening else "converged",
+        "trials": {"total": len(trials), "complete": len(complete), "feasible": len(feas),
+                   "failed": sum(t.state.name == "FAIL" for t in trials), "front": int(np.sum(ranks == 0))},
+        "baseline": None if base is None else {
+            "design_hash": base.design_hash, "status": base.status, "reason": base.reason,
+            "metrics": _clean(base_m), "checks": base.checks, "sf_cases": base.sf_cases,
+            "loadcheck": str(Path("designs") / base.design_hash[:16] / "loadcheck-converged" / "loadcheck.json")
+            if base.design_hash and spec.needs_fea else None},
+        "finalists": finalists, "dropped": dropped,
+        "screening_error": {"n": len(errors), "mean_abs": float(np.mean(np.abs(errors))) if errors else None,
+                            "max": float(max(errors)) if errors else None,
+                            "min": float(min(errors)) if errors else None,
+                            "needed_screening_safety_factor": float(spec.required_sf * max(ratios))
+                            if errors and spec.required_sf else None},
+        "timings": _timings(trials, verify_s),
+    }
+    rows = [trial_row(spec, t, rank_of.get(t.number)) for t in trials]
+    _write_tables(spec, out, rows, summary)
+    _write_plots(spec, out, trials, rank_of, summary)
+    return summary
+
+
+def _sort_key(v, direction: str) -> float:
+    """Best first; an unknown value last."""
+    if v is None or not math.isfinite(v):
+        return math.inf
+    return v if direction == "min" else -v
+
+
+def _gain_metrics(spec: OptimizeSpec) -> list[tuple[str, str]]:
+    out = dict(GAIN_METRICS)
+    for k, d in spec.objectives:
+        out.setdefault(k, d)
+    return list(out.items())
+
+
+def _clean(m: dict) -> dict:
+    return {k: (float(v) if isinstance(v, (int, float)) and math.isfinite(v) else None) for k, v in m.items()}
+
+
+def _timings(trials, verify_s: float) -> dict:
+    sums = {k: 0.0 for k in ("build_s", "fea_s", "sim_s")}
+    for t in trials:
+        sec = _result(t).get("seconds") or {}
+        for k in sums:
+            sums[k] += _num(sec.get(k)) if math.isfinite(_num(sec.get(k))) else 0.0
+    return {**{f"trials_{k}": v for k, v in sums.items()}, "verify_wall_s": verify_s}
+
+
+def write_summary(out: Path, summary: dict) -> None:
+    write_text(out / "finalists.json", json.dumps(summary, indent=2, default=str) + "\n")
+
+
+def _write_tables(spec: OptimizeSpec, out: Path, rows: list[dict], summary: dict) -> None:
+    from kneedesign.studies.store import write_csv
+
+    cols = _columns(spec)
+    write_csv(rows, out / "trials.csv", cols)
+    key, direction = spec.objectives[0]
+    front = sorted((r for r in rows if r["feasible"] and r["pareto_rank"] == 0),
+                   key=lambda r: _sort_key(r[key], direction))
+    write_csv(front, out / "pareto.csv", cols)
+    fcols = (["rank", "kept", "trial", "design_hash"] + [d.name for d in spec.space]
+             + ["screening_min_safety_factor", "converged_min_safety_factor", "sf_error_pct"]
+             + [k for k in METRIC_COLUMNS if k != "min_safety_factor"]
+             + [f"gain_{k}_pct" for k, _ in _gain_metrics(spec)] + ["reason", "loadcheck"])
+    frows = []
+    for e in summary["finalists"] + summary["dropped"]:
+        conv = e.get("converged") or {}
+        scr = e["screening"]
+        r = {"rank": e.get("rank"), "kept": "rank" in e, "trial": e["trial"], "design_hash": e["design_hash"],
+             **e["params"], "screening_min_safety_factor": scr.get("min_safety_factor"),
+             "converged_min_safety_factor": conv.get("min_safety_factor"),
+             "sf_error_pct": None if e.get("sf_error") is None else 100 * e["sf_error"],
+             **{k: (conv or scr).get(k) for k in METRIC_COLUMNS if k != "min_safety_factor"},
+             **{f"gain_{k}_pct": (e.get("gain_pct") or {}).get(k) for k, _ in _gain_metrics(spec)},
+             "reason": e.get("reason", ""), "loadcheck": e.get("loadcheck", "")}
+        frows.append({k: (math.nan if v is None else v) for k, v in r.items()})
+    write_csv(frows, out / "finalists.csv", fcols)
+
+
+# ----------------------------------------------------------------------------------------- figures
+def _png(fig) -> bytes:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _front_metrics(spec: OptimizeSpec, trials) -> list[str]:
+    names = list(dict.fromkeys([*FRONT_METRICS, *(k for k, _ in spec.objectives)]))
+    have = []
+    for k in names:
+        if k in LABELS and any(math.isfinite(_num((t.user_attrs.get("metrics") or {}).get(k))) for t in trials):
+            have.append(k)
+    return have[:4]
+
+
+def _write_plots(spec: OptimizeSpec, out: Path, trials, rank_of: dict, summary: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    done = [t for t in trials if t.state.name == "COMPLETE"]
+    names = _front_metrics(spec, done)
+    pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]] or ([(names[0], None)] if names else [])
+    if pairs:
+        ncol = min(3, len(pairs))
+        nrow = -(-len(pairs) // ncol)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 4.4 * nrow), squeeze=False)
+        for ax, (a, b) in zip(axes.ravel(), pairs):
+            _front_panel(ax, done, a, b, rank_of, summary)
+        for ax in axes.ravel()[len(pairs):]:
+            ax.set_visible(False)
+        handles, labels = axes.ravel()[0].get_legend_handles_labels()
+        per_row = 3 if ncol == 1 else 5
+        fig.legend(handles, labels, loc="lower center", ncol=min(per_row, len(labels)), fontsize=8, frameon=False)
+        fig.suptitle(f"{spec.name}: {len(done)} trials ({summary['trials']['feasible']} feasible, "
+                     f"{summary['fea_level']} FEA)", fontsize=10)
+        rows_of_legend = -(-len(labels) // per_row)
+        fig.tight_layout(rect=(0, 0.05 * rows_of_legend / nrow + 0.02, 1, 0.95))
+        write_bytes(out / "plots" / "front.png", _png(fig))
+    dirs = [d for _, d in spec.objectives]
+    F = losses(np.array([t.values for t in done], float).reshape(len(done), len(dirs)), dirs)
+    hv = hypervolume_history(F, np.array([feasible(t) for t in done], bool))
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    ax.step([t.number for t in done], hv, where="post", color="C0")
+    ax.set_xlabel("trial number")
+    ax.set_ylabel("hypervolume of the feasible front\n(objectives scaled ideal 0 to nadir 1, reference 1.1)")
+    ax.set_title(f"{spec.name}: " + " / ".join(f"{k} {d}" for k, d in spec.objectives), fontsize=9)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    write_bytes(out / "plots" / "hypervolume.png", _png(fig))
+
+
+def _front_panel(ax, done, a: str, b: str | None, rank_of: dict, summary: dict) -> None:
+    def val(t, k):
+        return _num((t.user_attrs.get("metrics") or {}).get(k)) * LABELS[k][1]
+
+    xs = np.array([val(t, a) for t in done])
+    ys = np.array([val(t, b) for t in done]) if b else np.array([t.number for t in done], float)
+    ok = np.array([feasible(t) for t in done], bool)
+    front = np.array([rank_of.get(t.number) == 0 for t in done], bool)
+    ax.scatter(xs[~ok], ys[~ok], marker="x", color="0.6", s=22, label="infeasible")
+    ax.scatter(xs[ok], ys[ok], marker="o", color="C0", s=22, label="feasible")
+    ax.scatter(xs[front], ys[front], marker="o", facecolors="none", edgecolors="C3", s=90, lw=1.5,
+               label="Pareto front (feasible)")
+    if b:
+        for e in summary["finalists"]:
+            conv = e.get("converged") or e["screening"]
+            sx, sy = e["screening"].get(a), e["screening"].get(b)
+            cx, cy = conv.get(a), conv.get(b)
+            if None in (sx, sy, cx, cy):
+                continue
+            sx, sy, cx, cy = sx * LABELS[a][1], sy * LABELS[b][1], cx * LABELS[a][1], cy * LABELS[b][1]
+            ax.plot([sx, cx], [sy, cy], color="goldenrod", lw=0.8)
+            ax.scatter([cx], [cy], marker="*", color="goldenrod", edgecolors="k", s=160, zorder=5,
+                       label="finalist (converged)" if e["rank"] == 1 else None)
+            ax.annotate(str(e["rank"]), (cx, cy), textcoords="offset points", xytext=(6, 4), fontsize=8)
+        bm = (summary.get("baseline") or {}).get("metrics") or {}
+        if bm.get(a) is not None and bm.get(b) is not None:
+            ax.scatter([bm[a] * LABELS[a][1]], [bm[b] * LABELS[b][1]], marker="D", color="k", s=50, zorder=5,
+                       label="baseline (converged)")
+    ax.set_xlabel(LABELS[a][0])
+    ax.set_ylabel(LABELS[b][0] if b else "trial number")
+    ax.grid(alpha=0.3)
