@@ -1,0 +1,454 @@
+"""Design optimisation (kneedesign optimize): study-file errors, constraints, invalid designs, kill -9 and
+resume, screening then verification, the Pareto front and hypervolume, and one real (cached) design.
+
+Most tests use a cheap analytic evaluator in place of build + FEA + simulation: a "bracket" whose added
+mass is 10 w + 5 t [kg] and whose screening safety factor is 200 w + 100 t (w wall, t flange [m]); the
+converged check is CONVERGED_RATIO times the screening one, and the range of motion fails from a 12 mm wall.
+"""
+
+import itertools
+import math
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kneedesign.cli import main
+from kneedesign.errors import InputFileError
+from kneedesign.optimize import parse_spec, run_optimization
+from kneedesign.optimize.evaluate import SCREENING_BUDGET_S, TrialResult, min_wall_m
+from kneedesign.optimize.front import hypervolume, hypervolume_history, nondominated_ranks
+
+HERE = Path(__file__).resolve().parent
+CONVERGED_RATIO = 0.8
+ROM_WALL_LIMIT_M = 0.012
+
+CHEAP = textwrap.dedent("""\
+    [study]
+    name = "cheap"
+    trials = 8
+    seed = 3
+    startup_trials = 4
+    finalists = 3
+
+    [space]
+    bracket_wall_thickness_m = {low = 0.003, high = 0.015}
+    bracket_flange_thickness_m = {low = 0.004, high = 0.012}
+
+    [objectives]
+    added_mass_kg = "min"
+    min_safety_factor = "max"
+
+    [constraints]
+    min_safety_factor = 2.0
+    screening_safety_factor = 2.4
+    kfe_full_rom = true
+    """)
+
+
+def cheap_metrics(params: dict, fea_level: str) -> tuple[float, float]:
+    w = params.get("bracket_wall_thickness_m", 0.004)
+    t = params.get("bracket_flange_thickness_m", 0.006)
+    sf = 200 * w + 100 * t
+    return 10 * w + 5 * t, sf * (CONVERGED_RATIO if fea_level == "converged" else 1.0)
+
+
+def cheap(task) -> TrialResult:
+    p = dict(task.params)
+    mass, sf = cheap_metrics(p, task.fea_level)
+    w = p.get("bracket_wall_thickness_m", 0.004)
+    return TrialResult("ok", design_hash=f"cheap-{sorted(p.items())}", metrics={"added_mass_kg": mass,
+                       "min_safety_factor": sf}, checks={"kfe_full_rom": w < ROM_WALL_LIMIT_M},
+                       seconds={"fea_s": 0.0})
+
+
+def slow_cheap(task) -> TrialResult:
+    time.sleep(0.4)
+    return cheap(task)
+
+
+@pytest.fixture()
+def cheap_study(tmp_path):
+    p = tmp_path / "cheap.toml"
+    p.write_text(CHEAP)
+    return p
+
+
+def _trials(out: Path):
+    import optuna
+
+    st = optuna.load_study(study_name="cheap", storage=f"sqlite:///{out / 'optuna.sqlite3'}")
+    return st.get_trials()
+
+
+# ------------------------------------------------------------------------------------------ study file
+def _bad(tmp_path, text: str) -> str:
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(InputFileError) as e:
+        parse_spec(text, p)
+    return str(e.value)
+
+
+@pytest.mark.parametrize("change, expect", [
+    (("bracket_wall_thickness_m = {low = 0.003, high = 0.015}", "bracket_wall_thickness_m = {low = 0.0001, high = 0.015}"),
+     ["[space] bracket_wall_thickness_m", "0.0001", "[0.0008, 0.02] m"]),
+    (("bracket_wall_thickness_m = {low = 0.003, high = 0.015}", "bracket_wall_thickness_m = {low = 0.01, high = 0.005}"),
+     ["[space] bracket_wall_thickness_m", "high=0.005", "low=0.01"]),
+    (("bracket_wall_thickness_m = {low", "bracket_wal_thickness_m = {low"), ["[space] bracket_wal_thickness_m", "unknown key"]),
+    (('added_mass_kg = "min"', 'added_mass_kg = "least"'), ['[objectives] added_mass_kg', "'least'", '"min" or "max"']),
+    (('added_mass_kg = "min"', 'beauty = "max"'), ["[objectives] beauty", "unknown objective", "giim_mean_rad"]),
+    (("min_safety_factor = 2.0\n", "min_safety_factor = -1\n"), ["[constraints] min_safety_factor", "-1", "(0, 100]"]),
+    (("screening_safety_factor = 2.4", "screening_safety_factor = 1.5"), ["[constraints] screening_safety_factor",
+                                                                          "1.5", "[2, 100]"]),
+    (("kfe_full_rom = true", "kfe_full_rom = 1"), ["[constraints] kfe_full_rom", "true (must pass)"]),
+    (("kfe_full_rom = true", "rom = true"), ["[constraints] rom", "unknown constraint"]),
+    (("trials = 8", "trials = 0"), ["[study] trials", "0 is out of range", "[1, 100000]"]),
+    (("seed = 3", 'sampler = "cmaes"'), ["[study] sampler", "'cmaes'", "tpe, nsga2"]),
+    (("[constraints]", "[cases]\nslope_deg = [95]\n[constraints]"), ["[cases] slope_deg", "95", "[0, 89]"]),
+    (("[constraints]", "[cases]\nposture = [\"sit\"]\n[constraints]"), ["[cases] posture", "'sit'", "stand, crawl"]),
+    (("[space]", "[baseline]\nbracket_bolt_count = 2\n[space]"), ["[baseline] bracket_bolt_count", "[3, 16]"]),
+    (('added_mass_kg = "min"', 'giim_mean = "max"'), ["[objectives] giim_mean", "needs a [cases] table"]),
+])
+def test_bad_study_files_name_the_key_the_value_and_the_valid_range(tmp_path, change, expect):
+    msg = _bad(tmp_path, CHEAP.replace(*change))
+    assert "\n" not in msg and "bad.toml:" in msg
+    for part in expect:
+        assert part in msg, (part, msg)
+
+
+def test_bad_study_through_the_cli_exits_2_in_one_line_and_writes_nothing(tmp_path, capsys):
+    p = tmp_path / "bad.toml"
+    p.write_text(CHEAP.replace("high = 0.015", "high = 0.5"))
+    out = tmp_path / "out"
+    assert main(["optimize", str(p), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "bracket_wall_thickness_m" in err and "[0.0008, 0.02] m" in err
+    assert "Traceback" not in err and not out.exists()
+    assert main(["optimize", str(tmp_path / "none.toml"), "--out", str(out)]) == 2
+    p.write_text(CHEAP)
+    assert main(["optimize", str(p), "--out", str(out), "--trials", "0"]) == 2
+    assert main(["optimize", str(p), "--out", str(out), "--workers", "0"]) == 2
+    assert not out.exists()
+
+
+def test_bad_out_path_or_scheduler_exits_2_and_writes_nothing(cheap_study, tmp_path, capsys):
+    (tmp_path / "afile").write_text("mine")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert main(["optimize", str(cheap_study), "--out", str(tmp_path / "afile"), "--quiet"]) == 2
+    assert main(["optimize", str(cheap_study), "--out", str(tmp_path / "afile" / "o"), "--quiet"]) == 2
+    assert main(["optimize", str(cheap_study), "--out", str(tmp_path / "o"), "--scheduler", "tcp://127.0.0.1:1",
+                 "--quiet"]) == 2
+    errs = capsys.readouterr().err.splitlines()
+    assert len(errs) == 3 and "not a folder" in errs[0] and "is a file" in errs[1] and "cannot connect" in errs[2]
+    assert sorted(p.name for p in tmp_path.iterdir()) == before and (tmp_path / "afile").read_text() == "mine"
+
+
+def test_issue_names_of_giim_are_aliases_and_cases_parse_like_a_sweep(tmp_path):
+    text = CHEAP.replace('added_mass_kg = "min"', 'giim_mean_per_s = "max"').replace(
+        "[constraints]", "[cases]\nposture = [\"crawl\"]\nslope_deg = [0, 20, 30]\n[constraints]")
+    spec = parse_spec(text, tmp_path / "s.toml")
+    assert spec.objectives[0] == ("giim_mean_rad", "max")
+    assert spec.cases.axis("slope_deg").values == (0.0, 20.0, 30.0) and spec.cases.postures == ("crawl",)
+
+
+def test_shipped_bracket_study_parses_as_the_issue_asks():
+    spec = __import__("kneedesign.optimize", fromlist=["load_spec"]).load_spec(HERE.parent / "studies" / "bracket_opt.toml")
+    assert spec.trials == 200 and spec.objectives == (("added_mass_kg", "min"), ("min_safety_factor", "max"))
+    assert {d.name for d in spec.space} == {"bracket_wall_thickness_m", "bracket_flange_thickness_m",
+                                            "bracket_bolt_count", "bracket_clamp_length_m"}
+    assert spec.checks == ("kfe_full_rom",) and spec.required_sf == 2.0 and spec.screening_sf == 2.4
+    assert spec.cases.postures == ("crawl",) and spec.cases.axis("slope_deg").values == (0.0, 20.0, 30.0)
+    d = spec.baseline_design()
+    assert d.shin_tilt_deg == 7.0 and d.bracket_material == "pa12_sls"
+
+
+# ------------------------------------------------------------------------------------------ constraints
+N_RUN = 12
+
+
+@pytest.fixture(scope="module")
+def cheap_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cheap")
+    (d / "cheap.toml").write_text(CHEAP)
+    out = d / "out"
+    s = run_optimization(d / "cheap.toml", out, trials=N_RUN, evaluator=cheap, progress=False, log=lambda m: None)
+    return s, out
+
+
+def test_constraints_mark_infeasible_trials(cheap_run):
+    s, out = cheap_run
+    trials = _trials(out)
+    assert s.n_complete == N_RUN and len(trials) == N_RUN
+    n_feasible = 0
+    for t in trials:
+        mass, sf = cheap_metrics(t.params, "screening")
+        c = t.constraints
+        assert c["min_safety_factor"] == pytest.approx((2.4 - sf) / 2.4)
+        assert c["kfe_full_rom"] == (0.0 if t.params["bracket_wall_thickness_m"] < ROM_WALL_LIMIT_M else 1.0)
+        assert c["design_valid"] == 0.0
+        ok = sf >= 2.4 and t.params["bracket_wall_thickness_m"] < ROM_WALL_LIMIT_M
+        assert (all(v <= 0 for v in c.values())) == ok
+        n_feasible += ok
+        if not ok:
+            assert t.user_attrs["reason"].startswith("violates ")
+    assert s.n_feasible == n_feasible
+    # the baseline (4 mm wall, 6 mm flange: SF 1.4) enters as trial 0 and is infeasible
+    assert trials[0].user_attrs.get("baseline") and trials[0].params == {"bracket_wall_thickness_m": 0.004,
+                                                                         "bracket_flange_thickness_m": 0.006}
+    import csv
+
+    rows = list(csv.DictReader((out / "trials.csv").open()))
+    assert [int(r["number"]) for r in rows] == list(range(N_RUN))
+    assert sum(r["feasible"] == "True" for r in rows) == n_feasible
+    front = list(csv.DictReader((out / "pareto.csv").open()))
+    assert front and all(r["feasible"] == "True" and r["pareto_rank"] == "0" for r in front)
+    for name in ("plots/front.png", "plots/hypervolume.png", "finalists.csv", "finalists.json", "study.toml"):
+        assert (out / name).stat().st_size > 0, name
+
+
+def test_screening_then_verification_drops_what_fails_converged(cheap_run):
+    """Converged SF = 0.8 x screening, so the 2.4 margin is not enough: a finalist whose screening SF is below
+    2.5 fails converged and is dropped; the +25 % error and the screening SF that was needed are reported."""
+    import json
+
+    _, out = cheap_run
+    summary = json.loads((out / "finalists.json").read_text())
+    verified = summary["finalists"] + summary["dropped"]
+    assert len(verified) == 3
+    for e in verified:
+        assert e["sf_error"] == pytest.approx(1 / CONVERGED_RATIO - 1)
+        assert e["converged"]["min_safety_factor"] == pytest.approx(CONVERGED_RATIO * e["screening"]["min_safety_factor"])
+        assert (e in summary["dropped"]) == (e["converged"]["min_safety_factor"] < 2.0)
+    assert summary["screening_error"]["needed_screening_safety_factor"] == pytest.approx(2.0 / CONVERGED_RATIO)
+    masses = [e["converged"]["added_mass_kg"] for e in summary["finalists"]]
+    assert masses == sorted(masses) and [e["rank"] for e in summary["finalists"]] == list(range(1, len(masses) + 1))
+    base_mass, base_sf = cheap_metrics({}, "converged")
+    for e in summary["finalists"]:
+        m = e["converged"]
+        assert e["gain_pct"]["added_mass_kg"] == pytest.approx(100 * (base_mass - m["added_mass_kg"]) / base_mass)
+        assert e["gain_pct"]["min_safety_factor"] == pytest.approx(100 * (m["min_safety_factor"] - base_sf) / base_sf)
+
+
+def test_invalid_design_is_an_infeasible_trial_with_its_reason(tmp_path):
+    """Every point of this space puts the bolt circle through the 45 mm flange's edge: params.py refuses it,
+    and the real evaluator records it as infeasible without building anything."""
+    text = CHEAP.replace("bracket_flange_thickness_m = {low = 0.004, high = 0.012}",
+                         "bracket_bolt_circle_radius_m = {low = 0.05, high = 0.07}")
+    p = tmp_path / "s.toml"
+    p.write_text(text.replace("trials = 8", "trials = 3").replace("finalists = 3", "finalists = 0"))
+    out = tmp_path / "out"
+    s = run_optimization(p, out, progress=False, log=lambda m: None)
+    trials = _trials(out)
+    assert s.n_complete == 3 and s.n_feasible == 0 and len(trials) == 3
+    for t in trials:
+        assert t.state.name == "COMPLETE" and t.user_attrs["status"] == "invalid"
+        assert "bracket_bolt_circle_radius_m" in t.user_attrs["reason"] and "cuts the flange edge" in t.user_attrs["reason"]
+        assert t.constraints["design_valid"] == 1.0
+        assert t.values == [math.inf, -math.inf]  # worst in both directions
+    assert not (out / "designs").exists() or not list((out / "designs").iterdir())  # nothing was built
+
+
+# ------------------------------------------------------------------------------------------ kill -9
+CHILD = ("import sys; sys.path.insert(0, sys.argv[3]); import test_optimize as t; "
+         "from kneedesign.optimize import run_optimization; "
+         "run_optimization(sys.argv[1], sys.argv[2], evaluator=t.slow_cheap, progress=False)")
+
+
+def _n_complete(db: Path) -> int:
+    """COMPLETE trials in the store, read as another process would (0 while it does not exist yet)."""
+    if not db.is_file():
+        return 0
+    try:
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=0.1)
+        try:
+            return con.execute("SELECT COUNT(*) FROM trials WHERE state = 'COMPLETE'").fetchone()[0]
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return 0
+
+
+def test_kill9_mid_run_then_resume_ends_with_exactly_8_complete_trials(cheap_study, tmp_path):
+    out = tmp_path / "out"
+    db = out / "optuna.sqlite3"
+    with subprocess.Popen([sys.executable, "-c", CHILD, str(cheap_study), str(out), str(HERE)],
+                          env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE) as proc:
+        try:
+            deadline = time.monotonic() + 120
+            while proc.poll() is None and time.monotonic() < deadline and _n_complete(db) < 2:
+                time.sleep(0.02)
+            assert proc.poll() is None, proc.stderr.read().decode()
+        finally:
+            proc.send_signal(signal.SIGKILL)  # the with block then waits for it
+    before = {t.number: t for t in _trials(out)}
+    n_before = sum(t.state.name == "COMPLETE" for t in before.values())
+    assert 2 <= n_before < 8  # killed mid-run
+    running = [n for n, t in before.items() if t.state.name == "RUNNING"]
+    msgs = []
+    s = run_optimization(cheap_study, out, evaluator=cheap, progress=False, log=msgs.append)
+    after = {t.number: t for t in _trials(out)}
+    complete = [t for t in after.values() if t.state.name == "COMPLETE"]
+    assert s.n_complete == len(complete) == 8
+    assert not [t for t in after.values() if t.state.name == "RUNNING"]
+    assert sorted(after) == list(range(len(after)))  # numbers dense, each once
+    failed = [t for t in after.values() if t.state.name == "FAIL"]
+    assert all("interrupted" in t.user_attrs.get("reason", "") for t in failed)  # only a kill inside ask()
+    assert len(after) == 8 + len(failed)
+    for n, t in before.items():
+        if t.state.name == "COMPLETE":  # untouched
+            assert after[n].values == t.values and after[n].params == t.params
+            assert after[n].datetime_complete == t.datetime_complete
+    for n in running:  # the killed trial is finished under its own number, with its own parameters
+        if before[n].params.keys() == {"bracket_wall_thickness_m", "bracket_flange_thickness_m"}:
+            assert after[n].state.name == "COMPLETE" and after[n].params == before[n].params
+            assert after[n].values == list(cheap_metrics(before[n].params, "screening"))
+    assert s.n_resumed_running == len(running)
+    params = [tuple(sorted(t.params.items())) for t in complete]
+    assert len(set(params)) == 8  # no point evaluated twice (the resumed sampler does not replay its seed)
+
+
+def test_worker_processes_reach_the_same_count(cheap_study, tmp_path):
+    out = tmp_path / "out"
+    s = run_optimization(cheap_study, out, trials=6, workers=2, evaluator=cheap, progress=False, log=lambda m: None)
+    trials = _trials(out)
+    assert s.n_complete == 6 and sum(t.state.name == "COMPLETE" for t in trials) == 6
+    assert len({t.user_attrs["result"]["worker"] for t in trials}) <= 2
+
+
+def test_changed_definition_exits_2_unless_no_resume(cheap_study, tmp_path, capsys):
+    out = tmp_path / "out"
+    run_optimization(cheap_study, out, trials=2, evaluator=cheap, progress=False, log=lambda m: None)
+    cheap_study.write_text(CHEAP.replace("seed = 3", "seed = 4"))
+    assert main(["optimize", str(cheap_study), "--out", str(out), "--quiet", "--trials", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "definition differs" in err and "--no-resume" in err and err.count("\n") == 1
+    s = run_optimization(cheap_study, out, trials=2, resume=False, evaluator=cheap, progress=False,
+                         log=lambda m: None)
+    assert s.n_complete == 2 and len(_trials(out)) == 2
+
+
+# ------------------------------------------------------------------------------------------ front and hypervolume
+def _union_volume(points: np.ndarray, ref: np.ndarray) -> float:
+    """Exact volume of the union of the boxes [p, ref] by inclusion-exclusion."""
+    total = 0.0
+    for k in range(1, len(points) + 1):
+        for combo in itertools.combinations(points, k):
+            corner = np.max(combo, axis=0)
+            total += (-1) ** (k + 1) * float(np.prod(np.clip(ref - corner, 0, None)))
+    return total
+
+
+@pytest.mark.parametrize("d", [1, 2, 3, 4])
+def test_hypervolume_is_the_volume_of_the_union_of_dominated_boxes(d):
+    rng = np.random.default_rng(d)
+    ref = np.ones(d)
+    for _ in range(20):
+        P = rng.uniform(0, 1.2, size=(rng.integers(1, 7), d))  # some points beyond the reference
+        assert hypervolume(P, ref) == pytest.approx(_union_volume(P, ref), abs=1e-12)
+
+
+def test_nondominated_ranks_peel_the_fronts():
+    F = np.array([[1, 4], [2, 2], [4, 1], [3, 3], [4, 4], [2, 2], [np.nan, 0]], float)
+    assert nondominated_ranks(F).tolist() == [0, 0, 0, 1, 2, 0, 3]
+    hv = hypervolume_history(F[:6], np.array([True, False, True, True, True, True]))
+    assert np.all(np.diff(hv) >= 0) and hv[1] == hv[0] and hv[-1] > hv[2] > 0
+
+
+# ------------------------------------------------------------------------------------------ the real evaluator
+def test_min_wall_is_the_thinnest_wall_or_ligament():
+    from kneedesign.params import load_design
+
+    d = load_design("paper")
+    assert min_wall_m(d) == pytest.approx(min(d.bracket_wall_thickness_m, d.wheel_rim_thickness_m,
+                                              d.bracket_flange_radius_m - d.bracket_bolt_circle_radius_m
+                                              - d.bracket_bolt_diameter_m / 2))
+    thin = d.with_(bracket_bolt_count=16)  # 16 M4 holes on a 33 mm circle leave 8.9 mm between them
+    pitch = 2 * 0.033 * math.sin(math.pi / 16) - 0.004
+    assert min_wall_m(thin) == pytest.approx(min(min_wall_m(d), pitch))
+
+
+def test_screening_budget_stops_refinement_after_level_0():
+    import trimesh
+
+    from kneedesign.loads.fea import Region, RegionLoad, converge, tet_mesh
+
+    box = trimesh.creation.box(extents=(0.1, 0.01, 0.01))
+    box.apply_translation((0.05, 0, 0))
+    root, tip = Region.slab("root", (0, 0, 0), (1, 0, 0), 1e-7), Region.slab("tip", (0.1, 0, 0), (1, 0, 0), 1e-7)
+    res = converge(lambda: tet_mesh(box, max_edge_m=0.008), 1.65e9, 0.4, [root], [tip],
+                   [{"tip": RegionLoad((0.0, 0.0, -10.0))}], time_budget_s=SCREENING_BUDGET_S)
+    assert len(res.levels) == 1 and not res.converged
+
+
+def test_screening_checks_have_their_own_cache_entries(tmp_path, monkeypatch):
+    from kneedesign.fsutil import read_text_input
+    from kneedesign.loads.check import cache_key, corner_cases_path
+    from kneedesign.optimize.evaluate import screening_corner_file
+    from kneedesign.params import load_design
+
+    path = screening_corner_file()
+    text = read_text_input(path)
+    orig = read_text_input(corner_cases_path())
+    assert text.endswith(orig) and text != orig
+    d = load_design("paper")
+    assert cache_key(d, "bracket", text) != cache_key(d, "bracket", orig)
+    assert screening_corner_file() == path  # written once
+
+
+def test_a_real_trial_records_the_design_hash_mass_checks_and_giim(tmp_path, paper_build):
+    """The paper design itself (build cache): trials are reproducible from their parameters (the recorded
+    hash is the hash of the baseline with them), the mass is design.json's and a crawl on flat ground has a
+    large GIIM."""
+    import json
+
+    text = textwrap.dedent("""\
+        [study]
+        name = "real"
+        trials = 1
+        finalists = 1
+        duration_s = 0.5
+        settle_s = 0.1
+        [space]
+        bracket_material = ["pa12_sls"]
+        [objectives]
+        added_mass_kg = "min"
+        giim_mean_rad = "max"
+        [constraints]
+        kfe_full_rom = true
+        crawl_pose_exists = true
+        min_wall_m = 0.0008
+        [cases]
+        posture = ["crawl"]
+        slope_deg = [0]
+        """)
+    p = tmp_path / "real.toml"
+    p.write_text(text)
+    out = tmp_path / "out"
+    s = run_optimization(p, out, progress=False, log=lambda m: None)
+    (t,) = _trials_named(out, "real")
+    assert s.n_complete == 1 and s.n_feasible == 1 and t.user_attrs["status"] == "ok"
+    j = paper_build.design_json
+    assert t.user_attrs["design_hash"] == j["hash"]
+    m = t.user_attrs["metrics"]
+    assert m["added_mass_kg"] == pytest.approx(j["mass"]["added_kg"])
+    assert m["cog_height_crawl_m"] == pytest.approx(j["cog_height_m"]["crawl"])
+    assert 0.5 < m["giim_mean_rad"] < math.pi / 2 and m["cases_failed"] == 0
+    assert (out / "designs" / j["hash"][:16] / "design.json").is_file()
+    assert not [f for f in (out / "designs").iterdir() if f.name.startswith(".")]  # temporary builds removed
+    summary = json.loads((out / "finalists.json").read_text())
+    (f,) = summary["finalists"]
+    assert f["gain_pct"]["added_mass_kg"] == pytest.approx(0.0, abs=1e-9)  # it is the baseline
+
+
+def _trials_named(out: Path, name: str):
+    import optuna
+
+    return optuna.load_study(study_name=name, storage=f"sqlite:///{out / 'optuna.sqlite3'}").get_trials()
