@@ -47,9 +47,10 @@ def print_summary(s) -> None:
     t = summary["timings"]
     c.print(f"{s.out_dir}: {s.n_complete} complete trials ({s.n_feasible} feasible, {s.n_failed} failed, "
             f"front {s.n_front}); this run {s.n_run} trial(s), {s.n_resumed_running} resumed after a kill")
-    c.print(f"  phases (summed over trials): build {t['trials_build_s']:.1f} s, FEA {t['trials_fea_s']:.1f} s, "
-            f"simulation {t['trials_sim_s']:.1f} s, sampler {t['sampler_s']:.2f} s; verification "
-            f"{t['verify_wall_s']:.1f} s; wall {t['total_wall_s']:.1f} s")
+    c.print(f"  phases summed over the trials: build {t['trials_build_s']:.1f} s, FEA {t['trials_fea_s']:.1f} s, "
+            f"simulation {t['trials_sim_s']:.1f} s, sampler (ask) {t['trials_sampler_s']:.2f} s; this run: sampler "
+            f"and store {t['run_sampler_and_store_s']:.1f} s, verification {t['verify_wall_s']:.1f} s, wall "
+            f"{t['total_wall_s']:.1f} s")
     err = summary["screening_error"]
     if err["n"]:
         c.print(f"  screening vs converged SF on {err['n']} finalist(s): error {100 * err['min']:+.1f} % to "

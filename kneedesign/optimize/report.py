@@ -225,7 +225,7 @@ def _clean(m: dict) -> dict:
 
 
 def _timings(trials, verify_s: float) -> dict:
-    sums = {k: 0.0 for k in ("build_s", "fea_s", "sim_s")}
+    sums = {k: 0.0 for k in ("build_s", "fea_s", "sim_s", "sampler_s")}
     for t in trials:
         sec = _result(t).get("seconds") or {}
         for k in sums:
@@ -315,7 +315,7 @@ def _write_plots(spec: OptimizeSpec, out: Path, trials, rank_of: dict, summary: 
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     ax.step([t.number for t in done], hv, where="post", color="C0")
     ax.set_xlabel("trial number")
-    ax.set_ylabel("hypervolume of the feasible front\n(objectives scaled ideal 0 to nadir 1, reference 1.1)")
+    ax.set_ylabel("hypervolume of the feasible front\n(ideal point 0, reference 1 = nadir + 10 % of the range)")
     ax.set_title(f"{spec.name}: " + " / ".join(f"{k} {d}" for k, d in spec.objectives), fontsize=9)
     ax.grid(alpha=0.3)
     fig.tight_layout()

@@ -177,7 +177,7 @@ def _storage(optuna, db: Path):
     return optuna.storages.RDBStorage(f"sqlite:///{db}", engine_kwargs={"creator": partial(_connect, str(db))})
 
 
-def _open_study(optuna, spec: OptimizeSpec, out: Path, resume: bool, log, seed_offset_fn):
+def _open_study(optuna, spec: OptimizeSpec, out: Path, resume: bool, log):
     """Load the study of OUT's store (resume) or create it; refuse a changed definition unless not `resume`."""
     from kneedesign.studies.store import DamagedStoreError, check_store, move_aside
 
@@ -201,8 +201,7 @@ def _open_study(optuna, spec: OptimizeSpec, out: Path, resume: bool, log, seed_o
         log(f"--no-resume: {db} is damaged ({reason}); moved it aside to {aside.name} and starting afresh")
         storage, names = _storage(optuna, db), []
     if names:
-        old = optuna.load_study(study_name=names[0], storage=storage) if spec.name not in names else \
-            optuna.load_study(study_name=spec.name, storage=storage)
+        old = optuna.load_study(study_name=spec.name if spec.name in names else names[0], storage=storage)
         same = len(names) == 1 and old.study_name == spec.name and \
             old.user_attrs.get("definition_hash") == spec.definition_hash
         n = len(old.trials)
@@ -220,7 +219,7 @@ def _open_study(optuna, spec: OptimizeSpec, out: Path, resume: bool, log, seed_o
     directions = ["minimize" if d == "min" else "maximize" for _, d in spec.objectives]
     if names:
         study = optuna.load_study(study_name=spec.name, storage=storage)
-        study.sampler = _sampler(optuna, spec, seed_offset_fn(study))
+        study.sampler = _sampler(optuna, spec, len(study.trials))  # a resumed start-up must not replay its seed
         return study
     study = optuna.create_study(storage=storage, study_name=spec.name, directions=directions,
                                 sampler=_sampler(optuna, spec, 0))
@@ -306,7 +305,7 @@ def run_optimization(study: OptimizeSpec | Path | str, out: Path | None = None, 
         try:
             for folder in (out, out / "designs", out / "plots"):
                 clean_stale_temps(folder)
-            st = _open_study(optuna, spec, out, resume, log, lambda s: len(s.trials))
+            st = _open_study(optuna, spec, out, resume, log)
             write_text(out / STUDY_COPY, spec.text)
             return _run(optuna, spec, st, out, ex, evaluator, progress, log, t_start)
         finally:
@@ -430,7 +429,7 @@ def _run(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, progress: 
     from kneedesign.optimize.report import finish
 
     summary = finish(optuna, spec, study, out, ex, evaluator, nthread, log)
-    timings = {**summary["timings"], "sampler_s": sampler_s, "search_wall_s": t_search,
+    timings = {**summary["timings"], "run_sampler_and_store_s": sampler_s, "search_wall_s": t_search,
                "total_wall_s": time.perf_counter() - t_start}
     summary["timings"] = timings
     from kneedesign.optimize.report import write_summary
