@@ -210,6 +210,10 @@ def test_constraints_mark_infeasible_trials(cheap_run):
     assert sum(r["feasible"] == "True" for r in rows) == n_feasible
     front = list(csv.DictReader((out / "pareto.csv").open()))
     assert front and all(r["feasible"] == "True" and r["pareto_rank"] == "0" for r in front)
+    import optuna  # Optuna's own constrained front is the same set of trials
+
+    st = optuna.load_study(study_name="cheap", storage=f"sqlite:///{out / 'optuna.sqlite3'}")
+    assert {t.number for t in st.best_trials} == {int(r["number"]) for r in front}
     for name in ("plots/front.png", "plots/hypervolume.png", "finalists.csv", "finalists.json", "study.toml"):
         assert (out / name).stat().st_size > 0, name
 
@@ -292,6 +296,11 @@ def test_kill9_mid_run_then_resume_ends_with_exactly_8_complete_trials(cheap_stu
     n_before = sum(t.state.name == "COMPLETE" for t in before.values())
     assert 2 <= n_before < 8  # killed mid-run
     running = [n for n, t in before.items() if t.state.name == "RUNNING"]
+    from kneedesign.fsutil import HOST_TAG
+
+    stale = out / "designs" / f".build-0123456789abcdef.tmp-{proc.pid}-{HOST_TAG}-x1y2z3"  # a killed trial's build
+    (stale / "build").mkdir(parents=True)
+    (out / "designs" / "mine.txt").write_text("not the tool's")
     msgs = []
     s = run_optimization(cheap_study, out, evaluator=cheap, progress=False, log=msgs.append)
     after = {t.number: t for t in _trials(out)}
@@ -311,6 +320,7 @@ def test_kill9_mid_run_then_resume_ends_with_exactly_8_complete_trials(cheap_stu
             assert after[n].state.name == "COMPLETE" and after[n].params == before[n].params
             assert after[n].values == list(cheap_metrics(before[n].params, "screening"))
     assert s.n_resumed_running == len(running)
+    assert not stale.exists() and (out / "designs" / "mine.txt").read_text() == "not the tool's"
     params = [tuple(sorted(t.params.items())) for t in complete]
     assert len(set(params)) == 8  # no point evaluated twice (the resumed sampler does not replay its seed)
 
@@ -323,6 +333,15 @@ def test_worker_processes_reach_the_same_count(cheap_study, tmp_path):
     assert len({t.user_attrs["result"]["worker"] for t in trials}) <= 2
 
 
+def test_dask_scheduler_path(cheap_study, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None,
+                                  protocol="tcp://") as cluster:
+        s = run_optimization(cheap_study, tmp_path / "out", trials=4, scheduler=cluster.scheduler_address,
+                             evaluator=cheap, progress=False, log=lambda m: None)
+    assert s.n_complete == 4 and len(_trials(tmp_path / "out")) == 4
+
+
 def test_changed_definition_exits_2_unless_no_resume(cheap_study, tmp_path, capsys):
     out = tmp_path / "out"
     run_optimization(cheap_study, out, trials=2, evaluator=cheap, progress=False, log=lambda m: None)
@@ -333,6 +352,32 @@ def test_changed_definition_exits_2_unless_no_resume(cheap_study, tmp_path, caps
     s = run_optimization(cheap_study, out, trials=2, resume=False, evaluator=cheap, progress=False,
                          log=lambda m: None)
     assert s.n_complete == 2 and len(_trials(out)) == 2
+
+
+def test_damaged_store_exits_2_and_no_resume_moves_it_aside(cheap_study, tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "optuna.sqlite3").write_bytes(b"not a database, but someone's bytes " * 100)
+    assert main(["optimize", str(cheap_study), "--out", str(out), "--quiet", "--trials", "2"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "damaged Optuna store" in err and "--no-resume" in err
+    s = run_optimization(cheap_study, out, trials=2, resume=False, evaluator=cheap, progress=False,
+                         log=lambda m: None)
+    assert s.n_complete == 2
+    (aside,) = out.glob("optuna.sqlite3.damaged-*")
+    assert aside.read_bytes() == b"not a database, but someone's bytes " * 100  # kept, never deleted
+
+
+def test_nsga2_keeps_infeasible_trials_off_the_front(cheap_study, tmp_path):
+    import csv
+
+    cheap_study.write_text(CHEAP.replace('seed = 3', 'seed = 3\nsampler = "nsga2"\npopulation = 4'))
+    out = tmp_path / "out"
+    s = run_optimization(cheap_study, out, trials=10, evaluator=cheap, progress=False, log=lambda m: None)
+    assert s.n_complete == 10
+    rows = list(csv.DictReader((out / "pareto.csv").open()))
+    assert rows and all(float(r["min_safety_factor"]) >= 2.4 and float(r["bracket_wall_thickness_m"]) < ROM_WALL_LIMIT_M
+                        for r in rows)
 
 
 # ------------------------------------------------------------------------------------------ front and hypervolume
