@@ -481,7 +481,7 @@ def test_a_real_trial_records_the_design_hash_mass_checks_and_giim(tmp_path, pap
     (t,) = _trials_named(out, "real")
     assert s.n_complete == 1 and s.n_feasible == 1 and t.user_attrs["status"] == "ok"
     j = paper_build.design_json
-    assert t.user_attrs["design_hash"] == j["hash"]
+    assert t.user_attrs["design_hash"] == j["hash"] == parse_spec(text, p).design(t.params).hash
     m = t.user_attrs["metrics"]
     assert m["added_mass_kg"] == pytest.approx(j["mass"]["added_kg"])
     assert m["cog_height_crawl_m"] == pytest.approx(j["cog_height_m"]["crawl"])

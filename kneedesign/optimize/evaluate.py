@@ -174,11 +174,10 @@ def evaluate_design(task: TrialTask) -> TrialResult:
 
     worker = f"{os.uname().nodename}:{os.getpid()}"
     seconds = {"build_s": 0.0, "fea_s": 0.0, "sim_s": 0.0}
-    from kneedesign.params import load_design
+    from kneedesign.optimize.spec import trial_design
 
-    preset, overrides = task.baseline
     try:
-        design = load_design(preset, overrides={**dict(overrides), **dict(task.params)})
+        design = trial_design(task.baseline, dict(task.params))
     except ParameterError as e:
         return TrialResult("invalid", f"invalid design: {e}", worker=worker, seconds=seconds)
     metrics: dict[str, float] = {"min_wall_m": min_wall_m(design) if design.knee else math.nan}

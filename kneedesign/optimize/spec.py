@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -189,17 +188,11 @@ class OptimizeSpec:
 
     def baseline_design(self):
         """The baseline Design."""
-        from kneedesign.params import load_design
-
-        preset, overrides = self.baseline
-        return load_design(preset, overrides=dict(overrides))
+        return trial_design(self.baseline, {})
 
     def design(self, params: dict[str, Any]):
         """The Design of a trial: the baseline with the trial's parameters (ParameterError when invalid)."""
-        from kneedesign.params import load_design
-
-        preset, overrides = self.baseline
-        return load_design(preset, overrides={**dict(overrides), **params})
+        return trial_design(self.baseline, params)
 
     @property
     def definition(self) -> dict:
@@ -225,6 +218,15 @@ class OptimizeSpec:
         if isinstance(trials, bool) or not isinstance(trials, int) or not 1 <= trials <= 100_000:
             raise ParameterError(f"--trials={trials!r} is not valid: an integer in [1, 100000]")
         return replace(self, trials=trials)
+
+
+def trial_design(baseline: tuple, params: dict[str, Any]):
+    """The Design of the baseline (preset, overrides) with `params` applied: a trial is reproducible from its
+    parameters and the study's baseline (ParameterError when the combination is invalid)."""
+    from kneedesign.params import load_design
+
+    preset, overrides = baseline
+    return load_design(preset, overrides={**dict(overrides), **dict(params)})
 
 
 def canonical_metric(name: str) -> str:
@@ -468,6 +470,3 @@ def trial_cases(cases: sweep_spec.StudySpec, design) -> sweep_spec.Plan:
                                    index=None)
     return sweep_spec.expand(replace(cases, groups=(group,)))
 
-
-def is_finite_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
