@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kneedesign.metrics import metric
 from kneedesign.studies.summary import groups, pareto_front, slope_stats
 
 MARKERS = {"stand": "o", "crawl": "s", "crouch": "^"}
@@ -87,9 +88,9 @@ def plot_cog_vs_giim(rows: list[dict], path: Path, title: str = "") -> Path:
     for c in range(ncol):  # x labels on the lowest visible panel of each column
         last = axes[(max(k for k in range(n) if k % ncol == c)) // ncol][c]
         last.xaxis.set_tick_params(labelbottom=True)
-        last.set_xlabel("mean GIIM [deg]")
+        last.set_xlabel(metric("giim_mean_rad").label())
     for row in axes:
-        row[0].set_ylabel("mean CoG height [m]")
+        row[0].set_ylabel(metric("cog_height_m").label())
     from matplotlib.lines import Line2D
 
     hs = _legend_handles(labels, colors, postures)
@@ -146,7 +147,7 @@ def plot_giim_vs_slope(rows: list[dict], path: Path, title: str = "") -> Path:
         axb.set_xlabel("slope [deg]")
         if ncol > 1:
             ax.set_title(f"{col[0][1]}", fontsize=10)
-    axes[0][0].set_ylabel("mean GIIM [deg]" + (" (±1 std)" if all(len(c) <= 4 for c in columns) else ""))
+    axes[0][0].set_ylabel(metric("giim_mean_rad").label() + (" (±1 std)" if all(len(c) <= 4 for c in columns) else ""))
     axes[1][0].set_ylabel("failure ratio\n(base contact or tumble)")
     hs = [Line2D([], [], color=colors[lab], lw=6, label=lab) for lab in labels]
     hs += [Line2D([], [], color="0.3", ls=LINESTYLES.get(p, "-"), marker=MARKERS.get(p, "D"), label=p) for p in postures]

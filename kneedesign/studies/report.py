@@ -6,6 +6,7 @@ import math
 from pathlib import Path
 
 from kneedesign.errors import InputFileError
+from kneedesign.metrics import metric
 from kneedesign.studies.store import RESULTS_CSV, RESULTS_DB, ResultStore, all_columns, write_csv
 from kneedesign.studies.summary import SAFE_FAILURE_RATIO, Ranked, ranking
 
@@ -20,8 +21,8 @@ def ranked_table(ranked: list[Ranked], title: str = ""):
     t = Table(title=title or None)
     for col, just in (("#", "right"), ("design", "left"), ("posture", "left"), ("cases", "right"),
                       ("failed sims", "right"), ("failure ratio", "right"),
-                      (f"safe slope (<= {SAFE_FAILURE_RATIO:g})", "right"), ("mean GIIM", "right"),
-                      ("p5 GIIM", "right"), ("mean CoG h", "right")):
+                      (f"safe slope (<= {SAFE_FAILURE_RATIO:g})", "right"), (metric("giim_mean_rad").title, "right"),
+                      (metric("giim_p5_rad").title, "right"), (metric("cog_height_m").title, "right")):
         t.add_column(col, justify=just)
     for i, r in enumerate(ranked, 1):
         t.add_row(str(i), r.label, r.posture, str(r.n), str(r.n_bad), _fmt(r.failure_ratio, ".2f"),

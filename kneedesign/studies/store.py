@@ -20,18 +20,16 @@ from typing import Any, Iterable
 
 from kneedesign.errors import KneedesignError
 from kneedesign.fsutil import write_text
+from kneedesign.metrics import VALUE_METRICS
 
 RESULTS_DB = "results.sqlite"
 RESULTS_CSV = "results.csv"
 STUDY_COPY = "study.toml"
 LOCK_FILE = ".sweep.lock"
 
-#: Per-case metrics of the stability issue (kneedesign.sim.engine.CaseResult), with SQLite types.
-METRIC_COLUMNS: tuple[tuple[str, str], ...] = (
-    ("cog_height_m", "REAL"), ("giim_min_rad", "REAL"), ("giim_mean_rad", "REAL"), ("giim_p5_rad", "REAL"),
-    ("giam_min", "REAL"), ("reward_mean", "REAL"), ("base_contact", "INTEGER"), ("tumbled", "INTEGER"),
-    ("slip_m", "REAL"),
-)
+#: Per-case metrics (kneedesign.metrics registry, numeric and boolean ones), with SQLite types. A store
+#: written before a metric existed gets its column on opening; its old rows read NaN / None there.
+METRIC_COLUMNS: tuple[tuple[str, str], ...] = tuple((m.name, m.sql_type) for m in VALUE_METRICS)
 CASE_COLUMNS: tuple[tuple[str, str], ...] = (
     ("posture", "TEXT"), ("slope_deg", "REAL"), ("friction", "REAL"), ("base_mass_delta_kg", "REAL"),
     ("heading_deg", "REAL"), ("seed", "INTEGER"), ("joint_noise_deg", "REAL"), ("duration_s", "REAL"),
@@ -44,7 +42,7 @@ HEAD_COLUMNS: tuple[tuple[str, str], ...] = (
 TAIL_COLUMNS: tuple[tuple[str, str], ...] = (
     ("status", "TEXT NOT NULL"), ("reason", "TEXT"), *METRIC_COLUMNS, ("wall_s", "REAL"), ("finished_at", "TEXT"),
 )
-BOOL_COLUMNS = {"base_contact", "tumbled", "knee"}
+BOOL_COLUMNS = {m.name for m in VALUE_METRICS if m.kind == "bool"} | {"knee"}
 
 
 class SweepLockError(KneedesignError):

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from kneedesign.metrics import aggregate, metric
+
 SAFE_FAILURE_RATIO = 0.1
 """A slope counts as safe for a design x posture while at most this fraction of its cases fail."""
 
@@ -53,10 +55,9 @@ def _failed(r: dict) -> bool:
     return bool(r.get("base_contact")) or bool(r.get("tumbled"))
 
 
-def _mean(v) -> float:
-    v = np.asarray(v, float)
-    v = v[np.isfinite(v)]
-    return float(v.mean()) if len(v) else math.nan
+def _agg(name: str, rows: list[dict]) -> float:
+    """The registry's study summary of metric ``name`` over ``rows`` (kneedesign.metrics.aggregate)."""
+    return aggregate(metric(name), [r.get(name) for r in rows])
 
 
 def groups(rows: list[dict]) -> list[tuple[str, str]]:
@@ -78,11 +79,10 @@ def slope_stats(rows: list[dict]) -> list[SlopeStat]:
         g = np.array([r["giim_mean_rad"] for r in ok], float)
         out.append(SlopeStat(
             label=label, posture=posture, slope_deg=slope, n=len(rs), n_ok=len(ok),
-            giim_mean_rad=_mean(g), giim_std_rad=float(np.nanstd(g)) if len(ok) else math.nan,
-            giim_min_rad=float(np.nanmin([r["giim_min_rad"] for r in ok])) if ok else math.nan,
-            cog_height_m=_mean([r["cog_height_m"] for r in ok]),
+            giim_mean_rad=_agg("giim_mean_rad", ok), giim_std_rad=float(np.nanstd(g)) if len(ok) else math.nan,
+            giim_min_rad=_agg("giim_min_rad", ok), cog_height_m=_agg("cog_height_m", ok),
             failure_ratio=(sum(_failed(r) for r in ok) / len(ok)) if ok else math.nan,
-            slip_mean_m=_mean([r["slip_m"] for r in ok])))
+            slip_mean_m=_agg("slip_m", ok)))
     return out
 
 
@@ -98,14 +98,11 @@ def ranking(rows: list[dict]) -> list[Ranked]:
             if not (s.failure_ratio <= SAFE_FAILURE_RATIO):
                 break
             safe = s.slope_deg
-        p5 = np.array([r["giim_p5_rad"] for r in ok], float)
-        p5 = p5[np.isfinite(p5)]
         out.append(Ranked(
             label=label, posture=posture, n=len(rs), n_ok=len(ok), n_bad=len(rs) - len(ok),
             failure_ratio=(sum(_failed(r) for r in ok) / len(ok)) if ok else math.nan,
-            giim_mean_rad=_mean([r["giim_mean_rad"] for r in ok]),
-            giim_p5_rad=float(np.percentile(p5, 5)) if len(p5) else math.nan,
-            cog_height_m=_mean([r["cog_height_m"] for r in ok]),
+            giim_mean_rad=_agg("giim_mean_rad", ok), giim_p5_rad=_agg("giim_p5_rad", ok),
+            cog_height_m=_agg("cog_height_m", ok),
             safe_slope_deg=safe, design_hash=rs[0]["design_hash"]))
 
     def key(r: Ranked):

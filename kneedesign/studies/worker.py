@@ -7,7 +7,6 @@ parameters into its own cache.
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -15,9 +14,10 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-#: Keys of CaseResult.metrics() stored per case (the stability issue's names).
-METRIC_KEYS = ("cog_height_m", "giim_min_rad", "giim_mean_rad", "giim_p5_rad", "giam_min", "reward_mean",
-               "base_contact", "tumbled", "slip_m")
+from kneedesign.metrics import VALUE_METRICS, clean_value
+
+#: Keys of CaseResult.metrics() stored per case (the metric registry's numeric and boolean metrics).
+METRIC_KEYS = tuple(m.name for m in VALUE_METRICS)
 
 
 @dataclass(frozen=True)
@@ -133,12 +133,8 @@ def _model(build_dir: str, design_hash: str, params_json: str):
 
 def _clean(metrics: dict) -> dict:
     out = {"status": metrics.get("status", "error"), "reason": metrics.get("reason", "") or ""}
-    for k in METRIC_KEYS:
-        v = metrics.get(k)
-        if k in ("base_contact", "tumbled"):
-            out[k] = None if v is None or out["status"] != "ok" else bool(v)
-        else:
-            out[k] = math.nan if v is None else float(v)
+    for m in VALUE_METRICS:
+        out[m.name] = clean_value(m, metrics.get(m.name), ok=out["status"] == "ok")
     return out
 
 
