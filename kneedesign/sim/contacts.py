@@ -11,7 +11,7 @@ vectorised over MuJoCo's contact arrays (no per-contact Python loop).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -167,6 +167,10 @@ class SensorLayout:
         com_adr, com_vel_adr: CoM [m] and CoM velocity [m/s] of the robot (the free body's subtree).
         base_adr: "found" values of the base body and of each drive housing geom.
         foot_adr, knee_adr: (4,) "found" value of each leg's foot / knee wheel body, -1 when absent.
+            In traced models the net force the body applies to the floor (world, 3) and the
+            force-weighted contact centroid (world, 3) follow it.
+        foot_frame_adr, knee_frame_adr: (4, 3) addresses of the body frame's position, linear and
+            angular velocity (world coordinates, 3 values each), -1 when absent.
         traced: the model has the per-foot and per-knee sensors (``add_contact_sensors(trace=True)``).
     """
 
@@ -179,6 +183,8 @@ class SensorLayout:
     foot_adr: np.ndarray
     knee_adr: np.ndarray
     traced: bool
+    foot_frame_adr: np.ndarray = field(default_factory=lambda: np.full((4, 3), -1))
+    knee_frame_adr: np.ndarray = field(default_factory=lambda: np.full((4, 3), -1))
 
 
 def add_contact_sensors(spec: mujoco.MjSpec, n_slots: int = MAX_SENSED_CONTACTS, trace: bool = True) -> None:
@@ -230,7 +236,13 @@ def add_contact_sensors(spec: mujoco.MjSpec, n_slots: int = MAX_SENSED_CONTACTS,
         for leg in range(len(LEGS)):
             geoms = np.flatnonzero((legs == leg) & collides)
             if len(geoms):  # the classification names one body per leg and kind
-                contact(f"{kind}_{LEGS[leg]}", obj.mjOBJ_BODY, body_name[int(model.geom_bodyid[geoms[0]])], _FOUND)
+                body = body_name[int(model.geom_bodyid[geoms[0]])]
+                # found, net force (world) and force-weighted contact centroid (world)
+                contact(f"{kind}_{LEGS[leg]}", obj.mjOBJ_BODY, body, _FOUND | _FORCE | _POS, reduce=_REDUCE_NETFORCE)
+                for what, stype in (("pos", sens.mjSENS_FRAMEPOS), ("linvel", sens.mjSENS_FRAMELINVEL),
+                                    ("angvel", sens.mjSENS_FRAMEANGVEL)):  # body frame, world coordinates
+                    spec.add_sensor(name=f"{SENSOR_PREFIX}{kind}_{LEGS[leg]}_{what}", type=stype,
+                                    objtype=obj.mjOBJ_XBODY, objname=body)
 
 
 def sensor_layout(model: mujoco.MjModel) -> SensorLayout | None:
@@ -249,7 +261,9 @@ def sensor_layout(model: mujoco.MjModel) -> SensorLayout | None:
         contacts_adr=int(model.sensor_adr[contacts]), n_slots=int(model.sensor_dim[contacts]) // _SLOT,
         net_force_adr=adr("net_force"), com_adr=adr("com"), com_vel_adr=adr("com_vel"),
         base_adr=np.array(base, int), foot_adr=np.array([adr(f"foot_{leg}") for leg in LEGS]),
-        knee_adr=np.array([adr(f"knee_{leg}") for leg in LEGS]), traced=SENSOR_PREFIX + "trace" in names)
+        knee_adr=np.array([adr(f"knee_{leg}") for leg in LEGS]), traced=SENSOR_PREFIX + "trace" in names,
+        foot_frame_adr=np.array([[adr(f"foot_{leg}_{w}") for w in ("pos", "linvel", "angvel")] for leg in LEGS]),
+        knee_frame_adr=np.array([[adr(f"knee_{leg}_{w}") for w in ("pos", "linvel", "angvel")] for leg in LEGS]))
 
 
 def ground_contacts_from_sensors(sensordata: np.ndarray, layout: SensorLayout, weight_n: float) -> GroundContacts:
@@ -275,3 +289,54 @@ def ground_contacts_from_sensors(sensordata: np.ndarray, layout: SensorLayout, w
     named = foot.sum(axis=1) + knee.sum(axis=1) + base.sum(axis=1)
     return GroundContacts(points_m=points, force_n=force, foot=foot > 0, knee=knee > 0, base=(base > 0).any(axis=1),
                           other=found > named)
+
+
+@dataclass(frozen=True)
+class LimbContacts:
+    """Per-foot and per-knee-wheel contact data of K states, from a traced model's sensor rows.
+
+    Arrays are (K, 4, 3) over the legs (LF, RF, LH, RH), world frame; NaN where the model has no
+    such body. ``*_force_n`` is the ground's net force on the body [N] (zero when it does not touch);
+    ``*_centroid_m`` the force-weighted contact centroid [m] (meaningless when not touching);
+    ``*_pos_m``, ``*_vel_m_s``, ``*_angvel_rad_s`` the body frame's position and velocities.
+    """
+
+    foot_force_n: np.ndarray
+    knee_force_n: np.ndarray
+    foot_centroid_m: np.ndarray
+    knee_centroid_m: np.ndarray
+    foot_pos_m: np.ndarray
+    knee_pos_m: np.ndarray
+    foot_vel_m_s: np.ndarray
+    knee_vel_m_s: np.ndarray
+    foot_angvel_rad_s: np.ndarray
+    knee_angvel_rad_s: np.ndarray
+
+    def contact_point_velocity(self, kind: str) -> np.ndarray:
+        """(K, 4, 3) velocity of the body's material point at its contact centroid [m/s] (world)."""
+        pos, vel, w, c = (getattr(self, f"{kind}_{x}") for x in ("pos_m", "vel_m_s", "angvel_rad_s", "centroid_m"))
+        return vel + np.cross(w, c - pos)
+
+
+def limb_contacts_from_sensors(sensordata: np.ndarray, layout: SensorLayout) -> LimbContacts:
+    """:class:`LimbContacts` of K sensor rows ((K, nsensordata); needs a traced layout)."""
+    sd = np.asarray(sensordata, float)
+    k_count = len(sd)
+
+    def block(adr: np.ndarray, offset: int) -> np.ndarray:  # (K, 4, 3) values adr+offset .. +2, NaN if absent
+        out = np.full((k_count, len(adr), 3), np.nan)
+        for leg, a in enumerate(adr):
+            if a >= 0:
+                out[:, leg] = sd[:, a + offset:a + offset + 3]
+        return out
+
+    out = {}
+    for kind in ("foot", "knee"):
+        found = getattr(layout, f"{kind}_adr")
+        frame = getattr(layout, f"{kind}_frame_adr")
+        out[f"{kind}_force_n"] = -block(found, 1)  # the sensor gives the body's force on the floor
+        out[f"{kind}_centroid_m"] = block(found, 4)
+        out[f"{kind}_pos_m"] = block(frame[:, 0], 0)
+        out[f"{kind}_vel_m_s"] = block(frame[:, 1], 0)
+        out[f"{kind}_angvel_rad_s"] = block(frame[:, 2], 0)
+    return LimbContacts(**out)

@@ -53,6 +53,7 @@ from __future__ import annotations
 import copy
 import math
 import os
+import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Sequence
@@ -62,8 +63,12 @@ import mujoco.rollout
 import numpy as np
 
 from kneedesign.errors import InputFileError, ParameterError
+from kneedesign.metrics import BY_NAME, VALUE_METRICS
+from kneedesign.sim.commands import CommandDraw, check_command, command_schedule
+from kneedesign.sim.closedloop import ClosedLoopRecord, Lanes, RobotIO, robot_io, run_closed_loop
 from kneedesign.sim.contacts import (SensorLayout, add_contact_sensors, classify_geoms,
                                      ground_contacts_from_sensors, sensor_layout)
+from kneedesign.sim.control import Controller
 from kneedesign.stability import margins_batch
 
 G_M_S2 = 9.81
@@ -134,7 +139,11 @@ class Case:
         settle_s: samples before this time are not scored (the robot settles) [s].
         hold_kp_nm_rad: position gain set on every position-servo actuator (bias = -kp q, damping
             kept); None keeps the model's gains.
-        seed: provenance of randomised fields (not used by the engine).
+        seed: provenance of randomised fields, and the seed of drawn commands.
+        command: (vx [m/s], vy [m/s], yaw rate [rad/s]) velocity command in the base frame, for
+            closed-loop controllers (a held posture ignores it).
+        command_draw: draw the command instead (:class:`kneedesign.sim.commands.CommandDraw`, seeded
+            by ``seed``); None keeps ``command``.
     """
 
     name: str = "case"
@@ -149,6 +158,8 @@ class Case:
     settle_s: float = 0.3
     hold_kp_nm_rad: float | None = None
     seed: int | None = None
+    command: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    command_draw: CommandDraw | None = None
 
     def __post_init__(self):
         checks = [
@@ -164,6 +175,7 @@ class Case:
         for name, value, ok, rng in checks:
             if not ok:
                 raise ParameterError(f"Case.{name}={value}: valid range {rng}")
+        object.__setattr__(self, "command", check_command(self.command))
 
     def as_dict(self) -> dict:
         """JSON-ready description (SI; the posture as its name, joint angles and base height)."""
@@ -172,9 +184,17 @@ class Case:
         out["posture"] = None if self.posture is None else {
             "name": self.posture.name, "q_rad": dict(self.posture.q_rad), "base_height_m": self.posture.base_height_m}
         out["joint_noise_rad"] = dict(self.joint_noise_rad)
+        out["command"] = list(self.command)
+        out["command_draw"] = None if self.command_draw is None else {
+            "speed_range_m_s": list(self.command_draw.speed_range_m_s),
+            "yaw_range_rad_s": list(self.command_draw.yaw_range_rad_s), "resample_s": self.command_draw.resample_s}
         out["push"] = None if self.push is None else {
             "force_n": list(self.push.force_n), "start_s": self.push.start_s, "duration_s": self.push.duration_s}
         return out
+
+    def command_at(self, t_s: np.ndarray) -> np.ndarray:
+        """(K, 3) velocity command at times ``t_s`` (base frame: vx, vy [m/s], yaw rate [rad/s])."""
+        return command_schedule(self.command, self.command_draw, self.seed, t_s)
 
     def slope_at(self, t_s: np.ndarray) -> np.ndarray:
         """Slope angle [rad] at times ``t_s``."""
@@ -220,38 +240,48 @@ class Trace:
 
 @dataclass(frozen=True)
 class CaseResult:
-    """Metrics of one case. Metric names are the issue's (see :meth:`metrics`)."""
+    """Metrics of one case: ``values`` maps the registry's metric names (:mod:`kneedesign.metrics`)
+    to their values; each is also an attribute (``result.giim_min_rad``; NaN, or False for a bool,
+    when the case has no value for it). :meth:`metrics` gives the JSON-ready dict."""
 
     case: Case
     status: str  # "ok" | "diverged" | "error"
     reason: str = ""
-    cog_height_m: float = math.nan
-    giim_min_rad: float = math.nan
-    giim_mean_rad: float = math.nan
-    giim_p5_rad: float = math.nan
-    giam_min: float = math.nan
-    reward_mean: float = math.nan
-    base_contact: bool = False
-    tumbled: bool = False
-    slip_m: float = math.nan
+    values: dict = field(default_factory=dict)
     failure_mode: str | None = None  # tilt table: "tumble" | "slide" | None (survived the ramp)
     failure_slope_rad: float | None = None
     trace: Trace | None = field(default=None, compare=False, repr=False)
 
+    def __getattr__(self, name: str):
+        m = BY_NAME.get(name)
+        if m is None or m.kind == "text":
+            raise AttributeError(name)
+        v = self.__dict__.get("values", {}).get(name)
+        if v is None:
+            return False if m.kind == "bool" else math.nan
+        return v
+
     def metrics(self) -> dict:
-        """JSON-ready metrics (angles also in degrees under *_deg keys)."""
-        out = {
-            "name": self.case.name, "status": self.status, "reason": self.reason,
-            "cog_height_m": self.cog_height_m, "giim_min_rad": self.giim_min_rad,
-            "giim_mean_rad": self.giim_mean_rad, "giim_p5_rad": self.giim_p5_rad, "giam_min": self.giam_min,
-            "reward_mean": self.reward_mean, "base_contact": self.base_contact, "tumbled": self.tumbled,
-            "slip_m": self.slip_m,
-            "giim_min_deg": math.degrees(self.giim_min_rad), "giim_mean_deg": math.degrees(self.giim_mean_rad),
-        }
+        """JSON-ready metrics: name, status, reason, every registry metric (None when the case has no
+        finite value for it), angles flagged ``deg_alias`` also in degrees under *_deg keys."""
+        out = {"name": self.case.name, "status": self.status, "reason": self.reason}
+        for m in VALUE_METRICS:
+            out[m.name] = getattr(self, m.name)
+        for m in VALUE_METRICS:
+            if m.deg_key:
+                out[m.deg_key] = math.degrees(getattr(self, m.name))
         if self.case.tilt_rate_rad_s > 0.0:
             out["failure_mode"] = self.failure_mode
             out["failure_slope_deg"] = None if self.failure_slope_rad is None else math.degrees(self.failure_slope_rad)
-        return {k: (float(v) if isinstance(v, (np.floating, float)) and not isinstance(v, bool) else v) for k, v in out.items()}
+        return {k: _json_value(v) for k, v in out.items()}
+
+
+def _json_value(v):
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    return v
 
 
 # ------------------------------------------------------------------------------------ model prep
@@ -298,6 +328,7 @@ def _drop_textures(spec: mujoco.MjSpec) -> None:
 
 @dataclass(frozen=True)
 class _ModelInfo:
+    free_joint: int
     free_body: int
     qpos_adr: int  # free joint qpos address
     robot_bodies: np.ndarray  # body ids of the free body's subtree
@@ -322,7 +353,7 @@ def _model_info(model: mujoco.MjModel) -> _ModelInfo:
     if layout is None:
         raise InputFileError("model has no kneedesign contact sensors: compile it with kneedesign.sim.engine.load_model")
     free_body = int(model.jnt_bodyid[free[0]])
-    return _ModelInfo(free_body=free_body, qpos_adr=int(model.jnt_qposadr[free[0]]),
+    return _ModelInfo(free_joint=int(free[0]), free_body=free_body, qpos_adr=int(model.jnt_qposadr[free[0]]),
                       robot_bodies=np.flatnonzero(model.body_rootid == free_body),
                       floor_normal=normal, floor_point=data.geom_xpos[f].copy(), sensors=layout)
 
@@ -396,9 +427,37 @@ def _xfrc_schedule(model: mujoco.MjModel, info: _ModelInfo, case: Case, t_step: 
     return xfrc
 
 
+@dataclass(frozen=True)
+class PreparedCases:
+    """The engine's per-case models and initial conditions (for benchmarks and custom loops).
+
+    Attributes:
+        models: one compiled model per case (gravity, friction, gains and mass of the case).
+        states: (B, nstate) full physics initial states.
+        ctrls: (B, nu) initial controls (the posture targets).
+        io: where the robot's state and joints live (:class:`kneedesign.sim.closedloop.RobotIO`).
+    """
+
+    models: tuple
+    states: np.ndarray
+    ctrls: np.ndarray
+    io: RobotIO
+
+
+def prepare_cases(model, cases: Sequence[Case], trace: bool = True, no_creep: bool = True) -> PreparedCases:
+    """Case models and initial states of ``cases`` as :func:`run_cases` builds them (no xfrc schedules)."""
+    base = load_model(model, trace=trace)
+    info = _model_info(base)
+    out = [(_case_model(base, info, c, no_creep),) for c in cases]
+    out = [(m,) + _initial_state(m, info, c) for (m,), c in zip(out, cases)]
+    return PreparedCases(models=tuple(o[0] for o in out), states=np.stack([o[1] for o in out]),
+                         ctrls=np.stack([o[2] for o in out]), io=robot_io(base, info.free_joint, info.sensors))
+
+
 # ---------------------------------------------------------------------------------------- runner
 def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s: float = 4.0,
-              nthread: int | None = None, keep_trace: bool = False, no_creep: bool = True) -> list[CaseResult]:
+              nthread: int | None = None, keep_trace: bool = False, no_creep: bool = True,
+              controller: Controller | None = None, stats: dict | None = None) -> list[CaseResult]:
     """Simulate every case of one model and score it. See the module docstring.
 
     Args:
@@ -411,6 +470,12 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
         no_creep: set elliptic friction cones with impratio = NO_CREEP_IMPRATIO on every case model.
             MuJoCo's default soft pyramidal friction lets a loaded contact creep (a box on a 10 deg
             ramp with mu = 0.8 drifts by centimetres), which would read as sliding on the tilt table.
+        controller: None holds each posture open-loop (one rollout per batch); a
+            :class:`kneedesign.sim.control.Controller` is called every ``1 / controller.control_hz``
+            seconds for each batch (:mod:`kneedesign.sim.closedloop`). A
+            :class:`~kneedesign.sim.control.HoldController` gives the open-loop results bit for bit.
+        stats: if given, filled with wall times [s]: ``step_s``, ``controller_s``, ``observe_s``,
+            ``score_s`` (closed loop) and the step count ``steps``.
     """
     if not cases:
         return []
@@ -418,13 +483,20 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
         raise ParameterError(f"sample_hz={sample_hz}: valid range (0, 10000]")
     if not (0.0 < duration_s <= 600.0):
         raise ParameterError(f"duration_s={duration_s}: valid range (0, 600]")
-    base = load_model(model, trace=keep_trace)
+    base = load_model(model, trace=keep_trace or controller is not None)
     info = _model_info(base)
-    if keep_trace and not info.sensors.traced:
-        raise ParameterError("keep_trace=True needs a model compiled by load_model(..., trace=True)")
+    if (keep_trace or controller is not None) and not info.sensors.traced:
+        raise ParameterError("keep_trace=True and closed-loop control need a model compiled by "
+                             "load_model(..., trace=True)")
     dt = base.opt.timestep
     nstep = max(1, int(round(duration_s / dt)))
     stride = max(1, int(round(1.0 / (sample_hz * dt))))
+    period = None
+    if controller is not None:
+        hz = float(controller.control_hz)
+        if not (0.0 < hz <= 1.0 / dt):
+            raise ParameterError(f"controller control_hz={hz:g}: valid (0, {1.0 / dt:g}] (the physics rate)")
+        period = max(1, int(round(1.0 / (hz * dt))))
     # One step more than the duration: the sensor row of step nstep + 1 describes the final state.
     t_step = dt * np.arange(1, nstep + 2)  # time after each recorded step
 
@@ -446,11 +518,52 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
     chunk = max(1, min(MAX_BATCH_CASES, MAX_BATCH_BYTES // case_bytes))
     by_spec = [[p for p in prepared if p[4] is None], [p for p in prepared if p[4] is not None]]
     groups = [g[i:i + chunk] for g in by_spec for i in range(0, len(g), chunk)]
-    for group in groups:
-        states, sensordata = _rollout(group, nstep + 1, nthread)
-        for (i, m, _, _, _), traj, sens in zip(group, states, sensordata):
-            results[i] = _score(m, info, cases[i], traj[:nstep], sens, stride, keep_trace)
+    timing = {"step_s": 0.0, "controller_s": 0.0, "observe_s": 0.0, "score_s": 0.0, "steps": 0}
+    lanes = Lanes(nthread) if controller is not None else None
+    try:
+        for group in groups:
+            t0 = time.perf_counter()
+            if controller is None:
+                states, sensordata = _rollout(group, nstep + 1, nthread)
+                ctrls = [np.broadcast_to(p[3], (nstep + 1, base.nu)) for p in group]
+                timing["step_s"] += time.perf_counter() - t0
+            else:
+                rec = _closed_loop(lanes, group, nstep + 1, period, controller, cases, info, t_step - dt)
+                states, sensordata, ctrls = rec.states, rec.sensordata, rec.ctrl
+                for k in ("step_s", "controller_s", "observe_s"):
+                    timing[k] += getattr(rec, k)
+            timing["steps"] += len(group) * (nstep + 1)
+            t0 = time.perf_counter()
+            for (i, m, _, _, _), traj, sens, ctrl in zip(group, states, sensordata, ctrls):
+                results[i] = _score(m, info, cases[i], traj[:nstep], sens, stride, keep_trace)
+            timing["score_s"] += time.perf_counter() - t0
+    finally:
+        if lanes is not None:
+            lanes.close()
+    if stats is not None:
+        stats.update(timing)
     return results  # type: ignore[return-value]
+
+
+def _closed_loop(lanes: Lanes, group, nstep: int, period: int, controller: Controller, cases: Sequence[Case],
+                 info: _ModelInfo, t_control: np.ndarray) -> ClosedLoopRecord:
+    """Run one group (same control spec) under ``controller``; ``t_control`` is the time at which
+    each step's control starts acting (length >= nstep)."""
+    models = [p[1] for p in group]
+    m0 = models[0]
+    io = robot_io(m0, info.free_joint, info.sensors)
+    starts = t_control[:nstep:period]
+    gravity = []
+    command = []
+    for p in group:
+        c = cases[p[0]]
+        g = gravity_vector(c.slope_at(starts), c.heading_rad)
+        gravity.append(g / np.linalg.norm(g, axis=-1, keepdims=True))
+        command.append(c.command_at(starts))
+    xfrc = None if group[0][4] is None else np.stack([p[4][:nstep] for p in group])
+    return run_closed_loop(lanes, models, np.stack([p[2] for p in group]), np.stack([p[3] for p in group]), xfrc,
+                           nstep, period, controller, [cases[p[0]] for p in group], io, np.stack(gravity),
+                           np.stack(command), info.floor_normal)
 
 
 def _rollout(group, nstep: int, nthread: int) -> tuple[np.ndarray, np.ndarray]:
@@ -548,16 +661,16 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, se
             if diverged:
                 reason = f"after the failure: {diverged}"
     giim = mg.giim[scored]
-    result = CaseResult(
-        case=case, status="ok", reason=reason,
-        cog_height_m=float(height[scored].mean()),
-        giim_min_rad=float(giim.min()), giim_mean_rad=float(giim.mean()),
-        giim_p5_rad=float(np.percentile(giim, 5)),
-        giam_min=float(mg.giam[scored].min()), reward_mean=float(mg.reward[scored].mean()),
-        base_contact=bool(base_hit.any()), tumbled=bool(tumbled_all.any()),
-        slip_m=float(slip[scored].max()),
-        failure_mode=failure_mode, failure_slope_rad=failure_slope,
-    )
+    values = {
+        "cog_height_m": float(height[scored].mean()),
+        "giim_min_rad": float(giim.min()), "giim_mean_rad": float(giim.mean()),
+        "giim_p5_rad": float(np.percentile(giim, 5)),
+        "giam_min": float(mg.giam[scored].min()), "reward_mean": float(mg.reward[scored].mean()),
+        "base_contact": bool(base_hit.any()), "tumbled": bool(tumbled_all.any()),
+        "slip_m": float(slip[scored].max()),
+    }
+    result = CaseResult(case=case, status="ok", reason=reason, values=values,
+                        failure_mode=failure_mode, failure_slope_rad=failure_slope)
     if keep_trace:
         result = replace(result, trace=Trace(
             t_s=t, slope_rad=slope, giim_rad=mg.giim, giam_m_s2=mg.giam, reward_rad=mg.reward,
@@ -626,4 +739,5 @@ def _tilt_failure(scored, giim, slip, speed, tilt, slope, dt_sample):
     return "slide", float(slope[slide_at[1]]), slide_at[0]
 
 
-__all__ = ["Case", "CaseResult", "Posture", "Push", "Trace", "gravity_vector", "load_model", "run_cases"]
+__all__ = ["Case", "CaseResult", "Posture", "PreparedCases", "Push", "Trace", "gravity_vector", "load_model",
+           "prepare_cases", "run_cases"]

@@ -1,0 +1,317 @@
+"""Closed-loop stepping: a batch of cases advanced one control period at a time, the controller
+called between periods for the whole batch.
+
+Method. Each case keeps its own ``MjData`` for the whole run. Every control period, every case is
+stepped ``period`` physics steps by ``mujoco.rollout`` (one call per case, on its own MjData, from
+the full physics state and the solver warmstart ``qacc_warmstart`` where the last period ended),
+with the targets held (zero-order hold) and the tilt/push forces of its schedule; the states and
+sensor rows land in the batch's record arrays exactly where one open-loop rollout would put them.
+Cases are dealt dynamically to ``nthread`` lanes: the calling thread and ``nthread - 1`` persistent
+helper threads, each with its persistent ``Rollout`` object (rollout releases the GIL while it
+steps). Then :func:`observe` builds one :class:`~kneedesign.sim.control.Observation` for the batch
+(numpy over B) and the controller is called once.
+
+Why not one ``Rollout(nthread)`` call per period over the batch: its pool keeps one MjData per
+thread, not per case, so each case's final ``qacc_warmstart`` is lost between calls. Restarting
+the solver cold every period moved a 2 s crawl trajectory by 1.5 mm (measured), so held postures
+would no longer reproduce the open-loop engine. With the warmstart carried, a held posture gives
+bit-identical states, sensor rows and metrics (a test checks it).
+
+MuJoCo warnings: a single rollout stops stepping a trajectory after a warning and repeats its last
+state; a case that raises one here is frozen the same way for the rest of the run.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import mujoco
+import mujoco.rollout
+import numpy as np
+
+from kneedesign.errors import ParameterError
+from kneedesign.sim.contacts import SensorLayout
+from kneedesign.sim.control import Controller, Observation
+
+
+class Lanes:
+    """``nthread`` stepping lanes: the calling thread plus ``nthread - 1`` persistent helper threads,
+    one ``mujoco.rollout.Rollout`` (run on its own thread) per lane. Use as a context manager."""
+
+    def __init__(self, nthread: int):
+        self.nthread = max(1, int(nthread))
+        self.rollouts = [mujoco.rollout.Rollout(nthread=0) for _ in range(self.nthread)]
+        self._pool = ThreadPoolExecutor(self.nthread - 1, thread_name_prefix="kneedesign-lane") if self.nthread > 1 else None
+
+    def map(self, fn: Callable[[mujoco.rollout.Rollout, int], None], n: int) -> None:
+        """Call ``fn(rollout, i)`` for i in range(n), dealt dynamically to the lanes; re-raises errors."""
+        counter = itertools.count()
+
+        def lane(k: int) -> None:
+            r = self.rollouts[k]
+            while (i := next(counter)) < n:
+                fn(r, i)
+
+        futures = [self._pool.submit(lane, k) for k in range(1, min(self.nthread, n))] if self._pool else []
+        try:
+            lane(0)
+        finally:
+            for f in futures:
+                f.result()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+        for r in self.rollouts:
+            r.close()
+        self.rollouts = []
+
+    def __enter__(self) -> "Lanes":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+@dataclass(frozen=True)
+class RobotIO:
+    """Where a compiled model keeps what a controller reads and sets.
+
+    Attributes:
+        nq, nv: sizes (state layout: time, qpos, qvel, ...).
+        qpos_adr, qvel_adr: free joint addresses (position 3 + quaternion 4; linear velocity in the
+            world frame 3 + angular velocity in the body frame 3).
+        joint_names: the J actuated joints, MJCF order.
+        joint_qpos_adr, joint_dof_adr: (J,) their addresses.
+        joint_actuator: (J,) the actuator driving each joint.
+        servo_kp_nm_rad: (J,) position gain of that actuator (NaN if it is not an affine position servo).
+        sensors: the engine's sensor layout.
+    """
+
+    nq: int
+    nv: int
+    qpos_adr: int
+    qvel_adr: int
+    joint_names: tuple[str, ...]
+    joint_qpos_adr: np.ndarray
+    joint_dof_adr: np.ndarray
+    joint_actuator: np.ndarray
+    servo_kp_nm_rad: np.ndarray
+    sensors: SensorLayout
+
+
+def robot_io(model: mujoco.MjModel, free_joint: int, sensors: SensorLayout) -> RobotIO:
+    """The :class:`RobotIO` of ``model`` (``free_joint``: the robot's free joint id)."""
+    joints: dict[int, int] = {}
+    for a in range(model.nu):
+        if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT:
+            joints.setdefault(int(model.actuator_trnid[a, 0]), a)
+    order = sorted(joints, key=lambda j: model.jnt_qposadr[j])
+    act = np.array([joints[j] for j in order], int)
+    kp = np.full(len(order), np.nan)
+    for k, a in enumerate(act):
+        servo = (model.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_AFFINE
+                 and model.actuator_gainprm[a, 0] > 0.0
+                 and np.isclose(model.actuator_biasprm[a, 1], -model.actuator_gainprm[a, 0]))
+        if servo:
+            kp[k] = model.actuator_gainprm[a, 0]
+    return RobotIO(nq=model.nq, nv=model.nv, qpos_adr=int(model.jnt_qposadr[free_joint]),
+                   qvel_adr=int(model.jnt_dofadr[free_joint]),
+                   joint_names=tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in order),
+                   joint_qpos_adr=np.array([model.jnt_qposadr[j] for j in order], int),
+                   joint_dof_adr=np.array([model.jnt_dofadr[j] for j in order], int),
+                   joint_actuator=act, servo_kp_nm_rad=kp, sensors=sensors)
+
+
+def quat_to_mat(q: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices of (..., 4) quaternions w, x, y, z (normalised here)."""
+    q = np.asarray(q, float)
+    q = q / np.sqrt((q * q).sum(axis=-1, keepdims=True))
+    w, x, y, z = (q[..., i] for i in range(4))
+    r = np.empty(q.shape[:-1] + (3, 3))
+    r[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    r[..., 0, 1] = 2 * (x * y - w * z)
+    r[..., 0, 2] = 2 * (x * z + w * y)
+    r[..., 1, 0] = 2 * (x * y + w * z)
+    r[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    r[..., 1, 2] = 2 * (y * z - w * x)
+    r[..., 2, 0] = 2 * (x * z - w * y)
+    r[..., 2, 1] = 2 * (y * z + w * x)
+    r[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return r
+
+
+def _limb_index(sensors: SensorLayout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(8,) "found" addresses of the 4 feet then the 4 knees, (8, 3) their net-force addresses, (8,) present."""
+    found = np.concatenate([sensors.foot_adr, sensors.knee_adr])
+    present = found >= 0
+    safe = np.where(present, found, 0)
+    return safe, safe[:, None] + np.arange(1, 4)[None, :], present
+
+
+def observe(io: RobotIO, states: np.ndarray, sensor_rows: np.ndarray | None, gravity_unit: np.ndarray,
+            command: np.ndarray, last_targets: np.ndarray, ground_normal: np.ndarray) -> Observation:
+    """The :class:`Observation` of B full-physics states ((B, nstate)) and their latest sensor rows
+    ((B, nsensordata), None before the first step: no contacts). ``gravity_unit`` (B, 3) world;
+    ``ground_normal`` (3,) or (B, 8, 3) world normal (feet then knees) for the normal forces."""
+    states = np.asarray(states, float)
+    b_count = len(states)
+    qpos = states[:, 1:1 + io.nq]
+    qvel = states[:, 1 + io.nq:1 + io.nq + io.nv]
+    a, v = io.qpos_adr, io.qvel_adr
+    quat = qpos[:, a + 3:a + 7]
+    rot = quat_to_mat(quat)  # world <- base
+    rot_t = rot.transpose(0, 2, 1)
+    lin_w = qvel[:, v:v + 3]
+    ang_b = qvel[:, v + 3:v + 6]
+    lin_b = (rot_t @ lin_w[:, :, None])[:, :, 0]
+    ang_w = (rot @ ang_b[:, :, None])[:, :, 0]
+    grav_b = (rot_t @ gravity_unit[:, :, None])[:, :, 0]
+    touch = np.zeros((b_count, 8), bool)
+    force = np.zeros((b_count, 8))
+    if sensor_rows is not None and io.sensors.traced:
+        found, force_adr, present = _limb_index(io.sensors)
+        touch = (sensor_rows[:, found] > 0) & present[None, :]
+        f_floor = -sensor_rows[:, force_adr]  # (B, 8, 3): the ground's force on the body
+        force = np.where(present[None, :], (f_floor * ground_normal).sum(axis=-1), 0.0)
+    return Observation(
+        time_s=states[:, 0].copy(), base_pos_m=qpos[:, a:a + 3].copy(), base_quat_wxyz=quat.copy(),
+        base_lin_vel_w_m_s=lin_w.copy(), base_ang_vel_w_rad_s=ang_w, base_lin_vel_b_m_s=lin_b,
+        base_ang_vel_b_rad_s=ang_b.copy(), projected_gravity_b=grav_b,
+        joint_pos_rad=qpos[:, io.joint_qpos_adr], joint_vel_rad_s=qvel[:, io.joint_dof_adr],
+        foot_contact=touch[:, :4], knee_contact=touch[:, 4:], foot_force_n=force[:, :4], knee_force_n=force[:, 4:],
+        command=np.array(command, float), last_targets_rad=np.array(last_targets, float), joint_names=io.joint_names)
+
+
+def split_action(action, b_count: int, n_joints: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """(targets, torque_ff or None) of a controller's return value, checked for shape and finiteness."""
+    ff = None
+    if isinstance(action, tuple):
+        if len(action) != 2:
+            raise ParameterError("a controller returns targets or (targets, torque_ff_nm)")
+        action, ff = action
+        ff = np.asarray(ff, float)
+    targets = np.asarray(action, float)
+    for name, arr in (("targets", targets), ("torque_ff_nm", ff)):
+        if arr is None:
+            continue
+        if arr.shape != (b_count, n_joints):
+            raise ParameterError(f"controller {name}: shape {arr.shape}, expected ({b_count}, {n_joints})")
+        if not np.all(np.isfinite(arr)):
+            raise ParameterError(f"controller {name}: non-finite values")
+    return targets, ff
+
+
+@dataclass
+class ClosedLoopRecord:
+    """What a closed-loop batch recorded (the open-loop rollout's arrays plus the controls).
+
+    Attributes:
+        states: (B, nstep, nstate) full physics state after each step.
+        sensordata: (B, nstep, nsensordata) sensor row of each step (computed at its start).
+        ctrl: (B, nstep, nu) actuator controls of each step.
+        controller_s: wall time spent in the controller's calls [s].
+        observe_s: wall time spent building observations [s].
+        step_s: wall time spent stepping [s].
+    """
+
+    states: np.ndarray
+    sensordata: np.ndarray
+    ctrl: np.ndarray
+    controller_s: float
+    observe_s: float
+    step_s: float
+
+
+def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_states: np.ndarray, ctrl0: np.ndarray,
+                    xfrc: np.ndarray | None, nstep: int, period: int, controller: Controller, cases: Sequence,
+                    io: RobotIO, gravity_unit: np.ndarray, command: np.ndarray,
+                    ground_normal) -> ClosedLoopRecord:
+    """Step B cases ``nstep`` steps under ``controller``, called every ``period`` steps (see module doc).
+
+    Args:
+        lanes: the stepping lanes.
+        models: B case models (same sizes).
+        initial_states: (B, nstate) full physics states at t = 0.
+        ctrl0: (B, nu) controls before the controller's first call (actuators it does not drive keep them).
+        xfrc: (B, nstep, nbody, 6) applied forces per step, or None.
+        nstep: steps to record.
+        period: steps per control period.
+        controller: called once per period for the batch.
+        cases: the B cases (passed to ``controller.reset``).
+        io: the model's :class:`RobotIO`.
+        gravity_unit, command: (B, nperiod, 3) unit gravity (world) and command at each period's start.
+        ground_normal: world ground normal for the contact normal forces ((3,) or (B, 8, 3)).
+    """
+    b_count = len(models)
+    m0 = models[0]
+    nstate = mujoco.mj_stateSize(m0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    states = np.empty((b_count, nstep, nstate))
+    sensordata = np.empty((b_count, nstep, m0.nsensordata))
+    ctrl_log = np.empty((b_count, nstep, m0.nu))
+    spec = mujoco.mjtState.mjSTATE_CTRL | (mujoco.mjtState.mjSTATE_XFRC_APPLIED if xfrc is not None else 0)
+    datas = [mujoco.MjData(m) for m in models]
+    model_lists = [[m] for m in models]
+    data_lists = [[d] for d in datas]
+    current = np.ascontiguousarray(initial_states, float).copy()
+    warm = np.zeros((b_count, m0.nv))
+    frozen = np.zeros(b_count, bool)
+    ctrl = np.array(ctrl0, float)
+    act = io.joint_actuator
+    kp = io.servo_kp_nm_rad
+    targets = ctrl[:, act].copy()
+    t_ctrl = t_obs = t_step = 0.0
+    k0 = 0
+    chunk = 0
+    t = time.perf_counter()
+    obs = observe(io, current, None, gravity_unit[:, 0], command[:, 0], targets, ground_normal)
+    controller.reset(obs, cases)
+    t_obs += time.perf_counter() - t
+
+    while k0 < nstep:
+        k1 = min(nstep, k0 + period)
+        n = k1 - k0
+        t = time.perf_counter()
+        targets, ff = split_action(controller(obs), b_count, len(act))
+        t_ctrl += time.perf_counter() - t
+        ctrl[:, act] = targets
+        if ff is not None:
+            if np.any(np.isnan(kp)):
+                raise ParameterError("feed-forward torque needs affine position servos on every actuated joint")
+            ctrl[:, act] += ff / kp[None, :]
+        ctrl_log[:, k0:k1] = ctrl[:, None, :]
+        control = np.ascontiguousarray(ctrl_log[:, k0:k1]) if xfrc is None else np.ascontiguousarray(
+            np.concatenate([ctrl_log[:, k0:k1], xfrc[:, k0:k1].reshape(b_count, n, -1)], axis=2))
+
+        def step_case(r: mujoco.rollout.Rollout, i: int, k0=k0, k1=k1, n=n, control=control) -> None:
+            d = datas[i]
+            if frozen[i]:  # as rollout does after a warning: repeat the last state and sensor row
+                states[i, k0:k1] = current[i]
+                sensordata[i, k0:k1] = d.sensordata
+                return
+            r.rollout(model_lists[i], data_lists[i], current[i:i + 1], control[i:i + 1], control_spec=int(spec),
+                      skip_checks=True, nstep=n, initial_warmstart=warm[i:i + 1], state=states[i:i + 1, k0:k1],
+                      sensordata=sensordata[i:i + 1, k0:k1])
+            warm[i] = d.qacc_warmstart
+            current[i] = states[i, k1 - 1]
+            if d.warning.number.any():
+                frozen[i] = True
+
+        t = time.perf_counter()
+        lanes.map(step_case, b_count)
+        t_step += time.perf_counter() - t
+        k0 = k1
+        chunk += 1
+        if k0 < nstep:
+            t = time.perf_counter()
+            c = min(chunk, gravity_unit.shape[1] - 1)
+            obs = observe(io, current, sensordata[:, k0 - 1], gravity_unit[:, c], command[:, c], targets,
+                          ground_normal)
+            t_obs += time.perf_counter() - t
+    return ClosedLoopRecord(states=states, sensordata=sensordata, ctrl=ctrl_log, controller_s=t_ctrl,
+                            observe_s=t_obs, step_s=t_step)

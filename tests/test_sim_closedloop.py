@@ -1,0 +1,161 @@
+"""Closed-loop engine: hold reproduces the open-loop engine bit for bit, a servo follows a sinusoid
+with its analytic lag, feed-forward torque, observation frames, batching and the controller registry."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from kneedesign.errors import ParameterError
+from kneedesign.sim.closedloop import observe, quat_to_mat, robot_io
+from kneedesign.sim.contacts import sensor_layout
+from kneedesign.sim.control import (CONTROLLERS, HoldController, SineController, make_controller,
+                                    register_controller)
+from kneedesign.sim.engine import Case, Posture, Push, load_model, run_cases
+from kneedesign.sim.postures import load_postures
+from kneedesign.sim.tilt import tilt_case
+
+# A heavy base resting on the floor carrying one arm on a vertical hinge (gravity does not act on
+# it), driven by a position servo: theta / theta_ref = KP / (I s^2 + KV s + KP).
+I_ARM, KP, KV = 0.01, 10.0, 0.2
+SERVO_XML = f"""<mujoco><option timestep="0.001"/><worldbody><geom name="floor" type="plane" size="5 5 .1"/>
+<body name="base" pos="0 0 0.1"><freejoint/><geom type="box" size=".3 .3 .1" mass="1000"/>
+<body name="arm" pos="0 0 0.15"><joint name="yaw" axis="0 0 1"/>
+<geom type="box" size=".1 .01 .01" mass="1e-6" contype="0" conaffinity="0"/>
+<inertial pos="0 0 0" mass="1" diaginertia="{I_ARM} {I_ARM} {I_ARM}"/></body></body></worldbody>
+<actuator><position name="yaw" joint="yaw" kp="{KP}" kv="{KV}" forcerange="-80 80"/></actuator></mujoco>"""
+ZERO = Posture.from_dict("zero", {"yaw": 0.0}, 0.1)
+
+
+def servo_spec():
+    return mujoco.MjSpec.from_string(SERVO_XML)
+
+
+@pytest.fixture(scope="module")
+def robot(paper_build):
+    scene = paper_build.out_dir / "mjcf" / "scene.xml"
+    return scene, load_postures(paper_build.out_dir, load_model(scene))
+
+
+def test_hold_controller_reproduces_the_open_loop_engine_bit_for_bit(robot):
+    scene, postures = robot
+    cases = [Case(name="crawl", posture=postures["crawl"], slope_rad=0.3, hold_kp_nm_rad=2000.0),
+             Case(name="push", posture=postures["stand"], slope_rad=0.2, heading_rad=1.0,
+                  push=Push((40.0, 0.0, 0.0), 0.4, 0.2), joint_noise_rad=(("LF_HFE", 0.02),)),
+             tilt_case(Case(name="tilt", posture=postures["stand"], friction=0.5), rate_rad_s=math.radians(30.0),
+                       max_slope_rad=math.radians(40.0))]
+    open_loop = run_cases(scene, cases, duration_s=1.5, keep_trace=True)
+    closed = run_cases(scene, cases, duration_s=1.5, keep_trace=True, controller=HoldController(control_hz=50.0))
+    for a, b in zip(open_loop, closed):
+        assert a.status == "ok" and a.metrics() == b.metrics(), a.case.name
+        np.testing.assert_array_equal(a.trace.qpos, b.trace.qpos)  # the states, not only the metrics
+    assert open_loop[2].failure_mode == "slide"  # the tilt case exercised the xfrc path up to a failure
+
+
+def test_a_servo_follows_a_sinusoid_with_its_analytic_lag():
+    amp, f_hz, period_s = 0.1, 1.0, 0.02
+    (r,) = run_cases(servo_spec(), [Case(name="sine", posture=ZERO, settle_s=0.0)], sample_hz=1000.0, duration_s=5.0,
+                     keep_trace=True, controller=SineController(amp, f_hz, control_hz=1.0 / period_s))
+    assert r.status == "ok"
+    t, q = r.trace.t_s, r.trace.qpos[:, 7]
+    sel = t > 2.0  # transient (time constant 1 / (zeta wn) = 0.1 s) gone
+    w = 2.0 * math.pi * f_hz
+    basis = np.stack([np.sin(w * t[sel]), np.cos(w * t[sel]), np.ones(sel.sum())], axis=1)
+    a, b, _ = np.linalg.lstsq(basis, q[sel], rcond=None)[0]
+    h = KP / complex(KP - I_ARM * w * w, KV * w)
+    # Zero-order hold of the targets over one control period: gain sinc(w T / 2), delay T / 2.
+    expect_gain = abs(h) * math.sin(w * period_s / 2) / (w * period_s / 2)
+    expect_lag = -np.angle(h) + w * period_s / 2
+    assert math.hypot(a, b) / amp == pytest.approx(expect_gain, rel=2e-3)
+    # semi-implicit Euler adds about half a physics step of delay: allow one step (w dt = 0.36 deg)
+    assert -math.atan2(b, a) == pytest.approx(expect_lag, abs=w * 1e-3)
+
+
+class FeedForward:
+    control_hz = 50.0
+
+    def __init__(self, torque_nm):
+        self.torque_nm = torque_nm
+
+    def reset(self, obs, cases):
+        self.b = obs.batch_size
+
+    def __call__(self, obs):
+        return np.zeros((self.b, 1)), np.full((self.b, 1), self.torque_nm)
+
+
+def test_feed_forward_torque_adds_to_the_servo_and_stays_inside_its_limit():
+    cases = [Case(name="ff", posture=ZERO, settle_s=0.0)]
+    (r,) = run_cases(servo_spec(), cases, duration_s=2.0, keep_trace=True, controller=FeedForward(1.0))
+    assert r.trace.qpos[-1, 7] == pytest.approx(1.0 / KP, rel=1e-3)  # kp (0 - q) + tau = 0
+    (r,) = run_cases(servo_spec(), cases, sample_hz=1000.0, duration_s=0.04, keep_trace=True,
+                     controller=FeedForward(500.0))
+    # clamped at 80 N m: the arm accelerates at 80 / I, never at 500 / I (the servo's own kp q and kv
+    # qdot stay below 420 N m in the first 20 ms)
+    assert r.status == "ok", r.reason
+    t, q = r.trace.t_s, r.trace.qpos[:, 7]
+    early = (t > 0.002) & (t < 0.02)
+    accel = np.polyfit(t[early], q[early], 2)[0] * 2.0
+    assert accel == pytest.approx(80.0 / I_ARM, rel=0.05)
+
+
+def test_same_case_alone_in_a_batch_and_twice_gives_identical_metrics(robot):
+    scene, postures = robot
+    target = Case(name="t", posture=postures["crawl"], slope_rad=0.2, friction=0.7, hold_kp_nm_rad=2000.0)
+    others = [Case(name="o1", posture=postures["stand"], slope_rad=0.1), Case(name="o2", posture=postures["crouch"])]
+    ctl = SineController(0.05, 1.5)
+    (alone,) = run_cases(scene, [target], duration_s=1.0, nthread=1, controller=ctl)
+    batch = run_cases(scene, [others[0], target, others[1]], duration_s=1.0, nthread=2, controller=ctl)
+    again = run_cases(scene, [others[0], target, others[1]], duration_s=1.0, nthread=2, controller=ctl)
+    assert alone.status == "ok" and batch[1].metrics() == alone.metrics()
+    assert [r.metrics() for r in batch] == [r.metrics() for r in again]
+    assert batch[0].metrics() != alone.metrics()
+
+
+def test_observation_frames_and_signs():
+    # A base yawed +90 deg (x forward now along world +y), moving along world +x at 1 m/s and yawing
+    # at 0.5 rad/s, on a floor whose gravity is rotated by 30 deg about world y.
+    m = load_model(servo_spec())
+    d = mujoco.MjData(m)
+    half = math.radians(90.0) / 2
+    d.qpos[3:7] = [math.cos(half), 0.0, 0.0, math.sin(half)]
+    d.qpos[7] = 0.3
+    d.qvel[0:3] = [1.0, 0.0, 0.0]  # world frame
+    d.qvel[3:6] = [0.0, 0.0, 0.5]  # body frame
+    d.qvel[6] = -0.2
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state, spec)
+    free = int(np.flatnonzero(m.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0])
+    io = robot_io(m, free, sensor_layout(m))
+    a = math.radians(30.0)
+    g = np.array([[-math.sin(a), 0.0, -math.cos(a)]])  # uphill +x
+    obs = observe(io, state[None], None, g, np.array([[0.5, 0.0, 0.1]]), np.array([[0.0]]), np.array([0, 0, 1.0]))
+    assert obs.joint_names == ("yaw",) and obs.joint_pos_rad[0, 0] == 0.3 and obs.joint_vel_rad_s[0, 0] == -0.2
+    np.testing.assert_allclose(obs.base_lin_vel_b_m_s[0], [0.0, -1.0, 0.0], atol=1e-12)  # world +x is base -y
+    np.testing.assert_allclose(obs.base_ang_vel_w_rad_s[0], [0.0, 0.0, 0.5], atol=1e-12)
+    # gravity pulls towards world -x (downhill) and -z: in the base frame -x world is +y base
+    np.testing.assert_allclose(obs.projected_gravity_b[0], [0.0, math.sin(a), -math.cos(a)], atol=1e-12)
+    np.testing.assert_allclose(quat_to_mat(obs.base_quat_wxyz)[0] @ [1.0, 0, 0], [0.0, 1.0, 0.0], atol=1e-12)
+    assert not obs.foot_contact.any() and obs.command[0, 0] == 0.5
+
+
+def test_controller_registry():
+    assert isinstance(make_controller("hold"), HoldController)
+    with pytest.raises(ParameterError, match="one of .*hold"):
+        make_controller("moonwalk")
+    register_controller("test_sine", SineController)
+    try:
+        assert isinstance(make_controller("test_sine", amplitude_rad=0.2), SineController)
+    finally:
+        CONTROLLERS.pop("test_sine")
+
+
+def test_bad_controller_output_is_refused():
+    class Wrong(FeedForward):
+        def __call__(self, obs):
+            return np.zeros((self.b, 3))
+
+    with pytest.raises(ParameterError, match="shape"):
+        run_cases(servo_spec(), [Case(name="w", posture=ZERO)], duration_s=0.1, controller=Wrong(0.0))
