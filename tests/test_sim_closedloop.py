@@ -98,6 +98,7 @@ def test_feed_forward_torque_adds_to_the_servo_and_stays_inside_its_limit():
     early = (t > 0.002) & (t < 0.02)
     accel = np.polyfit(t[early], q[early], 2)[0] * 2.0
     assert accel == pytest.approx(80.0 / I_ARM, rel=0.05)
+    assert r.torque_sat_frac == 1.0 and np.all(r.trace.joint_torque_nm == 80.0)
 
 
 def test_same_case_alone_in_a_batch_and_twice_gives_identical_metrics(robot):

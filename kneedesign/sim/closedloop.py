@@ -315,3 +315,33 @@ def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_stat
             t_obs += time.perf_counter() - t
     return ClosedLoopRecord(states=states, sensordata=sensordata, ctrl=ctrl_log, controller_s=t_ctrl,
                             observe_s=t_obs, step_s=t_step)
+
+
+def joint_torques(model: mujoco.MjModel, io: RobotIO, qpos: np.ndarray, qvel: np.ndarray,
+                  ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """((K, J) actuator torque on each actuated joint [N m], (J,) its limit) at K states and controls,
+    as MuJoCo's forward pass computes it for affine actuators without dynamics (position servos):
+    ``clip(gain ctrl + b0 + b1 gear q + b2 gear qdot, forcerange) * gear``, then the joint's
+    ``actuatorfrcrange``. None when an actuator is of another kind."""
+    a = io.joint_actuator
+    fixed = model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
+    affine = np.isin(model.actuator_biastype[a], [mujoco.mjtBias.mjBIAS_AFFINE, mujoco.mjtBias.mjBIAS_NONE])
+    nodyn = model.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
+    if not (fixed.all() and affine.all() and nodyn.all()):
+        return None
+    gear = model.actuator_gear[a, 0]
+    q = qpos[:, io.joint_qpos_adr] * gear
+    qd = qvel[:, io.joint_dof_adr] * gear
+    bias = np.where(model.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_AFFINE, 1.0, 0.0)
+    b = model.actuator_biasprm[a]
+    force = model.actuator_gainprm[a, 0] * ctrl[:, a] + bias * (b[:, 0] + b[:, 1] * q + b[:, 2] * qd)
+    lo = np.where(model.actuator_forcelimited[a] == 1, model.actuator_forcerange[a, 0], -np.inf)
+    hi = np.where(model.actuator_forcelimited[a] == 1, model.actuator_forcerange[a, 1], np.inf)
+    tau = np.clip(force, lo, hi) * gear
+    joints = model.actuator_trnid[a, 0]
+    jlim = model.jnt_actfrclimited[joints] == 1
+    jlo = np.where(jlim, model.jnt_actfrcrange[joints, 0], -np.inf)
+    jhi = np.where(jlim, model.jnt_actfrcrange[joints, 1], np.inf)
+    tau = np.clip(tau, jlo, jhi)
+    limit = np.minimum(np.maximum(np.abs(lo), np.abs(hi)) * np.abs(gear), np.maximum(np.abs(jlo), np.abs(jhi)))
+    return tau, limit

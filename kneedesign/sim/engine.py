@@ -2,7 +2,8 @@
 
 Public API (what a study sweeper calls)::
 
-    results = run_cases(model, cases, sample_hz=100.0, duration_s=4.0, nthread=2, keep_trace=False)
+    results = run_cases(model, cases, sample_hz=100.0, duration_s=4.0, nthread=2, keep_trace=False,
+                        controller=None)
 
 - ``model``: path to an MJCF file (str/Path), an ``mujoco.MjSpec`` or a compiled ``mujoco.MjModel``.
   The floor must be a world plane geom; the robot has one free joint.
@@ -21,6 +22,9 @@ from the robot's forward axis (+x): heading 0 faces uphill, +pi/2 puts uphill on
 (the robot is yawed +90 deg from uphill), pi faces downhill. The tilt table ramps the slope from
 0 with per-body forces m_i (g(t) - g(0)) applied at the body CoMs (exactly a change of gravity),
 and the push is a world force on the base; both enter rollout as ``xfrc_applied`` controls.
+With a ``controller`` (:mod:`kneedesign.sim.control`), the batch is stepped one control period at a
+time and the controller sets the joint targets in between (:mod:`kneedesign.sim.closedloop`); the
+posture-hold controller reproduces the open-loop results bit for bit.
 
 The robot-floor contacts come from MuJoCo contact sensors that :func:`load_model` adds
 (:func:`kneedesign.sim.contacts.add_contact_sensors`): rollout records them at every step from the
@@ -37,12 +41,15 @@ sensor per base and drive housing add 4-6 % to the rollout, and scoring the rows
 which holds because gravity, the push and the ground are the only external forces; a test checks
 it against the finite-differenced CoM velocity. Margins come from :mod:`kneedesign.stability`.
 
-Metrics (over the samples with t >= ``Case.settle_s``): ``cog_height_m`` mean CoM height above the
-floor plane; ``giim_min_rad``, ``giim_mean_rad``, ``giim_p5_rad``, ``giam_min`` [m/s^2],
-``reward_mean`` [rad]; ``base_contact`` the base or a drive touched the floor in any sample;
-``tumbled`` the base z axis tilted more than 60 deg from the floor normal at any recorded step;
-``slip_m`` the largest in-plane CoM displacement from its position at ``settle_s`` (this includes
-the posture leaning under a compliant hold, not only sliding feet). Tilt-table cases are scored up
+Metrics: the registry's (:mod:`kneedesign.metrics`; ``CaseResult.metrics()``), over the samples
+with t >= ``Case.settle_s``: the static margins (``cog_height_m`` mean CoM height above the floor,
+``giim_*``, ``giam_min``, ``reward_mean``, ``base_contact``, ``tumbled`` (base z axis more than 60 deg
+from the floor normal at any recorded step), ``slip_m`` (largest in-plane CoM displacement from its
+position at ``settle_s``: it includes a lean under a compliant hold)) and the gait metrics of
+:mod:`kneedesign.sim.gait` (command tracking, uphill progress, GIIM over 1 s windows and at contact
+switches, contact fractions, ``contact_slip_m`` of the feet and wheels alone, cost of transport,
+torque saturation, knee force); the per-limb ones need a traced model (per-foot and per-knee
+sensors). Tilt-table cases are scored up
 to their failure, and a divergence after the failure does not void it (it goes into ``reason``).
 By default (``no_creep``) every case model uses elliptic friction cones with impratio 100:
 MuJoCo's default soft pyramidal friction lets loaded contacts creep, which reads as sliding.
@@ -65,10 +72,12 @@ import numpy as np
 from kneedesign.errors import InputFileError, ParameterError
 from kneedesign.metrics import BY_NAME, VALUE_METRICS
 from kneedesign.sim.commands import CommandDraw, check_command, command_schedule
-from kneedesign.sim.closedloop import ClosedLoopRecord, Lanes, RobotIO, robot_io, run_closed_loop
+from kneedesign.sim.closedloop import (ClosedLoopRecord, Lanes, RobotIO, joint_torques, quat_to_mat, robot_io,
+                                       run_closed_loop)
 from kneedesign.sim.contacts import (SensorLayout, add_contact_sensors, classify_geoms,
-                                     ground_contacts_from_sensors, sensor_layout)
+                                     ground_contacts_from_sensors, limb_contacts_from_sensors, sensor_layout)
 from kneedesign.sim.control import Controller
+from kneedesign.sim.gait import gait_values
 from kneedesign.stability import margins_batch
 
 G_M_S2 = 9.81
@@ -236,6 +245,16 @@ class Trace:
     com_vel_m_s: np.ndarray  # (K, 3) whole-body CoM velocity
     contacts_m: np.ndarray  # (K, N, 3), NaN-padded loaded contact points
     qpos: np.ndarray  # (K, nq) sampled generalized positions (for rendering)
+    base_pos_m: np.ndarray | None = None  # (K, 3) base origin, world
+    base_quat_wxyz: np.ndarray | None = None  # (K, 4) base orientation, world <- base
+    base_lin_vel_m_s: np.ndarray | None = None  # (K, 3) base origin velocity, world
+    joint_names: tuple[str, ...] = ()  # the J actuated joints, MJCF order
+    joint_pos_rad: np.ndarray | None = None  # (K, J)
+    joint_vel_rad_s: np.ndarray | None = None  # (K, J)
+    joint_target_rad: np.ndarray | None = None  # (K, J) position targets acting at the sample
+    joint_torque_nm: np.ndarray | None = None  # (K, J) actuator torques (None for non-servo actuators)
+    command: np.ndarray | None = None  # (K, 3) velocity command (vx, vy, yaw rate), base frame
+    knee_force_n: np.ndarray | None = None  # (K, 4) knee wheel normal ground force [N]
 
 
 @dataclass(frozen=True)
@@ -535,7 +554,7 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
             timing["steps"] += len(group) * (nstep + 1)
             t0 = time.perf_counter()
             for (i, m, _, _, _), traj, sens, ctrl in zip(group, states, sensordata, ctrls):
-                results[i] = _score(m, info, cases[i], traj[:nstep], sens, stride, keep_trace)
+                results[i] = _score(m, info, cases[i], traj[:nstep], sens, stride, keep_trace, ctrl)
             timing["score_s"] += time.perf_counter() - t0
     finally:
         if lanes is not None:
@@ -587,12 +606,12 @@ def _rollout(group, nstep: int, nthread: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, sens: np.ndarray, stride: int,
-           keep_trace: bool) -> CaseResult:
+           keep_trace: bool, ctrl: np.ndarray | None = None) -> CaseResult:
     """Sample, score and detect divergence / tilt-table failure for one recorded trajectory.
 
     ``sens[j]`` was computed by MuJoCo at the start of step j + 1, at the state ``traj[j - 1]`` (the
-    state after step j) with the controls of step j + 1; samples are the rows j = stride, 2 stride,
-    ... up to ``len(traj)`` (time j dt), so ``sens`` has one row more than ``traj``.
+    state after step j) with the controls of step j + 1 (``ctrl[j]``); samples are the rows j = stride,
+    2 stride, ... up to ``len(traj)`` (time j dt), so ``sens`` has one row more than ``traj``.
     """
     nq, nv = m.nq, m.nv
     t_all = traj[:, 0]
@@ -669,6 +688,28 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, se
         "base_contact": bool(base_hit.any()), "tumbled": bool(tumbled_all.any()),
         "slip_m": float(slip[scored].max()),
     }
+    # Gait metrics (kneedesign.sim.gait): base velocities in the base frame, commands, per-limb contacts, torques.
+    io = robot_io(m, info.free_joint, lay)
+    v = io.qvel_adr
+    rot = quat_to_mat(qpos[idx, a + 3:a + 7])
+    lin_w = qvel[idx, v:v + 3]
+    lin_b = (rot.transpose(0, 2, 1) @ lin_w[:, :, None])[:, :, 0]
+    yaw_rate = qvel[idx, v + 5]
+    command = case.command_at(t)
+    uphill = np.array([math.cos(case.heading_rad), -math.sin(case.heading_rad), 0.0])
+    uphill -= (uphill @ info.floor_normal) * info.floor_normal
+    uphill /= np.linalg.norm(uphill)
+    limbs = limb_contacts_from_sensors(sd, lay) if lay.traced else None
+    point_vel = knee_force = None
+    if limbs is not None:
+        point_vel = np.concatenate([limbs.contact_point_velocity("foot"), limbs.contact_point_velocity("knee")], axis=1)
+        knee_force = limbs.knee_force_n @ info.floor_normal
+    torques = None if ctrl is None else joint_torques(m, io, qpos[idx], qvel[idx], np.asarray(ctrl)[rows])
+    joint_vel = qvel[idx][:, io.joint_dof_adr]
+    values.update(gait_values(
+        t, scored, mg.giim, com, uphill, lin_b, yaw_rate, command, foot if lay.traced else None,
+        knee if lay.traced else None, point_vel, info.floor_normal, knee_force,
+        None if torques is None else torques[0], joint_vel, None if torques is None else torques[1], mass * G_M_S2))
     result = CaseResult(case=case, status="ok", reason=reason, values=values,
                         failure_mode=failure_mode, failure_slope_rad=failure_slope)
     if keep_trace:
@@ -676,7 +717,13 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, se
             t_s=t, slope_rad=slope, giim_rad=mg.giim, giam_m_s2=mg.giam, reward_rad=mg.reward,
             cog_height_m=height, slip_m=slip, tilt_rad=tilt, foot=foot, knee=knee, base_contact=base_c,
             other_contact=gc.other,
-            gia_m_s2=gia, com_m=com, com_vel_m_s=com_vel, contacts_m=contacts, qpos=qpos[idx].copy()))
+            gia_m_s2=gia, com_m=com, com_vel_m_s=com_vel, contacts_m=contacts, qpos=qpos[idx].copy(),
+            base_pos_m=qpos[idx, a:a + 3].copy(), base_quat_wxyz=qpos[idx, a + 3:a + 7].copy(),
+            base_lin_vel_m_s=lin_w.copy(), joint_names=io.joint_names, joint_pos_rad=qpos[idx][:, io.joint_qpos_adr],
+            joint_vel_rad_s=joint_vel,
+            joint_target_rad=None if ctrl is None else np.asarray(ctrl)[rows][:, io.joint_actuator],
+            joint_torque_nm=None if torques is None else torques[0], command=command,
+            knee_force_n=knee_force))
     return result
 
 
