@@ -84,7 +84,8 @@ def test_crawl_cog_is_below_stand_on_every_slope(build):
 
 def test_robot_case_alone_equals_the_case_in_a_batch(build, flat):
     _, scene, postures = build
-    (alone,) = run_cases(scene, [flat[1].case], duration_s=1.5, nthread=1)
+    # keep_trace as in `flat`: traced models have the per-limb sensors that the contact metrics need
+    (alone,) = run_cases(scene, [flat[1].case], duration_s=1.5, nthread=1, keep_trace=True)
     assert alone.metrics() == flat[1].metrics()
 
 

@@ -155,10 +155,11 @@ def _limb_index(sensors: SensorLayout) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 
 def observe(io: RobotIO, states: np.ndarray, sensor_rows: np.ndarray | None, gravity_unit: np.ndarray,
-            command: np.ndarray, last_targets: np.ndarray, ground_normal: np.ndarray) -> Observation:
+            command: np.ndarray, last_targets: np.ndarray, ground) -> Observation:
     """The :class:`Observation` of B full-physics states ((B, nstate)) and their latest sensor rows
     ((B, nsensordata), None before the first step: no contacts). ``gravity_unit`` (B, 3) world;
-    ``ground_normal`` (3,) or (B, 8, 3) world normal (feet then knees) for the normal forces."""
+    ``ground``: the :mod:`kneedesign.sim.terrain` ground (its normal at the contacts gives the normal
+    forces), or a (3,) world normal."""
     states = np.asarray(states, float)
     b_count = len(states)
     qpos = states[:, 1:1 + io.nq]
@@ -178,7 +179,13 @@ def observe(io: RobotIO, states: np.ndarray, sensor_rows: np.ndarray | None, gra
         found, force_adr, present = _limb_index(io.sensors)
         touch = (sensor_rows[:, found] > 0) & present[None, :]
         f_floor = -sensor_rows[:, force_adr]  # (B, 8, 3): the ground's force on the body
-        force = np.where(present[None, :], (f_floor * ground_normal).sum(axis=-1), 0.0)
+        if isinstance(ground, np.ndarray):
+            normal = ground
+        elif hasattr(ground, "n"):  # a plane
+            normal = ground.n
+        else:
+            normal = ground.normal_at(sensor_rows[:, force_adr + 3])  # at the contact centroids
+        force = np.where(present[None, :], (f_floor * normal).sum(axis=-1), 0.0)
     return Observation(
         time_s=states[:, 0].copy(), base_pos_m=qpos[:, a:a + 3].copy(), base_quat_wxyz=quat.copy(),
         base_lin_vel_w_m_s=lin_w.copy(), base_ang_vel_w_rad_s=ang_w, base_lin_vel_b_m_s=lin_b,
@@ -230,8 +237,7 @@ class ClosedLoopRecord:
 
 def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_states: np.ndarray, ctrl0: np.ndarray,
                     xfrc: np.ndarray | None, nstep: int, period: int, controller: Controller, cases: Sequence,
-                    io: RobotIO, gravity_unit: np.ndarray, command: np.ndarray,
-                    ground_normal) -> ClosedLoopRecord:
+                    io: RobotIO, gravity_unit: np.ndarray, command: np.ndarray, ground) -> ClosedLoopRecord:
     """Step B cases ``nstep`` steps under ``controller``, called every ``period`` steps (see module doc).
 
     Args:
@@ -246,7 +252,8 @@ def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_stat
         cases: the B cases (passed to ``controller.reset``).
         io: the model's :class:`RobotIO`.
         gravity_unit, command: (B, nperiod, 3) unit gravity (world) and command at each period's start.
-        ground_normal: world ground normal for the contact normal forces ((3,) or (B, 8, 3)).
+        ground: the model's ground (:mod:`kneedesign.sim.terrain`) or a (3,) world normal, for the
+            contacts' normal forces.
     """
     b_count = len(models)
     m0 = models[0]
@@ -269,7 +276,7 @@ def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_stat
     k0 = 0
     chunk = 0
     t = time.perf_counter()
-    obs = observe(io, current, None, gravity_unit[:, 0], command[:, 0], targets, ground_normal)
+    obs = observe(io, current, None, gravity_unit[:, 0], command[:, 0], targets, ground)
     controller.reset(obs, cases)
     t_obs += time.perf_counter() - t
 
@@ -310,8 +317,7 @@ def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_stat
         if k0 < nstep:
             t = time.perf_counter()
             c = min(chunk, gravity_unit.shape[1] - 1)
-            obs = observe(io, current, sensordata[:, k0 - 1], gravity_unit[:, c], command[:, c], targets,
-                          ground_normal)
+            obs = observe(io, current, sensordata[:, k0 - 1], gravity_unit[:, c], command[:, c], targets, ground)
             t_obs += time.perf_counter() - t
     return ClosedLoopRecord(states=states, sensordata=sensordata, ctrl=ctrl_log, controller_s=t_ctrl,
                             observe_s=t_obs, step_s=t_step)

@@ -17,6 +17,8 @@ import mujoco
 import numpy as np
 
 LEGS = ("LF", "RF", "LH", "RH")
+FLOOR_TYPES = (int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_HFIELD))
+"""Geom types of the ground: the floor plane, or the heightfield that replaces it (kneedesign.sim.terrain)."""
 CONTACT_FORCE_MIN_FRACTION = 1e-3
 """A contact supports the robot (enters the stability polygon) when its normal force exceeds this
 fraction of the robot's weight."""
@@ -27,7 +29,7 @@ class GeomClasses:
     """Per-geom classification of a model (arrays indexed by geom id).
 
     Attributes:
-        floor: (ngeom,) bool, world plane geoms (the ground).
+        floor: (ngeom,) bool, world plane or heightfield geoms (the ground).
         robot: (ngeom,) bool, geoms on moving bodies.
         foot_leg: (ngeom,) int, leg index 0..3 for geoms of ``<LEG>_FOOT`` bodies, else -1.
         knee_leg: (ngeom,) int, leg index for geoms of ``<LEG>_KNEE_WHEEL`` bodies, else -1.
@@ -46,7 +48,7 @@ def classify_geoms(model: mujoco.MjModel) -> GeomClasses:
     """Classify every geom of ``model`` by the naming convention of the foundation MJCF."""
     ngeom = model.ngeom
     body = model.geom_bodyid
-    floor = (body == 0) & (model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
+    floor = (body == 0) & np.isin(model.geom_type, FLOOR_TYPES)
     robot = body > 0
     foot_leg = np.full(ngeom, -1)
     knee_leg = np.full(ngeom, -1)
@@ -150,6 +152,8 @@ MAX_SENSED_CONTACTS = 32
 to 36 contacts of which at most 23 carry load (above CONTACT_FORCE_MIN_FRACTION), so the slots past
 the 23rd hold only unloaded ones; a robot lying on its base (a failure anyway, 145 contacts) keeps
 its 32 most loaded contacts in the support polygon."""
+MAX_SENSED_TERRAIN_CONTACTS = 64
+"""...on heightfield terrains, where a flat face makes contacts cell by cell on every tile it spans."""
 _FOUND, _FORCE, _POS = 1, 2, 16  # mjtConDataField bits of a contact sensor's ``data``
 _REDUCE_MAXFORCE, _REDUCE_NETFORCE = 2, 3
 _SLOT = 7  # found, force (3, contact frame: normal first), pos (3)
@@ -190,8 +194,8 @@ class SensorLayout:
 def add_contact_sensors(spec: mujoco.MjSpec, n_slots: int = MAX_SENSED_CONTACTS, trace: bool = True) -> None:
     """Add the engine's robot-floor contact, CoM and failure-detection sensors to ``spec`` (in place).
 
-    The robot is the subtree of the one free-jointed body; the floor is the first world plane geom
-    (named ``kneedesign_floor`` if it has no name). ``trace`` adds a "touching" sensor per foot and
+    The robot is the subtree of the one free-jointed body; the floor is the first world plane (or
+    heightfield) geom (named ``kneedesign_floor`` if it has no name). ``trace`` adds a "touching" sensor per foot and
     knee wheel (for traces and contact maps; each contact sensor costs ~0.3 % of a step) and the
     marker ``kneedesign_trace``. Sensors are passive: they do not change the physics. A spec that
     already has them is left as it is.
@@ -204,15 +208,18 @@ def add_contact_sensors(spec: mujoco.MjSpec, n_slots: int = MAX_SENSED_CONTACTS,
     free = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
     if len(floors) == 0 or len(free) != 1:
         return  # the engine reports these with its own message
-    floor = [g for g in spec.worldbody.geoms if g.type == mujoco.mjtGeom.mjGEOM_PLANE][0]  # = floors[0]
+    floor = [g for g in spec.worldbody.geoms if int(g.type) in FLOOR_TYPES][0]  # = floors[0]
     if not floor.name:
         floor.name = SENSOR_PREFIX + "floor"
     robot = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.jnt_bodyid[free[0]]))
     sens, obj, con = mujoco.mjtSensor, mujoco.mjtObj, mujoco.mjtSensor.mjSENS_CONTACT
 
+    # A tiled terrain (several ground geoms, kneedesign.sim.terrain) is matched as the world body's geoms.
+    ref = (obj.mjOBJ_GEOM, floor.name) if len(floors) == 1 else (obj.mjOBJ_BODY, "world")
+
     def contact(name, objtype, objname, data, reduce=_REDUCE_MAXFORCE, num=1):
         spec.add_sensor(name=SENSOR_PREFIX + name, type=con, objtype=objtype, objname=objname,
-                        reftype=obj.mjOBJ_GEOM, refname=floor.name, intprm=[data, reduce, num])
+                        reftype=ref[0], refname=ref[1], intprm=[data, reduce, num])
 
     contact("contacts", obj.mjOBJ_XBODY, robot, _FOUND | _FORCE | _POS, num=n_slots)
     contact("net_force", obj.mjOBJ_XBODY, robot, _FORCE, reduce=_REDUCE_NETFORCE)

@@ -74,10 +74,12 @@ from kneedesign.metrics import BY_NAME, VALUE_METRICS
 from kneedesign.sim.commands import CommandDraw, check_command, command_schedule
 from kneedesign.sim.closedloop import (ClosedLoopRecord, Lanes, RobotIO, joint_torques, quat_to_mat, robot_io,
                                        run_closed_loop)
-from kneedesign.sim.contacts import (SensorLayout, add_contact_sensors, classify_geoms,
+from kneedesign.sim.contacts import (MAX_SENSED_CONTACTS, MAX_SENSED_TERRAIN_CONTACTS, SensorLayout, add_contact_sensors, classify_geoms,
                                      ground_contacts_from_sensors, limb_contacts_from_sensors, sensor_layout)
 from kneedesign.sim.control import Controller
 from kneedesign.sim.gait import gait_values
+from kneedesign.sim.terrain import (HeightfieldGround, PlaneGround, Terrain, ground_of, install_terrain,
+                                    model_terrain)
 from kneedesign.stability import margins_batch
 
 G_M_S2 = 9.81
@@ -304,17 +306,23 @@ def _json_value(v):
 
 
 # ------------------------------------------------------------------------------------ model prep
-def load_model(model, trace: bool = True) -> mujoco.MjModel:
-    """Compile ``model`` (MJCF path or MjSpec) with the engine's contact sensors.
+def load_model(model, trace: bool = True, terrain: Terrain | None = None) -> mujoco.MjModel:
+    """Compile ``model`` (MJCF path or MjSpec) with the engine's contact sensors, on ``terrain``.
 
     The sensors (:func:`kneedesign.sim.contacts.add_contact_sensors`) are passive: the physics is that
-    of the file (textures are dropped; render from the file). ``trace=False`` leaves out the per-foot and per-knee sensors that only traces need
-    (sweeps). A compiled MjModel is accepted when it came from here (it has the sensors).
+    of the file (textures are dropped; render from the file). ``trace=False`` leaves out the per-foot
+    and per-knee sensors that only traces and controllers need (sweeps). ``terrain`` (default the
+    plane) replaces the floor plane by a heightfield (:mod:`kneedesign.sim.terrain`); the compiled
+    model records it. A compiled MjModel is accepted when it came from here (it has the sensors)
+    and, if ``terrain`` is given, was compiled on that terrain.
     """
     if isinstance(model, mujoco.MjModel):
         if sensor_layout(model) is None:
             raise InputFileError("run_cases needs the MJCF path or MjSpec (it adds its contact sensors), or a model "
                                  "compiled by kneedesign.sim.engine.load_model; got an MjModel without them")
+        if terrain is not None and model_terrain(model) != terrain:
+            raise InputFileError(f"the compiled model is on terrain {model_terrain(model).name!r}, not "
+                                 f"{terrain.name!r}: compile it with load_model(..., terrain=...)")
         return model
     if isinstance(model, mujoco.MjSpec):
         spec = model.copy()
@@ -329,7 +337,11 @@ def load_model(model, trace: bool = True) -> mujoco.MjModel:
         except ValueError as exc:
             raise InputFileError(f"{path}: {str(exc).splitlines()[0]}") from exc
     try:
-        add_contact_sensors(spec, trace=trace)
+        if terrain is not None:
+            install_terrain(spec, terrain)
+        terrain_slots = terrain is not None and not terrain.is_plane
+        add_contact_sensors(spec, n_slots=MAX_SENSED_TERRAIN_CONTACTS if terrain_slots else MAX_SENSED_CONTACTS,
+                            trace=trace)
         _drop_textures(spec)
         return spec.compile()
     except ValueError as exc:
@@ -354,6 +366,8 @@ class _ModelInfo:
     floor_normal: np.ndarray
     floor_point: np.ndarray
     sensors: SensorLayout
+    terrain: Terrain
+    ground: PlaneGround | HeightfieldGround
 
 
 def _model_info(model: mujoco.MjModel) -> _ModelInfo:
@@ -363,7 +377,7 @@ def _model_info(model: mujoco.MjModel) -> _ModelInfo:
     classes = classify_geoms(model)
     floors = np.flatnonzero(classes.floor)
     if len(floors) == 0:
-        raise InputFileError("model has no world plane geom (the floor)")
+        raise InputFileError("model has no world plane or heightfield geom (the floor)")
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     f = floors[0]
@@ -372,9 +386,12 @@ def _model_info(model: mujoco.MjModel) -> _ModelInfo:
     if layout is None:
         raise InputFileError("model has no kneedesign contact sensors: compile it with kneedesign.sim.engine.load_model")
     free_body = int(model.jnt_bodyid[free[0]])
+    terrain = model_terrain(model)
+    ground = ground_of(model, int(f), terrain)
     return _ModelInfo(free_joint=int(free[0]), free_body=free_body, qpos_adr=int(model.jnt_qposadr[free[0]]),
                       robot_bodies=np.flatnonzero(model.body_rootid == free_body),
-                      floor_normal=normal, floor_point=data.geom_xpos[f].copy(), sensors=layout)
+                      floor_normal=normal, floor_point=data.geom_xpos[f].copy(), sensors=layout,
+                      terrain=terrain, ground=ground)
 
 
 def _case_model(base: mujoco.MjModel, info: _ModelInfo, case: Case, no_creep: bool) -> mujoco.MjModel:
@@ -383,7 +400,7 @@ def _case_model(base: mujoco.MjModel, info: _ModelInfo, case: Case, no_creep: bo
         m.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
         m.opt.impratio = NO_CREEP_IMPRATIO
     slope0 = float(case.slope_at(np.array(0.0)))
-    m.opt.gravity[:] = gravity_vector(slope0, case.heading_rad)
+    m.opt.gravity[:] = gravity_vector(slope0, _gravity_heading(info, case))
     m.geom_friction[:, 0] = case.friction
     if case.hold_kp_nm_rad is not None:
         # Position servos: gain kp on ctrl, bias (0, -kp, -kv) on (1, q, qdot).
@@ -422,13 +439,42 @@ def _initial_state(model: mujoco.MjModel, info: _ModelInfo, case: Case) -> tuple
         for jname, dq in case.joint_noise_rad:
             data.qpos[model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jname)]] += dq
         a = info.qpos_adr
-        data.qpos[a:a + 3] = info.floor_point + info.floor_normal * (case.posture.base_height_m + INITIAL_DROP_M)
-        data.qpos[a + 3:a + 7] = [1.0, 0.0, 0.0, 0.0]
+        data.qpos[a:a + 3], data.qpos[a + 3:a + 7] = _start_pose(info, case, case.posture.base_height_m + INITIAL_DROP_M)
+    elif not info.terrain.is_plane:  # no posture: the MJCF's start height above its floor plane, on the terrain
+        a = info.qpos_adr
+        height = float(model.qpos0[a + 2] - info.ground.origin[2])
+        data.qpos[a:a + 3], data.qpos[a + 3:a + 7] = _start_pose(info, case, height)
     data.ctrl[:] = ctrl
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     state = np.empty(mujoco.mj_stateSize(model, spec))
     mujoco.mj_getState(model, data, state, spec)
     return state, ctrl
+
+
+def _gravity_heading(info: _ModelInfo, case: Case) -> float:
+    """Heading that rotates gravity: the case's on the plane; 0 on heightfields (uphill +x), where
+    the robot is yawed instead."""
+    return case.heading_rad if info.terrain.is_plane else 0.0
+
+
+def _start_pose(info: _ModelInfo, case: Case, height_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Base position and quaternion at the start: ``height_m`` along the ground normal above the origin;
+    on heightfields above the terrain's start plane (fitted around the origin, raised to its highest
+    point there), aligned with its normal and yawed by the heading."""
+    if info.terrain.is_plane:
+        return info.floor_point + info.floor_normal * height_m, np.array([1.0, 0.0, 0.0, 0.0])
+    point, n = info.ground.start_plane()
+    pos = point + n * height_m
+    yaw = np.array([math.cos(case.heading_rad / 2), 0.0, 0.0, math.sin(case.heading_rad / 2)])
+    axis = np.cross([0.0, 0.0, 1.0], n)
+    s, c = np.linalg.norm(axis), n[2]
+    if s < 1e-12:
+        return pos, yaw
+    ang = math.atan2(s, c)
+    tilt = np.concatenate([[math.cos(ang / 2)], math.sin(ang / 2) * axis / s])
+    quat = np.empty(4)
+    mujoco.mju_mulQuat(quat, tilt, yaw)
+    return pos, quat
 
 
 def _xfrc_schedule(model: mujoco.MjModel, info: _ModelInfo, case: Case, t_step: np.ndarray):
@@ -438,7 +484,8 @@ def _xfrc_schedule(model: mujoco.MjModel, info: _ModelInfo, case: Case, t_step: 
         return None
     xfrc = np.zeros((len(t_step), model.nbody, 6))
     if need_tilt:
-        dg = gravity_vector(case.slope_at(t_step), case.heading_rad) - gravity_vector(case.slope_at(np.array(0.0)), case.heading_rad)
+        h = _gravity_heading(info, case)
+        dg = gravity_vector(case.slope_at(t_step), h) - gravity_vector(case.slope_at(np.array(0.0)), h)
         xfrc[:, :, :3] = dg[:, None, :] * model.body_mass[None, :, None]
     if case.push is not None:
         on = (t_step >= case.push.start_s) & (t_step < case.push.start_s + case.push.duration_s)
@@ -463,9 +510,10 @@ class PreparedCases:
     io: RobotIO
 
 
-def prepare_cases(model, cases: Sequence[Case], trace: bool = True, no_creep: bool = True) -> PreparedCases:
+def prepare_cases(model, cases: Sequence[Case], trace: bool = True, no_creep: bool = True,
+                  terrain: Terrain | None = None) -> PreparedCases:
     """Case models and initial states of ``cases`` as :func:`run_cases` builds them (no xfrc schedules)."""
-    base = load_model(model, trace=trace)
+    base = load_model(model, trace=trace, terrain=terrain)
     info = _model_info(base)
     out = [(_case_model(base, info, c, no_creep),) for c in cases]
     out = [(m,) + _initial_state(m, info, c) for (m,), c in zip(out, cases)]
@@ -476,7 +524,8 @@ def prepare_cases(model, cases: Sequence[Case], trace: bool = True, no_creep: bo
 # ---------------------------------------------------------------------------------------- runner
 def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s: float = 4.0,
               nthread: int | None = None, keep_trace: bool = False, no_creep: bool = True,
-              controller: Controller | None = None, stats: dict | None = None) -> list[CaseResult]:
+              controller: Controller | None = None, stats: dict | None = None,
+              terrain: Terrain | None = None) -> list[CaseResult]:
     """Simulate every case of one model and score it. See the module docstring.
 
     Args:
@@ -495,6 +544,8 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
             :class:`~kneedesign.sim.control.HoldController` gives the open-loop results bit for bit.
         stats: if given, filled with wall times [s]: ``step_s``, ``controller_s``, ``observe_s``,
             ``score_s`` (closed loop) and the step count ``steps``.
+        terrain: the ground (:class:`kneedesign.sim.terrain.Terrain`; default: the model's, the plane
+            for an MJCF). Heights, tilt and "uphill" are measured on it.
     """
     if not cases:
         return []
@@ -502,7 +553,7 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
         raise ParameterError(f"sample_hz={sample_hz}: valid range (0, 10000]")
     if not (0.0 < duration_s <= 600.0):
         raise ParameterError(f"duration_s={duration_s}: valid range (0, 600]")
-    base = load_model(model, trace=keep_trace or controller is not None)
+    base = load_model(model, trace=keep_trace or controller is not None, terrain=terrain)
     info = _model_info(base)
     if (keep_trace or controller is not None) and not info.sensors.traced:
         raise ParameterError("keep_trace=True and closed-loop control need a model compiled by "
@@ -576,13 +627,13 @@ def _closed_loop(lanes: Lanes, group, nstep: int, period: int, controller: Contr
     command = []
     for p in group:
         c = cases[p[0]]
-        g = gravity_vector(c.slope_at(starts), c.heading_rad)
+        g = gravity_vector(c.slope_at(starts), _gravity_heading(info, c))
         gravity.append(g / np.linalg.norm(g, axis=-1, keepdims=True))
         command.append(c.command_at(starts))
     xfrc = None if group[0][4] is None else np.stack([p[4][:nstep] for p in group])
     return run_closed_loop(lanes, models, np.stack([p[2] for p in group]), np.stack([p[3] for p in group]), xfrc,
                            nstep, period, controller, [cases[p[0]] for p in group], io, np.stack(gravity),
-                           np.stack(command), info.floor_normal)
+                           np.stack(command), info.ground)
 
 
 def _rollout(group, nstep: int, nthread: int) -> tuple[np.ndarray, np.ndarray]:
@@ -629,7 +680,8 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, se
     zaxis = np.stack([2 * (quat[:, 1] * quat[:, 3] + quat[:, 0] * quat[:, 2]),
                       2 * (quat[:, 2] * quat[:, 3] - quat[:, 0] * quat[:, 1]),
                       1 - 2 * (quat[:, 1] ** 2 + quat[:, 2] ** 2)], axis=1)
-    tilt_all = np.arccos(np.clip(zaxis @ info.floor_normal, -1.0, 1.0))
+    ground = info.ground
+    tilt_all = np.arccos(np.clip(ground.cos_tilt(zaxis, qpos[:, a:a + 3]), -1.0, 1.0))
 
     # Sensor rows and their states (rows - 1). A step that diverged may have reset MuJoCo after its
     # forward pass, so the row of the first bad step is not used either.
@@ -649,14 +701,15 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, se
     foot, knee, base_c = gc.foot, gc.knee, gc.base
     contacts = gc.points_m
     mg = margins_batch(contacts, com, gia)
-    height = (com - info.floor_point) @ info.floor_normal
+    height = ground.height_above(com)
     scored = t >= case.settle_s - 1e-12
     if not scored.any():
         if diverged:
             return CaseResult(case=case, status="diverged", reason=diverged)
         return CaseResult(case=case, status="error", reason=f"no sample after settle_s={case.settle_s} s")
     ref = com[np.argmax(scored)]
-    planar = (com - ref) - np.outer((com - ref) @ info.floor_normal, info.floor_normal)
+    n_ref = ground.normal_at(ref)
+    planar = (com - ref) - np.outer((com - ref) @ n_ref, n_ref)
     slip = np.where(scored, np.linalg.norm(planar, axis=1), 0.0)
     tilt = tilt_all[idx]
     slope = case.slope_at(t)
@@ -696,19 +749,18 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, se
     lin_b = (rot.transpose(0, 2, 1) @ lin_w[:, :, None])[:, :, 0]
     yaw_rate = qvel[idx, v + 5]
     command = case.command_at(t)
-    uphill = np.array([math.cos(case.heading_rad), -math.sin(case.heading_rad), 0.0])
-    uphill -= (uphill @ info.floor_normal) * info.floor_normal
-    uphill /= np.linalg.norm(uphill)
+    uphill = ground.uphill(case.heading_rad)
     limbs = limb_contacts_from_sensors(sd, lay) if lay.traced else None
     point_vel = knee_force = None
     if limbs is not None:
         point_vel = np.concatenate([limbs.contact_point_velocity("foot"), limbs.contact_point_velocity("knee")], axis=1)
-        knee_force = limbs.knee_force_n @ info.floor_normal
+        n_limb = ground.normal_at(np.concatenate([limbs.foot_centroid_m, limbs.knee_centroid_m], axis=1))
+        knee_force = (limbs.knee_force_n * n_limb[:, 4:]).sum(axis=-1)
     torques = None if ctrl is None else joint_torques(m, io, qpos[idx], qvel[idx], np.asarray(ctrl)[rows])
     joint_vel = qvel[idx][:, io.joint_dof_adr]
     values.update(gait_values(
         t, scored, mg.giim, com, uphill, lin_b, yaw_rate, command, foot if lay.traced else None,
-        knee if lay.traced else None, point_vel, info.floor_normal, knee_force,
+        knee if lay.traced else None, point_vel, n_limb if limbs is not None else ground.normal_at(ref), knee_force,
         None if torques is None else torques[0], joint_vel, None if torques is None else torques[1], mass * G_M_S2))
     result = CaseResult(case=case, status="ok", reason=reason, values=values,
                         failure_mode=failure_mode, failure_slope_rad=failure_slope)
