@@ -31,7 +31,9 @@ def register(subparsers) -> None:
     s.add_argument("--slope", type=float, default=0.0, metavar="DEG", help="slope [deg], valid [0, 89] (default 0)")
     s.add_argument("--duration", type=float, default=4.0, metavar="S", help="simulated time [s], valid (0, 600] (default 4)")
     s.add_argument("--render", action="store_true",
-                   help="also write snapshot.png of the final state on the slope (offscreen MuJoCo, MUJOCO_GL=egl)")
+                   help="also write snapshot.png of the final state on the slope and run.gif of the run "
+                        "(offscreen MuJoCo, MUJOCO_GL=egl)")
+    _closed_loop_options(s)
     t = _add_command(
         subparsers, "tilt-table", cmd_tilt_table,
         "ramp the slope from 0 until the posture tumbles or slides; print angle and mode",
@@ -120,22 +122,27 @@ def _print_metrics(metrics: dict, as_json: bool) -> None:
 
 def _write_outputs(out: Path, result, label: str) -> None:
     from kneedesign.sim.figures import contact_map_figure
+    from kneedesign.sim.outputs import write_metrics_json, write_trace_npz
 
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / ".metrics.json.tmp"
-    tmp.write_text(json.dumps({"build": label, **result.metrics()}, indent=1) + "\n")
-    os.replace(tmp, out / "metrics.json")
+    write_metrics_json(out / "metrics.json", result, {"build": label})
+    if result.trace is not None and result.trace.base_pos_m is not None:
+        write_trace_npz(out / "trace.npz", result)
     contact_map_figure(result, out / "contact_map.png")
 
 
 def cmd_simulate(args) -> int:
+    from dataclasses import replace
+
     from kneedesign.sim.engine import gravity_vector, run_cases
 
     slope = math.radians(_in_range("--slope", args.slope, 0.0, 89.0))
     _in_range("--duration", args.duration, 0.0, 600.0, lo_open=True)
+    loop = _closed_loop_args(args)  # validated before anything is built or written
     scene, postures, label = _prepare(args)
-    case = _case(args, postures, slope)
-    (result,) = run_cases(scene, [case], sample_hz=args.sample_hz, duration_s=args.duration, keep_trace=True)
+    case = replace(_case(args, postures, slope), command=loop.command)
+    (result,) = run_cases(scene, [case], sample_hz=args.sample_hz, duration_s=args.duration, keep_trace=True,
+                          controller=loop.controller(), terrain=loop.terrain)
     _print_metrics(result.metrics(), args.json)
     if result.status != "ok":
         sys.stderr.write(f"simulation {result.status}: {result.reason}\n")
@@ -146,9 +153,11 @@ def cmd_simulate(args) -> int:
     if out is not None:
         _write_outputs(out, result, label)
         if args.render:
-            from kneedesign.sim.render import render_snapshot
+            from kneedesign.sim.render import render_snapshot, render_video
 
-            render_snapshot(scene, result.trace.qpos[-1], gravity_vector(slope, case.heading_rad), out / "snapshot.png")
+            gravity = gravity_vector(slope, case.heading_rad if loop.terrain.is_plane else 0.0)
+            render_snapshot(scene, result.trace.qpos[-1], gravity, out / "snapshot.png", terrain=loop.terrain)
+            render_video(scene, result.trace.t_s, result.trace.qpos, gravity, out / "run.gif", terrain=loop.terrain)
         print(f"wrote {out}/")
     return 0
 
@@ -179,3 +188,61 @@ def cmd_tilt_table(args) -> int:
         _write_outputs(args.out, result, label)
         print(f"wrote {args.out}/")
     return 0
+
+
+# ------------------------------------------------------------------ closed loop (issue 14, section 6)
+class _Loop:
+    """The validated closed-loop options of `simulate`: controller factory, command, terrain."""
+
+    def __init__(self, make, command, terrain):
+        self.controller, self.command, self.terrain = make, command, terrain
+
+
+def _closed_loop_options(p) -> None:
+    g = p.add_argument_group("closed loop and terrain")
+    g.add_argument("--controller", default="hold", metavar="NAME",
+                   help="hold (the posture, default), sine, policy (with --policy), or a registered gait")
+    g.add_argument("--policy", type=Path, metavar="FILE.onnx", help="ONNX policy for --controller policy")
+    g.add_argument("--policy-spec", default="legged_gym_anymal_c_flat", metavar="SPEC",
+                   help="policy spec: a .toml/.json file or a shipped name (default legged_gym_anymal_c_flat)")
+    g.add_argument("--command", default="0,0,0", metavar="VX,VY,YAW",
+                   help="velocity command in the base frame [m/s, m/s, rad/s] (default 0,0,0)")
+    g.add_argument("--terrain", default="plane", metavar="NAME",
+                   help="plane (rotated gravity, default), linear_slope, exponential_slope, crater, slabs")
+    g.add_argument("--terrain-set", action="append", default=[], metavar="K=V",
+                   help="terrain parameter, repeatable (e.g. --terrain-set depth_m=0.5); see the README table")
+    g.add_argument("--seed", type=int, default=0, help="terrain seed (roughness) (default 0)")
+
+
+def _closed_loop_args(args) -> _Loop:
+    """Validate --controller/--policy/--command/--terrain (ParameterError / InputFileError, exit 2)."""
+    from kneedesign.sim.commands import check_command
+    from kneedesign.sim.control import controller_names, make_controller
+    from kneedesign.sim.terrain import Terrain
+
+    try:
+        command = check_command(args.command.split(","))
+    except ParameterError:
+        raise ParameterError(f"--command {args.command}: need VX,VY,YAW (m/s, m/s, rad/s), each within [-5, 5]") from None
+    values = {}
+    for item in args.terrain_set:
+        key, sep, value = item.partition("=")
+        try:
+            values[key.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise ParameterError(f"--terrain-set {item}: need KEY=NUMBER (e.g. depth_m=0.5)")
+    terrain = Terrain.make(args.terrain, seed=args.seed, **values)
+    if args.controller not in controller_names():
+        raise ParameterError(f"--controller {args.controller} is not valid: one of {', '.join(controller_names())}")
+    if args.controller == "policy":
+        if args.policy is None:
+            raise ParameterError("--controller policy needs --policy FILE.onnx")
+        make_controller("policy", policy=args.policy, spec=args.policy_spec)  # loads (and checks) them now
+    elif args.policy is not None:
+        raise ParameterError(f"--policy needs --controller policy (got --controller {args.controller})")
+    options = {"policy": args.policy, "spec": args.policy_spec} if args.controller == "policy" else {}
+    if args.controller == "hold":  # the open-loop engine: the same results, one rollout
+        return _Loop(lambda: None, command, terrain)
+    return _Loop(lambda: make_controller(args.controller, **options), command, terrain)

@@ -34,13 +34,25 @@ def _camera_axes(gravity: np.ndarray, floor_normal: np.ndarray, azimuth_rad: flo
     return view, img_up / np.linalg.norm(img_up)
 
 
-def render_snapshot(model_path: Path, qpos: np.ndarray, gravity: np.ndarray, path: Path, width: int = 960,
-                    height: int = 720, distance_m: float = 2.2) -> Path:
-    """Render the state ``qpos`` of the MJCF at ``model_path`` seen along the slope; write a PNG."""
+def _scene_spec(model_path: Path, terrain=None) -> mujoco.MjSpec:
     try:
         spec = mujoco.MjSpec.from_file(str(model_path))
     except ValueError as exc:
         raise InputFileError(f"{model_path}: {str(exc).splitlines()[0]}") from exc
+    if terrain is not None:
+        from kneedesign.sim.terrain import install_terrain
+
+        install_terrain(spec, terrain)
+    return spec
+
+
+def render_snapshot(model_path: Path, qpos: np.ndarray, gravity: np.ndarray, path: Path, width: int = 960,
+                    height: int = 720, distance_m: float = 2.2, terrain=None) -> Path:
+    """Render the state ``qpos`` of the MJCF at ``model_path`` (on ``terrain``, default its floor)
+    seen along the slope; write a PNG."""
+    if terrain is not None and not terrain.is_plane:  # the subprocess fallback knows no terrain
+        return _render_frames(model_path, qpos[None], gravity, path, width, height, distance_m, terrain)
+    spec = _scene_spec(model_path)
     probe = spec.compile()
     data = mujoco.MjData(probe)
     data.qpos[:] = qpos
@@ -94,6 +106,69 @@ def _render_in_subprocess(model_path, qpos, gravity, path, width, height, distan
         last = (proc.stderr.strip().splitlines() or ["no output"])[-1]
         raise KneedesignError(f"offscreen rendering failed (MUJOCO_GL=egl): {last}")
     return Path(path)
+
+
+def _view(model: mujoco.MjModel, data: mujoco.MjData, gravity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    floor = [g for g in range(model.ngeom) if model.geom_bodyid[g] == 0
+             and model.geom_type[g] in (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD)]
+    normal = data.geom_xmat[floor[0]].reshape(3, 3)[:, 2] if floor else np.array([0.0, 0.0, 1.0])
+    return _camera_axes(np.asarray(gravity, float), normal, azimuth_rad=-math.pi / 2)
+
+
+def _render_frames(model_path: Path, qpos: np.ndarray, gravity: np.ndarray, path: Path, width: int, height: int,
+                   distance_m: float, terrain=None, fps: float = 10.0) -> Path:
+    """Frames of the states ``qpos`` ((F, nq)) from a camera that follows the robot's CoM along the
+    slope view; one frame: a PNG, more: an animated GIF (Pillow) at ``fps``. Written atomically."""
+    import io
+
+    from PIL import Image
+
+    from kneedesign.fsutil import write_bytes
+
+    spec = _scene_spec(model_path, terrain)
+    probe = spec.compile()
+    data = mujoco.MjData(probe)
+    data.qpos[:] = qpos[0]
+    mujoco.mj_forward(probe, data)
+    view, img_up = _view(probe, data, gravity)
+    spec.worldbody.add_camera(name="kneedesign_follow", pos=[0.0, 0.0, 0.0],
+                              xyaxes=np.concatenate([np.cross(view, img_up), img_up]))
+    model = spec.compile()
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "kneedesign_follow")
+    data = mujoco.MjData(model)
+    frames = []
+    try:
+        with mujoco.Renderer(model, height=height, width=width) as renderer:
+            for q in qpos:
+                data.qpos[:] = q
+                mujoco.mj_forward(model, data)
+                model.cam_pos[cam] = data.subtree_com[0] - distance_m * view
+                mujoco.mj_forward(model, data)
+                renderer.update_scene(data, camera=cam)
+                frames.append(Image.fromarray(renderer.render()))
+    except mujoco.FatalError as exc:
+        from kneedesign.errors import KneedesignError
+
+        raise KneedesignError(f"offscreen rendering failed (set MUJOCO_GL=egl before starting): {exc}") from None
+    buf = io.BytesIO()
+    if len(frames) == 1:
+        frames[0].save(buf, format="PNG")
+    else:
+        frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
+    write_bytes(Path(path), buf.getvalue())
+    return Path(path)
+
+
+def render_video(model_path: Path, t_s: np.ndarray, qpos: np.ndarray, gravity: np.ndarray, path: Path,
+                 fps: float = 10.0, width: int = 480, height: int = 360, distance_m: float = 2.2, terrain=None) -> Path:
+    """An animated GIF of a run (sampled states ``qpos`` at times ``t_s``), ``fps`` frames per simulated
+    second, camera following the robot (MuJoCo offscreen, Pillow)."""
+    t_s = np.asarray(t_s, float)
+    times = np.arange(t_s[0], t_s[-1] + 1e-9, 1.0 / fps)
+    idx = np.unique(np.clip(np.searchsorted(t_s, times), 0, len(t_s) - 1))
+    return _render_frames(model_path, np.asarray(qpos)[idx], gravity, path, width, height, distance_m, terrain, fps)
 
 
 if __name__ == "__main__":

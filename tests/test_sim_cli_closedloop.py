@@ -1,0 +1,53 @@
+"""`kneedesign simulate` with a controller, a command and a terrain: the documented output files, the
+GIF, and bad closed-loop options refused with exit 2 before anything is written."""
+
+import json
+
+import numpy as np
+import pytest
+
+from kneedesign.cli import main
+from kneedesign.sim.outputs import TRACE_KEYS
+
+
+@pytest.fixture(scope="module")
+def build_dir(paper_build):
+    return str(paper_build.out_dir)
+
+
+def test_simulate_closed_loop_on_a_terrain_writes_metrics_trace_and_gif(build_dir, tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["simulate", "--build-dir", build_dir, "--posture", "stand", "--kp", "2000", "--duration", "1",
+                 "--controller", "sine", "--command", "0.3,0,0.2", "--terrain", "linear_slope",
+                 "--terrain-set", "angle_deg=12", "--out", str(out), "--render", "--json"])
+    assert code == 0, capsys.readouterr().err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "ok" and metrics["case"]["command"] == [0.3, 0.0, 0.2]
+    assert metrics["cmd_yaw_err_rad_s"] > 0.0 and 0.0 <= metrics["torque_sat_frac"] <= 1.0
+    trace = np.load(out / "trace.npz")
+    assert sorted(trace.files) == sorted(TRACE_KEYS)
+    k = len(trace["time_s"])
+    assert trace["joint_target_rad"].shape == (k, 12) and trace["joint_torque_nm"].shape == (k, 12)
+    np.testing.assert_allclose(trace["command"], np.tile([0.3, 0.0, 0.2], (k, 1)))
+    assert trace["contact_LF_foot"].dtype == bool and trace["giim_rad"].shape == (k,)
+    # the sine moves the targets away from the posture
+    assert np.ptp(trace["joint_target_rad"], axis=0).max() > 0.1
+    assert (out / "run.gif").read_bytes()[:6] == b"GIF89a"
+    assert (out / "contact_map.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--terrain", "moon"], "terrain 'moon' is not valid"),
+    (["--terrain", "crater", "--terrain-set", "depth=1"], "unknown parameter 'depth'"),
+    (["--terrain", "crater", "--terrain-set", "depth_m"], "--terrain-set depth_m: need KEY=NUMBER"),
+    (["--command", "1,2"], "--command 1,2"),
+    (["--controller", "moonwalk"], "--controller moonwalk is not valid"),
+    (["--controller", "policy"], "needs --policy"),
+    (["--controller", "policy", "--policy", "missing.onnx"], "missing.onnx: file not found"),
+])
+def test_bad_closed_loop_options_exit_2_and_write_nothing(build_dir, tmp_path, capsys, extra, needle):
+    out = tmp_path / "never"
+    assert main(["simulate", "--build-dir", build_dir, "--duration", "1", "--out", str(out), *extra]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not out.exists()
