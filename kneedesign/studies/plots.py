@@ -47,7 +47,7 @@ def _legend_handles(labels, colors, postures):
     from matplotlib.lines import Line2D
 
     hs = [Line2D([], [], color=colors[lab], marker="o", ls="", label=lab) for lab in labels]
-    hs += [Line2D([], [], color="0.3", marker=MARKERS.get(p, "D"), ls="", mfc="none", label=p) for p in postures]
+    hs += [Line2D([], [], color="0.3", marker=MARKERS.get(p.split()[0], "D"), ls="", mfc="none", label=p) for p in postures]
     return hs
 
 
@@ -79,7 +79,7 @@ def plot_cog_vs_giim(rows: list[dict], path: Path, title: str = "") -> Path:
             ax.plot(fx, fy, "--", color="0.4", lw=0.8, zorder=1)
             ax.plot(fx, fy, "o", ms=10, mfc="none", mec="k", mew=0.7, zorder=2)
         for s, xi, yi in zip(pts, x, y):
-            ax.plot(xi, yi, MARKERS.get(s.posture, "D"), color=colors[s.label], ms=5, zorder=3)
+            ax.plot(xi, yi, MARKERS.get(s.posture.split()[0], "D"), color=colors[s.label], ms=5, zorder=3)
         ax.axvline(0.0, color="0.6", lw=0.6, ls=":")
         ax.set_title(f"slope {slope:g}°", fontsize=10)
         ax.grid(alpha=0.3)
@@ -134,7 +134,7 @@ def plot_giim_vs_slope(rows: list[dict], path: Path, title: str = "") -> Path:
             sd = np.degrees([s.giim_std_rad for s in ss])
             fr = np.array([s.failure_ratio for s in ss])
             color = colors[lab]
-            ax.plot(sx, m, LINESTYLES.get(post, "-"), marker=MARKERS.get(post, "D"), ms=4, color=color, zorder=3)
+            ax.plot(sx, m, LINESTYLES.get(post.split()[0], "-"), marker=MARKERS.get(post.split()[0], "D"), ms=4, color=color, zorder=3)
             if len(col) <= 4:
                 ax.fill_between(sx, m - sd, m + sd, color=color, alpha=0.15, lw=0, zorder=2)
             off = (j - (len(col) - 1) / 2) * width
@@ -150,7 +150,7 @@ def plot_giim_vs_slope(rows: list[dict], path: Path, title: str = "") -> Path:
     axes[0][0].set_ylabel(metric("giim_mean_rad").label() + (" (±1 std)" if all(len(c) <= 4 for c in columns) else ""))
     axes[1][0].set_ylabel("failure ratio\n(base contact or tumble)")
     hs = [Line2D([], [], color=colors[lab], lw=6, label=lab) for lab in labels]
-    hs += [Line2D([], [], color="0.3", ls=LINESTYLES.get(p, "-"), marker=MARKERS.get(p, "D"), label=p) for p in postures]
+    hs += [Line2D([], [], color="0.3", ls=LINESTYLES.get(p.split()[0], "-"), marker=MARKERS.get(p.split()[0], "D"), label=p) for p in postures]
     fig.suptitle(f"{title + ': ' if title else ''}GIIM and failure ratio vs slope", fontsize=11)
     if len(hs) <= 8:  # few series: the legend fits in the GIIM panel
         axes[0][0].legend(handles=hs, loc="lower left", fontsize=8, framealpha=0.8)

@@ -88,23 +88,32 @@ def cpu_count() -> int:
 # ------------------------------------------------------------------------------- plan -> tasks
 def engine_case(pc: PlannedCase, built: BuiltDesign, spec: StudySpec):
     """The engine's Case of a planned case (angles to radians, seeded joint noise)."""
+    from kneedesign.sim.commands import CommandDraw
     from kneedesign.sim.engine import Case
 
     if pc.posture not in built.postures:
         raise ParameterError(f"posture {pc.posture!r} is not available for this design "
                              f"(has: {', '.join(sorted(built.postures)) or 'none'})")
     _, noise = draws(pc.seed, pc.joint_noise_deg)
+    command, draw = (0.0, 0.0, 0.0), None
+    if pc.command == "random":
+        speed, yaw, resample = spec.command_draw
+        draw = CommandDraw(speed_range_m_s=speed, yaw_range_rad_s=yaw, resample_s=resample)
+    else:
+        command = pc.command
     return Case(name=pc.case_id[:16], slope_rad=math.radians(pc.slope_deg), heading_rad=math.radians(pc.heading_deg),
                 friction=pc.friction, base_mass_delta_kg=pc.base_mass_delta_kg, posture=built.postures[pc.posture],
                 joint_noise_rad=tuple(zip(JOINTS, map(float, noise))) if pc.joint_noise_deg > 0 else (),
-                settle_s=spec.settle_s, hold_kp_nm_rad=spec.hold_kp_nm_rad, seed=pc.seed)
+                settle_s=spec.settle_s, hold_kp_nm_rad=spec.hold_kp_nm_rad, seed=pc.seed, command=command,
+                command_draw=draw)
 
 
 def case_row(plan: Plan, pc: PlannedCase, result: dict, wall_s: float) -> dict:
     """The `cases` row of one finished case."""
     sd = plan.designs[pc.design_index]
+    params = {k: v for k, v in pc.params().items() if k not in ("controller", "command", "terrain")}
     return {"case_id": pc.case_id, "design_hash": sd.hash, "design_label": sd.label, "design_index": sd.index,
-            "preset": sd.design.preset, **sd.design.as_dict(), **pc.params(),
+            "preset": sd.design.preset, **sd.design.as_dict(), **params, **pc.columns(),
             **plan.spec.settings, **result, "wall_s": wall_s}
 
 
@@ -289,9 +298,13 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
                     ready.append((c, engine_case(c, b, spec)))
                 except KneedesignError as e:
                     immediate.append((c, error_result(str(e))))
-            for chunk in _deal(ready, spec.batch_size, ex.slots):
-                batches.append(BatchTask(b, tuple(c.case_id for c, _ in chunk), tuple(e for _, e in chunk),
-                                         spec.sample_hz, spec.duration_s, ex.nthread))
+            for controller, terrain in dict.fromkeys((c.controller, c.terrain) for c, _ in ready):
+                same = [(c, e) for c, e in ready if (c.controller, c.terrain) == (controller, terrain)]
+                for chunk in _deal(same, spec.batch_size, ex.slots):
+                    batches.append(BatchTask(b, tuple(c.case_id for c, _ in chunk), tuple(e for _, e in chunk),
+                                             spec.sample_hz, spec.duration_s, ex.nthread, controller=controller,
+                                             terrain=None if terrain == "plane" else spec.terrain(terrain).as_dict(),
+                                             policy=spec.policy if controller == "policy" else None))
         by_id = {c.case_id: c for c in pending}
         t1 = time.perf_counter()
         with _Progress(progress, len(plan.cases), len(finished), ex.kind if ex else "") as bar:

@@ -24,6 +24,25 @@ A study is a Cartesian product of designs and, per design, of case parameters::
     seeds = 1                         # repeats with different randomisation seeds
     joint_noise_deg = 0.0             # std of the initial joint-angle noise [deg]
 
+Closed loop, commands and terrain (issue 14) are more ``[cases]`` axes, absent from the case ids of
+studies that do not use them (so old case ids and definition hashes stay valid)::
+
+    controller = ["hold", "policy"]   # hold (default) or a registered controller / gait
+    command = [0.3, 0.0, 0.0]         # (vx, vy, yaw rate) base frame, a list of them, or "random":
+    command_speed_m_s = [0.0, 0.75]   #   uniform speed in a uniform direction (the paper's protocol),
+    command_yaw_rad_s = [-0.75, 0.75] #   uniform yaw rate, drawn from the case seed
+    command_resample_s = 0            #   a new random command every N s (0: one per case)
+    terrain = ["plane", "crater"]     # plane (default) or a heightfield terrain
+
+    [terrain.crater]                  # parameters of a terrain (kneedesign.sim.terrain; defaults otherwise)
+    depth_m = 0.5
+
+    [policy]                          # for controller = "policy"
+    file = "policy.onnx"              # relative to the study file
+    spec = "legged_gym_anymal_c_flat" # a shipped spec name or a file
+
+Heightfield terrains are seeded with the study seed: every design sees the same ground.
+
 `designs` may instead be an array of tables (``[[designs]]``): the union of the groups, each a
 Cartesian product of its own keys, with an optional ``label`` and ``posture`` (the postures this
 group runs, replacing ``[cases].posture``), e.g. the stock robot standing against the paper design
@@ -46,7 +65,7 @@ import json
 import math
 import re
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -77,7 +96,10 @@ CASE_AXES: dict[str, tuple] = {
 }
 CASE_DEFAULTS = {"posture": ("stand",), "slope_deg": (0.0,), "friction": (0.8,),
                  "base_mass_delta_kg": (0.0,), "heading_deg": (0.0,)}
-CASE_OTHER_KEYS = ("posture", "seeds", "joint_noise_deg")
+CASE_OTHER_KEYS = ("posture", "seeds", "joint_noise_deg", "controller", "command", "command_speed_m_s",
+                   "command_yaw_rad_s", "command_resample_s", "terrain")
+CLOSED_LOOP_DEFAULTS = {"controller": "hold", "command": (0.0, 0.0, 0.0), "terrain": "plane"}
+"""[cases] values that leave a case as before issue 14 (and out of its case id)."""
 GROUP_SPECIAL_KEYS = ("preset", "label", "posture")
 
 
@@ -155,6 +177,35 @@ class StudySpec:
     axes: tuple[tuple[str, Axis], ...]  # CASE_AXES order
     seeds: int
     joint_noise_deg: float
+    controllers: tuple[str, ...] = ("hold",)
+    commands: tuple = ((0.0, 0.0, 0.0),)  # (vx, vy, yaw) triples or "random"
+    command_draw: tuple[tuple[float, float], tuple[float, float], float] = ((0.0, 0.75), (-0.75, 0.75), 0.0)
+    terrains: tuple[str, ...] = ("plane",)
+    terrain_params: tuple[tuple[str, tuple[tuple[str, float], ...]], ...] = ()
+    policy: tuple[str, str] | None = None  # (absolute .onnx path, spec)
+
+    @property
+    def closed_loop(self) -> dict:
+        """The issue-14 settings that differ from the defaults (part of the definition only then)."""
+        out = {}
+        if self.controllers != ("hold",):
+            out["controllers"] = self.controllers
+        if self.commands != ((0.0, 0.0, 0.0),):
+            out["commands"] = self.commands
+            if "random" in self.commands:
+                out["command_draw"] = self.command_draw
+        if self.terrains != ("plane",):
+            out["terrains"] = self.terrains
+            out["terrain_params"] = self.terrain_params
+        if self.policy is not None:
+            out["policy"] = self.policy
+        return out
+
+    def terrain(self, name: str):
+        """The study's :class:`kneedesign.sim.terrain.Terrain` called ``name`` (study seed)."""
+        from kneedesign.sim.terrain import Terrain
+
+        return Terrain.make(name, seed=self.seed, **dict(dict(self.terrain_params).get(name, ())))
 
     @property
     def definition(self) -> dict:
@@ -165,7 +216,7 @@ class StudySpec:
             "groups": [{"presets": g.presets, "params": g.params, "label": g.label, "postures": g.postures}
                        for g in self.groups],
             "postures": self.postures, "axes": [(k, a.values, a.draw) for k, a in self.axes],
-            "seeds": self.seeds, "joint_noise_deg": self.joint_noise_deg,
+            "seeds": self.seeds, "joint_noise_deg": self.joint_noise_deg, **self.closed_loop,
         }
 
     @property
@@ -299,8 +350,8 @@ def parse_study(text: str, path: Path | str = Path("<study>")) -> StudySpec:
         raise InputFileError(f"{path}: {e}") from None
     ctx = _Ctx(path, text)
     for table in raw:
-        if table not in ("study", "designs", "cases"):
-            raise ctx.fail(table, None, "unknown table (valid: [study], [designs], [cases])")
+        if table not in ("study", "designs", "cases", "terrain", "policy"):
+            raise ctx.fail(table, None, "unknown table (valid: [study], [designs], [cases], [terrain.NAME], [policy])")
     study = raw.get("study", {})
     if not isinstance(study, dict):
         raise ctx.fail("study", None, "must be a table")
@@ -346,7 +397,84 @@ def parse_study(text: str, path: Path | str = Path("<study>")) -> StudySpec:
     return StudySpec(path=path, text=text, name=name, description=vals["description"],
                      duration_s=vals["duration_s"], sample_hz=vals["sample_hz"], settle_s=vals["settle_s"],
                      seed=vals["seed"], batch_size=vals["batch_size"], hold_kp_nm_rad=vals["hold_kp_nm_rad"], groups=groups, postures=postures,
-                     axes=axes, seeds=seeds, joint_noise_deg=noise)
+                     axes=axes, seeds=seeds, joint_noise_deg=noise, **_parse_closed_loop(ctx, raw, cases, path, vals["seed"]))
+
+
+def _parse_closed_loop(ctx, raw: dict, cases: dict, path: Path, seed: int) -> dict:
+    """The [cases] controller / command / terrain axes and the [terrain.NAME] / [policy] tables."""
+    from kneedesign.sim.control import controller_names
+    from kneedesign.sim.terrain import TERRAINS, Terrain
+
+    out: dict = {}
+    names = controller_names()
+    controllers = [str(c) for c in _as_list(ctx, "cases", "controller", cases.get("controller", "hold"))]
+    for c in controllers:
+        if c not in names:
+            raise ctx.fail("cases", "controller", f"{c!r} is not valid: one of {', '.join(names)}")
+    out["controllers"] = tuple(dict.fromkeys(controllers))
+    raw_cmd = cases.get("command", [0.0, 0.0, 0.0])
+    items = [raw_cmd] if raw_cmd == "random" or (isinstance(raw_cmd, list) and raw_cmd and not isinstance(raw_cmd[0], list)) \
+        else raw_cmd
+    if not isinstance(items, list) or not items:
+        raise ctx.fail("cases", "command", "need [vx, vy, yaw_rate], a list of them, or \"random\"")
+    commands = []
+    for c in items:
+        if c == "random":
+            commands.append("random")
+            continue
+        if not isinstance(c, list) or len(c) != 3:
+            raise ctx.fail("cases", "command", f"{c!r}: need [vx, vy, yaw_rate] or \"random\"")
+        commands.append(tuple(_number(ctx, "cases", "command", x, -5.0, 5.0) for x in c))
+    out["commands"] = tuple(dict.fromkeys(commands))
+
+    def pair(key, default, lo, hi):
+        v = cases.get(key, default)
+        if not isinstance(v, list) or len(v) != 2:
+            raise ctx.fail("cases", key, f"{v!r}: need [min, max]")
+        a, b = (_number(ctx, "cases", key, x, lo, hi) for x in v)
+        if b < a:
+            raise ctx.fail("cases", key, f"max={b:g} is below min={a:g}")
+        return (a, b)
+
+    out["command_draw"] = (pair("command_speed_m_s", [0.0, 0.75], 0.0, 5.0),
+                           pair("command_yaw_rad_s", [-0.75, 0.75], -5.0, 5.0),
+                           _number(ctx, "cases", "command_resample_s", cases.get("command_resample_s", 0.0), 0.0, 600.0))
+    terrains = [str(t) for t in _as_list(ctx, "cases", "terrain", cases.get("terrain", "plane"))]
+    for t in terrains:
+        if t not in TERRAINS:
+            raise ctx.fail("cases", "terrain", f"{t!r} is not valid: one of {', '.join(TERRAINS)}")
+    out["terrains"] = tuple(dict.fromkeys(terrains))
+    tables = raw.get("terrain", {})
+    if not isinstance(tables, dict):
+        raise ctx.fail("terrain", None, "need [terrain.NAME] tables")
+    params = []
+    for name, table in tables.items():
+        if name not in TERRAINS or not isinstance(table, dict):
+            raise ctx.fail(f"terrain.{name}", None, f"unknown terrain (valid: {', '.join(TERRAINS)})")
+        try:
+            Terrain.make(name, seed=seed, **table)
+        except ParameterError as e:
+            key = next((k for k in table if f"{k}=" in str(e) or repr(k) in str(e)), None)
+            raise ctx.fail(f"terrain.{name}", key, str(e)) from None
+        params.append((name, tuple(sorted((k, float(v)) for k, v in table.items()))))
+    out["terrain_params"] = tuple(sorted(params))
+    pol = raw.get("policy")
+    if pol is not None:
+        if not isinstance(pol, dict) or "file" not in pol:
+            raise ctx.fail("policy", None, "need file = \"policy.onnx\" (and spec = NAME or file)")
+        bad = sorted(set(pol) - {"file", "spec"})
+        if bad:
+            raise ctx.fail("policy", bad[0], "unknown key (valid: file, spec)")
+        file = Path(pol["file"])
+        file = file if file.is_absolute() else (path.parent / file).resolve()
+        spec_name = str(pol.get("spec", "legged_gym_anymal_c_flat"))
+        spec_path = Path(spec_name)
+        if spec_path.suffix and not spec_path.is_absolute():
+            spec_name = str((path.parent / spec_path).resolve())
+        out["policy"] = (str(file), spec_name)
+    if "policy" in out["controllers"] and "policy" not in out:
+        raise ctx.fail("cases", "controller", "\"policy\" needs a [policy] table with file = ...")
+    return out
 
 
 # ----------------------------------------------------------------------------------- expansion
@@ -377,11 +505,25 @@ class PlannedCase:
     heading_deg: float
     seed: int
     joint_noise_deg: float
+    controller: str = "hold"
+    command: tuple | str = (0.0, 0.0, 0.0)  # (vx, vy, yaw rate) or "random"
+    terrain: str = "plane"
 
     def params(self) -> dict:
-        return {"posture": self.posture, "slope_deg": self.slope_deg, "friction": self.friction,
-                "base_mass_delta_kg": self.base_mass_delta_kg, "heading_deg": self.heading_deg,
-                "seed": self.seed, "joint_noise_deg": self.joint_noise_deg}
+        """What the case id hashes: the issue-14 axes only when they differ from the defaults."""
+        out = {"posture": self.posture, "slope_deg": self.slope_deg, "friction": self.friction,
+               "base_mass_delta_kg": self.base_mass_delta_kg, "heading_deg": self.heading_deg,
+               "seed": self.seed, "joint_noise_deg": self.joint_noise_deg}
+        for key, default in CLOSED_LOOP_DEFAULTS.items():
+            value = getattr(self, key)
+            if value != default:
+                out[key] = list(value) if isinstance(value, tuple) else value
+        return out
+
+    def columns(self) -> dict:
+        """The store's controller / command / terrain columns of this case."""
+        cmd = self.command if isinstance(self.command, str) else ",".join(f"{x:g}" for x in self.command)
+        return {"controller": self.controller, "command": cmd, "terrain": self.terrain}
 
 
 @dataclass(frozen=True)
@@ -485,13 +627,23 @@ def expand(spec: StudySpec) -> Plan:
                     vals[k] = fixed[k]
             conditions.append((vals, seed))
     cases, seen = [], set()
+    loops = list(itertools.product(spec.controllers, spec.commands, spec.terrains))
+    extra_settings = {"command_draw": spec.command_draw} if "random" in spec.commands else {}
     for sd in designs:
         for posture in sd.postures:
-            for vals, seed in conditions:
-                params = {"posture": posture, **vals, "seed": seed, "joint_noise_deg": spec.joint_noise_deg}
-                cid = case_id(sd.hash, params, spec.settings)
-                if cid in seen:  # a value listed twice
-                    continue
-                seen.add(cid)
-                cases.append(PlannedCase(case_id=cid, design_index=sd.index, **params))
+            for controller, command, terrain in loops:
+                for vals, seed in conditions:
+                    params = {"posture": posture, **vals, "seed": seed, "joint_noise_deg": spec.joint_noise_deg}
+                    pc = PlannedCase(case_id="", design_index=sd.index, **params, controller=controller,
+                                     command=command, terrain=terrain)
+                    settings = dict(spec.settings, **extra_settings)
+                    if terrain != "plane":
+                        settings["terrain"] = spec.terrain(terrain).as_dict()
+                    if controller == "policy" and spec.policy is not None:
+                        settings["policy"] = list(spec.policy)
+                    cid = case_id(sd.hash, pc.params(), settings)
+                    if cid in seen:  # a value listed twice
+                        continue
+                    seen.add(cid)
+                    cases.append(replace(pc, case_id=cid))
     return Plan(spec=spec, designs=designs, cases=tuple(cases))

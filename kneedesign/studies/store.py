@@ -34,6 +34,7 @@ CASE_COLUMNS: tuple[tuple[str, str], ...] = (
     ("posture", "TEXT"), ("slope_deg", "REAL"), ("friction", "REAL"), ("base_mass_delta_kg", "REAL"),
     ("heading_deg", "REAL"), ("seed", "INTEGER"), ("joint_noise_deg", "REAL"), ("duration_s", "REAL"),
     ("sample_hz", "REAL"), ("settle_s", "REAL"), ("hold_kp_nm_rad", "REAL"),
+    ("controller", "TEXT"), ("command", "TEXT"), ("terrain", "TEXT"),  # issue 14; older stores get them empty
 )
 HEAD_COLUMNS: tuple[tuple[str, str], ...] = (
     ("case_id", "TEXT PRIMARY KEY"), ("design_hash", "TEXT NOT NULL"), ("design_label", "TEXT"),

@@ -1,4 +1,5 @@
-"""Aggregate study rows: per design x posture x slope, and a ranking of design x posture.
+"""Aggregate study rows: per design x posture x slope, and a ranking of design x posture (a
+"posture" here is its :func:`series`: the posture, with its controller and terrain when not the defaults).
 
 Failure (as in the paper's Fig. 7) is a base contact or a tumble. Ratios and means use the cases
 whose simulation finished (`status == "ok"`); diverged and errored cases are counted apart.
@@ -60,9 +61,20 @@ def _agg(name: str, rows: list[dict]) -> float:
     return aggregate(metric(name), [r.get(name) for r in rows])
 
 
+def series(r: dict) -> str:
+    """A row's posture, with its controller and terrain when they are not the defaults (hold, plane):
+    e.g. "crawl", "stand policy", "crawl on crater"."""
+    out = r["posture"]
+    if r.get("controller") not in (None, "hold"):
+        out += f" {r['controller']}"
+    if r.get("terrain") not in (None, "plane"):
+        out += f" on {r['terrain']}"
+    return out
+
+
 def groups(rows: list[dict]) -> list[tuple[str, str]]:
     """(label, posture) pairs in first-appearance order of design index, then posture."""
-    keys = sorted({(r.get("design_index") or 0, r["design_label"], r["posture"]) for r in rows},
+    keys = sorted({(r.get("design_index") or 0, r["design_label"], series(r)) for r in rows},
                   key=lambda k: (k[0], k[2]))
     return [(k[1], k[2]) for k in keys]
 
@@ -71,7 +83,7 @@ def slope_stats(rows: list[dict]) -> list[SlopeStat]:
     """One SlopeStat per design x posture x slope, sorted by group then slope."""
     buckets: dict[tuple, list[dict]] = {}
     for r in rows:
-        buckets.setdefault((r["design_label"], r["posture"], float(r["slope_deg"])), []).append(r)
+        buckets.setdefault((r["design_label"], series(r), float(r["slope_deg"])), []).append(r)
     order = {g: i for i, g in enumerate(groups(rows))}
     out = []
     for (label, posture, slope), rs in sorted(buckets.items(), key=lambda kv: (order[kv[0][:2]], kv[0][2])):
@@ -91,7 +103,7 @@ def ranking(rows: list[dict]) -> list[Ranked]:
     stats = slope_stats(rows)
     out = []
     for label, posture in groups(rows):
-        rs = [r for r in rows if r["design_label"] == label and r["posture"] == posture]
+        rs = [r for r in rows if r["design_label"] == label and series(r) == posture]
         ok = [r for r in rs if r["status"] == "ok"]
         safe = -math.inf
         for s in (s for s in stats if s.label == label and s.posture == posture):

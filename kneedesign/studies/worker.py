@@ -49,6 +49,9 @@ class BatchTask:
     sample_hz: float
     duration_s: float
     nthread: int
+    controller: str = "hold"  # kneedesign.sim.control registry name; "hold" runs the open-loop engine
+    terrain: dict | None = None  # kneedesign.sim.terrain.Terrain.as_dict(); None: the plane
+    policy: tuple[str, str] | None = None  # (onnx path, spec) for controller "policy"
 
 
 @dataclass(frozen=True)
@@ -114,10 +117,12 @@ def _postures(build_dir: Path, model) -> dict:
 
 
 @lru_cache(maxsize=4)
-def _model(build_dir: str, design_hash: str, params_json: str):
-    """Compiled MjModel of a design with the engine's sensors, per worker process (rebuilt locally if
-    build_dir is not visible)."""
+def _model(build_dir: str, design_hash: str, params_json: str, trace: bool = False, terrain_json: str = ""):
+    """Compiled MjModel of a design with the engine's sensors (per-limb ones with ``trace``, for
+    closed loops) on a terrain (JSON of Terrain.as_dict(), "" for the plane), per worker process
+    (rebuilt locally if build_dir is not visible)."""
     from kneedesign.sim.engine import load_model
+    from kneedesign.sim.terrain import Terrain
 
     scene = _scene_path(Path(build_dir), design_hash)
     if scene is None:
@@ -128,7 +133,8 @@ def _model(build_dir: str, design_hash: str, params_json: str):
         if _scene_path(local, design_hash) is None:
             build_design(_design(json.loads(params_json)), local, progress=False, render=False)
         scene = _scene_path(local, design_hash)
-    return load_model(scene, trace=False)  # sweeps keep no traces
+    terrain = Terrain.from_dict(json.loads(terrain_json)) if terrain_json else None
+    return load_model(scene, trace=trace, terrain=terrain)  # held postures: no per-limb sensors (faster)
 
 
 def _clean(metrics: dict) -> dict:
@@ -150,26 +156,39 @@ def run_batch(task: BatchTask) -> BatchResult:
     t0 = time.perf_counter()
     worker = f"{os.uname().nodename}:{os.getpid()}"
     d = task.design
+    closed = task.controller != "hold"
     try:
-        model = _model(d.build_dir, d.hash, json.dumps(d.params, sort_keys=True))
+        model = _model(d.build_dir, d.hash, json.dumps(d.params, sort_keys=True), closed,
+                       json.dumps(task.terrain, sort_keys=True) if task.terrain else "")
+        controller = _controller(task) if closed else None
     except Exception as e:  # noqa: BLE001 - a worker must report, not die
         return BatchResult(task.case_ids, tuple(error_result(f"model: {type(e).__name__}: {e}") for _ in task.cases),
                            (time.perf_counter() - t0) / max(1, len(task.cases)), worker)
     try:
         res = run_cases(model, list(task.cases), sample_hz=task.sample_hz, duration_s=task.duration_s,
-                        nthread=task.nthread)
+                        nthread=task.nthread, controller=controller)
         out = tuple(_clean(r.metrics()) for r in res)
     except Exception:  # noqa: BLE001
         out = []
         for c in task.cases:
             try:
                 out.append(_clean(run_cases(model, [c], sample_hz=task.sample_hz, duration_s=task.duration_s,
-                                            nthread=1)[0].metrics()))
+                                            nthread=1, controller=controller)[0].metrics()))
             except Exception as e:  # noqa: BLE001
                 out.append(error_result(f"{type(e).__name__}: {e}"))
         out = tuple(out)
     wall = time.perf_counter() - t0
     return BatchResult(task.case_ids, out, wall / max(1, len(task.cases)), worker)
+
+
+def _controller(task: BatchTask):
+    """The batch's controller (a new one per batch: controllers keep per-batch state)."""
+    from kneedesign.sim.control import make_controller
+
+    if task.controller == "policy":
+        file, spec = task.policy
+        return make_controller("policy", policy=file, spec=spec)
+    return make_controller(task.controller)
 
 
 def init_process() -> None:
