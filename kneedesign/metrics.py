@@ -139,7 +139,7 @@ METRICS: tuple[Metric, ...] = (
     Metric("contact_slip_m", "m", "largest distance a foot or knee wheel slid along the ground while in "
            "contact (tangential velocity of its material point at the contact centroid, integrated); "
            "CoM motion and rolling do not count", aggregate="max", title="contact slip", group="gait"),
-    Metric("cost_of_transport", "-", "sum over joints of |tau qdot|, time-averaged, over m g v (v: mean "
+    Metric("cost_of_transport", "-", "sum over joints of abs(tau qdot), time-averaged, over m g v (v: mean "
            "planar CoM speed; NaN when v < 1 cm/s)", title="cost of transport", group="gait"),
     Metric("torque_sat_frac", "-", "fraction of the scored samples with a joint torque at its actuator limit",
            title="torque saturation fraction", group="gait"),

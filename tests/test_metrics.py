@@ -50,7 +50,7 @@ def test_store_columns_and_worker_cleaning_come_from_the_registry():
         assert m.name in cols, m.name
     cleaned = _clean({"status": "diverged", "reason": "r", "tumbled": True, "slip_m": None})
     assert cleaned["tumbled"] is None and math.isnan(cleaned["slip_m"])
-    assert set(cleaned) == {m.name for m in METRICS}
+    assert set(cleaned) == {m.name for m in METRICS} | {"retry_on_resume"}
 
 
 def test_an_old_store_without_the_new_metric_columns_is_still_read(tmp_path):

@@ -37,9 +37,10 @@ def test_simulate_closed_loop_on_a_terrain_writes_metrics_trace_and_gif(build_di
 
 
 @pytest.mark.parametrize("extra, needle", [
-    (["--terrain", "moon"], "terrain 'moon' is not valid"),
+    (["--terrain", "moon"], "terrain='moon' is not valid"),
     (["--terrain", "crater", "--terrain-set", "depth=1"], "unknown parameter 'depth'"),
-    (["--terrain", "crater", "--terrain-set", "depth_m"], "--terrain-set depth_m: need KEY=NUMBER"),
+    (["--terrain", "crater", "--terrain-set", "depth_m"], "--terrain-set 'depth_m' is not valid"),
+    (["--terrain", "crater", "--terrain-set", "depth_m=-1"], "crater.depth_m=-1 is out of range"),
     (["--command", "1,2"], "--command 1,2"),
     (["--controller", "moonwalk"], "--controller moonwalk is not valid"),
     (["--controller", "policy"], "needs --policy"),

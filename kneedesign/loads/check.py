@@ -22,8 +22,10 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import sys
 import time
 import tomllib
+import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +34,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from ..errors import InputFileError, ParameterError
+from ..fsutil import read_text_input
 from ..paths import cache_dir, cad_dir
 from . import fea
 from .logs import LEGS, LoadLog, read_log
@@ -53,6 +56,8 @@ SHIN_PIECE_DIAMETERS = 3.0
 #: stress pictures written for the worst cases
 N_PICTURES = 3
 ORIENTATIONS = ("z", "xy")
+#: loadcheck.json's "recorded" entry when the log carries no load at all (so it gives no recorded case)
+NO_LOAD = "no load in log"
 
 
 # ----------------------------------------------------------------------------------------- corner cases
@@ -78,9 +83,7 @@ def load_corner_cases(path: Path | None = None) -> tuple[CornerCase, ...]:
     """Parse the corner-case file; one-line InputFileError on bad content."""
     path = Path(path) if path is not None else corner_cases_path()
     try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputFileError(f"{path}: file not found") from None
+        raw = tomllib.loads(read_text_input(path, "corner-case file"))
     except tomllib.TOMLDecodeError as err:
         raise InputFileError(f"{path}: {err}") from None
     cases = []
@@ -356,13 +359,11 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
     strength = _strength(mat, orientation)
     path = cache_dir() / "loadcheck" / f"{key}-{name}.npz" if key else None
     t0 = time.perf_counter()
-    if use_cache and path is not None and path.is_file():
-        try:
-            unit, meta = fea.UnitStresses.load(path)
-            return PartModel(name, unit, meta.get("converged") == "True", json.loads(meta.get("levels", "[]")),
-                             strength, mat.fatigue_endurance_pa, mat.name, True, time.perf_counter() - t0)
-        except (OSError, ValueError, KeyError):
-            pass  # a damaged cache entry is recomputed
+    cached = load_cached(path) if use_cache and path is not None else None
+    if cached is not None:
+        unit, converged, levels = cached
+        return PartModel(name, unit, converged, levels, strength, mat.fatigue_endurance_pa, mat.name, True,
+                         time.perf_counter() - t0)
     fixed, loaded = (bracket_regions if name == "bracket" else shin_regions)(setup)
     say = (lambda s: progress(f"{name}: {s}")) if progress else None
     res = fea.converge(lambda: fea.tet_mesh(surface, LEVEL0_MAX_EDGE_M), mat.youngs_modulus_pa, mat.poisson_ratio,
@@ -377,6 +378,37 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
             pass  # a read-only cache must not fail the check
     return PartModel(name, res.unit.rounded(), res.converged, levels, strength, mat.fatigue_endurance_pa, mat.name,
                      False, time.perf_counter() - t0)
+
+
+def load_cached(path: Path) -> tuple[fea.UnitStresses, bool, list[dict]] | None:
+    """(unit stresses, converged, levels) from a load-check cache file; None when there is none, and
+    None with a one-line warning when it is damaged (truncated, not a zip, arrays that do not fit), so
+    the part is solved again and the file rewritten."""
+    if not path.is_file():
+        return None
+    try:
+        unit, meta = fea.UnitStresses.load(path)
+        _check_cached(unit)
+        levels = json.loads(meta.get("levels", "[]"))
+        if not isinstance(levels, list):
+            raise ValueError("levels is not a list")
+        return unit, meta.get("converged") == "True", levels
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+        sys.stderr.write(f"warning: load-check cache {path} is damaged ({type(e).__name__}: "
+                         f"{str(e).splitlines()[0] if str(e) else ''}); recomputing\n")
+        return None
+
+
+def _check_cached(u: fea.UnitStresses) -> None:
+    """ValueError unless the arrays of a cached UnitStresses fit together (a damaged file that still
+    unzips must not give wrong stresses)."""
+    n, m, r = len(u.nodes_m), len(u.tets), len(u.region_names)
+    ok = (u.nodes_m.shape == (n, 3) and u.tets.shape == (m, 4) and m > 0 and r > 0
+          and u.region_centroids_m.shape == (r, 3) and u.unit_stress_pa.shape == (6 * r, m, 4, 6)
+          and u.excluded.shape == (m,) and int(u.tets.min()) >= 0 and int(u.tets.max()) < n
+          and bool(np.isfinite(u.unit_stress_pa).all()) and bool(np.isfinite(u.nodes_m).all()))
+    if not ok:
+        raise ValueError("arrays of inconsistent shape or value")
 
 
 # ----------------------------------------------------------------------------------------- evaluation
@@ -433,13 +465,16 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         out_dir: output folder.
         required_sf: required static and fatigue safety factor.
         orientation: SLS build orientation of the load path, "z" (weaker, default) or "xy".
-        time_budget_s: wall-time budget of the bracket's mesh refinement [s]; the shin gets 40 % of it.
+        time_budget_s: wall-time budget of the bracket's mesh refinement [s], > 0; the shin gets 40 % of it.
 
     Returns:
-        LoadCheckResult (report = the loadcheck.json content).
+        LoadCheckResult (report = the loadcheck.json content). A log without any load adds
+        ``"recorded": "no load in log"`` (it gives no recorded case).
     """
     if not (isinstance(required_sf, (int, float)) and math.isfinite(required_sf) and required_sf > 0):
         raise ParameterError(f"required_sf={required_sf!r} is not valid: a number > 0")
+    if not (isinstance(time_budget_s, (int, float)) and math.isfinite(time_budget_s) and time_budget_s > 0):
+        raise ParameterError(f"--time-budget={time_budget_s!r} s is not valid: a number > 0")
     if orientation not in ORIENTATIONS:
         raise ParameterError(f"build orientation {orientation!r} is not valid: one of {', '.join(ORIENTATIONS)}")
     say = progress or (lambda s: None)
@@ -452,7 +487,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
     pl = part_loads(log, setup.kinematics)
     variants = {c.name: corner_variants(c, setup) for c in corners}
     recorded = recorded_cases(pl)
-    text = corner_file.read_text()
+    text = read_text_input(corner_file, "corner-case file")
     br_conv = [v.bracket for vs in variants.values() for v in vs if v.bracket]
     sh_conv = [v.shin for vs in variants.values() for v in vs if v.shin]
     jobs = {"bracket": (br_conv, time_budget_s)}
@@ -493,6 +528,8 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         "mesh": {"elements": int(sum(m.elements for m in models.values())),
                  "converged": bool(all(m.converged for m in models.values()))},
     }
+    if not recorded:
+        report["recorded"] = NO_LOAD
     out = Path(out_dir)
     from ..fsutil import write_bytes, write_text
 
@@ -592,6 +629,8 @@ def print_table(report: dict, details: dict | None = None, console=None) -> None
         parts = ", ".join(f"{k} {v['elements']} ({'converged' if v['converged'] else 'NOT converged'}"
                           f"{', cached' if v['from_cache'] else ''})" for k, v in details["models"].items())
         extra = f" [{parts}; loads from {details['load_source']}, {details['samples']} samples, {details['seconds']:.1f} s]"
+    if report.get("recorded") == NO_LOAD:
+        console.print(f"recorded cases: none, {NO_LOAD}")
     mins = report["min_safety_factor"]
     console.print(f"min safety factor {'-' if mins is None else f'{mins:.2f}'}; mesh {m['elements']} elements, "
                   f"{'converged' if m['converged'] else 'NOT converged'}{extra}; "

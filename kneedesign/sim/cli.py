@@ -14,9 +14,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before any `import mujoco`, for --r
 import json  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
+from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from kneedesign.errors import ParameterError  # noqa: E402
+from kneedesign.fsutil import check_out_path  # noqa: E402
 
 POSTURE_CHOICES = ("stand", "crawl", "crouch")
 
@@ -59,60 +61,81 @@ def _scenario_options(p) -> None:
     g.add_argument("--posture", choices=POSTURE_CHOICES, default="crawl", help="held posture (default crawl)")
     g.add_argument("--heading", type=float, default=0.0, metavar="DEG", help="robot yaw from uphill [deg] (default 0)")
     g.add_argument("--friction", type=float, default=0.8, metavar="MU", help="friction coefficient, valid (0, 10] (default 0.8)")
-    g.add_argument("--mass-delta", type=float, default=0.0, metavar="KG", help="added base mass [kg] (default 0)")
+    g.add_argument("--mass-delta", type=float, default=0.0, metavar="KG",
+                   help="added base mass [kg], valid (-20, 100) (default 0)")
     g.add_argument("--kp", type=float, metavar="NM_PER_RAD", help="posture-hold gain (default: the MJCF's actuator gain)")
-    g.add_argument("--sample-hz", type=float, default=100.0, metavar="HZ", help="margin sampling rate (default 100)")
+    g.add_argument("--sample-hz", type=float, default=100.0, metavar="HZ",
+                   help="margin sampling rate [Hz], valid (0, 500], at most the physics rate (default 100)")
     g.add_argument("--build-dir", type=Path, metavar="DIR", help="use this existing build instead of building")
     g.add_argument("--json", action="store_true", help="print the metrics as JSON")
 
 
-def _in_range(name: str, value: float, lo: float, hi: float, lo_open: bool = False) -> float:
-    ok = (lo < value if lo_open else lo <= value) and value <= hi and math.isfinite(value)
+def _in_range(name: str, value: float, lo: float, hi: float, lo_open: bool = False, hi_open: bool = False) -> float:
+    ok = (lo < value if lo_open else lo <= value) and (value < hi if hi_open else value <= hi) and math.isfinite(value)
     if not ok:
-        raise ParameterError(f"{name}={value:g} is out of range: valid {'(' if lo_open else '['}{lo:g}, {hi:g}]")
+        raise ParameterError(f"{name}={value:g} is out of range: valid {'(' if lo_open else '['}{lo:g}, "
+                             f"{hi:g}{')' if hi_open else ']'}")
     return value
 
 
-def _prepare(args):
-    """Build (or reuse) the design; return (scene path, postures, label)."""
+def _target(args):
+    """(design or None with --build-dir, label) of the build the command runs; nothing is built yet."""
+    if args.build_dir is not None:
+        return None, Path(args.build_dir).name
+    from kneedesign.params import design_from_args
+
+    design = design_from_args(args)
+    return design, f"{design.preset}-{design.hash[:8]}"
+
+
+def _prepare(args, design):
+    """Build (or reuse) the design; return (scene path, postures)."""
     from kneedesign.errors import InputFileError
     from kneedesign.sim.engine import load_model
     from kneedesign.sim.postures import load_postures
 
-    if args.build_dir is not None:
+    if design is None:
         out = Path(args.build_dir)
-        label = out.name
     else:
-        from kneedesign.build import build_design
-        from kneedesign.params import design_from_args
+        from kneedesign.build import build_design, default_out_dir
+        from kneedesign.fsutil import check_out_path
 
-        design = design_from_args(args)
-        out = build_design(design, progress=False, render=False).out_dir
-        label = f"{design.preset}-{design.hash[:8]}"
+        build_dir = check_out_path(default_out_dir(design), "build folder", replaced=True)
+        out = build_design(design, build_dir, progress=False, render=False).out_dir
     scene = out / "mjcf" / "scene.xml"
     if not scene.is_file():
         raise InputFileError(f"{scene}: not found (not a kneedesign build folder?)")
     postures = load_postures(out, load_model(scene))
     if args.posture not in postures:
         raise ParameterError(f"--posture {args.posture}: this build has only {', '.join(sorted(postures))}")
-    return scene, postures, label
+    return scene, postures
 
 
-def _case(args, postures, slope_rad: float):
+def _case(args, slope_rad: float):
+    """The scenario's Case without its posture (set once the build is there); validates every option,
+    so it runs before anything is built."""
+    from kneedesign.params import PHYSICS_RATE_HZ
     from kneedesign.sim.engine import Case
 
     _in_range("--friction", args.friction, 0.0, 10.0, lo_open=True)
-    _in_range("--sample-hz", args.sample_hz, 0.0, 10_000.0, lo_open=True)
+    _in_range("--mass-delta", args.mass_delta, -20.0, 100.0, lo_open=True, hi_open=True)
+    if not math.isfinite(args.heading):
+        raise ParameterError(f"--heading={args.heading:g} is not valid: a finite angle [deg]")
+    _in_range("--sample-hz", args.sample_hz, 0.0, PHYSICS_RATE_HZ, lo_open=True)
     if args.kp is not None:
         _in_range("--kp", args.kp, 0.0, 1e5, lo_open=True)
     return Case(name=f"{args.posture}", slope_rad=slope_rad, heading_rad=math.radians(args.heading),
-                friction=args.friction, base_mass_delta_kg=args.mass_delta, posture=postures[args.posture],
-                hold_kp_nm_rad=args.kp)
+                friction=args.friction, base_mass_delta_kg=args.mass_delta, posture=None, hold_kp_nm_rad=args.kp)
+
+
+def _json_ready(metrics: dict) -> dict:
+    """NaN and infinities as null: `json.dumps` would write NaN, which is not JSON."""
+    return {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in metrics.items()}
 
 
 def _print_metrics(metrics: dict, as_json: bool) -> None:
     if as_json:
-        print(json.dumps(metrics, indent=1))
+        print(json.dumps(_json_ready(metrics), indent=1, allow_nan=False))
         return
     width = max(len(k) for k in metrics)
     for k, v in metrics.items():
@@ -138,26 +161,31 @@ def cmd_simulate(args) -> int:
 
     slope = math.radians(_in_range("--slope", args.slope, 0.0, 89.0))
     _in_range("--duration", args.duration, 0.0, 600.0, lo_open=True)
+    case = _case(args, slope)
     loop = _closed_loop_args(args)  # validated before anything is built or written
-    scene, postures, label = _prepare(args)
-    case = replace(_case(args, postures, slope), command=loop.command)
+    design, label = _target(args)
+    out = args.out
+    if args.render and out is None:
+        out = Path("runs") / "simulate" / label / f"{args.posture}_slope{args.slope:g}_heading{args.heading:g}"
+    if out is not None:
+        check_out_path(out, "--out")
+    scene, postures = _prepare(args, design)
+    case = replace(case, posture=postures[args.posture], command=loop.command)
     (result,) = run_cases(scene, [case], sample_hz=args.sample_hz, duration_s=args.duration, keep_trace=True,
-                          controller=loop.controller(), terrain=loop.terrain)
+                          controller=loop.controller(), terrain=loop.terrain, terrain_seed=loop.seed)
     _print_metrics(result.metrics(), args.json)
     if result.status != "ok":
         sys.stderr.write(f"simulation {result.status}: {result.reason}\n")
         return 1
-    out = args.out
-    if args.render and out is None:
-        out = Path("runs") / "simulate" / label / f"{args.posture}_slope{args.slope:g}_heading{args.heading:g}"
     if out is not None:
         _write_outputs(out, result, label)
         if args.render:
             from kneedesign.sim.render import render_snapshot, render_video
 
-            gravity = gravity_vector(slope, case.heading_rad if loop.terrain.is_plane else 0.0)
-            render_snapshot(scene, result.trace.qpos[-1], gravity, out / "snapshot.png", terrain=loop.terrain)
-            render_video(scene, result.trace.t_s, result.trace.qpos, gravity, out / "run.gif", terrain=loop.terrain)
+            gravity = gravity_vector(slope, case.heading_rad if not loop.terrain.hfield else 0.0)
+            ground = (loop.terrain, loop.seed)
+            render_snapshot(scene, result.trace.qpos[-1], gravity, out / "snapshot.png", terrain=ground)
+            render_video(scene, result.trace.t_s, result.trace.qpos, gravity, out / "run.gif", terrain=ground)
         print(f"wrote {out}/")
     return 0
 
@@ -167,8 +195,12 @@ def cmd_tilt_table(args) -> int:
 
     rate = math.radians(_in_range("--rate", args.rate, 0.0, 10.0, lo_open=True))
     max_slope = math.radians(_in_range("--max-slope", args.max_slope, 0.0, 89.0, lo_open=True))
-    scene, postures, label = _prepare(args)
-    case = tilt_case(_case(args, postures, 0.0), rate_rad_s=rate, max_slope_rad=max_slope)
+    case = tilt_case(_case(args, 0.0), rate_rad_s=rate, max_slope_rad=max_slope)
+    design, label = _target(args)
+    if args.out is not None:
+        check_out_path(args.out, "--out")
+    scene, postures = _prepare(args, design)
+    case = replace(case, posture=postures[args.posture])
     (result,) = run_tilt_table(scene, [case], sample_hz=args.sample_hz, keep_trace=args.out is not None)
     metrics = result.metrics()
     if args.json:
@@ -192,10 +224,10 @@ def cmd_tilt_table(args) -> int:
 
 # ------------------------------------------------------------------ closed loop (issue 14, section 6)
 class _Loop:
-    """The validated closed-loop options of `simulate`: controller factory, command, terrain."""
+    """The validated closed-loop options of `simulate`: controller factory, command, terrain, its seed."""
 
-    def __init__(self, make, command, terrain):
-        self.controller, self.command, self.terrain = make, command, terrain
+    def __init__(self, make, command, terrain, seed: int = 0):
+        self.controller, self.command, self.terrain, self.seed = make, command, terrain, seed
 
 
 def _closed_loop_options(p) -> None:
@@ -208,7 +240,7 @@ def _closed_loop_options(p) -> None:
     g.add_argument("--command", default="0,0,0", metavar="VX,VY,YAW",
                    help="velocity command in the base frame [m/s, m/s, rad/s] (default 0,0,0)")
     g.add_argument("--terrain", default="plane", metavar="NAME",
-                   help="plane (rotated gravity, default), linear_slope, exponential_slope, crater, slabs")
+                   help="plane (rotated gravity, default), linear_slope, exponential_slope, crater, roughness, slabs")
     g.add_argument("--terrain-set", action="append", default=[], metavar="K=V",
                    help="terrain parameter, repeatable (e.g. --terrain-set depth_m=0.5); see the README table")
     g.add_argument("--seed", type=int, default=0, help="terrain seed (roughness) (default 0)")
@@ -218,22 +250,15 @@ def _closed_loop_args(args) -> _Loop:
     """Validate --controller/--policy/--command/--terrain (ParameterError / InputFileError, exit 2)."""
     from kneedesign.sim.commands import check_command
     from kneedesign.sim.control import controller_names, make_controller
-    from kneedesign.sim.terrain import Terrain
+    from kneedesign.sim.terrain import make_terrain, parse_settings
 
     try:
         command = check_command(args.command.split(","))
     except ParameterError:
         raise ParameterError(f"--command {args.command}: need VX,VY,YAW (m/s, m/s, rad/s), each within [-5, 5]") from None
-    values = {}
-    for item in args.terrain_set:
-        key, sep, value = item.partition("=")
-        try:
-            values[key.strip()] = float(value)
-        except ValueError:
-            sep = ""
-        if not sep:
-            raise ParameterError(f"--terrain-set {item}: need KEY=NUMBER (e.g. depth_m=0.5)")
-    terrain = Terrain.make(args.terrain, seed=args.seed, **values)
+    terrain = make_terrain(args.terrain, parse_settings(args.terrain_set))
+    if args.seed < 0:
+        raise ParameterError(f"--seed {args.seed}: valid an integer >= 0")
     if args.controller not in controller_names():
         raise ParameterError(f"--controller {args.controller} is not valid: one of {', '.join(controller_names())}")
     if args.controller == "policy":
@@ -244,5 +269,5 @@ def _closed_loop_args(args) -> _Loop:
         raise ParameterError(f"--policy needs --controller policy (got --controller {args.controller})")
     options = {"policy": args.policy, "spec": args.policy_spec} if args.controller == "policy" else {}
     if args.controller == "hold":  # the open-loop engine: the same results, one rollout
-        return _Loop(lambda: None, command, terrain)
-    return _Loop(lambda: make_controller(args.controller, **options), command, terrain)
+        return _Loop(lambda: None, command, terrain, args.seed)
+    return _Loop(lambda: make_controller(args.controller, **options), command, terrain, args.seed)

@@ -63,7 +63,7 @@ import os
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import mujoco
 import mujoco.rollout
@@ -78,8 +78,7 @@ from kneedesign.sim.contacts import (MAX_SENSED_CONTACTS, MAX_SENSED_TERRAIN_CON
                                      ground_contacts_from_sensors, limb_contacts_from_sensors, sensor_layout)
 from kneedesign.sim.control import Controller
 from kneedesign.sim.gait import gait_values
-from kneedesign.sim.terrain import (HeightfieldGround, PlaneGround, Terrain, ground_of, install_terrain,
-                                    model_terrain)
+from kneedesign.sim.ground import FieldGround, PlaneGround, install, model_ground, recorded
 from kneedesign.stability import margins_batch
 
 G_M_S2 = 9.81
@@ -306,22 +305,27 @@ def _json_value(v):
 
 
 # ------------------------------------------------------------------------------------ model prep
-def load_model(model, trace: bool = True, terrain: Terrain | None = None) -> mujoco.MjModel:
+def load_model(model, trace: bool = True, terrain=None, terrain_seed: int = 0,
+               slope_frame: bool = False) -> mujoco.MjModel:
     """Compile ``model`` (MJCF path or MjSpec) with the engine's contact sensors, on ``terrain``.
 
     The sensors (:func:`kneedesign.sim.contacts.add_contact_sensors`) are passive: the physics is that
     of the file (textures are dropped; render from the file). ``trace=False`` leaves out the per-foot
-    and per-knee sensors that only traces and controllers need (sweeps). ``terrain`` (default the
-    plane) replaces the floor plane by a heightfield (:mod:`kneedesign.sim.terrain`); the compiled
-    model records it. A compiled MjModel is accepted when it came from here (it has the sensors)
-    and, if ``terrain`` is given, was compiled on that terrain.
+    and per-knee sensors that only traces and controllers need (sweeps). ``terrain`` (a
+    :mod:`kneedesign.sim.terrain` terrain, default the plane) replaces the floor plane by its
+    heightfield, seeded with ``terrain_seed``, its constant incline left to gravity with
+    ``slope_frame`` (:mod:`kneedesign.sim.ground`); the compiled model records it. A compiled MjModel
+    is accepted when it came from here (it has the sensors) and, if ``terrain`` is given, was
+    compiled on that terrain.
     """
     if isinstance(model, mujoco.MjModel):
         if sensor_layout(model) is None:
             raise InputFileError("run_cases needs the MJCF path or MjSpec (it adds its contact sensors), or a model "
                                  "compiled by kneedesign.sim.engine.load_model; got an MjModel without them")
-        if terrain is not None and model_terrain(model) != terrain:
-            raise InputFileError(f"the compiled model is on terrain {model_terrain(model).name!r}, not "
+        have = recorded(model)
+        want = None if terrain is None or not terrain.hfield else (terrain, int(terrain_seed), bool(slope_frame))
+        if terrain is not None and have != want:
+            raise InputFileError(f"the compiled model is on terrain {have[0].name if have else 'plane'!r}, not "
                                  f"{terrain.name!r}: compile it with load_model(..., terrain=...)")
         return model
     if isinstance(model, mujoco.MjSpec):
@@ -337,10 +341,10 @@ def load_model(model, trace: bool = True, terrain: Terrain | None = None) -> muj
         except ValueError as exc:
             raise InputFileError(f"{path}: {str(exc).splitlines()[0]}") from exc
     try:
-        if terrain is not None:
-            install_terrain(spec, terrain)
-        terrain_slots = terrain is not None and not terrain.is_plane
-        add_contact_sensors(spec, n_slots=MAX_SENSED_TERRAIN_CONTACTS if terrain_slots else MAX_SENSED_CONTACTS,
+        on_field = terrain is not None and terrain.hfield
+        if on_field:
+            install(spec, terrain, terrain_seed, slope_frame)
+        add_contact_sensors(spec, n_slots=MAX_SENSED_TERRAIN_CONTACTS if on_field else MAX_SENSED_CONTACTS,
                             trace=trace)
         _drop_textures(spec)
         return spec.compile()
@@ -366,8 +370,7 @@ class _ModelInfo:
     floor_normal: np.ndarray
     floor_point: np.ndarray
     sensors: SensorLayout
-    terrain: Terrain
-    ground: PlaneGround | HeightfieldGround
+    ground: PlaneGround | FieldGround
 
 
 def _model_info(model: mujoco.MjModel) -> _ModelInfo:
@@ -386,12 +389,11 @@ def _model_info(model: mujoco.MjModel) -> _ModelInfo:
     if layout is None:
         raise InputFileError("model has no kneedesign contact sensors: compile it with kneedesign.sim.engine.load_model")
     free_body = int(model.jnt_bodyid[free[0]])
-    terrain = model_terrain(model)
-    ground = ground_of(model, int(f), terrain)
+    ground = model_ground(model, int(f))
     return _ModelInfo(free_joint=int(free[0]), free_body=free_body, qpos_adr=int(model.jnt_qposadr[free[0]]),
                       robot_bodies=np.flatnonzero(model.body_rootid == free_body),
                       floor_normal=normal, floor_point=data.geom_xpos[f].copy(), sensors=layout,
-                      terrain=terrain, ground=ground)
+                      ground=ground)
 
 
 def _case_model(base: mujoco.MjModel, info: _ModelInfo, case: Case, no_creep: bool) -> mujoco.MjModel:
@@ -399,7 +401,7 @@ def _case_model(base: mujoco.MjModel, info: _ModelInfo, case: Case, no_creep: bo
     if no_creep:
         m.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
         m.opt.impratio = NO_CREEP_IMPRATIO
-    slope0 = float(case.slope_at(np.array(0.0)))
+    slope0 = float(case.slope_at(np.array(0.0))) + info.ground.incline_rad
     m.opt.gravity[:] = gravity_vector(slope0, _gravity_heading(info, case))
     m.geom_friction[:, 0] = case.friction
     if case.hold_kp_nm_rad is not None:
@@ -440,9 +442,9 @@ def _initial_state(model: mujoco.MjModel, info: _ModelInfo, case: Case) -> tuple
             data.qpos[model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jname)]] += dq
         a = info.qpos_adr
         data.qpos[a:a + 3], data.qpos[a + 3:a + 7] = _start_pose(info, case, case.posture.base_height_m + INITIAL_DROP_M)
-    elif not info.terrain.is_plane:  # no posture: the MJCF's start height above its floor plane, on the terrain
+    elif info.ground.hfield:  # no posture: the MJCF's start height above its floor plane (z = 0), on the terrain
         a = info.qpos_adr
-        height = float(model.qpos0[a + 2] - info.ground.origin[2])
+        height = float(model.qpos0[a + 2])
         data.qpos[a:a + 3], data.qpos[a + 3:a + 7] = _start_pose(info, case, height)
     data.ctrl[:] = ctrl
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -453,15 +455,16 @@ def _initial_state(model: mujoco.MjModel, info: _ModelInfo, case: Case) -> tuple
 
 def _gravity_heading(info: _ModelInfo, case: Case) -> float:
     """Heading that rotates gravity: the case's on the plane; 0 on heightfields (uphill +x), where
-    the robot is yawed instead."""
-    return case.heading_rad if info.terrain.is_plane else 0.0
+    the robot is yawed instead. (On a heightfield in its slope frame, gravity also carries the
+    terrain's incline: ``info.ground.incline_rad``.)"""
+    return case.heading_rad if not info.ground.hfield else 0.0
 
 
 def _start_pose(info: _ModelInfo, case: Case, height_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Base position and quaternion at the start: ``height_m`` along the ground normal above the origin;
     on heightfields above the terrain's start plane (fitted around the origin, raised to its highest
     point there), aligned with its normal and yawed by the heading."""
-    if info.terrain.is_plane:
+    if not info.ground.hfield:
         return info.floor_point + info.floor_normal * height_m, np.array([1.0, 0.0, 0.0, 0.0])
     point, n = info.ground.start_plane()
     pos = point + n * height_m
@@ -484,8 +487,8 @@ def _xfrc_schedule(model: mujoco.MjModel, info: _ModelInfo, case: Case, t_step: 
         return None
     xfrc = np.zeros((len(t_step), model.nbody, 6))
     if need_tilt:
-        h = _gravity_heading(info, case)
-        dg = gravity_vector(case.slope_at(t_step), h) - gravity_vector(case.slope_at(np.array(0.0)), h)
+        h, inc = _gravity_heading(info, case), info.ground.incline_rad
+        dg = gravity_vector(case.slope_at(t_step) + inc, h) - gravity_vector(case.slope_at(np.array(0.0)) + inc, h)
         xfrc[:, :, :3] = dg[:, None, :] * model.body_mass[None, :, None]
     if case.push is not None:
         on = (t_step >= case.push.start_s) & (t_step < case.push.start_s + case.push.duration_s)
@@ -510,10 +513,10 @@ class PreparedCases:
     io: RobotIO
 
 
-def prepare_cases(model, cases: Sequence[Case], trace: bool = True, no_creep: bool = True,
-                  terrain: Terrain | None = None) -> PreparedCases:
+def prepare_cases(model, cases: Sequence[Case], trace: bool = True, no_creep: bool = True, terrain=None,
+                  terrain_seed: int = 0) -> PreparedCases:
     """Case models and initial states of ``cases`` as :func:`run_cases` builds them (no xfrc schedules)."""
-    base = load_model(model, trace=trace, terrain=terrain)
+    base = load_model(model, trace=trace, terrain=terrain, terrain_seed=terrain_seed)
     info = _model_info(base)
     out = [(_case_model(base, info, c, no_creep),) for c in cases]
     out = [(m,) + _initial_state(m, info, c) for (m,), c in zip(out, cases)]
@@ -525,7 +528,7 @@ def prepare_cases(model, cases: Sequence[Case], trace: bool = True, no_creep: bo
 def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s: float = 4.0,
               nthread: int | None = None, keep_trace: bool = False, no_creep: bool = True,
               controller: Controller | None = None, stats: dict | None = None,
-              terrain: Terrain | None = None) -> list[CaseResult]:
+              terrain=None, terrain_seed: int = 0, slope_frame: bool = False) -> list[CaseResult]:
     """Simulate every case of one model and score it. See the module docstring.
 
     Args:
@@ -544,8 +547,9 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
             :class:`~kneedesign.sim.control.HoldController` gives the open-loop results bit for bit.
         stats: if given, filled with wall times [s]: ``step_s``, ``controller_s``, ``observe_s``,
             ``score_s`` (closed loop) and the step count ``steps``.
-        terrain: the ground (:class:`kneedesign.sim.terrain.Terrain`; default: the model's, the plane
-            for an MJCF). Heights, tilt and "uphill" are measured on it.
+        terrain, terrain_seed, slope_frame: the ground (a :mod:`kneedesign.sim.terrain` terrain, its
+            seed, and whether its constant incline is left to gravity; default: the model's, the plane
+            for an MJCF; :mod:`kneedesign.sim.ground`). Heights, tilt and "uphill" are measured on it.
     """
     if not cases:
         return []
@@ -553,12 +557,16 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
         raise ParameterError(f"sample_hz={sample_hz}: valid range (0, 10000]")
     if not (0.0 < duration_s <= 600.0):
         raise ParameterError(f"duration_s={duration_s}: valid range (0, 600]")
-    base = load_model(model, trace=keep_trace or controller is not None, terrain=terrain)
+    base = load_model(model, trace=keep_trace or controller is not None, terrain=terrain, terrain_seed=terrain_seed,
+                      slope_frame=slope_frame)
     info = _model_info(base)
     if (keep_trace or controller is not None) and not info.sensors.traced:
         raise ParameterError("keep_trace=True and closed-loop control need a model compiled by "
                              "load_model(..., trace=True)")
     dt = base.opt.timestep
+    if sample_hz * dt > 1.0 + 1e-9:  # a sample is a whole number of steps: no faster than the physics
+        raise ParameterError(f"sample_hz={sample_hz:g} is above the physics rate: valid (0, {1.0 / dt:g}] "
+                             f"(timestep {dt:g} s)")
     nstep = max(1, int(round(duration_s / dt)))
     stride = max(1, int(round(1.0 / (sample_hz * dt))))
     period = None
@@ -627,7 +635,7 @@ def _closed_loop(lanes: Lanes, group, nstep: int, period: int, controller: Contr
     command = []
     for p in group:
         c = cases[p[0]]
-        g = gravity_vector(c.slope_at(starts), _gravity_heading(info, c))
+        g = gravity_vector(c.slope_at(starts) + info.ground.incline_rad, _gravity_heading(info, c))
         gravity.append(g / np.linalg.norm(g, axis=-1, keepdims=True))
         command.append(c.command_at(starts))
     xfrc = None if group[0][4] is None else np.stack([p[4][:nstep] for p in group])
@@ -838,5 +846,64 @@ def _tilt_failure(scored, giim, slip, speed, tilt, slope, dt_sample):
     return "slide", float(slope[slide_at[1]]), slide_at[0]
 
 
-__all__ = ["Case", "CaseResult", "Posture", "PreparedCases", "Push", "Trace", "gravity_vector", "load_model",
-           "prepare_cases", "run_cases"]
+# ------------------------------------------------- public pieces of run_cases (raw-rollout baselines)
+class CaseSetup(NamedTuple):
+    """What run_cases steps for one case: the case's model copy, its initial full-physics state, the
+    constant ctrl vector, the xfrc_applied schedule ((nstep, nbody, 6), or None without a tilt ramp or
+    a push) and nstep, the steps to roll out (one more than duration / timestep: the last sensor row
+    describes the final state)."""
+
+    model: mujoco.MjModel
+    state: np.ndarray
+    ctrl: np.ndarray
+    xfrc: np.ndarray | None
+    nstep: int
+
+
+def case_setups(model, cases: Sequence[Case], duration_s: float = 4.0, no_creep: bool = True,
+                physics: mujoco.MjModel | None = None) -> list[CaseSetup]:
+    """The per-case inputs run_cases gives mujoco.rollout, for benchmarks that step them themselves.
+
+    Args:
+        model: as for :func:`run_cases` (a model from :func:`load_model` is used as is).
+        cases: the scenarios; a bad one raises ParameterError (run_cases reports it as an error row).
+        duration_s: simulated time per case [s].
+        no_creep: as for :func:`run_cases`.
+        physics: optionally the same MJCF compiled without the engine's sensors
+            (``mujoco.MjModel.from_xml_path``): the case models are copies of it instead, i.e. the
+            file's own physics and sensors (the raw-rollout baseline).
+    """
+    base = load_model(model)
+    info = _model_info(base)
+    src = base if physics is None else physics
+    if (src.nbody, src.nq, src.nv, src.nu) != (base.nbody, base.nq, base.nv, base.nu):
+        raise ParameterError("case_setups: physics= must be the same MJCF as model (bodies, joints, actuators)")
+    dt = base.opt.timestep
+    nstep = max(1, int(round(duration_s / dt)))
+    t_step = dt * np.arange(1, nstep + 2) - dt  # as run_cases: control of step k acts from t_k - dt
+    out = []
+    for case in cases:
+        m = _case_model(src, info, case, no_creep)
+        state, ctrl = _initial_state(m, info, case)
+        out.append(CaseSetup(m, state, ctrl, _xfrc_schedule(m, info, case, t_step), len(t_step)))
+    return out
+
+
+def score_rollouts(setups: Sequence[CaseSetup], cases: Sequence[Case], states: np.ndarray, sensordata: np.ndarray,
+                   sample_hz: float = 100.0, keep_trace: bool = False) -> list[CaseResult]:
+    """Score recorded rollouts as run_cases does: ``states`` (cases, nstep, nstate) and ``sensordata``
+    (cases, nstep, nsensordata) from mujoco.rollout of :func:`case_setups` made without ``physics``."""
+    if not (0.0 < sample_hz <= 10_000.0):
+        raise ParameterError(f"sample_hz={sample_hz}: valid range (0, 10000]")
+    if not setups:
+        return []
+    info = _model_info(setups[0].model)
+    if keep_trace and not info.sensors.traced:
+        raise ParameterError("keep_trace=True needs a model compiled by load_model(..., trace=True)")
+    stride = max(1, int(round(1.0 / (sample_hz * setups[0].model.opt.timestep))))
+    return [_score(s.model, info, c, traj[:s.nstep - 1], sens, stride, keep_trace)
+            for s, c, traj, sens in zip(setups, cases, states, sensordata)]
+
+
+__all__ = ["Case", "CaseResult", "CaseSetup", "Posture", "PreparedCases", "Push", "Trace", "case_setups",
+           "gravity_vector", "load_model", "prepare_cases", "run_cases", "score_rollouts"]

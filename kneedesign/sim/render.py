@@ -39,18 +39,18 @@ def _scene_spec(model_path: Path, terrain=None) -> mujoco.MjSpec:
         spec = mujoco.MjSpec.from_file(str(model_path))
     except ValueError as exc:
         raise InputFileError(f"{model_path}: {str(exc).splitlines()[0]}") from exc
-    if terrain is not None:
-        from kneedesign.sim.terrain import install_terrain
+    if terrain is not None:  # (terrain, seed)
+        from kneedesign.sim.ground import install
 
-        install_terrain(spec, terrain)
+        install(spec, terrain[0], terrain[1])
     return spec
 
 
 def render_snapshot(model_path: Path, qpos: np.ndarray, gravity: np.ndarray, path: Path, width: int = 960,
                     height: int = 720, distance_m: float = 2.2, terrain=None) -> Path:
-    """Render the state ``qpos`` of the MJCF at ``model_path`` (on ``terrain``, default its floor)
-    seen along the slope; write a PNG."""
-    if terrain is not None and not terrain.is_plane:  # the subprocess fallback knows no terrain
+    """Render the state ``qpos`` of the MJCF at ``model_path`` (on ``terrain``: (terrain, seed), default
+    its floor) seen along the slope; write a PNG."""
+    if terrain is not None and terrain[0].hfield:  # the subprocess fallback knows no terrain
         return _render_frames(model_path, qpos[None], gravity, path, width, height, distance_m, terrain)
     spec = _scene_spec(model_path)
     probe = spec.compile()

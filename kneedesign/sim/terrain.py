@@ -1,407 +1,521 @@
-"""Terrains: the rotated-gravity ``plane`` and MuJoCo heightfields (issue 14, section 3).
+"""Terrain for the scenario engine: seeded MuJoCo heightfields and queries on them (issue 14, section 3).
 
-``plane`` keeps the model's floor plane and rotates gravity for the slope (exact and fastest). The
-others replace that plane by a heightfield geom of the same name, built from a seeded height grid:
+Terrains (frozen dataclasses, validated in one place, :func:`validate`)::
 
-- ``linear_slope``: a plane rising at ``angle_deg`` along +x;
-- ``exponential_slope``: the paper's training terrain: flat for x < 0, then an inclination that
-  grows along the climb, tan(theta(x)) = tan(start_deg) exp(x / length_m), capped at ``max_deg``;
-- ``crater``: a paraboloid bowl of ``depth_m`` and ``radius_m`` centred on the start;
-- ``slabs``: flat slabs ``spacing_m`` long across x, alternately ``height_m`` up and down (edges),
-  separated by grooves ``groove_m`` wide and ``height_m`` deep, on an incline of ``angle_deg``, as
-  on the paper's testbed, where sand-covered edges blocked the knees.
+    plane               the MJCF's own floor plane; slopes rotate gravity (exact, fastest; no heightfield)
+    linear_slope        h = x tan(angle)
+    exponential_slope   the paper's training terrain: the inclination grows along the climb,
+                        tan(theta(x)) = tan(angle) exp(x / growth), capped at max_angle
+    crater              paraboloid bowl of given depth and rim radius centred on the origin, flat outside
+    roughness           flat ground with seeded roughness only
+    slabs               flat stone slabs of given pitch with grooves between them, the slab edges
+                        standing ``height_m`` above the groove floor (the paper's testbed), on an incline
 
-Every heightfield terrain takes ``roughness_m`` (amplitude of band-limited noise added to it, 0:
-none) with ``roughness_wavelength_m``, and ``size_m`` / ``resolution_m`` (side and grid step of
-the square field centred on the start at x = y = 0). A terrain is a value: the same name,
-parameters and seed give the same heights (bit for bit), so every design of a study walks on the
-same ground (common random numbers).
+Every heightfield terrain also carries the grid (``size_x_m``, ``size_y_m``, ``cell_m``) and roughness
+(``amplitude_m``, ``wavelength_m``): a seeded isotropic random-wave field of that wavelength whose
+peak height over the map is ``amplitude_m`` is added to the shape (0 = smooth), so roughness combines
+with every terrain. Build them from names and ``K=V`` settings (CLI, TOML) with :func:`make_terrain`.
 
-Frames: heightfield terrains have z up and their climb ("uphill") direction along +x. The robot
-starts at x = y = 0, its base aligned with the local ground normal and yawed by the case's heading
-(heading 0 faces +x). A case's ``slope_rad`` and tilt-table ramp still rotate gravity on top, about
-the y axis (uphill +x). Heights, the CoG height and "uphill" are measured on the terrain
-(:class:`HeightfieldGround`): the height of a point is its distance to the local tangent plane.
+Frame and conventions. World frame, z up, gravity -z (only ``plane`` rotates gravity). The field is
+centred on the world origin; ``x`` is the climb direction: the slopes rise towards +x and
+``height_at(0, 0) == 0`` on the slopes and slabs (the crater's centre is its bottom, -depth). A robot
+placed at the origin with yaw = ``Case.heading_rad`` has the engine's plane convention (heading 0
+faces uphill).
+
+Slope frame. A constant incline (``linear_slope``, the ``slabs`` testbed's ``angle_deg``:
+:attr:`incline_rad`) can instead be left to the engine's gravity rotation, as for ``plane``:
+``heightmap(..., slope_frame=True)`` and ``add_to_spec(..., slope_frame=True)`` leave it out, the field
+lies level in the slope's frame and every query is in that frame (the engine's present convention:
+height above the slope is z). Physically the same ground, except that roughness then stands normal to
+the slope, not vertical (the testbed is a rigid tilted container, so for ``slabs`` it is exact). It is
+much cheaper: MuJoCo tests every robot geom inside the field's height range against the prisms under
+it, and a 20 deg slope on a 12 m map made the crawling robot about 10x slower than the same roughness on a
+level field (``benchmarks/terrain_throughput.py``).
+
+Heightmaps are pure functions of the terrain's parameters and the seed (common random numbers: every
+design of a study sees the same ground). :func:`heightmap` gives the heights at the grid nodes in
+MuJoCo's layout: ``heights_m[r, c]`` is at ``x = -size[0] + c dx``, ``y = -size[1] + r dy`` (rows along
+y, columns along x). MuJoCo stores the field normalised to [0, 1] times ``size[2]`` above the geom, so
+:func:`add_to_spec` puts the geom at the lowest height and ``size[2]`` = height range.
+
+Surface. MuJoCo does not interpolate a heightfield bilinearly: its collider (``mjc_ConvexHField``) and
+``mj_ray`` split each grid cell into two triangles along the diagonal from node (r, c) to (r+1, c+1)
+and use the planes of those triangles. :func:`height_at` and :func:`normal_at` evaluate that same
+piecewise-planar surface (a test checks them against ``mj_ray``), so heights, "uphill" and the slope
+under the robot are measured on the ground the robot touches. Off the map they return NaN.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
+from typing import ClassVar, Mapping, Sequence, Union
 
+import mujoco
 import numpy as np
 
 from kneedesign.errors import ParameterError
 
-NORMAL_SMOOTHING_M = 0.3
-"""Width of the box mean that smooths a heightfield before its normal is taken [m]."""
-START_RADIUS_M = 0.6
-"""Radius around the start over which the robot's starting plane is fitted (ANYmal's footprint)."""
-TERRAIN_TEXT = "kneedesign_terrain"
-"""Name of the MJCF text element in which :func:`install_terrain` records the terrain of a model."""
+HFIELD_NAME = "kneedesign_terrain"
+"""Name of the hfield asset :func:`add_to_spec` adds."""
+FLOOR_NAME = "floor"
+"""Name given to the terrain geom when the spec's floor has none (or there is no floor)."""
+BASE_M = 1.0
+"""Depth of the solid MuJoCo hangs below the lowest point of a heightfield [m] (hfield size[3])."""
+FLAT_RANGE_M = 1e-6
+"""Height range given to a perfectly flat field (MuJoCo needs size[2] > 0; the data are all zero)."""
+MAX_NODES = 1_000_000
+"""Most grid nodes of a heightfield (nrow x ncol). Each case model carries its own copy (4 bytes a
+node), and collision cost grows with the cells under each geom, i.e. with 1 / cell_m^2."""
+MIN_CELLS_PER_WAVELENGTH = 4
+"""Roughness wavelengths shorter than this many cells would alias on the grid."""
+ROUGHNESS_WAVES = 24
+"""Plane waves summed into the roughness field (directions stratified over the full circle)."""
+_STREAM_ROUGHNESS, _STREAM_SLABS = 1, 2  # independent random streams of one seed
 
-_COMMON = {
-    "size_m": (8.0, 1.0, 50.0, "side of the square field, centred on the start [m]"),
-    "resolution_m": (0.05, 0.005, 0.25, "grid step [m]"),
-    "roughness_m": (0.0, 0.0, 0.3, "amplitude (largest deviation) of the noise added to the terrain [m]"),
-    "roughness_wavelength_m": (0.3, 0.02, 10.0, "shortest wavelength in the noise [m]"),
-}
-TERRAINS: dict[str, dict[str, tuple[float, float, float, str]]] = {
-    "plane": {},
-    "linear_slope": {"angle_deg": (10.0, 0.0, 60.0, "inclination, rising along +x [deg]"), **_COMMON},
-    "exponential_slope": {
-        "start_deg": (5.0, 0.0, 60.0, "inclination at x = 0 [deg]"),
-        "length_m": (3.0, 0.2, 50.0, "e-folding length of tan(inclination) [m]"),
-        "max_deg": (45.0, 0.0, 70.0, "inclination cap [deg]"), **_COMMON},
-    "crater": {"depth_m": (0.5, 0.0, 5.0, "depth of the bowl [m]"),
-               "radius_m": (2.0, 0.2, 20.0, "rim radius [m]"), **_COMMON},
-    "slabs": {"height_m": (0.05, 0.0, 0.5, "height of the slab edges and depth of the grooves [m]"),
-              "spacing_m": (0.6, 0.1, 10.0, "slab length along x, groove included [m]"),
-              "groove_m": (0.05, 0.0, 1.0, "groove width [m]"),
-              "angle_deg": (0.0, 0.0, 60.0, "incline of the slab field, rising along +x [deg]"), **_COMMON},
-}
-"""Terrain name -> parameter -> (default, lo, hi, doc)."""
+
+def _p(default, unit: str, lo: float, hi: float, doc: str, lo_open: bool = False):
+    return field(default=default, metadata=dict(unit=unit, lo=lo, hi=hi, doc=doc, lo_open=lo_open))
+
+
+# ---------------------------------------------------------------------------------------- terrains
+@dataclass(frozen=True)
+class Plane:
+    """The MJCF's floor plane, kept as it is; the engine rotates gravity for slopes (exact and fastest)."""
+
+    name: ClassVar[str] = "plane"
+    hfield: ClassVar[bool] = False
+
+    incline_rad: ClassVar[float] = 0.0  # slopes on a plane are the Case's gravity rotation
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    def as_dict(self) -> dict:
+        return _as_dict(self)
 
 
 @dataclass(frozen=True)
-class Terrain:
-    """A terrain: name, parameters (SI, degrees only in ``*_deg``) and the seed of its noise."""
+class _Field:
+    """Grid and roughness shared by every heightfield terrain."""
 
-    name: str = "plane"
-    params: tuple[tuple[str, float], ...] = ()
-    seed: int = 0
+    hfield: ClassVar[bool] = True
+    size_x_m: float = _p(12.0, "m", 0.5, 200.0, "extent along x (the climb direction), rounded to whole cells")
+    size_y_m: float = _p(12.0, "m", 0.5, 200.0, "extent along y, rounded to whole cells")
+    cell_m: float = _p(0.04, "m", 0.005, 0.5, "grid spacing")
+    amplitude_m: float = _p(0.0, "m", 0.0, 1.0, "roughness: peak height of the seeded random-wave roughness "
+                                                "added to the shape (0 = smooth)")
+    wavelength_m: float = _p(0.5, "m", 0.02, 20.0, "roughness: wavelength of its plane waves")
 
-    @classmethod
-    def make(cls, name: str = "plane", seed: int = 0, **overrides) -> "Terrain":
-        """A validated terrain: every parameter given (defaults filled in); ParameterError otherwise."""
-        if name not in TERRAINS:
-            raise ParameterError(f"terrain {name!r} is not valid: one of {', '.join(TERRAINS)}")
-        table = TERRAINS[name]
-        unknown = sorted(set(overrides) - set(table))
-        if unknown:
-            valid = ", ".join(table) or "none"
-            raise ParameterError(f"terrain {name}: unknown parameter {unknown[0]!r} (valid: {valid})")
-        values = {}
-        for key, (default, lo, hi, _doc) in table.items():
-            v = overrides.get(key, default)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo <= v <= hi) or not math.isfinite(v):
-                raise ParameterError(f"terrain {name}: {key}={v!r} is out of range: valid [{lo:g}, {hi:g}]")
-            values[key] = float(v)
-        if name == "slabs" and values["groove_m"] >= values["spacing_m"]:
-            raise ParameterError(f"terrain slabs: groove_m={values['groove_m']:g} must be below "
-                                 f"spacing_m={values['spacing_m']:g}")
-        if not (0 <= int(seed) < 2**63):
-            raise ParameterError(f"terrain seed={seed}: valid [0, 2^63)")
-        return cls(name=name, params=tuple(sorted(values.items())), seed=int(seed))
-
-    def get(self, key: str) -> float:
-        return dict(self.params)[key]
-
-    @property
-    def is_plane(self) -> bool:
-        return self.name == "plane"
+    def __post_init__(self) -> None:
+        validate(self)
 
     def as_dict(self) -> dict:
-        return {"name": self.name, "params": dict(self.params), "seed": self.seed}
+        return _as_dict(self)
 
     @property
-    def hash(self) -> str:
-        """sha256 hex of the terrain (what its heights depend on)."""
-        return hashlib.sha256(json.dumps(self.as_dict(), sort_keys=True).encode()).hexdigest()
+    def incline_rad(self) -> float:
+        """The terrain's constant incline towards +x [rad], which ``slope_frame=True`` leaves to gravity."""
+        return 0.0
 
-    @classmethod
-    def from_dict(cls, d: dict) -> "Terrain":
-        return cls.make(d.get("name", "plane"), int(d.get("seed", 0)), **d.get("params", {}))
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(nrow, ncol) of the grid: rows along y, columns along x."""
+        return int(round(self.size_y_m / self.cell_m)) + 1, int(round(self.size_x_m / self.cell_m)) + 1
+
+    @property
+    def half_extent_m(self) -> tuple[float, float]:
+        """MuJoCo's hfield (radius_x, radius_y): the grid spans [-rx, rx] x [-ry, ry] [m]."""
+        nrow, ncol = self.shape
+        return (ncol - 1) * self.cell_m / 2.0, (nrow - 1) * self.cell_m / 2.0
 
 
-PLANE = Terrain()
+@dataclass(frozen=True)
+class LinearSlope(_Field):
+    """Constant slope rising towards +x: h = x tan(angle)."""
+
+    name: ClassVar[str] = "linear_slope"
+    angle_deg: float = _p(20.0, "deg", 0.0, 75.0, "slope angle")
+
+    @property
+    def incline_rad(self) -> float:
+        return math.radians(self.angle_deg)
+
+
+@dataclass(frozen=True)
+class ExponentialSlope(_Field):
+    """The paper's training slope: the inclination grows along the climb (+x).
+
+    .. math:: \\tan\\theta(x) = \\tan\\theta_0 \\, e^{x / L}, \\quad
+              h(x) = L \\tan\\theta_0 \\, (e^{x / L} - 1)
+
+    up to ``max_angle_deg``, beyond which the slope goes on straight at that angle (the paper caps its
+    training terrain at 30 deg); towards -x it flattens out.
+    """
+
+    name: ClassVar[str] = "exponential_slope"
+    angle_deg: float = _p(10.0, "deg", 0.0, 75.0, "inclination at x = 0 (the start)", lo_open=True)
+    growth_m: float = _p(4.0, "m", 0.2, 1000.0, "distance over which tan(inclination) grows e-fold")
+    max_angle_deg: float = _p(30.0, "deg", 0.0, 75.0, "inclination cap", lo_open=True)
+
+
+@dataclass(frozen=True)
+class Crater(_Field):
+    """Paraboloid bowl centred on the origin: h = -depth (1 - (r / radius)^2) inside, 0 outside.
+
+    The wall's slope grows with r up to atan(2 depth / radius) at the rim.
+    """
+
+    name: ClassVar[str] = "crater"
+    depth_m: float = _p(1.0, "m", 0.0, 20.0, "depth of the bottom below the rim", lo_open=True)
+    radius_m: float = _p(4.0, "m", 0.1, 100.0, "rim radius (must fit on the map)")
+
+
+@dataclass(frozen=True)
+class Roughness(_Field):
+    """Flat ground with the seeded roughness only."""
+
+    name: ClassVar[str] = "roughness"
+    amplitude_m: float = _p(0.03, "m", 0.0, 1.0, "roughness: peak height of the seeded random-wave roughness",
+                            lo_open=True)
+
+
+@dataclass(frozen=True)
+class Slabs(_Field):
+    """Square flat slabs of pitch ``spacing_m`` with grooves ``groove_m`` wide between them (the testbed).
+
+    The groove floor is the inclined plane h = x tan(angle); each slab top stands ``height_m`` plus a
+    seeded ``U[0, jitter_m]`` above it (``jitter_m`` 0: every edge exactly ``height_m``). The pattern is
+    shifted by a seeded offset so seeds put the edges elsewhere. On the grid an edge is a ramp one cell
+    wide (MuJoCo's surface is linear between nodes).
+    """
+
+    name: ClassVar[str] = "slabs"
+    height_m: float = _p(0.05, "m", 0.0, 1.0, "slab edge height above the groove floor", lo_open=True)
+    spacing_m: float = _p(0.8, "m", 0.05, 20.0, "slab pitch (slab plus groove); at least groove_m + 2 cells")
+    groove_m: float = _p(0.08, "m", 0.005, 5.0, "groove width (at least one cell)")
+    jitter_m: float = _p(0.0, "m", 0.0, 1.0, "seeded extra height of each slab, uniform in [0, jitter_m]")
+    angle_deg: float = _p(0.0, "deg", 0.0, 75.0, "incline of the testbed (rising towards +x)")
+
+    @property
+    def incline_rad(self) -> float:
+        return math.radians(self.angle_deg)
+
+
+Terrain = Union[Plane, LinearSlope, ExponentialSlope, Crater, Roughness, Slabs]
+TERRAINS: dict[str, type] = {c.name: c for c in (Plane, LinearSlope, ExponentialSlope, Crater, Roughness, Slabs)}
+"""Terrain classes by name (the CLI's ``--terrain`` and the studies' ``terrain`` axis)."""
+
+
+def _as_dict(t) -> dict:
+    return {"name": t.name, **{f.name: getattr(t, f.name) for f in fields(t)}}
+
+
+def _range_text(f) -> str:
+    m = f.metadata
+    return f"{'(' if m['lo_open'] else '['}{m['lo']:g}, {m['hi']:g}] {m['unit']}"
+
+
+def parameter_table(name: str) -> list[tuple[str, object, str, str]]:
+    """(parameter, default, valid range with unit, description) of a terrain, in declaration order."""
+    if name not in TERRAINS:
+        raise ParameterError(f"terrain={name!r} is not valid: one of {', '.join(TERRAINS)}")
+    return [(f.name, f.default, _range_text(f), f.metadata["doc"]) for f in fields(TERRAINS[name])]
+
+
+def validate(t) -> None:
+    """Check every parameter range and cross-parameter rule of a terrain; one-line ParameterError."""
+    for f in fields(t):
+        v, m = getattr(t, f.name), f.metadata
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ParameterError(f"{t.name}.{f.name}={v!r} is not a number (valid range {_range_text(f)})")
+        if (v <= m["lo"] if m["lo_open"] else v < m["lo"]) or v > m["hi"]:
+            raise ParameterError(f"{t.name}.{f.name}={v:g} is out of range: valid {_range_text(f)}")
+    if not t.hfield:
+        return
+    nrow, ncol = t.shape
+    if nrow * ncol > MAX_NODES:
+        raise ParameterError(f"{t.name}.cell_m={t.cell_m:g}: {nrow} x {ncol} grid nodes over "
+                             f"{t.size_x_m:g} x {t.size_y_m:g} m, valid at most {MAX_NODES:.0e} "
+                             "(raise cell_m or shrink size_x_m/size_y_m)")
+    if t.amplitude_m > 0.0 and t.wavelength_m < MIN_CELLS_PER_WAVELENGTH * t.cell_m:
+        raise ParameterError(f"{t.name}.wavelength_m={t.wavelength_m:g} is out of range: valid >= "
+                             f"{MIN_CELLS_PER_WAVELENGTH} cells = {MIN_CELLS_PER_WAVELENGTH * t.cell_m:g} m")
+    rx, ry = t.half_extent_m
+    if isinstance(t, ExponentialSlope) and t.max_angle_deg < t.angle_deg:
+        raise ParameterError(f"{t.name}.max_angle_deg={t.max_angle_deg:g} is out of range: valid "
+                             f"[angle_deg = {t.angle_deg:g}, 75] deg")
+    if isinstance(t, Crater) and t.radius_m > min(rx, ry):
+        raise ParameterError(f"{t.name}.radius_m={t.radius_m:g} is out of range: valid up to the map's half "
+                             f"extent {min(rx, ry):g} m (raise size_x_m/size_y_m)")
+    if isinstance(t, Slabs):
+        if t.groove_m < t.cell_m:
+            raise ParameterError(f"{t.name}.groove_m={t.groove_m:g} is out of range: valid >= cell_m = {t.cell_m:g} m")
+        if t.spacing_m < t.groove_m + 2 * t.cell_m:
+            raise ParameterError(f"{t.name}.spacing_m={t.spacing_m:g} is out of range: valid >= groove_m + 2 cells "
+                                 f"= {t.groove_m + 2 * t.cell_m:g} m")
+
+
+def make_terrain(name: str, settings: Mapping[str, object] | None = None) -> Terrain:
+    """Terrain ``name`` with ``settings`` (parameter -> number or numeric string) over its defaults.
+
+    Raises ParameterError (one line) for an unknown terrain or parameter, a non-number or a value out
+    of range.
+    """
+    if name not in TERRAINS:
+        raise ParameterError(f"terrain={name!r} is not valid: one of {', '.join(TERRAINS)}")
+    cls = TERRAINS[name]
+    known = {f.name for f in fields(cls)}
+    values = {}
+    for key, raw in (settings or {}).items():
+        if key not in known:
+            valid = ", ".join(sorted(known)) or "none (plane has no parameters)"
+            raise ParameterError(f"terrain {name}: unknown parameter {key!r}; valid: {valid}")
+        try:
+            values[key] = float(raw) if isinstance(raw, str) else raw
+        except ValueError:
+            f = next(f for f in fields(cls) if f.name == key)
+            raise ParameterError(f"{name}.{key}={raw!r} is not a number (valid range {_range_text(f)})") from None
+    return cls(**values)
+
+
+def parse_settings(items: Sequence[str]) -> dict[str, str]:
+    """``["depth_m=0.5", ...]`` (repeated ``--terrain-set K=V``) -> {"depth_m": "0.5", ...}."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            raise ParameterError(f"--terrain-set {item!r} is not valid: expected KEY=VALUE, e.g. depth_m=0.5")
+        out[key.strip()] = value.strip()
+    return out
 
 
 # ---------------------------------------------------------------------------------------- heights
-@dataclass(frozen=True)
-class HeightGrid:
-    """Terrain heights z[r, c] [m] at x = x0 + c dx, y = y0 + r dy (rows along y, as MuJoCo's hfield)."""
-
-    z: np.ndarray
-    x0: float
-    y0: float
-    dx: float
-    dy: float
+def grid_axes(terrain) -> tuple[np.ndarray, np.ndarray]:
+    """Node coordinates (x_m (ncol,), y_m (nrow,)) of a heightfield terrain, world frame."""
+    nrow, ncol = terrain.shape
+    rx, ry = terrain.half_extent_m
+    return np.linspace(-rx, rx, ncol), np.linspace(-ry, ry, nrow)
 
 
-def _profile(t: Terrain, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Heights of the smooth terrain (no roughness) at grid points."""
-    if t.name == "linear_slope":
-        return x * math.tan(math.radians(t.get("angle_deg")))
-    if t.name == "exponential_slope":
-        s0 = math.tan(math.radians(t.get("start_deg")))
-        smax = math.tan(math.radians(max(t.get("max_deg"), t.get("start_deg"))))
-        length = t.get("length_m")
-        xc = length * math.log(smax / s0) if s0 > 0 else 0.0  # where the cap is reached
-        xp = np.clip(x, 0.0, xc)
-        z = s0 * length * (np.exp(xp / length) - 1.0)
-        return z + np.where(x > xc, (x - xc) * smax, 0.0)
-    if t.name == "crater":
-        r2 = (x * x + y * y) / t.get("radius_m") ** 2
-        return -t.get("depth_m") * np.clip(1.0 - r2, 0.0, None)
-    if t.name == "slabs":
-        h, p, g = t.get("height_m"), t.get("spacing_m"), t.get("groove_m")
-        k = np.floor(x / p)
-        u = x - k * p
-        top = np.where(k % 2 == 0, 0.0, h)  # alternate slab tops: an edge of height h every slab
-        return np.where(u < g, -h, top) + x * math.tan(math.radians(t.get("angle_deg")))
-    raise ParameterError(f"terrain {t.name!r} has no heightfield")
+def _rng(seed: int, stream: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([seed, stream]))
 
 
-def _roughness(t: Terrain, shape: tuple[int, int], step: float) -> np.ndarray:
-    amp = t.get("roughness_m")
-    if amp <= 0.0:
-        return np.zeros(shape)
-    rng = np.random.default_rng([t.seed, 3])
-    noise = rng.standard_normal(shape)
-    fy = np.fft.fftfreq(shape[0], step)[:, None]
-    fx = np.fft.rfftfreq(shape[1], step)[None, :]
-    keep = np.hypot(fx, fy) <= 1.0 / t.get("roughness_wavelength_m")
-    smooth = np.fft.irfft2(np.fft.rfft2(noise) * keep, s=shape)
-    peak = np.abs(smooth).max()
-    return smooth * (amp / peak) if peak > 0 else smooth
+def _roughness(t, x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
+    """(nrow, ncol) zero-mean random-wave field of wavelength ``t.wavelength_m``, peak |h| = amplitude."""
+    rng = _rng(seed, _STREAM_ROUGHNESS)
+    theta = 2.0 * np.pi * (np.arange(ROUGHNESS_WAVES) + rng.random(ROUGHNESS_WAVES)) / ROUGHNESS_WAVES
+    phase = 2.0 * np.pi * rng.random(ROUGHNESS_WAVES)
+    k = 2.0 * np.pi / t.wavelength_m
+    a = k * np.cos(theta)[None, :] * x[:, None]  # (ncol, N)
+    b = k * np.sin(theta)[None, :] * y[:, None] + phase[None, :]  # (nrow, N)
+    # sum_j cos(a_j + b_j) = cos b_j cos a_j - sin b_j sin a_j: outer products instead of full-grid cosines,
+    # summed in a fixed order (not a BLAS product, whose rounding may depend on its thread count)
+    ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
+    h = np.zeros((len(y), len(x)))
+    for j in range(ROUGHNESS_WAVES):
+        h += np.multiply.outer(cb[:, j], ca[:, j]) - np.multiply.outer(sb[:, j], sa[:, j])
+    h -= h.mean()
+    return h * (t.amplitude_m / np.abs(h).max())
 
 
-def height_grid(t: Terrain) -> HeightGrid:
-    """The heights of a heightfield terrain (deterministic in the terrain's name, parameters and seed)."""
-    size, step = t.get("size_m"), t.get("resolution_m")
-    n = int(round(size / step)) + 1
-    coords = np.linspace(-size / 2, size / 2, n)
-    x, y = np.meshgrid(coords, coords)  # rows along y
-    z = _profile(t, x, y) + _roughness(t, x.shape, step)
-    d = coords[1] - coords[0]
-    return HeightGrid(z=z, x0=float(coords[0]), y0=float(coords[0]), dx=float(d), dy=float(d))
+def _slabs(t: Slabs, x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
+    rng = _rng(seed, _STREAM_SLABS)
+    offset = rng.random(2) * t.spacing_m
+    u, v = x - offset[0], y - offset[1]
+    iu, iv = np.floor(u / t.spacing_m).astype(int), np.floor(v / t.spacing_m).astype(int)
+    jitter = rng.random((iv.max() - iv.min() + 1, iu.max() - iu.min() + 1)) * t.jitter_m
+    top = t.height_m + jitter[(iv - iv.min())[:, None], (iu - iu.min())[None, :]]
+    groove = ((u - iu * t.spacing_m) < t.groove_m)[None, :] | ((v - iv * t.spacing_m) < t.groove_m)[:, None]
+    return np.where(groove, 0.0, top)
 
 
-# ----------------------------------------------------------------------------------------- ground
-class PlaneGround:
-    """The floor plane: heights along its normal."""
-
-    def __init__(self, point: np.ndarray, normal: np.ndarray):
-        self.point = np.asarray(point, float)
-        self.n = np.asarray(normal, float)
-
-    def cos_tilt(self, zaxis: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """Cosine of the angle between unit vectors ``zaxis`` (K, 3) and the ground normal under ``p``."""
-        return zaxis @ self.n
-
-    def normal_at(self, p: np.ndarray) -> np.ndarray:
-        return np.broadcast_to(self.n, np.shape(p)).copy()
-
-    def height_above(self, p: np.ndarray) -> np.ndarray:
-        return (np.asarray(p, float) - self.point) @ self.n
-
-    def uphill(self, heading_rad: float) -> np.ndarray:
-        """Unit climb direction in the floor plane (gravity's uphill: at -heading from +x)."""
-        u = np.array([math.cos(heading_rad), -math.sin(heading_rad), 0.0])
-        u -= (u @ self.n) * self.n
-        return u / np.linalg.norm(u)
+def _shape(t, x: np.ndarray, y: np.ndarray, seed: int, slope_frame: bool) -> np.ndarray:
+    """(nrow, ncol) smooth shape of a terrain at the nodes (without the incline in the slope frame)."""
+    incline = 0.0 if slope_frame else math.tan(t.incline_rad) * x[None, :]
+    if isinstance(t, LinearSlope):
+        return np.zeros((len(y), len(x))) + incline
+    if isinstance(t, ExponentialSlope):
+        k0, kmax, g = math.tan(math.radians(t.angle_deg)), math.tan(math.radians(t.max_angle_deg)), t.growth_m
+        x_cap = g * math.log(kmax / k0)  # where tan(theta) reaches the cap
+        xe = np.minimum(x, x_cap)
+        h = k0 * g * np.expm1(xe / g) + kmax * (x - xe)
+        return np.broadcast_to(h[None, :], (len(y), len(x))).copy()
+    if isinstance(t, Crater):
+        r2 = (x[None, :] ** 2 + y[:, None] ** 2) / t.radius_m ** 2
+        return np.where(r2 < 1.0, -t.depth_m * (1.0 - r2), 0.0)
+    if isinstance(t, Slabs):
+        return _slabs(t, x, y, seed) + incline
+    return np.zeros((len(y), len(x)))  # Roughness: flat
 
 
-def _box_smooth(z: np.ndarray, half: int) -> np.ndarray:
-    """Mean of z over (2 half + 1)^2 cells (edge-padded), by cumulative sums."""
-    if half < 1:
-        return z
-    zp = np.pad(z, half, mode="edge")
-    w = 2 * half + 1
-    c = np.cumsum(np.cumsum(np.pad(zp, ((1, 0), (1, 0))), axis=0), axis=1)
-    return (c[w:, w:] - c[:-w, w:] - c[w:, :-w] + c[:-w, :-w]) / (w * w)
+def _check_seed(seed) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ParameterError(f"terrain seed={seed!r} is not valid: an integer >= 0")
+    return int(seed)
 
 
-class HeightfieldGround:
-    """A height grid, interpolated bilinearly (MuJoCo triangulates the cells: equal on planar cells).
+def heightmap(terrain, seed: int, slope_frame: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Heights of a heightfield terrain at its grid nodes and MuJoCo's hfield size.
 
-    The ground normal is that of the terrain smoothed over :data:`NORMAL_SMOOTHING_M` (a box mean),
-    so that a slab edge or a rough bump does not read as a wall: tilt, heights above the ground and
-    normal forces refer to the mean ground under the robot.
+    ``slope_frame``: leave out the terrain's :attr:`incline_rad` (the engine rotates gravity by it).
+
+    Returns:
+        heights_m: (nrow, ncol) world z of the nodes [m], rows along y, columns along x (read-only).
+        size: (4,) MuJoCo hfield size (radius_x, radius_y, elevation_z, base_z) [m]; elevation_z is
+            the height range (the geom sits at ``heights_m.min()``).
+
+    Deterministic: depends only on the terrain's parameters and ``seed`` (an int >= 0).
     """
-
-    def __init__(self, grid: HeightGrid, origin_m: np.ndarray = np.zeros(3)):
-        self.g = grid
-        self.origin = np.asarray(origin_m, float)
-        self._zs = _box_smooth(grid.z, int(round(NORMAL_SMOOTHING_M / 2 / grid.dx)))
-
-    def _cell(self, p: np.ndarray, z: np.ndarray):
-        g = self.g
-        p = np.nan_to_num(np.asarray(p, float))  # absent bodies (NaN) read the origin's cell
-        u = np.clip((p[..., 0] - self.origin[0] - g.x0) / g.dx, 0.0, g.z.shape[1] - 1.000001)
-        v = np.clip((p[..., 1] - self.origin[1] - g.y0) / g.dy, 0.0, g.z.shape[0] - 1.000001)
-        c, r = np.floor(u).astype(int), np.floor(v).astype(int)
-        fu, fv = u - c, v - r
-        z00, z01, z10, z11 = z[r, c], z[r, c + 1], z[r + 1, c], z[r + 1, c + 1]
-        return fu, fv, z00, z01, z10, z11
-
-    def height_m(self, p: np.ndarray) -> np.ndarray:
-        """Terrain height below the points (..., 3) (world z)."""
-        fu, fv, z00, z01, z10, z11 = self._cell(p, self.g.z)
-        return self.origin[2] + (z00 * (1 - fu) + z01 * fu) * (1 - fv) + (z10 * (1 - fu) + z11 * fu) * fv
-
-    def normal_at(self, p: np.ndarray) -> np.ndarray:
-        """Unit normal of the smoothed terrain below the points (..., 3)."""
-        fu, fv, z00, z01, z10, z11 = self._cell(p, self._zs)
-        dzdx = ((z01 - z00) * (1 - fv) + (z11 - z10) * fv) / self.g.dx
-        dzdy = ((z10 - z00) * (1 - fu) + (z11 - z01) * fu) / self.g.dy
-        n = np.stack([-dzdx, -dzdy, np.ones_like(dzdx)], axis=-1)
-        return n / np.linalg.norm(n, axis=-1, keepdims=True)
-
-    def cos_tilt(self, zaxis: np.ndarray, p: np.ndarray) -> np.ndarray:
-        return (zaxis * self.normal_at(p)).sum(axis=-1)
-
-    def height_above(self, p: np.ndarray) -> np.ndarray:
-        """Distance of the points above the local tangent plane [m]."""
-        p = np.asarray(p, float)
-        return (p[..., 2] - self.height_m(p)) * self.normal_at(p)[..., 2]
-
-    def uphill(self, heading_rad: float) -> np.ndarray:
-        """The climb direction: +x (the heading turns the robot instead)."""
-        return np.array([1.0, 0.0, 0.0])
-
-    def start_plane(self, radius_m: float = START_RADIUS_M) -> tuple[np.ndarray, np.ndarray]:
-        """(point above the origin, unit normal) of the plane fitted to the terrain within ``radius_m``
-        of the start, raised to its highest point there (a robot placed on it touches nothing)."""
-        g = self.g
-        ys, xs = g.y0 + g.dy * np.arange(g.z.shape[0]), g.x0 + g.dx * np.arange(g.z.shape[1])
-        x, y = np.meshgrid(xs, ys)
-        near = x * x + y * y <= radius_m * radius_m
-        a, b, c = np.linalg.lstsq(np.stack([x[near], y[near], np.ones(near.sum())], axis=1), g.z[near], rcond=None)[0]
-        n = np.array([-a, -b, 1.0]) / math.sqrt(a * a + b * b + 1.0)
-        residual = (g.z[near] - (a * x[near] + b * y[near] + c)) * n[2]
-        point = np.array([0.0, 0.0, c]) + n * max(float(residual.max()), 0.0)
-        return self.origin + point, n
+    seed = _check_seed(seed)
+    if not terrain.hfield:
+        raise ParameterError("terrain plane has no heightmap: the floor is the MJCF's plane and slopes rotate gravity")
+    x, y = grid_axes(terrain)
+    h = _shape(terrain, x, y, seed, slope_frame)
+    if terrain.amplitude_m > 0.0:
+        h = h + _roughness(terrain, x, y, seed)
+    h.setflags(write=False)
+    rx, ry = terrain.half_extent_m
+    size = np.array([rx, ry, max(float(h.max() - h.min()), FLAT_RANGE_M), BASE_M])
+    return h, size
 
 
-# ----------------------------------------------------------------------------------- into a model
-TILE_M = 0.5
-"""Side of the heightfield tiles [m]. One heightfield as large as the field puts every robot geom in
-broad-phase contact with it (its bounding box spans the whole elevation range), and each mesh-
-heightfield pair costs a narrow-phase test over the cells below the geom; on a slope every cell
-next to a geom rises above its bottom and is tested. So the field is cut into tiles, and each tile
-is a heightfield in the frame of its best-fit plane (tilted with the slope): its own heights are
-the small deviations from that plane. Measured (shared machine) on the paper robot crawling on a
-15 deg ``linear_slope``, 5 cm grid, per physics step: one field 2.2 ms, 1 m world-aligned tiles
-1.7 ms, tilted 0.5 m tiles 0.23 ms; the rotated-gravity plane 0.05 ms."""
-_GEOM_ATTRS = ("contype", "conaffinity", "condim", "priority", "friction", "solref", "solimp", "margin",
-               "gap", "group", "rgba", "material")
-
-
-def _tile(grid: HeightGrid, r0: int, r1: int, c0: int, c1: int, ground: "HeightfieldGround"):
-    """A tilted heightfield tile over grid cells [r0, r1] x [c0, c1] (one cell of overlap added on
-    each side): (centre (3,), rotation world <- tile (3, 3), local heights (nrow, ncol), half sizes)."""
-    rr = slice(max(r0 - 1, 0), min(r1 + 1, grid.z.shape[0] - 1) + 1)
-    cc = slice(max(c0 - 1, 0), min(c1 + 1, grid.z.shape[1] - 1) + 1)
-    z = grid.z[rr, cc]
-    ys = grid.y0 + grid.dy * np.arange(rr.start, rr.stop)
-    xs = grid.x0 + grid.dx * np.arange(cc.start, cc.stop)
-    x, y = np.meshgrid(xs, ys)
-    a, b, c = np.linalg.lstsq(np.stack([x.ravel(), y.ravel(), np.ones(x.size)], axis=1), z.ravel(), rcond=None)[0]
-    ez = np.array([-a, -b, 1.0]) / math.sqrt(a * a + b * b + 1.0)
-    ex = np.array([1.0, 0.0, a]) / math.sqrt(1.0 + a * a)
-    ey = np.cross(ez, ex)
-    xm, ym = xs.mean(), ys.mean()
-    centre = np.array([xm, ym, a * xm + b * ym + c])
-    # local grid covering the tile's footprint (its plane-projected sides are longer than the world's)
-    hu = (xs[-1] - xs[0]) / 2 * math.sqrt(1.0 + a * a)
-    hv = (ys[-1] - ys[0]) / 2 / max(abs(ey[1]), 1e-6)
-    nu = max(2, int(round(2 * hu / grid.dx)) + 1)
-    nv = max(2, int(round(2 * hv / grid.dy)) + 1)
-    u, v = np.meshgrid(np.linspace(-hu, hu, nu), np.linspace(-hv, hv, nv))
-    p0 = centre + u[..., None] * ex + v[..., None] * ey
-    t = np.zeros(u.shape)
-    for _ in range(4):  # surface point along the tile normal: z(p0 + t n) = (p0 + t n)_z
-        p = p0 + t[..., None] * ez
-        t += (ground.height_m(p) - p[..., 2]) / (ez[2] + a * ez[0] + b * ez[1])
-    return centre, np.stack([ex, ey, ez], axis=1), t, hu, hv
-
-
-def install_terrain(spec, terrain: Terrain) -> None:
-    """Replace the spec's floor plane by the terrain's heightfield, in tilted :data:`TILE_M` tiles (the
-    first keeps the plane's name; all keep its contact parameters), and record the terrain and the
-    plane's origin in a text element. ``plane`` changes nothing."""
-    import mujoco
-
-    if terrain.is_plane:
-        return
+# ------------------------------------------------------------------------------------------ spec
+def _floor_geom(spec: mujoco.MjSpec):
+    """The spec's floor: its first world plane geom (the one the engine's contact sensors pick), or None."""
     planes = [g for g in spec.worldbody.geoms if g.type == mujoco.mjtGeom.mjGEOM_PLANE]
-    if not planes:
-        raise ParameterError("the model has no floor plane to replace by the terrain")
-    floor = planes[0]
-    origin = np.array(floor.pos, float)
-    spec.add_text(name=TERRAIN_TEXT, data=json.dumps({"terrain": terrain.as_dict(), "origin": origin.tolist()},
-                                                     sort_keys=True))
-    grid = height_grid(terrain)
-    ground = HeightfieldGround(grid)
-    per = max(1, int(round(TILE_M / grid.dx)))  # cells per tile side
-    n_cells = grid.z.shape[0] - 1
-    # tile edges placed so that one tile is centred on the start (x = y = 0, the grid's middle)
-    first = (n_cells // 2 - per // 2) % per
-    edges = sorted({0, n_cells, *range(first, n_cells, per)})
-    spans = [(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
-    attrs = {k: getattr(floor, k) for k in _GEOM_ATTRS}
-    tag = terrain.hash[:8]
-    k = 0
-    for r0, r1 in spans:
-        for c0, c1 in spans:
-            centre, rot, h, hu, hv = _tile(grid, r0, r1, c0, c1, ground)
-            lo, hi = float(h.min()), float(h.max())
-            span = max(hi - lo, 1e-6)
-            name = f"kneedesign_hfield_{tag}_{k}"
-            spec.add_hfield(name=name, nrow=h.shape[0], ncol=h.shape[1], size=[hu, hv, span, 0.05],
-                            userdata=((h - lo) / span).ravel().tolist())
-            geom = floor if k == 0 else spec.worldbody.add_geom()
-            if k:
-                geom.name = f"kneedesign_terrain_{k}"
-                for a, v in attrs.items():
-                    setattr(geom, a, v)
-            geom.type = mujoco.mjtGeom.mjGEOM_HFIELD
-            geom.hfieldname = name
-            geom.size = [0.0, 0.0, 0.0]
-            quat = np.empty(4)
-            mujoco.mju_mat2Quat(quat, rot.ravel())
-            geom.quat = quat
-            geom.pos = origin + centre + rot[:, 2] * lo
-            k += 1
+    return planes[0] if planes else None
 
 
-def _recorded(model) -> dict | None:
-    import mujoco
+def add_to_spec(spec: mujoco.MjSpec, terrain, seed: int, slope_frame: bool = False):
+    """Make the spec's floor the terrain (in place) and return the floor geom (None for ``plane``).
 
-    i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXT, TERRAIN_TEXT)
-    if i < 0:
+    ``plane`` leaves the spec untouched. Otherwise an hfield asset ``kneedesign_terrain`` is added and
+    the floor geom (the first world plane, as the engine picks it) becomes an hfield geom on it, at
+    the world origin, keeping its name, material, friction and contact settings; a spec without a floor
+    gets a new world geom named ``floor``. An unnamed floor is named ``floor``. ``slope_frame``: as in
+    :func:`heightmap` (then rotate gravity by ``terrain.incline_rad``).
+    """
+    seed = _check_seed(seed)
+    if not terrain.hfield:
         return None
-    adr, size = int(model.text_adr[i]), int(model.text_size[i])
-    return json.loads(bytes(model.text_data[adr:adr + size]).split(b"\0", 1)[0].decode())
+    if any(h.name == HFIELD_NAME for h in spec.hfields):
+        raise ParameterError(f"spec already has a terrain (hfield {HFIELD_NAME!r}); add a terrain to a fresh spec")
+    heights, size = heightmap(terrain, seed, slope_frame)
+    nrow, ncol = heights.shape
+    low = float(heights.min())
+    spec.add_hfield(name=HFIELD_NAME, nrow=nrow, ncol=ncol, size=size.tolist(),
+                    userdata=((heights - low) / size[2]).ravel().tolist())
+    floor = _floor_geom(spec)
+    if floor is None:
+        floor = spec.worldbody.add_geom(name=FLOOR_NAME)
+    if not floor.name:
+        floor.name = FLOOR_NAME
+    floor.type = mujoco.mjtGeom.mjGEOM_HFIELD
+    floor.hfieldname = HFIELD_NAME
+    floor.pos = [0.0, 0.0, low]
+    floor.quat = [1.0, 0.0, 0.0, 0.0]
+    return floor
 
 
-def model_terrain(model) -> Terrain:
-    """The terrain recorded in a compiled model by :func:`install_terrain` (``plane`` if none)."""
-    rec = _recorded(model)
-    return PLANE if rec is None else Terrain.from_dict(rec["terrain"])
+# --------------------------------------------------------------------------------------- queries
+def _cell_planes(terrain, heights: np.ndarray, x: np.ndarray, y: np.ndarray):
+    """Height and gradient of MuJoCo's triangulated surface at points (x, y); NaN off the map."""
+    heights = np.asarray(heights, float)
+    if heights.shape != terrain.shape:
+        raise ParameterError(f"heights shape {heights.shape} does not match the {terrain.name} grid {terrain.shape}")
+    nrow, ncol = heights.shape
+    rx, ry = terrain.half_extent_m
+    dx, dy = 2.0 * rx / (ncol - 1), 2.0 * ry / (nrow - 1)
+    u, v = (x + rx) / dx, (y + ry) / dy
+    inside = (u >= 0.0) & (u <= ncol - 1) & (v >= 0.0) & (v <= nrow - 1)
+    c = np.clip(np.floor(np.where(inside, u, 0.0)), 0, ncol - 2).astype(int)
+    r = np.clip(np.floor(np.where(inside, v, 0.0)), 0, nrow - 2).astype(int)
+    fu, fv = u - c, v - r
+    h00, h10 = heights[r, c], heights[r, c + 1]  # h10: one column (+x) on
+    h01, h11 = heights[r + 1, c], heights[r + 1, c + 1]  # h01: one row (+y) on
+    lower = fu >= fv  # triangle (r,c) (r,c+1) (r+1,c+1) below the diagonal; else (r,c) (r+1,c) (r+1,c+1)
+    slope_u = np.where(lower, h10 - h00, h11 - h01)
+    slope_v = np.where(lower, h11 - h10, h01 - h00)
+    h = h00 + fu * slope_u + fv * slope_v
+    nan = np.where(inside, 1.0, np.nan)
+    return h * nan, slope_u / dx * nan, slope_v / dy * nan
 
 
-def ground_of(model, floor_geom: int, terrain: Terrain):
-    """The :class:`PlaneGround` (of the floor geom) or :class:`HeightfieldGround` of a compiled model."""
-    import mujoco
+def _gradient(terrain, heights, x, y, radius_m: float):
+    if radius_m < 0.0 or not math.isfinite(radius_m):
+        raise ParameterError(f"radius_m={radius_m!r} is not valid: a finite value >= 0")
+    if radius_m == 0.0:
+        return _cell_planes(terrain, heights, x, y)[1:]
+    hx = (_cell_planes(terrain, heights, x + radius_m, y)[0] - _cell_planes(terrain, heights, x - radius_m, y)[0])
+    hy = (_cell_planes(terrain, heights, x, y + radius_m)[0] - _cell_planes(terrain, heights, x, y - radius_m)[0])
+    return hx / (2.0 * radius_m), hy / (2.0 * radius_m)
 
-    if terrain.is_plane:
-        data = mujoco.MjData(model)
-        mujoco.mj_kinematics(model, data)
-        return PlaneGround(data.geom_xpos[floor_geom].copy(), data.geom_xmat[floor_geom].reshape(3, 3)[:, 2].copy())
-    return HeightfieldGround(height_grid(terrain), np.array(_recorded(model)["origin"], float))
+
+def _points(x, y) -> tuple[np.ndarray, np.ndarray]:
+    x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+    return x, y
 
 
-def terrain_markdown() -> str:
-    """The terrain parameter table (README)."""
-    lines = ["| terrain | parameter | default | range | meaning |", "| --- | --- | --- | --- | --- |"]
-    for name, table in TERRAINS.items():
-        if not table:
-            lines.append(f"| `{name}` | - | - | - | rotated-gravity floor plane (the `slope` rotates gravity) |")
-        for key, (default, lo, hi, doc) in table.items():
-            lines.append(f"| `{name}` | `{key}` | {default:g} | [{lo:g}, {hi:g}] | {doc} |")
-    return "\n".join(lines)
+def height_at(terrain, heights: np.ndarray | None, x, y) -> np.ndarray:
+    """Ground height [m] at world (x, y) (broadcast arrays), on MuJoCo's surface; NaN off the map.
+
+    ``plane``: 0 (the floor plane's own frame; ``heights`` is ignored and may be None).
+    """
+    x, y = _points(x, y)
+    if not terrain.hfield:
+        return np.zeros(x.shape)
+    return _cell_planes(terrain, heights, x, y)[0]
+
+
+def normal_at(terrain, heights: np.ndarray | None, x, y, radius_m: float = 0.0) -> np.ndarray:
+    """(..., 3) upward unit ground normal at world (x, y); NaN off the map.
+
+    ``radius_m`` 0: the normal of MuJoCo's triangle under the point. > 0: the normal of the mean
+    slope over +-radius_m along x and y (central differences of :func:`height_at`), e.g. the slope under
+    a robot's footprint. ``plane``: +z.
+    """
+    x, y = _points(x, y)
+    if not terrain.hfield:
+        return np.broadcast_to(np.array([0.0, 0.0, 1.0]), x.shape + (3,)).copy()
+    hx, hy = _gradient(terrain, heights, x, y, radius_m)
+    n = np.stack([-hx, -hy, np.ones_like(hx)], axis=-1)
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def slope_at(terrain, heights: np.ndarray | None, x, y, radius_m: float = 0.0) -> np.ndarray:
+    """Local slope angle [rad] (angle of the normal from +z) at world (x, y); see :func:`normal_at`."""
+    n = normal_at(terrain, heights, x, y, radius_m)
+    return np.arccos(np.clip(n[..., 2], -1.0, 1.0))
+
+
+def uphill_at(terrain, heights: np.ndarray | None, x, y, radius_m: float = 0.0) -> np.ndarray:
+    """(..., 2) horizontal unit vector of steepest ascent at world (x, y); (0, 0) where level."""
+    x, y = _points(x, y)
+    if not terrain.hfield:
+        return np.zeros(x.shape + (2,))
+    g = np.stack(_gradient(terrain, heights, x, y, radius_m), axis=-1)
+    norm = np.linalg.norm(g, axis=-1, keepdims=True)
+    return np.where(norm > 1e-12, g / np.where(norm > 1e-12, norm, 1.0), 0.0)
+
+
+def height_above(terrain, heights: np.ndarray | None, points_m) -> np.ndarray:
+    """Height [m] of world points (..., 3) above the ground straight below them (NaN off the map)."""
+    p = np.asarray(points_m, float)
+    return p[..., 2] - height_at(terrain, heights, p[..., 0], p[..., 1])
+
+
+def surface_frame(terrain, heights: np.ndarray | None, x, y, yaw_rad, radius_m: float = 0.0) -> np.ndarray:
+    """(..., 3, 3) rotation whose columns are a ground-aligned frame at (x, y) with heading ``yaw_rad``.
+
+    Column 2 is :func:`normal_at`; column 0 is the horizontal direction (cos yaw, sin yaw) tilted into the
+    ground plane; column 1 completes it. Placing a robot's base with this rotation puts it level on the
+    local ground (what the plane engine gets by rotating gravity).
+    """
+    n = normal_at(terrain, heights, x, y, radius_m)
+    yaw = np.broadcast_to(np.asarray(yaw_rad, float), n.shape[:-1])
+    heading = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=-1)
+    ex = heading - np.sum(heading * n, axis=-1, keepdims=True) * n
+    ex /= np.linalg.norm(ex, axis=-1, keepdims=True)
+    return np.stack([ex, np.cross(n, ex), n], axis=-1)

@@ -70,6 +70,8 @@ from pathlib import Path
 from typing import Any
 
 from kneedesign.errors import InputFileError, ParameterError
+from kneedesign.fsutil import read_text_input
+from kneedesign.params import PHYSICS_RATE_HZ
 
 POSTURES = ("stand", "crawl", "crouch")
 LEGS = ("LF", "RF", "LH", "RH")
@@ -80,7 +82,7 @@ STUDY_KEYS: dict[str, tuple] = {
     "name": (str, None, None, None, False, "study name (default: the file name)"),
     "description": (str, "", None, None, False, "free text"),
     "duration_s": (float, 4.0, 0.0, 600.0, True, "simulated time per case [s]"),
-    "sample_hz": (float, 50.0, 0.0, 10_000.0, True, "margin sampling rate [Hz]"),
+    "sample_hz": (float, 50.0, 0.0, PHYSICS_RATE_HZ, True, "margin sampling rate [Hz], at most the physics rate"),
     "settle_s": (float, 0.3, 0.0, 600.0, False, "samples before this time are not scored [s]"),
     "seed": (int, 0, 0, 2**63 - 1, False, "study seed"),
     "batch_size": (int, 8, 1, 10_000, False, "cases per rollout batch"),
@@ -201,11 +203,13 @@ class StudySpec:
             out["policy"] = self.policy
         return out
 
-    def terrain(self, name: str):
-        """The study's :class:`kneedesign.sim.terrain.Terrain` called ``name`` (study seed)."""
-        from kneedesign.sim.terrain import Terrain
+    def terrain(self, name: str) -> dict:
+        """The study's terrain ``name`` as {"terrain": parameters (kneedesign.sim.terrain as_dict), "seed":
+        the study seed}: every design gets the same ground."""
+        from kneedesign.sim.terrain import make_terrain
 
-        return Terrain.make(name, seed=self.seed, **dict(dict(self.terrain_params).get(name, ())))
+        t = make_terrain(name, dict(dict(self.terrain_params).get(name, ())))
+        return {"terrain": t.as_dict(), "seed": self.seed}
 
     @property
     def definition(self) -> dict:
@@ -332,13 +336,7 @@ def _parse_group(ctx, raw: dict, index: int | None) -> DesignGroup:
 def load_study(path: Path | str) -> StudySpec:
     """Read and validate a study TOML file (see the module docstring); raises InputFileError."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise InputFileError(f"{path}: study file not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputFileError(f"{path}: cannot read ({e})") from None
-    return parse_study(text, path)
+    return parse_study(read_text_input(path, "study file"), path)
 
 
 def parse_study(text: str, path: Path | str = Path("<study>")) -> StudySpec:
@@ -403,7 +401,7 @@ def parse_study(text: str, path: Path | str = Path("<study>")) -> StudySpec:
 def _parse_closed_loop(ctx, raw: dict, cases: dict, path: Path, seed: int) -> dict:
     """The [cases] controller / command / terrain axes and the [terrain.NAME] / [policy] tables."""
     from kneedesign.sim.control import controller_names
-    from kneedesign.sim.terrain import TERRAINS, Terrain
+    from kneedesign.sim.terrain import TERRAINS, make_terrain
 
     out: dict = {}
     names = controller_names()
@@ -452,7 +450,7 @@ def _parse_closed_loop(ctx, raw: dict, cases: dict, path: Path, seed: int) -> di
         if name not in TERRAINS or not isinstance(table, dict):
             raise ctx.fail(f"terrain.{name}", None, f"unknown terrain (valid: {', '.join(TERRAINS)})")
         try:
-            Terrain.make(name, seed=seed, **table)
+            make_terrain(name, table)
         except ParameterError as e:
             key = next((k for k in table if f"{k}=" in str(e) or repr(k) in str(e)), None)
             raise ctx.fail(f"terrain.{name}", key, str(e)) from None
@@ -638,7 +636,7 @@ def expand(spec: StudySpec) -> Plan:
                                      command=command, terrain=terrain)
                     settings = dict(spec.settings, **extra_settings)
                     if terrain != "plane":
-                        settings["terrain"] = spec.terrain(terrain).as_dict()
+                        settings["terrain"] = spec.terrain(terrain)
                     if controller == "policy" and spec.policy is not None:
                         settings["policy"] = list(spec.policy)
                     cid = case_id(sd.hash, pc.params(), settings)

@@ -30,6 +30,8 @@ class BuiltDesign:
         build_dir: build folder (design.json, mjcf/scene.xml).
         postures: name -> kneedesign.sim.engine.Posture.
         error: one-line reason when the build failed (then postures is empty).
+        retry: the failure came from the environment (a damaged or unreadable file, a lost worker), not
+            from the design, so its cases are run again on resume.
     """
 
     hash: str
@@ -37,6 +39,7 @@ class BuiltDesign:
     build_dir: str
     postures: dict = field(default_factory=dict)
     error: str = ""
+    retry: bool = False
 
 
 @dataclass(frozen=True)
@@ -50,7 +53,7 @@ class BatchTask:
     duration_s: float
     nthread: int
     controller: str = "hold"  # kneedesign.sim.control registry name; "hold" runs the open-loop engine
-    terrain: dict | None = None  # kneedesign.sim.terrain.Terrain.as_dict(); None: the plane
+    terrain: dict | None = None  # {"terrain": kneedesign.sim.terrain as_dict(), "seed": int}; None: the plane
     policy: tuple[str, str] | None = None  # (onnx path, spec) for controller "policy"
 
 
@@ -71,14 +74,14 @@ def _design(params: dict):
 
 
 def _scene_path(build_dir: Path, design_hash: str) -> Path | None:
-    """Scene MJCF of a finished build of this design in build_dir, else None."""
-    try:
-        j = json.loads((build_dir / "design.json").read_text())
-    except (OSError, ValueError):
+    """Scene MJCF of a complete, undamaged build of this design in build_dir (every file checked
+    against its manifest), else None."""
+    from kneedesign.build import verified_build
+
+    j = verified_build(Path(build_dir), design_hash)
+    if j is None or j.get("hash") != design_hash:
         return None
-    if j.get("hash") != design_hash:
-        return None
-    scene = build_dir / j.get("files", {}).get("scene", "mjcf/scene.xml")
+    scene = Path(build_dir) / j.get("files", {}).get("scene", "mjcf/scene.xml")
     return scene if scene.is_file() else None
 
 
@@ -89,15 +92,18 @@ def build_one(params: dict, design_hash: str, build_dir: str) -> BuiltDesign:
         if d.hash != design_hash:
             raise ValueError(f"design hash {d.hash[:12]} != expected {design_hash[:12]} (different kneedesign versions?)")
         out = Path(build_dir)
-        if _scene_path(out, d.hash) is None:
+        if _scene_path(out, d.hash) is None:  # absent, or damaged since: (re)build; the sweep owns OUT/designs
             from kneedesign.build import build_design
 
-            build_design(d, out, progress=False, render=False)
+            build_design(d, out, progress=False, render=False, force=True)
         model = _model(build_dir, d.hash, json.dumps(params, sort_keys=True))
         return BuiltDesign(d.hash, dict(params), str(out), _postures(out, model))
     except Exception as e:  # noqa: BLE001 - a bad design becomes failed rows, the sweep goes on
+        from kneedesign.errors import DesignCheckError, GeometryError
+
         msg = str(e).splitlines()[0] if str(e) else ""
-        return BuiltDesign(design_hash, dict(params), str(build_dir), {}, error=f"build failed: {type(e).__name__}: {msg}")
+        return BuiltDesign(design_hash, dict(params), str(build_dir), {}, error=f"build failed: {type(e).__name__}: {msg}",
+                           retry=not isinstance(e, (GeometryError, DesignCheckError)))
 
 
 def _postures(build_dir: Path, model) -> dict:
@@ -119,10 +125,10 @@ def _postures(build_dir: Path, model) -> dict:
 @lru_cache(maxsize=4)
 def _model(build_dir: str, design_hash: str, params_json: str, trace: bool = False, terrain_json: str = ""):
     """Compiled MjModel of a design with the engine's sensors (per-limb ones with ``trace``, for
-    closed loops) on a terrain (JSON of Terrain.as_dict(), "" for the plane), per worker process
+    closed loops) on a terrain (JSON of BatchTask.terrain, "" for the plane), per worker process
     (rebuilt locally if build_dir is not visible)."""
     from kneedesign.sim.engine import load_model
-    from kneedesign.sim.terrain import Terrain
+    from kneedesign.sim.terrain import make_terrain
 
     scene = _scene_path(Path(build_dir), design_hash)
     if scene is None:
@@ -131,22 +137,29 @@ def _model(build_dir: str, design_hash: str, params_json: str, trace: bool = Fal
 
         local = cache_dir() / "study-builds" / design_hash
         if _scene_path(local, design_hash) is None:
-            build_design(_design(json.loads(params_json)), local, progress=False, render=False)
+            build_design(_design(json.loads(params_json)), local, progress=False, render=False, force=True)
         scene = _scene_path(local, design_hash)
-    terrain = Terrain.from_dict(json.loads(terrain_json)) if terrain_json else None
-    return load_model(scene, trace=trace, terrain=terrain)  # held postures: no per-limb sensors (faster)
+    if not terrain_json:
+        return load_model(scene, trace=trace)  # held postures: no per-limb sensors (faster)
+    rec = json.loads(terrain_json)
+    params = dict(rec["terrain"])
+    return load_model(scene, trace=trace, terrain=make_terrain(params.pop("name"), params), terrain_seed=rec["seed"])
 
 
-def _clean(metrics: dict) -> dict:
-    out = {"status": metrics.get("status", "error"), "reason": metrics.get("reason", "") or ""}
+def _clean(metrics: dict, retry: bool = False) -> dict:
+    out = {"status": metrics.get("status", "error"), "reason": metrics.get("reason", "") or "",
+           "retry_on_resume": int(retry)}
     for m in VALUE_METRICS:
         out[m.name] = clean_value(m, metrics.get(m.name), ok=out["status"] == "ok")
     return out
 
 
-def error_result(reason: str) -> dict:
-    """The stored result of a case that could not be simulated (status error, one-line reason)."""
-    return _clean({"status": "error", "reason": reason.splitlines()[0] if reason else "error"})
+def error_result(reason: str, retry: bool = False) -> dict:
+    """The stored result of a case that could not be simulated (status error, one-line reason).
+
+    `retry`: the cause lies outside the case and the design (a damaged build file, a lost worker), so a
+    resumed sweep runs the case again."""
+    return _clean({"status": "error", "reason": reason.splitlines()[0] if reason else "error"}, retry)
 
 
 def run_batch(task: BatchTask) -> BatchResult:
@@ -162,7 +175,8 @@ def run_batch(task: BatchTask) -> BatchResult:
                        json.dumps(task.terrain, sort_keys=True) if task.terrain else "")
         controller = _controller(task) if closed else None
     except Exception as e:  # noqa: BLE001 - a worker must report, not die
-        return BatchResult(task.case_ids, tuple(error_result(f"model: {type(e).__name__}: {e}") for _ in task.cases),
+        return BatchResult(task.case_ids, tuple(error_result(f"model: {type(e).__name__}: {e}", retry=True)
+                                                for _ in task.cases),
                            (time.perf_counter() - t0) / max(1, len(task.cases)), worker)
     try:
         res = run_cases(model, list(task.cases), sample_hz=task.sample_hz, duration_s=task.duration_s,
