@@ -238,7 +238,8 @@ def _closed_loop_options(p) -> None:
     g.add_argument("--policy-spec", default="legged_gym_anymal_c_flat", metavar="SPEC",
                    help="policy spec: a .toml/.json file or a shipped name (default legged_gym_anymal_c_flat)")
     g.add_argument("--command", default="0,0,0", metavar="VX,VY,YAW",
-                   help="velocity command in the base frame [m/s, m/s, rad/s] (default 0,0,0)")
+                   help="velocity command in the base frame [m/s, m/s, rad/s] (default 0,0,0; a negative "
+                        "first value needs the = form: --command=-0.2,0,0)")
     g.add_argument("--terrain", default="plane", metavar="NAME",
                    help="plane (rotated gravity, default), linear_slope, exponential_slope, crater, roughness, slabs")
     g.add_argument("--terrain-set", action="append", default=[], metavar="K=V",

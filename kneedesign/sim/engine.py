@@ -901,7 +901,8 @@ def score_rollouts(setups: Sequence[CaseSetup], cases: Sequence[Case], states: n
     if keep_trace and not info.sensors.traced:
         raise ParameterError("keep_trace=True needs a model compiled by load_model(..., trace=True)")
     stride = max(1, int(round(1.0 / (sample_hz * setups[0].model.opt.timestep))))
-    return [_score(s.model, info, c, traj[:s.nstep - 1], sens, stride, keep_trace)
+    return [_score(s.model, info, c, traj[:s.nstep - 1], sens, stride, keep_trace,
+                   np.broadcast_to(s.ctrl, (s.nstep, len(s.ctrl))))
             for s, c, traj, sens in zip(setups, cases, states, sensordata)]
 
 
