@@ -52,3 +52,24 @@ def test_bad_closed_loop_options_exit_2_and_write_nothing(build_dir, tmp_path, c
     err = capsys.readouterr().err
     assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not out.exists()
+
+
+def test_record_under_a_controller_logs_loads_that_carry_the_robot(build_dir, paper_build, tmp_path, capsys):
+    from kneedesign.loads.logs import read_log
+    from kneedesign.loads.record import record_controlled
+    from kneedesign.sim.control import HoldController
+
+    scene = paper_build.out_dir / "mjcf" / "scene.xml"
+    log = record_controlled(scene, "crawl", HoldController(), duration_s=1.0, rate_hz=100.0)
+    weight = json.loads((paper_build.out_dir / "design.json").read_text())["mass"]["mjcf_total_kg"] * 9.81
+    support = (log.knee_force_N[..., 2] + log.foot_force_N[..., 2]).sum(axis=1)[-20:]  # settled: feet + knees
+    np.testing.assert_allclose(support, weight, rtol=0.02)  # at rest the ground carries the weight
+    assert np.all(log.knee_force_N[-1, :, 2] > 10.0)  # crawling: every knee wheel carries load
+    out = tmp_path / "sine.csv"
+    assert main(["record", "--build-dir", build_dir, "--scenario", "stand", "--controller", "sine",
+                 "--duration", "0.5", "--out", str(out)]) == 0
+    sine = read_log(out)
+    assert np.ptp(sine.pos_rad, axis=0).max() > 0.1  # the joints moved
+    assert main(["record", "--build-dir", build_dir, "--scenario", "drop", "--controller", "sine",
+                 "--out", str(tmp_path / "never.csv")]) == 2
+    assert "drop is not available" in capsys.readouterr().err and not (tmp_path / "never.csv").exists()

@@ -49,6 +49,13 @@ def register(subparsers) -> None:
     rec.add_argument("--slope", type=float, default=30.0, metavar="DEG",
                      help="slope: lateral slope [deg], valid [0, 90) (default 30)")
     rec.add_argument("--build-dir", type=Path, metavar="DIR", help="use this build folder (default: build it)")
+    rec.add_argument("--controller", default="hold", metavar="NAME",
+                     help="hold (the keyframe, plain MuJoCo; default) or a closed-loop controller: sine, policy, a gait")
+    rec.add_argument("--policy", type=Path, metavar="FILE.onnx", help="ONNX policy for --controller policy")
+    rec.add_argument("--policy-spec", default="legged_gym_anymal_c_flat", metavar="SPEC",
+                     help="policy spec: a .toml/.json file or a shipped name (default legged_gym_anymal_c_flat)")
+    rec.add_argument("--command", default="0,0,0", metavar="VX,VY,YAW",
+                     help="velocity command for the controller, base frame [m/s, m/s, rad/s] (default 0,0,0)")
     rec.set_defaults(func=cmd_record)
 
 
@@ -82,6 +89,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     from .record import check_options, record_scenario
 
     check_options(args.scenario, args.duration, args.rate, args.drop_height, args.slope)
+    controller, command = _record_controller(args)  # validated before building or writing
     check_out_path(args.out, "--out", kind="file")
     d = design_from_args(args)
     if args.build_dir is not None:
@@ -95,7 +103,39 @@ def cmd_record(args: argparse.Namespace) -> int:
         from ..errors import InputFileError
 
         raise InputFileError(f"{scene}: file not found (build the design first)")
-    log = record_scenario(scene, args.scenario, args.duration, args.rate, args.drop_height, args.slope)
+    if controller is None:
+        log = record_scenario(scene, args.scenario, args.duration, args.rate, args.drop_height, args.slope)
+    else:
+        from .record import record_controlled
+
+        log = record_controlled(scene, args.scenario, controller(), args.duration, args.rate, args.slope, command)
     write_csv(log, args.out)
     sys.stdout.write(f"wrote {args.out} ({log.n_samples} samples, {log.time_s[-1]:.2f} s)\n")
     return 0
+
+
+def _record_controller(args: argparse.Namespace):
+    """(controller factory or None for the plain keyframe hold, command) of `record`'s closed-loop options."""
+    from ..errors import ParameterError
+    from ..sim.commands import check_command
+    from ..sim.control import controller_names, make_controller
+
+    try:
+        command = check_command(args.command.split(","))
+    except ParameterError:
+        raise ParameterError(f"--command {args.command}: need VX,VY,YAW (m/s, m/s, rad/s), each within [-5, 5]") from None
+    if args.controller not in controller_names():
+        raise ParameterError(f"--controller {args.controller} is not valid: one of {', '.join(controller_names())}")
+    if args.controller == "hold" and args.policy is None:
+        return None, command
+    if args.controller != "policy" and args.policy is not None:
+        raise ParameterError(f"--policy needs --controller policy (got --controller {args.controller})")
+    if args.scenario == "drop":
+        raise ParameterError("--scenario drop is not available with --controller (use stand, crawl or slope)")
+    options = {}
+    if args.controller == "policy":
+        if args.policy is None:
+            raise ParameterError("--controller policy needs --policy FILE.onnx")
+        options = {"policy": args.policy, "spec": args.policy_spec}
+        make_controller("policy", **options)  # loads (and checks) the files now
+    return (lambda: make_controller(args.controller, **options)), command

@@ -97,3 +97,38 @@ def record_scenario(scene_xml: Path, scenario: str, duration_s: float = 2.0, rat
         raise ParameterError(f"scenario {scenario!r} diverged in MuJoCo")
     return LoadLog(t - t[0], pos.reshape(n, 4, 3), tau.reshape(n, 4, 3), knee, foot, quat,
                    source=f"kneedesign record --scenario {scenario}")
+
+
+def record_controlled(scene_xml: Path, scenario: str, controller, duration_s: float = 2.0, rate_hz: float = 200.0,
+                      slope_deg: float = 30.0, command=(0.0, 0.0, 0.0)) -> LoadLog:
+    """Record a scenario under a closed-loop controller (``kneedesign record --controller``): the
+    engine's :func:`kneedesign.sim.engine.run_cases` from the build's posture (``stand``, ``crawl``;
+    ``slope``: crawl across the slope, downhill on the robot's right, as :func:`record_scenario`) with
+    the controller setting the joint targets, sampled at ``rate_hz``. Forces are the ground's on each
+    foot and knee wheel (world frame of the engine: on a slope, gravity is rotated).
+    """
+    from ..sim.engine import Case, load_model, run_cases
+    from ..sim.postures import load_postures
+
+    if scenario == "drop":
+        raise ParameterError("--scenario drop is not available with --controller (it releases the robot from a "
+                             "height; use stand, crawl or slope)")
+    check_options(scenario, duration_s, rate_hz, 0.0, slope_deg)
+    scene_xml = Path(scene_xml)
+    postures = load_postures(scene_xml.parent.parent, load_model(scene_xml))
+    posture = postures["stand" if scenario == "stand" else "crawl"]
+    slope = math.radians(slope_deg) if scenario == "slope" else 0.0
+    case = Case(name=f"record-{scenario}", posture=posture, slope_rad=slope,
+                heading_rad=-math.pi / 2 if scenario == "slope" else 0.0, command=tuple(command), settle_s=0.0)
+    (r,) = run_cases(scene_xml, [case], sample_hz=rate_hz, duration_s=duration_s, keep_trace=True,
+                     controller=controller)
+    if r.status != "ok":
+        raise ParameterError(f"scenario {scenario!r} under the controller {r.status}: {r.reason}")
+    tr = r.trace
+    if tr.joint_torque_nm is None:
+        raise ParameterError("record --controller needs position-servo actuators (their torques are recomputed)")
+    order = [list(tr.joint_names).index(j) for j in JOINT_NAMES]
+    k = len(tr.t_s)
+    return LoadLog(tr.t_s - tr.t_s[0], tr.joint_pos_rad[:, order].reshape(k, 4, 3),
+                   tr.joint_torque_nm[:, order].reshape(k, 4, 3), tr.knee_force_w_n, tr.foot_force_w_n,
+                   tr.base_quat_wxyz, source=f"kneedesign record --scenario {scenario} --controller")

@@ -256,6 +256,8 @@ class Trace:
     joint_torque_nm: np.ndarray | None = None  # (K, J) actuator torques (None for non-servo actuators)
     command: np.ndarray | None = None  # (K, 3) velocity command (vx, vy, yaw rate), base frame
     knee_force_n: np.ndarray | None = None  # (K, 4) knee wheel normal ground force [N]
+    foot_force_w_n: np.ndarray | None = None  # (K, 4, 3) ground force on each foot, world frame [N]
+    knee_force_w_n: np.ndarray | None = None  # (K, 4, 3) ground force on each knee wheel, world frame [N]
 
 
 @dataclass(frozen=True)
@@ -783,7 +785,8 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, se
             joint_vel_rad_s=joint_vel,
             joint_target_rad=None if ctrl is None else np.asarray(ctrl)[rows][:, io.joint_actuator],
             joint_torque_nm=None if torques is None else torques[0], command=command,
-            knee_force_n=knee_force))
+            knee_force_n=knee_force, foot_force_w_n=None if limbs is None else np.nan_to_num(limbs.foot_force_n),
+            knee_force_w_n=None if limbs is None else np.nan_to_num(limbs.knee_force_n)))
     return result
 
 
