@@ -49,13 +49,9 @@ def register(subparsers) -> None:
     rec.add_argument("--slope", type=float, default=30.0, metavar="DEG",
                      help="slope: lateral slope [deg], valid [0, 90) (default 30)")
     rec.add_argument("--build-dir", type=Path, metavar="DIR", help="use this build folder (default: build it)")
-    rec.add_argument("--controller", default="hold", metavar="NAME",
-                     help="hold (the keyframe, plain MuJoCo; default) or a closed-loop controller: sine, policy, a gait")
-    rec.add_argument("--policy", type=Path, metavar="FILE.onnx", help="ONNX policy for --controller policy")
-    rec.add_argument("--policy-spec", default="legged_gym_anymal_c_flat", metavar="SPEC",
-                     help="policy spec: a .toml/.json file or a shipped name (default legged_gym_anymal_c_flat)")
-    rec.add_argument("--command", default="0,0,0", metavar="VX,VY,YAW",
-                     help="velocity command for the controller, base frame [m/s, m/s, rad/s] (default 0,0,0)")
+    from ..sim.cli import add_controller_options
+
+    add_controller_options(rec.add_argument_group("closed loop (the engine instead of the keyframe hold)"))
     rec.set_defaults(func=cmd_record)
 
 
@@ -117,25 +113,9 @@ def cmd_record(args: argparse.Namespace) -> int:
 def _record_controller(args: argparse.Namespace):
     """(controller factory or None for the plain keyframe hold, command) of `record`'s closed-loop options."""
     from ..errors import ParameterError
-    from ..sim.commands import check_command
-    from ..sim.control import controller_names, make_controller
+    from ..sim.cli import controller_from_args
 
-    try:
-        command = check_command(args.command.split(","))
-    except ParameterError:
-        raise ParameterError(f"--command {args.command}: need VX,VY,YAW (m/s, m/s, rad/s), each within [-5, 5]") from None
-    if args.controller not in controller_names():
-        raise ParameterError(f"--controller {args.controller} is not valid: one of {', '.join(controller_names())}")
-    if args.controller == "hold" and args.policy is None:
-        return None, command
-    if args.controller != "policy" and args.policy is not None:
-        raise ParameterError(f"--policy needs --controller policy (got --controller {args.controller})")
-    if args.scenario == "drop":
+    make, command = controller_from_args(args)
+    if make is not None and args.scenario == "drop":
         raise ParameterError("--scenario drop is not available with --controller (use stand, crawl or slope)")
-    options = {}
-    if args.controller == "policy":
-        if args.policy is None:
-            raise ParameterError("--controller policy needs --policy FILE.onnx")
-        options = {"policy": args.policy, "spec": args.policy_spec}
-        make_controller("policy", **options)  # loads (and checks) the files now
-    return (lambda: make_controller(args.controller, **options)), command
+    return make, command

@@ -230,8 +230,8 @@ class _Loop:
         self.controller, self.command, self.terrain, self.seed = make, command, terrain, seed
 
 
-def _closed_loop_options(p) -> None:
-    g = p.add_argument_group("closed loop and terrain")
+def add_controller_options(g) -> None:
+    """--controller, --policy, --policy-spec, --command on a parser or argument group (simulate, record)."""
     g.add_argument("--controller", default="hold", metavar="NAME",
                    help="hold (the posture, default), sine, policy (with --policy), or a registered gait")
     g.add_argument("--policy", type=Path, metavar="FILE.onnx", help="ONNX policy for --controller policy")
@@ -240,6 +240,35 @@ def _closed_loop_options(p) -> None:
     g.add_argument("--command", default="0,0,0", metavar="VX,VY,YAW",
                    help="velocity command in the base frame [m/s, m/s, rad/s] (default 0,0,0; a negative "
                         "first value needs the = form: --command=-0.2,0,0)")
+
+
+def controller_from_args(args):
+    """(controller factory, or None for hold, command) from add_controller_options' flags; validated now
+    (ParameterError / InputFileError, exit 2), the policy files loaded once to check them."""
+    from kneedesign.sim.commands import check_command
+    from kneedesign.sim.control import controller_names, make_controller
+
+    try:
+        command = check_command(args.command.split(","))
+    except ParameterError:
+        raise ParameterError(f"--command {args.command}: need VX,VY,YAW (m/s, m/s, rad/s), each within [-5, 5]") from None
+    if args.controller not in controller_names():
+        raise ParameterError(f"--controller {args.controller} is not valid: one of {', '.join(controller_names())}")
+    if args.controller == "policy":
+        if args.policy is None:
+            raise ParameterError("--controller policy needs --policy FILE.onnx")
+        make_controller("policy", policy=args.policy, spec=args.policy_spec)
+    elif args.policy is not None:
+        raise ParameterError(f"--policy needs --controller policy (got --controller {args.controller})")
+    if args.controller == "hold":  # the open-loop engine: the same results, one rollout
+        return None, command
+    options = {"policy": args.policy, "spec": args.policy_spec} if args.controller == "policy" else {}
+    return (lambda: make_controller(args.controller, **options)), command
+
+
+def _closed_loop_options(p) -> None:
+    g = p.add_argument_group("closed loop and terrain")
+    add_controller_options(g)
     g.add_argument("--terrain", default="plane", metavar="NAME",
                    help="plane (rotated gravity, default), linear_slope, exponential_slope, crater, roughness, slabs")
     g.add_argument("--terrain-set", action="append", default=[], metavar="K=V",
@@ -249,26 +278,10 @@ def _closed_loop_options(p) -> None:
 
 def _closed_loop_args(args) -> _Loop:
     """Validate --controller/--policy/--command/--terrain (ParameterError / InputFileError, exit 2)."""
-    from kneedesign.sim.commands import check_command
-    from kneedesign.sim.control import controller_names, make_controller
     from kneedesign.sim.terrain import make_terrain, parse_settings
 
-    try:
-        command = check_command(args.command.split(","))
-    except ParameterError:
-        raise ParameterError(f"--command {args.command}: need VX,VY,YAW (m/s, m/s, rad/s), each within [-5, 5]") from None
+    make, command = controller_from_args(args)
     terrain = make_terrain(args.terrain, parse_settings(args.terrain_set))
     if args.seed < 0:
         raise ParameterError(f"--seed {args.seed}: valid an integer >= 0")
-    if args.controller not in controller_names():
-        raise ParameterError(f"--controller {args.controller} is not valid: one of {', '.join(controller_names())}")
-    if args.controller == "policy":
-        if args.policy is None:
-            raise ParameterError("--controller policy needs --policy FILE.onnx")
-        make_controller("policy", policy=args.policy, spec=args.policy_spec)  # loads (and checks) them now
-    elif args.policy is not None:
-        raise ParameterError(f"--policy needs --controller policy (got --controller {args.controller})")
-    options = {"policy": args.policy, "spec": args.policy_spec} if args.controller == "policy" else {}
-    if args.controller == "hold":  # the open-loop engine: the same results, one rollout
-        return _Loop(lambda: None, command, terrain, args.seed)
-    return _Loop(lambda: make_controller(args.controller, **options), command, terrain, args.seed)
+    return _Loop(make or (lambda: None), command, terrain, args.seed)
