@@ -11,13 +11,13 @@ seconds of wall time:
   controls the closed loop produced (so both arms simulate the same motion: a moving robot costs
   more per step than a still one, and that is not the controller's cost);
 - closed loop: :func:`kneedesign.sim.closedloop.run_closed_loop` with a vectorised sine controller
-  (every joint +-0.05 rad about the posture at 1 Hz) at ``--control-hz``: per period, every case
-  stepped on its own MjData with its warmstart carried, one observation and one controller call
-  for the batch.
+  (every joint +-0.05 rad about the posture at 1 Hz) at ``--control-hz``: the batch dealt to one
+  sub-batch per thread, each stepped one period at a time on its own MjData per case with the
+  warmstart carried, one observation and one controller call per sub-batch and period.
 
 Arms alternate (raw, closed, raw, ...) so a change in machine load hits both; the ratio is taken per
 pair. Prints each arm, the spread (min / median / max), the controller's and the observation's
-share of the closed-loop wall time, and as the last line a JSON object
+share of the lanes' time (threads x wall), and as the last line a JSON object
 ``{"raw_steps_per_s", "closed_loop_steps_per_s", "ratio"}`` (medians). On a shared machine, read the
 spread: the load changes between arms.
 """
@@ -118,10 +118,11 @@ def main() -> None:
                                                         dt)
         closed.append(steps_c / wall_c)
         ratios.append(closed[-1] / raw[-1])
-        shares.append((t_ctrl / wall_c, t_obs / wall_c))
+        lane_s = wall_c * args.threads  # the lanes' summed wall time
+        shares.append((t_ctrl / lane_s, t_obs / lane_s))
         print(f"pair {r + 1}: raw {raw[-1]:,.0f} steps/s ({wall:.1f} s), closed loop {closed[-1]:,.0f} steps/s "
               f"({wall_c:.1f} s), ratio {ratios[-1]:.3f}; controller {shares[-1][0] * 100:.2f} %, observation "
-              f"{shares[-1][1] * 100:.2f} % of the closed-loop wall time; load {os.getloadavg()[0]:.2f}")
+              f"{shares[-1][1] * 100:.2f} % of the lanes' time; load {os.getloadavg()[0]:.2f}")
 
     def spread(v):
         return f"min {min(v):,.3g} / median {statistics.median(v):,.3g} / max {max(v):,.3g}"

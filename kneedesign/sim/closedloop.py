@@ -6,10 +6,11 @@ stepped ``period`` physics steps by ``mujoco.rollout`` (one call per case, on it
 the full physics state and the solver warmstart ``qacc_warmstart`` where the last period ended),
 with the targets held (zero-order hold) and the tilt/push forces of its schedule; the states and
 sensor rows land in the batch's record arrays exactly where one open-loop rollout would put them.
-Cases are dealt dynamically to ``nthread`` lanes: the calling thread and ``nthread - 1`` persistent
-helper threads, each with its persistent ``Rollout`` object (rollout releases the GIL while it
-steps). Then :func:`observe` builds one :class:`~kneedesign.sim.control.Observation` for the batch
-(numpy over B) and the controller is called once.
+The batch is dealt round-robin to ``nthread`` lanes (the calling thread and ``nthread - 1``
+persistent helper threads, each with its persistent ``Rollout`` object; rollout releases the GIL
+while it steps), and each lane runs the loop of its sub-batch on its own: between periods
+:func:`observe` builds one :class:`~kneedesign.sim.control.Observation` of its cases (numpy over
+them) and its copy of the controller is called once.
 
 Why not one ``Rollout(nthread)`` call per period over the batch: its pool keeps one MjData per
 thread, not per case, so each case's final ``qacc_warmstart`` is lost between calls. Restarting
@@ -23,7 +24,9 @@ state; a case that raises one here is frozen the same way for the rest of the ru
 
 from __future__ import annotations
 
+import copy
 import itertools
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -36,6 +39,9 @@ import numpy as np
 from kneedesign.errors import ParameterError
 from kneedesign.sim.contacts import SensorLayout
 from kneedesign.sim.control import Controller, Observation
+
+
+_STATS_LOCK = threading.Lock()
 
 
 class Lanes:
@@ -222,9 +228,9 @@ class ClosedLoopRecord:
         states: (B, nstep, nstate) full physics state after each step.
         sensordata: (B, nstep, nsensordata) sensor row of each step (computed at its start).
         ctrl: (B, nstep, nu) actuator controls of each step.
-        controller_s: wall time spent in the controller's calls [s].
-        observe_s: wall time spent building observations [s].
-        step_s: wall time spent stepping [s].
+        controller_s: wall time spent in the controller's calls [s], summed over the lanes.
+        observe_s: wall time spent building observations [s], summed over the lanes.
+        step_s: wall time spent stepping [s], summed over the lanes.
     """
 
     states: np.ndarray
@@ -240,6 +246,11 @@ def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_stat
                     io: RobotIO, gravity_unit: np.ndarray, command: np.ndarray, ground) -> ClosedLoopRecord:
     """Step B cases ``nstep`` steps under ``controller``, called every ``period`` steps (see module doc).
 
+    With several lanes the batch is dealt round-robin into one sub-batch per lane, and each lane runs
+    its own loop (stepping, observation, its own copy of the controller, ``copy.deepcopy``) with no
+    barrier between lanes: on a loaded machine a lock-step barrier every period waits for the slowest
+    thread 50 times a simulated second (measured: ratio to raw rollout 0.58-1.14 in lock step).
+
     Args:
         lanes: the stepping lanes.
         models: B case models (same sizes).
@@ -248,38 +259,54 @@ def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_stat
         xfrc: (B, nstep, nbody, 6) applied forces per step, or None.
         nstep: steps to record.
         period: steps per control period.
-        controller: called once per period for the batch.
+        controller: called once per period for each lane's sub-batch.
         cases: the B cases (passed to ``controller.reset``).
         io: the model's :class:`RobotIO`.
         gravity_unit, command: (B, nperiod, 3) unit gravity (world) and command at each period's start.
-        ground: the model's ground (:mod:`kneedesign.sim.terrain`) or a (3,) world normal, for the
+        ground: the model's ground (:mod:`kneedesign.sim.ground`) or a (3,) world normal, for the
             contacts' normal forces.
     """
     b_count = len(models)
     m0 = models[0]
     nstate = mujoco.mj_stateSize(m0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    states = np.empty((b_count, nstep, nstate))
-    sensordata = np.empty((b_count, nstep, m0.nsensordata))
-    ctrl_log = np.empty((b_count, nstep, m0.nu))
-    spec = mujoco.mjtState.mjSTATE_CTRL | (mujoco.mjtState.mjSTATE_XFRC_APPLIED if xfrc is not None else 0)
-    datas = [mujoco.MjData(m) for m in models]
-    model_lists = [[m] for m in models]
+    rec = ClosedLoopRecord(states=np.empty((b_count, nstep, nstate)),
+                           sensordata=np.empty((b_count, nstep, m0.nsensordata)),
+                           ctrl=np.empty((b_count, nstep, m0.nu)), controller_s=0.0, observe_s=0.0, step_s=0.0)
+    n_lanes = min(lanes.nthread, b_count)
+    subsets = [np.arange(k, b_count, n_lanes) for k in range(n_lanes)]
+    controllers = [controller] + [copy.deepcopy(controller) for _ in range(n_lanes - 1)]
+    args = (models, initial_states, ctrl0, xfrc, nstep, period, cases, io, gravity_unit, command, ground, rec)
+    if n_lanes == 1:
+        _run_lane(lanes.rollouts[0], subsets[0], controllers[0], *args)
+    else:
+        lanes.map(lambda r, k: _run_lane(r, subsets[k], controllers[k], *args), n_lanes)
+    return rec
+
+
+def _run_lane(r: mujoco.rollout.Rollout, idx: np.ndarray, controller: Controller, models, initial_states, ctrl0,
+              xfrc, nstep: int, period: int, cases, io: RobotIO, gravity_unit, command, ground,
+              rec: ClosedLoopRecord) -> None:
+    """The closed loop of the cases ``idx`` (one lane): writes their rows of ``rec``."""
+    b_count = len(idx)
+    spec = int(mujoco.mjtState.mjSTATE_CTRL | (mujoco.mjtState.mjSTATE_XFRC_APPLIED if xfrc is not None else 0))
+    states, sensordata, ctrl_log = rec.states, rec.sensordata, rec.ctrl
+    datas = [mujoco.MjData(models[i]) for i in idx]
+    model_lists = [[models[i]] for i in idx]
     data_lists = [[d] for d in datas]
-    current = np.ascontiguousarray(initial_states, float).copy()
-    warm = np.zeros((b_count, m0.nv))
+    current = np.ascontiguousarray(initial_states[idx], float)
+    warm = np.zeros((b_count, models[0].nv))
     frozen = np.zeros(b_count, bool)
-    ctrl = np.array(ctrl0, float)
+    ctrl = np.array(ctrl0[idx], float)
     act = io.joint_actuator
     kp = io.servo_kp_nm_rad
     targets = ctrl[:, act].copy()
+    grav, cmd = gravity_unit[idx], command[idx]
     t_ctrl = t_obs = t_step = 0.0
-    k0 = 0
-    chunk = 0
     t = time.perf_counter()
-    obs = observe(io, current, None, gravity_unit[:, 0], command[:, 0], targets, ground)
-    controller.reset(obs, cases)
+    obs = observe(io, current, None, grav[:, 0], cmd[:, 0], targets, ground)
+    controller.reset(obs, [cases[i] for i in idx])
     t_obs += time.perf_counter() - t
-
+    k0 = chunk = 0
     while k0 < nstep:
         k1 = min(nstep, k0 + period)
         n = k1 - k0
@@ -291,36 +318,36 @@ def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_stat
             if np.any(np.isnan(kp)):
                 raise ParameterError("feed-forward torque needs affine position servos on every actuated joint")
             ctrl[:, act] += ff / kp[None, :]
-        ctrl_log[:, k0:k1] = ctrl[:, None, :]
-        control = np.ascontiguousarray(ctrl_log[:, k0:k1]) if xfrc is None else np.ascontiguousarray(
-            np.concatenate([ctrl_log[:, k0:k1], xfrc[:, k0:k1].reshape(b_count, n, -1)], axis=2))
-
-        def step_case(r: mujoco.rollout.Rollout, i: int, k0=k0, k1=k1, n=n, control=control) -> None:
-            d = datas[i]
-            if frozen[i]:  # as rollout does after a warning: repeat the last state and sensor row
-                states[i, k0:k1] = current[i]
-                sensordata[i, k0:k1] = d.sensordata
-                return
-            r.rollout(model_lists[i], data_lists[i], current[i:i + 1], control[i:i + 1], control_spec=int(spec),
-                      skip_checks=True, nstep=n, initial_warmstart=warm[i:i + 1], state=states[i:i + 1, k0:k1],
-                      sensordata=sensordata[i:i + 1, k0:k1])
-            warm[i] = d.qacc_warmstart
-            current[i] = states[i, k1 - 1]
-            if d.warning.number.any():
-                frozen[i] = True
-
+        control = np.ascontiguousarray(np.broadcast_to(ctrl[:, None, :], (b_count, n, ctrl.shape[1])))
+        if xfrc is not None:
+            control = np.ascontiguousarray(np.concatenate([control, xfrc[idx, k0:k1].reshape(b_count, n, -1)], axis=2))
         t = time.perf_counter()
-        lanes.map(step_case, b_count)
+        for j, i in enumerate(idx):
+            ctrl_log[i, k0:k1] = ctrl[j]
+            d = datas[j]
+            if frozen[j]:  # as rollout does after a warning: repeat the last state and sensor row
+                states[i, k0:k1] = current[j]
+                sensordata[i, k0:k1] = d.sensordata
+                continue
+            r.rollout(model_lists[j], data_lists[j], current[j:j + 1], control[j:j + 1], control_spec=spec,
+                      skip_checks=True, nstep=n, initial_warmstart=warm[j:j + 1], state=states[i:i + 1, k0:k1],
+                      sensordata=sensordata[i:i + 1, k0:k1])
+            warm[j] = d.qacc_warmstart
+            current[j] = states[i, k1 - 1]
+            if d.warning.number.any():
+                frozen[j] = True
         t_step += time.perf_counter() - t
         k0 = k1
         chunk += 1
         if k0 < nstep:
             t = time.perf_counter()
-            c = min(chunk, gravity_unit.shape[1] - 1)
-            obs = observe(io, current, sensordata[:, k0 - 1], gravity_unit[:, c], command[:, c], targets, ground)
+            c = min(chunk, grav.shape[1] - 1)
+            obs = observe(io, current, sensordata[idx, k0 - 1], grav[:, c], cmd[:, c], targets, ground)
             t_obs += time.perf_counter() - t
-    return ClosedLoopRecord(states=states, sensordata=sensordata, ctrl=ctrl_log, controller_s=t_ctrl,
-                            observe_s=t_obs, step_s=t_step)
+    with _STATS_LOCK:  # summed over the lanes
+        rec.controller_s += t_ctrl
+        rec.observe_s += t_obs
+        rec.step_s += t_step
 
 
 def joint_torques(model: mujoco.MjModel, io: RobotIO, qpos: np.ndarray, qvel: np.ndarray,

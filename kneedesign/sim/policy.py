@@ -223,6 +223,13 @@ class PolicyController:
         self._history = np.zeros((0, 0))
         self._last = np.zeros((0, 0))
 
+    def __deepcopy__(self, memo) -> "PolicyController":
+        """A copy for another lane of the engine: the same (thread-safe) onnxruntime session, its own state."""
+        other = object.__new__(PolicyController)
+        other.__dict__.update(self.__dict__)
+        other._perm, other._history, other._last = self._perm.copy(), self._history.copy(), self._last.copy()
+        return other
+
     def reset(self, obs: Observation, cases: Sequence) -> None:
         names = list(obs.joint_names)
         missing = [j for j in self.spec.joint_order if j not in names]
