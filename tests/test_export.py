@@ -111,11 +111,10 @@ def test_urdf_readers_agree_on_masses_and_feet(exports, build, design):
     build_urdf = build.out_dir / build.design_json["files"]["urdf"]
     ref = RobotModel(build_urdf.read_text())
     total = build.design_json["mass"]["total_kg"]
-    # link masses: the build's, except that the foot module moved from the shank to the FOOT link
+    # link masses: the build's (whose FOOT links already carry the foot module, as in ANYbotics' URDF)
     expect = {name: link.mass_kg for name, link in ref.links.items()}
     for leg in LEGS:
-        expect[f"{leg}_SHANK"] -= design.foot_mass_kg
-        expect[f"{leg}_FOOT"] += design.foot_mass_kg
+        assert expect[f"{leg}_FOOT"] == pytest.approx(design.foot_mass_kg if design.knee else 0.25, abs=1e-12)
     y = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=True)
     y_mass = {lk.name: (lk.inertial.mass if lk.inertial is not None else 0.0) for lk in y.robot.links}
     assert y_mass.keys() == expect.keys()
@@ -392,7 +391,26 @@ def test_non_empty_dir_is_refused_without_force(tmp_path, capsys, _private_cache
     assert rc == 2 and len(err) == 1 and "not empty" in err[0] and "--force" in err[0]
     assert [p.name for p in out.iterdir()] == ["keep.txt"]
     assert main(["export", "--target", "legged_gym", "--out", str(out), "--force", "--quiet"]) == 0
-    assert not (out / "keep.txt").exists() and (out / f"{NAME}_config.py").is_file()
+    # --force writes the export beside the user's file and never deletes it
+    assert (out / "keep.txt").read_text() == "mine" and (out / f"{NAME}_config.py").is_file()
+    # a second forced export replaces the first one's files and still keeps the user's
+    first = set(json.loads((out / "export.json").read_text())["files"])
+    assert main(["export", "--target", "stl", "--out", str(out), "--force", "--quiet"]) == 0
+    now = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    assert (out / "keep.txt").read_text() == "mine"
+    assert not (first - set(json.loads((out / "export.json").read_text())["files"])) & now
+
+
+def test_forced_export_refuses_to_overwrite_a_user_file(tmp_path, capsys, _private_cache):
+    from kneedesign.cli import main
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "README.md").write_text("my notes")
+    rc = main(["export", "--target", "legged_gym", "--out", str(out), "--force", "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "README.md" in err[0]
+    assert [p.name for p in out.iterdir()] == ["README.md"] and (out / "README.md").read_text() == "my notes"
 
 
 @pytest.mark.parametrize("existing", [False, True], ids=["new-dir", "forced-replace"])
