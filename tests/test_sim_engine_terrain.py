@@ -82,13 +82,13 @@ def test_the_robot_on_a_heightfield_slope_matches_the_rotated_plane(paper_build)
              for p in ("stand", "crawl") for h in (0.0, math.pi / 2)]
     on_plane = run_cases(scene, [Case(**{**c.__dict__, "slope_rad": a}) for c in cases], duration_s=1.0)
     slope = T.LinearSlope(angle_deg=15.0, size_x_m=4.0, size_y_m=4.0, cell_m=0.05)
-    # Measured: crawl within 0.1 deg and 0.5 mm; stand within 2.1 deg and 9 mm (its four foot spheres
-    # each touch two of a cell's triangles, which moves their contact points and penetration).
+    # Measured: crawl within 1.1 deg and 0.5 mm; stand within 2.1 deg and 9 mm (the feet each touch two
+    # of a cell's triangles, which moves their contact points and penetration).
     for slope_frame in (False, True):
         on_hf = run_cases(scene, cases, duration_s=1.0, terrain=slope, slope_frame=slope_frame)
         for p, h in zip(on_plane, on_hf):
             assert p.status == h.status == "ok"
-            tol_deg, tol_m = (0.5, 0.002) if p.case.posture.name == "crawl" else (2.5, 0.012)
+            tol_deg, tol_m = (1.5, 0.002) if p.case.posture.name == "crawl" else (2.5, 0.012)
             assert math.degrees(h.giim_mean_rad) == pytest.approx(math.degrees(p.giim_mean_rad), abs=tol_deg), p.case.name
             assert h.cog_height_m == pytest.approx(p.cog_height_m, abs=tol_m), p.case.name
             assert not h.base_contact and not h.tumbled

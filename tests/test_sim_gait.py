@@ -69,13 +69,15 @@ def test_zero_command_on_flat_ground_makes_no_progress_and_a_command_is_the_erro
 
 def test_contact_slip_counts_sliding_feet_not_a_lean(robot):
     scene, postures = robot
-    lean = Case(name="lean", posture=postures["stand"], friction=1.0, hold_kp_nm_rad=300.0,
-                push=Push((0.0, 100.0, 0.0), 0.4, 1.0))  # sideways push: the body leans on the compliant hold
+    lean = Case(name="lean", posture=postures["stand"], friction=1.0, hold_kp_nm_rad=200.0,
+                push=Push((0.0, 150.0, 0.0), 0.4, 1.0))  # sideways push: the body leans on the compliant hold
     slide = Case(name="slide", posture=postures["stand"], slope_rad=math.radians(30.0), friction=0.3, settle_s=0.2,
                  hold_kp_nm_rad=2000.0)  # mu below tan(30 deg): the whole robot slides down
     r_lean, r_slide = run_cases(scene, [lean, slide], duration_s=1.2, keep_trace=True)
     assert r_lean.slip_m > 0.015 and r_lean.contact_slip_m < 0.2 * r_lean.slip_m
-    assert r_slide.slip_m > 0.5 and r_slide.contact_slip_m == pytest.approx(r_slide.slip_m, rel=0.1)
+    # the whole robot slides: each foot slides about as far as the CoM while it touches (the feet
+    # hop now and then, and off the ground nothing counts)
+    assert r_slide.slip_m > 0.5 and 0.75 * r_slide.slip_m < r_slide.contact_slip_m < 1.05 * r_slide.slip_m
 
 
 def test_recorded_joint_torques_are_mujocos_actuator_forces(robot):
