@@ -18,8 +18,9 @@ seconds of wall time:
 Arms alternate (raw, closed, raw, ...) so a change in machine load hits both; the ratio is taken per
 pair. Prints each arm, the spread (min / median / max), the controller's and the observation's
 share of the lanes' time (threads x wall), and as the last line a JSON object
-``{"raw_steps_per_s", "closed_loop_steps_per_s", "ratio"}`` (medians). On a shared machine, read the
-spread: the load changes between arms.
+``{"raw_steps_per_s", "closed_loop_steps_per_s", "ratio"}`` (medians of wall-time rates). On a
+shared machine, read the spread (the load changes between arms) and the steps per CPU second ratio
+(process CPU time of all threads), which other jobs disturb less.
 """
 
 from __future__ import annotations
@@ -59,13 +60,13 @@ def _raw_arm(prep, control: np.ndarray, nstep: int, nthread: int, arm_s: float) 
     models = list(prep.models)
     datas = [mujoco.MjData(models[0]) for _ in range(nthread)]
     steps = 0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with mujoco.rollout.Rollout(nthread=nthread if nthread > 1 else 0) as pool:
         while time.perf_counter() - t0 < arm_s:
             pool.rollout(models, datas if nthread > 1 else datas[:1], prep.states, control, nstep=nstep,
                          initial_warmstart=np.zeros((len(models), models[0].nv)))
             steps += len(models) * nstep
-    return time.perf_counter() - t0, steps
+    return time.perf_counter() - t0, steps, time.process_time() - c0
 
 
 def _closed_arm(prep, cases, nstep: int, nthread: int, arm_s: float, control_hz: float, dt: float):
@@ -78,7 +79,7 @@ def _closed_arm(prep, cases, nstep: int, nthread: int, arm_s: float, control_hz:
     controller = SineController(amplitude_rad=0.05, frequency_hz=1.0, control_hz=control_hz)
     steps = 0
     t_ctrl = t_obs = 0.0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with Lanes(nthread) as lanes:
         while steps == 0 or time.perf_counter() - t0 < arm_s:
             rec = run_closed_loop(lanes, prep.models, prep.states, prep.ctrls, None, nstep, period, controller, cases,
@@ -86,7 +87,7 @@ def _closed_arm(prep, cases, nstep: int, nthread: int, arm_s: float, control_hz:
             steps += b * nstep
             t_ctrl += rec.controller_s
             t_obs += rec.observe_s
-    return time.perf_counter() - t0, steps, t_ctrl, t_obs, rec.ctrl
+    return time.perf_counter() - t0, steps, t_ctrl, t_obs, rec.ctrl, time.process_time() - c0
 
 
 def main() -> None:
@@ -109,20 +110,22 @@ def main() -> None:
     nstep = int(round(BATCH_S / dt))
     print(f"{args.cases} cases x {BATCH_S:g} s batches ({nstep} steps of {dt * 1e3:g} ms), {args.threads} threads, "
           f"control at {args.control_hz:g} Hz; arms of >= {args.arm_s:g} s; load {os.getloadavg()[0]:.2f}")
-    raw, closed, ratios, shares = [], [], [], []
-    *_, control = _closed_arm(prep, cases, nstep, args.threads, 0.0, args.control_hz, dt)  # the controls to replay
+    raw, closed, ratios, shares, cpu_ratios = [], [], [], [], []
+    control = _closed_arm(prep, cases, nstep, args.threads, 0.0, args.control_hz, dt)[4]  # the controls to replay
     for r in range(args.repeats):
-        wall, steps = _raw_arm(prep, control, nstep, args.threads, args.arm_s)
+        wall, steps, cpu = _raw_arm(prep, control, nstep, args.threads, args.arm_s)
         raw.append(steps / wall)
-        wall_c, steps_c, t_ctrl, t_obs, _ = _closed_arm(prep, cases, nstep, args.threads, args.arm_s, args.control_hz,
-                                                        dt)
+        wall_c, steps_c, t_ctrl, t_obs, _, cpu_c = _closed_arm(prep, cases, nstep, args.threads, args.arm_s,
+                                                               args.control_hz, dt)
         closed.append(steps_c / wall_c)
         ratios.append(closed[-1] / raw[-1])
+        cpu_ratios.append((steps_c / cpu_c) / (steps / cpu))
         lane_s = wall_c * args.threads  # the lanes' summed wall time
         shares.append((t_ctrl / lane_s, t_obs / lane_s))
         print(f"pair {r + 1}: raw {raw[-1]:,.0f} steps/s ({wall:.1f} s), closed loop {closed[-1]:,.0f} steps/s "
               f"({wall_c:.1f} s), ratio {ratios[-1]:.3f}; controller {shares[-1][0] * 100:.2f} %, observation "
-              f"{shares[-1][1] * 100:.2f} % of the lanes' time; load {os.getloadavg()[0]:.2f}")
+              f"{shares[-1][1] * 100:.2f} % of the lanes' time; steps per CPU second ratio {cpu_ratios[-1]:.3f}; "
+              f"load {os.getloadavg()[0]:.2f}")
 
     def spread(v):
         return f"min {min(v):,.3g} / median {statistics.median(v):,.3g} / max {max(v):,.3g}"
@@ -130,6 +133,7 @@ def main() -> None:
     print(f"raw steps/s: {spread(raw)}")
     print(f"closed-loop steps/s: {spread(closed)}")
     print(f"paired ratio: {spread(ratios)} (goal >= 0.75)")
+    print(f"steps per CPU second, closed / raw: {spread(cpu_ratios)} (less sensitive to other jobs' load)")
     print(json.dumps({"raw_steps_per_s": round(statistics.median(raw), 1),
                       "closed_loop_steps_per_s": round(statistics.median(closed), 1),
                       "ratio": round(statistics.median(ratios), 4)}))
