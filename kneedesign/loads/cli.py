@@ -49,6 +49,9 @@ def register(subparsers) -> None:
     rec.add_argument("--slope", type=float, default=30.0, metavar="DEG",
                      help="slope: lateral slope [deg], valid [0, 90) (default 30)")
     rec.add_argument("--build-dir", type=Path, metavar="DIR", help="use this build folder (default: build it)")
+    from ..sim.cli import add_controller_options
+
+    add_controller_options(rec.add_argument_group("closed loop (the engine instead of the keyframe hold)"))
     rec.set_defaults(func=cmd_record)
 
 
@@ -82,6 +85,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     from .record import check_options, record_scenario
 
     check_options(args.scenario, args.duration, args.rate, args.drop_height, args.slope)
+    controller, command = _record_controller(args)  # validated before building or writing
     check_out_path(args.out, "--out", kind="file")
     d = design_from_args(args)
     if args.build_dir is not None:
@@ -95,7 +99,23 @@ def cmd_record(args: argparse.Namespace) -> int:
         from ..errors import InputFileError
 
         raise InputFileError(f"{scene}: file not found (build the design first)")
-    log = record_scenario(scene, args.scenario, args.duration, args.rate, args.drop_height, args.slope)
+    if controller is None:
+        log = record_scenario(scene, args.scenario, args.duration, args.rate, args.drop_height, args.slope)
+    else:
+        from .record import record_controlled
+
+        log = record_controlled(scene, args.scenario, controller(), args.duration, args.rate, args.slope, command)
     write_csv(log, args.out)
     sys.stdout.write(f"wrote {args.out} ({log.n_samples} samples, {log.time_s[-1]:.2f} s)\n")
     return 0
+
+
+def _record_controller(args: argparse.Namespace):
+    """(controller factory or None for the plain keyframe hold, command) of `record`'s closed-loop options."""
+    from ..errors import ParameterError
+    from ..sim.cli import controller_from_args
+
+    make, command = controller_from_args(args)
+    if make is not None and args.scenario == "drop":
+        raise ParameterError("--scenario drop is not available with --controller (use stand, crawl or slope)")
+    return make, command

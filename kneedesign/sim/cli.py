@@ -33,7 +33,9 @@ def register(subparsers) -> None:
     s.add_argument("--slope", type=float, default=0.0, metavar="DEG", help="slope [deg], valid [0, 89] (default 0)")
     s.add_argument("--duration", type=float, default=4.0, metavar="S", help="simulated time [s], valid (0, 600] (default 4)")
     s.add_argument("--render", action="store_true",
-                   help="also write snapshot.png of the final state on the slope (offscreen MuJoCo, MUJOCO_GL=egl)")
+                   help="also write snapshot.png of the final state on the slope and run.gif of the run "
+                        "(offscreen MuJoCo, MUJOCO_GL=egl)")
+    _closed_loop_options(s)
     t = _add_command(
         subparsers, "tilt-table", cmd_tilt_table,
         "ramp the slope from 0 until the posture tumbles or slides; print angle and mode",
@@ -143,15 +145,18 @@ def _print_metrics(metrics: dict, as_json: bool) -> None:
 
 def _write_outputs(out: Path, result, label: str) -> None:
     from kneedesign.sim.figures import contact_map_figure
+    from kneedesign.sim.outputs import write_metrics_json, write_trace_npz
 
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / ".metrics.json.tmp"
-    tmp.write_text(json.dumps(_json_ready({"build": label, **result.metrics()}), indent=1, allow_nan=False) + "\n")
-    os.replace(tmp, out / "metrics.json")
+    write_metrics_json(out / "metrics.json", result, {"build": label})
+    if result.trace is not None and result.trace.base_pos_m is not None:
+        write_trace_npz(out / "trace.npz", result)
     contact_map_figure(result, out / "contact_map.png")
 
 
 def cmd_simulate(args) -> int:
+    from dataclasses import replace
+
     from kneedesign.sim.engine import gravity_vector, run_cases
 
     slope = math.radians(_in_range("--slope", args.slope, 0.0, 89.0))
@@ -159,6 +164,7 @@ def cmd_simulate(args) -> int:
     case = _case(args, slope)
     # nothing is scored before the robot has settled: a run that ends by then has no metrics
     _in_range("--duration", args.duration, case.settle_s, 600.0, lo_open=True)
+    loop = _closed_loop_args(args)  # validated before anything is built or written
     design, label = _target(args)
     out = args.out
     if args.render and out is None:
@@ -166,8 +172,9 @@ def cmd_simulate(args) -> int:
     if out is not None:
         check_out_path(out, "--out")
     scene, postures = _prepare(args, design)
-    case = replace(case, posture=postures[args.posture])
-    (result,) = run_cases(scene, [case], sample_hz=args.sample_hz, duration_s=args.duration, keep_trace=True)
+    case = replace(case, posture=postures[args.posture], command=loop.command)
+    (result,) = run_cases(scene, [case], sample_hz=args.sample_hz, duration_s=args.duration, keep_trace=True,
+                          controller=loop.controller(), terrain=loop.terrain, terrain_seed=loop.seed)
     _print_metrics(result.metrics(), args.json)
     if result.status != "ok":
         sys.stderr.write(f"simulation {result.status}: {result.reason}\n")
@@ -175,9 +182,12 @@ def cmd_simulate(args) -> int:
     if out is not None:
         _write_outputs(out, result, label)
         if args.render:
-            from kneedesign.sim.render import render_snapshot
+            from kneedesign.sim.render import render_snapshot, render_video
 
-            render_snapshot(scene, result.trace.qpos[-1], gravity_vector(slope, case.heading_rad), out / "snapshot.png")
+            gravity = gravity_vector(slope, case.heading_rad if not loop.terrain.hfield else 0.0)
+            ground = (loop.terrain, loop.seed)
+            render_snapshot(scene, result.trace.qpos[-1], gravity, out / "snapshot.png", terrain=ground)
+            render_video(scene, result.trace.t_s, result.trace.qpos, gravity, out / "run.gif", terrain=ground)
         print(f"wrote {out}/")
     return 0
 
@@ -212,3 +222,68 @@ def cmd_tilt_table(args) -> int:
         _write_outputs(args.out, result, label)
         print(f"wrote {args.out}/")
     return 0
+
+
+# ------------------------------------------------------------------ closed loop (issue 14, section 6)
+class _Loop:
+    """The validated closed-loop options of `simulate`: controller factory, command, terrain, its seed."""
+
+    def __init__(self, make, command, terrain, seed: int = 0):
+        self.controller, self.command, self.terrain, self.seed = make, command, terrain, seed
+
+
+def add_controller_options(g) -> None:
+    """--controller, --policy, --policy-spec, --command on a parser or argument group (simulate, record)."""
+    g.add_argument("--controller", default="hold", metavar="NAME",
+                   help="hold (the posture, default), sine, policy (with --policy), or a registered gait")
+    g.add_argument("--policy", type=Path, metavar="FILE.onnx", help="ONNX policy for --controller policy")
+    g.add_argument("--policy-spec", default="legged_gym_anymal_c_flat", metavar="SPEC",
+                   help="policy spec: a .toml/.json file or a shipped name (default legged_gym_anymal_c_flat)")
+    g.add_argument("--command", default="0,0,0", metavar="VX,VY,YAW",
+                   help="velocity command in the base frame [m/s, m/s, rad/s] (default 0,0,0; a negative "
+                        "first value needs the = form: --command=-0.2,0,0)")
+
+
+def controller_from_args(args):
+    """(controller factory, or None for hold, command) from add_controller_options' flags; validated now
+    (ParameterError / InputFileError, exit 2), the policy files loaded once to check them."""
+    from kneedesign.sim.commands import check_command
+    from kneedesign.sim.control import controller_names, make_controller
+
+    try:
+        command = check_command(args.command.split(","))
+    except ParameterError:
+        raise ParameterError(f"--command {args.command}: need VX,VY,YAW (m/s, m/s, rad/s), each within [-5, 5]") from None
+    if args.controller not in controller_names():
+        raise ParameterError(f"--controller {args.controller} is not valid: one of {', '.join(controller_names())}")
+    if args.controller == "policy":
+        if args.policy is None:
+            raise ParameterError("--controller policy needs --policy FILE.onnx")
+        make_controller("policy", policy=args.policy, spec=args.policy_spec)
+    elif args.policy is not None:
+        raise ParameterError(f"--policy needs --controller policy (got --controller {args.controller})")
+    if args.controller == "hold":  # the open-loop engine: the same results, one rollout
+        return None, command
+    options = {"policy": args.policy, "spec": args.policy_spec} if args.controller == "policy" else {}
+    return (lambda: make_controller(args.controller, **options)), command
+
+
+def _closed_loop_options(p) -> None:
+    g = p.add_argument_group("closed loop and terrain")
+    add_controller_options(g)
+    g.add_argument("--terrain", default="plane", metavar="NAME",
+                   help="plane (rotated gravity, default), linear_slope, exponential_slope, crater, roughness, slabs")
+    g.add_argument("--terrain-set", action="append", default=[], metavar="K=V",
+                   help="terrain parameter, repeatable (e.g. --terrain-set depth_m=0.5); see the README table")
+    g.add_argument("--seed", type=int, default=0, help="terrain seed (roughness) (default 0)")
+
+
+def _closed_loop_args(args) -> _Loop:
+    """Validate --controller/--policy/--command/--terrain (ParameterError / InputFileError, exit 2)."""
+    from kneedesign.sim.terrain import make_terrain, parse_settings
+
+    make, command = controller_from_args(args)
+    terrain = make_terrain(args.terrain, parse_settings(args.terrain_set))
+    if args.seed < 0:
+        raise ParameterError(f"--seed {args.seed}: valid an integer >= 0")
+    return _Loop(make or (lambda: None), command, terrain, args.seed)

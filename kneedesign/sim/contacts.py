@@ -11,12 +11,14 @@ vectorised over MuJoCo's contact arrays (no per-contact Python loop).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
 LEGS = ("LF", "RF", "LH", "RH")
+FLOOR_TYPES = (int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_HFIELD))
+"""Geom types of the ground: the floor plane, or the heightfield that replaces it (kneedesign.sim.terrain)."""
 CONTACT_FORCE_MIN_FRACTION = 1e-3
 """A contact supports the robot (enters the stability polygon) when its normal force exceeds this
 fraction of the robot's weight."""
@@ -27,7 +29,7 @@ class GeomClasses:
     """Per-geom classification of a model (arrays indexed by geom id).
 
     Attributes:
-        floor: (ngeom,) bool, world plane geoms (the ground).
+        floor: (ngeom,) bool, world plane or heightfield geoms (the ground).
         robot: (ngeom,) bool, geoms on moving bodies.
         foot_leg: (ngeom,) int, leg index 0..3 for geoms of ``<LEG>_FOOT`` bodies, else -1.
         knee_leg: (ngeom,) int, leg index for geoms of ``<LEG>_KNEE_WHEEL`` bodies, else -1.
@@ -46,7 +48,7 @@ def classify_geoms(model: mujoco.MjModel) -> GeomClasses:
     """Classify every geom of ``model`` by the naming convention of the foundation MJCF."""
     ngeom = model.ngeom
     body = model.geom_bodyid
-    floor = (body == 0) & (model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
+    floor = (body == 0) & np.isin(model.geom_type, FLOOR_TYPES)
     robot = body > 0
     foot_leg = np.full(ngeom, -1)
     knee_leg = np.full(ngeom, -1)
@@ -150,6 +152,8 @@ MAX_SENSED_CONTACTS = 32
 to 36 contacts of which at most 23 carry load (above CONTACT_FORCE_MIN_FRACTION), so the slots past
 the 23rd hold only unloaded ones; a robot lying on its base (a failure anyway, 145 contacts) keeps
 its 32 most loaded contacts in the support polygon."""
+MAX_SENSED_TERRAIN_CONTACTS = 64
+"""...on heightfield terrains, where a flat face makes contacts cell by cell on every tile it spans."""
 _FOUND, _FORCE, _POS = 1, 2, 16  # mjtConDataField bits of a contact sensor's ``data``
 _REDUCE_MAXFORCE, _REDUCE_NETFORCE = 2, 3
 _SLOT = 7  # found, force (3, contact frame: normal first), pos (3)
@@ -167,6 +171,10 @@ class SensorLayout:
         com_adr, com_vel_adr: CoM [m] and CoM velocity [m/s] of the robot (the free body's subtree).
         base_adr: "found" values of the base body and of each drive housing geom.
         foot_adr, knee_adr: (4,) "found" value of each leg's foot / knee wheel body, -1 when absent.
+            In traced models the net force the body applies to the floor (world, 3) and the
+            force-weighted contact centroid (world, 3) follow it.
+        foot_frame_adr, knee_frame_adr: (4, 3) addresses of the body frame's position, linear and
+            angular velocity (world coordinates, 3 values each), -1 when absent.
         traced: the model has the per-foot and per-knee sensors (``add_contact_sensors(trace=True)``).
     """
 
@@ -179,13 +187,15 @@ class SensorLayout:
     foot_adr: np.ndarray
     knee_adr: np.ndarray
     traced: bool
+    foot_frame_adr: np.ndarray = field(default_factory=lambda: np.full((4, 3), -1))
+    knee_frame_adr: np.ndarray = field(default_factory=lambda: np.full((4, 3), -1))
 
 
 def add_contact_sensors(spec: mujoco.MjSpec, n_slots: int = MAX_SENSED_CONTACTS, trace: bool = True) -> None:
     """Add the engine's robot-floor contact, CoM and failure-detection sensors to ``spec`` (in place).
 
-    The robot is the subtree of the one free-jointed body; the floor is the first world plane geom
-    (named ``kneedesign_floor`` if it has no name). ``trace`` adds a "touching" sensor per foot and
+    The robot is the subtree of the one free-jointed body; the floor is the first world plane (or
+    heightfield) geom (named ``kneedesign_floor`` if it has no name). ``trace`` adds a "touching" sensor per foot and
     knee wheel (for traces and contact maps; each contact sensor costs ~0.3 % of a step) and the
     marker ``kneedesign_trace``. Sensors are passive: they do not change the physics. A spec that
     already has them is left as it is.
@@ -198,15 +208,18 @@ def add_contact_sensors(spec: mujoco.MjSpec, n_slots: int = MAX_SENSED_CONTACTS,
     free = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
     if len(floors) == 0 or len(free) != 1:
         return  # the engine reports these with its own message
-    floor = [g for g in spec.worldbody.geoms if g.type == mujoco.mjtGeom.mjGEOM_PLANE][0]  # = floors[0]
+    floor = [g for g in spec.worldbody.geoms if int(g.type) in FLOOR_TYPES][0]  # = floors[0]
     if not floor.name:
         floor.name = SENSOR_PREFIX + "floor"
     robot = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.jnt_bodyid[free[0]]))
     sens, obj, con = mujoco.mjtSensor, mujoco.mjtObj, mujoco.mjtSensor.mjSENS_CONTACT
 
+    # A tiled terrain (several ground geoms, kneedesign.sim.terrain) is matched as the world body's geoms.
+    ref = (obj.mjOBJ_GEOM, floor.name) if len(floors) == 1 else (obj.mjOBJ_BODY, "world")
+
     def contact(name, objtype, objname, data, reduce=_REDUCE_MAXFORCE, num=1):
         spec.add_sensor(name=SENSOR_PREFIX + name, type=con, objtype=objtype, objname=objname,
-                        reftype=obj.mjOBJ_GEOM, refname=floor.name, intprm=[data, reduce, num])
+                        reftype=ref[0], refname=ref[1], intprm=[data, reduce, num])
 
     contact("contacts", obj.mjOBJ_XBODY, robot, _FOUND | _FORCE | _POS, num=n_slots)
     contact("net_force", obj.mjOBJ_XBODY, robot, _FORCE, reduce=_REDUCE_NETFORCE)
@@ -230,7 +243,13 @@ def add_contact_sensors(spec: mujoco.MjSpec, n_slots: int = MAX_SENSED_CONTACTS,
         for leg in range(len(LEGS)):
             geoms = np.flatnonzero((legs == leg) & collides)
             if len(geoms):  # the classification names one body per leg and kind
-                contact(f"{kind}_{LEGS[leg]}", obj.mjOBJ_BODY, body_name[int(model.geom_bodyid[geoms[0]])], _FOUND)
+                body = body_name[int(model.geom_bodyid[geoms[0]])]
+                # found, net force (world) and force-weighted contact centroid (world)
+                contact(f"{kind}_{LEGS[leg]}", obj.mjOBJ_BODY, body, _FOUND | _FORCE | _POS, reduce=_REDUCE_NETFORCE)
+                for what, stype in (("pos", sens.mjSENS_FRAMEPOS), ("linvel", sens.mjSENS_FRAMELINVEL),
+                                    ("angvel", sens.mjSENS_FRAMEANGVEL)):  # body frame, world coordinates
+                    spec.add_sensor(name=f"{SENSOR_PREFIX}{kind}_{LEGS[leg]}_{what}", type=stype,
+                                    objtype=obj.mjOBJ_XBODY, objname=body)
 
 
 def sensor_layout(model: mujoco.MjModel) -> SensorLayout | None:
@@ -249,7 +268,9 @@ def sensor_layout(model: mujoco.MjModel) -> SensorLayout | None:
         contacts_adr=int(model.sensor_adr[contacts]), n_slots=int(model.sensor_dim[contacts]) // _SLOT,
         net_force_adr=adr("net_force"), com_adr=adr("com"), com_vel_adr=adr("com_vel"),
         base_adr=np.array(base, int), foot_adr=np.array([adr(f"foot_{leg}") for leg in LEGS]),
-        knee_adr=np.array([adr(f"knee_{leg}") for leg in LEGS]), traced=SENSOR_PREFIX + "trace" in names)
+        knee_adr=np.array([adr(f"knee_{leg}") for leg in LEGS]), traced=SENSOR_PREFIX + "trace" in names,
+        foot_frame_adr=np.array([[adr(f"foot_{leg}_{w}") for w in ("pos", "linvel", "angvel")] for leg in LEGS]),
+        knee_frame_adr=np.array([[adr(f"knee_{leg}_{w}") for w in ("pos", "linvel", "angvel")] for leg in LEGS]))
 
 
 def ground_contacts_from_sensors(sensordata: np.ndarray, layout: SensorLayout, weight_n: float) -> GroundContacts:
@@ -275,3 +296,54 @@ def ground_contacts_from_sensors(sensordata: np.ndarray, layout: SensorLayout, w
     named = foot.sum(axis=1) + knee.sum(axis=1) + base.sum(axis=1)
     return GroundContacts(points_m=points, force_n=force, foot=foot > 0, knee=knee > 0, base=(base > 0).any(axis=1),
                           other=found > named)
+
+
+@dataclass(frozen=True)
+class LimbContacts:
+    """Per-foot and per-knee-wheel contact data of K states, from a traced model's sensor rows.
+
+    Arrays are (K, 4, 3) over the legs (LF, RF, LH, RH), world frame; NaN where the model has no
+    such body. ``*_force_n`` is the ground's net force on the body [N] (zero when it does not touch);
+    ``*_centroid_m`` the force-weighted contact centroid [m] (meaningless when not touching);
+    ``*_pos_m``, ``*_vel_m_s``, ``*_angvel_rad_s`` the body frame's position and velocities.
+    """
+
+    foot_force_n: np.ndarray
+    knee_force_n: np.ndarray
+    foot_centroid_m: np.ndarray
+    knee_centroid_m: np.ndarray
+    foot_pos_m: np.ndarray
+    knee_pos_m: np.ndarray
+    foot_vel_m_s: np.ndarray
+    knee_vel_m_s: np.ndarray
+    foot_angvel_rad_s: np.ndarray
+    knee_angvel_rad_s: np.ndarray
+
+    def contact_point_velocity(self, kind: str) -> np.ndarray:
+        """(K, 4, 3) velocity of the body's material point at its contact centroid [m/s] (world)."""
+        pos, vel, w, c = (getattr(self, f"{kind}_{x}") for x in ("pos_m", "vel_m_s", "angvel_rad_s", "centroid_m"))
+        return vel + np.cross(w, c - pos)
+
+
+def limb_contacts_from_sensors(sensordata: np.ndarray, layout: SensorLayout) -> LimbContacts:
+    """:class:`LimbContacts` of K sensor rows ((K, nsensordata); needs a traced layout)."""
+    sd = np.asarray(sensordata, float)
+    k_count = len(sd)
+
+    def block(adr: np.ndarray, offset: int) -> np.ndarray:  # (K, 4, 3) values adr+offset .. +2, NaN if absent
+        out = np.full((k_count, len(adr), 3), np.nan)
+        for leg, a in enumerate(adr):
+            if a >= 0:
+                out[:, leg] = sd[:, a + offset:a + offset + 3]
+        return out
+
+    out = {}
+    for kind in ("foot", "knee"):
+        found = getattr(layout, f"{kind}_adr")
+        frame = getattr(layout, f"{kind}_frame_adr")
+        out[f"{kind}_force_n"] = -block(found, 1)  # the sensor gives the body's force on the floor
+        out[f"{kind}_centroid_m"] = block(found, 4)
+        out[f"{kind}_pos_m"] = block(frame[:, 0], 0)
+        out[f"{kind}_vel_m_s"] = block(frame[:, 1], 0)
+        out[f"{kind}_angvel_rad_s"] = block(frame[:, 2], 0)
+    return LimbContacts(**out)

@@ -2,7 +2,8 @@
 
 Public API (what a study sweeper calls)::
 
-    results = run_cases(model, cases, sample_hz=100.0, duration_s=4.0, nthread=2, keep_trace=False)
+    results = run_cases(model, cases, sample_hz=100.0, duration_s=4.0, nthread=2, keep_trace=False,
+                        controller=None)
 
 - ``model``: path to an MJCF file (str/Path), an ``mujoco.MjSpec`` or a compiled ``mujoco.MjModel``.
   The floor must be a world plane geom; the robot has one free joint.
@@ -21,6 +22,9 @@ from the robot's forward axis (+x): heading 0 faces uphill, +pi/2 puts uphill on
 (the robot is yawed +90 deg from uphill), pi faces downhill. The tilt table ramps the slope from
 0 with per-body forces m_i (g(t) - g(0)) applied at the body CoMs (exactly a change of gravity),
 and the push is a world force on the base; both enter rollout as ``xfrc_applied`` controls.
+With a ``controller`` (:mod:`kneedesign.sim.control`), the batch is stepped one control period at a
+time and the controller sets the joint targets in between (:mod:`kneedesign.sim.closedloop`); the
+posture-hold controller reproduces the open-loop results bit for bit.
 
 The robot-floor contacts come from MuJoCo contact sensors that :func:`load_model` adds
 (:func:`kneedesign.sim.contacts.add_contact_sensors`): rollout records them at every step from the
@@ -37,12 +41,15 @@ sensor per base and drive housing add 4-6 % to the rollout, and scoring the rows
 which holds because gravity, the push and the ground are the only external forces; a test checks
 it against the finite-differenced CoM velocity. Margins come from :mod:`kneedesign.stability`.
 
-Metrics (over the samples with t >= ``Case.settle_s``): ``cog_height_m`` mean CoM height above the
-floor plane; ``giim_min_rad``, ``giim_mean_rad``, ``giim_p5_rad``, ``giam_min`` [m/s^2],
-``reward_mean`` [rad]; ``base_contact`` the base or a drive touched the floor in any sample;
-``tumbled`` the base z axis tilted more than 60 deg from the floor normal at any recorded step;
-``slip_m`` the largest in-plane CoM displacement from its position at ``settle_s`` (this includes
-the posture leaning under a compliant hold, not only sliding feet). Tilt-table cases are scored up
+Metrics: the registry's (:mod:`kneedesign.metrics`; ``CaseResult.metrics()``), over the samples
+with t >= ``Case.settle_s``: the static margins (``cog_height_m`` mean CoM height above the floor,
+``giim_*``, ``giam_min``, ``reward_mean``, ``base_contact``, ``tumbled`` (base z axis more than 60 deg
+from the floor normal at any recorded step), ``slip_m`` (largest in-plane CoM displacement from its
+position at ``settle_s``: it includes a lean under a compliant hold)) and the gait metrics of
+:mod:`kneedesign.sim.gait` (command tracking, uphill progress, GIIM over 1 s windows and at contact
+switches, contact fractions, ``contact_slip_m`` of the feet and wheels alone, cost of transport,
+torque saturation, knee force); the per-limb ones need a traced model (per-foot and per-knee
+sensors). Tilt-table cases are scored up
 to their failure, and a divergence after the failure does not void it (it goes into ``reason``).
 By default (``no_creep``) every case model uses elliptic friction cones with impratio 100:
 MuJoCo's default soft pyramidal friction lets loaded contacts creep, which reads as sliding.
@@ -53,6 +60,7 @@ from __future__ import annotations
 import copy
 import math
 import os
+import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import NamedTuple, Sequence
@@ -62,8 +70,15 @@ import mujoco.rollout
 import numpy as np
 
 from kneedesign.errors import InputFileError, ParameterError
-from kneedesign.sim.contacts import (SensorLayout, add_contact_sensors, classify_geoms,
-                                     ground_contacts_from_sensors, sensor_layout)
+from kneedesign.metrics import BY_NAME, VALUE_METRICS
+from kneedesign.sim.commands import CommandDraw, check_command, command_schedule
+from kneedesign.sim.closedloop import (ClosedLoopRecord, Lanes, RobotIO, joint_torques, quat_to_mat, robot_io,
+                                       run_closed_loop)
+from kneedesign.sim.contacts import (MAX_SENSED_CONTACTS, MAX_SENSED_TERRAIN_CONTACTS, SensorLayout, add_contact_sensors, classify_geoms,
+                                     ground_contacts_from_sensors, limb_contacts_from_sensors, sensor_layout)
+from kneedesign.sim.control import Controller
+from kneedesign.sim.gait import gait_values
+from kneedesign.sim.ground import FieldGround, PlaneGround, install, model_ground, recorded
 from kneedesign.stability import margins_batch
 
 G_M_S2 = 9.81
@@ -134,7 +149,11 @@ class Case:
         settle_s: samples before this time are not scored (the robot settles) [s].
         hold_kp_nm_rad: position gain set on every position-servo actuator (bias = -kp q, damping
             kept); None keeps the model's gains.
-        seed: provenance of randomised fields (not used by the engine).
+        seed: provenance of randomised fields, and the seed of drawn commands.
+        command: (vx [m/s], vy [m/s], yaw rate [rad/s]) velocity command in the base frame, for
+            closed-loop controllers (a held posture ignores it).
+        command_draw: draw the command instead (:class:`kneedesign.sim.commands.CommandDraw`, seeded
+            by ``seed``); None keeps ``command``.
     """
 
     name: str = "case"
@@ -149,6 +168,8 @@ class Case:
     settle_s: float = 0.3
     hold_kp_nm_rad: float | None = None
     seed: int | None = None
+    command: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    command_draw: CommandDraw | None = None
 
     def __post_init__(self):
         checks = [
@@ -164,6 +185,7 @@ class Case:
         for name, value, ok, rng in checks:
             if not ok:
                 raise ParameterError(f"Case.{name}={value}: valid range {rng}")
+        object.__setattr__(self, "command", check_command(self.command))
 
     def as_dict(self) -> dict:
         """JSON-ready description (SI; the posture as its name, joint angles and base height)."""
@@ -172,9 +194,17 @@ class Case:
         out["posture"] = None if self.posture is None else {
             "name": self.posture.name, "q_rad": dict(self.posture.q_rad), "base_height_m": self.posture.base_height_m}
         out["joint_noise_rad"] = dict(self.joint_noise_rad)
+        out["command"] = list(self.command)
+        out["command_draw"] = None if self.command_draw is None else {
+            "speed_range_m_s": list(self.command_draw.speed_range_m_s),
+            "yaw_range_rad_s": list(self.command_draw.yaw_range_rad_s), "resample_s": self.command_draw.resample_s}
         out["push"] = None if self.push is None else {
             "force_n": list(self.push.force_n), "start_s": self.push.start_s, "duration_s": self.push.duration_s}
         return out
+
+    def command_at(self, t_s: np.ndarray) -> np.ndarray:
+        """(K, 3) velocity command at times ``t_s`` (base frame: vx, vy [m/s], yaw rate [rad/s])."""
+        return command_schedule(self.command, self.command_draw, self.seed, t_s)
 
     def slope_at(self, t_s: np.ndarray) -> np.ndarray:
         """Slope angle [rad] at times ``t_s``."""
@@ -216,56 +246,89 @@ class Trace:
     com_vel_m_s: np.ndarray  # (K, 3) whole-body CoM velocity
     contacts_m: np.ndarray  # (K, N, 3), NaN-padded loaded contact points
     qpos: np.ndarray  # (K, nq) sampled generalized positions (for rendering)
+    base_pos_m: np.ndarray | None = None  # (K, 3) base origin, world
+    base_quat_wxyz: np.ndarray | None = None  # (K, 4) base orientation, world <- base
+    base_lin_vel_m_s: np.ndarray | None = None  # (K, 3) base origin velocity, world
+    joint_names: tuple[str, ...] = ()  # the J actuated joints, MJCF order
+    joint_pos_rad: np.ndarray | None = None  # (K, J)
+    joint_vel_rad_s: np.ndarray | None = None  # (K, J)
+    joint_target_rad: np.ndarray | None = None  # (K, J) position targets acting at the sample
+    joint_torque_nm: np.ndarray | None = None  # (K, J) actuator torques (None for non-servo actuators)
+    command: np.ndarray | None = None  # (K, 3) velocity command (vx, vy, yaw rate), base frame
+    knee_force_n: np.ndarray | None = None  # (K, 4) knee wheel normal ground force [N]
+    foot_force_w_n: np.ndarray | None = None  # (K, 4, 3) ground force on each foot, world frame [N]
+    knee_force_w_n: np.ndarray | None = None  # (K, 4, 3) ground force on each knee wheel, world frame [N]
 
 
 @dataclass(frozen=True)
 class CaseResult:
-    """Metrics of one case. Metric names are the issue's (see :meth:`metrics`)."""
+    """Metrics of one case: ``values`` maps the registry's metric names (:mod:`kneedesign.metrics`)
+    to their values; each is also an attribute (``result.giim_min_rad``; NaN, or False for a bool,
+    when the case has no value for it). :meth:`metrics` gives the JSON-ready dict."""
 
     case: Case
     status: str  # "ok" | "diverged" | "error"
     reason: str = ""
-    cog_height_m: float = math.nan
-    giim_min_rad: float = math.nan
-    giim_mean_rad: float = math.nan
-    giim_p5_rad: float = math.nan
-    giam_min: float = math.nan
-    reward_mean: float = math.nan
-    base_contact: bool = False
-    tumbled: bool = False
-    slip_m: float = math.nan
+    values: dict = field(default_factory=dict)
     failure_mode: str | None = None  # tilt table: "tumble" | "slide" | None (survived the ramp)
     failure_slope_rad: float | None = None
     trace: Trace | None = field(default=None, compare=False, repr=False)
 
+    def __getattr__(self, name: str):
+        m = BY_NAME.get(name)
+        if m is None or m.kind == "text":
+            raise AttributeError(name)
+        v = self.__dict__.get("values", {}).get(name)
+        if v is None:
+            return False if m.kind == "bool" else math.nan
+        return v
+
     def metrics(self) -> dict:
-        """JSON-ready metrics (angles also in degrees under *_deg keys)."""
-        out = {
-            "name": self.case.name, "status": self.status, "reason": self.reason,
-            "cog_height_m": self.cog_height_m, "giim_min_rad": self.giim_min_rad,
-            "giim_mean_rad": self.giim_mean_rad, "giim_p5_rad": self.giim_p5_rad, "giam_min": self.giam_min,
-            "reward_mean": self.reward_mean, "base_contact": self.base_contact, "tumbled": self.tumbled,
-            "slip_m": self.slip_m,
-            "giim_min_deg": math.degrees(self.giim_min_rad), "giim_mean_deg": math.degrees(self.giim_mean_rad),
-        }
+        """JSON-ready metrics: name, status, reason, every registry metric (None when the case has no
+        finite value for it), angles flagged ``deg_alias`` also in degrees under *_deg keys."""
+        out = {"name": self.case.name, "status": self.status, "reason": self.reason}
+        for m in VALUE_METRICS:
+            out[m.name] = getattr(self, m.name)
+        for m in VALUE_METRICS:
+            if m.deg_key:
+                out[m.deg_key] = math.degrees(getattr(self, m.name))
         if self.case.tilt_rate_rad_s > 0.0:
             out["failure_mode"] = self.failure_mode
             out["failure_slope_deg"] = None if self.failure_slope_rad is None else math.degrees(self.failure_slope_rad)
-        return {k: (float(v) if isinstance(v, (np.floating, float)) and not isinstance(v, bool) else v) for k, v in out.items()}
+        return {k: _json_value(v) for k, v in out.items()}
+
+
+def _json_value(v):
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    return v
 
 
 # ------------------------------------------------------------------------------------ model prep
-def load_model(model, trace: bool = True) -> mujoco.MjModel:
-    """Compile ``model`` (MJCF path or MjSpec) with the engine's contact sensors.
+def load_model(model, trace: bool = True, terrain=None, terrain_seed: int = 0,
+               slope_frame: bool = False) -> mujoco.MjModel:
+    """Compile ``model`` (MJCF path or MjSpec) with the engine's contact sensors, on ``terrain``.
 
     The sensors (:func:`kneedesign.sim.contacts.add_contact_sensors`) are passive: the physics is that
-    of the file (textures are dropped; render from the file). ``trace=False`` leaves out the per-foot and per-knee sensors that only traces need
-    (sweeps). A compiled MjModel is accepted when it came from here (it has the sensors).
+    of the file (textures are dropped; render from the file). ``trace=False`` leaves out the per-foot
+    and per-knee sensors that only traces and controllers need (sweeps). ``terrain`` (a
+    :mod:`kneedesign.sim.terrain` terrain, default the plane) replaces the floor plane by its
+    heightfield, seeded with ``terrain_seed``, its constant incline left to gravity with
+    ``slope_frame`` (:mod:`kneedesign.sim.ground`); the compiled model records it. A compiled MjModel
+    is accepted when it came from here (it has the sensors) and, if ``terrain`` is given, was
+    compiled on that terrain.
     """
     if isinstance(model, mujoco.MjModel):
         if sensor_layout(model) is None:
             raise InputFileError("run_cases needs the MJCF path or MjSpec (it adds its contact sensors), or a model "
                                  "compiled by kneedesign.sim.engine.load_model; got an MjModel without them")
+        have = recorded(model)
+        want = None if terrain is None or not terrain.hfield else (terrain, int(terrain_seed), bool(slope_frame))
+        if terrain is not None and have != want:
+            raise InputFileError(f"the compiled model is on terrain {have[0].name if have else 'plane'!r}, not "
+                                 f"{terrain.name!r}: compile it with load_model(..., terrain=...)")
         return model
     if isinstance(model, mujoco.MjSpec):
         spec = model.copy()
@@ -280,7 +343,11 @@ def load_model(model, trace: bool = True) -> mujoco.MjModel:
         except ValueError as exc:
             raise InputFileError(f"{path}: {str(exc).splitlines()[0]}") from exc
     try:
-        add_contact_sensors(spec, trace=trace)
+        on_field = terrain is not None and terrain.hfield
+        if on_field:
+            install(spec, terrain, terrain_seed, slope_frame)
+        add_contact_sensors(spec, n_slots=MAX_SENSED_TERRAIN_CONTACTS if on_field else MAX_SENSED_CONTACTS,
+                            trace=trace)
         _drop_textures(spec)
         return spec.compile()
     except ValueError as exc:
@@ -298,12 +365,14 @@ def _drop_textures(spec: mujoco.MjSpec) -> None:
 
 @dataclass(frozen=True)
 class _ModelInfo:
+    free_joint: int
     free_body: int
     qpos_adr: int  # free joint qpos address
     robot_bodies: np.ndarray  # body ids of the free body's subtree
     floor_normal: np.ndarray
     floor_point: np.ndarray
     sensors: SensorLayout
+    ground: PlaneGround | FieldGround
 
 
 def _model_info(model: mujoco.MjModel) -> _ModelInfo:
@@ -313,7 +382,7 @@ def _model_info(model: mujoco.MjModel) -> _ModelInfo:
     classes = classify_geoms(model)
     floors = np.flatnonzero(classes.floor)
     if len(floors) == 0:
-        raise InputFileError("model has no world plane geom (the floor)")
+        raise InputFileError("model has no world plane or heightfield geom (the floor)")
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     f = floors[0]
@@ -322,9 +391,11 @@ def _model_info(model: mujoco.MjModel) -> _ModelInfo:
     if layout is None:
         raise InputFileError("model has no kneedesign contact sensors: compile it with kneedesign.sim.engine.load_model")
     free_body = int(model.jnt_bodyid[free[0]])
-    return _ModelInfo(free_body=free_body, qpos_adr=int(model.jnt_qposadr[free[0]]),
+    ground = model_ground(model, int(f))
+    return _ModelInfo(free_joint=int(free[0]), free_body=free_body, qpos_adr=int(model.jnt_qposadr[free[0]]),
                       robot_bodies=np.flatnonzero(model.body_rootid == free_body),
-                      floor_normal=normal, floor_point=data.geom_xpos[f].copy(), sensors=layout)
+                      floor_normal=normal, floor_point=data.geom_xpos[f].copy(), sensors=layout,
+                      ground=ground)
 
 
 def _case_model(base: mujoco.MjModel, info: _ModelInfo, case: Case, no_creep: bool) -> mujoco.MjModel:
@@ -332,8 +403,8 @@ def _case_model(base: mujoco.MjModel, info: _ModelInfo, case: Case, no_creep: bo
     if no_creep:
         m.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
         m.opt.impratio = NO_CREEP_IMPRATIO
-    slope0 = float(case.slope_at(np.array(0.0)))
-    m.opt.gravity[:] = gravity_vector(slope0, case.heading_rad)
+    slope0 = float(case.slope_at(np.array(0.0))) + info.ground.incline_rad
+    m.opt.gravity[:] = gravity_vector(slope0, _gravity_heading(info, case))
     m.geom_friction[:, 0] = case.friction
     if case.hold_kp_nm_rad is not None:
         # Position servos: gain kp on ctrl, bias (0, -kp, -kv) on (1, q, qdot).
@@ -372,13 +443,43 @@ def _initial_state(model: mujoco.MjModel, info: _ModelInfo, case: Case) -> tuple
         for jname, dq in case.joint_noise_rad:
             data.qpos[model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jname)]] += dq
         a = info.qpos_adr
-        data.qpos[a:a + 3] = info.floor_point + info.floor_normal * (case.posture.base_height_m + INITIAL_DROP_M)
-        data.qpos[a + 3:a + 7] = [1.0, 0.0, 0.0, 0.0]
+        data.qpos[a:a + 3], data.qpos[a + 3:a + 7] = _start_pose(info, case, case.posture.base_height_m + INITIAL_DROP_M)
+    elif info.ground.hfield:  # no posture: the MJCF's start height above its floor plane (z = 0), on the terrain
+        a = info.qpos_adr
+        height = float(model.qpos0[a + 2])
+        data.qpos[a:a + 3], data.qpos[a + 3:a + 7] = _start_pose(info, case, height)
     data.ctrl[:] = ctrl
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     state = np.empty(mujoco.mj_stateSize(model, spec))
     mujoco.mj_getState(model, data, state, spec)
     return state, ctrl
+
+
+def _gravity_heading(info: _ModelInfo, case: Case) -> float:
+    """Heading that rotates gravity: the case's on the plane; 0 on heightfields (uphill +x), where
+    the robot is yawed instead. (On a heightfield in its slope frame, gravity also carries the
+    terrain's incline: ``info.ground.incline_rad``.)"""
+    return case.heading_rad if not info.ground.hfield else 0.0
+
+
+def _start_pose(info: _ModelInfo, case: Case, height_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Base position and quaternion at the start: ``height_m`` along the ground normal above the origin;
+    on heightfields above the terrain's start plane (fitted around the origin, raised to its highest
+    point there), aligned with its normal and yawed by the heading."""
+    if not info.ground.hfield:
+        return info.floor_point + info.floor_normal * height_m, np.array([1.0, 0.0, 0.0, 0.0])
+    point, n = info.ground.start_plane()
+    pos = point + n * height_m
+    yaw = np.array([math.cos(case.heading_rad / 2), 0.0, 0.0, math.sin(case.heading_rad / 2)])
+    axis = np.cross([0.0, 0.0, 1.0], n)
+    s, c = np.linalg.norm(axis), n[2]
+    if s < 1e-12:
+        return pos, yaw
+    ang = math.atan2(s, c)
+    tilt = np.concatenate([[math.cos(ang / 2)], math.sin(ang / 2) * axis / s])
+    quat = np.empty(4)
+    mujoco.mju_mulQuat(quat, tilt, yaw)
+    return pos, quat
 
 
 def _xfrc_schedule(model: mujoco.MjModel, info: _ModelInfo, case: Case, t_step: np.ndarray):
@@ -388,7 +489,8 @@ def _xfrc_schedule(model: mujoco.MjModel, info: _ModelInfo, case: Case, t_step: 
         return None
     xfrc = np.zeros((len(t_step), model.nbody, 6))
     if need_tilt:
-        dg = gravity_vector(case.slope_at(t_step), case.heading_rad) - gravity_vector(case.slope_at(np.array(0.0)), case.heading_rad)
+        h, inc = _gravity_heading(info, case), info.ground.incline_rad
+        dg = gravity_vector(case.slope_at(t_step) + inc, h) - gravity_vector(case.slope_at(np.array(0.0)) + inc, h)
         xfrc[:, :, :3] = dg[:, None, :] * model.body_mass[None, :, None]
     if case.push is not None:
         on = (t_step >= case.push.start_s) & (t_step < case.push.start_s + case.push.duration_s)
@@ -396,9 +498,39 @@ def _xfrc_schedule(model: mujoco.MjModel, info: _ModelInfo, case: Case, t_step: 
     return xfrc
 
 
+@dataclass(frozen=True)
+class PreparedCases:
+    """The engine's per-case models and initial conditions (for benchmarks and custom loops).
+
+    Attributes:
+        models: one compiled model per case (gravity, friction, gains and mass of the case).
+        states: (B, nstate) full physics initial states.
+        ctrls: (B, nu) initial controls (the posture targets).
+        io: where the robot's state and joints live (:class:`kneedesign.sim.closedloop.RobotIO`).
+    """
+
+    models: tuple
+    states: np.ndarray
+    ctrls: np.ndarray
+    io: RobotIO
+
+
+def prepare_cases(model, cases: Sequence[Case], trace: bool = True, no_creep: bool = True, terrain=None,
+                  terrain_seed: int = 0) -> PreparedCases:
+    """Case models and initial states of ``cases`` as :func:`run_cases` builds them (no xfrc schedules)."""
+    base = load_model(model, trace=trace, terrain=terrain, terrain_seed=terrain_seed)
+    info = _model_info(base)
+    out = [(_case_model(base, info, c, no_creep),) for c in cases]
+    out = [(m,) + _initial_state(m, info, c) for (m,), c in zip(out, cases)]
+    return PreparedCases(models=tuple(o[0] for o in out), states=np.stack([o[1] for o in out]),
+                         ctrls=np.stack([o[2] for o in out]), io=robot_io(base, info.free_joint, info.sensors))
+
+
 # ---------------------------------------------------------------------------------------- runner
 def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s: float = 4.0,
-              nthread: int | None = None, keep_trace: bool = False, no_creep: bool = True) -> list[CaseResult]:
+              nthread: int | None = None, keep_trace: bool = False, no_creep: bool = True,
+              controller: Controller | None = None, stats: dict | None = None,
+              terrain=None, terrain_seed: int = 0, slope_frame: bool = False) -> list[CaseResult]:
     """Simulate every case of one model and score it. See the module docstring.
 
     Args:
@@ -411,6 +543,15 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
         no_creep: set elliptic friction cones with impratio = NO_CREEP_IMPRATIO on every case model.
             MuJoCo's default soft pyramidal friction lets a loaded contact creep (a box on a 10 deg
             ramp with mu = 0.8 drifts by centimetres), which would read as sliding on the tilt table.
+        controller: None holds each posture open-loop (one rollout per batch); a
+            :class:`kneedesign.sim.control.Controller` is called every ``1 / controller.control_hz``
+            seconds for each batch (:mod:`kneedesign.sim.closedloop`). A
+            :class:`~kneedesign.sim.control.HoldController` gives the open-loop results bit for bit.
+        stats: if given, filled with wall times [s]: ``step_s``, ``controller_s``, ``observe_s``,
+            ``score_s`` (closed loop) and the step count ``steps``.
+        terrain, terrain_seed, slope_frame: the ground (a :mod:`kneedesign.sim.terrain` terrain, its
+            seed, and whether its constant incline is left to gravity; default: the model's, the plane
+            for an MJCF; :mod:`kneedesign.sim.ground`). Heights, tilt and "uphill" are measured on it.
     """
     if not cases:
         return []
@@ -418,16 +559,24 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
         raise ParameterError(f"sample_hz={sample_hz}: valid range (0, 10000]")
     if not (0.0 < duration_s <= 600.0):
         raise ParameterError(f"duration_s={duration_s}: valid range (0, 600]")
-    base = load_model(model, trace=keep_trace)
+    base = load_model(model, trace=keep_trace or controller is not None, terrain=terrain, terrain_seed=terrain_seed,
+                      slope_frame=slope_frame)
     info = _model_info(base)
-    if keep_trace and not info.sensors.traced:
-        raise ParameterError("keep_trace=True needs a model compiled by load_model(..., trace=True)")
+    if (keep_trace or controller is not None) and not info.sensors.traced:
+        raise ParameterError("keep_trace=True and closed-loop control need a model compiled by "
+                             "load_model(..., trace=True)")
     dt = base.opt.timestep
     if sample_hz * dt > 1.0 + 1e-9:  # a sample is a whole number of steps: no faster than the physics
         raise ParameterError(f"sample_hz={sample_hz:g} is above the physics rate: valid (0, {1.0 / dt:g}] "
                              f"(timestep {dt:g} s)")
     nstep = max(1, int(round(duration_s / dt)))
     stride = max(1, int(round(1.0 / (sample_hz * dt))))
+    period = None
+    if controller is not None:
+        hz = float(controller.control_hz)
+        if not (0.0 < hz <= 1.0 / dt):
+            raise ParameterError(f"controller control_hz={hz:g}: valid (0, {1.0 / dt:g}] (the physics rate)")
+        period = max(1, int(round(1.0 / (hz * dt))))
     # One step more than the duration: the sensor row of step nstep + 1 describes the final state.
     t_step = dt * np.arange(1, nstep + 2)  # time after each recorded step
 
@@ -449,11 +598,52 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
     chunk = max(1, min(MAX_BATCH_CASES, MAX_BATCH_BYTES // case_bytes))
     by_spec = [[p for p in prepared if p[4] is None], [p for p in prepared if p[4] is not None]]
     groups = [g[i:i + chunk] for g in by_spec for i in range(0, len(g), chunk)]
-    for group in groups:
-        states, sensordata = _rollout(group, nstep + 1, nthread)
-        for (i, m, _, _, _), traj, sens in zip(group, states, sensordata):
-            results[i] = _score(m, info, cases[i], traj[:nstep], sens, stride, keep_trace)
+    timing = {"step_s": 0.0, "controller_s": 0.0, "observe_s": 0.0, "score_s": 0.0, "steps": 0}
+    lanes = Lanes(nthread) if controller is not None else None
+    try:
+        for group in groups:
+            t0 = time.perf_counter()
+            if controller is None:
+                states, sensordata = _rollout(group, nstep + 1, nthread)
+                ctrls = [np.broadcast_to(p[3], (nstep + 1, base.nu)) for p in group]
+                timing["step_s"] += time.perf_counter() - t0
+            else:
+                rec = _closed_loop(lanes, group, nstep + 1, period, controller, cases, info, t_step - dt)
+                states, sensordata, ctrls = rec.states, rec.sensordata, rec.ctrl
+                for k in ("step_s", "controller_s", "observe_s"):
+                    timing[k] += getattr(rec, k)
+            timing["steps"] += len(group) * (nstep + 1)
+            t0 = time.perf_counter()
+            for (i, m, _, _, _), traj, sens, ctrl in zip(group, states, sensordata, ctrls):
+                results[i] = _score(m, info, cases[i], traj[:nstep], sens, stride, keep_trace, ctrl)
+            timing["score_s"] += time.perf_counter() - t0
+    finally:
+        if lanes is not None:
+            lanes.close()
+    if stats is not None:
+        stats.update(timing)
     return results  # type: ignore[return-value]
+
+
+def _closed_loop(lanes: Lanes, group, nstep: int, period: int, controller: Controller, cases: Sequence[Case],
+                 info: _ModelInfo, t_control: np.ndarray) -> ClosedLoopRecord:
+    """Run one group (same control spec) under ``controller``; ``t_control`` is the time at which
+    each step's control starts acting (length >= nstep)."""
+    models = [p[1] for p in group]
+    m0 = models[0]
+    io = robot_io(m0, info.free_joint, info.sensors)
+    starts = t_control[:nstep:period]
+    gravity = []
+    command = []
+    for p in group:
+        c = cases[p[0]]
+        g = gravity_vector(c.slope_at(starts) + info.ground.incline_rad, _gravity_heading(info, c))
+        gravity.append(g / np.linalg.norm(g, axis=-1, keepdims=True))
+        command.append(c.command_at(starts))
+    xfrc = None if group[0][4] is None else np.stack([p[4][:nstep] for p in group])
+    return run_closed_loop(lanes, models, np.stack([p[2] for p in group]), np.stack([p[3] for p in group]), xfrc,
+                           nstep, period, controller, [cases[p[0]] for p in group], io, np.stack(gravity),
+                           np.stack(command), info.ground)
 
 
 def _rollout(group, nstep: int, nthread: int) -> tuple[np.ndarray, np.ndarray]:
@@ -477,12 +667,12 @@ def _rollout(group, nstep: int, nthread: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, sens: np.ndarray, stride: int,
-           keep_trace: bool) -> CaseResult:
+           keep_trace: bool, ctrl: np.ndarray | None = None) -> CaseResult:
     """Sample, score and detect divergence / tilt-table failure for one recorded trajectory.
 
     ``sens[j]`` was computed by MuJoCo at the start of step j + 1, at the state ``traj[j - 1]`` (the
-    state after step j) with the controls of step j + 1; samples are the rows j = stride, 2 stride,
-    ... up to ``len(traj)`` (time j dt), so ``sens`` has one row more than ``traj``.
+    state after step j) with the controls of step j + 1 (``ctrl[j]``); samples are the rows j = stride,
+    2 stride, ... up to ``len(traj)`` (time j dt), so ``sens`` has one row more than ``traj``.
     """
     nq, nv = m.nq, m.nv
     t_all = traj[:, 0]
@@ -500,7 +690,8 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, se
     zaxis = np.stack([2 * (quat[:, 1] * quat[:, 3] + quat[:, 0] * quat[:, 2]),
                       2 * (quat[:, 2] * quat[:, 3] - quat[:, 0] * quat[:, 1]),
                       1 - 2 * (quat[:, 1] ** 2 + quat[:, 2] ** 2)], axis=1)
-    tilt_all = np.arccos(np.clip(zaxis @ info.floor_normal, -1.0, 1.0))
+    ground = info.ground
+    tilt_all = np.arccos(np.clip(ground.cos_tilt(zaxis, qpos[:, a:a + 3]), -1.0, 1.0))
 
     # Sensor rows and their states (rows - 1). A step that diverged may have reset MuJoCo after its
     # forward pass, so the row of the first bad step is not used either.
@@ -520,14 +711,15 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, se
     foot, knee, base_c = gc.foot, gc.knee, gc.base
     contacts = gc.points_m
     mg = margins_batch(contacts, com, gia)
-    height = (com - info.floor_point) @ info.floor_normal
+    height = ground.height_above(com)
     scored = t >= case.settle_s - 1e-12
     if not scored.any():
         if diverged:
             return CaseResult(case=case, status="diverged", reason=diverged)
         return CaseResult(case=case, status="error", reason=f"no sample after settle_s={case.settle_s} s")
     ref = com[np.argmax(scored)]
-    planar = (com - ref) - np.outer((com - ref) @ info.floor_normal, info.floor_normal)
+    n_ref = ground.normal_at(ref)
+    planar = (com - ref) - np.outer((com - ref) @ n_ref, n_ref)
     slip = np.where(scored, np.linalg.norm(planar, axis=1), 0.0)
     tilt = tilt_all[idx]
     slope = case.slope_at(t)
@@ -551,22 +743,50 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, se
             if diverged:
                 reason = f"after the failure: {diverged}"
     giim = mg.giim[scored]
-    result = CaseResult(
-        case=case, status="ok", reason=reason,
-        cog_height_m=float(height[scored].mean()),
-        giim_min_rad=float(giim.min()), giim_mean_rad=float(giim.mean()),
-        giim_p5_rad=float(np.percentile(giim, 5)),
-        giam_min=float(mg.giam[scored].min()), reward_mean=float(mg.reward[scored].mean()),
-        base_contact=bool(base_hit.any()), tumbled=bool(tumbled_all.any()),
-        slip_m=float(slip[scored].max()),
-        failure_mode=failure_mode, failure_slope_rad=failure_slope,
-    )
+    values = {
+        "cog_height_m": float(height[scored].mean()),
+        "giim_min_rad": float(giim.min()), "giim_mean_rad": float(giim.mean()),
+        "giim_p5_rad": float(np.percentile(giim, 5)),
+        "giam_min": float(mg.giam[scored].min()), "reward_mean": float(mg.reward[scored].mean()),
+        "base_contact": bool(base_hit.any()), "tumbled": bool(tumbled_all.any()),
+        "slip_m": float(slip[scored].max()),
+    }
+    # Gait metrics (kneedesign.sim.gait): base velocities in the base frame, commands, per-limb contacts, torques.
+    io = robot_io(m, info.free_joint, lay)
+    v = io.qvel_adr
+    rot = quat_to_mat(qpos[idx, a + 3:a + 7])
+    lin_w = qvel[idx, v:v + 3]
+    lin_b = (rot.transpose(0, 2, 1) @ lin_w[:, :, None])[:, :, 0]
+    yaw_rate = qvel[idx, v + 5]
+    command = case.command_at(t)
+    uphill = ground.uphill(case.heading_rad)
+    limbs = limb_contacts_from_sensors(sd, lay) if lay.traced else None
+    point_vel = knee_force = None
+    if limbs is not None:
+        point_vel = np.concatenate([limbs.contact_point_velocity("foot"), limbs.contact_point_velocity("knee")], axis=1)
+        n_limb = ground.normal_at(np.concatenate([limbs.foot_centroid_m, limbs.knee_centroid_m], axis=1))
+        knee_force = (limbs.knee_force_n * n_limb[:, 4:]).sum(axis=-1)
+    torques = None if ctrl is None else joint_torques(m, io, qpos[idx], qvel[idx], np.asarray(ctrl)[rows])
+    joint_vel = qvel[idx][:, io.joint_dof_adr]
+    values.update(gait_values(
+        t, scored, mg.giim, com, uphill, lin_b, yaw_rate, command, foot if lay.traced else None,
+        knee if lay.traced else None, point_vel, n_limb if limbs is not None else ground.normal_at(ref), knee_force,
+        None if torques is None else torques[0], joint_vel, None if torques is None else torques[1], mass * G_M_S2))
+    result = CaseResult(case=case, status="ok", reason=reason, values=values,
+                        failure_mode=failure_mode, failure_slope_rad=failure_slope)
     if keep_trace:
         result = replace(result, trace=Trace(
             t_s=t, slope_rad=slope, giim_rad=mg.giim, giam_m_s2=mg.giam, reward_rad=mg.reward,
             cog_height_m=height, slip_m=slip, tilt_rad=tilt, foot=foot, knee=knee, base_contact=base_c,
             other_contact=gc.other,
-            gia_m_s2=gia, com_m=com, com_vel_m_s=com_vel, contacts_m=contacts, qpos=qpos[idx].copy()))
+            gia_m_s2=gia, com_m=com, com_vel_m_s=com_vel, contacts_m=contacts, qpos=qpos[idx].copy(),
+            base_pos_m=qpos[idx, a:a + 3].copy(), base_quat_wxyz=qpos[idx, a + 3:a + 7].copy(),
+            base_lin_vel_m_s=lin_w.copy(), joint_names=io.joint_names, joint_pos_rad=qpos[idx][:, io.joint_qpos_adr],
+            joint_vel_rad_s=joint_vel,
+            joint_target_rad=None if ctrl is None else np.asarray(ctrl)[rows][:, io.joint_actuator],
+            joint_torque_nm=None if torques is None else torques[0], command=command,
+            knee_force_n=knee_force, foot_force_w_n=None if limbs is None else np.nan_to_num(limbs.foot_force_n),
+            knee_force_w_n=None if limbs is None else np.nan_to_num(limbs.knee_force_n)))
     return result
 
 
@@ -684,9 +904,10 @@ def score_rollouts(setups: Sequence[CaseSetup], cases: Sequence[Case], states: n
     if keep_trace and not info.sensors.traced:
         raise ParameterError("keep_trace=True needs a model compiled by load_model(..., trace=True)")
     stride = max(1, int(round(1.0 / (sample_hz * setups[0].model.opt.timestep))))
-    return [_score(s.model, info, c, traj[:s.nstep - 1], sens, stride, keep_trace)
+    return [_score(s.model, info, c, traj[:s.nstep - 1], sens, stride, keep_trace,
+                   np.broadcast_to(s.ctrl, (s.nstep, len(s.ctrl))))
             for s, c, traj, sens in zip(setups, cases, states, sensordata)]
 
 
-__all__ = ["Case", "CaseResult", "CaseSetup", "Posture", "Push", "Trace", "case_setups", "gravity_vector",
-           "load_model", "run_cases", "score_rollouts"]
+__all__ = ["Case", "CaseResult", "CaseSetup", "Posture", "PreparedCases", "Push", "Trace", "case_setups",
+           "gravity_vector", "load_model", "prepare_cases", "run_cases", "score_rollouts"]
