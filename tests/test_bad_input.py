@@ -398,9 +398,16 @@ def test_negative_zero_hashes_as_zero():
     assert isinstance(Design(shin_tilt_deg=7).shin_tilt_deg, float)
 
 
-def test_simulate_json_is_valid_json(paper_build, capsys):
-    # shorter than the settle time: no scored sample, so every margin is undefined (it printed NaN)
-    rc = main(["simulate", "--build-dir", str(paper_build.out_dir), "--posture", "stand", "--duration", "0.1", "--json"])
+def test_simulate_json_is_valid_json(paper_build, capsys, monkeypatch):
+    # a case with no scored sample has every margin undefined (it printed NaN); such a run is now refused
+    # up front for a short --duration, so an engine result without samples stands in for it here
+    import kneedesign.sim.engine as engine
+
+    def unscored(model, cases, **kw):
+        return [engine.CaseResult(case=c, status="error", reason="no sample after settle") for c in cases]
+
+    monkeypatch.setattr(engine, "run_cases", unscored)
+    rc = main(["simulate", "--build-dir", str(paper_build.out_dir), "--posture", "stand", "--duration", "1", "--json"])
     out = capsys.readouterr().out
 
     def no_constant(name):
