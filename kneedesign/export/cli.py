@@ -1,4 +1,4 @@
-"""`kneedesign export`: files for legged_gym, Isaac Lab, MuJoCo (Menagerie / Playground) and 3D printing.
+"""`kneedesign export`: files for legged_gym, Isaac Lab, MuJoCo (Menagerie / Playground), mjlab and 3D printing.
 
 Imports stay light here: the target modules load only when the command runs.
 """
@@ -13,6 +13,7 @@ TARGET_HELP = {
     "legged_gym": "URDF + meshes under resources/robots/<name>/, a LeggedRobotCfg config, README",
     "isaaclab": "URDF + meshes, an Isaac Lab ArticulationCfg with contact-sensor regexes, README",
     "mjcf": "Menagerie-style <name>/<name>.xml, scene.xml, assets/, and the _mjx variant",
+    "mjlab": "mjlab 1.6 package: robot XML, constants, velocity tasks (GIIM reward), train.py, policy_spec",
     "stl": "print-ready STL (mm, oriented, watertight) of the printed parts and bom.md",
 }
 
@@ -30,6 +31,8 @@ def register(subparsers) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="export folder (absent or empty)")
     p.add_argument("--force", action="store_true", help="replace a non-empty DIR as a whole")
     p.add_argument("--name", metavar="NAME", help="robot name in the export (default anymal_c_knee / anymal_c)")
+    p.add_argument("--collision", choices=("spheres", "hulls"), default=None,
+                   help="mjlab only: knee parts as the training URDF's spheres (default) or the build's hulls")
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
     p.set_defaults(func=cmd_export)
 
@@ -39,7 +42,8 @@ def cmd_export(args) -> int:
     from .common import export_design
 
     d = design_from_args(args)
-    res = export_design(d, args.target, args.out, force=args.force, name=args.name, progress=not args.quiet)
+    res = export_design(d, args.target, args.out, force=args.force, name=args.name, progress=not args.quiet,
+                        collision=args.collision)
     if not args.quiet:
         sys.stdout.write(f"{args.target} export of {res.manifest['robot']} (design {d.hash[:8]}) -> {res.out_dir}\n")
         for f in res.files:

@@ -19,7 +19,9 @@ from ..errors import ParameterError
 from ..fsutil import check_out_path, replace_dir, temp_dir_beside, write_text
 from ..params import Design
 
-TARGETS = ("legged_gym", "isaaclab", "mjcf", "stl")
+TARGETS = ("legged_gym", "isaaclab", "mjcf", "mjlab", "stl")
+#: export options only some targets take: option -> targets
+TARGET_OPTIONS = {"collision": ("mjlab",)}
 MANIFEST = "export.json"
 _BUILD_SUBDIR = "_build"
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,63}$")
@@ -67,31 +69,36 @@ def check_out_dir(out: Path, force: bool) -> None:
 
 
 def export_design(d: Design, target: str, out_dir: Path, force: bool = False, name: str | None = None,
-                  progress: bool = False) -> ExportResult:
+                  progress: bool = False, collision: str | None = None) -> ExportResult:
     """Build `d` and write the `target` export into `out_dir` (atomically).
 
     Args:
         d: the design.
-        target: "legged_gym", "isaaclab", "mjcf" or "stl".
+        target: "legged_gym", "isaaclab", "mjcf", "mjlab" or "stl".
         out_dir: export folder; must be absent or empty unless `force`.
         force: replace a non-empty out_dir as a whole.
         name: robot name in the export (default `d.robot_name`).
         progress: show the build's progress bar.
+        collision: mjlab only: "spheres" (default) or "hulls" (see kneedesign.export.mjlab).
     """
     from ..build import build_design
 
     if target not in TARGETS:
         raise ParameterError(f"--target {target!r} is not valid: one of {', '.join(TARGETS)}")
+    options = {k: v for k, v in {"collision": collision}.items() if v is not None}
+    for k in options:
+        if target not in TARGET_OPTIONS[k]:
+            raise ParameterError(f"--{k} applies to --target {' / '.join(TARGET_OPTIONS[k])} only, not {target}")
     name = check_robot_name(name or d.robot_name)
     out = Path(out_dir)
     check_out_dir(out, force)
     writer = importlib.import_module(f"{__package__}.{target}")
     if hasattr(writer, "check"):
-        writer.check(d)  # refuse before building
+        writer.check(d, **options)  # refuse before building
     staging = temp_dir_beside(out)
     try:
         build = build_design(d, staging / _BUILD_SUBDIR, progress=progress, render=False)
-        info = writer.write(build, d, staging, name)
+        info = writer.write(build, d, staging, name, **options)
         shutil.rmtree(staging / _BUILD_SUBDIR)
         files = sorted(p.relative_to(staging).as_posix() for p in staging.rglob("*") if p.is_file())
         manifest = {

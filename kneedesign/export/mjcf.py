@@ -176,20 +176,15 @@ def _xml(root: ET.Element) -> str:
     return ET.tostring(root, encoding="unicode") + "\n"
 
 
-def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
-    files = build.design_json["files"]
-    src = build.out_dir / files["mjcf"]
-    root = ET.parse(src).getroot()
-    compiler = root.find("compiler")
-    src_meshdir = src.parent / compiler.get("meshdir", ".")
-    out = dst / name
-    (out / "assets").mkdir(parents=True)
-    root.set("model", name)
-    compiler.set("meshdir", "assets")
+def copy_meshes(root: ET.Element, src_meshdir: Path, out: Path, hash8: str) -> None:
+    """Copy every mesh of `root` to out/assets as `<stem>_<hash8>.stl` (unique basenames: Playground keys
+    assets by basename) and point the file and `meshdir="assets"` at them."""
+    (out / "assets").mkdir(parents=True, exist_ok=True)
+    root.find("compiler").set("meshdir", "assets")
     seen = set()
     for mesh in root.iter("mesh"):
         f = Path(mesh.get("file"))
-        new = f"{f.stem}_{d.hash[:8]}{f.suffix}"
+        new = f"{f.stem}_{hash8}{f.suffix}"
         if new in seen:
             raise GeometryError(f"two meshes would share the basename {new!r}")
         seen.add(new)
@@ -197,6 +192,17 @@ def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
             raise GeometryError(f"mesh {f} referenced by the build's MJCF is missing")
         shutil.copyfile(src_meshdir / f, out / "assets" / new)
         mesh.set("file", new)
+
+
+def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
+    files = build.design_json["files"]
+    src = build.out_dir / files["mjcf"]
+    root = ET.parse(src).getroot()
+    compiler = root.find("compiler")
+    src_meshdir = src.parent / compiler.get("meshdir", ".")
+    out = dst / name
+    root.set("model", name)
+    copy_meshes(root, src_meshdir, out, d.hash[:8])
     position_actuators(root)
     add_sensors(root, d)
     spheres = knee_spheres(ET.fromstring((build.out_dir / files["urdf"]).read_text()), d)

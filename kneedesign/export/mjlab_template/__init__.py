@@ -1,0 +1,5 @@
+"""Files of the mjlab export that are copied verbatim into `DIR/<name>/` (never imported by kneedesign).
+
+`tasks.py` imports mjlab; `giim.py` imports only torch (kneedesign's tests import it, when torch is
+installed, to check it against `kneedesign.stability`).
+"""
