@@ -192,7 +192,7 @@ def test_velocity_task_sensors_read_the_base_state(model):
     against MuJoCo's own data and the policy spec's reference builder."""
     import mujoco
 
-    from kneedesign.export.mjlab import _rotation_wxyz
+    from kneedesign.export.policy_spec import rotation_wxyz as _rotation_wxyz
 
     d = mujoco.MjData(model)
     rng = np.random.default_rng(3)
@@ -299,7 +299,7 @@ def test_policy_spec_layout_is_the_actors(export, paper_build):
     mjlab_terms = {"joint_pos": "joint_pos_rel", "actions": "last_action"}
     assert names == [mjlab_terms.get(t, t) for t in _actor_terms(export.out_dir / NAME / "tasks.py")]
     assert all(set(o) == {"name", "scale", "clip"} for o in spec["observation"])
-    assert sum(size for _, size, _, _ in OBSERVATIONS) == 48
+    assert sum(t.size for t in OBSERVATIONS) == 48
 
 
 def test_policy_observation_of_known_states(export, paper_build):
@@ -398,3 +398,31 @@ def test_template_files_parse_and_train_py_registers_first(export):
     readme = (export.out_dir / "README.md").read_text()
     assert "Kneedesign-Velocity-Slope-AnymalCKnee" in readme and "policy_spec.toml" in readme
     assert spec["joint_order"][0] == "LF_HAA"
+
+
+# ------------------------------------------------------------------ legged_gym / Isaac Lab additions
+def test_legged_gym_and_isaaclab_get_the_giim_reward_and_their_policy_specs(tmp_path, _private_cache, design):
+    from kneedesign.export.common import export_design
+    from kneedesign.export.policy_spec import policy_observation, read_policy_spec
+
+    template = (Path(__file__).resolve().parents[1] / "kneedesign/export/mjlab_template/giim.py").read_text()
+    q0 = None
+    for target in ("legged_gym", "isaaclab"):
+        res = export_design(design, target, tmp_path / target)
+        assert (res.out_dir / "giim.py").read_text() == template
+        readme = (res.out_dir / "README.md").read_text()
+        assert "GIIM reward" in readme and "Not run here" in readme and "0.1" in readme
+        spec = read_policy_spec(res.out_dir / "policy_spec.toml")
+        assert tuple(spec["joint_order"]) == JOINT_NAMES and spec["control_hz"] == 50
+        names = [o["name"] for o in spec["observation"]]
+        assert names == ["base_lin_vel", "base_ang_vel", "projected_gravity", "command", "joint_pos_rel",
+                         "joint_vel", "last_action"], target
+        q0 = np.array([spec["default_joint_pos"][j] for j in JOINT_NAMES])
+        qvel = np.r_[1.0, 0, 0, 0, 0, 0.4, np.full(12, 2.0)]
+        obs = policy_observation(spec, np.r_[0, 0, 0.1, 1, 0, 0, 0, q0], qvel, np.zeros(12), [0.4, -0.2, 0.3])
+        assert obs.shape == (48,)
+        if target == "legged_gym":  # lin vel x2, ang vel x0.25, commands x(2, 2, 0.25), dof vel x0.05
+            np.testing.assert_allclose(obs[[0, 5, 9, 10, 11, 24]], [2.0, 0.1, 0.8, -0.4, 0.075, 0.1], atol=1e-12)
+            assert "action_scale = 0.5" in (res.out_dir / f"{NAME}_config.py").read_text()
+        else:
+            np.testing.assert_allclose(obs[[0, 5, 9, 10, 11, 24]], [1.0, 0.4, 0.4, -0.2, 0.3, 2.0], atol=1e-12)

@@ -3,6 +3,8 @@
     DIR/<name>/urdf/<name>.urdf    same URDF as the legged_gym export (sphere-only knee wheels)
     DIR/<name>/meshes/<part>.stl
     DIR/<name>_cfg.py              ArticulationCfg (UrdfFileCfg), actuators, contact-sensor body regexes
+    DIR/giim.py                    the paper's eq. 4 GIIM reward (torch; see README)
+    DIR/policy_spec.toml           Isaac Lab's velocity-task observations, for kneedesign's engine
     DIR/README.md
 
 The importer merges fixed joints by default (Isaac Lab 3: merge_fixed_joints=True), which would fold the
@@ -20,6 +22,8 @@ from ..describe.model import JOINT_NAMES
 from ..fsutil import write_text
 from ..params import Design
 from .common import crawl_or_stand
+from .giim_reward import readme_section, write_giim
+from .policy_spec import ISAACLAB_OBSERVATIONS, spec_text
 from .urdf import TrainingUrdf, copy_meshes, foot_mass_props, training_urdf
 
 FOOT_BODY_REGEX = ".*_FOOT"
@@ -41,7 +45,11 @@ def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
     pose_name, pose = crawl_or_stand(build.design_json)
     write_text(dst / f"{name}_cfg.py", cfg_text(name, d, tu, urdf_rel, pose_name, pose,
                                                 build.design_json["poses"]["stand"]))
-    write_text(dst / "README.md", readme_text(name, d, tu, urdf_rel))
+    write_giim(dst)
+    write_text(dst / "policy_spec.toml", spec_text(f"Isaac Lab velocity-task policies for {name} (flat: no height "
+                                                   "scan)", d, build.design_json, ISAACLAB_OBSERVATIONS,
+                                                   control_hz=50.0, action_scale=0.5))
+    write_text(dst / "README.md", readme_text(name, d, tu, urdf_rel) + readme_section("isaaclab"))
     return {"knee_collision": tu.spheres.note if tu.spheres else None,
             "knee_collision_source": tu.spheres.source if tu.spheres else None, "default_pose": pose_name,
             "foot_body_regex": FOOT_BODY_REGEX, "knee_body_regex": KNEE_BODY_REGEX if d.knee else None,

@@ -3,6 +3,8 @@
     DIR/resources/robots/<name>/urdf/<name>.urdf     relative mesh paths ../meshes/<part>.stl
     DIR/resources/robots/<name>/meshes/<part>.stl    metres
     DIR/<name>_config.py                             LeggedRobotCfg-style config (crawl pose, contacts)
+    DIR/giim.py                                      the paper's eq. 4 GIIM reward (torch; see README)
+    DIR/policy_spec.toml                             legged_gym's 48 observations, for kneedesign's engine
     DIR/README.md                                    where to copy what
 
 Contact names (legged_gym matches rigid bodies by substring, after collapsing fixed joints that lack
@@ -22,6 +24,8 @@ from ..describe.model import JOINT_NAMES, LEGS
 from ..fsutil import write_text
 from ..params import Design
 from .common import camel, crawl_or_stand
+from .giim_reward import readme_section, write_giim
+from .policy_spec import LEGGED_GYM_OBSERVATIONS, spec_text
 from .urdf import TrainingUrdf, copy_meshes, foot_mass_props, training_urdf
 
 FOOT_NAME = "FOOT"
@@ -31,6 +35,8 @@ TERMINATE_AFTER_CONTACTS_ON = ("base",)
 #: legged_gym's ANYmal C PD gains [N m/rad, N m s/rad] (anymal_c_rough_config.py)
 STIFFNESS = {"HAA": 80.0, "HFE": 80.0, "KFE": 80.0}
 DAMPING = {"HAA": 2.0, "HFE": 2.0, "KFE": 2.0}
+#: joint target = default + ACTION_SCALE * action (legged_gym's ANYmal C)
+ACTION_SCALE = 0.5
 #: spawn height above the pose's resting height, so the robot drops onto the ground [m]
 SPAWN_DROP_M = 0.01
 
@@ -48,7 +54,11 @@ def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
     copy_meshes(tu.mesh_files, src_urdf.parent, (dst / urdf_rel).parent)
     pose_name, pose = crawl_or_stand(build.design_json)
     write_text(dst / f"{name}_config.py", config_text(name, d, tu, pose_name, pose))
-    write_text(dst / "README.md", readme_text(name, d, tu, pose_name))
+    write_giim(dst)
+    write_text(dst / "policy_spec.toml", spec_text(f"legged_gym policies for {name} (LeggedRobot observations)",
+                                                   d, build.design_json, LEGGED_GYM_OBSERVATIONS, control_hz=50.0,
+                                                   action_scale=ACTION_SCALE))
+    write_text(dst / "README.md", readme_text(name, d, tu, pose_name) + readme_section("legged_gym"))
     return {"knee_collision": tu.spheres.note if tu.spheres else None,
             "knee_collision_source": tu.spheres.source if tu.spheres else None, "default_pose": pose_name,
             "foot_name": FOOT_NAME, "knee_name": KNEE_NAME,
@@ -107,7 +117,7 @@ class {cls}Cfg(LeggedRobotCfg):
         # MJCF holds the crawl pose with kp {d.actuator_kp:g}, and kp 80 sags in it
         stiffness = {STIFFNESS!r}  # [N*m/rad]
         damping = {DAMPING!r}  # [N*m*s/rad]
-        action_scale = 0.5
+        action_scale = {ACTION_SCALE!r}
         decimation = 4
         use_actuator_network = True
         actuator_net_file = "{{LEGGED_GYM_ROOT_DIR}}/resources/actuator_nets/anydrive_v3_lstm.pt"

@@ -43,6 +43,7 @@ from ..params import Design
 from .common import camel
 from .mjcf import copy_meshes
 from .mjcf_schema import check_mjcf, parse_schema
+from .policy_spec import MJLAB_OBSERVATIONS, policy_observation, read_policy_spec, spec_text  # noqa: F401
 from .spheres import from_urdf_link, tread_rings
 
 COLLISION_CHOICES = ("spheres", "hulls")
@@ -448,57 +449,14 @@ def get_robot_cfg(init_state: EntityCfg.InitialStateCfg | None = None, actuator=
 '''
 
 
-#: the actor's observation terms in order: (name, size, scale, clip); scale 1 and no clip as in mjlab's
-#: velocity task (no noise at evaluation)
-OBSERVATIONS = (
-    ("base_lin_vel", 3, 1.0, None),
-    ("base_ang_vel", 3, 1.0, None),
-    ("projected_gravity", 3, 1.0, None),
-    ("joint_pos_rel", 12, 1.0, None),
-    ("joint_vel", 12, 1.0, None),
-    ("last_action", 12, 1.0, None),
-    ("command", 3, 1.0, None),
-)
-_OBS_DOC = {
-    "base_lin_vel": "base origin linear velocity, base frame [m/s] (velocimeter imu_lin_vel)",
-    "base_ang_vel": "base angular velocity, base frame [rad/s] (gyro imu_ang_vel)",
-    "projected_gravity": "unit gravity direction in the base frame ((0, 0, -1) level)",
-    "joint_pos_rel": "joint angles minus action_offset, joint_order [rad]",
-    "joint_vel": "joint rates, joint_order [rad/s]",
-    "last_action": "the policy's previous raw output (before scale and offset)",
-    "command": "velocity command vx [m/s], vy [m/s], yaw rate [rad/s], base frame",
-}
+#: the actor's observation terms in order (mjlab's velocity task; no noise at evaluation)
+OBSERVATIONS = MJLAB_OBSERVATIONS
 
 
 def policy_spec_text(name: str, d: Design, design_json: dict) -> str:
     """policy_spec.toml: what `kneedesign simulate --policy run.onnx --policy-spec` needs to run the policy."""
-    poses = design_json["poses"]
-    pose_name = "crawl" if poses.get("crawl") else "stand"
-    q = poses[pose_name]["q_rad"]
-    lines = [
-        f"# Observation/action spec of policies trained on Kneedesign-Velocity-{{Flat,Slope}}-{camel(name)} (mjlab 1.6).",
-        f"# kneedesign {__version__}, design {d.hash[:8]}. The ONNX input 'obs' [1, {sum(o[1] for o in OBSERVATIONS)}] is the",
-        "# [[observation]] terms concatenated in order (each: value * scale, then clipped to +-clip if clip > 0);",
-        "# the output 'actions' [1, 12] maps to joint targets = action_offset + action_scale * action, joint_order.",
-        f"control_hz = {1.0 / (SIM_DT_S * DECIMATION):g}",
-        "history_length = 1",
-        f"action_scale = {ACTION_SCALE!r}",
-        'action_offset = "default_joint_pos"',
-        "joint_order = [" + ", ".join(f'"{j}"' for j in JOINT_NAMES) + "]",
-        "last_action_feedback = true",
-        "",
-        f"# default_joint_pos: the {pose_name} pose (design.json poses.{pose_name}), joint_order [rad]",
-        "[default_joint_pos]",
-        *(f"{j} = {q[j]!r}" for j in JOINT_NAMES),
-    ]
-    for obs_name, size, scale, clip in OBSERVATIONS:
-        lines += ["", f"# {size} values: {_OBS_DOC[obs_name]}", "[[observation]]", f'name = "{obs_name}"',
-                  f"scale = {scale!r}", f"clip = {0.0 if clip is None else clip!r}"]
-    return "\n".join(lines) + "\n"
-
-
-def observation_sizes() -> dict[str, int]:
-    return {o[0]: o[1] for o in OBSERVATIONS}
+    return spec_text(f"policies trained on Kneedesign-Velocity-{{Flat,Slope}}-{camel(name)} (mjlab 1.6)", d,
+                     design_json, OBSERVATIONS, control_hz=1.0 / (SIM_DT_S * DECIMATION), action_scale=ACTION_SCALE)
 
 
 def init_text(name: str) -> str:
@@ -636,56 +594,4 @@ def write(build: BuildResult, d: Design, dst: Path, name: str, collision: str | 
             "task_ids": [t.format(Name=camel(name)) for t in TASK_IDS],
             "default_pose": "crawl" if crawl else "stand", "crawl_settled": settled,
             "contact_groups": {k: len(v) for k, v in groups.items()},
-            "policy_spec": "policy_spec.toml", "observation_size": sum(o[1] for o in OBSERVATIONS)}
-
-
-def _rotation_wxyz(q) -> "np.ndarray":
-    import numpy as np
-
-    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-
-
-def policy_observation(spec: dict, qpos, qvel, last_action, command) -> "np.ndarray":
-    """The observation vector `spec` (policy_spec.toml) describes, from one robot state.
-
-    A reference builder from first principles, for the round-trip check and the tests: ``qpos`` (7 + J)
-    and ``qvel`` (6 + J) in MuJoCo's free-joint convention (world position, quaternion w x y z world <- base,
-    world linear velocity of the base origin, angular velocity in the base frame), joints in
-    ``spec["joint_order"]``; ``last_action`` (J,) the previous raw policy output; ``command`` (3,) vx, vy,
-    yaw rate in the base frame.
-    """
-    import numpy as np
-
-    qpos, qvel = np.asarray(qpos, float), np.asarray(qvel, float)
-    rot = _rotation_wxyz(qpos[3:7])
-    default = np.array([spec["default_joint_pos"][j] for j in spec["joint_order"]])
-    terms = {
-        "base_lin_vel": rot.T @ qvel[0:3],
-        "base_ang_vel": qvel[3:6],
-        "projected_gravity": rot.T @ np.array([0.0, 0.0, -1.0]),
-        "joint_pos_rel": qpos[7:] - default,
-        "joint_vel": qvel[6:],
-        "last_action": np.asarray(last_action, float),
-        "command": np.asarray(command, float),
-    }
-    out = []
-    for ob in spec["observation"]:
-        if ob["name"] not in terms:
-            raise ParameterError(f"policy spec observation {ob['name']!r}: not one of {', '.join(terms)}")
-        v = terms[ob["name"]] * np.asarray(ob["scale"], float)
-        if ob["clip"] > 0:
-            v = np.clip(v, -ob["clip"], ob["clip"])
-        out.append(v)
-    return np.concatenate(out)
-
-
-def read_policy_spec(path: Path) -> dict:
-    """policy_spec.toml as a dict (tomllib), for tests and the round-trip check."""
-    import tomllib
-
-    return tomllib.loads(Path(path).read_text())
-
-
+            "policy_spec": "policy_spec.toml", "observation_size": sum(o.size for o in OBSERVATIONS)}
