@@ -288,26 +288,30 @@ def _actor_terms(tasks_py: Path) -> list[str]:
 
 
 def test_policy_spec_layout_is_the_actors(export, paper_build):
-    from kneedesign.export.mjlab import OBSERVATIONS, read_policy_spec
+    from kneedesign.export.mjlab import OBSERVATIONS
+    from kneedesign.export.policy_spec import read_policy_spec
+
+    from kneedesign.export.policy_spec import MJLAB_TERM_NAMES
 
     spec = read_policy_spec(export.out_dir / "policy_spec.toml")
-    assert spec["control_hz"] == 50 and spec["history_length"] == 1 and spec["action_scale"] == 0.5
-    assert spec["action_offset"] == "default_joint_pos" and spec["last_action_feedback"] is True
+    assert spec["control_hz"] == 50 and spec["history"] == 1 and spec["action_scale"] == 0.5
+    assert spec["last_action_feedback"] is True and spec["clip_observations"] >= 1e6
     assert tuple(spec["joint_order"]) == JOINT_NAMES
-    assert spec["default_joint_pos"] == paper_build.design_json["poses"]["crawl"]["q_rad"]
-    names = [o["name"] for o in spec["observation"]]
-    mjlab_terms = {"joint_pos": "joint_pos_rel", "actions": "last_action"}
-    assert names == [mjlab_terms.get(t, t) for t in _actor_terms(export.out_dir / NAME / "tasks.py")]
-    assert all(set(o) == {"name", "scale", "clip"} for o in spec["observation"])
+    assert spec["default_joint_pos_rad"] == paper_build.design_json["poses"]["crawl"]["q_rad"]
+    terms = [o["term"] for o in spec["observation"]]
+    assert terms == [MJLAB_TERM_NAMES[t] for t in _actor_terms(export.out_dir / NAME / "tasks.py")]
+    assert set(spec) == {"name", "control_hz", "history", "action_scale", "last_action_feedback",
+                         "clip_observations", "clip_actions", "joint_order", "default_joint_pos_rad", "observation"}
+    assert all(set(o) <= {"term", "scale", "clip"} for o in spec["observation"])
     assert sum(t.size for t in OBSERVATIONS) == 48
 
 
 def test_policy_observation_of_known_states(export, paper_build):
     """Hand-computed: level and still in the crawl pose; yawed +90 deg moving +x in the world."""
-    from kneedesign.export.mjlab import policy_observation, read_policy_spec
+    from kneedesign.export.policy_spec import policy_observation, read_policy_spec
 
     spec = read_policy_spec(export.out_dir / "policy_spec.toml")
-    q0 = np.array([spec["default_joint_pos"][j] for j in JOINT_NAMES])
+    q0 = np.array([spec["default_joint_pos_rad"][j] for j in JOINT_NAMES])
     act, cmd = np.linspace(-0.5, 0.5, 12), np.array([0.3, 0.0, -0.2])
     obs = policy_observation(spec, np.r_[0, 0, 0.1, 1, 0, 0, 0, q0], np.zeros(18), act, cmd)
     np.testing.assert_allclose(obs, np.r_[0, 0, 0, 0, 0, 0, 0, 0, -1, np.zeros(24), act, cmd], atol=1e-15)
@@ -319,6 +323,34 @@ def test_policy_observation_of_known_states(export, paper_build):
     np.testing.assert_allclose(obs[6:9], [0, 0, -1], atol=1e-12)
     np.testing.assert_allclose(obs[9:21], 0.2, atol=1e-12)
     np.testing.assert_allclose(obs[21:33], 0.1, atol=1e-12)
+
+
+def test_the_engines_policy_reader_builds_the_same_vector(export):
+    """When the closed-loop engine's policy hook is present (issue 14), it parses the spec and builds the same
+    observation vector as the reference builder from the same state."""
+    if importlib.util.find_spec("kneedesign.sim.policy") is None:
+        pytest.skip("kneedesign.sim.policy (the engine issue's policy hook) is not in this tree yet")
+    from kneedesign.export.policy_spec import policy_observation, read_policy_spec, rotation_wxyz
+    from kneedesign.sim.control import Observation
+    from kneedesign.sim.policy import load_policy_spec, observation_vector
+
+    path = export.out_dir / "policy_spec.toml"
+    raw, spec = read_policy_spec(path), load_policy_spec(path)
+    rng = np.random.default_rng(5)
+    qpos = np.r_[0, 0, 0.1, rng.normal(size=4), rng.normal(size=12)]
+    qvel, act, cmd = rng.normal(size=18), rng.normal(size=12), rng.normal(size=3)
+    rot = rotation_wxyz(qpos[3:7])
+    b = lambda v: np.asarray(v, float)[None]  # noqa: E731
+    obs = Observation(time_s=np.zeros(1), base_pos_m=b(qpos[:3]), base_quat_wxyz=b(qpos[3:7] / np.linalg.norm(qpos[3:7])),
+                      base_lin_vel_w_m_s=b(qvel[:3]), base_ang_vel_w_rad_s=b(rot @ qvel[3:6]),
+                      base_lin_vel_b_m_s=b(rot.T @ qvel[:3]), base_ang_vel_b_rad_s=b(qvel[3:6]),
+                      projected_gravity_b=b(rot.T @ [0, 0, -1.0]), joint_pos_rad=b(qpos[7:]), joint_vel_rad_s=b(qvel[6:]),
+                      foot_contact=np.zeros((1, 4), bool), knee_contact=np.zeros((1, 4), bool),
+                      foot_force_n=np.zeros((1, 4)), knee_force_n=np.zeros((1, 4)), command=b(cmd),
+                      last_targets_rad=b(qpos[7:]), joint_names=JOINT_NAMES)
+    perm = np.array([JOINT_NAMES.index(j) for j in spec.joint_order])
+    np.testing.assert_allclose(observation_vector(spec, obs, perm, b(act))[0],
+                               policy_observation(raw, qpos, qvel, act, cmd), atol=1e-12)
 
 
 # -------------------------------------------------------------------------------------------- giim
@@ -413,16 +445,20 @@ def test_legged_gym_and_isaaclab_get_the_giim_reward_and_their_policy_specs(tmp_
         readme = (res.out_dir / "README.md").read_text()
         assert "GIIM reward" in readme and "Not run here" in readme and "0.1" in readme
         spec = read_policy_spec(res.out_dir / "policy_spec.toml")
-        assert tuple(spec["joint_order"]) == JOINT_NAMES and spec["control_hz"] == 50
-        names = [o["name"] for o in spec["observation"]]
-        assert names == ["base_lin_vel", "base_ang_vel", "projected_gravity", "command", "joint_pos_rel",
-                         "joint_vel", "last_action"], target
-        q0 = np.array([spec["default_joint_pos"][j] for j in JOINT_NAMES])
+        assert sorted(spec["joint_order"]) == sorted(JOINT_NAMES) and spec["control_hz"] == 50
+        terms = [o["term"] for o in spec["observation"]]
+        assert terms == ["base_lin_vel", "base_ang_vel", "projected_gravity", "commands", "dof_pos", "dof_vel",
+                         "actions"], target
+        q0 = np.array([spec["default_joint_pos_rad"][j] for j in JOINT_NAMES])
         qvel = np.r_[1.0, 0, 0, 0, 0, 0.4, np.full(12, 2.0)]
         obs = policy_observation(spec, np.r_[0, 0, 0.1, 1, 0, 0, 0, q0], qvel, np.zeros(12), [0.4, -0.2, 0.3])
         assert obs.shape == (48,)
         if target == "legged_gym":  # lin vel x2, ang vel x0.25, commands x(2, 2, 0.25), dof vel x0.05
             np.testing.assert_allclose(obs[[0, 5, 9, 10, 11, 24]], [2.0, 0.1, 0.8, -0.4, 0.075, 0.1], atol=1e-12)
             assert "action_scale = 0.5" in (res.out_dir / f"{NAME}_config.py").read_text()
+            urdf = res.out_dir / f"resources/robots/{NAME}/urdf/{NAME}.urdf"
+            order = [j.get("name") for j in ET.parse(urdf).getroot().findall("joint") if j.get("name") in JOINT_NAMES]
+            assert spec["joint_order"] == order
         else:
+            assert spec["joint_order"][:4] == ["LF_HAA", "LH_HAA", "RF_HAA", "RH_HAA"]
             np.testing.assert_allclose(obs[[0, 5, 9, 10, 11, 24]], [1.0, 0.4, 0.4, -0.2, 0.3, 2.0], atol=1e-12)

@@ -32,6 +32,8 @@ KNEE_BODY_REGEX = ".*_KNEE_WHEEL"
 PENALISED_BODY_REGEX = "base|.*_HIP|.*_THIGH"
 #: legged_gym's ANYmal C PD gains [N m/rad, N m s/rad]; effort and velocity limits of the URDF
 STIFFNESS, DAMPING, EFFORT_LIMIT_NM, VELOCITY_LIMIT_RAD_S = 80.0, 2.0, 80.0, 7.5
+#: the articulation's joint order in Isaac Lab (PhysX orders joints breadth-first: every HAA, then HFE, then KFE)
+PHYSX_JOINT_ORDER = tuple(f"{leg}_{j}" for j in ("HAA", "HFE", "KFE") for leg in ("LF", "LH", "RF", "RH"))
 #: density for links without an inertial [kg/m^3] (only the stock robot's FOOT links): tiny but positive for PhysX
 LINK_DENSITY_KG_M3 = 1.0e-3
 
@@ -46,9 +48,10 @@ def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
     write_text(dst / f"{name}_cfg.py", cfg_text(name, d, tu, urdf_rel, pose_name, pose,
                                                 build.design_json["poses"]["stand"]))
     write_giim(dst)
-    write_text(dst / "policy_spec.toml", spec_text(f"Isaac Lab velocity-task policies for {name} (flat: no height "
-                                                   "scan)", d, build.design_json, ISAACLAB_OBSERVATIONS,
-                                                   control_hz=50.0, action_scale=0.5))
+    write_text(dst / "policy_spec.toml", spec_text(
+        f"isaaclab_{name}", f"Isaac Lab velocity-task policies for {name} (flat: no height scan)", d,
+        build.design_json, ISAACLAB_OBSERVATIONS, control_hz=50.0, action_scale=0.5, joint_order=PHYSX_JOINT_ORDER,
+        note="joint_order: PhysX's breadth-first articulation order (Isaac Lab's ANYmal C); check robot.joint_names."))
     write_text(dst / "README.md", readme_text(name, d, tu, urdf_rel) + readme_section("isaaclab"))
     return {"knee_collision": tu.spheres.note if tu.spheres else None,
             "knee_collision_source": tu.spheres.source if tu.spheres else None, "default_pose": pose_name,

@@ -55,15 +55,24 @@ def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
     pose_name, pose = crawl_or_stand(build.design_json)
     write_text(dst / f"{name}_config.py", config_text(name, d, tu, pose_name, pose))
     write_giim(dst)
-    write_text(dst / "policy_spec.toml", spec_text(f"legged_gym policies for {name} (LeggedRobot observations)",
-                                                   d, build.design_json, LEGGED_GYM_OBSERVATIONS, control_hz=50.0,
-                                                   action_scale=ACTION_SCALE))
+    joints = urdf_joint_order(tu.text)
+    write_text(dst / "policy_spec.toml", spec_text(
+        f"legged_gym_{name}", f"legged_gym policies for {name} (LeggedRobot observations)", d, build.design_json,
+        LEGGED_GYM_OBSERVATIONS, control_hz=50.0, action_scale=ACTION_SCALE, joint_order=joints, clip_actions=100.0,
+        note="joint_order: the URDF's joint order; check it against gym.get_asset_dof_names() (Isaac Gym's DOF order)."))
     write_text(dst / "README.md", readme_text(name, d, tu, pose_name) + readme_section("legged_gym"))
     return {"knee_collision": tu.spheres.note if tu.spheres else None,
             "knee_collision_source": tu.spheres.source if tu.spheres else None, "default_pose": pose_name,
             "foot_name": FOOT_NAME, "knee_name": KNEE_NAME,
             "penalize_contacts_on": list(PENALIZE_CONTACTS_ON),
             "terminate_after_contacts_on": list(TERMINATE_AFTER_CONTACTS_ON)}
+
+
+def urdf_joint_order(urdf_text: str) -> tuple[str, ...]:
+    """The actuated joints in URDF file order."""
+    import xml.etree.ElementTree as ET
+
+    return tuple(j.get("name") for j in ET.fromstring(urdf_text).findall("joint") if j.get("name") in JOINT_NAMES)
 
 
 def _angles(q: dict) -> str:

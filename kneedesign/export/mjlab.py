@@ -43,7 +43,7 @@ from ..params import Design
 from .common import camel
 from .mjcf import copy_meshes
 from .mjcf_schema import check_mjcf, parse_schema
-from .policy_spec import MJLAB_OBSERVATIONS, policy_observation, read_policy_spec, spec_text  # noqa: F401
+from .policy_spec import MJLAB_OBSERVATIONS, spec_text
 from .spheres import from_urdf_link, tread_rings
 
 COLLISION_CHOICES = ("spheres", "hulls")
@@ -455,8 +455,11 @@ OBSERVATIONS = MJLAB_OBSERVATIONS
 
 def policy_spec_text(name: str, d: Design, design_json: dict) -> str:
     """policy_spec.toml: what `kneedesign simulate --policy run.onnx --policy-spec` needs to run the policy."""
-    return spec_text(f"policies trained on Kneedesign-Velocity-{{Flat,Slope}}-{camel(name)} (mjlab 1.6)", d,
-                     design_json, OBSERVATIONS, control_hz=1.0 / (SIM_DT_S * DECIMATION), action_scale=ACTION_SCALE)
+    return spec_text(f"mjlab_{name}", f"policies trained on Kneedesign-Velocity-{{Flat,Slope}}-{camel(name)} "
+                     "(mjlab 1.6)", d, design_json, OBSERVATIONS, control_hz=1.0 / (SIM_DT_S * DECIMATION),
+                     action_scale=ACTION_SCALE,
+                     note="mjlab's actor terms in order: base_lin_vel, base_ang_vel, projected_gravity, joint_pos,\n"
+                          "joint_vel, actions, command (scale 1, no clip; its training noise is off at evaluation).")
 
 
 def init_text(name: str) -> str:
@@ -542,7 +545,8 @@ budget, and compare their ONNX policies in kneedesign on the same slope cases (`
   mass +-5 kg (a point mass at the base CoM), pushes, encoder bias and base CoM offset as mjlab's defaults.
 - Commands: vx, vy in [-0.75, 0.75] m/s and yaw rate in [-0.75, 0.75] rad/s (the paper evaluates 0-0.75).
 - Rewards: velocity tracking (linear and yaw); the eq. 4 GIIM reward (`giim.py`, weight 0.1: the sum
-  of the faces' angle terms, about 2-3 rad crawling on 8 contacts, -pi/2 without a support polygon); base
+  of the faces' angle terms, 5-8 rad crawling at rest on feet and knees as measured in this task,
+  -pi/2 without a support polygon; weight x value 0.66-0.74 vs 0.8 + 0.7-1.0 for tracking at rest); base
   contact (-1 per contact) and drive-housing contact (-0.5); knee and foot contacts are allowed; foot
   z-acceleration in the base frame (-1e-4 per (m/s^2)^2), torque rate (-1e-5 per (N m)^2), joint
   acceleration (-2.5e-7), action rate (-0.01) and joint limits (-1). Terminations: time out, base tilted

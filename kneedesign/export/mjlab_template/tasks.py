@@ -64,7 +64,7 @@ G_M_S2 = 9.81
 WEIGHTS = {
     "track_linear_velocity": 2.0,   # exp kernel, in [0, 1]
     "track_angular_velocity": 1.0,  # exp kernel, in [0, 1]
-    "giim": 0.1,                    # eq. 4 [rad]: about 2-3 crawling on 8 contacts, -pi/2 without support
+    "giim": 0.1,                    # eq. 4 [rad]: 5-8 crawling on feet and knees (measured), -pi/2 without support
     "base_contact": -1.0,           # substeps with base-ground force > 10 N, per policy step (0-4)
     "drive_contact": -0.5,          # same for the HFE/KFE drive housings
     "foot_z_acc": -1e-4,            # sum over feet of a_z^2 in the base frame [(m/s^2)^2]
@@ -224,10 +224,11 @@ def _contact_sensors(c) -> tuple[ContactSensorCfg, ...]:
                          reduce="netforce"),
         ContactSensorCfg(name="feet_ground_contact", primary=ContactMatch(mode="body", pattern=c.FOOT_BODY_REGEX,
                                                                           entity="robot"),
-                         secondary=terrain, fields=("found", "force"), reduce="netforce", track_air_time=True),
+                         secondary=terrain, fields=("found", "force"), reduce="netforce", track_air_time=True,
+                         history_length=4),
         ContactSensorCfg(name="knee_ground_contact", primary=ContactMatch(mode="body", pattern=c.KNEE_BODY_REGEX,
                                                                           entity="robot"),
-                         secondary=terrain, fields=("found", "force"), reduce="netforce"),
+                         secondary=terrain, fields=("found", "force"), reduce="netforce", history_length=4),
         ContactSensorCfg(name="base_ground_touch", primary=ContactMatch(mode="geom", pattern=c.BASE_GEOM_REGEX,
                                                                         entity="robot"),
                          secondary=terrain, fields=("found", "force"), reduce="none", history_length=4),
