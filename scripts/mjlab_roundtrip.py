@@ -4,9 +4,9 @@
 
 For each task of the export: create it on the CPU with --envs envs and check
 - nu = 12, the robot's mass = export.json total_mass_kg (1e-6 kg), exactly one keyframe (the initial state);
-- after --steps zero-action policy steps from the crawl state (pushes off, level-0 terrain): base z within
-  1 cm of kneedesign's own settled height (export.json crawl_settled), no base or drive contact, 4 feet and
-  4 knee wheels on the ground, GIIM > 0 in every env;
+- after --steps zero-action policy steps from the crawl state (pushes off, flat difficulty-0 terrain): base z
+  within 1 cm of kneedesign's own settled height (export.json crawl_settled), no base or drive contact, as
+  many feet and knee wheels on the ground as kneedesign's settle (4 + 4 for the knee design), GIIM > 0;
 then save one state of env 0 (qpos, qvel, last action, command) and its actor observation to
 OUT_DIR/obs_state.json for kneedesign to rebuild from policy_spec.toml. Prints one line per check and exits
 1 if any fails. It also re-checks the robot file's keyword values under this mujoco (3.11).
@@ -102,13 +102,15 @@ def check_task(pkg, task_id: str, manifest: dict, args, out: Path) -> dict:
 
     env.reset()
     zero = torch.zeros(env.num_envs, env.action_manager.total_action_dim)
-    loaded = []  # (B, 8, H) substeps of the last WINDOW policy steps in which each foot / knee carried > 1 N
+    supports = ["feet_ground_contact"] + (["knee_ground_contact"] if c.HAS_KNEE_WHEELS else [])
+    want = manifest["crawl_settled"]["foot_contacts"] + manifest["crawl_settled"]["knee_contacts"]
+    loaded = []  # (B, P, H) substeps of the last WINDOW policy steps in which each foot / knee carried > 1 N
     t0 = time.perf_counter()
     for k in range(args.steps):
         env.step(zero)
         if k >= args.steps - WINDOW:
             loaded.append(torch.cat([torch.linalg.norm(env.scene[s].data.force_history, dim=-1) > 1.0
-                                     for s in ("feet_ground_contact", "knee_ground_contact")], dim=1))
+                                     for s in supports], dim=1))
     t_steps = time.perf_counter() - t0
     z = robot.data.root_link_pos_w[:, 2] - env.scene.env_origins[:, 2]
     ref = manifest["crawl_settled"]["base_height_m"]
@@ -118,10 +120,10 @@ def check_task(pkg, task_id: str, manifest: dict, args, out: Path) -> dict:
     report(bool(torch.all(base == 0)), f"{task_id}: base/drive contacts {base.cpu().numpy().tolist()}")
     # On heightfields MuJoCo Warp's sphere contacts chatter (a loaded foot or wheel drops to 0 N for a few
     # substeps), so a body counts as down when it carries load in >= DOWN_FRACTION of the window's substeps.
-    frac = torch.cat(loaded, dim=2).float().mean(dim=2)  # (B, 8)
+    frac = torch.cat(loaded, dim=2).float().mean(dim=2)  # (B, P)
     down = (frac >= DOWN_FRACTION).sum(dim=1)
-    report(bool(torch.all(down == 8)),
-           f"{task_id}: {down.cpu().numpy().tolist()} of 8 feet + knee wheels on the ground (loaded in >= "
+    report(bool(torch.all(down == want)),
+           f"{task_id}: {down.cpu().numpy().tolist()} feet + knee wheels on the ground, kneedesign {want} (loaded in >= "
            f"{DOWN_FRACTION:.0%} of the last {WINDOW * 4} substeps; least loaded share per env "
            f"{frac.min(dim=1).values.cpu().numpy().round(2).tolist()})")
     mg = pkg.tasks.stability_margins(env)

@@ -56,17 +56,26 @@ def main() -> int:
                   f"{args.slope_deg:g}` once it has")
         else:
             manifest = json.loads((args.export_dir / "export.json").read_text())
-            cmd = [sys.executable, "-m", "kneedesign.cli", "simulate", "--preset", manifest["preset"],
+            config = args.out_dir / "design.toml"  # the exported design, every parameter
+            config.write_text("".join(f"{k} = {json.dumps(v)}\n" for k, v in manifest["params"].items()))
+            cmd = [sys.executable, "-m", "kneedesign.cli", "simulate", "--config", str(config),
                    "--controller", "policy", "--policy", str(args.onnx),
                    "--policy-spec", str(args.export_dir / "policy_spec.toml"), "--slope", f"{args.slope_deg:g}",
-                   "--duration", "2", "--json"]
-            for key, value in manifest["params"].items():
-                cmd += ["--set", f"{key}={json.dumps(value) if isinstance(value, str) else value}"]
+                   "--command", "0.3,0,0", "--duration", "2", "--json"]
             res = subprocess.run(cmd, capture_output=True, text=True)
             ok = res.returncode == 0
             failed += not ok
+            summary = (res.stderr or res.stdout)[-1500:]
+            if ok:
+                try:
+                    m = json.loads(res.stdout)
+                    summary = ", ".join(f"{k} {m[k]:.3g}" if isinstance(m[k], float) else f"{k} {m[k]}"
+                                        for k in ("status", "giim_mean_deg", "base_contact", "progress_uphill_m",
+                                                  "cmd_lin_err_m_s") if k in m)
+                except (ValueError, KeyError, TypeError):
+                    summary = res.stdout[-1500:]
             print(f"{'PASS' if ok else 'FAIL'}  kneedesign simulate --controller policy on a {args.slope_deg:g} deg "
-                  f"slope: exit {res.returncode}\n{(res.stdout or res.stderr)[-2000:]}")
+                  f"slope (exit {res.returncode}): {summary}")
     print(f"{failed} failed" if failed else "all kneedesign checks passed")
     return 1 if failed else 0
 

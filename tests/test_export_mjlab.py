@@ -64,7 +64,7 @@ def _names(model, obj) -> list[str]:
 def test_layout_and_manifest(export, design):
     files = set(export.files)
     for f in (f"{NAME}/{NAME}.xml", f"{NAME}/{NAME}_constants.py", f"{NAME}/tasks.py", f"{NAME}/giim.py",
-              f"{NAME}/__init__.py", "train.py", "policy_spec.toml", "README.md", "export.json"):
+              f"{NAME}/__init__.py", "train.py", "play.py", "policy_spec.toml", "README.md", "export.json"):
         assert f in files, f
     man = export.manifest
     assert man["task_ids"] == ["Kneedesign-Velocity-Flat-AnymalCKnee", "Kneedesign-Velocity-Slope-AnymalCKnee"]
@@ -75,12 +75,12 @@ def test_layout_and_manifest(export, design):
 
 
 def test_the_package_imports_mjlab_and_never_kneedesign(export):
-    for f in sorted((export.out_dir / NAME).glob("*.py")) + [export.out_dir / "train.py"]:
+    for f in sorted((export.out_dir / NAME).glob("*.py")) + [export.out_dir / "train.py", export.out_dir / "play.py"]:
         tree = ast.parse(f.read_text(), str(f))
         mods = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
         mods |= {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.level == 0}
         assert not any(m.split(".")[0] == "kneedesign" for m in mods), (f.name, mods)
-        if f.name in ("tasks.py", f"{NAME}_constants.py", "train.py"):
+        if f.name in ("tasks.py", f"{NAME}_constants.py", "train.py", "play.py"):
             assert any(m.split(".")[0] == "mjlab" for m in mods), f.name
 
 
@@ -422,7 +422,7 @@ def test_collision_option_is_checked_before_anything_is_written(tmp_path, capsys
 
 
 def test_template_files_parse_and_train_py_registers_first(export):
-    for f in ("tasks.py", "giim.py", "__init__.py", f"{NAME}_constants.py"):
+    for f in ("tasks.py", "giim.py", "__init__.py", f"{NAME}_constants.py", "../play.py"):
         ast.parse((export.out_dir / NAME / f).read_text())
     train = (export.out_dir / "train.py").read_text()
     assert train.index(f"import {NAME}") < train.index("from mjlab.scripts.train import main")

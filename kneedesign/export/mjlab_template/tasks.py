@@ -217,7 +217,12 @@ class torque_rate:
 def _contact_sensors(c) -> tuple[ContactSensorCfg, ...]:
     terrain = ContactMatch(mode="body", pattern="terrain")
     robot = ContactMatch(mode="subtree", pattern=c.BASE_BODY, entity="robot")
-    return (
+    knees = (
+        ContactSensorCfg(name="knee_ground_contact", primary=ContactMatch(mode="body", pattern=c.KNEE_BODY_REGEX,
+                                                                          entity="robot"),
+                         secondary=terrain, fields=("found", "force"), reduce="netforce", history_length=4),
+    ) if c.HAS_KNEE_WHEELS else ()
+    return knees + (
         ContactSensorCfg(name="ground_contacts", primary=robot, secondary=terrain, fields=("found", "force", "pos"),
                          reduce="maxforce", num_slots=GROUND_SLOTS),
         ContactSensorCfg(name="ground_net_force", primary=robot, secondary=terrain, fields=("force",),
@@ -226,9 +231,6 @@ def _contact_sensors(c) -> tuple[ContactSensorCfg, ...]:
                                                                           entity="robot"),
                          secondary=terrain, fields=("found", "force"), reduce="netforce", track_air_time=True,
                          history_length=4),
-        ContactSensorCfg(name="knee_ground_contact", primary=ContactMatch(mode="body", pattern=c.KNEE_BODY_REGEX,
-                                                                          entity="robot"),
-                         secondary=terrain, fields=("found", "force"), reduce="netforce", history_length=4),
         ContactSensorCfg(name="base_ground_touch", primary=ContactMatch(mode="geom", pattern=c.BASE_GEOM_REGEX,
                                                                         entity="robot"),
                          secondary=terrain, fields=("found", "force"), reduce="none", history_length=4),
@@ -238,7 +240,7 @@ def _contact_sensors(c) -> tuple[ContactSensorCfg, ...]:
     )
 
 
-def _observations(slope: bool) -> dict[str, ObservationGroupCfg]:
+def _observations(slope: bool, knees: bool) -> dict[str, ObservationGroupCfg]:
     """Actor: the 48 values of policy_spec.toml, in its order. Critic: the same, exact, plus contacts."""
     from mjlab.utils.noise import UniformNoiseCfg as Unoise
 
@@ -257,7 +259,8 @@ def _observations(slope: bool) -> dict[str, ObservationGroupCfg]:
     critic = {k: ObservationTermCfg(func=t.func, params=dict(t.params)) for k, t in actor.items()}
     critic["joint_pos"] = ObservationTermCfg(func=mdp.joint_pos_rel)
     critic["foot_contact"] = ObservationTermCfg(func=mdp.foot_contact, params={"sensor_name": "feet_ground_contact"})
-    critic["knee_contact"] = ObservationTermCfg(func=mdp.foot_contact, params={"sensor_name": "knee_ground_contact"})
+    if knees:
+        critic["knee_contact"] = ObservationTermCfg(func=mdp.foot_contact, params={"sensor_name": "knee_ground_contact"})
     if slope:
         critic["height_scan"] = ObservationTermCfg(func=envs_mdp.height_scan, params={"sensor_name": "terrain_scan"},
                                                    scale=1 / 5.0)
@@ -289,7 +292,7 @@ def env_cfg(c, slope: bool, play: bool = False) -> ManagerBasedRlEnvCfg:
         cfg.scene.terrain.terrain_type = "plane"
         cfg.scene.terrain.terrain_generator = None
 
-    cfg.observations = _observations(slope)
+    cfg.observations = _observations(slope, c.HAS_KNEE_WHEELS)
     cfg.actions["joint_pos"].scale = c.ACTION_SCALE
 
     twist = cfg.commands["twist"]
