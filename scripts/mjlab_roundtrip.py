@@ -24,8 +24,9 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 FAILED = []
-WINDOW = 5  # policy steps at the end of the settle over which contacts are counted
-DOWN_FRACTION = 0.8
+WINDOW = 5  # policy steps at the end of the settle over which the supports' loads are averaged
+WEIGHT_FRACTION = 1e-3  # a support is down when its mean force is at least this fraction of the weight
+                        # (kneedesign.sim.contacts.CONTACT_FORCE_MIN_FRACTION: kneedesign's own contact test)
 
 
 def report(ok: bool, what: str) -> None:
@@ -104,12 +105,12 @@ def check_task(pkg, task_id: str, manifest: dict, args, out: Path) -> dict:
     zero = torch.zeros(env.num_envs, env.action_manager.total_action_dim)
     supports = ["feet_ground_contact"] + (["knee_ground_contact"] if c.HAS_KNEE_WHEELS else [])
     want = manifest["crawl_settled"]["foot_contacts"] + manifest["crawl_settled"]["knee_contacts"]
-    loaded = []  # (B, P, H) substeps of the last WINDOW policy steps in which each foot / knee carried > 1 N
+    loaded = []  # (B, P, H) each foot's / knee's ground force in the substeps of the last WINDOW policy steps [N]
     t0 = time.perf_counter()
     for k in range(args.steps):
         env.step(zero)
         if k >= args.steps - WINDOW:
-            loaded.append(torch.cat([torch.linalg.norm(env.scene[s].data.force_history, dim=-1) > 1.0
+            loaded.append(torch.cat([torch.linalg.norm(env.scene[s].data.force_history, dim=-1)
                                      for s in supports], dim=1))
     t_steps = time.perf_counter() - t0
     z = robot.data.root_link_pos_w[:, 2] - env.scene.env_origins[:, 2]
@@ -118,14 +119,15 @@ def check_task(pkg, task_id: str, manifest: dict, args, out: Path) -> dict:
            f"{task_id}: base z after {args.steps} steps {z.cpu().numpy().round(4).tolist()} m vs kneedesign {ref:.4f} m (1 cm)")
     base = env.scene["base_ground_touch"].data.found.sum(dim=1) + env.scene["drive_ground_touch"].data.found.sum(dim=1)
     report(bool(torch.all(base == 0)), f"{task_id}: base/drive contacts {base.cpu().numpy().tolist()}")
-    # On heightfields MuJoCo Warp's sphere contacts chatter (a loaded foot or wheel drops to 0 N for a few
-    # substeps), so a body counts as down when it carries load in >= DOWN_FRACTION of the window's substeps.
-    frac = torch.cat(loaded, dim=2).float().mean(dim=2)  # (B, P)
-    down = (frac >= DOWN_FRACTION).sum(dim=1)
+    # A support is down when its mean ground force over the window passes kneedesign's contact test. Instantaneous
+    # contact flags chatter: at these stiff gains (5 ms steps) the crawl vibrates by 2-5 mm, and on heightfields
+    # a loaded foot or wheel drops to 0 N for some substeps.
+    mean_n = torch.cat(loaded, dim=2).mean(dim=2)  # (B, P)
+    down = (mean_n >= WEIGHT_FRACTION * manifest["total_mass_kg"] * 9.81).sum(dim=1)
     report(bool(torch.all(down == want)),
-           f"{task_id}: {down.cpu().numpy().tolist()} feet + knee wheels on the ground, kneedesign {want} (loaded in >= "
-           f"{DOWN_FRACTION:.0%} of the last {WINDOW * 4} substeps; least loaded share per env "
-           f"{frac.min(dim=1).values.cpu().numpy().round(2).tolist()})")
+           f"{task_id}: {down.cpu().numpy().tolist()} feet + knee wheels carry load, kneedesign {want} (mean force over "
+           f"the last {WINDOW * 4} substeps >= {WEIGHT_FRACTION:g} x weight; least loaded per env "
+           f"{mean_n.min(dim=1).values.cpu().numpy().round(1).tolist()} N)")
     mg = pkg.tasks.stability_margins(env)
     report(bool(torch.all(mg.giim > 0)),
            f"{task_id}: GIIM {np.degrees(mg.giim.cpu().numpy()).round(1).tolist()} deg > 0 "

@@ -570,6 +570,12 @@ Knee parts: {summary["knee_collision"]}. Contact groups are default classes: `ba
 `drive` (`<LEG>_HFE_drive`, `<LEG>_KFE_drive`), `thigh`, `knee` (bracket, shin, wheel; bodies `<LEG>_KNEE_WHEEL`),
 `foot` (`<LEG>_foot` on bodies `<LEG>_FOOT`). Every robot geom collides with the terrain only.
 
+## Known behaviour (measured with scripts/check_mjlab_roundtrip.sh, mujoco-warp 3.11 on the CPU)
+- At the default servo gains (kp {d.actuator_kp:g}) and mjlab's 5 ms step the resting crawl vibrates by 2-5 mm.
+- On heightfields (the slope task) a loaded foot or knee wheel drops to 0 N for single substeps now and then
+  (flat planes: not seen), so instantaneous contact flags flicker; averaged over a policy step every support
+  carries load. Contact-based terms that read the last substep only (air time) see this flicker.
+
 ## Checking the round trip
 `scripts/check_mjlab_roundtrip.sh` in kneedesign's repository makes a venv with these pinned versions,
 creates both tasks on the CPU, checks the crawl settle against kneedesign, runs one PPO iteration, exports
