@@ -404,7 +404,7 @@ def parse_study(text: str, path: Path | str = Path("<study>")) -> StudySpec:
     return StudySpec(path=path, text=text, name=name, description=vals["description"],
                      duration_s=vals["duration_s"], sample_hz=vals["sample_hz"], settle_s=vals["settle_s"],
                      seed=vals["seed"], batch_size=vals["batch_size"], hold_kp_nm_rad=vals["hold_kp_nm_rad"], groups=groups, postures=postures,
-                     axes=axes, seeds=seeds, joint_noise_deg=noise, **_parse_closed_loop(ctx, raw, cases, path, vals["seed"]))
+                     axes=axes, seeds=seeds, joint_noise_deg=noise, **_parse_closed_loop(ctx, raw, raw.get("cases", {}), path, vals["seed"]))
 
 
 def _parse_closed_loop(ctx, raw: dict, cases: dict, path: Path, seed: int) -> dict:
