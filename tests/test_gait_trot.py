@@ -1,65 +1,62 @@
-"""The trot on flat ground: tracks a forward command, goes straight, stands still at zero command.
+"""The trot: tracks a forward command on flat ground and up a 20 deg plane, goes straight, stands at zero.
 
-A minimal stepping loop (the closed-loop engine will host gaits; this checks the controller alone).
+A minimal stepping loop (tests/gait_loop.py; the closed-loop engine will host gaits) runs the controller alone.
 """
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 import pytest
 
-from kneedesign.gaits import LegChain, shank_point_m
-from kneedesign.gaits.trot import TrotParams, gait_geometry, heading_yaw_rate, trot_joint_targets, yaw_of
+from gait_loop import run, slope_model
+from kneedesign.gaits.params import load_gait
+from kneedesign.gaits.trot import TrotController, yaw_of
 
-CONTROL_S = 0.02
 
-
-def _walk(scene: str, commands: np.ndarray, duration_s: float, start_s: float = 0.5):
-    m = mujoco.MjModel.from_xml_path(scene)
-    m.opt.cone, m.opt.impratio = mujoco.mjtCone.mjCONE_ELLIPTIC, 100.0
-    p = TrotParams()
-    geo = gait_geometry(LegChain.from_model(m), shank_point_m(m, "foot"))
-    data = [mujoco.MjData(m) for _ in commands]
-    for d in data:
-        d.qpos[:] = m.key_qpos[0]
-        d.ctrl[:] = m.key_qpos[0][7:]
-    nsub = round(CONTROL_S / m.opt.timestep)
-    yaw0 = np.zeros(len(commands))
-    base_geoms = np.flatnonzero(m.geom_bodyid == 1)
-    mass, kp = float(m.body_subtreemass[1]), float(m.actuator_gainprm[0, 0])
-    touched = np.zeros(len(commands), bool)
-    for k in range(round(duration_s / CONTROL_S)):
-        t = data[0].time
-        if t >= start_s:
-            if k == round(start_s / CONTROL_S):
-                x_start = np.array([d.qpos[:2].copy() for d in data])
-            rot = np.array([d.xmat[1].reshape(3, 3) for d in data])
-            v_base = np.einsum("bji,bj->bi", rot, np.array([d.qvel[:3] for d in data]))
-            yaw = yaw_of(np.array([d.qpos[3:7] for d in data]))
-            wz = heading_yaw_rate(p, commands, yaw, yaw0 + (t - start_s) * commands[:, 2])
-            g_base = np.einsum("bji,j->bi", rot, m.opt.gravity)
-            q = trot_joint_targets(p, geo, np.full(len(data), t - start_s), commands, wz, v_base,
-                                   gravity_base_m_s2=g_base, mass_kg=mass, kp_nm_rad=kp)
-            for d, qb in zip(data, q):
-                d.ctrl[:] = qb
-        for b, d in enumerate(data):
-            mujoco.mj_step(m, d, nsub)
-            g = np.concatenate([d.contact.geom1[:d.ncon], d.contact.geom2[:d.ncon]])
-            touched[b] |= np.isin(g, base_geoms).any()
-    span = data[0].time - start_s
-    velocity = (np.array([d.qpos[:2] for d in data]) - x_start) / span
-    yaw_err = yaw_of(np.array([d.qpos[3:7] for d in data])) - commands[:, 2] * span
-    return velocity, np.degrees(np.arctan2(np.sin(yaw_err), np.cos(yaw_err))), touched
+def _walk(scene: str, commands, duration_s: float, slope_deg: float = 0.0):
+    m = slope_model(scene, slope_deg)
+    r = run(m, TrotController.from_model(m, load_gait("trot")), np.asarray(commands, float), duration_s)
+    v = (r.end_m[:, :2] - r.start_m[:, :2]) / r.span_s
+    yaw_err = yaw_of(r.quat_end) - yaw_of(np.tile([1.0, 0, 0, 0], (len(v), 1)))
+    return v, np.degrees(np.arctan2(np.sin(yaw_err), np.cos(yaw_err))), r
 
 
 @pytest.mark.parametrize("preset", ["stock", "paper"])
 def test_trot_tracks_forward_command_goes_straight_and_stands_at_zero(request, preset):
     build = request.getfixturevalue(f"{preset}_build")
-    scene = str(build.out_dir / "mjcf" / "scene.xml")
-    commands = np.array([[0.3, 0.0, 0.0], [0.0, 0.0, 0.0]])
-    v, heading_deg, base_contact = _walk(scene, commands, duration_s=10.5)
+    v, heading_deg, r = _walk(str(build.out_dir / "mjcf" / "scene.xml"), [[0.3, 0.0, 0.0], [0.0, 0.0, 0.0]], 10.0)
     assert abs(v[0, 0] - 0.3) < 0.2 * 0.3, v          # mean speed within 20 % of the command
     assert abs(v[0, 1]) < 0.03 and abs(v[1]).max() < 0.03, v
     assert np.abs(heading_deg).max() < 5.0, heading_deg   # heading drift over 10 s
-    assert not base_contact.any()
+    assert not r.base_contact.any()
+
+
+def test_stance_starts_where_the_foot_was_sent_and_sweeps_back_at_the_command(stock_build):
+    """With a latched touchdown offset, stance starts there (not at the nominal stride) and moves back at v."""
+    import mujoco
+    from kneedesign.gaits import LegChain, shank_point_m
+    from kneedesign.gaits.trot import gait_geometry, trot_foot_targets
+    m = mujoco.MjModel.from_xml_path(str(stock_build.out_dir / "mjcf" / "scene.xml"))
+    p = load_gait("trot")
+    geo = gait_geometry(LegChain.from_model(m), shank_point_m(m, "foot"))
+    cmd, v = np.array([[0.3, 0.0, 0.0]]), np.array([[0.1, 0.0, 0.0]])
+    td = np.full((1, 4, 2), 0.05)
+    dt = 0.01
+    a, st_a = trot_foot_targets(p, geo, np.array([0.0]), cmd, np.zeros(1), v, touchdown_m=td)
+    b, st_b = trot_foot_targets(p, geo, np.array([dt]), cmd, np.zeros(1), v, touchdown_m=td)
+    lf = 0                                               # LF starts its stance at t = 0
+    assert st_a[0, lf] and st_b[0, lf]
+    np.testing.assert_allclose(a[0, lf, :2], geo.nominal_xy_m[lf] + td[0, lf], atol=1e-12)
+    np.testing.assert_allclose((b[0, lf, 0] - a[0, lf, 0]) / dt, -0.3, rtol=1e-9)   # feet sweep back at v_cmd
+    _, _, proposal = trot_foot_targets(p, geo, np.array([0.0]), cmd, np.zeros(1), v, full=True)
+    T_st = p.duty * p.period_s                          # Raibert: v T_st / 2 + k (v - v_cmd), bounded
+    np.testing.assert_allclose(proposal[0, :, 0], 0.3 * T_st / 2 + max(-p.raibert_max_m, p.raibert_gain_s * -0.2))
+
+
+def test_gait_parameters_are_validated_in_one_line():
+    from kneedesign.errors import ParameterError
+    assert load_gait("trot").duty == 0.6
+    with pytest.raises(ParameterError, match=r"trot.duty = 1.5 is outside the valid range \[0.5, 0.9\]"):
+        load_gait("trot", {"duty": 1.5})
+    with pytest.raises(ParameterError, match="unknown trot parameter 'gain'"):
+        load_gait("trot", {"gain": 1.0})

@@ -3,9 +3,16 @@
 Foot targets are written in the base frame for the *desired* attitude (level with the support: z straight down
 the base's z axis), never rotated by the measured roll and pitch, so the position servos give the base its
 attitude stiffness. Each leg's phase runs 0 -> 1 over ``period_s``; the leg is in stance for phase < ``duty``.
-In stance the foot moves backwards at the commanded velocity of its hip (linear plus yaw); in swing it moves
-from its lift-off point to the Raibert touchdown point ``+v T_stance / 2 + k (v_measured - v_command)``, with a
-half-sine lift of ``step_height_m``. The yaw rate is the command plus a heading hold on the integral of the
+In stance the foot moves backwards at the commanded velocity of its hip (linear plus yaw) from where it
+touched down; in swing it moves from its lift-off point to the Raibert touchdown point
+``+v T_stance / 2 + k (v_measured - v_command)`` (bounded by ``raibert_max_m``), with a half-sine lift of
+``step_height_m``.
+
+The touchdown point is *latched* at touchdown (:class:`TrotController` keeps it): a stance trajectory that
+restarted from the nominal ``+v T_stance / 2`` would pull every new stance foot back by the Raibert shift,
+moving the base by ``k (v - v_command)`` per step, i.e. by about ``k / (T/2)`` = 0.9 of the velocity error per
+second: a near-unit positive feedback that walked the robot downhill on a slope (0.25 m/s at zero command up
+20 deg). Stateless calls (no ``touchdown_m``) keep the stance on the nominal stride. The yaw rate is the command plus a heading hold on the integral of the
 commanded rate. Joint targets come from the closed-form IK of :mod:`kneedesign.gaits.kinematics`.
 """
 
@@ -15,24 +22,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kneedesign.gaits.kinematics import LegChain, inverse, jacobian
+from kneedesign.gaits.kinematics import LegChain, inverse, jacobian, shank_point_m
+from kneedesign.gaits.params import TrotParams, load_gait
 
 #: Phase offsets of LF, RF, LH, RH: diagonal pairs (LF+RH, RF+LH) half a period apart.
 TROT_PHASE = np.array([0.0, 0.5, 0.5, 0.0])
 #: Knee branch of the walking legs (sign of q_kfe - psi): front knees bend backwards, hind knees forwards.
 WALK_KNEE_SIGN = np.array([-1.0, -1.0, 1.0, 1.0])
-
-
-@dataclass(frozen=True)
-class TrotParams:
-    period_s: float = 0.45
-    duty: float = 0.6
-    step_height_m: float = 0.06
-    base_height_m: float = 0.48
-    stance_width_m: float = 0.0      # extra lateral foot offset, outwards of the nominal
-    raibert_gain_s: float = 0.2      # k in the touchdown term [s]
-    heading_gain_1_s: float = 1.0    # yaw rate per rad of heading error [1/s]
-    max_yaw_rate_rad_s: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -72,13 +68,15 @@ def support_shift_m(p: TrotParams, gravity_base: np.ndarray) -> np.ndarray:
 
 
 def trot_foot_targets(p: TrotParams, geo: GaitGeometry, t_s: np.ndarray, command: np.ndarray,
-                      yaw_rate: np.ndarray, v_base: np.ndarray, shift_m: np.ndarray | None = None
-                      ) -> tuple[np.ndarray, np.ndarray]:
+                      yaw_rate: np.ndarray, v_base: np.ndarray, shift_m: np.ndarray | None = None,
+                      touchdown_m: np.ndarray | None = None, full: bool = False):
     """Foot targets (B, 4, 3) [m] in the base frame and the stance mask (B, 4).
 
     ``command`` (B, 3) = (vx, vy, yaw rate) in the base frame; ``yaw_rate`` (B,) the rate to track;
     ``v_base`` (B, 3) the measured base linear velocity in the base frame [m/s]; ``shift_m`` (B, 2) the support
-    shift of :func:`support_shift_m` (none on flat ground).
+    shift of :func:`support_shift_m` (none on flat ground); ``touchdown_m`` (B, 4, 2) the latched touchdown
+    offsets of the legs' current (or, in swing, last) stance, from the nominal foot point (none: the nominal
+    stride). With ``full`` also the touchdown offsets proposed now (B, 4, 2), for the caller to latch.
     """
     B = len(t_s)
     phase = np.mod(t_s[:, None] / p.period_s + TROT_PHASE[None, :], 1.0)
@@ -92,16 +90,23 @@ def trot_foot_targets(p: TrotParams, geo: GaitGeometry, t_s: np.ndarray, command
     s_st = phase / p.duty
     s_sw = np.clip((phase - p.duty) / (1.0 - p.duty), 0.0, 1.0)
     blend = 0.5 - 0.5 * np.cos(np.pi * s_sw)                                                 # smooth 0 -> 1
-    touchdown = half_stride + p.raibert_gain_s * (v_base[:, None, :2] - command[:, None, :2])
-    offset = np.where(stance[..., None], half_stride * (1.0 - 2.0 * s_st[..., None]),
-                      (1.0 - blend[..., None]) * -half_stride + blend[..., None] * touchdown)
+    raibert = np.clip(p.raibert_gain_s * (v_base[:, None, :2] - command[:, None, :2]),
+                      -p.raibert_max_m, p.raibert_max_m)
+    touchdown = half_stride + raibert
+    start = half_stride if touchdown_m is None else touchdown_m
+    # the stance sweep adds velocity feedback: a base lagging its command pushes its stance feet back faster
+    sweep = 2.0 * half_stride + t_stance * p.velocity_gain * np.clip(command[:, None, :2] - v_base[:, None, :2],
+                                                                      -0.5, 0.5)
+    offset = np.where(stance[..., None], start - sweep * s_st[..., None],
+                      (1.0 - blend[..., None]) * (start - sweep) + blend[..., None] * touchdown)
     lift = np.where(stance, 0.0, p.step_height_m * np.sin(np.pi * s_sw))
     side = np.sign(r[:, 1])
     xy = r[None] + offset + np.stack([np.zeros(4), side * p.stance_width_m], axis=-1)[None]
     if shift_m is not None:
         xy = xy + shift_m[:, None, :]
     z = np.broadcast_to(-p.base_height_m + lift, (B, 4))
-    return np.concatenate([xy, z[..., None]], axis=-1), stance
+    feet = np.concatenate([xy, z[..., None]], axis=-1)
+    return (feet, stance, touchdown) if full else (feet, stance)
 
 
 def weight_feedforward_rad(geo: GaitGeometry, q: np.ndarray, stance: np.ndarray, gravity_base_m_s2: np.ndarray,
@@ -130,3 +135,63 @@ def trot_joint_targets(p: TrotParams, geo: GaitGeometry, t_s, command, yaw_rate,
     if gravity_base_m_s2 is not None:
         q = q + weight_feedforward_rad(geo, q, stance, gravity_base_m_s2, mass_kg, kp_nm_rad)
     return q.reshape(len(t_s), 12)
+
+
+def first_order(prev: np.ndarray, new: np.ndarray, dt_s: float, tau_s: float) -> np.ndarray:
+    """One step of a first-order low-pass filter (time constant ``tau_s``; 0: no filter)."""
+    return new if tau_s <= 0.0 else prev + (new - prev) * min(1.0, dt_s / tau_s)
+
+
+class TrotController:
+    """The trot as a controller of the closed-loop engine (``control_hz``, ``reset(obs, cases)``, ``__call__``).
+
+    State per robot (arrays over the batch): the gait clock's start, the heading to hold, the filtered velocity
+    and gravity direction, the latched touchdown offsets and the last stance mask. The weight feed-forward
+    uses ``mass_kg`` and the servo gain ``kp_nm_rad``. Joint order: LEGS order, (HAA, HFE, KFE) each (the
+    MJCF's order).
+    """
+
+    def __init__(self, geo: GaitGeometry, params: TrotParams, mass_kg: float, kp_nm_rad: float,
+                 control_hz: float = 50.0, gravity_m_s2: float = 9.81):
+        self.geo, self.p = geo, params
+        self.mass_kg, self.kp_nm_rad, self.g_m_s2 = float(mass_kg), float(kp_nm_rad), float(gravity_m_s2)
+        self.control_hz = float(control_hz)
+
+    @classmethod
+    def from_model(cls, model, params: TrotParams | None = None, control_hz: float = 50.0) -> "TrotController":
+        """Geometry, mass, servo gain and |g| read from a compiled robot model (bodies/sites as the build writes)."""
+        geo = gait_geometry(LegChain.from_model(model), shank_point_m(model, "foot"))
+        return cls(geo, params if params is not None else load_gait("trot"), float(model.body_subtreemass[1]),
+                   float(model.actuator_gainprm[0, 0]), control_hz, float(np.linalg.norm(model.opt.gravity)))
+
+    def reset(self, obs, cases=None) -> None:
+        B = len(obs.time_s)
+        self._t0 = np.asarray(obs.time_s, float).copy()
+        self._yaw0 = yaw_of(obs.base_quat_wxyz)
+        self._v = np.asarray(obs.base_lin_vel_b_m_s, float).copy()
+        self._g = np.asarray(obs.projected_gravity_b, float).copy()
+        self._td = None
+        self._stance = np.ones((B, 4), bool)
+
+    def __call__(self, obs) -> np.ndarray:
+        p, dt = self.p, 1.0 / self.control_hz
+        t = np.asarray(obs.time_s, float) - self._t0
+        command = np.asarray(obs.command, float)
+        self._v = first_order(self._v, np.asarray(obs.base_lin_vel_b_m_s, float), dt, p.velocity_filter_s)
+        g_now = np.asarray(obs.projected_gravity_b, float)
+        self._g = first_order(self._g, g_now, dt, p.gravity_filter_s)
+        yaw_rate = heading_yaw_rate(p, command, yaw_of(obs.base_quat_wxyz), self._yaw0 + t * command[:, 2])
+        shift = support_shift_m(p, self._g)
+        if self._td is None:                       # first call: the nominal stride
+            _, _, self._td = trot_foot_targets(p, self.geo, t, command, yaw_rate, self._v, shift, full=True)
+        _, stance, proposal = trot_foot_targets(p, self.geo, t, command, yaw_rate, self._v, shift, self._td,
+                                                full=True)
+        landing = stance & ~self._stance           # swing -> stance now: latch where the foot was sent
+        self._td = np.where(landing[..., None], proposal, self._td)
+        self._stance = stance
+        feet, _ = trot_foot_targets(p, self.geo, t, command, yaw_rate, self._v, shift, self._td)
+        # touchdown search: a scheduled stance foot that does not touch reaches down (the pair shares the load)
+        feet[..., 2] -= np.where(stance & ~np.asarray(obs.foot_contact, bool), p.reach_m, 0.0)
+        q, _ = inverse(self.geo.chain, feet, self.geo.foot_m, WALK_KNEE_SIGN)
+        q = q + weight_feedforward_rad(self.geo, q, stance, g_now * self.g_m_s2, self.mass_kg, self.kp_nm_rad)
+        return q.reshape(len(t), 12)

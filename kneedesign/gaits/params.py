@@ -1,0 +1,82 @@
+"""Gait parameters as data: ``cad/gaits.toml``, one table per gait, read and validated here only.
+
+Every key has a unit in its name and a closed valid range; a bad value raises :class:`ParameterError` in one
+line naming the key, the value and the range (the CLI turns it into exit 2).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+from kneedesign.errors import InputFileError, ParameterError
+
+GAITS_TOML = Path(__file__).resolve().parents[2] / "cad" / "gaits.toml"
+
+
+@dataclass(frozen=True)
+class TrotParams:
+    period_s: float
+    duty: float
+    step_height_m: float
+    base_height_m: float
+    stance_width_m: float
+    raibert_gain_s: float
+    raibert_max_m: float
+    heading_gain_1_s: float
+    max_yaw_rate_rad_s: float
+    velocity_filter_s: float
+    gravity_filter_s: float
+    reach_m: float
+    velocity_gain: float
+
+
+#: valid closed range of every key, per gait
+RANGES: dict[str, dict[str, tuple[float, float]]] = {
+    "trot": {
+        "period_s": (0.2, 2.0), "duty": (0.5, 0.9), "step_height_m": (0.0, 0.2), "base_height_m": (0.2, 0.6),
+        "stance_width_m": (-0.1, 0.2), "raibert_gain_s": (0.0, 1.0), "raibert_max_m": (0.0, 0.2),
+        "heading_gain_1_s": (0.0, 10.0), "max_yaw_rate_rad_s": (0.0, 5.0), "velocity_filter_s": (0.0, 2.0),
+        "gravity_filter_s": (0.0, 5.0), "reach_m": (0.0, 0.1), "velocity_gain": (0.0, 5.0),
+    },
+}
+CLASSES = {"trot": TrotParams}
+
+
+def _check(gait: str, values: Mapping[str, Any], where: str) -> dict[str, float]:
+    ranges = RANGES[gait]
+    names = [f.name for f in fields(CLASSES[gait])]
+    for key in values:
+        if key not in ranges:
+            raise ParameterError(f"{where}: unknown {gait} parameter {key!r}; valid: {', '.join(names)}")
+    out = {}
+    for key, value in values.items():
+        lo, hi = ranges[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not lo <= value <= hi:
+            raise ParameterError(f"{where}: {gait}.{key} = {value!r} is outside the valid range [{lo:g}, {hi:g}]")
+        out[key] = float(value)
+    return out
+
+
+def load_gait(gait: str, overrides: Mapping[str, Any] | None = None, path: Path | None = None):
+    """The validated parameters of ``gait`` from ``path`` (default ``cad/gaits.toml``), then ``overrides``."""
+    if gait not in CLASSES:
+        raise ParameterError(f"gait = {gait!r} is unknown; valid: {', '.join(CLASSES)}")
+    path = Path(path) if path is not None else GAITS_TOML
+    try:
+        raw = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        raise InputFileError(f"{path}: cannot read the gait parameters: {e}") from None
+    table = raw.get(gait)
+    if not isinstance(table, dict):
+        raise InputFileError(f"{path}: no [{gait}] table")
+    values = _check(gait, table, str(path))
+    missing = [f.name for f in fields(CLASSES[gait]) if f.name not in values]
+    if missing:
+        raise InputFileError(f"{path}: [{gait}] lacks {', '.join(missing)}")
+    params = CLASSES[gait](**values)
+    if overrides:
+        params = replace(params, **_check(gait, overrides, "override"))
+    return params
