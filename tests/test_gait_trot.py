@@ -37,7 +37,7 @@ def test_stance_starts_where_the_foot_was_sent_and_sweeps_back_at_the_command(st
     from kneedesign.gaits import LegChain, shank_point_m
     from kneedesign.gaits.trot import gait_geometry, trot_foot_targets
     m = mujoco.MjModel.from_xml_path(str(stock_build.out_dir / "mjcf" / "scene.xml"))
-    p = load_gait("trot")
+    p = load_gait("trot", {"raibert_gain_s": 0.2})
     geo = gait_geometry(LegChain.from_model(m), shank_point_m(m, "foot"))
     cmd, v = np.array([[0.3, 0.0, 0.0]]), np.array([[0.1, 0.0, 0.0]])
     td = np.full((1, 4, 2), 0.05)
@@ -55,8 +55,20 @@ def test_stance_starts_where_the_foot_was_sent_and_sweeps_back_at_the_command(st
 
 def test_gait_parameters_are_validated_in_one_line():
     from kneedesign.errors import ParameterError
-    assert load_gait("trot").duty == 0.6
+    assert load_gait("trot").duty == 0.75
     with pytest.raises(ParameterError, match=r"trot.duty = 1.5 is outside the valid range \[0.5, 0.9\]"):
         load_gait("trot", {"duty": 1.5})
     with pytest.raises(ParameterError, match="unknown trot parameter 'gain'"):
         load_gait("trot", {"gain": 1.0})
+
+
+def test_trot_climbs_a_20_deg_plane_and_holds_still_on_it(stock_build):
+    """Uphill is +x (gravity rotated). The 0.45 s / duty 0.6 trot slid downhill at 0.1-0.25 m/s at zero command
+    (stance restarted from the nominal stride, undoing the Raibert shift; hard touchdowns; flight phases).
+    Now measured 0.24-0.26 of 0.3 m/s and -0.03 m/s at zero command over 10 s (8 robots, mu 0.8)."""
+    v, heading_deg, r = _walk(str(stock_build.out_dir / "mjcf" / "scene.xml"), [[0.3, 0.0, 0.0], [0.0, 0.0, 0.0]],
+                              6.0, slope_deg=20.0)
+    assert v[0, 0] > 0.7 * 0.3, v                      # progress uphill
+    assert abs(v[1, 0]) < 0.05, v                      # (almost) no downhill drift at zero command
+    assert np.abs(heading_deg).max() < 10.0, heading_deg
+    assert not r.base_contact.any()

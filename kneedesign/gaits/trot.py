@@ -99,7 +99,7 @@ def trot_foot_targets(p: TrotParams, geo: GaitGeometry, t_s: np.ndarray, command
                                                                       -0.5, 0.5)
     offset = np.where(stance[..., None], start - sweep * s_st[..., None],
                       (1.0 - blend[..., None]) * (start - sweep) + blend[..., None] * touchdown)
-    lift = np.where(stance, 0.0, p.step_height_m * np.sin(np.pi * s_sw))
+    lift = np.where(stance, 0.0, p.step_height_m * np.sin(np.pi * s_sw) ** 2)      # lands with zero speed
     side = np.sign(r[:, 1])
     xy = r[None] + offset + np.stack([np.zeros(4), side * p.stance_width_m], axis=-1)[None]
     if shift_m is not None:
