@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from kneedesign.gaits.kinematics import LEGS
+from kneedesign.stability import margins
 
 
 def slope_model(scene: str, slope_deg: float = 0.0, mu: float | None = None) -> mujoco.MjModel:
@@ -38,9 +39,31 @@ def observe(m, data, commands, foot_contact=None):
         foot_contact=np.zeros((len(data), 4), bool) if foot_contact is None else foot_contact)
 
 
-def run(m, controller, commands, duration_s: float, settle_s: float = 0.5):
+def ground_giim_rad(m, d) -> float:
+    """GIIM [rad] of one robot now, as the engine computes it: contact points on the ground, the CoM, and the
+    gravito-inertial acceleration -F_ground / m from the ground contact forces."""
+    f = np.zeros(6)
+    total = np.zeros(3)
+    pts = []
+    for c in range(d.ncon):
+        con = d.contact[c]
+        b1, b2 = m.geom_bodyid[con.geom1], m.geom_bodyid[con.geom2]
+        if (b1 == 0) == (b2 == 0):
+            continue
+        mujoco.mj_contactForce(m, d, c, f)
+        world = con.frame.reshape(3, 3).T @ f[:3]            # force of geom1 on geom2, world axes
+        total += world if b1 == 0 else -world
+        pts.append(con.pos.copy())
+    if not pts:
+        return -np.pi / 2
+    mass = float(m.body_subtreemass[1])
+    return float(margins(np.array(pts), d.subtree_com[1].copy(), -total / mass).giim)
+
+
+def run(m, controller, commands, duration_s: float, settle_s: float = 0.5, giim: bool = False):
     """Stand ``settle_s`` on the keyframe, then run the controller. Returns a namespace of the run's records:
-    start/end base xy and yaw, base contact per robot, foot contact (steps, B, 4) per physics step."""
+    start/end base xy and yaw, base contact per robot, foot contact (steps, B, 4) per physics step, and with
+    ``giim`` the GIIM [rad] (steps, B) per physics step."""
     data = [mujoco.MjData(m) for _ in commands]
     for d in data:
         d.qpos[:] = m.key_qpos[0]
@@ -53,7 +76,7 @@ def run(m, controller, commands, duration_s: float, settle_s: float = 0.5):
     controller.reset(obs)
     start = obs.base_pos_m.copy()
     touched = np.zeros(len(data), bool)
-    foot_contact, sat = [], 0
+    foot_contact, sat, giims = [], 0, []
     for _ in range(round(duration_s * controller.control_hz)):
         q = controller(observe(m, data, commands, foot_contact[-1] if foot_contact else None))
         for d, qb in zip(data, q):
@@ -67,7 +90,10 @@ def run(m, controller, commands, duration_s: float, settle_s: float = 0.5):
                 row[b] = np.isin(feet, g)
                 sat += int(np.sum(np.abs(d.actuator_force) >= 0.999 * m.actuator_forcerange[:, 1]))
             foot_contact.append(row)
+            if giim:
+                giims.append([ground_giim_rad(m, d) for d in data])
     end = observe(m, data, commands)
     return SimpleNamespace(start_m=start, end_m=end.base_pos_m, quat_end=end.base_quat_wxyz,
                            base_contact=touched, foot_contact=np.array(foot_contact), span_s=duration_s,
-                           saturation=sat / (len(foot_contact) * len(data) * 12))
+                           saturation=sat / (len(foot_contact) * len(data) * 12),
+                           giim_rad=np.array(giims))

@@ -33,6 +33,21 @@ class TrotParams:
     velocity_gain: float
 
 
+@dataclass(frozen=True)
+class CreepParams:
+    period_s: float
+    shift_fraction: float
+    step_height_m: float
+    base_height_m: float
+    stance_width_m: float
+    margin_m: float
+    heading_gain_1_s: float
+    max_yaw_rate_rad_s: float
+    gravity_filter_s: float
+    rated_speed_m_s: float
+    max_speed_m_s: float
+
+
 #: valid closed range of every key, per gait
 RANGES: dict[str, dict[str, tuple[float, float]]] = {
     "trot": {
@@ -41,8 +56,14 @@ RANGES: dict[str, dict[str, tuple[float, float]]] = {
         "heading_gain_1_s": (0.0, 10.0), "max_yaw_rate_rad_s": (0.0, 5.0), "velocity_filter_s": (0.0, 2.0),
         "gravity_filter_s": (0.0, 5.0), "reach_m": (0.0, 0.1), "velocity_gain": (0.0, 5.0),
     },
+    "creep": {
+        "period_s": (1.0, 20.0), "shift_fraction": (0.1, 0.9), "step_height_m": (0.0, 0.2),
+        "base_height_m": (0.2, 0.6), "stance_width_m": (-0.1, 0.2), "margin_m": (0.0, 0.2),
+        "heading_gain_1_s": (0.0, 10.0), "max_yaw_rate_rad_s": (0.0, 2.0), "gravity_filter_s": (0.0, 5.0),
+        "rated_speed_m_s": (0.0, 0.5), "max_speed_m_s": (0.0, 0.5),
+    },
 }
-CLASSES = {"trot": TrotParams}
+CLASSES = {"trot": TrotParams, "creep": CreepParams}
 
 
 def _check(gait: str, values: Mapping[str, Any], where: str) -> dict[str, float]:

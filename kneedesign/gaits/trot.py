@@ -110,15 +110,16 @@ def trot_foot_targets(p: TrotParams, geo: GaitGeometry, t_s: np.ndarray, command
 
 
 def weight_feedforward_rad(geo: GaitGeometry, q: np.ndarray, stance: np.ndarray, gravity_base_m_s2: np.ndarray,
-                           mass_kg: float, kp_nm_rad: float) -> np.ndarray:
+                           mass_kg: float, kp_nm_rad: float, share: np.ndarray | None = None) -> np.ndarray:
     """(B, 4, 3) target offsets [rad] that make the position servos carry the weight on the stance feet.
 
     The stance legs share ``m g`` equally; the joint torques that hold it are ``tau = J^T (m g / n)`` (g the gravity
     vector in the base frame), and for a servo ``kp (q_target - q)`` the same torque at zero tracking error comes
     from the offset ``tau / kp``. Without it every new stance sags under its load, which walks the robot downhill.
     """
-    n = np.maximum(stance.sum(axis=1, keepdims=True), 1)
-    force = mass_kg * gravity_base_m_s2[:, None, :] / n[..., None] * stance[..., None]           # (B, 4, 3)
+    if share is None:                 # equal shares (or ``share`` (B, 4), summing to 1 over the stance legs)
+        share = stance / np.maximum(stance.sum(axis=1, keepdims=True), 1)
+    force = mass_kg * gravity_base_m_s2[:, None, :] * share[..., None]                          # (B, 4, 3)
     tau = np.einsum("blij,bli->blj", jacobian(geo.chain, q, geo.foot_m), force)
     return tau / kp_nm_rad
 
