@@ -304,6 +304,9 @@ def _run_lane(r: mujoco.rollout.Rollout, idx: np.ndarray, controller: Controller
     t_ctrl = t_obs = t_step = 0.0
     t = time.perf_counter()
     obs = observe(io, current, None, grav[:, 0], cmd[:, 0], targets, ground)
+    bind = getattr(controller, "bind_model", None)
+    if bind is not None:  # a controller that needs the robot (a gait's legs) gets the lane's first case model
+        bind(models[idx[0]])
     controller.reset(obs, [cases[i] for i in idx])
     t_obs += time.perf_counter() - t
     k0 = chunk = 0

@@ -175,6 +175,7 @@ def register_controller(name: str, factory: Callable[..., Controller]) -> None:
 def controller_names() -> tuple[str, ...]:
     """Registered controller names (importing kneedesign.sim.policy registers ``policy``; it imports
     this module, hence the import here)."""
+    import kneedesign.gaits  # noqa: F401  (registers the gaits)
     import kneedesign.sim.policy  # noqa: F401
 
     return tuple(CONTROLLERS)

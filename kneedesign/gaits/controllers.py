@@ -1,0 +1,43 @@
+"""The gaits as named controllers of the closed-loop engine (``--controller trot``, ``[cases] controller``).
+
+A gait needs the robot's legs, which the engine's controller factories do not get: the engine calls the
+optional ``bind_model(model)`` with the lane's first case model before ``reset``, and the gait builds its
+controller from it (``TrotController.from_model``). Cases of one batch share the design; a base-mass
+change is not seen by the weight feed-forward (it uses the bound model's mass).
+"""
+
+from __future__ import annotations
+
+from kneedesign.errors import ParameterError
+from kneedesign.gaits.creep import CreepController
+from kneedesign.gaits.trot import TrotController
+from kneedesign.sim.control import register_controller
+
+
+class GaitController:
+    """A gait controller built from the model the engine binds; options go to the gait's ``from_model``."""
+
+    def __init__(self, gait_cls, name: str, control_hz: float = 50.0, **options):
+        self._cls, self._name, self._options = gait_cls, name, options
+        self.control_hz = float(control_hz)
+        self._inner = None
+
+    def bind_model(self, model) -> None:
+        self._inner = self._cls.from_model(model, control_hz=self.control_hz, **self._options)
+
+    def reset(self, obs, cases) -> None:
+        if self._inner is None:
+            raise ParameterError(f"controller {self._name!r} needs the robot model: run it through the engine")
+        self._inner.reset(obs, cases)
+
+    def __call__(self, obs):
+        return self._inner(obs)
+
+
+def _factory(gait_cls, name: str):
+    return lambda **options: GaitController(gait_cls, name, **options)
+
+
+GAITS = {"trot": TrotController, "creep": CreepController}
+for _name, _cls in GAITS.items():
+    register_controller(_name, _factory(_cls, _name))

@@ -1,0 +1,32 @@
+"""The gaits run as named controllers of the closed-loop engine (run_cases), alone and in a batch."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from kneedesign.sim.control import make_controller
+from kneedesign.sim.engine import Case, run_cases
+
+
+def test_trot_through_the_engine_tracks_the_command_and_does_not_touch_down(stock_build):
+    scene = stock_build.out_dir / "mjcf" / "scene.xml"
+    cases = [Case(name="walk", command=(0.3, 0.0, 0.0), settle_s=1.0),
+             Case(name="still", command=(0.0, 0.0, 0.0), settle_s=1.0)]
+    res = run_cases(scene, cases, duration_s=6.0, controller=make_controller("trot"), nthread=1)
+    walk, still = (r.metrics() for r in res)
+    assert walk["status"] == "ok" and still["status"] == "ok"
+    # facing uphill on flat ground: progress is along the robot's forward axis
+    assert walk["progress_m_s"] == pytest.approx(0.3, rel=0.2), walk
+    assert abs(still["progress_m_s"]) < 0.03, still
+    assert not walk["base_contact"] and not still["base_contact"]
+    assert walk["cmd_lin_err_m_s"] < 0.15
+
+
+def test_unknown_controller_is_refused_naming_the_gaits():
+    from kneedesign.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="trot"):
+        make_controller("gallop")
+    assert math.isfinite(make_controller("creep").control_hz)
