@@ -39,7 +39,7 @@ import mujoco.rollout
 import numpy as np
 
 from kneedesign.sim.closedloop import Lanes, run_closed_loop
-from kneedesign.sim.control import SineController
+from kneedesign.sim.control import SineController, make_controller
 from kneedesign.sim.engine import Case, load_model, prepare_cases
 from kneedesign.sim.postures import load_postures
 
@@ -69,14 +69,23 @@ def _raw_arm(prep, control: np.ndarray, nstep: int, nthread: int, arm_s: float) 
     return time.perf_counter() - t0, steps, time.process_time() - c0
 
 
-def _closed_arm(prep, cases, nstep: int, nthread: int, arm_s: float, control_hz: float, dt: float):
+def _controller(name: str, control_hz: float):
+    if name == "sine":
+        return SineController(amplitude_rad=0.05, frequency_hz=1.0, control_hz=control_hz)
+    return make_controller(name, control_hz=control_hz)  # a built-in gait (trot, creep)
+
+
+def _closed_arm(prep, cases, nstep: int, nthread: int, arm_s: float, control_hz: float, dt: float,
+                controller_name: str = "sine"):
     period = max(1, int(round(1.0 / (control_hz * dt))))
     nper = math.ceil(nstep / period)
     b = len(cases)
     gravity = np.zeros((b, nper, 3))
     gravity[:, :, 2] = -1.0  # only the controller's observation uses it
     command = np.zeros((b, nper, 3))
-    controller = SineController(amplitude_rad=0.05, frequency_hz=1.0, control_hz=control_hz)
+    if controller_name != "sine":
+        command[:, :, 0] = 0.3  # a gait walks forward at 0.3 m/s
+    controller = _controller(controller_name, control_hz)
     steps = 0
     t_ctrl = t_obs = 0.0
     t0, c0 = time.perf_counter(), time.process_time()
@@ -98,25 +107,29 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3, help="pairs of arms (default 3)")
     ap.add_argument("--control-hz", type=float, default=50.0)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--controller", default="sine", choices=("sine", "trot", "creep"),
+                    help="sine: a cheap vectorised controller (default); trot/creep: a built-in gait from the stand")
     args = ap.parse_args()
 
     out = _build_dir(args.build)
     scene = out / "mjcf" / "scene.xml"
     postures = load_postures(out, load_model(scene))
-    cases = [Case(name=f"c{i}", posture=postures["crawl" if i % 2 else "stand"], slope_rad=math.radians(i % 4 * 5.0),
-                  friction=0.8, hold_kp_nm_rad=2000.0) for i in range(args.cases)]
+    gait = args.controller != "sine"
+    cases = [Case(name=f"c{i}", posture=postures["stand" if gait or not i % 2 else "crawl"],
+                  slope_rad=0.0 if gait else math.radians(i % 4 * 5.0), friction=0.8, hold_kp_nm_rad=2000.0)
+             for i in range(args.cases)]
     prep = prepare_cases(scene, cases, trace=True)
     dt = prep.models[0].opt.timestep
     nstep = int(round(BATCH_S / dt))
     print(f"{args.cases} cases x {BATCH_S:g} s batches ({nstep} steps of {dt * 1e3:g} ms), {args.threads} threads, "
-          f"control at {args.control_hz:g} Hz; arms of >= {args.arm_s:g} s; load {os.getloadavg()[0]:.2f}")
+          f"{args.controller} control at {args.control_hz:g} Hz; arms of >= {args.arm_s:g} s; load {os.getloadavg()[0]:.2f}")
     raw, closed, ratios, shares, cpu_ratios = [], [], [], [], []
-    control = _closed_arm(prep, cases, nstep, args.threads, 0.0, args.control_hz, dt)[4]  # the controls to replay
+    control = _closed_arm(prep, cases, nstep, args.threads, 0.0, args.control_hz, dt, args.controller)[4]  # to replay
     for r in range(args.repeats):
         wall, steps, cpu = _raw_arm(prep, control, nstep, args.threads, args.arm_s)
         raw.append(steps / wall)
         wall_c, steps_c, t_ctrl, t_obs, _, cpu_c = _closed_arm(prep, cases, nstep, args.threads, args.arm_s,
-                                                               args.control_hz, dt)
+                                                               args.control_hz, dt, args.controller)
         closed.append(steps_c / wall_c)
         ratios.append(closed[-1] / raw[-1])
         cpu_ratios.append((steps_c / cpu_c) / (steps / cpu))
