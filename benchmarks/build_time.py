@@ -82,7 +82,7 @@ def main() -> int:
     print(f"median (best): cold {med[c]:.2f} s ({best[c]:.2f}; goal 10; cpu {cpu[c]:.2f} s), warm {med[w]:.2f} s "
           f"({best[w]:.2f}; goal 1.5), rebuild {med[r]:.2f} s ({best[r]:.2f}; cpu {cpu[r]:.2f} s); decomposition: "
           + ", ".join(f"{p} {block[p]['spheres']['count']} spheres / {block[p]['hulls']['count']} hulls"
-                      for p in ("knee_wheel", "knee_bracket", "shin") if p in block))
+                      for p in block if isinstance(block[p], dict)))
     print(load_line())
     return 0
 

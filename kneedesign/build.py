@@ -188,7 +188,9 @@ def check_out_dir(out: Path, force: bool = False, writes: tuple[str, ...] = ()) 
 def _expected_files(d: Design) -> tuple[str, ...]:
     """Paths every build of `d` writes (known before building; checked again with the exact list)."""
     r = d.robot_name
-    parts = ("knee_wheel", "knee_bracket", "shin", "foot") if d.knee else ()
+    from .geometry.parts import part_specs
+
+    parts = tuple(p.name for p in part_specs(d)) if d.knee else ()
     return ("design.json", MANIFEST, f"urdf/{r}.urdf", f"mjcf/{r}.xml", "mjcf/scene.xml") + \
         tuple(f"meshes/{p}.stl" for p in parts)
 
@@ -390,6 +392,7 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
         if d.knee:
             from .geometry.assembly import build_parts, interferences, wheel_outer_radius_m
             from .geometry.layout import knee_layout
+            from .geometry.parts import spec
 
             lay = knee_layout(d)
             parts = build_parts(d)
@@ -397,7 +400,7 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
             wc = lay.wheel_center_m
             for name, part in parts.items():
                 mesh = part.mesh.copy()
-                if name == "knee_wheel":
+                if spec(name).link_frame:  # the wheel's mesh is in its own link frame
                     mesh.apply_translation(-wc)
                 rel = f"meshes/{name}.stl"
                 write_bytes(out / rel, mesh.export(file_type="stl"))

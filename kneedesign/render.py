@@ -99,9 +99,11 @@ def _matplotlib_parts(out: Path, files: dict) -> str:
     import trimesh
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
+    from .geometry.parts import part_specs
+
     fig = plt.figure(figsize=(6, 6))
     ax = fig.add_subplot(projection="3d")
-    colours = {"knee_wheel": "tab:orange", "knee_bracket": "tab:blue", "shin": "0.3", "foot": "0.1"}
+    colours = {p.name: p.colour for p in part_specs()}
     for name, rel in files.get("meshes", {}).items():
         m = trimesh.load_mesh(out / rel)
         ax.add_collection3d(Poly3DCollection(m.vertices[m.faces], facecolor=colours.get(name, "0.5"),

@@ -72,12 +72,13 @@ def _mesh_vertices(design, parts) -> dict[str, np.ndarray]:
     if not design.knee:
         return {}
     from kneedesign.geometry.layout import knee_layout
+    from kneedesign.geometry.parts import spec
 
     wc = knee_layout(design).wheel_center_m
     out = {}
     for name, part in parts.items():
         v = np.asarray(part.mesh.convex_hull.vertices, float)
-        out[f"../meshes/{name}.stl"] = v - wc if name == "knee_wheel" else v
+        out[f"../meshes/{name}.stl"] = v - wc if spec(name).link_frame else v
     return out
 
 

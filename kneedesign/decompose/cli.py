@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 
+from kneedesign.geometry.parts import decomposed_parts, spec
 from kneedesign.params import add_design_options, design_from_args
 
 TABLE_COUNTS = (8, 12, 16, 24, 32, 48, 64, 96, 128)
@@ -24,7 +25,7 @@ def register(subparsers) -> None:
                     "error; then the set for --spheres N or --max-error M, and the part's convex pieces.")
     add_design_options(p)
     what = p.add_mutually_exclusive_group(required=True)
-    what.add_argument("--part", choices=("knee_wheel", "knee_bracket", "shin"), help="knee part")
+    what.add_argument("--part", choices=decomposed_parts(), help="knee part")
     what.add_argument("--readme", action="store_true",
                       help="print the README's decomposition sentence for the design (every part, no table)")
     group = p.add_mutually_exclusive_group()
@@ -49,7 +50,7 @@ HEADER = (f"{'budget':>8} {'count':>6} {'allow_mm':>9} {'cov_1mm':>9} {'tread_1m
 
 def cmd_decompose(args: argparse.Namespace) -> int:
     """Print the trade-off table of one part; returns the exit code."""
-    from kneedesign.decompose.parts import DecomposeOptions, _fit, decompose_part, target_mesh, wheel_tread
+    from kneedesign.decompose.parts import DecomposeOptions, decompose_part, fit_sphere_set, target_mesh, wheel_tread
     from kneedesign.decompose.spheres import SphereFitOptions
     from kneedesign.errors import ParameterError
     from kneedesign.geometry.assembly import build_parts
@@ -64,7 +65,7 @@ def cmd_decompose(args: argparse.Namespace) -> int:
         print(readme_sentence(decompose_parts(build_parts(design))["report"]))
         return 0
     part = build_parts(design)[args.part]
-    tread = wheel_tread(part) if args.part == "knee_wheel" else None
+    tread = wheel_tread(part) if spec(args.part).contact else None
     target = target_mesh(part)
     size_m = 2.0 * tread.radius_m if tread else float(max(target.extents))
     cap_m = 0.02 * size_m
@@ -74,7 +75,8 @@ def cmd_decompose(args: argparse.Namespace) -> int:
     print(HEADER)
     if not args.no_table:
         for n in TABLE_COUNTS:
-            spheres, metrics = _fit(target, tread, SphereFitOptions(max_count=n, max_protrusion_m=cap_m), True)
+            spheres, metrics = fit_sphere_set(target, tread, SphereFitOptions(max_count=n, max_protrusion_m=cap_m),
+                                              True)
             print(_row(str(n), metrics, spheres.protrusion_allowance_m))
     if args.max_error is not None:
         fit = SphereFitOptions(max_count=512, max_error_m=args.max_error)
@@ -83,7 +85,7 @@ def cmd_decompose(args: argparse.Namespace) -> int:
         n = args.spheres or DecomposeOptions().max_spheres(args.part)
         fit = SphereFitOptions(max_count=n, max_protrusion_m=cap_m)
         budget, label = str(n), "--spheres" if args.spheres else "build default"
-    spheres, metrics = _fit(target, tread, fit, True)
+    spheres, metrics = fit_sphere_set(target, tread, fit, True)
     print(_row(budget, metrics, spheres.protrusion_allowance_m) + f"   <- {label} ({spheres.method})")
     hulls = decompose_part(part).hulls.report()
     print(f"hulls: {hulls['count']} pieces ({hulls['method']}), max {hulls['max_vertices']} vertices, "

@@ -10,7 +10,7 @@ and the tube's bore never touch the ground); the bracket is approximated as its 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 import trimesh
@@ -21,9 +21,10 @@ from kneedesign.decompose.meshutil import mesh_digest, validate_mesh
 from kneedesign.decompose.sphere_metrics import Tread, sphere_set_metrics
 from kneedesign.decompose.spheres import SphereFitOptions, SphereSet, fit_spheres
 from kneedesign.errors import ParameterError
+from kneedesign.geometry.parts import PARTS, decomposed_parts, spec
 
-KNEE_PARTS = ("knee_wheel", "knee_bracket", "shin")
-TARGETS = {"knee_wheel": "convex_hull", "knee_bracket": "mesh", "shin": "convex_hull"}
+KNEE_PARTS = decomposed_parts()
+TARGETS = {p.name: p.sphere_target for p in PARTS if p.sphere_target is not None}
 
 
 @dataclass(frozen=True)
@@ -57,9 +58,9 @@ class DecomposeOptions:
             raise ParameterError(f"decompose max_protrusion_ratio={self.max_protrusion_ratio}: valid range 0..0.1")
 
     def max_spheres(self, part: str) -> int:
-        """Sphere budget of a knee part."""
-        return {"knee_wheel": self.wheel_max_spheres, "knee_bracket": self.bracket_max_spheres,
-                "shin": self.shin_max_spheres}[part]
+        """Sphere budget of a knee part (its registry row's, or the option that overrides it)."""
+        s = spec(part)
+        return int(getattr(self, s.spheres_option)) if s.spheres_option else s.max_spheres
 
 
 @dataclass(frozen=True)
@@ -104,7 +105,8 @@ def target_mesh(part) -> trimesh.Trimesh:
     return part.mesh.convex_hull if TARGETS[part.name] == "convex_hull" else part.mesh
 
 
-def _fit(target: trimesh.Trimesh, tread: Tread | None, fit: SphereFitOptions, use_cache: bool):
+def fit_sphere_set(target: trimesh.Trimesh, tread: Tread | None, fit: SphereFitOptions, use_cache: bool):
+    """(SphereSet, metrics) fitted to `target` (cached on disk by mesh digest and options when `use_cache`)."""
     key = cache.cache_key("spheres", mesh_digest(target), {"fit": asdict(fit), "tread": asdict(tread) if tread else None})
     if use_cache:
         hit = cache.load(key)
@@ -127,13 +129,15 @@ def decompose_part(part, options: DecomposeOptions | None = None) -> PartCollisi
     if part.name not in TARGETS:
         raise ParameterError(f"decompose part={part.name!r}: valid parts {', '.join(KNEE_PARTS)}")
     validate_mesh(part.mesh, part.name)
-    tread = wheel_tread(part) if part.name == "knee_wheel" else None
+    tread = wheel_tread(part) if spec(part.name).contact else None
     target = target_mesh(part)
     size = 2.0 * tread.radius_m if tread else float(np.ptp(target.bounds, axis=0).max())
     fit = SphereFitOptions(max_count=options.max_spheres(part.name), coverage_target=options.coverage_target,
                            max_protrusion_m=options.max_protrusion_ratio * size, seed=options.seed)
-    spheres, metrics = _fit(target, tread, fit, options.use_cache)
-    hull_set = convex_decomposition(part.mesh, part.name, list(part.primitives), options.hulls, options.use_cache)
+    spheres, metrics = fit_sphere_set(target, tread, fit, options.use_cache)
+    row = spec(part.name)
+    hulls = options.hulls if row.max_hulls is None else replace(options.hulls, max_hulls=row.max_hulls)
+    hull_set = convex_decomposition(part.mesh, part.name, list(part.primitives), hulls, options.use_cache)
     return PartCollision(part.name, TARGETS[part.name], spheres, metrics, hull_set)
 
 
@@ -141,8 +145,8 @@ def decompose_parts(parts: dict, options: DecomposeOptions | None = None) -> dic
     """Collision geometry of the knee parts.
 
     Args:
-        parts: name -> foundation ``Part`` (mesh in the shank frame, primitives); parts other than
-            knee_wheel, knee_bracket and shin (the stock foot) are ignored.
+        parts: name -> foundation ``Part`` (mesh in the shank frame, primitives); parts without a
+            sphere target in `geometry.parts.PARTS` (the stock foot) are ignored.
         options: see :class:`DecomposeOptions`.
 
     Returns:

@@ -19,6 +19,7 @@ import numpy as np
 from kneedesign.decompose.parts import DecomposeOptions, decompose_parts
 from kneedesign.errors import ParameterError
 from kneedesign.fsutil import write_bytes, write_text
+from kneedesign.geometry.parts import SHANK_LINK, WHEEL_LINK, link_parts, spec
 
 COLLISION_KINDS = ("spheres", "hulls")
 COLLISION_DIR = "collision"
@@ -85,11 +86,10 @@ def collision_xacro(kind: str, geometry: dict[str, dict]) -> str:
         f"<!-- Knee collision geometry ({kind}), written by kneedesign.decompose. -->",
         '<robot xmlns:xacro="http://www.ros.org/wiki/xacro">',
         '  <xacro:macro name="knee_wheel_collision" params="leg sy">',
-        *body("knee_wheel"),
+        *(line for part in link_parts(WHEEL_LINK) if part in geometry for line in body(part)),
         "  </xacro:macro>",
         '  <xacro:macro name="knee_shank_collision" params="leg sy">',
-        *body("knee_bracket"),
-        *body("shin"),
+        *(line for part in link_parts(SHANK_LINK) if part in geometry for line in body(part)),
         "  </xacro:macro>",
         "</robot>",
     ]
@@ -116,12 +116,11 @@ def write_knee_collision(parts: dict, out: Path, wheel_center_m, urdf_kind: str 
             raise ParameterError(f"{label}={kind!r}: valid options {', '.join(COLLISION_KINDS)}")
     result = decompose_parts(parts, options)
     out = Path(out)
-    offsets = {"knee_wheel": np.asarray(wheel_center_m, float), "knee_bracket": np.zeros(3), "shin": np.zeros(3)}
     geometry = {"spheres": {}, "hulls": {}, "points": {}}
     mesh_vertices = {}
     report = {"urdf_collision": urdf_kind, "mjcf_collision": mjcf_kind}
     for name, pc in result["parts"].items():
-        shift = offsets[name]
+        shift = np.asarray(wheel_center_m, float) if spec(name).link_frame else np.zeros(3)
         geometry["spheres"][name] = {"centers_m": pc.spheres.centers_m - shift, "radii_m": pc.spheres.radii_m}
         files = []
         for k, hull in enumerate(pc.hulls.hulls):

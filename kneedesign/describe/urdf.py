@@ -63,13 +63,15 @@ def xacro_args(d: Design, shank: MassProps | None = None, wheel: MassProps | Non
 def knee_xacro_args(d: Design, parts: dict, mesh_dir: str = "../meshes",
                     knee_collision_file: str | None = None) -> dict[str, str]:
     """`xacro_args` from the knee parts of `geometry.assembly.build_parts` (left-leg shank frame)."""
-    from ..geometry.assembly import shank_mass
+    from ..geometry.assembly import link_mass, shank_mass, wheel_mass
     from ..geometry.layout import knee_layout
     from ..geometry.mesh import transformed
+    from ..geometry.parts import FOOT_LINK
 
     wc = knee_layout(d).wheel_center_m
-    wheel = transformed(parts["knee_wheel"].mass, np.eye(3), -wc)
-    return xacro_args(d, shank_mass(parts), wheel, wc, mesh_dir, knee_collision_file, foot=parts["foot"].mass)
+    wheel = transformed(wheel_mass(parts), np.eye(3), -wc)
+    return xacro_args(d, shank_mass(parts), wheel, wc, mesh_dir, knee_collision_file,
+                      foot=link_mass(parts, FOOT_LINK))
 
 
 def render_urdf(mappings: dict[str, str]) -> str:

@@ -11,8 +11,9 @@ plane of the part (no material below it), at Z = 0, centred on X = Y = 0.
 The shin clamp is the ring at the lower end of the bracket arm: it is integrated in the bracket and has no
 clamp bolt (the tube is bonded into the bore). The build's bracket ends in a retaining cap outboard of the
 wheel, wider than the wheel's hub bore: printed in one piece with the bracket, the wheel could not be
-fitted. The export therefore cuts the cap off at the wheel's outer face, as its own part, to bond (or
-screw) onto the axle end after the wheel is on.
+fitted. Its registry row (`geometry.parts.PARTS`, `print_split`) therefore splits the cap off at the
+wheel's outer face, as its own printed part, to bond (or screw) onto the axle end after the wheel is on.
+The printed parts and their order come from the registry.
 """
 
 from __future__ import annotations
@@ -86,31 +87,43 @@ def orient_for_print(mesh):
     return out, n, area
 
 
-def split_cap(bracket, d: Design, wheel_center_y_m: float):
-    """(bracket without the retaining cap, cap): cut at the wheel's outer face y = y_c + w/2 (shank frame)."""
+def split_piece(mesh, normal, offset: float, name: str):
+    """(part without the piece beyond the plane normal . x = offset, the piece), both trimesh."""
     import manifold3d as mf
 
     from ..geometry.mesh import to_trimesh
 
-    y_cut = wheel_center_y_m + d.wheel_width_m / 2
-    solid = mf.Manifold(mf.Mesh(vert_properties=np.asarray(bracket.vertices, np.float32),
-                                tri_verts=np.asarray(bracket.faces, np.uint32)))
+    solid = mf.Manifold(mf.Mesh(vert_properties=np.asarray(mesh.vertices, np.float32),
+                                tri_verts=np.asarray(mesh.faces, np.uint32)))
     if solid.status() != mf.Error.NoError:
-        raise GeometryError(f"knee_bracket mesh is not a manifold ({solid.status().name})")
-    cap, body = solid.split_by_plane((0.0, 1.0, 0.0), y_cut)
-    return to_trimesh(body, "knee_bracket (cap removed)"), to_trimesh(cap, "knee_wheel_cap")
+        raise GeometryError(f"{name} mesh is not a manifold ({solid.status().name})")
+    piece, body = solid.split_by_plane(tuple(normal), offset)
+    return to_trimesh(body, f"{name} (split)"), piece
 
 
 def print_parts(build: BuildResult, d: Design) -> list[PrintPart]:
+    """The printed parts of `geometry.parts.PARTS` (each split piece right after its part), oriented."""
     import trimesh
 
+    from ..geometry.layout import knee_layout
+    from ..geometry.mesh import to_trimesh
+    from ..geometry.parts import printed_parts
+
     files = build.design_json["files"]["meshes"]
-    load = lambda k: trimesh.load(build.out_dir / files[k], force="mesh")  # noqa: E731
-    wc_y = build.design_json["layout_m"]["wheel_center_m"][1]
-    body, cap = split_cap(load("knee_bracket"), d, wc_y)
+    lay = knee_layout(d)
+    pieces = []
+    for p in printed_parts(d):
+        mesh = trimesh.load(build.out_dir / files[p.name], force="mesh")
+        mat = getattr(d, p.material_param)
+        if p.print_split is not None:
+            split_name, cut = p.print_split
+            normal, offset = cut(d, lay)
+            mesh, piece = split_piece(mesh, normal, offset, p.name)
+            pieces += [(p.name, mesh, mat), (split_name, to_trimesh(piece, split_name), mat)]
+        else:
+            pieces.append((p.name, mesh, mat))
     parts = []
-    for name, mesh, mat in (("knee_bracket", body, d.bracket_material), ("knee_wheel_cap", cap, d.bracket_material),
-                            ("knee_wheel", load("knee_wheel"), d.wheel_material)):
+    for name, mesh, mat in pieces:
         m_mm, down, area = orient_for_print(mesh)
         parts.append(PrintPart(name, m_mm, mat, down, area))
     return parts
@@ -147,6 +160,18 @@ def bom_rows(parts: list[PrintPart], d: Design, mats: dict) -> list[dict]:
     return rows
 
 
+def print_frames() -> dict[str, str]:
+    """Printed part (and split piece) -> the frame its build direction is given in."""
+    from ..geometry.parts import printed_parts
+
+    out = {}
+    for p in printed_parts():
+        out[p.name] = "wheel frame" if p.link_frame else "shank frame"
+        if p.print_split is not None:
+            out[p.print_split[0]] = out[p.name]
+    return out
+
+
 def bolt_size(hole_m: float) -> tuple[str, float]:
     """(ISO size, clearance [mm]): the largest coarse metric screw not wider than the hole."""
     hole_mm = hole_m * 1000
@@ -165,7 +190,7 @@ def _axis_name(v) -> str:
 def bom_text(build: BuildResult, d: Design, rows: list[dict], mats: dict) -> str:
     j = build.design_json
     h8 = d.hash[:8]
-    frame = {"knee_bracket": "shank frame", "knee_wheel_cap": "shank frame", "knee_wheel": "wheel frame"}
+    frame = print_frames()
     lines = [
         f"# Bill of materials: knee modification, design `{h8}`",
         "",

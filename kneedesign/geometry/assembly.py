@@ -1,6 +1,6 @@
 """All knee parts of a design, with masses from meshes and materials (shank frame, left leg).
 
-`build_parts(design)` returns `knee_wheel`, `knee_bracket`, `shin` and `foot`. Meshes are in the shank
+`build_parts(design)` returns every part of `geometry.parts.PARTS` the design has. Meshes are in the shank
 frame; the wheel's own frame is its centre (`KneeLayout.wheel_center_m`), axle along y.
 """
 
@@ -12,13 +12,11 @@ import numpy as np
 from ..errors import GeometryError
 from ..materials import load_materials
 from ..params import Design
-from .bracket import bracket_solid
 from .layout import KneeLayout, knee_layout
 from .mesh import MassProps, Part, Primitive, combine, mass_properties, to_trimesh
-from .shin import foot_solid, shin_solid
-from .wheel import wheel_solid
+from .parts import SHANK_LINK, WHEEL_LINK, link_parts, part_specs
 
-PART_NAMES = ("knee_wheel", "knee_bracket", "shin", "foot")
+PART_NAMES = tuple(p.name for p in part_specs())
 #: Overlap between two parts above this volume is an interference [m^3] (1 mm^3).
 INTERFERENCE_M3 = 1e-9
 
@@ -27,16 +25,7 @@ def _solids(d: Design) -> tuple[KneeLayout, dict[str, tuple[mf.Manifold, list[Pr
     if not d.knee:
         raise GeometryError("the design has no knee parts (knee = false)")
     lay = knee_layout(d)
-    wheel, wheel_prims = wheel_solid(d)
-    wc = tuple(lay.wheel_center_m)
-    wheel = wheel.translate(wc)
-    wheel_prims = [Primitive(p.mesh.copy().apply_translation(wc), p.kind, wc, p.axis) for p in wheel_prims]
-    return lay, {
-        "knee_wheel": (wheel, wheel_prims),
-        "knee_bracket": bracket_solid(d, lay),
-        "shin": shin_solid(d, lay),
-        "foot": foot_solid(d, lay),
-    }
+    return lay, {p.name: p.solid(d, lay) for p in part_specs(d)}
 
 
 def build_parts(d: Design) -> dict[str, Part]:
@@ -44,18 +33,19 @@ def build_parts(d: Design) -> dict[str, Part]:
     _, solids = _solids(d)
     mats = load_materials()
     parts = {}
-    for name, (solid, prims) in solids.items():
-        mesh = to_trimesh(solid, name)
-        if name == "foot":
-            # the foot module is a stock ANYmal C part: its mass is a parameter, its shape the sphere
+    for p in part_specs(d):
+        solid, prims = solids[p.name]
+        mesh = to_trimesh(solid, p.name)
+        if p.material_param is None:
+            # a stock part (the ANYmal C foot module): its mass is a parameter, its shape the solid
+            mass = getattr(d, p.mass_param)
             mp = mass_properties(mesh, 1.0)
-            mp = MassProps(d.foot_mass_kg, mp.com_m, mp.inertia_kgm2 * d.foot_mass_kg / mp.mass_kg)
+            mp = MassProps(mass, mp.com_m, mp.inertia_kgm2 * mass / mp.mass_kg)
             material = None
         else:
-            material = getattr(d, {"knee_wheel": "wheel_material", "knee_bracket": "bracket_material",
-                                   "shin": "shin_material"}[name])
+            material = getattr(d, p.material_param)
             mp = mass_properties(mesh, mats[material].density_kg_m3)
-        parts[name] = Part(name, mesh, material, mp, tuple(prims))
+        parts[p.name] = Part(p.name, mesh, material, mp, tuple(prims))
     return parts
 
 
@@ -72,9 +62,20 @@ def interferences(d: Design) -> list[tuple[str, str, float]]:
     return out
 
 
+def link_mass(parts: dict[str, Part], link: str) -> MassProps:
+    """Lumped mass properties of the parts of one link (`geometry.parts.PartSpec.link`), shank frame."""
+    props = [parts[n].mass for n in link_parts(link) if n in parts]
+    return props[0] if len(props) == 1 else combine(props)
+
+
 def shank_mass(parts: dict[str, Part]) -> MassProps:
-    """Mass properties of the modified SHANK link: bracket + shin (wheel and foot have their own links)."""
-    return combine([parts[n].mass for n in ("knee_bracket", "shin")])
+    """Mass properties of the modified SHANK link (wheel and foot have their own links)."""
+    return link_mass(parts, SHANK_LINK)
+
+
+def wheel_mass(parts: dict[str, Part]) -> MassProps:
+    """Mass properties of the KNEE_WHEEL link's parts, shank frame."""
+    return link_mass(parts, WHEEL_LINK)
 
 
 def distal_mass(parts: dict[str, Part]) -> MassProps:
@@ -84,5 +85,6 @@ def distal_mass(parts: dict[str, Part]) -> MassProps:
 
 def wheel_outer_radius_m(parts: dict[str, Part], lay: KneeLayout) -> float:
     """Largest distance of the wheel surface from its axle [m] (tread, or grouser tips)."""
-    v = parts["knee_wheel"].mesh.vertices - lay.wheel_center_m
+    v = np.vstack([parts[p.name].mesh.vertices for p in part_specs() if p.contact and p.name in parts])
+    v = v - lay.wheel_center_m
     return float(np.hypot(v[:, 0], v[:, 2]).max())

@@ -26,16 +26,18 @@ from pathlib import Path
 
 import numpy as np
 
+from kneedesign.geometry.parts import decomposed_parts
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 COUNTS = (8, 12, 16, 24, 32, 48, 64, 96, 128)
 LEGS = ("LF", "RF", "LH", "RH")
-KNEE_PARTS = ("knee_wheel", "knee_bracket", "shin")
+KNEE_PARTS = decomposed_parts()
 
 
 def fit_table(parts) -> dict:
     """Sphere sets and metrics per budget, for both objectives (wheel in the shank frame)."""
-    from kneedesign.decompose.parts import _fit, target_mesh, wheel_tread
+    from kneedesign.decompose.parts import fit_sphere_set, target_mesh, wheel_tread
     from kneedesign.decompose.spheres import SphereFitOptions
 
     wheel = parts["knee_wheel"]
@@ -47,7 +49,7 @@ def fit_table(parts) -> dict:
         for label, fit in (("min_allowance", SphereFitOptions(max_count=n, max_protrusion_m=cap_m)),
                            ("fixed_1mm", SphereFitOptions(max_count=n, protrusion_m=0.001))):
             start = time.perf_counter()
-            spheres, metrics = _fit(target, tread, fit, True)
+            spheres, metrics = fit_sphere_set(target, tread, fit, True)
             rows[label].append({"budget": n, **metrics, "allowance_m": spheres.protrusion_allowance_m,
                                 "fit_s": time.perf_counter() - start,
                                 "centers_m": spheres.centers_m.tolist(), "radii_m": spheres.radii_m.tolist()})
