@@ -65,3 +65,38 @@ def test_print_export_splits_the_cap_without_losing_material(paper_build):
         # float32 STL vertices: relative volume error well below 1e-5
         assert v_mm3 == pytest.approx(built.volume * 1e9, rel=1e-5)
         assert pieces[piece].mesh_mm.volume > 0
+
+
+def test_urdf_links_carry_one_visual_per_registry_part(paper_parts):
+    """Visuals (and the default mesh collisions) come from the registry's link lists, not fixed names."""
+    from kneedesign.describe.model import RobotModel
+    from kneedesign.describe.urdf import knee_xacro_args, render_urdf
+
+    d, parts = paper_parts
+    urdf = render_urdf(knee_xacro_args(d, parts))  # default collision: knee_collision_mesh.xacro
+    model = RobotModel(urdf)
+    for link in (SHANK_LINK, WHEEL_LINK):
+        names = link_parts(link, d)
+        for leg in ("LF", "RH"):
+            for n in names:
+                assert f'<visual name="{leg}_{n}_visual">' in urdf
+                assert f'<mesh filename="../meshes/{n}.stl"/>' in urdf
+            got = sorted(g.name for g in model.links[f"{leg}_{link}"].collisions)
+            assert got == sorted(f"{leg}_{n}" for n in names)
+
+
+def test_render_urdf_is_safe_from_two_threads(paper_parts, tmp_path, monkeypatch):
+    """Two designs rendered at once in threads give exactly their serial URDFs, and the cwd never moves."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from kneedesign.describe.urdf import knee_xacro_args, render_urdf, xacro_args
+
+    d, parts = paper_parts
+    monkeypatch.chdir(tmp_path)
+    jobs = [knee_xacro_args(d, parts), xacro_args(load_design("stock"))] * 3
+    serial = [render_urdf(a) for a in jobs]
+    assert serial[0] != serial[1]
+    with ThreadPoolExecutor(2) as pool:
+        threaded = list(pool.map(render_urdf, jobs))
+    assert threaded == serial
+    assert list(tmp_path.iterdir()) == [] and tmp_path.samefile(".")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import os
+import threading
 import xml.dom.minidom
 
 import numpy as np
@@ -12,6 +12,8 @@ from ..params import Design
 from ..paths import robot_description_dir
 
 XACRO_FILE = "urdf/anymal_c.urdf.xacro"
+#: xacro's processing state is module-global: renderings in threads (Dask workers) take turns
+_XACRO_LOCK = threading.Lock()
 
 
 def _vec(v) -> str:
@@ -39,6 +41,7 @@ def xacro_args(d: Design, shank: MassProps | None = None, wheel: MassProps | Non
     if d.knee:
         from ..geometry.layout import knee_layout, shin_pitch_rad
         from ..geometry.mesh import transformed
+        from ..geometry.parts import SHANK_LINK, WHEEL_LINK, link_parts
 
         if shank is None or wheel is None or foot is None or wheel_center_m is None:
             raise TypeError("xacro_args: a knee design needs the shank, wheel and foot inertials and the wheel centre")
@@ -54,6 +57,8 @@ def xacro_args(d: Design, shank: MassProps | None = None, wheel: MassProps | Non
             "shank_inertial": inertial10(shank),
             "wheel_inertial": inertial10(wheel),
             "foot_inertial": inertial10(foot_in_frame),
+            "shank_parts": " ".join(link_parts(SHANK_LINK, d)),
+            "wheel_parts": " ".join(link_parts(WHEEL_LINK, d)),
         })
     if knee_collision_file:
         args["knee_collision_file"] = str(knee_collision_file)
@@ -78,13 +83,11 @@ def render_urdf(mappings: dict[str, str]) -> str:
     """URDF text from the xacro model. Comments are dropped so output depends only on the inputs."""
     import xacro  # lazy: only builds need it
 
-    src = robot_description_dir() / XACRO_FILE
-    cwd = os.getcwd()
-    try:  # xacro resolves relative includes against the cwd of the top-level file
-        os.chdir(src.parent)
-        doc = xacro.process_file(src.name, mappings=dict(mappings))
-    finally:
-        os.chdir(cwd)
+    src = (robot_description_dir() / XACRO_FILE).resolve()
+    # an absolute top-level file: xacro resolves includes against the including file's folder (no chdir);
+    # xacro keeps its file stack and substitution args in module globals, so one rendering at a time
+    with _XACRO_LOCK:
+        doc = xacro.process_file(str(src), mappings=dict(mappings))
     _strip_comments(doc)
     text = doc.toprettyxml(indent="  ")
     return "\n".join(line for line in text.splitlines() if line.strip()) + "\n"

@@ -13,7 +13,9 @@
        wheel_xyz     wheel centre in the shank frame of a left leg [m]
        shank_inertial / wheel_inertial / foot_inertial  "m cx cy cz ixx ixy ixz iyy iyz izz" (left leg;
                      shank frame without the foot / wheel frame / foot frame)
-       mesh_dir, wheel_mesh, bracket_mesh, shin_mesh   generated mesh files (relative paths)
+       mesh_dir      folder of the generated part meshes <part>.stl (relative path)
+       shank_parts / wheel_parts   the parts lumped into the SHANK / KNEE_WHEEL link, space-separated
+                     (kneedesign.geometry.parts.PARTS); each gets a visual from mesh_dir/<part>.stl
        knee_collision_file   xacro file defining macros knee_wheel_collision / knee_shank_collision
      Every FOOT link carries the foot's own inertial (as in ANYbotics' URDF), never lumped into the shank.
      The <mujoco> block lets MuJoCo's URDF import keep visuals and the FOOT bodies and resolve the relative
@@ -30,9 +32,8 @@
   <xacro:arg name="wheel_inertial" default="0.19 0 0 0 5e-4 0 0 1e-3 0 5e-4"/>
   <xacro:arg name="foot_inertial" default="0.25 0 -0.00274207 0.0223323 9e-5 0 0 9e-5 0 9e-5"/>
   <xacro:arg name="mesh_dir" default="../meshes"/>
-  <xacro:arg name="wheel_mesh" default="knee_wheel.stl"/>
-  <xacro:arg name="bracket_mesh" default="knee_bracket.stl"/>
-  <xacro:arg name="shin_mesh" default="shin.stl"/>
+  <xacro:arg name="shank_parts" default="knee_bracket shin"/>
+  <xacro:arg name="wheel_parts" default="knee_wheel"/>
   <xacro:arg name="knee_collision_file" default="knee_collision_mesh.xacro"/>
 
   <xacro:include filename="anymal_c_properties.xacro"/>
@@ -44,15 +45,25 @@
   <xacro:property name="foot_sphere_k" value="${[float(v) for v in '$(arg foot_sphere_xyz)'.split()]}"/>
   <xacro:property name="foot_radius" value="$(arg foot_radius)"/>
   <xacro:property name="mesh_dir" value="$(arg mesh_dir)"/>
-  <xacro:property name="wheel_mesh" value="$(arg wheel_mesh)"/>
-  <xacro:property name="bracket_mesh" value="$(arg bracket_mesh)"/>
-  <xacro:property name="shin_mesh" value="$(arg shin_mesh)"/>
+  <xacro:property name="shank_parts" value="${'$(arg shank_parts)'.split()}"/>
+  <xacro:property name="wheel_parts" value="${'$(arg wheel_parts)'.split()}"/>
   <xacro:property name="wheel_xyz" value="${[float(v) for v in '$(arg wheel_xyz)'.split()]}"/>
   <xacro:property name="shank_in" value="${[float(v) for v in '$(arg shank_inertial)'.split()]}"/>
   <xacro:property name="wheel_in" value="${[float(v) for v in '$(arg wheel_inertial)'.split()]}"/>
   <xacro:property name="foot_in" value="${[float(v) for v in '$(arg foot_inertial)'.split()]}"/>
   <!-- ANYmal C: foot-sphere centre 0.0225 m above the foot frame (anymal_c_facts.yaml) -->
   <xacro:property name="foot_sphere_up" value="0.0225"/>
+
+  <!-- one visual per part mesh (names: a list of part names), mirrored into a right leg (sy = -1) -->
+  <xacro:macro name="part_visuals" params="leg sy names">
+    <xacro:if value="${len(names) > 0}">
+      <visual name="${leg}_${names[0]}_visual">
+        <origin xyz="0 0 0" rpy="0 0 ${0 if sy > 0 else pi}"/>
+        <geometry><mesh filename="${mesh_dir}/${names[0]}.stl"/></geometry>
+      </visual>
+      <xacro:part_visuals leg="${leg}" sy="${sy}" names="${names[1:]}"/>
+    </xacro:if>
+  </xacro:macro>
 
   <!-- inertial from a 10-vector, mirrored into a right leg by a 180 deg turn about z (sy = -1) -->
   <xacro:macro name="inertial10" params="v sy">
@@ -147,14 +158,7 @@
       <!-- modified shank: knee bracket + tilted shin tube, lumped in the shank frame (the foot is its own link) -->
       <link name="${leg}_SHANK">
         <xacro:inertial10 v="${shank_in}" sy="${sy}"/>
-        <visual name="${leg}_knee_bracket_visual">
-          <origin xyz="0 0 0" rpy="0 0 ${0 if sy > 0 else pi}"/>
-          <geometry><mesh filename="${mesh_dir}/${bracket_mesh}"/></geometry>
-        </visual>
-        <visual name="${leg}_shin_visual">
-          <origin xyz="0 0 0" rpy="0 0 ${0 if sy > 0 else pi}"/>
-          <geometry><mesh filename="${mesh_dir}/${shin_mesh}"/></geometry>
-        </visual>
+        <xacro:part_visuals leg="${leg}" sy="${sy}" names="${shank_parts}"/>
         <xacro:knee_shank_collision leg="${leg}" sy="${sy}"/>
       </link>
       <joint name="${leg}_KNEE_WHEEL_FIXED" type="fixed" dont_collapse="true">
@@ -163,10 +167,7 @@
       </joint>
       <link name="${leg}_KNEE_WHEEL">
         <xacro:inertial10 v="${wheel_in}" sy="${sy}"/>
-        <visual name="${leg}_knee_wheel_visual">
-          <origin xyz="0 0 0" rpy="0 0 ${0 if sy > 0 else pi}"/>
-          <geometry><mesh filename="${mesh_dir}/${wheel_mesh}"/></geometry>
-        </visual>
+        <xacro:part_visuals leg="${leg}" sy="${sy}" names="${wheel_parts}"/>
         <xacro:knee_wheel_collision leg="${leg}" sy="${sy}"/>
       </link>
       <!-- foot frame at shin_length along the tilted shin; axes parallel to the shank frame -->
