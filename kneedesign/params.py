@@ -55,9 +55,12 @@ def _gt(a: float, bound: float) -> bool:
 
 
 def _p(default, unit: str, lo=None, hi=None, doc: str = "", lo_open: bool = False, group: str = "",
-       choices: tuple | None = None, knee: bool = True):
+       choices: tuple | None = None, knee: bool = True, option: str | None = None):
+    """A parameter field. `option` names the bool parameter of an optional part this parameter belongs
+    to (the toggle names itself): while that toggle is off, the parameter drops out of the hash and of
+    `as_dict`, so adding an optional part leaves every design without it unchanged."""
     return field(default=default, metadata=dict(unit=unit, lo=lo, hi=hi, doc=doc, lo_open=lo_open,
-                                                group=group, choices=choices, knee=knee))
+                                                group=group, choices=choices, knee=knee, option=option))
 
 
 @dataclass(frozen=True)
@@ -151,14 +154,20 @@ class Design:
         _normalise(self)
 
     # ------------------------------------------------------------------------------------------
+    def _active(self, f) -> bool:
+        opt = f.metadata.get("option")
+        return opt is None or bool(getattr(self, opt))
+
     def as_dict(self) -> dict[str, Any]:
-        """Every parameter (SI, angles in degrees), in declaration order."""
-        return {f.name: getattr(self, f.name) for f in param_fields()}
+        """Every parameter (SI, angles in degrees), in declaration order; an optional part's parameters
+        only while it is on."""
+        return {f.name: getattr(self, f.name) for f in param_fields() if self._active(f)}
 
     def hashed_dict(self) -> dict[str, Any]:
-        """The parameters that shape the build: knee parameters drop out when `knee` is off."""
+        """The parameters that shape the build: knee parameters drop out when `knee` is off, an optional
+        part's parameters while it is off."""
         return {f.name: getattr(self, f.name) for f in param_fields()
-                if self.knee or not f.metadata["knee"]}
+                if (self.knee or not f.metadata["knee"]) and self._active(f)}
 
     @property
     def hash(self) -> str:

@@ -41,10 +41,10 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, args, word
 def test_a_part_that_fails_to_become_a_manifold_exits_2(tmp_path, monkeypatch, capsys):
     import manifold3d as mf
 
-    import kneedesign.geometry.assembly as assembly
+    import kneedesign.geometry.parts as parts
     from kneedesign.cli import main
 
-    monkeypatch.setattr(assembly, "wheel_solid", lambda d: (mf.Manifold(), []))
+    monkeypatch.setattr(parts, "wheel_solid", lambda d: (mf.Manifold(), []))  # the registry's wheel row
     out = tmp_path / "out"
     rc = main(["build", "--out", str(out), "--no-render", "--no-cache", "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()

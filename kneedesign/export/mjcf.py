@@ -29,6 +29,7 @@ from ..describe.mjcf import scene_xml
 from ..describe.model import LEGS
 from ..errors import GeometryError
 from ..fsutil import write_text
+from ..geometry.parts import contact_radius_m
 from ..params import Design
 from .spheres import SphereSet
 from .urdf import knee_spheres
@@ -63,10 +64,6 @@ def knee_body(d: Design, leg: str) -> str:
     return f"{leg}_KNEE_WHEEL" if d.knee else f"{leg}_SHANK"
 
 
-def _wheel_outer_radius_m(d: Design) -> float:
-    return d.wheel_radius_m + (d.wheel_grouser_height_m if d.wheel_grouser_count else 0.0)
-
-
 def add_sensors(root: ET.Element, d: Design) -> None:
     """Touch zones and per-foot / per-knee sensors (robot file)."""
     sensor = root.find("sensor")
@@ -77,7 +74,7 @@ def add_sensors(root: ET.Element, d: Design) -> None:
         ET.SubElement(foot, "site", name=f"{leg}_foot_zone", type="sphere", group="5", rgba="0.9 0.2 0.2 0.2",
                       size=f"{d.foot_radius_m + TOUCH_MARGIN_M:.12g}", pos=_site_pos(foot, f"{leg}_foot"))
         knee = _body(root, knee_body(d, leg))
-        r = _wheel_outer_radius_m(d) + TOUCH_MARGIN_M if d.knee else STOCK_KNEE_ZONE_M
+        r = contact_radius_m(d) + TOUCH_MARGIN_M if d.knee else STOCK_KNEE_ZONE_M
         ET.SubElement(knee, "site", name=f"{leg}_knee_zone", type="sphere", group="5", rgba="0.9 0.2 0.2 0.2",
                       size=f"{r:.12g}", pos=_site_pos(knee, f"{leg}_knee"))
     for part in ("foot", "knee"):

@@ -45,6 +45,7 @@ class PartSpec:
             overrides it).
         max_hulls: convex-hull budget (None: the decomposition's default).
         contact: the part's outer surface is the wheel's contact surface (its tread defines the radius).
+        contact_radius: (design) -> nominal outer radius of a contact part about the axle [m].
         printed: made on a printer (an STL in the print export and a bom.md row).
         print_orientation: how the print export lays the part down ("largest_supporting_face").
         print_split: (name, cut) of a piece split off for printing: `cut(design, layout)` gives the
@@ -65,6 +66,7 @@ class PartSpec:
     spheres_option: str | None = None
     max_hulls: int | None = None
     contact: bool = False
+    contact_radius: Callable[[Design], float] | None = None
     printed: bool = False
     print_orientation: str = "largest_supporting_face"
     print_split: tuple[str, Callable[[Design, KneeLayout], tuple[tuple[float, float, float], float]]] | None = None
@@ -80,6 +82,17 @@ def _wheel_in_shank(d: Design, lay: KneeLayout) -> Solid:
     return wheel.translate(wc), [Primitive(p.mesh.copy().apply_translation(wc), p.kind, wc, p.axis) for p in prims]
 
 
+def wheel_contact_radius_m(d: Design) -> float:
+    """Nominal outer radius of the wheel: tread, or grouser tips [m]."""
+    return d.wheel_radius_m + (d.wheel_grouser_height_m if d.wheel_grouser_count else 0.0)
+
+
+def contact_radius_m(d: Design) -> float:
+    """Nominal radius of the wheel link's contact surface [m]: the largest of its contact parts'
+    (the measured one is `geometry.assembly.wheel_outer_radius_m`)."""
+    return max(p.contact_radius(d) for p in part_specs(d) if p.contact)
+
+
 def wheel_cap_cut(d: Design, lay: KneeLayout) -> tuple[tuple[float, float, float], float]:
     """The bracket's retaining cap lies outboard of the wheel's outer face y = y_c + w/2 (shank frame)."""
     return (0.0, 1.0, 0.0), float(lay.wheel_center_m[1]) + d.wheel_width_m / 2
@@ -88,6 +101,7 @@ def wheel_cap_cut(d: Design, lay: KneeLayout) -> tuple[tuple[float, float, float
 PARTS: tuple[PartSpec, ...] = (
     PartSpec("knee_wheel", WHEEL_LINK, _wheel_in_shank, material_param="wheel_material", link_frame=True,
              sphere_target="convex_hull", max_spheres=64, spheres_option="wheel_max_spheres", contact=True,
+             contact_radius=wheel_contact_radius_m,
              printed=True, colour="tab:orange", print_order=1),
     PartSpec("knee_bracket", SHANK_LINK, bracket_solid, material_param="bracket_material",
              sphere_target="mesh", max_spheres=32, spheres_option="bracket_max_spheres", printed=True,

@@ -152,7 +152,7 @@ def knee_setup(design) -> KneeSetup:
     """Parts (at the FEA resolution), URDF kinematics and the robot mass of a knee design."""
     from ..describe.model import RobotModel
     from ..describe.urdf import knee_xacro_args, render_urdf
-    from ..geometry.assembly import build_parts
+    from ..geometry.assembly import build_parts, wheel_outer_radius_m
     from ..geometry.layout import knee_layout
 
     if not design.knee:
@@ -160,11 +160,9 @@ def knee_setup(design) -> KneeSetup:
     d = design.with_(mesh_segments=min(design.mesh_segments, FEA_SEGMENTS))
     lay = knee_layout(d)
     parts = build_parts(d)
-    wc = lay.wheel_center_m
     urdf = render_urdf(knee_xacro_args(d, parts))
     model = RobotModel(urdf)
-    v = parts["knee_wheel"].mesh.vertices - wc
-    wheel_r = float(np.max(np.hypot(v[:, 0], v[:, 2])))
+    wheel_r = wheel_outer_radius_m(parts, lay)
     return KneeSetup(d, lay, parts, leg_kinematics(model, wheel_r), float(model.total_mass_kg), wheel_r)
 
 
