@@ -97,6 +97,15 @@ class Design:
                                       group="bracket")
     wheel_material: str = _p("pa12_sls", "-", doc="wheel material (cad/materials.toml)", group="wheel",
                              choices=MATERIAL_CHOICES)
+    # --- bolt-on tread ring (optional) -----------------------------------------------------------
+    tread_ring: bool = _p(False, "-", doc="fit a bolt-on tread ring over the wheel's rim (its outer surface is "
+                          "the contact surface)", group="wheel", option="tread_ring")
+    tread_ring_thickness_m: float = _p(0.004, "m", 0.001, 0.02, "tread ring radial thickness", group="wheel",
+                                       option="tread_ring")
+    tread_ring_width_m: float = _p(0.03, "m", 0.005, 0.10, "tread ring width along the axle (at most the "
+                                   "wheel width)", group="wheel", option="tread_ring")
+    tread_ring_material: str = _p("polyurethane_90a", "-", doc="tread ring material (cad/materials.toml)",
+                                  group="wheel", choices=MATERIAL_CHOICES, option="tread_ring")
     # --- knee bracket (SLS printed) ---------------------------------------------------------------
     bracket_flange_radius_m: float = _p(0.045, "m", 0.02, 0.08, "flange radius on the KFE drive output",
                                         group="bracket")
@@ -269,6 +278,10 @@ def _cross_checks(d: Design) -> None:
     if _gt(d.wheel_web_thickness_m, d.wheel_width_m):
         bad("wheel_web_thickness_m", f"is out of range: valid [{SLS_MIN_WALL_M:g}, {d.wheel_width_m:g}] m "
             "(at most the wheel width)")
+    if d.tread_ring and _gt(d.tread_ring_width_m, d.wheel_width_m):
+        bad("tread_ring_width_m", f"is out of range: valid [0.005, {d.wheel_width_m:g}] m (at most the wheel width)")
+    if d.tread_ring and d.wheel_grouser_count:
+        bad("wheel_grouser_count", "is not valid with tread_ring = true: valid 0 (the ring covers the tread)")
     if d.wheel_grouser_count and _gt(d.wheel_radius_m + d.wheel_grouser_height_m, 0.2):
         bad("wheel_grouser_height_m", "is out of range: wheel radius plus grousers must stay <= 0.2 m")
     # the flange must carry the bolt holes with at least the SLS minimum wall outside them

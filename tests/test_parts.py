@@ -40,13 +40,13 @@ def test_build_parts_follow_the_registry(paper_parts):
 
 def test_link_masses_add_up_to_the_distal_mass(paper_parts):
     """Lumping per link loses nothing: the links' masses and first moments sum to all parts'."""
-    _, parts = paper_parts
+    d, parts = paper_parts
     links = [link_mass(parts, link) for link in (SHANK_LINK, WHEEL_LINK, FOOT_LINK)]
     total = distal_mass(parts)
     assert sum(m.mass_kg for m in links) == pytest.approx(total.mass_kg, rel=1e-12)
     moment = sum(m.mass_kg * m.com_m for m in links)
     np.testing.assert_allclose(moment, total.mass_kg * total.com_m, atol=1e-12)
-    assert set(link_parts(SHANK_LINK)) | set(link_parts(WHEEL_LINK)) | set(link_parts(FOOT_LINK)) == set(parts)
+    assert set(link_parts(SHANK_LINK, d)) | set(link_parts(WHEEL_LINK, d)) | set(link_parts(FOOT_LINK, d)) == set(parts)
 
 
 def test_print_export_splits_the_cap_without_losing_material(paper_build):

@@ -16,6 +16,7 @@ from .bracket import bracket_solid
 from .layout import KneeLayout
 from .mesh import Primitive
 from .shin import foot_solid, shin_solid
+from .tread_ring import tread_ring_contact_radius_m, tread_ring_solid
 from .wheel import wheel_solid
 
 Solid = tuple[mf.Manifold, list[Primitive]]
@@ -108,6 +109,9 @@ PARTS: tuple[PartSpec, ...] = (
              print_split=("knee_wheel_cap", wheel_cap_cut), colour="tab:blue"),
     PartSpec("shin", SHANK_LINK, shin_solid, material_param="shin_material", sphere_target="convex_hull",
              max_spheres=16, spheres_option="shin_max_spheres", colour="0.3"),
+    PartSpec("tread_ring", WHEEL_LINK, tread_ring_solid, material_param="tread_ring_material", link_frame=True,
+             sphere_target="convex_hull", max_spheres=48, contact=True, contact_radius=tread_ring_contact_radius_m,
+             printed=True, print_order=2, enabled=lambda d: d.tread_ring, colour="0.15"),
     PartSpec("foot", FOOT_LINK, foot_solid, mass_param="foot_mass_kg", sphere_target=None, colour="0.1"),
 )
 
