@@ -19,9 +19,9 @@ import trimesh
 
 from kneedesign.clearance.bodies import Body, box_body, cylinder_body, mesh_body, sphere_body
 from kneedesign.clearance.sweep import RevoluteSweep, Tolerances
+from kneedesign.describe.model import LEGS
 from kneedesign.errors import GeometryError
 
-LEGS = ("LF", "RF", "LH", "RH")
 _RZ_PI = np.diag([-1.0, -1.0, 1.0, 1.0])
 
 

@@ -28,7 +28,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-LEGS = ("LF", "RF", "LH", "RH")
+from kneedesign.describe.model import LEGS
+
 #: Below this sagittal lever [m] a point counts as lying on the KFE axis (its KFE angle is then free).
 ON_AXIS_TOL_M = 1e-9
 

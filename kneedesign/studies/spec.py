@@ -50,12 +50,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from kneedesign.describe.model import LEGS
 from kneedesign.errors import InputFileError, ParameterError
 from kneedesign.fsutil import read_text_input
 from kneedesign.params import PHYSICS_RATE_HZ
 
 POSTURES = ("stand", "crawl", "crouch")
-LEGS = ("LF", "RF", "LH", "RH")
 JOINTS = tuple(f"{leg}_{j}" for leg in LEGS for j in ("HAA", "HFE", "KFE"))
 
 #: [study] keys: (type, default, lo, hi, lo_open, doc)

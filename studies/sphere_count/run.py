@@ -26,12 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
+from kneedesign.describe.model import LEGS
 from kneedesign.geometry.parts import decomposed_parts
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 COUNTS = (8, 12, 16, 24, 32, 48, 64, 96, 128)
-LEGS = ("LF", "RF", "LH", "RH")
 KNEE_PARTS = decomposed_parts()
 
 
