@@ -16,8 +16,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from kneedesign.describe.model import LEGS
-
+LEGS = ("LF", "RF", "LH", "RH")
 CONTACT_FORCE_MIN_FRACTION = 1e-3
 """A contact supports the robot (enters the stability polygon) when its normal force exceeds this
 fraction of the robot's weight."""
