@@ -5,7 +5,8 @@ import pytest
 import trimesh
 
 from kneedesign.errors import GeometryError
-from kneedesign.loads.fea import ElasticModel, Region, RegionLoad, converge, tet_mesh, von_mises
+from kneedesign.loads.fea import (RESIDUAL_RTOL, STRESS_RTOL, ElasticModel, Region, RegionLoad, converge, tet_mesh,
+                                  von_mises)
 
 L, B, H = 0.1, 0.01, 0.01           # cantilever 100 x 10 x 10 mm along x, root at x = 0
 E, NU = 1.65e9, 0.4                 # PA12
@@ -114,10 +115,47 @@ def test_linearity_double_load_doubles_stress_and_zero_gives_zero(cantilever):
     np.testing.assert_allclose(vm2, 2 * vm1, rtol=1e-12)
     assert unit.peak(2 * c).von_mises_pa == pytest.approx(2 * unit.peak(c).von_mises_pa, rel=1e-12)
     assert np.all(unit.von_mises_vertices(np.zeros_like(c)) == 0.0)
-    # superposition agrees with a direct solve of the combined load vector
+    # superposition agrees with a direct solve of the combined load vector within the solver's contract:
+    # each solved field is within STRESS_RTOL of its own peak, so the difference is within
+    # STRESS_RTOL (sum_k |c_k| peak_k + peak of the direct solve)
     U = model.solve_rhs(model.unit_rhs() @ c)
-    np.testing.assert_allclose(model.stress_from_displacement(U)[0], unit.stress(c), rtol=1e-8,
-                               atol=1e-8 * np.abs(unit.stress(c)).max())
+    unit_peaks = von_mises(unit.unit_stress_pa).max(axis=(1, 2))
+    direct = model.stress_from_displacement(U)[0]
+    bound = STRESS_RTOL * (np.abs(c) @ unit_peaks + von_mises(direct).max())
+    assert np.abs(direct - unit.stress(c)).max() <= bound
+
+
+@pytest.mark.parametrize("solver", ["superlu", "auto"])
+def test_solve_meets_its_accuracy_contract(solver):
+    """Residual <= RESIDUAL_RTOL, and the stress error it implies (the stress of the residual load) is
+    within STRESS_RTOL of the peak stress, with either factorisation."""
+    nodes, tets = tet_mesh(_bar(), max_edge_m=0.004)
+    model = ElasticModel(nodes, tets, E, NU, [ROOT], [TIP], solver=solver)
+    unit = model.unit_stresses()
+    f = model.unit_rhs() @ unit.coefficients({"tip": RegionLoad((3.0, -2.0, 5.0), (0.1, 0.2, -0.05))})
+    U = model.solve_rhs(f)[:, 0]
+    r = np.zeros_like(f)
+    r[model.free] = f[model.free] - model._Kff @ U[model.free]
+    assert np.linalg.norm(r) <= RESIDUAL_RTOL * np.linalg.norm(f[model.free])
+    err = model.stress_from_displacement(model.solve_rhs(r))[0]  # u solves f - r exactly: error = stress of r
+    assert von_mises(err).max() <= STRESS_RTOL * von_mises(model.stress_from_displacement(U[:, None])[0]).max()
+
+
+def test_thin_plate_solves_to_the_residual_contract():
+    """A plain 200 x 50 x 10 mm PA12 plate (23.7 k P2 tets), clamped at one end and loaded at the other:
+    the float32 LU used before stalled at a residual of 1e-3 and blamed the supports."""
+    length, width, thick = 0.2, 0.05, 0.01
+    box = trimesh.creation.box(extents=(length, width, thick))
+    box.apply_translation((length / 2, 0, 0))
+    nodes, tets = tet_mesh(box, max_edge_m=0.004)
+    assert 20000 < len(tets) < 28000
+    tip = Region.slab("tip", (length, 0, 0), (1, 0, 0), 1e-7)
+    model = ElasticModel(nodes, tets, E, NU, [ROOT], [tip])
+    assert model.last_residual.max() <= RESIDUAL_RTOL
+    # and it is right: tip deflection of the cantilever plate (Euler-Bernoulli, plate width/thickness 5)
+    c = model.unit_stresses().coefficients({"tip": RegionLoad((0.0, 0.0, -10.0))})
+    uz = model.displacement_at(np.array([[length, 0.0, 0.0]]), c)[0, 2]
+    assert uz == pytest.approx(-10.0 * length ** 3 / (3 * E * width * thick ** 3 / 12), rel=0.05)
 
 
 def test_von_mises_of_known_states():
@@ -155,5 +193,15 @@ def test_region_that_selects_nothing_is_an_error():
 
 def test_unheld_part_is_an_error():
     nodes, tets = tet_mesh(_bar(), max_edge_m=0.01)
-    with pytest.raises(GeometryError):
+    with pytest.raises(GeometryError, match="singular: no fixed region touches .*holding the part"):
         ElasticModel(nodes, tets, E, NU, [], [TIP])
+
+
+def test_loose_second_body_is_found_before_factorising():
+    """Two separate bars, only one clamped: singular, and the message says which piece is loose."""
+    other = _bar()
+    other.apply_translation((0.0, 0.05, 0.0))
+    nodes, tets = tet_mesh(trimesh.util.concatenate([_bar(), other]), max_edge_m=0.01)
+    root = Region.ball("root", (0.0, 0.0, 0.0), 0.009)  # the first bar's root face only
+    with pytest.raises(GeometryError, match=r"no fixed region touches piece \d of 2"):
+        ElasticModel(nodes, tets, E, NU, [root], [TIP])

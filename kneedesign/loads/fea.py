@@ -12,9 +12,24 @@ distributed like a rigid bolted/pinned joint would spread it,
 
 with A, c, J the area, centroid and polar area-inertia tensor of the region and M_c the moment about c.
 Its resultant is exactly F and its moment exactly M. Fixed regions clamp every displacement component.
-The stiffness is factorised once (SuperLU, minimum-degree ordering in symmetric mode) and solved once per
-unit load component (3 forces + 3 moments per region); any load case is then a superposition
-`sigma = sum_k c_k sigma_k`, so new load cases cost microseconds per element.
+The stiffness is factorised once in double precision (MKL PARDISO through `pypardiso` when it is installed,
+else SuperLU with a minimum-degree ordering in symmetric mode) and solved once per unit load component
+(3 forces + 3 moments per region); any load case is then a superposition `sigma = sum_k c_k sigma_k`, so
+new load cases cost microseconds per element.
+
+Accuracy contract of the solve (`ElasticModel.solve_rhs`): every solved column u of a load f has a relative
+residual ||f - K u||_2 <= RESIDUAL_RTOL ||f||_2, checked after each solve; the solve refines in double
+precision (at most MAX_REFINEMENT_STEPS steps) and raises if it cannot get there. (1e-8 is what double
+precision can promise: computing r = f - K u alone leaves about eps ||K|| ||u||, 3e-9 of ||f|| on a
+200 x 50 x 10 mm plate, 5e-11 on the bracket.) What that implies for
+the stress: u is the exact solution of the load f - r, so (linearity) the stress error is the stress of the
+residual load r. A load of 1e-8 of the norm of f, even concentrated on one node, stresses the part by less
+than 1e-5 of the peak stress of f (a node load's peak stress exceeds a distributed load's of the same norm by
+about the ratio of the loaded area to an element's face, 1e2-1e3 here). So each solved stress field is
+within STRESS_RTOL of its own peak von Mises stress, at every vertex; a superposition of unit solutions
+sum c_k sigma_k is within STRESS_RTOL sum |c_k| peak_k. Before factorising, the fixed regions are checked to
+hold every connected piece of the mesh (three non-collinear clamped nodes each): the stiffness is singular
+exactly when they do not, and only then is that said.
 
 Stresses: P2 stress is linear inside a tetrahedron and von Mises is a convex function of the stress, so
 the element maximum is at one of its four vertices; stresses are sampled there.
@@ -43,6 +58,7 @@ import numpy as np
 import scipy.sparse as sp
 import trimesh
 from scipy.spatial import cKDTree
+from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import splu
 
 from ..errors import GeometryError, ParameterError
@@ -55,6 +71,14 @@ SINGULAR_RADIUS_M = 2.0e-3
 #: voigt order of the stored stress components
 VOIGT = ("xx", "yy", "zz", "yz", "xz", "xy")
 COMPONENTS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+#: accuracy contract of every solve (see the module docstring): relative residual of each solved column
+RESIDUAL_RTOL = 1e-8
+#: ... and the stress error it implies, relative to the peak von Mises stress of the solved load
+STRESS_RTOL = 1e-5
+#: double-precision refinement steps allowed to reach RESIDUAL_RTOL (a double factorisation needs 0 or 1)
+MAX_REFINEMENT_STEPS = 3
+#: factorisations of the stiffness ("auto" = PARDISO when pypardiso is installed, else SuperLU)
+SOLVERS = ("auto", "pardiso", "superlu")
 #: guards process-wide state touched while meshing (working directory, fd 1, the skfem logger level), so
 #: parts can be analysed in threads side by side
 _PROCESS_STATE = threading.Lock()
@@ -336,13 +360,15 @@ class ElasticModel:
         fixed: regions clamped in all three directions.
         loaded: regions that carry loads (6 unit components each).
         singular_radius_m: exclusion radius around singular edges for the peak stress [m].
+        solver: factorisation, one of SOLVERS.
 
     Raises:
         GeometryError: a region selects no boundary triangle, or the model is not held (singular).
     """
 
     def __init__(self, nodes_m: np.ndarray, tets: np.ndarray, youngs_modulus_pa: float, poisson_ratio: float,
-                 fixed: Sequence[Region], loaded: Sequence[Region], singular_radius_m: float = SINGULAR_RADIUS_M):
+                 fixed: Sequence[Region], loaded: Sequence[Region], singular_radius_m: float = SINGULAR_RADIUS_M,
+                 solver: str = "auto"):
         from skfem import ElementTetP2, MeshTet
 
         if not (youngs_modulus_pa > 0 and -1 < poisson_ratio < 0.5):
@@ -359,6 +385,7 @@ class ElasticModel:
         self.fixed = tuple(fixed)
         self.loaded = tuple(loaded)
         self.singular_radius_m = float(singular_radius_m)
+        self.solver = solver
         self._boundary()
         self.timings["mesh"] = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -461,14 +488,35 @@ class ElasticModel:
             self.region_props[r.name] = {"area_m2": A, "centroid_m": c, "J_m4": J, "m0": m0, "m1": m1}
 
     def _factorise(self) -> None:
-        # single-precision LU (about 1.6 times as fast as double) plus iterative refinement in double
-        # precision in `solve_rhs`: one step takes the residual from ~2e-3 to ~5e-7 of the load and the
-        # displacement error to ~1e-7 (measured on the default bracket)
-        self._Kff = self.K[self.free][:, self.free].tocsc()
-        try:
-            self.lu = splu(self._Kff.astype(np.float32), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
-        except RuntimeError as err:  # "Factor is exactly singular": the part is not held
-            raise GeometryError(f"FEA stiffness is singular ({err}); is the fixed region holding the part?") from None
+        self._Kff = self.K[self.free][:, self.free].tocsr()
+        self._check_held()
+        self.factor = SpdFactor(self._Kff, self.solver)
+
+    def _check_held(self) -> None:
+        """Raise unless the fixed nodes pin every face-connected piece of the mesh (3 non-collinear nodes).
+
+        Every DOF of a fixed node is clamped, so a piece is held exactly when its fixed nodes are not all on
+        one line; otherwise the stiffness is singular (a rigid motion costs no energy).
+        """
+        t = self.tets
+        faces = np.sort(np.concatenate([t[:, [0, 1, 2]], t[:, [0, 1, 3]], t[:, [0, 2, 3]], t[:, [1, 2, 3]]]), axis=1)
+        _, inv = np.unique(faces, axis=0, return_inverse=True)
+        m = len(t)
+        owner = np.tile(np.arange(m), 4)
+        # elements sharing a face are connected: element -> face incidence, then element-element graph
+        inc = sp.csr_matrix((np.ones(4 * m), (owner, inv.ravel())), shape=(m, int(inv.max()) + 1))
+        n_pieces, piece = connected_components(inc @ inc.T, directed=False)
+        node_piece = np.full(len(self.nodes_m), -1)
+        node_piece[t.ravel()] = np.repeat(piece, 4)
+        fixed = self.fixed_nodes[self.fixed_nodes < len(self.nodes_m)]  # vertex nodes (P2 edge nodes follow)
+        size = float(np.ptp(self.nodes_m, axis=0).max())
+        for k in range(n_pieces):
+            p = self.nodes_m[fixed[node_piece[fixed] == k]]
+            sv = np.linalg.svd(p - p.mean(axis=0), compute_uv=False) if len(p) >= 3 else np.zeros(2)
+            if sv[1] <= 1e-9 * size * math.sqrt(max(len(p), 1)):
+                what = "no fixed region touches" if len(p) == 0 else "the fixed nodes lie on one line in"
+                raise GeometryError(f"FEA stiffness is singular: {what} piece {k + 1} of {n_pieces} of the mesh "
+                                    f"({int(np.sum(piece == k))} elements); is the fixed region holding the part?")
 
     def unit_rhs(self) -> np.ndarray:
         """(n_dofs, 6 r) load vectors of the unit components of every loaded region."""
@@ -489,19 +537,35 @@ class ElasticModel:
         return np.stack(cols, axis=1)
 
     def solve_rhs(self, F: np.ndarray) -> np.ndarray:
-        """Displacements (n_dofs, k) for load vectors F (n_dofs, k), reusing the factorisation."""
+        """Displacements (n_dofs, k) for load vectors F (n_dofs, k), reusing the factorisation.
+
+        Each column meets the accuracy contract (module docstring): relative residual <= RESIDUAL_RTOL.
+
+        Raises:
+            GeometryError: the residual stays above RESIDUAL_RTOL after MAX_REFINEMENT_STEPS steps.
+        """
         F = np.asarray(F, float).reshape(self.n_dofs, -1)
         U = np.zeros_like(F)
         b = np.ascontiguousarray(F[self.free])
-        scale = max(np.linalg.norm(b), 1e-300)
-        x = self.lu.solve(b.astype(np.float32)).astype(float)
-        for step in range(3):  # at most two refinement steps
-            residual = np.linalg.norm(r := b - self._Kff @ x) / scale
-            if residual <= 1e-6 or step == 2:
+        scale = np.maximum(np.linalg.norm(b, axis=0), 1e-300)
+        x = self.factor.solve(b)
+        previous = math.inf
+        for step in range(MAX_REFINEMENT_STEPS + 1):
+            r = b - self._Kff @ x
+            residual = np.linalg.norm(r, axis=0) / scale
+            worst = float(residual.max(initial=0.0))
+            ok = bool(np.all(np.isfinite(x))) and worst <= RESIDUAL_RTOL
+            # stop when done, out of steps, or stagnating at the rounding floor of computing r itself
+            if ok or step == MAX_REFINEMENT_STEPS or not worst < 0.5 * previous:
                 break
-            x += self.lu.solve(r.astype(np.float32)).astype(float)
-        if not (np.all(np.isfinite(x)) and residual <= 1e-4):
-            raise GeometryError("FEA solve did not converge; is the fixed region holding the part?")
+            previous = worst
+            x += self.factor.solve(r)
+        if not ok:
+            raise GeometryError(f"FEA solve did not converge: relative residual {float(np.nanmax(residual)):.2g} "
+                                f"after {step} double-precision refinement steps (needs "
+                                f"<= {RESIDUAL_RTOL:g}); the stiffness is too badly conditioned ({self.factor.name}, "
+                                f"{self.n_elements} elements: slivers or a nearly detached piece?)")
+        self.last_residual = residual
         U[self.free] = x
         return U
 
@@ -577,6 +641,58 @@ class ElasticModel:
         """(n, 3) displacement [m] interpolated at points inside the mesh."""
         P = self.basis.probes(np.asarray(points_m, float).T)
         return np.asarray(P @ self.displacement(coeffs))
+
+
+class SpdFactor:
+    """Double-precision factorisation of a symmetric positive definite sparse matrix, reused per solve.
+
+    MKL PARDISO (`pypardiso`, supernodal Cholesky with a nested-dissection ordering, about 4 times as fast
+    as SuperLU on the bracket) when it is installed, else SuperLU (minimum-degree ordering on A + A^T).
+    `name` says which.
+    """
+
+    def __init__(self, A: sp.csr_matrix, solver: str = "auto"):
+        if solver not in SOLVERS:
+            raise ParameterError(f"solver={solver!r} is not valid: one of {', '.join(SOLVERS)}")
+        A = sp.csr_matrix(A, dtype=float)
+        self.n = A.shape[0]
+        self._pardiso = None
+        try:
+            if solver == "superlu":
+                raise ImportError
+            import pypardiso  # noqa: F401  optional: `pip install pypardiso`
+        except ImportError:
+            if solver == "pardiso":
+                raise ParameterError("solver='pardiso' needs the pypardiso package (pip install pypardiso)") from None
+            self.name = "SuperLU"
+            try:
+                self._lu = splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+            except RuntimeError as err:  # "Factor is exactly singular"
+                raise GeometryError(f"FEA stiffness is singular ({err}); is the fixed region holding the part?") from None
+            return
+        import weakref
+
+        from pypardiso import PyPardisoSolver
+        from pypardiso.pardiso_wrapper import PyPardisoError
+
+        self.name = "PARDISO"
+        solver = PyPardisoSolver(mtype=2)  # real symmetric positive definite: upper triangle in CSR
+        self._upper = sp.triu(A, format="csr")
+        self._upper.sort_indices()
+        try:
+            solver.factorize(self._upper)
+        except PyPardisoError as err:
+            solver.free_memory(everything=False)
+            raise GeometryError(f"FEA stiffness is not positive definite (PARDISO: {err}); is the fixed region "
+                                "holding the part?") from None
+        self._pardiso = solver
+        weakref.finalize(self, solver.free_memory, False)  # MKL keeps the factor outside Python's heap
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        b = np.ascontiguousarray(b, float)
+        if self._pardiso is None:
+            return self._lu.solve(b)
+        return self._pardiso.solve(self._upper, b).reshape(b.shape)
 
 
 def _block_csr(element_nodes: np.ndarray, blocks: np.ndarray, n_nodes: int) -> sp.csr_matrix:
