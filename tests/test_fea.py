@@ -205,3 +205,30 @@ def test_loose_second_body_is_found_before_factorising():
     root = Region.ball("root", (0.0, 0.0, 0.0), 0.009)  # the first bar's root face only
     with pytest.raises(GeometryError, match=r"no fixed region touches piece \d of 2"):
         ElasticModel(nodes, tets, E, NU, [root], [TIP])
+
+
+def test_refinement_converges_to_the_hole_not_to_its_facets():
+    """Plate 120 x 50 x 5 mm, central 10 mm hole (96-gon), clamped at one end (nu = 0: the clamp is exact),
+    pulled with 1 kN: Heywood's net-section Kt = 2 + (1 - d/W)^3 gives 2.512 x 5 MPa = 12.56 MPa. Without
+    moving new boundary nodes onto the cylinder, refinement resolves the polygon's corners and the peak
+    climbs past +10 % (12.8 -> 13.7 -> 14.3 MPa)."""
+    import manifold3d as mf
+
+    from kneedesign.geometry.mesh import cylinder, to_trimesh
+    from kneedesign.loads.fea import Cylinder
+
+    length, width, thick, d = 0.12, 0.05, 0.005, 0.01
+    plate = mf.Manifold.cube((length, width, thick)).translate((0.0, -width / 2, -thick / 2))
+    plate -= cylinder((length / 2, 0.0, -thick), (0, 0, 1), 2 * thick, d / 2, 96)
+    tip = Region.slab("tip", (length, 0, 0), (1, 0, 0), 1e-7)
+    res = converge(lambda: tet_mesh(to_trimesh(plate, "plate"), 0.004), E, 0.0, [ROOT], [tip],
+                   [{"tip": RegionLoad((1000.0, 0.0, 0.0))}], tol=0.05, max_levels=2,
+                   surfaces=[Cylinder((length / 2, 0.0, 0.0), (0, 0, 1), d / 2, 96)])
+    heywood = (2 + (1 - d / width) ** 3) * 1000.0 / ((width - d) * thick)
+    assert res.converged
+    assert res.levels[-1].peaks_pa[0] == pytest.approx(heywood, rel=0.05)
+    # the refined hole wall is the cylinder: no boundary node is left inside the true radius (on a chord)
+    p = res.model.nodes_m[np.unique(res.model.boundary_tris)]
+    r = np.hypot(p[:, 0] - length / 2, p[:, 1])
+    on_wall = r < d / 2 + 1e-6
+    assert on_wall.sum() > 1000 and np.all(np.abs(r[on_wall] - d / 2) < 1e-12)

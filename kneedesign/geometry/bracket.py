@@ -5,6 +5,8 @@ Shank frame of a left leg (see `layout`). Units: metres.
 
 from __future__ import annotations
 
+import math
+
 import manifold3d as mf
 
 from ..params import KFE_DRIVE_RADIUS_M, Design
@@ -45,7 +47,10 @@ def bracket_solid(d: Design, lay: KneeLayout) -> tuple[mf.Manifold, list[Primiti
     ring = cylinder(lay.point_on_shin(lay.clamp_top_s_m), a, ring_len, r_c, seg)
     prims = [("convex", flange), ("convex", spacer), ("convex", axle), ("convex", cap), ("convex", arm),
              ("ring", ring)]
-    body = mf.Manifold.batch_boolean([p for _, p in prims], mf.OpType.Add)
+    fillets = arm_fillets(d)
+    prims[-1:-1] = [("convex", wedge) for wedge, _ in fillets]  # exact pieces: part material inside the wedge
+    body = mf.Manifold.batch_boolean([p for _, p in prims if all(p is not w for w, _ in fillets)]
+                                     + [wedge - cove for wedge, cove in fillets], mf.OpType.Add)
     prims[-1] = ("ring", cylinder(lay.point_on_shin(lay.clamp_top_s_m - RING_OVERLAP_M), a, ring_len + RING_OVERLAP_M,
                                   r_c, seg))
     bore = cylinder(lay.point_on_shin(lay.clamp_top_s_m), a, d.bracket_clamp_length_m + 0.01, r_o, seg)
@@ -57,3 +62,75 @@ def bracket_solid(d: Design, lay: KneeLayout) -> tuple[mf.Manifold, list[Primiti
                         tuple(lay.shin_pivot_m) if kind == "ring" else (0.0, 0.0, 0.0),
                         tuple(a) if kind == "ring" else Y_AXIS) for kind, p in prims]
     return body, pieces
+
+
+def _fillet_frame(d: Design) -> tuple[float, float, float, float, float] | None:
+    """(r, r_c, r_f, ball x, ball z) of the arm-flange fillet in the x-z plane, or None without a fillet."""
+    r = d.bracket_fillet_radius_m
+    r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
+    r_f = d.bracket_flange_radius_m
+    if r <= 0 or r_c >= r_f:
+        return None
+    x_b = r_c + r  # the rolling ball touches the arm side x = r_c and the flange rim |p| = r_f from outside
+    return r, r_c, r_f, x_b, -math.sqrt((r_f + r) ** 2 - x_b ** 2)
+
+
+def arm_fillets(d: Design) -> list[tuple[mf.Manifold, mf.Manifold]]:
+    """(wedge, cove) per side: the fillet where the arm's flat sides (x = +-r_c) meet the flange rim.
+
+    The fillet is the wedge (hull of the corner, the ball's two tangent lines and points just inside the
+    flange and the arm) minus the cove (the rolling ball's cylinder, along y over the flange thickness).
+    Both are convex, so the wedge is an exact decomposition piece (its hull holds only the part's material
+    and the cove, which the part's material inside it excludes).
+    """
+    frame = _fillet_frame(d)
+    if frame is None:
+        return []
+    r, r_c, r_f, x_b, z_b = frame
+    t_f, seg = d.bracket_flange_thickness_m, d.mesh_segments
+    z_corner = -math.sqrt(r_f ** 2 - r_c ** 2)
+    inset = 0.25 * r
+    out = []
+    for sx in (1.0, -1.0):
+        tangent_side = (r_c, z_b)
+        tangent_rim = (x_b * r_f / (r_f + r), z_b * r_f / (r_f + r))
+        inner = 1.0 - inset / r_f
+        pts2 = [tangent_side, tangent_rim, (tangent_rim[0] * inner, tangent_rim[1] * inner),
+                (r_c - inset, z_corner * inner), (r_c - inset, z_b)]
+        pts = [(sx * x, y, z) for x, z in pts2 for y in (0.0, t_f)]
+        wedge = mf.Manifold.hull_points(pts)
+        cove = cylinder((sx * x_b, -1e-3, z_b), Y_AXIS, t_f + 2e-3, r, seg)
+        out.append((wedge, cove))
+    return out
+
+
+def bracket_cylinders(d: Design, lay: KneeLayout) -> list[tuple[tuple, tuple, float, int, float]]:
+    """The true cylindrical faces of `bracket_solid` as (axis point, axis, radius, segments, half length),
+    the axis point at mid-length [m]: what the faceted primitives stand for (the FEA refines onto them)."""
+    seg = d.mesh_segments
+    t_f, wall = d.bracket_flange_thickness_m, d.bracket_wall_thickness_m
+    r_c = d.shin_outer_diameter_m / 2 + wall
+    wc = lay.wheel_center_m
+    y_in = d.wheel_lateral_offset_m - d.wheel_width_m / 2
+    y_out = d.wheel_lateral_offset_m + d.wheel_width_m / 2
+    a = tuple(float(x) for x in lay.shin_axis)
+
+    def on_shin(s_m: float) -> tuple:
+        return tuple(float(x) for x in lay.point_on_shin(s_m))
+
+    top = lay.clamp_top_s_m
+    out = [((0.0, t_f / 2, 0.0), Y_AXIS, d.bracket_flange_radius_m, seg, t_f / 2),
+           ((wc[0], (t_f + y_in) / 2, wc[2]), Y_AXIS, d.wheel_hub_radius_m, seg, (y_in - t_f) / 2 + 1e-4),
+           ((wc[0], y_out + wall / 2, wc[2]), Y_AXIS, 0.8 * d.wheel_hub_radius_m, seg, wall / 2),
+           (on_shin(top - wall / 2), a, r_c, seg, wall / 2),
+           (on_shin(top + d.bracket_clamp_length_m / 2), a, r_c, seg, d.bracket_clamp_length_m / 2),
+           (on_shin(top + d.bracket_clamp_length_m / 2), a, d.shin_outer_diameter_m / 2, seg,
+            d.bracket_clamp_length_m / 2),
+           ((0.0, -0.15, 0.0), Y_AXIS, KFE_DRIVE_RADIUS_M + DRIVE_GAP_M, seg, 0.15)]
+    out += [((float(p[0]), t_f / 2, float(p[2])), Y_AXIS, d.bracket_bolt_diameter_m / 2, max(16, seg // 4), t_f / 2)
+            for p in lay.bolt_positions_m]
+    frame = _fillet_frame(d)
+    if frame is not None:
+        r, _, _, x_b, z_b = frame
+        out += [((sx * x_b, t_f / 2, z_b), Y_AXIS, r, seg, t_f / 2) for sx in (1.0, -1.0)]
+    return out

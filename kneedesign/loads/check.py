@@ -12,9 +12,16 @@ zero to the recorded stress, i.e. amplitude = mean = sigma / 2, checked with Goo
 fully-reversed endurance limit S_e and the strength S_u: n_f = 1 / (sigma_a / S_e + sigma_m / S_u).
 Parts without an endurance value get no fatigue factor (null).
 
-Convergence and caching: each part's mesh is refined for the corner cases (which depend on the design
-only), so the solved unit-load stresses are cached under `$KNEEDESIGN_CACHE/loadcheck/` keyed by the
-design hash, the corner-case file and the FEA settings; a new log for an unchanged design reuses them.
+Convergence and caching: the bracket's mesh is refined for the corner cases (which depend on the design
+only) until the peak of every case whose safety factor is below twice the required one settles; curved
+faces are refined onto their true cylinders (`geometry.bracket.bracket_cylinders`). The solved unit-load
+stresses are cached under `$KNEEDESIGN_CACHE/loadcheck/` keyed by the design hash, the corner-case file and
+the FEA settings; a new log for an unchanged design reuses them. The shin tube piece is solved in its own
+frame on its level-0 mesh, cached on the shin's own parameters (so changing the bracket does not re-solve
+it), and refined for the design's cases only when one of its safety factors is below twice the required one.
+
+Bolt supports (`supports`): "washer" (default) clamps the annuli under the bolt heads and on the drive
+output face, bores free; "bores" clamps the bore walls (the earlier model, stiffer at the holes).
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ import json
 import math
 import time
 import tomllib
+import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,7 +46,7 @@ from .logs import LEGS, LoadLog, read_log
 from .statics import PartLoads, contact_points, leg_kinematics, part_loads
 
 #: bump when anything that changes cached FEA results changes
-FEA_VERSION = "2"
+FEA_VERSION = "3"
 #: polygon segments per full circle of the analysed meshes (the design's own value if lower)
 FEA_SEGMENTS = 32
 #: level-0 element size cap [m]
@@ -53,6 +61,11 @@ SHIN_PIECE_DIAMETERS = 3.0
 #: stress pictures written for the worst cases
 N_PICTURES = 3
 ORIENTATIONS = ("z", "xy")
+#: bolt supports of the bracket flange: "washer" clamps the annuli under the bolt head (outer face) and on the
+#: drive output (inner face), bores free; "bores" clamps the bore walls (the model before issue 17)
+SUPPORTS = ("washer", "bores")
+#: washer outer diameter / bolt clearance-hole diameter (ISO 7089 M4: 9 mm over a 4.3 mm hole)
+WASHER_DIAMETER_RATIO = 2.1
 
 
 # ----------------------------------------------------------------------------------------- corner cases
@@ -158,15 +171,24 @@ def knee_setup(design) -> KneeSetup:
     return KneeSetup(d, lay, parts, leg_kinematics(model, wheel_r), float(model.total_mass_kg), wheel_r)
 
 
-def bracket_regions(setup: KneeSetup) -> tuple[list[fea.Region], list[fea.Region]]:
-    """Fixed bolt holes; load regions `wheel` (axle between the wheel faces) and `clamp` (shin bore)."""
+def bracket_regions(setup: KneeSetup, supports: str = "washer") -> tuple[list[fea.Region], list[fea.Region]]:
+    """Fixed bolt supports (see SUPPORTS); load regions `wheel` (axle between the wheel faces) and `clamp`
+    (shin bore)."""
     from ..geometry.wheel import hub_bore_radius_m
 
+    if supports not in SUPPORTS:
+        raise ParameterError(f"supports={supports!r} is not valid: one of {', '.join(SUPPORTS)}")
     d, lay = setup.design, setup.layout
     tf = d.bracket_flange_thickness_m
     tol = 1e-4
-    bolts = fea.Region.cylinder("bolts", np.asarray(lay.bolt_positions_m) + [0.0, tf / 2, 0.0], (0, 1, 0),
-                                d.bracket_bolt_diameter_m / 2 * 1.05 + tol, tf / 2 + tol)
+    r_hole = d.bracket_bolt_diameter_m / 2
+    if supports == "bores":
+        bolts = fea.Region.cylinder("bolts", np.asarray(lay.bolt_positions_m) + [0.0, tf / 2, 0.0], (0, 1, 0),
+                                    r_hole * 1.05 + tol, tf / 2 + tol)
+    else:  # annuli on both flange faces: under the head (y = tf) and on the drive output (y = 0)
+        centres = np.concatenate([np.asarray(lay.bolt_positions_m) + [0.0, y, 0.0] for y in (0.0, tf)])
+        bolts = fea.Region.cylinder("bolts", centres, (0, 1, 0), WASHER_DIAMETER_RATIO * r_hole, tol,
+                                    inner_radius_m=r_hole * 1.02)
     y_in = d.wheel_lateral_offset_m - d.wheel_width_m / 2
     y_out = d.wheel_lateral_offset_m + d.wheel_width_m / 2
     wc = setup.wheel_center_m
@@ -178,6 +200,13 @@ def bracket_regions(setup: KneeSetup) -> tuple[list[fea.Region], list[fea.Region
     return [bolts], [wheel, clamp]
 
 
+def bracket_surfaces(setup: KneeSetup) -> list[fea.Cylinder]:
+    """The bracket's true cylindrical faces (as `geometry.bracket` builds them), for refinement to land on."""
+    from ..geometry.bracket import bracket_cylinders
+
+    return [fea.Cylinder(tuple(c), tuple(a), r, n, h) for c, a, r, n, h in bracket_cylinders(setup.design, setup.layout)]
+
+
 def shin_cut_s_m(setup: KneeSetup) -> float:
     """Distance along the shin axis from the pivot to the lower end of the analysed tube piece [m]."""
     d, lay = setup.design, setup.layout
@@ -185,30 +214,54 @@ def shin_cut_s_m(setup: KneeSetup) -> float:
                + SHIN_PIECE_DIAMETERS * d.shin_outer_diameter_m)
 
 
-def shin_piece(setup: KneeSetup):
-    """The analysed piece of the shin tube (same section and frame as the `shin` part), a trimesh."""
+def shin_piece_length_m(setup: KneeSetup) -> float:
+    return shin_cut_s_m(setup) - setup.layout.clamp_top_s_m
+
+
+def shin_placement(setup: KneeSetup) -> tuple[np.ndarray, np.ndarray]:
+    """(R, p0): the shin piece's own frame (z along the shin from the clamp top) in the part frame, x -> R x + p0."""
+    from ..geometry.mesh import rotation_z_to
+
+    lay = setup.layout
+    return rotation_z_to(lay.shin_axis), np.asarray(lay.point_on_shin(lay.clamp_top_s_m), float)
+
+
+def shin_piece(d, length_m: float):
+    """The analysed piece of the shin tube in its own frame (z from the clamp top along the shin), a trimesh;
+    the same polygon as the `shin` part's once placed by `shin_placement`."""
     from ..geometry.mesh import cylinder, to_trimesh
 
-    d, lay = setup.design, setup.layout
-    s0, s1 = lay.clamp_top_s_m, shin_cut_s_m(setup)
-    tube = cylinder(lay.point_on_shin(s0), lay.shin_axis, s1 - s0, d.shin_outer_diameter_m / 2, d.mesh_segments)
+    tube = cylinder((0.0, 0.0, 0.0), (0, 0, 1), length_m, d.shin_outer_diameter_m / 2, d.mesh_segments)
     if d.shin_inner_diameter_m > 0:
-        tube = tube - cylinder(lay.point_on_shin(s0 - 0.01), lay.shin_axis, s1 - s0 + 0.02,
-                               d.shin_inner_diameter_m / 2, d.mesh_segments)
+        tube = tube - cylinder((0.0, 0.0, -0.01), (0, 0, 1), length_m + 0.02, d.shin_inner_diameter_m / 2,
+                               d.mesh_segments)
     return to_trimesh(tube, "shin piece")
 
 
-def shin_regions(setup: KneeSetup) -> tuple[list[fea.Region], list[fea.Region]]:
-    """Tube clamped over the clamp length (outer surface); load region `end` = the lower cut face."""
-    d, lay = setup.design, setup.layout
+def shin_regions(d, length_m: float) -> tuple[list[fea.Region], list[fea.Region]]:
+    """Tube clamped over the clamp length (outer surface); load region `end` = the lower cut face (own frame)."""
     ro, ri = d.shin_outer_diameter_m / 2, d.shin_inner_diameter_m / 2
     tol = 1e-4
-    clamp = fea.Region.cylinder("clamped", lay.point_on_shin(lay.clamp_top_s_m + d.bracket_clamp_length_m / 2),
-                                lay.shin_axis, ro + tol, d.bracket_clamp_length_m / 2 + tol,
-                                inner_radius_m=ro * math.cos(math.pi / FEA_SEGMENTS) - tol)
-    end = fea.Region.cylinder("end", lay.point_on_shin(shin_cut_s_m(setup)), lay.shin_axis, ro + tol, tol,
-                              inner_radius_m=max(0.0, ri - tol))
+    L = d.bracket_clamp_length_m
+    clamp = fea.Region.cylinder("clamped", (0.0, 0.0, L / 2), (0, 0, 1), ro + tol, L / 2 + tol,
+                                inner_radius_m=ro * math.cos(math.pi / d.mesh_segments) - tol)
+    end = fea.Region.cylinder("end", (0.0, 0.0, length_m), (0, 0, 1), ro + tol, tol, inner_radius_m=max(0.0, ri - tol))
     return [clamp], [end]
+
+
+def shin_surfaces(d, length_m: float) -> list[fea.Cylinder]:
+    n = d.mesh_segments
+    out = [fea.Cylinder((0.0, 0.0, length_m / 2), (0, 0, 1), d.shin_outer_diameter_m / 2, n, length_m / 2)]
+    if d.shin_inner_diameter_m > 0:
+        out.append(fea.Cylinder((0.0, 0.0, length_m / 2), (0, 0, 1), d.shin_inner_diameter_m / 2, n, length_m / 2))
+    return out
+
+
+#: the shin piece is first solved on its level-0 mesh for the unit load components at its cut (so that mesh
+#: and its cache depend on the shin's own parameters only); only when one of its cases comes within twice
+#: the required safety factor is it refined for the design's own cases (cached under the design)
+SHIN_UNIT_CASES = tuple({"end": fea.RegionLoad(tuple(float(k == j) for j in range(3)),
+                                                     tuple(float(k == j + 3) for j in range(3)))} for k in range(6))
 
 
 # ----------------------------------------------------------------------------------------- load cases
@@ -337,46 +390,112 @@ def _strength(material, orientation: str) -> float:
     return float(s)
 
 
-def cache_key(design, part: str, corner_text: str) -> str:
-    blob = json.dumps({"fea": FEA_VERSION, "design": design.hash, "part": part, "segments": FEA_SEGMENTS,
-                       "edge": LEVEL0_MAX_EDGE_M, "radius": fea.SINGULAR_RADIUS_M, "shin": SHIN_PIECE_DIAMETERS,
-                       "corner": hashlib.sha256(corner_text.encode()).hexdigest()}, sort_keys=True)
-    return hashlib.sha256(blob.encode()).hexdigest()
+@dataclass(frozen=True)
+class FeaSettings:
+    """How the parts are analysed (every field enters the cache key).
+
+    Attributes:
+        supports: bolt supports of the bracket, one of SUPPORTS.
+        screening: level-0 mesh only (no refinement): fast, with the error `benchmarks/loadcheck_time.py`
+            measures against the converged check.
+        required_sf: the required safety factor; cases below twice it govern the convergence.
+    """
+
+    supports: str = "washer"
+    screening: bool = False
+    required_sf: float = 2.0
+
+
+def _common_key(settings: FeaSettings) -> dict:
+    return {"fea": FEA_VERSION, "segments": FEA_SEGMENTS, "edge": LEVEL0_MAX_EDGE_M, "radius": fea.SINGULAR_RADIUS_M,
+            "settings": [settings.supports, settings.screening, settings.required_sf]}
+
+
+def _digest(blob: dict) -> str:
+    return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()
+
+
+def cache_key(design, part: str, corner_text: str, settings: FeaSettings = FeaSettings(),
+              setup: KneeSetup | None = None) -> str:
+    """Cache key of a part's unit stresses: the bracket's (and a refined shin's, part "shin-refined") is the
+    design hash with the corner cases (its convergence cases); the level-0 shin piece's only what shapes it."""
+    blob = _common_key(settings)
+    if part == "shin":
+        d = design.with_(mesh_segments=min(design.mesh_segments, FEA_SEGMENTS))
+        length = shin_piece_length_m(setup) if setup is not None else None
+        blob.update(part="shin", shin=[d.shin_outer_diameter_m, d.shin_inner_diameter_m, d.bracket_clamp_length_m,
+                                       d.mesh_segments, d.shin_material, length], pieces=SHIN_PIECE_DIAMETERS)
+        blob["settings"] = [settings.screening]  # the shin has no bolts, and converges on unit cases
+        return _digest(blob)
+    blob.update(part=part, design=design.hash, corner=hashlib.sha256(corner_text.encode()).hexdigest())
+    return _digest(blob)
 
 
 def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mapping[str, fea.RegionLoad]],
                  key: str | None, orientation: str, time_budget_s: float,
-                 progress: Callable[[str], None] | None = None, use_cache: bool = True) -> PartModel:
-    """Solve (or load from the cache) the unit-load stresses of `knee_bracket` or `shin`."""
+                 progress: Callable[[str], None] | None = None, use_cache: bool = True,
+                 settings: FeaSettings = FeaSettings()) -> PartModel:
+    """Solve (or load from the cache) the unit-load stresses of `bracket`, `shin` or `shin-refined`.
+
+    The shin piece is solved in its own frame and placed into the part frame afterwards: `shin` on its
+    level-0 mesh only (SHIN_UNIT_CASES, `convergence_cases` unused), `shin-refined` refined for
+    `convergence_cases` like the bracket."""
     from ..materials import load_materials
 
     part = setup.parts["knee_bracket" if name == "bracket" else "shin"]
-    surface = part.mesh if name == "bracket" else shin_piece(setup)
+    refined_shin = name == "shin-refined"
+    name = "shin" if refined_shin else name
     mat = load_materials()[part.material]
     strength = _strength(mat, orientation)
-    path = cache_dir() / "loadcheck" / f"{key}-{name}.npz" if key else None
+    path = cache_dir() / "loadcheck" / f"{key}-{name}{'-refined' if refined_shin else ''}.npz" if key else None
+    placement = shin_placement(setup) if name == "shin" else None
     t0 = time.perf_counter()
+
+    def placed(unit: fea.UnitStresses) -> fea.UnitStresses:
+        return unit if placement is None else unit.transformed(*placement)
+
     if use_cache and path is not None and path.is_file():
         try:
             unit, meta = fea.UnitStresses.load(path)
-            return PartModel(name, unit, meta.get("converged") == "True", json.loads(meta.get("levels", "[]")),
+            return PartModel(name, placed(unit), meta.get("converged") == "True", json.loads(meta.get("levels", "[]")),
                              strength, mat.fatigue_endurance_pa, mat.name, True, time.perf_counter() - t0)
-        except (OSError, ValueError, KeyError):
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
             pass  # a damaged cache entry is recomputed
-    fixed, loaded = (bracket_regions if name == "bracket" else shin_regions)(setup)
     say = (lambda s: progress(f"{name}: {s}")) if progress else None
+    if name == "bracket":
+        surface = part.mesh
+        fixed, loaded = bracket_regions(setup, settings.supports)
+        surfaces = bracket_surfaces(setup)
+        cases, governing = convergence_cases, strength / (2.0 * settings.required_sf)
+    else:
+        length = shin_piece_length_m(setup)
+        surface = shin_piece(setup.design, length)
+        fixed, loaded = shin_regions(setup.design, length)
+        surfaces = shin_surfaces(setup.design, length)
+        if refined_shin:  # the design's cases, in the piece's own frame
+            R, p0 = placement
+            cases = [{k: fea.RegionLoad(tuple(R.T @ np.asarray(v.force_N)), tuple(R.T @ np.asarray(v.moment_Nm)),
+                                        None if v.point_m is None else tuple(R.T @ (np.asarray(v.point_m) - p0)))
+                      for k, v in c.items()} for c in convergence_cases]
+            governing = strength / (2.0 * settings.required_sf)
+        else:
+            cases, governing = SHIN_UNIT_CASES, math.inf  # level 0 only
     res = fea.converge(lambda: fea.tet_mesh(surface, LEVEL0_MAX_EDGE_M), mat.youngs_modulus_pa, mat.poisson_ratio,
-                       fixed, loaded, convergence_cases, time_budget_s=time_budget_s, progress=say)
+                       fixed, loaded, cases, time_budget_s=time_budget_s, progress=say, surfaces=surfaces,
+                       governing_stress_pa=governing,
+                       max_levels=0 if settings.screening or not math.isfinite(governing) else 4)
     levels = [{"elements": lv.elements, "dofs": lv.dofs, "max_peak_pa": max(lv.peaks_pa, default=0.0),
                "change": None if not math.isfinite(lv.change) else lv.change, "seconds": lv.seconds}
               for lv in res.levels]
+    # a level-0 shin is "converged" when every case of it passes twice the required factor (check_design)
+    converged = res.converged and not settings.screening
     if path is not None:
         try:
-            res.unit.save(path, converged=res.converged, levels=json.dumps(levels))
+            res.unit.save(path, converged=converged, levels=json.dumps(levels))
         except OSError:
             pass  # a read-only cache must not fail the check
-    return PartModel(name, res.unit.rounded(), res.converged, levels, strength, mat.fatigue_endurance_pa, mat.name,
-                     False, time.perf_counter() - t0)
+    return PartModel(name, placed(res.unit.rounded()), converged, levels, strength, mat.fatigue_endurance_pa,
+                     mat.name, False, time.perf_counter() - t0)
 
 
 # ----------------------------------------------------------------------------------------- evaluation
@@ -405,6 +524,12 @@ def _entry(name: str, peak: fea.Peak, model: PartModel, cyclic: bool, required_s
             "location_m": [float(x) for x in peak.location_m]}
 
 
+def _case_factor(entry: dict) -> float:
+    """The smaller of a case's static and fatigue safety factors."""
+    f = entry["fatigue_safety_factor"]
+    return min(entry["safety_factor"], f if f is not None else math.inf)
+
+
 @dataclass(frozen=True)
 class LoadCheckResult:
     """The loadcheck.json content and, for the terminal, per-part mesh details."""
@@ -421,7 +546,8 @@ def run_loadcheck(design, loads_path, out_dir, required_sf: float = 2.0, **kwarg
 def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientation: str = "z",
                  topic: str = "/joint_states", corner_path: Path | None = None,
                  progress: Callable[[str], None] | None = None, pictures: bool = True, use_cache: bool = True,
-                 time_budget_s: float = 90.0, log: LoadLog | None = None) -> LoadCheckResult:
+                 time_budget_s: float = 90.0, log: LoadLog | None = None, supports: str = "washer",
+                 screening: bool = False) -> LoadCheckResult:
     """Check the knee bracket and the shin tube of `design` against a joint-load log and the corner cases.
 
     Writes OUT/loadcheck.json and OUT/stress_<case>.png (worst cases) only when everything was read and
@@ -434,6 +560,8 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         required_sf: required static and fatigue safety factor.
         orientation: SLS build orientation of the load path, "z" (weaker, default) or "xy".
         time_budget_s: wall-time budget of the bracket's mesh refinement [s]; the shin gets 40 % of it.
+        supports: bolt supports of the bracket flange, one of SUPPORTS ("washer" default, "bores").
+        screening: level-0 meshes only (see FeaSettings); the report says "converged": false.
 
     Returns:
         LoadCheckResult (report = the loadcheck.json content).
@@ -442,6 +570,9 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         raise ParameterError(f"required_sf={required_sf!r} is not valid: a number > 0")
     if orientation not in ORIENTATIONS:
         raise ParameterError(f"build orientation {orientation!r} is not valid: one of {', '.join(ORIENTATIONS)}")
+    if supports not in SUPPORTS:
+        raise ParameterError(f"supports={supports!r} is not valid: one of {', '.join(SUPPORTS)}")
+    settings = FeaSettings(supports, bool(screening), float(required_sf))
     say = progress or (lambda s: None)
     t_start = time.perf_counter()
     log = log if log is not None else read_log(loads_path, topic)
@@ -460,9 +591,17 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         jobs["shin"] = (sh_conv, 0.4 * time_budget_s)
     # the parts are independent: solve them side by side (SuperLU and numpy release the GIL)
     with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
-        futures = {name: pool.submit(analyse_part, name, setup, conv, cache_key(design, name, text), orientation,
-                                     budget, say, use_cache) for name, (conv, budget) in jobs.items()}
+        futures = {name: pool.submit(analyse_part, name, setup, conv, cache_key(design, name, text, settings, setup),
+                                     orientation, budget, say, use_cache, settings)
+                   for name, (conv, budget) in jobs.items()}
         models = {name: f.result() for name, f in futures.items()}
+    if "shin" in models and not screening:
+        shin_loads = sh_conv + [r.shin for r in recorded if r.shin]
+        worst = min((_case_factor(_entry("", evaluate(models["shin"], [ld])[0], models["shin"], True, required_sf))
+                     for ld in shin_loads), default=math.inf)
+        if worst < 2.0 * required_sf:  # the level-0 shin is not enough to decide: refine it for this design
+            models["shin"] = analyse_part("shin-refined", setup, sh_conv, cache_key(design, "shin-refined", text, settings),
+                                          orientation, 0.4 * time_budget_s, say, use_cache, settings)
     cases, worst_loads = [], {}
     for c in corners:
         for part, key in (("bracket", "bracket"), ("shin", "shin")):
@@ -482,8 +621,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
             name = r.name + ("" if part == "bracket" else "/shin")
             cases.append(_entry(name, peak, models[part], True, required_sf))
             worst_loads[name] = (part, loads)
-    factors = [min(c["safety_factor"], c["fatigue_safety_factor"] if c["fatigue_safety_factor"] is not None
-                   else math.inf) for c in cases]
+    factors = [_case_factor(c) for c in cases]
     min_sf = min(factors) if factors else math.inf
     report = {
         "cases": cases,

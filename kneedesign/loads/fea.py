@@ -219,6 +219,58 @@ class RegionLoad:
     point_m: tuple[float, float, float] | None = None
 
 
+@dataclass(frozen=True)
+class Cylinder:
+    """The true (parametric) surface of a faceted cylindrical face, for refinement to land nodes on.
+
+    A `segments`-gon prism stands for a circular cylinder: its facet vertices lie on the circle, its chords
+    inside it. Boundary nodes that bisection creates on such facets (radial distance between the chord's
+    r cos(pi / segments) and r, within the axial extent) are moved radially onto the circle, so refinement
+    converges to the cylinder and not to the polygon, whose vertices are weak re-entrant corners on a
+    concave face (a hole) that a fine enough mesh resolves as stress peaks.
+
+    Attributes:
+        point_m: a point on the axis [m].
+        axis: axis direction.
+        radius_m: true radius [m].
+        segments: polygon segments per full circle of the faceting.
+        half_length_m: axial half extent from `point_m` [m] (inf = unbounded).
+    """
+
+    point_m: tuple[float, float, float]
+    axis: tuple[float, float, float]
+    radius_m: float
+    segments: int
+    half_length_m: float = math.inf
+
+    def _frame(self, points_m: np.ndarray):
+        a = np.asarray(self.axis, float)
+        a = a / np.linalg.norm(a)
+        d = np.asarray(points_m, float) - np.asarray(self.point_m, float)
+        s = d @ a
+        radial = d - s[:, None] * a
+        return a, s, radial, np.linalg.norm(radial, axis=1)
+
+    def on_facets(self, points_m: np.ndarray, tol_m: float = 1e-7) -> np.ndarray:
+        """Mask of the points between the polygon's chords and the circle, within the axial extent."""
+        _, s, _, r = self._frame(points_m)
+        chord = self.radius_m * math.cos(math.pi / self.segments)
+        return (r >= chord - tol_m) & (r <= self.radius_m + tol_m) & (np.abs(s) <= self.half_length_m + tol_m)
+
+    def facet_like(self, centroids_m: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """Mask of the surface triangles that a radial move keeps on their face: facets of this cylinder
+        (normal within 1.5 segment angles of radial) and faces normal to its axis (end faces)."""
+        a, _, radial, r = self._frame(centroids_m)
+        along = np.abs(normals @ a)
+        radial_cos = np.abs(np.einsum("ij,ij->i", normals, radial)) / np.maximum(r, 1e-300)
+        return (along > 0.999) | ((along < 0.05) & (radial_cos >= math.cos(1.5 * math.pi / self.segments)))
+
+    def project(self, points_m: np.ndarray) -> np.ndarray:
+        """The points moved radially onto the circle."""
+        _, _, radial, r = self._frame(points_m)
+        return np.asarray(points_m, float) + radial * (self.radius_m / np.maximum(r, 1e-300) - 1.0)[:, None]
+
+
 def von_mises(s: np.ndarray) -> np.ndarray:
     """Von Mises stress of voigt stresses (..., 6) [Pa]."""
     xx, yy, zz, yz, xz, xy = np.moveaxis(s, -1, 0)
@@ -298,6 +350,20 @@ class UnitStresses:
         e, q = np.unravel_index(int(np.argmax(keep)), keep.shape)
         return Peak(float(keep[e, q]), self.nodes_m[self.tets[e, q]].copy(), raw, int(e))
 
+    def transformed(self, rotation: np.ndarray, offset_m: np.ndarray) -> "UnitStresses":
+        """The same part placed by x -> R x + t: nodes, centroids, stress tensors and the unit components
+        (a unit force along a new axis j is sum_k R_jk times the old unit force k) all move with it."""
+        R = np.asarray(rotation, float)
+        t = np.asarray(offset_m, float)
+        n_reg = len(self.region_names)
+        S = self.unit_stress_pa.reshape(n_reg, 2, 3, self.n_elements, 4, 6)
+        S = np.einsum("jk,rpkeqv->rpjeqv", R, S)  # mix the components of each force and moment triple
+        T = _voigt_to_tensor(S)
+        T = np.einsum("ia,...ab,jb->...ij", R, T, R)
+        return UnitStresses(self.nodes_m @ R.T + t, self.tets, self.region_names, self.region_centroids_m @ R.T + t,
+                            _tensor_to_voigt(T).reshape(self.unit_stress_pa.shape), self.excluded,
+                            self.singular_radius_m)
+
     # --- cache -------------------------------------------------------------------------------
     def rounded(self) -> "UnitStresses":
         """The same with the stresses rounded to float32, as `save`/`load` keep them (so a fresh and a
@@ -335,6 +401,15 @@ class UnitStresses:
                               float(z["singular_radius_m"]))
             meta = {k[5:]: str(z[k]) for k in z.files if k.startswith("meta_")}
         return us, meta
+
+
+def _voigt_to_tensor(v: np.ndarray) -> np.ndarray:
+    xx, yy, zz, yz, xz, xy = np.moveaxis(v, -1, 0)
+    return np.stack([np.stack([xx, xy, xz], -1), np.stack([xy, yy, yz], -1), np.stack([xz, yz, zz], -1)], -2)
+
+
+def _tensor_to_voigt(t: np.ndarray) -> np.ndarray:
+    return np.stack([t[..., 0, 0], t[..., 1, 1], t[..., 2, 2], t[..., 1, 2], t[..., 0, 2], t[..., 0, 1]], -1)
 
 
 @dataclass(frozen=True)
@@ -743,47 +818,63 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
              tol: float = 0.05, max_levels: int = 4, near_peak: float = 0.97, zone_sizes: float = 0.75,
              max_zones: int = 32, governing_fraction: float = 0.5,
              bisections: int = 3, singular_radius_m: float = SINGULAR_RADIUS_M, time_budget_s: float | None = None,
-             progress: Callable[[str], None] | None = None) -> Converged:
+             progress: Callable[[str], None] | None = None, surfaces: Sequence[Cylinder] = (),
+             solver: str = "auto", governing_stress_pa: float | None = None) -> Converged:
     """Refine the mesh around the stress peaks until they settle.
 
     Level 0 is the mesh `build()` returns. Each further level runs `bisections` rounds of conforming
     longest-edge bisection (three rounds halve the edge length) on the elements within `zone_sizes`
     local element sizes of a peak: the peak of every governing case and every element whose stress is
     within `near_peak` of it (so a competing hot spot is refined too), at most `max_zones` of them. Singular zones are never refined
-    on purpose. Governing cases are those whose peak is at least `governing_fraction` of the largest one
-    (the ones that can set the minimum safety factor). Converged when the largest relative change of a
-    governing peak between two levels is below `tol`.
+    on purpose. Governing cases are those whose peak reaches `governing_stress_pa` (the load check passes
+    strength / (2 x required safety factor): every case whose safety factor is below twice the required one);
+    without it, those whose peak is at least `governing_fraction` of the largest. Converged when the largest
+    relative change of a governing peak between two levels (judged on the cases governing at either level,
+    so a case that drops below the line is still watched) is below `tol`, or when no case governs (every
+    safety factor is at least twice the required one at level 0: the verdict stands on that mesh).
 
     Args:
         build: returns (nodes, tets) of the level-0 mesh.
         cases: load cases (region name -> RegionLoad), used to judge convergence.
+        surfaces: the true curved faces of the part (see `Cylinder`): boundary nodes that refinement adds
+            on their facets are moved onto them, so the peaks converge to the part's, not the polygon's.
         time_budget_s: stop refining (unconverged) when the next level would likely exceed it [s].
 
     Returns:
         Converged with the finest model, history and flag.
     """
+    from dataclasses import replace
+
     t_start = time.perf_counter()
     nodes, tets = build()
+    nodes = _snap_boundary_nodes(np.asarray(nodes, float), np.asarray(tets), 0, surfaces)  # tetgen's Steiner points
     levels: list[ConvergenceLevel] = []
-    prev = None
+    prev = prev_gov = None
     model = unit = None
     for level in range(max_levels + 1):
         t0 = time.perf_counter()
-        model = ElasticModel(nodes, tets, youngs_modulus_pa, poisson_ratio, fixed, loaded, singular_radius_m)
+        model = ElasticModel(nodes, tets, youngs_modulus_pa, poisson_ratio, fixed, loaded, singular_radius_m, solver)
         unit = model.unit_stresses()
         C = np.array([unit.coefficients(c) for c in cases]).reshape(len(cases), -1)
         vm = unit.von_mises_many(C) if len(C) else np.zeros((0, model.n_elements))  # (cases, m)
         kept = np.where(unit.excluded[None, :], -1.0, vm)
         peaks = kept.max(axis=1) if len(C) else np.zeros(0)
         top = float(peaks.max()) if peaks.size else 0.0
-        gov = peaks >= governing_fraction * top if top > 0 else np.zeros(len(peaks), bool)
-        change = float(np.max(np.abs(peaks[gov] - prev[gov]) / peaks[gov])) if prev is not None and gov.any() else math.inf
+        if top <= 0:
+            gov = np.zeros(len(peaks), bool)
+        elif governing_stress_pa is not None:
+            gov = peaks >= governing_stress_pa
+        else:
+            gov = peaks >= governing_fraction * top
+        judged = gov | prev_gov if prev is not None else gov
+        change = (float(np.max(np.abs(peaks[judged] - prev[judged]) / peaks[judged]))
+                  if prev is not None and judged.any() else math.inf)
         dt = time.perf_counter() - t0
         levels.append(ConvergenceLevel(model.n_elements, model.n_dofs, tuple(map(float, peaks)), change, dt))
         if progress:
             progress(f"level {level}: {model.n_elements} elements, {model.n_dofs} DOF, "
                      f"peak {top / 1e6:.3g} MPa, change {change:.1%}, {dt:.1f} s")
-        if top == 0.0 or change < tol:
+        if top == 0.0 or change < tol or not judged.any():  # no case near the required safety factor: done
             return Converged(model, unit, levels, True)
         if level == max_levels:
             break
@@ -804,12 +895,54 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
                     near = _near(mesh.p[:, mesh.t].mean(axis=1).T, centers, radii)
                     if not near.any():
                         break
+                    n_before = mesh.p.shape[1]
                     mesh = mesh.refined(np.flatnonzero(near))
+                    if surfaces:
+                        snapped = _snap_boundary_nodes(mesh.p.T, mesh.t.T, n_before, surfaces)
+                        mesh = replace(mesh, doflocs=np.ascontiguousarray(snapped.T))
             finally:
                 skfem_log.setLevel(old_level)
         nodes, tets = mesh.p.T.copy(), mesh.t.T.astype(np.int64).copy()
-        prev = peaks
+        prev, prev_gov = peaks, gov
     return Converged(model, unit, levels, False)
+
+
+def _snap_boundary_nodes(nodes: np.ndarray, tets: np.ndarray, first: int, surfaces: Sequence[Cylinder]) -> np.ndarray:
+    """`nodes` with the boundary nodes numbered `first` or above moved onto `surfaces` (see `Cylinder`).
+
+    Only nodes whose every surface triangle is a facet of that cylinder or normal to its axis move (so a
+    flat face that crosses the cylinder's band keeps its nodes). A move that would invert or flatten an
+    element (not expected: the moves are the polygon's sagitta) is skipped for that element's nodes.
+    """
+    if not surfaces or len(nodes) == first:
+        return nodes
+    faces = np.sort(np.concatenate([tets[:, [0, 1, 2]], tets[:, [0, 1, 3]], tets[:, [0, 2, 3]], tets[:, [1, 2, 3]]]),
+                    axis=1)
+    uniq, counts = np.unique(faces, axis=0, return_counts=True)
+    tri = uniq[counts == 1]
+    candidate = np.zeros(len(nodes), bool)
+    candidate[tri.ravel()] = True
+    candidate[:first] = False
+    if not candidate.any():
+        return nodes
+    pt = nodes[tri]
+    normal = np.cross(pt[:, 1] - pt[:, 0], pt[:, 2] - pt[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-300)[:, None]
+    centroid = pt.mean(axis=1)
+    q = nodes.copy()
+    for cyl in surfaces:
+        ok = np.ones(len(nodes), bool)
+        np.logical_and.at(ok, tri.ravel(), np.repeat(cyl.facet_like(centroid, normal), 3))
+        move = np.flatnonzero(candidate & ok)
+        move = move[cyl.on_facets(q[move])]
+        q[move] = cyl.project(q[move])
+        candidate[move] = False
+    before, after = _volumes(nodes, tets), _volumes(q, tets)
+    bad = (np.sign(after) != np.sign(before)) | (np.abs(after) < 0.1 * np.abs(before))
+    if bad.any():  # keep those nodes where they were
+        keep = np.unique(tets[bad])
+        q[keep] = nodes[keep]
+    return q
 
 
 def _volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
