@@ -79,6 +79,9 @@ class Design:
                                         group="bracket")
     bracket_wall_thickness_m: float = _p(0.004, "m", SLS_MIN_WALL_M, 0.02,
                                          "wall thickness of arm and clamp (SLS minimum 0.8 mm)", group="bracket")
+    bracket_fillet_radius_m: float = _p(0.0, "m", 0.0, 0.01,
+                                        "fillet where the arm's sides meet the flange rim (0 = sharp edge)",
+                                        group="bracket")
     bracket_clamp_offset_m: float = _p(0.06, "m", KFE_DRIVE_RADIUS_M, 0.20,
                                        "KFE axis to the top of the shin clamp, along the shin", group="bracket")
     bracket_clamp_length_m: float = _p(0.04, "m", 0.01, 0.10, "shin clamp length", group="bracket")
@@ -244,6 +247,18 @@ def _cross_checks(d: Design) -> None:
     if d.wheel_lateral_offset_m - d.wheel_width_m / 2 < d.bracket_flange_thickness_m:
         bad("wheel_lateral_offset_m", f"is out of range: the wheel must sit outboard of the flange, valid "
             f"[{d.bracket_flange_thickness_m + d.wheel_width_m / 2:.4g}, 0.2] m")
+    if d.bracket_fillet_radius_m > 0:
+        # the fillet's ball touches the arm's side (x = r_c) and the flange rim (r_f) from outside; its tangent
+        # point on the side must stay above the arm slab's lower edge (z = -r_f)
+        r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
+        r_f = d.bracket_flange_radius_m
+        if r_c >= r_f:
+            bad("bracket_fillet_radius_m", "is out of range: valid 0 here (the arm is as wide as the flange, "
+                "so there is no edge to fillet)")
+        r_max = r_c ** 2 / (2 * (r_f - r_c))
+        if d.bracket_fillet_radius_m > r_max + 1e-12:
+            bad("bracket_fillet_radius_m", f"is out of range: valid [0, {min(r_max, 0.01):.4g}] m (the fillet "
+                "must end on the arm's side, above its lower edge)")
     if d.wheel_radius_m - d.wheel_radial_offset_m <= KFE_DRIVE_RADIUS_M:
         bad("wheel_radial_offset_m", f"is out of range: the wheel must still cover the KFE drive, valid "
             f"[0, {d.wheel_radius_m - KFE_DRIVE_RADIUS_M:.4g}) m")

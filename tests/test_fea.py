@@ -232,3 +232,88 @@ def test_refinement_converges_to_the_hole_not_to_its_facets():
     r = np.hypot(p[:, 0] - length / 2, p[:, 1])
     on_wall = r < d / 2 + 1e-6
     assert on_wall.sum() > 1000 and np.all(np.abs(r[on_wall] - d / 2) < 1e-12)
+
+
+def _t_piece(fillet_radius_m: float):
+    """The bracket's flange disc with its arm (a flat strip down to z = -90 mm) and the bracket's own arm
+    fillets, its curved faces, the clamp at the top of the disc, the load at the arm's end, the corner."""
+    from kneedesign.geometry.bracket import Y_AXIS, arm_fillets, fillet_cylinders
+    from kneedesign.geometry.mesh import box, cylinder, to_trimesh
+    from kneedesign.loads.fea import Cylinder
+    from kneedesign.params import load_design
+
+    d = load_design(overrides={"bracket_fillet_radius_m": fillet_radius_m, "mesh_segments": 24})
+    r_f, t_f = d.bracket_flange_radius_m, d.bracket_flange_thickness_m
+    r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
+    body = cylinder((0, 0, 0), Y_AXIS, t_f, r_f, 24) + box((-r_c, 0, -0.09), (r_c, t_f, -0.3 * r_f))
+    for wedge, cove in arm_fillets(d):
+        body = body + (wedge - cove)
+    corner = np.array([r_c, -np.sqrt(r_f ** 2 - r_c ** 2)])  # (x, z) of the sharp edge
+    return to_trimesh(body, "t-piece"), [Cylinder(*c) for c in fillet_cylinders(d)], corner
+
+
+@pytest.mark.parametrize("radius", [0.0, 0.004])
+def test_fillet_lowers_the_reentrant_peak_and_it_stops_growing(radius):
+    """Where the arm's side meets the flange rim the sharp edge is a re-entrant corner: its stress grows
+    without bound under refinement (7.9 -> 10.2 -> 13.3 MPa). A 4 mm fillet holds it near 9 MPa."""
+    surface, coves, corner = _t_piece(radius)
+    load = {"end": RegionLoad((100.0, 0.0, 0.0))}
+    near_corner = []
+
+    def record(model, unit):
+        vm = unit.von_mises_vertices(unit.coefficients(load))
+        X = unit.nodes_m[unit.tets]
+        near = np.hypot(X[..., 0] - corner[0], X[..., 2] - corner[1]) < 0.006
+        near_corner.append(float(vm[near].max()))
+
+    converge(lambda: tet_mesh(surface, 0.008), E, NU, [Region.ball("top", (0, 0, 0.035), 0.02)],
+             [Region.slab("end", (0, 0, -0.09), (0, 0, 1), 1e-7)], [load], tol=0.0, max_levels=2, surfaces=coves,
+             on_level=record)
+    if radius == 0.0:  # singular: each level adds more than 15 %
+        assert near_corner[1] > 1.15 * near_corner[0] and near_corner[2] > 1.15 * near_corner[1]
+        assert near_corner[2] > 12e6
+    else:
+        assert abs(near_corner[2] - near_corner[1]) < 0.05 * near_corner[2]
+        assert max(near_corner) < 10e6
+
+
+def test_washer_supported_cantilever_matches_beam_theory():
+    """The cantilever held by two bolts near its root, as the bracket now is: washer annuli clamped on the
+    top and bottom faces, bores free. Away from the bolts the bending stress is statics, M = P (L - x)."""
+    from kneedesign.geometry.mesh import box, cylinder, to_trimesh
+
+    holes = (0.005, 0.015)
+    bar = box((0, -B / 2, -H / 2), (L, B / 2, H / 2))
+    for x in holes:
+        bar = bar - cylinder((x, 0.0, -H), (0, 0, 1), 2 * H, 0.0015, 16)
+    nodes, tets = tet_mesh(to_trimesh(bar, "bolted bar"), max_edge_m=0.004)
+    washers = Region.cylinder("washers", [(x, 0.0, z) for x in holes for z in (-H / 2, H / 2)], (0, 0, 1), 0.0032,
+                              1e-4, inner_radius_m=0.00155)
+    model = ElasticModel(nodes, tets, E, NU, [washers], [TIP])
+    unit = model.unit_stresses()
+    X = model.nodes_m[model.tets][..., 0]
+    assert not unit.excluded[np.all((X > 0.03) & (X < 0.09), axis=1)].any()  # bores are free: nothing singular
+    P = 10.0
+    x, sxx = _top_fiber(model, unit.stress(unit.coefficients({"tip": RegionLoad((0.0, 0.0, -P))})), 0.35 * L, 0.8 * L)
+    slope, _ = np.polyfit(x, sxx, 1)
+    assert slope == pytest.approx(-P * (H / 2) / I, rel=0.05)
+    mid = np.abs(x - L / 2) < 0.004
+    assert np.mean(sxx[mid]) == pytest.approx(P * (L / 2) * (H / 2) / I, rel=0.05)
+
+
+def test_convergence_is_judged_on_the_cases_near_the_required_factor():
+    """Only the case whose peak reaches `governing_stress_pa` is judged (whatever its share of the top
+    peak), and a part whose every case is far from it stops at level 0, converged."""
+    tip = {"tip": RegionLoad((0.0, 0.0, -10.0))}
+    small = {"tip": RegionLoad(moment_Nm=(0.05, 0.0, 0.0))}  # torsion: a tenth of the peak, coarsely resolved
+    build = lambda: tet_mesh(_bar(), max_edge_m=0.008)  # noqa: E731
+    res = converge(build, E, NU, [ROOT], [TIP], [tip, small], tol=0.0, max_levels=1, governing_stress_pa=0.0)
+    p0, p1 = res.levels[0].peaks_pa, res.levels[1].peaks_pa
+    moved = [abs(p1[k] - p0[k]) / p1[k] for k in (0, 1)]
+    assert p1[1] < 0.5 * p1[0] and moved[1] > moved[0]  # the old rule (half the top peak) would miss it
+    assert res.levels[1].change == pytest.approx(moved[1], rel=1e-9)
+    old = converge(build, E, NU, [ROOT], [TIP], [tip, small], tol=0.0, max_levels=1)  # governing_fraction rule
+    q0, q1 = old.levels[0].peaks_pa, old.levels[1].peaks_pa
+    assert old.levels[1].change == pytest.approx(abs(q1[0] - q0[0]) / q1[0], rel=1e-9)  # the top case only
+    far = converge(build, E, NU, [ROOT], [TIP], [tip, small], max_levels=3, governing_stress_pa=1e12)
+    assert far.converged and len(far.levels) == 1

@@ -65,72 +65,72 @@ def bracket_solid(d: Design, lay: KneeLayout) -> tuple[mf.Manifold, list[Primiti
 
 
 def _fillet_frame(d: Design) -> tuple[float, float, float, float, float] | None:
-    """(r, r_c, r_f, ball x, ball z) of the arm-flange fillet in the x-z plane, or None without a fillet."""
+    """(r, r_c, r_rim, ball x, ball z) of the arm-flange fillet in the x-z plane, or None without a fillet.
+
+    The rolling ball touches the arm's side x = r_c and, from outside, the circle inscribed in the flange's
+    polygon (radius r_rim = r_f cos(pi / segments)): so its arc meets the faceted rim at a shallow crossing
+    (less than a segment angle) instead of standing proud of it.
+    """
     r = d.bracket_fillet_radius_m
     r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
-    r_f = d.bracket_flange_radius_m
-    if r <= 0 or r_c >= r_f:
+    r_rim = d.bracket_flange_radius_m * math.cos(math.pi / d.mesh_segments)
+    if r <= 0 or r_c >= r_rim:
         return None
-    x_b = r_c + r  # the rolling ball touches the arm side x = r_c and the flange rim |p| = r_f from outside
-    return r, r_c, r_f, x_b, -math.sqrt((r_f + r) ** 2 - x_b ** 2)
+    x_b = r_c + r
+    return r, r_c, r_rim, x_b, -math.sqrt((r_rim + r) ** 2 - x_b ** 2)
 
 
 def arm_fillets(d: Design) -> list[tuple[mf.Manifold, mf.Manifold]]:
     """(wedge, cove) per side: the fillet where the arm's flat sides (x = +-r_c) meet the flange rim.
 
-    The fillet is the wedge (hull of the corner, the ball's two tangent lines and points just inside the
-    flange and the arm) minus the cove (the rolling ball's cylinder, along y over the flange thickness).
-    Both are convex, so the wedge is an exact decomposition piece (its hull holds only the part's material
-    and the cove, which the part's material inside it excludes).
+    The fillet is the wedge minus the cove, both convex prisms along y over the flange thickness: the wedge
+    is the triangle of the ball's two tangent points and a point inside both flange and arm, the cove the
+    rolling ball's cylinder. The wedge is an exact decomposition piece: the part's material inside it is the
+    wedge less the lens the cove takes from it (a small excess).
     """
     frame = _fillet_frame(d)
     if frame is None:
         return []
-    r, r_c, r_f, x_b, z_b = frame
+    r, r_c, r_rim, x_b, z_b = frame
     t_f, seg = d.bracket_flange_thickness_m, d.mesh_segments
-    z_corner = -math.sqrt(r_f ** 2 - r_c ** 2)
     inset = 0.25 * r
+    inside = (r_c - inset, -math.sqrt((r_rim - inset) ** 2 - (r_c - inset) ** 2))  # in the flange and the arm
+    scale = r_rim / (r_rim + r)
     out = []
     for sx in (1.0, -1.0):
-        tangent_side = (r_c, z_b)
-        tangent_rim = (x_b * r_f / (r_f + r), z_b * r_f / (r_f + r))
-        inner = 1.0 - inset / r_f
-        pts2 = [tangent_side, tangent_rim, (tangent_rim[0] * inner, tangent_rim[1] * inner),
-                (r_c - inset, z_corner * inner), (r_c - inset, z_b)]
-        pts = [(sx * x, y, z) for x, z in pts2 for y in (0.0, t_f)]
-        wedge = mf.Manifold.hull_points(pts)
+        pts2 = [(r_c, z_b), (x_b * scale, z_b * scale), inside]
+        wedge = mf.Manifold.hull_points([(sx * x, y, z) for x, z in pts2 for y in (0.0, t_f)])
         cove = cylinder((sx * x_b, -1e-3, z_b), Y_AXIS, t_f + 2e-3, r, seg)
         out.append((wedge, cove))
     return out
 
 
 def bracket_cylinders(d: Design, lay: KneeLayout) -> list[tuple[tuple, tuple, float, int, float]]:
-    """The true cylindrical faces of `bracket_solid` as (axis point, axis, radius, segments, half length),
-    the axis point at mid-length [m]: what the faceted primitives stand for (the FEA refines onto them)."""
+    """The true concave cylindrical faces of `bracket_solid` (bores, bolt holes, fillet coves) as (axis point,
+    axis, radius, segments, half length), the axis point at mid-length [m]: what the faceted primitives stand
+    for (the FEA refines onto them)."""
     seg = d.mesh_segments
-    t_f, wall = d.bracket_flange_thickness_m, d.bracket_wall_thickness_m
-    r_c = d.shin_outer_diameter_m / 2 + wall
-    wc = lay.wheel_center_m
-    y_in = d.wheel_lateral_offset_m - d.wheel_width_m / 2
-    y_out = d.wheel_lateral_offset_m + d.wheel_width_m / 2
+    t_f = d.bracket_flange_thickness_m
     a = tuple(float(x) for x in lay.shin_axis)
 
     def on_shin(s_m: float) -> tuple:
         return tuple(float(x) for x in lay.point_on_shin(s_m))
 
     top = lay.clamp_top_s_m
-    out = [((0.0, t_f / 2, 0.0), Y_AXIS, d.bracket_flange_radius_m, seg, t_f / 2),
-           ((wc[0], (t_f + y_in) / 2, wc[2]), Y_AXIS, d.wheel_hub_radius_m, seg, (y_in - t_f) / 2 + 1e-4),
-           ((wc[0], y_out + wall / 2, wc[2]), Y_AXIS, 0.8 * d.wheel_hub_radius_m, seg, wall / 2),
-           (on_shin(top - wall / 2), a, r_c, seg, wall / 2),
-           (on_shin(top + d.bracket_clamp_length_m / 2), a, r_c, seg, d.bracket_clamp_length_m / 2),
-           (on_shin(top + d.bracket_clamp_length_m / 2), a, d.shin_outer_diameter_m / 2, seg,
+    # concave faces only: a convex faceted face's polygon corners relieve stress; a concave one's raise it
+    out = [(on_shin(top + d.bracket_clamp_length_m / 2), a, d.shin_outer_diameter_m / 2, seg,
             d.bracket_clamp_length_m / 2),
            ((0.0, -0.15, 0.0), Y_AXIS, KFE_DRIVE_RADIUS_M + DRIVE_GAP_M, seg, 0.15)]
     out += [((float(p[0]), t_f / 2, float(p[2])), Y_AXIS, d.bracket_bolt_diameter_m / 2, max(16, seg // 4), t_f / 2)
             for p in lay.bolt_positions_m]
+    return out + fillet_cylinders(d)
+
+
+def fillet_cylinders(d: Design) -> list[tuple[tuple, tuple, float, int, float]]:
+    """The coves of `arm_fillets` as (axis point, axis, radius, segments, half length) [m]."""
     frame = _fillet_frame(d)
-    if frame is not None:
-        r, _, _, x_b, z_b = frame
-        out += [((sx * x_b, t_f / 2, z_b), Y_AXIS, r, seg, t_f / 2) for sx in (1.0, -1.0)]
-    return out
+    if frame is None:
+        return []
+    r, _, _, x_b, z_b = frame
+    t_f = d.bracket_flange_thickness_m
+    return [((sx * x_b, t_f / 2, z_b), Y_AXIS, r, d.mesh_segments, t_f / 2) for sx in (1.0, -1.0)]

@@ -819,7 +819,8 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
              max_zones: int = 32, governing_fraction: float = 0.5,
              bisections: int = 3, singular_radius_m: float = SINGULAR_RADIUS_M, time_budget_s: float | None = None,
              progress: Callable[[str], None] | None = None, surfaces: Sequence[Cylinder] = (),
-             solver: str = "auto", governing_stress_pa: float | None = None) -> Converged:
+             solver: str = "auto", governing_stress_pa: float | None = None,
+             on_level: Callable[[ElasticModel, UnitStresses], None] | None = None) -> Converged:
     """Refine the mesh around the stress peaks until they settle.
 
     Level 0 is the mesh `build()` returns. Each further level runs `bisections` rounds of conforming
@@ -839,6 +840,7 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
         surfaces: the true curved faces of the part (see `Cylinder`): boundary nodes that refinement adds
             on their facets are moved onto them, so the peaks converge to the part's, not the polygon's.
         time_budget_s: stop refining (unconverged) when the next level would likely exceed it [s].
+        on_level: called with each level's model and unit stresses (diagnostics, tests).
 
     Returns:
         Converged with the finest model, history and flag.
@@ -870,6 +872,8 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
         change = (float(np.max(np.abs(peaks[judged] - prev[judged]) / peaks[judged]))
                   if prev is not None and judged.any() else math.inf)
         dt = time.perf_counter() - t0
+        if on_level is not None:
+            on_level(model, unit)
         levels.append(ConvergenceLevel(model.n_elements, model.n_dofs, tuple(map(float, peaks)), change, dt))
         if progress:
             progress(f"level {level}: {model.n_elements} elements, {model.n_dofs} DOF, "
