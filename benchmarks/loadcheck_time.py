@@ -1,13 +1,16 @@
-"""Time the load check of the default (paper) design: cold (meshing, refinement, factorisation) and warm
-(an unchanged design with a new log: the cached unit-load stresses are reused).
+"""Time the load check of the default (paper) design: cold converged, cold screening (level-0 meshes) and
+warm (an unchanged design with a new log: the cached unit-load stresses are reused), with the phase split
+(mesh, assembly, factorisation, solves, stresses, evaluation) summed over the parts' levels; and, with
+--variants, the screening check's error against the converged one on the default design and 5 variants.
 
-Goals (issue 7): cold <= 60 s including mesh convergence, warm <= 10 s.
+Goals (issue 17): converged cold <= 15 s, screening <= 3 s, new loads on a cached design <= 1 s (wall).
 
-    python benchmarks/loadcheck_time.py [--loads FILE] [--keep-cache]
+    python benchmarks/loadcheck_time.py [--loads FILE] [--keep-cache] [--variants]
 
 Uses a fresh temporary $KNEEDESIGN_CACHE unless --keep-cache. The default log is synthetic: the stance of
 legged_gym with foot forces swinging around a quarter of the weight, torques from statics. The bracket and
-the shin are solved side by side in two threads, so the CPU time (all threads) can exceed the wall time.
+the shin are solved side by side in two threads, so the CPU time (all threads) can exceed the wall time; on
+a shared machine the wall time is longer than the CPU time, so both are printed with the load average.
 """
 
 from __future__ import annotations
@@ -44,44 +47,103 @@ def synthetic_log(setup, seed: int, n: int = 400):
     return LoadLog(t, q, tau)
 
 
+PHASES = ("mesh", "assemble", "factorise", "solve", "stress", "evaluate")
+#: the variants of the screening-error table (the default design first)
+VARIANTS = ({}, {"bracket_wall_thickness_m": 0.006}, {"bracket_wall_thickness_m": 0.008},
+            {"bracket_flange_thickness_m": 0.008}, {"bracket_bolt_count": 8}, {"bracket_fillet_radius_m": 0.003})
+
+
+def phase_split(details: dict) -> str:
+    tot = {k: 0.0 for k in PHASES}
+    for m in details["models"].values():
+        if m["from_cache"]:
+            continue
+        for lv in m["levels"]:
+            for k in PHASES:
+                tot[k] += lv.get("timings", {}).get(k, 0.0)
+    tot["evaluate"] += details.get("evaluate_seconds", 0.0)
+    return ", ".join(f"{k} {v:.1f}" for k, v in tot.items()) + " s (wall, summed over parts and levels)"
+
+
+def timed(fn):
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - t0, time.process_time() - c0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--loads", type=Path, help="joint-load log for the cold run (default: synthetic)")
     ap.add_argument("--keep-cache", action="store_true", help="use the normal $KNEEDESIGN_CACHE")
     ap.add_argument("--time-budget", type=float, default=90.0, help="bracket refinement budget [s]")
+    ap.add_argument("--variants", action="store_true", help="also measure the screening error on 6 designs")
     args = ap.parse_args()
     if not args.keep_cache:
         os.environ["KNEEDESIGN_CACHE"] = tempfile.mkdtemp(prefix="kneedesign-bench-")
     from kneedesign.loads.check import check_design, knee_setup
+    from kneedesign.loads.fea import SpdFactor
     from kneedesign.loads.logs import read_log
     from kneedesign.params import load_design
 
+    import scipy.sparse as sp
+
+    solver = SpdFactor(sp.identity(3, format="csr")).name
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; factorisation {solver}", flush=True)
     d = load_design()
     setup = knee_setup(d)
     log1 = read_log(args.loads) if args.loads else synthetic_log(setup, seed=1)
     log2 = synthetic_log(setup, seed=2).scaled(1.3)
     out = Path(tempfile.mkdtemp(prefix="kneedesign-loadcheck-"))
     say = lambda s: print("   ", s, flush=True)  # noqa: E731
-    t0, c0 = time.perf_counter(), time.process_time()
-    cold = check_design(d, None, out / "cold", log=log1, progress=say, time_budget_s=args.time_budget)
-    t_cold, c_cold = time.perf_counter() - t0, time.process_time() - c0
-    t0, c0 = time.perf_counter(), time.process_time()
-    warm = check_design(d, None, out / "warm", log=log2, progress=say, time_budget_s=args.time_budget)
-    t_warm, c_warm = time.perf_counter() - t0, time.process_time() - c0
-    for label, r, dt, cpu in (("cold", cold, t_cold, c_cold), ("warm", warm, t_warm, c_warm)):
+    kw = dict(progress=say, time_budget_s=args.time_budget)
+    runs = [("screening cold", lambda: check_design(d, None, out / "screen", log=log1, screening=True, **kw), 3),
+            ("converged cold", lambda: check_design(d, None, out / "cold", log=log1, **kw), 15),
+            ("new loads, cached", lambda: check_design(d, None, out / "warm", log=log2, pictures=False, **kw), 1)]
+    results = {}
+    for label, fn, goal in runs:
+        r, dt, cpu = timed(fn)
+        results[label] = r
         m = r.report["mesh"]
         parts = ", ".join(f"{k}: {v['elements']} elements, {'converged' if v['converged'] else 'NOT converged'}, "
                           f"levels {[lv['elements'] for lv in v['levels']]}" for k, v in r.details["models"].items())
-        print(f"{label}: {dt:.1f} s wall, {cpu:.1f} s CPU (goal {'60' if label == 'cold' else '10'} s wall) | "
-              f"{m['elements']} elements, "
-              f"converged {m['converged']} | min SF {r.report['min_safety_factor']:.2f} | {parts}")
-    worst = sorted(cold.report["cases"], key=lambda c: c["safety_factor"])[:5]
+        print(f"{label}: {dt:.1f} s wall, {cpu:.1f} s CPU (goal {goal} s wall), load {os.getloadavg()[0]:.1f} | "
+              f"{m['elements']} elements, converged {m['converged']} | min SF {r.report['min_safety_factor']:.2f} | "
+              f"{parts}\n    phases: {phase_split(r.details)}", flush=True)
+    worst = sorted(results["converged cold"].report["cases"], key=lambda c: c["safety_factor"])[:5]
     for c in worst:
         f = c["fatigue_safety_factor"]
         print(f"  {c['name']:40s} {c['max_von_mises_pa'] / 1e6:7.2f} MPa  SF {c['safety_factor']:.2f}"
               f"  fatigue {'-' if f is None else f'{f:.2f}'}")
+    if args.variants:
+        screening_error(log1, out, args.time_budget)
     print(f"outputs in {out}")
     return 0
+
+
+def screening_error(log, out: Path, time_budget_s: float) -> None:
+    """Per corner case, the screening SF over the converged SF minus 1, on the default design and 5 variants."""
+    from kneedesign.loads.check import check_design
+    from kneedesign.params import load_design
+
+    print("screening error (SF at level 0 / converged SF - 1) of the corner cases:")
+    errors, governing = [], []
+    for i, over in enumerate(VARIANTS):
+        d = load_design(overrides=over)
+        conv = check_design(d, None, out / f"v{i}-conv", log=log, pictures=False, time_budget_s=time_budget_s).report
+        scr = check_design(d, None, out / f"v{i}-scr", log=log, pictures=False, screening=True).report
+        sf = {c["name"]: c["safety_factor"] for c in conv["cases"] if c["name"].startswith("corner:")}
+        sc = {c["name"]: c["safety_factor"] for c in scr["cases"] if c["name"].startswith("corner:")}
+        label = ", ".join(f"{k}={v:g}" for k, v in over.items()) or "default"
+        print(f"  {label} (converged {conv['mesh']['converged']}):")
+        for name, s in sf.items():
+            e = sc[name] / s - 1.0
+            errors.append(e)
+            if s < 2 * conv["required_safety_factor"]:
+                governing.append(e)
+            print(f"    {name:45s} converged SF {s:6.2f}  screening {sc[name]:6.2f}  error {e:+6.1%}")
+    print(f"  worst screening error: {max(errors, key=abs):+.1%} over all corner cases, "
+          f"{max(governing, key=abs, default=0.0):+.1%} over those with SF below twice the required; "
+          "an optimiser using the screening check should require that much more margin")
 
 
 if __name__ == "__main__":

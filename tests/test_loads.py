@@ -310,3 +310,25 @@ def test_doubling_every_recorded_load_halves_every_safety_factor(tmp_path, monke
     assert set(one["mesh"]) == {"elements", "converged"}
     for c in one["cases"]:
         assert set(c) == {"name", "max_von_mises_pa", "safety_factor", "fatigue_safety_factor", "pass", "location_m"}
+
+
+def test_shin_cache_is_keyed_on_the_shin_alone(setup):
+    """A bracket-only change (and a change of the robot's mass) keeps the shin's cache entry; a change of
+    the tube does not. The bracket's entry follows the whole design and the FEA settings."""
+    from kneedesign.loads.check import FeaSettings, cache_key, knee_setup
+
+    d = load_design()
+    other = d.with_(bracket_flange_thickness_m=0.008, bracket_bolt_count=8, foot_mass_kg=0.4)
+    tube = d.with_(shin_outer_diameter_m=0.028)
+    key = lambda design, part, s=FeaSettings(): cache_key(design, part, "x", s, knee_setup(design))  # noqa: E731
+    assert key(other, "shin") == key(d, "shin")
+    assert key(tube, "shin") != key(d, "shin")
+    assert key(other, "bracket") != key(d, "bracket")
+    assert key(d, "bracket", FeaSettings(supports="bores")) != key(d, "bracket")
+    assert key(d, "shin", FeaSettings(supports="bores")) == key(d, "shin")  # the shin has no bolts
+
+
+def test_loadcheck_cli_rejects_unknown_supports(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "kneedesign.cli", "loadcheck", "--loads", "x.csv", "--supports", "glue",
+                        "--out", str(tmp_path / "o")], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2 and "invalid choice: 'glue'" in r.stderr and not (tmp_path / "o").exists()

@@ -485,8 +485,8 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
                        governing_stress_pa=governing,
                        max_levels=0 if settings.screening or not math.isfinite(governing) else 4)
     levels = [{"elements": lv.elements, "dofs": lv.dofs, "max_peak_pa": max(lv.peaks_pa, default=0.0),
-               "change": None if not math.isfinite(lv.change) else lv.change, "seconds": lv.seconds}
-              for lv in res.levels]
+               "change": None if not math.isfinite(lv.change) else lv.change, "seconds": lv.seconds,
+               "timings": lv.timings} for lv in res.levels]
     # a level-0 shin is "converged" when every case of it passes twice the required factor (check_design)
     converged = res.converged and not settings.screening
     if path is not None:
@@ -602,6 +602,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         if worst < 2.0 * required_sf:  # the level-0 shin is not enough to decide: refine it for this design
             models["shin"] = analyse_part("shin-refined", setup, sh_conv, cache_key(design, "shin-refined", text, settings),
                                           orientation, 0.4 * time_budget_s, say, use_cache, settings)
+    t_eval = time.perf_counter()
     cases, worst_loads = [], {}
     for c in corners:
         for part, key in (("bracket", "bracket"), ("shin", "shin")):
@@ -631,6 +632,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         "mesh": {"elements": int(sum(m.elements for m in models.values())),
                  "converged": bool(all(m.converged for m in models.values()))},
     }
+    t_evaluated = time.perf_counter()
     out = Path(out_dir)
     from ..fsutil import write_bytes, write_text
 
@@ -648,7 +650,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
                           "from_cache": m.from_cache, "seconds": m.seconds, "material": m.material,
                           "strength_pa": m.strength_pa} for k, m in models.items()},
                "load_source": pl.source, "samples": log.n_samples,
-               "seconds": time.perf_counter() - t_start}
+               "seconds": time.perf_counter() - t_start, "evaluate_seconds": t_evaluated - t_eval}
     return LoadCheckResult(report, details)
 
 

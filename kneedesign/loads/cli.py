@@ -29,6 +29,11 @@ def register(subparsers) -> None:
     lc.add_argument("--corner-cases", type=Path, metavar="FILE", help="corner cases TOML (default cad/load_cases.toml)")
     lc.add_argument("--time-budget", type=float, default=90.0, metavar="S",
                     help="wall time for the bracket's mesh refinement [s], the shin gets 40 %% (default 90)")
+    lc.add_argument("--supports", choices=("washer", "bores"), default="washer",
+                    help="bracket bolt supports: washer annuli under head and on the drive face, bores free "
+                         "(default), or clamped bore walls")
+    lc.add_argument("--screening", action="store_true",
+                    help="level-0 meshes only (fast; see benchmarks/loadcheck_time.py for its error)")
     lc.add_argument("--no-cache", action="store_true", help="re-solve even if the design's FEA is cached")
     lc.add_argument("--no-pictures", action="store_true", help="skip the stress_<case>.png pictures")
     lc.add_argument("--quiet", action="store_true", help="no progress and no table")
@@ -64,7 +69,8 @@ def cmd_loadcheck(args: argparse.Namespace) -> int:
             sys.stderr.write(s + "\n")
     res = check_design(d, args.loads, out, args.required_sf, orientation=args.orientation, topic=args.topic,
                        corner_path=args.corner_cases, progress=progress, pictures=not args.no_pictures,
-                       use_cache=not args.no_cache, time_budget_s=args.time_budget)
+                       use_cache=not args.no_cache, time_budget_s=args.time_budget, supports=args.supports,
+                       screening=args.screening)
     if not args.quiet:
         from rich.console import Console
 

@@ -471,7 +471,7 @@ class ElasticModel:
         self.timings["factorise"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         self._unit_solutions()
-        self.timings["solve"] = time.perf_counter() - t0
+        self.timings["solve"] = time.perf_counter() - t0 - self.timings["stress"]
 
     # --- set-up ------------------------------------------------------------------------------
     @property
@@ -646,6 +646,7 @@ class ElasticModel:
 
     def _unit_solutions(self) -> None:
         self.unit_displacement = self.solve_rhs(self.unit_rhs())  # (n_dofs, 6 r)
+        t0 = time.perf_counter()
         # gradients of the P2 basis at the reference vertices (0,0,0), (1,0,0), (0,1,0), (0,0,1)
         Xv = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
         bv = self._scalar_basis(quadrature=(Xv, np.full(4, 1.0 / 24)))
@@ -653,6 +654,7 @@ class ElasticModel:
         self._grad_vertices = np.ascontiguousarray(Gv.transpose(2, 3, 0, 1))  # (m, 4, 10, 3)
         self.unit_stress_pa = self.stress_from_displacement(self.unit_displacement)
         self.excluded = self._singular_elements()
+        self.timings["stress"] = time.perf_counter() - t0
 
     def stress_from_displacement(self, U: np.ndarray) -> np.ndarray:
         """Voigt stress (k, m, 4, 6) [Pa] at element vertices for displacement columns U (n_dofs, k)."""
@@ -797,6 +799,9 @@ class ConvergenceLevel:
     peaks_pa: tuple[float, ...]   # per case, away from singular edges
     change: float                 # max relative change of the governing peaks vs the previous level
     seconds: float
+    #: wall time [s] of each phase: mesh (tetgen or refinement, and the model's mesh set-up), assemble,
+    #: factorise, solve (unit loads), stress (unit stresses, singular zones), evaluate (the cases' peaks)
+    timings: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -849,6 +854,7 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
 
     t_start = time.perf_counter()
     nodes, tets = build()
+    t_mesh = time.perf_counter() - t_start
     nodes = _snap_boundary_nodes(np.asarray(nodes, float), np.asarray(tets), 0, surfaces)  # tetgen's Steiner points
     levels: list[ConvergenceLevel] = []
     prev = prev_gov = None
@@ -856,6 +862,7 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
     for level in range(max_levels + 1):
         t0 = time.perf_counter()
         model = ElasticModel(nodes, tets, youngs_modulus_pa, poisson_ratio, fixed, loaded, singular_radius_m, solver)
+        t_eval = time.perf_counter()
         unit = model.unit_stresses()
         C = np.array([unit.coefficients(c) for c in cases]).reshape(len(cases), -1)
         vm = unit.von_mises_many(C) if len(C) else np.zeros((0, model.n_elements))  # (cases, m)
@@ -872,9 +879,12 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
         change = (float(np.max(np.abs(peaks[judged] - prev[judged]) / peaks[judged]))
                   if prev is not None and judged.any() else math.inf)
         dt = time.perf_counter() - t0
+        timings = dict(model.timings, evaluate=time.perf_counter() - t_eval)
+        timings["mesh"] += t_mesh
         if on_level is not None:
             on_level(model, unit)
-        levels.append(ConvergenceLevel(model.n_elements, model.n_dofs, tuple(map(float, peaks)), change, dt))
+        levels.append(ConvergenceLevel(model.n_elements, model.n_dofs, tuple(map(float, peaks)), change, dt + t_mesh,
+                                       timings))
         if progress:
             progress(f"level {level}: {model.n_elements} elements, {model.n_dofs} DOF, "
                      f"peak {top / 1e6:.3g} MPa, change {change:.1%}, {dt:.1f} s")
@@ -889,6 +899,7 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
         hot = hot[np.argsort(-score[hot], kind="stable")[:max_zones]]
         centers = model.nodes_m[model.tets[hot]].mean(axis=1)
         radii = zone_sizes * np.cbrt(np.abs(_volumes(model.nodes_m, model.tets[hot])) * 6 * math.sqrt(2))
+        t_refine = time.perf_counter()
         mesh = model.mesh
         with _PROCESS_STATE:
             skfem_log = logging.getLogger("skfem")
@@ -908,6 +919,7 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
                 skfem_log.setLevel(old_level)
         nodes, tets = mesh.p.T.copy(), mesh.t.T.astype(np.int64).copy()
         prev, prev_gov = peaks, gov
+        t_mesh = time.perf_counter() - t_refine
     return Converged(model, unit, levels, False)
 
 
