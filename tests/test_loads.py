@@ -332,3 +332,23 @@ def test_loadcheck_cli_rejects_unknown_supports(tmp_path):
     r = subprocess.run([sys.executable, "-m", "kneedesign.cli", "loadcheck", "--loads", "x.csv", "--supports", "glue",
                         "--out", str(tmp_path / "o")], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2 and "invalid choice: 'glue'" in r.stderr and not (tmp_path / "o").exists()
+
+
+def test_shin_is_refined_for_the_design_when_it_comes_near_the_required_factor(tmp_path, monkeypatch):
+    """At a required factor of 5 the shin (SF about 7.7) is within twice of it: it is re-solved for the
+    design's own cases, with those loads taken into the piece's frame. On the same level-0 mesh (a tight time
+    budget stops refinement) that must give the same stresses as the unit loads placed into the part frame."""
+    from kneedesign.loads.check import check_design
+
+    monkeypatch.setenv("KNEEDESIGN_CACHE", str(tmp_path / "cache"))
+    log = _random_log(20, seed=4)
+    kw = dict(pictures=False, time_budget_s=0.5, log=log)
+    relaxed = check_design(load_design(), None, tmp_path / "a", required_sf=1.0, **kw)
+    strict = check_design(load_design(), None, tmp_path / "b", required_sf=5.0, **kw)
+    assert list(tmp_path.joinpath("cache", "loadcheck").glob("*-shin-refined.npz"))
+    shin = lambda r: {c["name"]: c for c in r.report["cases"] if c["name"].endswith("/shin")}  # noqa: E731
+    a, b = shin(relaxed), shin(strict)
+    assert a and a.keys() == b.keys()
+    for name in a:
+        assert b[name]["max_von_mises_pa"] == pytest.approx(a[name]["max_von_mises_pa"], rel=1e-5)
+        np.testing.assert_allclose(b[name]["location_m"], a[name]["location_m"], atol=1e-9)
