@@ -77,6 +77,9 @@ def main() -> int:
     ap.add_argument("--keep-cache", action="store_true", help="use the normal $KNEEDESIGN_CACHE")
     ap.add_argument("--time-budget", type=float, default=90.0, help="bracket refinement budget [s]")
     ap.add_argument("--variants", action="store_true", help="also measure the screening error on 6 designs")
+    ap.add_argument("--supports-levels", type=int, default=0, metavar="N",
+                    help="also refine the default bracket N levels with each bolt-support model and print the "
+                         "governing corner cases' safety factors per level (mesh independence)")
     args = ap.parse_args()
     if not args.keep_cache:
         os.environ["KNEEDESIGN_CACHE"] = tempfile.mkdtemp(prefix="kneedesign-bench-")
@@ -116,6 +119,8 @@ def main() -> int:
               f"  fatigue {'-' if f is None else f'{f:.2f}'}")
     if args.variants:
         screening_error(log1, out, args.time_budget)
+    if args.supports_levels:
+        supports_levels(setup, args.supports_levels)
     print(f"outputs in {out}")
     return 0
 
@@ -144,6 +149,37 @@ def screening_error(log, out: Path, time_budget_s: float) -> None:
     print(f"  worst screening error: {max(errors, key=abs):+.1%} over all corner cases, "
           f"{max(governing, key=abs, default=0.0):+.1%} over those with SF below twice the required; "
           "an optimiser using the screening check should require that much more margin")
+
+
+def supports_levels(setup, n_levels: int) -> None:
+    """Safety factor per refinement level of each corner case below twice the required one, both supports."""
+    from kneedesign.loads import check, fea
+    from kneedesign.materials import load_materials
+
+    mat = load_materials()[setup.parts["knee_bracket"].material]
+    strength = check._strength(mat, "z")
+    names, loads = [], []
+    for c in check.load_corner_cases():
+        vs = [v.bracket for v in check.corner_variants(c, setup) if v.bracket]
+        names += [f"{c.name}#{i}" for i in range(len(vs))]
+        loads += vs
+    for supports in check.SUPPORTS:
+        fixed, loaded = check.bracket_regions(setup, supports)
+        t0, c0 = time.perf_counter(), time.process_time()
+        res = fea.converge(lambda: fea.tet_mesh(setup.parts["knee_bracket"].mesh, check.LEVEL0_MAX_EDGE_M),
+                           mat.youngs_modulus_pa, mat.poisson_ratio, fixed, loaded, loads, tol=0.0, max_levels=n_levels,
+                           surfaces=check.bracket_surfaces(setup), governing_stress_pa=strength / 4.0)
+        print(f"supports={supports}: levels {[lv.elements for lv in res.levels]} elements, "
+              f"{time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} s CPU")
+        sf = np.array([[strength / p for p in lv.peaks_pa] for lv in res.levels])  # (levels, cases)
+        for case in dict.fromkeys(n.split("#")[0] for n in names):
+            cols = [i for i, n in enumerate(names) if n.split("#")[0] == case]
+            worst = sf[:, cols].min(axis=1)
+            if worst.min() >= 4.0:
+                continue
+            steps = np.abs(np.diff(worst)) / worst[1:]
+            print(f"  {case:35s} SF per level {' '.join(f'{x:5.2f}' for x in worst)}  "
+                  f"changes {' '.join(f'{x:5.1%}' for x in steps)}")
 
 
 if __name__ == "__main__":
