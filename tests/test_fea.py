@@ -5,7 +5,8 @@ import pytest
 import trimesh
 
 from kneedesign.errors import GeometryError
-from kneedesign.loads.fea import ElasticModel, Region, RegionLoad, converge, tet_mesh, von_mises
+from kneedesign.loads.fea import (RESIDUAL_RTOL, STRESS_RTOL, ElasticModel, Region, RegionLoad, converge, tet_mesh,
+                                  von_mises)
 
 L, B, H = 0.1, 0.01, 0.01           # cantilever 100 x 10 x 10 mm along x, root at x = 0
 E, NU = 1.65e9, 0.4                 # PA12
@@ -114,10 +115,47 @@ def test_linearity_double_load_doubles_stress_and_zero_gives_zero(cantilever):
     np.testing.assert_allclose(vm2, 2 * vm1, rtol=1e-12)
     assert unit.peak(2 * c).von_mises_pa == pytest.approx(2 * unit.peak(c).von_mises_pa, rel=1e-12)
     assert np.all(unit.von_mises_vertices(np.zeros_like(c)) == 0.0)
-    # superposition agrees with a direct solve of the combined load vector
+    # superposition agrees with a direct solve of the combined load vector within the solver's contract:
+    # each solved field is within STRESS_RTOL of its own peak, so the difference is within
+    # STRESS_RTOL (sum_k |c_k| peak_k + peak of the direct solve)
     U = model.solve_rhs(model.unit_rhs() @ c)
-    np.testing.assert_allclose(model.stress_from_displacement(U)[0], unit.stress(c), rtol=1e-8,
-                               atol=1e-8 * np.abs(unit.stress(c)).max())
+    unit_peaks = von_mises(unit.unit_stress_pa).max(axis=(1, 2))
+    direct = model.stress_from_displacement(U)[0]
+    bound = STRESS_RTOL * (np.abs(c) @ unit_peaks + von_mises(direct).max())
+    assert np.abs(direct - unit.stress(c)).max() <= bound
+
+
+@pytest.mark.parametrize("solver", ["superlu", "auto"])
+def test_solve_meets_its_accuracy_contract(solver):
+    """Residual <= RESIDUAL_RTOL, and the stress error it implies (the stress of the residual load) is
+    within STRESS_RTOL of the peak stress, with either factorisation."""
+    nodes, tets = tet_mesh(_bar(), max_edge_m=0.004)
+    model = ElasticModel(nodes, tets, E, NU, [ROOT], [TIP], solver=solver)
+    unit = model.unit_stresses()
+    f = model.unit_rhs() @ unit.coefficients({"tip": RegionLoad((3.0, -2.0, 5.0), (0.1, 0.2, -0.05))})
+    U = model.solve_rhs(f)[:, 0]
+    r = np.zeros_like(f)
+    r[model.free] = f[model.free] - model._Kff @ U[model.free]
+    assert np.linalg.norm(r) <= RESIDUAL_RTOL * np.linalg.norm(f[model.free])
+    err = model.stress_from_displacement(model.solve_rhs(r))[0]  # u solves f - r exactly: error = stress of r
+    assert von_mises(err).max() <= STRESS_RTOL * von_mises(model.stress_from_displacement(U[:, None])[0]).max()
+
+
+def test_thin_plate_solves_to_the_residual_contract():
+    """A plain 200 x 50 x 10 mm PA12 plate (23.7 k P2 tets), clamped at one end and loaded at the other:
+    the float32 LU used before stalled at a residual of 1e-3 and blamed the supports."""
+    length, width, thick = 0.2, 0.05, 0.01
+    box = trimesh.creation.box(extents=(length, width, thick))
+    box.apply_translation((length / 2, 0, 0))
+    nodes, tets = tet_mesh(box, max_edge_m=0.004)
+    assert 20000 < len(tets) < 28000
+    tip = Region.slab("tip", (length, 0, 0), (1, 0, 0), 1e-7)
+    model = ElasticModel(nodes, tets, E, NU, [ROOT], [tip])
+    assert model.last_residual.max() <= RESIDUAL_RTOL
+    # and it is right: tip deflection of the cantilever plate (Euler-Bernoulli, plate width/thickness 5)
+    c = model.unit_stresses().coefficients({"tip": RegionLoad((0.0, 0.0, -10.0))})
+    uz = model.displacement_at(np.array([[length, 0.0, 0.0]]), c)[0, 2]
+    assert uz == pytest.approx(-10.0 * length ** 3 / (3 * E * width * thick ** 3 / 12), rel=0.05)
 
 
 def test_von_mises_of_known_states():
@@ -155,5 +193,127 @@ def test_region_that_selects_nothing_is_an_error():
 
 def test_unheld_part_is_an_error():
     nodes, tets = tet_mesh(_bar(), max_edge_m=0.01)
-    with pytest.raises(GeometryError):
+    with pytest.raises(GeometryError, match="singular: no fixed region touches .*holding the part"):
         ElasticModel(nodes, tets, E, NU, [], [TIP])
+
+
+def test_loose_second_body_is_found_before_factorising():
+    """Two separate bars, only one clamped: singular, and the message says which piece is loose."""
+    other = _bar()
+    other.apply_translation((0.0, 0.05, 0.0))
+    nodes, tets = tet_mesh(trimesh.util.concatenate([_bar(), other]), max_edge_m=0.01)
+    root = Region.ball("root", (0.0, 0.0, 0.0), 0.009)  # the first bar's root face only
+    with pytest.raises(GeometryError, match=r"no fixed region touches piece \d of 2"):
+        ElasticModel(nodes, tets, E, NU, [root], [TIP])
+
+
+def test_refinement_converges_to_the_hole_not_to_its_facets():
+    """Plate 120 x 50 x 5 mm, central 10 mm hole (96-gon), clamped at one end (nu = 0: the clamp is exact),
+    pulled with 1 kN: Heywood's net-section Kt = 2 + (1 - d/W)^3 gives 2.512 x 5 MPa = 12.56 MPa. Without
+    moving new boundary nodes onto the cylinder, refinement resolves the polygon's corners and the peak
+    climbs past +10 % (12.8 -> 13.7 -> 14.3 MPa)."""
+    import manifold3d as mf
+
+    from kneedesign.geometry.mesh import cylinder, to_trimesh
+    from kneedesign.loads.fea import Cylinder
+
+    length, width, thick, d = 0.12, 0.05, 0.005, 0.01
+    plate = mf.Manifold.cube((length, width, thick)).translate((0.0, -width / 2, -thick / 2))
+    plate -= cylinder((length / 2, 0.0, -thick), (0, 0, 1), 2 * thick, d / 2, 96)
+    tip = Region.slab("tip", (length, 0, 0), (1, 0, 0), 1e-7)
+    res = converge(lambda: tet_mesh(to_trimesh(plate, "plate"), 0.004), E, 0.0, [ROOT], [tip],
+                   [{"tip": RegionLoad((1000.0, 0.0, 0.0))}], tol=0.05, max_levels=2,
+                   surfaces=[Cylinder((length / 2, 0.0, 0.0), (0, 0, 1), d / 2, 96)])
+    heywood = (2 + (1 - d / width) ** 3) * 1000.0 / ((width - d) * thick)
+    assert res.converged
+    assert res.levels[-1].peaks_pa[0] == pytest.approx(heywood, rel=0.05)
+    # the refined hole wall is the cylinder: no boundary node is left inside the true radius (on a chord)
+    p = res.model.nodes_m[np.unique(res.model.boundary_tris)]
+    r = np.hypot(p[:, 0] - length / 2, p[:, 1])
+    on_wall = r < d / 2 + 1e-6
+    assert on_wall.sum() > 1000 and np.all(np.abs(r[on_wall] - d / 2) < 1e-12)
+
+
+def _t_piece(fillet_radius_m: float):
+    """The bracket's flange disc with its arm (a flat strip down to z = -90 mm) and the bracket's own arm
+    fillets, its curved faces, the clamp at the top of the disc, the load at the arm's end, the corner."""
+    from kneedesign.geometry.bracket import Y_AXIS, arm_fillets, fillet_cylinders
+    from kneedesign.geometry.mesh import box, cylinder, to_trimesh
+    from kneedesign.loads.fea import Cylinder
+    from kneedesign.params import load_design
+
+    d = load_design(overrides={"bracket_fillet_radius_m": fillet_radius_m, "mesh_segments": 24})
+    r_f, t_f = d.bracket_flange_radius_m, d.bracket_flange_thickness_m
+    r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
+    body = cylinder((0, 0, 0), Y_AXIS, t_f, r_f, 24) + box((-r_c, 0, -0.09), (r_c, t_f, -0.3 * r_f))
+    for wedge, cove in arm_fillets(d):
+        body = body + (wedge - cove)
+    corner = np.array([r_c, -np.sqrt(r_f ** 2 - r_c ** 2)])  # (x, z) of the sharp edge
+    return to_trimesh(body, "t-piece"), [Cylinder(*c) for c in fillet_cylinders(d)], corner
+
+
+@pytest.mark.parametrize("radius", [0.0, 0.004])
+def test_fillet_lowers_the_reentrant_peak_and_it_stops_growing(radius):
+    """Where the arm's side meets the flange rim the sharp edge is a re-entrant corner: its stress grows
+    without bound under refinement (7.9 -> 10.2 -> 13.3 MPa). A 4 mm fillet holds it near 9 MPa."""
+    surface, coves, corner = _t_piece(radius)
+    load = {"end": RegionLoad((100.0, 0.0, 0.0))}
+    near_corner = []
+
+    def record(model, unit):
+        vm = unit.von_mises_vertices(unit.coefficients(load))
+        X = unit.nodes_m[unit.tets]
+        near = np.hypot(X[..., 0] - corner[0], X[..., 2] - corner[1]) < 0.006
+        near_corner.append(float(vm[near].max()))
+
+    converge(lambda: tet_mesh(surface, 0.008), E, NU, [Region.ball("top", (0, 0, 0.035), 0.02)],
+             [Region.slab("end", (0, 0, -0.09), (0, 0, 1), 1e-7)], [load], tol=0.0, max_levels=2, surfaces=coves,
+             on_level=record)
+    if radius == 0.0:  # singular: each level adds more than 15 %
+        assert near_corner[1] > 1.15 * near_corner[0] and near_corner[2] > 1.15 * near_corner[1]
+        assert near_corner[2] > 12e6
+    else:
+        assert abs(near_corner[2] - near_corner[1]) < 0.05 * near_corner[2]
+        assert max(near_corner) < 10e6
+
+
+def test_washer_supported_cantilever_matches_beam_theory():
+    """The cantilever held by two bolts near its root, as the bracket now is: washer annuli clamped on the
+    top and bottom faces, bores free. Away from the bolts the bending stress is statics, M = P (L - x)."""
+    from kneedesign.geometry.mesh import box, cylinder, to_trimesh
+
+    holes = (0.005, 0.015)
+    bar = box((0, -B / 2, -H / 2), (L, B / 2, H / 2))
+    for x in holes:
+        bar = bar - cylinder((x, 0.0, -H), (0, 0, 1), 2 * H, 0.0015, 16)
+    nodes, tets = tet_mesh(to_trimesh(bar, "bolted bar"), max_edge_m=0.004)
+    washers = Region.cylinder("washers", [(x, 0.0, z) for x in holes for z in (-H / 2, H / 2)], (0, 0, 1), 0.0032,
+                              1e-4, inner_radius_m=0.00155)
+    model = ElasticModel(nodes, tets, E, NU, [washers], [TIP])
+    unit = model.unit_stresses()
+    X = model.nodes_m[model.tets][..., 0]
+    assert not unit.excluded[np.all((X > 0.03) & (X < 0.09), axis=1)].any()  # bores are free: nothing singular
+    P = 10.0
+    x, sxx = _top_fiber(model, unit.stress(unit.coefficients({"tip": RegionLoad((0.0, 0.0, -P))})), 0.35 * L, 0.8 * L)
+    slope, _ = np.polyfit(x, sxx, 1)
+    assert slope == pytest.approx(-P * (H / 2) / I, rel=0.05)
+    mid = np.abs(x - L / 2) < 0.004
+    assert np.mean(sxx[mid]) == pytest.approx(P * (L / 2) * (H / 2) / I, rel=0.05)
+
+
+def test_convergence_is_judged_on_the_cases_near_the_required_factor():
+    """Only the case whose peak reaches `governing_stress_pa` is judged (whatever its share of the top
+    peak), and a part whose every case is far from it stops at level 0, converged."""
+    tip = {"tip": RegionLoad((0.0, 0.0, -10.0))}
+    small = {"tip": RegionLoad(moment_Nm=(0.05, 0.0, 0.0))}  # torsion: a tenth of the peak, coarsely resolved
+    build = lambda: tet_mesh(_bar(), max_edge_m=0.008)  # noqa: E731
+    res = converge(build, E, NU, [ROOT], [TIP], [tip, small], tol=0.0, max_levels=1, governing_stress_pa=0.0)
+    p0, p1 = res.levels[0].peaks_pa, res.levels[1].peaks_pa
+    moved = [abs(p1[k] - p0[k]) / p1[k] for k in (0, 1)]
+    assert p1[1] < 0.5 * p1[0] and moved[1] > moved[0]  # the old rule (half the top peak) would miss it
+    assert res.levels[1].change == pytest.approx(moved[1], rel=1e-9)
+    old = converge(build, E, NU, [ROOT], [TIP], [tip, small], tol=0.0, max_levels=1)  # governing_fraction rule
+    q0, q1 = old.levels[0].peaks_pa, old.levels[1].peaks_pa
+    assert old.levels[1].change == pytest.approx(abs(q1[0] - q0[0]) / q1[0], rel=1e-9)  # the top case only
+    far = converge(build, E, NU, [ROOT], [TIP], [tip, small], max_levels=3, governing_stress_pa=1e12)
+    assert far.converged and len(far.levels) == 1

@@ -311,3 +311,45 @@ def test_doubling_every_recorded_load_halves_every_safety_factor(tmp_path, monke
     assert set(one["mesh"]) == {"elements", "converged"}
     for c in one["cases"]:
         assert set(c) == {"name", "max_von_mises_pa", "safety_factor", "fatigue_safety_factor", "pass", "location_m"}
+
+
+def test_shin_cache_is_keyed_on_the_shin_alone(setup):
+    """A bracket-only change (and a change of the robot's mass) keeps the shin's cache entry; a change of
+    the tube does not. The bracket's entry follows the whole design and the FEA settings."""
+    from kneedesign.loads.check import FeaSettings, cache_key, knee_setup
+
+    d = load_design()
+    other = d.with_(bracket_flange_thickness_m=0.008, bracket_bolt_count=8, foot_mass_kg=0.4)
+    tube = d.with_(shin_outer_diameter_m=0.028)
+    key = lambda design, part, s=FeaSettings(): cache_key(design, part, "x", s, knee_setup(design))  # noqa: E731
+    assert key(other, "shin") == key(d, "shin")
+    assert key(tube, "shin") != key(d, "shin")
+    assert key(other, "bracket") != key(d, "bracket")
+    assert key(d, "bracket", FeaSettings(supports="bores")) != key(d, "bracket")
+    assert key(d, "shin", FeaSettings(supports="bores")) == key(d, "shin")  # the shin has no bolts
+
+
+def test_loadcheck_cli_rejects_unknown_supports(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "kneedesign.cli", "loadcheck", "--loads", "x.csv", "--supports", "glue",
+                        "--out", str(tmp_path / "o")], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2 and "invalid choice: 'glue'" in r.stderr and not (tmp_path / "o").exists()
+
+
+def test_shin_is_refined_for_the_design_when_it_comes_near_the_required_factor(tmp_path, monkeypatch):
+    """At a required factor of 5 the shin (SF about 7.7) is within twice of it: it is re-solved for the
+    design's own cases, with those loads taken into the piece's frame. On the same level-0 mesh (a tight time
+    budget stops refinement) that must give the same stresses as the unit loads placed into the part frame."""
+    from kneedesign.loads.check import check_design
+
+    monkeypatch.setenv("KNEEDESIGN_CACHE", str(tmp_path / "cache"))
+    log = _random_log(20, seed=4)
+    kw = dict(pictures=False, time_budget_s=0.5, log=log)
+    relaxed = check_design(load_design(), None, tmp_path / "a", required_sf=1.0, **kw)
+    strict = check_design(load_design(), None, tmp_path / "b", required_sf=5.0, **kw)
+    assert list(tmp_path.joinpath("cache", "loadcheck").glob("*-shin-refined.npz"))
+    shin = lambda r: {c["name"]: c for c in r.report["cases"] if c["name"].endswith("/shin")}  # noqa: E731
+    a, b = shin(relaxed), shin(strict)
+    assert a and a.keys() == b.keys()
+    for name in a:
+        assert b[name]["max_von_mises_pa"] == pytest.approx(a[name]["max_von_mises_pa"], rel=1e-5)
+        np.testing.assert_allclose(b[name]["location_m"], a[name]["location_m"], atol=1e-9)

@@ -12,9 +12,24 @@ distributed like a rigid bolted/pinned joint would spread it,
 
 with A, c, J the area, centroid and polar area-inertia tensor of the region and M_c the moment about c.
 Its resultant is exactly F and its moment exactly M. Fixed regions clamp every displacement component.
-The stiffness is factorised once (SuperLU, minimum-degree ordering in symmetric mode) and solved once per
-unit load component (3 forces + 3 moments per region); any load case is then a superposition
-`sigma = sum_k c_k sigma_k`, so new load cases cost microseconds per element.
+The stiffness is factorised once in double precision (MKL PARDISO through `pypardiso` when it is installed,
+else SuperLU with a minimum-degree ordering in symmetric mode) and solved once per unit load component
+(3 forces + 3 moments per region); any load case is then a superposition `sigma = sum_k c_k sigma_k`, so
+new load cases cost microseconds per element.
+
+Accuracy contract of the solve (`ElasticModel.solve_rhs`): every solved column u of a load f has a relative
+residual ||f - K u||_2 <= RESIDUAL_RTOL ||f||_2, checked after each solve; the solve refines in double
+precision (at most MAX_REFINEMENT_STEPS steps) and raises if it cannot get there. (1e-8 is what double
+precision can promise: computing r = f - K u alone leaves about eps ||K|| ||u||, 3e-9 of ||f|| on a
+200 x 50 x 10 mm plate, 5e-11 on the bracket.) What that implies for
+the stress: u is the exact solution of the load f - r, so (linearity) the stress error is the stress of the
+residual load r. A load of 1e-8 of the norm of f, even concentrated on one node, stresses the part by less
+than 1e-5 of the peak stress of f (a node load's peak stress exceeds a distributed load's of the same norm by
+about the ratio of the loaded area to an element's face, 1e2-1e3 here). So each solved stress field is
+within STRESS_RTOL of its own peak von Mises stress, at every vertex; a superposition of unit solutions
+sum c_k sigma_k is within STRESS_RTOL sum |c_k| peak_k. Before factorising, the fixed regions are checked to
+hold every connected piece of the mesh (three non-collinear clamped nodes each): the stiffness is singular
+exactly when they do not, and only then is that said.
 
 Stresses: P2 stress is linear inside a tetrahedron and von Mises is a convex function of the stress, so
 the element maximum is at one of its four vertices; stresses are sampled there.
@@ -43,6 +58,7 @@ import numpy as np
 import scipy.sparse as sp
 import trimesh
 from scipy.spatial import cKDTree
+from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import splu
 
 from ..errors import GeometryError, ParameterError
@@ -55,6 +71,14 @@ SINGULAR_RADIUS_M = 2.0e-3
 #: voigt order of the stored stress components
 VOIGT = ("xx", "yy", "zz", "yz", "xz", "xy")
 COMPONENTS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+#: accuracy contract of every solve (see the module docstring): relative residual of each solved column
+RESIDUAL_RTOL = 1e-8
+#: ... and the stress error it implies, relative to the peak von Mises stress of the solved load
+STRESS_RTOL = 1e-5
+#: double-precision refinement steps allowed to reach RESIDUAL_RTOL (a double factorisation needs 0 or 1)
+MAX_REFINEMENT_STEPS = 3
+#: factorisations of the stiffness ("auto" = PARDISO when pypardiso is installed, else SuperLU)
+SOLVERS = ("auto", "pardiso", "superlu")
 #: guards process-wide state touched while meshing (working directory, fd 1, the skfem logger level), so
 #: parts can be analysed in threads side by side
 _PROCESS_STATE = threading.Lock()
@@ -195,6 +219,58 @@ class RegionLoad:
     point_m: tuple[float, float, float] | None = None
 
 
+@dataclass(frozen=True)
+class Cylinder:
+    """The true (parametric) surface of a faceted cylindrical face, for refinement to land nodes on.
+
+    A `segments`-gon prism stands for a circular cylinder: its facet vertices lie on the circle, its chords
+    inside it. Boundary nodes that bisection creates on such facets (radial distance between the chord's
+    r cos(pi / segments) and r, within the axial extent) are moved radially onto the circle, so refinement
+    converges to the cylinder and not to the polygon, whose vertices are weak re-entrant corners on a
+    concave face (a hole) that a fine enough mesh resolves as stress peaks.
+
+    Attributes:
+        point_m: a point on the axis [m].
+        axis: axis direction.
+        radius_m: true radius [m].
+        segments: polygon segments per full circle of the faceting.
+        half_length_m: axial half extent from `point_m` [m] (inf = unbounded).
+    """
+
+    point_m: tuple[float, float, float]
+    axis: tuple[float, float, float]
+    radius_m: float
+    segments: int
+    half_length_m: float = math.inf
+
+    def _frame(self, points_m: np.ndarray):
+        a = np.asarray(self.axis, float)
+        a = a / np.linalg.norm(a)
+        d = np.asarray(points_m, float) - np.asarray(self.point_m, float)
+        s = d @ a
+        radial = d - s[:, None] * a
+        return a, s, radial, np.linalg.norm(radial, axis=1)
+
+    def on_facets(self, points_m: np.ndarray, tol_m: float = 1e-7) -> np.ndarray:
+        """Mask of the points between the polygon's chords and the circle, within the axial extent."""
+        _, s, _, r = self._frame(points_m)
+        chord = self.radius_m * math.cos(math.pi / self.segments)
+        return (r >= chord - tol_m) & (r <= self.radius_m + tol_m) & (np.abs(s) <= self.half_length_m + tol_m)
+
+    def facet_like(self, centroids_m: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """Mask of the surface triangles that a radial move keeps on their face: facets of this cylinder
+        (normal within 1.5 segment angles of radial) and faces normal to its axis (end faces)."""
+        a, _, radial, r = self._frame(centroids_m)
+        along = np.abs(normals @ a)
+        radial_cos = np.abs(np.einsum("ij,ij->i", normals, radial)) / np.maximum(r, 1e-300)
+        return (along > 0.999) | ((along < 0.05) & (radial_cos >= math.cos(1.5 * math.pi / self.segments)))
+
+    def project(self, points_m: np.ndarray) -> np.ndarray:
+        """The points moved radially onto the circle."""
+        _, _, radial, r = self._frame(points_m)
+        return np.asarray(points_m, float) + radial * (self.radius_m / np.maximum(r, 1e-300) - 1.0)[:, None]
+
+
 def von_mises(s: np.ndarray) -> np.ndarray:
     """Von Mises stress of voigt stresses (..., 6) [Pa]."""
     xx, yy, zz, yz, xz, xy = np.moveaxis(s, -1, 0)
@@ -274,6 +350,20 @@ class UnitStresses:
         e, q = np.unravel_index(int(np.argmax(keep)), keep.shape)
         return Peak(float(keep[e, q]), self.nodes_m[self.tets[e, q]].copy(), raw, int(e))
 
+    def transformed(self, rotation: np.ndarray, offset_m: np.ndarray) -> "UnitStresses":
+        """The same part placed by x -> R x + t: nodes, centroids, stress tensors and the unit components
+        (a unit force along a new axis j is sum_k R_jk times the old unit force k) all move with it."""
+        R = np.asarray(rotation, float)
+        t = np.asarray(offset_m, float)
+        n_reg = len(self.region_names)
+        S = self.unit_stress_pa.reshape(n_reg, 2, 3, self.n_elements, 4, 6)
+        S = np.einsum("jk,rpkeqv->rpjeqv", R, S)  # mix the components of each force and moment triple
+        T = _voigt_to_tensor(S)
+        T = np.einsum("ia,...ab,jb->...ij", R, T, R)
+        return UnitStresses(self.nodes_m @ R.T + t, self.tets, self.region_names, self.region_centroids_m @ R.T + t,
+                            _tensor_to_voigt(T).reshape(self.unit_stress_pa.shape), self.excluded,
+                            self.singular_radius_m)
+
     # --- cache -------------------------------------------------------------------------------
     def rounded(self) -> "UnitStresses":
         """The same with the stresses rounded to float32, as `save`/`load` keep them (so a fresh and a
@@ -313,6 +403,15 @@ class UnitStresses:
         return us, meta
 
 
+def _voigt_to_tensor(v: np.ndarray) -> np.ndarray:
+    xx, yy, zz, yz, xz, xy = np.moveaxis(v, -1, 0)
+    return np.stack([np.stack([xx, xy, xz], -1), np.stack([xy, yy, yz], -1), np.stack([xz, yz, zz], -1)], -2)
+
+
+def _tensor_to_voigt(t: np.ndarray) -> np.ndarray:
+    return np.stack([t[..., 0, 0], t[..., 1, 1], t[..., 2, 2], t[..., 1, 2], t[..., 0, 2], t[..., 0, 1]], -1)
+
+
 @dataclass(frozen=True)
 class Peak:
     """Peak von Mises stress of one load case."""
@@ -336,13 +435,15 @@ class ElasticModel:
         fixed: regions clamped in all three directions.
         loaded: regions that carry loads (6 unit components each).
         singular_radius_m: exclusion radius around singular edges for the peak stress [m].
+        solver: factorisation, one of SOLVERS.
 
     Raises:
         GeometryError: a region selects no boundary triangle, or the model is not held (singular).
     """
 
     def __init__(self, nodes_m: np.ndarray, tets: np.ndarray, youngs_modulus_pa: float, poisson_ratio: float,
-                 fixed: Sequence[Region], loaded: Sequence[Region], singular_radius_m: float = SINGULAR_RADIUS_M):
+                 fixed: Sequence[Region], loaded: Sequence[Region], singular_radius_m: float = SINGULAR_RADIUS_M,
+                 solver: str = "auto"):
         from skfem import ElementTetP2, MeshTet
 
         if not (youngs_modulus_pa > 0 and -1 < poisson_ratio < 0.5):
@@ -359,6 +460,7 @@ class ElasticModel:
         self.fixed = tuple(fixed)
         self.loaded = tuple(loaded)
         self.singular_radius_m = float(singular_radius_m)
+        self.solver = solver
         self._boundary()
         self.timings["mesh"] = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -369,7 +471,7 @@ class ElasticModel:
         self.timings["factorise"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         self._unit_solutions()
-        self.timings["solve"] = time.perf_counter() - t0
+        self.timings["solve"] = time.perf_counter() - t0 - self.timings["stress"]
 
     # --- set-up ------------------------------------------------------------------------------
     @property
@@ -461,14 +563,35 @@ class ElasticModel:
             self.region_props[r.name] = {"area_m2": A, "centroid_m": c, "J_m4": J, "m0": m0, "m1": m1}
 
     def _factorise(self) -> None:
-        # single-precision LU (about 1.6 times as fast as double) plus iterative refinement in double
-        # precision in `solve_rhs`: one step takes the residual from ~2e-3 to ~5e-7 of the load and the
-        # displacement error to ~1e-7 (measured on the default bracket)
-        self._Kff = self.K[self.free][:, self.free].tocsc()
-        try:
-            self.lu = splu(self._Kff.astype(np.float32), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
-        except RuntimeError as err:  # "Factor is exactly singular": the part is not held
-            raise GeometryError(f"FEA stiffness is singular ({err}); is the fixed region holding the part?") from None
+        self._Kff = self.K[self.free][:, self.free].tocsr()
+        self._check_held()
+        self.factor = SpdFactor(self._Kff, self.solver)
+
+    def _check_held(self) -> None:
+        """Raise unless the fixed nodes pin every face-connected piece of the mesh (3 non-collinear nodes).
+
+        Every DOF of a fixed node is clamped, so a piece is held exactly when its fixed nodes are not all on
+        one line; otherwise the stiffness is singular (a rigid motion costs no energy).
+        """
+        t = self.tets
+        faces = np.sort(np.concatenate([t[:, [0, 1, 2]], t[:, [0, 1, 3]], t[:, [0, 2, 3]], t[:, [1, 2, 3]]]), axis=1)
+        _, inv = np.unique(faces, axis=0, return_inverse=True)
+        m = len(t)
+        owner = np.tile(np.arange(m), 4)
+        # elements sharing a face are connected: element -> face incidence, then element-element graph
+        inc = sp.csr_matrix((np.ones(4 * m), (owner, inv.ravel())), shape=(m, int(inv.max()) + 1))
+        n_pieces, piece = connected_components(inc @ inc.T, directed=False)
+        node_piece = np.full(len(self.nodes_m), -1)
+        node_piece[t.ravel()] = np.repeat(piece, 4)
+        fixed = self.fixed_nodes[self.fixed_nodes < len(self.nodes_m)]  # vertex nodes (P2 edge nodes follow)
+        size = float(np.ptp(self.nodes_m, axis=0).max())
+        for k in range(n_pieces):
+            p = self.nodes_m[fixed[node_piece[fixed] == k]]
+            sv = np.linalg.svd(p - p.mean(axis=0), compute_uv=False) if len(p) >= 3 else np.zeros(2)
+            if sv[1] <= 1e-9 * size * math.sqrt(max(len(p), 1)):
+                what = "no fixed region touches" if len(p) == 0 else "the fixed nodes lie on one line in"
+                raise GeometryError(f"FEA stiffness is singular: {what} piece {k + 1} of {n_pieces} of the mesh "
+                                    f"({int(np.sum(piece == k))} elements); is the fixed region holding the part?")
 
     def unit_rhs(self) -> np.ndarray:
         """(n_dofs, 6 r) load vectors of the unit components of every loaded region."""
@@ -489,24 +612,41 @@ class ElasticModel:
         return np.stack(cols, axis=1)
 
     def solve_rhs(self, F: np.ndarray) -> np.ndarray:
-        """Displacements (n_dofs, k) for load vectors F (n_dofs, k), reusing the factorisation."""
+        """Displacements (n_dofs, k) for load vectors F (n_dofs, k), reusing the factorisation.
+
+        Each column meets the accuracy contract (module docstring): relative residual <= RESIDUAL_RTOL.
+
+        Raises:
+            GeometryError: the residual stays above RESIDUAL_RTOL after MAX_REFINEMENT_STEPS steps.
+        """
         F = np.asarray(F, float).reshape(self.n_dofs, -1)
         U = np.zeros_like(F)
         b = np.ascontiguousarray(F[self.free])
-        scale = max(np.linalg.norm(b), 1e-300)
-        x = self.lu.solve(b.astype(np.float32)).astype(float)
-        for step in range(3):  # at most two refinement steps
-            residual = np.linalg.norm(r := b - self._Kff @ x) / scale
-            if residual <= 1e-6 or step == 2:
+        scale = np.maximum(np.linalg.norm(b, axis=0), 1e-300)
+        x = self.factor.solve(b)
+        previous = math.inf
+        for step in range(MAX_REFINEMENT_STEPS + 1):
+            r = b - self._Kff @ x
+            residual = np.linalg.norm(r, axis=0) / scale
+            worst = float(residual.max(initial=0.0))
+            ok = bool(np.all(np.isfinite(x))) and worst <= RESIDUAL_RTOL
+            # stop when done, out of steps, or stagnating at the rounding floor of computing r itself
+            if ok or step == MAX_REFINEMENT_STEPS or not worst < 0.5 * previous:
                 break
-            x += self.lu.solve(r.astype(np.float32)).astype(float)
-        if not (np.all(np.isfinite(x)) and residual <= 1e-4):
-            raise GeometryError("FEA solve did not converge; is the fixed region holding the part?")
+            previous = worst
+            x += self.factor.solve(r)
+        if not ok:
+            raise GeometryError(f"FEA solve did not converge: relative residual {float(np.nanmax(residual)):.2g} "
+                                f"after {step} double-precision refinement steps (needs "
+                                f"<= {RESIDUAL_RTOL:g}); the stiffness is too badly conditioned ({self.factor.name}, "
+                                f"{self.n_elements} elements: slivers or a nearly detached piece?)")
+        self.last_residual = residual
         U[self.free] = x
         return U
 
     def _unit_solutions(self) -> None:
         self.unit_displacement = self.solve_rhs(self.unit_rhs())  # (n_dofs, 6 r)
+        t0 = time.perf_counter()
         # gradients of the P2 basis at the reference vertices (0,0,0), (1,0,0), (0,1,0), (0,0,1)
         Xv = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
         bv = self._scalar_basis(quadrature=(Xv, np.full(4, 1.0 / 24)))
@@ -514,6 +654,7 @@ class ElasticModel:
         self._grad_vertices = np.ascontiguousarray(Gv.transpose(2, 3, 0, 1))  # (m, 4, 10, 3)
         self.unit_stress_pa = self.stress_from_displacement(self.unit_displacement)
         self.excluded = self._singular_elements()
+        self.timings["stress"] = time.perf_counter() - t0
 
     def stress_from_displacement(self, U: np.ndarray) -> np.ndarray:
         """Voigt stress (k, m, 4, 6) [Pa] at element vertices for displacement columns U (n_dofs, k)."""
@@ -579,6 +720,58 @@ class ElasticModel:
         return np.asarray(P @ self.displacement(coeffs))
 
 
+class SpdFactor:
+    """Double-precision factorisation of a symmetric positive definite sparse matrix, reused per solve.
+
+    MKL PARDISO (`pypardiso`, supernodal Cholesky with a nested-dissection ordering, about 4 times as fast
+    as SuperLU on the bracket) when it is installed, else SuperLU (minimum-degree ordering on A + A^T).
+    `name` says which.
+    """
+
+    def __init__(self, A: sp.csr_matrix, solver: str = "auto"):
+        if solver not in SOLVERS:
+            raise ParameterError(f"solver={solver!r} is not valid: one of {', '.join(SOLVERS)}")
+        A = sp.csr_matrix(A, dtype=float)
+        self.n = A.shape[0]
+        self._pardiso = None
+        try:
+            if solver == "superlu":
+                raise ImportError
+            import pypardiso  # noqa: F401  optional: `pip install pypardiso`
+        except ImportError:
+            if solver == "pardiso":
+                raise ParameterError("solver='pardiso' needs the pypardiso package (pip install pypardiso)") from None
+            self.name = "SuperLU"
+            try:
+                self._lu = splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+            except RuntimeError as err:  # "Factor is exactly singular"
+                raise GeometryError(f"FEA stiffness is singular ({err}); is the fixed region holding the part?") from None
+            return
+        import weakref
+
+        from pypardiso import PyPardisoSolver
+        from pypardiso.pardiso_wrapper import PyPardisoError
+
+        self.name = "PARDISO"
+        solver = PyPardisoSolver(mtype=2)  # real symmetric positive definite: upper triangle in CSR
+        self._upper = sp.triu(A, format="csr")
+        self._upper.sort_indices()
+        try:
+            solver.factorize(self._upper)
+        except PyPardisoError as err:
+            solver.free_memory(everything=False)
+            raise GeometryError(f"FEA stiffness is not positive definite (PARDISO: {err}); is the fixed region "
+                                "holding the part?") from None
+        self._pardiso = solver
+        weakref.finalize(self, solver.free_memory, False)  # MKL keeps the factor outside Python's heap
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        b = np.ascontiguousarray(b, float)
+        if self._pardiso is None:
+            return self._lu.solve(b)
+        return self._pardiso.solve(self._upper, b).reshape(b.shape)
+
+
 def _block_csr(element_nodes: np.ndarray, blocks: np.ndarray, n_nodes: int) -> sp.csr_matrix:
     """Global CSR matrix (3 n, 3 n) from element 3 x 3 node blocks, duplicates summed.
 
@@ -606,6 +799,9 @@ class ConvergenceLevel:
     peaks_pa: tuple[float, ...]   # per case, away from singular edges
     change: float                 # max relative change of the governing peaks vs the previous level
     seconds: float
+    #: wall time [s] of each phase: mesh (tetgen or refinement, and the model's mesh set-up), assemble,
+    #: factorise, solve (unit loads), stress (unit stresses, singular zones), evaluate (the cases' peaks)
+    timings: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -627,47 +823,72 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
              tol: float = 0.05, max_levels: int = 4, near_peak: float = 0.97, zone_sizes: float = 0.75,
              max_zones: int = 32, governing_fraction: float = 0.5,
              bisections: int = 3, singular_radius_m: float = SINGULAR_RADIUS_M, time_budget_s: float | None = None,
-             progress: Callable[[str], None] | None = None) -> Converged:
+             progress: Callable[[str], None] | None = None, surfaces: Sequence[Cylinder] = (),
+             solver: str = "auto", governing_stress_pa: float | None = None,
+             on_level: Callable[[ElasticModel, UnitStresses], None] | None = None) -> Converged:
     """Refine the mesh around the stress peaks until they settle.
 
     Level 0 is the mesh `build()` returns. Each further level runs `bisections` rounds of conforming
     longest-edge bisection (three rounds halve the edge length) on the elements within `zone_sizes`
     local element sizes of a peak: the peak of every governing case and every element whose stress is
     within `near_peak` of it (so a competing hot spot is refined too), at most `max_zones` of them. Singular zones are never refined
-    on purpose. Governing cases are those whose peak is at least `governing_fraction` of the largest one
-    (the ones that can set the minimum safety factor). Converged when the largest relative change of a
-    governing peak between two levels is below `tol`.
+    on purpose. Governing cases are those whose peak reaches `governing_stress_pa` (the load check passes
+    strength / (2 x required safety factor): every case whose safety factor is below twice the required one);
+    without it, those whose peak is at least `governing_fraction` of the largest. Converged when the largest
+    relative change of a governing peak between two levels (judged on the cases governing at either level,
+    so a case that drops below the line is still watched) is below `tol`, or when no case governs (every
+    safety factor is at least twice the required one at level 0: the verdict stands on that mesh).
 
     Args:
         build: returns (nodes, tets) of the level-0 mesh.
         cases: load cases (region name -> RegionLoad), used to judge convergence.
+        surfaces: the true curved faces of the part (see `Cylinder`): boundary nodes that refinement adds
+            on their facets are moved onto them, so the peaks converge to the part's, not the polygon's.
         time_budget_s: stop refining (unconverged) when the next level would likely exceed it [s].
+        on_level: called with each level's model and unit stresses (diagnostics, tests).
 
     Returns:
         Converged with the finest model, history and flag.
     """
+    from dataclasses import replace
+
     t_start = time.perf_counter()
     nodes, tets = build()
+    t_mesh = time.perf_counter() - t_start
+    nodes = _snap_boundary_nodes(np.asarray(nodes, float), np.asarray(tets), 0, surfaces)  # tetgen's Steiner points
     levels: list[ConvergenceLevel] = []
-    prev = None
+    prev = prev_gov = None
     model = unit = None
     for level in range(max_levels + 1):
         t0 = time.perf_counter()
-        model = ElasticModel(nodes, tets, youngs_modulus_pa, poisson_ratio, fixed, loaded, singular_radius_m)
+        model = ElasticModel(nodes, tets, youngs_modulus_pa, poisson_ratio, fixed, loaded, singular_radius_m, solver)
+        t_eval = time.perf_counter()
         unit = model.unit_stresses()
         C = np.array([unit.coefficients(c) for c in cases]).reshape(len(cases), -1)
         vm = unit.von_mises_many(C) if len(C) else np.zeros((0, model.n_elements))  # (cases, m)
         kept = np.where(unit.excluded[None, :], -1.0, vm)
         peaks = kept.max(axis=1) if len(C) else np.zeros(0)
         top = float(peaks.max()) if peaks.size else 0.0
-        gov = peaks >= governing_fraction * top if top > 0 else np.zeros(len(peaks), bool)
-        change = float(np.max(np.abs(peaks[gov] - prev[gov]) / peaks[gov])) if prev is not None and gov.any() else math.inf
+        if top <= 0:
+            gov = np.zeros(len(peaks), bool)
+        elif governing_stress_pa is not None:
+            gov = peaks >= governing_stress_pa
+        else:
+            gov = peaks >= governing_fraction * top
+        judged = gov | prev_gov if prev is not None else gov
+        change = (float(np.max(np.abs(peaks[judged] - prev[judged]) / peaks[judged]))
+                  if prev is not None and judged.any() else math.inf)
         dt = time.perf_counter() - t0
-        levels.append(ConvergenceLevel(model.n_elements, model.n_dofs, tuple(map(float, peaks)), change, dt))
+        timings = dict(model.timings, evaluate=time.perf_counter() - t_eval)
+        timings["mesh"] += t_mesh
+        if on_level is not None:
+            on_level(model, unit)
+        levels.append(ConvergenceLevel(model.n_elements, model.n_dofs, tuple(map(float, peaks)), change, dt + t_mesh,
+                                       timings))
         if progress:
             progress(f"level {level}: {model.n_elements} elements, {model.n_dofs} DOF, "
                      f"peak {top / 1e6:.3g} MPa, change {change:.1%}, {dt:.1f} s")
-        if top == 0.0 or change < tol:
+        if top == 0.0 or change < tol or not judged.any():  # no case near the required safety factor: done
             return Converged(model, unit, levels, True)
         if level == max_levels:
             break
@@ -678,6 +899,7 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
         hot = hot[np.argsort(-score[hot], kind="stable")[:max_zones]]
         centers = model.nodes_m[model.tets[hot]].mean(axis=1)
         radii = zone_sizes * np.cbrt(np.abs(_volumes(model.nodes_m, model.tets[hot])) * 6 * math.sqrt(2))
+        t_refine = time.perf_counter()
         mesh = model.mesh
         with _PROCESS_STATE:
             skfem_log = logging.getLogger("skfem")
@@ -688,12 +910,55 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
                     near = _near(mesh.p[:, mesh.t].mean(axis=1).T, centers, radii)
                     if not near.any():
                         break
+                    n_before = mesh.p.shape[1]
                     mesh = mesh.refined(np.flatnonzero(near))
+                    if surfaces:
+                        snapped = _snap_boundary_nodes(mesh.p.T, mesh.t.T, n_before, surfaces)
+                        mesh = replace(mesh, doflocs=np.ascontiguousarray(snapped.T))
             finally:
                 skfem_log.setLevel(old_level)
         nodes, tets = mesh.p.T.copy(), mesh.t.T.astype(np.int64).copy()
-        prev = peaks
+        prev, prev_gov = peaks, gov
+        t_mesh = time.perf_counter() - t_refine
     return Converged(model, unit, levels, False)
+
+
+def _snap_boundary_nodes(nodes: np.ndarray, tets: np.ndarray, first: int, surfaces: Sequence[Cylinder]) -> np.ndarray:
+    """`nodes` with the boundary nodes numbered `first` or above moved onto `surfaces` (see `Cylinder`).
+
+    Only nodes whose every surface triangle is a facet of that cylinder or normal to its axis move (so a
+    flat face that crosses the cylinder's band keeps its nodes). A move that would invert or flatten an
+    element (not expected: the moves are the polygon's sagitta) is skipped for that element's nodes.
+    """
+    if not surfaces or len(nodes) == first:
+        return nodes
+    faces = np.sort(np.concatenate([tets[:, [0, 1, 2]], tets[:, [0, 1, 3]], tets[:, [0, 2, 3]], tets[:, [1, 2, 3]]]),
+                    axis=1)
+    uniq, counts = np.unique(faces, axis=0, return_counts=True)
+    tri = uniq[counts == 1]
+    candidate = np.zeros(len(nodes), bool)
+    candidate[tri.ravel()] = True
+    candidate[:first] = False
+    if not candidate.any():
+        return nodes
+    pt = nodes[tri]
+    normal = np.cross(pt[:, 1] - pt[:, 0], pt[:, 2] - pt[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-300)[:, None]
+    centroid = pt.mean(axis=1)
+    q = nodes.copy()
+    for cyl in surfaces:
+        ok = np.ones(len(nodes), bool)
+        np.logical_and.at(ok, tri.ravel(), np.repeat(cyl.facet_like(centroid, normal), 3))
+        move = np.flatnonzero(candidate & ok)
+        move = move[cyl.on_facets(q[move])]
+        q[move] = cyl.project(q[move])
+        candidate[move] = False
+    before, after = _volumes(nodes, tets), _volumes(q, tets)
+    bad = (np.sign(after) != np.sign(before)) | (np.abs(after) < 0.1 * np.abs(before))
+    if bad.any():  # keep those nodes where they were
+        keep = np.unique(tets[bad])
+        q[keep] = nodes[keep]
+    return q
 
 
 def _volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
