@@ -19,7 +19,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import ParameterError
-from ..fsutil import check_out_path, replace_dir, temp_dir_beside, write_text
+from ..fsutil import check_out_path, replace_dir, temp_dir_beside, tree_files, write_text
 from ..params import Design
 
 TARGETS = ("legged_gym", "isaaclab", "mjcf", "mjlab", "stl")
@@ -103,7 +103,7 @@ def export_design(d: Design, target: str, out_dir: Path, force: bool = False, na
         build = build_design(d, staging / _BUILD_SUBDIR, progress=progress, render=False)
         info = writer.write(build, d, staging, name, **options)
         shutil.rmtree(staging / _BUILD_SUBDIR)
-        files = sorted(p.relative_to(staging).as_posix() for p in staging.rglob("*") if p.is_file())
+        files = tree_files(staging)
         manifest = {
             "target": target,
             "robot": name,
@@ -136,8 +136,7 @@ def _user_files(out: Path) -> list[str]:
     if not out.is_dir():
         return []
     ours = _previous_export_files(out)
-    return sorted(r for r in (p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file() or p.is_symlink())
-                  if r not in ours)
+    return [r for r in tree_files(out) if r not in ours]
 
 
 def _publish_keeping_user_files(staging: Path, out: Path, new_files: list[str]) -> None:
