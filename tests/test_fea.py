@@ -317,3 +317,20 @@ def test_convergence_is_judged_on_the_cases_near_the_required_factor():
     assert old.levels[1].change == pytest.approx(abs(q1[0] - q0[0]) / q1[0], rel=1e-9)  # the top case only
     far = converge(build, E, NU, [ROOT], [TIP], [tip, small], max_levels=3, governing_stress_pa=1e12)
     assert far.converged and len(far.levels) == 1
+
+
+def test_pardiso_is_told_where_mkl_is_so_it_does_not_walk_the_prefix():
+    """Without PYPARDISO_MKL_RT, every PyPardisoSolver() globbed all of sys.prefix for libmkl_rt (2-5 s each,
+    more than the bracket's factorisation); `SpdFactor` now points it at the mkl distribution's own file."""
+    import ctypes.util
+    import os
+
+    import scipy.sparse as sp
+
+    from kneedesign.loads.fea import SpdFactor
+
+    pytest.importorskip("pypardiso")
+    f = SpdFactor(sp.identity(3, format="csr") * 2.0)
+    assert f.name == "PARDISO" and np.allclose(f.solve(np.ones(3)), 0.5)
+    located = os.environ.get("PYPARDISO_MKL_RT")
+    assert ctypes.util.find_library("mkl_rt") or (located and os.path.isfile(located))

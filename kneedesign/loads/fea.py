@@ -720,6 +720,44 @@ class ElasticModel:
         return np.asarray(P @ self.displacement(coeffs))
 
 
+_MKL_LOCATED: list[bool] = []
+
+
+def _locate_mkl_rt() -> None:
+    """Tell pypardiso where MKL's runtime library is, once per process (its documented PYPARDISO_MKL_RT).
+
+    Without it, when `ctypes.util.find_library` does not see the pip-installed `mkl` (it does not look into a
+    venv's lib/), every `PyPardisoSolver()` - one at pypardiso's import, one per factorisation - globs the
+    whole of sys.prefix recursively for the library: 2-5 s each on this machine, more than the factorisation.
+    The `mkl` distribution lists its files, so the path is found without a walk. An environment value that is
+    already set is kept.
+    """
+    import os
+
+    with _PROCESS_STATE:
+        if _MKL_LOCATED:
+            return
+        _MKL_LOCATED.append(True)
+        if os.environ.get("PYPARDISO_MKL_RT"):
+            return
+        from ctypes.util import find_library
+
+        if find_library("mkl_rt"):
+            return
+        try:
+            from importlib.metadata import PackageNotFoundError, files
+        except ImportError:  # pragma: no cover
+            return
+        try:
+            found = sorted((str(f.locate()) for f in files("mkl") or () if f.name.startswith("libmkl_rt.so")),
+                           key=len)
+        except PackageNotFoundError:
+            return
+        found = [f for f in found if os.path.isfile(f)]
+        if found:
+            os.environ["PYPARDISO_MKL_RT"] = os.path.realpath(found[0])
+
+
 class SpdFactor:
     """Double-precision factorisation of a symmetric positive definite sparse matrix, reused per solve.
 
@@ -737,6 +775,7 @@ class SpdFactor:
         try:
             if solver == "superlu":
                 raise ImportError
+            _locate_mkl_rt()
             import pypardiso  # noqa: F401  optional: `pip install pypardiso`
         except ImportError:
             if solver == "pardiso":
