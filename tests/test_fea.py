@@ -334,3 +334,28 @@ def test_pardiso_is_told_where_mkl_is_so_it_does_not_walk_the_prefix():
     assert f.name == "PARDISO" and np.allclose(f.solve(np.ones(3)), 0.5)
     located = os.environ.get("PYPARDISO_MKL_RT")
     assert ctypes.util.find_library("mkl_rt") or (located and os.path.isfile(located))
+
+
+def test_unit_stress_cache_writes_through_pid_named_temporaries(tmp_path, cantilever):
+    """The .npz goes through a `fsutil` temporary named after this process; a dead process's leftover
+    temporary beside it is removed, a live one's and the user's own files stay."""
+    import subprocess
+    import sys
+
+    from kneedesign.fsutil import HOST_TAG, is_temp_name
+    from kneedesign.loads.fea import UnitStresses
+
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()  # a pid that is surely dead now
+    dead = tmp_path / f".x-bracket.npz.tmp-{proc.pid}-{HOST_TAG}-abc123.tmp"
+    alive = tmp_path / f".x-bracket.npz.tmp-{__import__('os').getpid()}-{HOST_TAG}-def456.tmp"
+    mine = tmp_path / "notes.tmp.npz"
+    for p in (dead, alive, mine):
+        p.write_bytes(b"partial")
+    assert is_temp_name(dead.name)
+    unit = cantilever[1]
+    unit.save(tmp_path / "x-bracket.npz", converged=True)
+    assert not dead.exists() and alive.exists() and mine.read_bytes() == b"partial"
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([alive.name, mine.name, "x-bracket.npz"])
+    back, meta = UnitStresses.load(tmp_path / "x-bracket.npz")
+    assert meta == {"converged": "True"} and np.array_equal(back.tets, unit.tets)

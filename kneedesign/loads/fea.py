@@ -373,24 +373,29 @@ class UnitStresses:
                             self.singular_radius_m)
 
     def save(self, path, **meta) -> None:
-        """Write to an .npz (stress as float32) atomically; `meta` entries are stored as strings."""
+        """Write to an .npz (stress as float32) atomically; `meta` entries are stored as strings.
+
+        The temporary beside `path` is a `kneedesign.fsutil` one named after this process, and the
+        temporaries that dead processes (a killed check) left in that folder are removed first."""
         import os
-        import tempfile
         from pathlib import Path
+
+        from ..fsutil import clean_stale_temps, temp_file_beside
 
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp.npz", dir=path.parent)
-        os.close(fd)
+        clean_stale_temps(path.parent)
+        tmp = temp_file_beside(path)
         try:
-            np.savez(tmp, nodes_m=self.nodes_m, tets=self.tets, region_names=np.array(self.region_names),
-                     region_centroids_m=self.region_centroids_m,
-                     unit_stress_pa=self.unit_stress_pa.astype(np.float32), excluded=self.excluded,
-                     singular_radius_m=self.singular_radius_m,
-                     **{f"meta_{k}": np.array(str(v)) for k, v in meta.items()})
+            with open(tmp, "wb") as fh:  # a file object: np.savez appends no ".npz" to its name
+                np.savez(fh, nodes_m=self.nodes_m, tets=self.tets, region_names=np.array(self.region_names),
+                         region_centroids_m=self.region_centroids_m,
+                         unit_stress_pa=self.unit_stress_pa.astype(np.float32), excluded=self.excluded,
+                         singular_radius_m=self.singular_radius_m,
+                         **{f"meta_{k}": np.array(str(v)) for k, v in meta.items()})
             os.replace(tmp, path)
         except BaseException:
-            Path(tmp).unlink(missing_ok=True)
+            tmp.unlink(missing_ok=True)
             raise
 
     @staticmethod
