@@ -545,7 +545,7 @@ def _goodman(sigma_pa: float, endurance_pa: float | None, strength_pa: float) ->
 
 def evaluate(model: PartModel, variants: Sequence[Mapping[str, fea.RegionLoad]]) -> tuple[fea.Peak, int]:
     """Worst peak over load variants (and which variant)."""
-    peaks = [model.unit.peak(model.unit.coefficients(v)) for v in variants]
+    peaks = model.unit.peaks(np.array([model.unit.coefficients(v) for v in variants]))
     i = int(np.argmax([p.von_mises_pa for p in peaks]))
     return peaks[i], i
 
@@ -637,31 +637,40 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         models = {name: f.result() for name, f in futures.items()}
     if "shin" in models and not screening:
         shin_loads = sh_conv + [r.shin for r in recorded if r.shin]
-        worst = min((_case_factor(_entry("", evaluate(models["shin"], [ld])[0], models["shin"], True, required_sf))
-                     for ld in shin_loads), default=math.inf)
+        unit = models["shin"].unit
+        peaks = unit.peaks(np.array([unit.coefficients(ld) for ld in shin_loads])) if shin_loads else []
+        worst = min((_case_factor(_entry("", p, models["shin"], True, required_sf)) for p in peaks), default=math.inf)
         if worst < 2.0 * required_sf:  # the level-0 shin is not enough to decide: refine it for this design
             models["shin"] = analyse_part("shin-refined", setup, sh_conv, cache_key(design, "shin-refined", text, settings),
                                           orientation, 0.4 * time_budget_s, say, use_cache, settings)
     t_eval = time.perf_counter()
-    cases, worst_loads = [], {}
+    wanted = []  # (name, part, load variants, cyclic), in the report's order
     for c in corners:
-        for part, key in (("bracket", "bracket"), ("shin", "shin")):
-            vs = [getattr(v, key) for v in variants[c.name] if getattr(v, key)]
-            if not vs or part not in models:
-                continue
-            peak, i = evaluate(models[part], vs)
-            name = f"corner:{c.name}" + ("" if part == "bracket" else "/shin")
-            cases.append(_entry(name, peak, models[part], False, required_sf))
-            worst_loads[name] = (part, vs[i])
+        for part in ("bracket", "shin"):
+            vs = [getattr(v, part) for v in variants[c.name] if getattr(v, part)]
+            if vs and part in models:
+                wanted.append((f"corner:{c.name}" + ("" if part == "bracket" else "/shin"), part, vs, False))
     for r in recorded:
         for part in ("bracket", "shin"):
             loads = r.bracket if part == "bracket" else r.shin
-            if not loads or part not in models:
-                continue
-            peak, _ = evaluate(models[part], [loads])
-            name = r.name + ("" if part == "bracket" else "/shin")
-            cases.append(_entry(name, peak, models[part], True, required_sf))
-            worst_loads[name] = (part, loads)
+            if loads and part in models:
+                wanted.append((r.name + ("" if part == "bracket" else "/shin"), part, [loads], True))
+    worst_peaks = {}
+    for part in models:  # every variant of a part in one batch
+        mine = [j for j in wanted if j[1] == part]
+        flat = [v for j in mine for v in j[2]]
+        if not flat:
+            continue
+        peaks = iter(models[part].unit.peaks(np.array([models[part].unit.coefficients(v) for v in flat])))
+        for name, _, vs, _ in mine:
+            ps = [next(peaks) for _ in vs]
+            i = int(np.argmax([p.von_mises_pa for p in ps]))
+            worst_peaks[name] = (ps[i], vs[i])
+    cases, worst_loads = [], {}
+    for name, part, _, cyclic in wanted:
+        peak, loads = worst_peaks[name]
+        cases.append(_entry(name, peak, models[part], cyclic, required_sf))
+        worst_loads[name] = (part, loads)
     factors = [_case_factor(c) for c in cases]
     min_sf = min(factors) if factors else math.inf
     report = {

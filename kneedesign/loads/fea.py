@@ -341,14 +341,23 @@ class UnitStresses:
 
     def peak(self, coeffs: np.ndarray) -> "Peak":
         """Peak von Mises away from singular edges, its location, and the raw peak."""
-        vm = self.von_mises_vertices(coeffs)
-        raw = float(vm.max()) if vm.size else 0.0
-        keep = vm.copy()
-        keep[self.excluded] = -1.0
-        if not np.any(~self.excluded):
-            keep = vm
-        e, q = np.unravel_index(int(np.argmax(keep)), keep.shape)
-        return Peak(float(keep[e, q]), self.nodes_m[self.tets[e, q]].copy(), raw, int(e))
+        return self.peaks(np.atleast_2d(coeffs))[0]
+
+    def peaks(self, coeffs: np.ndarray, batch: int = 8) -> list["Peak"]:
+        """`peak` of each weight vector of a batch (n_cases, 6 r): one matrix product per `batch` cases."""
+        C = np.atleast_2d(np.asarray(coeffs, float))
+        flat = self.unit_stress_pa.reshape(len(self.unit_stress_pa), -1)
+        drop = self.excluded if np.any(~self.excluded) else np.zeros_like(self.excluded)
+        out = []
+        for lo in range(0, len(C), batch):
+            vm = von_mises((C[lo:lo + batch] @ flat).reshape(-1, self.n_elements, 4, 6))  # (k, m, 4)
+            raw = vm.reshape(len(vm), -1).max(axis=1, initial=0.0)
+            vm[:, drop] = -1.0
+            best = np.argmax(vm.reshape(len(vm), -1), axis=1)
+            for k, i in enumerate(best):
+                e, q = divmod(int(i), 4)
+                out.append(Peak(float(vm[k, e, q]), self.nodes_m[self.tets[e, q]].copy(), float(raw[k]), e))
+        return out
 
     def transformed(self, rotation: np.ndarray, offset_m: np.ndarray) -> "UnitStresses":
         """The same part placed by x -> R x + t: nodes, centroids, stress tensors and the unit components
@@ -665,18 +674,22 @@ class ElasticModel:
         """Voigt stress (k, m, 4, 6) [Pa] at element vertices for displacement columns U (n_dofs, k)."""
         U = np.asarray(U, float).reshape(self.n_dofs, -1)
         k = U.shape[1]
-        out = np.empty((k, self.n_elements, 4, 6))
-        ue_all = U.reshape(self.n_nodes, 3, k)
-        for j in range(k):
-            ue = ue_all[self.element_dofs, :, j]  # (m, 10, 3)
-            g = np.einsum("eai,eqaj->eqij", ue, self._grad_vertices)  # du_i/dx_j
-            eps = 0.5 * (g + g.transpose(0, 1, 3, 2))
-            tr = eps[..., 0, 0] + eps[..., 1, 1] + eps[..., 2, 2]
-            s = 2 * self.mu * eps
-            for i in range(3):
-                s[..., i, i] += self.lam * tr
-            out[j] = np.stack([s[..., 0, 0], s[..., 1, 1], s[..., 2, 2], s[..., 1, 2], s[..., 0, 2], s[..., 0, 1]],
-                              axis=-1)
+        m = self.n_elements
+        out = np.empty((k, m, 4, 6))
+        # du_i/dx_j at the vertices, all columns at once: (e, q j, a) @ (e, a, i k), in element chunks
+        Gt = self._grad_vertices.transpose(0, 1, 3, 2).reshape(m, 12, 10)  # (e, q j, a)
+        Uk = U.reshape(self.n_nodes, 3 * k)
+        step = max(1, 2_000_000 // (36 * k))
+        for lo in range(0, m, step):
+            hi = min(m, lo + step)
+            g = np.matmul(Gt[lo:hi], Uk[self.element_dofs[lo:hi]]).reshape(hi - lo, 4, 3, 3, k)  # (e, q, j, i, c)
+            tr = g[:, :, 0, 0] + g[:, :, 1, 1] + g[:, :, 2, 2]  # (e, q, c)
+            o = out[:, lo:hi]  # (c, e, q, 6)
+            for v, (i, j) in enumerate(((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))):
+                if i == j:
+                    o[..., v] = np.moveaxis(2 * self.mu * g[:, :, i, i] + self.lam * tr, -1, 0)
+                else:
+                    o[..., v] = np.moveaxis(self.mu * (g[:, :, i, j] + g[:, :, j, i]), -1, 0)
         return out
 
     def _singular_elements(self) -> np.ndarray:
