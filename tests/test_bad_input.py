@@ -359,6 +359,9 @@ class _UnitStress:
 
         return Peak(1e6 * c, np.zeros(3), 1e6 * c, 0)
 
+    def peaks(self, cs):
+        return [self.peak(c) for c in cs]
+
 
 def test_log_without_load_is_reported_in_loadcheck_json(tmp_path, monkeypatch):
     import kneedesign.loads.check as check
