@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, replace
 
+import json
+
 import numpy as np
 import trimesh
 
@@ -105,6 +107,11 @@ def target_mesh(part) -> trimesh.Trimesh:
     return part.mesh.convex_hull if TARGETS[part.name] == "convex_hull" else part.mesh
 
 
+def _as_cached(blob: dict) -> dict:
+    """`blob` as the cache's JSON metadata gives it back: keys sorted at every level (same values)."""
+    return json.loads(json.dumps(blob, sort_keys=True))
+
+
 def fit_sphere_set(target: trimesh.Trimesh, tread: Tread | None, fit: SphereFitOptions, use_cache: bool):
     """(SphereSet, metrics) fitted to `target` (cached on disk by mesh digest and options when `use_cache`)."""
     key = cache.cache_key("spheres", mesh_digest(target), {"fit": asdict(fit), "tread": asdict(tread) if tread else None})
@@ -116,6 +123,9 @@ def fit_sphere_set(target: trimesh.Trimesh, tread: Tread | None, fit: SphereFitO
             return spheres, meta["metrics"]
     spheres = fit_spheres(target, tread, fit)
     metrics = sphere_set_metrics(spheres.centers_m, spheres.radii_m, target, tread, seed=fit.seed)
+    # the report's key order must not depend on the cache: a fresh fit is ordered as a cached one reads back
+    spheres = replace(spheres, layout=_as_cached(spheres.layout))
+    metrics = _as_cached(metrics)
     if use_cache:
         meta = {"allowance_m": spheres.protrusion_allowance_m, "method": spheres.method, "layout": spheres.layout,
                 "metrics": metrics}
