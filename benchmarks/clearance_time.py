@@ -31,6 +31,8 @@ def main() -> None:
     check_arm_args(ap, args)
 
     from kneedesign.clearance import report as R
+    from kneedesign.describe.urdf import robot_model
+    from kneedesign.geometry.assembly import assemble
     from kneedesign.params import load_design
 
     print(load_line(), flush=True)
@@ -38,12 +40,16 @@ def main() -> None:
     d = load_design(args.preset, overrides=over)
     R.clearance_report(d)  # warm-up, discarded: imports, xacro, caches of the libraries
 
-    parts, model = R._model_and_parts(d, None, None)
-    stand, crawl, _ = R._poses(d, model, parts)
-    split = {"parts + URDF": lambda: R._model_and_parts(d, None, None),
-             "stand + crawl poses": lambda: R._poses(d, model, parts),
-             "report (inputs given)": lambda: R.report_of(R.analyse(d, parts, model, (stand, crawl))),
-             "stand-alone total": lambda: R.clearance_report(d)}
+    def inputs():  # the stage before the report: the assembly (not the in-memory one) and its URDF model
+        a = assemble(d, use_cache=False)
+        return a, robot_model(a)
+
+    asm, model = inputs()
+    stand, crawl, _ = R._poses(asm, model)
+    split = {"parts + URDF": inputs,
+             "stand + crawl poses": lambda: R._poses(asm, model),
+             "report (inputs given)": lambda: R.report_of(R.analyse(asm, model, (stand, crawl))),
+             "stand-alone total": lambda: R.clearance_report(assemble(d, use_cache=False))}
     print(f"design {d.preset} (tilt {d.shin_tilt_deg:g} deg, hash {d.hash[:8]}); each part repeated for "
           f">= {args.min_arm_s:g} s and >= {args.repeat} runs:", flush=True)
     timed = {}
@@ -51,7 +57,7 @@ def main() -> None:
         timed[k] = a = arm(lambda: (fn(), 1)[1], args.min_arm_s, args.repeat)
         print(f"  {k:24s} wall {spread(a.walls(), '{:.3f}', ' s')}\n  {'':24s} cpu  {spread(a.cpus(), '{:.3f}', ' s')}",
               flush=True)
-    an = R.analyse(d, parts, model, (stand, crawl))
+    an = R.analyse(asm, model, (stand, crawl))
     for leg, res in an.kfe.items():
         st = res["sweep"].stats
         print(f"  {leg} KFE sweep: {len(res['sweep'].pairs)} pairs, {st['collide']} collide, "

@@ -30,6 +30,7 @@ from pathlib import Path
 
 from . import MODEL_VERSION, __version__
 from .errors import ParameterError
+from .geometry.assembly import MESH_DIR_REL, assemble, interferences
 from .fsutil import (DamagedTree, clean_stale_temps, file_digest, publish_dir, read_verified_tree, replace_dir,
                      temp_dir_beside, tree_files, write_bytes, write_manifest, write_text, write_tree)
 from .params import Design
@@ -37,7 +38,6 @@ from .paths import cache_dir
 
 #: ANYmal C total mass of the public description [kg] (anymal_c_lumped.yaml, sanity.total_mass)
 STOCK_MASS_KG = 52.13485
-MESH_DIR_REL = "../meshes"
 MANIFEST = "build-manifest.json"
 MANIFEST_FORMAT = "kneedesign-build/1"
 #: Folders a build writes into; a build folder of older code (no manifest) holds nothing else.
@@ -379,7 +379,7 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
     from .describe.mjcf import build_mjcf, scene_xml
     from .describe.model import LEGS, RobotModel
     from .describe.poses import crawl_pose, stand_pose, zero_pose
-    from .describe.urdf import knee_xacro_args, render_urdf, xacro_args
+    from .describe.urdf import knee_xacro_args, render_urdf
 
     robot = d.robot_name
     files = {"urdf": f"urdf/{robot}.urdf", "mjcf": f"mjcf/{robot}.xml", "scene": "mjcf/scene.xml", "meshes": {}}
@@ -388,40 +388,30 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
     mesh_vertices: dict = {}
     with _Steps(progress, 8) as steps:
         steps.step("parts (manifold3d)")
-        parts = lay = None
+        asm = assemble(d)
+        lay = asm.layout
         if d.knee:
-            from .geometry.assembly import build_parts, interferences, wheel_outer_radius_m
-            from .geometry.layout import knee_layout
-            from .geometry.parts import spec
-
-            lay = knee_layout(d)
-            parts = build_parts(d)
             steps.step("meshes and mass properties")
-            wc = lay.wheel_center_m
-            for name, part in parts.items():
-                mesh = part.mesh.copy()
-                if spec(name).link_frame:  # the wheel's mesh is in its own link frame
-                    mesh.apply_translation(-wc)
+            for name, part in asm.parts.items():
                 rel = f"meshes/{name}.stl"
-                write_bytes(out / rel, mesh.export(file_type="stl"))
+                write_bytes(out / rel, asm.link_meshes[name].export(file_type="stl"))
                 files["meshes"][name] = rel
-                mesh_vertices[f"{MESH_DIR_REL}/{name}.stl"] = mesh.convex_hull.vertices
                 mass_parts[name] = part.mass.as_json() | {"material": part.material,
                                                           "volume_m3": float(part.mesh.volume)}
-            overlaps = interferences(d)
+            mesh_vertices.update(asm.mesh_vertices)
+            overlaps = interferences(asm)
             checks.append({"name": "parts_do_not_interfere", "pass": bool(not overlaps),
                            "detail": "; ".join(f"{a} and {b} overlap by {v * 1e9:.0f} mm^3" for a, b, v in overlaps)
                            or "no overlap between knee parts"})
-            collision = knee_collision(d, parts, out)
+            collision = knee_collision(asm, out)
             mesh_vertices.update(collision.get("mesh_vertices", {}))  # hull pieces, for the pose solver
-            urdf_args = knee_xacro_args(d, parts, MESH_DIR_REL, collision.get("urdf_file"))
-            mjcf_args = knee_xacro_args(d, parts, MESH_DIR_REL, collision.get("mjcf_file"))
-            # poses sit on the MJCF's collision geometry (condensed): its keyframes touch the ground exactly
-            pose_args = knee_xacro_args(d, parts, MESH_DIR_REL, collision.get("pose_file"))
         else:
             steps.step("stock ANYmal C: no knee parts")
             collision = {}
-            urdf_args = mjcf_args = pose_args = xacro_args(d)
+        urdf_args = knee_xacro_args(asm, MESH_DIR_REL, collision.get("urdf_file"))
+        mjcf_args = knee_xacro_args(asm, MESH_DIR_REL, collision.get("mjcf_file"))
+        # poses sit on the MJCF's collision geometry (condensed): its keyframes touch the ground exactly
+        pose_args = knee_xacro_args(asm, MESH_DIR_REL, collision.get("pose_file"))
         steps.step("URDF (xacro)")
         urdf = render_urdf(urdf_args)
         write_text(out / files["urdf"], urdf)
@@ -431,7 +421,7 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
         stand = stand_pose(pose_model, mesh_vertices)
         crawl_err = None
         try:
-            crawl = crawl_pose(pose_model, mesh_vertices, wheel_outer_radius_m(parts, lay) if d.knee else None,
+            crawl = crawl_pose(pose_model, mesh_vertices, asm.wheel_outer_radius_m,
                                d.crawl_clearance_m, stand=stand)
         except Exception as e:  # a design without a crawl pose is a failed check, not a crash
             from .errors import DesignCheckError
@@ -447,7 +437,7 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
         steps.step("range-of-motion clearance (FCL)")
         from .clearance.report import clearance_check, clearance_report
 
-        clearance = clearance_report(d, parts, model, (stand, crawl))
+        clearance = clearance_report(asm, model, (stand, crawl))
         checks.append(clearance_check(clearance))
         for pose_name, pc in clearance["poses"].items():
             if pc is not None:
@@ -516,8 +506,8 @@ def _sites(model, legs, knee: bool):
 
 
 # --- collision hook (decomposition stage) -------------------------------------------------------
-def knee_collision(d: Design, parts: dict, out: Path) -> dict:
-    """Collision geometry of the knee parts for the URDF and the MJCF.
+def knee_collision(asm, out: Path) -> dict:
+    """Collision geometry of the knee parts of an `Assembly` for the URDF and the MJCF.
 
     Returns {"urdf_file": xacro file or None, "mjcf_file": xacro file or None, "report": dict or None,
     "mesh_vertices": hull-piece vertices by URDF file name}. None means the part meshes themselves
@@ -525,7 +515,6 @@ def knee_collision(d: Design, parts: dict, out: Path) -> dict:
     `urdf_collision` / `mjcf_collision` (defaults: spheres for the URDF, hulls for the MJCF).
     """
     from .decompose.wiring import write_knee_collision
-    from .geometry.layout import knee_layout
 
-    return write_knee_collision(parts, out, knee_layout(d).wheel_center_m,
-                                d.urdf_collision, d.mjcf_collision)
+    d = asm.design
+    return write_knee_collision(dict(asm.parts), out, asm.wheel_center_m, d.urdf_collision, d.mjcf_collision)

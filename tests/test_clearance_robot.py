@@ -153,12 +153,13 @@ def test_paper_tilt_folds_fully_and_urdf_agrees(paper_build):
 
 # ------------------------------------------------------------------------------ oversized wheels
 def _with_wheel(d, mesh: trimesh.Trimesh):
-    from kneedesign.geometry.assembly import build_parts
+    """The design's assembly with `mesh` as its wheel."""
+    from kneedesign.geometry.assembly import assemble
 
-    parts = build_parts(d)
-    wheel = parts["knee_wheel"]
-    parts["knee_wheel"] = replace(wheel, mesh=mesh, primitives=())
-    return parts
+    asm = assemble(d)
+    parts = dict(asm.parts)
+    parts["knee_wheel"] = replace(parts["knee_wheel"], mesh=mesh, primitives=())
+    return asm.with_parts(parts)
 
 
 def _cylinder_y(radius_m, width_m, centre):
@@ -171,7 +172,7 @@ def _cylinder_y(radius_m, width_m, centre):
 def test_huge_coaxial_wheel_is_reported_colliding_with_the_thigh():
     """A 0.3 m wheel, 0.3 m wide, reaches in past the drive face into the thigh at the stand pose."""
     d = load_design("paper")
-    rep = clearance_report(d, parts=_with_wheel(d, _cylinder_y(0.3, 0.3, (0.0, 0.06, 0.0))))
+    rep = clearance_report(_with_wheel(d, _cylinder_y(0.3, 0.3, (0.0, 0.06, 0.0))))
     assert rep["full_rom"] is False
     assert ["LF_knee_wheel", "LF_thigh_box"] in rep["nominal_collisions"]
     assert ["LF_knee_wheel", "LF_thigh_box"] not in rep["mounting_pairs"]
@@ -181,7 +182,7 @@ def test_huge_coaxial_wheel_is_reported_colliding_with_the_thigh():
 def test_large_offset_wheel_stops_the_knee_on_the_thigh():
     """A wheel hung 0.23 m down the shin and reaching inboard swings into the thigh box when folding."""
     d = load_design("paper")
-    rep = clearance_report(d, parts=_with_wheel(d, _cylinder_y(0.15, 0.07, (0.0, -0.06, -0.23))))
+    rep = clearance_report(_with_wheel(d, _cylinder_y(0.15, 0.07, (0.0, -0.06, -0.23))))
     assert rep["nominal_collisions"] == []
     assert rep["full_rom"] is False
     for leg in LEGS:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kneedesign.geometry.assembly import build_parts, distal_mass, link_mass
+from kneedesign.geometry.assembly import assemble, build_parts, distal_mass, link_mass
 from kneedesign.geometry.parts import FOOT_LINK, PARTS, SHANK_LINK, WHEEL_LINK, link_parts, part_specs, printed_parts
 from kneedesign.materials import load_materials
 from kneedesign.params import load_design
@@ -73,7 +73,7 @@ def test_urdf_links_carry_one_visual_per_registry_part(paper_parts):
     from kneedesign.describe.urdf import knee_xacro_args, render_urdf
 
     d, parts = paper_parts
-    urdf = render_urdf(knee_xacro_args(d, parts))  # default collision: knee_collision_mesh.xacro
+    urdf = render_urdf(knee_xacro_args(assemble(d)))  # default collision: knee_collision_mesh.xacro
     model = RobotModel(urdf)
     for link in (SHANK_LINK, WHEEL_LINK):
         names = link_parts(link, d)
@@ -93,7 +93,7 @@ def test_render_urdf_is_safe_from_two_threads(paper_parts, tmp_path, monkeypatch
 
     d, parts = paper_parts
     monkeypatch.chdir(tmp_path)
-    jobs = [knee_xacro_args(d, parts), xacro_args(load_design("stock"))] * 3
+    jobs = [knee_xacro_args(assemble(d)), xacro_args(load_design("stock"))] * 3
     serial = [render_urdf(a) for a in jobs]
     assert serial[0] != serial[1]
     with ThreadPoolExecutor(2) as pool:

@@ -20,6 +20,10 @@ import numpy as np
 
 from kneedesign.clearance.robot import LEGS, RobotScene, fold_sign, knee_bodies, wrap_pi
 from kneedesign.clearance.sweep import Clearance, FreeRange, Pair, RevoluteSweep, Tolerances
+from kneedesign.describe.poses import crawl_pose, stand_pose
+from kneedesign.describe.urdf import robot_model
+from kneedesign.errors import DesignCheckError
+from kneedesign.geometry.assembly import Assembly, as_assembly
 
 #: Default required KFE range [deg], front-leg convention: the full fold both ways. The stock ANYmal C
 #: collision model folds completely (its shank sits outboard of the thigh; closest approach 3.4 mm,
@@ -52,51 +56,13 @@ def _f(x: float | None) -> float | None:
 
 
 # ---------------------------------------------------------------------------------------- inputs
-def _model_and_parts(design, parts, model):
-    """Parts (knee designs) and the RobotModel of the URDF the build writes."""
-    from kneedesign.describe.model import RobotModel
-    from kneedesign.describe.urdf import knee_xacro_args, render_urdf, xacro_args
-
-    if design.knee and parts is None:
-        from kneedesign.geometry.assembly import build_parts
-
-        parts = build_parts(design)
-    if model is None:
-        args = knee_xacro_args(design, parts) if design.knee else xacro_args(design)
-        model = RobotModel(render_urdf(args))
-    return parts, model
-
-
-def _mesh_vertices(design, parts) -> dict[str, np.ndarray]:
-    """Hull vertices of the knee meshes keyed by their URDF file names (wheel in its own frame)."""
-    if not design.knee:
-        return {}
-    from kneedesign.geometry.layout import knee_layout
-    from kneedesign.geometry.parts import spec
-
-    wc = knee_layout(design).wheel_center_m
-    out = {}
-    for name, part in parts.items():
-        v = np.asarray(part.mesh.convex_hull.vertices, float)
-        out[f"../meshes/{name}.stl"] = v - wc if spec(name).link_frame else v
-    return out
-
-
-def _poses(design, model, parts):
+def _poses(asm: Assembly, model):
     """(stand, crawl or None, crawl failure text or None) from `kneedesign.describe.poses`."""
-    from kneedesign.describe.poses import crawl_pose, stand_pose
-    from kneedesign.errors import DesignCheckError
-
-    mv = _mesh_vertices(design, parts)
-    stand = stand_pose(model, mv)
+    stand = stand_pose(model, asm.mesh_vertices)
     try:
-        wheel_r = None
-        if design.knee:
-            from kneedesign.geometry.assembly import wheel_outer_radius_m
-            from kneedesign.geometry.layout import knee_layout
-
-            wheel_r = wheel_outer_radius_m(parts, knee_layout(design))
-        return stand, crawl_pose(model, mv, wheel_r, design.crawl_clearance_m, stand=stand), None
+        crawl = crawl_pose(model, asm.mesh_vertices, asm.wheel_outer_radius_m, asm.design.crawl_clearance_m,
+                           stand=stand)
+        return stand, crawl, None
     except DesignCheckError as e:
         return stand, None, str(e)
 
@@ -203,16 +169,19 @@ class Analysis:
         return [tuple(p) for p in _union(self.kfe, "mounting")]
 
 
-def analyse(design, parts=None, model=None, poses=None, tolerances: Tolerances = Tolerances()) -> Analysis:
+def analyse(asm, model=None, poses=None, tolerances: Tolerances = Tolerances()) -> Analysis:
     """Run every sweep of the clearance report (see `clearance_report` for the arguments)."""
-    parts, model = _model_and_parts(design, parts, model)
+    asm = as_assembly(asm)
+    design = asm.design
+    if model is None:
+        model = robot_model(asm)
     if poses is None:
-        stand, crawl, crawl_err = _poses(design, model, parts)
+        stand, crawl, crawl_err = _poses(asm, model)
     else:
         (stand, crawl), crawl_err = poses, None
         if crawl is None:
             crawl_err = "no crawl pose given"
-    scene = RobotScene(model, knee_bodies(parts) if design.knee else None, tolerances)
+    scene = RobotScene(model, knee_bodies(asm.parts) if asm.knee else None, tolerances)
     an = Analysis(design, scene, stand, crawl, crawl_err, required_range_rad(design))
     for leg in LEGS:
         q0 = float(stand.q[f"{leg}_KFE"])
@@ -242,13 +211,13 @@ def kfe_profile(an: Analysis, angles_rad) -> list[Clearance]:
     return out
 
 
-def clearance_report(design, parts=None, model=None, poses=None, tolerances: Tolerances = Tolerances()) -> dict:
+def clearance_report(asm, model=None, poses=None, tolerances: Tolerances = Tolerances()) -> dict:
     """The `clearance` section of design.json.
 
     Args:
-        design: `kneedesign.params.Design`.
-        parts: knee parts (`build_parts(design)`); built when None (knee designs only).
-        model: `RobotModel` of the design's URDF; rendered when None.
+        asm: the design's `geometry.assembly.Assembly` (a `kneedesign.params.Design` is assembled first;
+            `Assembly.with_parts` puts other part meshes in).
+        model: `RobotModel` of the design's URDF (`describe.urdf.robot_model(asm)` when None).
         poses: optional (stand, crawl) `Pose` objects; computed when None (crawl may be None).
         tolerances: search tolerances (angle ends to 0.01 rad by default).
 
@@ -256,7 +225,7 @@ def clearance_report(design, parts=None, model=None, poses=None, tolerances: Tol
         dict with kfe_nominal_rad, kfe_required_range_rad, kfe_free_range_rad, min_clearance_m,
         closest_pair, mounting_pairs, full_rom, hfe, poses, legs (see the module docstring).
     """
-    return report_of(analyse(design, parts, model, poses, tolerances))
+    return report_of(analyse(asm, model, poses, tolerances))
 
 
 def report_of(an: Analysis) -> dict:

@@ -7,9 +7,13 @@ import xml.dom.minidom
 
 import numpy as np
 
-from ..geometry.mesh import MassProps
+from ..geometry.assembly import as_assembly
+from ..geometry.layout import knee_layout, shin_pitch_rad
+from ..geometry.mesh import MassProps, transformed
+from ..geometry.parts import FOOT_LINK, SHANK_LINK, WHEEL_LINK, link_parts
 from ..params import Design
 from ..paths import robot_description_dir
+from .model import RobotModel
 
 XACRO_FILE = "urdf/anymal_c.urdf.xacro"
 #: xacro's processing state is module-global: renderings in threads (Dask workers) take turns
@@ -28,7 +32,8 @@ def inertial10(mp: MassProps) -> str:
 
 def xacro_args(d: Design, shank: MassProps | None = None, wheel: MassProps | None = None,
                wheel_center_m=None, mesh_dir: str = "../meshes",
-               knee_collision_file: str | None = None, foot: MassProps | None = None) -> dict[str, str]:
+               knee_collision_file: str | None = None, foot: MassProps | None = None,
+               layout=None) -> dict[str, str]:
     """Mappings for the xacro file. Knee inertials (left leg) are required when `d.knee`.
 
     Args:
@@ -36,16 +41,13 @@ def xacro_args(d: Design, shank: MassProps | None = None, wheel: MassProps | Non
         wheel: the wheel, wheel frame (origin `wheel_center_m`, shank frame).
         foot: the foot module, shank frame; the URDF puts it on the FOOT link (every leg's FOOT link
             carries an inertial, so no importer fills a massless link from a default density).
+        layout: the design's `KneeLayout` when known (else computed).
     """
     args = {"robot_name": d.robot_name, "knee": "true" if d.knee else "false", "mesh_dir": mesh_dir}
     if d.knee:
-        from ..geometry.layout import knee_layout, shin_pitch_rad
-        from ..geometry.mesh import transformed
-        from ..geometry.parts import SHANK_LINK, WHEEL_LINK, link_parts
-
         if shank is None or wheel is None or foot is None or wheel_center_m is None:
             raise TypeError("xacro_args: a knee design needs the shank, wheel and foot inertials and the wheel centre")
-        lay = knee_layout(d)
+        lay = layout if layout is not None else knee_layout(d)
         foot_frame = np.asarray(lay.foot_frame_m, float)
         foot_in_frame = transformed(foot, np.eye(3), -foot_frame)  # FOOT axes are the shank frame's
         args.update({
@@ -65,18 +67,26 @@ def xacro_args(d: Design, shank: MassProps | None = None, wheel: MassProps | Non
     return args
 
 
-def knee_xacro_args(d: Design, parts: dict, mesh_dir: str = "../meshes",
-                    knee_collision_file: str | None = None) -> dict[str, str]:
-    """`xacro_args` from the knee parts of `geometry.assembly.build_parts` (left-leg shank frame)."""
-    from ..geometry.assembly import link_mass, shank_mass, wheel_mass
-    from ..geometry.layout import knee_layout
-    from ..geometry.mesh import transformed
-    from ..geometry.parts import FOOT_LINK
+def knee_xacro_args(asm, mesh_dir: str = "../meshes", knee_collision_file: str | None = None) -> dict[str, str]:
+    """`xacro_args` of an `geometry.assembly.Assembly` (a Design is assembled first): its links' lumped mass
+    properties (left-leg shank frame; the wheel link's in the wheel frame). A stock design gives `xacro_args(d)`."""
+    asm = as_assembly(asm)
+    if not asm.knee:
+        return xacro_args(asm.design, mesh_dir=mesh_dir, knee_collision_file=knee_collision_file)
+    wc = asm.layout.wheel_center_m
+    wheel = transformed(asm.link_mass(WHEEL_LINK), np.eye(3), -wc)
+    return xacro_args(asm.design, asm.link_mass(SHANK_LINK), wheel, wc, mesh_dir, knee_collision_file,
+                      foot=asm.link_mass(FOOT_LINK), layout=asm.layout)
 
-    wc = knee_layout(d).wheel_center_m
-    wheel = transformed(wheel_mass(parts), np.eye(3), -wc)
-    return xacro_args(d, shank_mass(parts), wheel, wc, mesh_dir, knee_collision_file,
-                      foot=link_mass(parts, FOOT_LINK))
+
+def robot_urdf(asm, mesh_dir: str = "../meshes", knee_collision_file: str | None = None) -> str:
+    """URDF text of an Assembly (or a Design), with the given knee collision xacro (None: the part meshes)."""
+    return render_urdf(knee_xacro_args(asm, mesh_dir, knee_collision_file))
+
+
+def robot_model(asm, mesh_dir: str = "../meshes", knee_collision_file: str | None = None):
+    """The `describe.model.RobotModel` of an Assembly (or a Design): the one path from parts to the URDF model."""
+    return RobotModel(robot_urdf(asm, mesh_dir, knee_collision_file))
 
 
 def render_urdf(mappings: dict[str, str]) -> str:

@@ -25,6 +25,13 @@ Solid = tuple[mf.Manifold, list[Primitive]]
 SHANK_LINK = "SHANK"
 WHEEL_LINK = "KNEE_WHEEL"
 FOOT_LINK = "FOOT"
+#: the part names (mesh files `meshes/<name>.stl`, design.json keys); stages that treat one part in its own
+#: way (the load check's bracket and shin, the wheel's sphere names) name it by these, never by the string
+WHEEL_PART = "knee_wheel"
+BRACKET_PART = "knee_bracket"
+SHIN_PART = "shin"
+TREAD_RING_PART = "tread_ring"
+FOOT_PART = "foot"
 
 
 @dataclass(frozen=True)
@@ -54,6 +61,7 @@ class PartSpec:
         enabled: which designs have the part.
         colour: matplotlib colour of the part in the fallback drawing.
         print_order: rank of the part in the print export and bom.md (ties: registry order).
+        label: the part in a word or two, for reports and the README ("wheel", "shin").
     """
 
     name: str
@@ -74,6 +82,7 @@ class PartSpec:
     enabled: Callable[[Design], bool] = lambda d: True
     colour: str = "0.5"
     print_order: int = 0
+    label: str = ""
 
 
 def _wheel_in_shank(d: Design, lay: KneeLayout) -> Solid:
@@ -100,19 +109,20 @@ def wheel_cap_cut(d: Design, lay: KneeLayout) -> tuple[tuple[float, float, float
 
 
 PARTS: tuple[PartSpec, ...] = (
-    PartSpec("knee_wheel", WHEEL_LINK, _wheel_in_shank, material_param="wheel_material", link_frame=True,
+    PartSpec(WHEEL_PART, WHEEL_LINK, _wheel_in_shank, material_param="wheel_material", link_frame=True,
              sphere_target="convex_hull", max_spheres=64, spheres_option="wheel_max_spheres", contact=True,
              contact_radius=wheel_contact_radius_m,
-             printed=True, colour="tab:orange", print_order=1),
-    PartSpec("knee_bracket", SHANK_LINK, bracket_solid, material_param="bracket_material",
+             printed=True, colour="tab:orange", print_order=1, label="wheel"),
+    PartSpec(BRACKET_PART, SHANK_LINK, bracket_solid, material_param="bracket_material",
              sphere_target="mesh", max_spheres=32, spheres_option="bracket_max_spheres", printed=True,
-             print_split=("knee_wheel_cap", wheel_cap_cut), colour="tab:blue"),
-    PartSpec("shin", SHANK_LINK, shin_solid, material_param="shin_material", sphere_target="convex_hull",
-             max_spheres=16, spheres_option="shin_max_spheres", colour="0.3"),
-    PartSpec("tread_ring", WHEEL_LINK, tread_ring_solid, material_param="tread_ring_material", link_frame=True,
+             print_split=(WHEEL_PART + "_cap", wheel_cap_cut), colour="tab:blue", label="bracket"),
+    PartSpec(SHIN_PART, SHANK_LINK, shin_solid, material_param="shin_material", sphere_target="convex_hull",
+             max_spheres=16, spheres_option="shin_max_spheres", colour="0.3", label="shin"),
+    PartSpec(TREAD_RING_PART, WHEEL_LINK, tread_ring_solid, material_param="tread_ring_material", link_frame=True,
              sphere_target="convex_hull", max_spheres=48, contact=True, contact_radius=tread_ring_contact_radius_m,
-             printed=True, print_order=2, enabled=lambda d: d.tread_ring, colour="0.15"),
-    PartSpec("foot", FOOT_LINK, foot_solid, mass_param="foot_mass_kg", sphere_target=None, colour="0.1"),
+             printed=True, print_order=2, enabled=lambda d: d.tread_ring, colour="0.15", label="tread ring"),
+    PartSpec(FOOT_PART, FOOT_LINK, foot_solid, mass_param="foot_mass_kg", sphere_target=None, colour="0.1",
+             label="foot"),
 )
 
 

@@ -44,8 +44,13 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from ..describe.urdf import robot_model
 from ..errors import InputFileError, ParameterError
 from ..fsutil import read_text_input
+from ..geometry.assembly import assemble
+from ..geometry.mesh import to_trimesh
+from ..geometry.parts import BRACKET_PART, SHIN_PART
+from ..geometry.shin import shin_tube
 from ..paths import cache_dir, cad_dir
 from . import fea
 from .logs import LEGS, LoadLog, read_log
@@ -161,21 +166,14 @@ class KneeSetup:
 
 
 def knee_setup(design) -> KneeSetup:
-    """Parts (at the FEA resolution), URDF kinematics and the robot mass of a knee design."""
-    from ..describe.model import RobotModel
-    from ..describe.urdf import knee_xacro_args, render_urdf
-    from ..geometry.assembly import build_parts, wheel_outer_radius_m
-    from ..geometry.layout import knee_layout
-
+    """Parts (the design's `Assembly` at the FEA resolution), URDF kinematics and the robot mass of a knee design."""
     if not design.knee:
         raise ParameterError("knee=false: the stock ANYmal C has no knee parts to check (set knee=true)")
     d = design.with_(mesh_segments=min(design.mesh_segments, FEA_SEGMENTS))
-    lay = knee_layout(d)
-    parts = build_parts(d)
-    urdf = render_urdf(knee_xacro_args(d, parts))
-    model = RobotModel(urdf)
-    wheel_r = wheel_outer_radius_m(parts, lay)
-    return KneeSetup(d, lay, parts, leg_kinematics(model, wheel_r), float(model.total_mass_kg), wheel_r)
+    asm = assemble(d)
+    model = robot_model(asm)
+    wheel_r = asm.wheel_outer_radius_m
+    return KneeSetup(d, asm.layout, asm.parts, leg_kinematics(model, wheel_r), float(model.total_mass_kg), wheel_r)
 
 
 def bracket_regions(setup: KneeSetup, supports: str = "washer") -> tuple[list[fea.Region], list[fea.Region]]:
@@ -236,12 +234,7 @@ def shin_placement(setup: KneeSetup) -> tuple[np.ndarray, np.ndarray]:
 def shin_piece(d, length_m: float):
     """The analysed piece of the shin tube in its own frame (z from the clamp top along the shin), a trimesh;
     the same polygon as the `shin` part's once placed by `shin_placement`."""
-    from ..geometry.mesh import cylinder, to_trimesh
-
-    tube = cylinder((0.0, 0.0, 0.0), (0, 0, 1), length_m, d.shin_outer_diameter_m / 2, d.mesh_segments)
-    if d.shin_inner_diameter_m > 0:
-        tube = tube - cylinder((0.0, 0.0, -0.01), (0, 0, 1), length_m + 0.02, d.shin_inner_diameter_m / 2,
-                               d.mesh_segments)
+    tube = shin_tube(d, (0.0, 0.0, 0.0), (0, 0, 1), length_m, (0.0, 0.0, -0.01))
     return to_trimesh(tube, "shin piece")
 
 
@@ -449,7 +442,7 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
     `convergence_cases` like the bracket."""
     from ..materials import load_materials
 
-    part = setup.parts["knee_bracket" if name == "bracket" else "shin"]
+    part = setup.parts[BRACKET_PART if name == "bracket" else SHIN_PART]
     refined_shin = name == "shin-refined"
     name = "shin" if refined_shin else name
     mat = load_materials()[part.material]

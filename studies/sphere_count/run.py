@@ -27,7 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from kneedesign.describe.model import LEGS
-from kneedesign.geometry.parts import decomposed_parts
+from kneedesign.geometry.parts import WHEEL_PART, decomposed_parts
+from kneedesign.geometry.parts import spec as part_spec
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -40,7 +41,7 @@ def fit_table(parts) -> dict:
     from kneedesign.decompose.parts import fit_sphere_set, target_mesh, wheel_tread
     from kneedesign.decompose.spheres import SphereFitOptions
 
-    wheel = parts["knee_wheel"]
+    wheel = parts[WHEEL_PART]
     tread = wheel_tread(wheel)
     target = target_mesh(wheel)
     cap_m = 0.02 * 2.0 * tread.radius_m
@@ -85,7 +86,7 @@ def variant_spec(scene: Path, kind: str, spheres: dict | None = None):
     for leg in LEGS:
         sy = 1.0 if leg[0] == "L" else -1.0
         for part in KNEE_PARTS:
-            body = spec.body(f"{leg}_KNEE_WHEEL" if part == "knee_wheel" else f"{leg}_SHANK")
+            body = spec.body(f"{leg}_{part_spec(part).link}")
             if kind == "mesh":
                 visual = spec.geom(f"{leg}_{part}_visual")
                 g = body.add_geom(name=f"{leg}_{part}_mesh", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=visual.meshname)
@@ -125,13 +126,13 @@ def main() -> int:
 
     from kneedesign.build import build_design
     from kneedesign.decompose.parts import DecomposeOptions, decompose_parts
-    from kneedesign.geometry.assembly import build_parts
-    from kneedesign.geometry.layout import knee_layout
+    from kneedesign.geometry.assembly import assemble
     from kneedesign.params import load_design
 
     design = load_design("paper", None, {"shin_tilt_deg": 7.0})
-    parts = build_parts(design)
-    wheel_center = np.asarray(knee_layout(design).wheel_center_m, float)
+    asm = assemble(design)  # the build below reuses it
+    parts = dict(asm.parts)
+    wheel_center = asm.wheel_center_m
     table = fit_table(parts)
     defaults = decompose_parts(parts, DecomposeOptions())["parts"]
 
@@ -144,7 +145,7 @@ def main() -> int:
         models = {"hulls": variant_spec(scene, "hulls").compile(), "mesh": variant_spec(scene, "mesh").compile()}
         for row in table["min_allowance"]:
             spheres = {p: (defaults[p].spheres.centers_m, defaults[p].spheres.radii_m) for p in KNEE_PARTS}
-            spheres["knee_wheel"] = (np.asarray(row["centers_m"]) - wheel_center, np.asarray(row["radii_m"]))
+            spheres[WHEEL_PART] = (np.asarray(row["centers_m"]) - wheel_center, np.asarray(row["radii_m"]))
             models[f"spheres_{row['budget']}"] = variant_spec(scene, "spheres", spheres).compile()
         best = {name: (0.0, 0.0) for name in models}
         for _ in range(opts.rounds):
