@@ -35,6 +35,7 @@ from .fsutil import (DamagedTree, clean_stale_temps, file_digest, publish_dir, r
                      temp_dir_beside, tree_files, write_bytes, write_manifest, write_text, write_tree)
 from .params import Design
 from .paths import cache_dir
+from .results import BuildResult, Check, Clearance, Decomposition, Files, Layout, MassReport, PartMass, Poses, PoseRecord
 
 #: ANYmal C total mass of the public description [kg] (anymal_c_lumped.yaml, sanity.total_mass)
 STOCK_MASS_KG = 52.13485
@@ -42,17 +43,6 @@ MANIFEST = "build-manifest.json"
 MANIFEST_FORMAT = "kneedesign-build/1"
 #: Folders a build writes into; a build folder of older code (no manifest) holds nothing else.
 LAYOUT_DIRS = ("urdf", "mjcf", "meshes", "collision", "images")
-
-
-@dataclass
-class BuildResult:
-    out_dir: Path
-    design_json: dict
-    from_cache: bool = False
-
-    @property
-    def failed_checks(self) -> list[dict]:
-        return [c for c in self.design_json.get("checks", []) if not c["pass"]]
 
 
 def default_out_dir(d: Design) -> Path:
@@ -316,7 +306,8 @@ def build_design(d: Design, out_dir: Path | None = None, progress: bool = True, 
         out_dir: output folder: absent, empty or a previous build output unless `force`.
         progress: show the steps (rich, stderr).
         render: write images/*.png.
-        use_cache: copy an unchanged design from the build cache, and cache a new build.
+        use_cache: copy an unchanged design from the build cache, and cache a new build (and reuse the
+            design's in-memory `Assembly`).
         force: build into any folder; the previous build's own files are replaced even when changed.
             Files the build did not write are kept either way.
     """
@@ -330,9 +321,10 @@ def build_design(d: Design, out_dir: Path | None = None, progress: bool = True, 
     try:
         if cached is not None:
             report, data = cached
+            result = BuildResult.from_json(report)
             write_tree(tmp, data)
         else:
-            report = _build_into(d, tmp, progress=progress, render=render)
+            result = _build_into(d, tmp, progress=progress, render=render, use_cache=use_cache)
             write_manifest(tmp, MANIFEST, {"format": MANIFEST_FORMAT, "design_hash": d.hash,
                                            "kneedesign_version": __version__})
             if use_cache:
@@ -341,7 +333,7 @@ def build_design(d: Design, out_dir: Path | None = None, progress: bool = True, 
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return BuildResult(out, report, from_cache=cached is not None)
+    return result.at(out, from_cache=cached is not None)
 
 
 class _Steps:
@@ -373,9 +365,7 @@ class _Steps:
             self.progress.update(self.task, advance=1, description=text)
 
 
-def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
-    import numpy as np
-
+def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: bool = True) -> BuildResult:
     from .describe.mjcf import build_mjcf, scene_xml
     from .describe.model import LEGS, RobotModel
     from .describe.poses import crawl_pose, stand_pose, zero_pose
@@ -388,7 +378,7 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
     mesh_vertices: dict = {}
     with _Steps(progress, 8) as steps:
         steps.step("parts (manifold3d)")
-        asm = assemble(d)
+        asm = assemble(d, use_cache=use_cache)  # without the caches: the parts are built anew too
         lay = asm.layout
         if d.knee:
             steps.step("meshes and mass properties")
@@ -396,8 +386,7 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
                 rel = f"meshes/{name}.stl"
                 write_bytes(out / rel, asm.link_meshes[name].export(file_type="stl"))
                 files["meshes"][name] = rel
-                mass_parts[name] = part.mass.as_json() | {"material": part.material,
-                                                          "volume_m3": float(part.mesh.volume)}
+                mass_parts[name] = PartMass.of(part.mass, part.material, part.mesh.volume)
             mesh_vertices.update(asm.mesh_vertices)
             overlaps = interferences(asm)
             checks.append({"name": "parts_do_not_interfere", "pass": bool(not overlaps),
@@ -465,31 +454,17 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool) -> dict:
             from .render import render_design_images
 
             files["images"] = render_design_images(out, files, d)
-        report = {
-            "kneedesign_version": __version__,
-            "model_version": MODEL_VERSION,
-            "robot": robot,
-            "preset": d.preset,
-            "hash": d.hash,
-            "params": d.as_dict(),
-            "mass": {"total_kg": float(urdf_mass), "added_kg": float(urdf_mass - STOCK_MASS_KG),
-                     "stock_total_kg": STOCK_MASS_KG, "parts": mass_parts,
-                     "mjcf_total_kg": mj_mass},
-            "cog_height_m": {"stand": float(stand.cog_height_m), "crawl": float(crawl.cog_height_m) if crawl else None},
-            "poses": {"stand": stand.as_json(), "crawl": crawl.as_json() if crawl else None},
-            "checks": checks,
-            "clearance": clearance,
-            "files": files,
-        }
-        if collision.get("report") is not None:
-            report["decomposition"] = collision["report"]
-        if lay is not None:
-            report["layout_m"] = {k: [float(x) for x in np.ravel(getattr(lay, k))] for k in
-                                  ("wheel_center_m", "shin_pivot_m", "shin_axis", "clamp_center_m",
-                                   "foot_frame_m", "foot_sphere_center_m")}
+        result = BuildResult(
+            None, __version__, MODEL_VERSION, robot, d.preset, d.hash, d.as_dict(),
+            MassReport(float(urdf_mass), float(urdf_mass - STOCK_MASS_KG), STOCK_MASS_KG, mass_parts, mj_mass),
+            Poses(PoseRecord.of(stand), PoseRecord.of(crawl) if crawl else None),
+            tuple(Check.from_json(c) for c in checks), Clearance.of(clearance),
+            Files(files["urdf"], files["mjcf"], files["scene"], files["meshes"], files.get("images")),
+            Decomposition.from_json(collision["report"]) if collision.get("report") is not None else None,
+            Layout.of(lay) if lay is not None else None)
         steps.step("design.json")
-        write_text(out / "design.json", json.dumps(report, indent=2, sort_keys=False) + "\n")
-    return report
+        write_text(out / "design.json", result.to_text())
+    return result
 
 
 def _sites(model, legs, knee: bool):

@@ -148,19 +148,17 @@ def cmd_build(args) -> int:
 def _summary(res, dt: float) -> None:
     from rich.console import Console
 
-    j = res.design_json
     c = Console(stderr=False)
-    m = j["mass"]
-    cog = j["cog_height_m"]
-    crawl = f"{cog['crawl']:.3f}" if cog["crawl"] is not None else "n/a"
-    c.print(f"[bold]{j['robot']}[/] ({j['preset']}, hash {j['hash'][:8]}) -> {res.out_dir}"
+    m, poses = res.mass, res.poses
+    crawl = f"{poses.crawl.cog_height_m:.3f}" if poses.crawl is not None else "n/a"
+    c.print(f"[bold]{res.robot}[/] ({res.preset}, hash {res.hash[:8]}) -> {res.out_dir}"
             f"  [{'cache' if res.from_cache else 'built'} in {dt:.2f} s]")
-    c.print(f"  mass {m['total_kg']:.3f} kg ({m['added_kg']:+.3f} kg vs stock); "
-            f"CoG height stand {cog['stand']:.3f} m, crawl {crawl} m")
-    for name, p in m["parts"].items():
-        c.print(f"  {name:13s} {p['mass_kg'] * 1000:8.1f} g  {p.get('material') or 'stock part'}")
-    for chk in j["checks"]:
-        c.print(f"  check {chk['name']}: {'ok' if chk['pass'] else '[red]FAILED[/]'} ({chk['detail']})")
+    c.print(f"  mass {m.total_kg:.3f} kg ({m.added_kg:+.3f} kg vs stock); "
+            f"CoG height stand {poses.stand.cog_height_m:.3f} m, crawl {crawl} m")
+    for name, p in m.parts.items():
+        c.print(f"  {name:13s} {p.mass_kg * 1000:8.1f} g  {p.material or 'stock part'}")
+    for chk in res.checks:
+        c.print(f"  check {chk.name}: {'ok' if chk.passed else '[red]FAILED[/]'} ({chk.detail})")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -164,11 +164,3 @@ def _publish_keeping_user_files(staging: Path, out: Path, new_files: list[str]) 
 def camel(name: str) -> str:
     """anymal_c_knee -> AnymalCKnee (class names in the generated Python snippets)."""
     return "".join(p[:1].upper() + p[1:] for p in name.split("_") if p)
-
-
-def crawl_or_stand(design_json: dict) -> tuple[str, dict]:
-    """The crawl pose of the build (design.json), or the stand pose when the design has none."""
-    poses = design_json["poses"]
-    if poses.get("crawl"):
-        return "crawl", poses["crawl"]
-    return "stand", poses["stand"]

@@ -15,13 +15,14 @@ Body regexes are matched in full (re.fullmatch, Isaac Lab's `resolve_matching_na
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Mapping
 
 from .. import __version__
 from ..build import BuildResult
 from ..describe.model import JOINT_NAMES
 from ..fsutil import write_text
 from ..params import Design
-from .common import crawl_or_stand
+from ..results import PoseRecord
 from .giim_reward import readme_section, write_giim
 from .policy_spec import ISAACLAB_OBSERVATIONS, spec_text
 from .urdf import TrainingUrdf, copy_meshes, foot_mass_props, training_urdf
@@ -39,18 +40,17 @@ LINK_DENSITY_KG_M3 = 1.0e-3
 
 
 def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
-    src_urdf = build.out_dir / build.design_json["files"]["urdf"]
-    tu = training_urdf(src_urdf.read_text(), d, name, foot_mass_props(build.design_json))
+    src_urdf = build.out_dir / build.files.urdf
+    tu = training_urdf(src_urdf.read_text(), d, name, foot_mass_props(build.mass))
     urdf_rel = f"{name}/urdf/{name}.urdf"
     write_text(dst / urdf_rel, tu.text)
     copy_meshes(tu.mesh_files, src_urdf.parent, (dst / urdf_rel).parent)
-    pose_name, pose = crawl_or_stand(build.design_json)
-    write_text(dst / f"{name}_cfg.py", cfg_text(name, d, tu, urdf_rel, pose_name, pose,
-                                                build.design_json["poses"]["stand"]))
+    pose_name, pose = build.poses.training()
+    write_text(dst / f"{name}_cfg.py", cfg_text(name, d, tu, urdf_rel, pose_name, pose, build.poses.stand))
     write_giim(dst)
     write_text(dst / "policy_spec.toml", spec_text(
         f"isaaclab_{name}", f"Isaac Lab velocity-task policies for {name} (flat: no height scan)", d,
-        build.design_json, ISAACLAB_OBSERVATIONS, control_hz=50.0, action_scale=0.5, joint_order=PHYSX_JOINT_ORDER,
+        build.poses, ISAACLAB_OBSERVATIONS, control_hz=50.0, action_scale=0.5, joint_order=PHYSX_JOINT_ORDER,
         note="joint_order: PhysX's breadth-first articulation order (Isaac Lab's ANYmal C); check robot.joint_names."))
     write_text(dst / "README.md", readme_text(name, d, tu, urdf_rel) + readme_section("isaaclab"))
     return {"knee_collision": tu.spheres.note if tu.spheres else None,
@@ -59,14 +59,14 @@ def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
             "penalised_body_regex": PENALISED_BODY_REGEX}
 
 
-def _joint_dict(q: dict, indent: str) -> str:
+def _joint_dict(q: Mapping[str, float], indent: str) -> str:
     return "{\n" + "".join(f'{indent}    "{j}": {q[j]:.9f},\n' for j in JOINT_NAMES) + indent + "}"
 
 
-def cfg_text(name: str, d: Design, tu: TrainingUrdf, urdf_rel: str, pose_name: str, pose: dict,
-             stand: dict) -> str:
+def cfg_text(name: str, d: Design, tu: TrainingUrdf, urdf_rel: str, pose_name: str, pose: PoseRecord,
+             stand: PoseRecord) -> str:
     const = name.upper()
-    stand_line = "" if pose_name == "stand" else f"STAND_JOINT_POS = {_joint_dict(stand['q_rad'], '')}\n"
+    stand_line = "" if pose_name == "stand" else f"STAND_JOINT_POS = {_joint_dict(stand.q_rad, '')}\n"
     knee_line = (f'KNEE_BODY_REGEX = "{KNEE_BODY_REGEX}"  # the four knee wheels; each collides as {tu.spheres.note}'
                  if d.knee else "KNEE_BODY_REGEX = None  # stock ANYmal C: no knee wheels")
     return f'''"""Isaac Lab articulation config for {name}: kneedesign {__version__}, design {d.hash[:8]} (preset {d.preset}).
@@ -94,9 +94,9 @@ FOOT_BODY_REGEX = "{FOOT_BODY_REGEX}"
 {knee_line}
 PENALISED_BODY_REGEX = "{PENALISED_BODY_REGEX}"  # base and the drive links (HFE drive on HIP, KFE drive on THIGH)
 
-# {pose_name} pose of the build (design.json poses.{pose_name}): base {pose["base_height_m"]:.4f} m above flat ground
-{pose_name.upper()}_JOINT_POS = {_joint_dict(pose["q_rad"], "")}
-{pose_name.upper()}_BASE_HEIGHT_M = {pose["base_height_m"]:.6f}
+# {pose_name} pose of the build (design.json poses.{pose_name}): base {pose.base_height_m:.4f} m above flat ground
+{pose_name.upper()}_JOINT_POS = {_joint_dict(pose.q_rad, "")}
+{pose_name.upper()}_BASE_HEIGHT_M = {pose.base_height_m:.6f}
 {stand_line}
 
 def _urdf_file_cfg():
@@ -126,7 +126,7 @@ def _urdf_file_cfg():
 {const}_CFG = ArticulationCfg(
     spawn=_urdf_file_cfg(),
     init_state=ArticulationCfg.InitialStateCfg(
-        pos=(0.0, 0.0, {pose["base_height_m"] + 0.01:.4f}),  # {pose_name} pose, 0.01 m above its resting height
+        pos=(0.0, 0.0, {pose.base_height_m + 0.01:.4f}),  # {pose_name} pose, 0.01 m above its resting height
         joint_pos={pose_name.upper()}_JOINT_POS,
     ),
     actuators={{

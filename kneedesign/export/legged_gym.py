@@ -17,13 +17,15 @@ shin) is part of the tolerated knee, and no knee-wheel name contains any penalis
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Mapping
 
 from .. import __version__
 from ..build import BuildResult
 from ..describe.model import JOINT_NAMES, LEGS
 from ..fsutil import write_text
 from ..params import Design
-from .common import camel, crawl_or_stand
+from ..results import PoseRecord
+from .common import camel
 from .giim_reward import readme_section, write_giim
 from .policy_spec import LEGGED_GYM_OBSERVATIONS, spec_text
 from .urdf import TrainingUrdf, copy_meshes, foot_mass_props, training_urdf
@@ -48,16 +50,16 @@ def robot_paths(name: str) -> tuple[str, str]:
 
 def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
     urdf_rel, _ = robot_paths(name)
-    src_urdf = build.out_dir / build.design_json["files"]["urdf"]
-    tu = training_urdf(src_urdf.read_text(), d, name, foot_mass_props(build.design_json))
+    src_urdf = build.out_dir / build.files.urdf
+    tu = training_urdf(src_urdf.read_text(), d, name, foot_mass_props(build.mass))
     write_text(dst / urdf_rel, tu.text)
     copy_meshes(tu.mesh_files, src_urdf.parent, (dst / urdf_rel).parent)
-    pose_name, pose = crawl_or_stand(build.design_json)
+    pose_name, pose = build.poses.training()
     write_text(dst / f"{name}_config.py", config_text(name, d, tu, pose_name, pose))
     write_giim(dst)
     joints = urdf_joint_order(tu.text)
     write_text(dst / "policy_spec.toml", spec_text(
-        f"legged_gym_{name}", f"legged_gym policies for {name} (LeggedRobot observations)", d, build.design_json,
+        f"legged_gym_{name}", f"legged_gym policies for {name} (LeggedRobot observations)", d, build.poses,
         LEGGED_GYM_OBSERVATIONS, control_hz=50.0, action_scale=ACTION_SCALE, joint_order=joints, clip_actions=100.0,
         note="joint_order: the URDF's joint order; check it against gym.get_asset_dof_names() (Isaac Gym's DOF order)."))
     write_text(dst / "README.md", readme_text(name, d, tu, pose_name) + readme_section("legged_gym"))
@@ -75,14 +77,14 @@ def urdf_joint_order(urdf_text: str) -> tuple[str, ...]:
     return tuple(j.get("name") for j in ET.fromstring(urdf_text).findall("joint") if j.get("name") in JOINT_NAMES)
 
 
-def _angles(q: dict) -> str:
+def _angles(q: Mapping[str, float]) -> str:
     return "\n".join(f'            "{j}": {q[j]:.9f},' for j in JOINT_NAMES)
 
 
-def config_text(name: str, d: Design, tu: TrainingUrdf, pose_name: str, pose: dict) -> str:
+def config_text(name: str, d: Design, tu: TrainingUrdf, pose_name: str, pose: PoseRecord) -> str:
     cls = camel(name)
     urdf_rel, _ = robot_paths(name)
-    h = pose["base_height_m"]
+    h = pose.base_height_m
     knees = ", ".join(f"{leg}_{KNEE_NAME}" for leg in LEGS) if d.knee else None
     if knees:
         knee_comment = (f"# Knee contacts: the rigid bodies {knees} (fixed joints with dont_collapse=\"true\"),\n"
@@ -118,7 +120,7 @@ class {cls}Cfg(LeggedRobotCfg):
         # spawned {SPAWN_DROP_M:g} m higher so the robot settles onto the ground
         pos = [0.0, 0.0, {h + SPAWN_DROP_M:.4f}]  # x, y, z [m]
         default_joint_angles = {{  # target angles [rad] when action = 0.0
-{_angles(pose["q_rad"])}
+{_angles(pose.q_rad)}
         }}
 
     class control(LeggedRobotCfg.control):
@@ -139,7 +141,7 @@ class {cls}Cfg(LeggedRobotCfg):
         # base and actuator contacts the paper penalises (Fig. 3); knee wheels and shank (bracket, shin)
         # are tolerated, and no knee-wheel name contains HIP or THIGH.
         penalize_contacts_on = {list(PENALIZE_CONTACTS_ON)!r}
-        # The {pose_name} pose leaves {pose["base_drive_clearance_m"]:.3f} m under the base and drives: soft PD gains sag
+        # The {pose_name} pose leaves {pose.base_drive_clearance_m:.3f} m under the base and drives: soft PD gains sag
         # and touch it (early terminations). Remove "base" here to only penalise base contacts.
         terminate_after_contacts_on = {list(TERMINATE_AFTER_CONTACTS_ON)!r}
         collapse_fixed_joints = True  # feet and knee wheels survive: their joints carry dont_collapse="true"

@@ -29,7 +29,7 @@ from ..describe.mjcf import scene_xml
 from ..describe.model import LEGS
 from ..errors import GeometryError
 from ..fsutil import write_text
-from ..geometry.parts import contact_radius_m
+from ..geometry.parts import WHEEL_PART, contact_radius_m
 from ..params import Design
 from .spheres import SphereSet
 from .urdf import knee_spheres
@@ -140,7 +140,7 @@ def mjx_variant(root: ET.Element, d: Design, spheres: SphereSet | None, name: st
         if d.knee and bname in knee_bodies and not build_spheres:
             leg = knee_bodies[bname]
             for k, (c, r) in enumerate(zip(spheres.for_leg(leg[0] == "L"), spheres.radii_m)):
-                ET.SubElement(body, "geom", {"name": f"{leg}_knee_wheel_{k:02d}", "class": "knee", "type": "sphere",
+                ET.SubElement(body, "geom", {"name": f"{leg}_{WHEEL_PART}_{k:02d}", "class": "knee", "type": "sphere",
                                              "size": f"{float(r):.12g}", "pos": _fmt(c),
                                              "rgba": "0.2 0.6 0.9 0.4"})
     used = {g.get("mesh") for g in mjx.iter("geom")}
@@ -192,8 +192,7 @@ def copy_meshes(root: ET.Element, src_meshdir: Path, out: Path, hash8: str) -> N
 
 
 def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
-    files = build.design_json["files"]
-    src = build.out_dir / files["mjcf"]
+    src = build.out_dir / build.files.mjcf
     root = ET.parse(src).getroot()
     compiler = root.find("compiler")
     src_meshdir = src.parent / compiler.get("meshdir", ".")
@@ -202,14 +201,14 @@ def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
     copy_meshes(root, src_meshdir, out, d.hash[:8])
     position_actuators(root)
     add_sensors(root, d)
-    spheres = knee_spheres(ET.fromstring((build.out_dir / files["urdf"]).read_text()), d)
+    spheres = knee_spheres(ET.fromstring((build.out_dir / build.files.urdf).read_text()), d)
     mjx = mjx_variant(root, d, spheres, name)
     robot_file, mjx_file = f"{name}.xml", f"{name}_mjx.xml"
     write_text(out / robot_file, _xml(root))
     write_text(out / mjx_file, _xml(mjx))
     write_text(out / "scene.xml", add_scene_sensors(scene_xml(robot_file, name), d, mjx=False))
     write_text(out / "scene_mjx.xml", add_scene_sensors(scene_xml(mjx_file, f"{name}_mjx"), d, mjx=True))
-    masses = check_compiles(out, build.design_json["mass"]["total_kg"])
+    masses = check_compiles(out, build.mass.total_kg)
     full = _collision_summary(root, knee_body(d, "LF"))
     write_text(out / "README.md", readme_text(name, d, spheres, masses, full))
     return {"knee_collision_mjx": spheres.note if spheres else None, "knee_collision_full": full,

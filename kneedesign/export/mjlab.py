@@ -33,13 +33,16 @@ import math
 import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import Mapping
 
 from .. import __version__
 from ..build import BuildResult
 from ..describe.model import JOINT_NAMES, LEGS
 from ..errors import GeometryError, ParameterError
 from ..fsutil import write_text
+from ..geometry.parts import SHANK_LINK, WHEEL_LINK, WHEEL_PART, link_parts
 from ..params import Design
+from ..results import PoseRecord, Poses
 from .common import camel
 from .mjcf import copy_meshes
 from .mjcf_schema import check_mjcf, parse_schema
@@ -71,7 +74,8 @@ _NOT_VISUAL = r"(?!.*_visual$)"
 BASE_GEOM_REGEX = _NOT_VISUAL + r"base_.*$"
 DRIVE_GEOM_REGEX = r".*_(HFE|KFE)_drive$"
 THIGH_GEOM_REGEX = _NOT_VISUAL + r".*_thigh_.*$"
-KNEE_GEOM_REGEX = _NOT_VISUAL + r".*_(knee_bracket|shin|knee_wheel|shank)_.*$"
+#: knee geoms: the parts of the SHANK and KNEE_WHEEL links (geometry.parts), and the stock shank's
+KNEE_GEOM_REGEX = _NOT_VISUAL + r".*_(" + "|".join(link_parts(SHANK_LINK) + link_parts(WHEEL_LINK)) + r"|shank)_.*$"
 FOOT_GEOM_REGEX = r".*_foot$"
 FOOT_BODY_REGEX = ".*_FOOT"
 KNEE_BODY_REGEX = ".*_KNEE_WHEEL"
@@ -153,7 +157,7 @@ def _knee_spheres(urdf_root: ET.Element, d: Design, leg: str, body: str):
         return [(n or f"{leg}_{body.lower()}_sphere_{k}", c, r) for k, (n, c, r) in enumerate(found)]
     if body == "KNEE_WHEEL":  # the URDF collides the wheel otherwise (hulls): rings on the tread
         s = tread_rings(d)
-        return [(f"{leg}_knee_wheel_sphere_{k}", list(c), float(r))
+        return [(f"{leg}_{WHEEL_PART}_sphere_{k}", list(c), float(r))
                 for k, (c, r) in enumerate(zip(s.for_leg(leg[0] == "L"), s.radii_m))]
     return None
 
@@ -183,8 +187,8 @@ def _add_classes(root: ET.Element) -> None:
 
 def robot_root(build: BuildResult, d: Design, name: str, collision: str) -> tuple[ET.Element, dict]:
     """The mjlab robot file (meshes still named as in the build) and a summary of its collision."""
-    root = ET.parse(build.out_dir / build.design_json["files"]["mjcf"]).getroot()
-    urdf_root = ET.fromstring((build.out_dir / build.design_json["files"]["urdf"]).read_text())
+    root = ET.parse(build.out_dir / build.files.mjcf).getroot()
+    urdf_root = ET.fromstring((build.out_dir / build.files.urdf).read_text())
     root.set("model", name)
     for tag in ("option", "size", "keyframe", "actuator"):
         for el in root.findall(tag):
@@ -278,7 +282,7 @@ def check_robot_file(path: Path, mass_kg: float) -> dict:
 
 
 # ------------------------------------------------------------------------------- kneedesign's settle
-def settle_crawl(robot_xml: Path, d: Design, pose: dict) -> dict:
+def settle_crawl(robot_xml: Path, d: Design, pose: PoseRecord) -> dict:
     """kneedesign's own settle of the exported robot in `pose` on a flat floor.
 
     The robot file plus a floor plane and one position servo per joint (the design's kp / kv, +-80 N m, as
@@ -299,7 +303,7 @@ def settle_crawl(robot_xml: Path, d: Design, pose: dict) -> dict:
         a.set_to_position(kp=d.actuator_kp, kv=d.actuator_kv)
         a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         a.forcerange = [-EFFORT_LIMIT_NM, EFFORT_LIMIT_NM]
-    posture = Posture.from_dict("crawl", pose["q_rad"], pose["base_height_m"])
+    posture = Posture.from_dict("crawl", dict(pose.q_rad), pose.base_height_m)
     res = run_cases(spec, [Case(name="settle", posture=posture, settle_s=0.0)], sample_hz=1.0 / (SIM_DT_S * DECIMATION),
                     duration_s=SETTLE_S, nthread=1, keep_trace=True)[0]
     if res.status != "ok":
@@ -315,19 +319,19 @@ def _py(v) -> str:
     return repr(v)
 
 
-def _joint_dict(q: dict) -> str:
+def _joint_dict(q: Mapping[str, float]) -> str:
     return "{\n" + "".join(f'    "{j}": {q[j]!r},\n' for j in JOINT_NAMES) + "}"
 
 
-def constants_text(name: str, d: Design, design_json: dict, groups: dict, settled: dict | None, summary: dict) -> str:
-    poses = design_json["poses"]
-    stand, crawl = poses["stand"], poses.get("crawl")
+def constants_text(name: str, d: Design, build: BuildResult, groups: dict, settled: dict | None,
+                   summary: dict) -> str:
+    stand, crawl = build.poses.stand, build.poses.crawl
     default_pose = "CRAWL" if crawl else "STAND"
     crawl_block = ("CRAWL_JOINT_POS = None  # the design has no crawl pose (stock robot or failed crawl check)\n"
                    "CRAWL_BASE_HEIGHT_M = None\nCRAWL_SETTLED = None\nCRAWL = None\n") if not crawl else f'''\
-# crawl pose (design.json poses.crawl): base {crawl["base_height_m"]:.4f} m above flat ground on feet and knee wheels
-CRAWL_JOINT_POS = {_joint_dict(crawl["q_rad"])}
-CRAWL_BASE_HEIGHT_M = {crawl["base_height_m"]!r}
+# crawl pose (design.json poses.crawl): base {crawl.base_height_m:.4f} m above flat ground on feet and knee wheels
+CRAWL_JOINT_POS = {_joint_dict(crawl.q_rad)}
+CRAWL_BASE_HEIGHT_M = {crawl.base_height_m!r}
 # kneedesign's own settle of this file in the crawl pose (flat floor, POSITION_ACTUATOR gains, {SETTLE_S:g} s at
 # {SIM_DT_S * 1000:g} ms): the base height mjlab should reproduce within 1 cm, and the contacts
 CRAWL_SETTLED = {settled!r}
@@ -361,7 +365,7 @@ XML_PATH = Path(__file__).with_name("{name}.xml")
 DESIGN_HASH = "{d.hash}"
 PRESET = "{d.preset}"
 KNEEDESIGN_VERSION = "{__version__}"
-TOTAL_MASS_KG = {design_json["mass"]["total_kg"]!r}  # design.json mass.total_kg (= the robot file's)
+TOTAL_MASS_KG = {build.mass.total_kg!r}  # design.json mass.total_kg (= the robot file's)
 BASE_BODY = "base"
 IMU_SITE = "imu"
 JOINT_NAMES = {tuple(JOINT_NAMES)!r}  # the file's joint order = the policy's action order
@@ -414,9 +418,9 @@ def dc_motor_actuator(stiffness: float = {DC_STIFFNESS!r}, damping: float = {DC_
 
 # Initial states: the design's poses, spawned SPAWN_DROP_M above their resting height
 SPAWN_DROP_M = {SPAWN_DROP_M!r}
-# stand pose (design.json poses.stand): base {stand["base_height_m"]:.4f} m above flat ground on the feet
-STAND_JOINT_POS = {_joint_dict(stand["q_rad"])}
-STAND_BASE_HEIGHT_M = {stand["base_height_m"]!r}
+# stand pose (design.json poses.stand): base {stand.base_height_m:.4f} m above flat ground on the feet
+STAND_JOINT_POS = {_joint_dict(stand.q_rad)}
+STAND_BASE_HEIGHT_M = {stand.base_height_m!r}
 STAND = EntityCfg.InitialStateCfg(
     pos=(0.0, 0.0, STAND_BASE_HEIGHT_M + SPAWN_DROP_M),
     joint_pos=dict(STAND_JOINT_POS),
@@ -457,10 +461,10 @@ def get_robot_cfg(init_state: EntityCfg.InitialStateCfg | None = None, actuator=
 OBSERVATIONS = MJLAB_OBSERVATIONS
 
 
-def policy_spec_text(name: str, d: Design, design_json: dict) -> str:
+def policy_spec_text(name: str, d: Design, poses: Poses) -> str:
     """policy_spec.toml: what `kneedesign simulate --policy run.onnx --policy-spec` needs to run the policy."""
     return spec_text(f"mjlab_{name}", f"policies trained on Kneedesign-Velocity-{{Flat,Slope}}-{camel(name)} "
-                     "(mjlab 1.6)", d, design_json, OBSERVATIONS, control_hz=1.0 / (SIM_DT_S * DECIMATION),
+                     "(mjlab 1.6)", d, poses, OBSERVATIONS, control_hz=1.0 / (SIM_DT_S * DECIMATION),
                      action_scale=ACTION_SCALE,
                      note="mjlab's actor terms in order: base_lin_vel, base_ang_vel, projected_gravity, joint_pos,\n"
                           "joint_vel, actions, command (scale 1, no clip; its training noise is off at evaluation).")
@@ -587,8 +591,7 @@ the ONNX and compares the observation vector with `policy_spec.toml` (about 10 m
 def write(build: BuildResult, d: Design, dst: Path, name: str, collision: str | None = None) -> dict:
     collision = collision or "spheres"
     check(d, collision)
-    files = build.design_json["files"]
-    src = build.out_dir / files["mjcf"]
+    src = build.out_dir / build.files.mjcf
     pkg = dst / name
     root, summary = robot_root(build, d, name, collision)
     copy_meshes(root, src.parent / ET.parse(src).getroot().find("compiler").get("meshdir", "."), pkg, d.hash[:8])
@@ -600,16 +603,16 @@ def write(build: BuildResult, d: Design, dst: Path, name: str, collision: str | 
     groups = geom_groups(root)
     robot_file = pkg / f"{name}.xml"
     write_text(robot_file, _xml(root))
-    robot = check_robot_file(robot_file, build.design_json["mass"]["total_kg"])
-    crawl = build.design_json["poses"].get("crawl")
+    robot = check_robot_file(robot_file, build.mass.total_kg)
+    crawl = build.poses.crawl
     settled = settle_crawl(robot_file, d, crawl) if crawl else None
-    write_text(pkg / f"{name}_constants.py", constants_text(name, d, build.design_json, groups, settled, summary))
+    write_text(pkg / f"{name}_constants.py", constants_text(name, d, build, groups, settled, summary))
     write_text(pkg / "__init__.py", init_text(name))
     for f in TEMPLATE_FILES:
         write_text(pkg / f, (TEMPLATE_DIR / f).read_text())
     for script in ("train", "play"):
         write_text(dst / f"{script}.py", launcher_text(name, script))
-    write_text(dst / "policy_spec.toml", policy_spec_text(name, d, build.design_json))
+    write_text(dst / "policy_spec.toml", policy_spec_text(name, d, build.poses))
     write_text(dst / "README.md", readme_text(name, d, summary, robot, settled))
     return {**summary, "total_mass_kg": robot["total_mass_kg"],
             "task_ids": [t.format(Name=camel(name)) for t in TASK_IDS],

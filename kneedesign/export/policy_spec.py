@@ -34,6 +34,7 @@ from .. import __version__
 from ..describe.model import JOINT_NAMES
 from ..errors import ParameterError
 from ..params import Design
+from ..results import Poses
 
 
 class Term(NamedTuple):
@@ -88,13 +89,12 @@ def _toml(v) -> str:
     return "[" + ", ".join(repr(float(x)) for x in v) + "]" if isinstance(v, (tuple, list)) else repr(float(v))
 
 
-def spec_text(name: str, what: str, d: Design, design_json: dict, terms: Sequence[Term], control_hz: float,
+def spec_text(name: str, what: str, d: Design, poses: Poses, terms: Sequence[Term], control_hz: float,
               action_scale: float, joint_order: Sequence[str] = JOINT_NAMES, clip_actions: float | None = None,
               note: str = "") -> str:
     """policy_spec.toml (the engine's format) with the design's crawl pose (stand without one) as default."""
-    poses = design_json["poses"]
-    pose_name = "crawl" if poses.get("crawl") else "stand"
-    q = poses[pose_name]["q_rad"]
+    pose_name, pose = poses.training()
+    q = pose.q_rad
     clips = {t.clip for t in terms}
     clip_obs = NO_CLIP if clips == {None} else max(c for c in clips if c is not None)
     lines = [

@@ -28,6 +28,7 @@ from .. import __version__
 from ..build import BuildResult
 from ..errors import GeometryError
 from ..fsutil import write_bytes, write_text
+from ..geometry.parts import BRACKET_PART, SHIN_PART
 from ..params import Design
 
 #: a face supports the part if no vertex lies farther than this beyond its plane [m]
@@ -109,7 +110,7 @@ def print_parts(build: BuildResult, d: Design) -> list[PrintPart]:
     from ..geometry.mesh import to_trimesh
     from ..geometry.parts import printed_parts
 
-    files = build.design_json["files"]["meshes"]
+    files = build.files.meshes
     lay = knee_layout(d)
     pieces = []
     for p in printed_parts(d):
@@ -188,7 +189,6 @@ def _axis_name(v) -> str:
 
 
 def bom_text(build: BuildResult, d: Design, rows: list[dict], mats: dict) -> str:
-    j = build.design_json
     h8 = d.hash[:8]
     frame = print_frames()
     lines = [
@@ -225,8 +225,8 @@ def bom_text(build: BuildResult, d: Design, rows: list[dict], mats: dict) -> str
     hole = d.bracket_bolt_diameter_m * 1000
     fit = ("the hole equals the nominal diameter: drill or ream to the ISO 273 medium clearance for a "
            "free fit" if clear < 0.2 else f"{clear:.2f} mm clearance")
-    shin = j["mass"]["parts"]["shin"]
-    shin_len = _tube_length_m(build, j)
+    shin = build.mass.parts[SHIN_PART]
+    shin_len = _tube_length_m(build)
     lines += [
         "## Fasteners",
         "",
@@ -247,7 +247,7 @@ def bom_text(build: BuildResult, d: Design, rows: list[dict], mats: dict) -> str
         "| --- | --- | --- | --- |",
         f"| shin tube | {d.shin_material} | {LEGS_PER_ROBOT} | OD {d.shin_outer_diameter_m * 1000:g} mm, "
         f"ID {d.shin_inner_diameter_m * 1000:g} mm, length {shin_len * 1000:.1f} mm, "
-        f"{shin['mass_kg'] * 1000:.1f} g each |",
+        f"{shin.mass_kg * 1000:.1f} g each |",
         f"| foot | ANYmal C stock foot | {LEGS_PER_ROBOT} | sphere r {d.foot_radius_m * 1000:g} mm, "
         f"{d.foot_mass_kg * 1000:g} g |",
         "",
@@ -256,16 +256,16 @@ def bom_text(build: BuildResult, d: Design, rows: list[dict], mats: dict) -> str
         "- The wheel's hub bore equals the bracket's axle diameter and the clamp bore equals the tube's outer "
         "diameter (zero nominal clearance): SLS tolerance decides between a press and a slip fit; check a test "
         "print, and size bores up if bonding.",
-        f"- Bracket mass in the robot model (cap included): {j['mass']['parts']['knee_bracket']['mass_kg'] * 1000:.1f} g.",
+        f"- Bracket mass in the robot model (cap included): {build.mass.parts[BRACKET_PART].mass_kg * 1000:.1f} g.",
         "",
     ]
     return "\n".join(lines)
 
 
-def _tube_length_m(build: BuildResult, j: dict) -> float:
+def _tube_length_m(build: BuildResult) -> float:
     import trimesh
 
-    axis = np.asarray(j["layout_m"]["shin_axis"], float)
-    v = trimesh.load(build.out_dir / j["files"]["meshes"]["shin"], force="mesh").vertices
+    axis = np.asarray(build.layout.shin_axis, float)
+    v = trimesh.load(build.out_dir / build.files.meshes[SHIN_PART], force="mesh").vertices
     s = v @ (axis / math.sqrt(float(axis @ axis)))
     return float(s.max() - s.min())

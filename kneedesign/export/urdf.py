@@ -22,7 +22,9 @@ import numpy as np
 from ..describe.model import LEGS
 from ..errors import GeometryError
 from ..geometry.mesh import MassProps, combine, transformed
+from ..geometry.parts import FOOT_PART, WHEEL_PART
 from ..params import Design
+from ..results import MassReport
 from .spheres import SphereSet, from_urdf_link, tread_rings
 
 #: Substrings legged_gym's stock ANYmal config penalises; no knee-wheel link may contain them.
@@ -147,7 +149,7 @@ def training_urdf(urdf_text: str, d: Design, robot_name: str, foot: MassProps | 
             for c in link.findall("collision"):
                 link.remove(c)
             for k, (c, r) in enumerate(zip(spheres.for_leg(leg[0] == "L"), spheres.radii_m)):
-                link.append(_sphere_collision(f"{leg}_knee_wheel_{k:02d}", c, float(r)))
+                link.append(_sphere_collision(f"{leg}_{WHEEL_PART}_{k:02d}", c, float(r)))
     for name in links:
         if name.endswith("_KNEE_WHEEL") and any(s in name for s in FORBIDDEN_IN_KNEE_NAMES):
             raise GeometryError(f"knee-wheel link {name!r} contains {FORBIDDEN_IN_KNEE_NAMES}: "
@@ -167,12 +169,10 @@ def training_urdf(urdf_text: str, d: Design, robot_name: str, foot: MassProps | 
     return TrainingUrdf(text, tuple(sorted(set(meshes))), spheres, tuple(links))
 
 
-def foot_mass_props(design_json: dict) -> MassProps | None:
-    """The foot part's mass properties from design.json (shank frame, left leg), None for the stock robot."""
-    f = design_json["mass"]["parts"].get("foot")
-    if f is None:
-        return None
-    return MassProps(f["mass_kg"], np.array(f["com_m"], float), np.array(f["inertia_kgm2"], float))
+def foot_mass_props(mass: MassReport) -> MassProps | None:
+    """The foot part's mass properties of a build (shank frame, left leg), None for the stock robot."""
+    f = mass.parts.get(FOOT_PART)
+    return None if f is None else f.mass_props
 
 
 def copy_meshes(mesh_files, src_urdf_dir: Path, dst_urdf_dir: Path) -> list[Path]:

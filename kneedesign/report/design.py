@@ -159,8 +159,8 @@ def bom_section(folder: Path, j: dict) -> Section:
     from ..export.stl import bom_rows, bom_text, print_parts
     from ..materials import load_materials
 
-    build = BuildResult(Path(folder), j)
     try:
+        build = BuildResult.from_json(j, Path(folder))
         parts = print_parts(build, design)
     except (OSError, ValueError, KeyError) as e:
         raise InputFileError(f"{folder}: cannot read the build's part meshes for the BOM ({e})") from None
@@ -169,6 +169,14 @@ def bom_section(folder: Path, j: dict) -> Section:
     note = ('<p class="note">As <code>kneedesign export stl</code> writes it in <code>bom.md</code> (printable STL '
             "files in millimetres come with that export).</p>")
     return Section("bom", "Bill of materials", note + markdown_html(text, top_level=3))
+
+
+def _in_wheel_frame(name: str) -> bool:
+    """The build wrote part `name`'s mesh in its link frame (the wheel's centre); a name the registry does not
+    know (a build of other kneedesign) is taken as in the shank frame."""
+    from ..geometry.parts import PARTS
+
+    return any(p.name == name and p.link_frame for p in PARTS)
 
 
 def _load_part(folder: Path, rel: str):
@@ -191,7 +199,7 @@ def view_section(folder: Path, j: dict | None, field: dict | None, field_note: s
         wc = np.asarray((j.get("layout_m") or {}).get("wheel_center_m", [0.0, 0.0, 0.0]), float)
         for name, rel in meshes.items():
             m = _load_part(folder, rel)
-            v = np.asarray(m.vertices, float) + (wc if name == "knee_wheel" else 0.0)
+            v = np.asarray(m.vertices, float) + (wc if _in_wheel_frame(name) else 0.0)
             parts.append(PartMesh(name, v, np.asarray(m.faces)))
     if not parts and field is None:
         return None

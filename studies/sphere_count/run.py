@@ -141,7 +141,7 @@ def main() -> int:
     results = {"counts": list(COUNTS), "fits": table, "rates": {}}
     with tempfile.TemporaryDirectory(prefix="kd-sphere-study-") as tmp:
         built = build_design(design, Path(tmp) / "out", progress=False, render=False, use_cache=False)
-        scene = built.out_dir / built.design_json["files"]["scene"]
+        scene = built.out_dir / built.files.scene
         models = {"hulls": variant_spec(scene, "hulls").compile(), "mesh": variant_spec(scene, "mesh").compile()}
         for row in table["min_allowance"]:
             spheres = {p: (defaults[p].spheres.centers_m, defaults[p].spheres.radii_m) for p in KNEE_PARTS}
