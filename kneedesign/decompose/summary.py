@@ -6,10 +6,13 @@
 
 from __future__ import annotations
 
+from kneedesign.geometry.parts import WHEEL_PART, part_specs
+
 #: The README marks the generated sentence with these comments.
 README_START = "<!-- decomposition:start -->"
 README_END = "<!-- decomposition:end -->"
-HULL_PARTS = (("knee_wheel", "wheel"), ("knee_bracket", "bracket"), ("shin", "shin"))
+#: (part, label) of every decomposed part of the registry, in registry order
+HULL_PARTS = tuple((p.name, p.label or p.name) for p in part_specs() if p.sphere_target is not None)
 
 
 def _percent(ratio: float) -> str:
@@ -18,9 +21,10 @@ def _percent(ratio: float) -> str:
 
 def readme_sentence(decomposition: dict) -> str:
     """One sentence: the wheel's sphere set and every part's hull quality (design.json `decomposition`)."""
-    wheel = decomposition["knee_wheel"]["spheres"]
-    hulls = {name: decomposition[name]["hulls"] for name, _ in HULL_PARTS}
-    excess = ", ".join(f"{_percent(hulls[name]['excess_volume_ratio'])} ({label})" for name, label in HULL_PARTS)
+    wheel = decomposition[WHEEL_PART]["spheres"]
+    present = [(name, label) for name, label in HULL_PARTS if name in decomposition]
+    hulls = {name: decomposition[name]["hulls"] for name, _ in present}
+    excess = ", ".join(f"{_percent(hulls[name]['excess_volume_ratio'])} ({label})" for name, label in present)
     return (f"wheel {wheel['count']} spheres, tread coverage {wheel['tread_coverage_1mm']:.3f} within 1 mm, "
             f"protrusion {1e3 * wheel['max_protrusion_m']:.1f} mm; hull excess volume {excess}, at most "
             f"{max(h['count'] for h in hulls.values())} hulls of at most "

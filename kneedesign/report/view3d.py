@@ -12,11 +12,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.parts import BRACKET_PART, FOOT_PART, SHIN_PART, TREAD_RING_PART, WHEEL_PART, part_specs
 from .page import esc
 
-#: part colours (SLS PA12 light grey, CFRP tube near black, the stock foot's rubber dark grey)
-PART_COLORS = {"knee_bracket": "#b8c0cc", "knee_wheel": "#7d8ca3", "shin": "#30343b", "foot": "#4a4f57"}
-PART_LABELS = {"knee_bracket": "bracket", "knee_wheel": "wheel", "shin": "shin tube", "foot": "foot"}
+#: part colours (SLS PA12 light grey, CFRP tube near black, the stock foot's rubber dark grey, PU tread black)
+PART_COLORS = {BRACKET_PART: "#b8c0cc", WHEEL_PART: "#7d8ca3", SHIN_PART: "#30343b", FOOT_PART: "#4a4f57",
+               TREAD_RING_PART: "#1f2226"}
+#: legend names: the registry's labels (the shin is the tube)
+PART_LABELS = {p.name: p.label or p.name for p in part_specs()} | {SHIN_PART: "shin tube"}
 STRESS_COLORSCALE = "Viridis"  # as the load check's stress_<case>.png pictures
 #: camera presets (plotly scene cameras; `center` shifts the view up to the knee, in scene units)
 CAMERAS = {
@@ -73,7 +76,7 @@ def assembly_figure(parts: list[PartMesh], field: dict | None = None, title: str
     annotations: list[dict] = []
     menus: list[dict] = []
     for p in parts:
-        if p.name == "knee_bracket" and field is not None:
+        if p.name == BRACKET_PART and field is not None:
             continue
         traces.append(_mesh_trace(go, p, color=PART_COLORS.get(p.name, "#8c96a5"), opacity=1.0,
                                   hovertemplate=f"{PART_LABELS.get(p.name, p.name)}<br>x %{{x:.1f}} y %{{y:.1f}} "
@@ -82,7 +85,7 @@ def assembly_figure(parts: list[PartMesh], field: dict | None = None, title: str
         vm = np.where(field["singular"][None, :], 0.0, field["von_mises_pa"]) / 1e6
         cmax = [max(float(field["peak_von_mises_pa"][i]) / 1e6, 1e-9) for i in range(len(vm))]
         hover = [_hover_text(vm[i], field["singular"]) for i in range(len(vm))]
-        bracket = PartMesh("knee_bracket", field["vertices_m"], field["faces"])
+        bracket = PartMesh(BRACKET_PART, field["vertices_m"], field["faces"])
         traces.append(_mesh_trace(
             go, bracket, intensity=np.round(vm[0], 3).astype(np.float32), intensitymode="vertex",
             colorscale=STRESS_COLORSCALE, cmin=0.0, cmax=cmax[0], showscale=True,
