@@ -81,3 +81,28 @@ def test_a_stock_design_has_an_empty_assembly():
     asm = assemble(load_design("stock"))
     assert not asm.knee and dict(asm.parts) == {} and asm.wheel_outer_radius_m is None
     assert "KNEE_WHEEL" not in " ".join(robot_model(asm).links)
+
+
+def _digest(asm) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for name, part in asm.parts.items():
+        h.update(name.encode())
+        h.update(np.ascontiguousarray(part.mesh.vertices).tobytes())
+        h.update(np.ascontiguousarray(part.mesh.faces).tobytes())
+        for prim in part.primitives:
+            h.update(np.ascontiguousarray(prim.mesh.vertices).tobytes())
+    for v in (*asm.link_meshes.values(), *asm.mesh_vertices.values()):
+        h.update(np.ascontiguousarray(getattr(v, "vertices", v)).tobytes())
+    return h.hexdigest()
+
+
+def test_the_shared_assembly_is_unchanged_by_a_build(paper_build):
+    """The build (decomposition, clearance, poses) used the in-memory assembly; it is still what a fresh one is."""
+    from kneedesign.clearance.report import clearance_report
+
+    d = load_design("paper")
+    shared = assemble(d)
+    clearance_report(shared)  # one more stage on it
+    assert _digest(shared) == _digest(assemble(d, use_cache=False))
