@@ -30,12 +30,12 @@ from pathlib import Path
 
 from . import MODEL_VERSION, __version__
 from .errors import ParameterError
-from .geometry.assembly import MESH_DIR_REL, assemble, interferences
 from .fsutil import (DamagedTree, clean_stale_temps, file_digest, publish_dir, read_verified_tree, replace_dir,
                      temp_dir_beside, tree_files, write_bytes, write_manifest, write_text, write_tree)
+from .geometry.assembly import MESH_DIR_REL, assemble, interferences
 from .params import Design
 from .paths import cache_dir
-from .results import BuildResult, Check, Clearance, Decomposition, Files, Layout, MassReport, PartMass, Poses, PoseRecord
+from .results import BuildResult, Check, Clearance, Decomposition, Files, Layout, MassReport, PartMass, PoseRecord, Poses
 
 #: ANYmal C total mass of the public description [kg] (anymal_c_lumped.yaml, sanity.total_mass)
 STOCK_MASS_KG = 52.13485

@@ -27,7 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from kneedesign.describe.model import LEGS
-from kneedesign.geometry.parts import WHEEL_PART, decomposed_parts
+from kneedesign.geometry.parts import decomposed_parts
+from kneedesign.geometry.parts import WHEEL_PART
 from kneedesign.geometry.parts import spec as part_spec
 
 HERE = Path(__file__).resolve().parent
