@@ -20,6 +20,11 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from benchlib import add_arm_args, arm, check_arm_args, load_line, spread  # noqa: E402
 
+from kneedesign.clearance import report as R  # noqa: E402
+from kneedesign.describe.urdf import robot_model  # noqa: E402
+from kneedesign.geometry.assembly import assemble  # noqa: E402
+from kneedesign.params import load_design  # noqa: E402
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -29,11 +34,6 @@ def main() -> None:
     add_arm_args(ap)
     args = ap.parse_args()
     check_arm_args(ap, args)
-
-    from kneedesign.clearance import report as R
-    from kneedesign.describe.urdf import robot_model
-    from kneedesign.geometry.assembly import assemble
-    from kneedesign.params import load_design
 
     print(load_line(), flush=True)
     over = {} if args.tilt is None else {"shin_tilt_deg": args.tilt}
@@ -45,9 +45,9 @@ def main() -> None:
         return a, robot_model(a)
 
     asm, model = inputs()
-    stand, crawl, _ = R._poses(asm, model)
+    stand, crawl, _ = R.design_poses(asm, model)
     split = {"parts + URDF": inputs,
-             "stand + crawl poses": lambda: R._poses(asm, model),
+             "stand + crawl poses": lambda: R.design_poses(asm, model),
              "report (inputs given)": lambda: R.report_of(R.analyse(asm, model, (stand, crawl))),
              "stand-alone total": lambda: R.clearance_report(assemble(d, use_cache=False))}
     print(f"design {d.preset} (tilt {d.shin_tilt_deg:g} deg, hash {d.hash[:8]}); each part repeated for "

@@ -15,11 +15,12 @@ import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
-from .geometry.mesh import MassProps
+if TYPE_CHECKING:  # light at import (numpy only): the policy-evaluation path reads results without the solids
+    from .geometry.mesh import MassProps
 
 #: the `layout_m` block: KneeLayout fields, in design.json order
 LAYOUT_FIELDS = ("wheel_center_m", "shin_pivot_m", "shin_axis", "clamp_center_m", "foot_frame_m",
@@ -73,6 +74,8 @@ class PartMass:
 
     @property
     def mass_props(self) -> MassProps:
+        from .geometry.mesh import MassProps  # see the TYPE_CHECKING import
+
         return MassProps(self.mass_kg, np.array(self.com_m, float), np.array(self.inertia_kgm2, float))
 
     def to_json(self) -> dict:

@@ -56,7 +56,7 @@ def _f(x: float | None) -> float | None:
 
 
 # ---------------------------------------------------------------------------------------- inputs
-def _poses(asm: Assembly, model):
+def design_poses(asm: Assembly, model):
     """(stand, crawl or None, crawl failure text or None) from `kneedesign.describe.poses`."""
     stand = stand_pose(model, asm.mesh_vertices)
     try:
@@ -176,7 +176,7 @@ def analyse(asm, model=None, poses=None, tolerances: Tolerances = Tolerances()) 
     if model is None:
         model = robot_model(asm)
     if poses is None:
-        stand, crawl, crawl_err = _poses(asm, model)
+        stand, crawl, crawl_err = design_poses(asm, model)
     else:
         (stand, crawl), crawl_err = poses, None
         if crawl is None:

@@ -26,7 +26,7 @@ round-trip check compares it with what mjlab computes for the same state.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import NamedTuple, Sequence
+from typing import TYPE_CHECKING, NamedTuple, Sequence
 
 import numpy as np
 
@@ -34,7 +34,9 @@ from .. import __version__
 from ..describe.model import JOINT_NAMES
 from ..errors import ParameterError
 from ..params import Design
-from ..results import Poses
+
+if TYPE_CHECKING:
+    from ..results import Poses
 
 
 class Term(NamedTuple):
