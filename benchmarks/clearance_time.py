@@ -20,6 +20,11 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from benchlib import add_arm_args, arm, check_arm_args, load_line, spread  # noqa: E402
 
+from kneedesign.clearance import report as R  # noqa: E402
+from kneedesign.describe.urdf import robot_model  # noqa: E402
+from kneedesign.geometry.assembly import assemble  # noqa: E402
+from kneedesign.params import load_design  # noqa: E402
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -30,20 +35,21 @@ def main() -> None:
     args = ap.parse_args()
     check_arm_args(ap, args)
 
-    from kneedesign.clearance import report as R
-    from kneedesign.params import load_design
-
     print(load_line(), flush=True)
     over = {} if args.tilt is None else {"shin_tilt_deg": args.tilt}
     d = load_design(args.preset, overrides=over)
     R.clearance_report(d)  # warm-up, discarded: imports, xacro, caches of the libraries
 
-    parts, model = R._model_and_parts(d, None, None)
-    stand, crawl, _ = R._poses(d, model, parts)
-    split = {"parts + URDF": lambda: R._model_and_parts(d, None, None),
-             "stand + crawl poses": lambda: R._poses(d, model, parts),
-             "report (inputs given)": lambda: R.report_of(R.analyse(d, parts, model, (stand, crawl))),
-             "stand-alone total": lambda: R.clearance_report(d)}
+    def inputs():  # the stage before the report: the assembly (not the in-memory one) and its URDF model
+        a = assemble(d, use_cache=False)
+        return a, robot_model(a)
+
+    asm, model = inputs()
+    stand, crawl, _ = R.design_poses(asm, model)
+    split = {"parts + URDF": inputs,
+             "stand + crawl poses": lambda: R.design_poses(asm, model),
+             "report (inputs given)": lambda: R.report_of(R.analyse(asm, model, (stand, crawl))),
+             "stand-alone total": lambda: R.clearance_report(assemble(d, use_cache=False))}
     print(f"design {d.preset} (tilt {d.shin_tilt_deg:g} deg, hash {d.hash[:8]}); each part repeated for "
           f">= {args.min_arm_s:g} s and >= {args.repeat} runs:", flush=True)
     timed = {}
@@ -51,7 +57,7 @@ def main() -> None:
         timed[k] = a = arm(lambda: (fn(), 1)[1], args.min_arm_s, args.repeat)
         print(f"  {k:24s} wall {spread(a.walls(), '{:.3f}', ' s')}\n  {'':24s} cpu  {spread(a.cpus(), '{:.3f}', ' s')}",
               flush=True)
-    an = R.analyse(d, parts, model, (stand, crawl))
+    an = R.analyse(asm, model, (stand, crawl))
     for leg, res in an.kfe.items():
         st = res["sweep"].stats
         print(f"  {leg} KFE sweep: {len(res['sweep'].pairs)} pairs, {st['collide']} collide, "
