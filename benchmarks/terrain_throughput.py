@@ -26,6 +26,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from kneedesign.names import POSTURES
 from kneedesign.sim import terrain as T
 from kneedesign.sim.postures import load_postures
 
@@ -91,7 +92,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--build", help="existing build folder (default: build the paper preset in a temp dir)")
     ap.add_argument("--duration", type=float, default=2.0)
-    ap.add_argument("--posture", default="crawl", choices=("stand", "crawl", "crouch"))
+    ap.add_argument("--posture", default="crawl", choices=POSTURES)
     args = ap.parse_args()
     build = _build_dir(args.build)
     scene = build / "mjcf" / "scene.xml"

@@ -1,9 +1,4 @@
 """kneedesign: co-design workbench for knee wheels on ANYmal C (Valsecchi et al., steep planetary terrain)."""
 
-import os as _os
-
-# Offscreen MuJoCo rendering on the CPU: the GL backend must be chosen before mujoco is imported.
-_os.environ.setdefault("MUJOCO_GL", "egl")
-
 __version__ = "0.1.0"
 MODEL_VERSION = "3"  # 3: stock KFE-to-foot vector (shin pitch), FOOT inertials; 2: faceted rim, hex hub bore

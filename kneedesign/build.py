@@ -35,7 +35,7 @@ from .fsutil import (DamagedTree, clean_stale_temps, file_digest, publish_dir, r
 from .params import Design
 from .paths import cache_dir
 
-#: ANYmal C total mass of the public description [kg] (anymal_c_lumped.yaml, sanity.total_mass)
+#: ANYmal C total mass of the public description [kg] (robot_description/sources/anymal_c_lumped.yaml, sanity.total_mass)
 STOCK_MASS_KG = 52.13485
 MESH_DIR_REL = "../meshes"
 MANIFEST = "build-manifest.json"

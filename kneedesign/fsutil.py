@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import hashlib
 import json
@@ -29,7 +30,9 @@ from .errors import InputFileError, ParameterError
 
 #: Short hash of this machine's name in temporaries (a shared folder may be written from several hosts).
 HOST_TAG = hashlib.sha256(socket.gethostname().encode()).hexdigest()[:8]
-_TEMP_RE = re.compile(r"^\.(?P<name>.+)\.(?P<kind>tmp|old)-(?P<pid>\d+)-(?P<host>[0-9a-f]{8})-[A-Za-z0-9_]+(\.tmp)?$")
+#: a temporary's name; the suffix (``.tmp``, or ``.tmp.npz`` for writers that add or need an extension) is optional
+_TEMP_RE = re.compile(r"^\.(?P<name>.+)\.(?P<kind>tmp|old)-(?P<pid>\d+)-(?P<host>[0-9a-f]{8})-[A-Za-z0-9_]+"
+                      r"(\.tmp(\.[A-Za-z0-9]+)?)?$")
 
 
 def _umask() -> int:
@@ -73,14 +76,33 @@ def write_text(path: Path, text: str) -> None:
     write_bytes(path, text.encode("utf-8"))
 
 
-def temp_file_beside(path: Path) -> Path:
-    """A fresh, closed, empty temporary file next to `path` (for writers that want a file name)."""
+def temp_file_beside(path: Path, suffix: str = ".tmp") -> Path:
+    """A fresh, closed, empty temporary file next to `path` (for writers that want a file name).
+
+    `suffix` is ``.tmp`` or ``.tmp.<ext>`` for writers that pick the format from the name or append an
+    extension (``np.savez`` adds ``.npz`` to a name without it).
+    """
+    if not re.fullmatch(r"\.tmp(\.[A-Za-z0-9]+)?", suffix):
+        raise ValueError(f"temporary suffix {suffix!r}: must be '.tmp' or '.tmp.<ext>'")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=temp_prefix(path.name), suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=temp_prefix(path.name), suffix=suffix)
     os.close(fd)
     _publish(tmp)
     return Path(tmp)
+
+
+@contextlib.contextmanager
+def replacing(path: Path, suffix: str = ".tmp"):
+    """Write a file through a name: yields a temporary beside `path` (see `temp_file_beside`) for the
+    caller's writer; it is renamed onto `path` when the block ends, and removed if the block raises."""
+    tmp = temp_file_beside(path, suffix)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def temp_dir_beside(path: Path) -> Path:

@@ -21,7 +21,7 @@ from typing import Iterable
 
 import numpy as np
 
-from kneedesign.describe.model import LEGS
+from kneedesign.names import LEGS
 
 KINDS = ("float", "bool", "text")
 AGGREGATES = ("mean", "min", "max", "p5", "frac", "none")

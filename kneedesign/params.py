@@ -20,13 +20,16 @@ from . import MODEL_VERSION
 from .errors import InputFileError, ParameterError
 from .fsutil import read_text_input
 from .paths import cad_dir
+from .tolerances import BOUND_TOL
 
-#: Radius of the ANYmal C KFE drive housing [m] (anymal_c_lumped.yaml, thigh collision cylinder r 0.05).
+#: Radius of the ANYmal C KFE drive housing [m] (robot_description/sources/anymal_c_lumped.yaml,
+#: collisions.LF.thigh: the LF_KFE cylinder, radius 0.05).
 KFE_DRIVE_RADIUS_M = 0.05
-#: SLS design-guide minimum wall [m] (materials.yaml, pa12_sls.min_wall_thickness).
+#: SLS design-guide minimum wall [m] (cad/materials.toml, [pa12_sls] min_wall_thickness_m).
 SLS_MIN_WALL_M = 0.8e-3
 #: ANYmal C KFE-to-foot vector of a front leg in its shank frame, sagittal components [m]
-#: (anymal_c_lumped.yaml, joints.LF.FOOT.xyz_A: forward 0.08795, down 0.33797; hind legs mirror x).
+#: (robot_description/sources/anymal_c_lumped.yaml, joints.LF.FOOT.xyz_A: forward 0.08795, down 0.33797;
+#: hind legs mirror x).
 STOCK_FOOT_FORWARD_M = 0.08795
 STOCK_FOOT_DROP_M = 0.33797
 #: Largest shin pitch asin(shin_forward_offset_m / shin_length_m) the layout accepts [deg].
@@ -34,10 +37,6 @@ MAX_SHIN_PITCH_DEG = 30.0
 #: Smallest bore worth modelling [m]; a thinner one is a meshing artefact, not a tube.
 MIN_BORE_M = 1e-3
 MATERIAL_CHOICES = ("pa12_sls", "pa11_sls", "aluminium_6061_t6", "cfrp_tube", "polyurethane_90a")
-#: Every range bound is compared with this tolerance, relative to the bound (absolute below 1): derived
-#: bounds carry float rounding (flange 0.006 + half width 0.02 gives 0.026000000000000002), and a value
-#: equal to the bound an error message prints must be accepted.
-BOUND_TOL = 1e-9
 #: Physics step of every built MJCF [s]. The build writes no <option timestep>, so this is MuJoCo's
 #: default (a test checks a build against it); sampling rates above 1 / MJCF_TIMESTEP_S are refused.
 MJCF_TIMESTEP_S = 0.002

@@ -6,10 +6,10 @@ be made, the knee parts are drawn with matplotlib instead.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 from .fsutil import write_bytes
+from .offscreen import use_offscreen_gl
 
 
 def _png(rgb) -> bytes:
@@ -27,7 +27,7 @@ class SceneRenderer:
     """Offscreen renderer of one scene file; `shot` returns an RGB image (H, W, 3) at a keyframe."""
 
     def __init__(self, scene_path: Path, width: int = 800, height: int = 600):
-        os.environ.setdefault("MUJOCO_GL", "egl")
+        use_offscreen_gl()
         import mujoco
 
         self.mj = mujoco

@@ -43,17 +43,14 @@ from typing import Sequence
 import numpy as np
 
 from kneedesign.errors import ParameterError
+from kneedesign.tolerances import COLLINEAR_SIN, DIVIDE_GUARD, NORMAL_MIN_M2
 
 MERGE_TOL_M = 1e-3
 """Contacts whose projections are closer than this are one contact [m]."""
 GIA_MIN_M_S2 = 1e-6
 """Below this |a_gi| the margins are undefined and the degenerate values are returned [m/s^2]."""
-COLLINEAR_SIN = 1e-9
-"""Hull turns with |sin(angle)| at or below this count as straight (the middle point is dropped)."""
 BATCH_CHUNK = 1024
 """Contact sets per vectorised chunk in margins_batch (keeps the (chunk, N, N) temporaries in cache)."""
-NORMAL_MIN_M2 = 1e-12
-"""Face normals shorter than this mean the CoG lies on the tumbling axis [m^2]."""
 
 G_WORLD_M_S2 = np.array([0.0, 0.0, -9.81])
 """Gravity in the world frame [m/s^2] (the issue's g; the simulator may rotate it for slopes)."""
@@ -123,7 +120,7 @@ def _merge(xy: np.ndarray, depth: np.ndarray, valid: np.ndarray) -> np.ndarray:
 
 def _pseudo_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """A value in (-2, 2] that increases with atan2(b, a) (cheaper than arctan2)."""
-    s = b / np.maximum(np.abs(a) + np.abs(b), 1e-300)
+    s = b / np.maximum(np.abs(a) + np.abs(b), DIVIDE_GUARD)
     return np.where(a >= 0.0, s, np.where(b >= 0.0, 2.0, -2.0) - s)
 
 

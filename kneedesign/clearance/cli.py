@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from kneedesign.errors import ParameterError
+from kneedesign.fsutil import replacing
 
 
 def register(subparsers) -> None:
@@ -145,14 +144,6 @@ def write_plot(path: Path, rep: dict, prof, title: str = "") -> None:
 
 
 def save_figure(fig, path: Path) -> None:
-    """Save a matplotlib figure as PNG through a temporary file and os.replace."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
+    """Save a matplotlib figure as PNG atomically (fsutil.replacing)."""
+    with replacing(Path(path)) as tmp:
         fig.savefig(tmp, format="png")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

@@ -2,7 +2,7 @@
 
 Frames: world = base frame (base at the origin, z up). Knee part meshes come in the shank frame of a
 LEFT leg (`kneedesign.geometry`); right legs carry them turned 180 deg about z, as the URDF does.
-Stock links keep the primitives of the URDF (anymal_c_lumped.yaml collision set).
+Stock links keep the primitives of the URDF (robot_description/sources/anymal_c_lumped.yaml collision set).
 
 Body names: the URDF collision names, prefixed with the leg when they lack it
 (``LF_knee_wheel``, ``LF_KFE_drive``, ``LF_thigh_box``, ``LF_HFE_drive``, ``base_box`` ...).
@@ -19,7 +19,7 @@ import trimesh
 
 from kneedesign.clearance.bodies import Body, box_body, cylinder_body, mesh_body, sphere_body
 from kneedesign.clearance.sweep import RevoluteSweep, Tolerances
-from kneedesign.describe.model import LEGS
+from kneedesign.names import LEGS
 from kneedesign.errors import GeometryError
 
 _RZ_PI = np.diag([-1.0, -1.0, 1.0, 1.0])

@@ -33,6 +33,7 @@ import numpy as np
 
 from kneedesign.clearance.bodies import Body
 from kneedesign.errors import GeometryError
+from kneedesign.tolerances import ZERO_NORM
 
 Pair = tuple[str, str]
 _TWO_PI = 2.0 * math.pi
@@ -160,7 +161,7 @@ class RevoluteSweep:
         skip: Iterable[Pair] = (),
     ) -> None:
         axis = np.asarray(axis_dir, float)
-        if axis.shape != (3,) or np.linalg.norm(axis) < 1e-12:
+        if axis.shape != (3,) or np.linalg.norm(axis) < ZERO_NORM:
             raise GeometryError(f"axis_dir={np.asarray(axis_dir).tolist()} must be a nonzero 3-vector")
         self.axis = axis / np.linalg.norm(axis)
         self.point = np.asarray(axis_point_m, float).reshape(3)

@@ -9,10 +9,12 @@ file and a rename.
 from __future__ import annotations
 
 import json
-import os
 import sys
+from pathlib import Path
 
 import numpy as np
+
+from kneedesign.fsutil import replacing
 
 
 def main(argv: list[str]) -> int:
@@ -28,10 +30,8 @@ def main(argv: list[str]) -> int:
     for k, (v, f) in enumerate(parts):
         arrays[f"v{k}"] = np.asarray(v, float)
         arrays[f"f{k}"] = np.asarray(f, np.int64)
-    tmp = dst + ".tmp"
-    with open(tmp, "wb") as handle:
+    with replacing(Path(dst)) as tmp, open(tmp, "wb") as handle:
         np.savez(handle, **arrays)
-    os.replace(tmp, dst)
     return 0
 
 

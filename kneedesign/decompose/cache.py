@@ -10,12 +10,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 import warnings
 import zipfile
 from pathlib import Path
 
 import numpy as np
+
+from kneedesign.fsutil import replacing
 
 CACHE_VERSION = "decompose-1"
 
@@ -49,13 +50,7 @@ def store(key: str, arrays: dict[str, np.ndarray], meta: dict) -> None:
     directory = cache_dir()
     try:
         directory.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{key[:16]}-", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as handle:
-                np.savez(handle, __meta__=np.array(json.dumps(meta, sort_keys=True)), **arrays)
-            os.replace(tmp, directory / f"{key}.npz")
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        with replacing(directory / f"{key}.npz") as tmp, open(tmp, "wb") as handle:
+            np.savez(handle, __meta__=np.array(json.dumps(meta, sort_keys=True)), **arrays)
     except OSError as exc:
         warnings.warn(f"decomposition cache {directory} not written: {exc}", RuntimeWarning, stacklevel=2)

@@ -9,8 +9,8 @@ import numpy as np
 import trimesh
 
 from kneedesign.errors import GeometryError
+from kneedesign.tolerances import MIN_VOLUME_M3, ZERO_NORM
 
-MIN_VOLUME_M3 = 1e-12  # 1 mm^3: anything smaller is degenerate for a knee part
 
 
 def validate_mesh(mesh: trimesh.Trimesh, name: str) -> None:
@@ -30,7 +30,7 @@ def validate_mesh(mesh: trimesh.Trimesh, name: str) -> None:
             f"part {name!r}: degenerate mesh, volume {volume:.3g} m^3 (need > {MIN_VOLUME_M3:g} m^3 and outward normals)"
         )
     extent = np.ptp(vertices, axis=0)
-    if extent.min() <= 1e-6 * max(extent.max(), 1e-12):
+    if extent.min() <= 1e-6 * max(extent.max(), ZERO_NORM):
         raise GeometryError(f"part {name!r}: degenerate mesh, flat bounding box {extent.tolist()} m")
 
 

@@ -16,6 +16,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from kneedesign.decompose.meshutil import SurfaceDistance
+from kneedesign.tolerances import ROUNDING_REL
 
 COVERAGE_EPS_M = 1e-3
 _CHUNK = 4096
@@ -130,7 +131,7 @@ def union_volume_outside(
     for start in range(0, len(out_pts), _CHUNK):
         chunk = out_pts[start : start + _CHUNK]
         dist = np.linalg.norm(chunk[:, None, :] - centers_m[None, :, :], axis=2)
-        multiplicity[start : start + _CHUNK] = (dist <= radii_m[None, :] * (1.0 + 1e-12)).sum(axis=1)
+        multiplicity[start : start + _CHUNK] = (dist <= radii_m[None, :] * (1.0 + ROUNDING_REL)).sum(axis=1)
     weights = np.zeros(len(pts))
     weights[outside] = 1.0 / np.maximum(multiplicity, 1.0)
     shell_volume = 4.0 / 3.0 * np.pi * (radii_m**3 - inner**3)

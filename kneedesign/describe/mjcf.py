@@ -88,7 +88,7 @@ def build_mjcf(urdf_text: str, d: Design, meshdir_abs: Path, meshdir_rel: str, k
         act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_position(kp=d.actuator_kp, kv=d.actuator_kv)
         act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.forcerange = [-80.0, 80.0]  # ANYmal C effort limit (anymal_c_lumped.yaml)
+        act.forcerange = [-80.0, 80.0]  # ANYmal C effort limit (robot_description/sources/anymal_c_lumped.yaml)
     S = mujoco.mjtSensor
     site = mujoco.mjtObj.mjOBJ_SITE
     for name, typ in (("imu_acc", S.mjSENS_ACCELEROMETER), ("imu_gyro", S.mjSENS_GYRO),

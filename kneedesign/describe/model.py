@@ -12,9 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-LEGS = ("LF", "RF", "LH", "RH")
-JOINTS = ("HAA", "HFE", "KFE")
-JOINT_NAMES = tuple(f"{leg}_{j}" for leg in LEGS for j in JOINTS)
+from ..names import JOINT_NAMES, JOINTS, LEGS
 
 
 def rpy_matrix(rpy) -> np.ndarray:

@@ -26,7 +26,7 @@ from pathlib import Path
 from .. import __version__
 from ..build import BuildResult
 from ..describe.mjcf import scene_xml
-from ..describe.model import LEGS
+from ..names import LEGS
 from ..errors import GeometryError
 from ..fsutil import write_text
 from ..geometry.parts import contact_radius_m

@@ -52,7 +52,7 @@ TEMPLATE_DIR = Path(__file__).with_name("mjlab_template")
 TEMPLATE_FILES = ("tasks.py", "giim.py")
 #: the build's total mass must survive the edits within this [kg]
 MASS_TOL_KG = 1e-6
-#: ANYdrive limits (anymal_c_facts.yaml: effort 80 N m, ANYbotics URDF velocity 7.5 rad/s)
+#: ANYdrive limits (robot_description/sources/anymal_c_facts.yaml: effort 80 N m, ANYbotics URDF velocity 7.5 rad/s)
 EFFORT_LIMIT_NM, VELOCITY_LIMIT_RAD_S = 80.0, 7.5
 #: DC-motor gains that keep the DC model stable at mjlab's 5 ms step (legged_gym's ANYmal C gains)
 DC_STIFFNESS, DC_DAMPING = 80.0, 2.0

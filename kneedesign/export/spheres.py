@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..params import Design
+from ..tolerances import ROUNDING_M
 
 #: Radial dip allowed between neighbouring spheres of a ring [m].
 DEFAULT_RIPPLE_M = 1.0e-3
@@ -89,7 +90,7 @@ def tread_rings(d: Design, ripple_m: float = DEFAULT_RIPPLE_M) -> SphereSet:
     corner = d.wheel_tread_edge_radius_m
     note = (f"{len(centers)} spheres r={r * 1000:.1f} mm in {m} ring(s) of {n} on the tread "
             f"(ripple {ripple * 1000:.2f} mm)")
-    if r > corner + 1e-12:
+    if r > corner + ROUNDING_M:
         note += f"; the {corner * 1000:.1f} mm tread edge is rounded to {r * 1000:.1f} mm"
     if d.wheel_grouser_count:
         note += f"; the {d.wheel_grouser_count} grousers are not represented"

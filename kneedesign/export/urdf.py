@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..describe.model import LEGS
+from ..names import LEGS
 from ..errors import GeometryError
 from ..geometry.mesh import MassProps, combine, transformed
 from ..params import Design

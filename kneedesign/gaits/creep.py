@@ -21,6 +21,7 @@ from kneedesign.gaits.kinematics import LegChain, inverse, shank_point_m
 from kneedesign.gaits.params import CreepParams, load_gait
 from kneedesign.gaits.trot import (WALK_KNEE_SIGN, GaitGeometry, first_order, gait_geometry, heading_yaw_rate,
                                    support_shift_m, weight_feedforward_rad, yaw_of)
+from kneedesign.tolerances import ZERO_NORM
 
 #: swing order LH, LF, RH, RF: the quarter of the cycle in which each leg (LF, RF, LH, RH) swings
 CREEP_SLOT = np.array([1, 3, 0, 2])
@@ -100,7 +101,7 @@ def static_shares(feet_xy_m: np.ndarray, stance: np.ndarray, com_xy_m: np.ndarra
     gram = np.einsum("bli,blj->bij", a, a) + 1e-9 * np.eye(3)
     f = np.einsum("bli,bi->bl", a, np.linalg.solve(gram, np.broadcast_to(rhs, (len(a), 3))[..., None])[..., 0])
     f = np.clip(f, 0.0, None) * stance
-    return f / np.maximum(f.sum(axis=1, keepdims=True), 1e-12)
+    return f / np.maximum(f.sum(axis=1, keepdims=True), ZERO_NORM)
 
 
 def stand_com_xy_m(model) -> np.ndarray:
@@ -139,7 +140,7 @@ class CreepController:
         t = np.asarray(obs.time_s, float) - self._t0
         command = np.array(obs.command, float)
         speed = np.linalg.norm(command[:, :2], axis=1, keepdims=True)
-        command[:, :2] *= np.minimum(1.0, p.max_speed_m_s / np.maximum(speed, 1e-12))
+        command[:, :2] *= np.minimum(1.0, p.max_speed_m_s / np.maximum(speed, ZERO_NORM))
         g_now = np.asarray(obs.projected_gravity_b, float)
         self._g = first_order(self._g, g_now, 1.0 / self.control_hz, p.gravity_filter_s)
         yaw_rate = heading_yaw_rate(p, command, yaw_of(obs.base_quat_wxyz), self._yaw0 + t * command[:, 2])

@@ -28,10 +28,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from kneedesign.describe.model import LEGS
+from kneedesign.names import LEGS
+from kneedesign.tolerances import DIVIDE_GUARD, ON_AXIS_TOL_M, QUAT_ALIGNED
 
-#: Below this sagittal lever [m] a point counts as lying on the KFE axis (its KFE angle is then free).
-ON_AXIS_TOL_M = 1e-9
 
 
 @dataclass(frozen=True)
@@ -50,8 +49,8 @@ class LegChain:
             ids = [_id(model, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_{body}") for leg in LEGS]
             quat = model.body_quat[ids]
             # the shank may be turned about the KFE axis (y): that turn is folded into shank_point_m
-            aligned = np.abs(quat[:, [1, 3]]).max() < 1e-12 if body == "SHANK" else \
-                np.allclose(quat, [1.0, 0.0, 0.0, 0.0], atol=1e-12)
+            aligned = np.abs(quat[:, [1, 3]]).max() < QUAT_ALIGNED if body == "SHANK" else \
+                np.allclose(quat, [1.0, 0.0, 0.0, 0.0], atol=QUAT_ALIGNED)
             if not aligned:
                 raise ValueError(f"leg bodies *_{body} are not aligned with the base; the closed form needs them aligned")
             rows.append(np.array(model.body_pos[ids], dtype=float))
@@ -122,7 +121,7 @@ def inverse(chain: LegChain, p_m: np.ndarray, point_m: np.ndarray, knee_sign: np
     lateral = chain.hfe_offset_m[..., 1] + chain.kfe_offset_m[..., 1] + point[..., 1]
     r = np.hypot(v[..., 1], v[..., 2])
     reach_haa = r >= np.abs(lateral)
-    q_haa = _wrap(np.arctan2(v[..., 2], v[..., 1]) + np.arccos(np.clip(lateral / np.maximum(r, 1e-300), -1, 1)))
+    q_haa = _wrap(np.arctan2(v[..., 2], v[..., 1]) + np.arccos(np.clip(lateral / np.maximum(r, DIVIDE_GUARD), -1, 1)))
     # the target in the hip frame (HAA undone), then relative to the HFE origin, in the sagittal (x, z) plane
     hip = _rot_x(v, -q_haa)
     wx, wz = hip[..., 0] - chain.hfe_offset_m[..., 0], hip[..., 2] - chain.hfe_offset_m[..., 2]

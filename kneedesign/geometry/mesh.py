@@ -12,6 +12,7 @@ import numpy as np
 import trimesh
 
 from ..errors import GeometryError
+from ..tolerances import PARALLEL_SIN
 
 
 @dataclass(frozen=True)
@@ -69,7 +70,7 @@ def rotation_z_to(axis) -> np.ndarray:
     z = np.array([0.0, 0.0, 1.0])
     v = np.cross(z, a)
     s, c = float(np.linalg.norm(v)), float(np.dot(z, a))
-    if s < 1e-15:
+    if s < PARALLEL_SIN:
         return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
     k = v / s  # Rodrigues about the unit axis k by atan2(s, c): stable even for a ~ -z
     K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])

@@ -52,6 +52,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
@@ -62,6 +63,8 @@ from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import splu
 
 from ..errors import GeometryError, ParameterError
+from ..fsutil import clean_stale_temps, replacing
+from ..tolerances import DIVIDE_GUARD
 
 #: free concave surface edges whose dihedral turn exceeds this are singular (the polygon edges of a
 #: free bore of 24+ segments turn by 15 deg or less and are not; edges inside a region are not tested)
@@ -262,13 +265,13 @@ class Cylinder:
         (normal within 1.5 segment angles of radial) and faces normal to its axis (end faces)."""
         a, _, radial, r = self._frame(centroids_m)
         along = np.abs(normals @ a)
-        radial_cos = np.abs(np.einsum("ij,ij->i", normals, radial)) / np.maximum(r, 1e-300)
+        radial_cos = np.abs(np.einsum("ij,ij->i", normals, radial)) / np.maximum(r, DIVIDE_GUARD)
         return (along > 0.999) | ((along < 0.05) & (radial_cos >= math.cos(1.5 * math.pi / self.segments)))
 
     def project(self, points_m: np.ndarray) -> np.ndarray:
         """The points moved radially onto the circle."""
         _, _, radial, r = self._frame(points_m)
-        return np.asarray(points_m, float) + radial * (self.radius_m / np.maximum(r, 1e-300) - 1.0)[:, None]
+        return np.asarray(points_m, float) + radial * (self.radius_m / np.maximum(r, DIVIDE_GUARD) - 1.0)[:, None]
 
 
 def von_mises(s: np.ndarray) -> np.ndarray:
@@ -374,24 +377,14 @@ class UnitStresses:
 
     def save(self, path, **meta) -> None:
         """Write to an .npz (stress as float32) atomically; `meta` entries are stored as strings."""
-        import os
-        import tempfile
-        from pathlib import Path
-
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp.npz", dir=path.parent)
-        os.close(fd)
-        try:
+        # a pid-named temporary (fsutil): a killed load check's leftover is removed by the next save here
+        clean_stale_temps(Path(path).parent)
+        with replacing(path, ".tmp.npz") as tmp:
             np.savez(tmp, nodes_m=self.nodes_m, tets=self.tets, region_names=np.array(self.region_names),
                      region_centroids_m=self.region_centroids_m,
                      unit_stress_pa=self.unit_stress_pa.astype(np.float32), excluded=self.excluded,
                      singular_radius_m=self.singular_radius_m,
                      **{f"meta_{k}": np.array(str(v)) for k, v in meta.items()})
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
 
     @staticmethod
     def load(path) -> tuple["UnitStresses", dict[str, str]]:
@@ -622,7 +615,7 @@ class ElasticModel:
         F = np.asarray(F, float).reshape(self.n_dofs, -1)
         U = np.zeros_like(F)
         b = np.ascontiguousarray(F[self.free])
-        scale = np.maximum(np.linalg.norm(b, axis=0), 1e-300)
+        scale = np.maximum(np.linalg.norm(b, axis=0), DIVIDE_GUARD)
         x = self.factor.solve(b)
         previous = math.inf
         for step in range(MAX_REFINEMENT_STEPS + 1):
@@ -894,7 +887,7 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
             break
         if time_budget_s is not None and time.perf_counter() - t_start + 2.0 * dt > time_budget_s:
             break
-        score = np.max(np.where(gov[:, None], kept / np.maximum(peaks, 1e-300)[:, None], -1.0), axis=0)
+        score = np.max(np.where(gov[:, None], kept / np.maximum(peaks, DIVIDE_GUARD)[:, None], -1.0), axis=0)
         hot = np.flatnonzero(score >= near_peak)
         hot = hot[np.argsort(-score[hot], kind="stable")[:max_zones]]
         centers = model.nodes_m[model.tets[hot]].mean(axis=1)
@@ -943,7 +936,7 @@ def _snap_boundary_nodes(nodes: np.ndarray, tets: np.ndarray, first: int, surfac
         return nodes
     pt = nodes[tri]
     normal = np.cross(pt[:, 1] - pt[:, 0], pt[:, 2] - pt[:, 0])
-    normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-300)[:, None]
+    normal /= np.maximum(np.linalg.norm(normal, axis=1), DIVIDE_GUARD)[:, None]
     centroid = pt.mean(axis=1)
     q = nodes.copy()
     for cyl in surfaces:

@@ -15,7 +15,6 @@ import csv
 import io
 import math
 import os
-import tempfile
 import zipfile
 import zlib
 from dataclasses import dataclass, field
@@ -25,11 +24,9 @@ from typing import Mapping
 import numpy as np
 
 from ..errors import InputFileError, ParameterError
-from ..fsutil import read_text_input
-
-LEGS: tuple[str, ...] = ("LF", "RF", "LH", "RH")
-JOINTS: tuple[str, ...] = ("HAA", "HFE", "KFE")
-JOINT_NAMES: tuple[str, ...] = tuple(f"{leg}_{j}" for leg in LEGS for j in JOINTS)
+from ..fsutil import read_text_input, replacing
+from ..names import JOINT_NAMES, JOINTS, LEGS
+from ..tolerances import ROUNDING_REL
 AXES: tuple[str, ...] = ("x", "y", "z")
 BAG_SUFFIXES = (".bag", ".db3", ".mcap")
 SUPPORTED = (".csv", ".npz") + BAG_SUFFIXES
@@ -117,7 +114,7 @@ class LoadLog:
                 raise ParameterError("LoadLog.base_quat_wxyz: zero quaternion")
             # renormalise only rows that are off unit length: dividing a unit quaternion by its own
             # norm moves it by an ulp, so a log would not survive a write/read round trip unchanged
-            qt = qt / np.where(np.abs(norm - 1.0) > 1e-12, norm, 1.0)[:, None]
+            qt = qt / np.where(np.abs(norm - 1.0) > ROUNDING_REL, norm, 1.0)[:, None]
             qt.setflags(write=False)
             object.__setattr__(self, "base_quat_wxyz", qt)
 
@@ -466,13 +463,8 @@ def write_csv(log: LoadLog, path: str | os.PathLike) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     cols = log.columns()
     data = np.column_stack(list(cols.values()))
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
+    with replacing(path) as tmp:
+        with open(tmp, "w", newline="") as f:
             f.write(",".join(cols) + "\n")
             np.savetxt(f, data, fmt="%.17g", delimiter=",")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ParameterError
+from ..tolerances import DIVIDE_GUARD
 from .logs import LEGS, LoadLog
 
 #: samples whose leg Jacobian condition number exceeds this are not inverted (leg stretched straight)
@@ -185,7 +186,7 @@ class PartLoads:
 
 def _unit(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     n = np.linalg.norm(v, axis=-1, keepdims=True)
-    return np.where(n > 1e-9, v / np.maximum(n, 1e-300), fallback)
+    return np.where(n > 1e-9, v / np.maximum(n, DIVIDE_GUARD), fallback)
 
 
 def contact_points(kin: LegKinematics, force_shank: np.ndarray, down_shank: np.ndarray, what: str) -> np.ndarray:

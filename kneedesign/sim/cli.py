@@ -7,20 +7,15 @@ robot failed), 1 when it diverged or errored, 2 on bad input.
 
 from __future__ import annotations
 
-import os
+import json
+import math
+import sys
+from dataclasses import replace
+from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before any `import mujoco`, for --render
-
-import json  # noqa: E402
-import math  # noqa: E402
-import sys  # noqa: E402
-from dataclasses import replace  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-from kneedesign.errors import ParameterError  # noqa: E402
-from kneedesign.fsutil import check_out_path  # noqa: E402
-
-POSTURE_CHOICES = ("stand", "crawl", "crouch")
+from kneedesign.errors import ParameterError
+from kneedesign.fsutil import check_out_path
+from kneedesign.names import POSTURES
 
 
 def register(subparsers) -> None:
@@ -58,7 +53,7 @@ def _add_command(subparsers, name: str, func, help_text: str, description: str):
 
 def _scenario_options(p) -> None:
     g = p.add_argument_group("scenario")
-    g.add_argument("--posture", choices=POSTURE_CHOICES, default="crawl", help="held posture (default crawl)")
+    g.add_argument("--posture", choices=POSTURES, default="crawl", help="held posture (default crawl)")
     g.add_argument("--heading", type=float, default=0.0, metavar="DEG", help="robot yaw from uphill [deg] (default 0)")
     g.add_argument("--friction", type=float, default=0.8, metavar="MU", help="friction coefficient, valid (0, 10] (default 0.8)")
     g.add_argument("--mass-delta", type=float, default=0.0, metavar="KG",

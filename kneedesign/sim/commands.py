@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from kneedesign.errors import ParameterError
+from kneedesign.tolerances import FLOOR_GUARD
 
 PAPER_SPEED_RANGE_M_S = (0.0, 0.75)
 PAPER_YAW_RANGE_RAD_S = (-0.75, 0.75)
@@ -76,6 +77,6 @@ def command_schedule(command: tuple[float, float, float], draw: CommandDraw | No
     if draw.resample_s <= 0.0:
         window = np.zeros(len(t_s), int)
     else:
-        window = np.floor(np.maximum(t_s, 0.0) / draw.resample_s + 1e-9).astype(int)
+        window = np.floor(np.maximum(t_s, 0.0) / draw.resample_s + FLOOR_GUARD).astype(int)
     table = draw_commands(draw, 0 if seed is None else seed, int(window.max(initial=0)) + 1)
     return table[window]

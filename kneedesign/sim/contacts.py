@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-LEGS = ("LF", "RF", "LH", "RH")
+from kneedesign.names import LEGS
 FLOOR_TYPES = (int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_HFIELD))
 """Geom types of the ground: the floor plane, or the heightfield that replaces it (kneedesign.sim.terrain)."""
 CONTACT_FORCE_MIN_FRACTION = 1e-3

@@ -80,6 +80,7 @@ from kneedesign.sim.control import Controller
 from kneedesign.sim.gait import gait_values
 from kneedesign.sim.ground import FieldGround, PlaneGround, install, model_ground, recorded
 from kneedesign.stability import margins_batch
+from kneedesign.tolerances import TIME_EDGE_S, ZERO_NORM
 
 G_M_S2 = 9.81
 TUMBLE_TILT_RAD = math.radians(60.0)
@@ -473,7 +474,7 @@ def _start_pose(info: _ModelInfo, case: Case, height_m: float) -> tuple[np.ndarr
     yaw = np.array([math.cos(case.heading_rad / 2), 0.0, 0.0, math.sin(case.heading_rad / 2)])
     axis = np.cross([0.0, 0.0, 1.0], n)
     s, c = np.linalg.norm(axis), n[2]
-    if s < 1e-12:
+    if s < ZERO_NORM:
         return pos, yaw
     ang = math.atan2(s, c)
     tilt = np.concatenate([[math.cos(ang / 2)], math.sin(ang / 2) * axis / s])
@@ -712,7 +713,7 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, se
     contacts = gc.points_m
     mg = margins_batch(contacts, com, gia)
     height = ground.height_above(com)
-    scored = t >= case.settle_s - 1e-12
+    scored = t >= case.settle_s - TIME_EDGE_S
     if not scored.any():
         if diverged:
             return CaseResult(case=case, status="diverged", reason=diverged)

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
 from kneedesign.errors import ParameterError
-from kneedesign.sim.contacts import LEGS
+from kneedesign.fsutil import replacing
+from kneedesign.names import LEGS
 from kneedesign.sim.engine import CaseResult
 
 # Paper's colours: dark green both, light green either, white none; red marks base contact.
@@ -66,10 +66,9 @@ def contact_map_figure(result: CaseResult, path: Path, title: str | None = None)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=120)
+    with replacing(path, ".tmp.png") as tmp:
+        fig.savefig(tmp, dpi=120)
     plt.close(fig)
-    os.replace(tmp, path)
     return path
 
 

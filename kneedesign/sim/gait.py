@@ -11,7 +11,8 @@ import math
 
 import numpy as np
 
-from kneedesign.describe.model import LEGS
+from kneedesign.names import LEGS
+from kneedesign.tolerances import FLOOR_GUARD, TIME_EDGE_S
 
 WINDOW_S = 1.0
 """GIIM averaging window of the paper's Fig. 7 statistic."""
@@ -26,8 +27,8 @@ def windowed_mean(t: np.ndarray, x: np.ndarray, window_s: float = WINDOW_S) -> f
     if len(t) < 2:
         return math.nan
     dt = float(np.median(np.diff(t)))
-    w = np.floor((t - t[0]) / window_s + 1e-9).astype(int)
-    n_complete = int(np.floor((t[-1] - t[0] + dt) / window_s + 1e-9))
+    w = np.floor((t - t[0]) / window_s + FLOOR_GUARD).astype(int)
+    n_complete = int(np.floor((t[-1] - t[0] + dt) / window_s + FLOOR_GUARD))
     if n_complete < 1:
         return math.nan
     keep = w < n_complete
@@ -47,8 +48,8 @@ def switch_dip(t: np.ndarray, giim: np.ndarray, switch: np.ndarray, half_s: floa
     """Mean over switches of (mean GIIM in [t_s - half, t_s)) - (min GIIM in [t_s - half, t_s + half])."""
     dips = []
     for k in np.flatnonzero(switch):
-        before = (t >= t[k] - half_s - 1e-12) & (t < t[k])
-        near = (t >= t[k] - half_s - 1e-12) & (t <= t[k] + half_s + 1e-12)
+        before = (t >= t[k] - half_s - TIME_EDGE_S) & (t < t[k])
+        near = (t >= t[k] - half_s - TIME_EDGE_S) & (t <= t[k] + half_s + TIME_EDGE_S)
         if before.any():
             dips.append(giim[before].mean() - giim[near].min())
     return float(np.mean(dips)) if dips else math.nan

@@ -30,7 +30,7 @@ import numpy as np
 
 from kneedesign.errors import ParameterError
 from kneedesign.fsutil import write_bytes, write_text
-from kneedesign.sim.contacts import LEGS
+from kneedesign.names import LEGS
 
 TRACE_KEYS = ("time_s", "base_pos_m", "base_quat_wxyz", "base_lin_vel_m_s", "joint_pos_rad", "joint_target_rad",
               "joint_torque_nm", "command", *(f"contact_{leg}_{part}" for leg in LEGS for part in ("foot", "knee")),

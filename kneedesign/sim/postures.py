@@ -15,10 +15,9 @@ import mujoco
 import numpy as np
 
 from kneedesign.errors import InputFileError, ParameterError
-from kneedesign.sim.contacts import LEGS
+from kneedesign.names import LEGS, POSTURES
 from kneedesign.sim.engine import Posture
 
-POSTURES = ("stand", "crawl", "crouch")
 CROUCH_HFE_RAD = 0.8
 """|HFE| of the crouch (front +, hind -); legged_gym's stand uses 0.4."""
 CROUCH_KFE_RAD = 1.6

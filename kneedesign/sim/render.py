@@ -1,4 +1,4 @@
-"""Offscreen snapshot of a robot state on its slope (MuJoCo Renderer; MUJOCO_GL=egl if unset).
+"""Offscreen snapshot of a robot state on its slope (MuJoCo Renderer; MUJOCO_GL=egl if unset, see offscreen.py).
 
 Gravity is rotated rather than the floor, so a plain camera would show a level floor. The snapshot
 camera is rolled to the true vertical instead (its image "up" is -g) and looks along the slope's
@@ -8,16 +8,15 @@ level axis, so the floor appears inclined by the slope angle, as on a real tilt 
 from __future__ import annotations
 
 import os
+import math
+from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # must precede the first `import mujoco` to take effect
+import mujoco
+import numpy as np
 
-import math  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from kneedesign.errors import InputFileError  # noqa: E402
+from kneedesign.errors import InputFileError
+from kneedesign.fsutil import replacing, write_bytes
+from kneedesign.offscreen import use_offscreen_gl
 
 
 def _camera_axes(gravity: np.ndarray, floor_normal: np.ndarray, azimuth_rad: float) -> tuple[np.ndarray, np.ndarray]:
@@ -50,6 +49,7 @@ def render_snapshot(model_path: Path, qpos: np.ndarray, gravity: np.ndarray, pat
                     height: int = 720, distance_m: float = 2.2, terrain=None) -> Path:
     """Render the state ``qpos`` of the MJCF at ``model_path`` (on ``terrain``: (terrain, seed), default
     its floor) seen along the slope; write a PNG."""
+    use_offscreen_gl()
     if terrain is not None and terrain[0].hfield:  # the subprocess fallback knows no terrain
         return _render_frames(model_path, qpos[None], gravity, path, width, height, distance_m, terrain)
     spec = _scene_spec(model_path)
@@ -75,16 +75,15 @@ def render_snapshot(model_path: Path, qpos: np.ndarray, gravity: np.ndarray, pat
             renderer.update_scene(data, camera="kneedesign_slope_view")
             pixels = renderer.render()
     except mujoco.FatalError:
-        # MuJoCo picks its GL backend when first imported; if that happened before MUJOCO_GL=egl was
-        # set (e.g. a window-system backend on a headless machine), render in a fresh process.
+        # The backend in force cannot make a context (e.g. the user's MUJOCO_GL names a window-system
+        # backend on a headless machine): render in a fresh process with EGL.
         return _render_in_subprocess(model_path, qpos, gravity, path, width, height, distance_m)
     import matplotlib.image
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    matplotlib.image.imsave(tmp, pixels)
-    os.replace(tmp, path)
+    with replacing(path, ".tmp.png") as tmp:
+        matplotlib.image.imsave(tmp, pixels)
     return path
 
 
@@ -119,11 +118,10 @@ def _render_frames(model_path: Path, qpos: np.ndarray, gravity: np.ndarray, path
                    distance_m: float, terrain=None, fps: float = 10.0) -> Path:
     """Frames of the states ``qpos`` ((F, nq)) from a camera that follows the robot's CoM along the
     slope view; one frame: a PNG, more: an animated GIF (Pillow) at ``fps``. Written atomically."""
+    use_offscreen_gl()
     import io
 
     from PIL import Image
-
-    from kneedesign.fsutil import write_bytes
 
     spec = _scene_spec(model_path, terrain)
     probe = spec.compile()

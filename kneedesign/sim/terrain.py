@@ -55,6 +55,7 @@ import mujoco
 import numpy as np
 
 from kneedesign.errors import ParameterError
+from kneedesign.tolerances import ZERO_NORM
 
 HFIELD_NAME = "kneedesign_terrain"
 """Name of the hfield asset :func:`add_to_spec` adds."""
@@ -497,7 +498,7 @@ def uphill_at(terrain, heights: np.ndarray | None, x, y, radius_m: float = 0.0) 
         return np.zeros(x.shape + (2,))
     g = np.stack(_gradient(terrain, heights, x, y, radius_m), axis=-1)
     norm = np.linalg.norm(g, axis=-1, keepdims=True)
-    return np.where(norm > 1e-12, g / np.where(norm > 1e-12, norm, 1.0), 0.0)
+    return np.where(norm > ZERO_NORM, g / np.where(norm > ZERO_NORM, norm, 1.0), 0.0)
 
 
 def height_above(terrain, heights: np.ndarray | None, points_m) -> np.ndarray:

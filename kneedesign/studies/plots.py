@@ -11,12 +11,11 @@
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
-from kneedesign.fsutil import temp_file_beside
+from kneedesign.fsutil import replacing
 from kneedesign.metrics import metric
 from kneedesign.studies.summary import groups, pareto_front, slope_stats
 
@@ -26,13 +25,8 @@ PLOT_FILES = ("cog_vs_giim.png", "giim_vs_slope.png")
 
 
 def _save(fig, path: Path) -> None:
-    tmp = temp_file_beside(path)  # named after this process: a killed run's leftover is cleaned up later
-    try:
+    with replacing(path) as tmp:  # named after this process: a killed run's leftover is cleaned up later
         fig.savefig(tmp, format="png", dpi=110)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _colors(labels: list[str]) -> dict[str, tuple]:

@@ -69,13 +69,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from kneedesign.describe.model import LEGS
 from kneedesign.errors import InputFileError, ParameterError
 from kneedesign.fsutil import read_text_input
+from kneedesign.names import JOINT_NAMES as JOINTS
+from kneedesign.names import POSTURES
 from kneedesign.params import PHYSICS_RATE_HZ
-
-POSTURES = ("stand", "crawl", "crouch")
-JOINTS = tuple(f"{leg}_{j}" for leg in LEGS for j in ("HAA", "HFE", "KFE"))
 
 #: [study] keys: (type, default, lo, hi, lo_open, doc)
 STUDY_KEYS: dict[str, tuple] = {

@@ -51,7 +51,7 @@
   <xacro:property name="shank_in" value="${[float(v) for v in '$(arg shank_inertial)'.split()]}"/>
   <xacro:property name="wheel_in" value="${[float(v) for v in '$(arg wheel_inertial)'.split()]}"/>
   <xacro:property name="foot_in" value="${[float(v) for v in '$(arg foot_inertial)'.split()]}"/>
-  <!-- ANYmal C: foot-sphere centre 0.0225 m above the foot frame (anymal_c_facts.yaml) -->
+  <!-- ANYmal C: foot-sphere centre 0.0225 m above the foot frame (robot_description/sources/anymal_c_facts.yaml) -->
   <xacro:property name="foot_sphere_up" value="0.0225"/>
 
   <!-- one visual per part mesh (names: a list of part names), mirrored into a right leg (sy = -1) -->
@@ -106,7 +106,7 @@
       <xacro:property name="bi" value="${[float(v) for v in base_inertia.split()]}"/>
       <inertia ixx="${bi[0]}" ixy="${bi[1]}" ixz="${bi[2]}" iyy="${bi[3]}" iyz="${bi[4]}" izz="${bi[5]}"/>
     </inertial>
-    <!-- collision primitives of the ANYbotics URDF (anymal_c_lumped.yaml, collisions.base) -->
+    <!-- collision primitives of the ANYbotics URDF (robot_description/sources/anymal_c_lumped.yaml, collisions.base) -->
     <xacro:prim name="base_box" xyz="0 0 0" rpy="0 0 0"><geometry><box size="0.58 0.14 0.18"/></geometry></xacro:prim>
     <xacro:prim name="base_side_LF" xyz="0.2175 0.07 0" rpy="0 1.57079633 0"><geometry><cylinder radius="0.09" length="0.145"/></geometry></xacro:prim>
     <xacro:prim name="base_side_LH" xyz="-0.2175 0.07 0" rpy="0 1.57079633 0"><geometry><cylinder radius="0.09" length="0.145"/></geometry></xacro:prim>

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kneedesign.describe.model import LEGS
+from kneedesign.names import LEGS
 from kneedesign.geometry.parts import decomposed_parts
 
 HERE = Path(__file__).resolve().parent

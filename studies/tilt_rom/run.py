@@ -17,12 +17,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from kneedesign.fsutil import write_text
 
 HERE = Path(__file__).resolve().parent
 #: Bump when the row contents or the clearance method change (old cached rows are then ignored).
@@ -30,14 +30,6 @@ CACHE_VERSION = "1"
 FIELDS = ("wheel_radius_m", "shin_tilt_deg", "kfe_free_lo_deg", "kfe_free_hi_deg", "full_rom",
           "min_clearance_mm", "closest_pair", "limited_by", "crawl_kfe_deg", "crawl_collision_free",
           "foot_clearance_full_fold_mm")
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=path.suffix)
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
 
 
 def foot_clearance_at_fold(an) -> float:
@@ -81,7 +73,7 @@ def run_case(radius_m: float, tilt_deg: float, cache: Path) -> dict:
         "crawl_collision_free": None if crawl is None else not crawl["collisions"],
         "foot_clearance_full_fold_mm": round(foot_clearance_at_fold(an) * 1000, 3),
     }
-    _write_atomic(path, json.dumps(row, sort_keys=True) + "\n")
+    write_text(path, json.dumps(row, sort_keys=True) + "\n")
     return row
 
 
@@ -161,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = [",".join(FIELDS)]
     for r in rows:
         lines.append(",".join("" if r[f] is None else str(r[f]) for f in FIELDS))
-    _write_atomic(args.out / "results.csv", "\n".join(lines) + "\n")
+    write_text(args.out / "results.csv", "\n".join(lines) + "\n")
     plot(rows, args.radii, args.figure)
     for rad in args.radii:
         t = smallest_tilt(rows, rad, "full_rom")
