@@ -20,6 +20,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from benchlib import add_arm_args, arm, check_arm_args, load_line, spread  # noqa: E402
 
+from kneedesign.clearance import report as R  # noqa: E402
+from kneedesign.params import load_design  # noqa: E402
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -30,18 +33,15 @@ def main() -> None:
     args = ap.parse_args()
     check_arm_args(ap, args)
 
-    from kneedesign.clearance import report as R
-    from kneedesign.params import load_design
-
     print(load_line(), flush=True)
     over = {} if args.tilt is None else {"shin_tilt_deg": args.tilt}
     d = load_design(args.preset, overrides=over)
     R.clearance_report(d)  # warm-up, discarded: imports, xacro, caches of the libraries
 
-    parts, model = R._model_and_parts(d, None, None)
-    stand, crawl, _ = R._poses(d, model, parts)
-    split = {"parts + URDF": lambda: R._model_and_parts(d, None, None),
-             "stand + crawl poses": lambda: R._poses(d, model, parts),
+    parts, model = R.model_and_parts(d, None, None)
+    stand, crawl, _ = R.design_poses(d, model, parts)
+    split = {"parts + URDF": lambda: R.model_and_parts(d, None, None),
+             "stand + crawl poses": lambda: R.design_poses(d, model, parts),
              "report (inputs given)": lambda: R.report_of(R.analyse(d, parts, model, (stand, crawl))),
              "stand-alone total": lambda: R.clearance_report(d)}
     print(f"design {d.preset} (tilt {d.shin_tilt_deg:g} deg, hash {d.hash[:8]}); each part repeated for "

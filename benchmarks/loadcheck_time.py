@@ -157,7 +157,7 @@ def supports_levels(setup, n_levels: int) -> None:
     from kneedesign.materials import load_materials
 
     mat = load_materials()[setup.parts["knee_bracket"].material]
-    strength = check._strength(mat, "z")
+    strength = check.material_strength_pa(mat, "z")
     names, loads = [], []
     for c in check.load_corner_cases():
         vs = [v.bracket for v in check.corner_variants(c, setup) if v.bracket]

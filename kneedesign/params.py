@@ -43,12 +43,12 @@ MJCF_TIMESTEP_S = 0.002
 PHYSICS_RATE_HZ = 1.0 / MJCF_TIMESTEP_S
 
 
-def _lt(a: float, bound: float) -> bool:
+def below_bound(a: float, bound: float) -> bool:
     """`a` is below `bound` by more than the bound tolerance."""
     return a < bound - BOUND_TOL * max(1.0, abs(bound))
 
 
-def _gt(a: float, bound: float) -> bool:
+def above_bound(a: float, bound: float) -> bool:
     """`a` is above `bound` by more than the bound tolerance."""
     return a > bound + BOUND_TOL * max(1.0, abs(bound))
 
@@ -251,7 +251,7 @@ def validate(d: Design) -> None:
         if f.type in ("int", int) and int(v) != v:
             raise ParameterError(f"{f.name}={v!r} is not an integer (valid range {_range_text(f)})")
         lo, hi = m["lo"], m["hi"]
-        if (not _gt(v, lo) if m["lo_open"] else _lt(v, lo)) or _gt(v, hi):
+        if (not above_bound(v, lo) if m["lo_open"] else below_bound(v, lo)) or above_bound(v, hi):
             extra = ""
             if f.name == "wheel_radius_m":
                 extra = " (must be above the KFE drive radius 0.05 m)"
@@ -270,48 +270,48 @@ def _cross_checks(d: Design) -> None:
     def bad(name: str, msg: str):
         raise ParameterError(f"{name}={getattr(d, name):g} {msg}")
 
-    if _gt(d.wheel_tread_edge_radius_m, d.wheel_width_m / 2):
+    if above_bound(d.wheel_tread_edge_radius_m, d.wheel_width_m / 2):
         bad("wheel_tread_edge_radius_m", f"is out of range: valid (0, {d.wheel_width_m / 2:g}] m "
             "(at most half the wheel width; half = fully rounded)")
     rim_inner = d.wheel_radius_m - d.wheel_rim_thickness_m
-    if _lt(rim_inner, d.wheel_hub_radius_m + 0.005):
+    if below_bound(rim_inner, d.wheel_hub_radius_m + 0.005):
         bad("wheel_rim_thickness_m", f"is out of range: valid [{SLS_MIN_WALL_M:g}, "
             f"{d.wheel_radius_m - d.wheel_hub_radius_m - 0.005:.4g}] m (rim must leave 5 mm above the hub)")
-    if _gt(d.wheel_web_thickness_m, d.wheel_width_m):
+    if above_bound(d.wheel_web_thickness_m, d.wheel_width_m):
         bad("wheel_web_thickness_m", f"is out of range: valid [{SLS_MIN_WALL_M:g}, {d.wheel_width_m:g}] m "
             "(at most the wheel width)")
-    if d.tread_ring and _gt(d.tread_ring_width_m, d.wheel_width_m):
+    if d.tread_ring and above_bound(d.tread_ring_width_m, d.wheel_width_m):
         bad("tread_ring_width_m", f"is out of range: valid [0.005, {d.wheel_width_m:g}] m (at most the wheel width)")
     if d.tread_ring and d.wheel_grouser_count:
         bad("wheel_grouser_count", "is not valid with tread_ring = true: valid 0 (the ring covers the tread)")
-    if d.wheel_grouser_count and _gt(d.wheel_radius_m + d.wheel_grouser_height_m, 0.2):
+    if d.wheel_grouser_count and above_bound(d.wheel_radius_m + d.wheel_grouser_height_m, 0.2):
         bad("wheel_grouser_height_m", "is out of range: wheel radius plus grousers must stay <= 0.2 m")
     # the flange must carry the bolt holes with at least the SLS minimum wall outside them
     edge = d.bracket_flange_radius_m - d.bracket_bolt_diameter_m / 2 - SLS_MIN_WALL_M
-    if _gt(d.bracket_bolt_circle_radius_m, edge):
+    if above_bound(d.bracket_bolt_circle_radius_m, edge):
         bad("bracket_bolt_circle_radius_m", f"cuts the flange edge: valid [0.005, {edge:.4g}] m "
             f"(flange radius {d.bracket_flange_radius_m:g} m minus bolt radius minus 0.8 mm wall)")
     inner = d.bracket_bolt_diameter_m / 2 + SLS_MIN_WALL_M + 0.004  # keep the centre bore wall
-    if _lt(d.bracket_bolt_circle_radius_m, inner):
+    if below_bound(d.bracket_bolt_circle_radius_m, inner):
         bad("bracket_bolt_circle_radius_m", f"is out of range: valid [{inner:.4g}, {edge:.4g}] m")
     pitch = 2 * d.bracket_bolt_circle_radius_m * math.sin(math.pi / d.bracket_bolt_count)
-    if _lt(pitch, d.bracket_bolt_diameter_m + SLS_MIN_WALL_M):
+    if below_bound(pitch, d.bracket_bolt_diameter_m + SLS_MIN_WALL_M):
         bad("bracket_bolt_count", f"holes overlap on the bolt circle: valid [3, "
             f"{int(math.pi / math.asin(min(1, (d.bracket_bolt_diameter_m + SLS_MIN_WALL_M) / (2 * d.bracket_bolt_circle_radius_m))))}]")
-    if 0.0 < d.shin_inner_diameter_m and _lt(d.shin_inner_diameter_m, MIN_BORE_M):
+    if 0.0 < d.shin_inner_diameter_m and below_bound(d.shin_inner_diameter_m, MIN_BORE_M):
         bad("shin_inner_diameter_m", f"is out of range: valid 0 (solid) or [{MIN_BORE_M:g}, "
             f"{d.shin_outer_diameter_m - 2 * SLS_MIN_WALL_M:.4g}] m")
-    if _gt(d.shin_inner_diameter_m, d.shin_outer_diameter_m - 2 * SLS_MIN_WALL_M):
+    if above_bound(d.shin_inner_diameter_m, d.shin_outer_diameter_m - 2 * SLS_MIN_WALL_M):
         bad("shin_inner_diameter_m", f"is out of range: valid [0, {d.shin_outer_diameter_m - 2 * SLS_MIN_WALL_M:.4g}] m "
             "(tube wall at least 0.8 mm)")
-    if _gt(d.bracket_clamp_offset_m, d.shin_length_m - d.foot_radius_m - 0.0225 - d.bracket_clamp_length_m):
+    if above_bound(d.bracket_clamp_offset_m, d.shin_length_m - d.foot_radius_m - 0.0225 - d.bracket_clamp_length_m):
         bad("bracket_clamp_offset_m", f"is out of range: clamp must end above the foot, valid "
             f"[0.05, {d.shin_length_m - d.foot_radius_m - 0.0225 - d.bracket_clamp_length_m:.4g}] m")
     max_fwd = d.shin_length_m * math.sin(math.radians(MAX_SHIN_PITCH_DEG))
-    if _gt(abs(d.shin_forward_offset_m), max_fwd):
+    if above_bound(abs(d.shin_forward_offset_m), max_fwd):
         bad("shin_forward_offset_m", f"is out of range: valid [{-max_fwd:.4g}, {max_fwd:.4g}] m (shin pitched "
             f"at most {MAX_SHIN_PITCH_DEG:g} deg: shin_length_m * sin {MAX_SHIN_PITCH_DEG:g} deg)")
-    if _lt(d.wheel_lateral_offset_m, d.bracket_flange_thickness_m + d.wheel_width_m / 2):
+    if below_bound(d.wheel_lateral_offset_m, d.bracket_flange_thickness_m + d.wheel_width_m / 2):
         bad("wheel_lateral_offset_m", f"is out of range: the wheel must sit outboard of the flange, valid "
             f"[{d.bracket_flange_thickness_m + d.wheel_width_m / 2:.4g}, 0.2] m")
     if d.bracket_fillet_radius_m > 0:
@@ -323,10 +323,10 @@ def _cross_checks(d: Design) -> None:
             bad("bracket_fillet_radius_m", "is out of range: valid 0 here (the arm is as wide as the flange, "
                 "so there is no edge to fillet)")
         r_max = r_c ** 2 / (2 * (r_f - r_c))
-        if _gt(d.bracket_fillet_radius_m, r_max):
+        if above_bound(d.bracket_fillet_radius_m, r_max):
             bad("bracket_fillet_radius_m", f"is out of range: valid [0, {min(r_max, 0.01):.4g}] m (the fillet "
                 "must end on the arm's side, above its lower edge)")
-    if not _gt(d.wheel_radius_m - d.wheel_radial_offset_m, KFE_DRIVE_RADIUS_M):
+    if not above_bound(d.wheel_radius_m - d.wheel_radial_offset_m, KFE_DRIVE_RADIUS_M):
         bad("wheel_radial_offset_m", f"is out of range: the wheel must still cover the KFE drive, valid "
             f"[0, {d.wheel_radius_m - KFE_DRIVE_RADIUS_M:.4g}) m")
 

@@ -52,7 +52,7 @@ def _f(x: float | None) -> float | None:
 
 
 # ---------------------------------------------------------------------------------------- inputs
-def _model_and_parts(design, parts, model):
+def model_and_parts(design, parts, model):
     """Parts (knee designs) and the RobotModel of the URDF the build writes."""
     from kneedesign.describe.model import RobotModel
     from kneedesign.describe.urdf import knee_xacro_args, render_urdf, xacro_args
@@ -82,7 +82,7 @@ def _mesh_vertices(design, parts) -> dict[str, np.ndarray]:
     return out
 
 
-def _poses(design, model, parts):
+def design_poses(design, model, parts):
     """(stand, crawl or None, crawl failure text or None) from `kneedesign.describe.poses`."""
     from kneedesign.describe.poses import crawl_pose, stand_pose
     from kneedesign.errors import DesignCheckError
@@ -205,9 +205,9 @@ class Analysis:
 
 def analyse(design, parts=None, model=None, poses=None, tolerances: Tolerances = Tolerances()) -> Analysis:
     """Run every sweep of the clearance report (see `clearance_report` for the arguments)."""
-    parts, model = _model_and_parts(design, parts, model)
+    parts, model = model_and_parts(design, parts, model)
     if poses is None:
-        stand, crawl, crawl_err = _poses(design, model, parts)
+        stand, crawl, crawl_err = design_poses(design, model, parts)
     else:
         (stand, crawl), crawl_err = poses, None
         if crawl is None:

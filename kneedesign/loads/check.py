@@ -387,7 +387,7 @@ class PartModel:
         return self.unit.n_elements
 
 
-def _strength(material, orientation: str) -> float:
+def material_strength_pa(material, orientation: str) -> float:
     if orientation not in ORIENTATIONS:
         raise ParameterError(f"build orientation {orientation!r} is not valid: one of {', '.join(ORIENTATIONS)}")
     s = material.tensile_strength_z_pa if orientation == "z" and material.tensile_strength_z_pa else None
@@ -453,7 +453,7 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
     refined_shin = name == "shin-refined"
     name = "shin" if refined_shin else name
     mat = load_materials()[part.material]
-    strength = _strength(mat, orientation)
+    strength = material_strength_pa(mat, orientation)
     path = cache_dir() / "loadcheck" / f"{key}-{name}{'-refined' if refined_shin else ''}.npz" if key else None
     placement = shin_placement(setup) if name == "shin" else None
     t0 = time.perf_counter()

@@ -148,9 +148,9 @@ class _Inline:
 def _executor(workers: int, scheduler: str | None):
     if not scheduler and workers == 1:
         return _Inline()
-    from kneedesign.studies.runner import _Executor
+    from kneedesign.studies.runner import Executor
 
-    return _Executor(workers, None, scheduler, None)
+    return Executor(workers, None, scheduler, None)
 
 
 def _nthread(ex) -> int:

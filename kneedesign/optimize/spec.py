@@ -302,7 +302,7 @@ def _study_values(ctx, study: dict) -> dict:
                 raise ctx.fail("study", key, f"{v!r} is not valid: true or false")
             vals[key] = v
         else:
-            vals[key] = sweep_spec._number(ctx, "study", key, v, lo, hi, lo_open, integer=typ is int)
+            vals[key] = sweep_spec.checked_number(ctx, "study", key, v, lo, hi, lo_open, integer=typ is int)
     return vals
 
 
@@ -369,7 +369,7 @@ def _dimension(ctx, key: str, raw) -> Dimension:
         raise ctx.fail("space", key, f"log = true needs low > 0, got {low:g}")
     step = raw.get("step")
     if step is not None:
-        step = sweep_spec._number(ctx, "space", key, step, 0.0, high - low, lo_open=True, integer=integer)
+        step = sweep_spec.checked_number(ctx, "space", key, step, 0.0, high - low, lo_open=True, integer=integer)
         if log:
             raise ctx.fail("space", key, "step and log = true cannot be combined")
         if abs((high - low) / step - round((high - low) / step)) > 1e-9:
@@ -382,7 +382,7 @@ def _dimension(ctx, key: str, raw) -> Dimension:
 
 def _in_range(key: str, value):
     """`value` if the parameter's own range admits it, else the ParameterError params.py gives."""
-    from kneedesign.params import PARAMS, _gt, _lt, range_text
+    from kneedesign.params import PARAMS, above_bound, below_bound, range_text
 
     m = PARAMS[key].metadata
     if m["choices"] or isinstance(value, (bool, str)):
@@ -390,7 +390,8 @@ def _in_range(key: str, value):
             raise ParameterError(f"{key}={value!r} is not valid: {range_text(key)}")
         return value
     lo, hi = m["lo"], m["hi"]
-    if lo is not None and ((not _gt(value, lo)) if m["lo_open"] else _lt(value, lo)) or hi is not None and _gt(value, hi):
+    if lo is not None and ((not above_bound(value, lo)) if m["lo_open"] else below_bound(value, lo)) \
+            or hi is not None and above_bound(value, hi):
         raise ParameterError(f"{key}={value:g} is out of range: valid {range_text(key)}")
     return value
 
@@ -423,7 +424,7 @@ def _constraints(ctx, raw: dict):
                 checks.append(key)
         elif key in BOUNDS or key == "screening_safety_factor":
             lo, hi = BOUNDS.get(key, BOUNDS["min_safety_factor"])
-            x = sweep_spec._number(ctx, "constraints", key, v, lo, hi, lo_open=True)
+            x = sweep_spec.checked_number(ctx, "constraints", key, v, lo, hi, lo_open=True)
             if key == "min_safety_factor":
                 required = x
             elif key == "screening_safety_factor":
@@ -449,7 +450,7 @@ def _cases(ctx, raw: dict, study: dict, name: str, seed: int) -> sweep_spec.Stud
     for key in SIM_KEYS:
         typ, default, lo, hi, lo_open, _doc = sweep_spec.STUDY_KEYS[key]
         v = study.get(key, 2.0 if key == "duration_s" else default)
-        vals[key] = None if v is None else sweep_spec._number(ctx, "study", key, v, lo, hi, lo_open,
+        vals[key] = None if v is None else sweep_spec.checked_number(ctx, "study", key, v, lo, hi, lo_open,
                                                               integer=typ is int)
     postures, axes, seeds, noise = sweep_spec.parse_cases(ctx, raw["cases"], seed)
     if vals["settle_s"] >= vals["duration_s"]:

@@ -117,7 +117,7 @@ def case_row(plan: Plan, pc: PlannedCase, result: dict, wall_s: float) -> dict:
 
 
 # ----------------------------------------------------------------------------------- executors
-class _Executor:
+class Executor:
     """One of: threads in this process, a local process pool, a Dask client's executor."""
 
     def __init__(self, workers: int, threads: int | None, scheduler: str | None, lanes: int | None):
@@ -196,7 +196,7 @@ def _probe_tcp(address: str) -> None:
         raise ParameterError(f"--scheduler {address}: cannot connect ({e.strerror or e})") from None
 
 
-def _build_designs(plan: Plan, out: Path, need: list[int], ex: _Executor | None, log) -> dict[int, BuiltDesign]:
+def _build_designs(plan: Plan, out: Path, need: list[int], ex: Executor | None, log) -> dict[int, BuiltDesign]:
     """Build the designs `need` (indices) into OUT/designs/, in parallel; failures come back as errors."""
     jobs = {}
     for i in need:
@@ -297,7 +297,7 @@ def run_study(study: StudySpec | Plan | Path | str, out: Path | None = None, wor
     out = check_out_path(Path(out) if out is not None else default_out(spec), "--out")
     log = log or _stderr
     # a cluster is reached before OUT is touched: a bad address must not leave a store behind
-    ex = _Executor(workers, threads, scheduler, lanes) if scheduler else None
+    ex = Executor(workers, threads, scheduler, lanes) if scheduler else None
     try:
         with OutLock(out):
             clean_out(out)
@@ -318,7 +318,7 @@ def _stderr(msg: str) -> None:
 
 
 def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, log, t_start,
-         cluster: _Executor | None = None) -> SweepSummary:
+         cluster: Executor | None = None) -> SweepSummary:
     spec = plan.spec
     finished = store.finished_ids()
     planned_ids = {c.case_id for c in plan.cases}
@@ -332,7 +332,7 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
     pending = [c for c in plan.cases if c.case_id not in finished]
     need = sorted({c.design_index for c in pending})
     n_failed = 0
-    ex = cluster or (_Executor(workers, threads, scheduler, lanes) if pending else None)
+    ex = cluster or (Executor(workers, threads, scheduler, lanes) if pending else None)
     try:
         t0 = time.perf_counter()
         built = _build_designs(plan, out, need, ex, log) if pending else {}
@@ -394,7 +394,7 @@ def _deal(items: list, batch_size: int, slots: int) -> list[list]:
     return [items[j::n] for j in range(n)] if items else []
 
 
-def _drain(ex: _Executor, batches: list[BatchTask], store: ResultStore, plan: Plan, by_id: dict, bar) -> int:
+def _drain(ex: Executor, batches: list[BatchTask], store: ResultStore, plan: Plan, by_id: dict, bar) -> int:
     """Submit batches (a bounded number in flight) and store each result as it arrives."""
     queue = deque(batches)
     inflight: dict = {}

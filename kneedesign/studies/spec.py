@@ -252,7 +252,7 @@ class _Ctx:
         return InputFileError(f"{where}: {name}: {msg}")
 
 
-def _number(ctx, table, key, v, lo, hi, lo_open=False, hi_open=False, integer=False, index=None) -> float:
+def checked_number(ctx, table, key, v, lo, hi, lo_open=False, hi_open=False, integer=False, index=None) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise ctx.fail(table, key, f"{v!r} is not a number", index)
     if integer and int(v) != v:
@@ -281,19 +281,19 @@ def _parse_axis(ctx, key: str, raw, seed: int) -> Axis:
         for need in ("min", "max"):
             if need not in raw:
                 raise ctx.fail("cases", key, f"range table needs {need!r} (and optionally samples)")
-        a = _number(ctx, "cases", key, raw["min"], lo, hi, lo_open, hi_open)
-        b = _number(ctx, "cases", key, raw["max"], lo, hi, lo_open, hi_open)
+        a = checked_number(ctx, "cases", key, raw["min"], lo, hi, lo_open, hi_open)
+        b = checked_number(ctx, "cases", key, raw["max"], lo, hi, lo_open, hi_open)
         if b < a:
             raise ctx.fail("cases", key, f"max={b:g} is below min={a:g}")
         if "samples" not in raw:
             return Axis(draw=(a, b))
-        n = _number(ctx, "cases", key, raw["samples"], 1, 100_000, integer=True)
+        n = checked_number(ctx, "cases", key, raw["samples"], 1, 100_000, integer=True)
         import numpy as np
 
         rng = np.random.default_rng([seed, list(CASE_AXES).index(key)])
         return Axis(values=tuple(sorted(round(float(x), 6) for x in rng.uniform(a, b, n))))
     vals = _as_list(ctx, "cases", key, raw)
-    return Axis(values=tuple(_number(ctx, "cases", key, x, lo, hi, lo_open, hi_open) for x in vals))
+    return Axis(values=tuple(checked_number(ctx, "cases", key, x, lo, hi, lo_open, hi_open) for x in vals))
 
 
 def _parse_postures(ctx, table, raw, index=None) -> tuple[str, ...]:
@@ -341,8 +341,8 @@ def parse_cases(ctx: _Ctx, cases, seed: int) -> tuple[tuple[str, ...], tuple[tup
     postures = _parse_postures(ctx, "cases", cases["posture"]) if "posture" in cases else CASE_DEFAULTS["posture"]
     axes = tuple((k, _parse_axis(ctx, k, cases[k], seed) if k in cases else Axis(values=CASE_DEFAULTS[k]))
                  for k in CASE_AXES)
-    seeds = _number(ctx, "cases", "seeds", cases.get("seeds", 1), 1, 1_000_000, integer=True)
-    noise = _number(ctx, "cases", "joint_noise_deg", cases.get("joint_noise_deg", 0.0), 0.0, 10.0)
+    seeds = checked_number(ctx, "cases", "seeds", cases.get("seeds", 1), 1, 1_000_000, integer=True)
+    noise = checked_number(ctx, "cases", "joint_noise_deg", cases.get("joint_noise_deg", 0.0), 0.0, 10.0)
     return postures, axes, seeds, noise
 
 
@@ -383,7 +383,7 @@ def parse_study(text: str, path: Path | str = Path("<study>")) -> StudySpec:
         elif v is None:
             vals[key] = None
         else:
-            vals[key] = _number(ctx, "study", key, v, lo, hi, lo_open, integer=typ is int)
+            vals[key] = checked_number(ctx, "study", key, v, lo, hi, lo_open, integer=typ is int)
     name = vals["name"] or path.stem
     if not re.fullmatch(r"[A-Za-z0-9_.\-]+", name):
         raise ctx.fail("study", "name", f"{name!r}: use letters, digits, '_', '-', '.' only")
@@ -429,21 +429,22 @@ def _parse_closed_loop(ctx, raw: dict, cases: dict, path: Path, seed: int) -> di
             continue
         if not isinstance(c, list) or len(c) != 3:
             raise ctx.fail("cases", "command", f"{c!r}: need [vx, vy, yaw_rate] or \"random\"")
-        commands.append(tuple(_number(ctx, "cases", "command", x, -5.0, 5.0) for x in c))
+        commands.append(tuple(checked_number(ctx, "cases", "command", x, -5.0, 5.0) for x in c))
     out["commands"] = tuple(dict.fromkeys(commands))
 
     def pair(key, default, lo, hi):
         v = cases.get(key, default)
         if not isinstance(v, list) or len(v) != 2:
             raise ctx.fail("cases", key, f"{v!r}: need [min, max]")
-        a, b = (_number(ctx, "cases", key, x, lo, hi) for x in v)
+        a, b = (checked_number(ctx, "cases", key, x, lo, hi) for x in v)
         if b < a:
             raise ctx.fail("cases", key, f"max={b:g} is below min={a:g}")
         return (a, b)
 
     out["command_draw"] = (pair("command_speed_m_s", [0.0, 0.75], 0.0, 5.0),
                            pair("command_yaw_rad_s", [-0.75, 0.75], -5.0, 5.0),
-                           _number(ctx, "cases", "command_resample_s", cases.get("command_resample_s", 0.0), 0.0, 600.0))
+                           checked_number(ctx, "cases", "command_resample_s", cases.get("command_resample_s", 0.0),
+                                          0.0, 600.0))
     terrains = [str(t) for t in _as_list(ctx, "cases", "terrain", cases.get("terrain", "plane"))]
     for t in terrains:
         if t not in TERRAINS:
