@@ -27,6 +27,8 @@ from pathlib import Path
 import mujoco.rollout
 from benchlib import add_arm_args, arm, check_arm_args, load_line, plain_model, rollout_setups, spread
 
+from kneedesign.build import build_design
+from kneedesign.params import load_design
 from kneedesign.sim.engine import Case, case_setups, load_model, score_rollouts
 from kneedesign.sim.postures import load_postures
 
@@ -34,9 +36,6 @@ from kneedesign.sim.postures import load_postures
 def _build_dir(arg: str | None, tmp: Path) -> Path:
     if arg:
         return Path(arg)
-    from kneedesign.build import build_design
-    from kneedesign.params import load_design
-
     return build_design(load_design("paper"), out_dir=tmp / "paper", progress=False, render=False).out_dir
 
 

@@ -26,7 +26,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from kneedesign.build import build_design
 from kneedesign.names import POSTURES
+from kneedesign.params import load_design
 from kneedesign.sim import terrain as T
 from kneedesign.sim.postures import load_postures
 
@@ -49,9 +51,6 @@ ARMS = [
 def _build_dir(arg: str | None) -> Path:
     if arg:
         return Path(arg)
-    from kneedesign.build import build_design
-    from kneedesign.params import load_design
-
     out = Path(tempfile.mkdtemp(prefix="kd_bench_")) / "paper"
     return build_design(load_design("paper"), out_dir=out, progress=False, render=False).out_dir
 

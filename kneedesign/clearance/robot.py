@@ -19,8 +19,8 @@ import trimesh
 
 from kneedesign.clearance.bodies import Body, box_body, cylinder_body, mesh_body, sphere_body
 from kneedesign.clearance.sweep import RevoluteSweep, Tolerances
-from kneedesign.names import LEGS
 from kneedesign.errors import GeometryError
+from kneedesign.names import LEGS
 
 _RZ_PI = np.diag([-1.0, -1.0, 1.0, 1.0])
 

@@ -1,6 +1,6 @@
 """Collision decomposition of the knee parts: fitted sphere sets and convex pieces, with their quality.
 
-Modules (imported on use, so the CLI starts fast):
+Modules:
 
 - ``spheres``: ``fit_spheres(target, tread, SphereFitOptions)`` -> ``SphereSet`` (ring layouts for
   wheels, greedy cover otherwise);
@@ -12,3 +12,17 @@ Modules (imported on use, so the CLI starts fast):
 - ``wiring``: ``write_knee_collision(...)``: hull STLs and xacro collision macros of a build;
 - ``cli``: ``kneedesign decompose --part NAME [--spheres N | --max-error M]``.
 """
+
+from kneedesign.lazy import lazy_exports
+
+# Imported on first use: the fitters pull in trimesh, scipy, manifold3d and FCL, which made the CoACD child
+# process (`python -m kneedesign.decompose._coacd_worker`, one per part decomposed) and
+# `import kneedesign.decompose.cache` start in 4.3 s instead of 0.56 s (min of 3 runs, 2 shared cores
+# under load 16).
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "hulls": ("HullOptions", "HullSet", "convex_decomposition"),
+    "parts": ("DecomposeOptions", "PartCollision", "decompose_part", "decompose_parts", "fit_sphere_set",
+              "target_mesh", "wheel_tread"),
+    "sphere_metrics": ("Tread", "sphere_set_metrics"),
+    "spheres": ("SphereFitOptions", "SphereSet", "fit_spheres"),
+    "wiring": ("COLLISION_KINDS", "write_knee_collision")})

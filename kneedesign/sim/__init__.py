@@ -9,13 +9,17 @@ control period at a time), ``policy`` (ONNX policies), ``commands`` (velocity co
 (metrics.json, trace.npz), ``figures`` (Fig. 6-like contact map), ``render`` (snapshot, GIF), ``cli``.
 """
 
+from kneedesign.sim.closedloop import Lanes, run_closed_loop
 from kneedesign.sim.commands import CommandDraw
 from kneedesign.sim.control import (CONTROLLERS, Controller, HoldController, Observation, SineController,
-                                    make_controller, register_controller)
+                                    controller_names, make_controller, register_controller)
 from kneedesign.sim.engine import (Case, CaseResult, CaseSetup, Posture, PreparedCases, Push, Trace, case_setups,
                                    gravity_vector, load_model, prepare_cases, run_cases, score_rollouts)
+from kneedesign.sim.postures import crouch_q, load_postures, resting_posture
+from kneedesign.sim.terrain import TERRAINS, make_terrain
 
-__all__ = ["CONTROLLERS", "Case", "CaseResult", "CaseSetup", "CommandDraw", "Controller", "HoldController",
-           "Observation", "Posture", "PreparedCases", "Push", "SineController", "Trace", "case_setups",
-           "gravity_vector", "load_model", "make_controller", "prepare_cases", "register_controller", "run_cases",
+__all__ = ["CONTROLLERS", "Case", "CaseResult", "CaseSetup", "CommandDraw", "Controller", "HoldController", "Lanes",
+           "Observation", "Posture", "PreparedCases", "Push", "SineController", "TERRAINS", "Trace", "case_setups",
+           "controller_names", "crouch_q", "gravity_vector", "load_model", "load_postures", "make_controller",
+           "make_terrain", "prepare_cases", "register_controller", "resting_posture", "run_cases", "run_closed_loop",
            "score_rollouts"]

@@ -22,7 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
+from kneedesign.clearance import analyse, fold_sign, report_of
+from kneedesign.clearance.cli import save_figure
 from kneedesign.fsutil import write_text
+from kneedesign.params import load_design
 
 HERE = Path(__file__).resolve().parent
 #: Bump when the row contents or the clearance method change (old cached rows are then ignored).
@@ -34,8 +37,6 @@ FIELDS = ("wheel_radius_m", "shin_tilt_deg", "kfe_free_lo_deg", "kfe_free_hi_deg
 
 def foot_clearance_at_fold(an) -> float:
     """Smallest distance [m] of any leg's foot to the rest of the robot at KFE = +-pi (front-leg convention)."""
-    from kneedesign.clearance.robot import fold_sign
-
     best = math.inf
     for leg, res in an.kfe.items():
         sw = res["sweep"]
@@ -48,9 +49,6 @@ def foot_clearance_at_fold(an) -> float:
 
 def run_case(radius_m: float, tilt_deg: float, cache: Path) -> dict:
     """One design's row (cached by design hash)."""
-    from kneedesign.clearance.report import analyse, report_of
-    from kneedesign.params import load_design
-
     d = load_design("paper", overrides={"wheel_radius_m": radius_m, "shin_tilt_deg": tilt_deg})
     path = cache / f"{d.hash}-v{CACHE_VERSION}.json"
     if path.is_file():
@@ -125,8 +123,6 @@ def plot(rows: list[dict], radii: list[float], path: Path) -> None:
     a2.set_title("min clearance over the required range, and foot to robot at the full fold", fontsize=9)
     a2.legend(fontsize=7, loc="center right")
     fig.tight_layout()
-    from kneedesign.clearance.cli import save_figure
-
     save_figure(fig, path)
     plt.close(fig)
 
