@@ -134,7 +134,7 @@ def test_a_users_mujoco_gl_is_kept(monkeypatch):
 
 def test_tolerances_are_named_in_one_module():
     """No bare tiny float (below 1e-10: a tolerance or a division guard, not a unit factor) outside
-    kneedesign/tolerances.py; each tolerance there is documented by a comment."""
+    kneedesign/tolerances.py; each tolerance there has a docstring saying what it is for."""
     from kneedesign import tolerances
 
     allowed = {("kneedesign/decompose/hulls.py", 1e-30), ("kneedesign/clearance/sweep.py", 1e-15)}  # not yet named
@@ -151,7 +151,7 @@ def test_tolerances_are_named_in_one_module():
     text = (ROOT / "kneedesign" / "tolerances.py").read_text().splitlines()
     for name in tolerances.__all__:
         line = next(i for i, t in enumerate(text) if t.startswith(f"{name} = "))
-        assert text[line - 1].startswith("#: "), name
+        assert text[line + 1].startswith('"""') and len(text[line + 1]) > 40, name
         assert isinstance(getattr(tolerances, name), float) and getattr(tolerances, name) > 0
 
 
