@@ -54,9 +54,19 @@ PARALLEL_SIN = 1e-15
 """A rotation axis shorter than this has no direction (an axis-angle from z to a direction already along z)
 [-] (kneedesign.geometry.mesh); sin of the angle, so 1e-15 is below any printed-part tilt."""
 
+CENTRE_SWING_M2 = 1e-15
+"""Amplitude of the swing of a squared centre distance over a turn, a - b cos(angle), below which it does
+not depend on the angle [m^2]: a bounding-sphere centre on the joint axis (kneedesign.clearance.sweep; a
+real offset of 0.1 mm gives 1e-8)."""
+
+WEIGHT_FLOOR = 1e-30
+"""Added to non-negative weights before they are normalised, so that all-zero weights share equally
+(the ring pieces of a revolved part, kneedesign.decompose.hulls) [-]."""
+
 DIVIDE_GUARD = 1e-300
 """Floor of a denominator (a norm, a sum of magnitudes) that only keeps a division finite: where the true
 value is this small the quotient is masked out, clipped or multiplied by zero, so no kept number changes."""
 
-__all__ = ["BOUND_TOL", "COLLINEAR_SIN", "DIVIDE_GUARD", "FLOOR_GUARD", "MIN_VOLUME_M3", "NORMAL_MIN_M2",
-           "ON_AXIS_TOL_M", "PARALLEL_SIN", "QUAT_ALIGNED", "ROUNDING_M", "ROUNDING_REL", "TIME_EDGE_S", "ZERO_NORM"]
+__all__ = ["BOUND_TOL", "CENTRE_SWING_M2", "COLLINEAR_SIN", "DIVIDE_GUARD", "FLOOR_GUARD", "MIN_VOLUME_M3", "NORMAL_MIN_M2",
+           "ON_AXIS_TOL_M", "PARALLEL_SIN", "QUAT_ALIGNED", "ROUNDING_M", "ROUNDING_REL", "TIME_EDGE_S", "WEIGHT_FLOOR",
+           "ZERO_NORM"]

@@ -137,15 +137,13 @@ def test_tolerances_are_named_in_one_module():
     kneedesign/tolerances.py; each tolerance there has a docstring saying what it is for."""
     from kneedesign import tolerances
 
-    allowed = {("kneedesign/decompose/hulls.py", 1e-30), ("kneedesign/clearance/sweep.py", 1e-15)}  # not yet named
     bare = []
     for p in sorted((ROOT / "kneedesign").rglob("*.py")):
         rel = str(p.relative_to(ROOT))
         if rel == "kneedesign/tolerances.py" or "mjlab_template" in rel:  # the template is copied verbatim
             continue
         for n in ast.walk(ast.parse(p.read_text())):
-            if isinstance(n, ast.Constant) and isinstance(n.value, float) and 0 < abs(n.value) < 1e-10 \
-                    and (rel, n.value) not in allowed:
+            if isinstance(n, ast.Constant) and isinstance(n.value, float) and 0 < abs(n.value) < 1e-10:
                 bare.append(f"{rel}:{n.lineno} {n.value!r}")
     assert bare == []
     text = (ROOT / "kneedesign" / "tolerances.py").read_text().splitlines()

@@ -33,7 +33,7 @@ import numpy as np
 
 from kneedesign.clearance.bodies import Body
 from kneedesign.errors import GeometryError
-from kneedesign.tolerances import ZERO_NORM
+from kneedesign.tolerances import CENTRE_SWING_M2, ZERO_NORM
 
 Pair = tuple[str, str]
 _TWO_PI = 2.0 * math.pi
@@ -270,7 +270,7 @@ class RevoluteSweep:
         r2 = pr.r_sum_m**2
         if pr.axial_gap_m > 0.0:
             return []
-        if pr.b_m2 < 1e-15:
+        if pr.b_m2 < CENTRE_SWING_M2:
             return [(q_lo, q_hi)] if pr.a_m2 <= r2 else []
         k = (pr.a_m2 - r2) / pr.b_m2
         if k > 1.0:

@@ -31,6 +31,7 @@ from scipy.spatial import ConvexHull, QhullError
 from kneedesign.decompose import cache
 from kneedesign.decompose.meshutil import from_manifold, mesh_digest, to_manifold, validate_mesh
 from kneedesign.errors import ParameterError
+from kneedesign.tolerances import WEIGHT_FLOOR
 
 _CONVEX_TOL = 1e-3  # a primitive whose volume is within 0.1 % of its hull's is convex
 _COVER_TOL = 1e-3  # exact pieces must leave < 0.1 % of the part's volume uncovered
@@ -373,7 +374,7 @@ def _ring_sector_counts(rings: list, budget: int, ring_excess: float, max_vertic
         need.append(max(3, int(np.ceil(np.sqrt(c / (ring_excess * volume)))) if c > 0 else 3))
     if sum(need) <= budget:
         return need
-    weights = np.cbrt(np.asarray(coeff) + 1e-30)
+    weights = np.cbrt(np.asarray(coeff) + WEIGHT_FLOOR)
     counts = np.maximum(3, np.floor(budget * weights / weights.sum())).astype(int)
     while counts.sum() > budget and counts.max() > 3:
         counts[int(np.argmax(counts))] -= 1
