@@ -136,7 +136,7 @@ def test_every_package_has_a_curated_all_whose_names_exist(package):
 #: light modules of the packages that import their API on first use, and what they must not pull in
 LIGHT = ["kneedesign", "kneedesign.cli", "kneedesign.decompose.cache", "kneedesign.decompose._coacd_worker",
          "kneedesign.describe.model", "kneedesign.geometry.layout", "kneedesign.loads.cli", "kneedesign.loads.logs",
-         "kneedesign.export.cli", "kneedesign.export.policy_spec"]
+         "kneedesign.export.cli", "kneedesign.export.policy_spec", "kneedesign.studies.cli"]
 HEAVY = ("trimesh", "manifold3d", "fcl", "mujoco", "scipy")
 
 

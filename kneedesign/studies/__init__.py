@@ -6,12 +6,14 @@ Modules: ``spec`` (parse, validate and expand a study), ``store`` (results table
 (``kneedesign sweep`` and ``kneedesign report``).
 """
 
-from kneedesign.studies.runner import SweepSummary, deal_batches, dry_run, engine_case, run_study
-from kneedesign.studies.spec import Plan, StudySpec, expand, load_study, parse_study
-from kneedesign.studies.store import RESULTS_DB, ResultStore
-from kneedesign.studies.summary import pareto_front, ranking
-from kneedesign.studies.worker import BatchResult, BatchTask, BuiltDesign, build_one, run_batch
+from kneedesign.lazy import lazy_exports
 
-__all__ = ["BatchResult", "BatchTask", "BuiltDesign", "Plan", "RESULTS_DB", "ResultStore", "StudySpec", "SweepSummary",
-           "build_one", "deal_batches", "dry_run", "engine_case", "expand", "load_study", "pareto_front", "parse_study",
-           "ranking", "run_batch", "run_study"]
+# Imported on first use: the runner and the worker pull in the build, numpy and the metrics, which made
+# `import kneedesign.studies.cli` (the start of `kneedesign sweep` and `kneedesign report`) 1.07 s instead of
+# 0.008 s (python -X importtime, min of 3, 2 shared cores under load 24).
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "runner": ("SweepSummary", "deal_batches", "dry_run", "engine_case", "run_study"),
+    "spec": ("Plan", "StudySpec", "expand", "load_study", "parse_study"),
+    "store": ("RESULTS_DB", "ResultStore"),
+    "summary": ("pareto_front", "ranking"),
+    "worker": ("BatchResult", "BatchTask", "BuiltDesign", "build_one", "run_batch")})
