@@ -26,6 +26,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from kneedesign.build import build_design
+from kneedesign.names import POSTURES
+from kneedesign.params import load_design
 from kneedesign.sim import terrain as T
 from kneedesign.sim.postures import load_postures
 
@@ -48,9 +51,6 @@ ARMS = [
 def _build_dir(arg: str | None) -> Path:
     if arg:
         return Path(arg)
-    from kneedesign.build import build_design
-    from kneedesign.params import load_design
-
     out = Path(tempfile.mkdtemp(prefix="kd_bench_")) / "paper"
     return build_design(load_design("paper"), out_dir=out, progress=False, render=False).out_dir
 
@@ -91,7 +91,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--build", help="existing build folder (default: build the paper preset in a temp dir)")
     ap.add_argument("--duration", type=float, default=2.0)
-    ap.add_argument("--posture", default="crawl", choices=("stand", "crawl", "crouch"))
+    ap.add_argument("--posture", default="crawl", choices=POSTURES)
     args = ap.parse_args()
     build = _build_dir(args.build)
     scene = build / "mjcf" / "scene.xml"

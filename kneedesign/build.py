@@ -37,7 +37,7 @@ from .params import Design
 from .paths import cache_dir
 from .results import BuildResult, Check, Clearance, Decomposition, Files, Layout, MassReport, PartMass, PoseRecord, Poses
 
-#: ANYmal C total mass of the public description [kg] (anymal_c_lumped.yaml, sanity.total_mass)
+#: ANYmal C total mass of the public description [kg] (robot_description/sources/anymal_c_lumped.yaml, sanity.total_mass)
 STOCK_MASS_KG = 52.13485
 MANIFEST = "build-manifest.json"
 MANIFEST_FORMAT = "kneedesign-build/1"

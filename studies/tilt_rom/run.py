@@ -17,12 +17,15 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from kneedesign.clearance import analyse, fold_sign, report_of
+from kneedesign.clearance.cli import save_figure
+from kneedesign.fsutil import write_text
+from kneedesign.params import load_design
 
 HERE = Path(__file__).resolve().parent
 #: Bump when the row contents or the clearance method change (old cached rows are then ignored).
@@ -32,18 +35,8 @@ FIELDS = ("wheel_radius_m", "shin_tilt_deg", "kfe_free_lo_deg", "kfe_free_hi_deg
           "foot_clearance_full_fold_mm")
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=path.suffix)
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
-
-
 def foot_clearance_at_fold(an) -> float:
     """Smallest distance [m] of any leg's foot to the rest of the robot at KFE = +-pi (front-leg convention)."""
-    from kneedesign.clearance.robot import fold_sign
-
     best = math.inf
     for leg, res in an.kfe.items():
         sw = res["sweep"]
@@ -56,9 +49,6 @@ def foot_clearance_at_fold(an) -> float:
 
 def run_case(radius_m: float, tilt_deg: float, cache: Path) -> dict:
     """One design's row (cached by design hash)."""
-    from kneedesign.clearance.report import analyse, report_of
-    from kneedesign.params import load_design
-
     d = load_design("paper", overrides={"wheel_radius_m": radius_m, "shin_tilt_deg": tilt_deg})
     path = cache / f"{d.hash}-v{CACHE_VERSION}.json"
     if path.is_file():
@@ -81,7 +71,7 @@ def run_case(radius_m: float, tilt_deg: float, cache: Path) -> dict:
         "crawl_collision_free": None if crawl is None else not crawl["collisions"],
         "foot_clearance_full_fold_mm": round(foot_clearance_at_fold(an) * 1000, 3),
     }
-    _write_atomic(path, json.dumps(row, sort_keys=True) + "\n")
+    write_text(path, json.dumps(row, sort_keys=True) + "\n")
     return row
 
 
@@ -133,8 +123,6 @@ def plot(rows: list[dict], radii: list[float], path: Path) -> None:
     a2.set_title("min clearance over the required range, and foot to robot at the full fold", fontsize=9)
     a2.legend(fontsize=7, loc="center right")
     fig.tight_layout()
-    from kneedesign.clearance.cli import save_figure
-
     save_figure(fig, path)
     plt.close(fig)
 
@@ -161,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = [",".join(FIELDS)]
     for r in rows:
         lines.append(",".join("" if r[f] is None else str(r[f]) for f in FIELDS))
-    _write_atomic(args.out / "results.csv", "\n".join(lines) + "\n")
+    write_text(args.out / "results.csv", "\n".join(lines) + "\n")
     plot(rows, args.radii, args.figure)
     for rad in args.radii:
         t = smallest_tilt(rows, rad, "full_rom")
