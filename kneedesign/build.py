@@ -32,7 +32,6 @@ from . import MODEL_VERSION, __version__
 from .errors import ParameterError
 from .fsutil import (DamagedTree, clean_stale_temps, file_digest, publish_dir, read_verified_tree, replace_dir,
                      temp_dir_beside, tree_files, write_bytes, write_manifest, write_text, write_tree)
-from .geometry.assembly import MESH_DIR_REL, assemble, interferences
 from .params import Design
 from .paths import cache_dir
 from .results import BuildResult, Check, Clearance, Decomposition, Files, Layout, MassReport, PartMass, PoseRecord, Poses
@@ -370,6 +369,9 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: b
     from .describe.model import LEGS, RobotModel
     from .describe.poses import crawl_pose, stand_pose, zero_pose
     from .describe.urdf import knee_xacro_args, render_urdf
+    # on use, not at the top: the CLI imports this module, and the assembly pulls in trimesh, manifold3d and
+    # fcl (tests/test_public_api.py::test_light_modules_stay_light keeps `kneedesign --help` light)
+    from .geometry.assembly import MESH_DIR_REL, assemble, interferences
 
     robot = d.robot_name
     files = {"urdf": f"urdf/{robot}.urdf", "mjcf": f"mjcf/{robot}.xml", "scene": "mjcf/scene.xml", "meshes": {}}
