@@ -84,3 +84,24 @@ def test_jacobian_equals_central_differences_of_forward(robot):
         dq[j] = h
         fd = (forward(chain, q + dq, foot) - forward(chain, q - dq, foot)) / (2 * h)
         np.testing.assert_allclose(jac[..., j], fd, atol=1e-8)
+
+
+def test_fixed_point_ik_and_joint_torques_agree_with_inverse_and_the_jacobian(robot):
+    """The per-controller IK (constants folded once) gives inverse()'s angles; J^T F without J is J^T F; and
+    J^T F is the virtual-work torque: the power tau . qdot equals F . (d p / dt) along a joint path."""
+    from kneedesign.gaits.kinematics import FixedPointIK, joint_torques_nm
+    model, chain = robot
+    point = shank_point_m(model, "foot")
+    sign = np.array([-1.0, -1.0, 1.0, 1.0])
+    q = _random_q(model, 300, seed=3)
+    p = forward(chain, q, point)
+    want, ok_want = inverse(chain, p, point, sign)
+    got, ok = FixedPointIK(chain, point, sign)(p)
+    assert (ok == ok_want).all()
+    np.testing.assert_allclose(np.angle(np.exp(1j * (got - want))), 0.0, atol=1e-9)
+    force = np.random.default_rng(4).normal(size=q.shape) * 100.0
+    tau = joint_torques_nm(chain, q, point, force)
+    np.testing.assert_allclose(tau, np.einsum("blij,bli->blj", jacobian(chain, q, point), force), atol=1e-12)
+    dq = np.random.default_rng(5).normal(size=q.shape) * 1e-6
+    dp = forward(chain, q + dq, point) - forward(chain, q - dq, point)
+    np.testing.assert_allclose((tau * 2 * dq).sum(-1), (force * dp).sum(-1), rtol=1e-6, atol=1e-9)

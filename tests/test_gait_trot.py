@@ -72,3 +72,42 @@ def test_trot_climbs_a_20_deg_plane_and_holds_still_on_it(stock_build):
     assert abs(v[1, 0]) < 0.05, v                      # (almost) no downhill drift at zero command
     assert np.abs(heading_deg).max() < 10.0, heading_deg
     assert not r.base_contact.any()
+
+
+def test_the_fused_controller_call_equals_the_gait_functions_it_fuses(stock_build):
+    """TrotController.__call__ runs the steps of trot_foot_targets / inverse / weight_feedforward_rad in one pass
+    (for speed); over a sequence of observations (touchdowns latched, feet not touching) it gives their targets."""
+    import mujoco
+    from types import SimpleNamespace
+    from kneedesign.gaits.kinematics import inverse
+    from kneedesign.gaits.trot import (WALK_KNEE_SIGN, first_order, heading_yaw_rate, support_shift_m,
+                                       trot_foot_targets, weight_feedforward_rad)
+    m = mujoco.MjModel.from_xml_path(str(stock_build.out_dir / "mjcf" / "scene.xml"))
+    ctl = TrotController.from_model(m)
+    p, geo, rng, B, dt = ctl.p, ctl.geo, np.random.default_rng(0), 5, 1.0 / ctl.control_hz
+
+    def obs(k):
+        g = np.array([0.2, -0.1, -1.0]) + 0.05 * rng.normal(size=(B, 3))
+        quat = np.concatenate([np.ones((B, 1)), 0.1 * rng.normal(size=(B, 3))], axis=1)
+        return SimpleNamespace(time_s=np.full(B, 0.3 + k * dt), base_quat_wxyz=quat / np.linalg.norm(quat, axis=1)[:, None],
+                               base_lin_vel_b_m_s=0.2 * rng.normal(size=(B, 3)), command=rng.normal(size=(B, 3)) * 0.4,
+                               projected_gravity_b=g / np.linalg.norm(g, axis=1)[:, None],
+                               foot_contact=rng.random((B, 4)) < 0.7)
+    o = obs(0)
+    ctl.reset(o)
+    t0, yaw0, v, g, td, was = o.time_s, yaw_of(o.base_quat_wxyz), o.base_lin_vel_b_m_s, o.projected_gravity_b, None, np.ones((B, 4), bool)
+    for k in range(1, 40):
+        o = obs(k)
+        t = o.time_s - t0
+        v = first_order(v, o.base_lin_vel_b_m_s, dt, p.velocity_filter_s)
+        g = first_order(g, o.projected_gravity_b, dt, p.gravity_filter_s)
+        yr = heading_yaw_rate(p, o.command, yaw_of(o.base_quat_wxyz), yaw0 + t * o.command[:, 2])
+        shift = support_shift_m(p, g)
+        _, stance, proposal = trot_foot_targets(p, geo, t, o.command, yr, v, shift, td, full=True)
+        td = proposal if td is None else np.where((stance & ~was)[..., None], proposal, td)
+        was = stance
+        feet, _ = trot_foot_targets(p, geo, t, o.command, yr, v, shift, td)
+        feet[..., 2] -= np.where(stance & ~o.foot_contact, p.reach_m, 0.0)
+        q, _ = inverse(geo.chain, feet, geo.foot_m, WALK_KNEE_SIGN)
+        q = q + weight_feedforward_rad(geo, q, stance, o.projected_gravity_b * ctl.g_m_s2, ctl.mass_kg, ctl.kp_nm_rad)
+        np.testing.assert_allclose(ctl(o), q.reshape(B, 12), atol=1e-12)

@@ -160,3 +160,27 @@ def test_bad_controller_output_is_refused():
 
     with pytest.raises(ParameterError, match="shape"):
         run_cases(servo_spec(), [Case(name="w", posture=ZERO)], duration_s=0.1, controller=Wrong(0.0))
+
+
+def test_the_closed_loop_leaves_its_inputs_alone_and_one_lane_data_changes_no_bit(robot):
+    """The lanes step their cases on one reused MjData and write their own copies of the state: the caller's
+    initial states and controls are not touched, and the states equal a per-case rollout's (fresh MjData)."""
+    import mujoco.rollout
+    from kneedesign.sim.closedloop import Lanes, run_closed_loop
+    from kneedesign.sim.engine import prepare_cases
+    scene, postures = robot
+    cases = [Case(name=f"c{i}", posture=postures["stand" if i % 2 else "crawl"], slope_rad=0.1 * i) for i in range(3)]
+    prep = prepare_cases(scene, cases, trace=True)
+    states0, ctrls0 = prep.states.copy(), prep.ctrls.copy()
+    nstep, period = 60, 10
+    g = np.zeros((3, nstep // period, 3))
+    g[..., 2] = -1.0
+    with Lanes(1) as lanes:
+        rec = run_closed_loop(lanes, prep.models, prep.states, prep.ctrls, None, nstep, period, HoldController(), cases,
+                              prep.io, g, np.zeros_like(g), np.array([0.0, 0.0, 1.0]))
+    np.testing.assert_array_equal(prep.states, states0)
+    np.testing.assert_array_equal(prep.ctrls, ctrls0)
+    for i, m in enumerate(prep.models):  # one open-loop rollout per case on its own MjData
+        st, _ = mujoco.rollout.rollout(m, mujoco.MjData(m), prep.states[i:i + 1], rec.ctrl[i:i + 1], nstep=nstep,
+                                       initial_warmstart=np.zeros((1, m.nv)))
+        np.testing.assert_array_equal(st[0], rec.states[i])

@@ -87,12 +87,22 @@ def shank_point_m(model: mujoco.MjModel, site_suffix: str) -> np.ndarray:
 
 def _rot_x(v: np.ndarray, q: np.ndarray) -> np.ndarray:
     c, s = np.cos(q), np.sin(q)
-    return np.stack([v[..., 0], c * v[..., 1] - s * v[..., 2], s * v[..., 1] + c * v[..., 2]], axis=-1)
+    v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
+    out = np.empty(np.broadcast_shapes(v0.shape, c.shape) + (3,))
+    out[..., 0] = v0
+    out[..., 1] = c * v1 - s * v2
+    out[..., 2] = s * v1 + c * v2
+    return out
 
 
 def _rot_y(v: np.ndarray, q: np.ndarray) -> np.ndarray:
     c, s = np.cos(q), np.sin(q)
-    return np.stack([c * v[..., 0] + s * v[..., 2], v[..., 1], -s * v[..., 0] + c * v[..., 2]], axis=-1)
+    v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
+    out = np.empty(np.broadcast_shapes(v0.shape, c.shape) + (3,))
+    out[..., 0] = c * v0 + s * v2
+    out[..., 1] = v1
+    out[..., 2] = -s * v0 + c * v2
+    return out
 
 
 def forward(chain: LegChain, q: np.ndarray, point_m: np.ndarray) -> np.ndarray:
@@ -101,6 +111,11 @@ def forward(chain: LegChain, q: np.ndarray, point_m: np.ndarray) -> np.ndarray:
     v = chain.kfe_offset_m + _rot_y(np.broadcast_to(point_m, q.shape), q[..., 2])
     v = chain.hfe_offset_m + _rot_y(v, q[..., 1])
     return chain.haa_origin_m + _rot_x(v, q[..., 0])
+
+
+def _clip1(x: np.ndarray) -> np.ndarray:
+    """``np.clip(x, -1, 1)`` without its Python-level overhead (same values, NaN kept)."""
+    return np.minimum(np.maximum(x, -1.0), 1.0)
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -124,8 +139,8 @@ def inverse(chain: LegChain, p_m: np.ndarray, point_m: np.ndarray, knee_sign: np
     reach_haa = r >= np.abs(lateral)
     q_haa = _wrap(np.arctan2(v[..., 2], v[..., 1]) + np.arccos(np.clip(lateral / np.maximum(r, 1e-300), -1, 1)))
     # the target in the hip frame (HAA undone), then relative to the HFE origin, in the sagittal (x, z) plane
-    hip = _rot_x(v, -q_haa)
-    wx, wz = hip[..., 0] - chain.hfe_offset_m[..., 0], hip[..., 2] - chain.hfe_offset_m[..., 2]
+    c0, s0 = np.cos(-q_haa), np.sin(-q_haa)  # only the x and z of Rx(-q_haa) v are needed
+    wx, wz = v[..., 0] - chain.hfe_offset_m[..., 0], (s0 * v[..., 1] + c0 * v[..., 2]) - chain.hfe_offset_m[..., 2]
     tx, tz = chain.kfe_offset_m[..., 0], chain.kfe_offset_m[..., 2]
     sx, sz = point[..., 0], point[..., 2]
     a, b = tx * sx + tz * sz, tx * sz - tz * sx
@@ -142,20 +157,100 @@ def inverse(chain: LegChain, p_m: np.ndarray, point_m: np.ndarray, knee_sign: np
     return np.stack([q_haa, q_hfe, q_k], axis=-1), reach_haa & reach_kfe
 
 
+class FixedPointIK:
+    """:func:`inverse` for one fixed point per leg ((4, 3) in the shank frames) and fixed knee branches (4,):
+    the terms that depend only on the chain and the point are computed once, and only the angles and the
+    reachable mask come back. Same method (and values to rounding) as :func:`inverse`; for a controller that
+    solves the same legs every control period. Points on the KFE axis are not supported (use :func:`inverse`)."""
+
+    def __init__(self, chain: LegChain, point_m: np.ndarray, knee_sign: np.ndarray):
+        point = np.asarray(point_m, dtype=float).reshape(4, 3)
+        if np.any(np.hypot(point[:, 0], point[:, 2]) < ON_AXIS_TOL_M):
+            raise ValueError("FixedPointIK: a point lies on the KFE axis; use inverse() with q_kfe")
+        self.origin = chain.haa_origin_m
+        self.lateral = chain.hfe_offset_m[:, 1] + chain.kfe_offset_m[:, 1] + point[:, 1]
+        self.abs_lateral = np.abs(self.lateral)
+        self.hfe_x, self.hfe_z = chain.hfe_offset_m[:, 0], chain.hfe_offset_m[:, 2]
+        tx, tz = chain.kfe_offset_m[:, 0], chain.kfe_offset_m[:, 2]
+        sx, sz = point[:, 0], point[:, 2]
+        a, b = tx * sx + tz * sz, tx * sz - tz * sx
+        self.lever = np.hypot(a, b)
+        self.squares = tx * tx + tz * tz + sx * sx + sz * sz
+        self.knee_base = np.arctan2(b, a)
+        self.knee_sign = np.broadcast_to(np.asarray(knee_sign, dtype=float), (4,)).copy()
+        self.tx, self.tz, self.sx, self.sz = tx, tz, sx, sz
+
+    def __call__(self, p_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(angles (..., 4, 3) [rad], reachable (..., 4)) for base-frame targets ``p_m`` (..., 4, 3)."""
+        p = np.asarray(p_m, dtype=float)
+        vx, vy, vz = p[..., 0] - self.origin[:, 0], p[..., 1] - self.origin[:, 1], p[..., 2] - self.origin[:, 2]
+        r = np.hypot(vy, vz)
+        q_haa = _wrap(np.arctan2(vz, vy) + np.arccos(_clip1(self.lateral / np.maximum(r, 1e-300))))
+        c0, s0 = np.cos(-q_haa), np.sin(-q_haa)
+        wx, wz = vx - self.hfe_x, (s0 * vy + c0 * vz) - self.hfe_z
+        cos_term = 0.5 * (wx * wx + wz * wz - self.squares) / self.lever
+        ok = (r >= self.abs_lateral) & (np.abs(cos_term) <= 1.0)
+        q_k = _wrap(self.knee_base + self.knee_sign * np.arccos(_clip1(cos_term)))
+        c, s = np.cos(q_k), np.sin(q_k)
+        ux, uz = self.tx + c * self.sx + s * self.sz, self.tz - s * self.sx + c * self.sz
+        out = np.empty(q_haa.shape + (3,))
+        out[..., 0] = q_haa
+        out[..., 1] = _wrap(np.arctan2(uz, ux) - np.arctan2(wz, wx))
+        out[..., 2] = q_k
+        return out, ok
+
+
+def _arms(chain: LegChain, q: np.ndarray, point_m: np.ndarray):
+    """The lever arms of the three joints and their cos/sin: what :func:`jacobian` and
+    :func:`joint_torques_nm` share (component arrays of shape (..., 4))."""
+    q = np.asarray(q, dtype=float)
+    point = np.asarray(point_m, dtype=float)  # (4, 3) or (..., 4, 3): broadcasts against q's (..., 4)
+    c0, s0 = np.cos(q[..., 0]), np.sin(q[..., 0])
+    c1, s1 = np.cos(q[..., 1]), np.sin(q[..., 1])
+    c2, s2 = np.cos(q[..., 2]), np.sin(q[..., 2])
+    # KFE -> point in the thigh frame (Ry(q_kfe) point), HFE -> point before HFE turns, HAA -> point before HAA turns
+    kx, kz = c2 * point[..., 0] + s2 * point[..., 2], -s2 * point[..., 0] + c2 * point[..., 2]
+    ax, az = chain.kfe_offset_m[..., 0] + kx, chain.kfe_offset_m[..., 2] + kz
+    ly = chain.hfe_offset_m[..., 1] + (chain.kfe_offset_m[..., 1] + point[..., 1])
+    lz = chain.hfe_offset_m[..., 2] + (-s1 * ax + c1 * az)
+    return c0, s0, c1, s1, kx, kz, ax, az, ly, lz
+
+
+def _columns(c0, s0, c1, s1, kx, kz, ax, az, ly, lz):
+    """The Jacobian's columns as components: HAA (0, y, z); HFE and KFE (x, y, z)."""
+    # HAA: Rx(q_haa) (ex x leg) = Rx (0, -lz, ly); HFE / KFE: Rx(q_haa) Ry(q_hfe) (ey x arm), ey x (x, ., z) = (z, 0, -x)
+    h = (c0 * -lz - s0 * ly, s0 * -lz + c0 * ly)
+    cols = []
+    for x, z in ((az, -ax), (kz, -kx)):
+        rx, rz = c1 * x + s1 * z, -s1 * x + c1 * z
+        cols.append((rx, -s0 * rz, c0 * rz))
+    return h, cols[0], cols[1]
+
+
 def jacobian(chain: LegChain, q: np.ndarray, point_m: np.ndarray) -> np.ndarray:
     """(..., 4, 3, 3) d position / d (q_haa, q_hfe, q_kfe) of ``point_m`` in the base frame [m/rad], analytic."""
-    q = np.asarray(q, dtype=float)
-    point = np.broadcast_to(point_m, q.shape)
-    ex = np.array([1.0, 0.0, 0.0])
-    ey = np.array([0.0, 1.0, 0.0])
-    # vectors from each joint to the point, in the frame before that joint turns, and the joint axes
-    knee = _rot_y(point, q[..., 2])                               # KFE -> point, in the thigh frame
-    hip_arm = chain.kfe_offset_m + knee                           # HFE -> point, before HFE turns
-    leg = chain.hfe_offset_m + _rot_y(hip_arm, q[..., 1])         # HAA -> point, before HAA turns
-    j_haa = _rot_x(np.cross(ex, leg), q[..., 0])
-    j_hfe = _rot_x(_rot_y(np.cross(ey, hip_arm), q[..., 1]), q[..., 0])
-    j_kfe = _rot_x(_rot_y(np.cross(ey, knee), q[..., 1]), q[..., 0])
-    return np.stack([j_haa, j_hfe, j_kfe], axis=-1)
+    (h1, h2), hfe, kfe = _columns(*_arms(chain, q, point_m))
+    out = np.empty(np.shape(h1) + (3, 3))
+    out[..., 0, 0] = 0.0
+    out[..., 1, 0], out[..., 2, 0] = h1, h2
+    for j, col in ((1, hfe), (2, kfe)):
+        for i in range(3):
+            out[..., i, j] = col[i]
+    return out
+
+
+def joint_torques_nm(chain: LegChain, q: np.ndarray, point_m: np.ndarray, force_n: np.ndarray) -> np.ndarray:
+    """(..., 4, 3) joint torques [N m] that balance a force ``force_n`` (..., 4, 3) [N] (base frame) applied at
+    ``point_m``: ``J^T F`` (:func:`jacobian`), without forming J."""
+    f = np.asarray(force_n, dtype=float)
+    (h1, h2), hfe, kfe = _columns(*_arms(chain, q, point_m))
+    fx, fy, fz = f[..., 0], f[..., 1], f[..., 2]
+    tau_haa = h1 * fy + h2 * fz
+    out = np.empty(tau_haa.shape + (3,))
+    out[..., 0] = tau_haa
+    out[..., 1] = hfe[0] * fx + hfe[1] * fy + hfe[2] * fz
+    out[..., 2] = kfe[0] * fx + kfe[1] * fy + kfe[2] * fz
+    return out
 
 
 def longest_kfe_rad(chain: LegChain, point_m: np.ndarray) -> np.ndarray:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kneedesign.gaits.kinematics import LegChain, inverse, jacobian, shank_point_m
+from kneedesign.gaits.kinematics import FixedPointIK, LegChain, inverse, joint_torques_nm, shank_point_m
 from kneedesign.gaits.params import TrotParams, load_gait
 
 #: Phase offsets of LF, RF, LH, RH: diagonal pairs (LF+RH, RF+LH) half a period apart.
@@ -47,14 +47,15 @@ def gait_geometry(chain: LegChain, foot_m: np.ndarray) -> GaitGeometry:
 
 
 def yaw_of(quat_wxyz: np.ndarray) -> np.ndarray:
-    w, x, y, z = np.moveaxis(np.asarray(quat_wxyz, float), -1, 0)
+    q = np.asarray(quat_wxyz, float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def heading_yaw_rate(p: TrotParams, command: np.ndarray, yaw: np.ndarray, yaw_target: np.ndarray) -> np.ndarray:
     """(B,) yaw rate [rad/s]: command plus the heading hold, clipped."""
     err = np.arctan2(np.sin(yaw_target - yaw), np.cos(yaw_target - yaw))
-    return np.clip(command[:, 2] + p.heading_gain_1_s * err, -p.max_yaw_rate_rad_s, p.max_yaw_rate_rad_s)
+    return np.minimum(np.maximum(command[:, 2] + p.heading_gain_1_s * err, -p.max_yaw_rate_rad_s), p.max_yaw_rate_rad_s)
 
 
 def support_shift_m(p: TrotParams, gravity_base: np.ndarray) -> np.ndarray:
@@ -120,8 +121,7 @@ def weight_feedforward_rad(geo: GaitGeometry, q: np.ndarray, stance: np.ndarray,
     if share is None:                 # equal shares (or ``share`` (B, 4), summing to 1 over the stance legs)
         share = stance / np.maximum(stance.sum(axis=1, keepdims=True), 1)
     force = mass_kg * gravity_base_m_s2[:, None, :] * share[..., None]                          # (B, 4, 3)
-    tau = np.einsum("blij,bli->blj", jacobian(geo.chain, q, geo.foot_m), force)
-    return tau / kp_nm_rad
+    return joint_torques_nm(geo.chain, q, geo.foot_m, force) / kp_nm_rad
 
 
 def trot_joint_targets(p: TrotParams, geo: GaitGeometry, t_s, command, yaw_rate, v_base, shift_m=None,
@@ -173,26 +173,56 @@ class TrotController:
         self._g = np.asarray(obs.projected_gravity_b, float).copy()
         self._td = None
         self._stance = np.ones((B, 4), bool)
+        p, r = self.p, self.geo.nominal_xy_m
+        self._ik = FixedPointIK(self.geo.chain, self.geo.foot_m, WALK_KNEE_SIGN)
+        self._rx, self._ry = r[:, 0], r[:, 1]
+        self._width_y = np.sign(r[:, 1]) * p.stance_width_m
+        self._a_v = 1.0 if p.velocity_filter_s <= 0.0 else min(1.0, 1.0 / self.control_hz / p.velocity_filter_s)
+        self._a_g = 1.0 if p.gravity_filter_s <= 0.0 else min(1.0, 1.0 / self.control_hz / p.gravity_filter_s)
 
     def __call__(self, obs) -> np.ndarray:
-        p, dt = self.p, 1.0 / self.control_hz
-        t = np.asarray(obs.time_s, float) - self._t0
-        command = np.asarray(obs.command, float)
-        self._v = first_order(self._v, np.asarray(obs.base_lin_vel_b_m_s, float), dt, p.velocity_filter_s)
-        g_now = np.asarray(obs.projected_gravity_b, float)
-        self._g = first_order(self._g, g_now, dt, p.gravity_filter_s)
+        """(B, 12) joint targets: the steps of :func:`trot_foot_targets` (stance, the Raibert touchdown latched
+        at touchdown, the stance sweep with velocity feedback, the swing blend and lift), the touchdown search,
+        :class:`FixedPointIK` and the weight feed-forward, fused into one pass over x and y components (the
+        controller runs every control period: its cost is mostly the count of numpy calls)."""
+        p = self.p
+        t = obs.time_s - self._t0
+        command = obs.command
+        cx, cy = command[:, 0:1], command[:, 1:2]                                   # (B, 1)
+        v = self._v = self._v + (obs.base_lin_vel_b_m_s - self._v) * self._a_v       # first_order
+        g_now = obs.projected_gravity_b
+        g = self._g = self._g + (g_now - self._g) * self._a_g
         yaw_rate = heading_yaw_rate(p, command, yaw_of(obs.base_quat_wxyz), self._yaw0 + t * command[:, 2])
-        shift = support_shift_m(p, self._g)
-        if self._td is None:                       # first call: the nominal stride
-            _, _, self._td = trot_foot_targets(p, self.geo, t, command, yaw_rate, self._v, shift, full=True)
-        _, stance, proposal = trot_foot_targets(p, self.geo, t, command, yaw_rate, self._v, shift, self._td,
-                                                full=True)
-        landing = stance & ~self._stance           # swing -> stance now: latch where the foot was sent
-        self._td = np.where(landing[..., None], proposal, self._td)
-        self._stance = stance
-        feet, _ = trot_foot_targets(p, self.geo, t, command, yaw_rate, self._v, shift, self._td)
+        shift = p.base_height_m * g[:, :2] / np.maximum(-g[:, 2:3], 0.2)            # support_shift_m
+        phase = np.mod(t[:, None] / p.period_s + TROT_PHASE, 1.0)                   # (B, 4)
+        stance = phase < p.duty
+        t_stance = p.duty * p.period_s
+        yr = yaw_rate[:, None]
+        hx, hy = 0.5 * t_stance * (cx - yr * self._ry), 0.5 * t_stance * (cy + yr * self._rx)  # half stride
+        s_st = phase / p.duty
+        s_sw = np.minimum(np.maximum((phase - p.duty) / (1.0 - p.duty), 0.0), 1.0)
+        blend = 0.5 - 0.5 * np.cos(np.pi * s_sw)
+        dv = v[:, :2] - command[:, :2]
+        raibert = np.minimum(np.maximum(p.raibert_gain_s * dv, -p.raibert_max_m), p.raibert_max_m)
+        tdx, tdy = hx + raibert[:, 0:1], hy + raibert[:, 1:2]                        # touchdown proposal
+        if self._td is None:                                                         # first call: nominal stride
+            self._td = (tdx, tdy)
+        landing = stance & ~self._stance             # swing -> stance now: latch where the foot was sent
+        sx, sy = np.where(landing, tdx, self._td[0]), np.where(landing, tdy, self._td[1])
+        self._td, self._stance = (sx, sy), stance
+        fb = t_stance * p.velocity_gain * np.minimum(np.maximum(-dv, -0.5), 0.5)
+        sweep_x, sweep_y = 2.0 * hx + fb[:, 0:1], 2.0 * hy + fb[:, 1:2]
+        st = stance
+        ox = np.where(st, sx - sweep_x * s_st, (1.0 - blend) * (sx - sweep_x) + blend * tdx)
+        oy = np.where(st, sy - sweep_y * s_st, (1.0 - blend) * (sy - sweep_y) + blend * tdy)
+        lift = np.where(st, 0.0, p.step_height_m * np.sin(np.pi * s_sw) ** 2)
+        feet = np.empty(stance.shape + (3,))
+        feet[..., 0] = self._rx + ox + shift[:, 0:1]
+        feet[..., 1] = self._ry + oy + self._width_y + shift[:, 1:2]
         # touchdown search: a scheduled stance foot that does not touch reaches down (the pair shares the load)
-        feet[..., 2] -= np.where(stance & ~np.asarray(obs.foot_contact, bool), p.reach_m, 0.0)
-        q, _ = inverse(self.geo.chain, feet, self.geo.foot_m, WALK_KNEE_SIGN)
-        q = q + weight_feedforward_rad(self.geo, q, stance, g_now * self.g_m_s2, self.mass_kg, self.kp_nm_rad)
+        feet[..., 2] = (-p.base_height_m + lift) - np.where(st & ~np.asarray(obs.foot_contact, bool), p.reach_m, 0.0)
+        q, _ = self._ik(feet)
+        share = st / np.maximum(st.sum(axis=1, keepdims=True), 1)
+        force = (self.mass_kg * self.g_m_s2) * g_now[:, None, :] * share[..., None]
+        q += joint_torques_nm(self.geo.chain, q, self.geo.foot_m, force) / self.kp_nm_rad
         return q.reshape(len(t), 12)

@@ -1,9 +1,9 @@
 """Closed-loop stepping: a batch of cases advanced one control period at a time, the controller
 called between periods for the whole batch.
 
-Method. Each case keeps its own ``MjData`` for the whole run. Every control period, every case is
-stepped ``period`` physics steps by ``mujoco.rollout`` (one call per case, on its own MjData, from
-the full physics state and the solver warmstart ``qacc_warmstart`` where the last period ended),
+Method. Every control period, every case is stepped ``period`` physics steps by ``mujoco.rollout``
+(one call per case, from the full physics state and the solver warmstart ``qacc_warmstart`` where its
+last period ended, both kept per case in the lane's arrays; the lane's one ``MjData`` is reused),
 with the targets held (zero-order hold) and the tilt/push forces of its schedule; the states and
 sensor rows land in the batch's record arrays exactly where one open-loop rollout would put them.
 The batch is dealt round-robin to ``nthread`` lanes (the calling thread and ``nthread - 1``
@@ -97,6 +97,9 @@ class RobotIO:
         joint_actuator: (J,) the actuator driving each joint.
         servo_kp_nm_rad: (J,) position gain of that actuator (NaN if it is not an affine position servo).
         sensors: the engine's sensor layout.
+        limb_found, limb_force_adr, limb_present: sensor addresses of the 4 feet then the 4 knee wheels,
+            precomputed for :func:`observe` ((8,) "found" entries, (8, 3) net contact force, (8,) bool
+            whether the model has that limb's sensor).
     """
 
     nq: int
@@ -109,6 +112,9 @@ class RobotIO:
     joint_actuator: np.ndarray
     servo_kp_nm_rad: np.ndarray
     sensors: SensorLayout
+    limb_found: np.ndarray | None = None
+    limb_force_adr: np.ndarray | None = None
+    limb_present: np.ndarray | None = None
 
 
 def robot_io(model: mujoco.MjModel, free_joint: int, sensors: SensorLayout) -> RobotIO:
@@ -131,7 +137,8 @@ def robot_io(model: mujoco.MjModel, free_joint: int, sensors: SensorLayout) -> R
                    joint_names=tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in order),
                    joint_qpos_adr=np.array([model.jnt_qposadr[j] for j in order], int),
                    joint_dof_adr=np.array([model.jnt_dofadr[j] for j in order], int),
-                   joint_actuator=act, servo_kp_nm_rad=kp, sensors=sensors)
+                   joint_actuator=act, servo_kp_nm_rad=kp, sensors=sensors, **dict(zip(
+                       ("limb_found", "limb_force_adr", "limb_present"), _limb_index(sensors))))
 
 
 def quat_to_mat(q: np.ndarray) -> np.ndarray:
@@ -160,43 +167,67 @@ def _limb_index(sensors: SensorLayout) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return safe, safe[:, None] + np.arange(1, 4)[None, :], present
 
 
+_QUAT_MAT = np.zeros((16, 9))
+"""Maps the outer product q q^T (flattened, w x y z) of a quaternion to |q|^2 R (row-major): R is a
+quadratic form of q, so one matrix product gives a batch of rotation matrices."""
+for _r, _terms in enumerate((((0, 0, 1), (1, 1, 1), (2, 2, -1), (3, 3, -1)), ((1, 2, 2), (0, 3, -2)),
+                             ((1, 3, 2), (0, 2, 2)), ((1, 2, 2), (0, 3, 2)),
+                             ((0, 0, 1), (1, 1, -1), (2, 2, 1), (3, 3, -1)), ((2, 3, 2), (0, 1, -2)),
+                             ((1, 3, 2), (0, 2, -2)), ((2, 3, 2), (0, 1, 2)),
+                             ((0, 0, 1), (1, 1, -1), (2, 2, -1), (3, 3, 1)))):
+    for _i, _j, _c in _terms:
+        _QUAT_MAT[4 * _i + _j, _r] += _c
+del _r, _terms, _i, _j, _c
+
+
+def _rotations(q: np.ndarray) -> np.ndarray:
+    """(B, 3, 3) rotation matrices of (B, 4) quaternions w, x, y, z (any norm): :func:`quat_to_mat` to
+    rounding, in a few numpy calls (the observation is built every control period)."""
+    outer = (q[:, :, None] * q[:, None, :]).reshape(len(q), 16)
+    return ((outer @ _QUAT_MAT) / (outer[:, [0, 5, 10, 15]].sum(axis=1, keepdims=True))).reshape(len(q), 3, 3)
+
+
 def observe(io: RobotIO, states: np.ndarray, sensor_rows: np.ndarray | None, gravity_unit: np.ndarray,
             command: np.ndarray, last_targets: np.ndarray, ground) -> Observation:
     """The :class:`Observation` of B full-physics states ((B, nstate)) and their latest sensor rows
     ((B, nsensordata), None before the first step: no contacts). ``gravity_unit`` (B, 3) world;
     ``ground``: the :mod:`kneedesign.sim.terrain` ground (its normal at the contacts gives the normal
-    forces), or a (3,) world normal."""
-    states = np.asarray(states, float)
-    b_count = len(states)
-    qpos = states[:, 1:1 + io.nq]
-    qvel = states[:, 1 + io.nq:1 + io.nq + io.nv]
-    a, v = io.qpos_adr, io.qvel_adr
-    quat = qpos[:, a + 3:a + 7]
-    rot = quat_to_mat(quat)  # world <- base
-    rot_t = rot.transpose(0, 2, 1)
-    lin_w = qvel[:, v:v + 3]
-    ang_b = qvel[:, v + 3:v + 6]
-    lin_b = (rot_t @ lin_w[:, :, None])[:, :, 0]
-    ang_w = (rot @ ang_b[:, :, None])[:, :, 0]
-    grav_b = (rot_t @ gravity_unit[:, :, None])[:, :, 0]
-    touch = np.zeros((b_count, 8), bool)
-    force = np.zeros((b_count, 8))
+    forces), or a (3,) world normal.
+
+    Built with few numpy calls (it runs once per control period and lane): one private copy of the
+    states that the fields view, index arrays precomputed in ``io``."""
+    st = np.array(states, float)  # private copy: the fields below are views of it
+    b_count = len(st)
+    nq = io.nq
+    a, v = 1 + io.qpos_adr, 1 + nq + io.qvel_adr
+    quat = st[:, a + 3:a + 7]
+    rot = _rotations(quat)  # world <- base
+    lin_w = st[:, v:v + 3]
+    ang_b = st[:, v + 3:v + 6]
+    # base-frame linear velocity and gravity in one product (R^T x), world angular velocity (R x)
+    in_base = np.einsum("bji,bkj->bki", rot, np.stack([lin_w, gravity_unit], axis=1))
+    ang_w = np.einsum("bij,bj->bi", rot, ang_b)
     if sensor_rows is not None and io.sensors.traced:
-        found, force_adr, present = _limb_index(io.sensors)
-        touch = (sensor_rows[:, found] > 0) & present[None, :]
-        f_floor = -sensor_rows[:, force_adr]  # (B, 8, 3): the ground's force on the body
+        found, force_adr, present = io.limb_found, io.limb_force_adr, io.limb_present
+        if found is None:
+            found, force_adr, present = _limb_index(io.sensors)
+        touch = (sensor_rows[:, found] > 0) & present
         if isinstance(ground, np.ndarray):
             normal = ground
         elif hasattr(ground, "n"):  # a plane
             normal = ground.n
         else:
             normal = ground.normal_at(sensor_rows[:, force_adr + 3])  # at the contact centroids
-        force = np.where(present[None, :], (f_floor * normal).sum(axis=-1), 0.0)
+        # the ground's force on the body is minus the sensor's net force; its component along the normal
+        force = np.where(present, -(sensor_rows[:, force_adr] * normal).sum(axis=-1), 0.0)
+    else:
+        touch = np.zeros((b_count, 8), bool)
+        force = np.zeros((b_count, 8))
     return Observation(
-        time_s=states[:, 0].copy(), base_pos_m=qpos[:, a:a + 3].copy(), base_quat_wxyz=quat.copy(),
-        base_lin_vel_w_m_s=lin_w.copy(), base_ang_vel_w_rad_s=ang_w, base_lin_vel_b_m_s=lin_b,
-        base_ang_vel_b_rad_s=ang_b.copy(), projected_gravity_b=grav_b,
-        joint_pos_rad=qpos[:, io.joint_qpos_adr], joint_vel_rad_s=qvel[:, io.joint_dof_adr],
+        time_s=st[:, 0], base_pos_m=st[:, a:a + 3], base_quat_wxyz=quat,
+        base_lin_vel_w_m_s=lin_w, base_ang_vel_w_rad_s=ang_w, base_lin_vel_b_m_s=in_base[:, 0],
+        base_ang_vel_b_rad_s=ang_b, projected_gravity_b=in_base[:, 1],
+        joint_pos_rad=st[:, 1 + io.joint_qpos_adr], joint_vel_rad_s=st[:, 1 + nq + io.joint_dof_adr],
         foot_contact=touch[:, :4], knee_contact=touch[:, 4:], foot_force_n=force[:, :4], knee_force_n=force[:, 4:],
         command=np.array(command, float), last_targets_rad=np.array(last_targets, float), joint_names=io.joint_names)
 
@@ -273,7 +304,7 @@ def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_stat
                            sensordata=np.empty((b_count, nstep, m0.nsensordata)),
                            ctrl=np.empty((b_count, nstep, m0.nu)), controller_s=0.0, observe_s=0.0, step_s=0.0)
     n_lanes = min(lanes.nthread, b_count)
-    subsets = [np.arange(k, b_count, n_lanes) for k in range(n_lanes)]
+    subsets = [slice(k, b_count, n_lanes) for k in range(n_lanes)]  # basic slices: the lanes' rows are views
     controllers = [controller] + [copy.deepcopy(controller) for _ in range(n_lanes - 1)]
     args = (models, initial_states, ctrl0, xfrc, nstep, period, cases, io, gravity_unit, command, ground, rec)
     if n_lanes == 1:
@@ -283,17 +314,21 @@ def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_stat
     return rec
 
 
-def _run_lane(r: mujoco.rollout.Rollout, idx: np.ndarray, controller: Controller, models, initial_states, ctrl0,
+def _run_lane(r: mujoco.rollout.Rollout, idx: slice, controller: Controller, models, initial_states, ctrl0,
               xfrc, nstep: int, period: int, cases, io: RobotIO, gravity_unit, command, ground,
               rec: ClosedLoopRecord) -> None:
     """The closed loop of the cases ``idx`` (one lane): writes their rows of ``rec``."""
-    b_count = len(idx)
+    ids = range(len(models))[idx]
+    b_count = len(ids)
     spec = int(mujoco.mjtState.mjSTATE_CTRL | (mujoco.mjtState.mjSTATE_XFRC_APPLIED if xfrc is not None else 0))
     states, sensordata, ctrl_log = rec.states, rec.sensordata, rec.ctrl
-    datas = [mujoco.MjData(models[i]) for i in idx]
-    model_lists = [[models[i]] for i in idx]
-    data_lists = [[d] for d in datas]
-    current = np.ascontiguousarray(initial_states[idx], float)
+    # one MjData for the lane, like the open-loop rollout's one per thread: each call sets the case's full
+    # physics state and warmstart, so per-case MjData change no bit, and one keeps the stepping cache-warm
+    # (per-case MjData stepped 10-15 % slower, measured)
+    d = mujoco.MjData(models[ids[0]])
+    data_list = [d]
+    model_lists = [[models[i]] for i in ids]
+    current = np.array(initial_states[idx], float)  # a copy: idx is a slice, and the lane writes current
     warm = np.zeros((b_count, models[0].nv))
     frozen = np.zeros(b_count, bool)
     ctrl = np.array(ctrl0[idx], float)
@@ -306,8 +341,8 @@ def _run_lane(r: mujoco.rollout.Rollout, idx: np.ndarray, controller: Controller
     obs = observe(io, current, None, grav[:, 0], cmd[:, 0], targets, ground)
     bind = getattr(controller, "bind_model", None)
     if bind is not None:  # a controller that needs the robot (a gait's legs) gets the lane's first case model
-        bind(models[idx[0]])
-    controller.reset(obs, [cases[i] for i in idx])
+        bind(models[ids[0]])
+    controller.reset(obs, [cases[i] for i in ids])
     t_obs += time.perf_counter() - t
     k0 = chunk = 0
     while k0 < nstep:
@@ -325,19 +360,18 @@ def _run_lane(r: mujoco.rollout.Rollout, idx: np.ndarray, controller: Controller
         if xfrc is not None:
             control = np.ascontiguousarray(np.concatenate([control, xfrc[idx, k0:k1].reshape(b_count, n, -1)], axis=2))
         t = time.perf_counter()
-        for j, i in enumerate(idx):
-            ctrl_log[i, k0:k1] = ctrl[j]
-            d = datas[j]
+        ctrl_log[idx, k0:k1] = ctrl[:, None, :]
+        for j, i in enumerate(ids):
             if frozen[j]:  # as rollout does after a warning: repeat the last state and sensor row
                 states[i, k0:k1] = current[j]
-                sensordata[i, k0:k1] = d.sensordata
+                sensordata[i, k0:k1] = sensordata[i, k0 - 1]
                 continue
-            r.rollout(model_lists[j], data_lists[j], current[j:j + 1], control[j:j + 1], control_spec=spec,
+            r.rollout(model_lists[j], data_list, current[j:j + 1], control[j:j + 1], control_spec=spec,
                       skip_checks=True, nstep=n, initial_warmstart=warm[j:j + 1], state=states[i:i + 1, k0:k1],
                       sensordata=sensordata[i:i + 1, k0:k1])
             warm[j] = d.qacc_warmstart
             current[j] = states[i, k1 - 1]
-            if d.warning.number.any():
+            if d.warning.number.any():  # rollout clears the warnings at each call: this case's
                 frozen[j] = True
         t_step += time.perf_counter() - t
         k0 = k1
