@@ -117,8 +117,9 @@ METRICS: tuple[Metric, ...] = (
            "failure)", kind="bool", aggregate="frac", title="base contact"),
     Metric("tumbled", "", "the base z axis tilted more than 60 deg from the ground normal at a recorded step",
            kind="bool", aggregate="frac", title="tumbled"),
-    Metric("slip_m", "m", "largest in-plane CoM displacement from its position at settle_s (counts a lean "
-           "under a compliant hold, not only sliding feet; see contact_slip_m)", title="CoM drift"),
+    Metric("com_drift_m", "m", "largest in-plane CoM displacement from its position at settle_s: sliding, "
+           "and also a lean under a compliant hold with the feet stuck (see slip_m for sliding alone)",
+           title="CoM drift"),
     # ---- gait metrics (issue 14, section 5); over the samples with t >= settle_s
     Metric("giim_mean_per_s", "rad", "mean over the complete 1 s windows of each window's mean GIIM (the "
            "paper's Fig. 7 statistic)", title="mean GIIM (1 s windows)", group="gait"),
@@ -136,9 +137,10 @@ METRICS: tuple[Metric, ...] = (
     *_contact_fracs(),
     Metric("switches_per_s", "1/s", "foot and knee contact changes (touch-down or lift-off, all legs) per "
            "second", title="contact switches per second", group="gait"),
-    Metric("contact_slip_m", "m", "largest distance a foot or knee wheel slid along the ground while in "
-           "contact (tangential velocity of its material point at the contact centroid, integrated); "
-           "CoM motion and rolling do not count", aggregate="max", title="contact slip", group="gait"),
+    Metric("slip_m", "m", "largest distance a foot or knee wheel slid along the ground while in contact "
+           "(tangential velocity of its material point at the contact centroid, integrated); CoM motion and "
+           "rolling do not count. Needs the per-limb contact sensors: closed loop, traces, or held postures "
+           "with limb_contacts (NaN otherwise)", title="foot/wheel slip", group="gait"),
     Metric("cost_of_transport", "-", "sum over joints of abs(tau qdot), time-averaged, over m g v (v: mean "
            "planar CoM speed; NaN when v < 1 cm/s)", title="cost of transport", group="gait"),
     Metric("torque_sat_frac", "-", "fraction of the scored samples with a joint torque at its actuator limit",
@@ -147,6 +149,27 @@ METRICS: tuple[Metric, ...] = (
            title="peak knee contact force", group="gait"),
 )
 """Every per-case metric, in column order."""
+
+LEGACY_COLUMNS: dict[str, str] = {"slip_m": "com_drift_m", "contact_slip_m": "slip_m"}
+"""Metrics renamed since stores were first written: old column -> the metric its value is now. Before
+the rename ``slip_m`` held the CoM drift and ``contact_slip_m`` (when present) the contact slide."""
+
+
+def upgrade_row(row: dict) -> dict:
+    """A stored result row in today's metric names (:data:`LEGACY_COLUMNS`).
+
+    A row written before the rename is an ``ok`` row without a ``com_drift_m`` value (today's engine
+    fills it in every ok row): its ``slip_m`` moves to ``com_drift_m`` and its ``contact_slip_m`` (NaN
+    if the store predates it) becomes ``slip_m``. Other rows come back as they are; the legacy key
+    ``contact_slip_m`` is dropped from every row."""
+    out = dict(row)
+    legacy = out.pop("contact_slip_m", None)
+    drift = out.get("com_drift_m")
+    if out.get("status") == "ok" and (drift is None or (isinstance(drift, float) and math.isnan(drift))):
+        out["com_drift_m"] = out.get("slip_m", math.nan)
+        out["slip_m"] = math.nan if legacy is None else legacy
+    return out
+
 
 BY_NAME: dict[str, Metric] = {m.name: m for m in METRICS}
 VALUE_METRICS: tuple[Metric, ...] = tuple(m for m in METRICS if m.kind != "text")

@@ -71,7 +71,7 @@ def test_case_setups_and_score_rollouts_give_run_cases_metrics_exactly(paper):
     assert got == want
     assert all(m["status"] == "ok" for m in got)
     # the push (150 N s) moved the robot and bent the GIA: the schedule was applied
-    assert got[2]["slip_m"] > got[0]["slip_m"] + 0.01 and got[2]["giim_min_rad"] < got[0]["giim_min_rad"] - 0.1
+    assert got[2]["com_drift_m"] > got[0]["com_drift_m"] + 0.01 and got[2]["giim_min_rad"] < got[0]["giim_min_rad"] - 0.1
 
 
 def test_physics_copies_step_the_same_states_without_the_engine_sensors(paper, bench):

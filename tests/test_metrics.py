@@ -68,6 +68,31 @@ def test_an_old_store_without_the_new_metric_columns_is_still_read(tmp_path):
         (row,) = store.rows()
     assert row["giim_min_rad"] == 0.25 and row["tumbled"] is True and row["base_contact"] is False
     assert math.isnan(row["cmd_lin_err_m_s"]) and math.isnan(row["progress_m_s"])  # added, empty
+    # its slip_m was the CoM drift: read as com_drift_m, and the contact slide it did not have is NaN
+    assert row["com_drift_m"] == 0.01 and math.isnan(row["slip_m"])
+
+
+def test_a_store_from_before_the_slip_rename_reads_in_todays_names_also_after_new_rows(tmp_path):
+    """slip_m was the CoM drift and contact_slip_m the contact slide; after the rename the old rows read
+    com_drift_m / slip_m, rows a resumed sweep adds keep their own values, and reopening changes nothing."""
+    db = tmp_path / "results.sqlite"
+    con = sqlite3.connect(db)
+    con.execute("CREATE TABLE cases (case_id TEXT PRIMARY KEY, design_hash TEXT NOT NULL, status TEXT NOT NULL, "
+                "reason TEXT, slip_m REAL, contact_slip_m REAL)")
+    con.execute("INSERT INTO cases VALUES ('old', 'h', 'ok', '', 0.3, 0.02)")
+    con.execute("INSERT INTO cases VALUES ('bad', 'h', 'diverged', 'x', NULL, NULL)")
+    con.commit()
+    con.close()
+    with ResultStore(db) as store:
+        store.add({"case_id": "new", "design_hash": "h", "status": "ok", "reason": "", "slip_m": 0.004,
+                   "com_drift_m": 0.25})
+    for _ in range(2):  # the upgrade is on read: the same on every opening
+        with ResultStore(db) as store:
+            rows = {r["case_id"]: r for r in store.rows()}
+        assert (rows["old"]["com_drift_m"], rows["old"]["slip_m"]) == (0.3, 0.02)
+        assert (rows["new"]["com_drift_m"], rows["new"]["slip_m"]) == (0.25, 0.004)
+        assert math.isnan(rows["bad"]["slip_m"]) and math.isnan(rows["bad"]["com_drift_m"])
+        assert "contact_slip_m" not in rows["old"]
 
 
 def test_aggregates():

@@ -47,7 +47,7 @@ def test_box_with_mu_above_l_over_h_tips_at_atan_l_over_h(tilt_results):
     r = tilt_results[0]
     assert r.status == "ok" and r.failure_mode == "tumble"
     assert math.degrees(r.failure_slope_rad) == pytest.approx(math.degrees(math.atan(L / H)), abs=1.0)
-    assert r.slip_m < 0.05  # it did not slide before tipping
+    assert r.com_drift_m < 0.05  # it did not slide before tipping
 
 
 def test_box_with_mu_below_l_over_h_slides_at_atan_mu(tilt_results):
@@ -58,7 +58,7 @@ def test_box_with_mu_below_l_over_h_slides_at_atan_mu(tilt_results):
     # slides it may rock onto its downhill edge: two contacts, GIIM <= 0 by definition).
     assert not r.tumbled
     tr = r.trace
-    still = (tr.t_s > r.case.settle_s) & (tr.slip_m < 1e-3)
+    still = (tr.t_s > r.case.settle_s) & (tr.com_drift_m < 1e-3)
     assert still.sum() > 1000 and tr.giim_rad[still].min() > 0.0
 
 
@@ -69,11 +69,11 @@ def test_resting_box_margins_match_the_closed_form(box_path):
     flat, side = run_cases(box_path, [Case(name="flat"), Case(name="side", slope_rad=a, heading_rad=math.pi / 2)],
                            duration_s=1.0)
     assert flat.giim_min_rad == pytest.approx(math.atan(L / H), abs=2e-3)
-    assert flat.cog_height_m == pytest.approx(H, abs=1e-3) and flat.slip_m < 1e-4
+    assert flat.cog_height_m == pytest.approx(H, abs=1e-3) and flat.com_drift_m < 1e-4
     expect = min(math.asin(L * math.cos(a) / math.hypot(H, L)), math.atan(W / H) - a)
     assert side.giim_min_rad == pytest.approx(expect, abs=3e-3)
     assert side.giim_mean_rad == pytest.approx(expect, abs=3e-3)
-    assert not side.tumbled and side.slip_m < 1e-3
+    assert not side.tumbled and side.com_drift_m < 1e-3
     # The same slope facing uphill (heading 0) is past atan(L/h): the box tips over.
     (up,) = run_cases(box_path, [Case(name="up", slope_rad=a, heading_rad=0.0)], duration_s=2.0)
     assert up.tumbled and up.giim_min_rad < 0.0

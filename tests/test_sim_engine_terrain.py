@@ -60,7 +60,7 @@ def test_heights_are_measured_on_the_terrain():
         (r,) = run_cases(box_spec(), [Case(name=terrain.name, friction=1.0)], duration_s=1.0, terrain=terrain)
         assert r.status == "ok" and not r.tumbled, terrain.name
         assert r.cog_height_m == pytest.approx(expect, abs=5e-4), terrain.name
-        assert r.slip_m < 2e-3, terrain.name
+        assert r.com_drift_m < 2e-3, terrain.name
 
 
 def test_every_design_gets_the_same_ground_and_the_model_records_it():

@@ -67,17 +67,17 @@ def test_zero_command_on_flat_ground_makes_no_progress_and_a_command_is_the_erro
     assert still.switches_per_s == 0.0 and still.contact_frac_LF_foot == 1.0 and still.contact_frac_LF_knee == 0.0
 
 
-def test_contact_slip_counts_sliding_feet_not_a_lean(robot):
+def test_slip_counts_sliding_feet_not_a_lean_and_com_drift_counts_both(robot):
     scene, postures = robot
     lean = Case(name="lean", posture=postures["stand"], friction=1.0, hold_kp_nm_rad=200.0,
                 push=Push((0.0, 150.0, 0.0), 0.4, 1.0))  # sideways push: the body leans on the compliant hold
     slide = Case(name="slide", posture=postures["stand"], slope_rad=math.radians(30.0), friction=0.3, settle_s=0.2,
                  hold_kp_nm_rad=2000.0)  # mu below tan(30 deg): the whole robot slides down
     r_lean, r_slide = run_cases(scene, [lean, slide], duration_s=1.2, keep_trace=True)
-    assert r_lean.slip_m > 0.015 and r_lean.contact_slip_m < 0.2 * r_lean.slip_m
+    assert r_lean.com_drift_m > 0.015 and r_lean.slip_m < 0.2 * r_lean.com_drift_m
     # the whole robot slides: each foot slides about as far as the CoM while it touches (the feet
     # hop now and then, and off the ground nothing counts)
-    assert r_slide.slip_m > 0.5 and 0.75 * r_slide.slip_m < r_slide.contact_slip_m < 1.05 * r_slide.slip_m
+    assert r_slide.com_drift_m > 0.5 and 0.75 * r_slide.com_drift_m < r_slide.slip_m < 1.05 * r_slide.com_drift_m
 
 
 def test_recorded_joint_torques_are_mujocos_actuator_forces(robot):
@@ -98,3 +98,25 @@ def test_recorded_joint_torques_are_mujocos_actuator_forces(robot):
         mujoco.mj_forward(m, d)
         np.testing.assert_allclose(tr.joint_torque_nm[k], d.actuator_force, rtol=1e-9, atol=1e-9)
     assert np.abs(tr.joint_torque_nm).max() > 10.0  # the sine really loads the joints
+
+
+def test_held_postures_get_the_contact_metrics_when_asked_and_nothing_else_changes(robot):
+    """The per-limb sensors are passive: limb_contacts fills slip_m and the contact metrics of a held posture
+    (NaN without it) and leaves every other metric bit-identical; a robot sliding down a slope with mu below
+    tan(slope) shows slip_m about as large as its CoM drift, a robot holding still shows none."""
+    scene, postures = robot
+    cases = [Case(name="hold", posture=postures["crawl"], slope_rad=math.radians(10.0), friction=0.8,
+                  hold_kp_nm_rad=2000.0),
+             Case(name="slide", posture=postures["stand"], slope_rad=math.radians(30.0), friction=0.3, settle_s=0.2,
+                  hold_kp_nm_rad=2000.0)]
+    plain = run_cases(scene, cases, duration_s=1.0)
+    asked = run_cases(scene, cases, duration_s=1.0, limb_contacts=True)
+    contact = {"slip_m", "switches_per_s", "giim_switch_dip_rad", "peak_knee_force_n"} | \
+        {k for k in asked[0].metrics() if k.startswith("contact_frac_")}
+    for a, b in zip(plain, asked):
+        ma, mb = a.metrics(), b.metrics()
+        assert all(ma[k] is None for k in contact if k != "peak_knee_force_n") and mb["slip_m"] is not None
+        assert {k: v for k, v in ma.items() if k not in contact} == {k: v for k, v in mb.items() if k not in contact}
+    hold, slide = asked
+    assert hold.slip_m < 1e-3 and hold.contact_frac_LF_knee == 1.0
+    assert slide.com_drift_m > 0.3 and 0.75 * slide.com_drift_m < slide.slip_m < 1.05 * slide.com_drift_m

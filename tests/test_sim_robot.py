@@ -38,7 +38,7 @@ def test_every_posture_on_flat_ground_is_stable_still_and_clear(flat):
     for r in flat:
         assert r.status == "ok", r.reason
         assert r.giim_min_rad > 0.0, r.case.name
-        assert r.slip_m < 0.005, r.case.name
+        assert r.com_drift_m < 0.005, r.case.name
         assert not r.base_contact and not r.tumbled, r.case.name
 
 
@@ -68,7 +68,7 @@ def test_low_friction_steep_slope_slides(build):
     cases = [Case(name=p, posture=postures[p], slope_rad=math.radians(30.0), friction=0.3, settle_s=0.2,
                   hold_kp_nm_rad=HOLD_KP) for p in ("stand", "crawl")]
     for r in run_cases(scene, cases, duration_s=1.2):
-        assert r.status == "ok" and r.slip_m > 0.05, (r.case.name, r.slip_m)
+        assert r.status == "ok" and r.com_drift_m > 0.05, (r.case.name, r.com_drift_m)
 
 
 def test_crawl_cog_is_below_stand_on_every_slope(build):

@@ -66,7 +66,7 @@ def test_small_study_end_to_end(small):
     assert set(r["case_id"] for r in csv_rows) == set(rows)
     for col in ("shin_tilt_deg", "wheel_radius_m", "posture", "slope_deg", "friction", "base_mass_delta_kg",
                 "heading_deg", "seed", "status", "cog_height_m", "giim_min_rad", "giim_mean_rad", "giim_p5_rad",
-                "giam_min", "reward_mean", "base_contact", "tumbled", "slip_m", "wall_s"):
+                "giam_min", "reward_mean", "base_contact", "tumbled", "com_drift_m", "wall_s"):
         assert col in csv_rows[0]
     assert (out / "study.toml").read_text() == study.read_text()
     for png in ("cog_vs_giim.png", "giim_vs_slope.png"):
@@ -78,16 +78,16 @@ def test_physical_sanity(small):
     rs = list(rows.values())
     for r in rs:
         if r["slope_deg"] == 0:  # flat ground: no slip, no failure, positive margin
-            assert r["slip_m"] < 0.01 and not r["base_contact"] and not r["tumbled"] and r["giim_min_rad"] > 0, r
+            assert r["com_drift_m"] < 0.01 and not r["base_contact"] and not r["tumbled"] and r["giim_min_rad"] > 0, r
     for r in rs:  # 30 deg is beyond atan(0.3) = 16.7 deg: the robot slides
         if r["slope_deg"] == 30 and r["friction"] == 0.3:
-            assert r["slip_m"] > 0.05, r
+            assert r["com_drift_m"] > 0.05, r
     by = {(r["posture"], r["slope_deg"], r["friction"]): r for r in rs}
     for (posture, slope, mu), r in by.items():
         if posture == "crawl":  # crawl CoG below stand for the same slope and friction
             assert r["cog_height_m"] < by[("stand", slope, mu)]["cog_height_m"] - 0.2
     # below atan(mu) (30 deg < 45 deg) the crawling robot on its knees holds
-    assert by[("crawl", 30.0, 1.0)]["slip_m"] < 0.05
+    assert by[("crawl", 30.0, 1.0)]["com_drift_m"] < 0.05
 
 
 def test_rerun_skips_finished_and_report(small, capsys):

@@ -142,3 +142,15 @@ def test_settle_must_be_inside_duration():
     with pytest.raises(InputFileError, match="settle_s"):
         parse_study("[study]\nduration_s = 0.2\nsettle_s = 0.3\n", "s.toml")
     assert math.isclose(parse_study("[study]\n", "s.toml").duration_s, 4.0)
+
+
+def test_limb_contacts_is_a_bool_that_enters_the_definition_only_when_on():
+    off = parse_study(GOOD, "good.toml")
+    on = parse_study(GOOD.replace("seed = 3", "seed = 3\nlimb_contacts = true"), "good.toml")
+    assert not off.limb_contacts and on.limb_contacts
+    assert "limb_contacts" not in off.definition and on.definition["limb_contacts"] is True
+    assert on.definition_hash != off.definition_hash
+    # case ids do not change: the sensors are passive, the physics is the same
+    assert [c.case_id for c in expand(on).cases] == [c.case_id for c in expand(off).cases]
+    with pytest.raises(InputFileError, match="limb_contacts"):
+        parse_study(GOOD.replace("seed = 3", "seed = 3\nlimb_contacts = 1"), "good.toml")

@@ -44,10 +44,10 @@ it against the finite-differenced CoM velocity. Margins come from :mod:`kneedesi
 Metrics: the registry's (:mod:`kneedesign.metrics`; ``CaseResult.metrics()``), over the samples
 with t >= ``Case.settle_s``: the static margins (``cog_height_m`` mean CoM height above the floor,
 ``giim_*``, ``giam_min``, ``reward_mean``, ``base_contact``, ``tumbled`` (base z axis more than 60 deg
-from the floor normal at any recorded step), ``slip_m`` (largest in-plane CoM displacement from its
+from the floor normal at any recorded step), ``com_drift_m`` (largest in-plane CoM displacement from its
 position at ``settle_s``: it includes a lean under a compliant hold)) and the gait metrics of
 :mod:`kneedesign.sim.gait` (command tracking, uphill progress, GIIM over 1 s windows and at contact
-switches, contact fractions, ``contact_slip_m`` of the feet and wheels alone, cost of transport,
+switches, contact fractions, ``slip_m``: the sliding of the feet and wheels alone, cost of transport,
 torque saturation, knee force); the per-limb ones need a traced model (per-foot and per-knee
 sensors). Tilt-table cases are scored up
 to their failure, and a divergence after the failure does not void it (it goes into ``reason``).
@@ -235,7 +235,7 @@ class Trace:
     giam_m_s2: np.ndarray
     reward_rad: np.ndarray
     cog_height_m: np.ndarray
-    slip_m: np.ndarray
+    com_drift_m: np.ndarray  # in-plane CoM displacement from settle_s (the com_drift_m metric's series)
     tilt_rad: np.ndarray
     foot: np.ndarray  # (K, 4) bool, LF RF LH RH
     knee: np.ndarray  # (K, 4) bool
@@ -530,7 +530,8 @@ def prepare_cases(model, cases: Sequence[Case], trace: bool = True, no_creep: bo
 def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s: float = 4.0,
               nthread: int | None = None, keep_trace: bool = False, no_creep: bool = True,
               controller: Controller | None = None, stats: dict | None = None,
-              terrain=None, terrain_seed: int = 0, slope_frame: bool = False) -> list[CaseResult]:
+              terrain=None, terrain_seed: int = 0, slope_frame: bool = False,
+              limb_contacts: bool = False) -> list[CaseResult]:
     """Simulate every case of one model and score it. See the module docstring.
 
     Args:
@@ -552,6 +553,10 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
         terrain, terrain_seed, slope_frame: the ground (a :mod:`kneedesign.sim.terrain` terrain, its
             seed, and whether its constant incline is left to gravity; default: the model's, the plane
             for an MJCF; :mod:`kneedesign.sim.ground`). Heights, tilt and "uphill" are measured on it.
+        limb_contacts: compile the per-foot and per-knee contact sensors also for held postures
+            without a trace, so that the contact metrics (``slip_m``, contact fractions, switches,
+            knee force) are filled. Closed loops and traces always have them. They cost about 10 % of
+            the rollout (measured: 8 held cases, CPU time, traced / untraced 1.11), hence off by default.
     """
     if not cases:
         return []
@@ -559,11 +564,11 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
         raise ParameterError(f"sample_hz={sample_hz}: valid range (0, 10000]")
     if not (0.0 < duration_s <= 600.0):
         raise ParameterError(f"duration_s={duration_s}: valid range (0, 600]")
-    base = load_model(model, trace=keep_trace or controller is not None, terrain=terrain, terrain_seed=terrain_seed,
-                      slope_frame=slope_frame)
+    limbs = keep_trace or controller is not None or limb_contacts
+    base = load_model(model, trace=limbs, terrain=terrain, terrain_seed=terrain_seed, slope_frame=slope_frame)
     info = _model_info(base)
-    if (keep_trace or controller is not None) and not info.sensors.traced:
-        raise ParameterError("keep_trace=True and closed-loop control need a model compiled by "
+    if limbs and not info.sensors.traced:
+        raise ParameterError("keep_trace=True, limb_contacts=True and closed-loop control need a model compiled by "
                              "load_model(..., trace=True)")
     dt = base.opt.timestep
     if sample_hz * dt > 1.0 + 1e-9:  # a sample is a whole number of steps: no faster than the physics
@@ -720,7 +725,7 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, se
     ref = com[np.argmax(scored)]
     n_ref = ground.normal_at(ref)
     planar = (com - ref) - np.outer((com - ref) @ n_ref, n_ref)
-    slip = np.where(scored, np.linalg.norm(planar, axis=1), 0.0)
+    drift = np.where(scored, np.linalg.norm(planar, axis=1), 0.0)
     tilt = tilt_all[idx]
     slope = case.slope_at(t)
 
@@ -733,7 +738,7 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, se
         dt_sample = stride * m.opt.timestep
         speed = np.zeros(len(t))
         speed[1:] = np.linalg.norm(np.diff(planar, axis=0), axis=1) / dt_sample
-        failure_mode, failure_slope, stop = _tilt_failure(scored, mg.giim, slip, speed, tilt, slope, dt_sample)
+        failure_mode, failure_slope, stop = _tilt_failure(scored, mg.giim, drift, speed, tilt, slope, dt_sample)
         if stop is None and diverged:
             return CaseResult(case=case, status="diverged", reason=diverged)
         if stop is not None:  # metrics up to the failure only
@@ -749,7 +754,7 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, se
         "giim_p5_rad": float(np.percentile(giim, 5)),
         "giam_min": float(mg.giam[scored].min()), "reward_mean": float(mg.reward[scored].mean()),
         "base_contact": bool(base_hit.any()), "tumbled": bool(tumbled_all.any()),
-        "slip_m": float(slip[scored].max()),
+        "com_drift_m": float(drift[scored].max()),
     }
     # Gait metrics (kneedesign.sim.gait): base velocities in the base frame, commands, per-limb contacts, torques.
     io = robot_io(m, info.free_joint, lay)
@@ -777,7 +782,7 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, se
     if keep_trace:
         result = replace(result, trace=Trace(
             t_s=t, slope_rad=slope, giim_rad=mg.giim, giam_m_s2=mg.giam, reward_rad=mg.reward,
-            cog_height_m=height, slip_m=slip, tilt_rad=tilt, foot=foot, knee=knee, base_contact=base_c,
+            cog_height_m=height, com_drift_m=drift, tilt_rad=tilt, foot=foot, knee=knee, base_contact=base_c,
             other_contact=gc.other,
             gia_m_s2=gia, com_m=com, com_vel_m_s=com_vel, contacts_m=contacts, qpos=qpos[idx].copy(),
             base_pos_m=qpos[idx, a:a + 3].copy(), base_quat_wxyz=qpos[idx, a + 3:a + 7].copy(),
@@ -817,11 +822,11 @@ def _first_bad_step(t_all: np.ndarray, traj: np.ndarray, qvel: np.ndarray) -> tu
     return k, f"{text} after t={t_bad:.3f} s"
 
 
-def _tilt_failure(scored, giim, slip, speed, tilt, slope, dt_sample):
+def _tilt_failure(scored, giim, drift, speed, tilt, slope, dt_sample):
     """First failure on the tilt table: (mode, onset slope [rad], sample index) or (None, None, None).
 
     Tumble: GIIM < 0 held for GIIM_HOLD_S (onset = first sample of that run) or base tilt past
-    TUMBLE_TILT_RAD (onset = that sample). Slide: slip > SLIP_FAIL_M (onset = the last sample before
+    TUMBLE_TILT_RAD (onset = that sample). Slide: CoM drift > SLIP_FAIL_M (onset = the last sample before
     it whose in-plane CoM speed was below SLIP_ONSET_SPEED_M_S). The earlier detection wins.
     """
     hold = max(1, int(round(GIIM_HOLD_S / dt_sample)))
@@ -836,7 +841,7 @@ def _tilt_failure(scored, giim, slip, speed, tilt, slope, dt_sample):
     tilted = np.flatnonzero((tilt > TUMBLE_TILT_RAD) & scored)
     if len(tilted) and (tumble_at is None or tilted[0] < tumble_at[0]):
         tumble_at = (int(tilted[0]), int(tilted[0]))
-    slid = np.flatnonzero((slip > SLIP_FAIL_M) & scored)
+    slid = np.flatnonzero((drift > SLIP_FAIL_M) & scored)
     slide_at = None
     if len(slid):
         k = int(slid[0])

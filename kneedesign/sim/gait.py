@@ -124,7 +124,7 @@ def gait_values(t: np.ndarray, scored: np.ndarray, giim: np.ndarray, com_m: np.n
         out["giim_switch_dip_rad"] = switch_dip(ts, giim[s], sw)
         if point_vel is not None:
             nrm = normal if np.ndim(normal) == 1 else normal[s]
-            out["contact_slip_m"] = contact_slip(dt, flags, point_vel[s], nrm)
+            out["slip_m"] = contact_slip(dt, flags, point_vel[s], nrm)
     if knee_force_n is not None:
         kf = knee_force_n[s]
         out["peak_knee_force_n"] = float(np.nanmax(kf, initial=0.0)) if np.isfinite(kf).any() else math.nan

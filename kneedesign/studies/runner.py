@@ -356,7 +356,8 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
                     batches.append(BatchTask(b, tuple(c.case_id for c, _ in chunk), tuple(e for _, e in chunk),
                                              spec.sample_hz, spec.duration_s, ex.nthread, controller=controller,
                                              terrain=None if terrain == "plane" else spec.terrain(terrain),
-                                             policy=spec.policy if controller == "policy" else None))
+                                             policy=spec.policy if controller == "policy" else None,
+                                             limb_contacts=spec.limb_contacts))
         by_id = {c.case_id: c for c in pending}
         t1 = time.perf_counter()
         with _Progress(progress, len(plan.cases), len(finished), ex.kind if ex else "") as bar:

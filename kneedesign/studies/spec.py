@@ -10,6 +10,7 @@ A study is a Cartesian product of designs and, per design, of case parameters::
     settle_s = 0.3            # samples before this time are not scored [s]
     batch_size = 8            # cases per mujoco.rollout batch (one design per batch)
     hold_kp_nm_rad = 2000     # servo gain holding the posture (default: the MJCF's actuator_kp)
+    limb_contacts = false     # per-limb contact sensors for held postures too (slip_m, contact metrics)
 
     [designs]                 # Cartesian product; any key of `kneedesign params`, or preset(s)
     preset = "paper"
@@ -87,6 +88,8 @@ STUDY_KEYS: dict[str, tuple] = {
     "seed": (int, 0, 0, 2**63 - 1, False, "study seed"),
     "batch_size": (int, 8, 1, 10_000, False, "cases per rollout batch"),
     "hold_kp_nm_rad": (float, None, 0.0, 1e5, True, "servo gain holding the posture [N m/rad] (default: the MJCF's)"),
+    "limb_contacts": (bool, False, None, None, False, "per-foot and per-knee contact sensors for held postures too "
+                      "(fills slip_m and the contact metrics; ~10 % slower)"),
 }
 
 #: numeric [cases] axes: (lo, hi, lo_open, hi_open, unit)
@@ -185,6 +188,7 @@ class StudySpec:
     terrains: tuple[str, ...] = ("plane",)
     terrain_params: tuple[tuple[str, tuple[tuple[str, float], ...]], ...] = ()
     policy: tuple[str, str] | None = None  # (absolute .onnx path, spec)
+    limb_contacts: bool = False  # per-limb contact sensors for held postures too (kneedesign.sim.engine.run_cases)
 
     @property
     def closed_loop(self) -> dict:
@@ -201,6 +205,8 @@ class StudySpec:
             out["terrain_params"] = self.terrain_params
         if self.policy is not None:
             out["policy"] = self.policy
+        if self.limb_contacts:  # absent when off, so old definition hashes stay valid
+            out["limb_contacts"] = True
         return out
 
     def terrain(self, name: str) -> dict:
@@ -382,6 +388,10 @@ def parse_study(text: str, path: Path | str = Path("<study>")) -> StudySpec:
             if v is not None and not isinstance(v, str):
                 raise ctx.fail("study", key, f"{v!r} is not a string")
             vals[key] = v
+        elif typ is bool:
+            if not isinstance(v, bool):
+                raise ctx.fail("study", key, f"{v!r} is not true or false")
+            vals[key] = v
         elif v is None:
             vals[key] = None
         else:
@@ -404,6 +414,7 @@ def parse_study(text: str, path: Path | str = Path("<study>")) -> StudySpec:
     return StudySpec(path=path, text=text, name=name, description=vals["description"],
                      duration_s=vals["duration_s"], sample_hz=vals["sample_hz"], settle_s=vals["settle_s"],
                      seed=vals["seed"], batch_size=vals["batch_size"], hold_kp_nm_rad=vals["hold_kp_nm_rad"], groups=groups, postures=postures,
+                     limb_contacts=vals["limb_contacts"],
                      axes=axes, seeds=seeds, joint_noise_deg=noise, **_parse_closed_loop(ctx, raw, raw.get("cases", {}), path, vals["seed"]))
 
 

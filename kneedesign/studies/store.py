@@ -26,7 +26,7 @@ from typing import Any, Iterable
 
 from kneedesign.errors import InputFileError, KneedesignError
 from kneedesign.fsutil import write_text
-from kneedesign.metrics import VALUE_METRICS
+from kneedesign.metrics import VALUE_METRICS, upgrade_row
 
 RESULTS_DB = "results.sqlite"
 RESULTS_CSV = "results.csv"
@@ -214,7 +214,7 @@ class ResultStore:
             for n in BOOL_COLUMNS:
                 if d.get(n) is not None:
                     d[n] = bool(d[n])
-            out.append(d)
+            out.append(upgrade_row(d))  # metric renames (engine, issue 14): old rows in today's names
         return out
 
     def clear(self) -> None:

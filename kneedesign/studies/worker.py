@@ -55,6 +55,7 @@ class BatchTask:
     controller: str = "hold"  # kneedesign.sim.control registry name; "hold" runs the open-loop engine
     terrain: dict | None = None  # {"terrain": kneedesign.sim.terrain as_dict(), "seed": int}; None: the plane
     policy: tuple[str, str] | None = None  # (onnx path, spec) for controller "policy"
+    limb_contacts: bool = False  # per-limb contact sensors for held postures too (slip_m, contact metrics)
 
 
 @dataclass(frozen=True)
@@ -171,7 +172,7 @@ def run_batch(task: BatchTask) -> BatchResult:
     d = task.design
     closed = task.controller != "hold"
     try:
-        model = _model(d.build_dir, d.hash, json.dumps(d.params, sort_keys=True), closed,
+        model = _model(d.build_dir, d.hash, json.dumps(d.params, sort_keys=True), closed or task.limb_contacts,
                        json.dumps(task.terrain, sort_keys=True) if task.terrain else "")
         controller = _controller(task) if closed else None
     except Exception as e:  # noqa: BLE001 - a worker must report, not die
