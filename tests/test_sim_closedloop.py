@@ -184,3 +184,42 @@ def test_the_closed_loop_leaves_its_inputs_alone_and_one_lane_data_changes_no_bi
         st, _ = mujoco.rollout.rollout(m, mujoco.MjData(m), prep.states[i:i + 1], rec.ctrl[i:i + 1], nstep=nstep,
                                        initial_warmstart=np.zeros((1, m.nv)))
         np.testing.assert_array_equal(st[0], rec.states[i])
+
+
+def test_a_controller_that_declares_its_fields_gets_those_and_the_same_run(robot):
+    """``observes`` makes the engine build only the declared Observation fields (others None), values
+    unchanged: the trot (which declares its six) steps bit-identically with and without the declaration."""
+    import dataclasses
+
+    from kneedesign.gaits.controllers import GaitController
+    from kneedesign.gaits.trot import TrotController
+    from kneedesign.sim.closedloop import Lanes, run_closed_loop
+    from kneedesign.sim.engine import prepare_cases
+    scene, postures = robot
+    cases = [Case(name=f"c{i}", posture=postures["stand"]) for i in range(2)]
+    prep = prepare_cases(scene, cases, trace=True)
+    nstep, period = 100, 10
+    g = np.zeros((2, nstep // period, 3))
+    g[..., 2] = -1.0
+    cmd = np.zeros_like(g)
+    cmd[..., 0] = 0.3
+
+    class Undeclared(TrotController):
+        observes = None
+
+    recs = []
+    for cls in (TrotController, Undeclared):
+        with Lanes(1) as lanes:
+            recs.append(run_closed_loop(lanes, prep.models, prep.states, prep.ctrls, None, nstep, period,
+                                        GaitController(cls, "trot"), cases, prep.io, g, cmd, np.array([0.0, 0, 1])))
+    np.testing.assert_array_equal(recs[0].states, recs[1].states)
+    assert np.abs(recs[0].ctrl[:, -1] - recs[0].ctrl[:, 0]).max() > 0.05  # it walked
+    args = (prep.io, recs[0].states[:, 50], recs[0].sensordata[:, 50], g[:, 0], cmd[:, 0], recs[0].ctrl[:, 50, :12],
+            np.array([0.0, 0.0, 1.0]))
+    full, part = observe(*args), observe(*args, fields=TrotController.observes)
+    for f in dataclasses.fields(full):
+        got = getattr(part, f.name)
+        if f.name in TrotController.observes or f.name == "joint_names":
+            np.testing.assert_array_equal(got, getattr(full, f.name))
+        else:
+            assert got is None, f.name

@@ -22,6 +22,11 @@ class GaitController:
         self.control_hz = float(control_hz)
         self._inner = None
 
+    @property
+    def observes(self):
+        """The Observation fields the bound gait reads (None before binding or if it does not say: all)."""
+        return getattr(self._inner, "observes", None)
+
     def bind_model(self, model) -> None:
         self._inner = self._cls.from_model(model, control_hz=self.control_hz, **self._options)
 

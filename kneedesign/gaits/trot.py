@@ -152,6 +152,10 @@ class TrotController:
     MJCF's order).
     """
 
+    #: the Observation fields it reads (the engine builds only these)
+    observes = frozenset({"time_s", "command", "base_quat_wxyz", "base_lin_vel_b_m_s", "projected_gravity_b",
+                          "foot_contact"})
+
     def __init__(self, geo: GaitGeometry, params: TrotParams, mass_kg: float, kp_nm_rad: float,
                  control_hz: float = 50.0, gravity_m_s2: float = 9.81):
         self.geo, self.p = geo, params

@@ -187,49 +187,68 @@ def _rotations(q: np.ndarray) -> np.ndarray:
     return ((outer @ _QUAT_MAT) / (outer[:, [0, 5, 10, 15]].sum(axis=1, keepdims=True))).reshape(len(q), 3, 3)
 
 
+_ROTATED = frozenset({"base_lin_vel_b_m_s", "projected_gravity_b", "base_ang_vel_w_rad_s"})
+_CONTACTS = frozenset({"foot_contact", "knee_contact", "foot_force_n", "knee_force_n"})
+
+
 def observe(io: RobotIO, states: np.ndarray, sensor_rows: np.ndarray | None, gravity_unit: np.ndarray,
-            command: np.ndarray, last_targets: np.ndarray, ground) -> Observation:
+            command: np.ndarray, last_targets: np.ndarray, ground,
+            fields: frozenset[str] | None = None) -> Observation:
     """The :class:`Observation` of B full-physics states ((B, nstate)) and their latest sensor rows
     ((B, nsensordata), None before the first step: no contacts). ``gravity_unit`` (B, 3) world;
     ``ground``: the :mod:`kneedesign.sim.terrain` ground (its normal at the contacts gives the normal
     forces), or a (3,) world normal.
 
     Built with few numpy calls (it runs once per control period and lane): one private copy of the
-    states that the fields view, index arrays precomputed in ``io``."""
+    states that the fields view, index arrays precomputed in ``io``. ``fields``: the Observation
+    fields to build (a controller's ``observes``); the others are None. None: all of them."""
     st = np.array(states, float)  # private copy: the fields below are views of it
     b_count = len(st)
     nq = io.nq
     a, v = 1 + io.qpos_adr, 1 + nq + io.qvel_adr
     quat = st[:, a + 3:a + 7]
-    rot = _rotations(quat)  # world <- base
     lin_w = st[:, v:v + 3]
     ang_b = st[:, v + 3:v + 6]
-    # base-frame linear velocity and gravity in one product (R^T x), world angular velocity (R x)
-    in_base = np.einsum("bji,bkj->bki", rot, np.stack([lin_w, gravity_unit], axis=1))
-    ang_w = np.einsum("bij,bj->bi", rot, ang_b)
-    if sensor_rows is not None and io.sensors.traced:
+    want = (lambda name: True) if fields is None else fields.__contains__
+    in_base = ang_w = touch = force = None
+    if fields is None or not _ROTATED.isdisjoint(fields):
+        rot = _rotations(quat)  # world <- base
+        # base-frame linear velocity and gravity in one product (R^T x), world angular velocity (R x)
+        in_base = np.einsum("bji,bkj->bki", rot, np.stack([lin_w, gravity_unit], axis=1))
+        ang_w = np.einsum("bij,bj->bi", rot, ang_b) if want("base_ang_vel_w_rad_s") else None
+    if fields is not None and _CONTACTS.isdisjoint(fields):
+        pass
+    elif sensor_rows is not None and io.sensors.traced:
         found, force_adr, present = io.limb_found, io.limb_force_adr, io.limb_present
         if found is None:
             found, force_adr, present = _limb_index(io.sensors)
         touch = (sensor_rows[:, found] > 0) & present
-        if isinstance(ground, np.ndarray):
-            normal = ground
-        elif hasattr(ground, "n"):  # a plane
-            normal = ground.n
-        else:
-            normal = ground.normal_at(sensor_rows[:, force_adr + 3])  # at the contact centroids
-        # the ground's force on the body is minus the sensor's net force; its component along the normal
-        force = np.where(present, -(sensor_rows[:, force_adr] * normal).sum(axis=-1), 0.0)
+        if want("foot_force_n") or want("knee_force_n"):
+            if isinstance(ground, np.ndarray):
+                normal = ground
+            elif hasattr(ground, "n"):  # a plane
+                normal = ground.n
+            else:
+                normal = ground.normal_at(sensor_rows[:, force_adr + 3])  # at the contact centroids
+            # the ground's force on the body is minus the sensor's net force; its component along the normal
+            force = np.where(present, -(sensor_rows[:, force_adr] * normal).sum(axis=-1), 0.0)
     else:
         touch = np.zeros((b_count, 8), bool)
         force = np.zeros((b_count, 8))
-    return Observation(
+    out = dict(
         time_s=st[:, 0], base_pos_m=st[:, a:a + 3], base_quat_wxyz=quat,
-        base_lin_vel_w_m_s=lin_w, base_ang_vel_w_rad_s=ang_w, base_lin_vel_b_m_s=in_base[:, 0],
-        base_ang_vel_b_rad_s=ang_b, projected_gravity_b=in_base[:, 1],
-        joint_pos_rad=st[:, 1 + io.joint_qpos_adr], joint_vel_rad_s=st[:, 1 + nq + io.joint_dof_adr],
-        foot_contact=touch[:, :4], knee_contact=touch[:, 4:], foot_force_n=force[:, :4], knee_force_n=force[:, 4:],
-        command=np.array(command, float), last_targets_rad=np.array(last_targets, float), joint_names=io.joint_names)
+        base_lin_vel_w_m_s=lin_w, base_ang_vel_w_rad_s=ang_w,
+        base_lin_vel_b_m_s=None if in_base is None else in_base[:, 0], base_ang_vel_b_rad_s=ang_b,
+        projected_gravity_b=None if in_base is None else in_base[:, 1],
+        joint_pos_rad=st[:, 1 + io.joint_qpos_adr] if want("joint_pos_rad") else None,
+        joint_vel_rad_s=st[:, 1 + nq + io.joint_dof_adr] if want("joint_vel_rad_s") else None,
+        foot_contact=None if touch is None else touch[:, :4], knee_contact=None if touch is None else touch[:, 4:],
+        foot_force_n=None if force is None else force[:, :4], knee_force_n=None if force is None else force[:, 4:],
+        command=np.array(command, float) if want("command") else None,
+        last_targets_rad=np.array(last_targets, float) if want("last_targets_rad") else None)
+    if fields is not None:  # the undeclared fields are None
+        out = {k: (v if k == "time_s" or k in fields else None) for k, v in out.items()}
+    return Observation(**out, joint_names=io.joint_names)
 
 
 def split_action(action, b_count: int, n_joints: int) -> tuple[np.ndarray, np.ndarray | None]:
@@ -343,6 +362,8 @@ def _run_lane(r: mujoco.rollout.Rollout, idx: slice, controller: Controller, mod
     if bind is not None:  # a controller that needs the robot (a gait's legs) gets the lane's first case model
         bind(models[ids[0]])
     controller.reset(obs, [cases[i] for i in ids])
+    fields = getattr(controller, "observes", None)  # the fields it reads (None: all); reset saw them all
+    fields = None if fields is None else frozenset(fields)
     t_obs += time.perf_counter() - t
     k0 = chunk = 0
     while k0 < nstep:
@@ -379,7 +400,7 @@ def _run_lane(r: mujoco.rollout.Rollout, idx: slice, controller: Controller, mod
         if k0 < nstep:
             t = time.perf_counter()
             c = min(chunk, grav.shape[1] - 1)
-            obs = observe(io, current, sensordata[idx, k0 - 1], grav[:, c], cmd[:, c], targets, ground)
+            obs = observe(io, current, sensordata[idx, k0 - 1], grav[:, c], cmd[:, c], targets, ground, fields)
             t_obs += time.perf_counter() - t
     with _STATS_LOCK:  # summed over the lanes
         rec.controller_s += t_ctrl

@@ -5,7 +5,9 @@ A controller is called once per control period for a whole batch of B cases, wit
 batch, and returns (B, J) joint position targets [rad] for the position servos (J actuated joints in
 :attr:`Observation.joint_names` order, the MJCF's joint order). It runs vectorised in numpy: no Python
 loop over robots (the engine steps the physics of all cases between two calls, see
-:mod:`kneedesign.sim.closedloop`). It may instead return ``(targets, torque_ff_nm)``: a feed-forward
+:mod:`kneedesign.sim.closedloop`). A controller may declare ``observes``, the
+:class:`Observation` fields it reads (a set of names); the engine then builds only those (the others
+are None), which makes the per-period observation cheaper. Without it every field is built. It may instead return ``(targets, torque_ff_nm)``: a feed-forward
 joint torque [N m] added to the servo's output, inside the MJCF's actuator force limits (+-80 N m).
 
 Registry: :data:`CONTROLLERS` maps a name to a factory (``hold``, ``sine``, ``policy``);
@@ -51,6 +53,9 @@ class Observation:
         command: (B, 3) the case's velocity command (vx [m/s], vy [m/s], yaw rate [rad/s]), base frame.
         last_targets_rad: (B, J) the joint targets applied during the last control period [rad].
         joint_names: the J joint names.
+
+    A field the controller did not declare in its ``observes`` is None (see the module docstring);
+    ``time_s`` and ``joint_names`` are always there.
     """
 
     time_s: np.ndarray
