@@ -160,3 +160,66 @@ def test_bad_controller_output_is_refused():
 
     with pytest.raises(ParameterError, match="shape"):
         run_cases(servo_spec(), [Case(name="w", posture=ZERO)], duration_s=0.1, controller=Wrong(0.0))
+
+
+def test_the_closed_loop_leaves_its_inputs_alone_and_one_lane_data_changes_no_bit(robot):
+    """The lanes step their cases on one reused MjData and write their own copies of the state: the caller's
+    initial states and controls are not touched, and the states equal a per-case rollout's (fresh MjData)."""
+    import mujoco.rollout
+    from kneedesign.sim.closedloop import Lanes, run_closed_loop
+    from kneedesign.sim.engine import prepare_cases
+    scene, postures = robot
+    cases = [Case(name=f"c{i}", posture=postures["stand" if i % 2 else "crawl"], slope_rad=0.1 * i) for i in range(3)]
+    prep = prepare_cases(scene, cases, trace=True)
+    states0, ctrls0 = prep.states.copy(), prep.ctrls.copy()
+    nstep, period = 60, 10
+    g = np.zeros((3, nstep // period, 3))
+    g[..., 2] = -1.0
+    with Lanes(1) as lanes:
+        rec = run_closed_loop(lanes, prep.models, prep.states, prep.ctrls, None, nstep, period, HoldController(), cases,
+                              prep.io, g, np.zeros_like(g), np.array([0.0, 0.0, 1.0]))
+    np.testing.assert_array_equal(prep.states, states0)
+    np.testing.assert_array_equal(prep.ctrls, ctrls0)
+    for i, m in enumerate(prep.models):  # one open-loop rollout per case on its own MjData
+        st, _ = mujoco.rollout.rollout(m, mujoco.MjData(m), prep.states[i:i + 1], rec.ctrl[i:i + 1], nstep=nstep,
+                                       initial_warmstart=np.zeros((1, m.nv)))
+        np.testing.assert_array_equal(st[0], rec.states[i])
+
+
+def test_a_controller_that_declares_its_fields_gets_those_and_the_same_run(robot):
+    """``observes`` makes the engine build only the declared Observation fields (others None), values
+    unchanged: the trot (which declares its six) steps bit-identically with and without the declaration."""
+    import dataclasses
+
+    from kneedesign.gaits.controllers import GaitController
+    from kneedesign.gaits.trot import TrotController
+    from kneedesign.sim.closedloop import Lanes, run_closed_loop
+    from kneedesign.sim.engine import prepare_cases
+    scene, postures = robot
+    cases = [Case(name=f"c{i}", posture=postures["stand"]) for i in range(2)]
+    prep = prepare_cases(scene, cases, trace=True)
+    nstep, period = 100, 10
+    g = np.zeros((2, nstep // period, 3))
+    g[..., 2] = -1.0
+    cmd = np.zeros_like(g)
+    cmd[..., 0] = 0.3
+
+    class Undeclared(TrotController):
+        observes = None
+
+    recs = []
+    for cls in (TrotController, Undeclared):
+        with Lanes(1) as lanes:
+            recs.append(run_closed_loop(lanes, prep.models, prep.states, prep.ctrls, None, nstep, period,
+                                        GaitController(cls, "trot"), cases, prep.io, g, cmd, np.array([0.0, 0, 1])))
+    np.testing.assert_array_equal(recs[0].states, recs[1].states)
+    assert np.abs(recs[0].ctrl[:, -1] - recs[0].ctrl[:, 0]).max() > 0.05  # it walked
+    args = (prep.io, recs[0].states[:, 50], recs[0].sensordata[:, 50], g[:, 0], cmd[:, 0], recs[0].ctrl[:, 50, :12],
+            np.array([0.0, 0.0, 1.0]))
+    full, part = observe(*args), observe(*args, fields=TrotController.observes)
+    for f in dataclasses.fields(full):
+        got = getattr(part, f.name)
+        if f.name in TrotController.observes or f.name == "joint_names":
+            np.testing.assert_array_equal(got, getattr(full, f.name))
+        else:
+            assert got is None, f.name
