@@ -13,9 +13,11 @@ Public API (what a study sweeper calls)::
 - A case that diverges (non-finite state, MuJoCo's automatic reset, runaway velocity) comes back
   with ``status="diverged"`` and a reason; a bad case (e.g. unknown joint) with ``status="error"``.
 
-Method. One compiled model serves every case: each case gets its own copy (identical sizes) with
-its gravity, friction and base mass, and ``mujoco.rollout`` steps all cases open-loop on
-``nthread`` threads (one MjData each), recording every state. Slopes rotate gravity instead of
+Method. One compiled model serves every case: held postures run as one ``mujoco.batch.Batch`` of
+that model with each case's gravity, friction, servo gains and base mass as per-simulation fields
+(``mj_setConst`` where the mass changes), stepped open-loop on ``nthread`` threads, recording every
+state; tilt ramps, pushes and closed loops give each case its own model copy (identical sizes) for
+``mujoco.rollout``. Both record the same states bit for bit; the batch saves the 3.4 MB copy per case. Slopes rotate gravity instead of
 the floor, so the floor stays the plane z = 0 and "height above the slope" is world z.
 A slope of angle ``slope_rad`` rises towards the uphill direction, which is at ``-heading_rad``
 from the robot's forward axis (+x): heading 0 faces uphill, +pi/2 puts uphill on the robot's right
@@ -398,33 +400,74 @@ def _model_info(model: mujoco.MjModel) -> _ModelInfo:
                       ground=ground)
 
 
-def _case_model(base: mujoco.MjModel, info: _ModelInfo, case: Case, no_creep: bool) -> mujoco.MjModel:
-    m = copy.copy(base)
+def _case_fields(base: mujoco.MjModel, info: _ModelInfo, case: Case, no_creep: bool) -> tuple[dict, bool]:
+    """The model fields a case changes: {MjModel field or "opt.<name>": its value for the case} and
+    whether the constants derived from the masses must be recomputed (``mj_setConst``). Raises
+    ParameterError for a base mass that would not be positive."""
+    out: dict = {}
     if no_creep:
-        m.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-        m.opt.impratio = NO_CREEP_IMPRATIO
+        out["opt.cone"] = int(mujoco.mjtCone.mjCONE_ELLIPTIC)
+        out["opt.impratio"] = NO_CREEP_IMPRATIO
     slope0 = float(case.slope_at(np.array(0.0))) + info.ground.incline_rad
-    m.opt.gravity[:] = gravity_vector(slope0, _gravity_heading(info, case))
-    m.geom_friction[:, 0] = case.friction
+    out["opt.gravity"] = gravity_vector(slope0, _gravity_heading(info, case))
+    friction = base.geom_friction.copy()
+    friction[:, 0] = case.friction
+    out["geom_friction"] = friction
     if case.hold_kp_nm_rad is not None:
         # Position servos: gain kp on ctrl, bias (0, -kp, -kv) on (1, q, qdot).
-        servo = (m.actuator_biastype == mujoco.mjtBias.mjBIAS_AFFINE) & np.isclose(m.actuator_biasprm[:, 1], -m.actuator_gainprm[:, 0])
-        m.actuator_gainprm[servo, 0] = case.hold_kp_nm_rad
-        m.actuator_biasprm[servo, 1] = -case.hold_kp_nm_rad
+        servo = (base.actuator_biastype == mujoco.mjtBias.mjBIAS_AFFINE) & np.isclose(base.actuator_biasprm[:, 1], -base.actuator_gainprm[:, 0])
+        gain, bias = base.actuator_gainprm.copy(), base.actuator_biasprm.copy()
+        gain[servo, 0] = case.hold_kp_nm_rad
+        bias[servo, 1] = -case.hold_kp_nm_rad
+        out["actuator_gainprm"], out["actuator_biasprm"] = gain, bias
     b = info.free_body
-    if case.base_mass_delta_kg:
-        mass = m.body_mass[b]
-        if mass + case.base_mass_delta_kg <= 0.0:
-            raise ParameterError(f"Case.base_mass_delta_kg={case.base_mass_delta_kg}: base mass {mass:.3f} kg would be <= 0")
-        m.body_inertia[b] *= (mass + case.base_mass_delta_kg) / mass
-        m.body_mass[b] = mass + case.base_mass_delta_kg
+    if not case.base_mass_delta_kg:
+        return out, False
+    mass = base.body_mass[b]
+    if mass + case.base_mass_delta_kg <= 0.0:
+        raise ParameterError(f"Case.base_mass_delta_kg={case.base_mass_delta_kg}: base mass {mass:.3f} kg would be <= 0")
+    inertia, masses = base.body_inertia.copy(), base.body_mass.copy()
+    inertia[b] *= (mass + case.base_mass_delta_kg) / mass
+    masses[b] = mass + case.base_mass_delta_kg
+    out["body_inertia"], out["body_mass"] = inertia, masses
+    return out, True
+
+
+def _case_model(base: mujoco.MjModel, info: _ModelInfo, case: Case, no_creep: bool) -> mujoco.MjModel:
+    """A copy of ``base`` with the case's fields (:func:`_case_fields`)."""
+    fields, set_const = _case_fields(base, info, case, no_creep)
+    m = copy.copy(base)
+    for name, value in fields.items():
+        if name.startswith("opt."):
+            setattr(m.opt, name[4:], value)
+        else:
+            getattr(m, name)[:] = value
+    if set_const:
         mujoco.mj_setConst(m, mujoco.MjData(m))
     return m
 
 
-def _initial_state(model: mujoco.MjModel, info: _ModelInfo, case: Case) -> tuple[np.ndarray, np.ndarray]:
-    """Full-physics initial state and the constant ctrl vector of a case."""
-    data = mujoco.MjData(model)
+class _CaseView:
+    """A held case's model without a copy: its fields (:func:`_case_fields`) over the base model's,
+    for scoring (``body_mass``, the servo gains); ``fields`` and ``set_const`` go to the native batch."""
+
+    def __init__(self, base: mujoco.MjModel, fields: dict, set_const: bool):
+        self.base, self.fields, self.set_const = base, fields, set_const
+
+    def __getattr__(self, name: str):  # only for names the view does not hold itself
+        fields = self.__dict__["fields"]
+        return fields[name] if name in fields else getattr(self.__dict__["base"], name)
+
+
+def _initial_state(model: mujoco.MjModel, info: _ModelInfo, case: Case,
+                   data: mujoco.MjData | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Full-physics initial state and the constant ctrl vector of a case (``data``: a scratch MjData of
+    the model to reuse; it is reset first). The state depends on the model's structure and qpos0 only,
+    so the base model serves for every case."""
+    if data is None:
+        data = mujoco.MjData(model)
+    else:
+        mujoco.mj_resetData(model, data)
     ctrl = np.zeros(model.nu)
     if case.posture is not None:
         targets = dict(case.posture.q_rad)
@@ -582,11 +625,16 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
 
     results: list[CaseResult | None] = [None] * len(cases)
     prepared = []
+    scratch = mujoco.MjData(base)
     for i, case in enumerate(cases):
         try:
-            m = _case_model(base, info, case, no_creep)
-            state0, ctrl = _initial_state(m, info, case)
-            xfrc = _xfrc_schedule(m, info, case, t_step - dt)  # control of step k acts from t_k - dt
+            if controller is None and case.tilt_rate_rad_s <= 0.0 and case.push is None:
+                # held posture: the case's fields go to a native batch of the base model (no copy)
+                m, xfrc = _CaseView(base, *_case_fields(base, info, case, no_creep)), None
+            else:
+                m = _case_model(base, info, case, no_creep)
+                xfrc = _xfrc_schedule(m, info, case, t_step - dt)  # control of step k acts from t_k - dt
+            state0, ctrl = _initial_state(base, info, case, scratch)
             prepared.append((i, m, state0, ctrl, xfrc))
         except ParameterError as exc:
             results[i] = CaseResult(case=case, status="error", reason=str(exc))
@@ -599,12 +647,15 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
     by_spec = [[p for p in prepared if p[4] is None], [p for p in prepared if p[4] is not None]]
     groups = [g[i:i + chunk] for g in by_spec for i in range(0, len(g), chunk)]
     timing = {"step_s": 0.0, "controller_s": 0.0, "observe_s": 0.0, "score_s": 0.0, "steps": 0}
+    io = robot_io(base, info.free_joint, info.sensors)  # the structure scoring reads: the same for every case
     lanes = Lanes(nthread) if controller is not None else None
     try:
         for group in groups:
             t0 = time.perf_counter()
             if controller is None:
-                states, sensordata = _rollout(group, nstep + 1, nthread)
+                held = isinstance(group[0][1], _CaseView)
+                states, sensordata = (_batch_rollout(base, group, nstep + 1, nthread, scratch) if held
+                                      else _rollout(group, nstep + 1, nthread))
                 ctrls = [np.broadcast_to(p[3], (nstep + 1, base.nu)) for p in group]
                 timing["step_s"] += time.perf_counter() - t0
             else:
@@ -615,7 +666,7 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
             timing["steps"] += len(group) * (nstep + 1)
             t0 = time.perf_counter()
             for (i, m, _, _, _), traj, sens, ctrl in zip(group, states, sensordata, ctrls):
-                results[i] = _score(m, info, cases[i], traj[:nstep], sens, stride, keep_trace, ctrl)
+                results[i] = _score(m, info, cases[i], traj[:nstep], sens, stride, keep_trace, ctrl, io)
             timing["score_s"] += time.perf_counter() - t0
     finally:
         if lanes is not None:
@@ -646,6 +697,37 @@ def _closed_loop(lanes: Lanes, group, nstep: int, period: int, controller: Contr
                            np.stack(command), info.ground)
 
 
+def _batch_rollout(base: mujoco.MjModel, group, nstep: int, nthread: int,
+                   scratch: mujoco.MjData | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """As :func:`_rollout` for held cases (no xfrc controls) whose models are :class:`_CaseView`: one
+    ``mujoco.batch.Batch`` of ``base`` with the cases' fields per simulation (``mj_setConst`` where a
+    case changes masses) instead of a model copy per case (30 ms each for the paper design, as much as
+    scoring). Same records bit for bit (``tests/test_sim_engine_batch.py``)."""
+    from mujoco.batch import Batch
+
+    n = len(group)
+    batch = Batch(base, n, nthread=max(1, min(nthread, n)))
+    for name in sorted({k for p in group for k in p[1].fields}):
+        rows = batch.expand(name)
+        default = getattr(base.opt, name[4:]) if name.startswith("opt.") else getattr(base, name)
+        for k, p in enumerate(group):
+            rows[k] = p[1].fields.get(name, default)
+    ids = [k for k, p in enumerate(group) if p[1].set_const]
+    if ids:
+        batch.set_const(ids)
+    data = scratch if scratch is not None else mujoco.MjData(base)
+    full, integration = mujoco.mjtState.mjSTATE_FULLPHYSICS, mujoco.mjtState.mjSTATE_INTEGRATION
+    if batch.nstate != mujoco.mj_stateSize(base, integration):  # pragma: no cover - a MuJoCo change
+        raise RuntimeError("mujoco.batch state rows are not mjSTATE_INTEGRATION")
+    for k, p in enumerate(group):  # the initial state as rollout sets it: zero warmstart, the case's ctrl
+        mujoco.mj_resetData(base, data)
+        mujoco.mj_setState(base, data, p[2], full)
+        data.ctrl[:] = p[3]
+        mujoco.mj_getState(base, data, batch.state[k], integration)
+    out = batch.rollout(nstep, record=(full, "sensordata"))
+    return out[full], out["sensordata"]
+
+
 def _rollout(group, nstep: int, nthread: int) -> tuple[np.ndarray, np.ndarray]:
     """Recorded states (cases, nstep, nstate) and sensor data (cases, nstep, nsensordata) of a group."""
     models = [p[1] for p in group]
@@ -667,7 +749,7 @@ def _rollout(group, nstep: int, nthread: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, sens: np.ndarray, stride: int,
-           keep_trace: bool, ctrl: np.ndarray | None = None) -> CaseResult:
+           keep_trace: bool, ctrl: np.ndarray | None = None, io: RobotIO | None = None) -> CaseResult:
     """Sample, score and detect divergence / tilt-table failure for one recorded trajectory.
 
     ``sens[j]`` was computed by MuJoCo at the start of step j + 1, at the state ``traj[j - 1]`` (the
@@ -752,7 +834,7 @@ def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, se
         "slip_m": float(slip[scored].max()),
     }
     # Gait metrics (kneedesign.sim.gait): base velocities in the base frame, commands, per-limb contacts, torques.
-    io = robot_io(m, info.free_joint, lay)
+    io = robot_io(m, info.free_joint, lay) if io is None else io
     v = io.qvel_adr
     rot = quat_to_mat(qpos[idx, a + 3:a + 7])
     lin_w = qvel[idx, v:v + 3]
