@@ -28,6 +28,7 @@ the ratio is sweep / raw of each back-to-back pair, median over pairs. The last 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import os
@@ -38,10 +39,12 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from benchlib import add_arm_args, arm, check_arm_args, count, load_line, plain_model, raw_rollout, spread
+import mujoco.rollout
+from benchlib import (add_arm_args, arm, check_arm_args, count, load_line, plain_model, raw_rollout,
+                      rollout_setups, spread)
 
 from kneedesign.sim.engine import case_setups, load_model, run_cases
-from kneedesign.studies.runner import deal_batches, engine_case, run_study
+from kneedesign.studies.runner import DEFAULT_LANES, deal_batches, engine_case, run_study
 from kneedesign.studies.spec import Plan, expand, load_study, parse_study
 from kneedesign.studies.worker import build_one, design_params
 
@@ -115,13 +118,95 @@ def raw_pass(work: Work, threads: int):
     return raw_rollout(work.groups, work.plan.spec.duration_s, threads)
 
 
-def sweep_pass(work: Work, out: Path, threads: int, lanes: int):
-    """One run of the study (its cases only) into ``out`` (previous results discarded)."""
-    s = run_study(work.plan, out, threads=threads, lanes=lanes, resume=False, progress=False, plots=False,
-                  log=lambda m: None)
+@dataclass(frozen=True)
+class Config:
+    """How the sweep runs its batches: lanes (batches in flight in this process) x rollout threads per
+    batch, or worker processes x threads; cases per batch (None: the study's batch_size)."""
+
+    label: str
+    lanes: int
+    threads: int
+    batch: int | None = None
+    workers: int = 1
+
+
+def configs(cores: int) -> dict[str, Config]:
+    """The alternatives of issue 19, on ``cores`` threads in all."""
+    half = max(1, cores // 2)
+    return {c.label: c for c in (
+        Config(f"2 lanes x {half} thread", 2, half),
+        Config(f"2 lanes x {cores} threads", 2, cores),
+        Config(f"1 lane x {cores} threads, batch 32", 1, cores, 32),
+        Config(f"2 lanes x {cores} threads, batch 32", 2, cores, 32),
+        Config(f"2 processes x {half} thread", 2, half, workers=2))}
+
+
+DEFAULT_CONFIG = "2 lanes x 2 threads"
+
+
+def default_label(cores: int) -> str:
+    """The label of the configuration ``kneedesign sweep`` uses by default (runner.DEFAULT_LANES lanes x
+    all cores per batch, the study's batch size)."""
+    return f"{DEFAULT_LANES} lanes x {cores} threads"
+
+
+def sweep_pass(work: Work, out: Path, cfg: Config, profiles: list | None = None):
+    """One run of the study (its cases only) into ``out`` (previous results discarded), as ``cfg``."""
+    plan = work.plan
+    if cfg.batch is not None:
+        plan = replace(plan, spec=replace(plan.spec, batch_size=cfg.batch))
+    s = run_study(plan, out, workers=cfg.workers, threads=cfg.threads, lanes=cfg.lanes, resume=False,
+                  progress=False, plots=False, log=lambda m: None)
     if s.n_run != len(work.plan.cases):
         raise RuntimeError(f"sweep ran {s.n_run} of {len(work.plan.cases)} cases")
+    if profiles is not None:
+        profiles.append((s.cases_wall_s, s.profile))
     return work.steps, s.cases_wall_s
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def print_profile(name: str, work: Work, cfg: Config, profiles: list) -> dict:
+    """Where a sweep's case time went, summed over its timed passes, as shares of its lane-seconds
+    (wall x lanes): stepping, scoring (Python, holding the GIL), set-up, the store's commits, lanes idle
+    at the end; beside it the costs the engine no longer pays or pays once (model copies, sensor rows)."""
+    wall = sum(w for w, _ in profiles)
+    tot: dict = {}
+    for _, p in profiles:
+        for k, v in p.items():
+            tot[k] = tot.get(k, 0.0) + v
+    lanes = max(1, int(tot.get("lanes", 0) / max(1, len(profiles))))
+    lane_s = wall * lanes
+    other = lane_s - tot["batch_s"] - tot["store_s"] - tot["tail_idle_s"]
+    rows = [("stepping (native, GIL released)", tot["step_s"]), ("scoring (numpy, GIL held)", tot["score_s"]),
+            ("set-up (case fields, states, metrics)", tot["setup_s"]), ("store (SQLite, 1 commit per batch)", tot["store_s"]),
+            ("lanes idle at the end", tot["tail_idle_s"]), ("coordinator / waiting", other)]
+    print(f"{name} profile of the sweep arm ({cfg.label}; {len(profiles)} passes, {wall:.1f} s x {lanes} lanes = "
+          f"{lane_s:.1f} lane-s, {int(tot['batches'])} batches):")
+    for label, v in rows:
+        print(f"  {label:40s} {v:8.2f} s  {100 * v / lane_s:5.1f} %")
+    sensed, plain, cases = work.groups[-1]
+    few = cases[:4]
+    setups = case_setups(sensed, few, work.plan.spec.duration_s)
+    copy_s = min(_timed(lambda: copy.copy(sensed)) for _ in range(4))
+    with mujoco.rollout.Rollout(nthread=0) as pool:  # the sensors' cost: the same cases, one thread, in turn
+        runs = [_timed(lambda: rollout_setups(pool, st, 1))
+                for _ in range(2) for st in (case_setups(sensed, few, work.plan.spec.duration_s, physics=plain), setups)]
+    sensors = min(runs[1::2]) / min(runs[0::2]) - 1.0
+    case_step_s = min(runs[0::2]) / len(few)
+    rows_mb = setups[0].nstep * sensed.nsensordata * 8 / 2**20
+    print(f"  the engine's contact sensors (and their recorded rows, {rows_mb:.1f} MB a case: "
+          f"{sensed.nsensordata} values x {setups[0].nstep} steps) add {100 * sensors:.1f} % to the stepping "
+          f"(4 cases, 1 thread, plain vs sensed model, best of 2)")
+    print(f"  a per-case model copy (the copy path, still used by tilt ramps, pushes, closed loops): {1e3 * copy_s:.1f} ms, "
+          f"{100 * copy_s / case_step_s:.1f} % of a case's raw stepping; held cases use one mujoco.batch.Batch")
+    return {"profile_" + k: round(v / lane_s, 4) for k, v in
+            (("step", tot["step_s"]), ("score", tot["score_s"]), ("setup", tot["setup_s"]), ("store", tot["store_s"]),
+             ("tail_idle", tot["tail_idle_s"]), ("other", other))}
 
 
 def engine_pass(work: Work, threads: int, lanes: int):
@@ -137,11 +222,14 @@ def engine_pass(work: Work, threads: int, lanes: int):
 
 def run_protocol(name: str, work: Work, warm: Work, out: Path, args, engine: bool) -> dict:
     """Warm-up (discarded), then --repeat alternating raw / sweep (/ engine) arms; prints and returns medians."""
-    nthread = max(1, args.threads // args.lanes)
-    arms = {"raw": lambda w: raw_pass(w, args.threads),
-            "sweep": lambda w: sweep_pass(w, out, nthread, args.lanes)}
+    cfg = args.config
+    profiles: list = []
+    passes = {"raw": lambda w: raw_pass(w, args.threads),
+              "sweep": lambda w, p=None: sweep_pass(w, out, cfg, p)}
     if engine:
-        arms["engine alone"] = lambda w: engine_pass(w, nthread, args.lanes)
+        passes["engine alone"] = lambda w: engine_pass(w, cfg.threads, cfg.lanes)
+    arms = dict(passes)
+    arms["sweep"] = lambda w: passes["sweep"](w, profiles if w is work else None)
     t = {k: arm(lambda: f(warm), 0.0) for k, f in arms.items()}
     print(f"{name} warm-up (discarded), {len(warm.plan.cases)} cases: "
           + ", ".join(f"{k} {a.rate:,.0f} steps/s" for k, a in t.items()), flush=True)
@@ -168,7 +256,27 @@ def run_protocol(name: str, work: Work, warm: Work, out: Path, args, engine: boo
         print(f"{name} paired ratio engine alone / raw: {spread(eng, '{:.3f}')}")
         res["engine_steps_per_s"] = round(statistics.median(rates["engine alone"]), 1)
         res["engine_ratio"] = round(statistics.median(eng), 3)
+    res.update(print_profile(name, work, cfg, profiles))
     return res
+
+
+def compare_configs(work: Work, warm: Work, out: Path, args) -> dict:
+    """Each alternative of :func:`configs` against raw in back-to-back arms (after a discarded warm-up
+    of each), --repeat rounds in turn; prints the paired ratios and returns their medians by label."""
+    alts = configs(args.threads)
+    for cfg in alts.values():
+        arm(lambda: sweep_pass(warm, out, cfg), 0.0)
+    ratios: dict[str, list] = {k: [] for k in alts}
+    for r in range(args.repeat):
+        for label, cfg in alts.items():
+            raw = arm(lambda: raw_pass(work, args.threads), args.min_arm_s)
+            sw = arm(lambda: sweep_pass(work, out, cfg), args.min_arm_s)
+            ratios[label].append(sw.rate / raw.rate)
+            print(f"configs run {r}: {label:32s} sweep {sw.rate:,.0f} / raw {raw.rate:,.0f} steps/s = "
+                  f"{ratios[label][-1]:.3f}", flush=True)
+    for label, v in ratios.items():
+        print(f"configs {label:32s} paired ratio: {spread(v, '{:.3f}')}")
+    return {label: round(statistics.median(v), 3) for label, v in ratios.items()}
 
 
 def main() -> None:
@@ -177,7 +285,12 @@ def main() -> None:
                     help="holds cases (default 0: as many as a --min-arm-s arm needs, a multiple of 16)")
     ap.add_argument("--duration", type=float, default=4.0, help="holds: simulated time per case [s]")
     ap.add_argument("--threads", type=int, default=2, help="total threads of every arm")
-    ap.add_argument("--lanes", type=int, default=2, help="sweep batches in flight (threads split among them)")
+    ap.add_argument("--config", default=None,
+                    help="how the sweep arm runs its batches: one of the --compare-configs labels "
+                         f"(default: the sweep's own default, '{DEFAULT_CONFIG}' on 2 threads)")
+    ap.add_argument("--compare-configs", action="store_true",
+                    help="also measure every alternative (lanes x threads, one pool with batch 32, worker "
+                         "processes) against raw on the holds cases")
     ap.add_argument("--batch", type=int, default=8, help="holds: sweep batch size")
     ap.add_argument("--fig7-cases", type=int, default=256,
                     help="paper_fig7 cases: a stratified subset (default 256; 2304 = the whole protocol)")
@@ -186,10 +299,14 @@ def main() -> None:
     add_arm_args(ap, repeat=3)
     args = ap.parse_args()
     check_arm_args(ap, args)
-    for flag, v, lo in (("--cases", args.cases, 0), ("--threads", args.threads, 1), ("--lanes", args.lanes, 1),
-                        ("--batch", args.batch, 1)):
+    for flag, v, lo in (("--cases", args.cases, 0), ("--threads", args.threads, 1), ("--batch", args.batch, 1)):
         if v < lo:
             ap.error(f"{flag}={v}: valid range >= {lo}")
+    alts = configs(args.threads)
+    label = args.config or default_label(args.threads)
+    if label not in alts:
+        ap.error(f"--config={label!r}: valid: {', '.join(repr(k) for k in alts)}")
+    args.config = alts[label]
     if not 0.0 < args.duration <= 600.0:
         ap.error(f"--duration={args.duration}: valid range (0, 600]")
     print(load_line(), flush=True)
@@ -207,11 +324,14 @@ def main() -> None:
                                   tmp / "throughput.toml"))
         plan = replace(plan, cases=plan.cases[:n])
         print(f"holds: {n} cases (paper design, stand and crawl, slopes {list(SLOPES_DEG)} deg, mu "
-              f"{list(FRICTIONS)}) x {args.duration:g} s; raw {args.threads} threads, sweep {args.lanes} lanes x "
-              f"{max(1, args.threads // args.lanes)} threads, batch {args.batch}, {SAMPLE_HZ:g} Hz margins, "
-              f"SQLite rows; arms >= {args.min_arm_s:g} s", flush=True)
-        holds = run_protocol("holds", prepare(plan, tmp / "builds"), warm, tmp / "holds", args, engine=True)
+              f"{list(FRICTIONS)}) x {args.duration:g} s; raw {args.threads} threads, sweep {args.config.label}, "
+              f"batch {args.config.batch or args.batch}, {SAMPLE_HZ:g} Hz margins, SQLite rows; arms >= "
+              f"{args.min_arm_s:g} s", flush=True)
+        work = prepare(plan, tmp / "builds")
+        holds = run_protocol("holds", work, warm, tmp / "holds", args, engine=True)
         out.update(holds)
+        if args.compare_configs:
+            out["configs"] = compare_configs(work, warm, tmp / "holds", args)
         if not args.no_fig7:
             full = expand(load_study(args.fig7_study))
             plan = stratified(full, args.fig7_cases)

@@ -17,8 +17,9 @@ Method. One compiled model serves every case: held postures run as one ``mujoco.
 that model with each case's gravity, friction, servo gains and base mass as per-simulation fields
 (``mj_setConst`` where the mass changes), stepped open-loop on ``nthread`` threads, recording every
 state; tilt ramps, pushes and closed loops give each case its own model copy (identical sizes) for
-``mujoco.rollout``. Both record the same states bit for bit; the batch saves the 3.4 MB copy per case. Slopes rotate gravity instead of
-the floor, so the floor stays the plane z = 0 and "height above the slope" is world z.
+``mujoco.rollout``. Both record the same states bit for bit; the batch saves the 3.4 MB copy per case.
+Slopes rotate gravity instead of the floor, so the floor stays the plane z = 0 and "height above
+the slope" is world z.
 A slope of angle ``slope_rad`` rises towards the uphill direction, which is at ``-heading_rad``
 from the robot's forward axis (+x): heading 0 faces uphill, +pi/2 puts uphill on the robot's right
 (the robot is yawed +90 deg from uphill), pi faces downhill. The tilt table ramps the slope from

@@ -24,7 +24,7 @@ import os
 import time
 from collections import deque
 from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, wait
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -62,6 +62,9 @@ class SweepSummary:
     cases_wall_s: float
     wall_s: float
     n_stale: int = 0
+    profile: dict = field(default_factory=dict)
+    """Where the case time went (:func:`_profile`): summed batch, stepping, scoring and set-up seconds,
+    the store's, and the lanes' idle time at the end; empty when nothing ran."""
 
 
 @dataclass(frozen=True)
@@ -359,13 +362,17 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
                                              policy=spec.policy if controller == "policy" else None))
         by_id = {c.case_id: c for c in pending}
         t1 = time.perf_counter()
+        stats: list[dict] = []
         with _Progress(progress, len(plan.cases), len(finished), ex.kind if ex else "") as bar:
-            for c, r in immediate:
-                store.add(case_row(plan, c, r, 0.0))
+            if immediate:
+                store.add_many(case_row(plan, c, r, 0.0) for c, r in immediate)
+            for _ in immediate:
                 n_failed += 1
                 bar.advance()
-            n_failed += _drain(ex, batches, store, plan, by_id, bar) if batches else 0
-        cases_wall = time.perf_counter() - t1
+            n_failed += _drain(ex, batches, store, plan, by_id, bar, stats) if batches else 0
+        t2 = time.perf_counter()
+        cases_wall = t2 - t1
+        profile = _profile(stats, t1, t2, ex.slots if ex else 1) if stats else {}
     finally:
         if ex is not None and ex is not cluster:  # the caller closes its cluster
             ex.close()
@@ -377,7 +384,27 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
         write_plots(rows, out / "plots", title=spec.name)
     return SweepSummary(out_dir=out, n_designs=len(plan.designs), n_cases=len(plan.cases), n_skipped=len(finished & planned_ids),
                         n_run=len(pending), n_failed=n_failed, build_wall_s=build_wall if pending else 0.0,
-                        cases_wall_s=cases_wall if pending else 0.0, wall_s=time.perf_counter() - t_start, n_stale=stale)
+                        cases_wall_s=cases_wall if pending else 0.0, wall_s=time.perf_counter() - t_start, n_stale=stale,
+                        profile=profile if pending else {})
+
+
+def _profile(stats: list[dict], t_start: float, t_end: float, slots: int) -> dict:
+    """Sum the batches' stats (kneedesign.studies.worker.run_batch) into the sweep's profile [s]:
+    ``batch_s`` (batch wall times summed), ``step_s`` (native stepping), ``score_s``, ``setup_s`` (the rest
+    of the batches: case fields, initial states, metrics), ``store_s`` (SQLite rows and commits),
+    ``tail_idle_s`` (per lane, from its last batch's end to the end of the cases; lanes that ran no
+    batch count whole), ``batches``, ``steps`` and ``lanes``."""
+    out = {k: sum(s.get(k, 0.0) for s in stats) for k in ("batch_s", "step_s", "score_s", "store_s", "steps")}
+    out["setup_s"] = out["batch_s"] - out["step_s"] - out["score_s"]
+    last: dict[str, float] = {}
+    for s in stats:
+        if "lane" in s:
+            last[s["lane"]] = max(last.get(s["lane"], t_start), s["t1"])
+    ends = sorted(last.values()) + [t_start] * max(0, slots - len(last))
+    out["tail_idle_s"] = sum(max(0.0, t_end - e) for e in ends)
+    out["batches"] = len(stats)
+    out["lanes"] = max(slots, len(last))
+    return out
 
 
 def deal_batches(items: list, batch_size: int, slots: int) -> list[list]:
@@ -394,8 +421,10 @@ def _deal(items: list, batch_size: int, slots: int) -> list[list]:
     return [items[j::n] for j in range(n)] if items else []
 
 
-def _drain(ex: _Executor, batches: list[BatchTask], store: ResultStore, plan: Plan, by_id: dict, bar) -> int:
-    """Submit batches (a bounded number in flight) and store each result as it arrives."""
+def _drain(ex: _Executor, batches: list[BatchTask], store: ResultStore, plan: Plan, by_id: dict, bar,
+           stats: list | None = None) -> int:
+    """Submit batches (a bounded number in flight) and store each result as it arrives (one commit per
+    batch); each batch's stats, with the store's time as ``store_s``, go to ``stats``."""
     queue = deque(batches)
     inflight: dict = {}
     retries: dict[int, int] = {}
@@ -423,8 +452,11 @@ def _drain(ex: _Executor, batches: list[BatchTask], store: ResultStore, plan: Pl
             except Exception as e:  # noqa: BLE001 - e.g. a Dask worker lost; the sweep goes on
                 res = BatchResult(task.case_ids, tuple(error_result(f"{type(e).__name__}: {e}", retry=True)
                                                        for _ in task.cases), 0.0, "")
-            for cid, r in zip(res.case_ids, res.results):
-                store.add(case_row(plan, by_id[cid], r, res.wall_s))
+            t0 = time.perf_counter()
+            store.add_many(case_row(plan, by_id[cid], r, res.wall_s) for cid, r in zip(res.case_ids, res.results))
+            if stats is not None:
+                stats.append({**res.stats, "store_s": time.perf_counter() - t0})
+            for r in res.results:
                 n_failed += r["status"] != "ok"
                 bar.advance()
         if broken:

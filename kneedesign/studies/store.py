@@ -1,8 +1,8 @@
 """Results store of a study: `OUT/results.sqlite` (table `cases`, one row per finished case), the
 CSV export and the folder lock.
 
-Rows are inserted one by one and committed as they come, so a run killed at any moment loses only the
-cases that had not been stored yet (SQLite transactions are atomic; WAL journal). A row, once written, is
+Rows are committed as they come, one transaction per finished batch (`add_many`), so a run killed at any
+moment loses only the cases that had not been stored yet (SQLite transactions are atomic; WAL journal). A row, once written, is
 never rewritten, except a row whose failure came from outside the case (``retry_on_resume``: a damaged
 or unreadable build, a lost worker): a resumed sweep runs that case again and replaces the row. Only the
 coordinating process writes; workers return results.
@@ -188,6 +188,19 @@ class ResultStore:
     def add(self, row: dict[str, Any]) -> bool:
         """Insert one finished case and commit; an existing case_id is left untouched (returns False)
         unless its row is one to retry (`RETRY_SQL`), which the new row replaces."""
+        return self._insert(row)  # autocommit: one row, one commit
+
+    def add_many(self, rows: Iterable[dict[str, Any]]) -> int:
+        """Insert the rows of one batch in one transaction (all or none after a kill, as for `add`, at one
+        commit per batch instead of one per row); returns how many were inserted or replaced."""
+        n = 0
+        with self._db:
+            self._db.execute("BEGIN")
+            for row in rows:
+                n += self._insert(row)
+        return n
+
+    def _insert(self, row: dict[str, Any]) -> bool:
         row = dict(row)
         row.setdefault("finished_at", _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds"))
         unknown = set(row) - set(self.columns)
@@ -197,8 +210,7 @@ class ResultStore:
         sets = ", ".join(f"{n} = excluded.{n}" for n in names if n != "case_id")
         sql = (f"INSERT INTO cases ({', '.join(names)}) VALUES ({', '.join('?' * len(names))}) "
                f"ON CONFLICT(case_id) DO UPDATE SET {sets} WHERE {RETRY_SQL}")
-        cur = self._db.execute(sql, [_sql_value(row[n]) for n in names])  # autocommit: one row, one commit
-        return cur.rowcount == 1
+        return self._db.execute(sql, [_sql_value(row[n]) for n in names]).rowcount == 1
 
     def rows(self) -> list[dict[str, Any]]:
         """Every row, in insertion order, with NULL metrics as NaN and booleans as bool."""

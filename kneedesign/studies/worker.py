@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -63,6 +64,7 @@ class BatchResult:
     results: tuple[dict, ...]  # per case: status, reason and METRIC_KEYS
     wall_s: float
     worker: str
+    stats: dict = field(default_factory=dict)  # where the batch's time went (see run_batch)
 
 
 def _design(params: dict):
@@ -166,7 +168,7 @@ def run_batch(task: BatchTask) -> BatchResult:
     """Run one batch; a failing batch is retried case by case so one bad case cannot sink the others."""
     from kneedesign.sim.engine import run_cases
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     worker = f"{os.uname().nodename}:{os.getpid()}"
     d = task.design
     closed = task.controller != "hold"
@@ -178,9 +180,10 @@ def run_batch(task: BatchTask) -> BatchResult:
         return BatchResult(task.case_ids, tuple(error_result(f"model: {type(e).__name__}: {e}", retry=True)
                                                 for _ in task.cases),
                            (time.perf_counter() - t0) / max(1, len(task.cases)), worker)
+    stats: dict = {}
     try:
         res = run_cases(model, list(task.cases), sample_hz=task.sample_hz, duration_s=task.duration_s,
-                        nthread=task.nthread, controller=controller)
+                        nthread=task.nthread, controller=controller, stats=stats)
         out = tuple(_clean(r.metrics()) for r in res)
     except Exception:  # noqa: BLE001
         out = []
@@ -191,8 +194,15 @@ def run_batch(task: BatchTask) -> BatchResult:
             except Exception as e:  # noqa: BLE001
                 out.append(error_result(f"{type(e).__name__}: {e}"))
         out = tuple(out)
-    wall = time.perf_counter() - t0
-    return BatchResult(task.case_ids, out, wall / max(1, len(task.cases)), worker)
+    t1 = time.perf_counter()
+    wall = t1 - t0
+    # step_s: native stepping (wall); score_s: scoring; the rest of batch_s is set-up and metrics;
+    # cpu_s: CPU time of this thread; t0/t1: CLOCK_MONOTONIC (perf_counter), comparable
+    # across the processes of this machine.
+    stats = {"batch_s": wall, "step_s": stats.get("step_s", 0.0), "score_s": stats.get("score_s", 0.0),
+             "cpu_s": time.thread_time() - c0, "t0": t0, "t1": t1, "lane": f"{worker}:{threading.get_ident()}",
+             "steps": stats.get("steps", 0), "nthread": task.nthread}
+    return BatchResult(task.case_ids, out, wall / max(1, len(task.cases)), worker, stats)
 
 
 def _controller(task: BatchTask):
