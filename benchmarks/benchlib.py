@@ -51,6 +51,12 @@ class Arm:
         """Work per wall second over the whole arm."""
         return self.work / self.wall_s
 
+    @property
+    def cpu_rate(self) -> float:
+        """Work per CPU second of this process over the whole arm (what other jobs on the machine change
+        least: they take wall time from an arm, not CPU time)."""
+        return self.work / max(1e-12, self.cpu_s)
+
     def walls(self) -> list[float]:
         return [p.wall_s for p in self.passes]
 
@@ -149,20 +155,22 @@ def rollout_setups(pool, setups, nthread: int):
                         nstep=setups[0].nstep, initial_warmstart=np.zeros((len(setups), setups[0].model.nv)))
 
 
-def raw_rollout(groups, duration_s: float, nthread: int) -> tuple[int, float]:
-    """(steps, wall seconds) of the raw rollout of ``groups``: (model from load_model, plain model, engine
-    cases) per design. Cases are set up in chunks of RAW_CHUNK_CASES outside the timed calls."""
+def raw_rollout(groups, duration_s: float, nthread: int) -> tuple[int, float, float]:
+    """(steps, wall seconds, CPU seconds of this process) of the raw rollout of ``groups``: (model from
+    load_model, plain model, engine cases) per design. Cases are set up in chunks of RAW_CHUNK_CASES
+    outside the timed calls."""
     import mujoco.rollout
 
     from kneedesign.sim.engine import case_setups
 
-    steps, wall = 0, 0.0
+    steps, wall, cpu = 0, 0.0, 0.0
     with mujoco.rollout.Rollout(nthread=nthread if nthread > 1 else 0) as pool:
         for sensed, plain, cases in groups:
             for i in range(0, len(cases), RAW_CHUNK_CASES):
                 setups = case_setups(sensed, cases[i:i + RAW_CHUNK_CASES], duration_s, physics=plain)
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 rollout_setups(pool, setups, nthread)
                 wall += time.perf_counter() - t0
+                cpu += time.process_time() - c0
                 steps += setups[0].nstep * len(setups)
-    return steps, wall
+    return steps, wall, cpu

@@ -15,14 +15,20 @@ Raw: the per-case models and initial states the engine builds (rotated gravity, 
 elliptic no-creep cones, posture held by position servos, joint noise), copied from the MJCF's own
 model (without the engine's contact sensors), stepped by `mujoco.rollout.Rollout` with ``--threads``
 threads, 32 cases per call. Sweep: the same cases through `run_study` (margins at the study's
-sample_hz, one SQLite row per case) with ``--lanes`` lanes x (threads / lanes) rollout threads; its
-time is the study's case time (design builds excluded). Rates are simulated steps per wall second;
-the ratio is sweep / raw of each back-to-back pair, median over pairs. The last line is JSON:
-``raw_steps_per_s``, ``sweep_steps_per_s``, ``ratio`` (holds, medians) and the same for paper_fig7 as
-``fig7_*``, with spreads.
+sample_hz, one SQLite row per case), by default as ``kneedesign sweep`` runs them (2 lanes x all
+threads per batch; ``--config`` picks another); its time is the study's case time (design builds
+excluded). Rates are simulated steps per wall second; the ratio is sweep / raw of each back-to-back
+pair, median over pairs; the same ratio of steps per CPU second of the process is printed beside it
+(other jobs on a shared machine take wall time from an arm, hardly CPU time). After the arms, a
+profile: where the sweep arm's lane-seconds went (stepping, scoring, set-up, store commits, lanes idle
+at the end), the contact sensors' share of a step, and what a per-case model copy would cost.
+``--compare-configs`` measures the alternatives (2 lanes x 1 or 2 threads, one lane or two with batch
+32, 2 worker processes) against raw. The last line is JSON: ``raw_steps_per_s``,
+``sweep_steps_per_s``, ``ratio`` (holds, medians), ``cpu_ratio``, the profile shares, and the same
+for paper_fig7 as ``fig7_*``, with spreads.
 
-    python benchmarks/sweep_throughput.py [--cases N] [--duration 4] [--threads 2] [--lanes 2]
-        [--batch 8] [--repeat 3] [--min-arm-s 10] [--fig7-cases 256 | --no-fig7]
+    python benchmarks/sweep_throughput.py [--cases N] [--duration 4] [--threads 2] [--config LABEL]
+        [--batch 8] [--repeat 3] [--min-arm-s 10] [--fig7-cases 256 | --no-fig7] [--compare-configs]
 """
 
 from __future__ import annotations
@@ -57,7 +63,8 @@ AUTO_MARGIN = 1.5
 """Auto-sized holds arms aim at this many times --min-arm-s at the warm-up's fastest rate."""
 
 
-def study_text(seeds: int, duration_s: float, batch: int) -> str:
+def study_text(seeds: int, duration_s: float, batch: int, controller: str = "hold") -> str:
+    postures = '["stand", "crawl"]' if controller == "hold" else '["stand"]'
     return f"""[study]
 name = "throughput"
 duration_s = {duration_s}
@@ -66,10 +73,11 @@ batch_size = {batch}
 [designs]
 preset = "paper"
 [cases]
-posture = ["stand", "crawl"]
+posture = {postures}
 slope_deg = {list(SLOPES_DEG)}
 friction = {list(FRICTIONS)}
 seeds = {seeds}
+controller = ["{controller}"]
 """
 
 
@@ -155,13 +163,15 @@ def sweep_pass(work: Work, out: Path, cfg: Config, profiles: list | None = None)
     plan = work.plan
     if cfg.batch is not None:
         plan = replace(plan, spec=replace(plan.spec, batch_size=cfg.batch))
+    c0 = time.process_time()
     s = run_study(plan, out, workers=cfg.workers, threads=cfg.threads, lanes=cfg.lanes, resume=False,
                   progress=False, plots=False, log=lambda m: None)
+    cpu = time.process_time() - c0  # of this process: worker processes' CPU is not in it
     if s.n_run != len(work.plan.cases):
         raise RuntimeError(f"sweep ran {s.n_run} of {len(work.plan.cases)} cases")
     if profiles is not None:
         profiles.append((s.cases_wall_s, s.profile))
-    return work.steps, s.cases_wall_s
+    return work.steps, s.cases_wall_s, cpu
 
 
 def _timed(fn) -> float:
@@ -243,13 +253,17 @@ def run_protocol(name: str, work: Work, warm: Work, out: Path, args, engine: boo
             + f"; ratio {runs['sweep'][-1].rate / runs['raw'][-1].rate:.3f}", flush=True)
     rates = {k: [a.rate for a in v] for k, v in runs.items()}
     ratios = [s / r for s, r in zip(rates["sweep"], rates["raw"])]
+    cpu_ratios = [s.cpu_rate / r.cpu_rate for s, r in zip(runs["sweep"], runs["raw"])]
     for k, v in rates.items():
         print(f"{name} {k:12s} steps/s: {spread(v)}")
     print(f"{name} paired ratio sweep / raw: {spread(ratios, '{:.3f}')}")
+    print(f"{name} paired ratio of steps per CPU second (this process's CPU; other jobs change it least), "
+          f"sweep / raw: {spread(cpu_ratios, '{:.3f}')}")
     res = {"raw_steps_per_s": round(statistics.median(rates["raw"]), 1),
            "sweep_steps_per_s": round(statistics.median(rates["sweep"]), 1),
            "ratio": round(statistics.median(ratios), 3), "ratio_min": round(min(ratios), 3),
-           "ratio_max": round(max(ratios), 3), "cases": len(work.plan.cases),
+           "ratio_max": round(max(ratios), 3), "cpu_ratio": round(statistics.median(cpu_ratios), 3),
+           "cases": len(work.plan.cases),
            "arm_s_min": round(min(a.wall_s for v in runs.values() for a in v), 2)}
     if engine:
         eng = [e / r for e, r in zip(rates["engine alone"], rates["raw"])]
@@ -272,8 +286,9 @@ def compare_configs(work: Work, warm: Work, out: Path, args) -> dict:
             raw = arm(lambda: raw_pass(work, args.threads), args.min_arm_s)
             sw = arm(lambda: sweep_pass(work, out, cfg), args.min_arm_s)
             ratios[label].append(sw.rate / raw.rate)
+            cpu = "" if cfg.workers > 1 else f"; per CPU second {sw.cpu_rate / raw.cpu_rate:.3f}"
             print(f"configs run {r}: {label:32s} sweep {sw.rate:,.0f} / raw {raw.rate:,.0f} steps/s = "
-                  f"{ratios[label][-1]:.3f}", flush=True)
+                  f"{ratios[label][-1]:.3f}{cpu}", flush=True)
     for label, v in ratios.items():
         print(f"configs {label:32s} paired ratio: {spread(v, '{:.3f}')}")
     return {label: round(statistics.median(v), 3) for label, v in ratios.items()}
@@ -292,6 +307,8 @@ def main() -> None:
                     help="also measure every alternative (lanes x threads, one pool with batch 32, worker "
                          "processes) against raw on the holds cases")
     ap.add_argument("--batch", type=int, default=8, help="holds: sweep batch size")
+    ap.add_argument("--closed-loop", action="store_true",
+                    help="also a closed-loop sweep (the built-in trot at 50 Hz) against raw held rollout")
     ap.add_argument("--fig7-cases", type=int, default=256,
                     help="paper_fig7 cases: a stratified subset (default 256; 2304 = the whole protocol)")
     ap.add_argument("--fig7-study", type=Path, default=FIG7, help="the paper_fig7 study file")
@@ -317,7 +334,7 @@ def main() -> None:
         warm = prepare(plan16, tmp / "builds")
         n = args.cases
         if not n:  # size the arms from a first raw pass of the warm-up cases
-            steps, wall = raw_pass(warm, args.threads)
+            steps, wall, _ = raw_pass(warm, args.threads)
             per_case = steps / len(plan16.cases)
             n = N_COMBO * max(1, math.ceil(AUTO_MARGIN * args.min_arm_s * steps / wall / per_case / N_COMBO))
         plan = expand(parse_study(study_text(math.ceil(n / N_COMBO), args.duration, args.batch),
@@ -332,6 +349,17 @@ def main() -> None:
         out.update(holds)
         if args.compare_configs:
             out["configs"] = compare_configs(work, warm, tmp / "holds", args)
+        if args.closed_loop:
+            seeds = max(1, math.ceil(n / (N_COMBO // 2)))
+            cl = expand(parse_study(study_text(seeds, args.duration, args.batch, "trot"), tmp / "trot.toml"))
+            cl_warm = expand(parse_study(study_text(1, args.duration, args.batch, "trot"), tmp / "trot.toml"))
+            print(f"closed loop: {len(cl.cases)} cases, the built-in trot at 50 Hz standing, same slopes and "
+                  f"frictions; raw: the same case models held open loop (the trotting robot moves, so each "
+                  f"step costs more than a held one: see benchmarks/closed_loop_throughput.py for the "
+                  f"replayed-controls ratio)", flush=True)
+            res = run_protocol("closed loop", prepare(cl, tmp / "builds"), prepare(cl_warm, tmp / "builds"),
+                               tmp / "trot", args, engine=False)
+            out.update({f"closed_loop_{k}": v for k, v in res.items()})
         if not args.no_fig7:
             full = expand(load_study(args.fig7_study))
             plan = stratified(full, args.fig7_cases)
