@@ -199,6 +199,9 @@ def print_profile(name: str, work: Work, cfg: Config, profiles: list) -> dict:
           f"{lane_s:.1f} lane-s, {int(tot['batches'])} batches):")
     for label, v in rows:
         print(f"  {label:40s} {v:8.2f} s  {100 * v / lane_s:5.1f} %")
+    if tot["step_s"] > tot["batch_s"]:
+        print("  (closed loop: its step_s sums the engine's per-thread sub-batches, so stepping exceeds the lanes' "
+              "time and set-up goes negative; read benchmarks/closed_loop_throughput.py for its split)")
     sensed, plain, cases = work.groups[-1]
     few = cases[:4]
     setups = case_setups(sensed, few, work.plan.spec.duration_s)
