@@ -9,6 +9,7 @@ change is not seen by the weight feed-forward (it uses the bound model's mass).
 from __future__ import annotations
 
 from kneedesign.errors import ParameterError
+from kneedesign.gaits.crawl import CrawlController
 from kneedesign.gaits.creep import CreepController
 from kneedesign.gaits.trot import TrotController
 from kneedesign.sim.control import register_controller
@@ -35,9 +36,15 @@ class GaitController:
 
 
 def _factory(gait_cls, name: str):
-    return lambda **options: GaitController(gait_cls, name, **options)
+    def make(**options):
+        rate = getattr(gait_cls, "default_control_hz", None)   # a gait whose rate is data (the crawl's)
+        if rate is not None and "control_hz" not in options:
+            options["control_hz"] = rate()
+        return GaitController(gait_cls, name, **options)
+
+    return make
 
 
-GAITS = {"trot": TrotController, "creep": CreepController}
+GAITS = {"trot": TrotController, "creep": CreepController, "crawl": CrawlController}
 for _name, _cls in GAITS.items():
     register_controller(_name, _factory(_cls, _name))

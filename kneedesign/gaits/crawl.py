@@ -1,0 +1,409 @@
+"""Crawl: the knee gait. The knee wheels roll, driven by the KFE; the feet touch at the ends of the stances.
+
+The design shapes the gait. The wheel is centred on the KFE axis and fixed to the shank, so a wheel on the
+ground rolls only when the shank turns, and the shank turns only by the KFE. The stance therefore keeps each
+wheel centre fixed in the base frame (HAA and HFE hold it, by the closed-form 2-DoF IK of a point on the KFE
+axis) at ``r`` above the ground, and drives the shank angle ``s = q_hfe + q_kfe`` (the shank's turn about the
+base's y axis) at ``v_hip / r``: the wheel rolls, and the base moves with its centres. At a base height ``h``
+the wheel centre lies ``h - r`` below the hip, so its fore-aft place is fixed (front knees ahead of their
+hips, hind knees behind, the thigh of length ``L`` at ``asin((h - r) / L)``); only the lateral place moves
+(``vy`` and yaw are swept sideways, as feet would be).
+
+The feet. With the wheel on the ground a foot touches only at one shank angle per side (the foot sphere
+meets the ground when the shank points ~12 deg below the horizontal); rolling forward lifts a foot that
+trails its knee and lowers one that leads it. So each stance window ends at that angle: the front feet trail
+their knees and are planted at touchdown (knee and foot, then knee), the hind feet lead theirs and are planted
+at lift-off (knee, then knee and foot): the crawl keyframe's shank directions, so the start needs no flip.
+In swing (diagonal pairs, like a trot, duty ``duty``) the wheel lifts by ``step_height_m`` and the shank turns
+back by the stance's roll ``v T_stance / r`` on a cubic from rest to the rolling rate, so the wheel lands
+rolling at the ground speed (no skid).
+
+Targets are written for the desired level attitude (never rotated by the measured roll and pitch), joint
+targets from closed-form IK, the stance weight fed forward through the transposed Jacobian of the wheel's
+contact point (which also gives the rolling torque a slope needs). Vectorised over the batch.
+
+Limits (:func:`crawl_limits`): a design that cannot crawl says which limit binds instead of failing silently:
+``knee_wheel`` (no wheel), ``reach`` (the hip is more than a thigh above the wheel centre), ``clearance``
+(a base, drive or shin geom nearer the ground than ``min_clearance_m`` in the stance pose), ``hfe_torque``
+(the stance load on the thigh's lever above the actuator limit) and, for speed only, ``kfe_speed`` (the
+swing's shank rate): commands are clipped to the fastest speed it allows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from kneedesign.describe.model import LEGS
+from kneedesign.errors import ParameterError
+from kneedesign.gaits.kinematics import LegChain, inverse, jacobian, shank_point_m
+from kneedesign.gaits.params import CrawlParams, load_gait
+from kneedesign.gaits.trot import first_order, heading_yaw_rate, yaw_of
+
+#: Phase offsets of LF, RF, LH, RH before the hind lag: diagonal pairs (LF+RH, RF+LH) half a period apart.
+CRAWL_PHASE = np.array([0.0, 0.5, 0.5, 0.0])
+FRONT = np.array([True, True, False, False])
+
+
+class CrawlLimitError(ParameterError):
+    """The design cannot crawl: the message names the binding limit, its value and its bound."""
+
+
+@dataclass(frozen=True)
+class CrawlGeometry:
+    """What the crawl needs of one design (legs in LEGS order)."""
+
+    chain: LegChain
+    wheel_m: np.ndarray          # (4, 3) wheel centre in the shank frames (on the KFE axis)
+    foot_m: np.ndarray           # (4, 3) foot sphere centre in the shank frames
+    wheel_radius_m: float
+    foot_radius_m: float
+    thigh_m: np.ndarray          # (4,) HFE -> KFE length in the sagittal plane
+
+    @property
+    def lateral_m(self) -> np.ndarray:
+        """(4,) wheel-centre y in the base frame at HAA = 0."""
+        c = self.chain
+        return c.haa_origin_m[:, 1] + c.hfe_offset_m[:, 1] + c.kfe_offset_m[:, 1] + self.wheel_m[:, 1]
+
+    @property
+    def hip_xz_m(self) -> np.ndarray:
+        """(4, 2) HFE origin x, z in the base frame at HAA = 0."""
+        c = self.chain
+        return (c.haa_origin_m + c.hfe_offset_m)[:, [0, 2]]
+
+
+def _shank_geom_point_m(model: mujoco.MjModel, geom_suffix: str) -> np.ndarray:
+    """(4, 3) centre of the geoms ``<LEG>_<geom_suffix>`` in KFE-aligned shank axes (as shank_point_m)."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    out = np.empty((4, 3))
+    pitch = np.empty(9)
+    for k, leg in enumerate(LEGS):
+        shank = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_SHANK")
+        g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_{geom_suffix}")
+        if shank < 0 or g < 0:
+            raise CrawlLimitError(f"crawl: knee_wheel binds: the model has no {leg}_SHANK / {leg}_{geom_suffix}")
+        mujoco.mju_quat2Mat(pitch, model.body_quat[shank])
+        out[k] = pitch.reshape(3, 3) @ data.xmat[shank].reshape(3, 3).T @ (data.geom_xpos[g] - data.xpos[shank])
+    return out
+
+
+def _wheel_geoms(model: mujoco.MjModel, leg: str) -> np.ndarray:
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_KNEE_WHEEL")
+    if body < 0:
+        return np.zeros(0, int)
+    g = np.flatnonzero((model.geom_bodyid == body) & ((model.geom_contype != 0) | (model.geom_conaffinity != 0)))
+    return g
+
+
+def _floor_geom(model: mujoco.MjModel) -> int:
+    from kneedesign.sim.contacts import classify_geoms
+
+    floors = np.flatnonzero(classify_geoms(model).floor)
+    if len(floors) == 0:
+        raise ParameterError("crawl: the model has no floor geom")
+    return int(floors[0])
+
+
+def wheel_radius_m(model: mujoco.MjModel) -> float:
+    """The knee wheel's rolling radius [m]: the wheel centre's height over the floor when its lowest geom
+    touches, measured in MuJoCo (LF leg, the model's qpos0 lifted clear)."""
+    wheels = _wheel_geoms(model, "LF")
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "LF_knee")
+    if len(wheels) == 0 or site < 0:
+        raise CrawlLimitError("crawl: knee_wheel binds: the design has no knee wheel (no LF_KNEE_WHEEL body / "
+                              "LF_knee site)")
+    data = mujoco.MjData(model)
+    floor = _floor_geom(model)
+    data.qpos[2] += 1.0                                        # lift clear of the floor (distances stay exact)
+    mujoco.mj_kinematics(model, data)
+    fromto = np.zeros(6)
+    dist = min(mujoco.mj_geomDistance(model, data, floor, int(g), 5.0, fromto) for g in wheels)
+    normal = data.geom_xmat[floor].reshape(3, 3)[:, 2]
+    height = float((data.site_xpos[site] - data.geom_xpos[floor]) @ normal)
+    # the wheel is round about the KFE axis: its radius is the same at every shank angle
+    return height - dist
+
+
+def crawl_geometry(model: mujoco.MjModel) -> CrawlGeometry:
+    r = wheel_radius_m(model)
+    chain = LegChain.from_model(model)
+    wheel = shank_point_m(model, "knee")
+    foot = _shank_geom_point_m(model, "foot")
+    g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "LF_foot")
+    foot_r = float(model.geom_size[g, 0])
+    thigh = np.hypot(chain.kfe_offset_m[:, 0], chain.kfe_offset_m[:, 2])
+    return CrawlGeometry(chain, wheel, foot, r, foot_r, thigh)
+
+
+# ------------------------------------------------------------------------------------------ kinematics
+def foot_contact_angle_rad(geo: CrawlGeometry, press_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(4,) shank angle ``s`` [rad] at which the foot meets the ground with the wheel on it (level base, HAA 0),
+    on each leg's side (front feet trailing the knee, hind feet leading it), and (4,) the sign of ``ds`` that
+    lifts the foot from there (the side the stance keeps to)."""
+    d = geo.foot_m - geo.wheel_m
+    dx, dz = d[:, 0], d[:, 2]
+    amp = np.hypot(dx, dz)
+    z_rel = geo.foot_radius_m - press_m - geo.wheel_radius_m      # foot centre height - wheel centre height
+    beta = np.arctan2(dx, dz)
+    a = np.arccos(np.clip(z_rel / amp, -1.0, 1.0))
+    cands = np.stack([-beta + a, -beta - a], axis=0)                 # z_rel(s) = amp cos(s + beta)
+    x_rel = np.cos(cands) * dx + np.sin(cands) * dz
+    want_behind = FRONT[None, :]
+    pick = np.where(want_behind, x_rel < 0.0, x_rel > 0.0)
+    s = np.where(pick[0], cands[0], cands[1])
+    lift = -np.sin(s + beta)                                         # d z_rel / ds / amp
+    return s, np.sign(lift)
+
+
+def wheel_centre_m(geo: CrawlGeometry, p: CrawlParams, lift_m: np.ndarray, lateral_m: np.ndarray) -> np.ndarray:
+    """(B, 4, 3) wheel-centre targets in the base frame: ``lift_m`` (B, 4) above rolling height, ``lateral_m``
+    (B, 4) sideways of the nominal. The fore-aft place is the one a thigh reaches at that height."""
+    hip = geo.hip_xz_m
+    z = geo.wheel_radius_m - p.base_height_m + lift_m                # base origin = the hip's height
+    dz = z - hip[None, :, 1]
+    dx = np.sqrt(np.maximum(geo.thigh_m[None, :] ** 2 - dz ** 2, 0.0))
+    x = hip[None, :, 0] + np.where(FRONT, 1.0, -1.0)[None, :] * dx
+    side = np.sign(geo.lateral_m)
+    y = geo.lateral_m[None, :] + side[None, :] * p.stance_width_m + lateral_m
+    return np.stack([x, y, z], axis=-1)
+
+
+def contact_jacobian(geo: CrawlGeometry, q: np.ndarray) -> np.ndarray:
+    """(..., 4, 3, 3) Jacobian [m/rad] of the wheel's material point at its contact (``r`` below the centre,
+    level base): the centre's plus each joint axis crossed with the centre-to-contact vector."""
+    j = jacobian(geo.chain, q, geo.wheel_m)
+    r, c = geo.wheel_radius_m, np.cos(q[..., 0])
+    # x x (0, 0, -r) = (0, r, 0); (0, cos, sin) x (0, 0, -r) = (-r cos, 0, 0) (the HFE / KFE axis after the HAA)
+    extra = np.zeros(q.shape[:-1] + (3, 3))
+    extra[..., 1, 0] = r
+    extra[..., 0, 1] = extra[..., 0, 2] = -r * c
+    return j + extra
+
+
+def _hermite(u, s0, s1, m0, m1):
+    u2, u3 = u * u, u * u * u
+    return (2 * u3 - 3 * u2 + 1) * s0 + (u3 - 2 * u2 + u) * m0 + (-2 * u3 + 3 * u2) * s1 + (u3 - u2) * m1
+
+
+def crawl_phase(p: CrawlParams, t_s: np.ndarray) -> np.ndarray:
+    """(B, 4) phase in [0, 1) of each leg; stance while phase < duty."""
+    offset = CRAWL_PHASE + np.where(FRONT, 0.0, p.diagonal_lag)
+    return np.mod(np.asarray(t_s, float)[:, None] / p.period_s - offset[None, :], 1.0)
+
+
+def crawl_targets(p: CrawlParams, geo: CrawlGeometry, t_s: np.ndarray, command: np.ndarray,
+                  yaw_rate: np.ndarray, s_contact: np.ndarray, lift_side: np.ndarray):
+    """Wheel-centre targets (B, 4, 3) [m] (base frame), shank angles (B, 4) [rad] and the stance mask (B, 4).
+
+    ``command`` (B, 3) (vx, vy, yaw rate), ``yaw_rate`` (B,) the rate to track; ``s_contact``/``lift_side``
+    from :func:`foot_contact_angle_rad` (on the branch the controller unwrapped them to).
+    """
+    phase = crawl_phase(p, t_s)
+    stance = phase < p.duty
+    t_st, t_sw = p.duty * p.period_s, (1.0 - p.duty) * p.period_s
+    xy = wheel_centre_m(geo, p, np.zeros_like(phase), np.zeros_like(phase))[0, :, :2]
+    v_hip = np.stack([command[:, None, 0] - yaw_rate[:, None] * xy[None, :, 1],
+                      command[:, None, 1] + yaw_rate[:, None] * xy[None, :, 0]], axis=-1)      # (B, 4, 2)
+    omega = v_hip[..., 0] / geo.wheel_radius_m                                                  # rolling rate
+    roll = omega * t_st
+    s_start = s_contact[None, :] + lift_side[None, :] * np.maximum(0.0, -lift_side[None, :] * roll)
+    u_st = phase / p.duty
+    u_sw = np.clip((phase - p.duty) / (1.0 - p.duty), 0.0, 1.0)
+    s_sw = _hermite(u_sw, s_start + roll, s_start, 0.0, omega * t_sw)
+    s = np.where(stance, s_start + roll * u_st, s_sw)
+    sweep = v_hip[..., 1] * t_st
+    blend = 0.5 - 0.5 * np.cos(np.pi * u_sw)
+    lateral = np.where(stance, sweep * (0.5 - u_st), sweep * (blend - 0.5))
+    lift = np.where(stance, 0.0, p.step_height_m * np.sin(np.pi * u_sw) ** 2)
+    return wheel_centre_m(geo, p, lift, lateral), s, stance
+
+
+def joint_targets(geo: CrawlGeometry, centres: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """(B, 4, 3) joint angles: HAA, HFE put the wheel centre on its target, KFE makes the shank angle ``s``."""
+    q, _ = inverse(geo.chain, centres, geo.wheel_m, np.ones(4))
+    q[..., 2] = s - q[..., 1]
+    return q
+
+
+def weight_feedforward_rad(geo: CrawlGeometry, q: np.ndarray, stance: np.ndarray, gravity_base_m_s2: np.ndarray,
+                           mass_kg: float, kp_nm_rad: float) -> np.ndarray:
+    """(B, 4, 3) target offsets [rad]: the stance wheels share ``m g`` equally at their contact points
+    (``tau = J_c^T m g / n``, as the trot's feet); the KFE part is the rolling torque a slope needs."""
+    share = stance / np.maximum(stance.sum(axis=1, keepdims=True), 1)
+    force = mass_kg * gravity_base_m_s2[:, None, :] * share[..., None]
+    tau = np.einsum("blij,bli->blj", contact_jacobian(geo, q), force)
+    return tau / kp_nm_rad
+
+
+# ------------------------------------------------------------------------------------------------ limits
+@dataclass(frozen=True)
+class CrawlLimits:
+    """Where one design stands against the crawl's limits (SI). ``binding``: the first limit violated, or None."""
+
+    wheel_radius_m: float
+    thigh_angle_rad: float       # thigh below the horizontal in stance (asin((h - r) / L))
+    clearance_m: float           # least base / drive / shin distance to the ground in the stance pose
+    clearance_geom: str
+    min_stance_legs: int
+    hfe_torque_nm: float         # the stance load on the thigh lever with the fewest legs down
+    max_speed_m_s: float         # fastest command the swing's KFE rate allows (and max_speed_m_s)
+    speed_limit: str             # "kfe_speed" or "max_speed_m_s"
+    binding: str | None
+    detail: str
+
+
+def _min_stance_legs(p: CrawlParams) -> int:
+    t = np.linspace(0.0, p.period_s, 2001, endpoint=False)
+    return int((crawl_phase(p, t) < p.duty).sum(axis=1).min())
+
+
+def _stance_clearance(model: mujoco.MjModel, geo: CrawlGeometry, p: CrawlParams, s_contact: np.ndarray):
+    """(least distance, geom name) of the robot's collision geoms other than feet and wheels to the floor, the
+    base level at the gait's height, every leg at its foot-contact stance."""
+    from kneedesign.sim.contacts import classify_geoms
+
+    classes = classify_geoms(model)
+    centres = wheel_centre_m(geo, p, np.zeros((1, 4)), np.zeros((1, 4)))
+    q = joint_targets(geo, centres, s_contact[None, :])[0]
+    data = mujoco.MjData(model)
+    free = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0]
+    a = model.jnt_qposadr[free]
+    data.qpos[a:a + 7] = [0.0, 0.0, p.base_height_m, 1.0, 0.0, 0.0, 0.0]
+    for k, leg in enumerate(LEGS):
+        for j, joint in enumerate(("HAA", "HFE", "KFE")):
+            data.qpos[model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"{leg}_{joint}")]] = q[k, j]
+    mujoco.mj_kinematics(model, data)
+    floor = _floor_geom(model)
+    fromto = np.zeros(6)
+    best, name = np.inf, ""
+    collides = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+    for g in np.flatnonzero(classes.robot & collides & (classes.foot_leg < 0) & (classes.knee_leg < 0)):
+        d = mujoco.mj_geomDistance(model, data, floor, int(g), 1.0, fromto)
+        if d < best:
+            best, name = d, mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or f"geom{g}"
+    return float(best), name
+
+
+def _swing_rate_per_speed(p: CrawlParams, geo: CrawlGeometry) -> float:
+    """Peak shank rate in swing [rad/s] per m/s of forward command (the cubic back from the stance's roll)."""
+    u = np.linspace(0.0, 1.0, 401)
+    t_st, t_sw = p.duty * p.period_s, (1.0 - p.duty) * p.period_s
+    omega = 1.0 / geo.wheel_radius_m
+    s = _hermite(u, omega * t_st, 0.0, 0.0, omega * t_sw)
+    return float(np.max(np.abs(np.gradient(s, u * t_sw))))
+
+
+def crawl_limits(model: mujoco.MjModel, p: CrawlParams | None = None) -> CrawlLimits:
+    """Check a design against the crawl (see the module docstring). Raises CrawlLimitError only for a design
+    without knee wheels; otherwise ``binding`` names the violated limit (None: the design can crawl)."""
+    p = p if p is not None else load_gait("crawl")
+    geo = crawl_geometry(model)
+    dz = p.base_height_m - geo.wheel_radius_m                       # hip above the wheel centre
+    thigh = float(geo.thigh_m.min())
+    angle = float(np.arcsin(np.clip(dz / thigh, -1.0, 1.0)))
+    s_c, _ = foot_contact_angle_rad(geo, p.foot_press_m)
+    n_min = _min_stance_legs(p)
+    mass = float(model.body_subtreemass[1])
+    g = float(np.linalg.norm(model.opt.gravity)) or 9.81
+    lever = np.sqrt(max(thigh ** 2 - dz ** 2, 0.0))
+    tau = float(mass * g / max(n_min, 1) * lever)
+    rate = _swing_rate_per_speed(p, geo)
+    v_kfe = p.kfe_speed_limit_rad_s / rate
+    vmax, vname = (v_kfe, "kfe_speed") if v_kfe < p.max_speed_m_s else (p.max_speed_m_s, "max_speed_m_s")
+    binding, detail = None, ""
+    if abs(dz) >= thigh:
+        binding, detail = "reach", (f"base_height_m {p.base_height_m:g} is {dz:.3f} m above the wheel centre "
+                                    f"(r {geo.wheel_radius_m:.3f} m); a thigh reaches {thigh:.3f} m")
+        clear, cname = np.nan, ""
+    else:
+        clear, cname = _stance_clearance(model, geo, p, s_c)
+        if clear < p.min_clearance_m:
+            binding, detail = "clearance", (f"{cname} is {clear * 1e3:.1f} mm above the ground in the stance "
+                                            f"(min_clearance_m {p.min_clearance_m:g}, base {p.base_height_m:g} m, "
+                                            f"wheel r {geo.wheel_radius_m:.3f} m)")
+        elif tau > p.torque_limit_nm:
+            binding, detail = "hfe_torque", (f"{n_min} stance legs carry {mass * g:.0f} N on a {lever:.3f} m thigh "
+                                             f"lever: {tau:.1f} N m > torque_limit_nm {p.torque_limit_nm:g}")
+    return CrawlLimits(geo.wheel_radius_m, angle, clear, cname, n_min, tau, vmax, vname, binding, detail)
+
+
+# -------------------------------------------------------------------------------------------- controller
+class CrawlController:
+    """The crawl as a controller of the closed-loop engine (``control_hz``, ``reset(obs, cases)``, ``__call__``).
+
+    State per robot: the gait clock's start, the start pose it blends from (``start_s``), the heading to hold
+    and the filtered command. ``limits`` is the design's :class:`CrawlLimits`; ``from_model`` refuses a design
+    whose limit binds (:class:`CrawlLimitError`, naming it), and commands are clipped to ``limits.max_speed_m_s``.
+    """
+
+    def __init__(self, geo: CrawlGeometry, params: CrawlParams, mass_kg: float, kp_nm_rad: float,
+                 limits: CrawlLimits | None = None, gravity_m_s2: float = 9.81):
+        self.geo, self.p, self.limits = geo, params, limits
+        self.mass_kg, self.kp_nm_rad, self.g_m_s2 = float(mass_kg), float(kp_nm_rad), float(gravity_m_s2)
+        self.control_hz = float(params.control_hz)
+        self.max_speed_m_s = limits.max_speed_m_s if limits is not None else params.max_speed_m_s
+        self._s_c, self._side = foot_contact_angle_rad(geo, params.foot_press_m)
+
+    @staticmethod
+    def default_control_hz() -> float:
+        """The crawl's control rate from ``cad/gaits.toml`` (the engine needs it before it binds the model)."""
+        return load_gait("crawl").control_hz
+
+    @classmethod
+    def from_model(cls, model, params: CrawlParams | None = None, control_hz: float | None = None,
+                   check: bool = True) -> "CrawlController":
+        p = params if params is not None else load_gait("crawl")
+        if control_hz is not None:
+            from dataclasses import replace
+
+            p = replace(p, control_hz=float(control_hz))
+        limits = crawl_limits(model, p)
+        if check and limits.binding is not None:
+            raise CrawlLimitError(f"crawl: this design cannot crawl: {limits.binding} binds: {limits.detail}")
+        return cls(crawl_geometry(model), p, float(model.body_subtreemass[1]), float(model.actuator_gainprm[0, 0]),
+                   limits, float(np.linalg.norm(model.opt.gravity)))
+
+    def _command(self, obs) -> np.ndarray:
+        c = np.array(obs.command, float)
+        v = np.hypot(c[:, 0], c[:, 1])
+        c[:, :2] *= (np.minimum(v, self.max_speed_m_s) / np.maximum(v, 1e-12))[:, None]
+        c[:, 2] = np.clip(c[:, 2], -self.p.max_yaw_rate_rad_s, self.p.max_yaw_rate_rad_s)
+        return c
+
+    def reset(self, obs, cases=None) -> None:
+        self._t0 = np.asarray(obs.time_s, float).copy()
+        self._yaw0 = yaw_of(obs.base_quat_wxyz)
+        self._cmd = np.zeros((len(self._t0), 3))
+        q0 = np.asarray(obs.joint_pos_rad, float).reshape(-1, 4, 3)
+        self._q0 = q0
+        # the contact angles on the branch (2 pi turns) nearest each robot's start shank angle
+        s0 = q0[..., 1] + q0[..., 2]
+        self._s_branch = self._s_c[None, :] + 2 * np.pi * np.round((s0 - self._s_c[None, :]) / (2 * np.pi))
+
+    def __call__(self, obs) -> np.ndarray:
+        p, dt = self.p, 1.0 / self.control_hz
+        t = np.asarray(obs.time_s, float) - self._t0
+        self._cmd = first_order(self._cmd, self._command(obs), dt, p.command_filter_s)
+        t_gait = np.maximum(t - p.start_s, 0.0)
+        started = t >= p.start_s
+        cmd = np.where(started[:, None], self._cmd, 0.0)
+        yaw_rate = heading_yaw_rate(p, cmd, yaw_of(obs.base_quat_wxyz),
+                                    self._yaw0 + t_gait * cmd[:, 2])
+        yaw_rate = np.where(started, yaw_rate, 0.0)
+        # half a control period ahead: a held target then leads a rolling joint as much as it lags
+        centres, s, stance = crawl_targets(p, self.geo, t_gait + 0.5 * dt * started, cmd, yaw_rate,
+                                           self._s_branch[0], self._side)
+        s = s + (self._s_branch - self._s_branch[0:1])
+        q = joint_targets(self.geo, centres, s)
+        stance = stance | ~started[:, None]
+        # the start: a smooth blend from the start posture to the gait's first pose, every wheel down
+        u = np.clip(t / max(p.start_s, 1e-9), 0.0, 1.0)[:, None, None]
+        w = u ** 3 * (10.0 - 15.0 * u + 6.0 * u ** 2)
+        q = np.where(started[:, None, None], q, (1.0 - w) * self._q0 + w * q)
+        g_now = np.asarray(obs.projected_gravity_b, float) * self.g_m_s2
+        q = q + weight_feedforward_rad(self.geo, q, stance, g_now, self.mass_kg, self.kp_nm_rad)
+        return q.reshape(len(t), 12)
