@@ -25,7 +25,8 @@ contact point (which also gives the rolling torque a slope needs). Vectorised ov
 Limits (:func:`crawl_limits`): a design that cannot crawl says which limit binds instead of failing silently:
 ``knee_wheel`` (no wheel), ``reach`` (the hip is more than a thigh above the wheel centre), ``clearance``
 (a base, drive or shin geom nearer the ground than ``min_clearance_m`` in the stance pose), ``hfe_torque``
-(the stance load on the thigh's lever above the actuator limit) and, for speed only, ``kfe_speed`` (the
+(the weight on the cycle's mean number of stance legs, on the thigh's lever, above the actuator limit; with two
+legs down the paper design reaches 73 N m of 80, and 80 with 5 kg more) and, for speed only, ``kfe_speed`` (the
 swing's shank rate): commands are clipped to the fastest speed it allows.
 """
 
@@ -189,6 +190,18 @@ def _hermite(u, s0, s1, m0, m1):
     return (2 * u3 - 3 * u2 + 1) * s0 + (u3 - 2 * u2 + u) * m0 + (-2 * u3 + 3 * u2) * s1 + (u3 - u2) * m1
 
 
+def swing_shank_rad(u: np.ndarray, s_lo, s_start, omega, t_sw_s: float, roll_in: float) -> np.ndarray:
+    """Shank angle in swing at ``u`` in [0, 1]: from rest at ``s_lo`` back on a cubic, then for the last
+    ``roll_in`` of the swing turning at the rolling rate ``omega`` into ``s_start`` (where stance begins). A wheel
+    that meets the ground early then already rolls at the ground speed: with the cubic alone it spun backwards
+    late in the swing and braked the robot to a stop at every touchdown (measured up 20 deg)."""
+    u_w = 1.0 - roll_in
+    s_w = s_start - omega * t_sw_s * roll_in
+    v = np.clip(u / max(u_w, 1e-9), 0.0, 1.0)
+    cubic = _hermite(v, s_lo, s_w, 0.0, omega * t_sw_s * u_w)
+    return np.where(u < u_w, cubic, s_start - omega * t_sw_s * (1.0 - u))
+
+
 def crawl_phase(p: CrawlParams, t_s: np.ndarray) -> np.ndarray:
     """(B, 4) phase in [0, 1) of each leg; stance while phase < duty."""
     offset = CRAWL_PHASE + np.where(FRONT, 0.0, p.diagonal_lag)
@@ -213,7 +226,7 @@ def crawl_targets(p: CrawlParams, geo: CrawlGeometry, t_s: np.ndarray, command: 
     s_start = s_contact[None, :] + lift_side[None, :] * np.maximum(0.0, -lift_side[None, :] * roll)
     u_st = phase / p.duty
     u_sw = np.clip((phase - p.duty) / (1.0 - p.duty), 0.0, 1.0)
-    s_sw = _hermite(u_sw, s_start + roll, s_start, 0.0, omega * t_sw)
+    s_sw = swing_shank_rad(u_sw, s_start + roll, s_start, omega, t_sw, p.roll_in)
     s = np.where(stance, s_start + roll * u_st, s_sw)
     sweep = v_hip[..., 1] * t_st
     blend = 0.5 - 0.5 * np.cos(np.pi * u_sw)
@@ -249,7 +262,8 @@ class CrawlLimits:
     clearance_m: float           # least base / drive / shin distance to the ground in the stance pose
     clearance_geom: str
     min_stance_legs: int
-    hfe_torque_nm: float         # the stance load on the thigh lever with the fewest legs down
+    hfe_torque_nm: float         # the stance load on the thigh lever with the fewest legs down (a peak: the
+                                 # limit binds on the cycle's mean stance count, 4 duty)
     max_speed_m_s: float         # fastest command the swing's KFE rate allows (and max_speed_m_s)
     speed_limit: str             # "kfe_speed" or "max_speed_m_s"
     binding: str | None
@@ -289,11 +303,11 @@ def _stance_clearance(model: mujoco.MjModel, geo: CrawlGeometry, p: CrawlParams,
 
 
 def _swing_rate_per_speed(p: CrawlParams, geo: CrawlGeometry) -> float:
-    """Peak shank rate in swing [rad/s] per m/s of forward command (the cubic back from the stance's roll)."""
+    """Peak shank rate in swing [rad/s] per m/s of forward command (:func:`swing_shank_rad`)."""
     u = np.linspace(0.0, 1.0, 401)
     t_st, t_sw = p.duty * p.period_s, (1.0 - p.duty) * p.period_s
     omega = 1.0 / geo.wheel_radius_m
-    s = _hermite(u, omega * t_st, 0.0, 0.0, omega * t_sw)
+    s = swing_shank_rad(u, omega * t_st, 0.0, omega, t_sw, p.roll_in)
     return float(np.max(np.abs(np.gradient(s, u * t_sw))))
 
 
@@ -311,6 +325,8 @@ def crawl_limits(model: mujoco.MjModel, p: CrawlParams | None = None) -> CrawlLi
     g = float(np.linalg.norm(model.opt.gravity)) or 9.81
     lever = np.sqrt(max(thigh ** 2 - dz ** 2, 0.0))
     tau = float(mass * g / max(n_min, 1) * lever)
+    n_mean = 4.0 * p.duty
+    tau_mean = float(mass * g / n_mean * lever)
     rate = _swing_rate_per_speed(p, geo)
     v_kfe = p.kfe_speed_limit_rad_s / rate
     vmax, vname = (v_kfe, "kfe_speed") if v_kfe < p.max_speed_m_s else (p.max_speed_m_s, "max_speed_m_s")
@@ -325,9 +341,10 @@ def crawl_limits(model: mujoco.MjModel, p: CrawlParams | None = None) -> CrawlLi
             binding, detail = "clearance", (f"{cname} is {clear * 1e3:.1f} mm above the ground in the stance "
                                             f"(min_clearance_m {p.min_clearance_m:g}, base {p.base_height_m:g} m, "
                                             f"wheel r {geo.wheel_radius_m:.3f} m)")
-        elif tau > p.torque_limit_nm:
-            binding, detail = "hfe_torque", (f"{n_min} stance legs carry {mass * g:.0f} N on a {lever:.3f} m thigh "
-                                             f"lever: {tau:.1f} N m > torque_limit_nm {p.torque_limit_nm:g}")
+        elif tau_mean > p.torque_limit_nm:
+            binding, detail = "hfe_torque", (f"{n_mean:.2f} stance legs on average carry {mass * g:.0f} N on a "
+                                             f"{lever:.3f} m thigh lever: {tau_mean:.1f} N m > torque_limit_nm "
+                                             f"{p.torque_limit_nm:g}")
     return CrawlLimits(geo.wheel_radius_m, angle, clear, cname, n_min, tau, vmax, vname, binding, detail)
 
 
