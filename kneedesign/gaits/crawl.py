@@ -23,7 +23,7 @@ targets from closed-form IK, the stance weight fed forward through the transpose
 contact point (which also gives the rolling torque a slope needs). Vectorised over the batch.
 
 Limits (:func:`crawl_limits`): a design that cannot crawl says which limit binds instead of failing silently:
-``knee_wheel`` (no wheel), ``reach`` (the hip is more than a thigh above the wheel centre), ``clearance``
+``knee_wheel`` (no wheel), ``wheel_offset`` (a wheel centre off the KFE axis), ``reach`` (the hip is more than a thigh above the wheel centre), ``clearance``
 (a base, drive or shin geom nearer the ground than ``min_clearance_m`` in the stance pose), ``hfe_torque``
 (the weight on the cycle's mean number of stance legs, on the thigh's lever, above the actuator limit; with two
 legs down the paper design reaches 73 N m of 80, and 80 with 5 kg more) and, for speed only, ``kfe_speed`` (the
@@ -331,7 +331,11 @@ def crawl_limits(model: mujoco.MjModel, p: CrawlParams | None = None) -> CrawlLi
     v_kfe = p.kfe_speed_limit_rad_s / rate
     vmax, vname = (v_kfe, "kfe_speed") if v_kfe < p.max_speed_m_s else (p.max_speed_m_s, "max_speed_m_s")
     binding, detail = None, ""
-    if abs(dz) >= thigh:
+    off = float(np.hypot(geo.wheel_m[:, 0], geo.wheel_m[:, 2]).max())
+    if off > 1e-6:                                   # the KFE then swings the wheel centre instead of rolling it
+        binding, detail = "wheel_offset", f"the wheel centre is {off * 1e3:.1f} mm off the KFE axis (the crawl rolls a centred wheel)"
+        clear, cname = np.nan, ""
+    elif abs(dz) >= thigh:
         binding, detail = "reach", (f"base_height_m {p.base_height_m:g} is {dz:.3f} m above the wheel centre "
                                     f"(r {geo.wheel_radius_m:.3f} m); a thigh reaches {thigh:.3f} m")
         clear, cname = np.nan, ""
