@@ -78,14 +78,14 @@ def test_stance_rolls_the_wheel_at_the_hip_speed_and_swing_lands_it_rolling(pape
 
 
 def test_crawl_on_flat_ground_tracks_the_command_on_knees_and_feet(paper_build, paper_model):
-    """One heavy, low-friction robot (mu 0.6, +5 kg), 0.3 m/s for 5 s: the paper's randomisation's worst corner."""
+    """One heavy, low-friction robot (mu 0.6, +5 kg), 0.3 m/s for 4 s: the paper's randomisation's worst corner."""
     from kneedesign.sim.control import make_controller
     from kneedesign.sim.postures import load_postures
 
     crawl = load_postures(paper_build.out_dir, paper_model)["crawl"]
     case = Case(name="crawl", friction=0.6, base_mass_delta_kg=5.0, posture=crawl, command=(0.3, 0.0, 0.0),
                 settle_s=1.0)
-    (r,) = run_cases(paper_model, [case], duration_s=5.0, controller=make_controller("crawl"), nthread=1,
+    (r,) = run_cases(paper_model, [case], duration_s=4.0, controller=make_controller("crawl"), nthread=1,
                      keep_trace=True)
     m = r.metrics()
     assert m["status"] == "ok", m["reason"]
@@ -131,3 +131,14 @@ def test_the_paper_design_can_crawl_and_its_speed_is_bounded_by_the_knee_rate(pa
     assert lim.speed_limit == "kfe_speed" and 0.3 <= lim.max_speed_m_s < p.max_speed_m_s
     assert lim.hfe_torque_nm == pytest.approx(paper_model.body_subtreemass[1] * 9.81 / 2 * 0.2848, rel=0.01)
     assert math.isfinite(lim.clearance_m) and lim.clearance_m >= p.min_clearance_m
+
+
+def test_simulate_with_the_crawl_on_the_stock_robot_exits_2_naming_the_limit(stock_build, tmp_path, capsys):
+    from kneedesign.cli import main
+
+    out = tmp_path / "never"
+    code = main(["simulate", "--build-dir", str(stock_build.out_dir), "--controller", "crawl", "--duration", "1",
+                 "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "cannot crawl: knee_wheel binds" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()

@@ -86,7 +86,8 @@ def _shank_geom_point_m(model: mujoco.MjModel, geom_suffix: str) -> np.ndarray:
         shank = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_SHANK")
         g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_{geom_suffix}")
         if shank < 0 or g < 0:
-            raise CrawlLimitError(f"crawl: knee_wheel binds: the model has no {leg}_SHANK / {leg}_{geom_suffix}")
+            raise CrawlLimitError(f"crawl: this design cannot crawl: knee_wheel binds: no {leg}_SHANK / "
+                                  f"{leg}_{geom_suffix} in the model")
         mujoco.mju_quat2Mat(pitch, model.body_quat[shank])
         out[k] = pitch.reshape(3, 3) @ data.xmat[shank].reshape(3, 3).T @ (data.geom_xpos[g] - data.xpos[shank])
     return out
@@ -115,8 +116,8 @@ def wheel_radius_m(model: mujoco.MjModel) -> float:
     wheels = _wheel_geoms(model, "LF")
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "LF_knee")
     if len(wheels) == 0 or site < 0:
-        raise CrawlLimitError("crawl: knee_wheel binds: the design has no knee wheel (no LF_KNEE_WHEEL body / "
-                              "LF_knee site)")
+        raise CrawlLimitError("crawl: this design cannot crawl: knee_wheel binds: it has no knee wheel (no "
+                              "LF_KNEE_WHEEL body / LF_knee site)")
     data = mujoco.MjData(model)
     floor = _floor_geom(model)
     data.qpos[2] += 1.0                                        # lift clear of the floor (distances stay exact)
