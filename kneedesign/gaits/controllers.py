@@ -17,9 +17,10 @@ from kneedesign.sim.control import register_controller
 class GaitController:
     """A gait controller built from the model the engine binds; options go to the gait's ``from_model``."""
 
-    def __init__(self, gait_cls, name: str, control_hz: float = 50.0, **options):
+    def __init__(self, gait_cls, name: str, control_hz: float | None = None, **options):
         self._cls, self._name, self._options = gait_cls, name, options
-        self.control_hz = float(control_hz)
+        # a gait may declare its own default rate (``CONTROL_HZ``); 50 Hz otherwise
+        self.control_hz = float(control_hz if control_hz is not None else getattr(gait_cls, "CONTROL_HZ", 50.0))
         self._inner = None
 
     def bind_model(self, model) -> None:

@@ -37,6 +37,9 @@ class TrotParams:
 class CreepParams:
     period_s: float
     shift_fraction: float
+    unload_fraction: float
+    cross_shift_share: float
+    start_s: float
     step_height_m: float
     base_height_m: float
     stance_width_m: float
@@ -57,7 +60,9 @@ RANGES: dict[str, dict[str, tuple[float, float]]] = {
         "gravity_filter_s": (0.0, 5.0), "reach_m": (0.0, 0.1), "velocity_gain": (0.0, 5.0),
     },
     "creep": {
-        "period_s": (1.0, 20.0), "shift_fraction": (0.1, 0.9), "step_height_m": (0.0, 0.2),
+        "period_s": (1.0, 20.0), "shift_fraction": (0.1, 0.7), "unload_fraction": (0.02, 0.25),
+        "cross_shift_share": (0.5, 0.9),
+        "start_s": (0.1, 5.0), "step_height_m": (0.0, 0.2),
         "base_height_m": (0.2, 0.6), "stance_width_m": (-0.1, 0.2), "margin_m": (0.0, 0.2),
         "heading_gain_1_s": (0.0, 10.0), "max_yaw_rate_rad_s": (0.0, 2.0), "gravity_filter_s": (0.0, 5.0),
         "rated_speed_m_s": (0.0, 0.5), "max_speed_m_s": (0.0, 0.5),
