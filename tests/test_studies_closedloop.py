@@ -72,3 +72,22 @@ def test_a_closed_loop_sweep_stores_controller_command_and_terrain(tmp_path, pap
     assert [r[:3] for r in rows] == [("hold", "0.2,0,0", "plane"), ("sine", "0.2,0,0", "plane")]
     assert rows[0][3] == pytest.approx(0.2, abs=0.01)  # a held posture does not follow the command
     assert rows[0][4] is None and rows[1][4] is not None  # the closed loop has the per-limb sensors
+
+
+def test_design_groups_name_their_controllers_and_run_only_their_own_pairs():
+    text = ('[study]\nname = "g"\nduration_s = 0.6\n'
+            '[[designs]]\npreset = "stock"\nposture = ["stand"]\ncontroller = ["trot"]\n'
+            '[[designs]]\npreset = "paper"\nposture = ["crawl"]\ncontroller = ["sine"]\n'
+            '[[designs]]\npreset = "paper"\nposture = ["stand"]\ncontroller = ["creep"]\n'
+            '[cases]\nslope_deg = [0, 20]\nseeds = 2\n')
+    plan = expand(parse_study(text))
+    arms = sorted({(plan.designs[c.design_index].design.preset, c.posture, c.controller) for c in plan.cases})
+    # the paper design is in two groups: their pairs, not crawl x creep and stand x sine
+    assert arms == [("paper", "crawl", "sine"), ("paper", "stand", "creep"), ("stock", "stand", "trot")]
+    assert len(plan.cases) == 3 * 2 * 2
+    old = parse_study(text.replace('controller = ["trot"]\n', "").replace('controller = ["sine"]\n', "")
+                      .replace('controller = ["creep"]\n', ""))
+    assert old.definition_hash != parse_study(text).definition_hash
+    assert "controllers" not in str(old.definition["groups"])          # old studies keep their hash
+    with pytest.raises(InputFileError, match=r"\[\[designs\]\] #3 controller: 'gallop' is not valid"):
+        parse_study(text.replace('"creep"', '"gallop"'), "s.toml")

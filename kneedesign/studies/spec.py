@@ -44,9 +44,11 @@ studies that do not use them (so old case ids and definition hashes stay valid):
 Heightfield terrains are seeded with the study seed: every design sees the same ground.
 
 `designs` may instead be an array of tables (``[[designs]]``): the union of the groups, each a
-Cartesian product of its own keys, with an optional ``label`` and ``posture`` (the postures this
-group runs, replacing ``[cases].posture``), e.g. the stock robot standing against the paper design
-crawling.
+Cartesian product of its own keys, with an optional ``label``, ``posture`` (the postures this
+group runs, replacing ``[cases].posture``) and ``controller`` (the controllers it runs, replacing
+``[cases].controller``), e.g. the stock robot standing against the paper design crawling, or the stock
+trot against the paper crawl and creep. A design in two groups runs each group's (posture, controller)
+pairs, not their product.
 
 Randomisation. A case's seed is a hash of the study seed, the repeat index and the case's fixed
 (non-drawn) values, excluding design and posture, so every design x posture sees the same
@@ -102,7 +104,7 @@ CASE_OTHER_KEYS = ("posture", "seeds", "joint_noise_deg", "controller", "command
                    "command_yaw_rad_s", "command_resample_s", "terrain")
 CLOSED_LOOP_DEFAULTS = {"controller": "hold", "command": (0.0, 0.0, 0.0), "terrain": "plane"}
 """[cases] values that leave a case as before issue 14 (and out of its case id)."""
-GROUP_SPECIAL_KEYS = ("preset", "label", "posture")
+GROUP_SPECIAL_KEYS = ("preset", "label", "posture", "controller")
 
 
 # ------------------------------------------------------------------------------ line numbers
@@ -158,6 +160,7 @@ class DesignGroup:
     label: str | None
     postures: tuple[str, ...] | None
     index: int | None  # position in [[designs]], None for a plain [designs] table
+    controllers: tuple[str, ...] | None = None  # the controllers this group runs (replacing [cases].controller)
 
 
 @dataclass(frozen=True)
@@ -217,7 +220,8 @@ class StudySpec:
         return {
             "name": self.name, "duration_s": self.duration_s, "sample_hz": self.sample_hz,
             "settle_s": self.settle_s, "seed": self.seed, "hold_kp_nm_rad": self.hold_kp_nm_rad,
-            "groups": [{"presets": g.presets, "params": g.params, "label": g.label, "postures": g.postures}
+            "groups": [{"presets": g.presets, "params": g.params, "label": g.label, "postures": g.postures,
+                        **({"controllers": g.controllers} if g.controllers is not None else {})}
                        for g in self.groups],
             "postures": self.postures, "axes": [(k, a.values, a.draw) for k, a in self.axes],
             "seeds": self.seeds, "joint_noise_deg": self.joint_noise_deg, **self.closed_loop,
@@ -318,7 +322,8 @@ def _parse_group(ctx, raw: dict, index: int | None) -> DesignGroup:
         if key in GROUP_SPECIAL_KEYS:
             continue
         if key not in PARAMS:
-            raise ctx.fail("designs", key, "unknown key (any key of `kneedesign params`, preset, label, posture)", index)
+            raise ctx.fail("designs", key, "unknown key (any key of `kneedesign params`, preset, label, posture, "
+                           "controller)", index)
         vals = []
         for x in _as_list(ctx, "designs", key, v, index):
             try:
@@ -330,7 +335,17 @@ def _parse_group(ctx, raw: dict, index: int | None) -> DesignGroup:
     if label is not None and not isinstance(label, str):
         raise ctx.fail("designs", "label", f"{label!r} is not a string", index)
     postures = _parse_postures(ctx, "designs", raw["posture"], index) if "posture" in raw else None
-    return DesignGroup(presets=presets, params=tuple(params), label=label, postures=postures, index=index)
+    controllers = None
+    if "controller" in raw:
+        from kneedesign.sim.control import controller_names
+
+        controllers = tuple(dict.fromkeys(str(c) for c in _as_list(ctx, "designs", "controller", raw["controller"], index)))
+        for c in controllers:
+            if c not in controller_names() or c == "policy":
+                raise ctx.fail("designs", "controller", f"{c!r} is not valid: one of "
+                               f"{', '.join(n for n in controller_names() if n != 'policy')}", index)
+    return DesignGroup(presets=presets, params=tuple(params), label=label, postures=postures, index=index,
+                       controllers=controllers)
 
 
 def parse_cases(ctx: _Ctx, cases, seed: int) -> tuple[tuple[str, ...], tuple[tuple[str, Axis], ...], int, float]:
@@ -493,6 +508,11 @@ class StudyDesign:
     label: str
     design: Any  # kneedesign.params.Design (kept Any so this module imports light)
     postures: tuple[str, ...]
+    arms: tuple[tuple[str, str], ...] | None = None  # (posture, controller) pairs; None: postures x [cases]
+
+    def arm_list(self, controllers: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
+        """The (posture, controller) pairs this design runs, given the [cases] controllers."""
+        return self.arms if self.arms is not None else tuple(itertools.product(self.postures, controllers))
 
     @property
     def hash(self) -> str:
@@ -578,15 +598,20 @@ def expand_designs(spec: StudySpec) -> tuple[StudyDesign, ...]:
                 varied = [(k, overrides[k]) for k in shown]
                 label = _label(preset, varied, g.label if g.label is not None else None)
                 postures = g.postures or spec.postures
+                arms = tuple(itertools.product(postures, g.controllers)) if g.controllers is not None else None
                 if d.hash in found:
                     old = found[d.hash]
+                    merged = None
+                    if arms is not None or old.arms is not None:   # a group names its controllers: keep pairs
+                        merged = tuple(dict.fromkeys(old.arm_list(spec.controllers) +
+                                                     (arms or tuple(itertools.product(postures, spec.controllers)))))
                     found[d.hash] = StudyDesign(old.index, old.label, old.design,
-                                                tuple(dict.fromkeys(old.postures + postures)))
+                                                tuple(dict.fromkeys(old.postures + postures)), merged)
                 else:
-                    found[d.hash] = StudyDesign(len(found), label, d, postures)
+                    found[d.hash] = StudyDesign(len(found), label, d, postures, arms)
     labels = [sd.label for sd in found.values()]
     if len(set(labels)) != len(labels):  # make labels unique (they name plot series)
-        found = {h: StudyDesign(sd.index, f"{sd.label} #{sd.hash[:6]}", sd.design, sd.postures)
+        found = {h: StudyDesign(sd.index, f"{sd.label} #{sd.hash[:6]}", sd.design, sd.postures, sd.arms)
                  for h, sd in found.items()}
     return tuple(found.values())
 
@@ -634,11 +659,11 @@ def expand(spec: StudySpec) -> Plan:
                     vals[k] = fixed[k]
             conditions.append((vals, seed))
     cases, seen = [], set()
-    loops = list(itertools.product(spec.controllers, spec.commands, spec.terrains))
+    loops = list(itertools.product(spec.commands, spec.terrains))
     extra_settings = {"command_draw": spec.command_draw} if "random" in spec.commands else {}
     for sd in designs:
-        for posture in sd.postures:
-            for controller, command, terrain in loops:
+        for posture, controller in sd.arm_list(spec.controllers):
+            for command, terrain in loops:
                 for vals, seed in conditions:
                     params = {"posture": posture, **vals, "seed": seed, "joint_noise_deg": spec.joint_noise_deg}
                     pc = PlannedCase(case_id="", design_index=sd.index, **params, controller=controller,
