@@ -122,6 +122,9 @@ METRICS: tuple[Metric, ...] = (
     # ---- gait metrics (issue 14, section 5); over the samples with t >= settle_s
     Metric("giim_mean_per_s", "rad", "mean over the complete 1 s windows of each window's mean GIIM (the "
            "paper's Fig. 7 statistic)", title="mean GIIM (1 s windows)", group="gait"),
+    Metric("giim_window_min_rad", "rad", "mean over the complete 2.7 s windows of each window's smallest GIIM "
+           "(the paper's testbed statistic, Fig. 11; NaN below 2.7 s scored)", title="min GIIM (2.7 s windows)",
+           group="gait"),
     Metric("giim_switch_dip_rad", "rad", "mean drop of the GIIM over a contact switch: mean GIIM in the 0.1 s "
            "before the switch minus the smallest GIIM within 0.1 s of it (NaN without switches)",
            title="GIIM dip at contact switches", group="gait"),

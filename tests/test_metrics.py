@@ -76,3 +76,18 @@ def test_aggregates():
     assert aggregate(metric("tumbled"), [True, False, None, False]) == pytest.approx(1 / 3)
     assert aggregate(metric("peak_knee_force_n"), [10.0, 30.0]) == 30.0
     assert math.isnan(aggregate(metric("cog_height_m"), [None, math.nan]))
+
+
+def test_windowed_min_is_the_mean_of_each_complete_windows_minimum():
+    import numpy as np
+
+    from kneedesign.sim.gait import TESTBED_WINDOW_S, windowed_min
+
+    t = np.arange(0.0, 6.0, 0.01)                       # two complete 2.7 s windows and a partial one
+    x = np.sin(2 * np.pi * t / 2.7)                    # each complete window holds one full period: min -1
+    x[t >= 5.4] = -5.0                                 # the incomplete window is not counted
+    assert TESTBED_WINDOW_S == 2.7
+    assert windowed_min(t, x) == pytest.approx(-1.0, abs=1e-3)
+    x[100] = -3.0                                      # a dip in the first window only
+    assert windowed_min(t, x) == pytest.approx((-3.0 - 1.0) / 2, abs=1e-3)
+    assert np.isnan(windowed_min(t[:200], x[:200]))   # shorter than one window

@@ -15,25 +15,43 @@ from kneedesign.describe.model import LEGS
 
 WINDOW_S = 1.0
 """GIIM averaging window of the paper's Fig. 7 statistic."""
+TESTBED_WINDOW_S = 2.7
+"""Window of the testbed's minimum-GIIM statistic (the paper's Fig. 11: minimum GIIM over 2.7 s windows)."""
 SWITCH_WINDOW_S = 0.1
 """Half-width of the window around a contact switch in which the GIIM dip is measured."""
 MIN_SPEED_FOR_COT_M_S = 0.01
 """Below this mean planar CoM speed the cost of transport is undefined (NaN)."""
 
 
-def windowed_mean(t: np.ndarray, x: np.ndarray, window_s: float = WINDOW_S) -> float:
-    """Mean over the complete windows of ``window_s`` (from t[0]) of each window's mean of ``x``."""
+def _windows(t: np.ndarray, window_s: float) -> tuple[np.ndarray, int]:
+    """(window index of each sample, number of complete windows of ``window_s`` from t[0])."""
     if len(t) < 2:
-        return math.nan
+        return np.zeros(len(t), int), 0
     dt = float(np.median(np.diff(t)))
     w = np.floor((t - t[0]) / window_s + 1e-9).astype(int)
-    n_complete = int(np.floor((t[-1] - t[0] + dt) / window_s + 1e-9))
+    return w, int(np.floor((t[-1] - t[0] + dt) / window_s + 1e-9))
+
+
+def windowed_mean(t: np.ndarray, x: np.ndarray, window_s: float = WINDOW_S) -> float:
+    """Mean over the complete windows of ``window_s`` (from t[0]) of each window's mean of ``x``."""
+    w, n_complete = _windows(t, window_s)
     if n_complete < 1:
         return math.nan
     keep = w < n_complete
     sums = np.bincount(w[keep], weights=x[keep], minlength=n_complete)
     counts = np.bincount(w[keep], minlength=n_complete)
     return float(np.mean(sums / counts))
+
+
+def windowed_min(t: np.ndarray, x: np.ndarray, window_s: float = TESTBED_WINDOW_S) -> float:
+    """Mean over the complete windows of ``window_s`` (from t[0]) of each window's minimum of ``x``."""
+    w, n_complete = _windows(t, window_s)
+    if n_complete < 1:
+        return math.nan
+    keep = w < n_complete
+    mins = np.full(n_complete, np.inf)
+    np.minimum.at(mins, w[keep], x[keep])
+    return float(np.mean(mins))
 
 
 def contact_switches(flags: np.ndarray) -> np.ndarray:
@@ -107,6 +125,7 @@ def gait_values(t: np.ndarray, scored: np.ndarray, giim: np.ndarray, com_m: np.n
     span = float(ts[-1] - ts[0])
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     out["giim_mean_per_s"] = windowed_mean(ts, giim[s])
+    out["giim_window_min_rad"] = windowed_min(ts, giim[s])
     err = lin_vel_b[s, :2] - command[s, :2]
     out["cmd_lin_err_m_s"] = rms(err)
     out["cmd_yaw_err_rad_s"] = rms(yaw_rate_b[s] - command[s, 2])
