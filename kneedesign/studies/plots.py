@@ -1,4 +1,5 @@
-"""Study figures (matplotlib, Agg): `cog_vs_giim.png` and `giim_vs_slope.png`.
+"""Study figures (matplotlib, Agg): `cog_vs_giim.png` and `giim_vs_slope.png` (and, for studies that run a
+gait, the figures of :mod:`kneedesign.studies.gait_plots`).
 
 - cog_vs_giim: mean CoG height above the slope [m] against mean GIIM [deg], one point per
   design x posture, one panel per slope. The Pareto front maximises both: a higher GIIM is safer
@@ -168,5 +169,7 @@ def write_plots(rows: list[dict], plots_dir: Path, title: str = "") -> list[Path
     if not ok:
         return []
     plots_dir = Path(plots_dir)
+    from kneedesign.studies.gait_plots import write_gait_plots  # the gait studies' figures (issue 15)
+
     return [plot_cog_vs_giim(ok, plots_dir / PLOT_FILES[0], title),
-            plot_giim_vs_slope(ok, plots_dir / PLOT_FILES[1], title)]
+            plot_giim_vs_slope(ok, plots_dir / PLOT_FILES[1], title)] + write_gait_plots(ok, plots_dir, title)
