@@ -27,10 +27,26 @@ GAITS = ("trot", "crawl", "creep")
 """The controllers whose studies get these figures."""
 
 
-def _save(fig, path: Path) -> None:
-    from kneedesign.studies.plots import _save as save
+def _pyplot():
+    """(matplotlib, matplotlib.pyplot) on the Agg backend."""
+    import matplotlib
 
-    save(fig, path)
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return matplotlib, plt
+
+
+def _finish(fig, path: Path) -> Path:
+    """Write the figure atomically (kneedesign.studies.plots._save) and close it."""
+    from kneedesign.studies.plots import _save
+
+    _save(fig, Path(path))
+    fig.clf()
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return Path(path)
 
 
 def _finite(vals) -> np.ndarray:
@@ -71,10 +87,7 @@ def arm_stats(rows: list[dict]) -> list[dict]:
 
 
 def plot_gait_giim_vs_slope(rows: list[dict], path: Path, title: str = "") -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    matplotlib, plt = _pyplot()
     from matplotlib.patches import Patch
 
     st = arm_stats(rows)
@@ -112,16 +125,11 @@ def plot_gait_giim_vs_slope(rows: list[dict], path: Path, title: str = "") -> Pa
     fig.suptitle(f"{title + ': ' if title else ''}GIIM and failure ratio vs slope under locomotion "
                  f"(up to {n} robots per slope and arm)", fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.96))
-    _save(fig, Path(path))
-    plt.close(fig)
-    return Path(path)
+    return _finish(fig, path)
 
 
 def plot_cog_vs_giim_gait(rows: list[dict], path: Path, title: str = "") -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    matplotlib, plt = _pyplot()
 
     st = arm_stats(rows)
     slopes = sorted({s["slope_deg"] for s in st})
@@ -149,16 +157,11 @@ def plot_cog_vs_giim_gait(rows: list[dict], path: Path, title: str = "") -> Path
                  label="failure ratio (base contact or tumble)")
     fig.suptitle(f"{title + ': ' if title else ''}CoG height vs GIIM per design x gait "
                  "(numbers: mean progress up the slope [m/s])", fontsize=10)
-    _save(fig, Path(path))
-    plt.close(fig)
-    return Path(path)
+    return _finish(fig, path)
 
 
 def plot_window_min_box(rows: list[dict], path: Path, title: str = "") -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    matplotlib, plt = _pyplot()
 
     terrains = list(dict.fromkeys(r.get("terrain") or "plane" for r in rows))
     gaits = list(dict.fromkeys(f"{r['design_label']}: {r['posture']} {r['controller']}" for r in rows))
@@ -195,9 +198,7 @@ def plot_window_min_box(rows: list[dict], path: Path, title: str = "") -> Path:
                        fontsize=8, loc="lower left")
     fig.suptitle(f"{title + ': ' if title else ''}smallest GIIM per 2.7 s window, per gait and slope", fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.95))
-    _save(fig, Path(path))
-    plt.close(fig)
-    return Path(path)
+    return _finish(fig, path)
 
 
 def ranking_markdown(rows: list[dict]) -> str:
