@@ -73,3 +73,24 @@ def test_record_under_a_controller_logs_loads_that_carry_the_robot(build_dir, pa
     assert main(["record", "--build-dir", build_dir, "--scenario", "drop", "--controller", "sine",
                  "--out", str(tmp_path / "never.csv")]) == 2
     assert "drop is not available" in capsys.readouterr().err and not (tmp_path / "never.csv").exists()
+
+
+def test_record_a_gait_uphill_by_default_carries_the_weight_along_the_rotated_gravity(build_dir, paper_build,
+                                                                                     tmp_path, capsys):
+    """`kneedesign record --controller GAIT --slope S` (no --scenario): the gait from its own posture facing up
+    the slope. The creep stands through its first 1.5 s (landing, then blending into the gait, so not quite at
+    rest): the ground's force carries the weight and leans uphill by about the slope."""
+    from kneedesign.loads.logs import read_log
+
+    out = tmp_path / "creep10.csv"
+    assert main(["record", "--build-dir", build_dir, "--controller", "creep", "--slope", "10", "--duration", "1.4",
+                 "--rate", "100", "--out", str(out)]) == 0
+    log = read_log(out)
+    weight = json.loads((paper_build.out_dir / "design.json").read_text())["mass"]["mjcf_total_kg"] * 9.81
+    total = (log.knee_force_N + log.foot_force_N).sum(axis=1)[-50:].mean(axis=0)     # last 0.5 s, world
+    assert np.linalg.norm(total) == pytest.approx(weight, rel=0.1)
+    assert abs(total[1]) < 0.02 * weight
+    assert 6.0 < np.degrees(np.arctan2(total[0], total[2])) < 14.0            # uphill (+x) by ~ the slope
+    assert main(["record", "--build-dir", build_dir, "--out", str(tmp_path / "never.csv")]) == 2
+    assert "--scenario is required without --controller" in capsys.readouterr().err
+    assert not (tmp_path / "never.csv").exists()

@@ -44,7 +44,9 @@ def register(subparsers) -> None:
         description="Simulate the built MJCF holding a posture (stand, crawl, slope, drop onto the knees) and "
                     "write time, joint angles, joint torques, base orientation and foot/knee contact forces.")
     add_design_options(rec)
-    rec.add_argument("--scenario", choices=("stand", "crawl", "slope", "drop"), required=True)
+    rec.add_argument("--scenario", choices=("stand", "crawl", "slope", "drop", "uphill"), default=None,
+                     help="stand, crawl, slope (lateral), drop; uphill (with --controller, the default then): the "
+                          "gait from its own posture walking up --slope at --command (default 0.3,0,0)")
     rec.add_argument("--out", type=Path, required=True, metavar="FILE.csv", help="CSV to write")
     rec.add_argument("--duration", type=float, default=2.0, metavar="S", help="simulated time [s], valid (0, 600]")
     rec.add_argument("--rate", type=float, default=200.0, metavar="HZ",
@@ -52,12 +54,12 @@ def register(subparsers) -> None:
     rec.add_argument("--drop-height", type=float, default=0.1, metavar="M",
                      help="drop: release height above the resting crawl height [m], valid [0, 1] (default 0.1)")
     rec.add_argument("--slope", type=float, default=30.0, metavar="DEG",
-                     help="slope: lateral slope [deg], valid [0, 90) (default 30)")
+                     help="slope: lateral slope, uphill: the climb [deg], valid [0, 90) (default 30)")
     rec.add_argument("--build-dir", type=Path, metavar="DIR", help="use this build folder (default: build it)")
     from ..sim.cli import add_controller_options
 
     add_controller_options(rec.add_argument_group("closed loop (the engine instead of the keyframe hold)"))
-    rec.set_defaults(func=cmd_record)
+    rec.set_defaults(func=cmd_record, command=None)   # None: the scenario's default command
 
 
 def cmd_loadcheck(args: argparse.Namespace) -> int:
@@ -90,6 +92,17 @@ def cmd_record(args: argparse.Namespace) -> int:
     from .logs import write_csv
     from .record import check_options, record_scenario
 
+    from ..errors import ParameterError
+    from .record import UPHILL_COMMAND
+
+    if args.scenario is None:
+        if args.controller == "hold":
+            raise ParameterError("--scenario is required without --controller: one of stand, crawl, slope, drop")
+        args.scenario = "uphill"
+    if args.scenario == "uphill" and args.controller == "hold":
+        raise ParameterError("--scenario uphill needs --controller (a gait walks up the slope)")
+    if args.command is None:
+        args.command = ",".join(f"{x:g}" for x in UPHILL_COMMAND) if args.scenario == "uphill" else "0,0,0"
     check_options(args.scenario, args.duration, args.rate, args.drop_height, args.slope)
     controller, command = _record_controller(args)  # validated before building or writing
     check_out_path(args.out, "--out", kind="file")
@@ -110,7 +123,8 @@ def cmd_record(args: argparse.Namespace) -> int:
     else:
         from .record import record_controlled
 
-        log = record_controlled(scene, args.scenario, controller(), args.duration, args.rate, args.slope, command)
+        log = record_controlled(scene, args.scenario, controller(), args.duration, args.rate, args.slope, command,
+                                args.controller)
     write_csv(log, args.out)
     sys.stdout.write(f"wrote {args.out} ({log.n_samples} samples, {log.time_s[-1]:.2f} s)\n")
     return 0

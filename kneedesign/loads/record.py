@@ -24,7 +24,11 @@ from ..errors import ParameterError
 from ..params import PHYSICS_RATE_HZ
 from .logs import JOINT_NAMES, LEGS, LoadLog
 
-SCENARIOS = ("stand", "crawl", "slope", "drop")
+SCENARIOS = ("stand", "crawl", "slope", "drop", "uphill")
+#: the posture a gait starts from in the ``uphill`` scenario (the others: stand)
+GAIT_POSTURE = {"crawl": "crawl"}
+#: the ``uphill`` scenario's command when none is given: 0.3 m/s forward (the gait studies' speed)
+UPHILL_COMMAND = (0.3, 0.0, 0.0)
 
 
 def check_options(scenario: str, duration_s: float, rate_hz: float, drop_height_m: float, slope_deg: float,
@@ -100,11 +104,13 @@ def record_scenario(scene_xml: Path, scenario: str, duration_s: float = 2.0, rat
 
 
 def record_controlled(scene_xml: Path, scenario: str, controller, duration_s: float = 2.0, rate_hz: float = 200.0,
-                      slope_deg: float = 30.0, command=(0.0, 0.0, 0.0)) -> LoadLog:
+                      slope_deg: float = 30.0, command=(0.0, 0.0, 0.0), controller_name: str = "") -> LoadLog:
     """Record a scenario under a closed-loop controller (``kneedesign record --controller``): the
     engine's :func:`kneedesign.sim.engine.run_cases` from the build's posture (``stand``, ``crawl``;
-    ``slope``: crawl across the slope, downhill on the robot's right, as :func:`record_scenario`) with
-    the controller setting the joint targets, sampled at ``rate_hz``. Forces are the ground's on each
+    ``slope``: crawl across the slope, downhill on the robot's right, as :func:`record_scenario`;
+    ``uphill``: from the gait's own posture (:data:`GAIT_POSTURE` of ``controller_name``) facing up a
+    ``slope_deg`` slope: the loads of the gait walking up it) with the controller setting the joint
+    targets, sampled at ``rate_hz``. Forces are the ground's on each
     foot and knee wheel (world frame of the engine: on a slope, gravity is rotated).
     """
     from ..sim.engine import Case, load_model, run_cases
@@ -116,8 +122,11 @@ def record_controlled(scene_xml: Path, scenario: str, controller, duration_s: fl
     check_options(scenario, duration_s, rate_hz, 0.0, slope_deg)
     scene_xml = Path(scene_xml)
     postures = load_postures(scene_xml.parent.parent, load_model(scene_xml))
-    posture = postures["stand" if scenario == "stand" else "crawl"]
-    slope = math.radians(slope_deg) if scenario == "slope" else 0.0
+    if scenario == "uphill":
+        posture = postures[GAIT_POSTURE.get(controller_name, "stand")]
+    else:
+        posture = postures["stand" if scenario == "stand" else "crawl"]
+    slope = math.radians(slope_deg) if scenario in ("slope", "uphill") else 0.0
     case = Case(name=f"record-{scenario}", posture=posture, slope_rad=slope,
                 heading_rad=-math.pi / 2 if scenario == "slope" else 0.0, command=tuple(command), settle_s=0.0)
     (r,) = run_cases(scene_xml, [case], sample_hz=rate_hz, duration_s=duration_s, keep_trace=True,
@@ -131,4 +140,4 @@ def record_controlled(scene_xml: Path, scenario: str, controller, duration_s: fl
     k = len(tr.t_s)
     return LoadLog(tr.t_s - tr.t_s[0], tr.joint_pos_rad[:, order].reshape(k, 4, 3),
                    tr.joint_torque_nm[:, order].reshape(k, 4, 3), tr.knee_force_w_n, tr.foot_force_w_n,
-                   tr.base_quat_wxyz, source=f"kneedesign record --scenario {scenario} --controller")
+                   tr.base_quat_wxyz, source=f"kneedesign record --scenario {scenario} --controller {controller_name}".strip())
