@@ -42,6 +42,7 @@ from kneedesign.errors import ParameterError
 from kneedesign.gaits.kinematics import LegChain, inverse, jacobian, shank_point_m
 from kneedesign.gaits.params import CrawlParams, load_gait
 from kneedesign.gaits.trot import first_order, heading_yaw_rate, yaw_of
+from kneedesign.tolerances import ZERO_NORM
 
 #: Phase offsets of LF, RF, LH, RH before the hind lag: diagonal pairs (LF+RH, RF+LH) half a period apart.
 CRAWL_PHASE = np.array([0.0, 0.5, 0.5, 0.0])
@@ -392,7 +393,7 @@ class CrawlController:
     def _command(self, obs) -> np.ndarray:
         c = np.array(obs.command, float)
         v = np.hypot(c[:, 0], c[:, 1])
-        c[:, :2] *= (np.minimum(v, self.max_speed_m_s) / np.maximum(v, 1e-12))[:, None]
+        c[:, :2] *= (np.minimum(v, self.max_speed_m_s) / np.maximum(v, ZERO_NORM))[:, None]
         c[:, 2] = np.clip(c[:, 2], -self.p.max_yaw_rate_rad_s, self.p.max_yaw_rate_rad_s)
         return c
 

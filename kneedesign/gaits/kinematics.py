@@ -184,7 +184,7 @@ class FixedPointIK:
         p = np.asarray(p_m, dtype=float)
         vx, vy, vz = p[..., 0] - self.origin[:, 0], p[..., 1] - self.origin[:, 1], p[..., 2] - self.origin[:, 2]
         r = np.hypot(vy, vz)
-        q_haa = _wrap(np.arctan2(vz, vy) + np.arccos(_clip1(self.lateral / np.maximum(r, 1e-300))))
+        q_haa = _wrap(np.arctan2(vz, vy) + np.arccos(_clip1(self.lateral / np.maximum(r, DIVIDE_GUARD))))
         c0, s0 = np.cos(-q_haa), np.sin(-q_haa)
         wx, wz = vx - self.hfe_x, (s0 * vy + c0 * vz) - self.hfe_z
         cos_term = 0.5 * (wx * wx + wz * wz - self.squares) / self.lever
