@@ -38,7 +38,7 @@ from kneedesign.gaits.kinematics import LegChain, forward, inverse, shank_point_
 from kneedesign.gaits.params import CreepParams, load_gait
 from kneedesign.gaits.trot import (WALK_KNEE_SIGN, GaitGeometry, first_order, gait_geometry, heading_yaw_rate,
                                    support_shift_m, weight_feedforward_rad, yaw_of)
-from kneedesign.tolerances import ZERO_NORM
+from kneedesign.tolerances import DIVIDE_GUARD, ZERO_NORM
 
 #: swing order LH, LF, RH, RF: the quarter of the cycle in which each leg (LF, RF, LH, RH) swings
 CREEP_SLOT = np.array([1, 3, 0, 2])
@@ -178,7 +178,7 @@ def inset_nearest(tri: np.ndarray, c: np.ndarray, margin_m: float) -> np.ndarray
     for i in range(3):
         p0, p1 = small[:, i], small[:, (i + 1) % 3]
         e = p1 - p0
-        s = np.clip(np.einsum("bi,bi->b", q - p0, e) / np.maximum(np.einsum("bi,bi->b", e, e), 1e-18), 0.0, 1.0)
+        s = np.clip(np.einsum("bi,bi->b", q - p0, e) / np.maximum(np.einsum("bi,bi->b", e, e), DIVIDE_GUARD), 0.0, 1.0)
         pt = p0 + s[:, None] * e
         d = np.linalg.norm(q - pt, axis=1)
         best = pt if best is None else np.where((d < best_d)[:, None], pt, best)

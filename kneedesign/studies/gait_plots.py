@@ -15,12 +15,11 @@ study runs a gait (``trot``, ``crawl``, ``creep``):
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
-from kneedesign.fsutil import temp_file_beside
+from kneedesign.fsutil import write_text
 from kneedesign.studies.summary import groups, series
 
 GAITS = ("trot", "crawl", "creep")
@@ -231,11 +230,5 @@ def write_gait_plots(rows: list[dict], plots_dir: Path, title: str = "") -> list
     if _finite(r.get("giim_window_min_rad") for r in rows).size:
         out.append(plot_window_min_box(rows, plots_dir / "giim_window_min_box.png", title))
     md = plots_dir / "gait_ranking.md"
-    tmp = temp_file_beside(md)
-    try:
-        Path(tmp).write_text(ranking_markdown(rows))
-        os.replace(tmp, md)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_text(md, ranking_markdown(rows))
     return out + [md]
