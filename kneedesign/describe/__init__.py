@@ -1,6 +1,6 @@
 """The robot description of a design: the URDF (xacro), the MJCF and scene, the robot model and its poses.
 
-- :mod:`.urdf`: ``render_urdf(...)`` with ``xacro_args`` / ``knee_xacro_args``;
+- :mod:`.urdf`: ``robot_model(assembly)`` (the one path to the URDF model), ``render_urdf(...)`` with ``xacro_args`` / ``knee_xacro_args``;
 - :mod:`.model`: :class:`RobotModel` (links, joints, forward kinematics) parsed from the URDF;
 - :mod:`.poses`: the stand and crawl poses on the ground (:class:`Pose`);
 - :mod:`.mjcf`: ``build_mjcf`` and ``scene_xml`` from the URDF.
@@ -15,4 +15,4 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "mjcf": ("build_mjcf", "scene_xml"),
     "model": ("RobotModel",),
     "poses": ("Pose", "crawl_pose", "stand_pose", "stand_q", "zero_pose"),
-    "urdf": ("knee_xacro_args", "render_urdf", "xacro_args")})
+    "urdf": ("knee_xacro_args", "render_urdf", "robot_model", "xacro_args")})
