@@ -287,23 +287,7 @@ def parse_spec(text: str, path: Path | str = Path("<study>")) -> OptimizeSpec:
 
 
 def _study_values(ctx, study: dict) -> dict:
-    for key in study:
-        if key not in STUDY_KEYS and key not in SIM_KEYS:
-            raise ctx.fail("study", key, f"unknown key (valid: {', '.join([*STUDY_KEYS, *SIM_KEYS])})")
-    vals: dict[str, Any] = {}
-    for key, (typ, default, lo, hi, lo_open) in STUDY_KEYS.items():
-        v = study.get(key, default)
-        if typ is str:
-            if v is not None and not isinstance(v, str):
-                raise ctx.fail("study", key, f"{v!r} is not a string")
-            vals[key] = v
-        elif typ is bool:
-            if not isinstance(v, bool):
-                raise ctx.fail("study", key, f"{v!r} is not valid: true or false")
-            vals[key] = v
-        else:
-            vals[key] = sweep_spec._number(ctx, "study", key, v, lo, hi, lo_open, integer=typ is int)
-    return vals
+    return sweep_spec.table_values(ctx, "study", study, STUDY_KEYS, also_valid=SIM_KEYS)
 
 
 def _baseline(ctx, raw: dict) -> tuple[str, tuple[tuple[str, Any], ...]]:
@@ -445,12 +429,9 @@ def _constraints(ctx, raw: dict):
 
 def _cases(ctx, raw: dict, study: dict, name: str, seed: int) -> sweep_spec.StudySpec:
     """The [cases] table and the simulation keys of [study], validated as a sweep validates them."""
-    vals = {}
-    for key in SIM_KEYS:
-        typ, default, lo, hi, lo_open, _doc = sweep_spec.STUDY_KEYS[key]
-        v = study.get(key, 2.0 if key == "duration_s" else default)
-        vals[key] = None if v is None else sweep_spec._number(ctx, "study", key, v, lo, hi, lo_open,
-                                                              integer=typ is int)
+    keys = {k: sweep_spec.STUDY_KEYS[k] for k in SIM_KEYS}
+    keys["duration_s"] = (float, 2.0, *keys["duration_s"][2:])  # shorter than a sweep's default
+    vals = sweep_spec.table_values(ctx, "study", {k: study[k] for k in SIM_KEYS if k in study}, keys)
     postures, axes, seeds, noise = sweep_spec.parse_cases(ctx, raw["cases"], seed)
     if vals["settle_s"] >= vals["duration_s"]:
         raise ctx.fail("study", "settle_s", f"{vals['settle_s']:g} must be below duration_s={vals['duration_s']:g}")

@@ -362,6 +362,37 @@ def read_toml(text: str, path: Path) -> tuple[dict, _Ctx]:
         raise InputFileError(f"{path}: {e}") from None
 
 
+def table_values(ctx, table: str, raw: dict, keys: dict[str, tuple], also_valid: tuple = ()) -> dict[str, Any]:
+    """The validated values of a table of typed keys (a study file's [study]).
+
+    Args:
+        raw: the table as read.
+        keys: name -> (type, default, lo, hi, lo_open, ...): type str, bool, int or float; a number is
+            checked against [lo, hi] (lo excluded when lo_open); a default of None stays None.
+        also_valid: further keys the table may hold, validated by the caller (not returned).
+    A key in neither is an error naming the valid ones.
+    """
+    for key in raw:
+        if key not in keys and key not in also_valid:
+            raise ctx.fail(table, key, f"unknown key (valid: {', '.join([*keys, *also_valid])})")
+    vals: dict[str, Any] = {}
+    for key, (typ, default, lo, hi, lo_open, *_doc) in keys.items():
+        v = raw.get(key, default)
+        if typ is str:
+            if v is not None and not isinstance(v, str):
+                raise ctx.fail(table, key, f"{v!r} is not a string")
+            vals[key] = v
+        elif typ is bool:
+            if not isinstance(v, bool):
+                raise ctx.fail(table, key, f"{v!r} is not valid: true or false")
+            vals[key] = v
+        elif v is None:
+            vals[key] = None
+        else:
+            vals[key] = _number(ctx, table, key, v, lo, hi, lo_open, integer=typ is int)
+    return vals
+
+
 def parse_study(text: str, path: Path | str = Path("<study>")) -> StudySpec:
     """Validate the study in `text` (error messages name `path`)."""
     path = Path(path)
@@ -372,20 +403,7 @@ def parse_study(text: str, path: Path | str = Path("<study>")) -> StudySpec:
     study = raw.get("study", {})
     if not isinstance(study, dict):
         raise ctx.fail("study", None, "must be a table")
-    vals: dict[str, Any] = {}
-    for key, v in study.items():
-        if key not in STUDY_KEYS:
-            raise ctx.fail("study", key, f"unknown key (valid: {', '.join(STUDY_KEYS)})")
-    for key, (typ, default, lo, hi, lo_open, _doc) in STUDY_KEYS.items():
-        v = study.get(key, default)
-        if typ is str:
-            if v is not None and not isinstance(v, str):
-                raise ctx.fail("study", key, f"{v!r} is not a string")
-            vals[key] = v
-        elif v is None:
-            vals[key] = None
-        else:
-            vals[key] = _number(ctx, "study", key, v, lo, hi, lo_open, integer=typ is int)
+    vals = table_values(ctx, "study", study, STUDY_KEYS)
     name = vals["name"] or path.stem
     if not re.fullmatch(r"[A-Za-z0-9_.\-]+", name):
         raise ctx.fail("study", "name", f"{name!r}: use letters, digits, '_', '-', '.' only")
