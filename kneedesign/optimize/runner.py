@@ -40,6 +40,7 @@ from kneedesign.errors import InputFileError, ParameterError
 from kneedesign.fsutil import check_out_path, clean_stale_temps, write_text
 from kneedesign.optimize.evaluate import TrialResult, TrialTask, evaluate_design
 from kneedesign.optimize.spec import OptimizeSpec, load_spec
+from kneedesign.progress import ProgressBar
 
 STORE = "optuna.sqlite3"
 STUDY_COPY = "study.toml"
@@ -381,7 +382,7 @@ def _run(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, progress: 
         queue.append((trial, dict(ft.params)))
     n_run, fails_in_row, stopped, sampler_s = 0, 0, "", 0.0
     retried: set[int] = set()
-    with _Progress(progress, spec.trials, n_done, getattr(ex, "kind", "")) as bar:
+    with ProgressBar(progress, "trials", spec.trials, n_done, getattr(ex, "kind", "")) as bar:
         while True:
             while len(inflight) < ex.slots and (queue or n_done + len(inflight) < spec.trials) and not stopped:
                 t0 = time.perf_counter()
@@ -420,7 +421,7 @@ def _run(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, progress: 
                 else:
                     fails_in_row = 0
                     n_done += 1
-                bar.advance(n_done, trial.number, res)
+                bar.advance(completed=n_done, note=_note(trial.number, res))
             if broken:
                 queue += [(t, p) for t, p, _ in inflight.values()]  # the pool's other futures are lost too
                 inflight.clear()
@@ -441,38 +442,14 @@ def _run(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, progress: 
                            finalists=summary["finalists"], stopped=stopped, timings=timings)
 
 
-class _Progress:
-    """rich progress bar on stderr: complete trials / target, feasible count, last trial (no-op when off)."""
-
-    def __init__(self, enabled: bool, total: int, done: int, kind: str):
-        self.enabled, self.total, self.done, self.kind = enabled, total, done, kind
-        self.feasible = 0
-
-    def __enter__(self):
-        if self.enabled:
-            from rich.console import Console
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-            self._p = Progress(TextColumn("[bold]trials"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                               TextColumn("{task.fields[last]}"), console=Console(stderr=True))
-            self._p.__enter__()
-            self._task = self._p.add_task("trials", total=self.total, completed=min(self.done, self.total),
-                                          last=self.kind)
-        return self
-
-    def advance(self, done: int, number: int, res: TrialResult) -> None:
-        if self.enabled:
-            m = res.metrics
-            bits = [f"#{number} {res.status}"]
-            for k, fmt in (("added_mass_kg", "{:+.3f} kg"), ("min_safety_factor", "SF {:.2f}")):
-                v = m.get(k)
-                if isinstance(v, float) and math.isfinite(v):
-                    bits.append(fmt.format(v))
-            self._p.update(self._task, completed=min(done, self.total), last=" ".join(bits))
-
-    def __exit__(self, *exc):
-        if self.enabled:
-            self._p.__exit__(*exc)
+def _note(number: int, res: TrialResult) -> str:
+    """The progress bar's text for the last trial: number, status, added mass and SF."""
+    bits = [f"#{number} {res.status}"]
+    for k, fmt in (("added_mass_kg", "{:+.3f} kg"), ("min_safety_factor", "SF {:.2f}")):
+        v = res.metrics.get(k)
+        if isinstance(v, float) and math.isfinite(v):
+            bits.append(fmt.format(v))
+    return " ".join(bits)
 
 
 __all__ = ["OptimizeSummary", "default_out", "run_optimization", "score"]

@@ -30,6 +30,7 @@ from typing import Callable
 
 from kneedesign.errors import InputFileError, KneedesignError, ParameterError
 from kneedesign.fsutil import check_out_path, clean_stale_temps, write_text
+from kneedesign.progress import ProgressBar
 from kneedesign.studies.spec import JOINTS, Plan, PlannedCase, StudySpec, draws, expand, load_study
 from kneedesign.studies.store import (RESULTS_CSV, RESULTS_DB, STUDY_COPY, DamagedStoreError, OutLock, ResultStore,
                                       all_columns, check_store, move_aside, write_csv)
@@ -359,7 +360,7 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
                                              policy=spec.policy if controller == "policy" else None))
         by_id = {c.case_id: c for c in pending}
         t1 = time.perf_counter()
-        with _Progress(progress, len(plan.cases), len(finished), ex.kind if ex else "") as bar:
+        with ProgressBar(progress, "cases", len(plan.cases), len(finished), ex.kind if ex else "", rate=True) as bar:
             for c, r in immediate:
                 store.add(case_row(plan, c, r, 0.0))
                 n_failed += 1
@@ -433,40 +434,6 @@ def _drain(ex: _Executor, batches: list[BatchTask], store: ResultStore, plan: Pl
             inflight.clear()
             ex.renew()
     return n_failed
-
-
-class _Progress:
-    """rich progress bar on stderr: cases done / total, rate and ETA (a no-op when disabled)."""
-
-    def __init__(self, enabled: bool, total: int, done: int, kind: str):
-        self.enabled, self.total, self.done0, self.kind = enabled, total, done, kind
-        self.n = 0
-
-    def __enter__(self):
-        if self.enabled:
-            from rich.console import Console
-            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
-                                       TimeRemainingColumn)
-
-            self._p = Progress(TextColumn("[bold]cases"), BarColumn(), MofNCompleteColumn(),
-                               TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TextColumn("ETA"),
-                               TimeRemainingColumn(), TextColumn("{task.fields[kind]}"),
-                               console=Console(stderr=True), transient=False)
-            self._p.__enter__()
-            self._task = self._p.add_task("cases", total=self.total, completed=self.done0, rate="",
-                                          kind=self.kind)
-            self._t0 = time.perf_counter()
-        return self
-
-    def advance(self):
-        self.n += 1
-        if self.enabled:
-            rate = self.n / max(1e-9, time.perf_counter() - self._t0)
-            self._p.update(self._task, advance=1, rate=f"{rate:.2f} cases/s")
-
-    def __exit__(self, *exc):
-        if self.enabled:
-            self._p.__exit__(*exc)
 
 
 # ------------------------------------------------------------------------------------- dry run
