@@ -498,3 +498,67 @@ def _trials_named(out: Path, name: str):
     import optuna
 
     return optuna.load_study(study_name=name, storage=f"sqlite:///{out / 'optuna.sqlite3'}").get_trials()
+
+
+# ------------------------------------------------------------------------------------------ the report
+def test_report_html_optimisation_section_shows_front_hypervolume_and_finalists(cheap_run, tmp_path):
+    """`kneedesign report OUT --html` on an optimisation folder: the finalists with their converged SF and mass
+    gain as finalists.json has them, the front with every complete trial, and the hypervolume curve ending where
+    the optimiser's own (from Optuna's values) ends."""
+    import json
+    import re
+    import shutil
+
+    import optuna
+
+    _, src = cheap_run
+    out = tmp_path / "out"
+    shutil.copytree(src, out)
+    (out / "study.toml").write_text("# <script>alert(1)</script>\n" + (out / "study.toml").read_text())
+    assert main(["report", str(out), "--html"]) == 0
+    text = (out / "report.html").read_text()
+    assert 'id="optimization"' in text and "Optimisation review: cheap" in text
+    assert "<script>alert(1)" not in text  # the study copy is shown as text
+    summary = json.loads((out / "finalists.json").read_text())
+    assert summary["finalists"]
+    for e in summary["finalists"]:
+        conv = e["converged"]["min_safety_factor"]
+        gain = e["gain_pct"]["added_mass_kg"]
+        assert re.search(rf">{e['rank']}</td><td[^>]*>{e['trial']}</td>.*?>{conv:.2f}</td>.*?{gain:+.1f} %", text)
+    assert text.count(">dropped</td>") == len(summary["dropped"])
+    from kneedesign.optimize.front import hypervolume_history, losses
+    from kneedesign.report.optimize import front_figure, hypervolume_figure, read_optimization
+
+    s, rows = read_optimization(out)
+    fig, _ = front_figure(s, rows)
+    shown = sum(len(t.x) for t in fig.data if t.name in ("feasible", "infeasible"))
+    assert shown == N_RUN and len(fig.layout.annotations) == 0  # one panel (no GIIM here), every trial once
+    st = optuna.load_study(study_name="cheap", storage=f"sqlite:///{out / 'optuna.sqlite3'}")
+    done = [t for t in st.get_trials() if t.state.name == "COMPLETE"]
+    want = hypervolume_history(losses(np.array([t.values for t in done]), ["min", "max"]),
+                               np.array([all(v <= 0 for v in t.constraints.values()) for t in done]))
+    assert hypervolume_figure(s, rows)[2] == pytest.approx(want[-1]) and want[-1] > 0
+
+
+def test_report_html_optimisation_figures_draw_in_headless_chromium(cheap_run, tmp_path):
+    import shutil
+
+    from test_report_html import Chromium  # the report tests' headless browser
+
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        pytest.skip("chromium is not installed (Debian: apt-get install chromium; .ci/run installs it)")
+    _, src = cheap_run
+    out = tmp_path / "out"
+    shutil.copytree(src, out)
+    assert main(["report", str(out), "--html"]) == 0
+    b = Chromium(exe)
+    try:
+        s = b.open((out / "report.html").as_uri())
+        assert b.eval(s, "document.body.getAttribute('data-ready')") == "1"
+        n = b.eval(s, "document.querySelectorAll('#fig-pareto-front .main-svg .point').length")
+        assert n >= N_RUN, n  # every trial drawn (plus the front rings and finalists)
+        assert b.eval(s, "document.querySelectorAll('#fig-hypervolume .main-svg .scatterlayer .js-line').length") == 1
+        assert b.problems() == []
+    finally:
+        b.close()

@@ -10,7 +10,9 @@ a `Source` that turns it into `Section`s (data), so a new kind (an optimisation)
 - a load check (`loadcheck.json`, as `kneedesign loadcheck` or `build --strict --loads` write it beside the
   build): the case table and stress pictures, and the bracket in the 3D view coloured by the von Mises
   field of `stress_bracket.npz`;
-- a sweep (`results.sqlite`): designs, the ranking, the study figures (plotly) and the definition.
+- a sweep (`results.sqlite`): designs, the ranking, the study figures (plotly) and the definition;
+- an optimisation (`finalists.json`, `kneedesign optimize`): the search, the Pareto front and hypervolume
+  (plotly), the finalists with their converged checks and gains over the baseline, the definition.
 
 Public API: `write_html_report(folder)`; `html_report(folder)` builds the page without writing it.
 """
@@ -58,11 +60,18 @@ def _sweep(folder: Path, kinds: frozenset) -> list[Section]:
     return sweep_sections(folder)
 
 
+def _optimization(folder: Path, kinds: frozenset) -> list[Section]:
+    from .optimize import optimization_sections
+
+    return optimization_sections(folder)
+
+
 #: every kind of folder the report knows, in page order
 SOURCES: tuple[Source, ...] = (
     Source("build", "design.json", _build),
     Source("loadcheck", "loadcheck.json", _loadcheck),
     Source("sweep", "results.sqlite", _sweep),
+    Source("optimization", "finalists.json", _optimization),
 )
 
 
@@ -101,6 +110,10 @@ def _title(folder: Path, kinds: frozenset) -> tuple[str, str]:
         from .sweep import read_sweep
 
         title = f"Sweep review: {read_sweep(folder)[0]}"
+    elif "optimization" in kinds:
+        from .optimize import read_optimization
+
+        title = f"Optimisation review: {read_optimization(folder)[0].get('study', folder.name)}"
     else:
         title = "Load check review"
     bits.append(f"kneedesign {esc(__version__)}")
@@ -120,8 +133,8 @@ def html_report(folder: Path) -> tuple[Path, str]:
         raise InputFileError(f"{folder}: {'is not a folder' if folder.exists() else 'folder not found'}")
     kinds = frozenset(s.name for s in SOURCES if (folder / s.marker).is_file())
     if not kinds:
-        raise InputFileError(f"{folder}: no {', '.join(s.marker for s in SOURCES)}: not a build, load-check or "
-                             "sweep output folder")
+        raise InputFileError(f"{folder}: no {', '.join(s.marker for s in SOURCES)}: not a build, load-check, "
+                             "sweep or optimisation output folder")
     target = folder / REPORT_HTML
     check_replaceable(target)
     check_out_path(target, "report", kind="file")
