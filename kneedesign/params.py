@@ -107,21 +107,23 @@ class Design:
     tread_ring_material: str = _p("polyurethane_90a", "-", doc="tread ring material (cad/materials.toml)",
                                   group="wheel", choices=MATERIAL_CHOICES, option="tread_ring")
     # --- knee bracket (SLS printed) ---------------------------------------------------------------
+    # defaults: the optimised bracket of issue 18 (the lightest verified design of `kneedesign optimize
+    # studies/bracket_opt.toml`, rounded to 0.1 mm); the first print is cad/presets/paper_first_print.toml
     bracket_flange_radius_m: float = _p(0.045, "m", 0.02, 0.08, "flange radius on the KFE drive output",
                                         group="bracket")
-    bracket_flange_thickness_m: float = _p(0.006, "m", SLS_MIN_WALL_M, 0.03, "flange thickness", group="bracket")
+    bracket_flange_thickness_m: float = _p(0.0098, "m", SLS_MIN_WALL_M, 0.03, "flange thickness", group="bracket")
     bracket_bolt_circle_radius_m: float = _p(0.033, "m", 0.005, 0.075, "bolt-circle radius", group="bracket")
-    bracket_bolt_count: int = _p(6, "-", 3, 16, "bolts on the bolt circle", group="bracket")
+    bracket_bolt_count: int = _p(8, "-", 3, 16, "bolts on the bolt circle", group="bracket")
     bracket_bolt_diameter_m: float = _p(0.004, "m", 0.002, 0.01, "bolt clearance-hole diameter (M4)",
                                         group="bracket")
-    bracket_wall_thickness_m: float = _p(0.004, "m", SLS_MIN_WALL_M, 0.02,
+    bracket_wall_thickness_m: float = _p(0.012, "m", SLS_MIN_WALL_M, 0.02,
                                          "wall thickness of arm and clamp (SLS minimum 0.8 mm)", group="bracket")
-    bracket_fillet_radius_m: float = _p(0.0, "m", 0.0, 0.01,
+    bracket_fillet_radius_m: float = _p(0.0014, "m", 0.0, 0.01,
                                         "fillet where the arm's sides meet the flange rim (0 = sharp edge)",
                                         group="bracket")
     bracket_clamp_offset_m: float = _p(0.06, "m", KFE_DRIVE_RADIUS_M, 0.20,
                                        "KFE axis to the top of the shin clamp, along the shin", group="bracket")
-    bracket_clamp_length_m: float = _p(0.04, "m", 0.01, 0.10, "shin clamp length", group="bracket")
+    bracket_clamp_length_m: float = _p(0.053, "m", 0.01, 0.10, "shin clamp length", group="bracket")
     bracket_material: str = _p("pa12_sls", "-", doc="bracket material (cad/materials.toml)", group="bracket",
                                choices=MATERIAL_CHOICES)
     # --- shin and foot ----------------------------------------------------------------------------

@@ -1,4 +1,5 @@
-"""The arm-flange fillet (`bracket_fillet_radius_m`): validated range, watertight part, exact hulls."""
+"""The arm-flange fillet (`bracket_fillet_radius_m`): validated range, watertight part, exact hulls (on the first
+print's 4 mm arm, `paper_first_print`)."""
 
 import numpy as np
 import pytest
@@ -12,16 +13,16 @@ from kneedesign.params import load_design
 def brackets():
     from kneedesign.geometry.assembly import build_parts
 
-    return {r: build_parts(load_design(overrides={"bracket_fillet_radius_m": r}))["knee_bracket"]
+    return {r: build_parts(load_design("paper_first_print", overrides={"bracket_fillet_radius_m": r}))["knee_bracket"]
             for r in (0.0, 0.004)}
 
 
 def test_fillet_radius_is_validated_against_the_arm():
-    load_design(overrides={"bracket_fillet_radius_m": 0.004})
+    load_design("paper_first_print", overrides={"bracket_fillet_radius_m": 0.004})
     with pytest.raises(ParameterError, match=r"bracket_fillet_radius_m=0\.005 is out of range: valid \[0, 0\.00477"):
-        load_design(overrides={"bracket_fillet_radius_m": 0.005})  # the ball would end below the arm's side
+        load_design("paper_first_print", overrides={"bracket_fillet_radius_m": 0.005})  # the ball would end below the arm's side
     with pytest.raises(ParameterError, match=r"bracket_fillet_radius_m=-0\.001 is out of range"):
-        load_design(overrides={"bracket_fillet_radius_m": -0.001})
+        load_design("paper_first_print", overrides={"bracket_fillet_radius_m": -0.001})
 
 
 def test_filleted_bracket_is_watertight_and_adds_the_fillet_area(brackets):
@@ -29,7 +30,7 @@ def test_filleted_bracket_is_watertight_and_adds_the_fillet_area(brackets):
     assert filleted.is_watertight and filleted.is_winding_consistent and filleted.volume > 0
     # a fillet of radius r in a notch of opening angle phi fills r^2 (cot(phi / 2) - (pi - phi) / 2) of the
     # section; here per side along the flange thickness (the rim's curvature, r / r_f = 0.09, trims a little)
-    d = load_design(overrides={"bracket_fillet_radius_m": 0.004})
+    d = load_design("paper_first_print", overrides={"bracket_fillet_radius_m": 0.004})
     r, r_f = 0.004, d.bracket_flange_radius_m
     r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
     corner = np.array([r_c, -np.sqrt(r_f ** 2 - r_c ** 2)])

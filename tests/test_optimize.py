@@ -38,6 +38,9 @@ CHEAP = textwrap.dedent("""\
     startup_trials = 4
     finalists = 3
 
+    [baseline]
+    preset = "paper_first_print"
+
     [space]
     bracket_wall_thickness_m = {low = 0.003, high = 0.015}
     bracket_flange_thickness_m = {low = 0.004, high = 0.012}
@@ -114,7 +117,8 @@ def _bad(tmp_path, text: str) -> str:
     (("seed = 3", 'sampler = "cmaes"'), ["[study] sampler", "'cmaes'", "tpe, nsga2"]),
     (("[constraints]", "[cases]\nslope_deg = [95]\n[constraints]"), ["[cases] slope_deg", "95", "[0, 89]"]),
     (("[constraints]", "[cases]\nposture = [\"sit\"]\n[constraints]"), ["[cases] posture", "'sit'", "stand, crawl"]),
-    (("[space]", "[baseline]\nbracket_bolt_count = 2\n[space]"), ["[baseline] bracket_bolt_count", "[3, 16]"]),
+    (('preset = "paper_first_print"', 'preset = "paper_first_print"\nbracket_bolt_count = 2'),
+     ["[baseline] bracket_bolt_count", "[3, 16]"]),
     (('added_mass_kg = "min"', 'giim_mean = "max"'), ["[objectives] giim_mean", "needs a [cases] table"]),
 ])
 def test_bad_study_files_name_the_key_the_value_and_the_valid_range(tmp_path, change, expect):
@@ -562,3 +566,37 @@ def test_report_html_optimisation_figures_draw_in_headless_chromium(cheap_run, t
         assert b.problems() == []
     finally:
         b.close()
+
+
+def test_readme_shows_both_designs_with_their_parameters_and_masses(paper_build):
+    """The README's table of the shipped bracket (preset `paper`, params.py defaults) and the first print
+    (`paper_first_print`): parameters as the presets give them, the default's masses as its build reports them,
+    the first print's bracket from its geometry and its added mass from the default's by the bracket difference
+    (only the bracket differs). The safety factors come from the converged checks of runs/bracket_opt."""
+    from kneedesign.geometry.assembly import build_parts
+    from kneedesign.params import load_design
+
+    text = (HERE.parent / "README.md").read_text()
+    block = text.split("<!-- designs:start -->")[1].split("<!-- designs:end -->")[0]
+    rows = {}
+    for line in block.strip().splitlines()[2:]:
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        rows[cells[1].strip("`")] = cells
+    assert set(rows) == {"paper", "paper_first_print"}
+    bracket_g = {}
+    for preset, cells in rows.items():
+        d = load_design(preset)
+        assert d.shin_tilt_deg == 7.0 and d.knee and d.bracket_material == "pa12_sls"
+        want = [f"{1000 * d.bracket_wall_thickness_m:.1f}", f"{1000 * d.bracket_flange_thickness_m:.1f}",
+                f"{1000 * d.bracket_fillet_radius_m:.1f}", str(d.bracket_bolt_count),
+                f"{1000 * d.bracket_clamp_length_m:.1f}"]
+        assert cells[2:7] == want, (preset, cells[2:7], want)
+        bracket_g[preset] = float(cells[7].split()[0])
+    parts = paper_build.design_json["mass"]["parts"]
+    added_g = 1000 * paper_build.design_json["mass"]["added_kg"]
+    assert bracket_g["paper"] == pytest.approx(1000 * parts["knee_bracket"]["mass_kg"], abs=0.05)
+    assert float(rows["paper"][8].split()[0]) == pytest.approx(added_g, abs=0.5)
+    old = 1000 * build_parts(load_design("paper_first_print"))["knee_bracket"].mass_kg
+    assert bracket_g["paper_first_print"] == pytest.approx(old, abs=0.05)
+    assert float(rows["paper_first_print"][8].split()[0]) == pytest.approx(
+        added_g - 4 * (1000 * parts["knee_bracket"]["mass_kg"] - old), abs=0.5)
