@@ -125,11 +125,14 @@ def main() -> None:
         import json
 
         summary = json.loads((out / "finalists.json").read_text())
-        search_wall = summary["timings"]["search_wall_s"]
         verify_wall = summary["timings"].get("verify_wall_s", math.nan)
         workers = args.workers
-        print(f"read {out}: search wall {search_wall:.0f} s, converged verification {verify_wall:.0f} s "
-              f"(workers as given: {workers})")
+        # finalists.json's search_wall_s is the last process's only (a resumed run's is short): the trials
+        # ran `workers` at a time, so their summed wall over the workers is the search's
+        search_wall = phase_table(read_trials(out))["wall_s"][0] / workers
+        print(f"read {out}: search wall {search_wall:.0f} s (the trials' summed wall / {workers} workers; the last "
+              f"process's own: {summary['timings']['search_wall_s']:.0f} s), converged verification "
+              f"{verify_wall:.0f} s")
     else:
         print(f"running {args.trials} trials with {args.workers} workers (fresh cache, no finalists) ...", flush=True)
         out, search_wall, tmp = run_search(spec, args.trials, args.workers)

@@ -377,14 +377,14 @@ def test_log_without_load_is_reported_in_loadcheck_json(tmp_path, monkeypatch):
 
 
 def test_the_bound_an_error_prints_is_accepted():
-    # wheel_lateral_offset_m must be >= flange thickness + half the wheel width = 0.006 + 0.02 (= 0.026000000000000002)
+    # first print: wheel_lateral_offset_m must be >= flange thickness + half the wheel width = 0.006 + 0.02 (= 0.026000000000000002)
     with pytest.raises(ParameterError, match=r"valid \[0\.026, 0\.2\] m"):
-        load_design("paper", overrides={"wheel_lateral_offset_m": "0.0259"})
-    assert load_design("paper", overrides={"wheel_lateral_offset_m": "0.026"}).wheel_lateral_offset_m == 0.026
+        load_design("paper_first_print", overrides={"wheel_lateral_offset_m": "0.0259"})
+    assert load_design("paper_first_print", overrides={"wheel_lateral_offset_m": "0.026"}).wheel_lateral_offset_m == 0.026
     # the same tolerance serves the plain ranges: a bound is accepted, a step beyond it is not
-    assert load_design("paper", overrides={"wheel_width_m": "0.1", "wheel_lateral_offset_m": "0.056"}).wheel_width_m == 0.1
+    assert load_design("paper_first_print", overrides={"wheel_width_m": "0.1", "wheel_lateral_offset_m": "0.056"}).wheel_width_m == 0.1
     with pytest.raises(ParameterError, match="wheel_width_m"):
-        load_design("paper", overrides={"wheel_width_m": "0.1000001"})
+        load_design("paper_first_print", overrides={"wheel_width_m": "0.1000001"})
 
 
 def test_negative_zero_hashes_as_zero():

@@ -242,7 +242,7 @@ def _t_piece(fillet_radius_m: float):
     from kneedesign.loads.fea import Cylinder
     from kneedesign.params import load_design
 
-    d = load_design(overrides={"bracket_fillet_radius_m": fillet_radius_m, "mesh_segments": 24})
+    d = load_design("paper_first_print", overrides={"bracket_fillet_radius_m": fillet_radius_m, "mesh_segments": 24})
     r_f, t_f = d.bracket_flange_radius_m, d.bracket_flange_thickness_m
     r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
     body = cylinder((0, 0, 0), Y_AXIS, t_f, r_f, 24) + box((-r_c, 0, -0.09), (r_c, t_f, -0.3 * r_f))
