@@ -38,6 +38,9 @@ CHEAP = textwrap.dedent("""\
     startup_trials = 4
     finalists = 3
 
+    [baseline]
+    preset = "paper_first_print"
+
     [space]
     bracket_wall_thickness_m = {low = 0.003, high = 0.015}
     bracket_flange_thickness_m = {low = 0.004, high = 0.012}
@@ -114,7 +117,8 @@ def _bad(tmp_path, text: str) -> str:
     (("seed = 3", 'sampler = "cmaes"'), ["[study] sampler", "'cmaes'", "tpe, nsga2"]),
     (("[constraints]", "[cases]\nslope_deg = [95]\n[constraints]"), ["[cases] slope_deg", "95", "[0, 89]"]),
     (("[constraints]", "[cases]\nposture = [\"sit\"]\n[constraints]"), ["[cases] posture", "'sit'", "stand, crawl"]),
-    (("[space]", "[baseline]\nbracket_bolt_count = 2\n[space]"), ["[baseline] bracket_bolt_count", "[3, 16]"]),
+    (('preset = "paper_first_print"', 'preset = "paper_first_print"\nbracket_bolt_count = 2'),
+     ["[baseline] bracket_bolt_count", "[3, 16]"]),
     (('added_mass_kg = "min"', 'giim_mean = "max"'), ["[objectives] giim_mean", "needs a [cases] table"]),
 ])
 def test_bad_study_files_name_the_key_the_value_and_the_valid_range(tmp_path, change, expect):
@@ -163,7 +167,8 @@ def test_shipped_bracket_study_parses_as_the_issue_asks():
     spec = __import__("kneedesign.optimize", fromlist=["load_spec"]).load_spec(HERE.parent / "studies" / "bracket_opt.toml")
     assert spec.trials == 200 and spec.objectives == (("added_mass_kg", "min"), ("min_safety_factor", "max"))
     assert {d.name for d in spec.space} == {"bracket_wall_thickness_m", "bracket_flange_thickness_m",
-                                            "bracket_bolt_count", "bracket_clamp_length_m"}
+                                            "bracket_fillet_radius_m", "bracket_bolt_count",
+                                            "bracket_clamp_length_m"}
     assert spec.checks == ("kfe_full_rom",) and spec.required_sf == 2.0 and spec.screening_sf == 2.4
     assert spec.cases.postures == ("crawl",) and spec.cases.axis("slope_deg").values == (0.0, 20.0, 30.0)
     d = spec.baseline_design()
@@ -497,3 +502,101 @@ def _trials_named(out: Path, name: str):
     import optuna
 
     return optuna.load_study(study_name=name, storage=f"sqlite:///{out / 'optuna.sqlite3'}").get_trials()
+
+
+# ------------------------------------------------------------------------------------------ the report
+def test_report_html_optimisation_section_shows_front_hypervolume_and_finalists(cheap_run, tmp_path):
+    """`kneedesign report OUT --html` on an optimisation folder: the finalists with their converged SF and mass
+    gain as finalists.json has them, the front with every complete trial, and the hypervolume curve ending where
+    the optimiser's own (from Optuna's values) ends."""
+    import json
+    import re
+    import shutil
+
+    import optuna
+
+    _, src = cheap_run
+    out = tmp_path / "out"
+    shutil.copytree(src, out)
+    (out / "study.toml").write_text("# <script>alert(1)</script>\n" + (out / "study.toml").read_text())
+    assert main(["report", str(out), "--html"]) == 0
+    text = (out / "report.html").read_text()
+    assert 'id="optimization"' in text and "Optimisation review: cheap" in text
+    assert "<script>alert(1)" not in text  # the study copy is shown as text
+    summary = json.loads((out / "finalists.json").read_text())
+    assert summary["finalists"]
+    for e in summary["finalists"]:
+        conv = e["converged"]["min_safety_factor"]
+        gain = e["gain_pct"]["added_mass_kg"]
+        assert re.search(rf">{e['rank']}</td><td[^>]*>{e['trial']}</td>.*?>{conv:.2f}</td>.*?{gain:+.1f} %", text)
+    assert text.count(">dropped</td>") == len(summary["dropped"])
+    from kneedesign.optimize.front import hypervolume_history, losses
+    from kneedesign.report.optimize import front_figure, hypervolume_figure, read_optimization
+
+    s, rows = read_optimization(out)
+    fig, _ = front_figure(s, rows)
+    shown = sum(len(t.x) for t in fig.data if t.name in ("feasible", "infeasible"))
+    assert shown == N_RUN and len(fig.layout.annotations) == 0  # one panel (no GIIM here), every trial once
+    st = optuna.load_study(study_name="cheap", storage=f"sqlite:///{out / 'optuna.sqlite3'}")
+    done = [t for t in st.get_trials() if t.state.name == "COMPLETE"]
+    want = hypervolume_history(losses(np.array([t.values for t in done]), ["min", "max"]),
+                               np.array([all(v <= 0 for v in t.constraints.values()) for t in done]))
+    assert hypervolume_figure(s, rows)[2] == pytest.approx(want[-1]) and want[-1] > 0
+
+
+def test_report_html_optimisation_figures_draw_in_headless_chromium(cheap_run, tmp_path):
+    import shutil
+
+    from test_report_html import Chromium  # the report tests' headless browser
+
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        pytest.skip("chromium is not installed (Debian: apt-get install chromium; .ci/run installs it)")
+    _, src = cheap_run
+    out = tmp_path / "out"
+    shutil.copytree(src, out)
+    assert main(["report", str(out), "--html"]) == 0
+    b = Chromium(exe)
+    try:
+        s = b.open((out / "report.html").as_uri())
+        assert b.eval(s, "document.body.getAttribute('data-ready')") == "1"
+        n = b.eval(s, "document.querySelectorAll('#fig-pareto-front .main-svg .point').length")
+        assert n >= N_RUN, n  # every trial drawn (plus the front rings and finalists)
+        assert b.eval(s, "document.querySelectorAll('#fig-hypervolume .main-svg .scatterlayer .js-line').length") == 1
+        assert b.problems() == []
+    finally:
+        b.close()
+
+
+def test_readme_shows_both_designs_with_their_parameters_and_masses(paper_build):
+    """The README's table of the shipped bracket (preset `paper`, params.py defaults) and the first print
+    (`paper_first_print`): parameters as the presets give them, the default's masses as its build reports them,
+    the first print's bracket from its geometry and its added mass from the default's by the bracket difference
+    (only the bracket differs). The safety factors come from the converged checks of runs/bracket_opt."""
+    from kneedesign.geometry.assembly import build_parts
+    from kneedesign.params import load_design
+
+    text = (HERE.parent / "README.md").read_text()
+    block = text.split("<!-- designs:start -->")[1].split("<!-- designs:end -->")[0]
+    rows = {}
+    for line in block.strip().splitlines()[2:]:
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        rows[cells[1].strip("`")] = cells
+    assert set(rows) == {"paper", "paper_first_print"}
+    bracket_g = {}
+    for preset, cells in rows.items():
+        d = load_design(preset)
+        assert d.shin_tilt_deg == 7.0 and d.knee and d.bracket_material == "pa12_sls"
+        want = [f"{1000 * d.bracket_wall_thickness_m:.1f}", f"{1000 * d.bracket_flange_thickness_m:.1f}",
+                f"{1000 * d.bracket_fillet_radius_m:.1f}", str(d.bracket_bolt_count),
+                f"{1000 * d.bracket_clamp_length_m:.1f}"]
+        assert cells[2:7] == want, (preset, cells[2:7], want)
+        bracket_g[preset] = float(cells[7].split()[0])
+    parts = paper_build.design_json["mass"]["parts"]
+    added_g = 1000 * paper_build.design_json["mass"]["added_kg"]
+    assert bracket_g["paper"] == pytest.approx(1000 * parts["knee_bracket"]["mass_kg"], abs=0.05)
+    assert float(rows["paper"][8].split()[0]) == pytest.approx(added_g, abs=0.5)
+    old = 1000 * build_parts(load_design("paper_first_print"))["knee_bracket"].mass_kg
+    assert bracket_g["paper_first_print"] == pytest.approx(old, abs=0.05)
+    assert float(rows["paper_first_print"][8].split()[0]) == pytest.approx(
+        added_g - 4 * (1000 * parts["knee_bracket"]["mass_kg"] - old), abs=0.5)
