@@ -66,13 +66,13 @@ def sampler_seconds(spec, trials: int) -> float:
     import numpy as np
     import optuna
 
-    from kneedesign.optimize.runner import _sampler, distributions
+    from kneedesign.optimize.runner import distributions, make_sampler
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     tmp = tempfile.TemporaryDirectory(prefix="kd-optim-sampler-")
     storage = optuna.storages.RDBStorage(f"sqlite:///{Path(tmp.name) / 'optuna.sqlite3'}")
     study = optuna.create_study(storage=storage, directions=["minimize" if d == "min" else "maximize" for _, d in spec.objectives],
-                                sampler=_sampler(optuna, spec, 0))
+                                sampler=make_sampler(optuna, spec, 0))
     dists = distributions(optuna, spec)
     rng = np.random.default_rng(0)
     t0 = time.perf_counter()

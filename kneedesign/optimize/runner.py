@@ -220,10 +220,10 @@ def _open_study(optuna, spec: OptimizeSpec, out: Path, resume: bool, log):
     directions = ["minimize" if d == "min" else "maximize" for _, d in spec.objectives]
     if names:
         study = optuna.load_study(study_name=spec.name, storage=storage)
-        study.sampler = _sampler(optuna, spec, len(study.trials))  # a resumed start-up must not replay its seed
+        study.sampler = make_sampler(optuna, spec, len(study.trials))  # a resumed start-up must not replay its seed
         return study
     study = optuna.create_study(storage=storage, study_name=spec.name, directions=directions,
-                                sampler=_sampler(optuna, spec, 0))
+                                sampler=make_sampler(optuna, spec, 0))
     from kneedesign import __version__
 
     study.set_user_attr("definition_hash", spec.definition_hash)
@@ -239,7 +239,7 @@ def _open_study(optuna, spec: OptimizeSpec, out: Path, resume: bool, log):
     return study
 
 
-def _sampler(optuna, spec: OptimizeSpec, offset: int):
+def make_sampler(optuna, spec: OptimizeSpec, offset: int):
     seed = (spec.seed + 1_000_003 * offset) % 2**32
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
