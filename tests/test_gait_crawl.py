@@ -25,6 +25,20 @@ def test_wheel_radius_is_measured_from_the_geoms(paper_model):
     assert crawl_geometry(paper_model).wheel_radius_m == pytest.approx(0.10, abs=5e-4)
 
 
+@pytest.mark.parametrize("terrain, settings", [("slabs", {}), ("linear_slope", {"angle_deg": 20.0})])
+def test_wheel_radius_and_limits_are_the_designs_on_heightfield_terrain(paper_build, paper_model, terrain, settings):
+    """The radius and the stance clearance are the design's: a heightfield floor (its geom at the field's lowest
+    height, not under the robot) read r = -3.6 m on slabs, and every crawl-on-slabs case of the testbed failed."""
+    from kneedesign.sim.terrain import make_terrain
+
+    model = load_model(paper_build.out_dir / "mjcf" / "scene.xml", terrain=make_terrain(terrain, settings))
+    assert crawl_geometry(model).wheel_radius_m == pytest.approx(0.10, abs=5e-4)
+    lim, flat = crawl_limits(model), crawl_limits(paper_model)
+    assert lim.binding is None
+    assert lim.clearance_m == pytest.approx(flat.clearance_m, abs=1e-12)
+    assert lim.max_speed_m_s == pytest.approx(flat.max_speed_m_s, rel=1e-12)
+
+
 def test_stance_pose_puts_wheels_on_the_ground_and_feet_exactly_at_their_press(paper_model):
     p = load_gait("crawl")
     geo = crawl_geometry(paper_model)

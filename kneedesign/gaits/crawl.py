@@ -102,33 +102,45 @@ def _wheel_geoms(model: mujoco.MjModel, leg: str) -> np.ndarray:
     return g
 
 
-def _floor_geom(model: mujoco.MjModel) -> int:
-    from kneedesign.sim.contacts import classify_geoms
-
-    floors = np.flatnonzero(classify_geoms(model).floor)
-    if len(floors) == 0:
-        raise ParameterError("crawl: the model has no floor geom")
-    return int(floors[0])
+def _lowest_z_m(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> float:
+    """World z [m] of the lowest point of geom ``g`` (its support point along -z; a mesh by its vertices, which
+    span its convex collision hull). The crawl's design checks measure over the level plane z = 0, not over the
+    model's floor: on a heightfield terrain that geom sits at the field's lowest height, not under the robot."""
+    z, rot, size = float(data.geom_xpos[g, 2]), data.geom_xmat[g].reshape(3, 3), model.geom_size[g]
+    down = np.abs(rot[2])                                           # |z| of the geom's axes in the world
+    kind = model.geom_type[g]
+    if kind == mujoco.mjtGeom.mjGEOM_MESH:
+        adr, n = model.mesh_vertadr[model.geom_dataid[g]], model.mesh_vertnum[model.geom_dataid[g]]
+        return z + float((model.mesh_vert[adr:adr + n] @ rot[2]).min())
+    if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return z - size[0]
+    if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        return z - down[2] * size[1] - size[0]
+    if kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        return z - down[2] * size[1] - size[0] * np.sqrt(max(1.0 - down[2] ** 2, 0.0))
+    if kind == mujoco.mjtGeom.mjGEOM_BOX:
+        return z - float(down @ size)
+    if kind == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+        return z - float(np.linalg.norm(rot[2] * size))
+    name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+    raise ParameterError(f"crawl: robot geom {name} has type {mujoco.mjtGeom(kind).name}, which the crawl's "
+                         f"ground checks do not measure (mesh, sphere, capsule, cylinder, box, ellipsoid)")
 
 
 def wheel_radius_m(model: mujoco.MjModel) -> float:
-    """The knee wheel's rolling radius [m]: the wheel centre's height over the floor when its lowest geom
-    touches, measured in MuJoCo (LF leg, the model's qpos0 lifted clear)."""
+    """The knee wheel's rolling radius [m]: the wheel centre's height above the lowest point of its collision
+    geoms (LF leg, the model's qpos0). A property of the design: measured over a level plane, never over the
+    model's floor, so a heightfield terrain reads the same radius as the plane."""
     wheels = _wheel_geoms(model, "LF")
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "LF_knee")
     if len(wheels) == 0 or site < 0:
         raise CrawlLimitError("crawl: this design cannot crawl: knee_wheel binds: it has no knee wheel (no "
                               "LF_KNEE_WHEEL body / LF_knee site)")
     data = mujoco.MjData(model)
-    floor = _floor_geom(model)
-    data.qpos[2] += 1.0                                        # lift clear of the floor (distances stay exact)
     mujoco.mj_kinematics(model, data)
-    fromto = np.zeros(6)
-    dist = min(mujoco.mj_geomDistance(model, data, floor, int(g), 5.0, fromto) for g in wheels)
-    normal = data.geom_xmat[floor].reshape(3, 3)[:, 2]
-    height = float((data.site_xpos[site] - data.geom_xpos[floor]) @ normal)
+    height = float(data.site_xpos[site, 2]) - min(_lowest_z_m(model, data, int(g)) for g in wheels)
     # the wheel is round about the KFE axis: its radius is the same at every shank angle
-    return height - dist
+    return height
 
 
 def crawl_geometry(model: mujoco.MjModel) -> CrawlGeometry:
@@ -278,8 +290,9 @@ def _min_stance_legs(p: CrawlParams) -> int:
 
 
 def _stance_clearance(model: mujoco.MjModel, geo: CrawlGeometry, p: CrawlParams, s_contact: np.ndarray):
-    """(least distance, geom name) of the robot's collision geoms other than feet and wheels to the floor, the
-    base level at the gait's height, every leg at its foot-contact stance."""
+    """(least distance, geom name) of the robot's collision geoms other than feet and wheels to level ground
+    (the plane z = 0, whatever the model's terrain), the base level at the gait's height, every leg at its
+    foot-contact stance."""
     from kneedesign.sim.contacts import classify_geoms
 
     classes = classify_geoms(model)
@@ -293,12 +306,10 @@ def _stance_clearance(model: mujoco.MjModel, geo: CrawlGeometry, p: CrawlParams,
         for j, joint in enumerate(("HAA", "HFE", "KFE")):
             data.qpos[model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"{leg}_{joint}")]] = q[k, j]
     mujoco.mj_kinematics(model, data)
-    floor = _floor_geom(model)
-    fromto = np.zeros(6)
     best, name = np.inf, ""
     collides = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
     for g in np.flatnonzero(classes.robot & collides & (classes.foot_leg < 0) & (classes.knee_leg < 0)):
-        d = mujoco.mj_geomDistance(model, data, floor, int(g), 1.0, fromto)
+        d = _lowest_z_m(model, data, int(g))                       # the ground: the level plane z = 0
         if d < best:
             best, name = d, mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or f"geom{g}"
     return float(best), name
