@@ -156,3 +156,62 @@ def test_simulate_with_the_crawl_on_the_stock_robot_exits_2_naming_the_limit(sto
     err = capsys.readouterr().err
     assert code == 2 and "cannot crawl: knee_wheel binds" in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_sideways_wheel_targets_are_reachable_and_never_inwards(paper_model):
+    """A point on the KFE axis has two DoF: with its height kept, a wheel reaches outwards (the HAA rolls, the
+    thigh reaches less far fore-aft) and not inwards; every target is then met exactly by the IK."""
+    from kneedesign.gaits.crawl import wheel_centre_m
+
+    p = load_gait("crawl")
+    geo = crawl_geometry(paper_model)
+    s_c, _ = foot_contact_angle_rad(geo, p.foot_press_m)
+    side = np.sign(geo.lateral_m)
+    nominal = wheel_centre_m(geo, p, np.zeros((1, 4)), np.zeros((1, 4)))[0]
+    for out_m in (0.005, 0.014, -0.03):
+        c = wheel_centre_m(geo, p, np.zeros((1, 4)), out_m * side[None, :])
+        q = joint_targets(geo, c, s_c[None, :])
+        np.testing.assert_allclose(forward(geo.chain, q, geo.wheel_m), c, atol=1e-9)
+        np.testing.assert_allclose(c[0, :, 2], nominal[:, 2], atol=1e-12)          # the height is kept
+        outward = side * (c[0, :, 1] - nominal[:, 1])
+        if out_m > 0:
+            np.testing.assert_allclose(outward, out_m, atol=1e-12)
+            assert np.all(np.abs(q[0, :, 0]) > 0.05)                                  # the HAA rolls the leg
+        else:
+            assert np.all(outward > -0.003)                                           # ~2 mm is all it reaches in
+
+
+def test_sideways_and_yaw_commands_are_clipped_to_the_clearance_limited_sweep(paper_model):
+    lim = crawl_limits(paper_model)
+    # the paper design sweeps its wheels a few mm outwards before the KFE drives near the ground
+    assert 0.005 < lim.max_lateral_m_s < 0.05 and 0.0 < lim.max_yaw_rate_rad_s < 0.1
+    ctl = CrawlController.from_model(paper_model)
+
+    class Obs:
+        command = np.array([[0.2, 0.15, 0.0], [0.2, 0.0, 0.5], [0.0, -0.5, -0.75]])
+
+    c = ctl._command(Obs)
+    np.testing.assert_allclose(np.abs(c[:, 1]), [lim.max_lateral_m_s, 0.0, lim.max_lateral_m_s])
+    np.testing.assert_allclose(c[:, 2], [0.0, lim.max_yaw_rate_rad_s, -lim.max_yaw_rate_rad_s])
+    assert np.all(np.hypot(c[:, 0], c[:, 1]) <= lim.max_speed_m_s + 1e-12)
+
+
+def test_sideways_and_yaw_commands_crawl_without_base_contact(paper_build, paper_model):
+    """Under any vy or yaw command the crawl touched its base 0.02-0.04 s after the start (the inward sweep was out
+    of reach: the IK rolled the leg 17 deg). Now it moves the commanded way, clipped, on knees, for 2 s."""
+    from kneedesign.sim.control import make_controller
+    from kneedesign.sim.postures import load_postures
+
+    crawl = load_postures(paper_build.out_dir, paper_model)["crawl"]
+    cases = [Case(name=str(c), posture=crawl, command=c, settle_s=1.0) for c in [(0.2, 0.15, 0.0), (0.2, 0.0, 0.5)]]
+    results = run_cases(paper_model, cases, duration_s=2.0, controller=make_controller("crawl"), nthread=2,
+                        keep_trace=True)
+    for r in results:
+        m = r.metrics()
+        assert m["status"] == "ok" and not m["base_contact"] and not m["tumbled"], m
+        assert not r.trace.base_contact.any()
+        assert m["progress_m_s"] > 0.1                                                # still crawls forward
+    lateral, turning = (r.trace for r in results)
+    assert lateral.base_pos_m[-1, 1] - lateral.base_pos_m[0, 1] > 0.01                # vy > 0: to the left
+    yaw = 2 * np.arctan2(turning.base_quat_wxyz[:, 3], turning.base_quat_wxyz[:, 0])
+    assert yaw[-1] - yaw[0] > np.radians(1.0)                                         # yaw > 0: to the left

@@ -28,6 +28,13 @@ Limits (:func:`crawl_limits`): a design that cannot crawl says which limit binds
 (the weight on the cycle's mean number of stance legs, on the thigh's lever, above the actuator limit; with two
 legs down the paper design reaches 73 N m of 80, and 80 with 5 kg more) and, for speed only, ``kfe_speed`` (the
 swing's shank rate): commands are clipped to the fastest speed it allows.
+
+Sideways. At the crawl's height the hip is only ``h - r`` above the wheel centre, so a wheel centre cannot move
+sideways with its height kept: it reaches ~2 mm inwards of its nominal place, and outwards the HAA rolls the leg
+(5 mm: 6.5 deg) until the KFE drive meets the ground (2 cm). The lateral sweep of a stance (``vy`` and the yaw
+rate's sideways part) therefore lies outwards of the nominal place, and :func:`crawl_limits` bounds it by the
+clearance (``max_lateral_m_s``, ``max_yaw_rate_rad_s``: paper design 0.014 m/s and 0.02 rad/s): commands are
+clipped to them (the yaw rate the heading hold asks for too).
 """
 
 from __future__ import annotations
@@ -42,11 +49,15 @@ from kneedesign.errors import ParameterError
 from kneedesign.gaits.kinematics import LegChain, inverse, jacobian, shank_point_m
 from kneedesign.gaits.params import CrawlParams, load_gait
 from kneedesign.gaits.trot import first_order, heading_yaw_rate, yaw_of
-from kneedesign.tolerances import ZERO_NORM
+from kneedesign.tolerances import DIVIDE_GUARD, ZERO_NORM
 
 #: Phase offsets of LF, RF, LH, RH before the hind lag: diagonal pairs (LF+RH, RF+LH) half a period apart.
 CRAWL_PHASE = np.array([0.0, 0.5, 0.5, 0.0])
 FRONT = np.array([True, True, False, False])
+#: Share of the wheels' clearance-limited outward reach (:func:`_max_outward_m`) a stance's lateral sweep may use.
+#: The kinematic reach is the level stance pose; the robot sags below it, and sweeping the whole reach (paper
+#: design: 14 mm, 0.027 m/s) touched the base after 1.2 s under a 0.2 m/s + 0.5 rad/s command (half: no contact).
+LATERAL_REACH_SHARE = 0.5
 
 
 class CrawlLimitError(ParameterError):
@@ -176,15 +187,23 @@ def foot_contact_angle_rad(geo: CrawlGeometry, press_m: float = 0.0) -> tuple[np
 
 def wheel_centre_m(geo: CrawlGeometry, p: CrawlParams, lift_m: np.ndarray, lateral_m: np.ndarray) -> np.ndarray:
     """(B, 4, 3) wheel-centre targets in the base frame: ``lift_m`` (B, 4) above rolling height, ``lateral_m``
-    (B, 4) sideways of the nominal. The fore-aft place is the one a thigh reaches at that height."""
-    hip = geo.hip_xz_m
+    (B, 4) sideways of the nominal. Every target is reachable: a point on the KFE axis has two DoF (HAA, HFE), so
+    its height and lateral place fix the HAA, and the fore-aft place is the one the thigh then reaches. At the
+    crawl's height the hip is barely above the wheel centre, so a wheel reaches only ~2 mm inwards of its nominal
+    place (a target further in was clipped by the IK to a ~17 deg HAA roll that dropped the base on the ground
+    under any lateral or yaw command): inward targets are held at the reachable edge."""
+    c = geo.chain
     z = geo.wheel_radius_m - p.base_height_m + lift_m                # base origin = the hip's height
-    dz = z - hip[None, :, 1]
-    dx = np.sqrt(np.maximum(geo.thigh_m[None, :] ** 2 - dz ** 2, 0.0))
-    x = hip[None, :, 0] + np.where(FRONT, 1.0, -1.0)[None, :] * dx
     side = np.sign(geo.lateral_m)
     y = geo.lateral_m[None, :] + side[None, :] * p.stance_width_m + lateral_m
-    return np.stack([x, y, z], axis=-1)
+    vy, vz = y - c.haa_origin_m[None, :, 1], z - c.haa_origin_m[None, :, 2]
+    arm = (c.hfe_offset_m[:, 1] + c.kfe_offset_m[:, 1] + geo.wheel_m[:, 1])[None, :]   # HAA axis -> centre
+    vy = side * np.maximum(side * vy, np.sqrt(np.maximum(arm ** 2 - vz ** 2, 0.0)))     # the reachable edge
+    haa = np.arctan2(vz, vy) + np.arccos(np.clip(arm / np.maximum(np.hypot(vy, vz), DIVIDE_GUARD), -1.0, 1.0))
+    dz = (np.cos(haa) * vz - np.sin(haa) * vy) - c.hfe_offset_m[None, :, 2]              # hip frame, below the HFE
+    dx = np.sqrt(np.maximum(geo.thigh_m[None, :] ** 2 - dz ** 2, 0.0))
+    x = geo.hip_xz_m[None, :, 0] + np.where(FRONT, 1.0, -1.0)[None, :] * dx
+    return np.stack([x, vy + c.haa_origin_m[None, :, 1], z], axis=-1)
 
 
 def contact_jacobian(geo: CrawlGeometry, q: np.ndarray) -> np.ndarray:
@@ -223,11 +242,13 @@ def crawl_phase(p: CrawlParams, t_s: np.ndarray) -> np.ndarray:
 
 
 def crawl_targets(p: CrawlParams, geo: CrawlGeometry, t_s: np.ndarray, command: np.ndarray,
-                  yaw_rate: np.ndarray, s_contact: np.ndarray, lift_side: np.ndarray):
+                  yaw_rate: np.ndarray, s_contact: np.ndarray, lift_side: np.ndarray,
+                  max_lateral_m_s: float = np.inf):
     """Wheel-centre targets (B, 4, 3) [m] (base frame), shank angles (B, 4) [rad] and the stance mask (B, 4).
 
     ``command`` (B, 3) (vx, vy, yaw rate), ``yaw_rate`` (B,) the rate to track; ``s_contact``/``lift_side``
-    from :func:`foot_contact_angle_rad` (on the branch the controller unwrapped them to).
+    from :func:`foot_contact_angle_rad` (on the branch the controller unwrapped them to); ``max_lateral_m_s``
+    caps each hip's sideways speed (:attr:`CrawlLimits.max_lateral_m_s`: its sweep's reach).
     """
     phase = crawl_phase(p, t_s)
     stance = phase < p.duty
@@ -242,9 +263,12 @@ def crawl_targets(p: CrawlParams, geo: CrawlGeometry, t_s: np.ndarray, command: 
     u_sw = np.clip((phase - p.duty) / (1.0 - p.duty), 0.0, 1.0)
     s_sw = swing_shank_rad(u_sw, s_start + roll, s_start, omega, t_sw, p.roll_in)
     s = np.where(stance, s_start + roll * u_st, s_sw)
-    sweep = v_hip[..., 1] * t_st
+    # the lateral sweep (the wheel stays put on the ground as the hip passes it sideways) lies outwards of the
+    # nominal place: a wheel cannot reach inwards of it (wheel_centre_m)
+    sweep = np.clip(v_hip[..., 1], -max_lateral_m_s, max_lateral_m_s) * t_st
     blend = 0.5 - 0.5 * np.cos(np.pi * u_sw)
-    lateral = np.where(stance, sweep * (0.5 - u_st), sweep * (blend - 0.5))
+    out = np.sign(geo.lateral_m)[None, :] * 0.5 * np.abs(sweep)
+    lateral = out + np.where(stance, sweep * (0.5 - u_st), sweep * (blend - 0.5))
     lift = np.where(stance, 0.0, p.step_height_m * np.sin(np.pi * u_sw) ** 2)
     return wheel_centre_m(geo, p, lift, lateral), s, stance
 
@@ -280,6 +304,9 @@ class CrawlLimits:
                                  # limit binds on the cycle's mean stance count, 4 duty)
     max_speed_m_s: float         # fastest command the swing's KFE rate allows (and max_speed_m_s)
     speed_limit: str             # "kfe_speed" or "max_speed_m_s"
+    max_lateral_m_s: float       # fastest sideways hip speed (vy, and yaw rate x the hip's fore-aft place): the
+                                 # stance sweeps a wheel outwards by up to v T_stance, kept to min_clearance_m
+    max_yaw_rate_rad_s: float    # fastest yaw command: max_lateral_m_s at the farthest hip (and max_yaw_rate_rad_s)
     binding: str | None
     detail: str
 
@@ -289,14 +316,15 @@ def _min_stance_legs(p: CrawlParams) -> int:
     return int((crawl_phase(p, t) < p.duty).sum(axis=1).min())
 
 
-def _stance_clearance(model: mujoco.MjModel, geo: CrawlGeometry, p: CrawlParams, s_contact: np.ndarray):
+def _stance_clearance(model: mujoco.MjModel, geo: CrawlGeometry, p: CrawlParams, s_contact: np.ndarray,
+                      outward_m: float = 0.0):
     """(least distance, geom name) of the robot's collision geoms other than feet and wheels to level ground
     (the plane z = 0, whatever the model's terrain), the base level at the gait's height, every leg at its
-    foot-contact stance."""
+    foot-contact stance, its wheel ``outward_m`` outwards of the nominal place."""
     from kneedesign.sim.contacts import classify_geoms
 
     classes = classify_geoms(model)
-    centres = wheel_centre_m(geo, p, np.zeros((1, 4)), np.zeros((1, 4)))
+    centres = wheel_centre_m(geo, p, np.zeros((1, 4)), outward_m * np.sign(geo.lateral_m)[None, :])
     q = joint_targets(geo, centres, s_contact[None, :])[0]
     data = mujoco.MjData(model)
     free = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0]
@@ -313,6 +341,20 @@ def _stance_clearance(model: mujoco.MjModel, geo: CrawlGeometry, p: CrawlParams,
         if d < best:
             best, name = d, mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or f"geom{g}"
     return float(best), name
+
+
+def _max_outward_m(model: mujoco.MjModel, geo: CrawlGeometry, p: CrawlParams, s_contact: np.ndarray,
+                   upper_m: float = 0.1) -> float:
+    """Furthest outward place [m] of the wheels (all at once) that keeps ``min_clearance_m`` in the stance: an
+    outward wheel rolls the leg out by its HAA and lowers the KFE drive (paper design: 5 mm out rolls it 6.5 deg,
+    2 cm out puts the drive on the ground). Bisection to 0.1 mm."""
+    lo, hi = 0.0, upper_m
+    if _stance_clearance(model, geo, p, s_contact, lo)[0] < p.min_clearance_m:
+        return 0.0
+    while hi - lo > 1e-4:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _stance_clearance(model, geo, p, s_contact, mid)[0] >= p.min_clearance_m else (lo, mid)
+    return lo
 
 
 def _swing_rate_per_speed(p: CrawlParams, geo: CrawlGeometry) -> float:
@@ -343,6 +385,7 @@ def crawl_limits(model: mujoco.MjModel, p: CrawlParams | None = None) -> CrawlLi
     rate = _swing_rate_per_speed(p, geo)
     v_kfe = p.kfe_speed_limit_rad_s / rate
     vmax, vname = (v_kfe, "kfe_speed") if v_kfe < p.max_speed_m_s else (p.max_speed_m_s, "max_speed_m_s")
+    v_lat, yaw_max = 0.0, 0.0
     binding, detail = None, ""
     off = float(np.hypot(geo.wheel_m[:, 0], geo.wheel_m[:, 2]).max())
     if off > 1e-6:                                   # the KFE then swings the wheel centre instead of rolling it
@@ -354,6 +397,8 @@ def crawl_limits(model: mujoco.MjModel, p: CrawlParams | None = None) -> CrawlLi
         clear, cname = np.nan, ""
     else:
         clear, cname = _stance_clearance(model, geo, p, s_c)
+        v_lat = min(LATERAL_REACH_SHARE * _max_outward_m(model, geo, p, s_c) / (p.duty * p.period_s), vmax)
+        yaw_max = min(v_lat / float(np.abs(geo.hip_xz_m[:, 0]).max() + geo.thigh_m.max()), p.max_yaw_rate_rad_s)
         if clear < p.min_clearance_m:
             binding, detail = "clearance", (f"{cname} is {clear * 1e3:.1f} mm above the ground in the stance "
                                             f"(min_clearance_m {p.min_clearance_m:g}, base {p.base_height_m:g} m, "
@@ -362,7 +407,8 @@ def crawl_limits(model: mujoco.MjModel, p: CrawlParams | None = None) -> CrawlLi
             binding, detail = "hfe_torque", (f"{n_mean:.2f} stance legs on average carry {mass * g:.0f} N on a "
                                              f"{lever:.3f} m thigh lever: {tau_mean:.1f} N m > torque_limit_nm "
                                              f"{p.torque_limit_nm:g}")
-    return CrawlLimits(geo.wheel_radius_m, angle, clear, cname, n_min, tau, vmax, vname, binding, detail)
+    return CrawlLimits(geo.wheel_radius_m, angle, clear, cname, n_min, tau, vmax, vname, v_lat, yaw_max, binding,
+                       detail)
 
 
 # -------------------------------------------------------------------------------------------- controller
@@ -371,7 +417,8 @@ class CrawlController:
 
     State per robot: the gait clock's start, the start pose it blends from (``start_s``), the heading to hold
     and the filtered command. ``limits`` is the design's :class:`CrawlLimits`; ``from_model`` refuses a design
-    whose limit binds (:class:`CrawlLimitError`, naming it), and commands are clipped to ``limits.max_speed_m_s``.
+    whose limit binds (:class:`CrawlLimitError`, naming it), and commands are clipped to ``limits.max_speed_m_s``
+    (speed), ``limits.max_lateral_m_s`` (vy) and ``limits.max_yaw_rate_rad_s`` (yaw, with the heading hold).
     """
 
     def __init__(self, geo: CrawlGeometry, params: CrawlParams, mass_kg: float, kp_nm_rad: float,
@@ -380,6 +427,8 @@ class CrawlController:
         self.mass_kg, self.kp_nm_rad, self.g_m_s2 = float(mass_kg), float(kp_nm_rad), float(gravity_m_s2)
         self.control_hz = float(params.control_hz)
         self.max_speed_m_s = limits.max_speed_m_s if limits is not None else params.max_speed_m_s
+        self.max_lateral_m_s = limits.max_lateral_m_s if limits is not None else np.inf
+        self.max_yaw_rate_rad_s = limits.max_yaw_rate_rad_s if limits is not None else params.max_yaw_rate_rad_s
         self._s_c, self._side = foot_contact_angle_rad(geo, params.foot_press_m)
 
     @staticmethod
@@ -405,7 +454,8 @@ class CrawlController:
         c = np.array(obs.command, float)
         v = np.hypot(c[:, 0], c[:, 1])
         c[:, :2] *= (np.minimum(v, self.max_speed_m_s) / np.maximum(v, ZERO_NORM))[:, None]
-        c[:, 2] = np.clip(c[:, 2], -self.p.max_yaw_rate_rad_s, self.p.max_yaw_rate_rad_s)
+        c[:, 1] = np.clip(c[:, 1], -self.max_lateral_m_s, self.max_lateral_m_s)
+        c[:, 2] = np.clip(c[:, 2], -self.max_yaw_rate_rad_s, self.max_yaw_rate_rad_s)
         return c
 
     def reset(self, obs, cases=None) -> None:
@@ -421,16 +471,18 @@ class CrawlController:
     def __call__(self, obs) -> np.ndarray:
         p, dt = self.p, 1.0 / self.control_hz
         t = np.asarray(obs.time_s, float) - self._t0
-        self._cmd = first_order(self._cmd, self._command(obs), dt, p.command_filter_s)
         t_gait = np.maximum(t - p.start_s, 0.0)
         started = t >= p.start_s
-        cmd = np.where(started[:, None], self._cmd, 0.0)
+        # the filter starts with the gait: filtering from t = 0 made the command jump at start_s
+        self._cmd = first_order(self._cmd, np.where(started[:, None], self._command(obs), 0.0), dt,
+                                p.command_filter_s)
+        cmd = self._cmd
         yaw_rate = heading_yaw_rate(p, cmd, yaw_of(obs.base_quat_wxyz),
                                     self._yaw0 + t_gait * cmd[:, 2])
-        yaw_rate = np.where(started, yaw_rate, 0.0)
+        yaw_rate = np.where(started, np.clip(yaw_rate, -self.max_yaw_rate_rad_s, self.max_yaw_rate_rad_s), 0.0)
         # half a control period ahead: a held target then leads a rolling joint as much as it lags
         centres, s, stance = crawl_targets(p, self.geo, t_gait + 0.5 * dt * started, cmd, yaw_rate,
-                                           self._s_branch[0], self._side)
+                                           self._s_branch[0], self._side, self.max_lateral_m_s)
         s = s + (self._s_branch - self._s_branch[0:1])
         q = joint_targets(self.geo, centres, s)
         stance = stance | ~started[:, None]
