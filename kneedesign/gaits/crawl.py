@@ -98,7 +98,8 @@ def _shank_geom_point_m(model: mujoco.MjModel, geom_suffix: str) -> np.ndarray:
         shank = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_SHANK")
         g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_{geom_suffix}")
         if shank < 0 or g < 0:
-            raise CrawlLimitError(f"crawl: this design cannot crawl: knee_wheel binds: no {leg}_SHANK / "
+            raise CrawlLimitError("crawl: this design cannot crawl: knee_wheel binds: "   # the limit, not the part
+                                  f"no {leg}_SHANK / "
                                   f"{leg}_{geom_suffix} in the model")
         mujoco.mju_quat2Mat(pitch, model.body_quat[shank])
         out[k] = pitch.reshape(3, 3) @ data.xmat[shank].reshape(3, 3).T @ (data.geom_xpos[g] - data.xpos[shank])
