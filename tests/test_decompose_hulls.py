@@ -108,10 +108,33 @@ def test_foundation_parts_get_exact_pieces(name, foundation_parts):
     n_in_part = int(part.mesh.contains(pts).sum())
     mc = (n_in_union - n_in_part) / n_in_part
     assert mc == pytest.approx(result.excess_volume_ratio, abs=0.02)
-    if name == "knee_bracket":  # the shipped bracket's 1.4 mm arm fillets add 6.8 % (the first print's: 3.9 %)
-        assert result.excess_volume_ratio <= 0.07
-    elif name != "knee_wheel":  # the default wheel's thin rim needs more than 32 sectors (see the report)
+    if name != "knee_wheel":  # the default wheel's thin rim needs more than 32 sectors (see the report)
         assert result.excess_volume_ratio <= 0.05
+
+
+def _ell(a: float = 0.04, b: float = 0.01, depth: float = 0.02) -> trimesh.Trimesh:
+    """An L section (legs a long, b thick) extruded by depth along y: its hull adds the triangle between the legs."""
+    legs = [trimesh.creation.box((a, depth, b)).apply_translation((a / 2, 0, b / 2)),
+            trimesh.creation.box((b, depth, a)).apply_translation((b / 2, 0, a / 2))]
+    return trimesh.boolean.union(legs, engine="manifold")
+
+
+def test_a_concave_primitive_material_is_cut_at_its_own_face_planes():
+    # one convex primitive (the L's bounding box) over a concave part: its material's hull fills the triangle
+    # (a - b)^2 / 2 between the legs (the L's section is 2 a b - b^2: here 64 % excess); cut at an inner face
+    # plane, the pieces are the legs' boxes and add nothing
+    a, b, depth = 0.04, 0.01, 0.02
+    ell = _ell(a, b, depth)
+    bbox = trimesh.creation.box((a, depth, a)).apply_translation((a / 2, 0, a / 2))
+    whole = convex_decomposition(ell, "ell", [bbox], HullOptions(excess_target=10.0), use_cache=False)
+    assert len(whole.hulls) == 1  # meets its (loose) target: left as one piece
+    assert whole.excess_volume_ratio == pytest.approx((a - b) ** 2 / 2 / (2 * a * b - b ** 2), rel=1e-6)
+    cut = convex_decomposition(ell, "ell", [bbox], use_cache=False)
+    assert cut.method == "exact" and len(cut.hulls) == 2
+    assert cut.excess_volume_ratio <= 1e-9
+    for h in cut.hulls:
+        _assert_convex(h)
+    assert len(_outside_all(_part_samples(ell, 2000, 4), cut.hulls, 1e-9)) == 0
 
 
 def test_ring_sector_count_trades_hull_budget_for_excess(wheel):

@@ -18,7 +18,7 @@ import numpy as np
 
 from kneedesign.fsutil import replacing
 
-CACHE_VERSION = "decompose-1"
+CACHE_VERSION = "decompose-2"
 
 
 def cache_dir() -> Path:

@@ -2,7 +2,10 @@
 
 - Exact pieces: the convex hull of each convex positive primitive; a ring (a primitive with a hole on its
   symmetry axis) is cut into sectors, each replaced by its hull. Takes milliseconds and adds only the
-  sector chords' slivers. Used when the pieces cover the part.
+  sector chords' slivers. Used when the pieces cover the part. A convex primitive's material is concave
+  where the part's holes cross it (the bracket arm's drive recess and bolt holes); while the pieces add
+  more than ``excess_target``, the worst such piece is cut in two at one of its own axis-aligned face
+  planes (a part meeting the target keeps its pieces).
 - CoACD: for parts without usable primitives. It runs in a child process with a timeout (a failure inside
   it can abort its process) and ``OMP_NUM_THREADS=1``; a crash or timeout falls back to the exact pieces
   or to one convex hull, with a warning naming the part.
@@ -35,6 +38,9 @@ from kneedesign.tolerances import WEIGHT_FLOOR
 
 _CONVEX_TOL = 1e-3  # a primitive whose volume is within 0.1 % of its hull's is convex
 _COVER_TOL = 1e-3  # exact pieces must leave < 0.1 % of the part's volume uncovered
+_PLANE_VERTICES = 4  # a coordinate shared by this many material vertices is a face plane worth cutting at
+_PLANES_PER_AXIS = 3  # face planes tried per axis
+_PLANE_MARGIN = 1e-3  # cut planes this share of the extent from the material's ends are skipped (slivers)
 _RING_SECTORS = (6, 8, 10, 12, 16, 20, 24, 28, 32)
 
 
@@ -402,7 +408,7 @@ def _exact_pieces(part: trimesh.Trimesh, primitives: list, options: HullOptions)
             bare meshes (convex, or rings whose axis is found from their inertia).
     """
     solid = to_manifold(part)
-    convex, rings = [], []
+    convex, rings, materials = [], [], []
     for prim in primitives:
         mesh, kind, point, axis = _primitive_fields(prim)
         if not mesh.is_watertight or mesh.volume <= 0.0:
@@ -416,6 +422,7 @@ def _exact_pieces(part: trimesh.Trimesh, primitives: list, options: HullOptions)
             kind = "convex" if convex_enough else "ring"
         if kind == "convex":
             convex.append(_capped_convex(fast_hull(points), options.max_vertices))
+            materials.append(material)
             continue
         if kind != "ring":
             return None
@@ -442,7 +449,78 @@ def _exact_pieces(part: trimesh.Trimesh, primitives: list, options: HullOptions)
     excess, uncovered = volume_errors(pieces, part)
     if uncovered > _COVER_TOL:
         return None
+    if excess > options.excess_target:
+        return _refined(solid, part, materials, convex, pieces[len(convex):], excess, options)
     return pieces, excess
+
+
+def _split_planes(points: np.ndarray) -> list[tuple[int, float]]:
+    """Axis-aligned planes (axis, offset) to try cutting a primitive's material at: per axis its mid-plane and
+    the planes of its own axis-aligned faces (the ``_PLANES_PER_AXIS`` coordinates most vertices share, at
+    least ``_PLANE_VERTICES``)."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    out = []
+    for k in range(3):
+        values, counts = np.unique(np.round(points[:, k], 7), return_counts=True)
+        top = np.argsort(-counts, kind="stable")[:_PLANES_PER_AXIS]
+        span = float(hi[k] - lo[k])
+        faces = values[top][counts[top] >= _PLANE_VERTICES].tolist()
+        for offset in sorted(set(faces) | {0.5 * float(lo[k] + hi[k])}):
+            if lo[k] + _PLANE_MARGIN * span < offset < hi[k] - _PLANE_MARGIN * span:
+                out.append((k, float(offset)))
+    return out
+
+
+def _vertices(m: m3.Manifold) -> np.ndarray:
+    return np.asarray(m.to_mesh().vert_properties, float)[:, :3]
+
+
+def _best_split(solid: m3.Manifold, material: m3.Manifold, max_vertices: int):
+    """(excess, (material, hull) x 2) of the plane cut of ``material`` whose two hulls add the least volume
+    outside ``solid`` (chosen on the uncapped hulls, then capped to ``max_vertices``), or None when no plane
+    cuts it in two."""
+    best = None
+    for axis, offset in _split_planes(_vertices(material)):
+        normal = [0.0, 0.0, 0.0]
+        normal[axis] = 1.0
+        halves = material.split_by_plane(normal, offset)
+        if any(h.is_empty() or h.volume() <= 0.0 for h in halves):
+            continue
+        try:
+            added = sum(float((to_manifold(fast_hull(_vertices(h))) - solid).volume()) for h in halves)
+        except (QhullError, ValueError):  # a flat sliver: not a useful cut
+            continue
+        if best is None or added < best[0]:
+            best = (added, halves)
+    if best is None:
+        return None
+    hulls = [_capped_convex(fast_hull(_vertices(h)), max_vertices) for h in best[1]]
+    added = sum(float((to_manifold(h) - solid).volume()) for h in hulls)
+    return (added, *zip(best[1], hulls))
+
+
+def _refined(solid, part, materials, convex, others, excess, options):
+    """(pieces, excess) with convex pieces cut in two while the excess is over ``options.excess_target``.
+
+    A convex primitive's material can be concave where the part's holes cross it (a bore, the drive
+    recess): its hull fills them. The piece adding the most excess is cut at the axis-aligned plane whose
+    two hulls add the least, while the budget allows and the cut lowers the total (a part meeting the
+    target keeps its pieces unchanged).
+    """
+    materials, convex = list(materials), list(convex)
+    while excess > options.excess_target and len(convex) + len(others) < options.max_hulls:
+        alone = [float((to_manifold(h) - solid).volume()) for h in convex]
+        i = int(np.argmax(alone))
+        split = _best_split(solid, materials[i], options.max_vertices)
+        if split is None or split[0] >= alone[i]:
+            break
+        trial = convex[:i] + [split[1][1], split[2][1]] + convex[i + 1:]
+        trial_excess, uncovered = volume_errors(trial + others, part)
+        if trial_excess >= excess or uncovered > _COVER_TOL:
+            break
+        materials[i:i + 1] = [split[1][0], split[2][0]]
+        convex, excess = trial, trial_excess
+    return convex + others, excess
 
 
 # --- CoACD in a child process ----------------------------------------------------------------------
