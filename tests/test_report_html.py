@@ -165,7 +165,9 @@ def test_page_has_every_section_and_escapes_user_strings(reviewed):
     h8 = json.loads((out / "design.json").read_text())["hash"][:8]
     assert f"knee_bracket_{h8}.stl" in text and "Printed parts" in text  # the export's BOM
     # the design table shows each parameter with its unit
-    assert '<td class="code">bracket_wall_thickness_m</td><td class="num">0.004</td><td>m</td>' in text
+    from kneedesign.params import load_design
+    wall_m = load_design("paper").bracket_wall_thickness_m
+    assert f'<td class="code">bracket_wall_thickness_m</td><td class="num">{wall_m:g}</td><td>m</td>' in text
     assert f"{report['min_safety_factor']:.2f}" in text
 
 

@@ -33,7 +33,7 @@ def _rows(out):
 
 
 def test_add_many_inserts_a_batch_and_keeps_finished_rows(tmp_path):
-    row = lambda cid, **kw: {"case_id": cid, "design_hash": "h", "status": "ok", **kw}  # noqa: E731
+    row = lambda cid, **kw: {"case_id": cid, "design_hash": "h", "status": "ok", "com_drift_m": 0.0, **kw}  # noqa: E731 (a row of today's engine)
     with ResultStore(tmp_path / "r.sqlite") as store:
         assert store.add(row("a", slip_m=1.0))
         n = store.add_many([row("a", slip_m=2.0),  # finished: untouched
