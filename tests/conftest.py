@@ -54,3 +54,13 @@ from hypothesis import settings as _hyp_settings  # noqa: E402
 _hyp_settings.register_profile("ci", derandomize=True)
 _hyp_settings.register_profile("explore", derandomize=False)
 _hyp_settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+@pytest.fixture(scope="session")
+def paper_exports(tmp_path_factory, _private_cache):
+    """Every export target of the paper design, once per session (tests/test_export*.py read them)."""
+    from kneedesign.export.common import TARGETS, export_design
+    from kneedesign.params import load_design
+
+    root = tmp_path_factory.mktemp("exports")
+    return {t: export_design(load_design("paper"), t, root / t) for t in TARGETS}

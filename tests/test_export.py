@@ -29,11 +29,8 @@ def design():
 
 
 @pytest.fixture(scope="module")
-def exports(tmp_path_factory, design, _private_cache):
-    from kneedesign.export.common import TARGETS, export_design
-
-    root = tmp_path_factory.mktemp("exports")
-    return {t: export_design(design, t, root / t) for t in TARGETS}
+def exports(paper_exports):
+    return paper_exports
 
 
 @pytest.fixture(scope="module")

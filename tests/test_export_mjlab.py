@@ -34,10 +34,8 @@ def design():
 
 
 @pytest.fixture(scope="module")
-def export(tmp_path_factory, design, _private_cache):
-    from kneedesign.export.common import export_design
-
-    return export_design(design, "mjlab", tmp_path_factory.mktemp("mjlab") / "out")
+def export(paper_exports):
+    return paper_exports["mjlab"]
 
 
 @pytest.fixture(scope="module")
