@@ -33,7 +33,28 @@ def test_simulate_closed_loop_on_a_terrain_writes_metrics_trace_and_gif(build_di
     # the sine moves the targets away from the posture
     assert np.ptp(trace["joint_target_rad"], axis=0).max() > 0.1
     assert (out / "run.gif").read_bytes()[:6] == b"GIF89a"
+    _check_video(out / "run.mp4", out / "run.gif", trace["time_s"])
     assert (out / "contact_map.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def _check_video(mp4, gif, time_s):
+    """The MP4 is H.264 in real time (a frame every 1/25 s of the traced run) and shows the same
+    pictures as the GIF."""
+    import av
+    from PIL import Image
+
+    with av.open(str(mp4)) as container:
+        stream = container.streams.video[0]
+        assert stream.codec_context.name == "h264" and (stream.width, stream.height) == (480, 360)
+        assert stream.average_rate == 25
+        frames = [f.to_ndarray(format="rgb24") for f in container.decode(stream)]
+    assert len(frames) == int((time_s[-1] - time_s[0]) * 25 + 1e-9) + 1
+    with Image.open(gif) as im:
+        first_gif = np.asarray(im.convert("RGB"), dtype=float)
+    # lossy H.264 at crf 20 against the GIF's 256-colour palette: a few grey levels apart on average,
+    # while two different pictures of the run differ far more
+    assert np.abs(frames[0].astype(float) - first_gif).mean() < 6.0
+    assert np.abs(frames[-1].astype(float) - frames[0].astype(float)).mean() > 0.5
 
 
 @pytest.mark.parametrize("extra, needle", [

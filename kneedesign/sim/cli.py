@@ -28,8 +28,8 @@ def register(subparsers) -> None:
     s.add_argument("--slope", type=float, default=0.0, metavar="DEG", help="slope [deg], valid [0, 89] (default 0)")
     s.add_argument("--duration", type=float, default=4.0, metavar="S", help="simulated time [s], valid (0, 600] (default 4)")
     s.add_argument("--render", action="store_true",
-                   help="also write snapshot.png of the final state on the slope and run.gif of the run "
-                        "(offscreen MuJoCo, MUJOCO_GL=egl)")
+                   help="also write snapshot.png of the final state on the slope, and the run as run.mp4 (H.264, real "
+                        "time, 25 fps) and run.gif (12.5 fps) (offscreen MuJoCo, MUJOCO_GL=egl)")
     _closed_loop_options(s)
     t = _add_command(
         subparsers, "tilt-table", cmd_tilt_table,
@@ -182,7 +182,8 @@ def cmd_simulate(args) -> int:
             gravity = gravity_vector(slope, case.heading_rad if not loop.terrain.hfield else 0.0)
             ground = (loop.terrain, loop.seed)
             render_snapshot(scene, result.trace.qpos[-1], gravity, out / "snapshot.png", terrain=ground)
-            render_video(scene, result.trace.t_s, result.trace.qpos, gravity, out / "run.gif", terrain=ground)
+            render_video(scene, result.trace.t_s, result.trace.qpos, gravity, [out / "run.mp4", out / "run.gif"],
+                         terrain=ground)
         print(f"wrote {out}/")
     return 0
 

@@ -51,7 +51,9 @@ def render_snapshot(model_path: Path, qpos: np.ndarray, gravity: np.ndarray, pat
     its floor) seen along the slope; write a PNG."""
     use_offscreen_gl()
     if terrain is not None and terrain[0].hfield:  # the subprocess fallback knows no terrain
-        return _render_frames(model_path, qpos[None], gravity, path, width, height, distance_m, terrain)
+        (frame,) = _render_frames(model_path, qpos[None], gravity, width, height, distance_m, terrain)
+        write_bytes(Path(path), _png_bytes(frame))
+        return Path(path)
     spec = _scene_spec(model_path)
     probe = spec.compile()
     data = mujoco.MjData(probe)
@@ -114,15 +116,11 @@ def _view(model: mujoco.MjModel, data: mujoco.MjData, gravity: np.ndarray) -> tu
     return _camera_axes(np.asarray(gravity, float), normal, azimuth_rad=-math.pi / 2)
 
 
-def _render_frames(model_path: Path, qpos: np.ndarray, gravity: np.ndarray, path: Path, width: int, height: int,
-                   distance_m: float, terrain=None, fps: float = 10.0) -> Path:
-    """Frames of the states ``qpos`` ((F, nq)) from a camera that follows the robot's CoM along the
-    slope view; one frame: a PNG, more: an animated GIF (Pillow) at ``fps``. Written atomically."""
+def _render_frames(model_path: Path, qpos: np.ndarray, gravity: np.ndarray, width: int, height: int,
+                   distance_m: float, terrain=None) -> list[np.ndarray]:
+    """RGB frames ((height, width, 3) uint8) of the states ``qpos`` ((F, nq)) from a camera that follows
+    the robot's CoM along the slope view."""
     use_offscreen_gl()
-    import io
-
-    from PIL import Image
-
     spec = _scene_spec(model_path, terrain)
     probe = spec.compile()
     data = mujoco.MjData(probe)
@@ -145,28 +143,80 @@ def _render_frames(model_path: Path, qpos: np.ndarray, gravity: np.ndarray, path
                 model.cam_pos[cam] = data.subtree_com[0] - distance_m * view
                 mujoco.mj_forward(model, data)
                 renderer.update_scene(data, camera=cam)
-                frames.append(Image.fromarray(renderer.render()))
+                frames.append(renderer.render().copy())
     except mujoco.FatalError as exc:
         from kneedesign.errors import KneedesignError
 
         raise KneedesignError(f"offscreen rendering failed (set MUJOCO_GL=egl before starting): {exc}") from None
+    return frames
+
+
+def _png_bytes(frame: np.ndarray) -> bytes:
+    import io
+
+    from PIL import Image
+
     buf = io.BytesIO()
-    if len(frames) == 1:
-        frames[0].save(buf, format="PNG")
-    else:
-        frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
-    write_bytes(Path(path), buf.getvalue())
-    return Path(path)
+    Image.fromarray(frame).save(buf, format="PNG")
+    return buf.getvalue()
 
 
-def render_video(model_path: Path, t_s: np.ndarray, qpos: np.ndarray, gravity: np.ndarray, path: Path,
-                 fps: float = 10.0, width: int = 480, height: int = 360, distance_m: float = 2.2, terrain=None) -> Path:
-    """An animated GIF of a run (sampled states ``qpos`` at times ``t_s``), ``fps`` frames per simulated
-    second, camera following the robot (MuJoCo offscreen, Pillow)."""
+def _gif_bytes(frames: list[np.ndarray], fps: float) -> bytes:
+    """An animated GIF (Pillow), looping, ``fps`` frames per second."""
+    import io
+
+    from PIL import Image
+
+    images = [Image.fromarray(f) for f in frames]
+    buf = io.BytesIO()
+    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
+    return buf.getvalue()
+
+
+def _mp4_bytes(frames: list[np.ndarray], fps: int) -> bytes:
+    """An H.264 MP4 (PyAV's libx264, yuv420p: plays in browsers, players and slide decks) at ``fps``.
+    One encoder thread, so the same frames give the same bytes."""
+    import io
+
+    import av
+
+    buf = io.BytesIO()
+    height, width = frames[0].shape[:2]
+    with av.open(buf, mode="w", format="mp4") as container:
+        stream = container.add_stream("libx264", rate=fps)
+        stream.width, stream.height = width, height
+        stream.pix_fmt = "yuv420p"
+        stream.thread_count = 1
+        stream.options = {"crf": "20", "preset": "medium"}
+        for frame in frames:
+            container.mux(stream.encode(av.VideoFrame.from_ndarray(frame, format="rgb24")))
+        container.mux(stream.encode(None))
+    return buf.getvalue()
+
+
+VIDEO_SUFFIXES = (".mp4", ".gif")
+
+
+def render_video(model_path: Path, t_s: np.ndarray, qpos: np.ndarray, gravity: np.ndarray, paths,
+                 fps: int = 25, width: int = 480, height: int = 360, distance_m: float = 2.2, terrain=None,
+                 gif_fps: float = 12.5) -> list[Path]:
+    """Videos of a run (sampled states ``qpos`` at times ``t_s``) with the camera following the robot
+    (MuJoCo offscreen), rendered once and written to each of ``paths`` by its suffix: ``.mp4`` (H.264
+    at ``fps`` frames per simulated second, real time) or ``.gif`` (every k-th frame, about ``gif_fps``).
+    Each file is written atomically."""
+    paths = [Path(p) for p in ([paths] if isinstance(paths, (str, Path)) else paths)]
+    for p in paths:
+        if p.suffix.lower() not in VIDEO_SUFFIXES:
+            raise ValueError(f"video path {p}: suffix must be one of {', '.join(VIDEO_SUFFIXES)}")
     t_s = np.asarray(t_s, float)
     times = np.arange(t_s[0], t_s[-1] + 1e-9, 1.0 / fps)
-    idx = np.unique(np.clip(np.searchsorted(t_s, times), 0, len(t_s) - 1))
-    return _render_frames(model_path, np.asarray(qpos)[idx], gravity, path, width, height, distance_m, terrain, fps)
+    idx = np.clip(np.searchsorted(t_s, times), 0, len(t_s) - 1)
+    frames = _render_frames(model_path, np.asarray(qpos)[idx], gravity, width, height, distance_m, terrain)
+    step = max(1, round(fps / gif_fps))
+    for p in paths:
+        data = _mp4_bytes(frames, fps) if p.suffix.lower() == ".mp4" else _gif_bytes(frames[::step], fps / step)
+        write_bytes(p, data)
+    return paths
 
 
 if __name__ == "__main__":
