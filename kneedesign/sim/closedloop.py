@@ -1,25 +1,29 @@
 """Closed-loop stepping: a batch of cases advanced one control period at a time, the controller
 called between periods for the whole batch.
 
-Method. Every control period, every case is stepped ``period`` physics steps by ``mujoco.rollout``
-(one call per case, from the full physics state and the solver warmstart ``qacc_warmstart`` where its
-last period ended, both kept per case in the lane's arrays; the lane's one ``MjData`` is reused),
-with the targets held (zero-order hold) and the tilt/push forces of its schedule; the states and
-sensor rows land in the batch's record arrays exactly where one open-loop rollout would put them.
-The batch is dealt round-robin to ``nthread`` lanes (the calling thread and ``nthread - 1``
-persistent helper threads, each with its persistent ``Rollout`` object; rollout releases the GIL
-while it steps), and each lane runs the loop of its sub-batch on its own: between periods
-:func:`observe` builds one :class:`~kneedesign.sim.control.Observation` of its cases (numpy over
-them) and its copy of the controller is called once.
+Method. Every control period, the cases of a lane are stepped ``period`` physics steps by one call of
+a single-threaded ``mujoco.batch.Batch`` (``Batch.rollout``) that holds each case's
+``mjSTATE_INTEGRATION`` row: its full physics state, its controls and the solver warmstart
+``qacc_warmstart`` where its last period ended, so nothing is lost between periods. The targets are
+held (zero-order hold) in the rows' ``ctrl``; cases with tilt/push forces get them per step as
+controls. The states and sensor rows are copied into the batch's record arrays exactly where one
+open-loop rollout would put them. The batch is dealt round-robin to ``nthread`` lanes (the calling
+thread and ``nthread - 1`` persistent helper threads; the batch call releases the GIL while it
+steps, so one lane's Python (observation, controller) overlaps the other's stepping), and each lane
+runs the loop of its sub-batch on its own: between periods :func:`observe` builds one
+:class:`~kneedesign.sim.control.Observation` of its cases (numpy over them) and its copy of the
+controller is called once.
 
+Why not one ``mujoco.rollout`` call per case and period (the previous method): the Python and call
+overhead per case and period cost 5-15 % of the stepping at 50 Hz and more at the crawl's 250 Hz.
 Why not one ``Rollout(nthread)`` call per period over the batch: its pool keeps one MjData per
 thread, not per case, so each case's final ``qacc_warmstart`` is lost between calls. Restarting
 the solver cold every period moved a 2 s crawl trajectory by 1.5 mm (measured), so held postures
-would no longer reproduce the open-loop engine. With the warmstart carried, a held posture gives
-bit-identical states, sensor rows and metrics (a test checks it).
+would no longer reproduce the open-loop engine. With the warmstart carried in the batch rows, a held
+posture gives bit-identical states, sensor rows and metrics (a test checks it).
 
 MuJoCo warnings: a single rollout stops stepping a trajectory after a warning and repeats its last
-state; a case that raises one here is frozen the same way for the rest of the run.
+state; a case whose warning counters rise here is frozen the same way for the rest of the run.
 """
 
 from __future__ import annotations
@@ -45,22 +49,23 @@ _STATS_LOCK = threading.Lock()
 
 
 class Lanes:
-    """``nthread`` stepping lanes: the calling thread plus ``nthread - 1`` persistent helper threads,
-    one ``mujoco.rollout.Rollout`` (run on its own thread) per lane. Use as a context manager."""
+    """``nthread`` stepping lanes: the calling thread plus ``nthread - 1`` persistent helper threads.
+    Each sub-batch a lane runs steps in its own single-threaded ``mujoco.batch.Batch`` (one native
+    call per control period for all its cases; it releases the GIL while it steps), kept between
+    calls for sub-batches of the same size and model layout. Use as a context manager."""
 
     def __init__(self, nthread: int):
         self.nthread = max(1, int(nthread))
-        self.rollouts = [mujoco.rollout.Rollout(nthread=0) for _ in range(self.nthread)]
         self._pool = ThreadPoolExecutor(self.nthread - 1, thread_name_prefix="kneedesign-lane") if self.nthread > 1 else None
+        self._batches: dict[int, tuple[tuple, object]] = {}
 
-    def map(self, fn: Callable[[mujoco.rollout.Rollout, int], None], n: int) -> None:
-        """Call ``fn(rollout, i)`` for i in range(n), dealt dynamically to the lanes; re-raises errors."""
+    def map(self, fn: Callable[[object, int], None], n: int) -> None:
+        """Call ``fn(self, i)`` for i in range(n), dealt dynamically to the lanes; re-raises errors."""
         counter = itertools.count()
 
         def lane(k: int) -> None:
-            r = self.rollouts[k]
             while (i := next(counter)) < n:
-                fn(r, i)
+                fn(self, i)
 
         futures = [self._pool.submit(lane, k) for k in range(1, min(self.nthread, n))] if self._pool else []
         try:
@@ -69,13 +74,33 @@ class Lanes:
             for f in futures:
                 f.result()
 
+    def batch(self, key: int, models: Sequence[mujoco.MjModel]):
+        """A single-threaded ``mujoco.batch.Batch`` running ``models`` (one simulation each) for sub-batch
+        ``key``; reused when the previous one for ``key`` had as many simulations of the same layout
+        (building one copies the model: 25 ms for the paper design). Its state rows are the caller's to set."""
+        from mujoco.batch import Batch
+
+        m0 = models[0]
+        sig = (len(models), m0.nq, m0.nv, m0.nu, m0.na, m0.nbody, m0.nsensordata)
+        got = self._batches.get(key)
+        if got is not None and got[0] == sig:
+            try:
+                got[1].set_models(list(models))
+                return got[1]
+            except ValueError:  # another layout of the same sizes: a new batch
+                pass
+        batch = Batch(m0, len(models), nthread=1)
+        batch.set_models(list(models))
+        self._batches[key] = (sig, batch)
+        return batch
+
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
-        for r in self.rollouts:
-            r.close()
-        self.rollouts = []
+        for _, b in self._batches.values():
+            b.set_models(None)  # the batch no longer keeps the case models alive
+        self._batches = {}
 
     def __enter__(self) -> "Lanes":
         return self
@@ -327,36 +352,35 @@ def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_stat
     controllers = [controller] + [copy.deepcopy(controller) for _ in range(n_lanes - 1)]
     args = (models, initial_states, ctrl0, xfrc, nstep, period, cases, io, gravity_unit, command, ground, rec)
     if n_lanes == 1:
-        _run_lane(lanes.rollouts[0], subsets[0], controllers[0], *args)
+        _run_lane(lanes, 0, subsets[0], controllers[0], *args)
     else:
-        lanes.map(lambda r, k: _run_lane(r, subsets[k], controllers[k], *args), n_lanes)
+        lanes.map(lambda _, k: _run_lane(lanes, k, subsets[k], controllers[k], *args), n_lanes)
     return rec
 
 
-def _run_lane(r: mujoco.rollout.Rollout, idx: slice, controller: Controller, models, initial_states, ctrl0,
+def _run_lane(lanes: Lanes, lane: int, idx: slice, controller: Controller, models, initial_states, ctrl0,
               xfrc, nstep: int, period: int, cases, io: RobotIO, gravity_unit, command, ground,
               rec: ClosedLoopRecord) -> None:
     """The closed loop of the cases ``idx`` (one lane): writes their rows of ``rec``."""
     ids = range(len(models))[idx]
     b_count = len(ids)
-    spec = int(mujoco.mjtState.mjSTATE_CTRL | (mujoco.mjtState.mjSTATE_XFRC_APPLIED if xfrc is not None else 0))
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    spec = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED)
     states, sensordata, ctrl_log = rec.states, rec.sensordata, rec.ctrl
-    # one MjData for the lane, like the open-loop rollout's one per thread: each call sets the case's full
-    # physics state and warmstart, so per-case MjData change no bit, and one keeps the stepping cache-warm
-    # (per-case MjData stepped 10-15 % slower, measured)
-    d = mujoco.MjData(models[ids[0]])
-    data_list = [d]
-    model_lists = [[models[i]] for i in ids]
+    t = time.perf_counter()
+    batch = lanes.batch(lane, [models[i] for i in ids])
+    rows_ctrl = batch.bind("ctrl")  # live views of the simulations' state rows
     current = np.array(initial_states[idx], float)  # a copy: idx is a slice, and the lane writes current
-    warm = np.zeros((b_count, models[0].nv))
-    frozen = np.zeros(b_count, bool)
     ctrl = np.array(ctrl0[idx], float)
+    _load_rows(batch, models[ids[0]], current, ctrl)
     act = io.joint_actuator
     kp = io.servo_kp_nm_rad
     targets = ctrl[:, act].copy()
     grav, cmd = gravity_unit[idx], command[idx]
-    t_ctrl = t_obs = t_step = 0.0
-    t = time.perf_counter()
+    frozen = np.zeros(b_count, bool)
+    warn0 = batch.warning[:, :, 1].copy()
+    buffers: dict[int, dict] = {}  # per chunk length: the C-contiguous arrays one call records into
+    t_ctrl = t_step = 0.0
     obs = observe(io, current, None, grav[:, 0], cmd[:, 0], targets, ground)
     bind = getattr(controller, "bind_model", None)
     if bind is not None:  # a controller that needs the robot (a gait's legs) gets the lane's first case model
@@ -364,7 +388,7 @@ def _run_lane(r: mujoco.rollout.Rollout, idx: slice, controller: Controller, mod
     controller.reset(obs, [cases[i] for i in ids])
     fields = getattr(controller, "observes", None)  # the fields it reads (None: all); reset saw them all
     fields = None if fields is None else frozenset(fields)
-    t_obs += time.perf_counter() - t
+    t_obs = time.perf_counter() - t
     k0 = chunk = 0
     while k0 < nstep:
         k1 = min(nstep, k0 + period)
@@ -372,28 +396,41 @@ def _run_lane(r: mujoco.rollout.Rollout, idx: slice, controller: Controller, mod
         t = time.perf_counter()
         targets, ff = split_action(controller(obs), b_count, len(act))
         t_ctrl += time.perf_counter() - t
+        t = time.perf_counter()
         ctrl[:, act] = targets
         if ff is not None:
             if np.any(np.isnan(kp)):
                 raise ParameterError("feed-forward torque needs affine position servos on every actuated joint")
             ctrl[:, act] += ff / kp[None, :]
-        control = np.ascontiguousarray(np.broadcast_to(ctrl[:, None, :], (b_count, n, ctrl.shape[1])))
-        if xfrc is not None:
-            control = np.ascontiguousarray(np.concatenate([control, xfrc[idx, k0:k1].reshape(b_count, n, -1)], axis=2))
-        t = time.perf_counter()
         ctrl_log[idx, k0:k1] = ctrl[:, None, :]
-        for j, i in enumerate(ids):
-            if frozen[j]:  # as rollout does after a warning: repeat the last state and sensor row
-                states[i, k0:k1] = current[j]
-                sensordata[i, k0:k1] = sensordata[i, k0 - 1]
-                continue
-            r.rollout(model_lists[j], data_list, current[j:j + 1], control[j:j + 1], control_spec=spec,
-                      skip_checks=True, nstep=n, initial_warmstart=warm[j:j + 1], state=states[i:i + 1, k0:k1],
-                      sensordata=sensordata[i:i + 1, k0:k1])
-            warm[j] = d.qacc_warmstart
-            current[j] = states[i, k1 - 1]
-            if d.warning.number.any():  # rollout clears the warnings at each call: this case's
-                frozen[j] = True
+        out = buffers.get(n)
+        if out is None:
+            out = buffers[n] = {full: np.empty((b_count, n, states.shape[2])),
+                                "sensordata": np.empty((b_count, n, sensordata.shape[2]))}
+        live = None if not frozen.any() else np.flatnonzero(~frozen)
+        if xfrc is None:  # the targets held over the period (zero-order hold): the rows' ctrl
+            rows_ctrl[:] = ctrl
+            _step(batch, n, None, 0, live, out)
+        else:
+            control = np.concatenate([np.broadcast_to(ctrl[:, None, :], (b_count, n, ctrl.shape[1])),
+                                      xfrc[idx, k0:k1].reshape(b_count, n, -1)], axis=2)
+            _step(batch, n, control if live is None else control[live], spec, live, out)
+        st, sd = out[full], out["sensordata"]
+        if live is None:
+            states[idx, k0:k1] = st
+            sensordata[idx, k0:k1] = sd
+            current[:] = st[:, -1]
+        else:  # as rollout does after a warning: a frozen case repeats its last state and sensor row
+            for j, i in enumerate(ids):
+                if frozen[j]:
+                    states[i, k0:k1] = current[j]
+                    sensordata[i, k0:k1] = sensordata[i, k0 - 1]
+            live_ids = np.asarray(ids)[live]
+            states[live_ids, k0:k1] = st[:len(live)]
+            sensordata[live_ids, k0:k1] = sd[:len(live)]
+            current[live] = st[:len(live), -1]
+        warn = batch.warning[:, :, 1]
+        frozen |= (warn > warn0).any(axis=1)  # a case that raised a warning stays frozen, as in one rollout
         t_step += time.perf_counter() - t
         k0 = k1
         chunk += 1
@@ -406,6 +443,31 @@ def _run_lane(r: mujoco.rollout.Rollout, idx: slice, controller: Controller, mod
         rec.controller_s += t_ctrl
         rec.observe_s += t_obs
         rec.step_s += t_step
+
+
+def _load_rows(batch, model: mujoco.MjModel, states: np.ndarray, ctrl: np.ndarray) -> None:
+    """Set the batch's state rows to the full physics ``states`` with ``ctrl``, zero warmstart and no applied
+    forces: the start of an open-loop rollout (``initial_warmstart`` zero)."""
+    data = mujoco.MjData(model)
+    full, integration = mujoco.mjtState.mjSTATE_FULLPHYSICS, mujoco.mjtState.mjSTATE_INTEGRATION
+    for k in range(len(states)):
+        mujoco.mj_resetData(model, data)
+        mujoco.mj_setState(model, data, states[k], full)
+        data.ctrl[:] = ctrl[k]
+        mujoco.mj_getState(model, data, batch.state[k], integration)
+
+
+def _step(batch, n: int, control, spec: int, live, out: dict) -> None:
+    """One control period of ``n`` steps of the simulations ``live`` (None: all), recorded into ``out``."""
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    if live is not None:  # fewer simulations than the buffers hold: record into views of their first rows
+        k = len(live)
+        got = batch.rollout(n, control, control_spec=spec or mujoco.mjtState.mjSTATE_CTRL.value,
+                            record=(full, "sensordata"), ids=live)
+        out[full][:k], out["sensordata"][:k] = got[full], got["sensordata"]
+        return
+    batch.rollout(n, control, control_spec=spec or mujoco.mjtState.mjSTATE_CTRL.value,
+                  record=(full, "sensordata"), out=out)
 
 
 def joint_torques(model: mujoco.MjModel, io: RobotIO, qpos: np.ndarray, qvel: np.ndarray,
