@@ -1,12 +1,15 @@
 """The gaits as named controllers of the closed-loop engine (``--controller trot``, ``[cases] controller``).
 
 A gait needs the robot's legs, which the engine's controller factories do not get: the engine calls the
-optional ``bind_model(model)`` with the lane's first case model before ``reset``, and the gait builds its
-controller from it (``TrotController.from_model``). Cases of one batch share the design; a base-mass
-change is not seen by the weight feed-forward (it uses the bound model's mass).
+optional ``bind_models(models)`` with the models of the lane's cases before ``reset``, and the gait builds its
+controller from the first (``TrotController.from_model``). Cases of one batch share the design; the weight
+feed-forward uses each case's own mass (a base-mass change), so a case gives the same run alone and in
+any batch.
 """
 
 from __future__ import annotations
+
+import numpy as np
 
 from kneedesign.errors import ParameterError
 from kneedesign.gaits.crawl import CrawlController
@@ -31,6 +34,13 @@ class GaitController:
 
     def bind_model(self, model) -> None:
         self._inner = self._cls.from_model(model, control_hz=self.control_hz, **self._options)
+
+    def bind_models(self, models) -> None:
+        """Bind the geometry of ``models[0]`` and the robot mass of each case model ((B,) in batch order)."""
+        self.bind_model(models[0])
+        mass = np.array([float(m.body_subtreemass[1]) for m in models])
+        if hasattr(self._inner, "mass_kg") and np.any(mass != mass[0]):
+            self._inner.mass_kg = mass[:, None, None]  # broadcasts over (B, legs, 3) in the feed-forward
 
     def reset(self, obs, cases) -> None:
         if self._inner is None:

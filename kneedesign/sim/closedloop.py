@@ -14,8 +14,8 @@ runs the loop of its sub-batch on its own: between periods :func:`observe` build
 :class:`~kneedesign.sim.control.Observation` of its cases (numpy over them) and its copy of the
 controller is called once.
 
-Why not one ``mujoco.rollout`` call per case and period (the previous method): the Python and call
-overhead per case and period cost 5-15 % of the stepping at 50 Hz and more at the crawl's 250 Hz.
+Why not one ``mujoco.rollout`` call per case and period (the previous method): Python work and a call
+per case and period, which add up at the crawl's 250 Hz.
 Why not one ``Rollout(nthread)`` call per period over the batch: its pool keeps one MjData per
 thread, not per case, so each case's final ``qacc_warmstart`` is lost between calls. Restarting
 the solver cold every period moved a 2 s crawl trajectory by 1.5 mm (measured), so held postures
@@ -382,8 +382,10 @@ def _run_lane(lanes: Lanes, lane: int, idx: slice, controller: Controller, model
     buffers: dict[int, dict] = {}  # per chunk length: the C-contiguous arrays one call records into
     t_ctrl = t_step = 0.0
     obs = observe(io, current, None, grav[:, 0], cmd[:, 0], targets, ground)
-    bind = getattr(controller, "bind_model", None)
-    if bind is not None:  # a controller that needs the robot (a gait's legs) gets the lane's first case model
+    bind_all, bind = getattr(controller, "bind_models", None), getattr(controller, "bind_model", None)
+    if bind_all is not None:  # a controller that needs the robot (a gait's legs, each case's mass) gets the lane's
+        bind_all([models[i] for i in ids])  # case models
+    elif bind is not None:  # or the lane's first case model
         bind(models[ids[0]])
     controller.reset(obs, [cases[i] for i in ids])
     fields = getattr(controller, "observes", None)  # the fields it reads (None: all); reset saw them all
