@@ -223,3 +223,33 @@ def test_a_controller_that_declares_its_fields_gets_those_and_the_same_run(robot
             np.testing.assert_array_equal(got, getattr(full, f.name))
         else:
             assert got is None, f.name
+
+
+def test_a_diverging_case_freezes_as_in_the_open_loop_and_leaves_its_lane_mates_alone(tmp_path):
+    """A stiff servo on a coarse timestep blows up: MuJoCo warns, and the closed loop freezes that case as
+    one open-loop rollout does (its records repeat its last ones), while the other cases of its lane step
+    on: every case's records equal its own rollout's bit for bit, NaNs included."""
+    import mujoco.rollout
+    from kneedesign.sim.closedloop import Lanes, run_closed_loop
+    from kneedesign.sim.engine import prepare_cases
+    from test_sim_engine_batch import POSE, XML
+
+    p = tmp_path / "legs.xml"
+    p.write_text(XML.format(dt=0.02))
+    cases = [Case(name="ok1", posture=POSE, friction=0.9), Case(name="wild", posture=POSE, hold_kp_nm_rad=1e5),
+             Case(name="ok2", posture=POSE, slope_rad=0.2)]
+    prep = prepare_cases(p, cases, trace=True)
+    nstep, period = 200, 2
+    g = np.zeros((3, nstep // period, 3))
+    g[..., 2] = -1.0
+    with Lanes(1) as lanes:
+        rec = run_closed_loop(lanes, prep.models, prep.states, prep.ctrls, None, nstep, period, HoldController(), cases,
+                              prep.io, g, np.zeros_like(g), np.array([0.0, 0.0, 1.0]))
+    stuck = []
+    for i, m in enumerate(prep.models):
+        st, sd = mujoco.rollout.rollout(m, mujoco.MjData(m), prep.states[i:i + 1], rec.ctrl[i:i + 1], nstep=nstep,
+                                        initial_warmstart=np.zeros((1, m.nv)))
+        np.testing.assert_array_equal(st[0], rec.states[i])
+        np.testing.assert_array_equal(sd[0], rec.sensordata[i])
+        stuck.append(bool(np.all(st[0, -1] == st[0, -2], where=np.isfinite(st[0, -1]))))
+    assert stuck == [False, True, False]  # the wild case was frozen, the others moved to the end

@@ -305,7 +305,11 @@ class ClosedLoopRecord:
         ctrl: (B, nstep, nu) actuator controls of each step.
         controller_s: wall time spent in the controller's calls [s], summed over the lanes.
         observe_s: wall time spent building observations [s], summed over the lanes.
-        step_s: wall time spent stepping [s], summed over the lanes.
+        step_s: wall time spent stepping [s] (the native batch calls), summed over the lanes.
+        copy_s: wall time spent setting controls and copying states and sensor rows into the record [s],
+            summed over the lanes.
+        lane_s: the lanes' wall time from start to end [s], summed (the rest of it is the loop's other
+            Python and waiting for the GIL).
     """
 
     states: np.ndarray
@@ -314,6 +318,8 @@ class ClosedLoopRecord:
     controller_s: float
     observe_s: float
     step_s: float
+    copy_s: float = 0.0
+    lane_s: float = 0.0
 
 
 def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_states: np.ndarray, ctrl0: np.ndarray,
@@ -367,7 +373,7 @@ def _run_lane(lanes: Lanes, lane: int, idx: slice, controller: Controller, model
     full = mujoco.mjtState.mjSTATE_FULLPHYSICS
     spec = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED)
     states, sensordata, ctrl_log = rec.states, rec.sensordata, rec.ctrl
-    t = time.perf_counter()
+    t_lane = t = time.perf_counter()
     batch = lanes.batch(lane, [models[i] for i in ids])
     rows_ctrl = batch.bind("ctrl")  # live views of the simulations' state rows
     current = np.array(initial_states[idx], float)  # a copy: idx is a slice, and the lane writes current
@@ -380,7 +386,7 @@ def _run_lane(lanes: Lanes, lane: int, idx: slice, controller: Controller, model
     frozen = np.zeros(b_count, bool)
     warn0 = batch.warning[:, :, 1].copy()
     buffers: dict[int, dict] = {}  # per chunk length: the C-contiguous arrays one call records into
-    t_ctrl = t_step = 0.0
+    t_ctrl = t_step = t_copy = 0.0
     obs = observe(io, current, None, grav[:, 0], cmd[:, 0], targets, ground)
     bind_all, bind = getattr(controller, "bind_models", None), getattr(controller, "bind_model", None)
     if bind_all is not None:  # a controller that needs the robot (a gait's legs, each case's mass) gets the lane's
@@ -410,13 +416,16 @@ def _run_lane(lanes: Lanes, lane: int, idx: slice, controller: Controller, model
             out = buffers[n] = {full: np.empty((b_count, n, states.shape[2])),
                                 "sensordata": np.empty((b_count, n, sensordata.shape[2]))}
         live = None if not frozen.any() else np.flatnonzero(~frozen)
+        control = None
         if xfrc is None:  # the targets held over the period (zero-order hold): the rows' ctrl
             rows_ctrl[:] = ctrl
-            _step(batch, n, None, 0, live, out)
         else:
             control = np.concatenate([np.broadcast_to(ctrl[:, None, :], (b_count, n, ctrl.shape[1])),
                                       xfrc[idx, k0:k1].reshape(b_count, n, -1)], axis=2)
-            _step(batch, n, control if live is None else control[live], spec, live, out)
+            control = control if live is None else control[live]
+        t_native = time.perf_counter()
+        _step(batch, n, control, spec if xfrc is not None else 0, live, out)
+        t_native = time.perf_counter() - t_native
         st, sd = out[full], out["sensordata"]
         if live is None:
             states[idx, k0:k1] = st
@@ -433,7 +442,8 @@ def _run_lane(lanes: Lanes, lane: int, idx: slice, controller: Controller, model
             current[live] = st[:len(live), -1]
         warn = batch.warning[:, :, 1]
         frozen |= (warn > warn0).any(axis=1)  # a case that raised a warning stays frozen, as in one rollout
-        t_step += time.perf_counter() - t
+        t_step += t_native
+        t_copy += time.perf_counter() - t - t_native
         k0 = k1
         chunk += 1
         if k0 < nstep:
@@ -445,6 +455,8 @@ def _run_lane(lanes: Lanes, lane: int, idx: slice, controller: Controller, model
         rec.controller_s += t_ctrl
         rec.observe_s += t_obs
         rec.step_s += t_step
+        rec.copy_s += t_copy
+        rec.lane_s += time.perf_counter() - t_lane
 
 
 def _load_rows(batch, model: mujoco.MjModel, states: np.ndarray, ctrl: np.ndarray) -> None:
