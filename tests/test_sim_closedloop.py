@@ -162,28 +162,34 @@ def test_bad_controller_output_is_refused():
         run_cases(servo_spec(), [Case(name="w", posture=ZERO)], duration_s=0.1, controller=Wrong(0.0))
 
 
+def _held_against_rollouts(prep, cases, nstep: int, period: int):
+    """A held closed loop of ``prep`` on one lane, and each case's own open-loop rollout of its controls
+    (fresh MjData): (record, [(states, sensordata) per case])."""
+    import mujoco.rollout
+    from kneedesign.sim.closedloop import Lanes, run_closed_loop
+    g = np.zeros((len(cases), -(-nstep // period), 3))
+    g[..., 2] = -1.0
+    with Lanes(1) as lanes:
+        rec = run_closed_loop(lanes, prep.models, prep.states, prep.ctrls, None, nstep, period, HoldController(), cases,
+                              prep.io, g, np.zeros_like(g), np.array([0.0, 0.0, 1.0]))
+    own = [mujoco.rollout.rollout(m, mujoco.MjData(m), prep.states[i:i + 1], rec.ctrl[i:i + 1], nstep=nstep,
+                                  initial_warmstart=np.zeros((1, m.nv))) for i, m in enumerate(prep.models)]
+    return rec, [(st[0], sd[0]) for st, sd in own]
+
+
 def test_the_closed_loop_leaves_its_inputs_alone_and_one_lane_data_changes_no_bit(robot):
     """The lanes step their cases on one reused MjData and write their own copies of the state: the caller's
     initial states and controls are not touched, and the states equal a per-case rollout's (fresh MjData)."""
-    import mujoco.rollout
-    from kneedesign.sim.closedloop import Lanes, run_closed_loop
     from kneedesign.sim.engine import prepare_cases
     scene, postures = robot
     cases = [Case(name=f"c{i}", posture=postures["stand" if i % 2 else "crawl"], slope_rad=0.1 * i) for i in range(3)]
     prep = prepare_cases(scene, cases, trace=True)
     states0, ctrls0 = prep.states.copy(), prep.ctrls.copy()
-    nstep, period = 60, 10
-    g = np.zeros((3, nstep // period, 3))
-    g[..., 2] = -1.0
-    with Lanes(1) as lanes:
-        rec = run_closed_loop(lanes, prep.models, prep.states, prep.ctrls, None, nstep, period, HoldController(), cases,
-                              prep.io, g, np.zeros_like(g), np.array([0.0, 0.0, 1.0]))
+    rec, own = _held_against_rollouts(prep, cases, 60, 10)
     np.testing.assert_array_equal(prep.states, states0)
     np.testing.assert_array_equal(prep.ctrls, ctrls0)
-    for i, m in enumerate(prep.models):  # one open-loop rollout per case on its own MjData
-        st, _ = mujoco.rollout.rollout(m, mujoco.MjData(m), prep.states[i:i + 1], rec.ctrl[i:i + 1], nstep=nstep,
-                                       initial_warmstart=np.zeros((1, m.nv)))
-        np.testing.assert_array_equal(st[0], rec.states[i])
+    for i, (st, _) in enumerate(own):  # one open-loop rollout per case on its own MjData
+        np.testing.assert_array_equal(st, rec.states[i])
 
 
 def test_a_controller_that_declares_its_fields_gets_those_and_the_same_run(robot):
@@ -229,8 +235,6 @@ def test_a_diverging_case_freezes_as_in_the_open_loop_and_leaves_its_lane_mates_
     """A stiff servo on a coarse timestep blows up: MuJoCo warns, and the closed loop freezes that case as
     one open-loop rollout does (its records repeat its last ones), while the other cases of its lane step
     on: every case's records equal its own rollout's bit for bit, NaNs included."""
-    import mujoco.rollout
-    from kneedesign.sim.closedloop import Lanes, run_closed_loop
     from kneedesign.sim.engine import prepare_cases
     from test_sim_engine_batch import POSE, XML
 
@@ -238,18 +242,10 @@ def test_a_diverging_case_freezes_as_in_the_open_loop_and_leaves_its_lane_mates_
     p.write_text(XML.format(dt=0.02))
     cases = [Case(name="ok1", posture=POSE, friction=0.9), Case(name="wild", posture=POSE, hold_kp_nm_rad=1e5),
              Case(name="ok2", posture=POSE, slope_rad=0.2)]
-    prep = prepare_cases(p, cases, trace=True)
-    nstep, period = 200, 2
-    g = np.zeros((3, nstep // period, 3))
-    g[..., 2] = -1.0
-    with Lanes(1) as lanes:
-        rec = run_closed_loop(lanes, prep.models, prep.states, prep.ctrls, None, nstep, period, HoldController(), cases,
-                              prep.io, g, np.zeros_like(g), np.array([0.0, 0.0, 1.0]))
+    rec, own = _held_against_rollouts(prepare_cases(p, cases, trace=True), cases, 200, 2)
     stuck = []
-    for i, m in enumerate(prep.models):
-        st, sd = mujoco.rollout.rollout(m, mujoco.MjData(m), prep.states[i:i + 1], rec.ctrl[i:i + 1], nstep=nstep,
-                                        initial_warmstart=np.zeros((1, m.nv)))
-        np.testing.assert_array_equal(st[0], rec.states[i])
-        np.testing.assert_array_equal(sd[0], rec.sensordata[i])
-        stuck.append(bool(np.all(st[0, -1] == st[0, -2], where=np.isfinite(st[0, -1]))))
+    for i, (st, sd) in enumerate(own):
+        np.testing.assert_array_equal(st, rec.states[i])
+        np.testing.assert_array_equal(sd, rec.sensordata[i])
+        stuck.append(bool(np.all(st[-1] == st[-2], where=np.isfinite(st[-1]))))
     assert stuck == [False, True, False]  # the wild case was frozen, the others moved to the end
