@@ -249,3 +249,31 @@ def test_a_diverging_case_freezes_as_in_the_open_loop_and_leaves_its_lane_mates_
         np.testing.assert_array_equal(sd, rec.sensordata[i])
         stuck.append(bool(np.all(st[-1] == st[-2], where=np.isfinite(st[-1]))))
     assert stuck == [False, True, False]  # the wild case was frozen, the others moved to the end
+
+
+@pytest.mark.parametrize("gait, posture", [("crawl", "crawl"), ("creep", "stand")])
+def test_the_crawl_and_creep_declare_what_they_read_and_run_the_same(robot, gait, posture):
+    """The crawl and the creep declare their observed fields: the same states bit for bit as with every field."""
+    from kneedesign.gaits.controllers import GAITS, GaitController
+    from kneedesign.sim.closedloop import Lanes, run_closed_loop
+    from kneedesign.sim.engine import prepare_cases
+    scene, postures = robot
+    cases = [Case(name=f"c{i}", posture=postures[posture], slope_rad=0.1 * i) for i in range(2)]
+    prep = prepare_cases(scene, cases, trace=True)
+    cls = GAITS[gait]
+    hz = GaitController(cls, gait, control_hz=None).control_hz if gait == "creep" else cls.default_control_hz()
+    period = max(1, int(round(1.0 / (hz * prep.models[0].opt.timestep))))
+    nstep = 100 * period  # the creep holds its pose for its first 0.75 s
+    g = np.zeros((2, 100, 3))
+    g[..., 2] = -1.0
+    cmd = np.zeros_like(g)
+    cmd[..., 0] = 0.03
+    undeclared = type("Undeclared", (cls,), {"observes": None})
+    recs = []
+    for c in (cls, undeclared):
+        with Lanes(1) as lanes:
+            recs.append(run_closed_loop(lanes, prep.models, prep.states, prep.ctrls, None, nstep, period,
+                                        GaitController(c, gait, control_hz=hz), cases, prep.io, g, cmd,
+                                        np.array([0.0, 0, 1])))
+    np.testing.assert_array_equal(recs[0].states, recs[1].states)
+    assert cls.observes is not None and np.abs(recs[0].ctrl[:, -1] - recs[0].ctrl[:, 0]).max() > 1e-3  # it moved

@@ -422,6 +422,9 @@ class CrawlController:
     (speed), ``limits.max_lateral_m_s`` (vy) and ``limits.max_yaw_rate_rad_s`` (yaw, with the heading hold).
     """
 
+    #: the Observation fields ``__call__`` reads (the engine builds only these between periods; ``reset`` sees all)
+    observes = frozenset({"time_s", "command", "base_quat_wxyz", "projected_gravity_b"})
+
     def __init__(self, geo: CrawlGeometry, params: CrawlParams, mass_kg: float, kp_nm_rad: float,
                  limits: CrawlLimits | None = None, gravity_m_s2: float = 9.81):
         self.geo, self.p, self.limits = geo, params, limits

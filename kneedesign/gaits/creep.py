@@ -272,6 +272,8 @@ class CreepController:
     tripod until a stance foot lifted in a few swings at mu = 1 (one case in two over 10 s)."""
 
     CONTROL_HZ = 100.0
+    #: the Observation fields ``__call__`` reads (the engine builds only these between periods; ``reset`` sees all)
+    observes = frozenset({"time_s", "command", "base_quat_wxyz", "projected_gravity_b"})
 
     def __init__(self, geo: GaitGeometry, params: CreepParams, com_xy_m: np.ndarray, mass_kg: float,
                  kp_nm_rad: float, control_hz: float = CONTROL_HZ, gravity_m_s2: float = 9.81,
