@@ -29,11 +29,20 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import MODEL_VERSION, __version__
-from .errors import ParameterError
+from .clearance.report import clearance_check, clearance_report
+from .decompose.wiring import write_knee_collision
+from .describe.mjcf import build_mjcf, scene_xml
+from .describe.model import LEGS, RobotModel
+from .describe.poses import crawl_pose, stand_pose, zero_pose
+from .describe.urdf import knee_xacro_args, render_urdf
+from .errors import DesignCheckError, ParameterError
 from .fsutil import (DamagedTree, clean_stale_temps, file_digest, publish_dir, read_verified_tree, replace_dir,
                      temp_dir_beside, tree_files, write_bytes, write_manifest, write_text, write_tree)
+from .geometry.assembly import MESH_DIR_REL, assemble, interferences
+from .geometry.parts import part_specs
 from .params import Design
-from .paths import cache_dir
+from .paths import cache_dir, data_root
+from .render import render_design_images
 from .results import BuildResult, Check, Clearance, Decomposition, Files, Layout, MassReport, PartMass, PoseRecord, Poses
 
 #: ANYmal C total mass of the public description [kg] (robot_description/sources/anymal_c_lumped.yaml, sanity.total_mass)
@@ -52,8 +61,6 @@ def code_fingerprint() -> str:
     """Hash of the code and model sources a build depends on (so a changed kneedesign never reuses
     a build made by older code under the same design hash)."""
     import hashlib
-
-    from .paths import data_root
 
     root = Path(__file__).resolve().parent
     files = sorted(root.rglob("*.py")) + sorted((data_root() / "robot_description").rglob("*.xacro")) + \
@@ -177,8 +184,6 @@ def check_out_dir(out: Path, force: bool = False, writes: tuple[str, ...] = ()) 
 def _expected_files(d: Design) -> tuple[str, ...]:
     """Paths every build of `d` writes (known before building; checked again with the exact list)."""
     r = d.robot_name
-    from .geometry.parts import part_specs
-
     parts = tuple(p.name for p in part_specs(d)) if d.knee else ()
     return ("design.json", MANIFEST, f"urdf/{r}.urdf", f"mjcf/{r}.xml", "mjcf/scene.xml") + \
         tuple(f"meshes/{p}.stl" for p in parts)
@@ -365,14 +370,6 @@ class _Steps:
 
 
 def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: bool = True) -> BuildResult:
-    from .describe.mjcf import build_mjcf, scene_xml
-    from .describe.model import LEGS, RobotModel
-    from .describe.poses import crawl_pose, stand_pose, zero_pose
-    from .describe.urdf import knee_xacro_args, render_urdf
-    # on use, not at the top: the CLI imports this module, and the assembly pulls in trimesh, manifold3d and
-    # fcl (tests/test_public_api.py::test_light_modules_stay_light keeps `kneedesign --help` light)
-    from .geometry.assembly import MESH_DIR_REL, assemble, interferences
-
     robot = d.robot_name
     files = {"urdf": f"urdf/{robot}.urdf", "mjcf": f"mjcf/{robot}.xml", "scene": "mjcf/scene.xml", "meshes": {}}
     checks: list[dict] = []
@@ -415,8 +412,6 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: b
             crawl = crawl_pose(pose_model, mesh_vertices, asm.wheel_outer_radius_m,
                                d.crawl_clearance_m, stand=stand)
         except Exception as e:  # a design without a crawl pose is a failed check, not a crash
-            from .errors import DesignCheckError
-
             if not isinstance(e, DesignCheckError):
                 raise
             crawl, crawl_err = None, str(e)
@@ -426,8 +421,6 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: b
             checks.append({"name": "crawl_cog_below_stand", "pass": bool(crawl.cog_height_m < stand.cog_height_m),
                            "detail": f"crawl {crawl.cog_height_m:.4f} m vs stand {stand.cog_height_m:.4f} m"})
         steps.step("range-of-motion clearance (FCL)")
-        from .clearance.report import clearance_check, clearance_report
-
         clearance = clearance_report(asm, model, (stand, crawl))
         checks.append(clearance_check(clearance))
         for pose_name, pc in clearance["poses"].items():
@@ -453,8 +446,6 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: b
                        "detail": f"MJCF {mj_mass:.6f} kg, URDF {urdf_mass:.6f} kg"})
         steps.step("images")
         if render:
-            from .render import render_design_images
-
             files["images"] = render_design_images(out, files, d)
         result = BuildResult(
             None, __version__, MODEL_VERSION, robot, d.preset, d.hash, d.as_dict(),
@@ -491,7 +482,5 @@ def knee_collision(asm, out: Path) -> dict:
     (robot_description/urdf/knee_collision_mesh.xacro). Spheres or convex hulls per the design's
     `urdf_collision` / `mjcf_collision` (defaults: spheres for the URDF, hulls for the MJCF).
     """
-    from .decompose.wiring import write_knee_collision
-
     d = asm.design
     return write_knee_collision(dict(asm.parts), out, asm.wheel_center_m, d.urdf_collision, d.mjcf_collision)

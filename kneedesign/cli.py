@@ -14,7 +14,6 @@ import time
 from pathlib import Path
 
 from . import __version__, loads
-from .build import build_design, default_out_dir
 from .errors import KneedesignError, ParameterError
 from .fsutil import check_out_path
 from .params import PARAMS, add_design_options, defaults, design_from_args, preset_names, range_text
@@ -115,11 +114,15 @@ def params_markdown() -> str:
 
 
 def cmd_build(args) -> int:
+    # lazy: the build pipeline pulls in trimesh, manifold3d, fcl and scipy: +4.1 s on `kneedesign build --help`
+    # (min of 3, load 18)
+    from .build import build_design, default_out_dir
+
     d = design_from_args(args)
     check_out_path(args.out if args.out is not None else default_out_dir(d), "--out", replaced=True)
     log = None
     if args.loads is not None:  # read (and so validate) the log before anything is built
-        from .loads.logs import read_log  # numpy: see _summary
+        from .loads.logs import read_log  # lazy: numpy, see _summary
 
         if not d.knee:
             raise ParameterError(f"--loads {args.loads}: knee=false, the stock ANYmal C has no knee parts to check")

@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .fsutil import write_bytes
+from .geometry.parts import part_specs
 from .offscreen import use_offscreen_gl
 
 
@@ -98,8 +99,6 @@ def _matplotlib_parts(out: Path, files: dict) -> str:
     import matplotlib.pyplot as plt
     import trimesh
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
-    from .geometry.parts import part_specs
 
     fig = plt.figure(figsize=(6, 6))
     ax = fig.add_subplot(projection="3d")

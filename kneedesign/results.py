@@ -74,7 +74,9 @@ class PartMass:
 
     @property
     def mass_props(self) -> MassProps:
-        from .geometry.mesh import MassProps  # see the TYPE_CHECKING import
+        # lazy: geometry.mesh pulls in trimesh, manifold3d and scipy, +3.1 s on `import kneedesign.results`
+        # (min of 3, load 22); see the TYPE_CHECKING import
+        from .geometry.mesh import MassProps
 
         return MassProps(self.mass_kg, np.array(self.com_m, float), np.array(self.inertia_kgm2, float))
 

@@ -186,3 +186,66 @@ def test_the_properties_xacro_is_what_its_generator_makes_from_the_copied_source
     monkeypatch.setattr(Path, "write_text", lambda self, text, *a, **k: written.setdefault(self.name, text))
     ns["main"](str(ROOT / "robot_description" / "sources" / "anymal_c_lumped.yaml"))
     assert written["anymal_c_properties.xacro"].encode() == shipped
+
+
+def _unexplained_lazy_imports(source: str, package: str = "kneedesign") -> list[int]:
+    """Line numbers of imports of `package` inside a function without a ``# lazy: <why>`` comment on the
+    statement's lines or in the comment lines just above it (a group of imports under one comment shares
+    it). Imports at module or class level are not lazy."""
+    lines = source.splitlines()
+    tree = ast.parse(source)
+    import_lines: set[int] = set()
+    for n in ast.walk(tree):
+        if isinstance(n, (ast.Import, ast.ImportFrom)):
+            import_lines.update(range(n.lineno, n.end_lineno + 1))
+
+    def internal(n) -> bool:
+        if isinstance(n, ast.ImportFrom):
+            return n.level > 0 or (n.module or "").split(".")[0] == package
+        return any(a.name.split(".")[0] == package for a in n.names)
+
+    def explained(n) -> bool:
+        if any("# lazy:" in lines[i - 1] for i in range(n.lineno, n.end_lineno + 1)):
+            return True
+        i = n.lineno - 1
+        while i >= 1 and (lines[i - 1].lstrip().startswith("#") or i in import_lines):
+            if "# lazy:" in lines[i - 1]:
+                return True
+            i -= 1
+        return False
+
+    bad = []
+
+    def walk(node, in_function: bool) -> None:
+        for child in ast.iter_child_nodes(node):
+            if in_function and isinstance(child, (ast.Import, ast.ImportFrom)) and internal(child) \
+                    and not explained(child):
+                bad.append(child.lineno)
+            walk(child, in_function or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)))
+
+    walk(tree, False)
+    return bad
+
+
+def test_the_lazy_import_check_finds_an_unexplained_one_and_accepts_explained_ones():
+    src = ("from kneedesign import params\n"
+           "def f():\n"
+           "    import json\n"
+           "    from kneedesign.build import build_design\n"            # 4: no reason given
+           "    from . import sim  # lazy: mujoco, +1 s\n"
+           "    # lazy: trimesh, +3 s on import\n"
+           "    from ..geometry import parts\n"
+           "    from ..geometry import mesh\n"                          # shares the comment above
+           "\n"
+           "    from .x import y\n"                                     # 10: a blank line ends the group
+           "class C:\n"
+           "    from kneedesign import errors\n")
+    assert _unexplained_lazy_imports(src) == [4, 10]
+
+
+def test_internal_imports_inside_functions_say_why_they_are_lazy():
+    """Top-level imports unless a lazy import is measured to matter (issue 13): every kneedesign import inside
+    a function carries ``# lazy: <why, with the measured figure>``."""
+    bad = [f"{p.relative_to(ROOT)}:{line}" for p in sorted((ROOT / "kneedesign").rglob("*.py"))
+           if "mjlab_template" not in str(p) for line in _unexplained_lazy_imports(p.read_text())]
+    assert bad == []

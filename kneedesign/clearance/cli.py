@@ -2,19 +2,20 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
 import numpy as np
 
+from kneedesign.clearance.report import analyse, kfe_profile, report_of
 from kneedesign.errors import ParameterError
-from kneedesign.fsutil import replacing
+from kneedesign.fsutil import check_out_path, replacing
+from kneedesign.params import add_design_options, design_from_args
 
 
 def register(subparsers) -> None:
     """Add the `rom` subcommand."""
-    from kneedesign.params import add_design_options
-
     p = subparsers.add_parser(
         "rom", help="knee range of motion: clearance of the knee parts against thigh, hip, base, other legs",
         description="Sweep every KFE with the other joints at zero (front-leg sign convention, hind legs "
@@ -30,19 +31,12 @@ def register(subparsers) -> None:
 
 
 def cmd_rom(args) -> int:
-    import json
-
-    from kneedesign.clearance.report import analyse, kfe_profile, report_of
-    from kneedesign.params import design_from_args
-
     if not (0.0 < args.step_deg <= 90.0):
         raise ParameterError(f"--step-deg={args.step_deg:g} is out of range: valid (0, 90] deg")
     if args.plot is not None and args.plot.suffix.lower() != ".png":
         raise ParameterError(f"--plot {args.plot}: the file name must end in .png")
     design = design_from_args(args)
     if args.plot is not None:
-        from kneedesign.fsutil import check_out_path
-
         check_out_path(args.plot, "--plot", kind="file")
     an = analyse(design)
     rep = report_of(an)

@@ -11,6 +11,12 @@ from __future__ import annotations
 
 import argparse
 
+from kneedesign.decompose.parts import (DecomposeOptions, decompose_part, decompose_parts, fit_sphere_set, target_mesh,
+                                       wheel_tread)
+from kneedesign.decompose.spheres import SphereFitOptions
+from kneedesign.decompose.summary import readme_sentence
+from kneedesign.errors import ParameterError
+from kneedesign.geometry.assembly import build_parts
 from kneedesign.geometry.parts import decomposed_parts, spec
 from kneedesign.params import add_design_options, design_from_args
 
@@ -50,18 +56,10 @@ HEADER = (f"{'budget':>8} {'count':>6} {'allow_mm':>9} {'cov_1mm':>9} {'tread_1m
 
 def cmd_decompose(args: argparse.Namespace) -> int:
     """Print the trade-off table of one part; returns the exit code."""
-    from kneedesign.decompose.parts import DecomposeOptions, decompose_part, fit_sphere_set, target_mesh, wheel_tread
-    from kneedesign.decompose.spheres import SphereFitOptions
-    from kneedesign.errors import ParameterError
-    from kneedesign.geometry.assembly import build_parts
-
     if args.spheres is not None and not 1 <= args.spheres <= 512:
         raise ParameterError(f"--spheres {args.spheres}: valid range 1..512")
     design = design_from_args(args)
     if args.readme:
-        from kneedesign.decompose.parts import decompose_parts
-        from kneedesign.decompose.summary import readme_sentence
-
         print(readme_sentence(decompose_parts(build_parts(design))["report"]))
         return 0
     part = build_parts(design)[args.part]

@@ -9,6 +9,9 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..params import add_design_options, design_from_args
+from .common import export_design
+
 TARGET_HELP = {
     "legged_gym": "URDF + meshes under resources/robots/<name>/, a LeggedRobotCfg config, README",
     "isaaclab": "URDF + meshes, an Isaac Lab ArticulationCfg with contact-sensor regexes, README",
@@ -19,8 +22,6 @@ TARGET_HELP = {
 
 
 def register(subparsers) -> None:
-    from ..params import add_design_options
-
     p = subparsers.add_parser(
         "export", help="export a design for legged_gym, Isaac Lab, MuJoCo or 3D printing",
         description="Build the design and write one export into DIR (atomically: nothing is written on failure).",
@@ -38,9 +39,6 @@ def register(subparsers) -> None:
 
 
 def cmd_export(args) -> int:
-    from ..params import design_from_args
-    from .common import export_design
-
     d = design_from_args(args)
     res = export_design(d, args.target, args.out, force=args.force, name=args.name, progress=not args.quiet,
                         collision=args.collision)

@@ -84,6 +84,7 @@ def export_design(d: Design, target: str, out_dir: Path, force: bool = False, na
         progress: show the build's progress bar.
         collision: mjlab only: "spheres" (default) or "hulls" (see kneedesign.export.mjlab).
     """
+    # lazy: the build pulls in trimesh, manifold3d, fcl: +5.3 s on `import kneedesign.export.cli` (min of 3, load 19)
     from ..build import build_design
 
     if target not in TARGETS:

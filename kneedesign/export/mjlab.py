@@ -43,9 +43,11 @@ from ..fsutil import write_text
 from ..geometry.parts import SHANK_LINK, WHEEL_LINK, WHEEL_PART, link_parts
 from ..params import Design
 from ..results import PoseRecord, Poses
+from ..sim.engine import Case, Posture, run_cases
 from .common import camel
 from .mjcf import copy_meshes
 from .mjcf_schema import check_mjcf, parse_schema
+from .mjcf_schema_3_11 import SCHEMA_TEXT
 from .policy_spec import MJLAB_OBSERVATIONS, spec_text
 from .spheres import from_urdf_link, tread_rings
 
@@ -111,8 +113,6 @@ def check(d: Design, collision: str | None = None) -> None:
 def schema_problems(root: ET.Element) -> list[str]:
     """Elements, attributes and keyword values of `root` that mujoco 3.11 or the installed mujoco refuse."""
     import mujoco
-
-    from .mjcf_schema_3_11 import SCHEMA_TEXT
 
     problems = [f"3.11: {p}" for p in check_mjcf(root, parse_schema(SCHEMA_TEXT))]
     problems += [f"{mujoco.__version__}: {p}" for p in check_mjcf(root, parse_schema(mujoco.mj_printSchema(False, False)))]
@@ -291,8 +291,6 @@ def settle_crawl(robot_xml: Path, d: Design, pose: PoseRecord) -> dict:
     reproduce (scripts/check_mjlab_roundtrip.sh).
     """
     import mujoco
-
-    from ..sim.engine import Case, Posture, run_cases
 
     spec = mujoco.MjSpec.from_file(str(robot_xml))
     spec.option.timestep = SIM_DT_S

@@ -28,7 +28,10 @@ from .. import __version__
 from ..build import BuildResult
 from ..errors import GeometryError
 from ..fsutil import write_bytes, write_text
-from ..geometry.parts import BRACKET_PART, SHIN_PART
+from ..geometry.layout import knee_layout
+from ..geometry.mesh import to_trimesh
+from ..geometry.parts import BRACKET_PART, SHIN_PART, printed_parts
+from ..materials import load_materials
 from ..params import Design
 
 #: a face supports the part if no vertex lies farther than this beyond its plane [m]
@@ -92,8 +95,6 @@ def split_piece(mesh, normal, offset: float, name: str):
     """(part without the piece beyond the plane normal . x = offset, the piece), both trimesh."""
     import manifold3d as mf
 
-    from ..geometry.mesh import to_trimesh
-
     solid = mf.Manifold(mf.Mesh(vert_properties=np.asarray(mesh.vertices, np.float32),
                                 tri_verts=np.asarray(mesh.faces, np.uint32)))
     if solid.status() != mf.Error.NoError:
@@ -105,10 +106,6 @@ def split_piece(mesh, normal, offset: float, name: str):
 def print_parts(build: BuildResult, d: Design) -> list[PrintPart]:
     """The printed parts of `geometry.parts.PARTS` (each split piece right after its part), oriented."""
     import trimesh
-
-    from ..geometry.layout import knee_layout
-    from ..geometry.mesh import to_trimesh
-    from ..geometry.parts import printed_parts
 
     files = build.files.meshes
     lay = knee_layout(d)
@@ -136,8 +133,6 @@ def check(d: Design) -> None:
 
 
 def write(build: BuildResult, d: Design, dst: Path, name: str) -> dict:
-    from ..materials import load_materials
-
     check(d)
     parts = print_parts(build, d)
     mats = load_materials()
@@ -163,8 +158,6 @@ def bom_rows(parts: list[PrintPart], d: Design, mats: dict) -> list[dict]:
 
 def print_frames() -> dict[str, str]:
     """Printed part (and split piece) -> the frame its build direction is given in."""
-    from ..geometry.parts import printed_parts
-
     out = {}
     for p in printed_parts():
         out[p.name] = "wheel frame" if p.link_frame else "shank frame"

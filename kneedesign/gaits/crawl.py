@@ -49,6 +49,7 @@ from kneedesign.errors import ParameterError
 from kneedesign.gaits.kinematics import LegChain, inverse, jacobian, shank_point_m
 from kneedesign.gaits.params import CrawlParams, load_gait
 from kneedesign.gaits.trot import first_order, heading_yaw_rate, yaw_of
+from kneedesign.sim.contacts import classify_geoms
 from kneedesign.tolerances import DIVIDE_GUARD, ZERO_NORM
 
 #: Phase offsets of LF, RF, LH, RH before the hind lag: diagonal pairs (LF+RH, RF+LH) half a period apart.
@@ -322,8 +323,6 @@ def _stance_clearance(model: mujoco.MjModel, geo: CrawlGeometry, p: CrawlParams,
     """(least distance, geom name) of the robot's collision geoms other than feet and wheels to level ground
     (the plane z = 0, whatever the model's terrain), the base level at the gait's height, every leg at its
     foot-contact stance, its wheel ``outward_m`` outwards of the nominal place."""
-    from kneedesign.sim.contacts import classify_geoms
-
     classes = classify_geoms(model)
     centres = wheel_centre_m(geo, p, np.zeros((1, 4)), outward_m * np.sign(geo.lateral_m)[None, :])
     q = joint_targets(geo, centres, s_contact[None, :])[0]

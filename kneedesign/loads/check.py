@@ -46,11 +46,14 @@ import numpy as np
 
 from ..describe.urdf import robot_model
 from ..errors import InputFileError, ParameterError
-from ..fsutil import read_text_input
+from ..fsutil import read_text_input, write_bytes, write_text
 from ..geometry.assembly import assemble
-from ..geometry.mesh import to_trimesh
+from ..geometry.bracket import bracket_cylinders
+from ..geometry.mesh import rotation_z_to, to_trimesh
 from ..geometry.parts import BRACKET_PART, SHIN_PART
 from ..geometry.shin import shin_tube
+from ..geometry.wheel import hub_bore_radius_m
+from ..materials import load_materials
 from ..paths import cache_dir, cad_dir
 from . import fea
 from .logs import LEGS, LoadLog, read_log
@@ -179,8 +182,6 @@ def knee_setup(design) -> KneeSetup:
 def bracket_regions(setup: KneeSetup, supports: str = "washer") -> tuple[list[fea.Region], list[fea.Region]]:
     """Fixed bolt supports (see SUPPORTS); load regions `wheel` (axle between the wheel faces) and `clamp`
     (shin bore)."""
-    from ..geometry.wheel import hub_bore_radius_m
-
     if supports not in SUPPORTS:
         raise ParameterError(f"supports={supports!r} is not valid: one of {', '.join(SUPPORTS)}")
     d, lay = setup.design, setup.layout
@@ -207,8 +208,6 @@ def bracket_regions(setup: KneeSetup, supports: str = "washer") -> tuple[list[fe
 
 def bracket_surfaces(setup: KneeSetup) -> list[fea.Cylinder]:
     """The bracket's true cylindrical faces (as `geometry.bracket` builds them), for refinement to land on."""
-    from ..geometry.bracket import bracket_cylinders
-
     return [fea.Cylinder(tuple(c), tuple(a), r, n, h) for c, a, r, n, h in bracket_cylinders(setup.design, setup.layout)]
 
 
@@ -225,8 +224,6 @@ def shin_piece_length_m(setup: KneeSetup) -> float:
 
 def shin_placement(setup: KneeSetup) -> tuple[np.ndarray, np.ndarray]:
     """(R, p0): the shin piece's own frame (z along the shin from the clamp top) in the part frame, x -> R x + p0."""
-    from ..geometry.mesh import rotation_z_to
-
     lay = setup.layout
     return rotation_z_to(lay.shin_axis), np.asarray(lay.point_on_shin(lay.clamp_top_s_m), float)
 
@@ -440,8 +437,6 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
     The shin piece is solved in its own frame and placed into the part frame afterwards: `shin` on its
     level-0 mesh only (SHIN_UNIT_CASES, `convergence_cases` unused), `shin-refined` refined for
     `convergence_cases` like the bracket."""
-    from ..materials import load_materials
-
     part = setup.parts[BRACKET_PART if name == "bracket" else SHIN_PART]
     refined_shin = name == "shin-refined"
     name = "shin" if refined_shin else name
@@ -678,8 +673,6 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         report["recorded"] = NO_LOAD
     t_evaluated = time.perf_counter()
     out = Path(out_dir)
-    from ..fsutil import write_bytes, write_text
-
     if pictures:
         order = np.argsort(factors, kind="stable")[:N_PICTURES]
         for i in order:

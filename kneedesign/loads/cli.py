@@ -6,11 +6,15 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..errors import InputFileError, ParameterError
+from ..fsutil import check_out_path
+from ..params import add_design_options, design_from_args
+from .logs import write_csv
+from .record import UPHILL_COMMAND, check_options, record_controlled, record_scenario
+
 
 def register(subparsers) -> None:
     """Add the `loadcheck` and `record` subcommands."""
-    from ..params import add_design_options
-
     lc = subparsers.add_parser(
         "loadcheck", help="check the knee bracket and shin against recorded loads and corner cases (FEA)",
         description="Finite-element check of the knee bracket (PA12) and shin tube: the worst samples of a "
@@ -56,16 +60,16 @@ def register(subparsers) -> None:
     rec.add_argument("--slope", type=float, default=30.0, metavar="DEG",
                      help="slope: lateral slope, uphill: the climb [deg], valid [0, 90) (default 30)")
     rec.add_argument("--build-dir", type=Path, metavar="DIR", help="use this build folder (default: build it)")
-    from ..sim.cli import add_controller_options
+    from ..sim.cli import add_controller_options  # lazy: pulls in mujoco, +1.0 s (see _record_controller)
 
     add_controller_options(rec.add_argument_group("closed loop (the engine instead of the keyframe hold)"))
     rec.set_defaults(func=cmd_record, command=None)   # None: the scenario's default command
 
 
 def cmd_loadcheck(args: argparse.Namespace) -> int:
+    # lazy: the build and the FEA check pull in trimesh, manifold3d and scipy: +2.7 s on `import kneedesign.loads.cli`
+    # (min of 3, load 15)
     from ..build import default_out_dir
-    from ..fsutil import check_out_path
-    from ..params import design_from_args
     from .check import check_design, print_table
 
     d = design_from_args(args)
@@ -87,14 +91,6 @@ def cmd_loadcheck(args: argparse.Namespace) -> int:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    from ..fsutil import check_out_path
-    from ..params import design_from_args
-    from .logs import write_csv
-    from .record import check_options, record_scenario
-
-    from ..errors import ParameterError
-    from .record import UPHILL_COMMAND
-
     if args.scenario is None:
         if args.controller == "hold":
             raise ParameterError("--scenario is required without --controller: one of stand, crawl, slope, drop")
@@ -110,19 +106,15 @@ def cmd_record(args: argparse.Namespace) -> int:
     if args.build_dir is not None:
         scene = Path(args.build_dir) / "mjcf" / "scene.xml"
     else:
-        from ..build import build_design, default_out_dir
+        from ..build import build_design, default_out_dir  # lazy: trimesh, manifold3d, fcl: +4 s on import
 
         build_dir = check_out_path(default_out_dir(d), "build folder", replaced=True)
         scene = build_design(d, build_dir, progress=False, render=False).out_dir / "mjcf" / "scene.xml"
     if not scene.is_file():
-        from ..errors import InputFileError
-
         raise InputFileError(f"{scene}: file not found (build the design first)")
     if controller is None:
         log = record_scenario(scene, args.scenario, args.duration, args.rate, args.drop_height, args.slope)
     else:
-        from .record import record_controlled
-
         log = record_controlled(scene, args.scenario, controller(), args.duration, args.rate, args.slope, command,
                                 args.controller)
     write_csv(log, args.out)
@@ -132,7 +124,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 def _record_controller(args: argparse.Namespace):
     """(controller factory or None for the plain keyframe hold, command) of `record`'s closed-loop options."""
-    from ..errors import ParameterError
+    # lazy: the simulation CLI pulls in mujoco: +1.0 s on `import kneedesign.loads.cli` (min of 3, load 15)
     from ..sim.cli import controller_from_args
 
     make, command = controller_from_args(args)

@@ -58,6 +58,8 @@ def record_scenario(scene_xml: Path, scenario: str, duration_s: float = 2.0, rat
     """
     import mujoco
 
+    # lazy: the simulation package (mujoco), +0.8 s on `import kneedesign.loads.record` (min of 3, load 14),
+    # which `kneedesign.loads.cli` imports for check_options and must stay light (tests/test_public_api.py)
     from ..sim.contacts import classify_geoms, contact_forces_world
 
     check_options(scenario, duration_s, rate_hz, drop_height_m, slope_deg)
@@ -113,6 +115,7 @@ def record_controlled(scene_xml: Path, scenario: str, controller, duration_s: fl
     targets, sampled at ``rate_hz``. Forces are the ground's on each
     foot and knee wheel (world frame of the engine: on a slope, gravity is rotated).
     """
+    # lazy: the simulation package pulls in mujoco, +1.1 s on import (see record_scenario)
     from ..sim.engine import Case, load_model, run_cases
     from ..sim.postures import load_postures
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from kneedesign.optimize import run_optimization
+
 
 def register(subparsers) -> None:
     o = subparsers.add_parser(
@@ -27,8 +29,6 @@ def register(subparsers) -> None:
 
 
 def cmd_optimize(args) -> int:
-    from kneedesign.optimize import run_optimization
-
     s = run_optimization(args.study, args.out, trials=args.trials, workers=args.workers, scheduler=args.scheduler,
                          resume=args.resume, progress=not args.quiet)
     if not args.quiet:

@@ -28,6 +28,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from kneedesign.errors import DesignCheckError, GeometryError, KneedesignError, ParameterError
+from kneedesign.fsutil import read_text_input, temp_dir_beside, write_text
+from kneedesign.optimize.spec import trial_cases, trial_design
+from kneedesign.paths import cache_dir
+
 FEA_LEVELS = ("screening", "converged")
 STAGES = ("build", "fea", "sim")
 #: time budget that makes today's `fea.converge` stop after level 0 [s] (it must be > 0)
@@ -115,9 +120,9 @@ def screening_corner_file(corner_path: Path | None = None) -> Path:
     """The screening copy of the corner-case file, in the cache (written once, atomically)."""
     import hashlib
 
-    from kneedesign.fsutil import read_text_input, write_text
+    # lazy: the load check pulls in trimesh, manifold3d and scipy, +3.4 s on `import kneedesign.optimize` (min of 3,
+    # load 20)
     from kneedesign.loads.check import corner_cases_path
-    from kneedesign.paths import cache_dir
 
     src = Path(corner_path) if corner_path is not None else corner_cases_path()
     text = SCREENING_HEADER + read_text_input(src, "corner-case file")
@@ -131,6 +136,7 @@ def no_load_log():
     """A one-sample log without any load: the load check then runs the corner cases only."""
     import numpy as np
 
+    # lazy: numpy, +0.24 s on `import kneedesign.optimize` (`kneedesign optimize --help`)
     from kneedesign.loads.logs import LoadLog
 
     return LoadLog(time_s=[0.0], pos_rad=np.zeros((1, 4, 3)), tau_Nm=np.zeros((1, 4, 3)), source="corner cases only")
@@ -148,7 +154,8 @@ def load_check(design, fea_level: str, out_dir: Path, required_sf: float = 2.0, 
     Returns:
         the loadcheck.json content.
     """
-    from kneedesign.errors import ParameterError
+    # lazy: the load check pulls in trimesh, manifold3d and scipy, +3.4 s on `import kneedesign.optimize` (min of 3,
+    # load 20)
     from kneedesign.loads.check import check_design
     from kneedesign.loads.logs import read_log
 
@@ -174,12 +181,8 @@ def load_check(design, fea_level: str, out_dir: Path, required_sf: float = 2.0, 
 
 def evaluate_design(task: TrialTask) -> TrialResult:
     """Evaluate one trial (see the module docstring). Never raises for a bad design or a bad environment."""
-    from kneedesign.errors import DesignCheckError, GeometryError, ParameterError
-
     worker = f"{os.uname().nodename}:{os.getpid()}"
     seconds = {"build_s": 0.0, "fea_s": 0.0, "sim_s": 0.0}
-    from kneedesign.optimize.spec import trial_design
-
     try:
         design = trial_design(task.baseline, dict(task.params))
     except ParameterError as e:
@@ -200,8 +203,6 @@ def evaluate_design(task: TrialTask) -> TrialResult:
                 status = "error" if built.retry else "invalid"
                 return TrialResult(status, built.error, design.hash, metrics, checks, sf_cases, seconds, worker)
             report = json.loads((Path(built.build_dir) / "design.json").read_text())
-            from kneedesign.fsutil import write_text
-
             write_text(folder / "design.json", json.dumps(report, indent=2) + "\n")
             metrics.update(_build_metrics(report))
             checks.update({c["name"]: bool(c["pass"]) for c in report.get("checks", [])})
@@ -240,7 +241,8 @@ def _build(design, designs_dir: Path):
     """Build (the build cache makes a known design a copy) into a temporary folder in OUT/designs (named for
     `fsutil.clean_stale_temps`, so a killed run's leftover goes next time); the caller removes it and keeps
     design.json: a build is in the build cache anyway and 200 of them would fill OUT."""
-    from kneedesign.fsutil import temp_dir_beside
+    # lazy: numpy (and sqlite3), +0.3-0.4 s on `import kneedesign.optimize` (`kneedesign optimize --help`, min of 3,
+    # load 20)
     from kneedesign.studies.worker import build_one, design_params
 
     tmp = temp_dir_beside(designs_dir / f"build-{design.hash[:16]}")
@@ -255,8 +257,8 @@ def _build_metrics(report: dict) -> dict:
 
 def _simulate(task: TrialTask, design, built) -> dict:
     """GIIM over the [cases] through the sweep engine (the sweep's case ids, seeds and batching)."""
-    from kneedesign.errors import KneedesignError
-    from kneedesign.optimize.spec import trial_cases
+    # lazy: numpy (and sqlite3), +0.3-0.4 s on `import kneedesign.optimize` (`kneedesign optimize --help`, min of 3,
+    # load 20)
     from kneedesign.studies.runner import engine_case
     from kneedesign.studies.worker import BatchTask, run_batch
 

@@ -21,7 +21,9 @@ import numpy as np
 from kneedesign.fsutil import write_bytes, write_text
 from kneedesign.optimize.evaluate import TrialResult
 from kneedesign.optimize.front import hypervolume_history, losses, nondominated_ranks
+from kneedesign.optimize.runner import VALID, _task
 from kneedesign.optimize.spec import CHECKS, OptimizeSpec
+from kneedesign.studies.store import write_csv
 
 #: metrics in every table, in this order (SI)
 METRIC_COLUMNS = ("added_mass_kg", "total_mass_kg", "min_safety_factor", "giim_mean_rad", "giim_min_rad",
@@ -69,8 +71,6 @@ def trial_row(spec: OptimizeSpec, t, rank: int | None) -> dict:
 
 
 def _constraint_names(spec: OptimizeSpec) -> list[str]:
-    from kneedesign.optimize.runner import VALID
-
     out = [VALID]
     if spec.required_sf is not None:
         out.append("min_safety_factor")
@@ -103,8 +103,6 @@ def _metrics_of(res: TrialResult | None, trial=None) -> dict:
 def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread: int, log) -> dict:
     """Front, verification, baseline and output files; returns the finalists.json content."""
     import time
-
-    from kneedesign.optimize.runner import _task
 
     trials = study.get_trials(deepcopy=False)
     complete = [t for t in trials if t.state.name == "COMPLETE"]
@@ -238,8 +236,6 @@ def write_summary(out: Path, summary: dict) -> None:
 
 
 def _write_tables(spec: OptimizeSpec, out: Path, rows: list[dict], summary: dict) -> None:
-    from kneedesign.studies.store import write_csv
-
     cols = _columns(spec)
     write_csv(rows, out / "trials.csv", cols)
     key, direction = spec.objectives[0]

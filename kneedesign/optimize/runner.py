@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+from kneedesign import __version__
 from kneedesign.errors import InputFileError, ParameterError
 from kneedesign.fsutil import check_out_path, clean_stale_temps, write_text
 from kneedesign.optimize.evaluate import TrialResult, TrialTask, evaluate_design
@@ -149,12 +150,16 @@ class _Inline:
 def _executor(workers: int, scheduler: str | None):
     if not scheduler and workers == 1:
         return _Inline()
+    # lazy: numpy and sqlite3, +0.3-0.4 s on `import kneedesign.optimize` (`kneedesign optimize --help`, min of 3,
+    # load 20)
     from kneedesign.studies.runner import Executor
 
     return Executor(workers, None, scheduler, None)
 
 
 def _nthread(ex) -> int:
+    # lazy: numpy and sqlite3, +0.3-0.4 s on `import kneedesign.optimize` (`kneedesign optimize --help`, min of 3,
+    # load 20)
     from kneedesign.studies.runner import cpu_count
 
     return ex.nthread or cpu_count()
@@ -180,6 +185,8 @@ def _storage(optuna, db: Path):
 
 def _open_study(optuna, spec: OptimizeSpec, out: Path, resume: bool, log):
     """Load the study of OUT's store (resume) or create it; refuse a changed definition unless not `resume`."""
+    # lazy: numpy and sqlite3, +0.3-0.4 s on `import kneedesign.optimize` (`kneedesign optimize --help`, min of 3,
+    # load 20)
     from kneedesign.studies.store import DamagedStoreError, check_store, move_aside
 
     db = out / STORE
@@ -224,8 +231,6 @@ def _open_study(optuna, spec: OptimizeSpec, out: Path, resume: bool, log):
         return study
     study = optuna.create_study(storage=storage, study_name=spec.name, directions=directions,
                                 sampler=make_sampler(optuna, spec, 0))
-    from kneedesign import __version__
-
     study.set_user_attr("definition_hash", spec.definition_hash)
     study.set_user_attr("kneedesign_version", __version__)
     study.set_user_attr("objectives", [list(o) for o in spec.objectives])
@@ -288,12 +293,15 @@ def run_optimization(study: OptimizeSpec | Path | str, out: Path | None = None, 
         raise ParameterError(f"--workers={workers!r} is not valid: an integer in [1, 256]")
     out = check_out_path(Path(out) if out is not None else default_out(spec), "--out")
     if spec.loads is not None:  # read (and so validate) the log before anything is written
+        # lazy: numpy, +0.24 s on `import kneedesign.optimize` (`kneedesign optimize --help`)
         from kneedesign.loads.logs import read_log
 
         read_log(spec.loads)
     log = log or _stderr
     evaluator = evaluator or evaluate_design
     optuna = _optuna()
+    # lazy: numpy and sqlite3, +0.3-0.4 s on `import kneedesign.optimize` (`kneedesign optimize --help`, min of 3,
+    # load 20)
     from kneedesign.studies.store import OutLock, SweepLockError
 
     ex = _executor(workers, scheduler)  # a cluster is reached before OUT is touched
@@ -427,12 +435,14 @@ def _run(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, progress: 
                 inflight.clear()
                 ex.renew()
     t_search = time.perf_counter() - t_start
+    # lazy: numpy, +0.26 s on `import kneedesign.optimize`; and the report imports this module
     from kneedesign.optimize.report import finish
 
     summary = finish(optuna, spec, study, out, ex, evaluator, nthread, log)
     timings = {**summary["timings"], "run_sampler_and_store_s": sampler_s, "search_wall_s": t_search,
                "total_wall_s": time.perf_counter() - t_start}
     summary["timings"] = timings
+    # lazy: numpy, +0.26 s on `import kneedesign.optimize`; and the report imports this module
     from kneedesign.optimize.report import write_summary
 
     write_summary(out, summary)

@@ -48,6 +48,7 @@ from typing import Any
 
 from kneedesign.errors import ParameterError
 from kneedesign.fsutil import read_text_input
+from kneedesign.params import PARAMS, above_bound, below_bound, coerce, load_design, preset_names, range_text
 from kneedesign.studies import spec as sweep_spec
 
 SAMPLERS = ("tpe", "nsga2")
@@ -223,8 +224,6 @@ class OptimizeSpec:
 def trial_design(baseline: tuple, params: dict[str, Any]):
     """The Design of the baseline (preset, overrides) with `params` applied: a trial is reproducible from its
     parameters and the study's baseline (ParameterError when the combination is invalid)."""
-    from kneedesign.params import load_design
-
     preset, overrides = baseline
     return load_design(preset, overrides={**dict(overrides), **dict(params)})
 
@@ -291,8 +290,6 @@ def _study_values(ctx, study: dict) -> dict:
 
 
 def _baseline(ctx, raw: dict) -> tuple[str, tuple[tuple[str, Any], ...]]:
-    from kneedesign.params import PARAMS, coerce, preset_names
-
     preset = raw.get("preset", "paper")
     if not isinstance(preset, str) or preset not in preset_names():
         raise ctx.fail("baseline", "preset", f"{preset!r} is not valid: one of {', '.join(preset_names())}")
@@ -310,8 +307,6 @@ def _baseline(ctx, raw: dict) -> tuple[str, tuple[tuple[str, Any], ...]]:
 
 
 def _dimension(ctx, key: str, raw) -> Dimension:
-    from kneedesign.params import PARAMS, coerce, range_text
-
     if key not in PARAMS:
         raise ctx.fail("space", key, "unknown key (any key of `kneedesign params`)")
     f = PARAMS[key]
@@ -366,8 +361,6 @@ def _dimension(ctx, key: str, raw) -> Dimension:
 
 def _in_range(key: str, value):
     """`value` if the parameter's own range admits it, else the ParameterError params.py gives."""
-    from kneedesign.params import PARAMS, above_bound, below_bound, range_text
-
     m = PARAMS[key].metadata
     if m["choices"] or isinstance(value, (bool, str)):
         if m["choices"] and value not in m["choices"]:
@@ -445,8 +438,6 @@ def _cases(ctx, raw: dict, study: dict, name: str, seed: int) -> sweep_spec.Stud
 def trial_cases(cases: sweep_spec.StudySpec, design) -> sweep_spec.Plan:
     """The sweep plan of one design: its [cases] with the sweep's case ids and seeds (common random numbers:
     every trial sees the same randomised conditions)."""
-    from kneedesign.params import PARAMS
-
     overrides = tuple((k, (v,)) for k, v in design.as_dict().items() if k in PARAMS)
     group = sweep_spec.DesignGroup(presets=(design.preset,), params=overrides, label="trial", postures=None,
                                    index=None)

@@ -23,8 +23,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from .. import __version__
 from ..errors import InputFileError, ParameterError
+from ..fsutil import check_out_path, write_text
+from .design import build_sections, read_design_json
+from .loadcheck import loadcheck_sections
+from .optimize import optimization_sections, read_optimization
 from .page import GENERATOR, Fact, Section, esc, render_page
+from .sweep import read_sweep, sweep_sections
 
 REPORT_HTML = "report.html"
 
@@ -43,26 +49,18 @@ class Source:
 
 
 def _build(folder: Path, kinds: frozenset) -> list[Section]:
-    from .design import build_sections
-
     return build_sections(folder)
 
 
 def _loadcheck(folder: Path, kinds: frozenset) -> list[Section]:
-    from .loadcheck import loadcheck_sections
-
     return loadcheck_sections(folder, with_view="build" not in kinds)
 
 
 def _sweep(folder: Path, kinds: frozenset) -> list[Section]:
-    from .sweep import sweep_sections
-
     return sweep_sections(folder)
 
 
 def _optimization(folder: Path, kinds: frozenset) -> list[Section]:
-    from .optimize import optimization_sections
-
     return optimization_sections(folder)
 
 
@@ -94,12 +92,8 @@ def check_replaceable(path: Path) -> None:
 
 def _title(folder: Path, kinds: frozenset) -> tuple[str, str]:
     """(title, subtitle HTML)."""
-    from .. import __version__
-
     bits = [f"folder <code>{esc(folder.resolve().name or folder)}</code>"]
     if "build" in kinds:
-        from .design import read_design_json
-
         j = read_design_json(folder)
         p = j["params"]
         title = f"Design review: {j.get('robot', 'design')} {j['hash'][:8]}"
@@ -107,12 +101,8 @@ def _title(folder: Path, kinds: frozenset) -> tuple[str, str]:
         if p.get("knee"):
             bits.append(f"shin tilt {esc(p.get('shin_tilt_deg'))}°, wheel radius {esc(p.get('wheel_radius_m'))} m")
     elif "sweep" in kinds:
-        from .sweep import read_sweep
-
         title = f"Sweep review: {read_sweep(folder)[0]}"
     elif "optimization" in kinds:
-        from .optimize import read_optimization
-
         title = f"Optimisation review: {read_optimization(folder)[0].get('study', folder.name)}"
     else:
         title = "Load check review"
@@ -126,8 +116,6 @@ def html_report(folder: Path) -> tuple[Path, str]:
     Raises InputFileError for a folder that is none of `SOURCES`' kinds or holds a damaged file, and
     ParameterError when DIR/report.html exists and was not written by this tool or DIR cannot be written.
     """
-    from ..fsutil import check_out_path
-
     folder = Path(folder)
     if not folder.is_dir():
         raise InputFileError(f"{folder}: {'is not a folder' if folder.exists() else 'folder not found'}")
@@ -145,8 +133,6 @@ def html_report(folder: Path) -> tuple[Path, str]:
 
 def write_html_report(folder: Path) -> Path:
     """Write DIR/report.html (atomically: a temporary file, then a rename) and return its path."""
-    from ..fsutil import write_text
-
     target, text = html_report(folder)
     write_text(target, text)
     return target

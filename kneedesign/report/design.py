@@ -10,9 +10,13 @@ import numpy as np
 
 from ..errors import InputFileError, KneedesignError, ParameterError
 from ..fsutil import read_text_input
+from ..materials import load_materials
+from ..params import PARAMS, Design, defaults, load_design, preset_names, range_text
+from ..results import BuildResult
 from .page import Cell, Fact, Section, esc, markdown_html, plotly_figure, table
 
 DESIGN_JSON = "design.json"
+LOADCHECK_JSON = "loadcheck.json"
 
 
 def read_json(path: Path, what: str) -> dict:
@@ -39,8 +43,6 @@ def read_design_json(folder: Path) -> dict:
 
 def design_of(folder: Path, j: dict):
     """The `Design` of a design.json (validated as any design is)."""
-    from ..params import Design
-
     try:
         return Design(**j["params"], preset=str(j.get("preset", "paper")))
     except ParameterError as e:
@@ -63,8 +65,6 @@ def _g(kg: float) -> str:
 
 # ------------------------------------------------------------------------------------------------ sections
 def design_table_section(folder: Path, j: dict) -> Section:
-    from ..params import PARAMS, defaults, load_design, preset_names, range_text
-
     preset = str(j.get("preset", ""))
     try:
         base = load_design(preset).as_dict() if preset in preset_names() else defaults()
@@ -155,9 +155,7 @@ def bom_section(folder: Path, j: dict) -> Section:
         return Section("bom", "Bill of materials", f'<p class="note">No BOM: {esc(e)}</p>')
     if not design.knee:
         return Section("bom", "Bill of materials", '<p class="note">Stock ANYmal C: no printed parts.</p>')
-    from ..build import BuildResult
-    from ..export.stl import bom_rows, bom_text, print_parts
-    from ..materials import load_materials
+    from ..export.stl import bom_rows, bom_text, print_parts  # lazy: trimesh, +4.0 s (see stress_field_for)
 
     try:
         build = BuildResult.from_json(j, Path(folder))
@@ -174,7 +172,7 @@ def bom_section(folder: Path, j: dict) -> Section:
 def _in_wheel_frame(name: str) -> bool:
     """The build wrote part `name`'s mesh in its link frame (the wheel's centre); a name the registry does not
     know (a build of other kneedesign) is taken as in the shank frame."""
-    from ..geometry.parts import PARTS
+    from ..geometry.parts import PARTS  # lazy: trimesh, +4.0 s (see stress_field_for)
 
     return any(p.name == name and p.link_frame for p in PARTS)
 
@@ -191,7 +189,7 @@ def _load_part(folder: Path, rel: str):
 
 def view_section(folder: Path, j: dict | None, field: dict | None, field_note: str) -> Section | None:
     """The 3D view: the build's parts (or, without a build, the load check's bracket alone)."""
-    from .view3d import PartMesh, assembly_figure
+    from .view3d import PartMesh, assembly_figure  # lazy: trimesh, +4.0 s (see stress_field_for)
 
     parts = []
     if j is not None:
@@ -218,10 +216,30 @@ def view_section(folder: Path, j: dict | None, field: dict | None, field_note: s
     return Section("view", "3D view of the knee assembly", body, needs_plotly=True)
 
 
+def stress_field_for(folder: Path, design_hash: str | None) -> tuple[dict | None, str]:
+    """(the folder's bracket stress field or None, an HTML note on why it is absent or not shown)."""
+    # lazy: loads.check pulls in trimesh, manifold3d and scipy: +4.0 s on `import kneedesign.report`
+    # (min of 3, load 22), which a sweep or optimisation report needs without them
+    from ..loads.check import STRESS_FIELD_FILE, read_stress_field
+
+    folder = Path(folder)
+    path = folder / STRESS_FIELD_FILE
+    if not path.exists():
+        if (folder / LOADCHECK_JSON).is_file():
+            return None, (f"No <code>{STRESS_FIELD_FILE}</code> beside <code>{LOADCHECK_JSON}</code> (a load check "
+                          "run with <code>--no-pictures</code> or by an older kneedesign): run "
+                          "<code>kneedesign loadcheck --out DIR</code> again to colour the bracket.")
+        return None, ("No load check in this folder: <code>kneedesign loadcheck --loads LOG --out DIR</code> "
+                      "colours the bracket by its stress.")
+    field = read_stress_field(path)
+    if design_hash is not None and field["design_hash"] != design_hash:
+        return None, (f"<code>{STRESS_FIELD_FILE}</code> belongs to design <code>{esc(field['design_hash'][:8])}"
+                      f"</code>, not to this build (<code>{esc(design_hash[:8])}</code>): not shown.")
+    return field, ""
+
+
 def build_sections(folder: Path) -> list[Section]:
     """The build folder's sections, in page order; reads the load check's stress field when present."""
-    from .loadcheck import stress_field_for
-
     j = read_design_json(folder)
     field, note = stress_field_for(folder, j["hash"])
     out = [view_section(folder, j, field, note), design_table_section(folder, j), mass_section(j),

@@ -6,34 +6,10 @@ import math
 from pathlib import Path
 
 from ..errors import InputFileError
+from .design import LOADCHECK_JSON, read_json, stress_field_for, view_section
 from .page import Cell, Fact, Section, esc, png_img, table
 
-LOADCHECK_JSON = "loadcheck.json"
-
-
-def stress_field_for(folder: Path, design_hash: str | None) -> tuple[dict | None, str]:
-    """(the folder's bracket stress field or None, an HTML note on why it is absent or not shown)."""
-    from ..loads.check import STRESS_FIELD_FILE, read_stress_field
-
-    folder = Path(folder)
-    path = folder / STRESS_FIELD_FILE
-    if not path.exists():
-        if (folder / LOADCHECK_JSON).is_file():
-            return None, (f"No <code>{STRESS_FIELD_FILE}</code> beside <code>{LOADCHECK_JSON}</code> (a load check "
-                          "run with <code>--no-pictures</code> or by an older kneedesign): run "
-                          "<code>kneedesign loadcheck --out DIR</code> again to colour the bracket.")
-        return None, ("No load check in this folder: <code>kneedesign loadcheck --loads LOG --out DIR</code> "
-                      "colours the bracket by its stress.")
-    field = read_stress_field(path)
-    if design_hash is not None and field["design_hash"] != design_hash:
-        return None, (f"<code>{STRESS_FIELD_FILE}</code> belongs to design <code>{esc(field['design_hash'][:8])}"
-                      f"</code>, not to this build (<code>{esc(design_hash[:8])}</code>): not shown.")
-    return field, ""
-
-
 def read_loadcheck(folder: Path) -> dict:
-    from .design import read_json
-
     path = Path(folder) / LOADCHECK_JSON
     lc = read_json(path, "load check's loadcheck.json")
     cases = lc.get("cases")
@@ -52,7 +28,7 @@ def _governing(c: dict) -> float:
 
 
 def loadcheck_section(folder: Path) -> Section:
-    from ..loads.check import safe_name
+    from ..loads.check import safe_name  # lazy: trimesh, +4.0 s (see design.stress_field_for)
 
     folder = Path(folder)
     lc = read_loadcheck(folder)
@@ -99,8 +75,6 @@ def loadcheck_sections(folder: Path, with_view: bool) -> list[Section]:
     """The load-check table; `with_view` adds a 3D view of the bracket alone (a folder without a build)."""
     out = []
     if with_view:
-        from .design import view_section
-
         field, note = stress_field_for(folder, None)
         view = view_section(folder, None, field, note)
         if view is not None:

@@ -17,6 +17,8 @@ import numpy as np
 
 from ..errors import InputFileError
 from ..fsutil import read_text_input
+from ..optimize.front import hypervolume_history, losses
+from ..params import PARAMS
 from .page import Cell, Fact, Section, esc, plotly_figure, table
 
 FINALISTS_JSON = "finalists.json"
@@ -139,8 +141,6 @@ def hypervolume_figure(summary: dict, rows: list[dict]):
     """Hypervolume of the feasible front against trial number (the optimiser's normalisation)."""
     import plotly.graph_objects as go
 
-    from ..optimize.front import hypervolume_history, losses
-
     objectives = [(str(k), str(d)) for k, d in summary["objectives"]]
     done = [r for r in rows if r["state"] == "COMPLETE"]
     done.sort(key=lambda r: _num(r["number"]))
@@ -187,8 +187,6 @@ def _finalists_table(summary: dict, space: list[str]) -> str:
 
 
 def _space(rows: list[dict]) -> list[str]:
-    from ..params import PARAMS
-
     return [k for k in (rows[0] if rows else {}) if k in PARAMS]
 
 

@@ -9,6 +9,9 @@ import numpy as np
 
 from ..errors import InputFileError
 from ..fsutil import read_text_input
+from ..params import PARAMS
+from ..studies.store import RESULTS_DB, STUDY_COPY, ResultStore
+from ..studies.summary import SAFE_FAILURE_RATIO, groups, pareto_front, ranking, slope_stats
 from .page import Cell, Fact, Section, esc, plotly_figure, table
 
 SYMBOLS = {"stand": "circle", "crawl": "square", "crouch": "diamond"}
@@ -20,8 +23,6 @@ PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e
 
 def read_sweep(folder: Path) -> tuple[str, list[dict]]:
     """(study name, rows) of a sweep folder's results.sqlite, read only when the file exists."""
-    from ..studies.store import RESULTS_DB, ResultStore
-
     db = Path(folder) / RESULTS_DB
     if not db.is_file():
         raise InputFileError(f"{db}: not found (run `kneedesign sweep STUDY.toml --out {folder}` first)")
@@ -42,8 +43,6 @@ def cog_vs_giim_figure(rows: list[dict]):
     Pareto front (maximise both) ringed, as `studies/plots.py` draws it."""
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
-
-    from ..studies.summary import groups, pareto_front, slope_stats
 
     stats = slope_stats(rows)
     slopes = sorted({s.slope_deg for s in stats})
@@ -93,8 +92,6 @@ def giim_vs_slope_figure(rows: list[dict]):
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
-    from ..studies.summary import groups, slope_stats
-
     stats = slope_stats(rows)
     gs = groups(rows)
     colors = _colors(list(dict.fromkeys(lab for lab, _ in gs)))
@@ -135,8 +132,6 @@ def _rgba(hex_color: str, alpha: float) -> str:
 
 
 def _designs_table(rows: list[dict]) -> str:
-    from ..params import PARAMS
-
     designs: dict[str, dict] = {}
     for r in rows:
         designs.setdefault(r["design_hash"], r)
@@ -153,9 +148,6 @@ def _v(v) -> str:
 
 
 def sweep_sections(folder: Path) -> list[Section]:
-    from ..studies.store import STUDY_COPY
-    from ..studies.summary import SAFE_FAILURE_RATIO, ranking
-
     folder = Path(folder)
     name, rows = read_sweep(folder)
     ok = [r for r in rows if r["status"] == "ok"]

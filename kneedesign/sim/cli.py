@@ -13,9 +13,20 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from kneedesign.errors import ParameterError
+from kneedesign.build import build_design, default_out_dir
+from kneedesign.errors import InputFileError, ParameterError
 from kneedesign.fsutil import check_out_path
 from kneedesign.names import POSTURES
+from kneedesign.params import PHYSICS_RATE_HZ, add_design_options, design_from_args
+from kneedesign.sim.commands import check_command
+from kneedesign.sim.control import controller_names, make_controller
+from kneedesign.sim.engine import Case, gravity_vector, load_model, run_cases
+from kneedesign.sim.figures import contact_map_figure
+from kneedesign.sim.outputs import write_metrics_json, write_trace_npz
+from kneedesign.sim.postures import load_postures
+from kneedesign.sim.render import render_snapshot, render_video
+from kneedesign.sim.terrain import make_terrain, parse_settings
+from kneedesign.sim.tilt import run_tilt_table, tilt_case
 
 
 def register(subparsers) -> None:
@@ -41,8 +52,6 @@ def register(subparsers) -> None:
 
 
 def _add_command(subparsers, name: str, func, help_text: str, description: str):
-    from kneedesign.params import add_design_options
-
     p = subparsers.add_parser(name, help=help_text, description=description)
     add_design_options(p)
     _scenario_options(p)
@@ -77,24 +86,15 @@ def _target(args):
     """(design or None with --build-dir, label) of the build the command runs; nothing is built yet."""
     if args.build_dir is not None:
         return None, Path(args.build_dir).name
-    from kneedesign.params import design_from_args
-
     design = design_from_args(args)
     return design, f"{design.preset}-{design.hash[:8]}"
 
 
 def _prepare(args, design):
     """Build (or reuse) the design; return (scene path, postures)."""
-    from kneedesign.errors import InputFileError
-    from kneedesign.sim.engine import load_model
-    from kneedesign.sim.postures import load_postures
-
     if design is None:
         out = Path(args.build_dir)
     else:
-        from kneedesign.build import build_design, default_out_dir
-        from kneedesign.fsutil import check_out_path
-
         build_dir = check_out_path(default_out_dir(design), "build folder", replaced=True)
         out = build_design(design, build_dir, progress=False, render=False).out_dir
     scene = out / "mjcf" / "scene.xml"
@@ -109,9 +109,6 @@ def _prepare(args, design):
 def _case(args, slope_rad: float):
     """The scenario's Case without its posture (set once the build is there); validates every option,
     so it runs before anything is built."""
-    from kneedesign.params import PHYSICS_RATE_HZ
-    from kneedesign.sim.engine import Case
-
     _in_range("--friction", args.friction, 0.0, 10.0, lo_open=True)
     _in_range("--mass-delta", args.mass_delta, -20.0, 100.0, lo_open=True, hi_open=True)
     if not math.isfinite(args.heading):
@@ -139,9 +136,6 @@ def _print_metrics(metrics: dict, as_json: bool) -> None:
 
 
 def _write_outputs(out: Path, result, label: str) -> None:
-    from kneedesign.sim.figures import contact_map_figure
-    from kneedesign.sim.outputs import write_metrics_json, write_trace_npz
-
     out.mkdir(parents=True, exist_ok=True)
     write_metrics_json(out / "metrics.json", result, {"build": label})
     if result.trace is not None and result.trace.base_pos_m is not None:
@@ -150,10 +144,6 @@ def _write_outputs(out: Path, result, label: str) -> None:
 
 
 def cmd_simulate(args) -> int:
-    from dataclasses import replace
-
-    from kneedesign.sim.engine import gravity_vector, run_cases
-
     slope = math.radians(_in_range("--slope", args.slope, 0.0, 89.0))
     _in_range("--duration", args.duration, 0.0, 600.0, lo_open=True)
     case = _case(args, slope)
@@ -177,8 +167,6 @@ def cmd_simulate(args) -> int:
     if out is not None:
         _write_outputs(out, result, label)
         if args.render:
-            from kneedesign.sim.render import render_snapshot, render_video
-
             gravity = gravity_vector(slope, case.heading_rad if not loop.terrain.hfield else 0.0)
             ground = (loop.terrain, loop.seed)
             render_snapshot(scene, result.trace.qpos[-1], gravity, out / "snapshot.png", terrain=ground)
@@ -188,8 +176,6 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_tilt_table(args) -> int:
-    from kneedesign.sim.tilt import run_tilt_table, tilt_case
-
     rate = math.radians(_in_range("--rate", args.rate, 0.0, 10.0, lo_open=True))
     max_slope = math.radians(_in_range("--max-slope", args.max_slope, 0.0, 89.0, lo_open=True))
     case = tilt_case(_case(args, 0.0), rate_rad_s=rate, max_slope_rad=max_slope)
@@ -242,9 +228,6 @@ def add_controller_options(g) -> None:
 def controller_from_args(args):
     """(controller factory, or None for hold, command) from add_controller_options' flags; validated now
     (ParameterError / InputFileError, exit 2), the policy files loaded once to check them."""
-    from kneedesign.sim.commands import check_command
-    from kneedesign.sim.control import controller_names, make_controller
-
     try:
         command = check_command(args.command.split(","))
     except ParameterError:
@@ -275,8 +258,6 @@ def _closed_loop_options(p) -> None:
 
 def _closed_loop_args(args) -> _Loop:
     """Validate --controller/--policy/--command/--terrain (ParameterError / InputFileError, exit 2)."""
-    from kneedesign.sim.terrain import make_terrain, parse_settings
-
     make, command = controller_from_args(args)
     terrain = make_terrain(args.terrain, parse_settings(args.terrain_set))
     if args.seed < 0:

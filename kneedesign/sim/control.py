@@ -180,6 +180,7 @@ def register_controller(name: str, factory: Callable[..., Controller]) -> None:
 def controller_names() -> tuple[str, ...]:
     """Registered controller names (importing kneedesign.sim.policy registers ``policy``; it imports
     this module, hence the import here)."""
+    # lazy: import cycle, the gaits and the policy import this module to register themselves
     import kneedesign.gaits  # noqa: F401  (registers the gaits)
     import kneedesign.sim.policy  # noqa: F401
 

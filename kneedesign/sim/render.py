@@ -14,9 +14,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from kneedesign.errors import InputFileError
+from kneedesign.errors import InputFileError, KneedesignError
 from kneedesign.fsutil import replacing, write_bytes
 from kneedesign.offscreen import use_offscreen_gl
+from kneedesign.sim.ground import install
 
 
 def _camera_axes(gravity: np.ndarray, floor_normal: np.ndarray, azimuth_rad: float) -> tuple[np.ndarray, np.ndarray]:
@@ -39,8 +40,6 @@ def _scene_spec(model_path: Path, terrain=None) -> mujoco.MjSpec:
     except ValueError as exc:
         raise InputFileError(f"{model_path}: {str(exc).splitlines()[0]}") from exc
     if terrain is not None:  # (terrain, seed)
-        from kneedesign.sim.ground import install
-
         install(spec, terrain[0], terrain[1])
     return spec
 
@@ -91,8 +90,6 @@ def _render_in_subprocess(model_path, qpos, gravity, path, width, height, distan
     import subprocess
     import sys
     import tempfile
-
-    from kneedesign.errors import KneedesignError
 
     with tempfile.TemporaryDirectory() as tmp:
         state = Path(tmp) / "state.npz"
@@ -147,8 +144,6 @@ def _render_frames(model_path: Path, qpos: np.ndarray, gravity: np.ndarray, path
                 renderer.update_scene(data, camera=cam)
                 frames.append(Image.fromarray(renderer.render()))
     except mujoco.FatalError as exc:
-        from kneedesign.errors import KneedesignError
-
         raise KneedesignError(f"offscreen rendering failed (set MUJOCO_GL=egl before starting): {exc}") from None
     buf = io.BytesIO()
     if len(frames) == 1:

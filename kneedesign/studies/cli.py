@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from kneedesign.fsutil import write_text
+
 
 def register(subparsers) -> None:
     s = subparsers.add_parser(
@@ -45,6 +47,7 @@ def register(subparsers) -> None:
 
 
 def cmd_sweep(args) -> int:
+    # lazy: the runner pulls in numpy and sqlite3, +0.5 s on `import kneedesign.studies.cli` (min of 3, load 20)
     from kneedesign.studies.runner import dry_run, run_study
 
     if args.dry_run:
@@ -68,19 +71,19 @@ def _hms(seconds: float) -> str:
 
 
 def cmd_report(args) -> int:
+    # lazy: the report pulls in numpy and sqlite3, +0.4 s on `import kneedesign.studies.cli` (min of 3, load 20)
     from kneedesign.studies.report import report
     from kneedesign.studies.store import RESULTS_DB
 
     page = None
     if args.html:  # read and check everything before anything is written
+        # lazy: the HTML report pulls in numpy and sqlite3, +0.6 s on `import kneedesign.studies.cli` (load 20)
         from kneedesign.report import html_report
 
         page = html_report(args.out)
     if not args.html or (args.out / RESULTS_DB).is_file():
         report(args.out, plots=not args.no_plots)
     if page is not None:
-        from kneedesign.fsutil import write_text
-
         write_text(page[0], page[1])
         print(f"wrote {page[0]} ({len(page[1].encode()) / 1e6:.1f} MB)")
     return 0

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from kneedesign.fsutil import write_text
+from kneedesign.studies.plots import _save
 from kneedesign.studies.summary import groups, series
 
 GAITS = ("trot", "crawl", "creep")
@@ -38,8 +39,6 @@ def _pyplot():
 
 def _finish(fig, path: Path) -> Path:
     """Write the figure atomically (kneedesign.studies.plots._save) and close it."""
-    from kneedesign.studies.plots import _save
-
     _save(fig, Path(path))
     fig.clf()
     import matplotlib.pyplot as plt

@@ -163,6 +163,7 @@ def write_plots(rows: list[dict], plots_dir: Path, title: str = "") -> list[Path
     if not ok:
         return []
     plots_dir = Path(plots_dir)
+    # lazy: import cycle, gait_plots imports this module's _save
     from kneedesign.studies.gait_plots import write_gait_plots  # the gait studies' figures (issue 15)
 
     return [plot_cog_vs_giim(ok, plots_dir / PLOT_FILES[0], title),

@@ -8,6 +8,7 @@ from pathlib import Path
 from kneedesign.errors import InputFileError
 from kneedesign.fsutil import clean_stale_temps
 from kneedesign.metrics import metric
+from kneedesign.studies.plots import write_plots
 from kneedesign.studies.store import RESULTS_CSV, RESULTS_DB, ResultStore, all_columns, write_csv
 from kneedesign.studies.summary import SAFE_FAILURE_RATIO, Ranked, ranking
 
@@ -47,8 +48,6 @@ def report(out: Path, plots: bool = True, console=None) -> list[Ranked]:
     write_csv(rows, out / RESULTS_CSV, [n for n, _ in all_columns()])
     ok = [r for r in rows if r["status"] == "ok"]
     if plots and ok:
-        from kneedesign.studies.plots import write_plots
-
         write_plots(rows, out / "plots", title=name)
     ranked = ranking(rows) if rows else []
     from rich.console import Console

@@ -28,12 +28,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from kneedesign import MODEL_VERSION, __version__
 from kneedesign.errors import InputFileError, KneedesignError, ParameterError
 from kneedesign.fsutil import check_out_path, clean_stale_temps, write_text
 from kneedesign.progress import ProgressBar
+from kneedesign.studies.plots import PLOT_FILES, write_plots
 from kneedesign.studies.spec import JOINTS, Plan, PlannedCase, StudySpec, draws, expand, load_study
 from kneedesign.studies.store import (RESULTS_CSV, RESULTS_DB, STUDY_COPY, DamagedStoreError, OutLock, ResultStore,
-                                      all_columns, check_store, move_aside, write_csv)
+                                      RETRY_SQL, all_columns, check_store, move_aside, write_csv)
 from kneedesign.studies.worker import (BatchResult, BatchTask, BuiltDesign, _scene_path, build_one, design_params,
                                        error_result, init_process, run_batch)
 
@@ -91,6 +93,8 @@ def cpu_count() -> int:
 # ------------------------------------------------------------------------------- plan -> tasks
 def engine_case(pc: PlannedCase, built: BuiltDesign, spec: StudySpec):
     """The engine's Case of a planned case (angles to radians, seeded joint noise)."""
+    # lazy: the engine pulls in mujoco, +0.7 s on `import kneedesign.studies.runner` (min of 3, load 20); the parent
+    # of a sweep (and --dry-run) does not simulate
     from kneedesign.sim.commands import CommandDraw
     from kneedesign.sim.engine import Case
 
@@ -259,12 +263,8 @@ def _open_store(spec: StudySpec, out: Path, resume: bool, log) -> ResultStore:
             log(f"--no-resume: discarding {n} previous result(s) in {out}")
             store.clear()
             (out / RESULTS_CSV).unlink(missing_ok=True)
-            from kneedesign.studies.plots import PLOT_FILES
-
             for name in PLOT_FILES:  # only the figures the sweep writes; anything else in plots/ stays
                 (out / "plots" / name).unlink(missing_ok=True)
-    from kneedesign import MODEL_VERSION, __version__
-
     if not store.meta():
         store.set_meta({"definition_hash": spec.definition_hash, "name": spec.name, "kneedesign_version": __version__,
                         "model_version": MODEL_VERSION, "created_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
@@ -381,8 +381,6 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
     rows = store.rows()
     write_csv(rows, out / RESULTS_CSV, [n for n, _ in all_columns()])
     if plots and rows:
-        from kneedesign.studies.plots import write_plots
-
         write_plots(rows, out / "plots", title=spec.name)
     return SweepSummary(out_dir=out, n_designs=len(plan.designs), n_cases=len(plan.cases), n_skipped=len(finished & planned_ids),
                         n_run=len(pending), n_failed=n_failed, build_wall_s=build_wall if pending else 0.0,
@@ -481,8 +479,6 @@ def dry_run(study: StudySpec | Path | str, out: Path | None = None, workers: int
     db = out / RESULTS_DB
     if db.is_file() and resume:
         import sqlite3
-
-        from kneedesign.studies.store import RETRY_SQL
 
         check_store(db)
         con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)

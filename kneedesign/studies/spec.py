@@ -76,7 +76,7 @@ from kneedesign.errors import InputFileError, ParameterError
 from kneedesign.fsutil import read_text_input
 from kneedesign.names import JOINT_NAMES as JOINTS
 from kneedesign.names import POSTURES
-from kneedesign.params import PHYSICS_RATE_HZ
+from kneedesign.params import PARAMS, PHYSICS_RATE_HZ, coerce, load_design, preset_names
 
 #: [study] keys: (type, default, lo, hi, lo_open, doc)
 STUDY_KEYS: dict[str, tuple] = {
@@ -213,6 +213,8 @@ class StudySpec:
     def terrain(self, name: str) -> dict:
         """The study's terrain ``name`` as {"terrain": parameters (kneedesign.sim.terrain as_dict), "seed":
         the study seed}: every design gets the same ground."""
+        # lazy: the simulation package pulls in mujoco, +1.0 s on `import kneedesign.studies.spec` (min of 3, load
+        # 20), which study parsing and --dry-run do not need
         from kneedesign.sim.terrain import make_terrain
 
         t = make_terrain(name, dict(dict(self.terrain_params).get(name, ())))
@@ -315,8 +317,6 @@ def _parse_postures(ctx, table, raw, index=None) -> tuple[str, ...]:
 
 
 def _parse_group(ctx, raw: dict, index: int | None) -> DesignGroup:
-    from kneedesign.params import PARAMS, coerce, preset_names
-
     presets = tuple(str(p) for p in _as_list(ctx, "designs", "preset", raw.get("preset", "paper"), index))
     for p in presets:
         if p not in preset_names():
@@ -341,6 +341,8 @@ def _parse_group(ctx, raw: dict, index: int | None) -> DesignGroup:
     postures = _parse_postures(ctx, "designs", raw["posture"], index) if "posture" in raw else None
     controllers = None
     if "controller" in raw:
+        # lazy: the simulation package pulls in mujoco, +1.0 s on `import kneedesign.studies.spec` (min of 3, load
+        # 20), which study parsing and --dry-run do not need
         from kneedesign.sim.control import controller_names
 
         controllers = tuple(dict.fromkeys(str(c) for c in _as_list(ctx, "designs", "controller", raw["controller"], index)))
@@ -447,6 +449,8 @@ def parse_study(text: str, path: Path | str = Path("<study>")) -> StudySpec:
 
 def _parse_closed_loop(ctx, raw: dict, cases: dict, path: Path, seed: int) -> dict:
     """The [cases] controller / command / terrain axes and the [terrain.NAME] / [policy] tables."""
+    # lazy: the simulation package pulls in mujoco, +1.0 s on `import kneedesign.studies.spec` (min of 3, load 20),
+    # which study parsing and --dry-run do not need
     from kneedesign.sim.control import controller_names
     from kneedesign.sim.terrain import TERRAINS, make_terrain
 
@@ -603,8 +607,6 @@ def _label(preset: str, varied: list[tuple[str, Any]], base: str | None) -> str:
 
 def expand_designs(spec: StudySpec) -> tuple[StudyDesign, ...]:
     """Every distinct design of the study (groups in order, duplicates merged by hash)."""
-    from kneedesign.params import load_design
-
     ctx = _Ctx(spec.path, spec.text)
     found: dict[str, StudyDesign] = {}
     for g in spec.groups:

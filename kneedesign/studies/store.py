@@ -27,6 +27,7 @@ from typing import Any, Iterable
 from kneedesign.errors import InputFileError, KneedesignError
 from kneedesign.fsutil import write_text
 from kneedesign.metrics import VALUE_METRICS, upgrade_row
+from kneedesign.params import PARAMS
 
 RESULTS_DB = "results.sqlite"
 RESULTS_CSV = "results.csv"
@@ -113,8 +114,6 @@ def move_aside(path: Path) -> Path:
 
 def design_columns() -> tuple[tuple[str, str], ...]:
     """One column per design parameter (`kneedesign params`), typed from the Design field."""
-    from kneedesign.params import PARAMS
-
     out = []
     for name, f in PARAMS.items():
         t = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "str")

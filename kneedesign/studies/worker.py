@@ -15,7 +15,10 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+from kneedesign.errors import DesignCheckError, GeometryError
 from kneedesign.metrics import VALUE_METRICS, clean_value
+from kneedesign.params import Design
+from kneedesign.paths import cache_dir
 
 #: Keys of CaseResult.metrics() stored per case (the metric registry's numeric and boolean metrics).
 METRIC_KEYS = tuple(m.name for m in VALUE_METRICS)
@@ -69,8 +72,6 @@ class BatchResult:
 
 
 def _design(params: dict):
-    from kneedesign.params import Design
-
     p = dict(params)
     preset = p.pop("preset", "paper")
     return Design(**p, preset=preset)
@@ -79,6 +80,8 @@ def _design(params: dict):
 def _scene_path(build_dir: Path, design_hash: str) -> Path | None:
     """Scene MJCF of a complete, undamaged build of this design in build_dir (every file checked
     against its manifest), else None."""
+    # lazy: the build pulls in trimesh, manifold3d and fcl, +3.2 s on import (min of 3, load 20); the sweep parent
+    # imports this module
     from kneedesign.build import verified_build
 
     j = verified_build(Path(build_dir), design_hash)
@@ -96,14 +99,14 @@ def build_one(params: dict, design_hash: str, build_dir: str) -> BuiltDesign:
             raise ValueError(f"design hash {d.hash[:12]} != expected {design_hash[:12]} (different kneedesign versions?)")
         out = Path(build_dir)
         if _scene_path(out, d.hash) is None:  # absent, or damaged since: (re)build; the sweep owns OUT/designs
+            # lazy: the build pulls in trimesh, manifold3d and fcl, +3.2 s on import (min of 3, load 20); the sweep
+            # parent imports this module
             from kneedesign.build import build_design
 
             build_design(d, out, progress=False, render=False, force=True)
         model = _model(build_dir, d.hash, json.dumps(params, sort_keys=True))
         return BuiltDesign(d.hash, dict(params), str(out), _postures(out, model))
     except Exception as e:  # noqa: BLE001 - a bad design becomes failed rows, the sweep goes on
-        from kneedesign.errors import DesignCheckError, GeometryError
-
         msg = str(e).splitlines()[0] if str(e) else ""
         return BuiltDesign(design_hash, dict(params), str(build_dir), {}, error=f"build failed: {type(e).__name__}: {msg}",
                            retry=not isinstance(e, (GeometryError, DesignCheckError)))
@@ -115,6 +118,8 @@ def _postures(build_dir: Path, model) -> dict:
     `kneedesign.sim.postures.load_postures` fails on a null pose, so this reads design.json itself and
     uses the engine's pieces for the rest.
     """
+    # lazy: the simulation package pulls in mujoco, +0.7 s on import (min of 3, load 20); the sweep parent imports
+    # this module
     from kneedesign.sim.engine import Posture
     from kneedesign.sim.postures import crouch_q, resting_posture
 
@@ -130,13 +135,16 @@ def _model(build_dir: str, design_hash: str, params_json: str, trace: bool = Fal
     """Compiled MjModel of a design with the engine's sensors (per-limb ones with ``trace``, for
     closed loops) on a terrain (JSON of BatchTask.terrain, "" for the plane), per worker process
     (rebuilt locally if build_dir is not visible)."""
+    # lazy: the simulation package pulls in mujoco, +0.7 s on import (min of 3, load 20); the sweep parent imports
+    # this module
     from kneedesign.sim.engine import load_model
     from kneedesign.sim.terrain import make_terrain
 
     scene = _scene_path(Path(build_dir), design_hash)
     if scene is None:
+        # lazy: the build pulls in trimesh, manifold3d and fcl, +3.2 s on import (min of 3, load 20); the sweep
+        # parent imports this module
         from kneedesign.build import build_design
-        from kneedesign.paths import cache_dir
 
         local = cache_dir() / "study-builds" / design_hash
         if _scene_path(local, design_hash) is None:
@@ -167,6 +175,8 @@ def error_result(reason: str, retry: bool = False) -> dict:
 
 def run_batch(task: BatchTask) -> BatchResult:
     """Run one batch; a failing batch is retried case by case so one bad case cannot sink the others."""
+    # lazy: the simulation package pulls in mujoco, +0.7 s on import (min of 3, load 20); the sweep parent imports
+    # this module
     from kneedesign.sim.engine import run_cases
 
     t0, c0 = time.perf_counter(), time.thread_time()
@@ -208,6 +218,8 @@ def run_batch(task: BatchTask) -> BatchResult:
 
 def _controller(task: BatchTask):
     """The batch's controller (a new one per batch: controllers keep per-batch state)."""
+    # lazy: the simulation package pulls in mujoco, +0.7 s on import (min of 3, load 20); the sweep parent imports
+    # this module
     from kneedesign.sim.control import make_controller
 
     if task.controller == "policy":
