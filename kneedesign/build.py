@@ -30,12 +30,12 @@ from pathlib import Path
 
 from . import MODEL_VERSION, __version__
 from .clearance.report import clearance_check, clearance_report
-from .decompose.wiring import write_knee_collision
+from .decompose.wiring import write_assembly_collision
 from .describe.mjcf import build_mjcf, scene_xml
 from .describe.model import LEGS, RobotModel
-from .describe.poses import crawl_pose, stand_pose, zero_pose
+from .describe.poses import assembly_poses, pose_vertices, zero_pose
 from .describe.urdf import knee_xacro_args, render_urdf
-from .errors import DesignCheckError, ParameterError
+from .errors import ParameterError
 from .fsutil import (DamagedTree, clean_stale_temps, file_digest, publish_dir, read_verified_tree, replace_dir,
                      temp_dir_beside, tree_files, write_bytes, write_manifest, write_text, write_tree)
 from .geometry.assembly import MESH_DIR_REL, assemble, interferences
@@ -374,7 +374,6 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: b
     files = {"urdf": f"urdf/{robot}.urdf", "mjcf": f"mjcf/{robot}.xml", "scene": "mjcf/scene.xml", "meshes": {}}
     checks: list[dict] = []
     mass_parts: dict = {}
-    mesh_vertices: dict = {}
     with _Steps(progress, 8) as steps:
         steps.step("parts (manifold3d)")
         asm = assemble(d, use_cache=use_cache)  # without the caches: the parts are built anew too
@@ -386,13 +385,11 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: b
                 write_bytes(out / rel, asm.link_meshes[name].export(file_type="stl"))
                 files["meshes"][name] = rel
                 mass_parts[name] = PartMass.of(part.mass, part.material, part.mesh.volume)
-            mesh_vertices.update(asm.mesh_vertices)
             overlaps = interferences(asm)
             checks.append({"name": "parts_do_not_interfere", "pass": bool(not overlaps),
                            "detail": "; ".join(f"{a} and {b} overlap by {v * 1e9:.0f} mm^3" for a, b, v in overlaps)
                            or "no overlap between knee parts"})
             collision = knee_collision(asm, out)
-            mesh_vertices.update(collision.get("mesh_vertices", {}))  # hull pieces, for the pose solver
         else:
             steps.step("stock ANYmal C: no knee parts")
             collision = {}
@@ -406,15 +403,7 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: b
         model = RobotModel(urdf)
         steps.step("poses: stand and crawl")
         pose_model = model if pose_args == urdf_args else RobotModel(render_urdf(pose_args))
-        stand = stand_pose(pose_model, mesh_vertices)
-        crawl_err = None
-        try:
-            crawl = crawl_pose(pose_model, mesh_vertices, asm.wheel_outer_radius_m,
-                               d.crawl_clearance_m, stand=stand)
-        except Exception as e:  # a design without a crawl pose is a failed check, not a crash
-            if not isinstance(e, DesignCheckError):
-                raise
-            crawl, crawl_err = None, str(e)
+        stand, crawl, crawl_err = assembly_poses(asm, pose_model, collision.get("mesh_vertices"))
         checks.append({"name": "crawl_pose_exists", "pass": bool(crawl is not None),
                        "detail": crawl_err or f"base at {crawl.base_height_m:.4f} m"})
         if crawl is not None:
@@ -436,7 +425,8 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: b
             keys["crawl"] = (crawl.base_height_m, crawl.q)
         foot_sites, knee_sites = _sites(model, LEGS, d.knee)
         meshdir_abs = (out / "meshes").resolve()
-        zero = zero_pose(pose_model, mesh_vertices)  # qpos0: straight legs just touching the floor
+        # qpos0: straight legs just touching the floor (the poses rest on the parts and the collision pieces)
+        zero = zero_pose(pose_model, pose_vertices(asm, collision.get("mesh_vertices")))
         mjcf, mj_mass = build_mjcf(mj_urdf, d, meshdir_abs, MESH_DIR_REL, keys, foot_sites, knee_sites,
                                    qpos0_height_m=zero.base_height_m)
         write_text(out / files["mjcf"], mjcf)
@@ -482,5 +472,4 @@ def knee_collision(asm, out: Path) -> dict:
     (robot_description/urdf/knee_collision_mesh.xacro). Spheres or convex hulls per the design's
     `urdf_collision` / `mjcf_collision` (defaults: spheres for the URDF, hulls for the MJCF).
     """
-    d = asm.design
-    return write_knee_collision(dict(asm.parts), out, asm.wheel_center_m, d.urdf_collision, d.mjcf_collision)
+    return write_assembly_collision(asm, out)

@@ -106,3 +106,39 @@ def test_the_shared_assembly_is_unchanged_by_a_build(paper_build):
     shared = assemble(d)
     clearance_report(shared)  # one more stage on it
     assert _digest(shared) == _digest(assemble(d, use_cache=False))
+
+
+def test_the_decomposition_of_an_assembly_is_what_the_build_wrote(paper_build):
+    """`decompose_assembly` is the stage's entry point: the build's design.json decomposition block comes from it
+    (same spheres, same hull count); a stock design's empty assembly has no knee part to decompose."""
+    from kneedesign.decompose import decompose_assembly
+    from kneedesign.geometry.parts import decomposed_parts
+
+    asm = assemble(load_design("paper"))
+    res = decompose_assembly(asm)
+    assert list(res["parts"]) == [p for p in decomposed_parts() if p in asm.parts]
+    written = paper_build.design_json["decomposition"]
+    for name, entry in res["report"].items():
+        assert entry["spheres"] == written[name]["spheres"]
+        assert entry["hulls"]["count"] == written[name]["hulls"]["count"] == len(res["parts"][name].hulls.hulls)
+    assert decompose_assembly(assemble(load_design("stock"))) == {"parts": {}, "report": {}}
+
+
+def test_the_poses_of_an_assembly_rest_on_its_parts():
+    """`assembly_poses` (the pose search's entry point) on the part meshes: the crawl pose has every knee wheel
+    and foot on the ground (lowest point at z = 0 within the solver's tolerance) and a lower base than the stand;
+    collision vertices given over the assembly's replace a mesh of the same name."""
+    from kneedesign.describe.poses import TOUCH_TOL_M, assembly_poses, ground_report, pose_vertices
+
+    asm = assemble(load_design("paper"))
+    model = robot_model(asm)
+    stand, crawl, why = assembly_poses(asm, model)
+    assert why is None and crawl.base_height_m < stand.base_height_m
+    low, _, _ = ground_report(model, crawl.q, pose_vertices(asm))
+    for leg in ("LF", "RF", "LH", "RH"):
+        for link in ("KNEE_WHEEL", "FOOT"):
+            assert low[f"{leg}_{link}"] + crawl.base_height_m == pytest.approx(0.0, abs=10 * TOUCH_TOL_M)
+    key = next(iter(asm.mesh_vertices))
+    lifted = {key: asm.mesh_vertices[key] + [0.0, 0.0, 1.0], "../collision/x.stl": np.zeros((1, 3))}
+    merged = pose_vertices(asm, lifted)
+    assert set(merged) == set(asm.mesh_vertices) | {"../collision/x.stl"} and merged[key] is lifted[key]

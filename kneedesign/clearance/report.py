@@ -20,9 +20,8 @@ import numpy as np
 
 from kneedesign.clearance.robot import LEGS, RobotScene, fold_sign, knee_bodies, wrap_pi
 from kneedesign.clearance.sweep import Clearance, FreeRange, Pair, RevoluteSweep, Tolerances
-from kneedesign.describe.poses import crawl_pose, stand_pose
+from kneedesign.describe.poses import assembly_poses
 from kneedesign.describe.urdf import robot_model
-from kneedesign.errors import DesignCheckError
 from kneedesign.geometry.assembly import Assembly, as_assembly
 
 #: Default required KFE range [deg], front-leg convention: the full fold both ways. The stock ANYmal C
@@ -57,14 +56,8 @@ def _f(x: float | None) -> float | None:
 
 # ---------------------------------------------------------------------------------------- inputs
 def design_poses(asm: Assembly, model):
-    """(stand, crawl or None, crawl failure text or None) from `kneedesign.describe.poses`."""
-    stand = stand_pose(model, asm.mesh_vertices)
-    try:
-        crawl = crawl_pose(model, asm.mesh_vertices, asm.wheel_outer_radius_m, asm.design.crawl_clearance_m,
-                           stand=stand)
-        return stand, crawl, None
-    except DesignCheckError as e:
-        return stand, None, str(e)
+    """(stand, crawl or None, crawl failure text or None): `kneedesign.describe.poses.assembly_poses`."""
+    return assembly_poses(asm, model)
 
 
 # ---------------------------------------------------------------------------------------- checks

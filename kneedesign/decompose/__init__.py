@@ -8,8 +8,10 @@ Modules:
   tread_coverage_1mm, gap_p99_m, max_protrusion_m, excess_volume_ratio), independent of the fitter;
 - ``hulls``: ``convex_decomposition(mesh, name, primitives, HullOptions)`` -> ``HullSet`` (exact pieces,
   CoACD in a child process as the fallback, cached);
-- ``parts``: ``decompose_parts(parts, DecomposeOptions)`` -> per-part geometry and the design.json block;
-- ``wiring``: ``write_knee_collision(...)``: hull STLs and xacro collision macros of a build;
+- ``parts``: ``decompose_assembly(assembly, DecomposeOptions)`` (``decompose_parts(parts, ...)`` over part meshes)
+  -> per-part geometry and the design.json block;
+- ``wiring``: ``write_assembly_collision(assembly, out)`` (``write_knee_collision(...)`` over part meshes): hull
+  STLs and xacro collision macros of a build;
 - ``cli``: ``kneedesign decompose --part NAME [--spheres N | --max-error M]``.
 """
 
@@ -21,8 +23,9 @@ from kneedesign.lazy import lazy_exports
 # under load 16).
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "hulls": ("HullOptions", "HullSet", "convex_decomposition"),
-    "parts": ("DecomposeOptions", "PartCollision", "decompose_part", "decompose_parts", "fit_sphere_set",
+    "parts": ("DecomposeOptions", "PartCollision", "decompose_assembly", "decompose_part", "decompose_parts",
+              "fit_sphere_set",
               "target_mesh", "wheel_tread"),
     "sphere_metrics": ("Tread", "sphere_set_metrics"),
     "spheres": ("SphereFitOptions", "SphereSet", "fit_spheres"),
-    "wiring": ("COLLISION_KINDS", "write_knee_collision")})
+    "wiring": ("COLLISION_KINDS", "write_assembly_collision", "write_knee_collision")})

@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import argparse
 
-from kneedesign.decompose.parts import (DecomposeOptions, decompose_part, decompose_parts, fit_sphere_set, target_mesh,
-                                       wheel_tread)
+from kneedesign.decompose.parts import (DecomposeOptions, decompose_assembly, decompose_part, fit_sphere_set,
+                                       target_mesh, wheel_tread)
 from kneedesign.decompose.spheres import SphereFitOptions
 from kneedesign.decompose.summary import readme_sentence
 from kneedesign.errors import ParameterError
-from kneedesign.geometry.assembly import build_parts
+from kneedesign.geometry.assembly import assemble
 from kneedesign.geometry.parts import decomposed_parts, spec
 from kneedesign.params import add_design_options, design_from_args
 
@@ -58,11 +58,11 @@ def cmd_decompose(args: argparse.Namespace) -> int:
     """Print the trade-off table of one part; returns the exit code."""
     if args.spheres is not None and not 1 <= args.spheres <= 512:
         raise ParameterError(f"--spheres {args.spheres}: valid range 1..512")
-    design = design_from_args(args)
+    asm = assemble(design_from_args(args))
     if args.readme:
-        print(readme_sentence(decompose_parts(build_parts(design))["report"]))
+        print(readme_sentence(decompose_assembly(asm)["report"]))
         return 0
-    part = build_parts(design)[args.part]
+    part = asm.parts[args.part]
     tread = wheel_tread(part) if spec(args.part).contact else None
     target = target_mesh(part)
     size_m = 2.0 * tread.radius_m if tread else float(max(target.extents))

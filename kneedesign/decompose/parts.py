@@ -1,8 +1,9 @@
 """Collision geometry of the knee parts: sphere sets and convex pieces with their quality figures.
 
-`decompose_parts(parts, options)` returns, per knee part, the fitted spheres, the convex pieces and the
-``decomposition`` block of ``design.json``. Everything stays in the parts' mesh frame (the shank frame);
-the writers in :mod:`kneedesign.decompose.wiring` move the wheel into its own link frame.
+`decompose_assembly(assembly, options)` (or `decompose_parts(parts, options)` over the part meshes) returns,
+per knee part, the fitted spheres, the convex pieces and the ``decomposition`` block of ``design.json``.
+Everything stays in the parts' mesh frame (the shank frame); the writers in :mod:`kneedesign.decompose.wiring`
+move the wheel into its own link frame.
 
 Targets: the wheel's and the shin tube's contact envelope is their convex hull (openings between spokes
 and the tube's bore never touch the ground); the bracket is approximated as its own mesh.
@@ -23,6 +24,7 @@ from kneedesign.decompose.meshutil import mesh_digest, validate_mesh
 from kneedesign.decompose.sphere_metrics import Tread, sphere_set_metrics
 from kneedesign.decompose.spheres import SphereFitOptions, SphereSet, fit_spheres
 from kneedesign.errors import ParameterError
+from kneedesign.geometry.assembly import Assembly
 from kneedesign.geometry.parts import PARTS, decomposed_parts, spec
 
 KNEE_PARTS = decomposed_parts()
@@ -165,3 +167,9 @@ def decompose_parts(parts: dict, options: DecomposeOptions | None = None) -> dic
     options = options or DecomposeOptions()
     out = {name: decompose_part(parts[name], options) for name in KNEE_PARTS if name in parts}
     return {"parts": out, "report": {name: pc.report() for name, pc in out.items()}}
+
+
+def decompose_assembly(asm: Assembly, options: DecomposeOptions | None = None) -> dict:
+    """Collision geometry of an `Assembly`'s knee parts: :func:`decompose_parts` of ``asm.parts`` (the stages'
+    entry point; a stock design's empty assembly gives no parts)."""
+    return decompose_parts(dict(asm.parts), options)

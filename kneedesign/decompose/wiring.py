@@ -19,6 +19,7 @@ import numpy as np
 from kneedesign.decompose.parts import DecomposeOptions, decompose_parts
 from kneedesign.errors import ParameterError
 from kneedesign.fsutil import write_bytes, write_text
+from kneedesign.geometry.assembly import Assembly
 from kneedesign.geometry.parts import SHANK_LINK, WHEEL_LINK, link_parts, spec
 
 COLLISION_KINDS = ("spheres", "hulls")
@@ -145,3 +146,10 @@ def write_knee_collision(parts: dict, out: Path, wheel_center_m, urdf_kind: str 
         paths[kind] = str(path.resolve())
     return {"urdf_file": paths[urdf_kind], "mjcf_file": paths[mjcf_kind], "pose_file": paths[pose_kind],
             "report": report, "mesh_vertices": mesh_vertices}
+
+
+def write_assembly_collision(asm: Assembly, out: Path, options: DecomposeOptions | None = None) -> dict:
+    """:func:`write_knee_collision` of an `Assembly` (the build's entry point): its parts and wheel centre, with
+    the collision kinds its design asks for (`urdf_collision`, `mjcf_collision`)."""
+    d = asm.design
+    return write_knee_collision(dict(asm.parts), out, asm.wheel_center_m, d.urdf_collision, d.mjcf_collision, options)

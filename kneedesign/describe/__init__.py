@@ -14,5 +14,5 @@ from kneedesign.lazy import lazy_exports
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "mjcf": ("build_mjcf", "scene_xml"),
     "model": ("RobotModel",),
-    "poses": ("Pose", "crawl_pose", "stand_pose", "stand_q", "zero_pose"),
+    "poses": ("Pose", "assembly_poses", "crawl_pose", "pose_vertices", "stand_pose", "stand_q", "zero_pose"),
     "urdf": ("knee_xacro_args", "render_urdf", "robot_model", "xacro_args")})

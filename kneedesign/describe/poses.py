@@ -8,11 +8,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
 
 from ..errors import DesignCheckError
 from .model import LEGS, RobotModel, lowest_point_z, make_T
+
+if TYPE_CHECKING:  # the poses only read the assembly's arrays; geometry pulls in trimesh and manifold3d
+    from ..geometry.assembly import Assembly
 
 #: legged_gym anymal_c_rough_config default joint angles [rad]
 STAND_HFE = 0.4
@@ -231,3 +235,25 @@ def crawl_pose(model: RobotModel, mesh_vertices=None, wheel_radius_m: float | No
     q = feasible(h, br)
     pose = _pose("crawl", model, q, mesh_vertices)
     return pose
+
+
+# -------------------------------------------------------------------------------------------------
+# the Assembly entry point
+def pose_vertices(asm: Assembly, collision_vertices: Mapping[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    """The convex vertices the poses rest on, by mesh file name: the assembly's part meshes
+    (`Assembly.mesh_vertices`), then `collision_vertices` (a build's collision pieces) over them."""
+    return {**asm.mesh_vertices, **(collision_vertices or {})}
+
+
+def assembly_poses(asm: Assembly, model: RobotModel, collision_vertices: Mapping[str, np.ndarray] | None = None
+                   ) -> tuple[Pose, Pose | None, str | None]:
+    """(stand, crawl or None, why there is no crawl pose or None) of an `Assembly` whose robot model is `model`:
+    :func:`stand_pose` and :func:`crawl_pose` on :func:`pose_vertices`, with the assembly's measured wheel
+    radius and the design's crawl clearance."""
+    vertices = pose_vertices(asm, collision_vertices)
+    stand = stand_pose(model, vertices)
+    try:
+        crawl = crawl_pose(model, vertices, asm.wheel_outer_radius_m, asm.design.crawl_clearance_m, stand=stand)
+    except DesignCheckError as e:  # a design without a crawl pose is a failed check, not a crash
+        return stand, None, str(e)
+    return stand, crawl, None

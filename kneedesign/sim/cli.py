@@ -20,7 +20,8 @@ from kneedesign.names import POSTURES
 from kneedesign.params import PHYSICS_RATE_HZ, add_design_options, design_from_args
 from kneedesign.sim.commands import check_command
 from kneedesign.sim.control import controller_names, make_controller
-from kneedesign.sim.engine import Case, gravity_vector, load_model, run_cases
+from kneedesign.sim import engine
+from kneedesign.sim.engine import Case, gravity_vector, load_model
 from kneedesign.sim.figures import contact_map_figure
 from kneedesign.sim.outputs import write_metrics_json, write_trace_npz
 from kneedesign.sim.postures import load_postures
@@ -158,7 +159,7 @@ def cmd_simulate(args) -> int:
         check_out_path(out, "--out")
     scene, postures = _prepare(args, design)
     case = replace(case, posture=postures[args.posture], command=loop.command)
-    (result,) = run_cases(scene, [case], sample_hz=args.sample_hz, duration_s=args.duration, keep_trace=True,
+    (result,) = engine.run_cases(scene, [case], sample_hz=args.sample_hz, duration_s=args.duration, keep_trace=True,
                           controller=loop.controller(), terrain=loop.terrain, terrain_seed=loop.seed)
     _print_metrics(result.metrics(), args.json)
     if result.status != "ok":
