@@ -82,7 +82,7 @@ STRESS_RTOL = 1e-5
 MAX_REFINEMENT_STEPS = 3
 #: factorisations of the stiffness ("auto" = PARDISO when pypardiso is installed, else SuperLU)
 SOLVERS = ("auto", "pardiso", "superlu")
-#: guards process-wide state touched while meshing (working directory, fd 1, the skfem logger level), so
+#: guards process-wide state touched while meshing (fd 1, the skfem logger level), so
 #: parts can be analysed in threads side by side
 _PROCESS_STATE = threading.Lock()
 
@@ -107,19 +107,19 @@ def tet_mesh(surface: trimesh.Trimesh, max_edge_m: float | None = None, radius_e
 
     if not surface.is_watertight:
         raise GeometryError("FEA surface mesh is not watertight")
-    switches = f"pq{radius_edge_ratio:g}Q"
+    # F (no face output): on a self-intersecting surface tetgen otherwise writes tetgen-tmpfile_skipped.face and
+    # .node into the working directory (tetgen 0.8.4; nothing on success); with F it writes no file at all, and
+    # the nodes and tets it returns are the same, so no chdir (process-wide, unsafe beside threaded workers)
+    switches = f"pq{radius_edge_ratio:g}QF"
     if max_edge_m is not None:
         if not max_edge_m > 0:
             raise ParameterError(f"max_edge_m={max_edge_m!r} must be > 0")
         switches += f"a{max_edge_m ** 3 / (6 * math.sqrt(2)):.6e}"
     import os
     import sys
-    import tempfile
 
     tg = tetgen.TetGen(np.ascontiguousarray(surface.vertices, float), np.ascontiguousarray(surface.faces, np.int32))
-    with _PROCESS_STATE, tempfile.TemporaryDirectory(prefix="kneedesign-tetgen-") as tmp:
-        cwd = os.getcwd()
-        os.chdir(tmp)  # on failure tetgen writes its "skipped" files into the working directory
+    with _PROCESS_STATE:
         # tetgen prints "parsing switches"/"success" from C on fd 1: keep the terminal table clean
         sys.stdout.flush()
         saved, devnull = os.dup(1), os.open(os.devnull, os.O_WRONLY)
@@ -132,7 +132,6 @@ def tet_mesh(surface: trimesh.Trimesh, max_edge_m: float | None = None, radius_e
             os.dup2(saved, 1)
             os.close(saved)
             os.close(devnull)
-            os.chdir(cwd)
     nodes = np.asarray(nodes, float)
     tets = np.asarray(tets, np.int64)
     used = np.unique(tets)
