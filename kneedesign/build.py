@@ -410,14 +410,15 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: b
             checks.append({"name": "crawl_cog_below_stand", "pass": bool(crawl.cog_height_m < stand.cog_height_m),
                            "detail": f"crawl {crawl.cog_height_m:.4f} m vs stand {stand.cog_height_m:.4f} m"})
         steps.step("range-of-motion clearance (FCL)")
-        clearance = clearance_report(asm, model, (stand, crawl))
-        checks.append(clearance_check(clearance))
-        for pose_name, pc in clearance["poses"].items():
+        report = clearance_report(asm, model, (stand, crawl))
+        checks.append(clearance_check(report))
+        clearance = Clearance.of(report)
+        for pose_name, pc in clearance.poses.items():
             if pc is not None:
-                hits = [" - ".join(p) for p in pc["collisions"]]
+                hits = [" - ".join(p) for p in pc.collisions]
                 checks.append({"name": f"{pose_name}_pose_collision_free", "pass": not hits,
                                "detail": ("collides: " + ", ".join(hits)) if hits else
-                               f"min clearance {pc['min_clearance_m'] * 1000:.1f} mm"})
+                               f"min clearance {pc.min_clearance_m * 1000:.1f} mm"})
         steps.step("MJCF (MuJoCo compiler)")
         mj_urdf = urdf if mjcf_args == urdf_args else render_urdf(mjcf_args)
         keys = {"stand": (stand.base_height_m, stand.q)}
@@ -441,7 +442,7 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: b
             None, __version__, MODEL_VERSION, robot, d.preset, d.hash, d.as_dict(),
             MassReport(float(urdf_mass), float(urdf_mass - STOCK_MASS_KG), STOCK_MASS_KG, mass_parts, mj_mass),
             Poses(PoseRecord.of(stand), PoseRecord.of(crawl) if crawl else None),
-            tuple(Check.from_json(c) for c in checks), Clearance.of(clearance),
+            tuple(Check.from_json(c) for c in checks), clearance,
             Files(files["urdf"], files["mjcf"], files["scene"], files["meshes"], files.get("images")),
             Decomposition.from_json(collision["report"]) if collision.get("report") is not None else None,
             Layout.of(lay) if lay is not None else None)

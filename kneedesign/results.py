@@ -5,8 +5,9 @@
 `BuildResult.from_json()` (a cached build), so the two agree key for key. Consumers (exports, CLI) read
 fields, not dict paths. The design.json keys and their order are a contract other tools read: they stay.
 
-The clearance and decomposition sections are deep (per leg, per part, per pose); their dataclasses give
-typed access to what stages read and keep the whole section, read-only, for design.json.
+The clearance and decomposition sections are deep (per leg, per part, per pose): each block is its own
+dataclass (`JointClearance`, `PoseClearance`, `HfeClearance`; `SphereFigures`, `HullFigures`), read whole
+(a key this code does not know is a ValueError, not silently dropped) and written back key for key.
 """
 
 from __future__ import annotations
@@ -181,45 +182,205 @@ class Check:
 
 
 # ------------------------------------------------------------------------------------------- clearance
-@dataclass(frozen=True)
-class Clearance:
-    """The `clearance` section (`clearance.report.clearance_report`), read-only, with typed access."""
+#: a pair of collision bodies (their names), e.g. ("LF_shin", "LF_KFE_drive")
+Pair = tuple[str, str]
 
-    section: Mapping[str, Any]
+
+def _pair(p) -> Pair | None:
+    return None if p is None else (p[0], p[1])
+
+
+def _pairs(ps) -> tuple[Pair, ...]:
+    return tuple((p[0], p[1]) for p in ps)
+
+
+def _pair_json(p: Pair | None) -> list[str] | None:
+    return None if p is None else list(p)
+
+
+def _keys(j: Mapping, known: tuple[str, ...], what: str) -> None:
+    """design.json blocks are read whole: a key this code does not know would be lost on the way back out."""
+    extra = [k for k in j if k not in known]
+    if extra:
+        raise ValueError(f"{what}: unknown keys {', '.join(map(str, extra))}")
+
+
+@dataclass(frozen=True)
+class JointClearance:
+    """One leg's joint sweep (a `legs` entry, KFE or HFE): free range about the nominal angle and clearance."""
+
+    nominal_rad: float
+    #: smallest clearance in the range checked, its pair and angle [m, rad]
+    min_clearance_m: float
+    closest_pair: Pair | None
+    closest_angle_rad: float | None
+    mounting_pairs: tuple[Pair, ...]
+    nominal_collisions: tuple[Pair, ...]
+    #: free range about the nominal angle [rad] and the pairs that end it (None: a full turn)
+    free_range_rad: tuple[float, float]
+    limited_by: tuple[Pair | None, Pair | None]
+
+    def to_json(self) -> dict:
+        return {"nominal_rad": self.nominal_rad, "free_range_rad": list(self.free_range_rad),
+                "limited_by": [_pair_json(p) for p in self.limited_by], "min_clearance_m": self.min_clearance_m,
+                "closest_pair": _pair_json(self.closest_pair), "closest_angle_rad": self.closest_angle_rad,
+                "mounting_pairs": [list(p) for p in self.mounting_pairs],
+                "nominal_collisions": [list(p) for p in self.nominal_collisions]}
+
+    @classmethod
+    def from_json(cls, j: Mapping) -> JointClearance:
+        _keys(j, tuple(cls.__dataclass_fields__), "clearance leg")
+        return cls(nominal_rad=j["nominal_rad"], free_range_rad=tuple(j["free_range_rad"]),
+                   limited_by=tuple(_pair(p) for p in j["limited_by"]), min_clearance_m=j["min_clearance_m"],
+                   closest_pair=_pair(j["closest_pair"]), closest_angle_rad=j["closest_angle_rad"],
+                   mounting_pairs=_pairs(j["mounting_pairs"]), nominal_collisions=_pairs(j["nominal_collisions"]))
+
+
+def _legs(j: Mapping) -> Mapping[str, JointClearance]:
+    return MappingProxyType({leg: JointClearance.from_json(v) for leg, v in j.items()})
+
+
+@dataclass(frozen=True)
+class PoseClearance:
+    """Every leg's distal parts against the rest of the robot at one named pose."""
+
+    min_clearance_m: float
+    closest_pair: Pair | None
+    collisions: tuple[Pair, ...]
+
+    def to_json(self) -> dict:
+        return {"min_clearance_m": self.min_clearance_m, "closest_pair": _pair_json(self.closest_pair),
+                "collisions": [list(p) for p in self.collisions]}
+
+    @classmethod
+    def from_json(cls, j: Mapping) -> PoseClearance:
+        _keys(j, tuple(cls.__dataclass_fields__), "clearance pose")
+        return cls(j["min_clearance_m"], _pair(j["closest_pair"]), _pairs(j["collisions"]))
+
+
+#: the `hfe` block's keys after `pose` and `available`, when there is a crawl pose
+HFE_FIELDS = ("nominal_rad", "free_range_rad", "limited_by", "clearance_at_nominal_m", "closest_pair",
+              "mounting_pairs", "nominal_collisions", "legs")
+
+
+@dataclass(frozen=True)
+class HfeClearance:
+    """The HFE sweep in the crawl pose; without a crawl pose only `reason` (the rest None)."""
+
+    pose: str
+    available: bool
+    reason: str | None = None
+    nominal_rad: float | None = None
+    free_range_rad: tuple[float, float] | None = None
+    limited_by: tuple[Pair | None, Pair | None] | None = None
+    clearance_at_nominal_m: float | None = None
+    closest_pair: Pair | None = None
+    mounting_pairs: tuple[Pair, ...] = ()
+    nominal_collisions: tuple[Pair, ...] = ()
+    legs: Mapping[str, JointClearance] = field(default_factory=dict)
 
     def __post_init__(self):
-        _freeze_fields(self, "section")
+        _freeze_fields(self, "legs")
+
+    def to_json(self) -> dict:
+        j: dict = {"pose": self.pose, "available": self.available}
+        if not self.available:
+            return j | {"reason": self.reason}
+        return j | {"nominal_rad": self.nominal_rad, "free_range_rad": list(self.free_range_rad),
+                    "limited_by": [_pair_json(p) for p in self.limited_by],
+                    "clearance_at_nominal_m": self.clearance_at_nominal_m,
+                    "closest_pair": _pair_json(self.closest_pair),
+                    "mounting_pairs": [list(p) for p in self.mounting_pairs],
+                    "nominal_collisions": [list(p) for p in self.nominal_collisions],
+                    "legs": {leg: c.to_json() for leg, c in self.legs.items()}}
+
+    @classmethod
+    def from_json(cls, j: Mapping) -> HfeClearance:
+        if not j["available"]:
+            _keys(j, ("pose", "available", "reason"), "clearance hfe")
+            return cls(j["pose"], False, j["reason"])
+        _keys(j, ("pose", "available", *HFE_FIELDS), "clearance hfe")
+        return cls(j["pose"], True, None, j["nominal_rad"], tuple(j["free_range_rad"]),
+                   tuple(_pair(p) for p in j["limited_by"]), j["clearance_at_nominal_m"], _pair(j["closest_pair"]),
+                   _pairs(j["mounting_pairs"]), _pairs(j["nominal_collisions"]), _legs(j["legs"]))
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """The `clearance` section (`clearance.report.clearance_report`): KFE range of motion (front-leg
+    convention, hind legs mirrored), the HFE sweep in the crawl pose and the pose checks, read-only."""
+
+    #: the stand pose's KFE angle [rad]
+    kfe_nominal_rad: float
+    kfe_required_range_rad: tuple[float, float]
+    #: each pose's KFE angle [rad] (None: no such pose)
+    kfe_poses_rad: Mapping[str, float | None]
+    #: the KFE range free on every leg [rad], and the pairs that end it at each side (None: a full turn)
+    kfe_free_range_rad: tuple[float, float]
+    kfe_free_range_limited_by: tuple[Pair | None, Pair | None]
+    #: the smallest clearance over the required range, its pair and KFE angle [m, rad]
+    min_clearance_m: float
+    closest_pair: Pair | None
+    closest_angle_rad: float | None
+    #: pairs in contact by design (bracket on its drive) and pairs colliding at the nominal angle
+    mounting_pairs: tuple[Pair, ...]
+    nominal_collisions: tuple[Pair, ...]
+    full_rom: bool
+    required_covers_poses: Mapping[str, bool | None]
+    hfe: HfeClearance
+    poses: Mapping[str, PoseClearance | None]
+    legs: Mapping[str, JointClearance]
+    sign_convention: str
+    sweep_limits_rad: tuple[float, float]
+    #: the sweep's search tolerances by name (`clearance.sweep.Tolerances` fields) [rad, m, or a ratio]
+    tolerances: Mapping[str, float]
+    geometry: str
+
+    def __post_init__(self):
+        _freeze_fields(self, "kfe_poses_rad", "required_covers_poses", "poses", "legs", "tolerances")
 
     @classmethod
     def of(cls, report: Mapping) -> Clearance:
-        return cls(_frozen(report))
+        return cls.from_json(report)
 
-    @property
-    def full_rom(self) -> bool:
-        return bool(self.section["full_rom"])
-
-    @property
-    def kfe_free_range_rad(self) -> tuple[float, float]:
-        return tuple(self.section["kfe_free_range_rad"])
-
-    @property
-    def min_clearance_m(self) -> float:
-        return float(self.section["min_clearance_m"])
-
-    @property
-    def closest_pair(self) -> tuple[str, str] | None:
-        return self.section["closest_pair"]
-
-    def pose(self, name: str) -> Mapping | None:
-        """The pose check of `name` ("stand", "crawl"): min_clearance_m, closest_pair, collisions; or None."""
-        return self.section["poses"][name]
+    def pose(self, name: str) -> PoseClearance | None:
+        """The pose check of `name` ("stand", "crawl"), or None (no such pose)."""
+        return self.poses[name]
 
     def to_json(self) -> dict:
-        return _thawed(self.section)
+        return {
+            "kfe_nominal_rad": self.kfe_nominal_rad,
+            "kfe_required_range_rad": list(self.kfe_required_range_rad),
+            "kfe_poses_rad": dict(self.kfe_poses_rad),
+            "kfe_free_range_rad": list(self.kfe_free_range_rad),
+            "kfe_free_range_limited_by": [_pair_json(p) for p in self.kfe_free_range_limited_by],
+            "min_clearance_m": self.min_clearance_m,
+            "closest_pair": _pair_json(self.closest_pair),
+            "closest_angle_rad": self.closest_angle_rad,
+            "mounting_pairs": [list(p) for p in self.mounting_pairs],
+            "nominal_collisions": [list(p) for p in self.nominal_collisions],
+            "full_rom": self.full_rom,
+            "required_covers_poses": dict(self.required_covers_poses),
+            "hfe": self.hfe.to_json(),
+            "poses": {k: None if v is None else v.to_json() for k, v in self.poses.items()},
+            "legs": {leg: c.to_json() for leg, c in self.legs.items()},
+            "sign_convention": self.sign_convention,
+            "sweep_limits_rad": list(self.sweep_limits_rad),
+            "tolerances": dict(self.tolerances),
+            "geometry": self.geometry,
+        }
 
     @classmethod
     def from_json(cls, j: Mapping) -> Clearance:
-        return cls.of(j)
+        _keys(j, tuple(cls.__dataclass_fields__), "clearance")
+        return cls(
+            j["kfe_nominal_rad"], tuple(j["kfe_required_range_rad"]), dict(j["kfe_poses_rad"]),
+            tuple(j["kfe_free_range_rad"]), tuple(_pair(p) for p in j["kfe_free_range_limited_by"]),
+            j["min_clearance_m"], _pair(j["closest_pair"]), j["closest_angle_rad"], _pairs(j["mounting_pairs"]),
+            _pairs(j["nominal_collisions"]), j["full_rom"], dict(j["required_covers_poses"]),
+            HfeClearance.from_json(j["hfe"]),
+            {k: None if v is None else PoseClearance.from_json(v) for k, v in j["poses"].items()},
+            _legs(j["legs"]), j["sign_convention"], tuple(j["sweep_limits_rad"]), dict(j["tolerances"]), j["geometry"])
 
 
 # ------------------------------------------------------------------------------------------- files
@@ -250,30 +411,108 @@ class Files:
 
 # ------------------------------------------------------------------------------------------- decomposition
 @dataclass(frozen=True)
+class SphereRing:
+    """One ring of a ring layout (the wheel's tread): sphere count, height along the axle, phase, radius."""
+
+    count: int
+    height_m: float
+    phase: float
+    radius_m: float
+
+    def to_json(self) -> dict:
+        return {"count": self.count, "height_m": self.height_m, "phase": self.phase, "radius_m": self.radius_m}
+
+
+#: the `spheres` block's quality figures (`decompose.sphere_metrics`), in design.json order (sorted keys)
+SPHERE_FIGURES = ("count", "coverage_1mm", "excess_volume_ratio", "gap_p99_m", "max_protrusion_m", "tread_coverage_1mm")
+
+
+@dataclass(frozen=True)
+class SphereFigures:
+    """A part's sphere set: its quality figures, protrusion allowance and method; the ring layout when fitted
+    in rings (None: greedy cover)."""
+
+    count: int
+    coverage_1mm: float
+    excess_volume_ratio: float
+    gap_p99_m: float
+    max_protrusion_m: float
+    tread_coverage_1mm: float | None
+    protrusion_allowance_m: float
+    method: str
+    rings: tuple[SphereRing, ...] | None = None
+
+    def to_json(self) -> dict:
+        j = {k: getattr(self, k) for k in SPHERE_FIGURES}
+        j |= {"protrusion_allowance_m": self.protrusion_allowance_m, "method": self.method}
+        if self.rings is not None:
+            j["layout"] = {"rings": [r.to_json() for r in self.rings]}
+        return j
+
+    @classmethod
+    def from_json(cls, j: Mapping) -> SphereFigures:
+        _keys(j, (*SPHERE_FIGURES, "protrusion_allowance_m", "method", "layout"), "decomposition spheres")
+        rings = None
+        if "layout" in j:
+            _keys(j["layout"], ("rings",), "decomposition sphere layout")
+            rings = tuple(SphereRing(r["count"], r["height_m"], r["phase"], r["radius_m"])
+                          for r in j["layout"]["rings"])
+        return cls(*(j[k] for k in SPHERE_FIGURES), j["protrusion_allowance_m"], j["method"], rings)
+
+
+@dataclass(frozen=True)
+class HullFigures:
+    """A part's convex pieces: count, size, excess volume against its target, method, warnings and the
+    build's hull files (None before the build wrote them)."""
+
+    count: int
+    max_vertices: int
+    excess_volume_ratio: float
+    excess_target: float
+    meets_excess_target: bool
+    method: str
+    warnings: tuple[str, ...] = ()
+    files: tuple[str, ...] | None = None
+
+    def to_json(self) -> dict:
+        j = {"count": self.count, "max_vertices": self.max_vertices, "excess_volume_ratio": self.excess_volume_ratio,
+             "excess_target": self.excess_target, "meets_excess_target": self.meets_excess_target,
+             "method": self.method, "warnings": list(self.warnings)}
+        if self.files is not None:
+            j["files"] = list(self.files)
+        return j
+
+    @classmethod
+    def from_json(cls, j: Mapping) -> HullFigures:
+        _keys(j, tuple(cls.__dataclass_fields__), "decomposition hulls")
+        return cls(j["count"], j["max_vertices"], j["excess_volume_ratio"], j["excess_target"],
+                   j["meets_excess_target"], j["method"], tuple(j["warnings"]),
+                   tuple(j["files"]) if "files" in j else None)
+
+
+@dataclass(frozen=True)
 class PartDecomposition:
-    """One part's collision decomposition: sphere-set and hull-set figures (design.json blocks, read-only)."""
+    """One part's collision decomposition: its sphere target, sphere set and convex pieces."""
 
     target: str
-    spheres: Mapping[str, Any]
-    hulls: Mapping[str, Any]
-
-    def __post_init__(self):
-        _freeze_fields(self, "spheres", "hulls")
+    spheres: SphereFigures
+    hulls: HullFigures
 
     @property
     def sphere_count(self) -> int:
-        return int(self.spheres["count"])
+        return self.spheres.count
 
     @property
     def hull_files(self) -> tuple[str, ...]:
-        return tuple(self.hulls.get("files", ()))
+        return self.hulls.files or ()
 
     def to_json(self) -> dict:
-        return {"target": self.target, "spheres": _thawed(self.spheres), "hulls": _thawed(self.hulls)}
+        return {"target": self.target, "spheres": self.spheres.to_json(), "hulls": self.hulls.to_json()}
 
     @classmethod
     def from_json(cls, j: Mapping) -> PartDecomposition:
-        return cls(j["target"], _frozen(j["spheres"]), _frozen(j["hulls"]))
+        _keys(j, ("target", "spheres", "hulls"), "decomposition part")
+        return cls(j["target"], SphereFigures.from_json(j["spheres"]), HullFigures.from_json(j["hulls"]))
 
 
 @dataclass(frozen=True)
