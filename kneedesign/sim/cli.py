@@ -13,7 +13,6 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from kneedesign.build import build_design, default_out_dir
 from kneedesign.errors import InputFileError, ParameterError
 from kneedesign.fsutil import check_out_path
 from kneedesign.names import POSTURES
@@ -96,6 +95,10 @@ def _prepare(args, design):
     if design is None:
         out = Path(args.build_dir)
     else:
+        # lazy: the build pulls in trimesh, manifold3d and fcl: +17.7 s on `import kneedesign.sim.cli` (min of 3,
+        # load 29), which `simulate --build-dir` and `tilt-table --build-dir` never need
+        from kneedesign.build import build_design, default_out_dir
+
         build_dir = check_out_path(default_out_dir(design), "build folder", replaced=True)
         out = build_design(design, build_dir, progress=False, render=False).out_dir
     scene = out / "mjcf" / "scene.xml"
