@@ -29,11 +29,20 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import MODEL_VERSION, __version__
+from .clearance.report import clearance_check, clearance_report
+from .decompose.wiring import write_assembly_collision
+from .describe.mjcf import build_mjcf, scene_xml
+from .describe.model import LEGS, RobotModel
+from .describe.poses import assembly_poses, pose_vertices, zero_pose
+from .describe.urdf import knee_xacro_args, render_urdf
 from .errors import ParameterError
 from .fsutil import (DamagedTree, clean_stale_temps, file_digest, publish_dir, read_verified_tree, replace_dir,
                      temp_dir_beside, tree_files, write_bytes, write_manifest, write_text, write_tree)
+from .geometry.assembly import MESH_DIR_REL, assemble, interferences
+from .geometry.parts import part_specs
 from .params import Design
-from .paths import cache_dir
+from .paths import cache_dir, data_root
+from .render import render_design_images
 from .results import BuildResult, Check, Clearance, Decomposition, Files, Layout, MassReport, PartMass, PoseRecord, Poses
 
 #: ANYmal C total mass of the public description [kg] (robot_description/sources/anymal_c_lumped.yaml, sanity.total_mass)
@@ -52,8 +61,6 @@ def code_fingerprint() -> str:
     """Hash of the code and model sources a build depends on (so a changed kneedesign never reuses
     a build made by older code under the same design hash)."""
     import hashlib
-
-    from .paths import data_root
 
     root = Path(__file__).resolve().parent
     files = sorted(root.rglob("*.py")) + sorted((data_root() / "robot_description").rglob("*.xacro")) + \
@@ -177,8 +184,6 @@ def check_out_dir(out: Path, force: bool = False, writes: tuple[str, ...] = ()) 
 def _expected_files(d: Design) -> tuple[str, ...]:
     """Paths every build of `d` writes (known before building; checked again with the exact list)."""
     r = d.robot_name
-    from .geometry.parts import part_specs
-
     parts = tuple(p.name for p in part_specs(d)) if d.knee else ()
     return ("design.json", MANIFEST, f"urdf/{r}.urdf", f"mjcf/{r}.xml", "mjcf/scene.xml") + \
         tuple(f"meshes/{p}.stl" for p in parts)
@@ -365,19 +370,10 @@ class _Steps:
 
 
 def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: bool = True) -> BuildResult:
-    from .describe.mjcf import build_mjcf, scene_xml
-    from .describe.model import LEGS, RobotModel
-    from .describe.poses import crawl_pose, stand_pose, zero_pose
-    from .describe.urdf import knee_xacro_args, render_urdf
-    # on use, not at the top: the CLI imports this module, and the assembly pulls in trimesh, manifold3d and
-    # fcl (tests/test_public_api.py::test_light_modules_stay_light keeps `kneedesign --help` light)
-    from .geometry.assembly import MESH_DIR_REL, assemble, interferences
-
     robot = d.robot_name
     files = {"urdf": f"urdf/{robot}.urdf", "mjcf": f"mjcf/{robot}.xml", "scene": "mjcf/scene.xml", "meshes": {}}
     checks: list[dict] = []
     mass_parts: dict = {}
-    mesh_vertices: dict = {}
     with _Steps(progress, 8) as steps:
         steps.step("parts (manifold3d)")
         asm = assemble(d, use_cache=use_cache)  # without the caches: the parts are built anew too
@@ -389,13 +385,11 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: b
                 write_bytes(out / rel, asm.link_meshes[name].export(file_type="stl"))
                 files["meshes"][name] = rel
                 mass_parts[name] = PartMass.of(part.mass, part.material, part.mesh.volume)
-            mesh_vertices.update(asm.mesh_vertices)
             overlaps = interferences(asm)
             checks.append({"name": "parts_do_not_interfere", "pass": bool(not overlaps),
                            "detail": "; ".join(f"{a} and {b} overlap by {v * 1e9:.0f} mm^3" for a, b, v in overlaps)
                            or "no overlap between knee parts"})
             collision = knee_collision(asm, out)
-            mesh_vertices.update(collision.get("mesh_vertices", {}))  # hull pieces, for the pose solver
         else:
             steps.step("stock ANYmal C: no knee parts")
             collision = {}
@@ -409,33 +403,22 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: b
         model = RobotModel(urdf)
         steps.step("poses: stand and crawl")
         pose_model = model if pose_args == urdf_args else RobotModel(render_urdf(pose_args))
-        stand = stand_pose(pose_model, mesh_vertices)
-        crawl_err = None
-        try:
-            crawl = crawl_pose(pose_model, mesh_vertices, asm.wheel_outer_radius_m,
-                               d.crawl_clearance_m, stand=stand)
-        except Exception as e:  # a design without a crawl pose is a failed check, not a crash
-            from .errors import DesignCheckError
-
-            if not isinstance(e, DesignCheckError):
-                raise
-            crawl, crawl_err = None, str(e)
+        stand, crawl, crawl_err = assembly_poses(asm, pose_model, collision.get("mesh_vertices"))
         checks.append({"name": "crawl_pose_exists", "pass": bool(crawl is not None),
                        "detail": crawl_err or f"base at {crawl.base_height_m:.4f} m"})
         if crawl is not None:
             checks.append({"name": "crawl_cog_below_stand", "pass": bool(crawl.cog_height_m < stand.cog_height_m),
                            "detail": f"crawl {crawl.cog_height_m:.4f} m vs stand {stand.cog_height_m:.4f} m"})
         steps.step("range-of-motion clearance (FCL)")
-        from .clearance.report import clearance_check, clearance_report
-
-        clearance = clearance_report(asm, model, (stand, crawl))
-        checks.append(clearance_check(clearance))
-        for pose_name, pc in clearance["poses"].items():
+        report = clearance_report(asm, model, (stand, crawl))
+        checks.append(clearance_check(report))
+        clearance = Clearance.of(report)
+        for pose_name, pc in clearance.poses.items():
             if pc is not None:
-                hits = [" - ".join(p) for p in pc["collisions"]]
+                hits = [" - ".join(p) for p in pc.collisions]
                 checks.append({"name": f"{pose_name}_pose_collision_free", "pass": not hits,
                                "detail": ("collides: " + ", ".join(hits)) if hits else
-                               f"min clearance {pc['min_clearance_m'] * 1000:.1f} mm"})
+                               f"min clearance {pc.min_clearance_m * 1000:.1f} mm"})
         steps.step("MJCF (MuJoCo compiler)")
         mj_urdf = urdf if mjcf_args == urdf_args else render_urdf(mjcf_args)
         keys = {"stand": (stand.base_height_m, stand.q)}
@@ -443,7 +426,8 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: b
             keys["crawl"] = (crawl.base_height_m, crawl.q)
         foot_sites, knee_sites = _sites(model, LEGS, d.knee)
         meshdir_abs = (out / "meshes").resolve()
-        zero = zero_pose(pose_model, mesh_vertices)  # qpos0: straight legs just touching the floor
+        # qpos0: straight legs just touching the floor (the poses rest on the parts and the collision pieces)
+        zero = zero_pose(pose_model, pose_vertices(asm, collision.get("mesh_vertices")))
         mjcf, mj_mass = build_mjcf(mj_urdf, d, meshdir_abs, MESH_DIR_REL, keys, foot_sites, knee_sites,
                                    qpos0_height_m=zero.base_height_m)
         write_text(out / files["mjcf"], mjcf)
@@ -453,14 +437,12 @@ def _build_into(d: Design, out: Path, progress: bool, render: bool, use_cache: b
                        "detail": f"MJCF {mj_mass:.6f} kg, URDF {urdf_mass:.6f} kg"})
         steps.step("images")
         if render:
-            from .render import render_design_images
-
             files["images"] = render_design_images(out, files, d)
         result = BuildResult(
             None, __version__, MODEL_VERSION, robot, d.preset, d.hash, d.as_dict(),
             MassReport(float(urdf_mass), float(urdf_mass - STOCK_MASS_KG), STOCK_MASS_KG, mass_parts, mj_mass),
             Poses(PoseRecord.of(stand), PoseRecord.of(crawl) if crawl else None),
-            tuple(Check.from_json(c) for c in checks), Clearance.of(clearance),
+            tuple(Check.from_json(c) for c in checks), clearance,
             Files(files["urdf"], files["mjcf"], files["scene"], files["meshes"], files.get("images")),
             Decomposition.from_json(collision["report"]) if collision.get("report") is not None else None,
             Layout.of(lay) if lay is not None else None)
@@ -491,7 +473,4 @@ def knee_collision(asm, out: Path) -> dict:
     (robot_description/urdf/knee_collision_mesh.xacro). Spheres or convex hulls per the design's
     `urdf_collision` / `mjcf_collision` (defaults: spheres for the URDF, hulls for the MJCF).
     """
-    from .decompose.wiring import write_knee_collision
-
-    d = asm.design
-    return write_knee_collision(dict(asm.parts), out, asm.wheel_center_m, d.urdf_collision, d.mjcf_collision)
+    return write_assembly_collision(asm, out)
