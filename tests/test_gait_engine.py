@@ -32,18 +32,20 @@ def test_unknown_controller_is_refused_naming_the_gaits():
     assert math.isfinite(make_controller("creep").control_hz)
 
 
-def test_a_gait_case_gives_the_same_run_alone_and_behind_a_heavier_case(stock_build):
-    """The gait's weight feed-forward uses each case's own mass: a case is not steered by the base-mass
-    change of the case that happens to be first in its lane (which it was, before bind_models)."""
+@pytest.mark.parametrize("gait, duration_s", [("trot", 0.6), ("creep", 3.0)])  # the creep's first swing is after 0.6 s
+def test_a_gait_case_gives_the_same_run_alone_and_behind_a_heavier_case(stock_build, gait, duration_s):
+    """The gait's weight feed-forward uses each case's own mass, and the creep plans around each case's own
+    CoM: a case is not steered by the base-mass change of the case that happens to be first in its lane
+    (which it was, before bind_models)."""
     scene = stock_build.out_dir / "mjcf" / "scene.xml"
     target = Case(name="t", command=(0.2, 0.0, 0.0), base_mass_delta_kg=-4.0)
     heavy = Case(name="h", command=(0.2, 0.0, 0.0), base_mass_delta_kg=5.0)
-    (alone,) = run_cases(scene, [target], duration_s=0.6, controller=make_controller("trot"), nthread=1,
+    (alone,) = run_cases(scene, [target], duration_s=duration_s, controller=make_controller(gait), nthread=1,
                          keep_trace=True)
-    behind = run_cases(scene, [heavy, target], duration_s=0.6, controller=make_controller("trot"), nthread=1,
+    behind = run_cases(scene, [heavy, target], duration_s=duration_s, controller=make_controller(gait), nthread=1,
                        keep_trace=True)
     assert alone.status == "ok" and behind[1].metrics() == alone.metrics()
     assert (behind[1].trace.qpos == alone.trace.qpos).all()
     # and the first case of the lane runs on its own mass too
-    (heavy_alone,) = run_cases(scene, [heavy], duration_s=0.6, controller=make_controller("trot"), nthread=1)
+    (heavy_alone,) = run_cases(scene, [heavy], duration_s=duration_s, controller=make_controller(gait), nthread=1)
     assert behind[0].metrics() == heavy_alone.metrics()

@@ -13,7 +13,7 @@ import numpy as np
 
 from kneedesign.errors import ParameterError
 from kneedesign.gaits.crawl import CrawlController
-from kneedesign.gaits.creep import CreepController
+from kneedesign.gaits.creep import CreepController, stand_com_xy_m
 from kneedesign.gaits.trot import TrotController
 from kneedesign.sim.control import register_controller
 
@@ -36,11 +36,16 @@ class GaitController:
         self._inner = self._cls.from_model(model, control_hz=self.control_hz, **self._options)
 
     def bind_models(self, models) -> None:
-        """Bind the geometry of ``models[0]`` and the robot mass of each case model ((B,) in batch order)."""
+        """Bind the geometry of ``models[0]`` and, per case model ((B,) in batch order), the robot mass and
+        (for a gait that plans around it, the creep) the stand's CoM: a case's base-mass change moves both."""
         self.bind_model(models[0])
         mass = np.array([float(m.body_subtreemass[1]) for m in models])
         if hasattr(self._inner, "mass_kg") and np.any(mass != mass[0]):
             self._inner.mass_kg = mass[:, None, None]  # broadcasts over (B, legs, 3) in the feed-forward
+        if hasattr(self._inner, "com_xy_m"):
+            com = np.array([stand_com_xy_m(m) for m in models])
+            if np.any(com != com[0]):
+                self._inner.com_xy_m = com  # (B, 2)
 
     def reset(self, obs, cases) -> None:
         if self._inner is None:

@@ -108,12 +108,14 @@ def _stance_offset(k: np.ndarray, prog: np.ndarray, stride: np.ndarray, start_m:
 
 def creep_plan(p: CreepParams, geo: GaitGeometry, com_xy_m: np.ndarray, t_s: np.ndarray, command: np.ndarray,
                yaw_rate: np.ndarray, start_offset_m: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """The plan at gait times ``t_s`` (B,) (from the gait start): feet (B, 4, 2) relative to the stand's CoM
+    """The plan at gait times ``t_s`` (B,) (from the gait start), for the stand's CoM ``com_xy_m`` ((2,) or per
+    case (B, 2), base frame): feet (B, 4, 2) relative to the stand's CoM
     position in the base frame before the sway, the sway (B, 2) (what the feet move by so that the CoM is on
     target), the swing lift (B, 4) [m], the stance mask (B, 4) and the load weights (B, 4) (0..1: how much of
     its static share a leg carries). ``start_offset_m`` (4, 2): where each foot stands at the start, from its
     nominal point (it stays there until its first swing; default 0)."""
     B = len(t_s)
+    com_xy_m = np.broadcast_to(np.asarray(com_xy_m, float), (B, 2))
     start = np.zeros((4, 2)) if start_offset_m is None else np.asarray(start_offset_m, float)
     clk = _clock(p, t_s)
     k, prog = clk["k"], clk["progress"]
@@ -149,8 +151,8 @@ def creep_plan(p: CreepParams, geo: GaitGeometry, com_xy_m: np.ndarray, t_s: np.
         return inset_nearest(feet[b[:, None], others], com_xy_m, p.margin_m)
 
     aim = _min_jerk(clk["shift"])[:, None]
-    prev = np.where((k >= 1)[:, None], target(k - 1), com_xy_m[None])
-    sway = com_xy_m[None] - ((1.0 - aim) * prev + aim * target(k))        # feet move by this: CoM onto target
+    prev = np.where((k >= 1)[:, None], target(k - 1), com_xy_m)
+    sway = com_xy_m - ((1.0 - aim) * prev + aim * target(k))        # feet move by this: CoM onto target
     # load weights: the coming swing leg unloads in the unload part; the last landed leg loads in the shift
     load = np.ones((B, 4))
     load[b, leg_now] = np.where(swinging, 0.0, 1.0 - _blend(clk["unload"]))
@@ -161,7 +163,7 @@ def creep_plan(p: CreepParams, geo: GaitGeometry, com_xy_m: np.ndarray, t_s: np.
 
 
 def inset_nearest(tri: np.ndarray, c: np.ndarray, margin_m: float) -> np.ndarray:
-    """(B, 2) the point nearest ``c`` (2,) that lies ``margin_m`` inside every edge of triangles ``tri``
+    """(B, 2) the point nearest ``c`` ((2,) or (B, 2)) that lies ``margin_m`` inside every edge of triangles ``tri``
     (B, 3, 2): the nearest point of the triangle shrunk about its incentre by ``(r - margin) / r`` (r the
     inradius; a triangle too thin for the margin gives its incentre)."""
     a, b_, c_ = tri[:, 0], tri[:, 1], tri[:, 2]
@@ -201,7 +203,7 @@ def creep_foot_targets(p: CreepParams, geo: GaitGeometry, com_xy_m: np.ndarray, 
     """Foot targets (B, 4, 3) [m] in the base frame and the stance mask (B, 4); with ``full`` also the load
     weights (B, 4).
 
-    ``t_s`` (B,) gait time (from the gait start); ``com_xy_m`` (2,) the CoM in the base frame at the stand;
+    ``t_s`` (B,) gait time (from the gait start); ``com_xy_m`` (2,) or (B, 2) the CoM in the base frame at the stand;
     ``command`` (B, 3) (vx, vy, yaw rate), base frame; ``yaw_rate`` (B,) the rate to track;
     ``gravity_shift_m`` (B, 2) the slope's support shift; ``start_offset_m`` see :func:`creep_plan`.
     """
@@ -214,14 +216,15 @@ def creep_foot_targets(p: CreepParams, geo: GaitGeometry, com_xy_m: np.ndarray, 
 
 
 def static_shares(feet_xy_m: np.ndarray, stance: np.ndarray, com_xy_m: np.ndarray) -> np.ndarray:
-    """(B, 4) the shares of the weight on the feet that hold the CoM statically (sum 1, moments balance).
+    """(B, 4) the shares of the weight on the feet that hold the CoM ``com_xy_m`` ((2,) or (B, 2)) statically
+    (sum 1, moments balance).
 
     ``stance`` (B, 4) bool or weights in [0, 1]: the weighted least-norm solution of sum f = 1, sum f p = c
     (minimise sum f^2 / w), clipped at 0 and renormalised; a weight fading to 0 unloads its foot smoothly.
     Equal shares would make the legs push a lightly loaded foot as hard as the others and roll the robot
     onto the diagonal in every creep swing."""
     w = np.asarray(stance, float)
-    rel = feet_xy_m - com_xy_m[None, None, :]
+    rel = feet_xy_m - np.broadcast_to(np.asarray(com_xy_m, float), (len(feet_xy_m), 2))[:, None, :]
     a = np.concatenate([np.ones_like(rel[..., :1]), rel], axis=-1)                             # (B, 4, 3)
     rhs = np.array([1.0, 0.0, 0.0])
     gram = np.einsum("bl,bli,blj->bij", w, a, a) + 1e-9 * np.eye(3)
