@@ -82,6 +82,22 @@ STRESS_RTOL = 1e-5
 MAX_REFINEMENT_STEPS = 3
 #: factorisations of the stiffness ("auto" = PARDISO when pypardiso is installed, else SuperLU)
 SOLVERS = ("auto", "pardiso", "superlu")
+#: MKL PARDISO's iparm (1-based) for the SPD stiffness. With iparm(1) = 0 MKL takes its defaults for every
+#: entry, among them 2 steps of iterative refinement inside every solve: `solve_rhs` already refines
+#: itself, only when a column misses RESIDUAL_RTOL (a double-precision Cholesky needs none: residuals
+#: of 1e-12 on the bracket), so those steps were 3 of every 4 back-substitutions (1.6 -> 0.4 CPU-s for the
+#: bracket's 12 unit loads at level 0). The rest are MKL's defaults for mtype 2, spelled out.
+PARDISO_IPARM = {1: 1,    # these values, not MKL's defaults
+                 2: 2,    # nested-dissection ordering (METIS)
+                 8: 0,    # no iterative refinement inside PARDISO (solve_rhs refines when needed)
+                 10: 8,   # pivot perturbation 1e-8 (unused by a Cholesky of an SPD matrix)
+                 11: 0,   # no scaling, 13: no weighted matching (both for unsymmetric matrices)
+                 13: 0,
+                 18: -1,  # report the factor's non-zeros in iparm(18)
+                 21: 1,   # (symmetric indefinite pivoting: unused for mtype 2)
+                 24: 0,   # classic parallel factorisation
+                 27: 0,   # no matrix checker
+                 35: 0}   # one-based indices (pypardiso passes them so)
 #: guards process-wide state touched while meshing (working directory, fd 1, the skfem logger level), so
 #: parts can be analysed in threads side by side
 _PROCESS_STATE = threading.Lock()
@@ -799,6 +815,8 @@ class SpdFactor:
 
         self.name = "PARDISO"
         solver = PyPardisoSolver(mtype=2)  # real symmetric positive definite: upper triangle in CSR
+        for i, v in PARDISO_IPARM.items():  # 1-based, as pypardiso and MKL's documentation number them
+            solver.set_iparm(i, v)
         self._upper = sp.triu(A, format="csr")
         self._upper.sort_indices()
         try:
