@@ -301,6 +301,45 @@ def test_washer_supported_cantilever_matches_beam_theory():
     assert np.mean(sxx[mid]) == pytest.approx(P * (L / 2) * (H / 2) / I, rel=0.05)
 
 
+def _washer_bar():
+    """The cantilever with two 3 mm bolt holes near its root (16-gons, and their true cylinders)."""
+    from kneedesign.geometry.mesh import box, cylinder, to_trimesh
+    from kneedesign.loads.fea import Cylinder
+
+    holes = (0.005, 0.015)
+    bar = box((0, -B / 2, -H / 2), (L, B / 2, H / 2))
+    for x in holes:
+        bar = bar - cylinder((x, 0.0, -H), (0, 0, 1), 2 * H, 0.0015, 16)
+    return to_trimesh(bar, "bolted bar"), holes, [Cylinder((x, 0.0, 0.0), (0, 0, 1), 0.0015, 16, H) for x in holes]
+
+
+@pytest.mark.parametrize("exclusion", [None, 0.0032])
+def test_washer_peak_is_mesh_independent_beyond_the_washer_radius(exclusion):
+    """Rigid washers (outer radius a = 3.2 mm) clamp the bar's top and bottom faces. Their rims are singular
+    over a zone of about a: with the model's 2 mm exclusion the bending peak sits just inside that
+    zone and moves 6 % per level over three levels; leaving out a (the washer model of the load check) it
+    settles within 2 % (5.25, 5.25, 5.17, 5.21 MPa over levels 0-3), a little above beam theory at its
+    section (the clamp's local concentration; 4.7 MPa there)."""
+    surface, holes, cylinders = _washer_bar()
+    washer_r = 0.0032
+    washers = Region.cylinder("washers", [(x, 0.0, z) for x in holes for z in (-H / 2, H / 2)], (0, 0, 1), washer_r,
+                              1e-4, inner_radius_m=0.00155, exclusion_m=exclusion)
+    P = 10.0
+    case = {"tip": RegionLoad((0.0, 0.0, -P))}
+    where = []
+    res = converge(lambda: tet_mesh(surface, 0.004), E, NU, [washers], [TIP], [case], tol=0.0, max_levels=2,
+                   surfaces=cylinders, on_level=lambda m, u: where.append(u.peak(u.coefficients(case)).location_m))
+    changes = [lv.change for lv in res.levels[1:]]
+    if exclusion is None:
+        assert min(changes) > 0.05
+        return
+    assert max(changes) < 0.05
+    x = where[-1][0]
+    assert x >= holes[-1] + 2 * washer_r - 1e-3  # beyond the rim's zone (vertices within it are left out)
+    beam = P * (L - x) * (H / 2) / I
+    assert beam < res.levels[-1].peaks_pa[0] < 1.15 * beam
+
+
 def test_convergence_is_judged_on_the_cases_near_the_required_factor():
     """Only the case whose peak reaches `governing_stress_pa` is judged (whatever its share of the top
     peak), and a part whose every case is far from it stops at level 0, converged."""

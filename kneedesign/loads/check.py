@@ -57,7 +57,7 @@ from .logs import LEGS, LoadLog, read_log
 from .statics import PartLoads, contact_points, leg_kinematics, part_loads
 
 #: bump when anything that changes cached FEA results changes
-FEA_VERSION = "3"
+FEA_VERSION = "4"
 #: polygon segments per full circle of the analysed meshes (the design's own value if lower)
 FEA_SEGMENTS = 32
 #: level-0 element size cap [m]
@@ -79,7 +79,11 @@ STRESS_FIELD_FILE = "stress_bracket.npz"
 #: bracket cases kept in it, worst first
 STRESS_FIELD_CASES = 8
 #: bolt supports of the bracket flange: "washer" clamps the annuli under the bolt head (outer face) and on the
-#: drive output (inner face), bores free; "bores" clamps the bore walls (the model before issue 17)
+#: drive output (inner face), bores free; "bores" clamps the bore walls (the model before issue 17). A rigid
+#: washer's rim is a singular edge whose zone scales with the washer (like a rigid punch's, p ~ 1/sqrt(a^2 - r^2)
+#: over its radius a), not with the mesh: with the usual 2 mm exclusion the peak sat 1.7 mm outside the rim and
+#: moved 5-7 % per level; the washer model leaves out one washer radius around its annuli instead
+#: (`fea.Region.exclusion_m`), and the peaks beyond it settle (tests/test_fea.py, the two-washer cantilever)
 SUPPORTS = ("washer", "bores")
 #: washer outer diameter / bolt clearance-hole diameter (ISO 7089 M4: 9 mm over a 4.3 mm hole)
 WASHER_DIAMETER_RATIO = 2.1
@@ -192,8 +196,9 @@ def bracket_regions(setup: KneeSetup, supports: str = "washer") -> tuple[list[fe
                                     r_hole * 1.05 + tol, tf / 2 + tol)
     else:  # annuli on both flange faces: under the head (y = tf) and on the drive output (y = 0)
         centres = np.concatenate([np.asarray(lay.bolt_positions_m) + [0.0, y, 0.0] for y in (0.0, tf)])
-        bolts = fea.Region.cylinder("bolts", centres, (0, 1, 0), WASHER_DIAMETER_RATIO * r_hole, tol,
-                                    inner_radius_m=r_hole * 1.02)
+        r_washer = WASHER_DIAMETER_RATIO * r_hole
+        bolts = fea.Region.cylinder("bolts", centres, (0, 1, 0), r_washer, tol, inner_radius_m=r_hole * 1.02,
+                                    exclusion_m=r_washer)  # the rigid rim's singular zone: see SUPPORTS
     y_in = d.wheel_lateral_offset_m - d.wheel_width_m / 2
     y_out = d.wheel_lateral_offset_m + d.wheel_width_m / 2
     wc = setup.wheel_center_m

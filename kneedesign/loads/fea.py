@@ -179,6 +179,10 @@ class Region:
         axis: cylinder axis (unit vector); None selects balls.
         half_length_m: cylinder half length along the axis from each centre [m].
         inner_radius_m: cylinder shell inner radial distance [m] (0 = full cylinder).
+        exclusion_m: for a fixed region, the singular zone around its surface [m] when that is wider than
+            the model's `singular_radius_m` (None = the model's). A rigid clamp's rim is singular over a
+            zone that scales with the clamp, not with the mesh: a washer's is its outer radius (see
+            `kneedesign.loads.check`).
     """
 
     name: str
@@ -187,15 +191,19 @@ class Region:
     axis: tuple[float, float, float] | None = None
     half_length_m: float = math.inf
     inner_radius_m: float = 0.0
+    exclusion_m: float | None = None
 
     @staticmethod
     def cylinder(name: str, centers_m, axis, radius_m: float, half_length_m: float = math.inf,
-                 inner_radius_m: float = 0.0) -> "Region":
+                 inner_radius_m: float = 0.0, exclusion_m: float | None = None) -> "Region":
         c = np.atleast_2d(np.asarray(centers_m, float))
         a = np.asarray(axis, float)
         a = a / np.linalg.norm(a)
+        if exclusion_m is not None and not exclusion_m >= 0:
+            raise ParameterError(f"exclusion_m={exclusion_m!r} must be >= 0 m")
         return Region(name, tuple(map(tuple, c.tolist())), float(radius_m), tuple(a.tolist()),
-                      float(half_length_m), float(inner_radius_m))
+                      float(half_length_m), float(inner_radius_m),
+                      None if exclusion_m is None else float(exclusion_m))
 
     @staticmethod
     def slab(name: str, point_m, normal, half_thickness_m: float) -> "Region":
@@ -697,7 +705,18 @@ class ElasticModel:
         return out
 
     def _singular_elements(self) -> np.ndarray:
-        """Elements with a vertex within `singular_radius_m` of a singular surface edge."""
+        """Elements with a vertex within `singular_radius_m` of a singular surface edge, or within a fixed
+        region's own `exclusion_m` of its surface."""
+        out = self._near_segments(self._singular_segments(), self.singular_radius_m)
+        for r in self.fixed:
+            if r.exclusion_m is not None and r.exclusion_m > self.singular_radius_m:
+                t = self.boundary_tris[self.region_facets[r.name]]
+                out |= self._near_segments(np.vstack([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), r.exclusion_m)
+        return out
+
+    def _singular_segments(self) -> np.ndarray:
+        """(k, 2) vertex pairs of the singular surface edges: rims of regions, sharp free concave edges, every
+        edge of a fixed surface."""
         tri = self.boundary_tris
         surf = trimesh.Trimesh(self.nodes_m, tri, process=False)
         adj = surf.face_adjacency
@@ -713,16 +732,20 @@ class ElasticModel:
         if self.fixed:  # every edge of a fixed surface
             fixed_tris = tri[np.concatenate([self.region_facets[r.name] for r in self.fixed])]
             seg = np.vstack([seg, fixed_tris[:, [0, 1]], fixed_tris[:, [1, 2]], fixed_tris[:, [2, 0]]])
-        if len(seg) == 0 or self.singular_radius_m <= 0:
+        return seg
+
+    def _near_segments(self, seg: np.ndarray, radius_m: float) -> np.ndarray:
+        """Elements with a vertex within `radius_m` of one of the segments (vertex pairs)."""
+        if len(seg) == 0 or radius_m <= 0:
             return np.zeros(self.n_elements, bool)
         a, b = self.nodes_m[seg[:, 0]], self.nodes_m[seg[:, 1]]
-        step = self.singular_radius_m / 4
+        step = radius_m / 4
         n = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / step).astype(int))
         t = np.concatenate([np.linspace(0, 1, k + 1) for k in n])
         ia = np.repeat(np.arange(len(seg)), n + 1)
         samples = a[ia] + t[:, None] * (b - a)[ia]
-        d, _ = cKDTree(samples).query(self.nodes_m, distance_upper_bound=2 * self.singular_radius_m)
-        near_node = d < self.singular_radius_m - step / 2
+        d, _ = cKDTree(samples).query(self.nodes_m, distance_upper_bound=2 * radius_m)
+        near_node = d < radius_m - step / 2
         return near_node[self.tets].any(axis=1)
 
     # --- results -----------------------------------------------------------------------------
