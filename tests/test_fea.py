@@ -66,6 +66,24 @@ def test_pure_moment_gives_uniform_bending_stress(cantilever):
     assert np.percentile(np.abs(sxx - M * (H / 2) / I), 90) < 0.05 * M * (H / 2) / I
 
 
+def test_stiffness_is_skfems_linear_elasticity(cantilever):
+    """The batched P2 assembly (upper triangle, node blocks) is the same matrix as scikit-fem's own
+    `linear_elasticity` form on a vector P2 basis, to rounding."""
+    from skfem import Basis, ElementTetP2, ElementVector, asm
+    from skfem.models.elasticity import lame_parameters, linear_elasticity
+
+    model, _ = cantilever
+    vb = Basis(model.mesh, ElementVector(ElementTetP2()), intorder=2)
+    ref = asm(linear_elasticity(*lame_parameters(E, NU)), vb)
+    ours = np.zeros(model.n_dofs, int)  # our DOF 3 p + i is skfem's vector DOF of scalar node p, component i
+    scalar, vector = np.asarray(model.basis.element_dofs), np.asarray(vb.element_dofs)
+    for i in range(3):
+        ours[3 * scalar.ravel() + i] = vector[i::3].ravel()
+    free = ours[model.free]
+    diff = model._Kff - ref[free][:, free]
+    assert abs(diff).max() < 1e-12 * abs(ref).max()
+
+
 def test_bar_in_tension_matches_f_over_a():
     length = 0.05
     nodes, tets = tet_mesh(_bar(length), max_edge_m=0.004)

@@ -554,7 +554,8 @@ class ElasticModel:
         trace = T[:, :, 0, :, 0] + T[:, :, 1, :, 1] + T[:, :, 2, :, 2]
         for i in range(3):
             Ke[:, :, i, :, i] += self.mu * trace
-        self.K = _block_csr(self.element_dofs, Ke.transpose(0, 1, 3, 2, 4), self.n_nodes)
+        # the upper triangle only (what the Cholesky reads; products use `_symmetric_product`)
+        self.K_upper = _block_csr_upper(self.element_dofs, Ke.transpose(0, 1, 3, 2, 4), self.n_nodes)
         n = self.n_dofs
         # fixed DOFs: every P2 node on a fixed facet
         fixed_nodes = []
@@ -589,9 +590,14 @@ class ElasticModel:
             self.region_props[r.name] = {"area_m2": A, "centroid_m": c, "J_m4": J, "m0": m0, "m1": m1}
 
     def _factorise(self) -> None:
-        self._Kff = self.K[self.free][:, self.free].tocsr()
+        self._Kff_upper = self.K_upper[self.free][:, self.free].tocsr()  # still upper: `free` is sorted
         self._check_held()
-        self.factor = SpdFactor(self._Kff, self.solver)
+        self.factor = SpdFactor(self._Kff_upper, self.solver, upper=True)
+
+    @property
+    def _Kff(self) -> sp.csr_matrix:
+        """The free-DOF stiffness, both triangles (built on demand; the model keeps the upper one)."""
+        return _symmetric_from_upper(self._Kff_upper)
 
     def _check_held(self) -> None:
         """Raise unless the fixed nodes pin every face-connected piece of the mesh (3 non-collinear nodes).
@@ -652,7 +658,7 @@ class ElasticModel:
         x = self.factor.solve(b)
         previous = math.inf
         for step in range(MAX_REFINEMENT_STEPS + 1):
-            r = b - self._Kff @ x
+            r = b - _symmetric_product(self._Kff_upper, x)
             residual = np.linalg.norm(r, axis=0) / scale
             worst = float(residual.max(initial=0.0))
             ok = bool(np.all(np.isfinite(x))) and worst <= RESIDUAL_RTOL
@@ -811,7 +817,9 @@ class SpdFactor:
     `name` says which.
     """
 
-    def __init__(self, A: sp.csr_matrix, solver: str = "auto"):
+    def __init__(self, A: sp.csr_matrix, solver: str = "auto", upper: bool = False):
+        """`upper`: A holds only the upper triangle of the symmetric matrix (else both, and only the upper
+        one is read by PARDISO)."""
         if solver not in SOLVERS:
             raise ParameterError(f"solver={solver!r} is not valid: one of {', '.join(SOLVERS)}")
         A = sp.csr_matrix(A, dtype=float)
@@ -826,6 +834,8 @@ class SpdFactor:
             if solver == "pardiso":
                 raise ParameterError("solver='pardiso' needs the pypardiso package (pip install pypardiso)") from None
             self.name = "SuperLU"
+            if upper:
+                A = _symmetric_from_upper(A)
             try:
                 self._lu = splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
             except RuntimeError as err:  # "Factor is exactly singular"
@@ -840,7 +850,7 @@ class SpdFactor:
         solver = PyPardisoSolver(mtype=2)  # real symmetric positive definite: upper triangle in CSR
         for i, v in PARDISO_IPARM.items():  # 1-based, as pypardiso and MKL's documentation number them
             solver.set_iparm(i, v)
-        self._upper = sp.triu(A, format="csr")
+        self._upper = A if upper else sp.triu(A, format="csr")
         self._upper.sort_indices()
         try:
             solver.factorize(self._upper)
@@ -858,23 +868,45 @@ class SpdFactor:
         return self._pardiso.solve(self._upper, b).reshape(b.shape)
 
 
-def _block_csr(element_nodes: np.ndarray, blocks: np.ndarray, n_nodes: int) -> sp.csr_matrix:
-    """Global CSR matrix (3 n, 3 n) from element 3 x 3 node blocks, duplicates summed.
+def _symmetric_from_upper(U: sp.csr_matrix) -> sp.csr_matrix:
+    """The symmetric matrix whose upper triangle (diagonal included) is U."""
+    return (U + sp.triu(U, k=1, format="csr").T).tocsr()
 
-    The blocks of equal node pairs are summed, then scipy's block-sparse-row format lays them out.
+
+def _symmetric_product(U: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
+    """A x for the symmetric A whose upper triangle is U: U x + U^T x - diag(U) x."""
+    d = U.diagonal()
+    return U @ x + U.T @ x - (d[:, None] * x if x.ndim == 2 else d * x)
+
+
+def _block_csr_upper(element_nodes: np.ndarray, blocks: np.ndarray, n_nodes: int) -> sp.csr_matrix:
+    """Upper triangle (diagonal included) of the symmetric global matrix (3 n, 3 n) of element 3 x 3 node
+    blocks, duplicates summed (half the pairs of the full matrix to sort and sum).
+
+    Each element's pairs a <= b are kept, placed at (min, max) of their global nodes (when that swaps them,
+    block (b, a) is taken: in a symmetric element matrix it is block (a, b) transposed); the node-diagonal
+    blocks are whole and their lower part is cut at the end.
 
     Args:
         element_nodes: (m, k) node numbers of each element.
-        blocks: (m, k, k, 3, 3) block (a, b) of each element, coupling node a to node b.
+        blocks: (m, k, k, 3, 3) block (a, b) of each (symmetric) element matrix, coupling node a to node b.
         n_nodes: node count; DOF 3 p + i is component i of node p.
     """
     m, k = element_nodes.shape
-    key = (np.repeat(element_nodes, k, axis=1) * n_nodes + np.tile(element_nodes, (1, k))).ravel()
-    pairs, inverse = np.unique(key, return_inverse=True)  # sorted by row, then column
-    flat = blocks.reshape(m * k * k, 9)
-    summed = np.stack([np.bincount(inverse, weights=flat[:, c], minlength=len(pairs)) for c in range(9)], axis=1)
+    a, b = np.triu_indices(k)
+    na, nb = element_nodes[:, a], element_nodes[:, b]  # (m, P)
+    swap = na > nb  # take block (b, a) instead: it is block (a, b) transposed
+    la, lb = np.where(swap, b, a).ravel(), np.where(swap, a, b).ravel()
+    key = (np.minimum(na, nb).astype(np.int64) * n_nodes + np.maximum(na, nb)).ravel()
+    order = np.argsort(key)
+    key = key[order]
+    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    e = np.repeat(np.arange(m), len(a))[order]
+    summed = np.add.reduceat(blocks[e, la[order], lb[order]].reshape(-1, 9), starts, axis=0)
+    pairs = key[starts]
     indptr = np.r_[0, np.cumsum(np.bincount(pairs // n_nodes, minlength=n_nodes))]
-    return sp.bsr_matrix((summed.reshape(-1, 3, 3), pairs % n_nodes, indptr), shape=(3 * n_nodes, 3 * n_nodes)).tocsr()
+    full = sp.bsr_matrix((summed.reshape(-1, 3, 3), pairs % n_nodes, indptr), shape=(3 * n_nodes, 3 * n_nodes))
+    return sp.triu(full.tocsr(), format="csr")
 
 
 # ------------------------------------------------------------------------------------------- convergence
