@@ -335,6 +335,18 @@ def test_loadcheck_cli_rejects_unknown_supports(tmp_path):
     assert r.returncode == 2 and "invalid choice: 'glue'" in r.stderr and not (tmp_path / "o").exists()
 
 
+def test_washer_supports_leave_out_one_washer_radius_and_bores_the_usual_zone(setup):
+    """The washer model's singular zone is the washer's outer radius (ISO 7089: 2.1 x the hole's radius);
+    the clamped bores keep the model's 2 mm."""
+    from kneedesign.loads import check
+
+    r_washer = check.WASHER_DIAMETER_RATIO * setup.design.bracket_bolt_diameter_m / 2
+    (washers,), _ = check.bracket_regions(setup, "washer")
+    assert washers.radius_m == washers.exclusion_m == pytest.approx(r_washer)
+    (bores,), _ = check.bracket_regions(setup, "bores")
+    assert bores.exclusion_m is None
+
+
 def test_shin_is_refined_for_the_design_when_it_comes_near_the_required_factor(tmp_path, monkeypatch):
     """At a required factor of 5 the shin (SF about 7.7) is within twice of it: it is re-solved for the
     design's own cases, with those loads taken into the piece's frame. On the same level-0 mesh (a tight time

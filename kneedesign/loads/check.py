@@ -21,7 +21,8 @@ frame on its level-0 mesh, cached on the shin's own parameters (so changing the 
 it), and refined for the design's cases only when one of its safety factors is below twice the required one.
 
 Bolt supports (`supports`): "washer" (default) clamps the annuli under the bolt heads and on the drive
-output face, bores free; "bores" clamps the bore walls (the earlier model, stiffer at the holes).
+output face, bores free, and leaves one washer radius around each annulus out of the peak (the rigid rim's
+singular zone); "bores" clamps the bore walls (the earlier model, stiffer at the holes).
 
 Outputs: OUT/loadcheck.json, and with pictures OUT/stress_<case>.png (worst cases) and OUT/stress_bracket.npz
 (the bracket's surface von Mises field of its worst cases, read by the design review report; see

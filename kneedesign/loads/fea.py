@@ -39,7 +39,8 @@ patch or at a sharp re-entrant edge grows without bound under refinement, so the
 safety factor leaves out every element with a vertex within `singular_radius_m` of such an edge
 (rims of loaded regions, and free concave surface edges sharper than `SHARP_EDGE_DEG`) or of a fixed
 surface: a rigid clamp is not a model of the bolted joint's bearing stresses, which this check does not
-claim to resolve. The raw peak is reported beside it.
+claim to resolve. A fixed region may widen its own zone (`Region.exclusion_m`): a rigid washer's rim is
+singular over a zone that scales with the washer, not with the mesh. The raw peak is reported beside it.
 
 Frames and units: whatever frame the surface mesh is in (for the knee parts the shank frame), SI units
 (m, N, Pa).
