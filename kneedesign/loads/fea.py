@@ -39,7 +39,8 @@ patch or at a sharp re-entrant edge grows without bound under refinement, so the
 safety factor leaves out every element with a vertex within `singular_radius_m` of such an edge
 (rims of loaded regions, and free concave surface edges sharper than `SHARP_EDGE_DEG`) or of a fixed
 surface: a rigid clamp is not a model of the bolted joint's bearing stresses, which this check does not
-claim to resolve. The raw peak is reported beside it.
+claim to resolve. A fixed region may widen its own zone (`Region.exclusion_m`): a rigid washer's rim is
+singular over a zone that scales with the washer, not with the mesh. The raw peak is reported beside it.
 
 Frames and units: whatever frame the surface mesh is in (for the knee parts the shank frame), SI units
 (m, N, Pa).
@@ -82,6 +83,22 @@ STRESS_RTOL = 1e-5
 MAX_REFINEMENT_STEPS = 3
 #: factorisations of the stiffness ("auto" = PARDISO when pypardiso is installed, else SuperLU)
 SOLVERS = ("auto", "pardiso", "superlu")
+#: MKL PARDISO's iparm (1-based) for the SPD stiffness. With iparm(1) = 0 MKL takes its defaults for every
+#: entry, among them 2 steps of iterative refinement inside every solve: `solve_rhs` already refines
+#: itself, only when a column misses RESIDUAL_RTOL (a double-precision Cholesky needs none: residuals
+#: of 1e-12 on the bracket), so those steps were 3 of every 4 back-substitutions (1.6 -> 0.4 CPU-s for the
+#: bracket's 12 unit loads at level 0). The rest are MKL's defaults for mtype 2, spelled out.
+PARDISO_IPARM = {1: 1,    # these values, not MKL's defaults
+                 2: 2,    # nested-dissection ordering (METIS)
+                 8: 0,    # no iterative refinement inside PARDISO (solve_rhs refines when needed)
+                 10: 8,   # pivot perturbation 1e-8 (unused by a Cholesky of an SPD matrix)
+                 11: 0,   # no scaling, 13: no weighted matching (both for unsymmetric matrices)
+                 13: 0,
+                 18: -1,  # report the factor's non-zeros in iparm(18)
+                 21: 1,   # (symmetric indefinite pivoting: unused for mtype 2)
+                 24: 0,   # classic parallel factorisation
+                 27: 0,   # no matrix checker
+                 35: 0}   # one-based indices (pypardiso passes them so)
 #: guards process-wide state touched while meshing (fd 1, the skfem logger level), so
 #: parts can be analysed in threads side by side
 _PROCESS_STATE = threading.Lock()
@@ -162,6 +179,10 @@ class Region:
         axis: cylinder axis (unit vector); None selects balls.
         half_length_m: cylinder half length along the axis from each centre [m].
         inner_radius_m: cylinder shell inner radial distance [m] (0 = full cylinder).
+        exclusion_m: for a fixed region, the singular zone around its surface [m] when that is wider than
+            the model's `singular_radius_m` (None = the model's). A rigid clamp's rim is singular over a
+            zone that scales with the clamp, not with the mesh: a washer's is its outer radius (see
+            `kneedesign.loads.check`).
     """
 
     name: str
@@ -170,15 +191,19 @@ class Region:
     axis: tuple[float, float, float] | None = None
     half_length_m: float = math.inf
     inner_radius_m: float = 0.0
+    exclusion_m: float | None = None
 
     @staticmethod
     def cylinder(name: str, centers_m, axis, radius_m: float, half_length_m: float = math.inf,
-                 inner_radius_m: float = 0.0) -> "Region":
+                 inner_radius_m: float = 0.0, exclusion_m: float | None = None) -> "Region":
         c = np.atleast_2d(np.asarray(centers_m, float))
         a = np.asarray(axis, float)
         a = a / np.linalg.norm(a)
+        if exclusion_m is not None and not exclusion_m >= 0:
+            raise ParameterError(f"exclusion_m={exclusion_m!r} must be >= 0 m")
         return Region(name, tuple(map(tuple, c.tolist())), float(radius_m), tuple(a.tolist()),
-                      float(half_length_m), float(inner_radius_m))
+                      float(half_length_m), float(inner_radius_m),
+                      None if exclusion_m is None else float(exclusion_m))
 
     @staticmethod
     def slab(name: str, point_m, normal, half_thickness_m: float) -> "Region":
@@ -529,7 +554,8 @@ class ElasticModel:
         trace = T[:, :, 0, :, 0] + T[:, :, 1, :, 1] + T[:, :, 2, :, 2]
         for i in range(3):
             Ke[:, :, i, :, i] += self.mu * trace
-        self.K = _block_csr(self.element_dofs, Ke.transpose(0, 1, 3, 2, 4), self.n_nodes)
+        # the upper triangle only (what the Cholesky reads; products use `_symmetric_product`)
+        self.K_upper = _block_csr_upper(self.element_dofs, Ke.transpose(0, 1, 3, 2, 4), self.n_nodes)
         n = self.n_dofs
         # fixed DOFs: every P2 node on a fixed facet
         fixed_nodes = []
@@ -564,9 +590,14 @@ class ElasticModel:
             self.region_props[r.name] = {"area_m2": A, "centroid_m": c, "J_m4": J, "m0": m0, "m1": m1}
 
     def _factorise(self) -> None:
-        self._Kff = self.K[self.free][:, self.free].tocsr()
+        self._Kff_upper = self.K_upper[self.free][:, self.free].tocsr()  # still upper: `free` is sorted
         self._check_held()
-        self.factor = SpdFactor(self._Kff, self.solver)
+        self.factor = SpdFactor(self._Kff_upper, self.solver, upper=True)
+
+    @property
+    def _Kff(self) -> sp.csr_matrix:
+        """The free-DOF stiffness, both triangles (built on demand; the model keeps the upper one)."""
+        return _symmetric_from_upper(self._Kff_upper)
 
     def _check_held(self) -> None:
         """Raise unless the fixed nodes pin every face-connected piece of the mesh (3 non-collinear nodes).
@@ -627,7 +658,7 @@ class ElasticModel:
         x = self.factor.solve(b)
         previous = math.inf
         for step in range(MAX_REFINEMENT_STEPS + 1):
-            r = b - self._Kff @ x
+            r = b - _symmetric_product(self._Kff_upper, x)
             residual = np.linalg.norm(r, axis=0) / scale
             worst = float(residual.max(initial=0.0))
             ok = bool(np.all(np.isfinite(x))) and worst <= RESIDUAL_RTOL
@@ -680,7 +711,18 @@ class ElasticModel:
         return out
 
     def _singular_elements(self) -> np.ndarray:
-        """Elements with a vertex within `singular_radius_m` of a singular surface edge."""
+        """Elements with a vertex within `singular_radius_m` of a singular surface edge, or within a fixed
+        region's own `exclusion_m` of its surface."""
+        out = self._near_segments(self._singular_segments(), self.singular_radius_m)
+        for r in self.fixed:
+            if r.exclusion_m is not None and r.exclusion_m > self.singular_radius_m:
+                t = self.boundary_tris[self.region_facets[r.name]]
+                out |= self._near_segments(np.vstack([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), r.exclusion_m)
+        return out
+
+    def _singular_segments(self) -> np.ndarray:
+        """(k, 2) vertex pairs of the singular surface edges: rims of regions, sharp free concave edges, every
+        edge of a fixed surface."""
         tri = self.boundary_tris
         surf = trimesh.Trimesh(self.nodes_m, tri, process=False)
         adj = surf.face_adjacency
@@ -696,16 +738,20 @@ class ElasticModel:
         if self.fixed:  # every edge of a fixed surface
             fixed_tris = tri[np.concatenate([self.region_facets[r.name] for r in self.fixed])]
             seg = np.vstack([seg, fixed_tris[:, [0, 1]], fixed_tris[:, [1, 2]], fixed_tris[:, [2, 0]]])
-        if len(seg) == 0 or self.singular_radius_m <= 0:
+        return seg
+
+    def _near_segments(self, seg: np.ndarray, radius_m: float) -> np.ndarray:
+        """Elements with a vertex within `radius_m` of one of the segments (vertex pairs)."""
+        if len(seg) == 0 or radius_m <= 0:
             return np.zeros(self.n_elements, bool)
         a, b = self.nodes_m[seg[:, 0]], self.nodes_m[seg[:, 1]]
-        step = self.singular_radius_m / 4
+        step = radius_m / 4
         n = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / step).astype(int))
         t = np.concatenate([np.linspace(0, 1, k + 1) for k in n])
         ia = np.repeat(np.arange(len(seg)), n + 1)
         samples = a[ia] + t[:, None] * (b - a)[ia]
-        d, _ = cKDTree(samples).query(self.nodes_m, distance_upper_bound=2 * self.singular_radius_m)
-        near_node = d < self.singular_radius_m - step / 2
+        d, _ = cKDTree(samples).query(self.nodes_m, distance_upper_bound=2 * radius_m)
+        near_node = d < radius_m - step / 2
         return near_node[self.tets].any(axis=1)
 
     # --- results -----------------------------------------------------------------------------
@@ -771,7 +817,9 @@ class SpdFactor:
     `name` says which.
     """
 
-    def __init__(self, A: sp.csr_matrix, solver: str = "auto"):
+    def __init__(self, A: sp.csr_matrix, solver: str = "auto", upper: bool = False):
+        """`upper`: A holds only the upper triangle of the symmetric matrix (else both, and only the upper
+        one is read by PARDISO)."""
         if solver not in SOLVERS:
             raise ParameterError(f"solver={solver!r} is not valid: one of {', '.join(SOLVERS)}")
         A = sp.csr_matrix(A, dtype=float)
@@ -786,6 +834,8 @@ class SpdFactor:
             if solver == "pardiso":
                 raise ParameterError("solver='pardiso' needs the pypardiso package (pip install pypardiso)") from None
             self.name = "SuperLU"
+            if upper:
+                A = _symmetric_from_upper(A)
             try:
                 self._lu = splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
             except RuntimeError as err:  # "Factor is exactly singular"
@@ -798,7 +848,9 @@ class SpdFactor:
 
         self.name = "PARDISO"
         solver = PyPardisoSolver(mtype=2)  # real symmetric positive definite: upper triangle in CSR
-        self._upper = sp.triu(A, format="csr")
+        for i, v in PARDISO_IPARM.items():  # 1-based, as pypardiso and MKL's documentation number them
+            solver.set_iparm(i, v)
+        self._upper = A if upper else sp.triu(A, format="csr")
         self._upper.sort_indices()
         try:
             solver.factorize(self._upper)
@@ -816,23 +868,45 @@ class SpdFactor:
         return self._pardiso.solve(self._upper, b).reshape(b.shape)
 
 
-def _block_csr(element_nodes: np.ndarray, blocks: np.ndarray, n_nodes: int) -> sp.csr_matrix:
-    """Global CSR matrix (3 n, 3 n) from element 3 x 3 node blocks, duplicates summed.
+def _symmetric_from_upper(U: sp.csr_matrix) -> sp.csr_matrix:
+    """The symmetric matrix whose upper triangle (diagonal included) is U."""
+    return (U + sp.triu(U, k=1, format="csr").T).tocsr()
 
-    The blocks of equal node pairs are summed, then scipy's block-sparse-row format lays them out.
+
+def _symmetric_product(U: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
+    """A x for the symmetric A whose upper triangle is U: U x + U^T x - diag(U) x."""
+    d = U.diagonal()
+    return U @ x + U.T @ x - (d[:, None] * x if x.ndim == 2 else d * x)
+
+
+def _block_csr_upper(element_nodes: np.ndarray, blocks: np.ndarray, n_nodes: int) -> sp.csr_matrix:
+    """Upper triangle (diagonal included) of the symmetric global matrix (3 n, 3 n) of element 3 x 3 node
+    blocks, duplicates summed (half the pairs of the full matrix to sort and sum).
+
+    Each element's pairs a <= b are kept, placed at (min, max) of their global nodes (when that swaps them,
+    block (b, a) is taken: in a symmetric element matrix it is block (a, b) transposed); the node-diagonal
+    blocks are whole and their lower part is cut at the end.
 
     Args:
         element_nodes: (m, k) node numbers of each element.
-        blocks: (m, k, k, 3, 3) block (a, b) of each element, coupling node a to node b.
+        blocks: (m, k, k, 3, 3) block (a, b) of each (symmetric) element matrix, coupling node a to node b.
         n_nodes: node count; DOF 3 p + i is component i of node p.
     """
     m, k = element_nodes.shape
-    key = (np.repeat(element_nodes, k, axis=1) * n_nodes + np.tile(element_nodes, (1, k))).ravel()
-    pairs, inverse = np.unique(key, return_inverse=True)  # sorted by row, then column
-    flat = blocks.reshape(m * k * k, 9)
-    summed = np.stack([np.bincount(inverse, weights=flat[:, c], minlength=len(pairs)) for c in range(9)], axis=1)
+    a, b = np.triu_indices(k)
+    na, nb = element_nodes[:, a], element_nodes[:, b]  # (m, P)
+    swap = na > nb  # take block (b, a) instead: it is block (a, b) transposed
+    la, lb = np.where(swap, b, a).ravel(), np.where(swap, a, b).ravel()
+    key = (np.minimum(na, nb).astype(np.int64) * n_nodes + np.maximum(na, nb)).ravel()
+    order = np.argsort(key)
+    key = key[order]
+    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    e = np.repeat(np.arange(m), len(a))[order]
+    summed = np.add.reduceat(blocks[e, la[order], lb[order]].reshape(-1, 9), starts, axis=0)
+    pairs = key[starts]
     indptr = np.r_[0, np.cumsum(np.bincount(pairs // n_nodes, minlength=n_nodes))]
-    return sp.bsr_matrix((summed.reshape(-1, 3, 3), pairs % n_nodes, indptr), shape=(3 * n_nodes, 3 * n_nodes)).tocsr()
+    full = sp.bsr_matrix((summed.reshape(-1, 3, 3), pairs % n_nodes, indptr), shape=(3 * n_nodes, 3 * n_nodes))
+    return sp.triu(full.tocsr(), format="csr")
 
 
 # ------------------------------------------------------------------------------------------- convergence
