@@ -104,11 +104,12 @@ class Work:
     plan: Plan
     groups: tuple  # (model from load_model, plain model, engine cases) per design
     steps: int  # simulated steps of one pass over the cases
+    scenes: tuple = ()  # each design's scene MJCF
 
 
 def prepare(plan: Plan, build_root: Path) -> Work:
     """Build (or reuse from the cache) the plan's designs and make the engine cases the sweep makes."""
-    groups, steps = [], 0
+    groups, steps, scenes = [], 0, []
     for i in sorted({pc.design_index for pc in plan.cases}):
         sd = plan.designs[i]
         built = build_one(design_params(sd.design), sd.hash, str(build_root / f"d{i:03d}-{sd.design.preset}-{sd.hash[:8]}"))
@@ -116,10 +117,12 @@ def prepare(plan: Plan, build_root: Path) -> Work:
             raise SystemExit(f"design {sd.label}: {built.error}")
         scene = Path(built.build_dir) / "mjcf" / "scene.xml"
         cases = [engine_case(pc, built, plan.spec) for pc in plan.cases if pc.design_index == i]
-        sensed = load_model(scene, trace=False)  # what the sweep worker compiles
+        # what the sweep worker compiles: the engine's sensors computed on the sampled steps only
+        sensed = load_model(scene, trace=False, sample_hz=plan.spec.sample_hz)
         groups.append((sensed, plain_model(scene), cases))
+        scenes.append(scene)
         steps += case_setups(sensed, cases[:1], plan.spec.duration_s)[0].nstep * len(cases)
-    return Work(plan, tuple(groups), steps)
+    return Work(plan, tuple(groups), steps, tuple(scenes))
 
 
 def raw_pass(work: Work, threads: int):
@@ -180,6 +183,13 @@ def _timed(fn) -> float:
     return time.perf_counter() - t0
 
 
+def _cpu_timed(fn) -> float:
+    """CPU seconds of this process spent in ``fn()`` (what other jobs on the machine change least)."""
+    c0 = time.process_time()
+    fn()
+    return time.process_time() - c0
+
+
 def print_profile(name: str, work: Work, cfg: Config, profiles: list) -> dict:
     """Where a sweep's case time went, summed over its timed passes, as shares of its lane-seconds
     (wall x lanes): stepping, scoring (Python, holding the GIL), set-up, the store's commits, lanes idle
@@ -204,17 +214,20 @@ def print_profile(name: str, work: Work, cfg: Config, profiles: list) -> dict:
               "time and set-up goes negative; read benchmarks/closed_loop_throughput.py for its split)")
     sensed, plain, cases = work.groups[-1]
     few = cases[:4]
-    setups = case_setups(sensed, few, work.plan.spec.duration_s)
+    duration = work.plan.spec.duration_s
+    every = load_model(work.scenes[-1], trace=False)  # the engine's sensors computed at every step
+    setups = case_setups(sensed, few, duration)
     copy_s = min(_timed(lambda: copy.copy(sensed)) for _ in range(4))
+    kinds = (case_setups(sensed, few, duration, physics=plain), case_setups(sensed, few, duration, physics=every), setups)
     with mujoco.rollout.Rollout(nthread=0) as pool:  # the sensors' cost: the same cases, one thread, in turn
-        runs = [_timed(lambda: rollout_setups(pool, st, 1))
-                for _ in range(2) for st in (case_setups(sensed, few, work.plan.spec.duration_s, physics=plain), setups)]
-    sensors = min(runs[1::2]) / min(runs[0::2]) - 1.0
-    case_step_s = min(runs[0::2]) / len(few)
+        runs = [[_cpu_timed(lambda: rollout_setups(pool, st, 1)) for st in kinds] for _ in range(3)]
+    best = [min(r[k] for r in runs) for k in range(3)]
+    case_step_s = best[0] / len(few)
     rows_mb = setups[0].nstep * sensed.nsensordata * 8 / 2**20
-    print(f"  the engine's contact sensors (and their recorded rows, {rows_mb:.1f} MB a case: "
-          f"{sensed.nsensordata} values x {setups[0].nstep} steps) add {100 * sensors:.1f} % to the stepping "
-          f"(4 cases, 1 thread, plain vs sensed model, best of 2)")
+    print(f"  the engine's contact sensors add {100 * (best[1] / best[0] - 1):.1f} % to a step computed at every "
+          f"step, {100 * (best[2] / best[0] - 1):.1f} % computed on the sampled steps only, as the sweep does "
+          f"(4 cases, 1 thread, CPU s, plain / every step / sampled, best of 3; their recorded rows: "
+          f"{rows_mb:.1f} MB a case, {sensed.nsensordata} values x {setups[0].nstep} steps)")
     print(f"  a per-case model copy (the copy path, still used by tilt ramps, pushes, closed loops): {1e3 * copy_s:.1f} ms, "
           f"{100 * copy_s / case_step_s:.1f} % of a case's raw stepping; held cases use one mujoco.batch.Batch")
     return {"profile_" + k: round(v / lane_s, 4) for k, v in

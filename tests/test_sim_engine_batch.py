@@ -78,3 +78,53 @@ def test_held_case_alone_equals_it_inside_a_batch(tmp_path):
     inside = run_cases(model, cases, duration_s=1.0, sample_hz=50.0, nthread=2)[1]
     assert alone.status == "ok" and alone.metrics() == inside.metrics()
     assert math.isfinite(alone.giim_mean_rad)
+
+
+def _sampled_pair(tmp_path, trace=False, dt=0.002, sample_hz=50.0):
+    p = tmp_path / f"legs{dt}.xml"
+    p.write_text(XML.format(dt=dt))
+    return load_model(p, trace=trace), load_model(p, trace=trace, sample_hz=sample_hz)
+
+
+@pytest.mark.parametrize("dt, sample_hz", [(0.002, 50.0), (0.001, 30.0)])
+def test_sensors_computed_on_sampled_steps_only_give_the_same_sampled_rows(tmp_path, dt, sample_hz):
+    """load_model(sample_hz=...) computes the engine's sensors on the rows scoring reads (j = stride,
+    2 stride, ..., even after 4 s of accumulated time) and on no other: the records are those of
+    the every-step model there, bit for bit, and stale elsewhere."""
+    every, sampled = _sampled_pair(tmp_path, dt=dt, sample_hz=sample_hz)
+    stride = E._sample_stride(sample_hz, dt)
+    assert E.sensor_period_s(every) == 0.0 and E.sensor_period_s(sampled) == pytest.approx(stride * dt)
+    nstep = int(round(4.0 / dt)) + 1
+    (_, d0), (s1, d1), _, _ = _both(every, _cases(), nstep, 2)
+    (_, e0), (t1, e1), _, _ = _both(sampled, _cases(), nstep, 2)
+    assert np.array_equal(s1, t1)  # same physics, same state records (the sensors' history left out)
+    lay = E._model_info(every).sensors
+    engine_cols = slice(lay.contacts_adr, every.nsensordata)  # the engine's sensors follow the file's own
+    rows = np.arange(stride, nstep, stride)
+    assert np.array_equal(d1[:, rows, engine_cols], e1[:, rows, engine_cols])
+    others = np.setdiff1d(np.arange(1, nstep), rows)
+    assert not np.array_equal(d1[:, others, engine_cols], e1[:, others, engine_cols])  # really skipped there
+
+
+def test_sampled_model_scores_as_the_every_step_model(tmp_path):
+    """Metrics and traces (held, tilt-table ramp and push: batch and copy paths) are identical."""
+    every, sampled = _sampled_pair(tmp_path, trace=True)
+    cases = _cases() + [Case(name="tilt", posture=POSE, slope_rad=0.4, tilt_rate_rad_s=0.2, settle_s=0.3),
+                        Case(name="push", posture=POSE, push=E.Push((15.0, 0.0, 0.0), 0.5, 0.2))]
+    r0 = run_cases(every, cases, duration_s=2.0, sample_hz=50.0, keep_trace=True)
+    r1 = run_cases(sampled, cases, duration_s=2.0, sample_hz=50.0, keep_trace=True)
+    for a, b in zip(r0, r1):
+        assert a.status == "ok" and a.metrics() == b.metrics()
+        for name in ("giim_rad", "com_m", "contacts_m", "foot", "base_contact", "knee_force_n"):
+            assert np.array_equal(getattr(a.trace, name), getattr(b.trace, name), equal_nan=True)
+
+
+def test_sampled_model_refuses_another_rate_and_a_controller(tmp_path):
+    from kneedesign.errors import ParameterError
+    from kneedesign.sim.control import make_controller
+
+    _, sampled = _sampled_pair(tmp_path, trace=True)
+    with pytest.raises(ParameterError, match="sample_hz=25"):
+        run_cases(sampled, _cases()[:1], duration_s=0.5, sample_hz=25.0)
+    with pytest.raises(ParameterError, match="controller"):
+        run_cases(sampled, _cases()[:1], duration_s=0.5, sample_hz=50.0, controller=make_controller("hold"))

@@ -77,7 +77,8 @@ from kneedesign.metrics import BY_NAME, VALUE_METRICS
 from kneedesign.sim.commands import CommandDraw, check_command, command_schedule
 from kneedesign.sim.closedloop import (ClosedLoopRecord, Lanes, RobotIO, joint_torques, quat_to_mat, robot_io,
                                        run_closed_loop)
-from kneedesign.sim.contacts import (MAX_SENSED_CONTACTS, MAX_SENSED_TERRAIN_CONTACTS, SensorLayout, add_contact_sensors, classify_geoms,
+from kneedesign.sim.contacts import (MAX_SENSED_CONTACTS, MAX_SENSED_TERRAIN_CONTACTS, SENSOR_PREFIX, SensorLayout,
+                                     add_contact_sensors, classify_geoms,
                                      ground_contacts_from_sensors, limb_contacts_from_sensors, sensor_layout)
 from kneedesign.sim.control import Controller
 from kneedesign.sim.gait import gait_values
@@ -312,7 +313,7 @@ def _json_value(v):
 
 # ------------------------------------------------------------------------------------ model prep
 def load_model(model, trace: bool = True, terrain=None, terrain_seed: int = 0,
-               slope_frame: bool = False) -> mujoco.MjModel:
+               slope_frame: bool = False, sample_hz: float | None = None) -> mujoco.MjModel:
     """Compile ``model`` (MJCF path or MjSpec) with the engine's contact sensors, on ``terrain``.
 
     The sensors (:func:`kneedesign.sim.contacts.add_contact_sensors`) are passive: the physics is that
@@ -323,6 +324,11 @@ def load_model(model, trace: bool = True, terrain=None, terrain_seed: int = 0,
     ``slope_frame`` (:mod:`kneedesign.sim.ground`); the compiled model records it. A compiled MjModel
     is accepted when it came from here (it has the sensors) and, if ``terrain`` is given, was
     compiled on that terrain.
+
+    ``sample_hz``: the engine's sensors are computed only on the steps that open-loop scoring reads
+    (every ``1 / (sample_hz timestep)`` steps from t = 0, :func:`_sample_sensors`) instead of every
+    step; the rows read are the same bit for bit, and such a model serves :func:`run_cases` at that
+    ``sample_hz`` without a controller only. None computes them every step.
     """
     if isinstance(model, mujoco.MjModel):
         if sensor_layout(model) is None:
@@ -352,10 +358,61 @@ def load_model(model, trace: bool = True, terrain=None, terrain_seed: int = 0,
             install(spec, terrain, terrain_seed, slope_frame)
         add_contact_sensors(spec, n_slots=MAX_SENSED_TERRAIN_CONTACTS if on_field else MAX_SENSED_CONTACTS,
                             trace=trace)
+        if sample_hz is not None:
+            _sample_sensors(spec, sample_hz)
         _drop_textures(spec)
         return spec.compile()
     except ValueError as exc:
         raise InputFileError(f"{where}: {str(exc).splitlines()[0]}") from exc
+
+
+def _sample_stride(sample_hz: float, dt: float) -> int:
+    """Steps between two samples at ``sample_hz`` (rounded to whole steps, at least 1)."""
+    return max(1, int(round(1.0 / (sample_hz * dt))))
+
+
+def _sample_sensors(spec: mujoco.MjSpec, sample_hz: float) -> None:
+    """Let MuJoCo compute the engine's sensors (:data:`SENSOR_PREFIX`) only on the sampled steps.
+
+    Scoring reads the sensor rows j = stride, 2 stride, ... (time j dt). A sensor with ``interval =
+    [period, phase]`` and a one-sample history is computed at the first forward pass whose time
+    reaches ``phase + n period`` (n = 1, 2, ...), and reads its last value back otherwise. With
+    period = stride dt and phase = -dt / 2 that is exactly the step of each sampled row, with half a
+    step of margin against the rounding of the accumulated time. The other rows hold stale values and
+    are never read; the file's own sensors are left as they are. Measured: the engine's sensors cost
+    10-20 % of a held step computed every step (benchmarks/sweep_throughput.py prints it).
+    """
+    if not (0.0 < sample_hz <= 10_000.0):
+        raise ParameterError(f"sample_hz={sample_hz}: valid range (0, 10000]")
+    dt = float(spec.option.timestep)
+    stride = _sample_stride(sample_hz, dt)
+    if stride == 1:
+        return
+    for s in spec.sensors:
+        if s.name.startswith(SENSOR_PREFIX):
+            s.nsample = 1
+            s.interval = [stride * dt, -0.5 * dt]
+
+
+def sensor_period_s(model: mujoco.MjModel) -> float:
+    """Period at which ``model`` computes the engine's sensors [s]; 0 when it computes them every step."""
+    i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, SENSOR_PREFIX + "contacts")
+    return 0.0 if i < 0 else float(model.sensor_interval[i, 0])
+
+
+def _check_sampling(model: mujoco.MjModel, stride: int, controller) -> None:
+    """A model whose engine sensors are computed every k steps (``load_model(sample_hz=...)``) serves
+    open-loop scoring at that stride only."""
+    period = sensor_period_s(model)
+    if period <= 0.0:
+        return
+    dt = model.opt.timestep
+    if controller is not None:
+        raise ParameterError("controller: this model computes its contact sensors every "
+                             f"{period:g} s only (load_model(sample_hz=...)); compile it without sample_hz")
+    if abs(period - stride * dt) > 1e-6 * dt:
+        raise ParameterError(f"sample_hz={1.0 / (stride * dt):g}: this model computes its contact sensors at "
+                             f"{1.0 / period:g} Hz (load_model(sample_hz=...)); valid: {1.0 / period:g}")
 
 
 def _drop_textures(spec: mujoco.MjSpec) -> None:
@@ -610,7 +667,8 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
     if not (0.0 < duration_s <= 600.0):
         raise ParameterError(f"duration_s={duration_s}: valid range (0, 600]")
     limbs = keep_trace or controller is not None or limb_contacts
-    base = load_model(model, trace=limbs, terrain=terrain, terrain_seed=terrain_seed, slope_frame=slope_frame)
+    base = load_model(model, trace=limbs, terrain=terrain, terrain_seed=terrain_seed, slope_frame=slope_frame,
+                      sample_hz=sample_hz if controller is None else None)
     info = _model_info(base)
     if limbs and not info.sensors.traced:
         raise ParameterError("keep_trace=True, limb_contacts=True and closed-loop control need a model compiled by "
@@ -620,7 +678,8 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
         raise ParameterError(f"sample_hz={sample_hz:g} is above the physics rate: valid (0, {1.0 / dt:g}] "
                              f"(timestep {dt:g} s)")
     nstep = max(1, int(round(duration_s / dt)))
-    stride = max(1, int(round(1.0 / (sample_hz * dt))))
+    stride = _sample_stride(sample_hz, dt)
+    _check_sampling(base, stride, controller)
     period = None
     if controller is not None:
         hz = float(controller.control_hz)
@@ -649,7 +708,8 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
     # Cases with and without xfrc controls go through separate rollout calls (different control specs).
     nthread = nthread or os.cpu_count() or 1
     # Chunks bound the memory of the records (cases x steps x (state + sensor data)).
-    case_bytes = 8 * (nstep + 1) * (mujoco.mj_stateSize(base, mujoco.mjtState.mjSTATE_FULLPHYSICS) + base.nsensordata)
+    case_bytes = 8 * (nstep + 1) * (mujoco.mj_stateSize(base, mujoco.mjtState.mjSTATE_FULLPHYSICS) - base.nhistory
+                                    + base.nsensordata)
     chunk = max(1, min(MAX_BATCH_CASES, MAX_BATCH_BYTES // case_bytes))
     by_spec = [[p for p in prepared if p[4] is None], [p for p in prepared if p[4] is not None]]
     groups = [g[i:i + chunk] for g in by_spec for i in range(0, len(g), chunk)]
@@ -731,8 +791,10 @@ def _batch_rollout(base: mujoco.MjModel, group, nstep: int, nthread: int,
         mujoco.mj_setState(base, data, p[2], full)
         data.ctrl[:] = p[3]
         mujoco.mj_getState(base, data, batch.state[k], integration)
-    out = batch.rollout(nstep, record=(full, "sensordata"))
-    return out[full], out["sensordata"]
+    # the records: full physics but the sensors' history (load_model(sample_hz=...)), which scoring never reads
+    record = int(full) & ~int(mujoco.mjtState.mjSTATE_HISTORY)
+    out = batch.rollout(nstep, record=(record, "sensordata"))
+    return out[record], out["sensordata"]
 
 
 def _rollout(group, nstep: int, nthread: int) -> tuple[np.ndarray, np.ndarray]:
@@ -751,8 +813,17 @@ def _rollout(group, nstep: int, nthread: int) -> tuple[np.ndarray, np.ndarray]:
     datas = [mujoco.MjData(models[0]) for _ in range(min(nthread, len(group)))]
     warm = np.zeros((len(group), models[0].nv))
     with mujoco.rollout.Rollout(nthread=len(datas) if len(datas) > 1 else 0) as pool:
-        return pool.rollout(models, datas, initial, control, control_spec=int(spec), nstep=nstep,
-                            initial_warmstart=warm)
+        states, sensordata = pool.rollout(models, datas, initial, control, control_spec=int(spec), nstep=nstep,
+                                          initial_warmstart=warm)
+    return _without_history(models[0], states), sensordata
+
+
+def _without_history(model: mujoco.MjModel, states: np.ndarray) -> np.ndarray:
+    """Full-physics state rows without the sensors' history (as :func:`_batch_rollout` records them)."""
+    if not model.nhistory:
+        return states
+    start = 1 + model.nq + model.nv + model.na  # time, qpos, qvel, act, then the history
+    return np.concatenate([states[..., :start], states[..., start + model.nhistory:]], axis=-1)
 
 
 def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, sens: np.ndarray, stride: int,
@@ -992,7 +1063,8 @@ def score_rollouts(setups: Sequence[CaseSetup], cases: Sequence[Case], states: n
     info = _model_info(setups[0].model)
     if keep_trace and not info.sensors.traced:
         raise ParameterError("keep_trace=True needs a model compiled by load_model(..., trace=True)")
-    stride = max(1, int(round(1.0 / (sample_hz * setups[0].model.opt.timestep))))
+    stride = _sample_stride(sample_hz, setups[0].model.opt.timestep)
+    _check_sampling(setups[0].model, stride, None)
     return [_score(s.model, info, c, traj[:s.nstep - 1], sens, stride, keep_trace,
                    np.broadcast_to(s.ctrl, (s.nstep, len(s.ctrl))))
             for s, c, traj, sens in zip(setups, cases, states, sensordata)]

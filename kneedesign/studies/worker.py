@@ -126,10 +126,12 @@ def _postures(build_dir: Path, model) -> dict:
 
 
 @lru_cache(maxsize=4)
-def _model(build_dir: str, design_hash: str, params_json: str, trace: bool = False, terrain_json: str = ""):
+def _model(build_dir: str, design_hash: str, params_json: str, trace: bool = False, terrain_json: str = "",
+           sample_hz: float = 0.0):
     """Compiled MjModel of a design with the engine's sensors (per-limb ones with ``trace``, for
     closed loops) on a terrain (JSON of BatchTask.terrain, "" for the plane), per worker process
-    (rebuilt locally if build_dir is not visible)."""
+    (rebuilt locally if build_dir is not visible). ``sample_hz`` > 0 computes the engine's sensors on
+    the sampled steps only (held postures: ``load_model(sample_hz=...)``); 0 on every step."""
     from kneedesign.sim.engine import load_model
     from kneedesign.sim.terrain import make_terrain
 
@@ -142,11 +144,13 @@ def _model(build_dir: str, design_hash: str, params_json: str, trace: bool = Fal
         if _scene_path(local, design_hash) is None:
             build_design(_design(json.loads(params_json)), local, progress=False, render=False, force=True)
         scene = _scene_path(local, design_hash)
+    sampled = sample_hz if sample_hz > 0.0 else None
     if not terrain_json:
-        return load_model(scene, trace=trace)  # held postures: no per-limb sensors (faster)
+        return load_model(scene, trace=trace, sample_hz=sampled)  # held postures: no per-limb sensors (faster)
     rec = json.loads(terrain_json)
     params = dict(rec["terrain"])
-    return load_model(scene, trace=trace, terrain=make_terrain(params.pop("name"), params), terrain_seed=rec["seed"])
+    return load_model(scene, trace=trace, terrain=make_terrain(params.pop("name"), params), terrain_seed=rec["seed"],
+                      sample_hz=sampled)
 
 
 def _clean(metrics: dict, retry: bool = False) -> dict:
@@ -175,7 +179,8 @@ def run_batch(task: BatchTask) -> BatchResult:
     closed = task.controller != "hold"
     try:
         model = _model(d.build_dir, d.hash, json.dumps(d.params, sort_keys=True), closed or task.limb_contacts,
-                       json.dumps(task.terrain, sort_keys=True) if task.terrain else "")
+                       json.dumps(task.terrain, sort_keys=True) if task.terrain else "",
+                       0.0 if closed else task.sample_hz)
         controller = _controller(task) if closed else None
     except Exception as e:  # noqa: BLE001 - a worker must report, not die
         return BatchResult(task.case_ids, tuple(error_result(f"model: {type(e).__name__}: {e}", retry=True)
