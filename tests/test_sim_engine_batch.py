@@ -128,3 +128,20 @@ def test_sampled_model_refuses_another_rate_and_a_controller(tmp_path):
         run_cases(sampled, _cases()[:1], duration_s=0.5, sample_hz=25.0)
     with pytest.raises(ParameterError, match="controller"):
         run_cases(sampled, _cases()[:1], duration_s=0.5, sample_hz=50.0, controller=make_controller("hold"))
+
+
+def test_records_reused_from_call_to_call_give_the_same_results(tmp_path):
+    """run_cases(records=...) steps the next batch into the previous batch's memory: same metrics and
+    traces as fresh memory, and no result refers to the reused arrays."""
+    _, sampled = _sampled_pair(tmp_path, trace=True)
+    cases = _cases()
+    fresh = run_cases(sampled, cases, duration_s=1.0, sample_hz=50.0, keep_trace=True)
+    records: dict = {}
+    first = run_cases(sampled, cases[::-1], duration_s=1.0, sample_hz=50.0, keep_trace=True, records=records)
+    (arrays,) = records.values()
+    kept = {id(a) for a in arrays.values()}
+    again = run_cases(sampled, cases, duration_s=1.0, sample_hz=50.0, keep_trace=True, records=records)
+    assert {id(a) for a in next(iter(records.values())).values()} == kept  # the same memory, reused
+    for a, b, c in zip(fresh, again, first[::-1]):
+        assert a.metrics() == b.metrics() == c.metrics()
+        assert np.array_equal(a.trace.qpos, c.trace.qpos) and np.array_equal(a.trace.com_m, c.trace.com_m)

@@ -633,7 +633,7 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
               nthread: int | None = None, keep_trace: bool = False, no_creep: bool = True,
               controller: Controller | None = None, stats: dict | None = None,
               terrain=None, terrain_seed: int = 0, slope_frame: bool = False,
-              limb_contacts: bool = False) -> list[CaseResult]:
+              limb_contacts: bool = False, records: dict | None = None) -> list[CaseResult]:
     """Simulate every case of one model and score it. See the module docstring.
 
     Args:
@@ -659,6 +659,10 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
             without a trace, so that the contact metrics (``slip_m``, contact fractions, switches,
             knee force) are filled. Closed loops and traces always have them. They cost about 10 % of
             the rollout (measured: 8 held cases, CPU time, traced / untraced 1.11), hence off by default.
+        records: memory for the held cases' records (states and sensor rows, 39 MB for 8 cases of 4 s),
+            reused from one call to the next: an empty dict the caller keeps and passes again, from one
+            thread at a time (a sweep lane). Writing into fresh memory cost ~7 % of a batch's stepping
+            (the kernel maps and zeroes its pages); results never refer to it. None allocates anew.
     """
     if not cases:
         return []
@@ -721,7 +725,7 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
             t0 = time.perf_counter()
             if controller is None:
                 held = isinstance(group[0][1], _CaseView)
-                states, sensordata = (_batch_rollout(base, group, nstep + 1, nthread, scratch) if held
+                states, sensordata = (_batch_rollout(base, group, nstep + 1, nthread, scratch, records) if held
                                       else _rollout(group, nstep + 1, nthread))
                 ctrls = [np.broadcast_to(p[3], (nstep + 1, base.nu)) for p in group]
                 timing["step_s"] += time.perf_counter() - t0
@@ -765,7 +769,7 @@ def _closed_loop(lanes: Lanes, group, nstep: int, period: int, controller: Contr
 
 
 def _batch_rollout(base: mujoco.MjModel, group, nstep: int, nthread: int,
-                   scratch: mujoco.MjData | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   scratch: mujoco.MjData | None = None, records: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """As :func:`_rollout` for held cases (no xfrc controls) whose models are :class:`_CaseView`: one
     ``mujoco.batch.Batch`` of ``base`` with the cases' fields per simulation (``mj_setConst`` where a
     case changes masses) instead of a model copy per case (30 ms each for the paper design, as much as
@@ -793,7 +797,12 @@ def _batch_rollout(base: mujoco.MjModel, group, nstep: int, nthread: int,
         mujoco.mj_getState(base, data, batch.state[k], integration)
     # the records: full physics but the sensors' history (load_model(sample_hz=...)), which scoring never reads
     record = int(full) & ~int(mujoco.mjtState.mjSTATE_HISTORY)
-    out = batch.rollout(nstep, record=(record, "sensordata"))
+    key = (n, nstep, mujoco.mj_stateSize(base, record), base.nsensordata)
+    reuse = records.get(key) if records is not None else None
+    out = batch.rollout(nstep, record=(record, "sensordata"), out=reuse)
+    if records is not None and reuse is None:  # keep one set of arrays: the next batch has the same shapes
+        records.clear()
+        records[key] = out
     return out[record], out["sensordata"]
 
 

@@ -19,6 +19,9 @@ from kneedesign.metrics import VALUE_METRICS, clean_value
 
 #: Keys of CaseResult.metrics() stored per case (the metric registry's numeric and boolean metrics).
 METRIC_KEYS = tuple(m.name for m in VALUE_METRICS)
+_LANE = threading.local()
+"""Per thread (a sweep lane): the memory its batches record into (run_cases(records=...)), reused
+from batch to batch like the compiled models of :func:`_model`."""
 
 
 @dataclass(frozen=True)
@@ -188,8 +191,10 @@ def run_batch(task: BatchTask) -> BatchResult:
                            (time.perf_counter() - t0) / max(1, len(task.cases)), worker)
     stats: dict = {}
     try:
+        if not hasattr(_LANE, "records"):
+            _LANE.records = {}
         res = run_cases(model, list(task.cases), sample_hz=task.sample_hz, duration_s=task.duration_s,
-                        nthread=task.nthread, controller=controller, stats=stats)
+                        nthread=task.nthread, controller=controller, stats=stats, records=_LANE.records)
         out = tuple(_clean(r.metrics()) for r in res)
     except Exception:  # noqa: BLE001
         out = []
