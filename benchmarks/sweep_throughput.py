@@ -16,7 +16,8 @@ elliptic no-creep cones, posture held by position servos, joint noise), copied f
 model (without the engine's contact sensors), stepped by `mujoco.rollout.Rollout` with ``--threads``
 threads, 32 cases per call. Sweep: the same cases through `run_study` (margins at the study's
 sample_hz, one SQLite row per case), by default as ``kneedesign sweep`` runs them (2 lanes x all
-threads per batch; ``--config`` picks another); its time is the study's case time (design builds
+threads per batch; ``--config`` picks another; the engine's contact sensors computed on the sampled
+steps only, records reused from batch to batch); its time is the study's case time (design builds
 excluded). Rates are simulated steps per wall second; the ratio is sweep / raw of each back-to-back
 pair, median over pairs; the same ratio of steps per CPU second of the process is printed beside it
 (other jobs on a shared machine take wall time from an arm, hardly CPU time). After the arms, a
