@@ -22,6 +22,9 @@ from kneedesign.paths import cache_dir
 
 #: Keys of CaseResult.metrics() stored per case (the metric registry's numeric and boolean metrics).
 METRIC_KEYS = tuple(m.name for m in VALUE_METRICS)
+_LANE = threading.local()
+"""Per thread (a sweep lane): the memory its batches record into (run_cases(records=...)), reused
+from batch to batch like the compiled models of :func:`_model`."""
 
 
 @dataclass(frozen=True)
@@ -131,10 +134,12 @@ def _postures(build_dir: Path, model) -> dict:
 
 
 @lru_cache(maxsize=4)
-def _model(build_dir: str, design_hash: str, params_json: str, trace: bool = False, terrain_json: str = ""):
+def _model(build_dir: str, design_hash: str, params_json: str, trace: bool = False, terrain_json: str = "",
+           sample_hz: float = 0.0):
     """Compiled MjModel of a design with the engine's sensors (per-limb ones with ``trace``, for
     closed loops) on a terrain (JSON of BatchTask.terrain, "" for the plane), per worker process
-    (rebuilt locally if build_dir is not visible)."""
+    (rebuilt locally if build_dir is not visible). ``sample_hz`` > 0 computes the engine's sensors on
+    the sampled steps only (held postures: ``load_model(sample_hz=...)``); 0 on every step."""
     # lazy: the simulation package pulls in mujoco, +0.7 s on import (min of 3, load 20); the sweep parent imports
     # this module
     from kneedesign.sim.engine import load_model
@@ -150,11 +155,13 @@ def _model(build_dir: str, design_hash: str, params_json: str, trace: bool = Fal
         if _scene_path(local, design_hash) is None:
             build_design(_design(json.loads(params_json)), local, progress=False, render=False, force=True)
         scene = _scene_path(local, design_hash)
+    sampled = sample_hz if sample_hz > 0.0 else None
     if not terrain_json:
-        return load_model(scene, trace=trace)  # held postures: no per-limb sensors (faster)
+        return load_model(scene, trace=trace, sample_hz=sampled)  # held postures: no per-limb sensors (faster)
     rec = json.loads(terrain_json)
     params = dict(rec["terrain"])
-    return load_model(scene, trace=trace, terrain=make_terrain(params.pop("name"), params), terrain_seed=rec["seed"])
+    return load_model(scene, trace=trace, terrain=make_terrain(params.pop("name"), params), terrain_seed=rec["seed"],
+                      sample_hz=sampled)
 
 
 def _clean(metrics: dict, retry: bool = False) -> dict:
@@ -185,7 +192,8 @@ def run_batch(task: BatchTask) -> BatchResult:
     closed = task.controller != "hold"
     try:
         model = _model(d.build_dir, d.hash, json.dumps(d.params, sort_keys=True), closed or task.limb_contacts,
-                       json.dumps(task.terrain, sort_keys=True) if task.terrain else "")
+                       json.dumps(task.terrain, sort_keys=True) if task.terrain else "",
+                       0.0 if closed else task.sample_hz)
         controller = _controller(task) if closed else None
     except Exception as e:  # noqa: BLE001 - a worker must report, not die
         return BatchResult(task.case_ids, tuple(error_result(f"model: {type(e).__name__}: {e}", retry=True)
@@ -193,8 +201,10 @@ def run_batch(task: BatchTask) -> BatchResult:
                            (time.perf_counter() - t0) / max(1, len(task.cases)), worker)
     stats: dict = {}
     try:
+        if not hasattr(_LANE, "records"):
+            _LANE.records = {}
         res = run_cases(model, list(task.cases), sample_hz=task.sample_hz, duration_s=task.duration_s,
-                        nthread=task.nthread, controller=controller, stats=stats)
+                        nthread=task.nthread, controller=controller, stats=stats, records=_LANE.records)
         out = tuple(_clean(r.metrics()) for r in res)
     except Exception:  # noqa: BLE001
         out = []
