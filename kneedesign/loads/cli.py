@@ -56,6 +56,9 @@ def register(subparsers) -> None:
     rec.add_argument("--slope", type=float, default=30.0, metavar="DEG",
                      help="slope: lateral slope, uphill: the climb [deg], valid [0, 90) (default 30)")
     rec.add_argument("--build-dir", type=Path, metavar="DIR", help="use this build folder (default: build it)")
+    rec.add_argument("--settle", type=float, default=None, metavar="S",
+                     help="with --controller: leave out the samples before S [s] (the start), stated in the log's "
+                          "header; default: the crawl's start blend + its first period (1.2 s), else 0")
     from ..sim.cli import add_controller_options
 
     add_controller_options(rec.add_argument_group("closed loop (the engine instead of the keyframe hold)"))
@@ -105,6 +108,7 @@ def cmd_record(args: argparse.Namespace) -> int:
         args.command = ",".join(f"{x:g}" for x in UPHILL_COMMAND) if args.scenario == "uphill" else "0,0,0"
     check_options(args.scenario, args.duration, args.rate, args.drop_height, args.slope)
     controller, command = _record_controller(args)  # validated before building or writing
+    settle_s, settle_why = _record_settle(args, controller is not None)
     check_out_path(args.out, "--out", kind="file")
     d = design_from_args(args)
     if args.build_dir is not None:
@@ -124,10 +128,30 @@ def cmd_record(args: argparse.Namespace) -> int:
         from .record import record_controlled
 
         log = record_controlled(scene, args.scenario, controller(), args.duration, args.rate, args.slope, command,
-                                args.controller)
+                                args.controller, settle_s, settle_why)
     write_csv(log, args.out)
-    sys.stdout.write(f"wrote {args.out} ({log.n_samples} samples, {log.time_s[-1]:.2f} s)\n")
+    left = f", the first {settle_s:g} s left out (--settle)" if settle_s > 0 else ""
+    sys.stdout.write(f"wrote {args.out} ({log.n_samples} samples, {log.time_s[0]:.2f}-{log.time_s[-1]:.2f} s{left})\n")
     return 0
+
+
+def _record_settle(args: argparse.Namespace, controlled: bool) -> tuple[float, str]:
+    """(settle time [s], why) of `record`: --settle, else the controller's default (ParameterError, exit 2)."""
+    from ..errors import ParameterError
+    from .record import check_settle, default_settle_s
+
+    if not controlled:
+        if args.settle is not None:
+            raise ParameterError("--settle needs --controller (the keyframe hold logs from its first sample)")
+        return 0.0, ""
+    if args.settle is None:
+        settle_s, why = default_settle_s(args.controller)
+        if settle_s >= args.duration:
+            raise ParameterError(f"--duration={args.duration:g} s leaves no sample after the {args.controller} "
+                                 f"gait's default settle time {settle_s:g} s ({why}): record longer, or give --settle")
+        return settle_s, why
+    check_settle(args.settle, args.duration)
+    return float(args.settle), "--settle"
 
 
 def _record_controller(args: argparse.Namespace):

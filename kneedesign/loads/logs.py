@@ -6,7 +6,8 @@ Column convention (CSV and NPZ keys): ``time_s``; for each leg L in LF, RF, LH, 
 optional base orientation ``base_quat_{w,x,y,z}`` (world <- base, used to turn world-frame contact forces
 into the legs; without it the base is taken as level). Extra columns are ignored. Arrays are ordered
 (T, leg, joint) with legs LF, RF, LH, RH and joints HAA, HFE, KFE. CSV files are UTF-8, with or without
-a byte-order mark. Joint angles beyond `JOINT_ANGLE_LIMIT_RAD` are refused (degrees in a `_rad` column).
+a byte-order mark; lines starting with ``#`` before the header row are notes (``LoadLog.notes``, e.g. the
+settle time ``kneedesign record`` left out), kept on a write/read round trip. Joint angles beyond `JOINT_ANGLE_LIMIT_RAD` are refused (degrees in a `_rad` column).
 """
 
 from __future__ import annotations
@@ -80,6 +81,7 @@ class LoadLog:
         foot_force_N: optional (T, 4, 3) ground contact force on each foot, world frame [N].
         base_quat_wxyz: optional (T, 4) unit quaternion world <- base (w, x, y, z).
         source: where the log came from (file name), for messages.
+        notes: lines about the log (the CSV's ``#`` lines before its header), e.g. what was left out.
     """
 
     time_s: np.ndarray
@@ -89,8 +91,13 @@ class LoadLog:
     foot_force_N: np.ndarray | None = None
     base_quat_wxyz: np.ndarray | None = None
     source: str = field(default="")
+    notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        notes = (self.notes,) if isinstance(self.notes, str) else tuple(self.notes)
+        if any("\n" in n or "\r" in n for n in notes):
+            raise ParameterError("LoadLog.notes: one line per note (no line breaks)")
+        object.__setattr__(self, "notes", tuple(str(n) for n in notes))
         t = np.array(self.time_s, float).reshape(-1)
         if t.size == 0:
             raise ParameterError("LoadLog.time_s: no samples")
@@ -143,6 +150,7 @@ class LoadLog:
             None if self.foot_force_N is None else self.foot_force_N * f,
             self.base_quat_wxyz,
             self.source,
+            self.notes,
         )
 
     def columns(self) -> dict[str, np.ndarray]:
@@ -217,7 +225,8 @@ def _check_angles(path: Path, pos: np.ndarray, where, label) -> None:
         "degrees in a _rad column?)")
 
 
-def _build(path: Path, cols: Mapping[str, np.ndarray], knee: bool, foot: bool, base: bool) -> LoadLog:
+def _build(path: Path, cols: Mapping[str, np.ndarray], knee: bool, foot: bool, base: bool,
+           notes: tuple[str, ...] = ()) -> LoadLog:
     n = cols["time_s"].size
     stack = lambda names: np.stack([cols[c] for c in names], axis=-1).reshape(n, 4, 3)  # noqa: E731
     return LoadLog(
@@ -228,7 +237,18 @@ def _build(path: Path, cols: Mapping[str, np.ndarray], knee: bool, foot: bool, b
         foot_force_N=stack(FOOT_COLUMNS) if foot else None,
         base_quat_wxyz=np.stack([cols[c] for c in BASE_COLUMNS], axis=-1) if base else None,
         source=str(path),
+        notes=notes,
     )
+
+
+def _split_notes(text: str) -> tuple[tuple[str, ...], str, int]:
+    """(notes, the rest of the text, lines taken off): the leading ``#`` lines of a CSV log."""
+    notes: list[str] = []
+    rest = text.lstrip("\ufeff")
+    while rest.startswith("#"):
+        line, _, rest = rest.partition("\n")
+        notes.append(line[1:].strip().rstrip("\r"))
+    return tuple(notes), rest, len(notes)
 
 
 def read_csv(path: str | os.PathLike) -> LoadLog:
@@ -240,7 +260,8 @@ def read_csv(path: str | os.PathLike) -> LoadLog:
             joint angle beyond its range (column).
     """
     path = Path(path)
-    reader = csv.reader(io.StringIO(read_text_input(path, "CSV load log"), newline=""))
+    notes, text, skip = _split_notes(read_text_input(path, "CSV load log"))
+    reader = csv.reader(io.StringIO(text, newline=""))
     try:
         header = next(reader, None)
         if header is None:
@@ -249,7 +270,7 @@ def read_csv(path: str | os.PathLike) -> LoadLog:
         seen: set[str] = set()
         for h in header:
             if h in seen and h:
-                raise InputFileError(f"{path}: line 1: duplicate column {h!r}")
+                raise InputFileError(f"{path}: line {skip + 1}: duplicate column {h!r}")
             seen.add(h)
         missing = [c for c in REQUIRED_COLUMNS if c not in seen]
         if missing:
@@ -267,12 +288,12 @@ def read_csv(path: str | os.PathLike) -> LoadLog:
                 continue
             if len(row) != len(header):
                 raise InputFileError(
-                    f"{path}: line {reader.line_num}: {len(row)} fields, the header has {len(header)}"
+                    f"{path}: line {skip + reader.line_num}: {len(row)} fields, the header has {len(header)}"
                 )
             rows.append([row[i] for i in index])
-            lines.append(reader.line_num)
+            lines.append(skip + reader.line_num)
     except csv.Error as err:
-        raise InputFileError(f"{path}: line {reader.line_num + 1}: not CSV text ({err})") from None
+        raise InputFileError(f"{path}: line {skip + reader.line_num + 1}: not CSV text ({err})") from None
     if not rows:
         raise InputFileError(f"{path}: no data rows after the header")
     try:
@@ -296,7 +317,7 @@ def read_csv(path: str | os.PathLike) -> LoadLog:
                 lambda i: f"line {lines[i]}")
     _check_angles(path, data[:, 1:13].reshape(-1, 4, 3), lambda i: f"line {lines[i]}",
                   lambda joint: f"column '{joint}_pos_rad'")
-    return _build(path, {c: data[:, k] for k, c in enumerate(wanted)}, knee, foot, base)
+    return _build(path, {c: data[:, k] for k, c in enumerate(wanted)}, knee, foot, base, notes)
 
 
 _ARRAY_KEYS = ("pos_rad", "tau_Nm", "knee_force_N", "foot_force_N", "base_quat_wxyz")
@@ -458,13 +479,15 @@ def read_log(path: str | os.PathLike, topic: str = "/joint_states") -> LoadLog:
 
 
 def write_csv(log: LoadLog, path: str | os.PathLike) -> Path:
-    """Write `log` as CSV (columns in the conventional order, 17 significant digits) atomically."""
+    """Write `log` as CSV (its notes as ``#`` lines, then columns in the conventional order, 17 significant
+    digits) atomically."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     cols = log.columns()
     data = np.column_stack(list(cols.values()))
     with replacing(path) as tmp:
         with open(tmp, "w", newline="") as f:
+            f.writelines(f"# {n}\n" for n in log.notes)
             f.write(",".join(cols) + "\n")
             np.savetxt(f, data, fmt="%.17g", delimiter=",")
     return path

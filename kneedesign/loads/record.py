@@ -31,6 +31,32 @@ GAIT_POSTURE = {"crawl": "crawl"}
 UPHILL_COMMAND = (0.3, 0.0, 0.0)
 
 
+#: gaits whose log ``record`` starts late by default, after their start blend (``start_s``) and first period.
+#: The crawl: its log from the keyframe otherwise starts with the robot lifted onto its feet by the blend
+#: (0.2-0.5 s, front knees unloaded) and dropped onto its wheels by the first swing (0.5-0.7 s, the command
+#: still ramping): a start-up, not the walking the paper's loads were "recorded from previous runs of the
+#: robot walking" in. Other gaits log from their first sample unless --settle is given.
+SETTLE_GAITS = ("crawl",)
+
+
+def default_settle_s(controller_name: str) -> tuple[float, str]:
+    """(settle time [s], why) ``record --controller NAME`` leaves out by default: for a gait of
+    :data:`SETTLE_GAITS`, its start blend from the posture and its first period; else (0, "")."""
+    if controller_name not in SETTLE_GAITS:
+        return 0.0, ""
+    from ..gaits.params import load_gait
+
+    p = load_gait(controller_name)
+    return float(p.start_s + p.period_s), (f"the {controller_name} gait's start from its posture ({p.start_s:g} s, "
+                                           f"cad/gaits.toml start_s) and its first period ({p.period_s:g} s)")
+
+
+def settle_note(settle_s: float, why: str = "") -> str:
+    """The log's note (its CSV ``#`` line) saying what ``record`` left out."""
+    return (f"settle_s = {settle_s:g}: samples before {settle_s:g} s are not in this log"
+            + (f" ({why})" if why else "") + "; time_s is the simulated time")
+
+
 def check_options(scenario: str, duration_s: float, rate_hz: float, drop_height_m: float, slope_deg: float,
                   physics_rate_hz: float = PHYSICS_RATE_HZ) -> None:
     """Validate a scenario's options (the CLI calls this before building); ParameterError names the flag.
@@ -104,7 +130,8 @@ def record_scenario(scene_xml: Path, scenario: str, duration_s: float = 2.0, rat
 
 
 def record_controlled(scene_xml: Path, scenario: str, controller, duration_s: float = 2.0, rate_hz: float = 200.0,
-                      slope_deg: float = 30.0, command=(0.0, 0.0, 0.0), controller_name: str = "") -> LoadLog:
+                      slope_deg: float = 30.0, command=(0.0, 0.0, 0.0), controller_name: str = "",
+                      settle_s: float = 0.0, settle_why: str = "") -> LoadLog:
     """Record a scenario under a closed-loop controller (``kneedesign record --controller``): the
     engine's :func:`kneedesign.sim.engine.run_cases` from the build's posture (``stand``, ``crawl``;
     ``slope``: crawl across the slope, downhill on the robot's right, as :func:`record_scenario`;
@@ -112,6 +139,9 @@ def record_controlled(scene_xml: Path, scenario: str, controller, duration_s: fl
     ``slope_deg`` slope: the loads of the gait walking up it) with the controller setting the joint
     targets, sampled at ``rate_hz``. Forces are the ground's on each
     foot and knee wheel (world frame of the engine: on a slope, gravity is rotated).
+
+    ``settle_s``: samples before this simulated time are left out (the start, :func:`default_settle_s`);
+    the log keeps the simulated time and says so in its notes (``settle_why`` says why).
     """
     from ..sim.engine import Case, load_model, run_cases
     from ..sim.postures import load_postures
@@ -120,6 +150,7 @@ def record_controlled(scene_xml: Path, scenario: str, controller, duration_s: fl
         raise ParameterError("--scenario drop is not available with --controller (it releases the robot from a "
                              "height; use stand, crawl or slope)")
     check_options(scenario, duration_s, rate_hz, 0.0, slope_deg)
+    check_settle(settle_s, duration_s)
     scene_xml = Path(scene_xml)
     postures = load_postures(scene_xml.parent.parent, load_model(scene_xml))
     if scenario == "uphill":
@@ -137,7 +168,17 @@ def record_controlled(scene_xml: Path, scenario: str, controller, duration_s: fl
     if tr.joint_torque_nm is None:
         raise ParameterError("record --controller needs position-servo actuators (their torques are recomputed)")
     order = [list(tr.joint_names).index(j) for j in JOINT_NAMES]
-    k = len(tr.t_s)
-    return LoadLog(tr.t_s - tr.t_s[0], tr.joint_pos_rad[:, order].reshape(k, 4, 3),
-                   tr.joint_torque_nm[:, order].reshape(k, 4, 3), tr.knee_force_w_n, tr.foot_force_w_n,
-                   tr.base_quat_wxyz, source=f"kneedesign record --scenario {scenario} --controller {controller_name}".strip())
+    t = tr.t_s - tr.t_s[0]
+    keep = t >= settle_s - 1e-9 if settle_s > 0 else np.ones(len(t), bool)
+    k = int(keep.sum())
+    source = f"kneedesign record --scenario {scenario} --controller {controller_name}".strip()
+    notes = (source,) + ((settle_note(settle_s, settle_why),) if settle_s > 0 else ())
+    return LoadLog(t[keep], tr.joint_pos_rad[keep][:, order].reshape(k, 4, 3),
+                   tr.joint_torque_nm[keep][:, order].reshape(k, 4, 3), tr.knee_force_w_n[keep],
+                   tr.foot_force_w_n[keep], tr.base_quat_wxyz[keep], source=source, notes=notes)
+
+
+def check_settle(settle_s: float, duration_s: float) -> None:
+    """``--settle`` must leave samples: [0, duration)."""
+    if not (math.isfinite(settle_s) and 0 <= settle_s < duration_s):
+        raise ParameterError(f"--settle={settle_s!r} s is out of range: valid [0, {duration_s:g}) (below --duration)")
