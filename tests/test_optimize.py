@@ -169,7 +169,8 @@ def test_shipped_bracket_study_parses_as_the_issue_asks():
     assert {d.name for d in spec.space} == {"bracket_wall_thickness_m", "bracket_flange_thickness_m",
                                             "bracket_fillet_radius_m", "bracket_bolt_count",
                                             "bracket_clamp_length_m"}
-    assert spec.checks == ("kfe_full_rom",) and spec.required_sf == 2.0 and spec.screening_sf == 2.4
+    assert spec.checks == ("kfe_full_rom",) and spec.required_sf == 2.0 and spec.screening_sf == 2.52
+    assert spec.loads.name == "crawl_uphill20.csv" and spec.loads.is_file()  # the crawl's own loads, checked too
     assert spec.cases.postures == ("crawl",) and spec.cases.axis("slope_deg").values == (0.0, 20.0, 30.0)
     d = spec.baseline_design()
     assert d.shin_tilt_deg == 7.0 and d.bracket_material == "pa12_sls"
@@ -244,6 +245,43 @@ def test_screening_then_verification_drops_what_fails_converged(cheap_run):
         m = e["converged"]
         assert e["gain_pct"]["added_mass_kg"] == pytest.approx(100 * (base_mass - m["added_mass_kg"]) / base_mass)
         assert e["gain_pct"]["min_safety_factor"] == pytest.approx(100 * (m["min_safety_factor"] - base_sf) / base_sf)
+
+
+def test_calibrated_screening_margin_is_written_and_the_next_run_uses_it(tmp_path):
+    """`screening_safety_factor = "calibrated"`: the first run uses the default 1.2 x 2.0 = 2.4; its finalists
+    (converged = 0.8 x screening: every ratio 1.25, spread 0) calibrate the margin 1.25 into finalists.json;
+    the resumed run screens at 2.5, re-judges the earlier trials by it, and then no finalist fails converged."""
+    import csv
+    import json
+
+    from kneedesign.optimize.report import screening_calibration
+
+    study = tmp_path / "cal.toml"
+    study.write_text(CHEAP.replace("screening_safety_factor = 2.4", 'screening_safety_factor = "calibrated"'))
+    out = tmp_path / "out"
+    msgs: list[str] = []
+    run_optimization(study, out, trials=10, evaluator=cheap, progress=False, log=msgs.append)
+    first = json.loads((out / "finalists.json").read_text())
+    assert first["screening_safety_factor"] == pytest.approx(2.4) and any("default margin" in m for m in msgs)
+    cal = first["screening_calibration"]
+    assert cal["n"] == 3 and cal["ratio_spread"] == pytest.approx(0.0, abs=1e-12)
+    assert cal["margin"] == pytest.approx(1 / CONVERGED_RATIO) and cal["screening_safety_factor"] == pytest.approx(2.5)
+    msgs.clear()
+    run_optimization(study, out, trials=16, evaluator=cheap, progress=False, log=msgs.append)
+    assert any(m.startswith("screening safety factor 2.5: calibrated on 3 verified finalist(s)") for m in msgs)
+    second = json.loads((out / "finalists.json").read_text())
+    assert second["screening_safety_factor"] == pytest.approx(2.5) and not second["dropped"]
+    assert all(e["converged"]["min_safety_factor"] >= 2.0 - 1e-9 for e in second["finalists"])
+    rows = list(csv.DictReader((out / "trials.csv").open()))
+    assert len(rows) == 16
+    for r in rows:  # every trial, of either run, judged at 2.5
+        p = {k: float(r[k]) for k in ("bracket_wall_thickness_m", "bracket_flange_thickness_m")}
+        _, sf = cheap_metrics(p, "screening")
+        ok = sf >= 2.5 and p["bracket_wall_thickness_m"] < ROM_WALL_LIMIT_M
+        assert (r["feasible"] == "True") == ok
+    # the spread widens the margin: ratios 1.1 and 1.3 -> 1.3 + their sample standard deviation (0.1414)
+    assert screening_calibration([1.1, 1.3], 2.0)["margin"] == pytest.approx(1.3 + 0.2 / math.sqrt(2))
+    assert screening_calibration([], 2.0)["margin"] is None
 
 
 def test_invalid_design_is_an_infeasible_trial_with_its_reason(tmp_path):

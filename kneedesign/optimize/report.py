@@ -5,7 +5,11 @@ Gains over the baseline are in per cent of the baseline's value, signed so that 
 ``100 (b - x) / |b|`` for a minimised metric (mass), ``100 (x - b) / |b|`` for a maximised one (SF, GIIM).
 The screening error of a finalist is ``(SF_screening - SF_converged) / SF_converged``; the safety factor
 a screening trial would have needed to guarantee the required converged one on these finalists is
-``required x max(SF_screening / SF_converged)``.
+``required x max(SF_screening / SF_converged)``. The calibrated margin (:func:`screening_calibration`, written
+into finalists.json for ``screening_safety_factor = "calibrated"`` in the next run) adds the ratios' spread.
+
+Feasibility is judged with the run's own screening threshold (:func:`feasible` with the spec): a resumed run
+whose calibrated threshold moved re-judges the earlier trials by their stored safety factors.
 """
 
 from __future__ import annotations
@@ -44,22 +48,49 @@ def _result(t) -> dict:
     return t.user_attrs.get("result") or {}
 
 
-def feasible(t) -> bool:
-    return t.state.name == "COMPLETE" and all(v <= 0 for v in t.constraints.values())
+def constraints(t, spec: OptimizeSpec | None = None) -> dict:
+    """The trial's constraint values (<= 0 feasible); with `spec`, the safety-factor one of a screening trial
+    against the spec's (perhaps recalibrated) screening threshold, from the trial's stored safety factor."""
+    cons = dict(t.constraints)
+    if spec is None or spec.required_sf is None or "min_safety_factor" not in cons:
+        return cons
+    if _result(t).get("fea_level", "screening") == "screening" and spec.screening_sf:
+        sf = _num((t.user_attrs.get("metrics") or {}).get("min_safety_factor"))
+        if math.isfinite(sf):
+            cons["min_safety_factor"] = (spec.screening_sf - sf) / spec.screening_sf
+    return cons
+
+
+def feasible(t, spec: OptimizeSpec | None = None) -> bool:
+    return t.state.name == "COMPLETE" and all(v <= 0 for v in constraints(t, spec).values())
+
+
+def screening_calibration(ratios: list[float], required_sf: float | None) -> dict:
+    """The screening margin calibrated from the verified finalists' SF_screening / SF_converged ratios: their
+    largest plus their spread (sample standard deviation; 0 for one finalist), at least 1. None values
+    without a verified finalist or a required SF."""
+    r = np.array([x for x in ratios if math.isfinite(x)], float)
+    if not len(r) or required_sf is None:
+        return {"n": int(len(r)), "ratio_max": None, "ratio_spread": None, "margin": None,
+                "screening_safety_factor": None}
+    spread = float(np.std(r, ddof=1)) if len(r) > 1 else 0.0
+    margin = max(1.0, float(r.max()) + spread)
+    return {"n": int(len(r)), "ratio_max": float(r.max()), "ratio_spread": spread, "margin": margin,
+            "screening_safety_factor": float(required_sf * margin)}
 
 
 def trial_row(spec: OptimizeSpec, t, rank: int | None) -> dict:
     """The trials.csv row of an Optuna FrozenTrial."""
     ua, res = t.user_attrs, _result(t)
     m = ua.get("metrics") or {}
-    row = {"number": t.number, "state": t.state.name, "feasible": feasible(t), "pareto_rank": rank,
+    row = {"number": t.number, "state": t.state.name, "feasible": feasible(t, spec), "pareto_rank": rank,
            "status": ua.get("status", ""), "reason": ua.get("reason", ""), "design_hash": ua.get("design_hash", ""),
            "fea_level": res.get("fea_level", ""), "baseline": bool(ua.get("baseline", False))}
     row.update({d.name: t.params.get(d.name) for d in spec.space})
     row.update({k: _num(m.get(k)) for k in METRIC_COLUMNS})
     checks = res.get("checks") or {}
     row.update({f"check_{k}": checks.get(k) for k in CHECKS})
-    cons = t.constraints
+    cons = constraints(t, spec)
     row.update({f"c_{k}": cons.get(k) for k in _constraint_names(spec)})
     sec = res.get("seconds") or {}
     row.update({k: _num(sec.get(k)) for k in SECONDS})
@@ -108,7 +139,7 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
 
     trials = study.get_trials(deepcopy=False)
     complete = [t for t in trials if t.state.name == "COMPLETE"]
-    feas = [t for t in complete if feasible(t)]
+    feas = [t for t in complete if feasible(t, spec)]
     dirs = [d for _, d in spec.objectives]
     L = losses(np.array([t.values for t in feas], float).reshape(len(feas), len(dirs)), dirs)
     ranks = nondominated_ranks(L) if len(feas) else np.zeros(0, int)
@@ -198,6 +229,7 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
                             "min": float(min(errors)) if errors else None,
                             "needed_screening_safety_factor": float(spec.required_sf * max(ratios))
                             if errors and spec.required_sf else None},
+        "screening_calibration": screening_calibration(ratios, spec.required_sf),
         "timings": _timings(trials, verify_s),
     }
     rows = [trial_row(spec, t, rank_of.get(t.number)) for t in trials]
@@ -298,7 +330,7 @@ def _write_plots(spec: OptimizeSpec, out: Path, trials, rank_of: dict, summary: 
         nrow = -(-len(pairs) // ncol)
         fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 4.4 * nrow), squeeze=False)
         for ax, (a, b) in zip(axes.ravel(), pairs):
-            _front_panel(ax, done, a, b, rank_of, summary)
+            _front_panel(ax, done, a, b, rank_of, summary, spec)
         for ax in axes.ravel()[len(pairs):]:
             ax.set_visible(False)
         handles, labels = axes.ravel()[0].get_legend_handles_labels()
@@ -311,7 +343,7 @@ def _write_plots(spec: OptimizeSpec, out: Path, trials, rank_of: dict, summary: 
         write_bytes(out / "plots" / "front.png", _png(fig))
     dirs = [d for _, d in spec.objectives]
     F = losses(np.array([t.values for t in done], float).reshape(len(done), len(dirs)), dirs)
-    hv = hypervolume_history(F, np.array([feasible(t) for t in done], bool))
+    hv = hypervolume_history(F, np.array([feasible(t, spec) for t in done], bool))
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     ax.step([t.number for t in done], hv, where="post", color="C0")
     ax.set_xlabel("trial number")
@@ -322,13 +354,13 @@ def _write_plots(spec: OptimizeSpec, out: Path, trials, rank_of: dict, summary: 
     write_bytes(out / "plots" / "hypervolume.png", _png(fig))
 
 
-def _front_panel(ax, done, a: str, b: str | None, rank_of: dict, summary: dict) -> None:
+def _front_panel(ax, done, a: str, b: str | None, rank_of: dict, summary: dict, spec: OptimizeSpec) -> None:
     def val(t, k):
         return _num((t.user_attrs.get("metrics") or {}).get(k)) * LABELS[k][1]
 
     xs = np.array([val(t, a) for t in done])
     ys = np.array([val(t, b) for t in done]) if b else np.array([t.number for t in done], float)
-    ok = np.array([feasible(t) for t in done], bool)
+    ok = np.array([feasible(t, spec) for t in done], bool)
     front = np.array([rank_of.get(t.number) == 0 for t in done], bool)
     ax.scatter(xs[~ok], ys[~ok], marker="x", color="0.6", s=22, label="infeasible")
     ax.scatter(xs[ok], ys[ok], marker="o", color="C0", s=22, label="feasible")

@@ -307,12 +307,46 @@ def run_optimization(study: OptimizeSpec | Path | str, out: Path | None = None, 
             for folder in (out, out / "designs", out / "plots"):
                 clean_stale_temps(folder)
             st = _open_study(optuna, spec, out, resume, log)
+            spec = calibrated_spec(spec, out, log)
             write_text(out / STUDY_COPY, spec.text)
             return _run(optuna, spec, st, out, ex, evaluator, progress, log, t_start)
         finally:
             lock.__exit__(None, None, None)
     finally:
         ex.close()
+
+
+def calibrated_spec(spec: OptimizeSpec, out: Path, log=None) -> OptimizeSpec:
+    """`spec` with ``screening_safety_factor = "calibrated"`` resolved: the required SF times the margin that
+    OUT/finalists.json (an earlier run of the same definition) calibrated from its verified finalists
+    (``screening_calibration``, see :func:`kneedesign.optimize.report.screening_calibration`); without one the
+    default margin stays. Other specs come back unchanged."""
+    import json
+
+    if not spec.screening_calibrated:
+        return spec
+    path = out / "finalists.json"
+    cal = None
+    if path.is_file():
+        try:
+            old = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError):
+            old = {}
+        if isinstance(old, dict) and old.get("definition_hash") == spec.definition_hash:
+            cal = (old.get("screening_calibration") or {})
+    margin = cal.get("margin") if cal else None
+    if not (isinstance(margin, (int, float)) and math.isfinite(margin) and margin >= 1.0):
+        if log:
+            log(f"screening safety factor {spec.screening_sf:g} (the default margin: {path} has no calibration "
+                "of this study yet)")
+        return spec
+    sf = round(float(spec.required_sf * margin), 6)
+    if log:
+        log(f"screening safety factor {sf:g}: calibrated on {cal.get('n')} verified finalist(s) of the last run "
+            f"(margin {margin:.4g}, {path.name})")
+    from dataclasses import replace
+
+    return replace(spec, screening_sf=sf)
 
 
 def _stderr(msg: str) -> None:
@@ -452,4 +486,4 @@ def _note(number: int, res: TrialResult) -> str:
     return " ".join(bits)
 
 
-__all__ = ["OptimizeSummary", "default_out", "run_optimization", "score"]
+__all__ = ["OptimizeSummary", "calibrated_spec", "default_out", "run_optimization", "score"]

@@ -26,7 +26,9 @@
 
     [constraints]
     min_safety_factor = 2.0          # required converged SF (finalists failing it are dropped)
-    screening_safety_factor = 2.4    # what a screening trial must reach (default 1.2 x required)
+    screening_safety_factor = 2.4    # what a screening trial must reach (default 1.2 x required), or
+                                     # "calibrated": required x the margin OUT/finalists.json calibrated
+                                     # from its verified finalists (a resumed run; 1.2 until there is one)
     kfe_full_rom = true              # build checks from design.json
     min_wall_m = 0.0008
 
@@ -136,6 +138,8 @@ class OptimizeSpec:
         objectives: (metric, "min" | "max") in file order; the first is the primary one (ranks finalists).
         required_sf: converged safety factor a finalist must reach (None: no SF constraint).
         screening_sf: safety factor a screening trial must reach (None: no SF constraint).
+        screening_calibrated: ``screening_safety_factor = "calibrated"``: `screening_sf` is the default margin
+            until :func:`kneedesign.optimize.runner.calibrated_spec` sets it from OUT/finalists.json.
         checks: build checks that must pass.
         min_wall_m: lower bound on `min_wall_m` (None: none).
         cases: the sweep StudySpec carrying the [cases] and their simulation settings (None: no cases).
@@ -166,6 +170,7 @@ class OptimizeSpec:
     checks: tuple[str, ...]
     min_wall_m: float | None
     cases: sweep_spec.StudySpec | None
+    screening_calibrated: bool = False
 
     @property
     def metrics(self) -> tuple[str, ...]:
@@ -205,7 +210,8 @@ class OptimizeSpec:
                 "population": self.population, "screening": self.screening, "baseline_trial": self.baseline_trial,
                 "orientation": self.orientation, "loads": loads, "baseline": self.baseline,
                 "space": [(d.name, d.low, d.high, d.step, d.log, d.choices) for d in self.space],
-                "objectives": self.objectives, "required_sf": self.required_sf, "screening_sf": self.screening_sf,
+                "objectives": self.objectives, "required_sf": self.required_sf,
+                "screening_sf": "calibrated" if self.screening_calibrated else self.screening_sf,
                 "checks": self.checks, "min_wall_m": self.min_wall_m,
                 "cases": self.cases.definition if self.cases is not None else None}
 
@@ -266,7 +272,7 @@ def parse_spec(text: str, path: Path | str = Path("<study>")) -> OptimizeSpec:
     if not space:
         raise ctx.fail("space", None, "empty: give at least one design parameter to vary")
     objectives = _objectives(ctx, raw.get("objectives", {}))
-    required, screening, checks, min_wall = _constraints(ctx, raw.get("constraints", {}))
+    required, screening, checks, min_wall, calibrated = _constraints(ctx, raw.get("constraints", {}))
     cases = _cases(ctx, raw, study, name, vals["seed"]) if "cases" in raw else None
     needs = {m for m, _ in objectives}
     if needs & set(SIM_METRICS) and cases is None:
@@ -277,7 +283,7 @@ def parse_spec(text: str, path: Path | str = Path("<study>")) -> OptimizeSpec:
                         baseline_trial=vals["baseline_trial"], time_budget_s=vals["time_budget_s"],
                         orientation=vals["orientation"], loads=loads, baseline=baseline, space=space,
                         objectives=objectives, required_sf=required, screening_sf=screening, checks=checks,
-                        min_wall_m=min_wall, cases=cases)
+                        min_wall_m=min_wall, cases=cases, screening_calibrated=calibrated)
     try:
         spec.baseline_design()
     except ParameterError as e:  # a cross-parameter rule; name the key it starts with
@@ -398,15 +404,20 @@ def _objectives(ctx, raw: dict) -> tuple[tuple[str, str], ...]:
 
 def _constraints(ctx, raw: dict):
     required = screening = min_wall = None
+    calibrated = False
     checks = []
     valid = [*BOUNDS, "screening_safety_factor", *CHECKS]
     for key, v in raw.items():
-        if key in CHECKS:
+        if key == "screening_safety_factor" and v == "calibrated":
+            calibrated = True
+        elif key in CHECKS:
             if not isinstance(v, bool):
                 raise ctx.fail("constraints", key, f"{v!r} is not valid: true (must pass) or false (not required)")
             if v:
                 checks.append(key)
         elif key in BOUNDS or key == "screening_safety_factor":
+            if key == "screening_safety_factor" and isinstance(v, str):
+                raise ctx.fail("constraints", key, f"{v!r} is not valid: a number in (0, 100] or \"calibrated\"")
             lo, hi = BOUNDS.get(key, BOUNDS["min_safety_factor"])
             x = sweep_spec.checked_number(ctx, "constraints", key, v, lo, hi, lo_open=True)
             if key == "min_safety_factor":
@@ -417,7 +428,7 @@ def _constraints(ctx, raw: dict):
                 min_wall = x
         else:
             raise ctx.fail("constraints", key, f"unknown constraint (valid: {', '.join(valid)})")
-    if screening is not None and required is None:
+    if (screening is not None or calibrated) and required is None:
         raise ctx.fail("constraints", "screening_safety_factor", "needs min_safety_factor (the converged requirement)")
     if required is not None:
         if screening is None:
@@ -425,7 +436,7 @@ def _constraints(ctx, raw: dict):
         elif screening < required:
             raise ctx.fail("constraints", "screening_safety_factor",
                            f"{screening:g} is out of range: valid [{required:g}, 100] (at least min_safety_factor)")
-    return required, screening, tuple(checks), min_wall
+    return required, screening, tuple(checks), min_wall, calibrated
 
 
 def _cases(ctx, raw: dict, study: dict, name: str, seed: int) -> sweep_spec.StudySpec:
