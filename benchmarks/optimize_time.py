@@ -34,6 +34,8 @@ from benchlib import load_line  # noqa: E402
 
 STUDY = HERE.parent / "studies" / "bracket_opt.toml"
 PHASES = ("build_s", "fea_s", "sim_s", "sampler_s")
+#: CPU time of the worker process per phase (trials.csv of runs since these were recorded; NaN before)
+CPU_PHASES = ("build_cpu_s", "fea_cpu_s", "sim_cpu_s")
 GOAL_S = 30 * 60.0
 
 
@@ -53,7 +55,7 @@ def phase_table(rows: list[dict]) -> dict:
     """Sums and per-trial means of the phase times of the trials that ran (complete or failed)."""
     ran = [r for r in rows if r["state"] in ("COMPLETE", "FAIL")]
     out = {"n": len(ran)}
-    for k in (*PHASES, "wall_s"):
+    for k in (*PHASES, *CPU_PHASES, "wall_s"):
         vals = [_f(r.get(k)) for r in ran]
         vals = [v for v in vals if math.isfinite(v)]
         out[k] = (sum(vals), sum(vals) / len(vals) if vals else math.nan)
@@ -141,9 +143,9 @@ def main() -> None:
     ph = phase_table(rows)
     n = ph["n"]
     print(f"\n{n} trials ran; per trial (mean) and summed over trials [s]:")
-    for k in (*PHASES, "wall_s"):
+    for k in (*PHASES, *CPU_PHASES, "wall_s"):
         tot, mean = ph[k]
-        print(f"  {k:10s} mean {mean:7.2f}   sum {tot:8.1f}")
+        print(f"  {k:11s} mean {mean:7.2f}   sum {tot:8.1f}")
     eval_total = sum(ph[k][0] for k in ("build_s", "fea_s", "sim_s"))
     if eval_total > 0:
         print("  share of evaluation: " + ", ".join(f"{k[:-2]} {100 * ph[k][0] / eval_total:.0f} %"
@@ -159,6 +161,15 @@ def main() -> None:
     print(f"\nestimate for {args.target} trials with {workers} workers: {est:.0f} s = {est / 60:.1f} min "
           f"(goal {GOAL_S / 60:.0f} min: {'met' if est <= GOAL_S else 'NOT met'})"
           + (f" + converged verification {verify_wall:.0f} s" if math.isfinite(verify_wall) else ""))
+    cpu = [ph[k][1] for k in CPU_PHASES]
+    if all(math.isfinite(c) for c in cpu):
+        cores = os.cpu_count() or 1
+        # on an idle machine each worker has its core: a trial's wall is its CPU time (single-threaded phases)
+        est_cpu = sum(cpu) * args.target / min(workers, cores) + t_s
+        print(f"CPU per trial: build {cpu[0]:.1f} + FEA {cpu[1]:.1f} + simulation {cpu[2]:.1f} = {sum(cpu):.1f} s; "
+              f"on an idle {cores}-core machine with {workers} workers, {args.target} trials take about "
+              f"{est_cpu / 60:.1f} min (goal {GOAL_S / 60:.0f} min: {'met' if est_cpu <= GOAL_S else 'NOT met'}; "
+              "an estimate from CPU time, not a measurement)")
     print(load_line())
     if tmp is not None:
         tmp.cleanup()

@@ -529,6 +529,9 @@ def test_a_real_trial_records_the_design_hash_mass_checks_and_giim(tmp_path, pap
     assert m["added_mass_kg"] == pytest.approx(j["mass"]["added_kg"])
     assert m["cog_height_crawl_m"] == pytest.approx(j["cog_height_m"]["crawl"])
     assert 0.5 < m["giim_mean_rad"] < math.pi / 2 and m["cases_failed"] == 0
+    sec = t.user_attrs["result"]["seconds"]  # CPU beside wall per phase: the simulation burns CPU, the
+    assert sec["sim_cpu_s"] > 0 and sec["build_cpu_s"] > 0  # cached build a little (reading it back)
+    assert sec["sim_cpu_s"] <= sec["sim_s"] * (os.cpu_count() or 1) + 0.05  # no more than its threads could
     assert (out / "designs" / j["hash"][:16] / "design.json").is_file()
     assert not [f for f in (out / "designs").iterdir() if f.name.startswith(".")]  # temporary builds removed
     summary = json.loads((out / "finalists.json").read_text())

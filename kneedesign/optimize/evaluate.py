@@ -82,7 +82,8 @@ class TrialResult:
         metrics: metric name -> value (NaN when not computed); see `spec.METRICS`.
         checks: design.json check name -> pass.
         sf_cases: load-check case name -> safety factor (static, or fatigue if lower).
-        seconds: build_s, fea_s, sim_s [s].
+        seconds: build_s, fea_s, sim_s (wall) and build_cpu_s, fea_cpu_s, sim_cpu_s (this process's CPU, all
+            its threads: on a shared machine the wall times stretch with the load, these do not) [s].
         worker: host:pid.
     """
 
@@ -177,7 +178,7 @@ def evaluate_design(task: TrialTask) -> TrialResult:
     from kneedesign.errors import DesignCheckError, GeometryError, ParameterError
 
     worker = f"{os.uname().nodename}:{os.getpid()}"
-    seconds = {"build_s": 0.0, "fea_s": 0.0, "sim_s": 0.0}
+    seconds = {"build_s": 0.0, "fea_s": 0.0, "sim_s": 0.0, "build_cpu_s": 0.0, "fea_cpu_s": 0.0, "sim_cpu_s": 0.0}
     from kneedesign.optimize.spec import trial_design
 
     try:
@@ -193,9 +194,9 @@ def evaluate_design(task: TrialTask) -> TrialResult:
     try:
         built = None
         if "build" in task.stages or "sim" in task.stages:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             built, build_tmp = _build(design, Path(task.designs_dir))
-            seconds["build_s"] = time.perf_counter() - t0
+            seconds["build_s"], seconds["build_cpu_s"] = time.perf_counter() - t0, time.process_time() - c0
             if built.error:
                 status = "error" if built.retry else "invalid"
                 return TrialResult(status, built.error, design.hash, metrics, checks, sf_cases, seconds, worker)
@@ -207,11 +208,11 @@ def evaluate_design(task: TrialTask) -> TrialResult:
             checks.update({c["name"]: bool(c["pass"]) for c in report.get("checks", [])})
         if "fea" in task.stages:
             stage = "fea"
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             lc = load_check(design, task.fea_level, folder / f"loadcheck-{task.fea_level}", task.required_sf,
                             time_budget_s=task.time_budget_s, orientation=task.orientation,
                             loads=Path(task.loads) if task.loads else None, pictures=task.pictures)
-            seconds["fea_s"] = time.perf_counter() - t0
+            seconds["fea_s"], seconds["fea_cpu_s"] = time.perf_counter() - t0, time.process_time() - c0
             sf = lc.get("min_safety_factor")
             metrics["min_safety_factor"] = math.inf if sf is None else float(sf)
             for c in lc["cases"]:
@@ -221,9 +222,9 @@ def evaluate_design(task: TrialTask) -> TrialResult:
             metrics["fea_converged"] = float(bool(lc["mesh"]["converged"]))
         if "sim" in task.stages and task.cases is not None:
             stage = "sim"
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             metrics.update(_simulate(task, design, built))
-            seconds["sim_s"] = time.perf_counter() - t0
+            seconds["sim_s"], seconds["sim_cpu_s"] = time.perf_counter() - t0, time.process_time() - c0
     except (ParameterError, GeometryError, DesignCheckError) as e:
         return TrialResult("invalid", f"{stage}: {_one_line(e)}", design.hash, metrics, checks, sf_cases, seconds,
                            worker)

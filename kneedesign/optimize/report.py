@@ -32,7 +32,7 @@ METRIC_COLUMNS = ("added_mass_kg", "total_mass_kg", "min_safety_factor", "giim_m
                   "cog_height_crawl_m", "min_wall_m", "cases_failed", "cases_fell", "fea_elements", "fea_converged")
 #: what gains are reported on, with the better direction
 GAIN_METRICS = (("added_mass_kg", "min"), ("min_safety_factor", "max"), ("giim_mean_rad", "max"))
-SECONDS = ("build_s", "fea_s", "sim_s", "sampler_s")
+SECONDS = ("build_s", "fea_s", "sim_s", "sampler_s", "build_cpu_s", "fea_cpu_s", "sim_cpu_s")
 FRONT_METRICS = ("added_mass_kg", "min_safety_factor", "giim_mean_rad")
 LABELS = {"added_mass_kg": ("added mass [kg]", 1.0), "total_mass_kg": ("robot mass [kg]", 1.0),
           "min_safety_factor": ("min safety factor", 1.0), "giim_mean_rad": ("mean GIIM [deg]", 180 / math.pi),
@@ -257,7 +257,7 @@ def _clean(m: dict) -> dict:
 
 
 def _timings(trials, verify_s: float) -> dict:
-    sums = {k: 0.0 for k in ("build_s", "fea_s", "sim_s", "sampler_s")}
+    sums = {k: 0.0 for k in SECONDS}
     for t in trials:
         sec = _result(t).get("seconds") or {}
         for k in sums:
