@@ -168,7 +168,7 @@ def test_shipped_bracket_study_parses_as_the_issue_asks():
     assert spec.trials == 200 and spec.objectives == (("added_mass_kg", "min"), ("min_safety_factor", "max"))
     assert {d.name for d in spec.space} == {"bracket_wall_thickness_m", "bracket_flange_thickness_m",
                                             "bracket_fillet_radius_m", "bracket_bolt_count",
-                                            "bracket_clamp_length_m"}
+                                            "bracket_clamp_length_m", "bracket_flange_radius_m"}
     assert spec.checks == ("kfe_full_rom",) and spec.required_sf == 2.0 and spec.screening_sf == 2.52
     assert spec.loads.name == "crawl_uphill20.csv" and spec.loads.is_file()  # the crawl's own loads, checked too
     assert spec.cases.postures == ("crawl",) and spec.cases.axis("slope_deg").values == (0.0, 20.0, 30.0)
