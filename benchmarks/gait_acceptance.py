@@ -1,0 +1,163 @@
+"""The gaits' acceptance runs of issue 15, with 128 randomised robots per arm.
+
+Run: ``python benchmarks/gait_acceptance.py [--arms trot,crawl,creep,crawl20] [--robots 128] [--duration 10]
+[--out runs/gait_acceptance] [--threads 2]``.
+
+Arms (each robot: mu uniform in [0.6, 1.25], base mass +-5 kg, 1 deg joint noise, facing +x; seed 15):
+
+- ``trot``: the stock ANYmal C trotting on flat ground, command 0.3 m/s forward;
+- ``crawl``: the paper's knee design crawling on flat ground, command 0.3 m/s forward;
+- ``creep``: the paper's knee design creeping on flat ground at the creep's rated speed;
+- ``crawl20``: the paper's knee design crawling straight up a 20 deg plane at 0.3 m/s.
+
+Per robot, over the scored samples (t >= 0.5 s): mean speed = planar displacement of the whole-body CoM
+along the robot's initial heading over the scored time; heading error = largest |yaw(t) - yaw(0.5 s)| (the
+command has no yaw); base contact (the paper's failure); smallest GIIM; uphill progress. Criteria (the
+issue's): flat ``trot`` / ``crawl``: mean speed within 20 % of the command, heading error < 10 deg, no base
+contact in >= 95 % of the robots; ``creep``: GIIM > 0 throughout; ``crawl20``: >= 50 % of the commanded
+progress without base contact. Prints one line per arm and writes ``<out>/<arm>.json`` (per-robot values
+and the summary; temp file then rename). Times are wall times on whatever load the machine has (printed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+SETTLE_S = 0.5
+SEED = 15
+FRICTION = (0.6, 1.25)
+MASS_DELTA_KG = 5.0
+JOINT_NOISE_RAD = math.radians(1.0)
+COMMAND_M_S = 0.3
+ARMS = {  # name: (preset, posture, controller, slope [deg])
+    "trot": ("stock", "stand", "trot", 0.0),
+    "crawl": ("paper", "crawl", "crawl", 0.0),
+    "creep": ("paper", "stand", "creep", 0.0),
+    "crawl20": ("paper", "crawl", "crawl", 20.0),
+}
+
+
+def _yaw(quat_wxyz: np.ndarray) -> np.ndarray:
+    w, x, y, z = quat_wxyz.T
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def robot_values(trace, result, command_m_s: float) -> dict:
+    """Per-robot acceptance values from one traced case (see the module docstring)."""
+    s = trace.t_s >= SETTLE_S - 1e-9
+    t = trace.t_s[s]
+    span = float(t[-1] - t[0])
+    yaw = np.unwrap(_yaw(trace.base_quat_wxyz[s]))
+    com = trace.com_m[s]
+    forward = np.array([math.cos(yaw[0]), math.sin(yaw[0]), 0.0])
+    speed = float((com[-1] - com[0]) @ forward) / span
+    return {"speed_m_s": speed, "speed_ratio": speed / command_m_s if command_m_s > 0 else math.nan,
+            "heading_err_deg": float(np.degrees(np.max(np.abs(yaw - yaw[0])))),
+            "base_contact": bool(result.base_contact), "tumbled": bool(result.tumbled),
+            "giim_min_deg": float(np.degrees(np.min(trace.giim_rad[s]))),
+            "giim_neg_frac": float(np.mean(trace.giim_rad[s] < 0.0)),
+            "giim_mean_per_s_deg": math.degrees(result.giim_mean_per_s),
+            "progress_uphill_m": float(result.progress_uphill_m), "span_s": span}
+
+
+def summarise(arm: str, rows: list[dict], command_m_s: float, duration_s: float) -> dict:
+    ok = [r for r in rows if r.get("status") == "ok"]
+    n = len(rows)
+    f = lambda key: np.array([r[key] for r in ok], float)  # noqa: E731
+    out = {"arm": arm, "robots": n, "ok": len(ok), "command_m_s": command_m_s}
+    if not ok:
+        return out
+    bc = f("base_contact").astype(bool)
+    out.update(no_base_contact_frac=float(1.0 - bc.mean()) * len(ok) / n, tumbled=int(f("tumbled").sum()),
+               speed_mean_m_s=float(f("speed_m_s").mean()), speed_min_m_s=float(f("speed_m_s").min()),
+               speed_within_20pct_frac=float(np.mean(np.abs(f("speed_ratio") - 1.0) <= 0.2)),
+               heading_err_max_deg=float(f("heading_err_deg").max()),
+               heading_err_mean_deg=float(f("heading_err_deg").mean()),
+               heading_under_10_frac=float(np.mean(f("heading_err_deg") < 10.0)),
+               giim_min_deg=float(f("giim_min_deg").min()), giim_positive_frac=float(np.mean(f("giim_min_deg") > 0.0)),
+               giim_neg_sample_frac=float(f("giim_neg_frac").mean()),
+               giim_mean_per_s_deg=float(np.nanmean(f("giim_mean_per_s_deg"))),
+               progress_mean_m=float(f("progress_uphill_m").mean()))
+    if arm in ("trot", "crawl"):
+        out["pass"] = bool(abs(out["speed_mean_m_s"] / command_m_s - 1.0) <= 0.2 and out["heading_err_max_deg"] < 10.0
+                           and out["no_base_contact_frac"] >= 0.95)
+    elif arm == "creep":
+        out["pass"] = bool(out["giim_positive_frac"] == 1.0)
+    else:
+        wanted = command_m_s * (duration_s - SETTLE_S)
+        prog = f("progress_uphill_m")
+        out["progress_ratio_mean"] = float(prog.mean() / wanted)
+        out["progress_50pct_no_contact_frac"] = float(np.mean((prog >= 0.5 * wanted) & ~bc))
+        out["pass"] = bool(out["progress_ratio_mean"] >= 0.5 and not bc.any())
+    return out
+
+
+def run_arm(arm: str, robots: int, duration_s: float, nthread: int) -> tuple[list[dict], dict, float]:
+    from kneedesign.build import build_design, default_out_dir
+    from kneedesign.gaits.params import load_gait
+    from kneedesign.params import load_design
+    from kneedesign.sim.control import make_controller
+    from kneedesign.sim.engine import Case, load_model, run_cases
+    from kneedesign.sim.postures import load_postures
+    from kneedesign.sim.randomize import randomize_cases
+
+    preset, posture, controller, slope_deg = ARMS[arm]
+    design = load_design(preset)
+    out = build_design(design, default_out_dir(design), progress=False, render=False).out_dir
+    scene = out / "mjcf" / "scene.xml"
+    postures = load_postures(out, load_model(scene))
+    command = load_gait("creep").rated_speed_m_s if controller == "creep" else COMMAND_M_S
+    base = Case(name=arm, slope_rad=math.radians(slope_deg), posture=postures[posture], settle_s=SETTLE_S,
+                command=(command, 0.0, 0.0))
+    cases = randomize_cases(base, robots, SEED, friction_range=FRICTION, base_mass_delta_kg=MASS_DELTA_KG,
+                            heading_range_rad=None, joint_noise_rad=JOINT_NOISE_RAD)
+    t0 = time.perf_counter()
+    results = run_cases(scene, cases, sample_hz=50.0, duration_s=duration_s, nthread=nthread, keep_trace=True,
+                        controller=make_controller(controller))
+    wall = time.perf_counter() - t0
+    rows = []
+    for c, r in zip(cases, results):
+        row = {"name": c.name, "friction": c.friction, "base_mass_delta_kg": c.base_mass_delta_kg, "status": r.status}
+        if r.status == "ok":
+            row.update(robot_values(r.trace, r, command))
+        rows.append(row)
+    return rows, summarise(arm, rows, command, duration_s), wall
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--arms", default=",".join(ARMS))
+    ap.add_argument("--robots", type=int, default=128)
+    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--threads", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--out", type=Path, default=Path("runs/gait_acceptance"))
+    args = ap.parse_args(argv)
+    arms = args.arms.split(",")
+    bad = [a for a in arms if a not in ARMS]
+    if bad or args.robots < 1 or not (SETTLE_S < args.duration <= 600.0):
+        sys.stderr.write(f"error: --arms {args.arms} (valid: {', '.join(ARMS)}), --robots >= 1, --duration in "
+                         f"({SETTLE_S}, 600]\n")
+        return 2
+    from kneedesign.fsutil import write_text
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    for arm in arms:
+        load = os.getloadavg()[0]
+        rows, summary, wall = run_arm(arm, args.robots, args.duration, args.threads)
+        summary.update(wall_s=wall, load_before=load, load_after=os.getloadavg()[0], duration_s=args.duration)
+        write_text(args.out / f"{arm}.json", json.dumps({"summary": summary, "robots": rows}, indent=1))
+        print(json.dumps(summary), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
