@@ -1,0 +1,50 @@
+"""The acceptance script's per-robot values (benchmarks/gait_acceptance.py) on synthetic traces with known answers."""
+
+import importlib
+import math
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+@pytest.fixture(scope="module")
+def acc():
+    sys.path.insert(0, str(BENCH))
+    try:
+        yield importlib.import_module("gait_acceptance")
+    finally:
+        sys.path.remove(str(BENCH))
+
+
+def _trace(heading_rad: float, yaw_drift_rad: float, speed_m_s: float, sideways_m_s: float = 0.0):
+    t = np.arange(0.0, 10.0 + 1e-9, 0.02)
+    yaw = heading_rad + yaw_drift_rad * t / t[-1]
+    quat = np.stack([np.cos(yaw / 2), 0 * t, 0 * t, np.sin(yaw / 2)], axis=1)   # about z
+    fwd = np.array([math.cos(heading_rad), math.sin(heading_rad), 0.0])
+    left = np.array([-math.sin(heading_rad), math.cos(heading_rad), 0.0])
+    com = np.outer(t, speed_m_s * fwd + sideways_m_s * left) + [0.0, 0.0, 0.1]
+    giim = np.where(np.arange(len(t)) % 4 == 0, -0.1, 0.2)
+    return SimpleNamespace(t_s=t, base_quat_wxyz=quat, com_m=com, giim_rad=giim)
+
+
+def test_speed_is_along_the_initial_heading_and_heading_error_is_the_yaw_turned(acc):
+    tr = _trace(heading_rad=2.5, yaw_drift_rad=math.radians(-7.0), speed_m_s=0.27, sideways_m_s=0.05)
+    res = SimpleNamespace(base_contact=False, tumbled=False, giim_mean_per_s=0.1, progress_uphill_m=1.0)
+    v = acc.robot_values(tr, res, 0.3)
+    # the yaw at the first scored sample (0.5 s) is the reference; sideways motion does not count as speed
+    d = math.radians(-7.0) * 0.5 / 10.0                      # yaw turned by 0.5 s
+    assert v["speed_m_s"] == pytest.approx(0.27 * math.cos(d) + 0.05 * math.sin(d), abs=1e-9)
+    assert v["heading_err_deg"] == pytest.approx(7.0 * 9.5 / 10.0, abs=1e-6)
+    assert v["giim_neg_frac"] == pytest.approx(0.25, abs=0.01)
+    assert v["giim_min_deg"] == pytest.approx(math.degrees(-0.1))
+
+
+def test_heading_error_unwraps_through_pi(acc):
+    tr = _trace(heading_rad=math.pi - 0.01, yaw_drift_rad=0.05, speed_m_s=0.3)
+    res = SimpleNamespace(base_contact=False, tumbled=False, giim_mean_per_s=0.0, progress_uphill_m=0.0)
+    assert acc.robot_values(tr, res, 0.3)["heading_err_deg"] == pytest.approx(math.degrees(0.05 * 0.95), abs=1e-6)
