@@ -11,8 +11,9 @@ Arms (each robot: mu uniform in [0.6, 1.25], base mass +-5 kg, 1 deg joint noise
 - ``crawl20``: the paper's knee design crawling straight up a 20 deg plane at 0.3 m/s.
 
 Per robot, over the scored samples (t >= 0.5 s): mean speed = planar displacement of the whole-body CoM
-along the robot's initial heading over the scored time; heading error = largest |yaw(t) - yaw(0.5 s)| (the
-command has no yaw); base contact (the paper's failure); smallest GIIM; uphill progress. Criteria (the
+along the robot's initial heading over the scored time; heading error = largest |yaw(t) - yaw(0)| (the
+command has no yaw, and the gaits hold the heading they start with; also its final value and the largest
+turn from yaw(0.5 s)); base contact (the paper's failure); smallest GIIM; uphill progress. Criteria (the
 issue's): flat ``trot`` / ``crawl``: mean speed within 20 % of the command, heading error < 10 deg, no base
 contact in >= 95 % of the robots; ``creep``: GIIM > 0 throughout; ``crawl20``: >= 50 % of the commanded
 progress without base contact. Prints one line per arm and writes ``<out>/<arm>.json`` (per-robot values
@@ -56,12 +57,15 @@ def robot_values(trace, result, command_m_s: float) -> dict:
     s = trace.t_s >= SETTLE_S - 1e-9
     t = trace.t_s[s]
     span = float(t[-1] - t[0])
-    yaw = np.unwrap(_yaw(trace.base_quat_wxyz[s]))
+    yaw_all = np.unwrap(_yaw(trace.base_quat_wxyz))
+    err = yaw_all[s] - yaw_all[0]              # from the heading the robot started with (the one the gaits hold)
     com = trace.com_m[s]
-    forward = np.array([math.cos(yaw[0]), math.sin(yaw[0]), 0.0])
+    forward = np.array([math.cos(yaw_all[0]), math.sin(yaw_all[0]), 0.0])
     speed = float((com[-1] - com[0]) @ forward) / span
     return {"speed_m_s": speed, "speed_ratio": speed / command_m_s if command_m_s > 0 else math.nan,
-            "heading_err_deg": float(np.degrees(np.max(np.abs(yaw - yaw[0])))),
+            "heading_err_deg": float(np.degrees(np.max(np.abs(err)))),
+            "heading_err_final_deg": float(np.degrees(abs(err[-1]))),
+            "heading_err_from_settle_deg": float(np.degrees(np.max(np.abs(err - err[0])))),
             "base_contact": bool(result.base_contact), "tumbled": bool(result.tumbled),
             "giim_min_deg": float(np.degrees(np.min(trace.giim_rad[s]))),
             "giim_neg_frac": float(np.mean(trace.giim_rad[s] < 0.0)),
@@ -83,6 +87,8 @@ def summarise(arm: str, rows: list[dict], command_m_s: float, duration_s: float)
                heading_err_max_deg=float(f("heading_err_deg").max()),
                heading_err_mean_deg=float(f("heading_err_deg").mean()),
                heading_under_10_frac=float(np.mean(f("heading_err_deg") < 10.0)),
+               heading_err_final_max_deg=float(f("heading_err_final_deg").max()),
+               heading_err_from_settle_max_deg=float(f("heading_err_from_settle_deg").max()),
                giim_min_deg=float(f("giim_min_deg").min()), giim_positive_frac=float(np.mean(f("giim_min_deg") > 0.0)),
                giim_neg_sample_frac=float(f("giim_neg_frac").mean()),
                giim_mean_per_s_deg=float(np.nanmean(f("giim_mean_per_s_deg"))),

@@ -37,9 +37,11 @@ def test_speed_is_along_the_initial_heading_and_heading_error_is_the_yaw_turned(
     res = SimpleNamespace(base_contact=False, tumbled=False, giim_mean_per_s=0.1, progress_uphill_m=1.0)
     v = acc.robot_values(tr, res, 0.3)
     # the yaw at the first scored sample (0.5 s) is the reference; sideways motion does not count as speed
-    d = math.radians(-7.0) * 0.5 / 10.0                      # yaw turned by 0.5 s
-    assert v["speed_m_s"] == pytest.approx(0.27 * math.cos(d) + 0.05 * math.sin(d), abs=1e-9)
-    assert v["heading_err_deg"] == pytest.approx(7.0 * 9.5 / 10.0, abs=1e-6)
+    # the start heading is the reference; sideways motion does not count as speed
+    assert v["speed_m_s"] == pytest.approx(0.27, abs=1e-9)
+    assert v["heading_err_deg"] == pytest.approx(7.0, abs=1e-6)
+    assert v["heading_err_final_deg"] == pytest.approx(7.0, abs=1e-6)
+    assert v["heading_err_from_settle_deg"] == pytest.approx(7.0 * 9.5 / 10.0, abs=1e-6)
     assert v["giim_neg_frac"] == pytest.approx(0.25, abs=0.01)
     assert v["giim_min_deg"] == pytest.approx(math.degrees(-0.1))
 
@@ -47,4 +49,4 @@ def test_speed_is_along_the_initial_heading_and_heading_error_is_the_yaw_turned(
 def test_heading_error_unwraps_through_pi(acc):
     tr = _trace(heading_rad=math.pi - 0.01, yaw_drift_rad=0.05, speed_m_s=0.3)
     res = SimpleNamespace(base_contact=False, tumbled=False, giim_mean_per_s=0.0, progress_uphill_m=0.0)
-    assert acc.robot_values(tr, res, 0.3)["heading_err_deg"] == pytest.approx(math.degrees(0.05 * 0.95), abs=1e-6)
+    assert acc.robot_values(tr, res, 0.3)["heading_err_deg"] == pytest.approx(math.degrees(0.05), abs=1e-6)
