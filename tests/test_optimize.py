@@ -169,7 +169,9 @@ def test_shipped_bracket_study_parses_as_the_issue_asks():
     assert {d.name for d in spec.space} == {"bracket_wall_thickness_m", "bracket_flange_thickness_m",
                                             "bracket_fillet_radius_m", "bracket_bolt_count",
                                             "bracket_clamp_length_m", "bracket_flange_radius_m"}
-    assert spec.checks == ("kfe_full_rom",) and spec.required_sf == 2.0 and spec.screening_sf == 2.52
+    assert spec.checks == ("kfe_full_rom",) and spec.required_sf == 2.0
+    # calibrated from the last run's finalists; before one exists, the default margin 1.2 x the required SF
+    assert spec.screening_calibrated and spec.screening_sf == pytest.approx(2.4)
     assert spec.loads.name == "crawl_uphill20.csv" and spec.loads.is_file()  # the crawl's own loads, checked too
     assert spec.cases.postures == ("crawl",) and spec.cases.axis("slope_deg").values == (0.0, 20.0, 30.0)
     d = spec.baseline_design()
