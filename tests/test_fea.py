@@ -196,11 +196,26 @@ def test_convergence_loop_refines_until_the_peak_settles():
                    [{"tip": RegionLoad((0.0, 0.0, -10.0))}], tol=0.05, max_levels=3)
     assert res.converged
     counts = [lv.elements for lv in res.levels]
-    assert counts == sorted(counts) and len(counts) >= 2
-    assert res.levels[-1].change < 0.05
+    assert counts == sorted(counts) and len(counts) >= 3
+    # settled on two successive refinements, not one (a singular edge can grow < tol once by chance)
+    assert res.levels[-1].change < 0.05 and res.levels[-2].change < 0.05
     # the settled peak is the beam's bending stress a little away from the clamped root
     peak = res.levels[-1].peaks_pa[0]
     assert 0.8 * 6e6 < peak < 1.2 * 6e6
+
+
+def test_one_small_change_is_not_convergence():
+    """With settle_levels = 2 a run whose level-1 change is already below tol still refines once more;
+    with settle_levels = 1 it stops there (the rule before FEA_VERSION 5)."""
+    case = [{"tip": RegionLoad((0.0, 0.0, -10.0))}]
+    one = converge(lambda: tet_mesh(_bar(), max_edge_m=0.008), E, NU, [ROOT], [TIP], case, tol=0.5,
+                   max_levels=3, settle_levels=1)
+    assert one.converged and len(one.levels) == 2 and one.levels[1].change < 0.5
+    two = converge(lambda: tet_mesh(_bar(), max_edge_m=0.008), E, NU, [ROOT], [TIP], case, tol=0.5,
+                   max_levels=3)
+    assert two.converged and len(two.levels) == 3 and max(lv.change for lv in two.levels[1:]) < 0.5
+    with pytest.raises(ValueError, match="settle_levels"):
+        converge(lambda: tet_mesh(_bar(), max_edge_m=0.008), E, NU, [ROOT], [TIP], case, settle_levels=0)
 
 
 def test_region_that_selects_nothing_is_an_error():

@@ -61,7 +61,7 @@ from .logs import LEGS, LoadLog, read_log
 from .statics import PartLoads, contact_points, leg_kinematics, part_loads
 
 #: bump when anything that changes cached FEA results changes
-FEA_VERSION = "4"
+FEA_VERSION = "5"
 #: polygon segments per full circle of the analysed meshes (the design's own value if lower)
 FEA_SEGMENTS = 32
 #: level-0 element size cap [m]

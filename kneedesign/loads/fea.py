@@ -942,7 +942,7 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
              max_zones: int = 32, governing_fraction: float = 0.5,
              bisections: int = 3, singular_radius_m: float = SINGULAR_RADIUS_M, time_budget_s: float | None = None,
              progress: Callable[[str], None] | None = None, surfaces: Sequence[Cylinder] = (),
-             solver: str = "auto", governing_stress_pa: float | None = None,
+             solver: str = "auto", governing_stress_pa: float | None = None, settle_levels: int = 2,
              on_level: Callable[[ElasticModel, UnitStresses], None] | None = None) -> Converged:
     """Refine the mesh around the stress peaks until they settle.
 
@@ -954,8 +954,11 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
     strength / (2 x required safety factor): every case whose safety factor is below twice the required one);
     without it, those whose peak is at least `governing_fraction` of the largest. Converged when the largest
     relative change of a governing peak between two levels (judged on the cases governing at either level,
-    so a case that drops below the line is still watched) is below `tol`, or when no case governs (every
-    safety factor is at least twice the required one at level 0: the verdict stands on that mesh).
+    so a case that drops below the line is still watched) is below `tol` on `settle_levels` successive
+    refinements, or when no case governs (every safety factor is at least twice the required one at level 0:
+    the verdict stands on that mesh). One change below `tol` is not enough: at a singular edge the peak
+    grows with every level, and one level can grow by less than `tol` by chance (a bracket design changed
+    4.7 % at level 1, then its 0.1 mm neighbours 11-19 % at every level to level 4).
 
     Args:
         build: returns (nodes, tets) of the level-0 mesh.
@@ -963,6 +966,7 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
         surfaces: the true curved faces of the part (see `Cylinder`): boundary nodes that refinement adds
             on their facets are moved onto them, so the peaks converge to the part's, not the polygon's.
         time_budget_s: stop refining (unconverged) when the next level would likely exceed it [s].
+        settle_levels: successive refinements whose change must be below `tol` (>= 1).
         on_level: called with each level's model and unit stresses (diagnostics, tests).
 
     Returns:
@@ -970,6 +974,8 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
     """
     from dataclasses import replace
 
+    if settle_levels < 1:
+        raise ValueError(f"settle_levels must be >= 1, got {settle_levels}")
     t_start = time.perf_counter()
     nodes, tets = build()
     t_mesh = time.perf_counter() - t_start
@@ -1006,7 +1012,8 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
         if progress:
             progress(f"level {level}: {model.n_elements} elements, {model.n_dofs} DOF, "
                      f"peak {top / 1e6:.3g} MPa, change {change:.1%}, {dt:.1f} s")
-        if top == 0.0 or change < tol or not judged.any():  # no case near the required safety factor: done
+        settled = len(levels) > settle_levels and all(lv.change < tol for lv in levels[-settle_levels:])
+        if top == 0.0 or settled or not judged.any():  # (or no case near the required safety factor): done
             return Converged(model, unit, levels, True)
         if level == max_levels:
             break
