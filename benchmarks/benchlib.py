@@ -142,34 +142,39 @@ def plain_model(scene):
     return spec.compile()
 
 
-def rollout_setups(pool, setups, nthread: int):
+def rollout_setups(pool, setups, nthread: int, controls=None):
     """One ``mujoco.rollout`` call over holds (:func:`kneedesign.sim.engine.case_setups` of one design),
-    recording every state and sensor row as the engine does. Returns (states, sensordata)."""
+    recording every state and sensor row as the engine does, or replaying ``controls`` (one (nstep, nu)
+    array per setup: what ``run_cases(controls=...)`` recorded of a closed loop). Returns (states, sensordata)."""
     import mujoco
 
     if any(s.xfrc is not None for s in setups):
         raise ValueError("the raw baseline steps holds only (no tilt ramp, no push)")
     datas = [mujoco.MjData(setups[0].model) for _ in range(max(1, min(nthread, len(setups))))]
+    ctrl = (np.stack([s.ctrl[None, :] for s in setups]) if controls is None
+            else np.ascontiguousarray(np.stack(controls)))
     return pool.rollout([s.model for s in setups], datas, np.stack([s.state for s in setups]),
-                        np.stack([s.ctrl[None, :] for s in setups]), control_spec=int(mujoco.mjtState.mjSTATE_CTRL),
+                        ctrl, control_spec=int(mujoco.mjtState.mjSTATE_CTRL),
                         nstep=setups[0].nstep, initial_warmstart=np.zeros((len(setups), setups[0].model.nv)))
 
 
-def raw_rollout(groups, duration_s: float, nthread: int) -> tuple[int, float, float]:
+def raw_rollout(groups, duration_s: float, nthread: int, controls=None) -> tuple[int, float, float]:
     """(steps, wall seconds, CPU seconds of this process) of the raw rollout of ``groups``: (model from
-    load_model, plain model, engine cases) per design. Cases are set up in chunks of RAW_CHUNK_CASES
-    outside the timed calls."""
+    load_model, plain model, engine cases) per design, holding the postures or replaying ``controls`` (per
+    group, one (nstep, nu) array per case). Cases are set up in chunks of RAW_CHUNK_CASES outside the timed
+    calls."""
     import mujoco.rollout
 
     from kneedesign.sim.engine import case_setups
 
     steps, wall, cpu = 0, 0.0, 0.0
     with mujoco.rollout.Rollout(nthread=nthread if nthread > 1 else 0) as pool:
-        for sensed, plain, cases in groups:
+        for g, (sensed, plain, cases) in enumerate(groups):
             for i in range(0, len(cases), RAW_CHUNK_CASES):
                 setups = case_setups(sensed, cases[i:i + RAW_CHUNK_CASES], duration_s, physics=plain)
+                ctl = None if controls is None else controls[g][i:i + RAW_CHUNK_CASES]
                 t0, c0 = time.perf_counter(), time.process_time()
-                rollout_setups(pool, setups, nthread)
+                rollout_setups(pool, setups, nthread, ctl)
                 wall += time.perf_counter() - t0
                 cpu += time.process_time() - c0
                 steps += setups[0].nstep * len(setups)

@@ -23,13 +23,16 @@ pair, median over pairs; the same ratio of steps per CPU second of the process i
 (other jobs on a shared machine take wall time from an arm, hardly CPU time). After the arms, a
 profile: where the sweep arm's lane-seconds went (stepping, scoring, set-up, store commits, lanes idle
 at the end), the contact sensors' share of a step, and what a per-case model copy would cost.
+``--closed-loop`` adds the built-in trot at 50 Hz from the stand on the holds' slopes and frictions (batch 32, as
+the shipped gait study), its raw arm replaying the controls the closed loop stepped (``run_cases(controls=...)``;
+the script prints how far the replay's final base positions are from the closed loop's: 0 when like for like).
 ``--compare-configs`` measures the alternatives (2 lanes x 1 or 2 threads, one lane or two with batch
 32, 2 worker processes) against raw. The last line is JSON: ``raw_steps_per_s``,
 ``sweep_steps_per_s``, ``ratio`` (holds, medians), ``cpu_ratio``, the profile shares, and the same
 for paper_fig7 as ``fig7_*``, with spreads.
 
     python benchmarks/sweep_throughput.py [--cases N] [--duration 4] [--threads 2] [--config LABEL]
-        [--batch 8] [--repeat 3] [--min-arm-s 10] [--fig7-cases 256 | --no-fig7] [--compare-configs]
+        [--batch 8] [--repeat 3] [--min-arm-s 10] [--fig7-cases 256 | --no-fig7] [--compare-configs] [--closed-loop]
 """
 
 from __future__ import annotations
@@ -47,9 +50,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import mujoco.rollout
+import numpy as np
 from benchlib import (add_arm_args, arm, check_arm_args, count, load_line, plain_model, raw_rollout,
                       rollout_setups, spread)
 
+from kneedesign.sim.control import make_controller
 from kneedesign.sim.engine import case_setups, load_model, run_cases
 from kneedesign.studies.runner import DEFAULT_LANES, deal_batches, engine_case, run_study
 from kneedesign.studies.spec import Plan, expand, load_study, parse_study
@@ -61,6 +66,9 @@ FRICTIONS = (0.5, 1.0)
 N_COMBO = 2 * len(SLOPES_DEG) * len(FRICTIONS)
 FIG7 = Path(__file__).resolve().parents[1] / "studies" / "paper_fig7.toml"
 AUTO_MARGIN = 1.5
+CLOSED_LOOP_BATCH = 32
+"""The closed-loop sweep's batch_size, as the shipped gait study's (studies/paper_fig7_gait.toml): a gait's
+numpy runs once per control period and sub-batch, so it wants many robots per call."""
 """Auto-sized holds arms aim at this many times --min-arm-s at the warm-up's fastest rate."""
 
 
@@ -128,6 +136,30 @@ def prepare(plan: Plan, build_root: Path) -> Work:
 
 def raw_pass(work: Work, threads: int):
     return raw_rollout(work.groups, work.plan.spec.duration_s, threads)
+
+
+def closed_loop_controls(work: Work, threads: int) -> tuple[list, float]:
+    """Per design, each case's controls as the study's closed loop steps them (``run_cases(controls=...)`` on
+    the model the sweep worker compiles for a controller, the study's controller), and the largest
+    difference between the closed loop's final base position and a raw replay of those controls [m]
+    (0: the raw arm steps the very motion the sweep does)."""
+    spec = work.plan.spec
+    names = [next(pc.controller for pc in work.plan.cases if pc.design_index == i)
+             for i in sorted({pc.design_index for pc in work.plan.cases})]  # prepare()'s group order
+    out, worst = [], 0.0
+    with mujoco.rollout.Rollout(nthread=threads if threads > 1 else 0) as pool:
+        for name, scene, (sensed, plain, cases) in zip(names, work.scenes, work.groups):
+            ctl: list = []
+            res = run_cases(load_model(scene, trace=True), cases, sample_hz=spec.sample_hz,
+                            duration_s=spec.duration_s, nthread=threads, keep_trace=True,
+                            controller=make_controller(name), controls=ctl)
+            out.append(ctl)
+            setups = case_setups(sensed, cases, spec.duration_s, physics=plain)
+            states, _ = rollout_setups(pool, setups, threads, ctl)
+            for r, traj in zip(res, states):  # full-physics rows: time, then qpos (base position first)
+                k = int(np.argmin(np.abs(traj[:, 0] - r.trace.t_s[-1])))
+                worst = max(worst, float(np.max(np.abs(traj[k, 1:4] - r.trace.base_pos_m[-1]))))
+    return out, worst
 
 
 @dataclass(frozen=True)
@@ -247,11 +279,12 @@ def engine_pass(work: Work, threads: int, lanes: int):
     return work.steps, time.perf_counter() - t0
 
 
-def run_protocol(name: str, work: Work, warm: Work, out: Path, args, engine: bool) -> dict:
-    """Warm-up (discarded), then --repeat alternating raw / sweep (/ engine) arms; prints and returns medians."""
+def run_protocol(name: str, work: Work, warm: Work, out: Path, args, engine: bool, raw=None) -> dict:
+    """Warm-up (discarded), then --repeat alternating raw / sweep (/ engine) arms; prints and returns medians.
+    ``raw(work)``: the raw arm's pass (default: the holds' raw rollout)."""
     cfg = args.config
     profiles: list = []
-    passes = {"raw": lambda w: raw_pass(w, args.threads),
+    passes = {"raw": raw or (lambda w: raw_pass(w, args.threads)),
               "sweep": lambda w, p=None: sweep_pass(w, out, cfg, p)}
     if engine:
         passes["engine alone"] = lambda w: engine_pass(w, cfg.threads, cfg.lanes)
@@ -325,7 +358,8 @@ def main() -> None:
                          "processes) against raw on the holds cases")
     ap.add_argument("--batch", type=int, default=8, help="holds: sweep batch size")
     ap.add_argument("--closed-loop", action="store_true",
-                    help="also a closed-loop sweep (the built-in trot at 50 Hz) against raw held rollout")
+                    help="also a closed-loop sweep (the built-in trot at 50 Hz) against raw rollout replaying "
+                         "its controls")
     ap.add_argument("--fig7-cases", type=int, default=256,
                     help="paper_fig7 cases: a stratified subset (default 256; 2304 = the whole protocol)")
     ap.add_argument("--fig7-study", type=Path, default=FIG7, help="the paper_fig7 study file")
@@ -368,14 +402,19 @@ def main() -> None:
             out["configs"] = compare_configs(work, warm, tmp / "holds", args)
         if args.closed_loop:
             seeds = max(1, math.ceil(n / (N_COMBO // 2)))
-            cl = expand(parse_study(study_text(seeds, args.duration, args.batch, "trot"), tmp / "trot.toml"))
-            cl_warm = expand(parse_study(study_text(1, args.duration, args.batch, "trot"), tmp / "trot.toml"))
-            print(f"closed loop: {len(cl.cases)} cases, the built-in trot at 50 Hz standing, same slopes and "
-                  f"frictions; raw: the same case models held open loop (the trotting robot moves, so each "
-                  f"step costs more than a held one: see benchmarks/closed_loop_throughput.py for the "
-                  f"replayed-controls ratio)", flush=True)
-            res = run_protocol("closed loop", prepare(cl, tmp / "builds"), prepare(cl_warm, tmp / "builds"),
-                               tmp / "trot", args, engine=False)
+            cl = expand(parse_study(study_text(seeds, args.duration, CLOSED_LOOP_BATCH, "trot"), tmp / "trot.toml"))
+            cl_warm = expand(parse_study(study_text(1, args.duration, CLOSED_LOOP_BATCH, "trot"), tmp / "trot.toml"))
+            cl_work, cl_warm_work = prepare(cl, tmp / "builds"), prepare(cl_warm, tmp / "builds")
+            replay, worst = {}, 0.0
+            for w in (cl_warm_work, cl_work):
+                replay[id(w)], off = closed_loop_controls(w, args.threads)
+                worst = max(worst, off)
+            print(f"closed loop: {len(cl.cases)} cases, the built-in trot at 50 Hz from the stand, same slopes and "
+                  f"frictions, batch {CLOSED_LOOP_BATCH}; raw: the same case models replaying the closed loop's "
+                  f"controls open loop (final base positions agree to {worst:.1e} m), like for like", flush=True)
+            res = run_protocol("closed loop", cl_work, cl_warm_work, tmp / "trot", args, engine=False,
+                               raw=lambda w: raw_rollout(w.groups, w.plan.spec.duration_s, args.threads,
+                                                         replay[id(w)]))
             out.update({f"closed_loop_{k}": v for k, v in res.items()})
         if not args.no_fig7:
             full = expand(load_study(args.fig7_study))

@@ -277,3 +277,35 @@ def test_the_crawl_and_creep_declare_what_they_read_and_run_the_same(robot, gait
                                         np.array([0.0, 0, 1])))
     np.testing.assert_array_equal(recs[0].states, recs[1].states)
     assert cls.observes is not None and np.abs(recs[0].ctrl[:, -1] - recs[0].ctrl[:, 0]).max() > 1e-3  # it moved
+
+
+def test_recorded_controls_replayed_open_loop_give_the_same_motion(robot):
+    """run_cases(controls=...) hands back what a closed loop stepped: a raw mujoco.rollout of the same case
+    models replaying those controls reaches the same base positions (the like-for-like raw arm of
+    benchmarks/sweep_throughput.py --closed-loop), and a hold's controls are its posture's targets."""
+    import mujoco.rollout
+
+    from kneedesign.sim.engine import case_setups
+
+    scene, postures = robot
+    cases = [Case(name=f"t{i}", posture=postures["stand"], slope_rad=math.radians(5.0 * i), friction=0.8,
+                  command=(0.3, 0.0, 0.0)) for i in range(2)]
+    ctl: list = []
+    res = run_cases(scene, cases, duration_s=0.6, keep_trace=True, controller=make_controller("trot"),
+                    controls=ctl, nthread=1)
+    assert len(ctl) == 2 and all(c.shape == (301, 12) for c in ctl)
+    assert np.ptp(ctl[0], axis=0).max() > 0.01  # a walking robot's targets move
+    model = load_model(scene)
+    setups = case_setups(model, cases, 0.6)
+    with mujoco.rollout.Rollout(nthread=0) as pool:
+        states, _ = pool.rollout([s.model for s in setups], [mujoco.MjData(setups[0].model)],
+                                 np.stack([s.state for s in setups]), np.stack(ctl),
+                                 control_spec=int(mujoco.mjtState.mjSTATE_CTRL), nstep=setups[0].nstep,
+                                 initial_warmstart=np.zeros((2, model.nv)))
+    for r, traj in zip(res, states):
+        k = int(np.argmin(np.abs(traj[:, 0] - r.trace.t_s[-1])))
+        assert traj[k, 0] == pytest.approx(r.trace.t_s[-1], abs=1e-12)
+        assert np.abs(traj[k, 1:4] - r.trace.base_pos_m[-1]).max() < 1e-12
+    held: list = []
+    run_cases(scene, cases[:1], duration_s=0.1, controls=held)
+    assert np.array_equal(held[0], np.broadcast_to(held[0][0], held[0].shape))

@@ -633,7 +633,8 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
               nthread: int | None = None, keep_trace: bool = False, no_creep: bool = True,
               controller: Controller | None = None, stats: dict | None = None,
               terrain=None, terrain_seed: int = 0, slope_frame: bool = False,
-              limb_contacts: bool = False, records: dict | None = None) -> list[CaseResult]:
+              limb_contacts: bool = False, records: dict | None = None,
+              controls: list | None = None) -> list[CaseResult]:
     """Simulate every case of one model and score it. See the module docstring.
 
     Args:
@@ -663,6 +664,9 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
             reused from one call to the next: an empty dict the caller keeps and passes again, from one
             thread at a time (a sweep lane). Writing into fresh memory cost ~7 % of a batch's stepping
             (the kernel maps and zeroes its pages); results never refer to it. None allocates anew.
+        controls: if given, extended with each case's (nstep + 1, nu) actuator controls as stepped, in case
+            order (None for an error row): the controller's held targets in a closed loop, the posture for a
+            hold. A raw ``mujoco.rollout`` replaying them steps the same motion (benchmarks).
     """
     if not cases:
         return []
@@ -694,6 +698,7 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
     t_step = dt * np.arange(1, nstep + 2)  # time after each recorded step
 
     results: list[CaseResult | None] = [None] * len(cases)
+    stepped_ctrl: list[np.ndarray | None] = [None] * len(cases)
     prepared = []
     scratch = mujoco.MjData(base)
     for i, case in enumerate(cases):
@@ -738,12 +743,15 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
             t0 = time.perf_counter()
             for (i, m, _, _, _), traj, sens, ctrl in zip(group, states, sensordata, ctrls):
                 results[i] = _score(m, info, cases[i], traj[:nstep], sens, stride, keep_trace, ctrl, io)
+                stepped_ctrl[i] = ctrl
             timing["score_s"] += time.perf_counter() - t0
     finally:
         if lanes is not None:
             lanes.close()
     if stats is not None:
         stats.update(timing)
+    if controls is not None:
+        controls.extend(stepped_ctrl)
     return results  # type: ignore[return-value]
 
 
