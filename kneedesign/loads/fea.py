@@ -717,7 +717,7 @@ class ElasticModel:
         for r in self.fixed:
             if r.exclusion_m is not None and r.exclusion_m > self.singular_radius_m:
                 t = self.boundary_tris[self.region_facets[r.name]]
-                out |= self._near_segments(np.vstack([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), r.exclusion_m)
+                out |= self._near_segments(_triangle_edges(t), r.exclusion_m)
         return out
 
     def _singular_segments(self) -> np.ndarray:
@@ -737,7 +737,7 @@ class ElasticModel:
         seg = edges[(sharp & free) | rim]
         if self.fixed:  # every edge of a fixed surface
             fixed_tris = tri[np.concatenate([self.region_facets[r.name] for r in self.fixed])]
-            seg = np.vstack([seg, fixed_tris[:, [0, 1]], fixed_tris[:, [1, 2]], fixed_tris[:, [2, 0]]])
+            seg = np.vstack([seg, _triangle_edges(fixed_tris)])
         return seg
 
     def _near_segments(self, seg: np.ndarray, radius_m: float) -> np.ndarray:
@@ -866,6 +866,11 @@ class SpdFactor:
         if self._pardiso is None:
             return self._lu.solve(b)
         return self._pardiso.solve(self._upper, b).reshape(b.shape)
+
+
+def _triangle_edges(tris: np.ndarray) -> np.ndarray:
+    """(3 n, 2) vertex pairs of the three edges of each of the (n, 3) triangles (shared edges repeated)."""
+    return np.vstack([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
 
 
 def _symmetric_from_upper(U: sp.csr_matrix) -> sp.csr_matrix:
