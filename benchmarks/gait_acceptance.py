@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from kneedesign.gaits import yaw_of
+
 SETTLE_S = 0.5
 SEED = 15
 FRICTION = (0.6, 1.25)
@@ -47,17 +49,12 @@ ARMS = {  # name: (preset, posture, controller, slope [deg])
 }
 
 
-def _yaw(quat_wxyz: np.ndarray) -> np.ndarray:
-    w, x, y, z = quat_wxyz.T
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
 def robot_values(trace, result, command_m_s: float) -> dict:
     """Per-robot acceptance values from one traced case (see the module docstring)."""
     s = trace.t_s >= SETTLE_S - 1e-9
     t = trace.t_s[s]
     span = float(t[-1] - t[0])
-    yaw_all = np.unwrap(_yaw(trace.base_quat_wxyz))
+    yaw_all = np.unwrap(yaw_of(trace.base_quat_wxyz))
     err = yaw_all[s] - yaw_all[0]              # from the heading the robot started with (the one the gaits hold)
     com = trace.com_m[s]
     forward = np.array([math.cos(yaw_all[0]), math.sin(yaw_all[0]), 0.0])
