@@ -309,3 +309,80 @@ def test_recorded_controls_replayed_open_loop_give_the_same_motion(robot):
     held: list = []
     run_cases(scene, cases[:1], duration_s=0.1, controls=held)
     assert np.array_equal(held[0], np.broadcast_to(held[0][0], held[0].shape))
+
+
+def test_lanes_stepping_the_shared_base_model_give_the_case_models_physics_bit_for_bit(tmp_path):
+    """run_closed_loop(shared=...) steps one copy of the base model with each case's fields (friction,
+    gravity, servo gains, base mass with its derived constants) instead of the case models: the records
+    are the case models' bit for bit, on two lanes, and again when the lanes' batches are reused for
+    other cases (one with a changed mass first, then none: the earlier masses must not linger)."""
+    from kneedesign.sim.closedloop import Lanes, run_closed_loop
+    from kneedesign.sim.engine import prepare_cases
+    from test_sim_engine_batch import POSE, XML, _cases
+
+    p = tmp_path / "legs.xml"
+    p.write_text(XML.format(dt=0.002))
+    model = load_model(p, trace=True)  # one base model: the second call reuses the lanes' batches
+    first = _cases()
+    second = [Case(name=f"plain{i}", posture=POSE, friction=0.5 + 0.2 * i) for i in range(4)]
+    nstep, period = 120, 10
+    g = np.zeros((4, nstep // period, 3))
+    g[..., 2] = -1.0
+    out = {}
+    for shared in (False, True):
+        with Lanes(2) as lanes:
+            for name, cases in (("first", first), ("second", second)):
+                prep = prepare_cases(model, cases, trace=True)
+                assert prep.shared.base is model
+                rec = run_closed_loop(lanes, prep.models, prep.states, prep.ctrls, None, nstep, period,
+                                      SineController(amplitude_rad=0.3, frequency_hz=3.0), cases, prep.io, g, np.zeros_like(g),
+                                      np.array([0.0, 0.0, 1.0]), shared=prep.shared if shared else None)
+                out[shared, name] = rec
+    for name in ("first", "second"):
+        np.testing.assert_array_equal(out[False, name].states, out[True, name].states)
+        np.testing.assert_array_equal(out[False, name].sensordata, out[True, name].sensordata)
+    # the cases differ, so equal records are not a coincidence of identical fields
+    assert np.abs(out[False, "first"].states[0, -1] - out[False, "first"].states[1, -1]).max() > 1e-3
+
+
+def test_sensor_rows_at_a_stride_and_reused_records_change_no_recorded_value(robot):
+    """``sensor_stride=k`` records the sensor rows 0, k, 2k, ... (what scoring reads) and the same states:
+    the trot observes foot contacts from the last sensor row of each period, which is not a recorded one
+    here, and walks the same bit for bit. ``records`` memory reused by a second call gives the same values."""
+    from kneedesign.gaits.controllers import GaitController
+    from kneedesign.gaits.trot import TrotController
+    from kneedesign.sim.closedloop import Lanes, run_closed_loop
+    from kneedesign.sim.engine import prepare_cases
+    scene, postures = robot
+    cases = [Case(name=f"c{i}", posture=postures["stand"], friction=0.6 + 0.3 * i) for i in range(2)]
+    prep = prepare_cases(scene, cases, trace=True)
+    nstep, period = 501, 10  # 1 s: the feet lift and land
+    g = np.zeros((2, -(-nstep // period), 3))
+    g[..., 2] = -1.0
+    cmd = np.zeros_like(g)
+    cmd[..., 0] = 0.3
+
+    class Spy(GaitController):  # keeps the foot contacts it observes
+        def __call__(self, obs):
+            seen.append(obs.foot_contact.copy())
+            return super().__call__(obs)
+
+    runs, records = [], {}
+    for stride, memory in ((1, None), (10, records), (10, records)):
+        seen: list = []
+        with Lanes(1) as lanes:
+            rec = run_closed_loop(lanes, prep.models, prep.states, prep.ctrls, None, nstep, period,
+                                  Spy(TrotController, "trot"), cases, prep.io, g, cmd,
+                                  np.array([0.0, 0.0, 1.0]), shared=prep.shared, sensor_stride=stride, records=memory)
+        runs.append((rec.states.copy(), rec.sensordata.copy(), rec.ctrl, np.array(seen[1:])))
+    every = runs[0][1]
+    # the contacts observed at the start of period c are those of the sensor row before it, c period - 1
+    rows = np.arange(1, len(runs[0][3]) + 1) * period - 1
+    np.testing.assert_array_equal(runs[0][3], (every[:, rows][..., prep.io.sensors.foot_adr] > 0).transpose(1, 0, 2))
+    assert runs[0][3].any() and not runs[0][3].all()  # feet on and off the ground
+    for states, sensordata, ctrl, seen in runs[1:]:
+        np.testing.assert_array_equal(states, runs[0][0])
+        np.testing.assert_array_equal(sensordata[:, ::10], every[:, ::10])
+        np.testing.assert_array_equal(ctrl, runs[0][2])
+        np.testing.assert_array_equal(seen, runs[0][3])
+    assert records

@@ -43,8 +43,9 @@ def _both(model, cases, nstep, nthread):
     copies, views = [], []
     for i, c in enumerate(cases):
         state, ctrl = E._initial_state(model, info, c)
-        copies.append((i, E._case_model(model, info, c, True), state, ctrl, None))
-        views.append((i, E._CaseView(model, *E._case_fields(model, info, c, True)), state, ctrl, None))
+        fields = E._case_fields(model, info, c, True)
+        copies.append((i, E._case_model(model, fields), state, ctrl, None, fields))
+        views.append((i, E._CaseView(model, *fields), state, ctrl, None, fields))
     return E._rollout(copies, nstep, nthread), E._batch_rollout(model, views, nstep, nthread), copies, views
 
 

@@ -57,7 +57,7 @@ class Lanes:
     def __init__(self, nthread: int):
         self.nthread = max(1, int(nthread))
         self._pool = ThreadPoolExecutor(self.nthread - 1, thread_name_prefix="kneedesign-lane") if self.nthread > 1 else None
-        self._batches: dict[int, tuple[tuple, object]] = {}
+        self._batches: dict[int, tuple] = {}  # key -> (layout, Batch, its model, the fields it expanded)
 
     def map(self, fn: Callable[[object, int], None], n: int) -> None:
         """Call ``fn(self, i)`` for i in range(n), dealt dynamically to the lanes; re-raises errors."""
@@ -74,31 +74,45 @@ class Lanes:
             for f in futures:
                 f.result()
 
-    def batch(self, key: int, models: Sequence[mujoco.MjModel]):
+    def batch(self, key: int, models: Sequence[mujoco.MjModel], shared: "SharedModel | None" = None):
         """A single-threaded ``mujoco.batch.Batch`` running ``models`` (one simulation each) for sub-batch
         ``key``; reused when the previous one for ``key`` had as many simulations of the same layout
-        (building one copies the model: 25 ms for the paper design). Its state rows are the caller's to set."""
+        (building one copies the model: 25 ms for the paper design). Its state rows are the caller's to set.
+
+        ``shared``: the batch runs one copy of ``shared.base`` with each simulation's fields
+        (:func:`set_case_fields`) instead of the case models: the same physics bit for bit, and the
+        simulations share the model's memory (meshes, collision data), which the lane's calls switch
+        between every period. Measured on the paper design's crawl (48 cases, one thread, 2 steps per
+        call): native stepping 13.4 -> 11.2 s."""
         from mujoco.batch import Batch
 
-        m0 = models[0]
-        sig = (len(models), m0.nq, m0.nv, m0.nu, m0.na, m0.nbody, m0.nsensordata)
+        m0 = models[0] if shared is None else shared.base
+        sig = (len(models), m0.nq, m0.nv, m0.nu, m0.na, m0.nbody, m0.nsensordata, shared is None)
         got = self._batches.get(key)
-        if got is not None and got[0] == sig:
+        if got is not None and got[0] == sig and (shared is None or got[2] is shared.base):
+            sig, batch, _, names = got
             try:
-                got[1].set_models(list(models))
-                return got[1]
+                if shared is None:
+                    batch.set_models(list(models))
+                else:
+                    self._batches[key] = (sig, batch, m0, set_case_fields(batch, m0, shared.fields, names))
+                return batch
             except ValueError:  # another layout of the same sizes: a new batch
                 pass
         batch = Batch(m0, len(models), nthread=1)
-        batch.set_models(list(models))
-        self._batches[key] = (sig, batch)
+        if shared is None:
+            batch.set_models(list(models))
+            names = frozenset()
+        else:
+            names = set_case_fields(batch, m0, shared.fields)
+        self._batches[key] = (sig, batch, m0, names)
         return batch
 
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
-        for _, b in self._batches.values():
+        for _, b, _, _ in self._batches.values():
             b.set_models(None)  # the batch no longer keeps the case models alive
         self._batches = {}
 
@@ -107,6 +121,39 @@ class Lanes:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+@dataclass(frozen=True)
+class SharedModel:
+    """Case models as one base model and each case's fields: ``fields[k]`` is ({MjModel field or
+    "opt.<name>": value}, whether ``mj_setConst`` must follow), what the engine's case models change
+    (``kneedesign.sim.engine`` builds them)."""
+
+    base: mujoco.MjModel
+    fields: tuple
+
+
+def set_case_fields(batch, base: mujoco.MjModel, fields: Sequence[tuple[dict, bool]],
+                    expanded: frozenset = frozenset()) -> frozenset:
+    """Give each simulation k of ``batch`` (a ``mujoco.batch.Batch`` of ``base``) the fields ``fields[k]``
+    (the others keep ``base``'s), then recompute the derived constants where a case changes masses: the
+    physics of a copy of ``base`` with those fields set and ``mj_setConst`` run, bit for bit. A reused
+    batch passes the names it ``expanded`` before: they are reset to ``base``'s value where no case sets
+    them, and with masses among them every simulation's constants are recomputed (a previous case's
+    masses must not linger). Returns the names now expanded."""
+    names = frozenset(k for f, _ in fields for k in f) | expanded
+    for name in sorted(names):
+        rows = batch.expand(name)
+        default = getattr(base.opt, name[4:]) if name.startswith("opt.") else getattr(base, name)
+        for k, (f, _) in enumerate(fields):
+            rows[k] = f.get(name, default)
+    ids = [k for k, (_, c) in enumerate(fields) if c or not expanded.isdisjoint(_MASS_FIELDS)]
+    if ids:
+        batch.set_const(ids)
+    return names
+
+
+_MASS_FIELDS = frozenset({"body_mass", "body_inertia"})
 
 
 @dataclass(frozen=True)
@@ -324,7 +371,9 @@ class ClosedLoopRecord:
 
 def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_states: np.ndarray, ctrl0: np.ndarray,
                     xfrc: np.ndarray | None, nstep: int, period: int, controller: Controller, cases: Sequence,
-                    io: RobotIO, gravity_unit: np.ndarray, command: np.ndarray, ground) -> ClosedLoopRecord:
+                    io: RobotIO, gravity_unit: np.ndarray, command: np.ndarray, ground,
+                    shared: SharedModel | None = None, sensor_stride: int = 1,
+                    records: dict | None = None) -> ClosedLoopRecord:
     """Step B cases ``nstep`` steps under ``controller``, called every ``period`` steps (see module doc).
 
     With several lanes the batch is dealt round-robin into one sub-batch per lane, and each lane runs
@@ -346,17 +395,36 @@ def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_stat
         gravity_unit, command: (B, nperiod, 3) unit gravity (world) and command at each period's start.
         ground: the model's ground (:mod:`kneedesign.sim.ground`) or a (3,) world normal, for the
             contacts' normal forces.
+        shared: the case models as one base model and B cases' fields: the lanes step that (see
+            :meth:`Lanes.batch`), the same physics with less memory traffic; ``models`` still serve the
+            controller. None: the lanes step ``models``.
+        sensor_stride: record the sensor rows j = 0, k, 2k, ... only (k = ``sensor_stride``; the others of
+            ``rec.sensordata`` are left unwritten, their contents undefined), what the engine's scoring reads
+            at its sample stride. A sensor row is 10 times a state's size (396 against 38 values on the paper
+            design): writing every one was most of the record's memory traffic.
+        records: memory for ``states`` and ``sensordata``, reused from one call to the next (an empty
+            dict the caller keeps and passes again, from one thread at a time; the next call overwrites
+            them); None allocates anew. ``ctrl`` is always new.
     """
     b_count = len(models)
     m0 = models[0]
     nstate = mujoco.mj_stateSize(m0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    rec = ClosedLoopRecord(states=np.empty((b_count, nstep, nstate)),
-                           sensordata=np.empty((b_count, nstep, m0.nsensordata)),
-                           ctrl=np.empty((b_count, nstep, m0.nu)), controller_s=0.0, observe_s=0.0, step_s=0.0)
+    if sensor_stride < 1:
+        raise ParameterError(f"sensor_stride={sensor_stride}: valid range >= 1")
+    key = ("closed loop", b_count, nstep, nstate, m0.nsensordata)
+    memory = None if records is None else records.get(key)
+    if memory is None:
+        memory = (np.empty((b_count, nstep, nstate)), np.empty((b_count, nstep, m0.nsensordata)))
+        if records is not None:  # keep one set of arrays: the next batch has the same shapes
+            records.clear()
+            records[key] = memory
+    rec = ClosedLoopRecord(states=memory[0], sensordata=memory[1], ctrl=np.empty((b_count, nstep, m0.nu)),
+                           controller_s=0.0, observe_s=0.0, step_s=0.0)
     n_lanes = min(lanes.nthread, b_count)
     subsets = [slice(k, b_count, n_lanes) for k in range(n_lanes)]  # basic slices: the lanes' rows are views
     controllers = [controller] + [copy.deepcopy(controller) for _ in range(n_lanes - 1)]
-    args = (models, initial_states, ctrl0, xfrc, nstep, period, cases, io, gravity_unit, command, ground, rec)
+    args = (models, initial_states, ctrl0, xfrc, nstep, period, cases, io, gravity_unit, command, ground, rec, shared,
+            int(sensor_stride))
     if n_lanes == 1:
         _run_lane(lanes, 0, subsets[0], controllers[0], *args)
     else:
@@ -366,7 +434,7 @@ def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_stat
 
 def _run_lane(lanes: Lanes, lane: int, idx: slice, controller: Controller, models, initial_states, ctrl0,
               xfrc, nstep: int, period: int, cases, io: RobotIO, gravity_unit, command, ground,
-              rec: ClosedLoopRecord) -> None:
+              rec: ClosedLoopRecord, shared: SharedModel | None, sensor_stride: int) -> None:
     """The closed loop of the cases ``idx`` (one lane): writes their rows of ``rec``."""
     ids = range(len(models))[idx]
     b_count = len(ids)
@@ -374,7 +442,8 @@ def _run_lane(lanes: Lanes, lane: int, idx: slice, controller: Controller, model
     spec = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED)
     states, sensordata, ctrl_log = rec.states, rec.sensordata, rec.ctrl
     t_lane = t = time.perf_counter()
-    batch = lanes.batch(lane, [models[i] for i in ids])
+    batch = lanes.batch(lane, [models[i] for i in ids],
+                        None if shared is None else SharedModel(shared.base, tuple(shared.fields[i] for i in ids)))
     rows_ctrl = batch.bind("ctrl")  # live views of the simulations' state rows
     current = np.array(initial_states[idx], float)  # a copy: idx is a slice, and the lane writes current
     ctrl = np.array(ctrl0[idx], float)
@@ -384,6 +453,7 @@ def _run_lane(lanes: Lanes, lane: int, idx: slice, controller: Controller, model
     targets = ctrl[:, act].copy()
     grav, cmd = gravity_unit[idx], command[idx]
     frozen = np.zeros(b_count, bool)
+    latest = np.empty((b_count, sensordata.shape[2]))  # each case's last sensor row (what observe reads)
     warn0 = batch.warning[:, :, 1].copy()
     buffers: dict[int, dict] = {}  # per chunk length: the C-contiguous arrays one call records into
     t_ctrl = t_step = t_copy = 0.0
@@ -427,19 +497,23 @@ def _run_lane(lanes: Lanes, lane: int, idx: slice, controller: Controller, model
         _step(batch, n, control, spec if xfrc is not None else 0, live, out)
         t_native = time.perf_counter() - t_native
         st, sd = out[full], out["sensordata"]
+        r0 = -(-k0 // sensor_stride) * sensor_stride  # the first recorded sensor row of this period
+        keep = slice(r0 - k0, None, sensor_stride)
         if live is None:
             states[idx, k0:k1] = st
-            sensordata[idx, k0:k1] = sd
+            sensordata[idx, r0:k1:sensor_stride] = sd[:, keep]
             current[:] = st[:, -1]
+            latest[:] = sd[:, -1]
         else:  # as rollout does after a warning: a frozen case repeats its last state and sensor row
             for j, i in enumerate(ids):
                 if frozen[j]:
                     states[i, k0:k1] = current[j]
-                    sensordata[i, k0:k1] = sensordata[i, k0 - 1]
+                    sensordata[i, r0:k1:sensor_stride] = latest[j]
             live_ids = np.asarray(ids)[live]
             states[live_ids, k0:k1] = st[:len(live)]
-            sensordata[live_ids, k0:k1] = sd[:len(live)]
+            sensordata[live_ids, r0:k1:sensor_stride] = sd[:len(live), keep]
             current[live] = st[:len(live), -1]
+            latest[live] = sd[:len(live), -1]
         warn = batch.warning[:, :, 1]
         frozen |= (warn > warn0).any(axis=1)  # a case that raised a warning stays frozen, as in one rollout
         t_step += t_native
@@ -449,7 +523,7 @@ def _run_lane(lanes: Lanes, lane: int, idx: slice, controller: Controller, model
         if k0 < nstep:
             t = time.perf_counter()
             c = min(chunk, grav.shape[1] - 1)
-            obs = observe(io, current, sensordata[idx, k0 - 1], grav[:, c], cmd[:, c], targets, ground, fields)
+            obs = observe(io, current, latest, grav[:, c], cmd[:, c], targets, ground, fields)
             t_obs += time.perf_counter() - t
     with _STATS_LOCK:  # summed over the lanes
         rec.controller_s += t_ctrl

@@ -75,8 +75,8 @@ import numpy as np
 from kneedesign.errors import InputFileError, ParameterError
 from kneedesign.metrics import BY_NAME, VALUE_METRICS
 from kneedesign.sim.commands import CommandDraw, check_command, command_schedule
-from kneedesign.sim.closedloop import (ClosedLoopRecord, Lanes, RobotIO, joint_torques, quat_to_mat, robot_io,
-                                       run_closed_loop)
+from kneedesign.sim.closedloop import (ClosedLoopRecord, Lanes, RobotIO, SharedModel, joint_torques, quat_to_mat,
+                                       robot_io, run_closed_loop, set_case_fields)
 from kneedesign.sim.contacts import (MAX_SENSED_CONTACTS, MAX_SENSED_TERRAIN_CONTACTS, SENSOR_PREFIX, SensorLayout,
                                      add_contact_sensors, classify_geoms,
                                      ground_contacts_from_sensors, limb_contacts_from_sensors, sensor_layout)
@@ -492,9 +492,9 @@ def _case_fields(base: mujoco.MjModel, info: _ModelInfo, case: Case, no_creep: b
     return out, True
 
 
-def _case_model(base: mujoco.MjModel, info: _ModelInfo, case: Case, no_creep: bool) -> mujoco.MjModel:
-    """A copy of ``base`` with the case's fields (:func:`_case_fields`)."""
-    fields, set_const = _case_fields(base, info, case, no_creep)
+def _case_model(base: mujoco.MjModel, case_fields: tuple[dict, bool]) -> mujoco.MjModel:
+    """A copy of ``base`` with a case's fields (:func:`_case_fields`)."""
+    fields, set_const = case_fields
     m = copy.copy(base)
     for name, value in fields.items():
         if name.startswith("opt."):
@@ -609,12 +609,15 @@ class PreparedCases:
         states: (B, nstate) full physics initial states.
         ctrls: (B, nu) initial controls (the posture targets).
         io: where the robot's state and joints live (:class:`kneedesign.sim.closedloop.RobotIO`).
+        shared: the same case models as the base model and each case's fields
+            (:class:`kneedesign.sim.closedloop.SharedModel`, for ``run_closed_loop(shared=...)``).
     """
 
     models: tuple
     states: np.ndarray
     ctrls: np.ndarray
     io: RobotIO
+    shared: SharedModel | None = None
 
 
 def prepare_cases(model, cases: Sequence[Case], trace: bool = True, no_creep: bool = True, terrain=None,
@@ -622,10 +625,12 @@ def prepare_cases(model, cases: Sequence[Case], trace: bool = True, no_creep: bo
     """Case models and initial states of ``cases`` as :func:`run_cases` builds them (no xfrc schedules)."""
     base = load_model(model, trace=trace, terrain=terrain, terrain_seed=terrain_seed)
     info = _model_info(base)
-    out = [(_case_model(base, info, c, no_creep),) for c in cases]
+    fields = tuple(_case_fields(base, info, c, no_creep) for c in cases)
+    out = [(_case_model(base, f),) for f in fields]
     out = [(m,) + _initial_state(m, info, c) for (m,), c in zip(out, cases)]
     return PreparedCases(models=tuple(o[0] for o in out), states=np.stack([o[1] for o in out]),
-                         ctrls=np.stack([o[2] for o in out]), io=robot_io(base, info.free_joint, info.sensors))
+                         ctrls=np.stack([o[2] for o in out]), io=robot_io(base, info.free_joint, info.sensors),
+                         shared=SharedModel(base, fields))
 
 
 # ---------------------------------------------------------------------------------------- runner
@@ -660,7 +665,7 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
             without a trace, so that the contact metrics (``slip_m``, contact fractions, switches,
             knee force) are filled. Closed loops and traces always have them. They cost about 10 % of
             the rollout (measured: 8 held cases, CPU time, traced / untraced 1.11), hence off by default.
-        records: memory for the held cases' records (states and sensor rows, 39 MB for 8 cases of 4 s),
+        records: memory for the records (states and sensor rows, 39 MB for 8 held cases of 4 s),
             reused from one call to the next: an empty dict the caller keeps and passes again, from one
             thread at a time (a sweep lane). Writing into fresh memory cost ~7 % of a batch's stepping
             (the kernel maps and zeroes its pages); results never refer to it. None allocates anew.
@@ -703,14 +708,15 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
     scratch = mujoco.MjData(base)
     for i, case in enumerate(cases):
         try:
+            fields = _case_fields(base, info, case, no_creep)
             if controller is None and case.tilt_rate_rad_s <= 0.0 and case.push is None:
                 # held posture: the case's fields go to a native batch of the base model (no copy)
-                m, xfrc = _CaseView(base, *_case_fields(base, info, case, no_creep)), None
-            else:
-                m = _case_model(base, info, case, no_creep)
+                m, xfrc = _CaseView(base, *fields), None
+            else:  # a copy for the rollout, the controller and scoring (a closed loop steps base with the fields)
+                m = _case_model(base, fields)
                 xfrc = _xfrc_schedule(m, info, case, t_step - dt)  # control of step k acts from t_k - dt
             state0, ctrl = _initial_state(base, info, case, scratch)
-            prepared.append((i, m, state0, ctrl, xfrc))
+            prepared.append((i, m, state0, ctrl, xfrc, fields))
         except ParameterError as exc:
             results[i] = CaseResult(case=case, status="error", reason=str(exc))
 
@@ -735,13 +741,14 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
                 ctrls = [np.broadcast_to(p[3], (nstep + 1, base.nu)) for p in group]
                 timing["step_s"] += time.perf_counter() - t0
             else:
-                rec = _closed_loop(lanes, group, nstep + 1, period, controller, cases, info, t_step - dt)
+                rec = _closed_loop(lanes, base, group, nstep + 1, period, controller, cases, info, t_step - dt,
+                                   stride, records)
                 states, sensordata, ctrls = rec.states, rec.sensordata, rec.ctrl
                 for k in ("step_s", "controller_s", "observe_s"):
                     timing[k] += getattr(rec, k)
             timing["steps"] += len(group) * (nstep + 1)
             t0 = time.perf_counter()
-            for (i, m, _, _, _), traj, sens, ctrl in zip(group, states, sensordata, ctrls):
+            for (i, m, *_), traj, sens, ctrl in zip(group, states, sensordata, ctrls):
                 results[i] = _score(m, info, cases[i], traj[:nstep], sens, stride, keep_trace, ctrl, io)
                 stepped_ctrl[i] = ctrl
             timing["score_s"] += time.perf_counter() - t0
@@ -755,10 +762,13 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
     return results  # type: ignore[return-value]
 
 
-def _closed_loop(lanes: Lanes, group, nstep: int, period: int, controller: Controller, cases: Sequence[Case],
-                 info: _ModelInfo, t_control: np.ndarray) -> ClosedLoopRecord:
+def _closed_loop(lanes: Lanes, base: mujoco.MjModel, group, nstep: int, period: int, controller: Controller,
+                 cases: Sequence[Case], info: _ModelInfo, t_control: np.ndarray, stride: int,
+                 records: dict | None) -> ClosedLoopRecord:
     """Run one group (same control spec) under ``controller``; ``t_control`` is the time at which
-    each step's control starts acting (length >= nstep)."""
+    each step's control starts acting (length >= nstep). The lanes step ``base`` with each case's fields
+    (:class:`~kneedesign.sim.closedloop.SharedModel`); the case models serve the controller. Sensor rows
+    are recorded at the sample ``stride`` only (what :func:`_score` reads), into ``records``' memory."""
     models = [p[1] for p in group]
     m0 = models[0]
     io = robot_io(m0, info.free_joint, info.sensors)
@@ -773,7 +783,8 @@ def _closed_loop(lanes: Lanes, group, nstep: int, period: int, controller: Contr
     xfrc = None if group[0][4] is None else np.stack([p[4][:nstep] for p in group])
     return run_closed_loop(lanes, models, np.stack([p[2] for p in group]), np.stack([p[3] for p in group]), xfrc,
                            nstep, period, controller, [cases[p[0]] for p in group], io, np.stack(gravity),
-                           np.stack(command), info.ground)
+                           np.stack(command), info.ground, shared=SharedModel(base, tuple(p[5] for p in group)),
+                           sensor_stride=stride, records=records)
 
 
 def _batch_rollout(base: mujoco.MjModel, group, nstep: int, nthread: int,
@@ -786,14 +797,7 @@ def _batch_rollout(base: mujoco.MjModel, group, nstep: int, nthread: int,
 
     n = len(group)
     batch = Batch(base, n, nthread=max(1, min(nthread, n)))
-    for name in sorted({k for p in group for k in p[1].fields}):
-        rows = batch.expand(name)
-        default = getattr(base.opt, name[4:]) if name.startswith("opt.") else getattr(base, name)
-        for k, p in enumerate(group):
-            rows[k] = p[1].fields.get(name, default)
-    ids = [k for k, p in enumerate(group) if p[1].set_const]
-    if ids:
-        batch.set_const(ids)
+    set_case_fields(batch, base, [p[5] for p in group])
     data = scratch if scratch is not None else mujoco.MjData(base)
     full, integration = mujoco.mjtState.mjSTATE_FULLPHYSICS, mujoco.mjtState.mjSTATE_INTEGRATION
     if batch.nstate != mujoco.mj_stateSize(base, integration):  # pragma: no cover - a MuJoCo change
@@ -1063,7 +1067,7 @@ def case_setups(model, cases: Sequence[Case], duration_s: float = 4.0, no_creep:
     t_step = dt * np.arange(1, nstep + 2) - dt  # as run_cases: control of step k acts from t_k - dt
     out = []
     for case in cases:
-        m = _case_model(src, info, case, no_creep)
+        m = _case_model(src, _case_fields(src, info, case, no_creep))
         state, ctrl = _initial_state(m, info, case)
         out.append(CaseSetup(m, state, ctrl, _xfrc_schedule(m, info, case, t_step), len(t_step)))
     return out
