@@ -386,3 +386,16 @@ def test_sensor_rows_at_a_stride_and_reused_records_change_no_recorded_value(rob
         np.testing.assert_array_equal(ctrl, runs[0][2])
         np.testing.assert_array_equal(seen, runs[0][3])
     assert records
+
+
+def test_observed_rotations_of_a_robot_do_not_depend_on_how_many_robots_share_its_lane():
+    """Every row of the observation's rotation matrices has the bits it has alone, for every batch size
+    1-160 (BLAS's matrix product did not: 58 sizes in 1-256 rounded rows differently, and on a 40 deg
+    slope the trot's run then depended on its lane mates), and equals quat_to_mat to rounding."""
+    from kneedesign.sim.closedloop import _rotations
+
+    q = np.random.default_rng(1).normal(size=(160, 4))
+    alone = np.stack([_rotations(q[i:i + 1])[0] for i in range(len(q))])
+    for b in range(1, len(q) + 1):
+        np.testing.assert_array_equal(_rotations(q[:b]), alone[:b])
+    np.testing.assert_allclose(alone, quat_to_mat(q), atol=1e-14)

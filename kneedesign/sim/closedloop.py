@@ -254,9 +254,15 @@ del _r, _terms, _i, _j, _c
 
 def _rotations(q: np.ndarray) -> np.ndarray:
     """(B, 3, 3) rotation matrices of (B, 4) quaternions w, x, y, z (any norm): :func:`quat_to_mat` to
-    rounding, in a few numpy calls (the observation is built every control period)."""
+    rounding, in a few numpy calls (the observation is built every control period).
+
+    The product is an ``einsum``, not ``@``: BLAS's matrix product rounds a row differently with the
+    number of rows (OpenBLAS, 58 of the batch sizes 1-256 gave other bits than row by row), so a robot's
+    observation, and on a chaotic 40 deg slope its whole run, depended on how many robots shared its
+    lane. ``einsum`` gives every row the bits it has alone."""
     outer = (q[:, :, None] * q[:, None, :]).reshape(len(q), 16)
-    return ((outer @ _QUAT_MAT) / (outer[:, [0, 5, 10, 15]].sum(axis=1, keepdims=True))).reshape(len(q), 3, 3)
+    return (np.einsum("bk,kr->br", outer, _QUAT_MAT)
+            / (outer[:, [0, 5, 10, 15]].sum(axis=1, keepdims=True))).reshape(len(q), 3, 3)
 
 
 _ROTATED = frozenset({"base_lin_vel_b_m_s", "projected_gravity_b", "base_ang_vel_w_rad_s"})
