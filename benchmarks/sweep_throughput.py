@@ -172,6 +172,7 @@ class Config:
     threads: int
     batch: int | None = None
     workers: int = 1
+    default: bool = False  # kneedesign sweep's own choice of threads (run_study(threads=None)): closed loops 1 a lane
 
 
 def configs(cores: int) -> dict[str, Config]:
@@ -179,19 +180,19 @@ def configs(cores: int) -> dict[str, Config]:
     half = max(1, cores // 2)
     return {c.label: c for c in (
         Config(f"2 lanes x {half} thread", 2, half),
-        Config(f"2 lanes x {cores} threads", 2, cores),
+        Config(default_label(cores), 2, cores, default=DEFAULT_LANES == 2 and cores == os.cpu_count()),
         Config(f"1 lane x {cores} threads, batch 32", 1, cores, 32),
         Config(f"2 lanes x {cores} threads, batch 32", 2, cores, 32),
         Config(f"2 processes x {half} thread", 2, half, workers=2))}
 
 
-DEFAULT_CONFIG = "2 lanes x 2 threads"
+DEFAULT_CONFIG = "2 lanes x 2 threads (1 for closed loops)"
 
 
 def default_label(cores: int) -> str:
     """The label of the configuration ``kneedesign sweep`` uses by default (runner.DEFAULT_LANES lanes x
-    all cores per batch, the study's batch size)."""
-    return f"{DEFAULT_LANES} lanes x {cores} threads"
+    all cores per batch for held postures, cores / lanes for closed loops, the study's batch size)."""
+    return f"{DEFAULT_LANES} lanes x {cores} threads ({max(1, cores // DEFAULT_LANES)} for closed loops)"
 
 
 def sweep_pass(work: Work, out: Path, cfg: Config, profiles: list | None = None):
@@ -200,7 +201,8 @@ def sweep_pass(work: Work, out: Path, cfg: Config, profiles: list | None = None)
     if cfg.batch is not None:
         plan = replace(plan, spec=replace(plan.spec, batch_size=cfg.batch))
     c0 = time.process_time()
-    s = run_study(plan, out, workers=cfg.workers, threads=cfg.threads, lanes=cfg.lanes, resume=False,
+    s = run_study(plan, out, workers=cfg.workers, threads=None if cfg.default else cfg.threads, lanes=cfg.lanes,
+                  resume=False,
                   progress=False, plots=False, log=lambda m: None)
     cpu = time.process_time() - c0  # of this process: worker processes' CPU is not in it
     if s.n_run != len(work.plan.cases):

@@ -19,7 +19,8 @@ def register(subparsers) -> None:
                    help="local worker processes that split the batches (default 1: this process)")
     s.add_argument("--threads", type=int, metavar="N",
                    help="mujoco.rollout threads per batch (default: cores in this process, which keeps "
-                        "2 batches in flight; cores / N with --workers N; 1 per Dask task)")
+                        "2 batches in flight, and cores / 2 for closed-loop controllers; cores / N with "
+                        "--workers N; 1 per Dask task)")
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask scheduler (tcp://host:port): send the batches to that cluster")
     s.add_argument("--resume", action=argparse.BooleanOptionalAction, default=True,

@@ -131,6 +131,7 @@ class Executor:
     def __init__(self, workers: int, threads: int | None, scheduler: str | None, lanes: int | None):
         self.scheduler = scheduler
         self.client = None
+        self.closed_nthread = None  # rollout threads per closed-loop batch, when not nthread
         cpus = cpu_count()
         if scheduler:
             try:
@@ -160,9 +161,20 @@ class Executor:
 
             self.slots = lanes or DEFAULT_LANES
             self.nthread = threads or cpus
+            # closed loops: the lanes already keep the cores busy (one lane's Python overlaps another's
+            # stepping); more threads per batch only split each controller call into smaller sub-batches
+            # and put 4 threads on 2 cores (measured: paper_fig7_gait's 648-case subset, 2 lanes x 1 thread
+            # 86.7 s of cases against 107.6 s with x 2; benchmarks/sweep_throughput.py --closed-loop)
+            self.closed_nthread = threads or max(1, cpus // self.slots)
             self.kind = f"this process, {self.slots} lanes x {self.nthread} rollout threads"
+            if self.closed_nthread != self.nthread:
+                self.kind += f" ({self.closed_nthread} for closed loops)"
             self._make = lambda: ThreadPoolExecutor(self.slots, thread_name_prefix="sweep")
         self.ex = self._make()
+
+    def thread_count(self, closed_loop: bool) -> int:
+        """Rollout threads per batch of held postures or of a closed loop."""
+        return self.closed_nthread if closed_loop and self.closed_nthread else self.nthread
 
     def submit(self, fn, *args):
         return self.ex.submit(fn, *args)
@@ -282,7 +294,8 @@ def run_study(study: StudySpec | Plan | Path | str, out: Path | None = None, wor
             of its cases (they keep their ids, so the full study resumes from them).
         out: output folder (default runs/<study name>/).
         workers: local worker processes (1 = this process).
-        threads: mujoco.rollout threads per batch (default: cores / workers; 1 on Dask).
+        threads: mujoco.rollout threads per batch (default: cores / workers, and in this process cores /
+            lanes for closed-loop controllers; 1 on Dask).
         scheduler: Dask scheduler address (tcp://host:port); overrides workers.
         resume: skip finished cases; False discards OUT's previous results.
         progress: show a progress bar (stderr).
@@ -358,7 +371,9 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
                 same = [(c, e) for c, e in ready if (c.controller, c.terrain) == (controller, terrain)]
                 for chunk in _deal(same, spec.batch_size, ex.slots):
                     batches.append(BatchTask(b, tuple(c.case_id for c, _ in chunk), tuple(e for _, e in chunk),
-                                             spec.sample_hz, spec.duration_s, ex.nthread, controller=controller,
+                                             spec.sample_hz, spec.duration_s,
+                                             ex.thread_count(controller != "hold"),
+                                             controller=controller,
                                              terrain=None if terrain == "plane" else spec.terrain(terrain),
                                              policy=spec.policy if controller == "policy" else None,
                                              limb_contacts=spec.limb_contacts))
