@@ -120,3 +120,20 @@ def test_held_postures_get_the_contact_metrics_when_asked_and_nothing_else_chang
     hold, slide = asked
     assert hold.slip_m < 1e-3 and hold.contact_frac_LF_knee == 1.0
     assert slide.com_drift_m > 0.3 and 0.75 * slide.com_drift_m < slide.slip_m < 1.05 * slide.com_drift_m
+
+
+def test_switch_dip_equals_its_definition_on_masks_bit_for_bit():
+    """The windows are slices found by binary search; they hold the samples the definition's masks select
+    (t_s - half <= t < t_s before, t_s - half <= t <= t_s + half around), so the dip is the same to the bit."""
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        t = np.round(np.cumsum(rng.choice([0.02, 0.02, 0.04], size=300)), 12)
+        giim = rng.normal(size=300)
+        switch = rng.random(300) < 0.2
+        dips = []
+        for k in np.flatnonzero(switch):
+            before = (t >= t[k] - 0.1 - gait.TIME_EDGE_S) & (t < t[k])
+            near = (t >= t[k] - 0.1 - gait.TIME_EDGE_S) & (t <= t[k] + 0.1 + gait.TIME_EDGE_S)
+            if before.any():
+                dips.append(giim[before].mean() - giim[near].min())
+        assert gait.switch_dip(t, giim, switch, 0.1) == float(np.mean(dips))

@@ -64,12 +64,13 @@ def contact_switches(flags: np.ndarray) -> np.ndarray:
 
 def switch_dip(t: np.ndarray, giim: np.ndarray, switch: np.ndarray, half_s: float = SWITCH_WINDOW_S) -> float:
     """Mean over switches of (mean GIIM in [t_s - half, t_s)) - (min GIIM in [t_s - half, t_s + half])."""
-    dips = []
-    for k in np.flatnonzero(switch):
-        before = (t >= t[k] - half_s - TIME_EDGE_S) & (t < t[k])
-        near = (t >= t[k] - half_s - TIME_EDGE_S) & (t <= t[k] + half_s + TIME_EDGE_S)
-        if before.any():
-            dips.append(giim[before].mean() - giim[near].min())
+    ts = t[np.flatnonzero(switch)]
+    # t ascends, so each window is a slice: [lo, k) before the switch, [lo, hi) around it (the same samples,
+    # in the same order, as the masks t >= t_s - half and t < t_s, t <= t_s + half)
+    lo = np.searchsorted(t, ts - half_s - TIME_EDGE_S, side="left")
+    at = np.searchsorted(t, ts, side="left")
+    hi = np.searchsorted(t, ts + half_s + TIME_EDGE_S, side="right")
+    dips = [giim[a:k].mean() - giim[a:b].min() for a, k, b in zip(lo, at, hi) if k > a]
     return float(np.mean(dips)) if dips else math.nan
 
 
