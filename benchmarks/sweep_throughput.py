@@ -237,13 +237,17 @@ def print_profile(name: str, work: Work, cfg: Config, profiles: list) -> dict:
     lanes = max(1, int(tot.get("lanes", 0) / max(1, len(profiles))))
     lane_s = wall * lanes
     other = lane_s - tot["batch_s"] - tot["store_s"] - tot["tail_idle_s"]
-    rows = [("stepping (native, GIL released)", tot["step_s"]), ("scoring (numpy, GIL held)", tot["score_s"]),
-            ("set-up (case fields, states, metrics)", tot["setup_s"]), ("store (SQLite, 1 commit per batch)", tot["store_s"]),
+    rows = [("stepping (native, GIL released)", tot["step_s"]), ("scoring (numpy, GIL held)", tot["score_s"])]
+    if tot.get("controller_s", 0.0) > 0.0:
+        rows += [("controller (closed loop, Python)", tot["controller_s"]),
+                 ("observation (closed loop, numpy)", tot["observe_s"])]
+    rows += [("set-up (case fields, states, copies, metrics)", tot["setup_s"]),
+             ("store (SQLite, 1 commit per batch)", tot["store_s"]),
             ("lanes idle at the end", tot["tail_idle_s"]), ("coordinator / waiting", other)]
     print(f"{name} profile of the sweep arm ({cfg.label}; {len(profiles)} passes, {wall:.1f} s x {lanes} lanes = "
           f"{lane_s:.1f} lane-s, {int(tot['batches'])} batches):")
     for label, v in rows:
-        print(f"  {label:40s} {v:8.2f} s  {100 * v / lane_s:5.1f} %")
+        print(f"  {label:46s} {v:8.2f} s  {100 * v / lane_s:5.1f} %")
     if tot["step_s"] > tot["batch_s"]:
         print("  (closed loop: its step_s sums the engine's per-thread sub-batches, so stepping exceeds the lanes' "
               "time and set-up goes negative; read benchmarks/closed_loop_throughput.py for its split)")
@@ -266,7 +270,8 @@ def print_profile(name: str, work: Work, cfg: Config, profiles: list) -> dict:
     print(f"  a per-case model copy (the copy path, still used by tilt ramps, pushes, closed loops): {1e3 * copy_s:.1f} ms, "
           f"{100 * copy_s / case_step_s:.1f} % of a case's raw stepping; held cases use one mujoco.batch.Batch")
     return {"profile_" + k: round(v / lane_s, 4) for k, v in
-            (("step", tot["step_s"]), ("score", tot["score_s"]), ("setup", tot["setup_s"]), ("store", tot["store_s"]),
+            (("step", tot["step_s"]), ("score", tot["score_s"]), ("controller", tot.get("controller_s", 0.0)),
+             ("observe", tot.get("observe_s", 0.0)), ("setup", tot["setup_s"]), ("store", tot["store_s"]),
              ("tail_idle", tot["tail_idle_s"]), ("other", other))}
 
 

@@ -76,3 +76,38 @@ def test_the_sweep_reports_where_its_case_time_went(runs):
     assert p["step_s"] + p["score_s"] <= p["batch_s"]  # both inside the batches' wall time
     # the lanes cannot have been busy or idle for longer than they existed
     assert p["batch_s"] + p["store_s"] + p["tail_idle_s"] <= p["lanes"] * s.cases_wall_s * 1.05 + 0.05
+
+
+CLOSED = {"posture": '["stand"]', "slope_deg": "[0, 25, 40]", "friction": "[0.4, 1.0]", "seeds": 1,
+          "base_mass_delta_kg": "{min = -3.0, max = 3.0}", "controller": '["trot"]', "command": "[0.3, 0.0, 0.0]"}
+
+
+@pytest.fixture(scope="module")
+def closed_runs(tmp_path_factory, paper_build):
+    d = tmp_path_factory.mktemp("closed")
+    table = lambda t: "".join(f"{k} = {v}\n" for k, v in t.items())  # noqa: E731
+    out = {}
+    for batch in (1, 3):
+        settings = {**SETTINGS, "name": '"closed"', "duration_s": 0.4, "batch_size": batch}
+        text = f"[study]\n{table(settings)}[designs]\npreset = \"paper\"\n[cases]\n{table(CLOSED)}"
+        spec = parse_study(text, d / f"c{batch}.toml")
+        out[batch] = (d / f"out{batch}", run_study(spec, d / f"out{batch}", progress=False, plots=False,
+                                                   log=lambda m: None))
+    return out
+
+
+def test_a_closed_loop_case_gives_the_same_row_alone_and_in_a_batch_of_three(closed_runs):
+    """The trot's rows of six robots (slopes to 40 deg, masses drawn) run one per batch and three per batch:
+    identical to the bit (an observation built with BLAS's matrix product rounded a row differently in a
+    batch of three, which changed the run)."""
+    alone, together = _rows(closed_runs[1][0]), _rows(closed_runs[3][0])
+    assert len(alone) == 6 and alone.keys() == together.keys()
+    assert all(r["status"] == "ok" for r in alone.values())
+    for cid, row in alone.items():
+        assert together[cid] == row, cid
+
+
+def test_a_closed_loop_sweep_reports_its_controller_and_observation_time(closed_runs):
+    p = closed_runs[3][1].profile
+    assert p["controller_s"] > 0.0 and p["observe_s"] > 0.0 and p["setup_s"] > 0.0
+    assert p["step_s"] + p["score_s"] + p["controller_s"] + p["observe_s"] <= p["batch_s"]

@@ -405,12 +405,14 @@ def _run(plan, out, store, workers, threads, scheduler, progress, plots, lanes, 
 
 def _profile(stats: list[dict], t_start: float, t_end: float, slots: int) -> dict:
     """Sum the batches' stats (kneedesign.studies.worker.run_batch) into the sweep's profile [s]:
-    ``batch_s`` (batch wall times summed), ``step_s`` (native stepping), ``score_s``, ``setup_s`` (the rest
-    of the batches: case fields, initial states, metrics), ``store_s`` (SQLite rows and commits),
+    ``batch_s`` (batch wall times summed), ``step_s`` (native stepping), ``score_s``, ``controller_s`` and
+    ``observe_s`` (closed loops), ``setup_s`` (the rest of the batches: case fields, initial states, the
+    closed loop's copies, metrics), ``store_s`` (SQLite rows and commits),
     ``tail_idle_s`` (per lane, from its last batch's end to the end of the cases; lanes that ran no
     batch count whole), ``batches``, ``steps`` and ``lanes``."""
-    out = {k: sum(s.get(k, 0.0) for s in stats) for k in ("batch_s", "step_s", "score_s", "store_s", "steps")}
-    out["setup_s"] = out["batch_s"] - out["step_s"] - out["score_s"]
+    out = {k: sum(s.get(k, 0.0) for s in stats)
+           for k in ("batch_s", "step_s", "score_s", "controller_s", "observe_s", "store_s", "steps")}
+    out["setup_s"] = out["batch_s"] - out["step_s"] - out["score_s"] - out["controller_s"] - out["observe_s"]
     last: dict[str, float] = {}
     for s in stats:
         if "lane" in s:

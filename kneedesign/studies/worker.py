@@ -217,10 +217,12 @@ def run_batch(task: BatchTask) -> BatchResult:
         out = tuple(out)
     t1 = time.perf_counter()
     wall = t1 - t0
-    # step_s: native stepping (wall); score_s: scoring; the rest of batch_s is set-up and metrics;
+    # step_s: native stepping (wall); score_s: scoring; controller_s, observe_s: a closed loop's controller
+    # calls and observations (wall, summed over the batch's rollout threads); the rest of batch_s is set-up;
     # cpu_s: CPU time of this thread; t0/t1: CLOCK_MONOTONIC (perf_counter), comparable
     # across the processes of this machine.
     stats = {"batch_s": wall, "step_s": stats.get("step_s", 0.0), "score_s": stats.get("score_s", 0.0),
+             "controller_s": stats.get("controller_s", 0.0), "observe_s": stats.get("observe_s", 0.0),
              "cpu_s": time.thread_time() - c0, "t0": t0, "t1": t1, "lane": f"{worker}:{threading.get_ident()}",
              "steps": stats.get("steps", 0), "nthread": task.nthread}
     return BatchResult(task.case_ids, out, wall / max(1, len(task.cases)), worker, stats)
