@@ -399,3 +399,35 @@ def test_observed_rotations_of_a_robot_do_not_depend_on_how_many_robots_share_it
     for b in range(1, len(q) + 1):
         np.testing.assert_array_equal(_rotations(q[:b]), alone[:b])
     np.testing.assert_allclose(alone, quat_to_mat(q), atol=1e-14)
+
+
+@pytest.mark.parametrize("gait, posture", [("trot", "stand"), ("crawl", "crawl")])
+def test_a_closed_loop_computes_only_its_observed_sensors_every_step_and_scores_the_same(robot, gait, posture):
+    """From an MJCF path, run_cases compiles the engine's sensors at the sample rate except those the
+    controller observes (the trot's foot contacts; none for the crawl), which cost 11-17 % of a step when
+    all are computed every step: metrics and sampled traces equal, bit for bit, those of a model computing
+    every sensor at every step."""
+    from kneedesign.sim.engine import observed_sensors, sensor_period_s
+
+    scene, postures = robot
+    cases = [Case(name=f"c{i}", posture=postures[posture], slope_rad=0.15 * i, friction=0.5 + 0.4 * i,
+                  command=(0.2, 0.0, 0.1)) for i in range(2)]
+    every = load_model(scene, trace=True)
+    runs = [run_cases(m, cases, sample_hz=50.0, duration_s=1.0, nthread=1, keep_trace=True,
+                      controller=make_controller(gait)) for m in (scene, every)]
+    for sampled, full in zip(*runs):
+        assert sampled.metrics() == full.metrics() and sampled.status == "ok"
+        for f in ("giim_rad", "com_m", "foot", "knee", "contacts_m", "qpos"):
+            np.testing.assert_array_equal(getattr(sampled.trace, f), getattr(full.trace, f))
+    need = observed_sensors(make_controller(gait).observes)
+    assert need == ({f"foot_{leg}" for leg in ("LF", "RF", "LH", "RH")} if gait == "trot" else set())
+    sampled_model = load_model(scene, trace=True, sample_hz=50.0, every_step=need)
+    assert sensor_period_s(sampled_model) > 0.0 and all(sensor_period_s(sampled_model, n) == 0.0 for n in need)
+
+
+def test_a_model_sampling_a_sensor_the_controller_observes_is_refused(robot):
+    scene, postures = robot
+    sampled = load_model(scene, trace=True, sample_hz=50.0)  # the feet too
+    with pytest.raises(ParameterError, match="foot_LF.*observes"):
+        run_cases(sampled, [Case(name="t", posture=postures["stand"])], sample_hz=50.0, duration_s=0.1,
+                  controller=make_controller("trot"))

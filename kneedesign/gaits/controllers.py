@@ -29,8 +29,10 @@ class GaitController:
 
     @property
     def observes(self):
-        """The Observation fields the bound gait reads (None before binding or if it does not say: all)."""
-        return getattr(self._inner, "observes", None)
+        """The Observation fields the gait reads (its class's declaration; None if it does not say: all).
+        Known before binding, so that the engine can compile a model that computes only those sensors
+        at every step."""
+        return getattr(self._inner if self._inner is not None else self._cls, "observes", None)
 
     def bind_model(self, model) -> None:
         self._inner = self._cls.from_model(model, control_hz=self.control_hz, **self._options)

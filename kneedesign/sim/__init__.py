@@ -14,12 +14,13 @@ from kneedesign.sim.commands import CommandDraw
 from kneedesign.sim.control import (CONTROLLERS, Controller, HoldController, Observation, SineController,
                                     controller_names, make_controller, register_controller)
 from kneedesign.sim.engine import (Case, CaseResult, CaseSetup, Posture, PreparedCases, Push, Trace, case_setups,
-                                   gravity_vector, load_model, prepare_cases, run_cases, score_rollouts)
+                                   gravity_vector, load_model, observed_sensors, prepare_cases, run_cases,
+                                   score_rollouts)
 from kneedesign.sim.postures import crouch_q, load_postures, resting_posture
 from kneedesign.sim.terrain import TERRAINS, make_terrain
 
 __all__ = ["CONTROLLERS", "Case", "CaseResult", "CaseSetup", "CommandDraw", "Controller", "HoldController", "Lanes",
            "Observation", "Posture", "PreparedCases", "Push", "SineController", "TERRAINS", "Trace", "case_setups",
            "controller_names", "crouch_q", "gravity_vector", "load_model", "load_postures", "make_controller",
-           "make_terrain", "prepare_cases", "register_controller", "resting_posture", "run_cases", "run_closed_loop",
+           "make_terrain", "observed_sensors", "prepare_cases", "register_controller", "resting_posture", "run_cases", "run_closed_loop",
            "score_rollouts"]

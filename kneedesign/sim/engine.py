@@ -74,6 +74,7 @@ import numpy as np
 
 from kneedesign.errors import InputFileError, ParameterError
 from kneedesign.metrics import BY_NAME, VALUE_METRICS
+from kneedesign.names import LEGS
 from kneedesign.sim.commands import CommandDraw, check_command, command_schedule
 from kneedesign.sim.closedloop import (ClosedLoopRecord, Lanes, RobotIO, SharedModel, joint_torques, quat_to_mat,
                                        robot_io, run_closed_loop, set_case_fields)
@@ -313,7 +314,8 @@ def _json_value(v):
 
 # ------------------------------------------------------------------------------------ model prep
 def load_model(model, trace: bool = True, terrain=None, terrain_seed: int = 0,
-               slope_frame: bool = False, sample_hz: float | None = None) -> mujoco.MjModel:
+               slope_frame: bool = False, sample_hz: float | None = None,
+               every_step: frozenset[str] = frozenset()) -> mujoco.MjModel:
     """Compile ``model`` (MJCF path or MjSpec) with the engine's contact sensors, on ``terrain``.
 
     The sensors (:func:`kneedesign.sim.contacts.add_contact_sensors`) are passive: the physics is that
@@ -328,7 +330,8 @@ def load_model(model, trace: bool = True, terrain=None, terrain_seed: int = 0,
     ``sample_hz``: the engine's sensors are computed only on the steps that open-loop scoring reads
     (every ``1 / (sample_hz timestep)`` steps from t = 0, :func:`_sample_sensors`) instead of every
     step; the rows read are the same bit for bit, and such a model serves :func:`run_cases` at that
-    ``sample_hz`` without a controller only. None computes them every step.
+    ``sample_hz``, with a controller only if ``every_step`` names the sensors it observes
+    (:func:`observed_sensors`), which are then computed at every step. None computes them all every step.
     """
     if isinstance(model, mujoco.MjModel):
         if sensor_layout(model) is None:
@@ -359,7 +362,7 @@ def load_model(model, trace: bool = True, terrain=None, terrain_seed: int = 0,
         add_contact_sensors(spec, n_slots=MAX_SENSED_TERRAIN_CONTACTS if on_field else MAX_SENSED_CONTACTS,
                             trace=trace)
         if sample_hz is not None:
-            _sample_sensors(spec, sample_hz)
+            _sample_sensors(spec, sample_hz, every_step)
         _drop_textures(spec)
         return spec.compile()
     except ValueError as exc:
@@ -371,7 +374,21 @@ def _sample_stride(sample_hz: float, dt: float) -> int:
     return max(1, int(round(1.0 / (sample_hz * dt))))
 
 
-def _sample_sensors(spec: mujoco.MjSpec, sample_hz: float) -> None:
+def observed_sensors(fields) -> frozenset[str] | None:
+    """The engine's sensors (names without :data:`SENSOR_PREFIX`) that a closed loop's observation reads
+    for the Observation ``fields`` (a controller's ``observes``; None: every field, so every sensor):
+    the feet's or the knees' contact sensors for their contact flags and forces, nothing else (the
+    rest of the observation is the state)."""
+    if fields is None:
+        return None
+    out = set()
+    for kind in ("foot", "knee"):
+        if {f"{kind}_contact", f"{kind}_force_n"} & set(fields):
+            out |= {f"{kind}_{leg}" for leg in LEGS}
+    return frozenset(out)
+
+
+def _sample_sensors(spec: mujoco.MjSpec, sample_hz: float, every_step: frozenset[str] = frozenset()) -> None:
     """Let MuJoCo compute the engine's sensors (:data:`SENSOR_PREFIX`) only on the sampled steps.
 
     Scoring reads the sensor rows j = stride, 2 stride, ... (time j dt). A sensor with ``interval =
@@ -380,7 +397,9 @@ def _sample_sensors(spec: mujoco.MjSpec, sample_hz: float) -> None:
     period = stride dt and phase = -dt / 2 that is exactly the step of each sampled row, with half a
     step of margin against the rounding of the accumulated time. The other rows hold stale values and
     are never read; the file's own sensors are left as they are. Measured: the engine's sensors cost
-    10-20 % of a held step computed every step (benchmarks/sweep_throughput.py prints it).
+    10-20 % of a held step computed every step (benchmarks/sweep_throughput.py prints it), 11 % of a
+    trotting one and 17 % of a crawling one (paper design, replayed controls, CPU time). The sensors
+    named in ``every_step`` (a closed loop's observed ones) stay computed at every step.
     """
     if not (0.0 < sample_hz <= 10_000.0):
         raise ParameterError(f"sample_hz={sample_hz}: valid range (0, 10000]")
@@ -388,15 +407,17 @@ def _sample_sensors(spec: mujoco.MjSpec, sample_hz: float) -> None:
     stride = _sample_stride(sample_hz, dt)
     if stride == 1:
         return
+    keep = {SENSOR_PREFIX + name for name in every_step}
     for s in spec.sensors:
-        if s.name.startswith(SENSOR_PREFIX):
+        if s.name.startswith(SENSOR_PREFIX) and s.name not in keep:
             s.nsample = 1
             s.interval = [stride * dt, -0.5 * dt]
 
 
-def sensor_period_s(model: mujoco.MjModel) -> float:
-    """Period at which ``model`` computes the engine's sensors [s]; 0 when it computes them every step."""
-    i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, SENSOR_PREFIX + "contacts")
+def sensor_period_s(model: mujoco.MjModel, name: str = "contacts") -> float:
+    """Period at which ``model`` computes the engine's sensor ``name`` (without the prefix; default the
+    robot-floor contacts) [s]; 0 when it computes it every step (or has no such sensor)."""
+    i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, SENSOR_PREFIX + name)
     return 0.0 if i < 0 else float(model.sensor_interval[i, 0])
 
 
@@ -408,8 +429,14 @@ def _check_sampling(model: mujoco.MjModel, stride: int, controller) -> None:
         return
     dt = model.opt.timestep
     if controller is not None:
-        raise ParameterError("controller: this model computes its contact sensors every "
-                             f"{period:g} s only (load_model(sample_hz=...)); compile it without sample_hz")
+        need = observed_sensors(getattr(controller, "observes", None))
+        sampled = None if need is None else sorted(n for n in need if sensor_period_s(model, n) > 0.0)
+        if need is None or sampled:
+            raise ParameterError(f"controller: this model computes its contact sensors every {period:g} s only "
+                                 f"(load_model(sample_hz=...)), {'' if need is None else ', '.join(sampled) + ' '}"
+                                 "among them, and the controller observes "
+                                 f"{'every field' if need is None else 'them'}: compile it without sample_hz or "
+                                 "with every_step=observed_sensors(controller.observes)")
     if abs(period - stride * dt) > 1e-6 * dt:
         raise ParameterError(f"sample_hz={1.0 / (stride * dt):g}: this model computes its contact sensors at "
                              f"{1.0 / period:g} Hz (load_model(sample_hz=...)); valid: {1.0 / period:g}")
@@ -680,8 +707,10 @@ def run_cases(model, cases: Sequence[Case], sample_hz: float = 100.0, duration_s
     if not (0.0 < duration_s <= 600.0):
         raise ParameterError(f"duration_s={duration_s}: valid range (0, 600]")
     limbs = keep_trace or controller is not None or limb_contacts
+    observed = None if controller is None else observed_sensors(getattr(controller, "observes", None))
     base = load_model(model, trace=limbs, terrain=terrain, terrain_seed=terrain_seed, slope_frame=slope_frame,
-                      sample_hz=sample_hz if controller is None else None)
+                      sample_hz=sample_hz if controller is None or observed is not None else None,
+                      every_step=observed or frozenset())
     info = _model_info(base)
     if limbs and not info.sensors.traced:
         raise ParameterError("keep_trace=True, limb_contacts=True and closed-loop control need a model compiled by "

@@ -135,11 +135,12 @@ def _postures(build_dir: Path, model) -> dict:
 
 @lru_cache(maxsize=4)
 def _model(build_dir: str, design_hash: str, params_json: str, trace: bool = False, terrain_json: str = "",
-           sample_hz: float = 0.0):
+           sample_hz: float = 0.0, every_step: tuple[str, ...] = ()):
     """Compiled MjModel of a design with the engine's sensors (per-limb ones with ``trace``, for
     closed loops) on a terrain (JSON of BatchTask.terrain, "" for the plane), per worker process
     (rebuilt locally if build_dir is not visible). ``sample_hz`` > 0 computes the engine's sensors on
-    the sampled steps only (held postures: ``load_model(sample_hz=...)``); 0 on every step."""
+    the sampled steps only (``load_model(sample_hz=...)``), but those named in ``every_step`` (what a
+    closed loop's controller observes); 0 on every step."""
     # lazy: the simulation package pulls in mujoco, +0.7 s on import (min of 3, load 20); the sweep parent imports
     # this module
     from kneedesign.sim.engine import load_model
@@ -156,12 +157,13 @@ def _model(build_dir: str, design_hash: str, params_json: str, trace: bool = Fal
             build_design(_design(json.loads(params_json)), local, progress=False, render=False, force=True)
         scene = _scene_path(local, design_hash)
     sampled = sample_hz if sample_hz > 0.0 else None
-    if not terrain_json:
-        return load_model(scene, trace=trace, sample_hz=sampled)  # held postures: no per-limb sensors (faster)
+    keep = frozenset(every_step)
+    if not terrain_json:  # held postures: no per-limb sensors (faster)
+        return load_model(scene, trace=trace, sample_hz=sampled, every_step=keep)
     rec = json.loads(terrain_json)
     params = dict(rec["terrain"])
     return load_model(scene, trace=trace, terrain=make_terrain(params.pop("name"), params), terrain_seed=rec["seed"],
-                      sample_hz=sampled)
+                      sample_hz=sampled, every_step=keep)
 
 
 def _clean(metrics: dict, retry: bool = False) -> dict:
@@ -184,17 +186,19 @@ def run_batch(task: BatchTask) -> BatchResult:
     """Run one batch; a failing batch is retried case by case so one bad case cannot sink the others."""
     # lazy: the simulation package pulls in mujoco, +0.7 s on import (min of 3, load 20); the sweep parent imports
     # this module
-    from kneedesign.sim.engine import run_cases
+    from kneedesign.sim.engine import observed_sensors, run_cases
 
     t0, c0 = time.perf_counter(), time.thread_time()
     worker = f"{os.uname().nodename}:{os.getpid()}"
     d = task.design
     closed = task.controller != "hold"
     try:
+        controller = _controller(task) if closed else None
+        # a closed loop's sensors at the sample rate too, but those its controller observes (all if it does not say)
+        observed = observed_sensors(getattr(controller, "observes", None)) if closed else frozenset()
         model = _model(d.build_dir, d.hash, json.dumps(d.params, sort_keys=True), closed or task.limb_contacts,
                        json.dumps(task.terrain, sort_keys=True) if task.terrain else "",
-                       0.0 if closed else task.sample_hz)
-        controller = _controller(task) if closed else None
+                       0.0 if observed is None else task.sample_hz, tuple(sorted(observed or ())))
     except Exception as e:  # noqa: BLE001 - a worker must report, not die
         return BatchResult(task.case_ids, tuple(error_result(f"model: {type(e).__name__}: {e}", retry=True)
                                                 for _ in task.cases),
