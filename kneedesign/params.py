@@ -54,12 +54,15 @@ def above_bound(a: float, bound: float) -> bool:
 
 
 def _p(default, unit: str, lo=None, hi=None, doc: str = "", lo_open: bool = False, group: str = "",
-       choices: tuple | None = None, knee: bool = True, option: str | None = None):
+       choices: tuple | None = None, knee: bool = True, option: str | None = None, quiet_default: bool = False):
     """A parameter field. `option` names the bool parameter of an optional part this parameter belongs
     to (the toggle names itself): while that toggle is off, the parameter drops out of the hash and of
-    `as_dict`, so adding an optional part leaves every design without it unchanged."""
+    `as_dict`, so adding an optional part leaves every design without it unchanged. `quiet_default`: the
+    parameter drops out of both while at its default (a feature added later whose default is the old
+    geometry: every design without it keeps its hash, cache and files)."""
     return field(default=default, metadata=dict(unit=unit, lo=lo, hi=hi, doc=doc, lo_open=lo_open,
-                                                group=group, choices=choices, knee=knee, option=option))
+                                                group=group, choices=choices, knee=knee, option=option,
+                                                quiet_default=quiet_default))
 
 
 @dataclass(frozen=True)
@@ -120,6 +123,9 @@ class Design:
     bracket_fillet_radius_m: float = _p(0.0014, "m", 0.0, 0.01,
                                         "fillet where the arm's sides meet the flange rim (0 = sharp edge)",
                                         group="bracket")
+    bracket_face_fillet_radius_m: float = _p(0.0, "m", 0.0, 0.006,
+                                             "fillet where the arm's sides rise from the flange's outer face "
+                                             "(0 = sharp edge)", group="bracket", quiet_default=True)
     bracket_clamp_offset_m: float = _p(0.06, "m", KFE_DRIVE_RADIUS_M, 0.20,
                                        "KFE axis to the top of the shin clamp, along the shin", group="bracket")
     bracket_clamp_length_m: float = _p(0.053, "m", 0.01, 0.10, "shin clamp length", group="bracket")
@@ -168,6 +174,8 @@ class Design:
 
     # ------------------------------------------------------------------------------------------
     def _active(self, f) -> bool:
+        if f.metadata.get("quiet_default") and getattr(self, f.name) == f.default:
+            return False
         opt = f.metadata.get("option")
         return opt is None or bool(getattr(self, opt))
 
@@ -328,9 +336,36 @@ def _cross_checks(d: Design) -> None:
         if above_bound(d.bracket_fillet_radius_m, r_max):
             bad("bracket_fillet_radius_m", f"is out of range: valid [0, {min(r_max, 0.01):.4g}] m (the fillet "
                 "must end on the arm's side, above its lower edge)")
+    if d.bracket_face_fillet_radius_m > 0:
+        _check_face_fillet(d, bad)
     if not above_bound(d.wheel_radius_m - d.wheel_radial_offset_m, KFE_DRIVE_RADIUS_M):
         bad("wheel_radial_offset_m", f"is out of range: the wheel must still cover the KFE drive, valid "
             f"[0, {d.wheel_radius_m - KFE_DRIVE_RADIUS_M:.4g}) m")
+
+
+def _check_face_fillet(d: Design, bad) -> None:
+    """The face fillet (`geometry.bracket.face_fillets`) runs along the arm's sides x = +-r_c on the flange's
+    outer face: it needs a ledge of its radius beside the arm's top corner (z = -0.3 r_f) and an arm that
+    rises its collar's height (1.25 r) outboard of the face. (The shin axis never leans in x in the shank
+    frame, see `geometry.layout`, so the arm's sides are x = +-r_c for any shin_forward_offset_m.)"""
+    r = d.bracket_face_fillet_radius_m
+    r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
+    r_rim = d.bracket_flange_radius_m * math.cos(math.pi / d.mesh_segments)
+    ledge = math.sqrt(1.0 - 0.3 ** 2) * r_rim - r_c  # flange beside the arm's top corner
+    if ledge <= 0:
+        bad("bracket_face_fillet_radius_m", "is out of range: valid 0 here (the arm is as wide as the flange "
+            "face, so there is no edge to fillet)")
+    th = math.radians(d.shin_tilt_deg)
+    reach = d.shin_lateral_offset_m + max(s * math.sin(th) for s in (d.bracket_clamp_offset_m - d.bracket_wall_thickness_m,
+                                                                     d.bracket_clamp_offset_m)) \
+        + r_c * math.cos(th) * math.cos(math.pi / d.mesh_segments)  # the clamp cap's outboard edge
+    r_max = min(ledge, (reach - d.bracket_flange_thickness_m) / 1.25, 0.006)
+    if r_max <= 0:
+        bad("bracket_face_fillet_radius_m", "is out of range: valid 0 here (the arm does not rise from the "
+            "flange's outer face)")
+    if above_bound(r, r_max):
+        bad("bracket_face_fillet_radius_m", f"is out of range: valid [0, {r_max:.4g}] m (the ledge beside the "
+            "arm must be as wide as the fillet, and the arm must rise 1.25 fillet radii outboard of the flange)")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -48,11 +48,88 @@ def test_filleted_bracket_gets_exact_hulls_within_5_percent(brackets):
     result = convex_decomposition(part.mesh, "knee_bracket", list(part.primitives), use_cache=False)
     assert result.method == "exact"
     assert result.excess_volume_ratio <= 0.05
-    # the hulls cover the part: points just inside its surface are inside some hull
-    pts, faces = trimesh.sample.sample_surface(part.mesh, 4000, seed=0)
-    pts = pts - 1e-5 * part.mesh.face_normals[faces]
+    _assert_hulls_cover(part.mesh, result.hulls)
+
+
+def _assert_hulls_cover(mesh, hulls):
+    """Points just inside the part's surface are inside some hull."""
+    pts, faces = trimesh.sample.sample_surface(mesh, 4000, seed=0)
+    pts = pts - 1e-5 * mesh.face_normals[faces]
     inside = np.zeros(len(pts), bool)
-    for h in result.hulls:
+    for h in hulls:
         inside |= np.all(np.einsum("pfk,fk->pf", pts[:, None, :] - h.triangles_center[None], h.face_normals)
                          <= 1e-9, axis=1)  # a convex hull: behind every face plane
     assert inside.all()
+
+
+# --- the face fillet (`bracket_face_fillet_radius_m`): where the arm's sides rise from the flange's outer face
+@pytest.fixture(scope="module")
+def face_filleted():
+    from kneedesign.geometry.assembly import build_parts
+
+    d = load_design("paper", overrides={"bracket_face_fillet_radius_m": 0.002})
+    return d, build_parts(d)["knee_bracket"]
+
+
+def test_face_fillet_radius_is_validated_against_the_ledge():
+    load_design("paper", overrides={"bracket_face_fillet_radius_m": 0.006})
+    narrow = {"bracket_flange_radius_m": 0.027, "bracket_bolt_circle_radius_m": 0.02}  # 1.2 mm ledge beside the arm
+    load_design("paper", overrides={**narrow, "bracket_face_fillet_radius_m": 0.0012})
+    with pytest.raises(ParameterError, match=r"bracket_face_fillet_radius_m=0\.002 is out of range: valid \[0, 0\.00124"
+                                             r"\d*\] m \(the ledge beside the arm"):
+        load_design("paper", overrides={**narrow, "bracket_face_fillet_radius_m": 0.002})
+    with pytest.raises(ParameterError, match=r"bracket_face_fillet_radius_m=-0\.001 is out of range: valid \[0, 0\.006\] m"):
+        load_design("paper", overrides={"bracket_face_fillet_radius_m": -0.001})
+
+
+def test_face_fillet_at_its_default_leaves_the_design_unchanged():
+    d = load_design("paper")
+    assert d.bracket_face_fillet_radius_m == 0.0
+    assert "bracket_face_fillet_radius_m" not in d.hashed_dict() and "bracket_face_fillet_radius_m" not in d.as_dict()
+    assert "bracket_face_fillet_radius_m" in load_design("paper", overrides={"bracket_face_fillet_radius_m": 0.001}).hashed_dict()
+
+
+def test_face_filleted_bracket_is_watertight_and_rounds_the_edge(face_filleted):
+    """The sharp edges x = +-r_c, y = t_f (a 76 deg turn on the shipped arm, whose sides lean inward above the
+    flange face) are gone: no concave surface edge turning more than 20 deg lies along them."""
+    from kneedesign.geometry.assembly import build_parts
+
+    d, part = face_filleted
+    m = part.mesh
+    assert m.is_watertight and m.is_winding_consistent and m.volume > 0
+    r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
+    t_f = d.bracket_flange_thickness_m
+
+    def sharp_along_edge(mesh):
+        sharp = (~mesh.face_adjacency_convex) & (mesh.face_adjacency_angles > np.radians(20))
+        e = mesh.vertices[mesh.face_adjacency_edges[sharp]]
+        on = np.all((np.abs(np.abs(e[..., 0]) - r_c) < 1e-6) & (np.abs(e[..., 1] - t_f) < 1e-6), axis=1)
+        return float(np.linalg.norm(e[on, 1] - e[on, 0], axis=1).sum())
+
+    assert sharp_along_edge(build_parts(load_design("paper"))["knee_bracket"].mesh) > 0.04  # both sides, sharp
+    assert sharp_along_edge(m) == 0.0
+
+
+def test_face_filleted_bracket_gets_exact_hulls_within_5_percent(face_filleted):
+    from kneedesign.decompose.hulls import convex_decomposition
+
+    _, part = face_filleted
+    result = convex_decomposition(part.mesh, "knee_bracket", list(part.primitives), use_cache=False)
+    assert result.method == "exact"
+    assert result.excess_volume_ratio <= 0.05
+    _assert_hulls_cover(part.mesh, result.hulls)
+
+
+def test_face_fillet_coves_are_refinement_surfaces():
+    from kneedesign.geometry.bracket import bracket_cylinders
+    from kneedesign.geometry.layout import knee_layout
+
+    d = load_design("paper", overrides={"bracket_face_fillet_radius_m": 0.002})
+    sharp = load_design("paper")
+    extra = bracket_cylinders(d, knee_layout(d))[len(bracket_cylinders(sharp, knee_layout(sharp))):]
+    r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
+    assert [(round(c[0], 6), round(c[1], 6)) for c, a, r, n, h in extra] == \
+        [(round(r_c + 0.002, 6), round(d.bracket_flange_thickness_m + 0.002, 6)),
+         (round(-r_c - 0.002, 6), round(d.bracket_flange_thickness_m + 0.002, 6))]
+    assert all(a == (0.0, 0.0, 1.0) and r == 0.002 and c[2] - h < -0.035 and c[2] + h == pytest.approx(-0.0135)
+               for c, a, r, n, h in extra)

@@ -310,6 +310,43 @@ def test_fillet_lowers_the_reentrant_peak_and_it_stops_growing(radius):
         assert max(near_corner) < 10e6
 
 
+def _face_t_piece(face_radius_m: float, arm_height_m: float = 0.03):
+    """The bracket's flange disc (first print, 24 segments) with a straight-sided strip arm standing out of
+    its outer face (x in +-r_c, y to t_f + 30 mm, z in [-r_f, -0.3 r_f]) and the bracket's own face fillets
+    along the edges x = +-r_c, y = t_f; its coves; the edge's (x, y) and z span."""
+    from kneedesign.geometry.bracket import _face_fillet_span, face_fillet_cylinders, face_fillets
+    from kneedesign.geometry.mesh import box, cylinder, to_trimesh
+    from kneedesign.loads.fea import Cylinder
+    from kneedesign.params import load_design
+
+    d = load_design("paper_first_print", overrides={"bracket_face_fillet_radius_m": face_radius_m,
+                                                    "mesh_segments": 24})
+    r_f, t_f = d.bracket_flange_radius_m, d.bracket_flange_thickness_m
+    r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
+    body = cylinder((0, 0, 0), (0, 1, 0), t_f, r_f, 24) + box((-r_c, 0, -r_f), (r_c, t_f + arm_height_m, -0.3 * r_f))
+    for wedge, cut in face_fillets(d, 0.0):  # the strip's upper face is the plane z = -0.3 r_f
+        body = body + (wedge - cut)
+    z_rim = -np.sqrt((r_f * np.cos(np.pi / 24)) ** 2 - r_c ** 2)
+    return to_trimesh(body, "face t-piece"), [Cylinder(*c) for c in face_fillet_cylinders(d)], (r_c, t_f), \
+        (z_rim, -0.3 * r_f)
+
+
+def test_face_fillet_adds_its_closed_form_volume():
+    """Along a straight-sided arm the fillet's section is the quarter-round's r^2 (1 - pi/4): full from where
+    the ledge is r wide (z_full) up to the arm's top face, tapering to nothing below z_full (at most one
+    full section's worth over that stretch); the 24-gon cove cuts 1.1 % less than the circle, which adds
+    at most 0.012 r^2 per unit length."""
+    r = 0.004
+    sharp, _, _, _ = _face_t_piece(0.0)
+    filleted, _, (r_c, _), (_, z_top) = _face_t_piece(r)
+    assert filleted.is_watertight and filleted.is_winding_consistent
+    r_rim = 0.045 * np.cos(np.pi / 24)
+    z_full, z_rim = -np.sqrt(r_rim ** 2 - (r_c + r) ** 2), -np.sqrt(r_rim ** 2 - r_c ** 2)
+    added = (filleted.volume - sharp.volume) / 2  # per side
+    area = r ** 2 * (1 - np.pi / 4)
+    assert area * (z_top - z_full) < added < (area + 0.012 * r ** 2) * (z_top - z_full) + area * (z_full - z_rim)
+
+
 def test_washer_supported_cantilever_matches_beam_theory():
     """The cantilever held by two bolts near its root, as the bracket now is: washer annuli clamped on the
     top and bottom faces, bores free. Away from the bolts the bending stress is statics, M = P (L - x)."""

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 
 import manifold3d as mf
+import numpy as np
 
 from ..params import KFE_DRIVE_RADIUS_M, Design
 from .layout import DRIVE_GAP_M, KneeLayout
@@ -38,7 +39,9 @@ def bracket_solid(d: Design, lay: KneeLayout) -> tuple[mf.Manifold, list[Primiti
     top = lay.point_on_shin(lay.clamp_top_s_m - wall)
     clamp_cap = cylinder(top, axis, wall, r_c, seg)
     slab = box((-r_c, 0.0, -r_f), (r_c, t_f, -0.3 * r_f))
-    arm = mf.Manifold.batch_hull([slab, clamp_cap])
+    slope = arm_top_slope(d, lay) if d.bracket_face_fillet_radius_m > 0 else 0.0
+    collar = face_fillet_collar(d, slope)  # None without a face fillet: the arm stays as it was
+    arm = mf.Manifold.batch_hull([slab, clamp_cap] + ([collar] if collar is not None else []))
     # the clamp ring starts exactly where the cap disc ends: an overlap of the two coincident cylinders would
     # leave 0.1 mm slivers in the surface (and tiny elements in the FEA mesh). Its primitive, used for the
     # decomposition, reaches RING_OVERLAP_M into the cap, so that it cuts the part through solid material
@@ -47,7 +50,7 @@ def bracket_solid(d: Design, lay: KneeLayout) -> tuple[mf.Manifold, list[Primiti
     ring = cylinder(lay.point_on_shin(lay.clamp_top_s_m), a, ring_len, r_c, seg)
     prims = [("convex", flange), ("convex", spacer), ("convex", axle), ("convex", cap), ("convex", arm),
              ("ring", ring)]
-    fillets = arm_fillets(d)
+    fillets = arm_fillets(d) + face_fillets(d, slope)
     prims[-1:-1] = [("convex", wedge) for wedge, _ in fillets]  # exact pieces: part material inside the wedge
     body = mf.Manifold.batch_boolean([p for _, p in prims if all(p is not w for w, _ in fillets)]
                                      + [wedge - cove for wedge, cove in fillets], mf.OpType.Add)
@@ -93,16 +96,23 @@ def arm_fillets(d: Design) -> list[tuple[mf.Manifold, mf.Manifold]]:
         return []
     r, r_c, r_rim, x_b, z_b = frame
     t_f, seg = d.bracket_flange_thickness_m, d.mesh_segments
-    inset = 0.25 * r
-    inside = (r_c - inset, -math.sqrt((r_rim - inset) ** 2 - (r_c - inset) ** 2))  # in the flange and the arm
-    scale = r_rim / (r_rim + r)
     out = []
     for sx in (1.0, -1.0):
-        pts2 = [(r_c, z_b), (x_b * scale, z_b * scale), inside]
-        wedge = mf.Manifold.hull_points([(sx * x, y, z) for x, z in pts2 for y in (0.0, t_f)])
+        wedge = _arm_fillet_wedge(frame, sx, 0.0, t_f)
         cove = cylinder((sx * x_b, -1e-3, z_b), Y_AXIS, t_f + 2e-3, r, seg)
         out.append((wedge, cove))
     return out
+
+
+def _arm_fillet_wedge(frame: tuple[float, float, float, float, float], sx: float, y0: float, y1: float) -> mf.Manifold:
+    """The wedge of `arm_fillets` on side sx (+-1) as a prism over y in [y0, y1]: the triangle of the ball's
+    tangent points on the arm's side and the rim and a point inside both flange and arm."""
+    r, r_c, r_rim, x_b, z_b = frame
+    inset = 0.25 * r
+    inside = (r_c - inset, -math.sqrt((r_rim - inset) ** 2 - (r_c - inset) ** 2))  # in the flange and the arm
+    scale = r_rim / (r_rim + r)
+    pts2 = [(r_c, z_b), (x_b * scale, z_b * scale), inside]
+    return mf.Manifold.hull_points([(sx * x, y, z) for x, z in pts2 for y in (y0, y1)])
 
 
 def bracket_cylinders(d: Design, lay: KneeLayout) -> list[tuple[tuple, tuple, float, int, float]]:
@@ -123,7 +133,7 @@ def bracket_cylinders(d: Design, lay: KneeLayout) -> list[tuple[tuple, tuple, fl
            ((0.0, -0.15, 0.0), Y_AXIS, KFE_DRIVE_RADIUS_M + DRIVE_GAP_M, seg, 0.15)]
     out += [((float(p[0]), t_f / 2, float(p[2])), Y_AXIS, d.bracket_bolt_diameter_m / 2, max(16, seg // 4), t_f / 2)
             for p in lay.bolt_positions_m]
-    return out + fillet_cylinders(d)
+    return out + fillet_cylinders(d) + face_fillet_cylinders(d)
 
 
 def fillet_cylinders(d: Design) -> list[tuple[tuple, tuple, float, int, float]]:
@@ -134,3 +144,98 @@ def fillet_cylinders(d: Design) -> list[tuple[tuple, tuple, float, int, float]]:
     r, _, _, x_b, z_b = frame
     t_f = d.bracket_flange_thickness_m
     return [((sx * x_b, t_f / 2, z_b), Y_AXIS, r, d.mesh_segments, t_f / 2) for sx in (1.0, -1.0)]
+
+
+#: the face fillet's collar: the arm rises straight-sided from the flange face this many fillet radii
+FACE_COLLAR_RADII = 1.25
+
+
+def arm_top_slope(d: Design, lay: KneeLayout) -> float:
+    """dz/dy of the arm's upper hull face where it leaves the flange's outer face (y = t_f, z = -0.3 r_f):
+    the steepest-rising line from that edge to the clamp cap's vertices outboard of the face [-]."""
+    t_f, z_t = d.bracket_flange_thickness_m, -0.3 * d.bracket_flange_radius_m
+    r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
+    top = lay.point_on_shin(lay.clamp_top_s_m - d.bracket_wall_thickness_m)
+    cap = cylinder(top, lay.shin_axis, d.bracket_wall_thickness_m, r_c, d.mesh_segments)
+    p = np.asarray(cap.to_mesh().vert_properties, float)[:, :3]
+    p = p[p[:, 1] > t_f + 1e-9]
+    return float(np.max((p[:, 2] - z_t) / (p[:, 1] - t_f))) if len(p) else -math.inf
+
+
+def _face_fillet_span(d: Design) -> tuple[float, float, float, float, float] | None:
+    """(r, r_c, t_f, z_lo, z_t) of the face fillet, or None without one: it runs along the concave edges
+    x = +-r_c, y = t_f (the arm's sides rising from the flange's outer face) from z_lo, where the ledge
+    beside the arm ends (the rim, or the arm-flange fillet's tangent point on the arm's side), up to the
+    arm's upper face at z_t = -0.3 r_f."""
+    r = d.bracket_face_fillet_radius_m
+    if r <= 0:
+        return None
+    r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
+    frame = _fillet_frame(d)
+    r_rim = d.bracket_flange_radius_m * math.cos(math.pi / d.mesh_segments)
+    z_lo = frame[4] if frame is not None else -math.sqrt(max(r_rim ** 2 - r_c ** 2, 0.0))
+    return r, r_c, d.bracket_flange_thickness_m, z_lo, -0.3 * d.bracket_flange_radius_m
+
+
+def face_fillet_collar(d: Design, top_slope: float) -> mf.Manifold | None:
+    """The straight-sided collar the arm gets with a face fillet (None without one): the arm's sides are
+    hull facets leaning inward above the flange face (toward the clamp cap); over the collar, y in
+    [t_f, t_f + FACE_COLLAR_RADII r], they are the planes x = +-r_c, so the fillet meets a true 90 deg edge.
+    Its top follows the arm's upper face (`arm_top_slope`), so that face stays as it was."""
+    span = _face_fillet_span(d)
+    if span is None:
+        return None
+    r, r_c, t_f, _, z_t = span
+    h = FACE_COLLAR_RADII * r
+    z_bot = -d.bracket_flange_radius_m
+    pts = [(sx * r_c, y, z) for sx in (1.0, -1.0) for y, z in
+           ((t_f, z_bot), (t_f, z_t), (t_f + h, z_bot), (t_f + h, z_t + top_slope * h))]
+    return mf.Manifold.hull_points(pts)
+
+
+def face_fillets(d: Design, top_slope: float) -> list[tuple[mf.Manifold, mf.Manifold]]:
+    """(wedge, cut) pieces of the fillet along the concave edges x = +-r_c, y = t_f, where the arm's sides
+    rise from the flange's outer face (see `_face_fillet_span`); the fillet is wedge minus cut.
+
+    The wedge is the prism along z of the triangle of the ball's tangent points (r_c + r, t_f) and
+    (r_c, t_f + r) and a point inside both flange and arm, clipped to the flange disc's outline (the ledge
+    is narrower than r near the rim) and below the arm's upper face (slope `top_slope` = dz/dy, see
+    `arm_top_slope`): intersections of convex solids, so each wedge is convex and an exact decomposition
+    piece. With the arm-flange fillet the ledge reaches past the disc to that fillet's cove: a second wedge
+    is clipped to that fillet's wedge, its cut also taking that cove (extended outboard), so the face fillet
+    runs down to the cove's tangent point on the arm's side."""
+    span = _face_fillet_span(d)
+    if span is None:
+        return []
+    r, r_c, t_f, _, z_t = span
+    seg, r_f = d.mesh_segments, d.bracket_flange_radius_m
+    inset = 0.25 * r
+    z0, z1 = -r_f - 1e-3, z_t + inset
+    disc = cylinder((0, t_f - 2 * inset, 0), Y_AXIS, 2 * inset + 2 * r, r_f, seg)  # the flange's own polygon
+    norm = math.hypot(top_slope, 1.0)
+    first = _fillet_frame(d)
+    out = []
+    for sx in (1.0, -1.0):
+        tri = [(r_c + r, t_f), (r_c, t_f + r), (r_c - inset, t_f - inset)]
+        wedge = mf.Manifold.hull_points([(sx * x, y, z) for x, y in tri for z in (z0, z1)])
+        # keep z - z_t <= slope (y - t_f): below the arm's upper face
+        wedge = wedge.trim_by_plane((0.0, top_slope / norm, -1.0 / norm), (top_slope * t_f - z_t) / norm)
+        cove = cylinder((sx * (r_c + r), t_f + r, z0 - 1e-3), (0.0, 0.0, 1.0), z1 - z0 + 2e-3, r, seg)
+        out.append((wedge ^ disc, cove))
+        if first is not None:
+            r1, _, _, x_b, z_b = first
+            ledge = _arm_fillet_wedge(first, sx, t_f - 2 * inset, t_f + 2 * r)
+            cove1 = cylinder((sx * x_b, t_f - 3 * inset, z_b), Y_AXIS, 3 * inset + 3 * r, r1, seg)
+            out.append((wedge ^ ledge, cove + cove1))
+    return out
+
+
+def face_fillet_cylinders(d: Design) -> list[tuple[tuple, tuple, float, int, float]]:
+    """The coves of `face_fillets` as (axis point, axis, radius, segments, half length) [m]: axes along z,
+    over the edge from z_lo to z_t."""
+    span = _face_fillet_span(d)
+    if span is None:
+        return []
+    r, r_c, t_f, z_lo, z_t = span
+    return [((sx * (r_c + r), t_f + r, (z_lo + z_t) / 2), (0.0, 0.0, 1.0), r, d.mesh_segments, (z_t - z_lo) / 2)
+            for sx in (1.0, -1.0)]
