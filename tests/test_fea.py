@@ -311,10 +311,10 @@ def test_fillet_lowers_the_reentrant_peak_and_it_stops_growing(radius):
 
 
 def _face_t_piece(face_radius_m: float, arm_height_m: float = 0.03):
-    """The bracket's flange disc (first print, 24 segments) with a straight-sided strip arm standing out of
-    its outer face (x in +-r_c, y to t_f + 30 mm, z in [-r_f, -0.3 r_f]) and the bracket's own face fillets
-    along the edges x = +-r_c, y = t_f; its coves; the edge's (x, y) and z span."""
-    from kneedesign.geometry.bracket import _face_fillet_span, face_fillet_cylinders, face_fillets
+    """The bracket's flange disc (first print, 24 segments) cut flush with the top of a straight-sided strip arm
+    standing out of its outer face (x in +-r_c, y to t_f + 30 mm, z in [-r_f, -0.3 r_f]: no top corner), with
+    the bracket's own face fillets along the edges x = +-r_c, y = t_f; its coves; the edge's (x, y), z span."""
+    from kneedesign.geometry.bracket import face_fillet_cylinders, face_fillets
     from kneedesign.geometry.mesh import box, cylinder, to_trimesh
     from kneedesign.loads.fea import Cylinder
     from kneedesign.params import load_design
@@ -323,12 +323,14 @@ def _face_t_piece(face_radius_m: float, arm_height_m: float = 0.03):
                                                     "mesh_segments": 24})
     r_f, t_f = d.bracket_flange_radius_m, d.bracket_flange_thickness_m
     r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
-    body = cylinder((0, 0, 0), (0, 1, 0), t_f, r_f, 24) + box((-r_c, 0, -r_f), (r_c, t_f + arm_height_m, -0.3 * r_f))
-    for wedge, cut in face_fillets(d, 0.0):  # the strip's upper face is the plane z = -0.3 r_f
+    z_top = -0.3 * r_f
+    flange = cylinder((0, 0, 0), (0, 1, 0), t_f, r_f, 24).trim_by_plane((0, 0, -1), -z_top)
+    body = flange + box((-r_c, 0, -r_f), (r_c, t_f + arm_height_m, z_top))
+    for wedge, cut in face_fillets(d, 0.0):  # the strip's upper face is the plane z = z_top
         body = body + (wedge - cut)
     z_rim = -np.sqrt((r_f * np.cos(np.pi / 24)) ** 2 - r_c ** 2)
     return to_trimesh(body, "face t-piece"), [Cylinder(*c) for c in face_fillet_cylinders(d)], (r_c, t_f), \
-        (z_rim, -0.3 * r_f)
+        (z_rim, z_top)
 
 
 def test_face_fillet_adds_its_closed_form_volume():
@@ -345,6 +347,39 @@ def test_face_fillet_adds_its_closed_form_volume():
     added = (filleted.volume - sharp.volume) / 2  # per side
     area = r ** 2 * (1 - np.pi / 4)
     assert area * (z_top - z_full) < added < (area + 0.012 * r ** 2) * (z_top - z_full) + area * (z_full - z_rim)
+
+
+@pytest.mark.parametrize("radius", [0.0, 0.004])
+def test_face_fillet_lowers_the_reentrant_peak_and_it_stops_growing(radius):
+    """Bending the strip arm sideways (clamped on the flange's drive face), the sharp edge where its side rises
+    from the flange's outer face is a 90 deg re-entrant edge: its stress grows as h^-0.456, x 1.37 per level
+    (three bisections halve the edge length; 0.90 -> 1.29 -> 1.80 MPa), and the check asks for more than
+    15 %, ending above any shoulder's concentration. A 4 mm face fillet holds it (0.93, 0.92, 0.92 MPa): less
+    than 5 % from level 1 to 2, at 1.2-2.4 x the beam stress M c / I of the root (0.52 MPa; Peterson's
+    shoulder fillet in bending at r/d = 0.12 gives Kt 1.7)."""
+    surface, coves, (r_c, t_f), (z_rim, z_top) = _face_t_piece(radius)
+    force_n, lever_m = 100.0, 0.03
+    load = {"end": RegionLoad((force_n, 0.0, 0.0))}
+    width_m = z_top - z_top / 0.3  # the strip's extent along the edge, z in [-r_f, z_top = -0.3 r_f]
+    beam_pa = force_n * lever_m * r_c / (width_m * (2 * r_c) ** 3 / 12)
+    peaks = []
+
+    def record(model, unit):
+        vm = unit.von_mises_vertices(unit.coefficients(load))
+        X = unit.nodes_m[unit.tets]  # either edge's middle, away from the rim and the top face
+        near = (np.hypot(np.abs(X[..., 0]) - r_c, X[..., 1] - t_f) < 0.006) & (X[..., 2] > z_rim + 0.006) \
+            & (X[..., 2] < z_top - 0.006)
+        peaks.append(float(vm[near].max()))
+
+    converge(lambda: tet_mesh(surface, 0.008), E, NU, [Region.slab("base", (0, 0, 0), (0, 1, 0), 1e-7)],
+             [Region.slab("end", (0, t_f + lever_m, 0), (0, 1, 0), 1e-7)], [load], tol=0.0, max_levels=2,
+             surfaces=coves, on_level=record)
+    if radius == 0.0:  # singular: each level adds more than 15 %
+        assert peaks[1] > 1.15 * peaks[0] and peaks[2] > 1.15 * peaks[1]
+        assert peaks[2] > 2.4 * beam_pa
+    else:
+        assert abs(peaks[2] - peaks[1]) < 0.05 * peaks[2]
+        assert 1.2 * beam_pa < peaks[2] < 2.4 * beam_pa
 
 
 def test_washer_supported_cantilever_matches_beam_theory():
