@@ -346,7 +346,7 @@ def _cross_checks(d: Design) -> None:
 def _check_face_fillet(d: Design, bad) -> None:
     """The face fillet (`geometry.bracket.face_fillets`) runs along the arm's sides x = +-r_c on the flange's
     outer face: it needs a ledge of its radius beside the arm's top corner (z = -0.3 r_f) and an arm that
-    rises its collar's height (1.25 r) outboard of the face. (The shin axis never leans in x in the shank
+    rises its collar's height (r) outboard of the face. (The shin axis never leans in x in the shank
     frame, see `geometry.layout`, so the arm's sides are x = +-r_c for any shin_forward_offset_m.)"""
     r = d.bracket_face_fillet_radius_m
     r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
@@ -359,13 +359,13 @@ def _check_face_fillet(d: Design, bad) -> None:
     reach = d.shin_lateral_offset_m + max(s * math.sin(th) for s in (d.bracket_clamp_offset_m - d.bracket_wall_thickness_m,
                                                                      d.bracket_clamp_offset_m)) \
         + r_c * math.cos(th) * math.cos(math.pi / d.mesh_segments)  # the clamp cap's outboard edge
-    r_max = min(ledge, (reach - d.bracket_flange_thickness_m) / 1.25, 0.006)
+    r_max = min(ledge, reach - d.bracket_flange_thickness_m, 0.006)
     if r_max <= 0:
         bad("bracket_face_fillet_radius_m", "is out of range: valid 0 here (the arm does not rise from the "
             "flange's outer face)")
     if above_bound(r, r_max):
         bad("bracket_face_fillet_radius_m", f"is out of range: valid [0, {r_max:.4g}] m (the ledge beside the "
-            "arm must be as wide as the fillet, and the arm must rise 1.25 fillet radii outboard of the flange)")
+            "arm must be as wide as the fillet, and the arm must rise a fillet radius outboard of the flange)")
 
 
 # ---------------------------------------------------------------------------------------------

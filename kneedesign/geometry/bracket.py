@@ -146,8 +146,11 @@ def fillet_cylinders(d: Design) -> list[tuple[tuple, tuple, float, int, float]]:
     return [((sx * x_b, t_f / 2, z_b), Y_AXIS, r, d.mesh_segments, t_f / 2) for sx in (1.0, -1.0)]
 
 
-#: the face fillet's collar: the arm rises straight-sided from the flange face this many fillet radii
-FACE_COLLAR_RADII = 1.25
+#: the face fillet's collar: the arm rises straight-sided from the flange face this many fillet radii, so the
+#: cove's tangent line is the collar's top edge (a taller collar leaves a narrow strip of side between them,
+#: whose thin facets tetgen meshes with sliver tets: on the 8 mm wall at 1.25 r the blocked-foot peak sat on
+#: such slivers, 39 -> 56 -> 131 -> 218 MPa over levels 0-3; at 1.0 r it settles, 26.8 -> 27.2 -> 27.6)
+FACE_COLLAR_RADII = 1.0
 
 
 def arm_top_slope(d: Design, lay: KneeLayout) -> float:
