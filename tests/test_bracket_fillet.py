@@ -126,7 +126,12 @@ def test_face_fillet_coves_are_refinement_surfaces():
 
     d = load_design("paper", overrides={"bracket_face_fillet_radius_m": 0.002})
     sharp = load_design("paper")
-    extra = bracket_cylinders(d, knee_layout(d))[len(bracket_cylinders(sharp, knee_layout(sharp))):]
+    added = bracket_cylinders(d, knee_layout(d))[len(bracket_cylinders(sharp, knee_layout(sharp))):]
+    extra, extended = added[:2], added[2:]
+    # the arm-flange fillet's coves continue outboard of the flange face through the face fillet's ledge pieces
+    assert [(a, r, round(c[1] - h, 9), round(c[1] + h, 9)) for c, a, r, n, h in extended] == \
+        [((0.0, 1.0, 0.0), d.bracket_fillet_radius_m, d.bracket_flange_thickness_m,
+          round(d.bracket_flange_thickness_m + 0.004, 9))] * 2
     r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
     assert [(round(c[0], 6), round(c[1], 6)) for c, a, r, n, h in extra] == \
         [(round(r_c + 0.002, 6), round(d.bracket_flange_thickness_m + 0.002, 6)),

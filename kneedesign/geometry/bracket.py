@@ -235,10 +235,16 @@ def face_fillets(d: Design, top_slope: float) -> list[tuple[mf.Manifold, mf.Mani
 
 def face_fillet_cylinders(d: Design) -> list[tuple[tuple, tuple, float, int, float]]:
     """The coves of `face_fillets` as (axis point, axis, radius, segments, half length) [m]: axes along z,
-    over the edge from z_lo to z_t."""
+    over the edge from z_lo to z_t; with the arm-flange fillet also its cove's extension over y in
+    [t_f, t_f + 2 r], which cuts the face fillet's ledge piece."""
     span = _face_fillet_span(d)
     if span is None:
         return []
     r, r_c, t_f, z_lo, z_t = span
-    return [((sx * (r_c + r), t_f + r, (z_lo + z_t) / 2), (0.0, 0.0, 1.0), r, d.mesh_segments, (z_t - z_lo) / 2)
-            for sx in (1.0, -1.0)]
+    out = [((sx * (r_c + r), t_f + r, (z_lo + z_t) / 2), (0.0, 0.0, 1.0), r, d.mesh_segments, (z_t - z_lo) / 2)
+           for sx in (1.0, -1.0)]
+    first = _fillet_frame(d)
+    if first is not None:  # the arm-flange fillet's cove, extended outboard through the face fillet's ledge piece
+        r1, _, _, x_b, z_b = first
+        out += [((sx * x_b, t_f + r, z_b), Y_AXIS, r1, d.mesh_segments, r) for sx in (1.0, -1.0)]
+    return out
