@@ -39,7 +39,7 @@ def bracket_solid(d: Design, lay: KneeLayout) -> tuple[mf.Manifold, list[Primiti
     top = lay.point_on_shin(lay.clamp_top_s_m - wall)
     clamp_cap = cylinder(top, axis, wall, r_c, seg)
     slab = box((-r_c, 0.0, -r_f), (r_c, t_f, -0.3 * r_f))
-    slope = arm_top_slope(d, lay) if d.bracket_face_fillet_radius_m > 0 else 0.0
+    slope = arm_top_slope(d, clamp_cap) if d.bracket_face_fillet_radius_m > 0 else 0.0
     collar = face_fillet_collar(d, slope)  # None without a face fillet: the arm stays as it was
     arm = mf.Manifold.batch_hull([slab, clamp_cap] + ([collar] if collar is not None else []))
     # the clamp ring starts exactly where the cap disc ends: an overlap of the two coincident cylinders would
@@ -67,6 +67,16 @@ def bracket_solid(d: Design, lay: KneeLayout) -> tuple[mf.Manifold, list[Primiti
     return body, pieces
 
 
+def _arm_half_width_m(d: Design) -> float:
+    """r_c: half the arm's width, the shin's outer radius plus the wall [m]."""
+    return d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
+
+
+def _rim_inradius_m(d: Design) -> float:
+    """Radius of the circle inscribed in the flange's faceted rim (mesh_segments sides) [m]."""
+    return d.bracket_flange_radius_m * math.cos(math.pi / d.mesh_segments)
+
+
 def _fillet_frame(d: Design) -> tuple[float, float, float, float, float] | None:
     """(r, r_c, r_rim, ball x, ball z) of the arm-flange fillet in the x-z plane, or None without a fillet.
 
@@ -75,8 +85,7 @@ def _fillet_frame(d: Design) -> tuple[float, float, float, float, float] | None:
     (less than a segment angle) instead of standing proud of it.
     """
     r = d.bracket_fillet_radius_m
-    r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
-    r_rim = d.bracket_flange_radius_m * math.cos(math.pi / d.mesh_segments)
+    r_c, r_rim = _arm_half_width_m(d), _rim_inradius_m(d)
     if r <= 0 or r_c >= r_rim:
         return None
     x_b = r_c + r
@@ -153,14 +162,12 @@ def fillet_cylinders(d: Design) -> list[tuple[tuple, tuple, float, int, float]]:
 FACE_COLLAR_RADII = 1.0
 
 
-def arm_top_slope(d: Design, lay: KneeLayout) -> float:
+def arm_top_slope(d: Design, clamp_cap: mf.Manifold) -> float:
     """dz/dy of the arm's upper hull face where it leaves the flange's outer face (y = t_f, z = -0.3 r_f):
-    the steepest-rising line from that edge to the clamp cap's vertices outboard of the face [-]."""
+    the steepest-rising line from that edge to the vertices of the arm's clamp cap (`bracket_solid`)
+    outboard of the face [-]."""
     t_f, z_t = d.bracket_flange_thickness_m, -0.3 * d.bracket_flange_radius_m
-    r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
-    top = lay.point_on_shin(lay.clamp_top_s_m - d.bracket_wall_thickness_m)
-    cap = cylinder(top, lay.shin_axis, d.bracket_wall_thickness_m, r_c, d.mesh_segments)
-    p = np.asarray(cap.to_mesh().vert_properties, float)[:, :3]
+    p = np.asarray(clamp_cap.to_mesh().vert_properties, float)[:, :3]
     p = p[p[:, 1] > t_f + 1e-9]
     return float(np.max((p[:, 2] - z_t) / (p[:, 1] - t_f))) if len(p) else -math.inf
 
@@ -173,9 +180,8 @@ def _face_fillet_span(d: Design) -> tuple[float, float, float, float, float] | N
     r = d.bracket_face_fillet_radius_m
     if r <= 0:
         return None
-    r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
+    r_c, r_rim = _arm_half_width_m(d), _rim_inradius_m(d)
     frame = _fillet_frame(d)
-    r_rim = d.bracket_flange_radius_m * math.cos(math.pi / d.mesh_segments)
     z_lo = frame[4] if frame is not None else -math.sqrt(max(r_rim ** 2 - r_c ** 2, 0.0))
     return r, r_c, d.bracket_flange_thickness_m, z_lo, -0.3 * d.bracket_flange_radius_m
 
