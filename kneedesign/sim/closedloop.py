@@ -133,6 +133,10 @@ class SharedModel:
     fields: tuple
 
 
+_MASS_FIELDS = frozenset({"body_mass", "body_inertia"})
+"""Case fields whose change needs ``mj_setConst`` (the derived masses and inertias)."""
+
+
 def set_case_fields(batch, base: mujoco.MjModel, fields: Sequence[tuple[dict, bool]],
                     expanded: frozenset = frozenset()) -> frozenset:
     """Give each simulation k of ``batch`` (a ``mujoco.batch.Batch`` of ``base``) the fields ``fields[k]``
@@ -151,9 +155,6 @@ def set_case_fields(batch, base: mujoco.MjModel, fields: Sequence[tuple[dict, bo
     if ids:
         batch.set_const(ids)
     return names
-
-
-_MASS_FIELDS = frozenset({"body_mass", "body_inertia"})
 
 
 @dataclass(frozen=True)

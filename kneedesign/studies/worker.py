@@ -158,8 +158,8 @@ def _model(build_dir: str, design_hash: str, params_json: str, trace: bool = Fal
         scene = _scene_path(local, design_hash)
     sampled = sample_hz if sample_hz > 0.0 else None
     keep = frozenset(every_step)
-    if not terrain_json:  # held postures: no per-limb sensors (faster)
-        return load_model(scene, trace=trace, sample_hz=sampled, every_step=keep)
+    if not terrain_json:
+        return load_model(scene, trace=trace, sample_hz=sampled, every_step=keep)  # held: trace False (faster)
     rec = json.loads(terrain_json)
     params = dict(rec["terrain"])
     return load_model(scene, trace=trace, terrain=make_terrain(params.pop("name"), params), terrain_seed=rec["seed"],
