@@ -430,13 +430,15 @@ def _check_sampling(model: mujoco.MjModel, stride: int, controller) -> None:
     dt = model.opt.timestep
     if controller is not None:
         need = observed_sensors(getattr(controller, "observes", None))
-        sampled = None if need is None else sorted(n for n in need if sensor_period_s(model, n) > 0.0)
-        if need is None or sampled:
+        if need is None:
             raise ParameterError(f"controller: this model computes its contact sensors every {period:g} s only "
-                                 f"(load_model(sample_hz=...)), {'' if need is None else ', '.join(sampled) + ' '}"
-                                 "among them, and the controller observes "
-                                 f"{'every field' if need is None else 'them'}: compile it without sample_hz or "
-                                 "with every_step=observed_sensors(controller.observes)")
+                                 "(load_model(sample_hz=...)) and the controller observes every field: compile "
+                                 "it without sample_hz")
+        sampled = sorted(n for n in need if sensor_period_s(model, n) > 0.0)
+        if sampled:
+            raise ParameterError(f"controller: this model computes {', '.join(sampled)} every {period:g} s only "
+                                 "and the controller observes them: compile it with "
+                                 "load_model(..., every_step=observed_sensors(controller.observes))")
     if abs(period - stride * dt) > 1e-6 * dt:
         raise ParameterError(f"sample_hz={1.0 / (stride * dt):g}: this model computes its contact sensors at "
                              f"{1.0 / period:g} Hz (load_model(sample_hz=...)); valid: {1.0 / period:g}")
