@@ -66,10 +66,10 @@ FRICTIONS = (0.5, 1.0)
 N_COMBO = 2 * len(SLOPES_DEG) * len(FRICTIONS)
 FIG7 = Path(__file__).resolve().parents[1] / "studies" / "paper_fig7.toml"
 AUTO_MARGIN = 1.5
+"""Auto-sized holds arms aim at this many times --min-arm-s at the warm-up's fastest rate."""
 CLOSED_LOOP_BATCH = 32
 """The closed-loop sweep's batch_size, as the shipped gait study's (studies/paper_fig7_gait.toml): a gait's
 numpy runs once per control period and sub-batch, so it wants many robots per call."""
-"""Auto-sized holds arms aim at this many times --min-arm-s at the warm-up's fastest rate."""
 
 
 def study_text(seeds: int, duration_s: float, batch: int, controller: str = "hold") -> str:
@@ -139,8 +139,9 @@ def raw_pass(work: Work, threads: int):
 
 
 def closed_loop_controls(work: Work, threads: int) -> tuple[list, float]:
-    """Per design, each case's controls as the study's closed loop steps them (``run_cases(controls=...)`` on
-    the model the sweep worker compiles for a controller, the study's controller), and the largest
+    """Per design, each case's controls as the study's closed loop steps them (``run_cases(controls=...)`` from
+    the scene, compiled as for the sweep worker: sensors at the sample rate but the observed ones; the study's
+    controller), and the largest
     difference between the closed loop's final base position and a raw replay of those controls [m]
     (0: the raw arm steps the very motion the sweep does)."""
     spec = work.plan.spec
@@ -150,7 +151,7 @@ def closed_loop_controls(work: Work, threads: int) -> tuple[list, float]:
     with mujoco.rollout.Rollout(nthread=threads if threads > 1 else 0) as pool:
         for name, scene, (sensed, plain, cases) in zip(names, work.scenes, work.groups):
             ctl: list = []
-            res = run_cases(load_model(scene, trace=True), cases, sample_hz=spec.sample_hz,
+            res = run_cases(scene, cases, sample_hz=spec.sample_hz,
                             duration_s=spec.duration_s, nthread=threads, keep_trace=True,
                             controller=make_controller(name), controls=ctl)
             out.append(ctl)
