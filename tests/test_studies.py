@@ -219,13 +219,16 @@ def test_batches_are_dealt_evenly_and_cover_every_case():
     from kneedesign.studies.runner import _deal
 
     items = [("stand", k) for k in range(8)] + [("crawl", k) for k in range(8)]
-    for batch_size, slots in ((8, 2), (3, 2), (16, 4), (100, 1), (1, 2)):
+    for batch_size, slots in ((8, 2), (3, 2), (16, 4), (100, 1), (1, 2), (6, 2), (4, 3)):
         batches = _deal(items, batch_size, slots)
         flat = sorted(x for b in batches for x in b)
         assert flat == sorted(items)  # each case exactly once
         assert max(len(b) for b in batches) <= batch_size
         assert len(batches) >= min(len(items), slots)
+        # lanes finish together: as many batches per lane (16 cases by 6 were 3 batches, 2 on one lane of 2)
+        assert len(batches) % slots == 0
         assert max(len(b) for b in batches) - min(len(b) for b in batches) <= 1
+    assert len(_deal(items[:3], 1, 2)) == 3  # fewer items than a multiple of lanes: one each, not empty batches
     # Postures are mixed: with two batches each gets half of the stand and half of the crawl cases.
     for b in _deal(items, 8, 2):
         assert sum(p == "crawl" for p, _ in b) == 4

@@ -430,12 +430,17 @@ def deal_batches(items: list, batch_size: int, slots: int) -> list[list]:
 
 
 def _deal(items: list, batch_size: int, slots: int) -> list[list]:
-    """Cut ``items`` into batches of at most ``batch_size``, at least ``slots`` of them when there are
-    enough items, dealt round-robin: every batch gets the same mix of postures, slopes and frictions,
-    so batches cost about the same and parallel lanes finish together (a batch of only crawl cases
-    took 2.1x one of only stand cases on the paper design)."""
-    n = max(-(-len(items) // batch_size), min(len(items), slots))
-    return [items[j::n] for j in range(n)] if items else []
+    """Cut ``items`` into batches of at most ``batch_size``, dealt round-robin: every batch gets the same
+    mix of postures, slopes and frictions, so batches cost about the same (a batch of only crawl cases
+    took 2.1x one of only stand cases on the paper design). Their number is a multiple of ``slots``
+    when there are enough items, so parallel lanes finish together: 208 trotting cases in batches of
+    32 were 7 batches, and one lane idled through the last (5 % of the closed-loop benchmark's lane
+    time); now 8 of 26."""
+    if not items:
+        return []
+    n = -(-len(items) // batch_size)
+    n = min(len(items), -(-n // slots) * slots)
+    return [items[j::n] for j in range(n)]
 
 
 def _drain(ex: Executor, batches: list[BatchTask], store: ResultStore, plan: Plan, by_id: dict, bar,
