@@ -123,17 +123,23 @@ def test_held_postures_get_the_contact_metrics_when_asked_and_nothing_else_chang
 
 
 def test_switch_dip_equals_its_definition_on_masks_bit_for_bit():
-    """The windows are slices found by binary search; they hold the samples the definition's masks select
-    (t_s - half <= t < t_s before, t_s - half <= t <= t_s + half around), so the dip is the same to the bit."""
+    """The windows are found by binary search and padded into one array; they hold the samples the
+    definition's masks select (t_s - half <= t < t_s before, t_s - half <= t <= t_s + half around), so the
+    dip is the same: to the bit with windows under 8 samples (0.1 s at 50 Hz, as the studies sample), where a
+    slice's sum is sequential; to rounding with dozens (1 s), whose slices numpy sums pairwise."""
     rng = np.random.default_rng(3)
-    for _ in range(20):
-        t = np.round(np.cumsum(rng.choice([0.02, 0.02, 0.04], size=300)), 12)
-        giim = rng.normal(size=300)
-        switch = rng.random(300) < 0.2
-        dips = []
-        for k in np.flatnonzero(switch):
-            before = (t >= t[k] - 0.1 - gait.TIME_EDGE_S) & (t < t[k])
-            near = (t >= t[k] - 0.1 - gait.TIME_EDGE_S) & (t <= t[k] + 0.1 + gait.TIME_EDGE_S)
-            if before.any():
-                dips.append(giim[before].mean() - giim[near].min())
-        assert gait.switch_dip(t, giim, switch, 0.1) == float(np.mean(dips))
+    for half_s, p in ((0.1, 0.2), (0.1, 0.9), (1.0, 0.2), (1.0, 0.9)):
+        for _ in range(20):
+            t = np.round(np.cumsum(rng.choice([0.02, 0.02, 0.04], size=300)), 12)
+            giim = rng.normal(size=300)
+            switch = rng.random(300) < p
+            dips = []
+            for k in np.flatnonzero(switch):
+                before = (t >= t[k] - half_s - gait.TIME_EDGE_S) & (t < t[k])
+                near = (t >= t[k] - half_s - gait.TIME_EDGE_S) & (t <= t[k] + half_s + gait.TIME_EDGE_S)
+                if before.any():
+                    dips.append(giim[before].mean() - giim[near].min())
+            if half_s < 0.15:
+                assert gait.switch_dip(t, giim, switch, half_s) == float(np.mean(dips))
+            else:
+                assert gait.switch_dip(t, giim, switch, half_s) == pytest.approx(float(np.mean(dips)), rel=1e-13)

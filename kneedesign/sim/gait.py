@@ -70,8 +70,20 @@ def switch_dip(t: np.ndarray, giim: np.ndarray, switch: np.ndarray, half_s: floa
     lo = np.searchsorted(t, ts - half_s - TIME_EDGE_S, side="left")
     at = np.searchsorted(t, ts, side="left")
     hi = np.searchsorted(t, ts + half_s + TIME_EDGE_S, side="right")
-    dips = [giim[a:k].mean() - giim[a:b].min() for a, k, b in zip(lo, at, hi) if k > a]
-    return float(np.mean(dips)) if dips else math.nan
+    some = at > lo
+    if not some.any():
+        return math.nan
+    lo, at, hi = lo[some], at[some], hi[some]
+    # every window at once, padded to the widest: (switches, width) sample indices; the padding adds 0.0 to a
+    # window's sum, after its samples (the slice's sum to the bit while windows are under 8 samples, as 0.1 s
+    # at 50 Hz; to rounding beyond, where numpy sums a slice pairwise), and inf to its minimum. 170 switches
+    # of a 4 s trot took 2.8 ms as a loop over slices.
+    idx = lo[:, None] + np.arange(int((hi - lo).max()))
+    vals = giim[np.minimum(idx, len(giim) - 1)]
+    w = int((at - lo).max())
+    before = np.where(idx[:, :w] < at[:, None], vals[:, :w], 0.0).sum(axis=1) / (at - lo)
+    low = np.where(idx < hi[:, None], vals, np.inf).min(axis=1)
+    return float(np.mean(before - low))
 
 
 def rms(x: np.ndarray) -> float:
