@@ -255,7 +255,7 @@ def crawl_targets(p: CrawlParams, geo: CrawlGeometry, t_s: np.ndarray, command: 
     phase = crawl_phase(p, t_s)
     stance = phase < p.duty
     t_st, t_sw = p.duty * p.period_s, (1.0 - p.duty) * p.period_s
-    xy = wheel_centre_m(geo, p, np.zeros_like(phase), np.zeros_like(phase))[0, :, :2]
+    xy = wheel_centre_m(geo, p, np.zeros((1, 4)), np.zeros((1, 4)))[0, :, :2]   # nominal places: one row serves all
     v_hip = np.stack([command[:, None, 0] - yaw_rate[:, None] * xy[None, :, 1],
                       command[:, None, 1] + yaw_rate[:, None] * xy[None, :, 0]], axis=-1)      # (B, 4, 2)
     omega = v_hip[..., 0] / geo.wheel_radius_m                                                  # rolling rate
