@@ -5,6 +5,8 @@ A minimal stepping loop (tests/gait_loop.py; the closed-loop engine will host ga
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -96,12 +98,14 @@ def test_the_fused_controller_call_equals_the_gait_functions_it_fuses(stock_buil
     o = obs(0)
     ctl.reset(o)
     t0, yaw0, v, g, td, was = o.time_s, yaw_of(o.base_quat_wxyz), o.base_lin_vel_b_m_s, o.projected_gravity_b, None, np.ones((B, 4), bool)
-    for k in range(1, 40):
+    for k in range(1, 80):  # past start_heading_s (1 s): both heading gains
         o = obs(k)
         t = o.time_s - t0
         v = first_order(v, o.base_lin_vel_b_m_s, dt, p.velocity_filter_s)
         g = first_order(g, o.projected_gravity_b, dt, p.gravity_filter_s)
-        yr = heading_yaw_rate(p, o.command, yaw_of(o.base_quat_wxyz), yaw0 + t * o.command[:, 2])
+        gain = p.start_heading_gain_1_s if t[0] < p.start_heading_s else p.heading_gain_1_s
+        yr = heading_yaw_rate(replace(p, heading_gain_1_s=gain), o.command, yaw_of(o.base_quat_wxyz),
+                              yaw0 + t * o.command[:, 2])
         shift = support_shift_m(p, g)
         _, stance, proposal = trot_foot_targets(p, geo, t, o.command, yr, v, shift, td, full=True)
         td = proposal if td is None else np.where((stance & ~was)[..., None], proposal, td)

@@ -26,6 +26,8 @@ class TrotParams:
     raibert_gain_s: float
     raibert_max_m: float
     heading_gain_1_s: float
+    start_heading_gain_1_s: float
+    start_heading_s: float
     max_yaw_rate_rad_s: float
     velocity_filter_s: float
     gravity_filter_s: float
@@ -77,7 +79,8 @@ RANGES: dict[str, dict[str, tuple[float, float]]] = {
     "trot": {
         "period_s": (0.2, 2.0), "duty": (0.5, 0.9), "step_height_m": (0.0, 0.2), "base_height_m": (0.2, 0.6),
         "stance_width_m": (-0.1, 0.2), "raibert_gain_s": (0.0, 1.0), "raibert_max_m": (0.0, 0.2),
-        "heading_gain_1_s": (0.0, 10.0), "max_yaw_rate_rad_s": (0.0, 5.0), "velocity_filter_s": (0.0, 2.0),
+        "heading_gain_1_s": (0.0, 10.0), "start_heading_gain_1_s": (0.0, 10.0), "start_heading_s": (0.0, 5.0),
+        "max_yaw_rate_rad_s": (0.0, 5.0), "velocity_filter_s": (0.0, 2.0),
         "gravity_filter_s": (0.0, 5.0), "reach_m": (0.0, 0.1), "velocity_gain": (0.0, 5.0),
     },
     "creep": {

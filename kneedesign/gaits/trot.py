@@ -13,7 +13,9 @@ restarted from the nominal ``+v T_stance / 2`` would pull every new stance foot 
 moving the base by ``k (v - v_command)`` per step, i.e. by about ``k / (T/2)`` = 0.9 of the velocity error per
 second: a near-unit positive feedback that walked the robot downhill on a slope (0.25 m/s at zero command up
 20 deg). Stateless calls (no ``touchdown_m``) keep the stance on the nominal stride. The yaw rate is the command plus a heading hold on the integral of the
-commanded rate. Joint targets come from the closed-form IK of :mod:`kneedesign.gaits.kinematics`.
+commanded rate, stiffer for the first ``start_heading_s`` (the controller's clock): landing from the start drop
+and accelerating from rest to the command yawed 2 of 128 flat robots 11-12 deg within 0.6 s at 1 /s (7.8 deg at
+most with 3 /s for 1 s); 3 /s throughout made more robots fall on slopes. Joint targets come from the closed-form IK of :mod:`kneedesign.gaits.kinematics`.
 """
 
 from __future__ import annotations
@@ -52,10 +54,13 @@ def yaw_of(quat_wxyz: np.ndarray) -> np.ndarray:
     return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
-def heading_yaw_rate(p: TrotParams, command: np.ndarray, yaw: np.ndarray, yaw_target: np.ndarray) -> np.ndarray:
-    """(B,) yaw rate [rad/s]: command plus the heading hold, clipped."""
+def heading_yaw_rate(p: TrotParams, command: np.ndarray, yaw: np.ndarray, yaw_target: np.ndarray,
+                     gain_1_s: np.ndarray | float | None = None) -> np.ndarray:
+    """(B,) yaw rate [rad/s]: command plus the heading hold (gain ``gain_1_s``, (B,) or scalar; default
+    ``p.heading_gain_1_s``), clipped."""
     err = np.arctan2(np.sin(yaw_target - yaw), np.cos(yaw_target - yaw))
-    return np.minimum(np.maximum(command[:, 2] + p.heading_gain_1_s * err, -p.max_yaw_rate_rad_s), p.max_yaw_rate_rad_s)
+    gain = p.heading_gain_1_s if gain_1_s is None else gain_1_s
+    return np.minimum(np.maximum(command[:, 2] + gain * err, -p.max_yaw_rate_rad_s), p.max_yaw_rate_rad_s)
 
 
 def support_shift_m(p: TrotParams, gravity_base: np.ndarray) -> np.ndarray:
@@ -196,7 +201,9 @@ class TrotController:
         v = self._v = self._v + (obs.base_lin_vel_b_m_s - self._v) * self._a_v       # first_order
         g_now = obs.projected_gravity_b
         g = self._g = self._g + (g_now - self._g) * self._a_g
-        yaw_rate = heading_yaw_rate(p, command, yaw_of(obs.base_quat_wxyz), self._yaw0 + t * command[:, 2])
+        # a stiffer heading hold while the robot lands and accelerates from rest (the start's yaw transient)
+        gain = np.where(t < p.start_heading_s, p.start_heading_gain_1_s, p.heading_gain_1_s)
+        yaw_rate = heading_yaw_rate(p, command, yaw_of(obs.base_quat_wxyz), self._yaw0 + t * command[:, 2], gain)
         shift = p.base_height_m * g[:, :2] / np.maximum(-g[:, 2:3], 0.2)            # support_shift_m
         phase = np.mod(t[:, None] / p.period_s + TROT_PHASE, 1.0)                   # (B, 4)
         stance = phase < p.duty
