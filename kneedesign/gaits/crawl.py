@@ -40,6 +40,7 @@ clipped to them (the yaw rate the heading hold asks for too).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import mujoco
 import numpy as np
@@ -76,13 +77,14 @@ class CrawlGeometry:
     foot_radius_m: float
     thigh_m: np.ndarray          # (4,) HFE -> KFE length in the sagittal plane
 
-    @property
+    # cached: the controller reads both every control period (the geometry is frozen; do not write the arrays)
+    @cached_property
     def lateral_m(self) -> np.ndarray:
         """(4,) wheel-centre y in the base frame at HAA = 0."""
         c = self.chain
         return c.haa_origin_m[:, 1] + c.hfe_offset_m[:, 1] + c.kfe_offset_m[:, 1] + self.wheel_m[:, 1]
 
-    @property
+    @cached_property
     def hip_xz_m(self) -> np.ndarray:
         """(4, 2) HFE origin x, z in the base frame at HAA = 0."""
         c = self.chain
@@ -187,6 +189,12 @@ def foot_contact_angle_rad(geo: CrawlGeometry, press_m: float = 0.0) -> tuple[np
     return s, np.sign(lift)
 
 
+def _clip(x, lo, hi):
+    """``np.clip`` to the bit (NaN stays NaN), as two ufuncs: np.clip's dispatch costs ~5 us a call, and the crawl
+    calls it about ten times a control period (250 Hz) on (B, 4) arrays."""
+    return np.minimum(np.maximum(x, lo), hi)
+
+
 def wheel_centre_m(geo: CrawlGeometry, p: CrawlParams, lift_m: np.ndarray, lateral_m: np.ndarray) -> np.ndarray:
     """(B, 4, 3) wheel-centre targets in the base frame: ``lift_m`` (B, 4) above rolling height, ``lateral_m``
     (B, 4) sideways of the nominal. Every target is reachable: a point on the KFE axis has two DoF (HAA, HFE), so
@@ -201,7 +209,7 @@ def wheel_centre_m(geo: CrawlGeometry, p: CrawlParams, lift_m: np.ndarray, later
     vy, vz = y - c.haa_origin_m[None, :, 1], z - c.haa_origin_m[None, :, 2]
     arm = (c.hfe_offset_m[:, 1] + c.kfe_offset_m[:, 1] + geo.wheel_m[:, 1])[None, :]   # HAA axis -> centre
     vy = side * np.maximum(side * vy, np.sqrt(np.maximum(arm ** 2 - vz ** 2, 0.0)))     # the reachable edge
-    haa = np.arctan2(vz, vy) + np.arccos(np.clip(arm / np.maximum(np.hypot(vy, vz), DIVIDE_GUARD), -1.0, 1.0))
+    haa = np.arctan2(vz, vy) + np.arccos(_clip(arm / np.maximum(np.hypot(vy, vz), DIVIDE_GUARD), -1.0, 1.0))
     dz = (np.cos(haa) * vz - np.sin(haa) * vy) - c.hfe_offset_m[None, :, 2]              # hip frame, below the HFE
     dx = np.sqrt(np.maximum(geo.thigh_m[None, :] ** 2 - dz ** 2, 0.0))
     x = geo.hip_xz_m[None, :, 0] + np.where(FRONT, 1.0, -1.0)[None, :] * dx
@@ -232,7 +240,7 @@ def swing_shank_rad(u: np.ndarray, s_lo, s_start, omega, t_sw_s: float, roll_in:
     late in the swing and braked the robot to a stop at every touchdown (measured up 20 deg)."""
     u_w = 1.0 - roll_in
     s_w = s_start - omega * t_sw_s * roll_in
-    v = np.clip(u / max(u_w, 1e-9), 0.0, 1.0)
+    v = _clip(u / max(u_w, 1e-9), 0.0, 1.0)
     cubic = _hermite(v, s_lo, s_w, 0.0, omega * t_sw_s * u_w)
     return np.where(u < u_w, cubic, s_start - omega * t_sw_s * (1.0 - u))
 
@@ -243,31 +251,37 @@ def crawl_phase(p: CrawlParams, t_s: np.ndarray) -> np.ndarray:
     return np.mod(np.asarray(t_s, float)[:, None] / p.period_s - offset[None, :], 1.0)
 
 
+def nominal_wheel_xy_m(geo: CrawlGeometry, p: CrawlParams) -> np.ndarray:
+    """(4, 2) wheel-centre x, y [m] (base frame) at rolling height and the nominal lateral place."""
+    return wheel_centre_m(geo, p, np.zeros((1, 4)), np.zeros((1, 4)))[0, :, :2]
+
+
 def crawl_targets(p: CrawlParams, geo: CrawlGeometry, t_s: np.ndarray, command: np.ndarray,
                   yaw_rate: np.ndarray, s_contact: np.ndarray, lift_side: np.ndarray,
-                  max_lateral_m_s: float = np.inf):
+                  max_lateral_m_s: float = np.inf, nominal_xy_m: np.ndarray | None = None):
     """Wheel-centre targets (B, 4, 3) [m] (base frame), shank angles (B, 4) [rad] and the stance mask (B, 4).
 
     ``command`` (B, 3) (vx, vy, yaw rate), ``yaw_rate`` (B,) the rate to track; ``s_contact``/``lift_side``
     from :func:`foot_contact_angle_rad` (on the branch the controller unwrapped them to); ``max_lateral_m_s``
-    caps each hip's sideways speed (:attr:`CrawlLimits.max_lateral_m_s`: its sweep's reach).
+    caps each hip's sideways speed (:attr:`CrawlLimits.max_lateral_m_s`: its sweep's reach); ``nominal_xy_m``
+    (4, 2) the wheel centres' nominal places, :func:`nominal_wheel_xy_m` (computed here if None).
     """
     phase = crawl_phase(p, t_s)
     stance = phase < p.duty
     t_st, t_sw = p.duty * p.period_s, (1.0 - p.duty) * p.period_s
-    xy = wheel_centre_m(geo, p, np.zeros((1, 4)), np.zeros((1, 4)))[0, :, :2]   # nominal places: one row serves all
+    xy = nominal_wheel_xy_m(geo, p) if nominal_xy_m is None else nominal_xy_m
     v_hip = np.stack([command[:, None, 0] - yaw_rate[:, None] * xy[None, :, 1],
                       command[:, None, 1] + yaw_rate[:, None] * xy[None, :, 0]], axis=-1)      # (B, 4, 2)
     omega = v_hip[..., 0] / geo.wheel_radius_m                                                  # rolling rate
     roll = omega * t_st
     s_start = s_contact[None, :] + lift_side[None, :] * np.maximum(0.0, -lift_side[None, :] * roll)
     u_st = phase / p.duty
-    u_sw = np.clip((phase - p.duty) / (1.0 - p.duty), 0.0, 1.0)
+    u_sw = _clip((phase - p.duty) / (1.0 - p.duty), 0.0, 1.0)
     s_sw = swing_shank_rad(u_sw, s_start + roll, s_start, omega, t_sw, p.roll_in)
     s = np.where(stance, s_start + roll * u_st, s_sw)
     # the lateral sweep (the wheel stays put on the ground as the hip passes it sideways) lies outwards of the
     # nominal place: a wheel cannot reach inwards of it (wheel_centre_m)
-    sweep = np.clip(v_hip[..., 1], -max_lateral_m_s, max_lateral_m_s) * t_st
+    sweep = _clip(v_hip[..., 1], -max_lateral_m_s, max_lateral_m_s) * t_st
     blend = 0.5 - 0.5 * np.cos(np.pi * u_sw)
     out = np.sign(geo.lateral_m)[None, :] * 0.5 * np.abs(sweep)
     lateral = out + np.where(stance, sweep * (0.5 - u_st), sweep * (blend - 0.5))
@@ -433,6 +447,7 @@ class CrawlController:
         self.max_lateral_m_s = limits.max_lateral_m_s if limits is not None else np.inf
         self.max_yaw_rate_rad_s = limits.max_yaw_rate_rad_s if limits is not None else params.max_yaw_rate_rad_s
         self._s_c, self._side = foot_contact_angle_rad(geo, params.foot_press_m)
+        self._xy = nominal_wheel_xy_m(geo, params)
 
     @staticmethod
     def default_control_hz() -> float:
@@ -457,8 +472,8 @@ class CrawlController:
         c = np.array(obs.command, float)
         v = np.hypot(c[:, 0], c[:, 1])
         c[:, :2] *= (np.minimum(v, self.max_speed_m_s) / np.maximum(v, ZERO_NORM))[:, None]
-        c[:, 1] = np.clip(c[:, 1], -self.max_lateral_m_s, self.max_lateral_m_s)
-        c[:, 2] = np.clip(c[:, 2], -self.max_yaw_rate_rad_s, self.max_yaw_rate_rad_s)
+        c[:, 1] = _clip(c[:, 1], -self.max_lateral_m_s, self.max_lateral_m_s)
+        c[:, 2] = _clip(c[:, 2], -self.max_yaw_rate_rad_s, self.max_yaw_rate_rad_s)
         return c
 
     def reset(self, obs, cases=None) -> None:
@@ -482,15 +497,15 @@ class CrawlController:
         cmd = self._cmd
         yaw_rate = heading_yaw_rate(p, cmd, yaw_of(obs.base_quat_wxyz),
                                     self._yaw0 + t_gait * cmd[:, 2])
-        yaw_rate = np.where(started, np.clip(yaw_rate, -self.max_yaw_rate_rad_s, self.max_yaw_rate_rad_s), 0.0)
+        yaw_rate = np.where(started, _clip(yaw_rate, -self.max_yaw_rate_rad_s, self.max_yaw_rate_rad_s), 0.0)
         # half a control period ahead: a held target then leads a rolling joint as much as it lags
         centres, s, stance = crawl_targets(p, self.geo, t_gait + 0.5 * dt * started, cmd, yaw_rate,
-                                           self._s_branch[0], self._side, self.max_lateral_m_s)
+                                           self._s_branch[0], self._side, self.max_lateral_m_s, self._xy)
         s = s + (self._s_branch - self._s_branch[0:1])
         q = joint_targets(self.geo, centres, s)
         stance = stance | ~started[:, None]
         # the start: a smooth blend from the start posture to the gait's first pose, every wheel down
-        u = np.clip(t / max(p.start_s, 1e-9), 0.0, 1.0)[:, None, None]
+        u = _clip(t / max(p.start_s, 1e-9), 0.0, 1.0)[:, None, None]
         w = u ** 3 * (10.0 - 15.0 * u + 6.0 * u ** 2)
         q = np.where(started[:, None, None], q, (1.0 - w) * self._q0 + w * q)
         g_now = np.asarray(obs.projected_gravity_b, float) * self.g_m_s2
