@@ -115,3 +115,28 @@ def test_the_fused_controller_call_equals_the_gait_functions_it_fuses(stock_buil
         q, _ = inverse(geo.chain, feet, geo.foot_m, WALK_KNEE_SIGN)
         q = q + weight_feedforward_rad(geo, q, stance, o.projected_gravity_b * ctl.g_m_s2, ctl.mass_kg, ctl.kp_nm_rad)
         np.testing.assert_allclose(ctl(o), q.reshape(B, 12), atol=1e-12)
+
+
+def test_trot_holds_its_heading_through_the_start_from_the_stand(stock_build):
+    """Landing from the engine's start drop with 1 deg joint noise and accelerating from rest to 0.3 m/s yawed
+    two of benchmarks/gait_acceptance.py's 128 flat robots 11-12 deg within 0.6 s with the steady heading gain
+    (1 /s); the start's stiffer hold (start_heading_gain_1_s for start_heading_s) keeps them under 10 deg. These
+    are those two robots (the acceptance's randomisation, seed 15), 1.5 s each."""
+    import math
+
+    from kneedesign.sim.control import make_controller
+    from kneedesign.sim.engine import Case, load_model, run_cases
+    from kneedesign.sim.postures import load_postures
+    from kneedesign.sim.randomize import randomize_cases
+
+    scene = stock_build.out_dir / "mjcf" / "scene.xml"
+    stand = load_postures(stock_build.out_dir, load_model(scene))["stand"]
+    base = Case(name="trot", slope_rad=0.0, posture=stand, settle_s=0.5, command=(0.3, 0.0, 0.0))
+    cases = randomize_cases(base, 128, 15, friction_range=(0.6, 1.25), base_mass_delta_kg=5.0,
+                            heading_range_rad=None, joint_noise_rad=math.radians(1.0))
+    res = run_cases(scene, [cases[93], cases[20]], sample_hz=50.0, duration_s=1.5, nthread=1, keep_trace=True,
+                    controller=make_controller("trot"))
+    for r in res:
+        assert r.status == "ok", r.reason
+        yaw = np.unwrap(yaw_of(r.trace.base_quat_wxyz))
+        assert np.degrees(np.abs(yaw - yaw[0]).max()) < 10.0
