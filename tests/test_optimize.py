@@ -178,6 +178,19 @@ def test_shipped_bracket_study_parses_as_the_issue_asks():
     assert d.shin_tilt_deg == 7.0 and d.bracket_material == "pa12_sls"
 
 
+def test_a_space_with_a_quietly_defaulted_parameter_enqueues_the_baseline(tmp_path):
+    """`bracket_face_fillet_radius_m` is left out of Design.as_dict() at its default (so old designs keep their
+    hashes); the shipped bracket_opt.toml searches it, and taking the baseline trial from as_dict() raised
+    KeyError before any trial ran."""
+    text = CHEAP.replace("[objectives]", "bracket_face_fillet_radius_m = {low = 0.0, high = 0.004}\n\n[objectives]")
+    (tmp_path / "q.toml").write_text(text)
+    s = run_optimization(tmp_path / "q.toml", tmp_path / "out", trials=2, evaluator=cheap, progress=False,
+                         log=lambda m: None)
+    trials = _trials(tmp_path / "out")
+    assert s.n_complete == 2 and trials[0].user_attrs.get("baseline")
+    assert trials[0].params["bracket_face_fillet_radius_m"] == 0.0
+
+
 # ------------------------------------------------------------------------------------------ constraints
 N_RUN = 12
 
