@@ -402,3 +402,14 @@ def test_sweep_report_draws_both_figures_in_headless_chromium(tmp_path, paper_bu
         assert n >= 4, (key, n)
     assert browser.eval(s, "document.querySelectorAll('#fig-view3d').length") == 0  # no build here
     assert browser.problems() == []
+
+
+def test_design_table_marks_a_change_to_a_quietly_defaulted_parameter(tmp_path):
+    """`bracket_face_fillet_radius_m` is left out of Design.as_dict() at its default; a design that sets it still
+    differs from its preset, and the design table says so (it compared against as_dict() and missed it)."""
+    from kneedesign.params import load_design
+    from kneedesign.report.design import design_table_section
+
+    params = {**load_design("paper").as_dict(), "bracket_face_fillet_radius_m": 0.002}
+    html = design_table_section(tmp_path, {"preset": "paper", "params": params, "hash": "0" * 64}).body_html
+    assert "1 differ from the preset paper" in html

@@ -67,7 +67,11 @@ def _g(kg: float) -> str:
 def design_table_section(folder: Path, j: dict) -> Section:
     preset = str(j.get("preset", ""))
     try:
-        base = load_design(preset).as_dict() if preset in preset_names() else defaults()
+        if preset in preset_names():  # every value, also those as_dict leaves out at their default (quiet_default)
+            d = load_design(preset)
+            base = {n: getattr(d, n) for n in PARAMS}
+        else:
+            base = defaults()
         base_name = f"preset {preset}" if preset in preset_names() else "defaults"
     except KneedesignError:
         base, base_name = defaults(), "defaults"
