@@ -234,3 +234,22 @@ def test_batches_are_dealt_evenly_and_cover_every_case():
         assert sum(p == "crawl" for p, _ in b) == 4
     # Few cases, more lanes than batches of batch_size: still one batch per lane.
     assert len(_deal(items[:4], 8, 2)) == 2 and _deal([], 8, 2) == []
+
+
+def test_worker_processes_give_mkl_their_share_of_the_cores_unless_the_user_set_it(monkeypatch):
+    """Two worker processes each gave MKL (the FEA's PARDISO) every core: 4 solver threads on 2 cores. The pool's
+    initializer sets MKL_NUM_THREADS to the worker's share before MKL loads; a value the user exported stays."""
+    from kneedesign.studies.runner import Executor
+
+    monkeypatch.delenv("MKL_NUM_THREADS", raising=False)
+    ex = Executor(2, None, None, None)
+    try:
+        assert ex.submit(os.getenv, "MKL_NUM_THREADS").result() == str(ex.nthread)
+    finally:
+        ex.close()
+    monkeypatch.setenv("MKL_NUM_THREADS", "3")
+    ex = Executor(2, None, None, None)
+    try:
+        assert ex.submit(os.getenv, "MKL_NUM_THREADS").result() == "3"
+    finally:
+        ex.close()

@@ -155,7 +155,7 @@ class Executor:
             self.nthread = threads or max(1, cpus // workers)
             self.kind = f"{workers} worker processes x {self.nthread} rollout threads"
             self._make = lambda: ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
-                                                     initializer=init_process)
+                                                     initializer=init_process, initargs=(self.nthread,))
         else:
             from concurrent.futures import ThreadPoolExecutor
 

@@ -244,8 +244,14 @@ def _controller(task: BatchTask):
     return make_controller(task.controller)
 
 
-def init_process() -> None:
-    """Process-pool initializer: die with the parent (a SIGKILLed sweep must not leave workers behind)."""
+def init_process(mkl_threads: int | None = None) -> None:
+    """Process-pool initializer: die with the parent (a SIGKILLed sweep must not leave workers behind), and with
+    ``mkl_threads`` give MKL (the FEA's PARDISO factorisation) that many threads unless the user's
+    ``MKL_NUM_THREADS`` says otherwise: this worker's share of the cores. MKL takes them all by default, and two
+    optimiser workers on 2 cores then ran 4 solver threads (FEA CPU per screening trial 20.4 s, 18.3 s with one
+    thread each; benchmarks/optimize_time.py, 8 trials). Set before MKL loads (on the first FEA)."""
+    if mkl_threads is not None:
+        os.environ.setdefault("MKL_NUM_THREADS", str(int(mkl_threads)))
     try:
         import ctypes
         import signal
