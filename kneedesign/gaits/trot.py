@@ -12,10 +12,11 @@ The touchdown point is *latched* at touchdown (:class:`TrotController` keeps it)
 restarted from the nominal ``+v T_stance / 2`` would pull every new stance foot back by the Raibert shift,
 moving the base by ``k (v - v_command)`` per step, i.e. by about ``k / (T/2)`` = 0.9 of the velocity error per
 second: a near-unit positive feedback that walked the robot downhill on a slope (0.25 m/s at zero command up
-20 deg). Stateless calls (no ``touchdown_m``) keep the stance on the nominal stride. The yaw rate is the command plus a heading hold on the integral of the
-commanded rate, stiffer for the first ``start_heading_s`` (the controller's clock): landing from the start drop
-and accelerating from rest to the command yawed 2 of 128 flat robots 11-12 deg within 0.6 s at 1 /s (7.8 deg at
-most with 3 /s for 1 s); 3 /s throughout made more robots fall on slopes. Joint targets come from the closed-form IK of :mod:`kneedesign.gaits.kinematics`.
+20 deg). Stateless calls (no ``touchdown_m``) keep the stance on the nominal stride. The yaw rate is the command
+plus a heading hold on the integral of the commanded rate, stiffer for the first ``start_heading_s`` (the
+controller's clock): landing from the start drop and accelerating from rest to the command yawed 2 of 128 flat
+robots 11-12 deg within 0.6 s at 1 /s (7.8 deg at most with 3 /s for 1 s); 3 /s throughout made more robots
+fall on slopes. Joint targets come from the closed-form IK of :mod:`kneedesign.gaits.kinematics`.
 """
 
 from __future__ import annotations
