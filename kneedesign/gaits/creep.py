@@ -98,12 +98,13 @@ def _clock(p: CreepParams, t_s: np.ndarray) -> dict[str, np.ndarray]:
 def _stance_offset(k: np.ndarray, prog: np.ndarray, stride: np.ndarray, start_m: np.ndarray) -> np.ndarray:
     """(B, 4, 2) offset from the nominal foot point of each foot in stance in quarter ``k`` (B,) at body
     progress ``prog`` (B,) [cycles], from its last swing before quarter k: it landed at ``+L/2`` and moved
-    back with the body since; a foot that has not swung yet stood at ``start_m`` (4, 2) at the start."""
+    back with the body since; a foot that has not swung yet stood at ``start_m`` ((4, 2) or per case (B, 4, 2))
+    at the start."""
     k_last = k[:, None] - 1 - np.mod(k[:, None] - 1 - CREEP_SLOT[None, :], 4)                  # (B, 4)
     since = prog[:, None] - np.where(k_last >= 0, _done(k_last), 0.0)
     # a foot lands so that it lifts at -L/2 at its next swing: +L/2 in the steady walk, less in the warm-up
     land = (0.5 - (1.0 - (_done(k_last + 4) - _done(k_last))))[..., None] * stride
-    return np.where((k_last >= 0)[..., None], land, start_m[None]) - stride * since[..., None]
+    return np.where((k_last >= 0)[..., None], land, np.broadcast_to(start_m, land.shape)) - stride * since[..., None]
 
 
 def creep_plan(p: CreepParams, geo: GaitGeometry, com_xy_m: np.ndarray, t_s: np.ndarray, command: np.ndarray,
@@ -113,7 +114,7 @@ def creep_plan(p: CreepParams, geo: GaitGeometry, com_xy_m: np.ndarray, t_s: np.
     position in the base frame before the sway, the sway (B, 2) (what the feet move by so that the CoM is on
     target), the swing lift (B, 4) [m], the stance mask (B, 4) and the load weights (B, 4) (0..1: how much of
     its static share a leg carries). ``start_offset_m`` (4, 2): where each foot stands at the start, from its
-    nominal point (it stays there until its first swing; default 0)."""
+    nominal point, or per case (B, 4, 2) (it stays there until its first swing; default 0)."""
     B = len(t_s)
     com_xy_m = np.broadcast_to(np.asarray(com_xy_m, float), (B, 2))
     start = np.zeros((4, 2)) if start_offset_m is None else np.asarray(start_offset_m, float)
@@ -252,6 +253,25 @@ def rolling_inverse(geo: GaitGeometry, feet_m: np.ndarray, radius_m: float, q_re
     return inverse(geo.chain, moved, geo.foot_m, WALK_KNEE_SIGN)[0]
 
 
+def landed_offsets_m(geo: GaitGeometry, q_rad: np.ndarray) -> np.ndarray:
+    """(B, 4, 2) where the feet stand at joint angles ``q_rad`` (B, 4, 3), from their nominal points, in the base
+    frame turned parallel to the plane through the four foot points (the ground, for the plan's level attitude):
+    a base tilted by 1 deg on its feet would put them 9 mm off fore and aft."""
+    feet = forward(geo.chain, q_rad, geo.foot_m)                                              # (B, 4, 3)
+    a = np.concatenate([np.ones_like(feet[..., :1]), feet[..., :2]], axis=-1)                  # z = c + b x
+    coef = np.linalg.solve(np.einsum("bli,blj->bij", a, a), np.einsum("bli,bl->bi", a, feet[..., 2])[..., None])
+    n = np.stack([-coef[:, 1, 0], -coef[:, 2, 0], np.ones(len(feet))], axis=1)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    # the rotation that takes the plane's normal n onto z (Rodrigues, about n x z)
+    axis = np.stack([n[:, 1], -n[:, 0], np.zeros(len(n))], axis=1)
+    s, c = np.linalg.norm(axis, axis=1), n[:, 2]
+    k = axis / np.maximum(s, ZERO_NORM)[:, None]
+    kx = np.cross(k[:, None, :], feet)
+    turned = feet * c[:, None, None] + kx * s[:, None, None] + \
+        k[:, None, :] * np.einsum("bi,bli->bl", k, feet)[..., None] * (1.0 - c)[:, None, None]
+    return turned[..., :2] - geo.nominal_xy_m[None]
+
+
 def foot_radius_m(model) -> float:
     """The radius [m] of the LF foot sphere (0 when the foot is not a sphere)."""
     import mujoco
@@ -272,11 +292,16 @@ class CreepController:
     """The creep as a controller of the closed-loop engine (``control_hz``, ``reset(obs, cases)``, ``__call__``).
 
     It runs at ``CONTROL_HZ`` = 100 Hz by default: at 50 Hz the held targets' steps rocked the robot on its
-    tripod until a stance foot lifted in a few swings at mu = 1 (one case in two over 10 s)."""
+    tripod until a stance foot lifted in a few swings at mu = 1 (one case in two over 10 s).
+
+    The start, for a landing pose with joint noise (1 deg per joint in the acceptance runs): the plan starts from
+    where the feet stand once the robot has landed (:func:`landed_offsets_m`, measured as the gait blends in),
+    not from the keyframe's footprint (issue 15's creep acceptance, robots with GIIM > 0 throughout: 113 of 128
+    before, 125 after)."""
 
     CONTROL_HZ = 100.0
     #: the Observation fields ``__call__`` reads (the engine builds only these between periods; ``reset`` sees all)
-    observes = frozenset({"time_s", "command", "base_quat_wxyz", "projected_gravity_b"})
+    observes = frozenset({"time_s", "command", "base_quat_wxyz", "projected_gravity_b", "joint_pos_rad"})
 
     def __init__(self, geo: GaitGeometry, params: CreepParams, com_xy_m: np.ndarray, mass_kg: float,
                  kp_nm_rad: float, control_hz: float = CONTROL_HZ, gravity_m_s2: float = 9.81,
@@ -291,8 +316,9 @@ class CreepController:
     @classmethod
     def from_model(cls, model, params: CreepParams | None = None, control_hz: float = CONTROL_HZ) -> "CreepController":
         geo = gait_geometry(LegChain.from_model(model), shank_point_m(model, "foot"))
-        # each foot stays on the keyframe's footprint until its first swing (ANYmal C's stand has the feet 9 cm
-        # outside the hips fore and aft: blending them under the hips dragged them 18 cm together, loaded)
+        # each foot stays on its footprint until its first swing (ANYmal C's stand has the feet 9 cm outside the
+        # hips fore and aft: blending them under the hips dragged them 18 cm together, loaded): the keyframe's
+        # until the robot has landed, then where it landed (``__call__``)
         stand_feet = forward(geo.chain, model.key_qpos[0][7:19].reshape(4, 3), geo.foot_m)[:, :2]
         return cls(geo, params if params is not None else load_gait("creep"), stand_com_xy_m(model),
                    float(model.body_subtreemass[1]), float(model.actuator_gainprm[0, 0]), control_hz,
@@ -303,11 +329,22 @@ class CreepController:
         self._yaw0 = yaw_of(obs.base_quat_wxyz)
         self._g = np.asarray(obs.projected_gravity_b, float).copy()
         self._q0 = np.asarray(obs.joint_pos_rad, float).reshape(-1, 4, 3).copy()
+        self._start = np.broadcast_to(self.start_offset_m, (len(self._q0), 4, 2)).copy()
+        self._landed = np.zeros(len(self._q0), bool)
 
     def __call__(self, obs) -> np.ndarray:
         p = self.p
         t = np.asarray(obs.time_s, float) - self._t0
         tg = t - p.start_s                                        # gait time: the robot stands until start_s
+        # the feet stand where the robot landed: their offsets are measured once it has settled on its pose,
+        # as the targets start to blend into the gait (planned from the keyframe's footprint, the 1 deg noise of
+        # the landing pose left up to ~1 cm between plan and feet, and the strain, 40-60 Nm at the hips, was
+        # released when a foot lifted)
+        latch = ~self._landed & (t >= 0.5 * p.start_s)
+        if latch.any():
+            q_now = np.asarray(obs.joint_pos_rad, float).reshape(-1, 4, 3)
+            self._start[latch] = landed_offsets_m(self.geo, q_now[latch])
+            self._landed |= latch
         command = np.array(obs.command, float)
         speed = np.linalg.norm(command[:, :2], axis=1, keepdims=True)
         command[:, :2] *= np.minimum(1.0, p.max_speed_m_s / np.maximum(speed, ZERO_NORM))
@@ -318,7 +355,7 @@ class CreepController:
                                     self._yaw0 + np.maximum(tg, 0.0) * command[:, 2])
         feet, stance, load = creep_foot_targets(p, self.geo, self.com_xy_m, np.maximum(tg, 0.0), command, yaw_rate,
                                                 support_shift_m(p, self._g), full=True,
-                                                start_offset_m=self.start_offset_m)
+                                                start_offset_m=self._start)
         q = rolling_inverse(self.geo, feet, self.foot_radius_m, self._q_stand)
         # the robot lands on its measured pose in the first half of start_s; then the weight feed-forward and
         # the targets fade in (switched on at once they bounce it)
