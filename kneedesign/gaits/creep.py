@@ -46,6 +46,8 @@ CREEP_SLOT = np.array([1, 3, 0, 2])
 SLOT_LEG = np.argsort(CREEP_SLOT)
 #: share of the shift in which the leg that landed last takes its weight back
 LOAD_IN_SHARE = 0.4
+#: share of the landing (the first half of start_s) in which the four feet are brought to one height
+LEVEL_SHARE = 0.4
 
 
 def _blend(s: np.ndarray) -> np.ndarray:
@@ -253,6 +255,15 @@ def rolling_inverse(geo: GaitGeometry, feet_m: np.ndarray, radius_m: float, q_re
     return inverse(geo.chain, moved, geo.foot_m, WALK_KNEE_SIGN)[0]
 
 
+def level_stand_rad(geo: GaitGeometry, q_rad: np.ndarray) -> np.ndarray:
+    """(B, 4, 3) joint angles that keep the feet of pose ``q_rad`` (B, 4, 3) where they are in x and y and put
+    them at their mean depth: a pose with 1 deg of noise on every joint has its feet up to ~1 cm apart in
+    height, and held as it is the robot lands on a diagonal pair of feet and balances on that line."""
+    feet = forward(geo.chain, q_rad, geo.foot_m)
+    feet[..., 2] = feet[..., 2].mean(axis=-1, keepdims=True)
+    return inverse(geo.chain, feet, geo.foot_m, WALK_KNEE_SIGN)[0]
+
+
 def landed_offsets_m(geo: GaitGeometry, q_rad: np.ndarray) -> np.ndarray:
     """(B, 4, 2) where the feet stand at joint angles ``q_rad`` (B, 4, 3), from their nominal points, in the base
     frame turned parallel to the plane through the four foot points (the ground, for the plan's level attitude):
@@ -294,10 +305,12 @@ class CreepController:
     It runs at ``CONTROL_HZ`` = 100 Hz by default: at 50 Hz the held targets' steps rocked the robot on its
     tripod until a stance foot lifted in a few swings at mu = 1 (one case in two over 10 s).
 
-    The start, for a landing pose with joint noise (1 deg per joint in the acceptance runs): the plan starts from
-    where the feet stand once the robot has landed (:func:`landed_offsets_m`, measured as the gait blends in),
-    not from the keyframe's footprint (issue 15's creep acceptance, robots with GIIM > 0 throughout: 113 of 128
-    before, 125 after)."""
+    The start, for a landing pose with joint noise (1 deg per joint in the acceptance runs): the targets go from
+    the measured pose to the same footprint with the four feet at one height (:func:`level_stand_rad`) in the
+    landing's first ``LEVEL_SHARE``; the plan starts from where the feet stand once it has landed
+    (:func:`landed_offsets_m`, measured as the gait blends in). Each removed dips of GIIM below 0 (issue 15's
+    creep acceptance, robots with GIIM > 0 throughout: 113 of 128; 125 with the landed footprint, 127 with the
+    level landing too)."""
 
     CONTROL_HZ = 100.0
     #: the Observation fields ``__call__`` reads (the engine builds only these between periods; ``reset`` sees all)
@@ -329,6 +342,7 @@ class CreepController:
         self._yaw0 = yaw_of(obs.base_quat_wxyz)
         self._g = np.asarray(obs.projected_gravity_b, float).copy()
         self._q0 = np.asarray(obs.joint_pos_rad, float).reshape(-1, 4, 3).copy()
+        self._q_level = level_stand_rad(self.geo, self._q0)
         self._start = np.broadcast_to(self.start_offset_m, (len(self._q0), 4, 2)).copy()
         self._landed = np.zeros(len(self._q0), bool)
 
@@ -363,6 +377,8 @@ class CreepController:
         ramp = _min_jerk(s_in)
         share = static_shares(feet[..., :2], load, self.com_xy_m) * _blend(s_in)[:, None]
         q = q + weight_feedforward_rad(self.geo, q, stance, self._g * self.g_m_s2, self.mass_kg, self.kp_nm_rad, share)
+        # the landing: from the measured pose to the same footprint with the four feet at one height
+        land = _blend(t / (LEVEL_SHARE * 0.5 * p.start_s))[:, None, None]
         a = ramp[:, None, None]
-        q = a * q + (1.0 - a) * self._q0
+        q = a * q + (1.0 - a) * (self._q0 + land * (self._q_level - self._q0))
         return q.reshape(len(t), 12)
