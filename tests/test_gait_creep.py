@@ -131,3 +131,47 @@ def test_creep_keeps_three_feet_down_and_a_positive_giim_on_flat_ground(stock_bu
         advance = tr.com_m[i1, 0] - tr.com_m[i0, 0]
         assert advance == pytest.approx(v * p.period_s, rel=0.2), (r.case.name, advance)
     assert CreepController.CONTROL_HZ == make_controller("creep").control_hz
+
+
+def _acceptance_robot(paper_build, index: int):
+    """Robot ``index`` of issue 15's creep acceptance (benchmarks/gait_acceptance.py: seed 15, mu 0.6-1.25,
+    base mass +-5 kg, 1 deg of joint noise on the stand, facing +x, the creep's rated speed)."""
+    import math
+
+    from kneedesign.sim.engine import Case, load_model
+    from kneedesign.sim.postures import load_postures
+    from kneedesign.sim.randomize import randomize_cases
+
+    scene = paper_build.out_dir / "mjcf" / "scene.xml"
+    stand = load_postures(paper_build.out_dir, load_model(scene))["stand"]
+    base = Case(name="creep", posture=stand, settle_s=0.5, command=(load_gait("creep").rated_speed_m_s, 0.0, 0.0))
+    cases = randomize_cases(base, index + 1, 15, friction_range=(0.6, 1.25), base_mass_delta_kg=5.0,
+                            heading_range_rad=None, joint_noise_rad=math.radians(1.0))
+    return scene, cases[index]
+
+
+@pytest.mark.parametrize("index", [123, 118])
+def test_creep_from_a_noisy_stand_lands_on_four_feet_and_lifts_an_unloaded_leg(paper_build, index):
+    """Two robots of the acceptance that dipped below GIIM 0, through the warm-up's first (LH) swing, at every
+    physics step. 123 rocked onto the LF-RH diagonal after LH's lift-off (RF's force fell to 0: GIIM -7 deg):
+    the plan's footprint was the keyframe's, not where the noisy pose had landed, and LH still held ~14 % of
+    the weight when it lifted. 118 landed on the RF-LH diagonal and balanced on it until the gait blended in."""
+    from kneedesign.sim.control import make_controller
+    from kneedesign.sim.engine import run_cases
+
+    p = load_gait("creep")
+    scene, case = _acceptance_robot(paper_build, index)
+    # the first swing (LH's) starts after the cross shift and the unload of the warm-up's first quarter
+    lift_s = p.start_s + p.period_s * (0.5 * p.shift_fraction * p.cross_shift_share + 0.25 * p.unload_fraction)
+    (r,) = run_cases(scene, [case], duration_s=lift_s + 0.4, sample_hz=500, controller=make_controller("creep"),
+                     nthread=1, keep_trace=True)
+    assert r.status == "ok", r.reason
+    tr = r.trace
+    fz = tr.foot_force_w_n[..., 2]                                                    # (K, 4) LF RF LH RH
+    weight = fz[(tr.t_s > 1.0) & (tr.t_s < p.start_s)].sum(axis=1).mean()
+    landed = (tr.t_s >= case.settle_s) & (tr.t_s < 0.5 * p.start_s)
+    assert fz[landed].min() > 0.1 * weight, fz[landed].min(axis=0)                    # the four feet carry it
+    before = np.flatnonzero(tr.t_s < lift_s - 0.005)[-1]
+    assert fz[before, 2] < 0.08 * weight, fz[before] / weight                         # LH unloaded when it lifts
+    scored = tr.t_s >= case.settle_s
+    assert tr.giim_rad[scored].min() > 0.0, np.degrees(tr.giim_rad[scored].min())

@@ -38,6 +38,7 @@ from kneedesign.gaits.kinematics import LegChain, forward, inverse, shank_point_
 from kneedesign.gaits.params import CreepParams, load_gait
 from kneedesign.gaits.trot import (WALK_KNEE_SIGN, GaitGeometry, first_order, gait_geometry, heading_yaw_rate,
                                    support_shift_m, weight_feedforward_rad, yaw_of)
+from kneedesign.names import LEGS
 from kneedesign.tolerances import DIVIDE_GUARD, ZERO_NORM
 
 #: swing order LH, LF, RH, RF: the quarter of the cycle in which each leg (LF, RF, LH, RH) swings
@@ -283,6 +284,31 @@ def landed_offsets_m(geo: GaitGeometry, q_rad: np.ndarray) -> np.ndarray:
     return turned[..., :2] - geo.nominal_xy_m[None]
 
 
+def contact_compliance_m_n(model, settle_s: float = 1.0) -> float:
+    """[m/N] how far a foot sinks into the floor per newton of load: the keyframe stand held by its servos for
+    ``settle_s``, the mean penetration of the foot contacts over their mean normal force, to two significant
+    digits (MuJoCo's soft contact is linear in the load here: 1.59e-5 m/N from 56 to 227 N on the paper design,
+    1.29e-5 on the stock robot; a +-5 kg base moves it by 0.1 %, and a case must not depend on which case's model
+    the lane's controller was built from). 0 without loaded feet."""
+    import mujoco
+    d = mujoco.MjData(model)
+    d.qpos[:] = model.key_qpos[0]
+    d.ctrl[:] = model.key_qpos[0][7:7 + model.nu]
+    for _ in range(round(settle_s / model.opt.timestep)):
+        mujoco.mj_step(model, d)
+    feet = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_foot") for leg in LEGS}
+    f6, depth, load = np.zeros(6), [], []
+    for i in range(d.ncon):
+        c = d.contact[i]
+        if feet.intersection((int(c.geom[0]), int(c.geom[1]))):
+            mujoco.mj_contactForce(model, d, i, f6)
+            depth.append(-c.dist)
+            load.append(f6[0])
+    if not load or np.mean(load) <= 0.0:
+        return 0.0
+    return float(f"{np.mean(depth) / np.mean(load):.1e}")
+
+
 def foot_radius_m(model) -> float:
     """The radius [m] of the LF foot sphere (0 when the foot is not a sphere)."""
     import mujoco
@@ -308,9 +334,11 @@ class CreepController:
     The start, for a landing pose with joint noise (1 deg per joint in the acceptance runs): the targets go from
     the measured pose to the same footprint with the four feet at one height (:func:`level_stand_rad`) in the
     landing's first ``LEVEL_SHARE``; the plan starts from where the feet stand once it has landed
-    (:func:`landed_offsets_m`, measured as the gait blends in). Each removed dips of GIIM below 0 (issue 15's
-    creep acceptance, robots with GIIM > 0 throughout: 113 of 128; 125 with the landed footprint, 127 with the
-    level landing too)."""
+    (:func:`landed_offsets_m`, measured as the gait blends in); and the stance feet aim
+    ``contact_compliance_m_n`` x their load below the floor (:func:`contact_compliance_m_n`), so that a leg
+    whose share fades out really unloads before it lifts. Each removed dips of GIIM below 0 (issue 15's creep
+    acceptance, robots with GIIM > 0 throughout: 113 of 128; 125 with the landed footprint, 127 with the level
+    landing too, 128 with the three)."""
 
     CONTROL_HZ = 100.0
     #: the Observation fields ``__call__`` reads (the engine builds only these between periods; ``reset`` sees all)
@@ -318,10 +346,12 @@ class CreepController:
 
     def __init__(self, geo: GaitGeometry, params: CreepParams, com_xy_m: np.ndarray, mass_kg: float,
                  kp_nm_rad: float, control_hz: float = CONTROL_HZ, gravity_m_s2: float = 9.81,
-                 foot_radius_m: float = 0.0, start_offset_m: np.ndarray | None = None):
+                 foot_radius_m: float = 0.0, start_offset_m: np.ndarray | None = None,
+                 contact_compliance_m_n: float = 0.0):
         self.geo, self.p, self.com_xy_m = geo, params, np.asarray(com_xy_m, float)
         self.mass_kg, self.kp_nm_rad, self.g_m_s2 = float(mass_kg), float(kp_nm_rad), float(gravity_m_s2)
         self.control_hz, self.foot_radius_m = float(control_hz), float(foot_radius_m)
+        self.contact_compliance_m_n = float(contact_compliance_m_n)
         self.start_offset_m = np.zeros((4, 2)) if start_offset_m is None else np.asarray(start_offset_m, float)
         stand = np.concatenate([geo.nominal_xy_m, np.full((4, 1), -params.base_height_m)], axis=1)
         self._q_stand = inverse(geo.chain, stand, geo.foot_m, WALK_KNEE_SIGN)[0]
@@ -335,7 +365,8 @@ class CreepController:
         stand_feet = forward(geo.chain, model.key_qpos[0][7:19].reshape(4, 3), geo.foot_m)[:, :2]
         return cls(geo, params if params is not None else load_gait("creep"), stand_com_xy_m(model),
                    float(model.body_subtreemass[1]), float(model.actuator_gainprm[0, 0]), control_hz,
-                   float(np.linalg.norm(model.opt.gravity)), foot_radius_m(model), stand_feet - geo.nominal_xy_m)
+                   float(np.linalg.norm(model.opt.gravity)), foot_radius_m(model), stand_feet - geo.nominal_xy_m,
+                   contact_compliance_m_n(model))
 
     def reset(self, obs, cases=None) -> None:
         self._t0 = np.asarray(obs.time_s, float).copy()
@@ -370,12 +401,19 @@ class CreepController:
         feet, stance, load = creep_foot_targets(p, self.geo, self.com_xy_m, np.maximum(tg, 0.0), command, yaw_rate,
                                                 support_shift_m(p, self._g), full=True,
                                                 start_offset_m=self._start)
-        q = rolling_inverse(self.geo, feet, self.foot_radius_m, self._q_stand)
         # the robot lands on its measured pose in the first half of start_s; then the weight feed-forward and
         # the targets fade in (switched on at once they bounce it)
         s_in = (t - 0.5 * p.start_s) / (0.5 * p.start_s)
         ramp = _min_jerk(s_in)
         share = static_shares(feet[..., :2], load, self.com_xy_m) * _blend(s_in)[:, None]
+        # each stance foot aims below the floor by what its share sinks it into the (soft) contact: with the weight
+        # feed-forward alone only about a third of an unloading leg's share went over to the others (its foot
+        # rose out of its dent as it unloaded, theirs sank in), so the lifting leg still held 60-70 N at lift-off
+        # and its release rocked the tripod
+        if self.contact_compliance_m_n > 0.0:
+            normal_n = np.reshape(self.mass_kg, (-1, 1)) * np.maximum(-self._g[:, 2:3], 0.0) * self.g_m_s2
+            feet[..., 2] -= self.contact_compliance_m_n * normal_n * share
+        q = rolling_inverse(self.geo, feet, self.foot_radius_m, self._q_stand)
         q = q + weight_feedforward_rad(self.geo, q, stance, self._g * self.g_m_s2, self.mass_kg, self.kp_nm_rad, share)
         # the landing: from the measured pose to the same footprint with the four feet at one height
         land = _blend(t / (LEVEL_SHARE * 0.5 * p.start_s))[:, None, None]
