@@ -6,6 +6,8 @@ test runs the creep through the engine on flat ground at its rated speed and che
 
 from __future__ import annotations
 
+import copy
+
 import mujoco
 import numpy as np
 import pytest
@@ -175,3 +177,25 @@ def test_creep_from_a_noisy_stand_lands_on_four_feet_and_lifts_an_unloaded_leg(p
     assert fz[before, 2] < 0.08 * weight, fz[before] / weight                         # LH unloaded when it lifts
     scored = tr.t_s >= case.settle_s
     assert tr.giim_rad[scored].min() > 0.0, np.degrees(tr.giim_rad[scored].min())
+
+
+def test_contact_compliance_does_not_depend_on_the_case_model_it_is_measured_on(paper_build):
+    """A lane's creep is built from its first case's model, so the compliance must be the same for every case of
+    the design: on the case's own slope and friction the stand slid at mu 0.3 from 20 deg and the figure moved
+    10-fold (2.5e-6 ... 3.0e-5), which made a case's run depend on its batch mates."""
+    import math
+
+    from kneedesign.gaits.creep import contact_compliance_m_n
+
+    base = mujoco.MjModel.from_xml_path(str(paper_build.out_dir / "mjcf" / "scene.xml"))
+    base.opt.cone, base.opt.impratio = mujoco.mjtCone.mjCONE_ELLIPTIC, 100.0   # the engine's case models
+    values = set()
+    for slope_deg, mu, dm in ((0, 1.0, 0), (20, 0.3, 0), (40, 0.3, 5), (40, 1.25, -5)):
+        m = copy.copy(base)
+        s = math.radians(slope_deg)
+        m.opt.gravity[:] = 9.81 * np.array([-math.sin(s), 0.0, -math.cos(s)])
+        m.geom_friction[:, 0] = mu
+        m.body_mass[1] += dm
+        mujoco.mj_setConst(m, mujoco.MjData(m))
+        values.add(contact_compliance_m_n(m))
+    assert len(values) == 1 and 1e-6 < values.pop() < 1e-4

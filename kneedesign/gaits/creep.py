@@ -286,11 +286,19 @@ def landed_offsets_m(geo: GaitGeometry, q_rad: np.ndarray) -> np.ndarray:
 
 def contact_compliance_m_n(model, settle_s: float = 1.0) -> float:
     """[m/N] how far a foot sinks into the floor per newton of load: the keyframe stand held by its servos for
-    ``settle_s``, the mean penetration of the foot contacts over their mean normal force, to two significant
-    digits (MuJoCo's soft contact is linear in the load here: 1.59e-5 m/N from 56 to 227 N on the paper design,
-    1.29e-5 on the stock robot; a +-5 kg base moves it by 0.1 %, and a case must not depend on which case's model
-    the lane's controller was built from). 0 without loaded feet."""
+    ``settle_s`` on level ground (gravity straight down, friction 1), the mean penetration of the foot contacts
+    over their mean normal force, to two significant digits. MuJoCo's soft contact is linear in the load here:
+    1.59e-5 m/N from 56 to 227 N on the paper design as compiled (1.29e-5 on the stock robot), 3.0e-5 (2.5e-5)
+    with the engine's elliptic no-creep cones. A lane's controller is built from its first case's model, and a case
+    must not depend on which that is: a +-5 kg base moves the figure by 0.1 % (hence the rounding), and the case's
+    slope and friction would move it 10-fold (the stand slides on 20-40 deg at mu 0.3), hence level ground.
+    0 without loaded feet."""
+    import copy
+
     import mujoco
+    model = copy.copy(model)
+    model.opt.gravity[:] = (0.0, 0.0, -float(np.linalg.norm(model.opt.gravity)))
+    model.geom_friction[:, 0] = 1.0
     d = mujoco.MjData(model)
     d.qpos[:] = model.key_qpos[0]
     d.ctrl[:] = model.key_qpos[0][7:7 + model.nu]
