@@ -38,6 +38,7 @@ from kneedesign.gaits.kinematics import LegChain, forward, inverse, shank_point_
 from kneedesign.gaits.params import CreepParams, load_gait
 from kneedesign.gaits.trot import (WALK_KNEE_SIGN, GaitGeometry, first_order, gait_geometry, heading_yaw_rate,
                                    support_shift_m, weight_feedforward_rad, yaw_of)
+from kneedesign.names import LEGS
 from kneedesign.tolerances import DIVIDE_GUARD, ZERO_NORM
 
 #: swing order LH, LF, RH, RF: the quarter of the cycle in which each leg (LF, RF, LH, RH) swings
@@ -46,6 +47,8 @@ CREEP_SLOT = np.array([1, 3, 0, 2])
 SLOT_LEG = np.argsort(CREEP_SLOT)
 #: share of the shift in which the leg that landed last takes its weight back
 LOAD_IN_SHARE = 0.4
+#: share of the landing (the first half of start_s) in which the four feet are brought to one height
+LEVEL_SHARE = 0.4
 
 
 def _blend(s: np.ndarray) -> np.ndarray:
@@ -98,12 +101,13 @@ def _clock(p: CreepParams, t_s: np.ndarray) -> dict[str, np.ndarray]:
 def _stance_offset(k: np.ndarray, prog: np.ndarray, stride: np.ndarray, start_m: np.ndarray) -> np.ndarray:
     """(B, 4, 2) offset from the nominal foot point of each foot in stance in quarter ``k`` (B,) at body
     progress ``prog`` (B,) [cycles], from its last swing before quarter k: it landed at ``+L/2`` and moved
-    back with the body since; a foot that has not swung yet stood at ``start_m`` (4, 2) at the start."""
+    back with the body since; a foot that has not swung yet stood at ``start_m`` ((4, 2) or per case (B, 4, 2))
+    at the start."""
     k_last = k[:, None] - 1 - np.mod(k[:, None] - 1 - CREEP_SLOT[None, :], 4)                  # (B, 4)
     since = prog[:, None] - np.where(k_last >= 0, _done(k_last), 0.0)
     # a foot lands so that it lifts at -L/2 at its next swing: +L/2 in the steady walk, less in the warm-up
     land = (0.5 - (1.0 - (_done(k_last + 4) - _done(k_last))))[..., None] * stride
-    return np.where((k_last >= 0)[..., None], land, start_m[None]) - stride * since[..., None]
+    return np.where((k_last >= 0)[..., None], land, np.broadcast_to(start_m, land.shape)) - stride * since[..., None]
 
 
 def creep_plan(p: CreepParams, geo: GaitGeometry, com_xy_m: np.ndarray, t_s: np.ndarray, command: np.ndarray,
@@ -113,7 +117,7 @@ def creep_plan(p: CreepParams, geo: GaitGeometry, com_xy_m: np.ndarray, t_s: np.
     position in the base frame before the sway, the sway (B, 2) (what the feet move by so that the CoM is on
     target), the swing lift (B, 4) [m], the stance mask (B, 4) and the load weights (B, 4) (0..1: how much of
     its static share a leg carries). ``start_offset_m`` (4, 2): where each foot stands at the start, from its
-    nominal point (it stays there until its first swing; default 0)."""
+    nominal point, or per case (B, 4, 2) (it stays there until its first swing; default 0)."""
     B = len(t_s)
     com_xy_m = np.broadcast_to(np.asarray(com_xy_m, float), (B, 2))
     start = np.zeros((4, 2)) if start_offset_m is None else np.asarray(start_offset_m, float)
@@ -252,6 +256,67 @@ def rolling_inverse(geo: GaitGeometry, feet_m: np.ndarray, radius_m: float, q_re
     return inverse(geo.chain, moved, geo.foot_m, WALK_KNEE_SIGN)[0]
 
 
+def level_stand_rad(geo: GaitGeometry, q_rad: np.ndarray) -> np.ndarray:
+    """(B, 4, 3) joint angles that keep the feet of pose ``q_rad`` (B, 4, 3) where they are in x and y and put
+    them at their mean depth: a pose with 1 deg of noise on every joint has its feet up to ~1 cm apart in
+    height, and held as it is the robot lands on a diagonal pair of feet and balances on that line."""
+    feet = forward(geo.chain, q_rad, geo.foot_m)
+    feet[..., 2] = feet[..., 2].mean(axis=-1, keepdims=True)
+    return inverse(geo.chain, feet, geo.foot_m, WALK_KNEE_SIGN)[0]
+
+
+def landed_offsets_m(geo: GaitGeometry, q_rad: np.ndarray) -> np.ndarray:
+    """(B, 4, 2) where the feet stand at joint angles ``q_rad`` (B, 4, 3), from their nominal points, in the base
+    frame turned parallel to the plane through the four foot points (the ground, for the plan's level attitude):
+    a base tilted by 1 deg on its feet would put them 9 mm off fore and aft."""
+    feet = forward(geo.chain, q_rad, geo.foot_m)                                              # (B, 4, 3)
+    a = np.concatenate([np.ones_like(feet[..., :1]), feet[..., :2]], axis=-1)                  # z = c + b x
+    coef = np.linalg.solve(np.einsum("bli,blj->bij", a, a), np.einsum("bli,bl->bi", a, feet[..., 2])[..., None])
+    n = np.stack([-coef[:, 1, 0], -coef[:, 2, 0], np.ones(len(feet))], axis=1)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    # the rotation that takes the plane's normal n onto z (Rodrigues, about n x z)
+    axis = np.stack([n[:, 1], -n[:, 0], np.zeros(len(n))], axis=1)
+    s, c = np.linalg.norm(axis, axis=1), n[:, 2]
+    k = axis / np.maximum(s, ZERO_NORM)[:, None]
+    kx = np.cross(k[:, None, :], feet)
+    turned = feet * c[:, None, None] + kx * s[:, None, None] + \
+        k[:, None, :] * np.einsum("bi,bli->bl", k, feet)[..., None] * (1.0 - c)[:, None, None]
+    return turned[..., :2] - geo.nominal_xy_m[None]
+
+
+def contact_compliance_m_n(model, settle_s: float = 1.0) -> float:
+    """[m/N] how far a foot sinks into the floor per newton of load: the keyframe stand held by its servos for
+    ``settle_s`` on level ground (gravity straight down, friction 1), the mean penetration of the foot contacts
+    over their mean normal force, to two significant digits. MuJoCo's soft contact is linear in the load here:
+    1.59e-5 m/N from 56 to 227 N on the paper design as compiled (1.29e-5 on the stock robot), 3.0e-5 (2.5e-5)
+    with the engine's elliptic no-creep cones. A lane's controller is built from its first case's model, and a case
+    must not depend on which that is: a +-5 kg base moves the figure by 0.1 % (hence the rounding), and the case's
+    slope and friction would move it 10-fold (the stand slides on 20-40 deg at mu 0.3), hence level ground.
+    0 without loaded feet."""
+    import copy
+
+    import mujoco
+    model = copy.copy(model)
+    model.opt.gravity[:] = (0.0, 0.0, -float(np.linalg.norm(model.opt.gravity)))
+    model.geom_friction[:, 0] = 1.0
+    d = mujoco.MjData(model)
+    d.qpos[:] = model.key_qpos[0]
+    d.ctrl[:] = model.key_qpos[0][7:7 + model.nu]
+    for _ in range(round(settle_s / model.opt.timestep)):
+        mujoco.mj_step(model, d)
+    feet = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_foot") for leg in LEGS}
+    f6, depth, load = np.zeros(6), [], []
+    for i in range(d.ncon):
+        c = d.contact[i]
+        if feet.intersection((int(c.geom[0]), int(c.geom[1]))):
+            mujoco.mj_contactForce(model, d, i, f6)
+            depth.append(-c.dist)
+            load.append(f6[0])
+    if not load or np.mean(load) <= 0.0:
+        return 0.0
+    return float(f"{np.mean(depth) / np.mean(load):.1e}")
+
+
 def foot_radius_m(model) -> float:
     """The radius [m] of the LF foot sphere (0 when the foot is not a sphere)."""
     import mujoco
@@ -272,18 +337,29 @@ class CreepController:
     """The creep as a controller of the closed-loop engine (``control_hz``, ``reset(obs, cases)``, ``__call__``).
 
     It runs at ``CONTROL_HZ`` = 100 Hz by default: at 50 Hz the held targets' steps rocked the robot on its
-    tripod until a stance foot lifted in a few swings at mu = 1 (one case in two over 10 s)."""
+    tripod until a stance foot lifted in a few swings at mu = 1 (one case in two over 10 s).
+
+    The start, for a landing pose with joint noise (1 deg per joint in the acceptance runs): the targets go from
+    the measured pose to the same footprint with the four feet at one height (:func:`level_stand_rad`) in the
+    landing's first ``LEVEL_SHARE``; the plan starts from where the feet stand once it has landed
+    (:func:`landed_offsets_m`, measured as the gait blends in); and the stance feet aim
+    ``contact_compliance_m_n`` x their load below the floor (:func:`contact_compliance_m_n`), so that a leg
+    whose share fades out really unloads before it lifts. Each removed dips of GIIM below 0 (issue 15's creep
+    acceptance, robots with GIIM > 0 throughout: 113 of 128; 125 with the landed footprint, 127 with the level
+    landing too, 128 with the three)."""
 
     CONTROL_HZ = 100.0
     #: the Observation fields ``__call__`` reads (the engine builds only these between periods; ``reset`` sees all)
-    observes = frozenset({"time_s", "command", "base_quat_wxyz", "projected_gravity_b"})
+    observes = frozenset({"time_s", "command", "base_quat_wxyz", "projected_gravity_b", "joint_pos_rad"})
 
     def __init__(self, geo: GaitGeometry, params: CreepParams, com_xy_m: np.ndarray, mass_kg: float,
                  kp_nm_rad: float, control_hz: float = CONTROL_HZ, gravity_m_s2: float = 9.81,
-                 foot_radius_m: float = 0.0, start_offset_m: np.ndarray | None = None):
+                 foot_radius_m: float = 0.0, start_offset_m: np.ndarray | None = None,
+                 contact_compliance_m_n: float = 0.0):
         self.geo, self.p, self.com_xy_m = geo, params, np.asarray(com_xy_m, float)
         self.mass_kg, self.kp_nm_rad, self.g_m_s2 = float(mass_kg), float(kp_nm_rad), float(gravity_m_s2)
         self.control_hz, self.foot_radius_m = float(control_hz), float(foot_radius_m)
+        self.contact_compliance_m_n = float(contact_compliance_m_n)
         self.start_offset_m = np.zeros((4, 2)) if start_offset_m is None else np.asarray(start_offset_m, float)
         stand = np.concatenate([geo.nominal_xy_m, np.full((4, 1), -params.base_height_m)], axis=1)
         self._q_stand = inverse(geo.chain, stand, geo.foot_m, WALK_KNEE_SIGN)[0]
@@ -291,23 +367,37 @@ class CreepController:
     @classmethod
     def from_model(cls, model, params: CreepParams | None = None, control_hz: float = CONTROL_HZ) -> "CreepController":
         geo = gait_geometry(LegChain.from_model(model), shank_point_m(model, "foot"))
-        # each foot stays on the keyframe's footprint until its first swing (ANYmal C's stand has the feet 9 cm
-        # outside the hips fore and aft: blending them under the hips dragged them 18 cm together, loaded)
+        # each foot stays on its footprint until its first swing (ANYmal C's stand has the feet 9 cm outside the
+        # hips fore and aft: blending them under the hips dragged them 18 cm together, loaded): the keyframe's
+        # until the robot has landed, then where it landed (``__call__``)
         stand_feet = forward(geo.chain, model.key_qpos[0][7:19].reshape(4, 3), geo.foot_m)[:, :2]
         return cls(geo, params if params is not None else load_gait("creep"), stand_com_xy_m(model),
                    float(model.body_subtreemass[1]), float(model.actuator_gainprm[0, 0]), control_hz,
-                   float(np.linalg.norm(model.opt.gravity)), foot_radius_m(model), stand_feet - geo.nominal_xy_m)
+                   float(np.linalg.norm(model.opt.gravity)), foot_radius_m(model), stand_feet - geo.nominal_xy_m,
+                   contact_compliance_m_n(model))
 
     def reset(self, obs, cases=None) -> None:
         self._t0 = np.asarray(obs.time_s, float).copy()
         self._yaw0 = yaw_of(obs.base_quat_wxyz)
         self._g = np.asarray(obs.projected_gravity_b, float).copy()
         self._q0 = np.asarray(obs.joint_pos_rad, float).reshape(-1, 4, 3).copy()
+        self._q_level = level_stand_rad(self.geo, self._q0)
+        self._start = np.broadcast_to(self.start_offset_m, (len(self._q0), 4, 2)).copy()
+        self._landed = np.zeros(len(self._q0), bool)
 
     def __call__(self, obs) -> np.ndarray:
         p = self.p
         t = np.asarray(obs.time_s, float) - self._t0
         tg = t - p.start_s                                        # gait time: the robot stands until start_s
+        # the feet stand where the robot landed: their offsets are measured once it has settled on its pose,
+        # as the targets start to blend into the gait (planned from the keyframe's footprint, the 1 deg noise of
+        # the landing pose left up to ~1 cm between plan and feet, and the strain, 40-60 Nm at the hips, was
+        # released when a foot lifted)
+        latch = ~self._landed & (t >= 0.5 * p.start_s)
+        if latch.any():
+            q_now = np.asarray(obs.joint_pos_rad, float).reshape(-1, 4, 3)
+            self._start[latch] = landed_offsets_m(self.geo, q_now[latch])
+            self._landed |= latch
         command = np.array(obs.command, float)
         speed = np.linalg.norm(command[:, :2], axis=1, keepdims=True)
         command[:, :2] *= np.minimum(1.0, p.max_speed_m_s / np.maximum(speed, ZERO_NORM))
@@ -318,14 +408,23 @@ class CreepController:
                                     self._yaw0 + np.maximum(tg, 0.0) * command[:, 2])
         feet, stance, load = creep_foot_targets(p, self.geo, self.com_xy_m, np.maximum(tg, 0.0), command, yaw_rate,
                                                 support_shift_m(p, self._g), full=True,
-                                                start_offset_m=self.start_offset_m)
-        q = rolling_inverse(self.geo, feet, self.foot_radius_m, self._q_stand)
+                                                start_offset_m=self._start)
         # the robot lands on its measured pose in the first half of start_s; then the weight feed-forward and
         # the targets fade in (switched on at once they bounce it)
         s_in = (t - 0.5 * p.start_s) / (0.5 * p.start_s)
         ramp = _min_jerk(s_in)
         share = static_shares(feet[..., :2], load, self.com_xy_m) * _blend(s_in)[:, None]
+        # each stance foot aims below the floor by what its share sinks it into the (soft) contact: with the weight
+        # feed-forward alone only about a third of an unloading leg's share went over to the others (its foot
+        # rose out of its dent as it unloaded, theirs sank in), so the lifting leg still held 60-70 N at lift-off
+        # and its release rocked the tripod
+        if self.contact_compliance_m_n > 0.0:
+            normal_n = np.reshape(self.mass_kg, (-1, 1)) * np.maximum(-self._g[:, 2:3], 0.0) * self.g_m_s2
+            feet[..., 2] -= self.contact_compliance_m_n * normal_n * share
+        q = rolling_inverse(self.geo, feet, self.foot_radius_m, self._q_stand)
         q = q + weight_feedforward_rad(self.geo, q, stance, self._g * self.g_m_s2, self.mass_kg, self.kp_nm_rad, share)
+        # the landing: from the measured pose to the same footprint with the four feet at one height
+        land = _blend(t / (LEVEL_SHARE * 0.5 * p.start_s))[:, None, None]
         a = ramp[:, None, None]
-        q = a * q + (1.0 - a) * self._q0
+        q = a * q + (1.0 - a) * (self._q0 + land * (self._q_level - self._q0))
         return q.reshape(len(t), 12)
