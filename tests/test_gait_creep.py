@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from gait_loop import acceptance_cases
 from kneedesign.gaits import LegChain, shank_point_m
 from kneedesign.gaits.creep import (CreepController, creep_foot_targets, creep_plan, inset_nearest,
                                     stand_com_xy_m, static_shares)
@@ -135,23 +136,6 @@ def test_creep_keeps_three_feet_down_and_a_positive_giim_on_flat_ground(stock_bu
     assert CreepController.CONTROL_HZ == make_controller("creep").control_hz
 
 
-def _acceptance_robot(paper_build, index: int):
-    """Robot ``index`` of issue 15's creep acceptance (benchmarks/gait_acceptance.py: seed 15, mu 0.6-1.25,
-    base mass +-5 kg, 1 deg of joint noise on the stand, facing +x, the creep's rated speed)."""
-    import math
-
-    from kneedesign.sim.engine import Case, load_model
-    from kneedesign.sim.postures import load_postures
-    from kneedesign.sim.randomize import randomize_cases
-
-    scene = paper_build.out_dir / "mjcf" / "scene.xml"
-    stand = load_postures(paper_build.out_dir, load_model(scene))["stand"]
-    base = Case(name="creep", posture=stand, settle_s=0.5, command=(load_gait("creep").rated_speed_m_s, 0.0, 0.0))
-    cases = randomize_cases(base, index + 1, 15, friction_range=(0.6, 1.25), base_mass_delta_kg=5.0,
-                            heading_range_rad=None, joint_noise_rad=math.radians(1.0))
-    return scene, cases[index]
-
-
 @pytest.mark.parametrize("index", [123, 118])
 def test_creep_from_a_noisy_stand_lands_on_four_feet_and_lifts_an_unloaded_leg(paper_build, index):
     """Two robots of the acceptance that dipped below GIIM 0, through the warm-up's first (LH) swing, at every
@@ -162,7 +146,8 @@ def test_creep_from_a_noisy_stand_lands_on_four_feet_and_lifts_an_unloaded_leg(p
     from kneedesign.sim.engine import run_cases
 
     p = load_gait("creep")
-    scene, case = _acceptance_robot(paper_build, index)
+    scene, cases = acceptance_cases(paper_build, "stand", p.rated_speed_m_s, index + 1)
+    case = cases[index]
     # the first swing (LH's) starts after the cross shift and the unload of the warm-up's first quarter
     lift_s = p.start_s + p.period_s * (0.5 * p.shift_fraction * p.cross_shift_share + 0.25 * p.unload_fraction)
     (r,) = run_cases(scene, [case], duration_s=lift_s + 0.4, sample_hz=500, controller=make_controller("creep"),

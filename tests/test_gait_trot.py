@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from gait_loop import run, slope_model
+from gait_loop import acceptance_cases, run, slope_model
 from kneedesign.gaits.params import load_gait
 from kneedesign.gaits.trot import TrotController, yaw_of
 
@@ -122,18 +122,10 @@ def test_trot_holds_its_heading_through_the_start_from_the_stand(stock_build):
     two of benchmarks/gait_acceptance.py's 128 flat robots 11-12 deg within 0.6 s with the steady heading gain
     (1 /s); the start's stiffer hold (start_heading_gain_1_s for start_heading_s) keeps them under 10 deg. These
     are those two robots (the acceptance's randomisation, seed 15), 1.5 s each."""
-    import math
-
     from kneedesign.sim.control import make_controller
-    from kneedesign.sim.engine import Case, load_model, run_cases
-    from kneedesign.sim.postures import load_postures
-    from kneedesign.sim.randomize import randomize_cases
+    from kneedesign.sim.engine import run_cases
 
-    scene = stock_build.out_dir / "mjcf" / "scene.xml"
-    stand = load_postures(stock_build.out_dir, load_model(scene))["stand"]
-    base = Case(name="trot", slope_rad=0.0, posture=stand, settle_s=0.5, command=(0.3, 0.0, 0.0))
-    cases = randomize_cases(base, 128, 15, friction_range=(0.6, 1.25), base_mass_delta_kg=5.0,
-                            heading_range_rad=None, joint_noise_rad=math.radians(1.0))
+    scene, cases = acceptance_cases(stock_build, "stand", 0.3, 94)
     res = run_cases(scene, [cases[93], cases[20]], sample_hz=50.0, duration_s=1.5, nthread=1, keep_trace=True,
                     controller=make_controller("trot"))
     for r in res:
