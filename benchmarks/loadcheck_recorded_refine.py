@@ -32,6 +32,7 @@ import numpy as np
 
 def main() -> int:
     from kneedesign.geometry.parts import BRACKET_PART
+    from kneedesign.fsutil import write_text
     from kneedesign.loads import check, fea
     from kneedesign.loads.logs import read_log
     from kneedesign.loads.statics import part_loads
@@ -85,9 +86,9 @@ def main() -> int:
     changes = [lv.change if math.isfinite(lv.change) else None for lv in res.levels]
     print(f"converged {res.converged}; changes {['-' if c is None else f'{c:.1%}' for c in changes]}; "
           f"{time.perf_counter() - t0:.0f} s")
-    if args.json:
-        args.json.write_text(json.dumps({"design_hash": d.hash, "converged": res.converged, "changes": changes,
-                                         "levels": rows}, indent=1) + "\n")
+    if args.json:  # temp file, then rename
+        write_text(args.json, json.dumps({"design_hash": d.hash, "converged": res.converged, "changes": changes,
+                                          "levels": rows}, indent=1) + "\n")
     return 0
 
 
