@@ -308,7 +308,12 @@ def test_doubling_every_recorded_load_halves_every_safety_factor(tmp_path, monke
     zero = check_design(load_design(), None, tmp_path / "zero", log=log.scaled(0.0), **kw).report
     assert not [c for c in zero["cases"] if c["name"].startswith("recorded:")]  # no load, no recorded case
     assert set(one) == {"cases", "min_safety_factor", "required_safety_factor", "pass", "mesh"}
-    assert set(one["mesh"]) == {"elements", "converged"}
+    assert set(one["mesh"]) == {"elements", "converged", "recorded_unconverged"}
+    # the recorded cases that decide (below twice the required factor) are named: the mesh is not refined for them
+    deciding = {c["name"] for c in one["cases"] if c["name"].startswith("recorded:")
+                and min(c["safety_factor"], c["fatigue_safety_factor"] or float("inf")) < 2.0 * one["required_safety_factor"]}
+    assert deciding and set(one["mesh"]["recorded_unconverged"]) == deciding
+    assert zero["mesh"]["recorded_unconverged"] == []
     for c in one["cases"]:
         assert set(c) == {"name", "max_von_mises_pa", "safety_factor", "fatigue_safety_factor", "pass", "location_m"}
 

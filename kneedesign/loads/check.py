@@ -667,13 +667,18 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         worst_loads[name] = (part, loads)
     factors = [_case_factor(c) for c in cases]
     min_sf = min(factors) if factors else math.inf
+    # the meshes are refined for the corner cases only (the cache follows the design, not the log): a recorded case
+    # below twice the required factor is read on them, and its figure is not a converged one
+    # (benchmarks/loadcheck_recorded_refine.py refines on the recorded cases too)
+    unconverged = [c["name"] for c, f in zip(cases, factors) if c["name"].startswith("recorded:") and f < 2.0 * required_sf]
     report = {
         "cases": cases,
         "min_safety_factor": float(min_sf) if math.isfinite(min_sf) else None,
         "required_safety_factor": float(required_sf),
         "pass": bool(all(c["pass"] for c in cases)),
         "mesh": {"elements": int(sum(m.elements for m in models.values())),
-                 "converged": bool(all(m.converged for m in models.values()))},
+                 "converged": bool(all(m.converged for m in models.values())),
+                 "recorded_unconverged": unconverged},
     }
     if not recorded:
         report["recorded"] = NO_LOAD
@@ -857,3 +862,8 @@ def print_table(report: dict, details: dict | None = None, console=None) -> None
     console.print(f"min safety factor {'-' if mins is None else f'{mins:.2f}'}; mesh {m['elements']} elements, "
                   f"{'converged' if m['converged'] else 'NOT converged'}{extra}; "
                   f"{'[green]PASS[/]' if report['pass'] else '[red]FAIL[/]'}")
+    unconverged = m.get("recorded_unconverged") or []
+    if unconverged:
+        console.print(f"note: {len(unconverged)} recorded case(s) below twice the required SF ({', '.join(unconverged[:3])}"
+                      f"{', ...' if len(unconverged) > 3 else ''}) are read on the mesh refined for the corner cases, "
+                      "not converged for themselves; benchmarks/loadcheck_recorded_refine.py refines on them")
