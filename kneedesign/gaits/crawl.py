@@ -47,7 +47,7 @@ import numpy as np
 
 from kneedesign.describe.model import LEGS
 from kneedesign.errors import ParameterError
-from kneedesign.gaits.kinematics import LegChain, inverse, jacobian, shank_point_m
+from kneedesign.gaits.kinematics import LegChain, fast_clip, inverse, jacobian, shank_point_m
 from kneedesign.gaits.params import CrawlParams, load_gait
 from kneedesign.gaits.trot import first_order, heading_yaw_rate, yaw_of
 from kneedesign.sim.contacts import classify_geoms
@@ -189,12 +189,6 @@ def foot_contact_angle_rad(geo: CrawlGeometry, press_m: float = 0.0) -> tuple[np
     return s, np.sign(lift)
 
 
-def _clip(x, lo, hi):
-    """``np.clip`` to the bit (NaN stays NaN), as two ufuncs: np.clip's dispatch costs ~5 us a call, and the crawl
-    calls it about ten times a control period (250 Hz) on (B, 4) arrays."""
-    return np.minimum(np.maximum(x, lo), hi)
-
-
 def wheel_centre_m(geo: CrawlGeometry, p: CrawlParams, lift_m: np.ndarray, lateral_m: np.ndarray) -> np.ndarray:
     """(B, 4, 3) wheel-centre targets in the base frame: ``lift_m`` (B, 4) above rolling height, ``lateral_m``
     (B, 4) sideways of the nominal. Every target is reachable: a point on the KFE axis has two DoF (HAA, HFE), so
@@ -209,7 +203,7 @@ def wheel_centre_m(geo: CrawlGeometry, p: CrawlParams, lift_m: np.ndarray, later
     vy, vz = y - c.haa_origin_m[None, :, 1], z - c.haa_origin_m[None, :, 2]
     arm = (c.hfe_offset_m[:, 1] + c.kfe_offset_m[:, 1] + geo.wheel_m[:, 1])[None, :]   # HAA axis -> centre
     vy = side * np.maximum(side * vy, np.sqrt(np.maximum(arm ** 2 - vz ** 2, 0.0)))     # the reachable edge
-    haa = np.arctan2(vz, vy) + np.arccos(_clip(arm / np.maximum(np.hypot(vy, vz), DIVIDE_GUARD), -1.0, 1.0))
+    haa = np.arctan2(vz, vy) + np.arccos(fast_clip(arm / np.maximum(np.hypot(vy, vz), DIVIDE_GUARD), -1.0, 1.0))
     dz = (np.cos(haa) * vz - np.sin(haa) * vy) - c.hfe_offset_m[None, :, 2]              # hip frame, below the HFE
     dx = np.sqrt(np.maximum(geo.thigh_m[None, :] ** 2 - dz ** 2, 0.0))
     x = geo.hip_xz_m[None, :, 0] + np.where(FRONT, 1.0, -1.0)[None, :] * dx
@@ -240,7 +234,7 @@ def swing_shank_rad(u: np.ndarray, s_lo, s_start, omega, t_sw_s: float, roll_in:
     late in the swing and braked the robot to a stop at every touchdown (measured up 20 deg)."""
     u_w = 1.0 - roll_in
     s_w = s_start - omega * t_sw_s * roll_in
-    v = _clip(u / max(u_w, 1e-9), 0.0, 1.0)
+    v = fast_clip(u / max(u_w, 1e-9), 0.0, 1.0)
     cubic = _hermite(v, s_lo, s_w, 0.0, omega * t_sw_s * u_w)
     return np.where(u < u_w, cubic, s_start - omega * t_sw_s * (1.0 - u))
 
@@ -276,12 +270,12 @@ def crawl_targets(p: CrawlParams, geo: CrawlGeometry, t_s: np.ndarray, command: 
     roll = omega * t_st
     s_start = s_contact[None, :] + lift_side[None, :] * np.maximum(0.0, -lift_side[None, :] * roll)
     u_st = phase / p.duty
-    u_sw = _clip((phase - p.duty) / (1.0 - p.duty), 0.0, 1.0)
+    u_sw = fast_clip((phase - p.duty) / (1.0 - p.duty), 0.0, 1.0)
     s_sw = swing_shank_rad(u_sw, s_start + roll, s_start, omega, t_sw, p.roll_in)
     s = np.where(stance, s_start + roll * u_st, s_sw)
     # the lateral sweep (the wheel stays put on the ground as the hip passes it sideways) lies outwards of the
     # nominal place: a wheel cannot reach inwards of it (wheel_centre_m)
-    sweep = _clip(v_hip[..., 1], -max_lateral_m_s, max_lateral_m_s) * t_st
+    sweep = fast_clip(v_hip[..., 1], -max_lateral_m_s, max_lateral_m_s) * t_st
     blend = 0.5 - 0.5 * np.cos(np.pi * u_sw)
     out = np.sign(geo.lateral_m)[None, :] * 0.5 * np.abs(sweep)
     lateral = out + np.where(stance, sweep * (0.5 - u_st), sweep * (blend - 0.5))
@@ -472,8 +466,8 @@ class CrawlController:
         c = np.array(obs.command, float)
         v = np.hypot(c[:, 0], c[:, 1])
         c[:, :2] *= (np.minimum(v, self.max_speed_m_s) / np.maximum(v, ZERO_NORM))[:, None]
-        c[:, 1] = _clip(c[:, 1], -self.max_lateral_m_s, self.max_lateral_m_s)
-        c[:, 2] = _clip(c[:, 2], -self.max_yaw_rate_rad_s, self.max_yaw_rate_rad_s)
+        c[:, 1] = fast_clip(c[:, 1], -self.max_lateral_m_s, self.max_lateral_m_s)
+        c[:, 2] = fast_clip(c[:, 2], -self.max_yaw_rate_rad_s, self.max_yaw_rate_rad_s)
         return c
 
     def reset(self, obs, cases=None) -> None:
@@ -497,7 +491,7 @@ class CrawlController:
         cmd = self._cmd
         yaw_rate = heading_yaw_rate(p, cmd, yaw_of(obs.base_quat_wxyz),
                                     self._yaw0 + t_gait * cmd[:, 2])
-        yaw_rate = np.where(started, _clip(yaw_rate, -self.max_yaw_rate_rad_s, self.max_yaw_rate_rad_s), 0.0)
+        yaw_rate = np.where(started, fast_clip(yaw_rate, -self.max_yaw_rate_rad_s, self.max_yaw_rate_rad_s), 0.0)
         # half a control period ahead: a held target then leads a rolling joint as much as it lags
         centres, s, stance = crawl_targets(p, self.geo, t_gait + 0.5 * dt * started, cmd, yaw_rate,
                                            self._s_branch[0], self._side, self.max_lateral_m_s, self._xy)
@@ -505,7 +499,7 @@ class CrawlController:
         q = joint_targets(self.geo, centres, s)
         stance = stance | ~started[:, None]
         # the start: a smooth blend from the start posture to the gait's first pose, every wheel down
-        u = _clip(t / max(p.start_s, 1e-9), 0.0, 1.0)[:, None, None]
+        u = fast_clip(t / max(p.start_s, 1e-9), 0.0, 1.0)[:, None, None]
         w = u ** 3 * (10.0 - 15.0 * u + 6.0 * u ** 2)
         q = np.where(started[:, None, None], q, (1.0 - w) * self._q0 + w * q)
         g_now = np.asarray(obs.projected_gravity_b, float) * self.g_m_s2

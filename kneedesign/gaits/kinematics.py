@@ -112,9 +112,10 @@ def forward(chain: LegChain, q: np.ndarray, point_m: np.ndarray) -> np.ndarray:
     return chain.haa_origin_m + _rot_x(v, q[..., 0])
 
 
-def _clip1(x: np.ndarray) -> np.ndarray:
-    """``np.clip(x, -1, 1)`` without its Python-level overhead (same values, NaN kept)."""
-    return np.minimum(np.maximum(x, -1.0), 1.0)
+def fast_clip(x, lo, hi):
+    """``np.clip(x, lo, hi)`` to the bit (NaN kept), as two ufuncs: np.clip's Python-level dispatch costs ~5 us a
+    call, and the gaits clip small (B, 4) arrays several times every control period."""
+    return np.minimum(np.maximum(x, lo), hi)
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -184,12 +185,12 @@ class FixedPointIK:
         p = np.asarray(p_m, dtype=float)
         vx, vy, vz = p[..., 0] - self.origin[:, 0], p[..., 1] - self.origin[:, 1], p[..., 2] - self.origin[:, 2]
         r = np.hypot(vy, vz)
-        q_haa = _wrap(np.arctan2(vz, vy) + np.arccos(_clip1(self.lateral / np.maximum(r, DIVIDE_GUARD))))
+        q_haa = _wrap(np.arctan2(vz, vy) + np.arccos(fast_clip(self.lateral / np.maximum(r, DIVIDE_GUARD), -1.0, 1.0)))
         c0, s0 = np.cos(-q_haa), np.sin(-q_haa)
         wx, wz = vx - self.hfe_x, (s0 * vy + c0 * vz) - self.hfe_z
         cos_term = 0.5 * (wx * wx + wz * wz - self.squares) / self.lever
         ok = (r >= self.abs_lateral) & (np.abs(cos_term) <= 1.0)
-        q_k = _wrap(self.knee_base + self.knee_sign * np.arccos(_clip1(cos_term)))
+        q_k = _wrap(self.knee_base + self.knee_sign * np.arccos(fast_clip(cos_term, -1.0, 1.0)))
         c, s = np.cos(q_k), np.sin(q_k)
         ux, uz = self.tx + c * self.sx + s * self.sz, self.tz - s * self.sx + c * self.sz
         out = np.empty(q_haa.shape + (3,))
