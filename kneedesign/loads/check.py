@@ -706,6 +706,17 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
     return LoadCheckResult(report, details)
 
 
+def unconverged_note(names: Sequence[str]) -> str:
+    """The sentence that names loadcheck.json's ``recorded_unconverged`` cases ("" for none), for the table and the
+    HTML report."""
+    if not names:
+        return ""
+    shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+    return (f"{len(names)} recorded case(s) below twice the required safety factor ({shown}) are read on the mesh "
+            "refined for the corner cases, not converged for themselves; benchmarks/loadcheck_recorded_refine.py "
+            "refines on them")
+
+
 def safe_name(case_name: str) -> str:
     """A file-name-safe form of a case name (corner:x -> corner_x)."""
     return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in case_name)
@@ -862,8 +873,6 @@ def print_table(report: dict, details: dict | None = None, console=None) -> None
     console.print(f"min safety factor {'-' if mins is None else f'{mins:.2f}'}; mesh {m['elements']} elements, "
                   f"{'converged' if m['converged'] else 'NOT converged'}{extra}; "
                   f"{'[green]PASS[/]' if report['pass'] else '[red]FAIL[/]'}")
-    unconverged = m.get("recorded_unconverged") or []
-    if unconverged:
-        console.print(f"note: {len(unconverged)} recorded case(s) below twice the required SF ({', '.join(unconverged[:3])}"
-                      f"{', ...' if len(unconverged) > 3 else ''}) are read on the mesh refined for the corner cases, "
-                      "not converged for themselves; benchmarks/loadcheck_recorded_refine.py refines on them")
+    note = unconverged_note(m.get("recorded_unconverged") or [])
+    if note:
+        console.print(f"note: {note}")

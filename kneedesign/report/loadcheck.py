@@ -28,7 +28,7 @@ def _governing(c: dict) -> float:
 
 
 def loadcheck_section(folder: Path) -> Section:
-    from ..loads.check import safe_name  # lazy: trimesh, +4.0 s (see design.stress_field_for)
+    from ..loads.check import safe_name, unconverged_note  # lazy: trimesh, +4.0 s (see design.stress_field_for)
 
     folder = Path(folder)
     lc = read_loadcheck(folder)
@@ -54,12 +54,9 @@ def loadcheck_section(folder: Path) -> Section:
                f"{'converged' if mesh.get('converged') else '<b>not converged</b> (screening accuracy)'}.</p>")
     if lc.get("recorded"):
         summary += f'<p class="note">Recorded cases: none, {esc(lc["recorded"])}.</p>'
-    unconverged = mesh.get("recorded_unconverged") or []
-    if unconverged:
-        summary += (f'<p class="note">{len(unconverged)} recorded case(s) below twice the required safety factor '
-                    f'({esc(", ".join(unconverged[:3]))}{", ..." if len(unconverged) > 3 else ""}) are read on the '
-                    "mesh refined for the corner cases, not converged for themselves "
-                    "(<code>benchmarks/loadcheck_recorded_refine.py</code> refines on them).</p>")
+    note = unconverged_note(mesh.get("recorded_unconverged") or [])
+    if note:
+        summary += f'<p class="note">{esc(note)}.</p>'
     body = [summary, '<p class="note">Worst first. Corner cases come from <code>cad/load_cases.toml</code>, '
             "recorded cases from the joint-load log; location of the peak in the shank frame.</p>",
             table(("case", "part", "von Mises [MPa]", "SF", "fatigue SF", "result", "peak at x y z [mm]"), rows,
