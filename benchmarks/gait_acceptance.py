@@ -104,25 +104,33 @@ def summarise(arm: str, rows: list[dict], command_m_s: float, duration_s: float)
     return out
 
 
+def robot_cases(build_dir: Path, name: str, posture: str, command_m_s: float, robots: int,
+                slope_deg: float = 0.0) -> tuple[Path, list]:
+    """(scene, the arm's randomised robots) on the build in ``build_dir`` (also the gait tests' robots)."""
+    from kneedesign.sim.engine import Case, load_model
+    from kneedesign.sim.postures import load_postures
+    from kneedesign.sim.randomize import randomize_cases
+
+    scene = Path(build_dir) / "mjcf" / "scene.xml"
+    postures = load_postures(build_dir, load_model(scene))
+    base = Case(name=name, slope_rad=math.radians(slope_deg), posture=postures[posture], settle_s=SETTLE_S,
+                command=(command_m_s, 0.0, 0.0))
+    return scene, randomize_cases(base, robots, SEED, friction_range=FRICTION, base_mass_delta_kg=MASS_DELTA_KG,
+                                  heading_range_rad=None, joint_noise_rad=JOINT_NOISE_RAD)
+
+
 def run_arm(arm: str, robots: int, duration_s: float, nthread: int) -> tuple[list[dict], dict, float]:
     from kneedesign.build import build_design, default_out_dir
     from kneedesign.gaits.params import load_gait
     from kneedesign.params import load_design
     from kneedesign.sim.control import make_controller
-    from kneedesign.sim.engine import Case, load_model, run_cases
-    from kneedesign.sim.postures import load_postures
-    from kneedesign.sim.randomize import randomize_cases
+    from kneedesign.sim.engine import run_cases
 
     preset, posture, controller, slope_deg = ARMS[arm]
     design = load_design(preset)
     out = build_design(design, default_out_dir(design), progress=False, render=False).out_dir
-    scene = out / "mjcf" / "scene.xml"
-    postures = load_postures(out, load_model(scene))
     command = load_gait("creep").rated_speed_m_s if controller == "creep" else COMMAND_M_S
-    base = Case(name=arm, slope_rad=math.radians(slope_deg), posture=postures[posture], settle_s=SETTLE_S,
-                command=(command, 0.0, 0.0))
-    cases = randomize_cases(base, robots, SEED, friction_range=FRICTION, base_mass_delta_kg=MASS_DELTA_KG,
-                            heading_range_rad=None, joint_noise_rad=JOINT_NOISE_RAD)
+    scene, cases = robot_cases(out, arm, posture, command, robots, slope_deg)
     t0 = time.perf_counter()
     results = run_cases(scene, cases, sample_hz=50.0, duration_s=duration_s, nthread=nthread, keep_trace=True,
                         controller=make_controller(controller))

@@ -100,17 +100,17 @@ def run(m, controller, commands, duration_s: float, settle_s: float = 0.5, giim:
 
 
 def acceptance_cases(build, posture: str, command_m_s: float, count: int):
-    """(scene path, the first ``count`` robots) of issue 15's acceptance runs (benchmarks/gait_acceptance.py:
-    seed 15, mu 0.6-1.25, base mass +-5 kg, 1 deg of joint noise on ``posture``, facing +x, ``command_m_s``
-    forward, scored from 0.5 s)."""
-    import math
+    """(scene path, the first ``count`` robots) of issue 15's acceptance runs on ``build``, as
+    benchmarks/gait_acceptance.py randomises them (seed 15, mu 0.6-1.25, base mass +-5 kg, 1 deg of joint noise on
+    ``posture``, facing +x, ``command_m_s`` forward, scored from 0.5 s)."""
+    import importlib
+    import sys
+    from pathlib import Path
 
-    from kneedesign.sim.engine import Case, load_model
-    from kneedesign.sim.postures import load_postures
-    from kneedesign.sim.randomize import randomize_cases
-
-    scene = build.out_dir / "mjcf" / "scene.xml"
-    pose = load_postures(build.out_dir, load_model(scene))[posture]
-    base = Case(name=posture, posture=pose, settle_s=0.5, command=(command_m_s, 0.0, 0.0))
-    return scene, randomize_cases(base, count, 15, friction_range=(0.6, 1.25), base_mass_delta_kg=5.0,
-                                  heading_range_rad=None, joint_noise_rad=math.radians(1.0))
+    bench = str(Path(__file__).resolve().parents[1] / "benchmarks")
+    sys.path.insert(0, bench)
+    try:
+        acceptance = importlib.import_module("gait_acceptance")
+    finally:
+        sys.path.remove(bench)
+    return acceptance.robot_cases(build.out_dir, posture, posture, command_m_s, count)
