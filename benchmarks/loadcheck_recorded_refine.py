@@ -1,11 +1,11 @@
 """Refine the bracket on the recorded cases too: each level's safety factors of every case of a log.
 
-`kneedesign loadcheck` refines the bracket's mesh on the corner cases only (its cache depends on the design,
-not the log), so a recorded sample whose peak lies away from the corner cases' hot spots is read on a mesh
-that was never refined there, though loadcheck.json says "converged". This diagnostic refines on the corner
-cases and the recorded cases together, the recorded loads scaled by S_u (0.5 / S_e + 0.5 / S_u), so that the
-check's governing line (strength / (2 x required SF)) applies to their fatigue safety factor, and prints the
-worst cases of every level (fatigue SF for recorded cases, static for corner cases, and where).
+`kneedesign loadcheck` refines the bracket's mesh on the corner cases, then, when a recorded case is below
+twice the required factor on that mesh, on from it for the recorded cases too, and reports the last level.
+This diagnostic refines on the corner cases and the recorded cases together from level 0 (the recorded loads
+as their fatigue equivalents, `check.fatigue_equivalent`, so that the check's governing line, strength /
+(2 x required SF), applies to their fatigue safety factor), and prints the worst cases of every level
+(fatigue SF for recorded cases, static for corner cases, and where): how a figure moves under refinement.
 
     python benchmarks/loadcheck_recorded_refine.py --loads studies/loads/crawl_uphill20.csv [--set K=V ...]
         [--time-budget S] [--max-levels N] [--json OUT]
@@ -54,7 +54,6 @@ def main() -> int:
     part = setup.parts[BRACKET_PART]
     mat = load_materials()[part.material]
     su = check.material_strength_pa(mat, "z")
-    k = su * (0.5 / mat.fatigue_endurance_pa + 0.5 / su)  # fatigue SF = S_u / (k sigma)
     names, cases = [], []
     for c in check.load_corner_cases():
         for i, v in enumerate(check.corner_variants(c, setup)):
@@ -64,8 +63,7 @@ def main() -> int:
     for r in recorded:
         if r.bracket:
             names.append(r.name)
-            cases.append({n: fea.RegionLoad(tuple(k * np.asarray(ld.force_N)), tuple(k * np.asarray(ld.moment_Nm)),
-                                            ld.point_m) for n, ld in r.bracket.items()})
+            cases.append(check.fatigue_equivalent(r.bracket, su, mat.fatigue_endurance_pa))
     rows = []
 
     def on_level(model, unit) -> None:

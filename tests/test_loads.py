@@ -308,7 +308,7 @@ def test_doubling_every_recorded_load_halves_every_safety_factor(tmp_path, monke
     zero = check_design(load_design(), None, tmp_path / "zero", log=log.scaled(0.0), **kw).report
     assert not [c for c in zero["cases"] if c["name"].startswith("recorded:")]  # no load, no recorded case
     assert set(one) == {"cases", "min_safety_factor", "required_safety_factor", "pass", "mesh"}
-    assert set(one["mesh"]) == {"elements", "converged", "recorded_unconverged"}
+    assert set(one["mesh"]) == {"elements", "converged", "recorded_unconverged", "refined_for_recorded"}
     # the recorded cases that decide (below twice the required factor) are named: the mesh is not refined for them
     deciding = {c["name"] for c in one["cases"] if c["name"].startswith("recorded:")
                 and min(c["safety_factor"], c["fatigue_safety_factor"] or float("inf")) < 2.0 * one["required_safety_factor"]}
@@ -370,3 +370,75 @@ def test_shin_is_refined_for_the_design_when_it_comes_near_the_required_factor(t
     for name in a:
         assert b[name]["max_von_mises_pa"] == pytest.approx(a[name]["max_von_mises_pa"], rel=1e-5)
         np.testing.assert_allclose(b[name]["location_m"], a[name]["location_m"], atol=1e-9)
+
+
+def test_recorded_cases_below_twice_the_required_factor_are_refined_for(tmp_path, monkeypatch):
+    """A log whose recorded cases pass twice the required factor on the corner cases' mesh reuses it (no new solve);
+    one with a recorded case below that line refines the bracket on from that mesh, watching every recorded case
+    (as its fatigue equivalent) with the corner cases, under a key that follows the log. The refinement itself is
+    stood in for here (it is `fea.converge`, tested in test_fea.py); its verdict decides `recorded_unconverged`."""
+    from dataclasses import replace
+
+    from kneedesign.loads import check
+
+    monkeypatch.setenv("KNEEDESIGN_CACHE", str(tmp_path / "cache"))
+    real, corner, calls, verdict = check.analyse_part, {}, [], {"converged": True}
+
+    def spy(name, setup, conv, key, orientation, budget, progress=None, use_cache=True, settings=check.FeaSettings(),
+            start_mesh=None):
+        if start_mesh is None:  # the corner cases' pass, on the level-0 mesh (a tight budget)
+            m = real(name, setup, conv, key, orientation, 0.5, progress, use_cache, settings)
+            corner[name] = (m, conv, key)
+            return m
+        calls.append({"name": name, "conv": conv, "key": key, "start": start_mesh, "budget": budget})
+        return replace(corner[name][0], converged=verdict["converged"])
+
+    monkeypatch.setattr(check, "analyse_part", spy)
+    log = _random_log(20, seed=5)
+    kw = dict(pictures=False, time_budget_s=1e4)
+    quiet = check.check_design(load_design(), None, tmp_path / "q", log=log.scaled(0.02), **kw).report
+    assert not calls and quiet["mesh"]["refined_for_recorded"] == [] == quiet["mesh"]["recorded_unconverged"]
+    assert min(min(c["safety_factor"], c["fatigue_safety_factor"] or float("inf")) for c in quiet["cases"]
+               if c["name"].startswith("recorded:")) >= 4.0
+
+    loud = check.check_design(load_design(), None, tmp_path / "l", log=log, required_sf=5.0, **kw).report
+    deciding = [c["name"] for c in loud["cases"] if c["name"].startswith("recorded:") and not c["name"].endswith("/shin")
+                and min(c["safety_factor"], c["fatigue_safety_factor"]) < 10.0]
+    bracket_unconverged = lambda r: [n for n in r["mesh"]["recorded_unconverged"] if not n.endswith("/shin")]  # noqa: E731
+    assert deciding and loud["mesh"]["refined_for_recorded"] == deciding and bracket_unconverged(loud) == []
+    (call,) = calls
+    model, corner_conv, corner_key = corner["bracket"]
+    assert call["start"][0] is model.unit.nodes_m and call["start"][1] is model.unit.tets  # on from the corner mesh
+    assert call["key"] != corner_key and call["conv"][:len(corner_conv)] == corner_conv
+    extra = call["conv"][len(corner_conv):]
+    recorded = [c for c in loud["cases"] if c["name"].startswith("recorded:") and not c["name"].endswith("/shin")]
+    assert len(extra) == len(recorded)  # every recorded bracket case is watched, not only the deciding ones
+    # each watched load is its case's fatigue equivalent: its static factor on the mesh is the case's fatigue factor
+    peaks = model.unit.peaks(np.array([model.unit.coefficients(c) for c in extra]))
+    for c, p in zip(recorded, peaks):
+        assert model.strength_pa / p.von_mises_pa == pytest.approx(c["fatigue_safety_factor"], rel=1e-9)
+
+    verdict["converged"] = False  # the refinement stopped on its budget: the deciding cases are named
+    again = check.check_design(load_design(), None, tmp_path / "a", log=log.scaled(1.5), required_sf=5.0, **kw).report
+    assert len(calls) == 2 and calls[1]["key"] != call["key"]  # another log, another entry
+    assert bracket_unconverged(again) == again["mesh"]["refined_for_recorded"] != []
+
+
+def test_a_budget_too_small_to_refine_for_recorded_cases_does_not_start(tmp_path, monkeypatch):
+    """A budget that cannot hold a refined level names the deciding recorded cases unconverged, without solving."""
+    from kneedesign.loads import check
+
+    monkeypatch.setenv("KNEEDESIGN_CACHE", str(tmp_path / "cache"))
+    real, starts = check.analyse_part, []
+
+    def spy(*args, **kwargs):
+        starts.append(len(args) > 10 or kwargs.get("start_mesh") is not None)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(check, "analyse_part", spy)
+    r = check.check_design(load_design(), None, tmp_path / "o", log=_random_log(20, seed=5), required_sf=5.0,
+                           pictures=False, time_budget_s=0.5).report
+    assert not any(starts) and r["mesh"]["refined_for_recorded"] == []
+    assert [n for n in r["mesh"]["recorded_unconverged"] if not n.endswith("/shin")] == [
+        c["name"] for c in r["cases"] if c["name"].startswith("recorded:") and not c["name"].endswith("/shin")
+        and min(c["safety_factor"], c["fatigue_safety_factor"] or float("inf")) < 10.0]

@@ -16,9 +16,13 @@ Convergence and caching: the bracket's mesh is refined for the corner cases (whi
 only) until the peak of every case whose safety factor is below twice the required one settles; curved
 faces are refined onto their true cylinders (`geometry.bracket.bracket_cylinders`). The solved unit-load
 stresses are cached under `$KNEEDESIGN_CACHE/loadcheck/` keyed by the design hash, the corner-case file and
-the FEA settings; a new log for an unchanged design reuses them. The shin tube piece is solved in its own
-frame on its level-0 mesh, cached on the shin's own parameters (so changing the bracket does not re-solve
-it), and refined for the design's cases only when one of its safety factors is below twice the required one.
+the FEA settings; a new log for an unchanged design reuses them when all its recorded cases pass twice the
+required factor on that mesh. When one does not, the bracket is refined on from that mesh for the recorded
+cases and the corner cases together (recorded loads scaled so that their static factor is their fatigue
+factor, `fatigue_equivalent`), cached under a key that adds those loads. The shin tube piece is solved in its
+own frame on its level-0 mesh, cached on the shin's own parameters (so changing the bracket does not re-solve
+it), and refined for the design's corner and recorded cases only when one of its safety factors is below twice
+the required one.
 
 Bolt supports (`supports`): "washer" (default) clamps the annuli under the bolt heads and on the drive
 output face, bores free, and leaves one washer radius around each annulus out of the peak (the rigid rim's
@@ -419,9 +423,10 @@ def _digest(blob: dict) -> str:
 
 
 def cache_key(design, part: str, corner_text: str, settings: FeaSettings = FeaSettings(),
-              setup: KneeSetup | None = None) -> str:
+              setup: KneeSetup | None = None, recorded: Sequence[Mapping[str, fea.RegionLoad]] = ()) -> str:
     """Cache key of a part's unit stresses: the bracket's (and a refined shin's, part "shin-refined") is the
-    design hash with the corner cases (its convergence cases); the level-0 shin piece's only what shapes it."""
+    design hash with the corner cases (its convergence cases) and, when it is refined for recorded cases too,
+    their loads; the level-0 shin piece's only what shapes it."""
     blob = _common_key(settings)
     if part == "shin":
         d = design.with_(mesh_segments=min(design.mesh_segments, FEA_SEGMENTS))
@@ -431,18 +436,24 @@ def cache_key(design, part: str, corner_text: str, settings: FeaSettings = FeaSe
         blob["settings"] = [settings.screening]  # the shin has no bolts, and converges on unit cases
         return _digest(blob)
     blob.update(part=part, design=design.hash, corner=hashlib.sha256(corner_text.encode()).hexdigest())
+    if recorded:
+        blob["recorded"] = [{k: [list(map(float, v.force_N)), list(map(float, v.moment_Nm)),
+                                 None if v.point_m is None else list(map(float, v.point_m))]
+                             for k, v in sorted(c.items())} for c in recorded]
     return _digest(blob)
 
 
 def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mapping[str, fea.RegionLoad]],
                  key: str | None, orientation: str, time_budget_s: float,
                  progress: Callable[[str], None] | None = None, use_cache: bool = True,
-                 settings: FeaSettings = FeaSettings()) -> PartModel:
+                 settings: FeaSettings = FeaSettings(),
+                 start_mesh: tuple[np.ndarray, np.ndarray] | None = None) -> PartModel:
     """Solve (or load from the cache) the unit-load stresses of `bracket`, `shin` or `shin-refined`.
 
     The shin piece is solved in its own frame and placed into the part frame afterwards: `shin` on its
     level-0 mesh only (SHIN_UNIT_CASES, `convergence_cases` unused), `shin-refined` refined for
-    `convergence_cases` like the bracket."""
+    `convergence_cases` like the bracket. `start_mesh` (nodes, tets in the part's own frame) replaces the
+    level-0 mesh as the refinement's start (a mesh already refined for other cases)."""
     part = setup.parts[BRACKET_PART if name == "bracket" else SHIN_PART]
     refined_shin = name == "shin-refined"
     name = "shin" if refined_shin else name
@@ -479,7 +490,8 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
             governing = strength / (2.0 * settings.required_sf)
         else:
             cases, governing = SHIN_UNIT_CASES, math.inf  # level 0 only
-    res = fea.converge(lambda: fea.tet_mesh(surface, LEVEL0_MAX_EDGE_M), mat.youngs_modulus_pa, mat.poisson_ratio,
+    build = (lambda: start_mesh) if start_mesh is not None else (lambda: fea.tet_mesh(surface, LEVEL0_MAX_EDGE_M))
+    res = fea.converge(build, mat.youngs_modulus_pa, mat.poisson_ratio,
                        fixed, loaded, cases, time_budget_s=time_budget_s, progress=say, surfaces=surfaces,
                        governing_stress_pa=governing,
                        max_levels=0 if settings.screening or not math.isfinite(governing) else 4)
@@ -590,7 +602,8 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         out_dir: output folder.
         required_sf: required static and fatigue safety factor.
         orientation: SLS build orientation of the load path, "z" (weaker, default) or "xy".
-        time_budget_s: wall-time budget of the bracket's mesh refinement [s], > 0; the shin gets 40 % of it.
+        time_budget_s: wall-time budget of the bracket's mesh refinement [s] per pass (corner cases; then recorded cases
+            below twice the required factor, see `_refine_for_recorded`), > 0; the shin gets 40 % of it.
         supports: bolt supports of the bracket flange, one of SUPPORTS ("washer" default, "bores").
         screening: level-0 meshes only (see FeaSettings); the report says "converged": false.
 
@@ -634,8 +647,11 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         unit = models["shin"].unit
         peaks = unit.peaks(np.array([unit.coefficients(ld) for ld in shin_loads])) if shin_loads else []
         worst = min((_case_factor(_entry("", p, models["shin"], True, required_sf)) for p in peaks), default=math.inf)
-        if worst < 2.0 * required_sf:  # the level-0 shin is not enough to decide: refine it for this design
-            models["shin"] = analyse_part("shin-refined", setup, sh_conv, cache_key(design, "shin-refined", text, settings),
+        if worst < 2.0 * required_sf:  # the level-0 shin is not enough to decide: refine it for this design and log
+            sh = models["shin"]
+            extra = [fatigue_equivalent(r.shin, sh.strength_pa, sh.endurance_pa) for r in recorded if r.shin]
+            models["shin"] = analyse_part("shin-refined", setup, sh_conv + extra,
+                                          cache_key(design, "shin-refined", text, settings, recorded=extra),
                                           orientation, 0.4 * time_budget_s, say, use_cache, settings)
     t_eval = time.perf_counter()
     wanted = []  # (name, part, load variants, cyclic), in the report's order
@@ -649,28 +665,22 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
             loads = r.bracket if part == "bracket" else r.shin
             if loads and part in models:
                 wanted.append((r.name + ("" if part == "bracket" else "/shin"), part, [loads], True))
-    worst_peaks = {}
-    for part in models:  # every variant of a part in one batch
-        mine = [j for j in wanted if j[1] == part]
-        flat = [v for j in mine for v in j[2]]
-        if not flat:
-            continue
-        peaks = iter(models[part].unit.peaks(np.array([models[part].unit.coefficients(v) for v in flat])))
-        for name, _, vs, _ in mine:
-            ps = [next(peaks) for _ in vs]
-            i = int(np.argmax([p.von_mises_pa for p in ps]))
-            worst_peaks[name] = (ps[i], vs[i])
-    cases, worst_loads = [], {}
-    for name, part, _, cyclic in wanted:
-        peak, loads = worst_peaks[name]
-        cases.append(_entry(name, peak, models[part], cyclic, required_sf))
-        worst_loads[name] = (part, loads)
-    factors = [_case_factor(c) for c in cases]
+    cases, worst_loads, factors = _evaluate(wanted, models, required_sf)
+    refined_for, recorded_converged = [], {part: m.converged for part, m in models.items()}
+    if not screening:
+        # the meshes were refined for the corner cases (their cache follows the design, not the log): a recorded case
+        # below twice the required factor is read on them away from their hot spots, so refine on it too, from the
+        # corner cases' mesh on, under a key that adds its loads
+        if "bracket" in models:
+            models["bracket"], refined_for, recorded_converged["bracket"] = _refine_for_recorded(
+                models["bracket"], wanted, factors, setup, design, text, settings, orientation, time_budget_s, say,
+                use_cache, br_conv)
+        if refined_for:
+            cases, worst_loads, factors = _evaluate(wanted, models, required_sf)
     min_sf = min(factors) if factors else math.inf
-    # the meshes are refined for the corner cases only (the cache follows the design, not the log): a recorded case
-    # below twice the required factor is read on them, and its figure is not a converged one
-    # (benchmarks/loadcheck_recorded_refine.py refines on the recorded cases too)
-    unconverged = [c["name"] for c, f in zip(cases, factors) if c["name"].startswith("recorded:") and f < 2.0 * required_sf]
+    # a recorded case below twice the required factor whose part was not converged for it (budget, screening) is named
+    unconverged = [c["name"] for c, f, (_, part, _, cyclic) in zip(cases, factors, wanted)
+                   if cyclic and f < 2.0 * required_sf and (screening or not recorded_converged[part])]
     report = {
         "cases": cases,
         "min_safety_factor": float(min_sf) if math.isfinite(min_sf) else None,
@@ -678,7 +688,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         "pass": bool(all(c["pass"] for c in cases)),
         "mesh": {"elements": int(sum(m.elements for m in models.values())),
                  "converged": bool(all(m.converged for m in models.values())),
-                 "recorded_unconverged": unconverged},
+                 "recorded_unconverged": unconverged, "refined_for_recorded": refined_for},
     }
     if not recorded:
         report["recorded"] = NO_LOAD
@@ -706,15 +716,79 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
     return LoadCheckResult(report, details)
 
 
+def _evaluate(wanted: Sequence[tuple], models: Mapping[str, PartModel], required_sf: float
+              ) -> tuple[list[dict], dict, list[float]]:
+    """(report entries, {name: (part, worst variant's loads)}, safety factors) of every wanted case, each part's
+    variants in one batch."""
+    worst_peaks = {}
+    for part in models:
+        mine = [j for j in wanted if j[1] == part]
+        flat = [v for j in mine for v in j[2]]
+        if not flat:
+            continue
+        peaks = iter(models[part].unit.peaks(np.array([models[part].unit.coefficients(v) for v in flat])))
+        for name, _, vs, _ in mine:
+            ps = [next(peaks) for _ in vs]
+            i = int(np.argmax([p.von_mises_pa for p in ps]))
+            worst_peaks[name] = (ps[i], vs[i])
+    cases, worst_loads = [], {}
+    for name, part, _, cyclic in wanted:
+        peak, loads = worst_peaks[name]
+        cases.append(_entry(name, peak, models[part], cyclic, required_sf))
+        worst_loads[name] = (part, loads)
+    return cases, worst_loads, [_case_factor(c) for c in cases]
+
+
+def fatigue_equivalent(loads: Mapping[str, fea.RegionLoad], strength_pa: float, endurance_pa: float | None
+                       ) -> dict[str, fea.RegionLoad]:
+    """A cyclic case's loads scaled so that its static safety factor is its Goodman fatigue factor:
+    n_f = S_u / (k sigma) with k = S_u (0.5 / S_e + 0.5 / S_u); k = 1 without an endurance limit. Refinement
+    judges a case by its peak against strength / (2 x required SF), so the scaled case is watched exactly when
+    its fatigue factor is below twice the required one."""
+    su, se = strength_pa, endurance_pa
+    k = su * (0.5 / se + 0.5 / su) if se else 1.0
+    return {n: fea.RegionLoad(tuple(k * np.asarray(ld.force_N, float)), tuple(k * np.asarray(ld.moment_Nm, float)),
+                              ld.point_m) for n, ld in loads.items()}
+
+
+def _refine_for_recorded(model: PartModel, wanted: Sequence[tuple], factors: Sequence[float], setup: KneeSetup,
+                         design, corner_text: str, settings: FeaSettings, orientation: str, time_budget_s: float,
+                         say: Callable[[str], None], use_cache: bool, corner_loads: list
+                         ) -> tuple[PartModel, list[str], bool]:
+    """(model, names, converged): the bracket refined for its recorded cases and corner cases together, from its
+    corner-case mesh on, when a recorded case is below twice the required factor on that mesh (else `model` as
+    it is), the names of those recorded cases it was refined for, and whether it converged for them. Every recorded
+    case of the bracket is watched, so one that falls below the line under refinement is followed too.
+
+    When the budget cannot hold a refined level (the start mesh's solve plus one of twice its cost, as
+    `fea.converge` judges), the refinement is not started: it could only solve the start mesh again."""
+    line = 2.0 * settings.required_sf
+    mine = [(name, vs[0]) for (name, part, vs, cyclic) in wanted if part == "bracket" and cyclic]
+    deciding = [name for (name, part, _, cyclic), f in zip(wanted, factors) if part == "bracket" and cyclic and f < line]
+    if not deciding:
+        return model, [], True
+    extra = [fatigue_equivalent(ld, model.strength_pa, model.endurance_pa) for _, ld in mine]
+    key = cache_key(design, "bracket", corner_text, settings, setup, recorded=extra)
+    start_s = model.levels[-1]["seconds"] if model.levels else 0.0
+    cached = use_cache and (cache_dir() / "loadcheck" / f"{key}-bracket.npz").is_file()
+    if not cached and time_budget_s < 3.0 * start_s:
+        say(f"bracket: {len(deciding)} recorded case(s) below {line:g}; a {time_budget_s:g} s budget cannot refine "
+            f"for them (a level takes ~{start_s:.0f} s)")
+        return model, [], False
+    say(f"bracket: refining for {len(deciding)} recorded case(s) below {line:g} too")
+    refined = analyse_part("bracket", setup, corner_loads + extra, key, orientation, time_budget_s, say, use_cache,
+                           settings, (model.unit.nodes_m, model.unit.tets))
+    return refined, deciding, refined.converged
+
+
 def unconverged_note(names: Sequence[str]) -> str:
     """The sentence that names loadcheck.json's ``recorded_unconverged`` cases ("" for none), for the table and the
     HTML report."""
     if not names:
         return ""
     shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
-    return (f"{len(names)} recorded case(s) below twice the required safety factor ({shown}) are read on the mesh "
-            "refined for the corner cases, not converged for themselves; benchmarks/loadcheck_recorded_refine.py "
-            "refines on them")
+    return (f"{len(names)} recorded case(s) below twice the required safety factor ({shown}) are not converged: "
+            "their refinement stopped on the time budget (raise --time-budget) or the check is a screening one")
 
 
 def safe_name(case_name: str) -> str:

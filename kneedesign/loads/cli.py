@@ -32,7 +32,9 @@ def register(subparsers) -> None:
     lc.add_argument("--topic", default="/joint_states", help="JointState topic in a bag (default /joint_states)")
     lc.add_argument("--corner-cases", type=Path, metavar="FILE", help="corner cases TOML (default cad/load_cases.toml)")
     lc.add_argument("--time-budget", type=float, default=90.0, metavar="S",
-                    help="wall time for the bracket's mesh refinement [s], the shin gets 40 %% (default 90)")
+                    help="wall time for the bracket's mesh refinement [s] per pass (the corner cases; then, when a "
+                         "recorded case is below twice the required SF, the recorded cases), the shin gets 40 %% "
+                         "(default 90)")
     lc.add_argument("--supports", choices=("washer", "bores"), default="washer",
                     help="bracket bolt supports: washer annuli under head and on the drive face, bores free "
                          "(default), or clamped bore walls")
