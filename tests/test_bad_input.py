@@ -350,6 +350,7 @@ class _UnitStress:
     """Stand-in for a solved part (the FEA is not what this checks): 1 MPa per newton of load."""
 
     n_elements = 1
+    nodes_m = tets = None  # the refinement for recorded cases starts from these (the stand-in ignores them)
 
     def coefficients(self, loads):
         return sum(float(np.linalg.norm(ld.force_N)) for ld in loads.values())
