@@ -442,3 +442,26 @@ def test_a_budget_too_small_to_refine_for_recorded_cases_does_not_start(tmp_path
     assert [n for n in r["mesh"]["recorded_unconverged"] if not n.endswith("/shin")] == [
         c["name"] for c in r["cases"] if c["name"].startswith("recorded:") and not c["name"].endswith("/shin")
         and min(c["safety_factor"], c["fatigue_safety_factor"] or float("inf")) < 10.0]
+
+
+def test_the_wheel_load_takes_the_axles_whole_flats_between_the_wheel_faces(setup):
+    """The wheel's load region is the hex axle's six flats between the wheel faces, whatever the mesh: its area is
+    6 x (2 a / sqrt 3) x the wheel width on the part's surface and on a finer one (before FEA_VERSION 6 a radius
+    through the flats took strips of them, whose rims moved with the mesh, and spacer-face triangles)."""
+    import math
+
+    from kneedesign.geometry.parts import BRACKET_PART
+    from kneedesign.geometry.wheel import hub_bore_radius_m
+    from kneedesign.loads import check
+
+    d = setup.design
+    _, (wheel, _) = check.bracket_regions(setup)
+    a = hub_bore_radius_m(d)
+    flats_m2 = 6 * (2 * a / math.sqrt(3)) * d.wheel_width_m
+    surface = setup.parts[BRACKET_PART].mesh
+    finer = surface.subdivide().subdivide()
+    for m in (surface, finer):
+        sel = wheel.select(m.triangles_center)
+        assert m.area_faces[sel].sum() == pytest.approx(flats_m2, rel=1e-6)
+        normals = m.face_normals[sel]
+        assert np.abs(normals[:, 1]).max() < 1e-6  # no face normal to the axle (spacer, cap)

@@ -57,15 +57,18 @@ from ..geometry.bracket import bracket_cylinders
 from ..geometry.mesh import rotation_z_to, to_trimesh
 from ..geometry.parts import BRACKET_PART, SHIN_PART
 from ..geometry.shin import shin_tube
-from ..geometry.wheel import hub_bore_radius_m
+from ..geometry.wheel import HUB_FACETS, hub_bore_radius_m
 from ..materials import load_materials
 from ..paths import cache_dir, cad_dir
 from . import fea
 from .logs import LEGS, LoadLog, read_log
 from .statics import PartLoads, contact_points, leg_kinematics, part_loads
 
-#: bump when anything that changes cached FEA results changes
-FEA_VERSION = "5"
+#: bump when anything that changes cached FEA results changes (6: the wheel load on the axle's whole flats)
+FEA_VERSION = "6"
+#: a load region along an axis stops this far short of the faces normal to it that bound it [m]: a face's triangle
+#: centroids lie on it to rounding, a flat's at least a third of a triangle's height from its edge
+FACE_CLEARANCE_M = 1e-6
 #: polygon segments per full circle of the analysed meshes (the design's own value if lower)
 FEA_SEGMENTS = 32
 #: level-0 element size cap [m]
@@ -208,8 +211,14 @@ def bracket_regions(setup: KneeSetup, supports: str = "washer") -> tuple[list[fe
     y_in = d.wheel_lateral_offset_m - d.wheel_width_m / 2
     y_out = d.wheel_lateral_offset_m + d.wheel_width_m / 2
     wc = setup.wheel_center_m
+    # the hub bore bears on the hex axle's six whole flats between the wheel faces: the selection (triangle centroids)
+    # reaches past the hex's corners and stops short of the faces normal to the axle at y_in and y_out (spacer, cap).
+    # A radius through the flats (1.05 x the apothem, before FEA_VERSION 6) loaded strips whose rims ran along the
+    # flats wherever refined triangles' centroids crossed it, so the load moved with the mesh; the spacer face's
+    # triangles came in too
     wheel = fea.Region.cylinder("wheel", [wc[0], (y_in + y_out) / 2, wc[2]], (0, 1, 0),
-                                hub_bore_radius_m(d) * 1.05 + tol, (y_out - y_in) / 2 + tol)
+                                1.05 * hub_bore_radius_m(d) / math.cos(math.pi / HUB_FACETS),
+                                (y_out - y_in) / 2 - FACE_CLEARANCE_M)
     ro = d.shin_outer_diameter_m / 2
     clamp = fea.Region.cylinder("clamp", lay.point_on_shin(lay.clamp_top_s_m + d.bracket_clamp_length_m / 2),
                                 lay.shin_axis, ro * 1.05 + tol, d.bracket_clamp_length_m / 2 + tol)
