@@ -126,6 +126,10 @@ class Design:
     bracket_face_fillet_radius_m: float = _p(0.0, "m", 0.0, 0.006,
                                              "fillet where the arm's sides rise from the flange's outer face "
                                              "(0 = sharp edge)", group="bracket", quiet_default=True)
+    bracket_axle_fillet_radius_m: float = _p(0.0, "m", 0.0, 0.01,
+                                             "fillet where the hex axle rises from the spacer face, the wheel's "
+                                             "hub bore relieved to match (0 = sharp edge)", group="bracket",
+                                             quiet_default=True)
     bracket_clamp_offset_m: float = _p(0.06, "m", KFE_DRIVE_RADIUS_M, 0.20,
                                        "KFE axis to the top of the shin clamp, along the shin", group="bracket")
     bracket_clamp_length_m: float = _p(0.053, "m", 0.01, 0.10, "shin clamp length", group="bracket")
@@ -338,6 +342,8 @@ def _cross_checks(d: Design) -> None:
                 "must end on the arm's side, above its lower edge)")
     if d.bracket_face_fillet_radius_m > 0:
         _check_face_fillet(d, bad)
+    if d.bracket_axle_fillet_radius_m > 0:
+        _check_axle_fillet(d, bad)
     if not above_bound(d.wheel_radius_m - d.wheel_radial_offset_m, KFE_DRIVE_RADIUS_M):
         bad("wheel_radial_offset_m", f"is out of range: the wheel must still cover the KFE drive, valid "
             f"[0, {d.wheel_radius_m - KFE_DRIVE_RADIUS_M:.4g}) m")
@@ -366,6 +372,26 @@ def _check_face_fillet(d: Design, bad) -> None:
     if above_bound(r, r_max):
         bad("bracket_face_fillet_radius_m", f"is out of range: valid [0, {r_max:.4g}] m (the ledge beside the "
             "arm must be as wide as the fillet, and the arm must rise a fillet radius outboard of the flange)")
+
+
+def axle_fillet_max_m(d: Design) -> float:
+    """Largest axle fillet (`geometry.bracket.axle_fillet`) [m]: its foot, a hexagon of apothem
+    hub_bore + r (corners at 2 / sqrt 3 of that), must stay an SLS wall inside the hub's faceted outline
+    (the spacer it stands on, and the wheel's hub that the matching relief thins), and the relief may take
+    at most half the wheel's width less half the web (it stays clear of the web or spokes)."""
+    seg_hub = 6 * max(2, d.mesh_segments // 12)  # the wheel hub's faceting (`geometry.wheel.wheel_solid`)
+    hub_in = d.wheel_hub_radius_m * math.cos(math.pi / min(seg_hub, d.mesh_segments))
+    a = 0.5 * d.wheel_hub_radius_m  # `geometry.wheel.hub_bore_radius_m`
+    wall = (hub_in - SLS_MIN_WALL_M) * math.cos(math.pi / 6) - a
+    return min(wall, (d.wheel_width_m - d.wheel_web_thickness_m) / 2, 0.01)
+
+
+def _check_axle_fillet(d: Design, bad) -> None:
+    r_max = axle_fillet_max_m(d)
+    if above_bound(d.bracket_axle_fillet_radius_m, r_max):
+        bad("bracket_axle_fillet_radius_m", f"is out of range: valid [0, {max(r_max, 0.0):.4g}] m (its foot "
+            "must leave the hub an SLS wall (hub radius minus the hex's corner) and its relief at most half the "
+            "wheel width less half the web)")
 
 
 # ---------------------------------------------------------------------------------------------

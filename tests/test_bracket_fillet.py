@@ -51,10 +51,12 @@ def test_filleted_bracket_gets_exact_hulls_within_5_percent(brackets):
     _assert_hulls_cover(part.mesh, result.hulls)
 
 
-def _assert_hulls_cover(mesh, hulls):
-    """Points just inside the part's surface are inside some hull."""
+def _assert_hulls_cover(mesh, hulls, keep=None):
+    """Points just inside the part's surface (those `keep` selects) are inside some hull."""
     pts, faces = trimesh.sample.sample_surface(mesh, 4000, seed=0)
     pts = pts - 1e-5 * mesh.face_normals[faces]
+    if keep is not None:
+        pts = pts[keep(pts)]
     inside = np.zeros(len(pts), bool)
     for h in hulls:
         inside |= np.all(np.einsum("pfk,fk->pf", pts[:, None, :] - h.triangles_center[None], h.face_normals)
@@ -82,11 +84,12 @@ def test_face_fillet_radius_is_validated_against_the_ledge():
         load_design("paper", overrides={"bracket_face_fillet_radius_m": -0.001})
 
 
-def test_face_fillet_at_its_default_leaves_the_design_unchanged():
+@pytest.mark.parametrize("name", ["bracket_face_fillet_radius_m", "bracket_axle_fillet_radius_m"])
+def test_fillet_at_its_default_leaves_the_design_unchanged(name):
     d = load_design("paper")
-    assert d.bracket_face_fillet_radius_m == 0.0
-    assert "bracket_face_fillet_radius_m" not in d.hashed_dict() and "bracket_face_fillet_radius_m" not in d.as_dict()
-    assert "bracket_face_fillet_radius_m" in load_design("paper", overrides={"bracket_face_fillet_radius_m": 0.001}).hashed_dict()
+    assert getattr(d, name) == 0.0
+    assert name not in d.hashed_dict() and name not in d.as_dict()
+    assert name in load_design("paper", overrides={name: 0.001}).hashed_dict()
 
 
 def test_face_filleted_bracket_is_watertight_and_rounds_the_edge(face_filleted):
@@ -138,3 +141,102 @@ def test_face_fillet_coves_are_refinement_surfaces():
          (round(-r_c - 0.002, 6), round(d.bracket_flange_thickness_m + 0.002, 6))]
     assert all(a == (0.0, 0.0, 1.0) and r == 0.002 and c[2] - h < -0.035 and c[2] + h == pytest.approx(-0.0135)
                for c, a, r, n, h in extra)
+
+
+# --- the axle fillet (`bracket_axle_fillet_radius_m`): where the hex axle rises from the spacer face, the wheel's
+# hub bore relieved to match
+AXLE_R = 0.004
+
+
+@pytest.fixture(scope="module")
+def axle_filleted():
+    from kneedesign.geometry.assembly import assemble
+
+    return {r: assemble(load_design("paper", overrides={"bracket_axle_fillet_radius_m": r})) for r in (0.0, AXLE_R)}
+
+
+def test_axle_fillet_radius_is_validated_against_the_hub_wall():
+    load_design("paper", overrides={"bracket_axle_fillet_radius_m": 0.008})
+    # 25 mm hub (48 facets), 12.5 mm apothem: ((25 cos(pi / 48) - 0.8) cos 30 deg - 12.5) mm
+    with pytest.raises(ParameterError, match=r"^bracket_axle_fillet_radius_m=0\.009 is out of range: valid \[0, "
+                                             r"0\.00841\d*\] m \(its foot must leave the hub an SLS wall"):
+        load_design("paper", overrides={"bracket_axle_fillet_radius_m": 0.009})
+    with pytest.raises(ParameterError, match=r"^bracket_axle_fillet_radius_m=0\.004 is out of range: valid \[0, "
+                                             r"0\.003\] m .*half the\s+wheel width less half the web"):
+        load_design("paper", overrides={"wheel_width_m": 0.014, "wheel_tread_edge_radius_m": 0.005,
+                                     "bracket_axle_fillet_radius_m": 0.004})
+    with pytest.raises(ParameterError, match=r"^bracket_axle_fillet_radius_m=-0\.001 is out of range: valid \[0, 0\.01\] m"):
+        load_design("paper", overrides={"bracket_axle_fillet_radius_m": -0.001})
+
+
+def _frustum_volume(d) -> float:
+    """The fillet's volume from its chord profile: over each chord the hexagonal ring between apothems a and
+    a + e(h), e linear in h, has area 2 sqrt 3 ((a + e)^2 - a^2), a quadratic in h (Simpson is exact)."""
+    from kneedesign.geometry.wheel import axle_fillet_profile, hub_bore_radius_m
+
+    a = hub_bore_radius_m(d)
+
+    def ring(e):
+        return 2 * np.sqrt(3) * ((a + e) ** 2 - a ** 2)
+
+    prof = axle_fillet_profile(d)
+    return sum((h1 - h0) / 6 * (ring(e0) + 4 * ring((e0 + e1) / 2) + ring(e1)) for (h0, e0), (h1, e1) in zip(prof, prof[1:]))
+
+
+def test_axle_fillet_adds_to_the_bracket_what_the_wheel_gives_up(axle_filleted):
+    sharp, filleted = (axle_filleted[r].parts for r in (0.0, AXLE_R))
+    d = load_design("paper", overrides={"bracket_axle_fillet_radius_m": AXLE_R})
+    v = _frustum_volume(d)
+    # the true quarter round (offset e(h) = r - sqrt(r^2 - (r - h)^2) on the hex flats, the corners sharp): its
+    # chords cut across the cove, so they add some 10 % at 4 steps
+    a, r = 0.5 * d.wheel_hub_radius_m, AXLE_R
+    true = 2 * np.sqrt(3) * (2 * a * r ** 2 * (1 - np.pi / 4) + r ** 3 * (5 / 3 - np.pi / 2))
+    assert true < v < 1.12 * true
+    for name, sign in (("knee_bracket", 1.0), ("knee_wheel", -1.0)):
+        m = filleted[name].mesh
+        assert m.is_watertight and m.is_winding_consistent and m.volume > 0
+        assert (m.volume - sharp[name].mesh.volume) * sign == pytest.approx(v, rel=1e-5)
+
+
+def test_axle_fillet_rounds_the_axle_root(axle_filleted):
+    """The 90 deg concave edge where the axle's flats meet the spacer face is gone: no concave edge at the axle's
+    root turns more than the chords' step (90 / 4 deg, an 11.25 deg half step at each end)."""
+    from kneedesign.geometry.layout import knee_layout
+
+    for r, worst in ((0.0, 90.0), (AXLE_R, 22.5)):
+        d = load_design("paper", overrides={"bracket_axle_fillet_radius_m": r})
+        wc = np.asarray(knee_layout(d).wheel_center_m)
+        y_in = d.wheel_lateral_offset_m - d.wheel_width_m / 2
+        m = axle_filleted[r].parts["knee_bracket"].mesh
+        concave = ~m.face_adjacency_convex
+        e = m.vertices[m.face_adjacency_edges[concave]]
+        rho = np.hypot(e[..., 0] - wc[0], e[..., 2] - wc[2])
+        near = np.all((rho < 0.5 * d.wheel_hub_radius_m / np.cos(np.pi / 6) + r + 1e-6)
+                      & (e[..., 1] > y_in - 1e-6) & (e[..., 1] < y_in + r + 1e-6), axis=1)
+        assert np.degrees(m.face_adjacency_angles[concave][near].max()) == pytest.approx(worst, abs=0.5)
+
+
+def test_axle_filleted_wheel_and_bracket_do_not_interfere(axle_filleted):
+    from kneedesign.geometry.assembly import interferences
+
+    asm = axle_filleted[AXLE_R]
+    assert interferences(asm) == []
+    assert (asm.solids["knee_wheel"][0] ^ asm.solids["knee_bracket"][0]).volume() < 1e-11  # 0.01 mm^3: they touch
+
+
+@pytest.mark.parametrize("name", ["knee_bracket", "knee_wheel"])
+def test_axle_filleted_parts_get_exact_hulls_within_5_percent(axle_filleted, name):
+    from kneedesign.decompose.hulls import convex_decomposition
+
+    from kneedesign.geometry.layout import knee_layout
+
+    d = load_design("paper", overrides={"bracket_axle_fillet_radius_m": AXLE_R})
+    wc = np.asarray(knee_layout(d).wheel_center_m)
+    part = axle_filleted[AXLE_R].parts[name]
+    result = convex_decomposition(part.mesh, name, list(part.primitives), use_cache=False)
+    assert result.method == "exact"
+    assert result.excess_volume_ratio <= 0.05
+    # the hub and the axle (the wheel's rounded tyre edges leave a few points 1e-5 inside outside the rim's hulls,
+    # with or without the fillet)
+    _assert_hulls_cover(part.mesh, result.hulls,
+                        lambda p: np.hypot(p[:, 0] - wc[0], p[:, 2] - wc[2]) < 1.2 * d.wheel_hub_radius_m)

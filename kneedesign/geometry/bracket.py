@@ -13,7 +13,7 @@ import numpy as np
 from ..params import KFE_DRIVE_RADIUS_M, Design
 from .layout import DRIVE_GAP_M, KneeLayout
 from .mesh import Primitive, box, cylinder, to_trimesh
-from .wheel import hex_prism, hub_bore_radius_m
+from .wheel import axle_fillet_frustums, hex_prism, hub_bore_radius_m
 
 Y_AXIS = (0.0, 1.0, 0.0)
 #: the clamp ring's decomposition primitive reaches this far into the cap disc [m]
@@ -48,8 +48,10 @@ def bracket_solid(d: Design, lay: KneeLayout) -> tuple[mf.Manifold, list[Primiti
     # instead of touching the bore's ceiling (a face-to-face touch leaves flat slivers in the intersection)
     ring_len = d.bracket_clamp_length_m
     ring = cylinder(lay.point_on_shin(lay.clamp_top_s_m), a, ring_len, r_c, seg)
-    prims = [("convex", flange), ("convex", spacer), ("convex", axle), ("convex", cap), ("convex", arm),
-             ("ring", ring)]
+    # the axle's root fillet on the spacer face: convex stepped frustums, each an exact piece
+    axle_fillet = [("convex", f) for f in axle_fillet_frustums(d, wc, y_in)]
+    prims = [("convex", flange), ("convex", spacer), ("convex", axle)] + axle_fillet + [
+        ("convex", cap), ("convex", arm), ("ring", ring)]
     fillets = arm_fillets(d) + face_fillets(d, slope)
     prims[-1:-1] = [("convex", wedge) for wedge, _ in fillets]  # exact pieces: part material inside the wedge
     body = mf.Manifold.batch_boolean([p for _, p in prims if all(p is not w for w, _ in fillets)]

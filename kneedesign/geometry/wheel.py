@@ -62,11 +62,62 @@ STATIONS_PER_RIM_SEGMENT = 3
 
 def hex_prism(center, y0: float, y1: float, apothem_m: float) -> mf.Manifold:
     """Hexagonal prism along y with flats at `apothem_m`, oriented like the hub bore's facets."""
+    return mf.Manifold.hull_points(_hex_points(center, y0, apothem_m) + _hex_points(center, y1, apothem_m))
+
+
+#: Chords of the axle fillet's quarter-round profile (equal angle steps; 1 = a 45 deg chamfer of leg r)
+AXLE_FILLET_STEPS = 4
+
+
+def axle_fillet_profile(d: Design) -> list[tuple[float, float]]:
+    """(height above the spacer face, offset beyond the hub bore's flats) [m] of the axle fillet's chord
+    profile, foot to top: the points at equal angles on the quarter circle of radius r tangent to the spacer
+    face and the axle's flats, (r (1 - cos t), r (1 - sin t)) for t from 0 to 90 deg. The offset is a convex
+    function of the height, so the fillet is a union of convex frustums (`axle_fillet_frustums`) and what lies
+    outside it, within one flat's sector, is an intersection of half-spaces (`axle_fillet_planes`). Empty
+    without a fillet."""
+    r, n = d.bracket_axle_fillet_radius_m, AXLE_FILLET_STEPS
+    if r <= 0:
+        return []
+    ts = [0.5 * math.pi * k / n for k in range(n + 1)]
+    return [(r * (1 - math.cos(t)), r * (1 - math.sin(t))) for t in ts]
+
+
+def axle_fillet_frustums(d: Design, center, y_face: float, sign: float = 1.0,
+                         foot_m: float = 1e-4) -> list[mf.Manifold]:
+    """The axle fillet as convex hexagonal frustums, one per chord of `axle_fillet_profile`: the hull of the
+    hexagon of apothem bore + offset at the chord's lower height and the one at its upper height, heights
+    measured from the face y = y_face along sign * y (the axle rises that way). The first frustum also reaches
+    `foot_m` behind the face (into the spacer), so the union fuses."""
+    a = hub_bore_radius_m(d)
+    prof = axle_fillet_profile(d)
+    out = []
+    for j, ((h0, e0), (h1, e1)) in enumerate(zip(prof, prof[1:])):
+        rings = [(h0, e0), (h1, e1)] + ([(-foot_m, e0)] if j == 0 else [])
+        out.append(mf.Manifold.hull_points([q for h, e in rings for q in _hex_points(center, y_face + sign * h, a + e)]))
+    return out
+
+
+def axle_fillet_planes(d: Design, k: int, y_face: float) -> list[tuple[tuple[float, float, float], float]]:
+    """(unit normal, offset) of the half-spaces normal . p >= offset outside face k (normal at 2 pi k / 6 in
+    x-z) of every frustum of `axle_fillet_frustums` (axis on y through the origin, rising along +y from
+    y = y_face): within hex side k's sector, the material outside the fillet is their intersection."""
+    a = hub_bore_radius_m(d)
+    prof = axle_fillet_profile(d)
+    c, s_ = math.cos(2 * math.pi * k / HUB_FACETS), math.sin(2 * math.pi * k / HUB_FACETS)
+    out = []
+    for (h0, e0), (h1, e1) in zip(prof, prof[1:]):
+        slope = (e1 - e0) / (h1 - h0)  # d offset / d height (<= 0)
+        # c x + s z - slope y >= a + e0 - slope (y_face + h0)
+        nrm = math.sqrt(1.0 + slope * slope)
+        out.append(((c / nrm, -slope / nrm, s_ / nrm), (a + e0 - slope * (y_face + h0)) / nrm))
+    return out
+
+
+def _hex_points(center, y: float, apothem_m: float) -> list[tuple[float, float, float]]:
     r = apothem_m / math.cos(math.pi / HUB_FACETS)
-    pts = [(center[0] + r * math.cos(a), y, center[2] + r * math.sin(a))
-           for a in (2 * math.pi * k / HUB_FACETS + math.pi / HUB_FACETS for k in range(HUB_FACETS))
-           for y in (y0, y1)]
-    return mf.Manifold.hull_points(pts)
+    return [(center[0] + r * math.cos(a), y, center[2] + r * math.sin(a))
+            for a in (2 * math.pi * k / HUB_FACETS + math.pi / HUB_FACETS for k in range(HUB_FACETS))]
 
 
 def _facet_segments(outer: mf.Manifold, apothem_m: float, n: int, half_width_m: float,
@@ -108,6 +159,10 @@ def wheel_solid(d: Design) -> tuple[mf.Manifold, list[Primitive]]:
     rim = _facet_segments(barrel, r_in, n_rim, w, 1.5 * R)
     hub_solid = cylinder((0, -w / 2, 0), Y_AXIS, w, hub_r, HUB_FACETS * max(2, seg // (2 * HUB_FACETS)))
     hub = _facet_segments(hub_solid, bore_r, HUB_FACETS, w, 1.5 * hub_r)
+    for k, piece in enumerate(hub):  # the axle fillet's relief at the inner face: convex pieces stay convex
+        for normal, offset in axle_fillet_planes(d, k, -w / 2):
+            piece = piece.trim_by_plane(normal, offset)
+        hub[k] = piece
     prims = [("convex", p) for p in rim + hub]
     t = d.wheel_web_thickness_m
     if d.wheel_spoke_count > 0:
@@ -131,7 +186,9 @@ def wheel_solid(d: Design) -> tuple[mf.Manifold, list[Primitive]]:
             p0 = (r_m * math.cos(ang), -t, r_m * math.sin(ang))
             holes.append(cylinder(p0, Y_AXIS, 2 * t, r_h, max(16, seg // 4)))
         body = body - mf.Manifold.batch_boolean(holes, mf.OpType.Add)
-    body = body - hex_prism((0.0, 0.0, 0.0), -w, w, bore_r)  # the facets' 1 mrad overlaps stay out of the bore
+    body = body - mf.Manifold.batch_boolean(  # the facets' 1 mrad overlaps stay out of the bore and its relief
+        [hex_prism((0.0, 0.0, 0.0), -w, w, bore_r)] + axle_fillet_frustums(d, (0.0, 0.0, 0.0), -w / 2, foot_m=1e-3),
+        mf.OpType.Add)
     if d.wheel_grouser_count > 0:
         e = d.wheel_tread_edge_radius_m
         hz = max(w / 2 - e, w / 4)
