@@ -126,6 +126,9 @@ class Design:
     bracket_face_fillet_radius_m: float = _p(0.0, "m", 0.0, 0.006,
                                              "fillet where the arm's sides rise from the flange's outer face "
                                              "(0 = sharp edge)", group="bracket", quiet_default=True)
+    bracket_axle_flats_ratio: float = _p(0.5, "-", 0.3, 0.75,
+                                         "the hex axle's (and the wheel's hub bore's) across-flats width over the "
+                                         "hub diameter", group="bracket", quiet_default=True)
     bracket_axle_fillet_radius_m: float = _p(0.0, "m", 0.0, 0.01,
                                              "fillet where the hex axle rises from the spacer face, the wheel's "
                                              "hub bore relieved to match (0 = sharp edge)", group="bracket",
@@ -342,6 +345,9 @@ def _cross_checks(d: Design) -> None:
                 "must end on the arm's side, above its lower edge)")
     if d.bracket_face_fillet_radius_m > 0:
         _check_face_fillet(d, bad)
+    if above_bound(d.bracket_axle_flats_ratio, axle_flats_ratio_max(d)):
+        bad("bracket_axle_flats_ratio", f"is out of range: valid [0.3, {axle_flats_ratio_max(d):.4g}] (the hex's "
+            "corners must stay inside the axle's retaining cap, 0.8 x the hub radius)")
     if d.bracket_axle_fillet_radius_m > 0:
         _check_axle_fillet(d, bad)
     if not above_bound(d.wheel_radius_m - d.wheel_radial_offset_m, KFE_DRIVE_RADIUS_M):
@@ -374,6 +380,12 @@ def _check_face_fillet(d: Design, bad) -> None:
             "arm must be as wide as the fillet, and the arm must rise a fillet radius outboard of the flange)")
 
 
+def axle_flats_ratio_max(d: Design) -> float:
+    """Largest `bracket_axle_flats_ratio`: the hex's corners (2 / sqrt 3 of its apothem) stay inside the
+    retaining cap (`geometry.bracket.bracket_solid`: 0.8 x the hub radius, faceted) [-]."""
+    return 0.8 * math.cos(math.pi / d.mesh_segments) * math.cos(math.pi / 6)
+
+
 def axle_fillet_max_m(d: Design) -> float:
     """Largest axle fillet (`geometry.bracket.axle_fillet`) [m]: its foot, a hexagon of apothem
     hub_bore + r (corners at 2 / sqrt 3 of that), must stay an SLS wall inside the hub's faceted outline
@@ -381,7 +393,7 @@ def axle_fillet_max_m(d: Design) -> float:
     at most half the wheel's width less half the web (it stays clear of the web or spokes)."""
     seg_hub = 6 * max(2, d.mesh_segments // 12)  # the wheel hub's faceting (`geometry.wheel.wheel_solid`)
     hub_in = d.wheel_hub_radius_m * math.cos(math.pi / min(seg_hub, d.mesh_segments))
-    a = 0.5 * d.wheel_hub_radius_m  # `geometry.wheel.hub_bore_radius_m`
+    a = d.bracket_axle_flats_ratio * d.wheel_hub_radius_m  # `geometry.wheel.hub_bore_radius_m`
     wall = (hub_in - SLS_MIN_WALL_M) * math.cos(math.pi / 6) - a
     return min(wall, (d.wheel_width_m - d.wheel_web_thickness_m) / 2, 0.01)
 

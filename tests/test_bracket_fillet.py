@@ -84,12 +84,14 @@ def test_face_fillet_radius_is_validated_against_the_ledge():
         load_design("paper", overrides={"bracket_face_fillet_radius_m": -0.001})
 
 
-@pytest.mark.parametrize("name", ["bracket_face_fillet_radius_m", "bracket_axle_fillet_radius_m"])
-def test_fillet_at_its_default_leaves_the_design_unchanged(name):
+@pytest.mark.parametrize("name, default, other", [("bracket_face_fillet_radius_m", 0.0, 0.001),
+                                                  ("bracket_axle_fillet_radius_m", 0.0, 0.001),
+                                                  ("bracket_axle_flats_ratio", 0.5, 0.6)])
+def test_fillet_at_its_default_leaves_the_design_unchanged(name, default, other):
     d = load_design("paper")
-    assert getattr(d, name) == 0.0
+    assert getattr(d, name) == default
     assert name not in d.hashed_dict() and name not in d.as_dict()
-    assert name in load_design("paper", overrides={name: 0.001}).hashed_dict()
+    assert name in load_design("paper", overrides={name: other}).hashed_dict()
 
 
 def test_face_filleted_bracket_is_watertight_and_rounds_the_edge(face_filleted):
@@ -240,3 +242,26 @@ def test_axle_filleted_parts_get_exact_hulls_within_5_percent(axle_filleted, nam
     # with or without the fillet)
     _assert_hulls_cover(part.mesh, result.hulls,
                         lambda p: np.hypot(p[:, 0] - wc[0], p[:, 2] - wc[2]) < 1.2 * d.wheel_hub_radius_m)
+
+
+def test_axle_flats_ratio_is_validated_against_the_cap():
+    load_design("paper", overrides={"bracket_axle_flats_ratio": 0.69})
+    with pytest.raises(ParameterError, match=r"^bracket_axle_flats_ratio=0\.7 is out of range: valid \[0\.3, 0\.692\d*\] "
+                                             r"\(the hex's corners must stay inside the axle's retaining cap"):
+        load_design("paper", overrides={"bracket_axle_flats_ratio": 0.7})
+    # a wider hex leaves less hub wall for the fillet: ((25 cos(pi / 48) - 0.8) cos 30 deg - 16.25) mm
+    with pytest.raises(ParameterError, match=r"^bracket_axle_fillet_radius_m=0\.005 is out of range: valid \[0, 0\.00466"):
+        load_design("paper", overrides={"bracket_axle_flats_ratio": 0.65, "bracket_axle_fillet_radius_m": 0.005})
+
+
+def test_wider_filleted_axle_keys_the_wheel_without_interference():
+    from kneedesign.geometry.assembly import assemble, interferences
+
+    asm = assemble(load_design("paper", overrides={"bracket_axle_flats_ratio": 0.65,
+                                                   "bracket_axle_fillet_radius_m": 0.004}))
+    assert interferences(asm) == []
+    assert all(asm.parts[n].mesh.is_watertight for n in ("knee_bracket", "knee_wheel"))
+    base = assemble(load_design("paper")).parts
+    # the hex takes from the wheel's hub what it adds to the bracket (one material)
+    moved = [asm.parts[n].mass.mass_kg - base[n].mass.mass_kg for n in ("knee_bracket", "knee_wheel")]
+    assert moved[0] > 0.01 and sum(moved) == pytest.approx(0.0, abs=1e-6)

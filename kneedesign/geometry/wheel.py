@@ -38,7 +38,7 @@ def barrel_profile(d: Design) -> mf.CrossSection:
 
 def hub_bore_radius_m(d: Design) -> float:
     """Across-flats half-width of the hexagonal hub bore, which the bracket's hex axle fills."""
-    return 0.5 * d.wheel_hub_radius_m
+    return d.bracket_axle_flats_ratio * d.wheel_hub_radius_m
 
 
 #: Convex pieces a part may be split into (the decomposition's hull budget).
