@@ -380,19 +380,24 @@ def _check_face_fillet(d: Design, bad) -> None:
             "arm must be as wide as the fillet, and the arm must rise a fillet radius outboard of the flange)")
 
 
+#: the coarsest faceting a design may have (`mesh_segments`' lower bound; the FEA meshes at 32): the axle bounds
+#: hold at every faceting, so a design valid in its build stays valid in the load check
+_COARSEST_SEGMENTS = 16
+
+
 def axle_flats_ratio_max(d: Design) -> float:
     """Largest `bracket_axle_flats_ratio`: the hex's corners (2 / sqrt 3 of its apothem) stay inside the
     retaining cap (`geometry.bracket.bracket_solid`: 0.8 x the hub radius, faceted) [-]."""
-    return 0.8 * math.cos(math.pi / d.mesh_segments) * math.cos(math.pi / 6)
+    return 0.8 * math.cos(math.pi / _COARSEST_SEGMENTS) * math.cos(math.pi / 6)
 
 
 def axle_fillet_max_m(d: Design) -> float:
-    """Largest axle fillet (`geometry.bracket.axle_fillet`) [m]: its foot, a hexagon of apothem
+    """Largest axle fillet (`geometry.wheel.axle_fillet_frustums`) [m]: its foot, a hexagon of apothem
     hub_bore + r (corners at 2 / sqrt 3 of that), must stay an SLS wall inside the hub's faceted outline
     (the spacer it stands on, and the wheel's hub that the matching relief thins), and the relief may take
     at most half the wheel's width less half the web (it stays clear of the web or spokes)."""
-    seg_hub = 6 * max(2, d.mesh_segments // 12)  # the wheel hub's faceting (`geometry.wheel.wheel_solid`)
-    hub_in = d.wheel_hub_radius_m * math.cos(math.pi / min(seg_hub, d.mesh_segments))
+    seg_hub = 6 * max(2, _COARSEST_SEGMENTS // 12)  # the wheel hub's faceting (`geometry.wheel.wheel_solid`)
+    hub_in = d.wheel_hub_radius_m * math.cos(math.pi / seg_hub)
     a = d.bracket_axle_flats_ratio * d.wheel_hub_radius_m  # `geometry.wheel.hub_bore_radius_m`
     wall = (hub_in - SLS_MIN_WALL_M) * math.cos(math.pi / 6) - a
     return min(wall, (d.wheel_width_m - d.wheel_web_thickness_m) / 2, 0.01)

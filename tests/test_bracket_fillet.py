@@ -158,11 +158,13 @@ def axle_filleted():
 
 
 def test_axle_fillet_radius_is_validated_against_the_hub_wall():
-    load_design("paper", overrides={"bracket_axle_fillet_radius_m": 0.008})
-    # 25 mm hub (48 facets), 12.5 mm apothem: ((25 cos(pi / 48) - 0.8) cos 30 deg - 12.5) mm
-    with pytest.raises(ParameterError, match=r"^bracket_axle_fillet_radius_m=0\.009 is out of range: valid \[0, "
-                                             r"0\.00841\d*\] m \(its foot must leave the hub an SLS wall"):
-        load_design("paper", overrides={"bracket_axle_fillet_radius_m": 0.009})
+    load_design("paper", overrides={"bracket_axle_fillet_radius_m": 0.007})
+    # 25 mm hub (12 facets at the coarsest faceting, 16 segments), 12.5 mm apothem:
+    # ((25 cos(pi / 12) - 0.8) cos 30 deg - 12.5) mm, whatever mesh_segments (the FEA meshes at 32)
+    for seg in (96, 32):
+        with pytest.raises(ParameterError, match=r"^bracket_axle_fillet_radius_m=0\.008 is out of range: valid \[0, "
+                                                 r"0\.00772\] m \(its foot must leave the hub an SLS wall"):
+            load_design("paper", overrides={"bracket_axle_fillet_radius_m": 0.008, "mesh_segments": seg})
     with pytest.raises(ParameterError, match=r"^bracket_axle_fillet_radius_m=0\.004 is out of range: valid \[0, "
                                              r"0\.003\] m .*half the\s+wheel width less half the web"):
         load_design("paper", overrides={"wheel_width_m": 0.014, "wheel_tread_edge_radius_m": 0.005,
@@ -171,33 +173,49 @@ def test_axle_fillet_radius_is_validated_against_the_hub_wall():
         load_design("paper", overrides={"bracket_axle_fillet_radius_m": -0.001})
 
 
-def _frustum_volume(d) -> float:
-    """The fillet's volume from its chord profile: over each chord the hexagonal ring between apothems a and
-    a + e(h), e linear in h, has area 2 sqrt 3 ((a + e)^2 - a^2), a quadratic in h (Simpson is exact)."""
-    from kneedesign.geometry.wheel import axle_fillet_profile, hub_bore_radius_m
+#: the area a faceted round corner adds per grow^2 at the six corners of a grown hex (pi in the limit)
+def _corner_area(m: int) -> float:
+    return 3 * m * np.sin(np.pi / (3 * m))
 
-    a = hub_bore_radius_m(d)
+
+def _frustum_volume(d, rounded: bool) -> float:
+    """The fillet's volume from its chord profile: over each chord the ring between the axle's section and its
+    offset by e(h), e linear in h, has an area quadratic in h (Simpson is exact). Sharp offsets of the hex of
+    apothem a (the wheel's relief): 4 sqrt 3 a e + 2 sqrt 3 e^2; rounded ones of the rounded axle (the hex of
+    apothem a - rho grown by rho + e, m facets per corner: the bracket's fillet): 4 sqrt 3 (a - rho) e
+    + c ((rho + e)^2 - rho^2), c = `_corner_area`(m)."""
+    from kneedesign.geometry.wheel import (AXLE_FILLET_CORNER_FACETS, axle_corner_radius_m, axle_fillet_profile,
+                                           hub_bore_radius_m)
+
+    a, rho, c = hub_bore_radius_m(d), axle_corner_radius_m(d), _corner_area(AXLE_FILLET_CORNER_FACETS)
 
     def ring(e):
-        return 2 * np.sqrt(3) * ((a + e) ** 2 - a ** 2)
+        if rounded:
+            return 4 * np.sqrt(3) * (a - rho) * e + c * ((rho + e) ** 2 - rho ** 2)
+        return 4 * np.sqrt(3) * a * e + 2 * np.sqrt(3) * e ** 2
 
     prof = axle_fillet_profile(d)
     return sum((h1 - h0) / 6 * (ring(e0) + 4 * ring((e0 + e1) / 2) + ring(e1)) for (h0, e0), (h1, e1) in zip(prof, prof[1:]))
 
 
 def test_axle_fillet_adds_to_the_bracket_what_the_wheel_gives_up(axle_filleted):
+    """The bracket gains the fillet and loses the axle's rounded corners through the wheel (the retaining cap
+    and the spacer fill them beyond its faces); the wheel gives up the relief."""
+    from kneedesign.geometry.wheel import AXLE_FILLET_CORNER_FACETS, axle_corner_radius_m
+
     sharp, filleted = (axle_filleted[r].parts for r in (0.0, AXLE_R))
     d = load_design("paper", overrides={"bracket_axle_fillet_radius_m": AXLE_R})
-    v = _frustum_volume(d)
-    # the true quarter round (offset e(h) = r - sqrt(r^2 - (r - h)^2) on the hex flats, the corners sharp): its
-    # chords cut across the cove, so they add some 10 % at 4 steps
+    # the true quarter round (offset e(h) = r - sqrt(r^2 - (r - h)^2) of the sharp hex): its chords cut across
+    # the cove, so they add some 10 % at 4 steps
     a, r = 0.5 * d.wheel_hub_radius_m, AXLE_R
-    true = 2 * np.sqrt(3) * (2 * a * r ** 2 * (1 - np.pi / 4) + r ** 3 * (5 / 3 - np.pi / 2))
-    assert true < v < 1.12 * true
-    for name, sign in (("knee_bracket", 1.0), ("knee_wheel", -1.0)):
+    true = 4 * np.sqrt(3) * a * r ** 2 * (1 - np.pi / 4) + 2 * np.sqrt(3) * r ** 3 * (5 / 3 - np.pi / 2)
+    assert true < _frustum_volume(d, False) < 1.12 * true
+    corners = (2 * np.sqrt(3) - _corner_area(AXLE_FILLET_CORNER_FACETS)) * axle_corner_radius_m(d) ** 2 * d.wheel_width_m
+    for name, change in (("knee_bracket", _frustum_volume(d, True) - corners),
+                         ("knee_wheel", -_frustum_volume(d, False))):
         m = filleted[name].mesh
         assert m.is_watertight and m.is_winding_consistent and m.volume > 0
-        assert (m.volume - sharp[name].mesh.volume) * sign == pytest.approx(v, rel=1e-5)
+        assert m.volume - sharp[name].mesh.volume == pytest.approx(change, rel=1e-5)
 
 
 def test_axle_fillet_rounds_the_axle_root(axle_filleted):
@@ -245,23 +263,24 @@ def test_axle_filleted_parts_get_exact_hulls_within_5_percent(axle_filleted, nam
 
 
 def test_axle_flats_ratio_is_validated_against_the_cap():
-    load_design("paper", overrides={"bracket_axle_flats_ratio": 0.69})
-    with pytest.raises(ParameterError, match=r"^bracket_axle_flats_ratio=0\.7 is out of range: valid \[0\.3, 0\.692\d*\] "
+    load_design("paper", overrides={"bracket_axle_flats_ratio": 0.67})
+    with pytest.raises(ParameterError, match=r"^bracket_axle_flats_ratio=0\.7 is out of range: valid \[0\.3, 0\.6795\] "
                                              r"\(the hex's corners must stay inside the axle's retaining cap"):
         load_design("paper", overrides={"bracket_axle_flats_ratio": 0.7})
-    # a wider hex leaves less hub wall for the fillet: ((25 cos(pi / 48) - 0.8) cos 30 deg - 16.25) mm
-    with pytest.raises(ParameterError, match=r"^bracket_axle_fillet_radius_m=0\.005 is out of range: valid \[0, 0\.00466"):
+    # a wider hex leaves less hub wall for the fillet: ((25 cos(pi / 12) - 0.8) cos 30 deg - 16.25) mm
+    with pytest.raises(ParameterError, match=r"^bracket_axle_fillet_radius_m=0\.005 is out of range: valid \[0, 0\.00397\]"):
         load_design("paper", overrides={"bracket_axle_flats_ratio": 0.65, "bracket_axle_fillet_radius_m": 0.005})
 
 
 def test_wider_filleted_axle_keys_the_wheel_without_interference():
     from kneedesign.geometry.assembly import assemble, interferences
 
-    asm = assemble(load_design("paper", overrides={"bracket_axle_flats_ratio": 0.65,
+    asm = assemble(load_design("paper", overrides={"bracket_axle_flats_ratio": 0.62,
                                                    "bracket_axle_fillet_radius_m": 0.004}))
     assert interferences(asm) == []
     assert all(asm.parts[n].mesh.is_watertight for n in ("knee_bracket", "knee_wheel"))
     base = assemble(load_design("paper")).parts
-    # the hex takes from the wheel's hub what it adds to the bracket (one material)
+    # the hex takes from the wheel's hub about what it adds to the bracket (one material), less the axle's
+    # rounded corners through the wheel's sharp bore (0.2 g)
     moved = [asm.parts[n].mass.mass_kg - base[n].mass.mass_kg for n in ("knee_bracket", "knee_wheel")]
-    assert moved[0] > 0.01 and sum(moved) == pytest.approx(0.0, abs=1e-6)
+    assert moved[0] > 0.01 and -3e-4 < sum(moved) < 0

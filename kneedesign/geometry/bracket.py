@@ -13,7 +13,7 @@ import numpy as np
 from ..params import KFE_DRIVE_RADIUS_M, Design
 from .layout import DRIVE_GAP_M, KneeLayout
 from .mesh import Primitive, box, cylinder, to_trimesh
-from .wheel import axle_fillet_frustums, hex_prism, hub_bore_radius_m
+from .wheel import axle_fillet_frustums, axle_prism
 
 Y_AXIS = (0.0, 1.0, 0.0)
 #: the clamp ring's decomposition primitive reaches this far into the cap disc [m]
@@ -32,7 +32,7 @@ def bracket_solid(d: Design, lay: KneeLayout) -> tuple[mf.Manifold, list[Primiti
     flange = cylinder((0, 0, 0), Y_AXIS, t_f, r_f, seg)
     # spacer from the flange to the wheel's inner face, then the axle through the hub and a retaining cap
     spacer = cylinder((wc[0], t_f - 1e-4, wc[2]), Y_AXIS, y_in - t_f + 1e-4, d.wheel_hub_radius_m, seg)
-    axle = hex_prism(wc, y_in - 1e-4, y_out + 1e-4, hub_bore_radius_m(d))  # the hex axle keys the wheel
+    axle = axle_prism(d, wc, y_in - 1e-4, y_out + 1e-4)  # the hex axle keys the wheel
     cap = cylinder((wc[0], y_out, wc[2]), Y_AXIS, wall, 0.8 * d.wheel_hub_radius_m, seg)
     # arm: hull of a slab at the lower flange and a cap disc closing the clamp top
     a = axis = lay.shin_axis

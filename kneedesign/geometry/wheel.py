@@ -83,18 +83,59 @@ def axle_fillet_profile(d: Design) -> list[tuple[float, float]]:
     return [(r * (1 - math.cos(t)), r * (1 - math.sin(t))) for t in ts]
 
 
-def axle_fillet_frustums(d: Design, center, y_face: float, sign: float = 1.0,
-                         foot_m: float = 1e-4) -> list[mf.Manifold]:
-    """The axle fillet as convex hexagonal frustums, one per chord of `axle_fillet_profile`: the hull of the
-    hexagon of apothem bore + offset at the chord's lower height and the one at its upper height, heights
-    measured from the face y = y_face along sign * y (the axle rises that way). The first frustum also reaches
-    `foot_m` behind the face (into the spacer), so the union fuses."""
-    a = hub_bore_radius_m(d)
+#: Facets per corner of the axle fillet's rounded offsets (60 deg: 15 deg turns, below the FEA's sharp-edge 20)
+AXLE_FILLET_CORNER_FACETS = 4
+
+
+def axle_corner_radius_m(d: Design) -> float:
+    """Corner radius of the bracket's hex axle [m]: the axle fillet's radius (0, sharp, without a fillet). The
+    fillet then sweeps round the axle's corners at the same kinks as along its flats; on sharp corners its top
+    would end in a cone's apex on each corner edge, where the crawl's peak kept growing under refinement
+    (fatigue SF 1.36, 1.09, 0.94, 0.80, 0.72 over levels 0-4 at r = 5 mm). The wheel's bore keeps its sharp
+    corners (the axle keys it on its flats)."""
+    return max(d.bracket_axle_fillet_radius_m, 0.0)
+
+
+def axle_prism(d: Design, center, y0: float, y1: float) -> mf.Manifold:
+    """The bracket's hex axle along y over [y0, y1]: the hub bore's hex with corners rounded by
+    `axle_corner_radius_m` (AXLE_FILLET_CORNER_FACETS facets each)."""
+    a, rho = hub_bore_radius_m(d), axle_corner_radius_m(d)
+    return mf.Manifold.hull_points(_rounded_hex_points(center, y0, a - rho, rho)
+                                   + _rounded_hex_points(center, y1, a - rho, rho))
+
+
+def axle_fillet_frustums(d: Design, center, y_face: float, sign: float = 1.0, foot_m: float = 1e-4,
+                         rounded: bool = True) -> list[mf.Manifold]:
+    """The axle fillet as convex frustums, one per chord of `axle_fillet_profile`: the hull of the axle's
+    section offset by the chord's lower offset at its lower height and the one offset by its upper offset at
+    its upper height, heights measured from the face y = y_face along sign * y (the axle rises that way).
+    `rounded`: offsets of the rounded axle (`axle_prism`: the hex of apothem a - rho grown by rho + e, its
+    corners arcs), the bracket's fillet; else sharp hexes of apothem a + e, which contain them: the wheel's
+    relief. The first frustum also reaches `foot_m` behind the face (into the spacer), so the union fuses."""
+    a, rho = hub_bore_radius_m(d), axle_corner_radius_m(d)
     prof = axle_fillet_profile(d)
     out = []
     for j, ((h0, e0), (h1, e1)) in enumerate(zip(prof, prof[1:])):
         rings = [(h0, e0), (h1, e1)] + ([(-foot_m, e0)] if j == 0 else [])
-        out.append(mf.Manifold.hull_points([q for h, e in rings for q in _hex_points(center, y_face + sign * h, a + e)]))
+        pts = [q for h, e in rings for q in (_rounded_hex_points(center, y_face + sign * h, a - rho, rho + e)
+                                               if rounded else _hex_points(center, y_face + sign * h, a + e))]
+        out.append(mf.Manifold.hull_points(pts))
+    return out
+
+
+def _rounded_hex_points(center, y: float, apothem_m: float, grow_m: float) -> list[tuple[float, float, float]]:
+    """The hex of `apothem_m` grown by a disc of `grow_m`: each corner an arc of AXLE_FILLET_CORNER_FACETS facets
+    from one flat's normal to the next's (a sharp corner at grow 0)."""
+    if grow_m <= 0:
+        return _hex_points(center, y, apothem_m)
+    rc, n = apothem_m / math.cos(math.pi / HUB_FACETS), AXLE_FILLET_CORNER_FACETS
+    out = []
+    for k in range(HUB_FACETS):
+        phi = 2 * math.pi * k / HUB_FACETS + math.pi / HUB_FACETS  # the corner, between the normals phi -+ 30 deg
+        cx, cz = center[0] + rc * math.cos(phi), center[2] + rc * math.sin(phi)
+        for i in range(n + 1):
+            t = phi - math.pi / HUB_FACETS + 2 * math.pi / HUB_FACETS * i / n
+            out.append((cx + grow_m * math.cos(t), y, cz + grow_m * math.sin(t)))
     return out
 
 
@@ -187,7 +228,7 @@ def wheel_solid(d: Design) -> tuple[mf.Manifold, list[Primitive]]:
             holes.append(cylinder(p0, Y_AXIS, 2 * t, r_h, max(16, seg // 4)))
         body = body - mf.Manifold.batch_boolean(holes, mf.OpType.Add)
     body = body - mf.Manifold.batch_boolean(  # the facets' 1 mrad overlaps stay out of the bore and its relief
-        [hex_prism((0.0, 0.0, 0.0), -w, w, bore_r)] + axle_fillet_frustums(d, (0.0, 0.0, 0.0), -w / 2, foot_m=1e-3),
+        [hex_prism((0.0, 0.0, 0.0), -w, w, bore_r)] + axle_fillet_frustums(d, (0.0, 0.0, 0.0), -w / 2, foot_m=1e-3, rounded=False),
         mf.OpType.Add)
     if d.wheel_grouser_count > 0:
         e = d.wheel_tread_edge_radius_m
