@@ -220,10 +220,11 @@ def test_axle_fillet_adds_to_the_bracket_what_the_wheel_gives_up(axle_filleted):
 
 def test_axle_fillet_rounds_the_axle_root(axle_filleted):
     """The 90 deg concave edge where the axle's flats meet the spacer face is gone: no concave edge at the axle's
-    root turns more than the chords' step (90 / 4 deg, an 11.25 deg half step at each end)."""
+    root turns more than the chords' step (90 deg / AXLE_FILLET_STEPS, half a step at each end)."""
     from kneedesign.geometry.layout import knee_layout
+    from kneedesign.geometry.wheel import AXLE_FILLET_STEPS
 
-    for r, worst in ((0.0, 90.0), (AXLE_R, 22.5)):
+    for r, worst in ((0.0, 90.0), (AXLE_R, 90.0 / AXLE_FILLET_STEPS)):
         d = load_design("paper", overrides={"bracket_axle_fillet_radius_m": r})
         wc = np.asarray(knee_layout(d).wheel_center_m)
         y_in = d.wheel_lateral_offset_m - d.wheel_width_m / 2
