@@ -51,10 +51,12 @@ def test_filleted_bracket_gets_exact_hulls_within_5_percent(brackets):
     _assert_hulls_cover(part.mesh, result.hulls)
 
 
-def _assert_hulls_cover(mesh, hulls):
-    """Points just inside the part's surface are inside some hull."""
+def _assert_hulls_cover(mesh, hulls, keep=None):
+    """Points just inside the part's surface (those `keep` selects) are inside some hull."""
     pts, faces = trimesh.sample.sample_surface(mesh, 4000, seed=0)
     pts = pts - 1e-5 * mesh.face_normals[faces]
+    if keep is not None:
+        pts = pts[keep(pts)]
     inside = np.zeros(len(pts), bool)
     for h in hulls:
         inside |= np.all(np.einsum("pfk,fk->pf", pts[:, None, :] - h.triangles_center[None], h.face_normals)
@@ -82,11 +84,14 @@ def test_face_fillet_radius_is_validated_against_the_ledge():
         load_design("paper", overrides={"bracket_face_fillet_radius_m": -0.001})
 
 
-def test_face_fillet_at_its_default_leaves_the_design_unchanged():
+@pytest.mark.parametrize("name, default, other", [("bracket_face_fillet_radius_m", 0.0, 0.001),
+                                                  ("bracket_axle_fillet_radius_m", 0.0, 0.001),
+                                                  ("bracket_axle_flats_ratio", 0.5, 0.6)])
+def test_fillet_at_its_default_leaves_the_design_unchanged(name, default, other):
     d = load_design("paper")
-    assert d.bracket_face_fillet_radius_m == 0.0
-    assert "bracket_face_fillet_radius_m" not in d.hashed_dict() and "bracket_face_fillet_radius_m" not in d.as_dict()
-    assert "bracket_face_fillet_radius_m" in load_design("paper", overrides={"bracket_face_fillet_radius_m": 0.001}).hashed_dict()
+    assert getattr(d, name) == default
+    assert name not in d.hashed_dict() and name not in d.as_dict()
+    assert name in load_design("paper", overrides={name: other}).hashed_dict()
 
 
 def test_face_filleted_bracket_is_watertight_and_rounds_the_edge(face_filleted):
@@ -138,3 +143,145 @@ def test_face_fillet_coves_are_refinement_surfaces():
          (round(-r_c - 0.002, 6), round(d.bracket_flange_thickness_m + 0.002, 6))]
     assert all(a == (0.0, 0.0, 1.0) and r == 0.002 and c[2] - h < -0.035 and c[2] + h == pytest.approx(-0.0135)
                for c, a, r, n, h in extra)
+
+
+# --- the axle fillet (`bracket_axle_fillet_radius_m`): where the hex axle rises from the spacer face, the wheel's
+# hub bore relieved to match
+AXLE_R = 0.004
+
+
+@pytest.fixture(scope="module")
+def axle_filleted():
+    from kneedesign.geometry.assembly import assemble
+
+    return {r: assemble(load_design("paper", overrides={"bracket_axle_fillet_radius_m": r})) for r in (0.0, AXLE_R)}
+
+
+def test_axle_fillet_radius_is_validated_against_the_hub_wall():
+    load_design("paper", overrides={"bracket_axle_fillet_radius_m": 0.007})
+    # 25 mm hub (12 facets at the coarsest faceting, 16 segments), 12.5 mm apothem:
+    # ((25 cos(pi / 12) - 0.8) cos 30 deg - 12.5) mm, whatever mesh_segments (the FEA meshes at 32)
+    for seg in (96, 32):
+        with pytest.raises(ParameterError, match=r"^bracket_axle_fillet_radius_m=0\.008 is out of range: valid \[0, "
+                                                 r"0\.00772\] m \(its foot must leave the hub an SLS wall"):
+            load_design("paper", overrides={"bracket_axle_fillet_radius_m": 0.008, "mesh_segments": seg})
+    with pytest.raises(ParameterError, match=r"^bracket_axle_fillet_radius_m=0\.004 is out of range: valid \[0, "
+                                             r"0\.003\] m .*half the\s+wheel width less half the web"):
+        load_design("paper", overrides={"wheel_width_m": 0.014, "wheel_tread_edge_radius_m": 0.005,
+                                     "bracket_axle_fillet_radius_m": 0.004})
+    with pytest.raises(ParameterError, match=r"^bracket_axle_fillet_radius_m=-0\.001 is out of range: valid \[0, 0\.01\] m"):
+        load_design("paper", overrides={"bracket_axle_fillet_radius_m": -0.001})
+
+
+#: the area a faceted round corner adds per grow^2 at the six corners of a grown hex (pi in the limit)
+def _corner_area(m: int) -> float:
+    return 3 * m * np.sin(np.pi / (3 * m))
+
+
+def _frustum_volume(d, rounded: bool) -> float:
+    """The fillet's volume from its chord profile: over each chord the ring between the axle's section and its
+    offset by e(h), e linear in h, has an area quadratic in h (Simpson is exact). Sharp offsets of the hex of
+    apothem a (the wheel's relief): 4 sqrt 3 a e + 2 sqrt 3 e^2; rounded ones of the rounded axle (the hex of
+    apothem a - rho grown by rho + e, m facets per corner: the bracket's fillet): 4 sqrt 3 (a - rho) e
+    + c ((rho + e)^2 - rho^2), c = `_corner_area`(m)."""
+    from kneedesign.geometry.wheel import (AXLE_FILLET_CORNER_FACETS, axle_corner_radius_m, axle_fillet_profile,
+                                           hub_bore_radius_m)
+
+    a, rho, c = hub_bore_radius_m(d), axle_corner_radius_m(d), _corner_area(AXLE_FILLET_CORNER_FACETS)
+
+    def ring(e):
+        if rounded:
+            return 4 * np.sqrt(3) * (a - rho) * e + c * ((rho + e) ** 2 - rho ** 2)
+        return 4 * np.sqrt(3) * a * e + 2 * np.sqrt(3) * e ** 2
+
+    prof = axle_fillet_profile(d)
+    return sum((h1 - h0) / 6 * (ring(e0) + 4 * ring((e0 + e1) / 2) + ring(e1)) for (h0, e0), (h1, e1) in zip(prof, prof[1:]))
+
+
+def test_axle_fillet_adds_to_the_bracket_what_the_wheel_gives_up(axle_filleted):
+    """The bracket gains the fillet and loses the axle's rounded corners through the wheel (the retaining cap
+    and the spacer fill them beyond its faces); the wheel gives up the relief."""
+    from kneedesign.geometry.wheel import AXLE_FILLET_CORNER_FACETS, axle_corner_radius_m
+
+    sharp, filleted = (axle_filleted[r].parts for r in (0.0, AXLE_R))
+    d = load_design("paper", overrides={"bracket_axle_fillet_radius_m": AXLE_R})
+    # the true quarter round (offset e(h) = r - sqrt(r^2 - (r - h)^2) of the sharp hex): its chords cut across
+    # the cove, so they add some 10 % at 4 steps
+    a, r = 0.5 * d.wheel_hub_radius_m, AXLE_R
+    true = 4 * np.sqrt(3) * a * r ** 2 * (1 - np.pi / 4) + 2 * np.sqrt(3) * r ** 3 * (5 / 3 - np.pi / 2)
+    assert true < _frustum_volume(d, False) < 1.12 * true
+    corners = (2 * np.sqrt(3) - _corner_area(AXLE_FILLET_CORNER_FACETS)) * axle_corner_radius_m(d) ** 2 * d.wheel_width_m
+    for name, change in (("knee_bracket", _frustum_volume(d, True) - corners),
+                         ("knee_wheel", -_frustum_volume(d, False))):
+        m = filleted[name].mesh
+        assert m.is_watertight and m.is_winding_consistent and m.volume > 0
+        assert m.volume - sharp[name].mesh.volume == pytest.approx(change, rel=1e-5)
+
+
+def test_axle_fillet_rounds_the_axle_root(axle_filleted):
+    """The 90 deg concave edge where the axle's flats meet the spacer face is gone: no concave edge at the axle's
+    root turns more than the chords' step (90 deg / AXLE_FILLET_STEPS, half a step at each end)."""
+    from kneedesign.geometry.layout import knee_layout
+    from kneedesign.geometry.wheel import AXLE_FILLET_STEPS
+
+    for r, worst in ((0.0, 90.0), (AXLE_R, 90.0 / AXLE_FILLET_STEPS)):
+        d = load_design("paper", overrides={"bracket_axle_fillet_radius_m": r})
+        wc = np.asarray(knee_layout(d).wheel_center_m)
+        y_in = d.wheel_lateral_offset_m - d.wheel_width_m / 2
+        m = axle_filleted[r].parts["knee_bracket"].mesh
+        concave = ~m.face_adjacency_convex
+        e = m.vertices[m.face_adjacency_edges[concave]]
+        rho = np.hypot(e[..., 0] - wc[0], e[..., 2] - wc[2])
+        near = np.all((rho < 0.5 * d.wheel_hub_radius_m / np.cos(np.pi / 6) + r + 1e-6)
+                      & (e[..., 1] > y_in - 1e-6) & (e[..., 1] < y_in + r + 1e-6), axis=1)
+        assert np.degrees(m.face_adjacency_angles[concave][near].max()) == pytest.approx(worst, abs=0.5)
+
+
+def test_axle_filleted_wheel_and_bracket_do_not_interfere(axle_filleted):
+    from kneedesign.geometry.assembly import interferences
+
+    asm = axle_filleted[AXLE_R]
+    assert interferences(asm) == []
+    assert (asm.solids["knee_wheel"][0] ^ asm.solids["knee_bracket"][0]).volume() < 1e-11  # 0.01 mm^3: they touch
+
+
+@pytest.mark.parametrize("name", ["knee_bracket", "knee_wheel"])
+def test_axle_filleted_parts_get_exact_hulls_within_5_percent(axle_filleted, name):
+    from kneedesign.decompose.hulls import convex_decomposition
+
+    from kneedesign.geometry.layout import knee_layout
+
+    d = load_design("paper", overrides={"bracket_axle_fillet_radius_m": AXLE_R})
+    wc = np.asarray(knee_layout(d).wheel_center_m)
+    part = axle_filleted[AXLE_R].parts[name]
+    result = convex_decomposition(part.mesh, name, list(part.primitives), use_cache=False)
+    assert result.method == "exact"
+    assert result.excess_volume_ratio <= 0.05
+    # the hub and the axle (the wheel's rounded tyre edges leave a few points 1e-5 inside outside the rim's hulls,
+    # with or without the fillet)
+    _assert_hulls_cover(part.mesh, result.hulls,
+                        lambda p: np.hypot(p[:, 0] - wc[0], p[:, 2] - wc[2]) < 1.2 * d.wheel_hub_radius_m)
+
+
+def test_axle_flats_ratio_is_validated_against_the_cap():
+    load_design("paper", overrides={"bracket_axle_flats_ratio": 0.67})
+    with pytest.raises(ParameterError, match=r"^bracket_axle_flats_ratio=0\.7 is out of range: valid \[0\.3, 0\.6795\] "
+                                             r"\(the hex's corners must stay inside the axle's retaining cap"):
+        load_design("paper", overrides={"bracket_axle_flats_ratio": 0.7})
+    # a wider hex leaves less hub wall for the fillet: ((25 cos(pi / 12) - 0.8) cos 30 deg - 16.25) mm
+    with pytest.raises(ParameterError, match=r"^bracket_axle_fillet_radius_m=0\.005 is out of range: valid \[0, 0\.00397\]"):
+        load_design("paper", overrides={"bracket_axle_flats_ratio": 0.65, "bracket_axle_fillet_radius_m": 0.005})
+
+
+def test_wider_filleted_axle_keys_the_wheel_without_interference():
+    from kneedesign.geometry.assembly import assemble, interferences
+
+    asm = assemble(load_design("paper", overrides={"bracket_axle_flats_ratio": 0.62,
+                                                   "bracket_axle_fillet_radius_m": 0.004}))
+    assert interferences(asm) == []
+    assert all(asm.parts[n].mesh.is_watertight for n in ("knee_bracket", "knee_wheel"))
+    base = assemble(load_design("paper")).parts
+    # the hex takes from the wheel's hub about what it adds to the bracket (one material), less the axle's
+    # rounded corners through the wheel's sharp bore (0.2 g)
+    moved = [asm.parts[n].mass.mass_kg - base[n].mass.mass_kg for n in ("knee_bracket", "knee_wheel")]
+    assert moved[0] > 0.01 and -3e-4 < sum(moved) < 0
