@@ -465,3 +465,11 @@ def test_the_wheel_load_takes_the_axles_whole_flats_between_the_wheel_faces(setu
         assert m.area_faces[sel].sum() == pytest.approx(flats_m2, rel=1e-6)
         normals = m.face_normals[sel]
         assert np.abs(normals[:, 1]).max() < 1e-6  # no face normal to the axle (spacer, cap)
+    # with an axle fillet the wheel's relieved bore bears from the fillet's top on: the fillet carries no load
+    filleted = check.knee_setup(d.with_(bracket_axle_fillet_radius_m=0.003))
+    _, (wheel, _) = check.bracket_regions(filleted)
+    m = filleted.parts[BRACKET_PART].mesh.subdivide()
+    y = m.triangles_center[wheel.select(m.triangles_center), 1]
+    y_in = d.wheel_lateral_offset_m - d.wheel_width_m / 2
+    assert y.min() > y_in + 0.003 and y.max() < y_in + d.wheel_width_m
+    assert m.area_faces[wheel.select(m.triangles_center)].sum() > 0.9 * flats_m2 * (1 - 0.003 / d.wheel_width_m)

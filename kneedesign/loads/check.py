@@ -216,9 +216,12 @@ def bracket_regions(setup: KneeSetup, supports: str = "washer") -> tuple[list[fe
     # A radius through the flats (1.05 x the apothem, before FEA_VERSION 6) loaded strips whose rims ran along the
     # flats wherever refined triangles' centroids crossed it, so the load moved with the mesh; the spacer face's
     # triangles came in too
-    wheel = fea.Region.cylinder("wheel", [wc[0], (y_in + y_out) / 2, wc[2]], (0, 1, 0),
+    # With an axle fillet the wheel's bore is relieved over the fillet's height (geometry.wheel.axle_fillet_frustums):
+    # it bears from the fillet's top on
+    y_bear = y_in + d.bracket_axle_fillet_radius_m
+    wheel = fea.Region.cylinder("wheel", [wc[0], (y_bear + y_out) / 2, wc[2]], (0, 1, 0),
                                 1.05 * hub_bore_radius_m(d) / math.cos(math.pi / HUB_FACETS),
-                                (y_out - y_in) / 2 - FACE_CLEARANCE_M)
+                                (y_out - y_bear) / 2 - FACE_CLEARANCE_M)
     ro = d.shin_outer_diameter_m / 2
     clamp = fea.Region.cylinder("clamp", lay.point_on_shin(lay.clamp_top_s_m + d.bracket_clamp_length_m / 2),
                                 lay.shin_axis, ro * 1.05 + tol, d.bracket_clamp_length_m / 2 + tol)
