@@ -63,6 +63,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     b.add_argument("--no-cache", action="store_true", help="rebuild even if the design is cached")
     b.add_argument("--loads", type=Path, metavar="FILE",
                    help="with --strict: also run the load check on this joint-load log")
+    b.add_argument("--time-budget", type=float, default=90.0, metavar="S",
+                   help="with --loads: the load check's refinement budget per pass [s], as `kneedesign loadcheck "
+                        "--time-budget` (default 90)")
     b.add_argument("--quiet", action="store_true", help="no progress and no summary")
     b.set_defaults(func=cmd_build)
 
@@ -127,13 +130,14 @@ def cmd_build(args) -> int:
         if not d.knee:
             raise ParameterError(f"--loads {args.loads}: knee=false, the stock ANYmal C has no knee parts to check")
         log = read_log(args.loads)
+        loads.check_time_budget(args.time_budget)
     t0 = time.perf_counter()
     res = build_design(d, args.out, progress=not args.quiet, render=not args.no_render,
                        use_cache=not args.no_cache, force=args.force)
     dt = time.perf_counter() - t0
     failed = res.failed_checks
     if args.strict and args.loads is not None:
-        lc = loads.run_loadcheck(d, args.loads, res.out_dir, 2.0, log=log)
+        lc = loads.run_loadcheck(d, args.loads, res.out_dir, 2.0, log=log, time_budget_s=args.time_budget)
         if not lc["pass"]:
             failed = failed + [{"name": "loadcheck", "detail": f"min safety factor {lc['min_safety_factor']:.2f}"}]
     if not args.quiet:

@@ -291,6 +291,19 @@ def test_loadcheck_time_budget_must_be_positive(tmp_path, monkeypatch, capsys, v
     assert tree(tmp_path) == before
 
 
+@pytest.mark.parametrize("value", ["0", "nan"])
+def test_build_strict_time_budget_must_be_positive_before_anything_is_built(tmp_path, monkeypatch, capsys, value):
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("KNEEDESIGN_CACHE", str(cache))
+    log = write_csv(_log(), tmp_path / "good.csv")
+    monkeypatch.chdir(tmp_path)
+    rc = main(["build", "--strict", "--loads", str(log), "--time-budget", value, "--out", str(tmp_path / "o"),
+               "--no-render", "--quiet"])
+    refused(capsys, rc, "--time-budget", "> 0")
+    assert not (tmp_path / "o").exists()
+    assert _builds_in(cache) == []
+
+
 # ------------------------------------------------------------------------------ silent garbage
 def _with_column(column: str, values) -> np.ndarray:
     q = np.tile([0.0, 0.4, -0.8], (10, 4, 1))

@@ -592,6 +592,14 @@ class LoadCheckResult:
     details: dict
 
 
+def check_time_budget(time_budget_s) -> float:
+    """The refinement budget [s] as given, validated: a finite number > 0 (else a ParameterError naming
+    --time-budget)."""
+    if not (isinstance(time_budget_s, (int, float)) and math.isfinite(time_budget_s) and time_budget_s > 0):
+        raise ParameterError(f"--time-budget={time_budget_s!r} s is not valid: a number > 0")
+    return float(time_budget_s)
+
+
 def run_loadcheck(design, loads_path, out_dir, required_sf: float = 2.0, **kwargs) -> dict:
     """The lead's hook (`kneedesign build --strict --loads FILE`): `check_design(...).report`."""
     return check_design(design, loads_path, out_dir, required_sf, **kwargs).report
@@ -625,8 +633,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
     """
     if not (isinstance(required_sf, (int, float)) and math.isfinite(required_sf) and required_sf > 0):
         raise ParameterError(f"required_sf={required_sf!r} is not valid: a number > 0")
-    if not (isinstance(time_budget_s, (int, float)) and math.isfinite(time_budget_s) and time_budget_s > 0):
-        raise ParameterError(f"--time-budget={time_budget_s!r} s is not valid: a number > 0")
+    check_time_budget(time_budget_s)
     if orientation not in ORIENTATIONS:
         raise ParameterError(f"build orientation {orientation!r} is not valid: one of {', '.join(ORIENTATIONS)}")
     if supports not in SUPPORTS:
