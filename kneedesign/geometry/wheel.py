@@ -91,7 +91,8 @@ def axle_corner_radius_m(d: Design) -> float:
     """Corner radius of the bracket's hex axle [m]: the axle fillet's radius (0, sharp, without a fillet). The
     fillet then sweeps round the axle's corners at the same kinks as along its flats; on sharp corners its top
     would end in a cone's apex on each corner edge, where the crawl's peak kept growing under refinement
-    (fatigue SF 1.36, 1.09, 0.94, 0.80, 0.72 over levels 0-4 at r = 5 mm). The wheel's bore keeps its sharp
+    (fatigue SF 1.36, 1.09, 0.94, 0.80, 0.72 over levels 0-4 at r = 5 mm, FEA_VERSION 5, whose wheel load still
+    moved with the mesh). The wheel's bore keeps its sharp
     corners (the axle keys it on its flats)."""
     return max(d.bracket_axle_fillet_radius_m, 0.0)
 
