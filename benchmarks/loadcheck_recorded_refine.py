@@ -16,6 +16,9 @@ samples' peaks at the hex axle's root on the spacer face (1.7 mm outboard of it,
 zone) drop from 3.21 to 1.60, 1.44, 1.33, 1.35 (8.812 s); the 30 deg slope corner case there from 7.59 to
 3.49. On the shipped bracket the 7.116 s sample reads 1.73 at level 0 (the figure `loadcheck` reports, 1.72,
 on ~3 mm elements beside a bolt), then moves to the arm root: 1.86, 1.87, 1.85, 1.85; its axle root 1.37.
+Those were FEA_VERSION 5 figures, whose wheel load moved with the mesh (strips of the axle's flats). With
+FEA_VERSION 6 (the whole flats), flange 12.5 / clamp 42 mm: the 8.812 s sample settles at the axle root,
+1.61, 1.23, 1.21, 1.25, 1.23; with `--set bracket_axle_fillet_radius_m=0.003` at 1.48, 1.47, 1.46 (converged).
 """
 
 from __future__ import annotations
