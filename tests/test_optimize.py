@@ -168,7 +168,8 @@ def test_shipped_bracket_study_parses_as_the_issue_asks():
     assert spec.trials == 200 and spec.objectives == (("added_mass_kg", "min"), ("min_safety_factor", "max"))
     assert {d.name for d in spec.space} == {"bracket_wall_thickness_m", "bracket_flange_thickness_m",
                                             "bracket_fillet_radius_m", "bracket_face_fillet_radius_m",
-                                            "bracket_bolt_count", "bracket_clamp_length_m", "bracket_flange_radius_m"}
+                                            "bracket_bolt_count", "bracket_clamp_length_m", "bracket_flange_radius_m",
+                                            "bracket_axle_flats_ratio", "bracket_axle_fillet_radius_m"}
     assert spec.checks == ("kfe_full_rom",) and spec.required_sf == 2.0
     # calibrated from the last run's finalists; before one exists, the default margin 1.2 x the required SF
     assert spec.screening_calibrated and spec.screening_sf == pytest.approx(2.4)
