@@ -157,9 +157,13 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
     if spec.finalists > 0:
         log(f"verifying: the baseline and {len(cands)} finalist(s) with the converged FEA" if verify else
             "evaluating the baseline")
+        # one converged check at a time: refined for a log's recorded cases too, one took 13-15 GB (its meshes grow
+        # to 100-150 k P2 elements), and two at once were killed by the kernel's OOM killer on 24 GB
+        # (BrokenProcessPool: no finalist verified)
         futures["baseline"] = ex.submit(evaluator, _task(spec, out, -1, {}, "converged", nthread, pictures=True))
         if verify:
             for t in cands:
+                wait(list(futures.values()))
                 futures[str(t.number)] = ex.submit(evaluator, _task(spec, out, t.number, dict(t.params), "converged",
                                                                     nthread, stages=("fea",), pictures=True))
     if futures:
