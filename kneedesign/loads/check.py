@@ -455,6 +455,11 @@ def cache_key(design, part: str, corner_text: str, settings: FeaSettings = FeaSe
     return _digest(blob)
 
 
+def cache_path(key: str, name: str) -> Path:
+    """Where `analyse_part` keeps a part's unit stresses: `name` is "bracket", "shin" or "shin-refined"."""
+    return cache_dir() / "loadcheck" / f"{key}-{name}.npz"
+
+
 def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mapping[str, fea.RegionLoad]],
                  key: str | None, orientation: str, time_budget_s: float,
                  progress: Callable[[str], None] | None = None, use_cache: bool = True,
@@ -468,10 +473,10 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
     level-0 mesh as the refinement's start (a mesh already refined for other cases)."""
     part = setup.parts[BRACKET_PART if name == "bracket" else SHIN_PART]
     refined_shin = name == "shin-refined"
+    path = cache_path(key, name) if key else None
     name = "shin" if refined_shin else name
     mat = load_materials()[part.material]
     strength = material_strength_pa(mat, orientation)
-    path = cache_dir() / "loadcheck" / f"{key}-{name}{'-refined' if refined_shin else ''}.npz" if key else None
     placement = shin_placement(setup) if name == "shin" else None
     t0 = time.perf_counter()
 
@@ -782,14 +787,14 @@ def _refine_for_recorded(model: PartModel, wanted: Sequence[tuple], factors: Seq
     When the budget cannot hold a refined level (the start mesh's solve plus one of twice its cost, as
     `fea.converge` judges), the refinement is not started: it could only solve the start mesh again."""
     line = 2.0 * settings.required_sf
-    mine = [(name, vs[0]) for (name, part, vs, cyclic) in wanted if part == "bracket" and cyclic]
+    mine = [vs[0] for (_, part, vs, cyclic) in wanted if part == "bracket" and cyclic]
     deciding = [name for (name, part, _, cyclic), f in zip(wanted, factors) if part == "bracket" and cyclic and f < line]
     if not deciding:
         return model, [], True
-    extra = [fatigue_equivalent(ld, model.strength_pa, model.endurance_pa) for _, ld in mine]
+    extra = [fatigue_equivalent(ld, model.strength_pa, model.endurance_pa) for ld in mine]
     key = cache_key(design, "bracket", corner_text, settings, setup, recorded=extra)
     start_s = model.levels[-1]["seconds"] if model.levels else 0.0
-    cached = use_cache and (cache_dir() / "loadcheck" / f"{key}-bracket.npz").is_file()
+    cached = use_cache and cache_path(key, "bracket").is_file()
     if not cached and time_budget_s < 3.0 * start_s:
         say(f"bracket: {len(deciding)} recorded case(s) below {line:g}; a {time_budget_s:g} s budget cannot refine "
             f"for them (a level takes ~{start_s:.0f} s)")
