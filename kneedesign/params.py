@@ -391,15 +391,28 @@ def axle_flats_ratio_max(d: Design) -> float:
     return 0.8 * math.cos(math.pi / _COARSEST_SEGMENTS) * math.cos(math.pi / 6)
 
 
+#: flats of the hex axle and the wheel's hub bore (`geometry.wheel`)
+HUB_FACETS = 6
+
+
+def axle_apothem_m(d: Design) -> float:
+    """Across-flats half-width of the hex axle and the wheel's hub bore [m] (`geometry.wheel.hub_bore_radius_m`)."""
+    return d.bracket_axle_flats_ratio * d.wheel_hub_radius_m
+
+
+def hub_segments(mesh_segments: int) -> int:
+    """Facets of the wheel hub's outline at a faceting of `mesh_segments` (`geometry.wheel.wheel_solid`): a
+    multiple of the hex's flats, at least two per flat."""
+    return HUB_FACETS * max(2, mesh_segments // (2 * HUB_FACETS))
+
+
 def axle_fillet_max_m(d: Design) -> float:
     """Largest axle fillet (`geometry.wheel.axle_fillet_frustums`) [m]: its foot, a hexagon of apothem
     hub_bore + r (corners at 2 / sqrt 3 of that), must stay an SLS wall inside the hub's faceted outline
     (the spacer it stands on, and the wheel's hub that the matching relief thins), and the relief may take
     at most half the wheel's width less half the web (it stays clear of the web or spokes)."""
-    seg_hub = 6 * max(2, _COARSEST_SEGMENTS // 12)  # the wheel hub's faceting (`geometry.wheel.wheel_solid`)
-    hub_in = d.wheel_hub_radius_m * math.cos(math.pi / seg_hub)
-    a = d.bracket_axle_flats_ratio * d.wheel_hub_radius_m  # `geometry.wheel.hub_bore_radius_m`
-    wall = (hub_in - SLS_MIN_WALL_M) * math.cos(math.pi / 6) - a
+    hub_in = d.wheel_hub_radius_m * math.cos(math.pi / hub_segments(_COARSEST_SEGMENTS))
+    wall = (hub_in - SLS_MIN_WALL_M) * math.cos(math.pi / HUB_FACETS) - axle_apothem_m(d)
     return min(wall, (d.wheel_width_m - d.wheel_web_thickness_m) / 2, 0.01)
 
 

@@ -10,7 +10,7 @@ import math
 import manifold3d as mf
 import numpy as np
 
-from ..params import Design
+from ..params import HUB_FACETS, Design, axle_apothem_m, hub_segments
 from .mesh import Primitive, box, cylinder, to_trimesh, transform
 
 Y_AXIS = (0.0, 1.0, 0.0)
@@ -38,7 +38,7 @@ def barrel_profile(d: Design) -> mf.CrossSection:
 
 def hub_bore_radius_m(d: Design) -> float:
     """Across-flats half-width of the hexagonal hub bore, which the bracket's hex axle fills."""
-    return d.bracket_axle_flats_ratio * d.wheel_hub_radius_m
+    return axle_apothem_m(d)
 
 
 #: Convex pieces a part may be split into (the decomposition's hull budget).
@@ -51,7 +51,6 @@ def rim_segment_count(d: Design) -> int:
     return int(min(MAX_PIECES, max(12, MAX_PIECES - others)))
 
 
-HUB_FACETS = 6
 #: Convex sectors of a solid web (spoke count 0)
 WEB_PIECES = 6
 #: Segments per full circle of the tyre-edge profile, and revolve stations per rim segment: few enough
@@ -199,7 +198,7 @@ def wheel_solid(d: Design) -> tuple[mf.Manifold, list[Primitive]]:
     n_rim = rim_segment_count(d)
     barrel = _revolve_about_y(barrel_profile(d), STATIONS_PER_RIM_SEGMENT * n_rim)
     rim = _facet_segments(barrel, r_in, n_rim, w, 1.5 * R)
-    hub_solid = cylinder((0, -w / 2, 0), Y_AXIS, w, hub_r, HUB_FACETS * max(2, seg // (2 * HUB_FACETS)))
+    hub_solid = cylinder((0, -w / 2, 0), Y_AXIS, w, hub_r, hub_segments(seg))
     hub = _facet_segments(hub_solid, bore_r, HUB_FACETS, w, 1.5 * hub_r)
     for k, piece in enumerate(hub):  # the axle fillet's relief at the inner face: convex pieces stay convex
         for normal, offset in axle_fillet_planes(d, k, -w / 2):
