@@ -63,9 +63,12 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     b.add_argument("--no-cache", action="store_true", help="rebuild even if the design is cached")
     b.add_argument("--loads", type=Path, metavar="FILE",
                    help="with --strict: also run the load check on this joint-load log")
-    b.add_argument("--time-budget", type=float, default=90.0, metavar="S",
+    b.add_argument("--time-budget", type=float, default=600.0, metavar="S",
                    help="with --loads: the load check's refinement budget per pass [s], as `kneedesign loadcheck "
-                        "--time-budget` (default 90)")
+                        "--time-budget` (default 600)")
+    b.add_argument("--max-elements", type=int, default=None, metavar="N",
+                   help="with --loads: the load check's element cap per part, as `kneedesign loadcheck "
+                        "--max-elements`")
     b.add_argument("--quiet", action="store_true", help="no progress and no summary")
     b.set_defaults(func=cmd_build)
 
@@ -131,13 +134,14 @@ def cmd_build(args) -> int:
             raise ParameterError(f"--loads {args.loads}: knee=false, the stock ANYmal C has no knee parts to check")
         log = read_log(args.loads)
         loads.check_time_budget(args.time_budget)
+    cap = {} if args.max_elements is None else {"max_elements": loads.check_max_elements(args.max_elements)}
     t0 = time.perf_counter()
     res = build_design(d, args.out, progress=not args.quiet, render=not args.no_render,
                        use_cache=not args.no_cache, force=args.force)
     dt = time.perf_counter() - t0
     failed = res.failed_checks
     if args.strict and args.loads is not None:
-        lc = loads.run_loadcheck(d, args.loads, res.out_dir, 2.0, log=log, time_budget_s=args.time_budget)
+        lc = loads.run_loadcheck(d, args.loads, res.out_dir, 2.0, log=log, time_budget_s=args.time_budget, **cap)
         if not lc["pass"]:
             failed = failed + [{"name": "loadcheck", "detail": f"min safety factor {lc['min_safety_factor']:.2f}"}]
     if not args.quiet:

@@ -275,8 +275,11 @@ def test_sweep_with_an_unreachable_scheduler_writes_nothing(tmp_path, monkeypatc
     assert tree(tmp_path) == before  # no results.sqlite, study.toml or .sweep.lock
 
 
-@pytest.mark.parametrize("value", ["0", "-5", "nan"])
-def test_loadcheck_time_budget_must_be_positive(tmp_path, monkeypatch, capsys, value):
+@pytest.mark.parametrize("flag,value,valid", [("--time-budget", "0", "> 0"), ("--time-budget", "-5", "> 0"),
+                                              ("--time-budget", "nan", "> 0"), ("--max-elements", "0", ">= 10000"),
+                                              ("--max-elements", "9999", ">= 10000")])
+def test_loadcheck_refinement_limits_are_checked_before_the_check_starts(tmp_path, monkeypatch, capsys, flag, value,
+                                                                        valid):
     import kneedesign.loads.check as check
 
     def reached(design):  # the old code went on to mesh and solve with this budget
@@ -286,8 +289,8 @@ def test_loadcheck_time_budget_must_be_positive(tmp_path, monkeypatch, capsys, v
     log = write_csv(_log(), tmp_path / "good.csv")
     before = tree(tmp_path)
     monkeypatch.chdir(tmp_path)
-    rc = main(["loadcheck", "--loads", str(log), "--out", "o", "--time-budget", value, "--quiet"])
-    refused(capsys, rc, "--time-budget", "> 0")
+    rc = main(["loadcheck", "--loads", str(log), "--out", "o", flag, value, "--quiet"])
+    refused(capsys, rc, flag, valid)
     assert tree(tmp_path) == before
 
 
@@ -300,6 +303,18 @@ def test_build_strict_time_budget_must_be_positive_before_anything_is_built(tmp_
     rc = main(["build", "--strict", "--loads", str(log), "--time-budget", value, "--out", str(tmp_path / "o"),
                "--no-render", "--quiet"])
     refused(capsys, rc, "--time-budget", "> 0")
+    assert not (tmp_path / "o").exists()
+    assert _builds_in(cache) == []
+
+
+def test_build_strict_element_cap_is_checked_before_anything_is_built(tmp_path, monkeypatch, capsys):
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("KNEEDESIGN_CACHE", str(cache))
+    log = write_csv(_log(), tmp_path / "good.csv")
+    monkeypatch.chdir(tmp_path)
+    rc = main(["build", "--strict", "--loads", str(log), "--max-elements", "100", "--out", str(tmp_path / "o"),
+               "--no-render", "--quiet"])
+    refused(capsys, rc, "--max-elements=100", ">= 10000")
     assert not (tmp_path / "o").exists()
     assert _builds_in(cache) == []
 

@@ -204,6 +204,34 @@ def test_convergence_loop_refines_until_the_peak_settles():
     assert 0.8 * 6e6 < peak < 1.2 * 6e6
 
 
+def test_refinement_stops_at_the_element_cap_and_says_so():
+    """A level above max_elements is never solved: the finest solved level is kept, unconverged, with
+    stopped == "elements" (a bracket check refined for a log's samples grew past 24 GB without a cap)."""
+    case = [{"tip": RegionLoad((0.0, 0.0, -10.0))}]
+    free = converge(lambda: tet_mesh(_bar(), max_edge_m=0.008), E, NU, [ROOT], [TIP], case, tol=0.05, max_levels=3)
+    counts = [lv.elements for lv in free.levels]
+    assert free.converged and free.stopped == "converged" and len(counts) >= 3
+    said = []
+    cap = (counts[0] + counts[1]) // 2  # level 1 would exceed it
+    capped = converge(lambda: tet_mesh(_bar(), max_edge_m=0.008), E, NU, [ROOT], [TIP], case, tol=0.05,
+                      max_levels=3, max_elements=cap, progress=said.append)
+    assert not capped.converged and capped.stopped == "elements"
+    assert [lv.elements for lv in capped.levels] == counts[:1] and capped.elements == counts[0] <= cap
+    assert f"would have {counts[1]} elements, above the cap of {cap}" in said[-1]
+    # a cap between levels 1 and 2 keeps level 1; one at the level-0 size keeps level 0 without refining
+    mid = converge(lambda: tet_mesh(_bar(), max_edge_m=0.008), E, NU, [ROOT], [TIP], case, tol=0.05,
+                   max_levels=3, max_elements=counts[1])
+    assert (mid.stopped, [lv.elements for lv in mid.levels]) == ("elements", counts[:2])
+    at = converge(lambda: tet_mesh(_bar(), max_edge_m=0.008), E, NU, [ROOT], [TIP], case, tol=0.05,
+                  max_levels=3, max_elements=counts[0], progress=said.append)
+    assert (at.stopped, len(at.levels)) == ("elements", 1) and "at or above the cap" in said[-1]
+    # the other stops are named too
+    assert converge(lambda: tet_mesh(_bar(), max_edge_m=0.008), E, NU, [ROOT], [TIP], case, tol=0.0,
+                    max_levels=1).stopped == "levels"
+    assert converge(lambda: tet_mesh(_bar(), max_edge_m=0.008), E, NU, [ROOT], [TIP], case, tol=0.0,
+                    max_levels=3, time_budget_s=1e-6).stopped == "time"
+
+
 def test_one_small_change_is_not_convergence():
     """With settle_levels = 2 a run whose level-1 change is already below tol still refines once more;
     with settle_levels = 1 it stops there (the rule before FEA_VERSION 5)."""

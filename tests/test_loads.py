@@ -281,7 +281,7 @@ def test_corner_case_file_errors(tmp_path):
 
 # ------------------------------------------------------------------------------------------ linearity
 def test_doubling_every_recorded_load_halves_every_safety_factor(tmp_path, monkeypatch, setup):
-    from kneedesign.loads.check import check_design
+    from kneedesign.loads.check import MAX_ELEMENTS, check_design
 
     monkeypatch.setenv("KNEEDESIGN_CACHE", str(tmp_path / "cache"))
     rng = np.random.default_rng(3)
@@ -308,11 +308,14 @@ def test_doubling_every_recorded_load_halves_every_safety_factor(tmp_path, monke
     zero = check_design(load_design(), None, tmp_path / "zero", log=log.scaled(0.0), **kw).report
     assert not [c for c in zero["cases"] if c["name"].startswith("recorded:")]  # no load, no recorded case
     assert set(one) == {"cases", "min_safety_factor", "required_safety_factor", "pass", "mesh"}
-    assert set(one["mesh"]) == {"elements", "converged", "recorded_unconverged", "refined_for_recorded"}
+    assert set(one["mesh"]) == {"elements", "converged", "recorded_unconverged", "refined_for_recorded", "stopped",
+                                "max_elements"}
     # the recorded cases that decide (below twice the required factor) are named: the mesh is not refined for them
     deciding = {c["name"] for c in one["cases"] if c["name"].startswith("recorded:")
                 and min(c["safety_factor"], c["fatigue_safety_factor"] or float("inf")) < 2.0 * one["required_safety_factor"]}
     assert deciding and set(one["mesh"]["recorded_unconverged"]) == deciding
+    # ... and why: the 1 s budget (the corner cases' pass, then the recorded pass that could not start)
+    assert one["mesh"]["stopped"]["bracket"] == "time" and one["mesh"]["max_elements"] == MAX_ELEMENTS
     assert zero["mesh"]["recorded_unconverged"] == []
     for c in one["cases"]:
         assert set(c) == {"name", "max_von_mises_pa", "safety_factor", "fatigue_safety_factor", "pass", "location_m"}
@@ -385,12 +388,13 @@ def test_recorded_cases_below_twice_the_required_factor_are_refined_for(tmp_path
     real, corner, calls, verdict = check.analyse_part, {}, [], {"converged": True}
 
     def spy(name, setup, conv, key, orientation, budget, progress=None, use_cache=True, settings=check.FeaSettings(),
-            start_mesh=None):
+            start_mesh=None, max_elements=check.MAX_ELEMENTS):
         if start_mesh is None:  # the corner cases' pass, on the level-0 mesh (a tight budget)
             m = real(name, setup, conv, key, orientation, 0.5, progress, use_cache, settings)
             corner[name] = (m, conv, key)
             return m
-        calls.append({"name": name, "conv": conv, "key": key, "start": start_mesh, "budget": budget})
+        calls.append({"name": name, "conv": conv, "key": key, "start": start_mesh, "budget": budget,
+                      "cap": max_elements})
         return replace(corner[name][0], converged=verdict["converged"])
 
     monkeypatch.setattr(check, "analyse_part", spy)
@@ -422,6 +426,17 @@ def test_recorded_cases_below_twice_the_required_factor_are_refined_for(tmp_path
     again = check.check_design(load_design(), None, tmp_path / "a", log=log.scaled(1.5), required_sf=5.0, **kw).report
     assert len(calls) == 2 and calls[1]["key"] != call["key"]  # another log, another entry
     assert bracket_unconverged(again) == again["mesh"]["refined_for_recorded"] != []
+    assert calls[1]["cap"] == check.MAX_ELEMENTS
+
+    # a corner cases' mesh already at the element cap is not refined for them: they are named, and why
+    capped = check.check_design(load_design(), None, tmp_path / "c", log=log, required_sf=5.0, max_elements=10_000,
+                                **kw).report
+    assert len(calls) == 2 and capped["mesh"]["elements"] > 10_000
+    assert bracket_unconverged(capped) == deciding and capped["mesh"]["refined_for_recorded"] == []
+    assert capped["mesh"]["stopped"]["bracket"] == "elements" and capped["mesh"]["max_elements"] == 10_000
+    assert capped["mesh"]["converged"] is False  # (the optimiser reads it as the check's verdict on convergence)
+    assert "element cap (raise --max-elements)" in check.unconverged_note(capped["mesh"]["recorded_unconverged"],
+                                                                          capped["mesh"]["stopped"])
 
 
 def test_a_budget_too_small_to_refine_for_recorded_cases_does_not_start(tmp_path, monkeypatch):
@@ -442,6 +457,7 @@ def test_a_budget_too_small_to_refine_for_recorded_cases_does_not_start(tmp_path
     assert [n for n in r["mesh"]["recorded_unconverged"] if not n.endswith("/shin")] == [
         c["name"] for c in r["cases"] if c["name"].startswith("recorded:") and not c["name"].endswith("/shin")
         and min(c["safety_factor"], c["fatigue_safety_factor"] or float("inf")) < 10.0]
+    assert r["mesh"]["stopped"]["bracket"] == "time" and r["mesh"]["converged"] is False
 
 
 def test_the_wheel_load_takes_the_axles_whole_flats_between_the_wheel_faces(setup):

@@ -515,3 +515,34 @@ def test_a_damaged_load_check_cache_is_recomputed_with_a_warning(tmp_path, monke
     assert (solves, again.from_cache) == ([1, 1], False)
     assert check.load_cached(path) is not None  # rewritten whole
     assert check.analyse_part(*args).from_cache and solves == [1, 1]
+
+
+@pytest.mark.parametrize("stopped", ["elements", "time"])
+def test_a_cached_check_stopped_short_is_solved_again_only_with_a_larger_limit(tmp_path, monkeypatch, stopped,
+                                                                             knee_setup_paper):
+    """Neither the time budget nor the element cap enters the cache key: an entry that stopped on one is
+    reused under the same or a smaller limit, and solved again under a larger one (the hint "raise
+    --time-budget / --max-elements" must work on a cached design)."""
+    from kneedesign.loads import check, fea
+
+    monkeypatch.setenv("KNEEDESIGN_CACHE", str(tmp_path))
+    unit = _tiny_unit()
+    solves = []
+
+    def solve(*a, **k):
+        solves.append((k["time_budget_s"], k["max_elements"]))
+        return fea.Converged(None, unit, [fea.ConvergenceLevel(1, 30, (1.0,), 0.01, 0.1)], False, stopped)
+
+    monkeypatch.setattr(check.fea, "converge", solve)
+
+    def run(budget, cap):
+        return check.analyse_part("bracket", knee_setup_paper, [], "k" * 64, "z", budget, max_elements=cap)
+
+    first = run(10.0, 20_000)
+    assert (first.stopped, first.from_cache, first.converged, len(solves)) == (stopped, False, False, 1)
+    same = run(10.0, 20_000)
+    assert (same.stopped, same.from_cache, len(solves)) == (stopped, True, 1)
+    other = run(10.0, 40_000) if stopped == "time" else run(50.0, 20_000)  # the other limit raised: reused
+    assert other.from_cache and len(solves) == 1
+    larger = run(50.0, 20_000) if stopped == "time" else run(10.0, 40_000)
+    assert not larger.from_cache and len(solves) == 2

@@ -14,7 +14,8 @@ from kneedesign.lazy import lazy_exports
 # 0.12 s (min of 3 runs, 2 shared cores under load 16); `kneedesign.loads.logs` is read by `build --loads`
 # before the build starts.
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
-    "check": ("STRESS_FIELD_FILE", "LoadCheckResult", "check_design", "check_time_budget", "corner_cases_path",
+    "check": ("STRESS_FIELD_FILE", "LoadCheckResult", "check_design", "check_max_elements", "check_time_budget",
+              "corner_cases_path",
               "knee_setup", "read_stress_field", "run_loadcheck", "safe_name", "unconverged_note"),
     "logs": ("LoadLog", "read_log", "write_csv"),
     "record": ("record_controlled", "record_scenario"),

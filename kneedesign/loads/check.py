@@ -43,7 +43,7 @@ import time
 import tomllib
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
@@ -73,6 +73,13 @@ FACE_CLEARANCE_M = 1e-6
 FEA_SEGMENTS = 32
 #: level-0 element size cap [m]
 LEVEL0_MAX_EDGE_M = 0.008
+#: default element cap of a part's refinement (`fea.converge`'s max_elements; --max-elements). Memory grows with the
+#: elements: a check refined for a log's 11 deciding samples peaked at 10.1 GB with 106 k bracket elements (about
+#: 95 kB an element: the factor and the unit stresses of every region), one at 163 k at 15.5 GB, and one bracket_opt
+#: design whose level-0 mesh already had 257 k was OOM-killed past 24 GB; the cap keeps one check near 15 GB
+MAX_ELEMENTS = 160_000
+#: the smallest cap accepted (a shin piece's level-0 mesh has 3-6 k elements)
+MIN_MAX_ELEMENTS = 10_000
 GRAVITY_M_S2 = 9.81
 #: recorded cases kept: the extreme sample of every contact-force component (both signs) and of the magnitudes
 MAX_RECORDED_CASES = 16
@@ -393,6 +400,8 @@ class PartModel:
     material: str
     from_cache: bool = False
     seconds: float = 0.0
+    #: why its refinement stopped (a key of fea.STOP_REASONS)
+    stopped: str = "converged"
 
     @property
     def elements(self) -> int:
@@ -464,13 +473,16 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
                  key: str | None, orientation: str, time_budget_s: float,
                  progress: Callable[[str], None] | None = None, use_cache: bool = True,
                  settings: FeaSettings = FeaSettings(),
-                 start_mesh: tuple[np.ndarray, np.ndarray] | None = None) -> PartModel:
+                 start_mesh: tuple[np.ndarray, np.ndarray] | None = None,
+                 max_elements: int = MAX_ELEMENTS) -> PartModel:
     """Solve (or load from the cache) the unit-load stresses of `bracket`, `shin` or `shin-refined`.
 
     The shin piece is solved in its own frame and placed into the part frame afterwards: `shin` on its
     level-0 mesh only (SHIN_UNIT_CASES, `convergence_cases` unused), `shin-refined` refined for
     `convergence_cases` like the bracket. `start_mesh` (nodes, tets in the part's own frame) replaces the
-    level-0 mesh as the refinement's start (a mesh already refined for other cases)."""
+    level-0 mesh as the refinement's start (a mesh already refined for other cases). A cached entry whose
+    refinement stopped on the time budget or the element cap is solved again when `time_budget_s` or
+    `max_elements` is larger than the one it stopped on (neither enters the key)."""
     part = setup.parts[BRACKET_PART if name == "bracket" else SHIN_PART]
     refined_shin = name == "shin-refined"
     path = cache_path(key, name) if key else None
@@ -483,12 +495,18 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
     def placed(unit: fea.UnitStresses) -> fea.UnitStresses:
         return unit if placement is None else unit.transformed(*placement)
 
+    say = (lambda s: progress(f"{name}: {s}")) if progress else None
     cached = load_cached(path) if use_cache and path is not None else None
     if cached is not None:  # a damaged entry gave a one-line warning and None: it is solved again
-        unit, converged, levels = cached
-        return PartModel(name, placed(unit), converged, levels, strength, mat.fatigue_endurance_pa, mat.name, True,
-                         time.perf_counter() - t0)
-    say = (lambda s: progress(f"{name}: {s}")) if progress else None
+        unit, converged, levels, meta = cached
+        stopped = meta.get("stopped", "converged" if converged else "time")  # (entries older than the element cap)
+        if not converged and ((stopped == "time" and time_budget_s > float(meta.get("time_budget_s", 0.0)))
+                              or (stopped == "elements" and max_elements > int(meta.get("max_elements", 0)))):
+            if say:
+                say(f"the cached check stopped on {fea.STOP_REASONS[stopped]}, smaller than this one's: solving again")
+        else:
+            return PartModel(name, placed(unit), converged, levels, strength, mat.fatigue_endurance_pa, mat.name,
+                             True, time.perf_counter() - t0, stopped)
     if name == "bracket":
         surface = part.mesh
         fixed, loaded = bracket_regions(setup, settings.supports)
@@ -510,7 +528,7 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
     build = (lambda: start_mesh) if start_mesh is not None else (lambda: fea.tet_mesh(surface, LEVEL0_MAX_EDGE_M))
     res = fea.converge(build, mat.youngs_modulus_pa, mat.poisson_ratio,
                        fixed, loaded, cases, time_budget_s=time_budget_s, progress=say, surfaces=surfaces,
-                       governing_stress_pa=governing,
+                       governing_stress_pa=governing, max_elements=max_elements,
                        max_levels=0 if settings.screening or not math.isfinite(governing) else 4)
     levels = [{"elements": lv.elements, "dofs": lv.dofs, "max_peak_pa": max(lv.peaks_pa, default=0.0),
                "change": None if not math.isfinite(lv.change) else lv.change, "seconds": lv.seconds,
@@ -519,15 +537,16 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
     converged = res.converged and not settings.screening
     if path is not None:
         try:
-            res.unit.save(path, converged=converged, levels=json.dumps(levels))
+            res.unit.save(path, converged=converged, levels=json.dumps(levels), stopped=res.stopped,
+                          time_budget_s=repr(float(time_budget_s)), max_elements=int(max_elements))
         except OSError:
             pass  # a read-only cache must not fail the check
     return PartModel(name, placed(res.unit.rounded()), converged, levels, strength, mat.fatigue_endurance_pa,
-                     mat.name, False, time.perf_counter() - t0)
+                     mat.name, False, time.perf_counter() - t0, res.stopped)
 
 
-def load_cached(path: Path) -> tuple[fea.UnitStresses, bool, list[dict]] | None:
-    """(unit stresses, converged, levels) from a load-check cache file; None when there is none, and
+def load_cached(path: Path) -> tuple[fea.UnitStresses, bool, list[dict], dict[str, str]] | None:
+    """(unit stresses, converged, levels, meta) from a load-check cache file; None when there is none, and
     None with a one-line warning when it is damaged (truncated, not a zip, arrays that do not fit), so
     the part is solved again and the file rewritten."""
     if not path.is_file():
@@ -538,7 +557,10 @@ def load_cached(path: Path) -> tuple[fea.UnitStresses, bool, list[dict]] | None:
         levels = json.loads(meta.get("levels", "[]"))
         if not isinstance(levels, list):
             raise ValueError("levels is not a list")
-        return unit, meta.get("converged") == "True", levels
+        if meta.get("stopped", "converged") not in fea.STOP_REASONS:
+            raise ValueError(f"unknown stop reason {meta['stopped']!r}")
+        float(meta.get("time_budget_s", 0.0)), int(meta.get("max_elements", 0))  # (ValueError when damaged)
+        return unit, meta.get("converged") == "True", levels, meta
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
         sys.stderr.write(f"warning: load-check cache {path} is damaged ({type(e).__name__}: "
                          f"{str(e).splitlines()[0] if str(e) else ''}); recomputing\n")
@@ -597,6 +619,15 @@ class LoadCheckResult:
     details: dict
 
 
+def check_max_elements(max_elements) -> int:
+    """The element cap as given, validated: an integer >= MIN_MAX_ELEMENTS (else a ParameterError naming
+    --max-elements)."""
+    if isinstance(max_elements, bool) or not isinstance(max_elements, (int, np.integer)) \
+            or max_elements < MIN_MAX_ELEMENTS:
+        raise ParameterError(f"--max-elements={max_elements!r} is not valid: an integer >= {MIN_MAX_ELEMENTS}")
+    return int(max_elements)
+
+
 def check_time_budget(time_budget_s) -> float:
     """The refinement budget [s] as given, validated: a finite number > 0 (else a ParameterError naming
     --time-budget)."""
@@ -613,8 +644,8 @@ def run_loadcheck(design, loads_path, out_dir, required_sf: float = 2.0, **kwarg
 def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientation: str = "z",
                  topic: str = "/joint_states", corner_path: Path | None = None,
                  progress: Callable[[str], None] | None = None, pictures: bool = True, use_cache: bool = True,
-                 time_budget_s: float = 90.0, log: LoadLog | None = None, supports: str = "washer",
-                 screening: bool = False) -> LoadCheckResult:
+                 time_budget_s: float = 600.0, log: LoadLog | None = None, supports: str = "washer",
+                 screening: bool = False, max_elements: int = MAX_ELEMENTS) -> LoadCheckResult:
     """Check the knee bracket and the shin tube of `design` against a joint-load log and the corner cases.
 
     Writes OUT/loadcheck.json and, with `pictures`, OUT/stress_<case>.png (worst cases) and
@@ -631,6 +662,8 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
             below twice the required factor, see `_refine_for_recorded`), > 0; the shin gets 40 % of it.
         supports: bolt supports of the bracket flange, one of SUPPORTS ("washer" default, "bores").
         screening: level-0 meshes only (see FeaSettings); the report says "converged": false.
+        max_elements: element cap of each part's refinement (>= MIN_MAX_ELEMENTS): a part refined up to it stops
+            unconverged, and loadcheck.json's mesh ``stopped`` says so.
 
     Returns:
         LoadCheckResult (report = the loadcheck.json content). A log without any load adds
@@ -639,6 +672,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
     if not (isinstance(required_sf, (int, float)) and math.isfinite(required_sf) and required_sf > 0):
         raise ParameterError(f"required_sf={required_sf!r} is not valid: a number > 0")
     check_time_budget(time_budget_s)
+    check_max_elements(max_elements)
     if orientation not in ORIENTATIONS:
         raise ParameterError(f"build orientation {orientation!r} is not valid: one of {', '.join(ORIENTATIONS)}")
     if supports not in SUPPORTS:
@@ -663,7 +697,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
     # the parts are independent: solve them side by side (SuperLU and numpy release the GIL)
     with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
         futures = {name: pool.submit(analyse_part, name, setup, conv, cache_key(design, name, text, settings, setup),
-                                     orientation, budget, say, use_cache, settings)
+                                     orientation, budget, say, use_cache, settings, max_elements=max_elements)
                    for name, (conv, budget) in jobs.items()}
         models = {name: f.result() for name, f in futures.items()}
     if "shin" in models and not screening:
@@ -676,7 +710,8 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
             extra = [fatigue_equivalent(r.shin, sh.strength_pa, sh.endurance_pa) for r in recorded if r.shin]
             models["shin"] = analyse_part("shin-refined", setup, sh_conv + extra,
                                           cache_key(design, "shin-refined", text, settings, recorded=extra),
-                                          orientation, 0.4 * time_budget_s, say, use_cache, settings)
+                                          orientation, 0.4 * time_budget_s, say, use_cache, settings,
+                                          max_elements=max_elements)
     t_eval = time.perf_counter()
     wanted = []  # (name, part, load variants, cyclic), in the report's order
     for c in corners:
@@ -698,7 +733,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         if "bracket" in models:
             models["bracket"], refined_for, recorded_converged["bracket"] = _refine_for_recorded(
                 models["bracket"], wanted, factors, setup, design, text, settings, orientation, time_budget_s, say,
-                use_cache, br_conv)
+                use_cache, br_conv, max_elements)
         if refined_for:
             cases, worst_loads, factors = _evaluate(wanted, models, required_sf)
     min_sf = min(factors) if factors else math.inf
@@ -712,7 +747,8 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         "pass": bool(all(c["pass"] for c in cases)),
         "mesh": {"elements": int(sum(m.elements for m in models.values())),
                  "converged": bool(all(m.converged for m in models.values())),
-                 "recorded_unconverged": unconverged, "refined_for_recorded": refined_for},
+                 "recorded_unconverged": unconverged, "refined_for_recorded": refined_for,
+                 "stopped": {k: m.stopped for k, m in models.items()}, "max_elements": int(max_elements)},
     }
     if not recorded:
         report["recorded"] = NO_LOAD
@@ -777,20 +813,26 @@ def fatigue_equivalent(loads: Mapping[str, fea.RegionLoad], strength_pa: float, 
 
 def _refine_for_recorded(model: PartModel, wanted: Sequence[tuple], factors: Sequence[float], setup: KneeSetup,
                          design, corner_text: str, settings: FeaSettings, orientation: str, time_budget_s: float,
-                         say: Callable[[str], None], use_cache: bool, corner_loads: list
-                         ) -> tuple[PartModel, list[str], bool]:
+                         say: Callable[[str], None], use_cache: bool, corner_loads: list,
+                         max_elements: int = MAX_ELEMENTS) -> tuple[PartModel, list[str], bool]:
     """(model, names, converged): the bracket refined for its recorded cases and corner cases together, from its
     corner-case mesh on, when a recorded case is below twice the required factor on that mesh (else `model` as
     it is), the names of those recorded cases it was refined for, and whether it converged for them. Every recorded
     case of the bracket is watched, so one that falls below the line under refinement is followed too.
 
     When the budget cannot hold a refined level (the start mesh's solve plus one of twice its cost, as
-    `fea.converge` judges), the refinement is not started: it could only solve the start mesh again."""
+    `fea.converge` judges), or the corner cases' mesh is already at the element cap, the refinement is not
+    started (it could only solve the start mesh again): the model comes back unconverged, with the reason as its
+    `stopped`, so loadcheck.json's mesh says "converged": false."""
     line = 2.0 * settings.required_sf
     mine = [vs[0] for (_, part, vs, cyclic) in wanted if part == "bracket" and cyclic]
     deciding = [name for (name, part, _, cyclic), f in zip(wanted, factors) if part == "bracket" and cyclic and f < line]
     if not deciding:
         return model, [], True
+    if model.stopped == "elements" or model.elements >= max_elements:
+        say(f"bracket: {len(deciding)} recorded case(s) below {line:g}; the corner cases' mesh ({model.elements} "
+            f"elements) is at the element cap of {max_elements}: not refined for them")
+        return replace(model, converged=False, stopped="elements"), [], False
     extra = [fatigue_equivalent(ld, model.strength_pa, model.endurance_pa) for ld in mine]
     key = cache_key(design, "bracket", corner_text, settings, setup, recorded=extra)
     start_s = model.levels[-1]["seconds"] if model.levels else 0.0
@@ -798,21 +840,29 @@ def _refine_for_recorded(model: PartModel, wanted: Sequence[tuple], factors: Seq
     if not cached and time_budget_s < 3.0 * start_s:
         say(f"bracket: {len(deciding)} recorded case(s) below {line:g}; a {time_budget_s:g} s budget cannot refine "
             f"for them (a level takes ~{start_s:.0f} s)")
-        return model, [], False
+        return replace(model, converged=False, stopped="time"), [], False
     say(f"bracket: refining for {len(deciding)} recorded case(s) below {line:g} too")
     refined = analyse_part("bracket", setup, corner_loads + extra, key, orientation, time_budget_s, say, use_cache,
-                           settings, (model.unit.nodes_m, model.unit.tets))
+                           settings, (model.unit.nodes_m, model.unit.tets), max_elements)
     return refined, deciding, refined.converged
 
 
-def unconverged_note(names: Sequence[str]) -> str:
+#: what to raise when a refinement stopped on it (`unconverged_note`)
+STOP_REMEDIES = {"time": "the time budget (raise --time-budget)", "elements": "the element cap (raise --max-elements)",
+                 "levels": "the level limit"}
+
+
+def unconverged_note(names: Sequence[str], stopped: Mapping[str, str] | None = None) -> str:
     """The sentence that names loadcheck.json's ``recorded_unconverged`` cases ("" for none), for the table and the
-    HTML report."""
+    HTML report; `stopped` (loadcheck.json's mesh ``stopped``, per part) says where their refinement stopped
+    (without it, or when no part stopped short, the possible reasons are listed)."""
     if not names:
         return ""
     shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+    why = [STOP_REMEDIES[r] for r in dict.fromkeys((stopped or {}).values()) if r in STOP_REMEDIES]
+    why = " and ".join(why) if why else "the time budget (raise --time-budget), the element cap (raise --max-elements)"
     return (f"{len(names)} recorded case(s) below twice the required safety factor ({shown}) are not converged: "
-            "their refinement stopped on the time budget (raise --time-budget) or the check is a screening one")
+            f"their refinement stopped on {why}, or the check is a screening one")
 
 
 def safe_name(case_name: str) -> str:
@@ -971,6 +1021,6 @@ def print_table(report: dict, details: dict | None = None, console=None) -> None
     console.print(f"min safety factor {'-' if mins is None else f'{mins:.2f}'}; mesh {m['elements']} elements, "
                   f"{'converged' if m['converged'] else 'NOT converged'}{extra}; "
                   f"{'[green]PASS[/]' if report['pass'] else '[red]FAIL[/]'}")
-    note = unconverged_note(m.get("recorded_unconverged") or [])
+    note = unconverged_note(m.get("recorded_unconverged") or [], m.get("stopped"))
     if note:
         console.print(f"note: {note}")

@@ -31,10 +31,14 @@ def register(subparsers) -> None:
                     help="SLS build orientation of the load path: z = weaker build direction (default), xy")
     lc.add_argument("--topic", default="/joint_states", help="JointState topic in a bag (default /joint_states)")
     lc.add_argument("--corner-cases", type=Path, metavar="FILE", help="corner cases TOML (default cad/load_cases.toml)")
-    lc.add_argument("--time-budget", type=float, default=90.0, metavar="S",
+    lc.add_argument("--time-budget", type=float, default=600.0, metavar="S",
                     help="wall time for the bracket's mesh refinement [s] per pass (the corner cases; then, when a "
                          "recorded case is below twice the required SF, the recorded cases), the shin gets 40 %% "
-                         "(default 90)")
+                         "(default 600, a guard: refinement stops where the peaks settle)")
+    lc.add_argument("--max-elements", type=int, default=None, metavar="N",
+                    help="element cap of each part's refinement, an integer >= 10000: memory grows with the "
+                         "elements; a part refined up to it stops unconverged and loadcheck.json's mesh "
+                         "\"stopped\" says so (default: the check's own, written as mesh \"max_elements\")")
     lc.add_argument("--supports", choices=("washer", "bores"), default="washer",
                     help="bracket bolt supports: washer annuli under head and on the drive face, bores free "
                          "(default), or clamped bore walls")
@@ -86,7 +90,8 @@ def cmd_loadcheck(args: argparse.Namespace) -> int:
     res = check_design(d, args.loads, out, args.required_sf, orientation=args.orientation, topic=args.topic,
                        corner_path=args.corner_cases, progress=progress, pictures=not args.no_pictures,
                        use_cache=not args.no_cache, time_budget_s=args.time_budget, supports=args.supports,
-                       screening=args.screening)
+                       screening=args.screening,
+                       **({} if args.max_elements is None else {"max_elements": args.max_elements}))
     if not args.quiet:
         from rich.console import Console
 

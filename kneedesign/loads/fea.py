@@ -915,6 +915,9 @@ def _block_csr_upper(element_nodes: np.ndarray, blocks: np.ndarray, n_nodes: int
 
 
 # ------------------------------------------------------------------------------------------- convergence
+#: why `converge` stopped refining (Converged.stopped), and what each means to a reader
+STOP_REASONS = {"converged": "converged", "levels": "the level limit", "time": "the time budget",
+                "elements": "the element cap"}
 @dataclass(frozen=True)
 class ConvergenceLevel:
     elements: int
@@ -935,6 +938,9 @@ class Converged:
     unit: UnitStresses
     levels: list[ConvergenceLevel] = field(default_factory=list)
     converged: bool = False
+    #: why refinement stopped: one of STOP_REASONS ("converged", "levels": max_levels reached, "time": the
+    #: time budget, "elements": the next level would have exceeded max_elements)
+    stopped: str = "converged"
 
     @property
     def elements(self) -> int:
@@ -948,7 +954,8 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
              bisections: int = 3, singular_radius_m: float = SINGULAR_RADIUS_M, time_budget_s: float | None = None,
              progress: Callable[[str], None] | None = None, surfaces: Sequence[Cylinder] = (),
              solver: str = "auto", governing_stress_pa: float | None = None, settle_levels: int = 2,
-             on_level: Callable[[ElasticModel, UnitStresses], None] | None = None) -> Converged:
+             on_level: Callable[[ElasticModel, UnitStresses], None] | None = None,
+             max_elements: int | None = None) -> Converged:
     """Refine the mesh around the stress peaks until they settle.
 
     Level 0 is the mesh `build()` returns. Each further level runs `bisections` rounds of conforming
@@ -973,6 +980,9 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
         time_budget_s: stop refining (unconverged) when the next level would likely exceed it [s].
         settle_levels: successive refinements whose change must be below `tol` (>= 1).
         on_level: called with each level's model and unit stresses (diagnostics, tests).
+        max_elements: stop refining (unconverged, ``stopped="elements"``) rather than solve a level with more
+            elements than this; memory grows with the elements (the factor and the unit stresses of every
+            region). A level-0 mesh above it is still solved, and not refined.
 
     Returns:
         Converged with the finest model, history and flag.
@@ -1021,9 +1031,13 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
         if top == 0.0 or settled or not judged.any():  # (or no case near the required safety factor): done
             return Converged(model, unit, levels, True)
         if level == max_levels:
-            break
+            return Converged(model, unit, levels, False, "levels")
         if time_budget_s is not None and time.perf_counter() - t_start + 2.0 * dt > time_budget_s:
-            break
+            return Converged(model, unit, levels, False, "time")
+        if max_elements is not None and model.n_elements >= max_elements:
+            if progress:
+                progress(f"not refined further: {model.n_elements} elements, at or above the cap of {max_elements}")
+            return Converged(model, unit, levels, False, "elements")
         score = np.max(np.where(gov[:, None], kept / np.maximum(peaks, DIVIDE_GUARD)[:, None], -1.0), axis=0)
         hot = np.flatnonzero(score >= near_peak)
         hot = hot[np.argsort(-score[hot], kind="stable")[:max_zones]]
@@ -1047,10 +1061,15 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
                         mesh = replace(mesh, doflocs=np.ascontiguousarray(snapped.T))
             finally:
                 skfem_log.setLevel(old_level)
+        if max_elements is not None and mesh.t.shape[1] > max_elements:
+            if progress:
+                progress(f"not refined further: level {level + 1} would have {mesh.t.shape[1]} elements, above the "
+                         f"cap of {max_elements}")
+            return Converged(model, unit, levels, False, "elements")
         nodes, tets = mesh.p.T.copy(), mesh.t.T.astype(np.int64).copy()
         prev, prev_gov = peaks, gov
         t_mesh = time.perf_counter() - t_refine
-    return Converged(model, unit, levels, False)
+    return Converged(model, unit, levels, False, "levels")
 
 
 def _snap_boundary_nodes(nodes: np.ndarray, tets: np.ndarray, first: int, surfaces: Sequence[Cylinder]) -> np.ndarray:

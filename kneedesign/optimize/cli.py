@@ -60,7 +60,8 @@ def print_summary(s) -> None:
                    if e.get("verified") and (e.get("converged") or {}).get("fea_converged") == 0.0]
     if unconverged:
         c.print(f"  [yellow]warning[/]: the converged check of trial(s) {', '.join(unconverged)} stopped refining "
-                "unconverged (time_budget_s); their SF is not a converged figure")
+                "unconverged (time_budget_s, or the load check's element cap: see their loadcheck.json's mesh "
+                "\"stopped\"); their SF is not a converged figure")
     if not summary["finalists"]:
         c.print("  [red]no finalist[/] (no feasible trial, or none passed the converged check)")
         return

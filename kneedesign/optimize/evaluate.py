@@ -167,17 +167,10 @@ def load_check(design, fea_level: str, out_dir: Path, required_sf: float = 2.0, 
         return check_design(design, None, out_dir, required_sf, orientation=orientation,
                             corner_path=screening_corner_file(), pictures=False,
                             time_budget_s=SCREENING_BUDGET_S, log=log).report
-    kw = dict(orientation=orientation, pictures=pictures, time_budget_s=time_budget_s, log=log)
-    res = check_design(design, None, out_dir, required_sf, **kw)
-    bracket = res.details["models"].get("bracket", {})
-    if not res.report["mesh"]["converged"] and bracket.get("from_cache"):
-        # the load-check cache key does not know the time budget: a bracket entry a shorter budget left
-        # unconverged must not stand in for a converged check, so solve again (the new result replaces the
-        # entry). Only the bracket's: the shin is cached on the shin's parameters, the same for every trial,
-        # and a cached shin made every verification solve the bracket twice (and keep the second, shorter-
-        # lived refinement: trial 28 of runs/bracket_opt gave SF 2.38, then 2.18)
-        res = check_design(design, None, out_dir, required_sf, use_cache=False, **kw)
-    return res.report
+    # a cached bracket entry that a shorter budget left unconverged is solved again by the check itself
+    # (`analyse_part`), so it never stands in for a converged check
+    return check_design(design, None, out_dir, required_sf, orientation=orientation, pictures=pictures,
+                        time_budget_s=time_budget_s, log=log).report
 
 
 def evaluate_design(task: TrialTask) -> TrialResult:

@@ -54,7 +54,7 @@ def loadcheck_section(folder: Path) -> Section:
                f"{'converged' if mesh.get('converged') else '<b>not converged</b> (screening accuracy)'}.</p>")
     if lc.get("recorded"):
         summary += f'<p class="note">Recorded cases: none, {esc(lc["recorded"])}.</p>'
-    note = unconverged_note(mesh.get("recorded_unconverged") or [])
+    note = unconverged_note(mesh.get("recorded_unconverged") or [], mesh.get("stopped"))
     if note:
         summary += f'<p class="note">{esc(note)}.</p>'
     body = [summary, '<p class="note">Worst first. Corner cases come from <code>cad/load_cases.toml</code>, '
