@@ -167,7 +167,8 @@ def test_creep_from_a_noisy_stand_lands_on_four_feet_and_lifts_an_unloaded_leg(p
 def test_contact_compliance_does_not_depend_on_the_case_model_it_is_measured_on(paper_build):
     """A lane's creep is built from its first case's model, so the compliance must be the same for every case of
     the design: on the case's own slope and friction the stand slid at mu 0.3 from 20 deg and the figure moved
-    10-fold (2.5e-6 ... 3.0e-5), which made a case's run depend on its batch mates."""
+    10-fold (2.5e-6 ... 3.0e-5), which made a case's run depend on its batch mates; and the shipped bracket's
+    figure lies on a rounding edge, where the +-5 kg base gave 3.0e-5 or 3.1e-5."""
     import math
 
     from kneedesign.gaits.creep import contact_compliance_m_n
@@ -175,11 +176,12 @@ def test_contact_compliance_does_not_depend_on_the_case_model_it_is_measured_on(
     base = mujoco.MjModel.from_xml_path(str(paper_build.out_dir / "mjcf" / "scene.xml"))
     base.opt.cone, base.opt.impratio = mujoco.mjtCone.mjCONE_ELLIPTIC, 100.0   # the engine's case models
     values = set()
-    for slope_deg, mu, dm in ((0, 1.0, 0), (20, 0.3, 0), (40, 0.3, 5), (40, 1.25, -5)):
+    for slope_deg, mu, dm in ((0, 1.0, 0), (20, 0.3, 0), (40, 0.3, 5), (40, 1.25, -5), (0, 1.0, 5), (0, 1.0, -5)):
         m = copy.copy(base)
         s = math.radians(slope_deg)
         m.opt.gravity[:] = 9.81 * np.array([-math.sin(s), 0.0, -math.cos(s)])
         m.geom_friction[:, 0] = mu
+        m.body_inertia[1] *= (m.body_mass[1] + dm) / m.body_mass[1]  # as the engine's case models scale the base
         m.body_mass[1] += dm
         mujoco.mj_setConst(m, mujoco.MjData(m))
         values.add(contact_compliance_m_n(m))

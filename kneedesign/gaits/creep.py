@@ -290,16 +290,23 @@ def contact_compliance_m_n(model, settle_s: float = 1.0) -> float:
     over their mean normal force, to two significant digits. MuJoCo's soft contact is linear in the load here:
     1.59e-5 m/N from 56 to 227 N on the paper design as compiled (1.29e-5 on the stock robot), 3.0e-5 (2.5e-5)
     with the engine's elliptic no-creep cones. A lane's controller is built from its first case's model, and a case
-    must not depend on which that is: a +-5 kg base moves the figure by 0.1 % (hence the rounding), and the case's
-    slope and friction would move it 10-fold (the stand slides on 20-40 deg at mu 0.3), hence level ground.
-    0 without loaded feet."""
+    must not depend on which that is: the case's slope and friction would move the figure 10-fold (the stand slides
+    on 20-40 deg at mu 0.3), hence level ground; a +-5 kg base moves it by about 0.1 %, which the rounding hid only
+    away from a rounding edge (the shipped bracket's figure lies at 3.05e-5: 3.0 or 3.1 by the case's mass), hence
+    the base at a mass no case changes: that of the rest of the robot (26.33 kg against the MJCF's 26.37 kg on the
+    paper design), its inertia scaled with it, as a case scales it. 0 without loaded feet."""
     import copy
 
     import mujoco
     model = copy.copy(model)
     model.opt.gravity[:] = (0.0, 0.0, -float(np.linalg.norm(model.opt.gravity)))
     model.geom_friction[:, 0] = 1.0
+    base = 1  # the free base body (a case's base-mass change scales its mass and inertia)
+    rest_kg = float(model.body_subtreemass[base] - model.body_mass[base])
+    model.body_inertia[base] *= rest_kg / model.body_mass[base]
+    model.body_mass[base] = rest_kg
     d = mujoco.MjData(model)
+    mujoco.mj_setConst(model, d)
     d.qpos[:] = model.key_qpos[0]
     d.ctrl[:] = model.key_qpos[0][7:7 + model.nu]
     for _ in range(round(settle_s / model.opt.timestep)):
