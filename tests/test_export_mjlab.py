@@ -153,14 +153,19 @@ def test_names_groups_and_collision_regexes(robot_xml, model, export):
     geoms = _names(model, mujoco.mjtObj.mjOBJ_GEOM)
     collides = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
     base_like = classify_geoms(model).base
+    counts = dict.fromkeys(groups, 0)
     for i, name in enumerate(geoms):
         hits = [k for k, rx in groups.items() if re.match(rx, name)]
         if collides[i]:
             assert len(hits) == 1 and by_class[name] == hits[0], (name, hits, by_class[name])
             assert (hits[0] in ("base", "drive")) == bool(base_like[i]), name
+            counts[hits[0]] += 1
         else:
             assert hits == [] and name.endswith("_visual"), name
-    assert export.manifest["contact_groups"] == {"base": 13, "drive": 8, "thigh": 8, "knee": 448, "foot": 4}
+    # the manifest counts what the model has: one foot sphere and two drive geoms per leg, the stock base's 13,
+    # the knee parts' spheres (the decomposition's, so not a fixed number)
+    assert export.manifest["contact_groups"] == counts
+    assert (counts["foot"], counts["drive"], counts["thigh"], counts["base"]) == (4, 8, 8, 13) and counts["knee"] > 100
 
 
 def test_spheres_and_hulls_collide_the_knee_differently_with_one_mass(tmp_path, design, robot_xml, model,

@@ -67,6 +67,8 @@ SPAWN_DROP_M = 0.01
 SETTLE_S = 1.0
 #: mjlab's velocity task: physics step [s] and decimation (policy at 50 Hz)
 SIM_DT_S, DECIMATION = 0.005, 4
+#: samples (policy steps) at the end of the settle over which a support's contact is judged (as the round trip's)
+SETTLE_WINDOW = 5
 #: action = (target - default) / ACTION_SCALE (mjlab's default; legged_gym's ANYmal uses 0.5 too)
 ACTION_SCALE = 0.5
 
@@ -307,8 +309,12 @@ def settle_crawl(robot_xml: Path, d: Design, pose: PoseRecord) -> dict:
     if res.status != "ok":
         raise GeometryError(f"kneedesign's settle of the crawl pose failed: {res.reason}")
     tr = res.trace
-    return {"base_height_m": float(tr.qpos[-1, 2]), "foot_contacts": int(tr.foot[-1].sum()),
-            "knee_contacts": int(tr.knee[-1].sum()), "base_contact": bool(tr.base_contact[-1]),
+    # a support is down when it touches in most of the last SETTLE_WINDOW samples: single samples chatter (at these
+    # stiff gains the crawl vibrates by millimetres, and a loaded wheel's spheres touch and part; the shipped design
+    # showed 2, 3 or 4 knees from sample to sample), as the round trip's mean force over its window does
+    down = lambda flags: int((flags[-SETTLE_WINDOW:].mean(axis=0) > 0.5).sum())  # noqa: E731
+    return {"base_height_m": float(tr.qpos[-1, 2]), "foot_contacts": down(tr.foot),
+            "knee_contacts": down(tr.knee), "base_contact": bool(tr.base_contact[-1]),
             "giim_rad": float(tr.giim_rad[-1]), "duration_s": SETTLE_S, "timestep_s": SIM_DT_S}
 
 
