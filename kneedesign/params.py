@@ -109,11 +109,14 @@ class Design:
     tread_ring_material: str = _p("polyurethane_90a", "-", doc="tread ring material (cad/materials.toml)",
                                   group="wheel", choices=MATERIAL_CHOICES, option="tread_ring")
     # --- knee bracket (SLS printed) ---------------------------------------------------------------
-    # defaults: the optimised bracket of issue 18 (the lightest verified design of `kneedesign optimize
-    # studies/bracket_opt.toml`, rounded to 0.1 mm); the first print is cad/presets/paper_first_print.toml
+    # defaults: the bracket of issue 18 that passes the corner cases and the crawl's own walking loads up 20 deg
+    # (studies/loads/crawl_uphill20.csv), converged: the optimiser's design (trial 28 of studies/bracket_opt.toml,
+    # wall 12.0, fillet 1.4 mm, 8 bolts) with a 13.5 mm flange, a 42 mm clamp and the hex axle widened (flats 0.6
+    # of the hub) and filleted 3 mm at its root, found by hand from the search's figures (README, *The crawl's own
+    # loads*); the first print is cad/presets/paper_first_print.toml
     bracket_flange_radius_m: float = _p(0.045, "m", 0.02, 0.08, "flange radius on the KFE drive output",
                                         group="bracket")
-    bracket_flange_thickness_m: float = _p(0.0098, "m", SLS_MIN_WALL_M, 0.03, "flange thickness", group="bracket")
+    bracket_flange_thickness_m: float = _p(0.0135, "m", SLS_MIN_WALL_M, 0.03, "flange thickness", group="bracket")
     bracket_bolt_circle_radius_m: float = _p(0.033, "m", 0.005, 0.075, "bolt-circle radius", group="bracket")
     bracket_bolt_count: int = _p(8, "-", 3, 16, "bolts on the bolt circle", group="bracket")
     bracket_bolt_diameter_m: float = _p(0.004, "m", 0.002, 0.01, "bolt clearance-hole diameter (M4)",
@@ -126,16 +129,15 @@ class Design:
     bracket_face_fillet_radius_m: float = _p(0.0, "m", 0.0, 0.006,
                                              "fillet where the arm's sides rise from the flange's outer face "
                                              "(0 = sharp edge)", group="bracket", quiet_default=True)
-    bracket_axle_flats_ratio: float = _p(0.5, "-", 0.3, 0.75,
+    bracket_axle_flats_ratio: float = _p(0.6, "-", 0.3, 0.75,
                                          "the hex axle's (and the wheel's hub bore's) across-flats width over the "
-                                         "hub diameter", group="bracket", quiet_default=True)
-    bracket_axle_fillet_radius_m: float = _p(0.0, "m", 0.0, 0.01,
+                                         "hub diameter", group="bracket")
+    bracket_axle_fillet_radius_m: float = _p(0.003, "m", 0.0, 0.01,
                                              "fillet where the hex axle rises from the spacer face, the wheel's "
-                                             "hub bore relieved to match (0 = sharp edge)", group="bracket",
-                                             quiet_default=True)
+                                             "hub bore relieved to match (0 = sharp edge)", group="bracket")
     bracket_clamp_offset_m: float = _p(0.06, "m", KFE_DRIVE_RADIUS_M, 0.20,
                                        "KFE axis to the top of the shin clamp, along the shin", group="bracket")
-    bracket_clamp_length_m: float = _p(0.053, "m", 0.01, 0.10, "shin clamp length", group="bracket")
+    bracket_clamp_length_m: float = _p(0.042, "m", 0.01, 0.10, "shin clamp length", group="bracket")
     bracket_material: str = _p("pa12_sls", "-", doc="bracket material (cad/materials.toml)", group="bracket",
                                choices=MATERIAL_CHOICES)
     # --- shin and foot ----------------------------------------------------------------------------

@@ -84,14 +84,22 @@ def test_face_fillet_radius_is_validated_against_the_ledge():
         load_design("paper", overrides={"bracket_face_fillet_radius_m": -0.001})
 
 
-@pytest.mark.parametrize("name, default, other", [("bracket_face_fillet_radius_m", 0.0, 0.001),
-                                                  ("bracket_axle_fillet_radius_m", 0.0, 0.001),
-                                                  ("bracket_axle_flats_ratio", 0.5, 0.6)])
-def test_fillet_at_its_default_leaves_the_design_unchanged(name, default, other):
+def test_fillet_at_its_default_leaves_the_design_unchanged():
+    name = "bracket_face_fillet_radius_m"
     d = load_design("paper")
-    assert getattr(d, name) == default
+    assert getattr(d, name) == 0.0
     assert name not in d.hashed_dict() and name not in d.as_dict()
-    assert name in load_design("paper", overrides={name: other}).hashed_dict()
+    assert name in load_design("paper", overrides={name: 0.001}).hashed_dict()
+
+
+def test_the_axle_parameters_are_in_every_knee_designs_hash_and_the_first_print_keeps_its_axle():
+    """Their defaults (0.6, 3 mm: the shipped bracket) are not the geometry they were added to, so they are no
+    longer quiet: a design file written before them (the 0.5 sharp hex) must not share a hash with today's
+    default axle. The first print pins the old axle."""
+    d, first = load_design("paper"), load_design("paper_first_print")
+    for name, shipped, old in (("bracket_axle_flats_ratio", 0.6, 0.5), ("bracket_axle_fillet_radius_m", 0.003, 0.0)):
+        assert (getattr(d, name), getattr(first, name)) == (shipped, old)
+        assert name in d.hashed_dict() and name in first.hashed_dict() and name in d.as_dict()
 
 
 def test_face_filleted_bracket_is_watertight_and_rounds_the_edge(face_filleted):
@@ -148,29 +156,35 @@ def test_face_fillet_coves_are_refinement_surfaces():
 # --- the axle fillet (`bracket_axle_fillet_radius_m`): where the hex axle rises from the spacer face, the wheel's
 # hub bore relieved to match
 AXLE_R = 0.004
+#: the axle these tests fillet: the first print's 0.5 hex (its apothem is half the hub radius)
+SHARP_HEX = {"bracket_axle_flats_ratio": 0.5, "bracket_axle_fillet_radius_m": 0.0}
+
+
+def _hex(**overrides):
+    """The paper design on the first print's 0.5 hex, with `overrides`."""
+    return load_design("paper", overrides={**SHARP_HEX, **overrides})
 
 
 @pytest.fixture(scope="module")
 def axle_filleted():
     from kneedesign.geometry.assembly import assemble
 
-    return {r: assemble(load_design("paper", overrides={"bracket_axle_fillet_radius_m": r})) for r in (0.0, AXLE_R)}
+    return {r: assemble(_hex(bracket_axle_fillet_radius_m=r)) for r in (0.0, AXLE_R)}
 
 
 def test_axle_fillet_radius_is_validated_against_the_hub_wall():
-    load_design("paper", overrides={"bracket_axle_fillet_radius_m": 0.007})
+    _hex(bracket_axle_fillet_radius_m=0.007)
     # 25 mm hub (12 facets at the coarsest faceting, 16 segments), 12.5 mm apothem:
     # ((25 cos(pi / 12) - 0.8) cos 30 deg - 12.5) mm, whatever mesh_segments (the FEA meshes at 32)
     for seg in (96, 32):
         with pytest.raises(ParameterError, match=r"^bracket_axle_fillet_radius_m=0\.008 is out of range: valid \[0, "
                                                  r"0\.00772\] m \(its foot must leave the hub an SLS wall"):
-            load_design("paper", overrides={"bracket_axle_fillet_radius_m": 0.008, "mesh_segments": seg})
+            _hex(bracket_axle_fillet_radius_m=0.008, mesh_segments=seg)
     with pytest.raises(ParameterError, match=r"^bracket_axle_fillet_radius_m=0\.004 is out of range: valid \[0, "
                                              r"0\.003\] m .*half the\s+wheel width less half the web"):
-        load_design("paper", overrides={"wheel_width_m": 0.014, "wheel_tread_edge_radius_m": 0.005,
-                                     "bracket_axle_fillet_radius_m": 0.004})
+        _hex(wheel_width_m=0.014, wheel_tread_edge_radius_m=0.005, bracket_axle_fillet_radius_m=0.004)
     with pytest.raises(ParameterError, match=r"^bracket_axle_fillet_radius_m=-0\.001 is out of range: valid \[0, 0\.01\] m"):
-        load_design("paper", overrides={"bracket_axle_fillet_radius_m": -0.001})
+        _hex(bracket_axle_fillet_radius_m=-0.001)
 
 
 #: the area a faceted round corner adds per grow^2 at the six corners of a grown hex (pi in the limit)
@@ -204,7 +218,7 @@ def test_axle_fillet_adds_to_the_bracket_what_the_wheel_gives_up(axle_filleted):
     from kneedesign.geometry.wheel import AXLE_FILLET_CORNER_FACETS, axle_corner_radius_m
 
     sharp, filleted = (axle_filleted[r].parts for r in (0.0, AXLE_R))
-    d = load_design("paper", overrides={"bracket_axle_fillet_radius_m": AXLE_R})
+    d = _hex(bracket_axle_fillet_radius_m=AXLE_R)
     # the true quarter round (offset e(h) = r - sqrt(r^2 - (r - h)^2) of the sharp hex): its chords cut across
     # the cove, so they add some 10 % at 4 steps
     a, r = 0.5 * d.wheel_hub_radius_m, AXLE_R
@@ -225,7 +239,7 @@ def test_axle_fillet_rounds_the_axle_root(axle_filleted):
     from kneedesign.geometry.wheel import AXLE_FILLET_STEPS
 
     for r, worst in ((0.0, 90.0), (AXLE_R, 90.0 / AXLE_FILLET_STEPS)):
-        d = load_design("paper", overrides={"bracket_axle_fillet_radius_m": r})
+        d = _hex(bracket_axle_fillet_radius_m=r)
         wc = np.asarray(knee_layout(d).wheel_center_m)
         y_in = d.wheel_lateral_offset_m - d.wheel_width_m / 2
         m = axle_filleted[r].parts["knee_bracket"].mesh
@@ -251,7 +265,7 @@ def test_axle_filleted_parts_get_exact_hulls_within_5_percent(axle_filleted, nam
 
     from kneedesign.geometry.layout import knee_layout
 
-    d = load_design("paper", overrides={"bracket_axle_fillet_radius_m": AXLE_R})
+    d = _hex(bracket_axle_fillet_radius_m=AXLE_R)
     wc = np.asarray(knee_layout(d).wheel_center_m)
     part = axle_filleted[AXLE_R].parts[name]
     result = convex_decomposition(part.mesh, name, list(part.primitives), use_cache=False)
@@ -280,7 +294,7 @@ def test_wider_filleted_axle_keys_the_wheel_without_interference():
                                                    "bracket_axle_fillet_radius_m": 0.004}))
     assert interferences(asm) == []
     assert all(asm.parts[n].mesh.is_watertight for n in ("knee_bracket", "knee_wheel"))
-    base = assemble(load_design("paper")).parts
+    base = assemble(_hex()).parts
     # the hex takes from the wheel's hub about what it adds to the bracket (one material), less the axle's
     # rounded corners through the wheel's sharp bore (0.2 g)
     moved = [asm.parts[n].mass.mass_kg - base[n].mass.mass_kg for n in ("knee_bracket", "knee_wheel")]

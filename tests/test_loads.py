@@ -470,11 +470,12 @@ def test_the_wheel_load_takes_the_axles_whole_flats_between_the_wheel_faces(setu
     from kneedesign.geometry.wheel import hub_bore_radius_m
     from kneedesign.loads import check
 
-    d = setup.design
-    _, (wheel, _) = check.bracket_regions(setup)
+    d = setup.design.with_(bracket_axle_fillet_radius_m=0.0)  # the sharp root (the shipped axle's is filleted)
+    sharp = check.knee_setup(d)
+    _, (wheel, _) = check.bracket_regions(sharp)
     a = hub_bore_radius_m(d)
     flats_m2 = 6 * (2 * a / math.sqrt(3)) * d.wheel_width_m
-    surface = setup.parts[BRACKET_PART].mesh
+    surface = sharp.parts[BRACKET_PART].mesh
     finer = surface.subdivide().subdivide()
     for m in (surface, finer):
         sel = wheel.select(m.triangles_center)

@@ -628,8 +628,8 @@ def test_report_html_optimisation_figures_draw_in_headless_chromium(cheap_run, t
 def test_readme_shows_both_designs_with_their_parameters_and_masses(paper_build):
     """The README's table of the shipped bracket (preset `paper`, params.py defaults) and the first print
     (`paper_first_print`): parameters as the presets give them, the default's masses as its build reports them,
-    the first print's bracket from its geometry and its added mass from the default's by the bracket difference
-    (only the bracket differs). The safety factors come from the converged checks of runs/bracket_opt."""
+    the first print's bracket from its geometry and its added mass from the default's by the difference of every
+    knee part (the axle's flats and fillet change the wheel too). The safety factors come from converged checks."""
     from kneedesign.geometry.assembly import build_parts
     from kneedesign.params import load_design
 
@@ -648,12 +648,14 @@ def test_readme_shows_both_designs_with_their_parameters_and_masses(paper_build)
                 f"{1000 * d.bracket_fillet_radius_m:.1f}", str(d.bracket_bolt_count),
                 f"{1000 * d.bracket_clamp_length_m:.1f}"]
         assert cells[2:7] == want, (preset, cells[2:7], want)
+        assert cells[9] == f"{d.bracket_axle_flats_ratio:.2f} / {1000 * d.bracket_axle_fillet_radius_m:.1f} mm"
         bracket_g[preset] = float(cells[7].split()[0])
     parts = paper_build.design_json["mass"]["parts"]
     added_g = 1000 * paper_build.design_json["mass"]["added_kg"]
     assert bracket_g["paper"] == pytest.approx(1000 * parts["knee_bracket"]["mass_kg"], abs=0.05)
     assert float(rows["paper"][8].split()[0]) == pytest.approx(added_g, abs=0.5)
-    old = 1000 * build_parts(load_design("paper_first_print"))["knee_bracket"].mass_kg
-    assert bracket_g["paper_first_print"] == pytest.approx(old, abs=0.05)
-    assert float(rows["paper_first_print"][8].split()[0]) == pytest.approx(
-        added_g - 4 * (1000 * parts["knee_bracket"]["mass_kg"] - old), abs=0.5)
+    first = build_parts(load_design("paper_first_print"))
+    assert bracket_g["paper_first_print"] == pytest.approx(1000 * first["knee_bracket"].mass_kg, abs=0.05)
+    assert set(first) == set(parts)
+    differ = 1000 * sum(parts[k]["mass_kg"] - first[k].mass_kg for k in parts)  # per knee
+    assert float(rows["paper_first_print"][8].split()[0]) == pytest.approx(added_g - 4 * differ, abs=0.5)
