@@ -263,7 +263,9 @@ def test_readers_see_the_old_or_the_new_entry_while_another_process_replaces_it(
     seen = {0: 0, 1: 0}
     try:
         t_end = time.monotonic() + 3.0
-        while time.monotonic() < t_end:
+        # 3 s of reads, longer (up to 60 s) until both versions were seen: on a loaded machine the replacer can
+        # take seconds to start
+        while time.monotonic() < t_end or (min(seen.values()) == 0 and time.monotonic() < t_end + 57.0):
             report, data = read_build(entry, d.hash)
             got = {k: hashlib.sha256(b).hexdigest() for k, b in data.items()}
             assert got in versions  # one whole version, never a mix
