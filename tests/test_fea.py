@@ -232,6 +232,26 @@ def test_refinement_stops_at_the_element_cap_and_says_so():
                     max_levels=3, time_budget_s=1e-6).stopped == "time"
 
 
+def test_a_start_level_is_evaluated_not_solved_again():
+    """converge(start=unit) takes level 0 from unit stresses solved before (the load check's recorded pass starts
+    from the corner cases' refined mesh) and refines on as if it had solved that mesh itself."""
+    case = [{"tip": RegionLoad((0.0, 0.0, -10.0))}]
+    solved = converge(lambda: tet_mesh(_bar(), max_edge_m=0.008), E, NU, [ROOT], [TIP], case, max_levels=0).unit
+
+    def no_mesh():
+        raise AssertionError("a start level must not be meshed")
+
+    fresh = converge(lambda: (solved.nodes_m, solved.tets), E, NU, [ROOT], [TIP], case, tol=0.0, max_levels=1)
+    reused = converge(no_mesh, E, NU, [ROOT], [TIP], case, tol=0.0, max_levels=1, start=solved)
+    assert [lv.elements for lv in reused.levels] == [lv.elements for lv in fresh.levels]
+    assert [lv.dofs for lv in reused.levels] == [lv.dofs for lv in fresh.levels]  # P2 nodes counted alike
+    for a, b in zip(reused.levels, fresh.levels):
+        assert a.peaks_pa == pytest.approx(b.peaks_pa, rel=1e-9)
+    assert reused.levels[0].timings["factorise"] == 0.0 < fresh.levels[0].timings["factorise"]
+    at_once = converge(no_mesh, E, NU, [ROOT], [TIP], case, max_levels=0, start=solved)
+    assert at_once.unit is solved and at_once.model is None and at_once.elements == solved.n_elements
+
+
 def test_one_small_change_is_not_convergence():
     """With settle_levels = 2 a run whose level-1 change is already below tol still refines once more;
     with settle_levels = 1 it stops there (the rule before FEA_VERSION 5)."""

@@ -388,12 +388,12 @@ def test_recorded_cases_below_twice_the_required_factor_are_refined_for(tmp_path
     real, corner, calls, verdict = check.analyse_part, {}, [], {"converged": True}
 
     def spy(name, setup, conv, key, orientation, budget, progress=None, use_cache=True, settings=check.FeaSettings(),
-            start_mesh=None, max_elements=check.MAX_ELEMENTS):
-        if start_mesh is None:  # the corner cases' pass, on the level-0 mesh (a tight budget)
+            start=None, max_elements=check.MAX_ELEMENTS):
+        if start is None:  # the corner cases' pass, on the level-0 mesh (a tight budget)
             m = real(name, setup, conv, key, orientation, 0.5, progress, use_cache, settings)
             corner[name] = (m, conv, key)
             return m
-        calls.append({"name": name, "conv": conv, "key": key, "start": start_mesh, "budget": budget,
+        calls.append({"name": name, "conv": conv, "key": key, "start": start, "budget": budget,
                       "cap": max_elements})
         return replace(corner[name][0], converged=verdict["converged"])
 
@@ -412,7 +412,7 @@ def test_recorded_cases_below_twice_the_required_factor_are_refined_for(tmp_path
     assert deciding and loud["mesh"]["refined_for_recorded"] == deciding and bracket_unconverged(loud) == []
     (call,) = calls
     model, corner_conv, corner_key = corner["bracket"]
-    assert call["start"][0] is model.unit.nodes_m and call["start"][1] is model.unit.tets  # on from the corner mesh
+    assert call["start"] is model.unit  # on from the corner mesh, its unit stresses not solved again
     assert call["key"] != corner_key and call["conv"][:len(corner_conv)] == corner_conv
     extra = call["conv"][len(corner_conv):]
     recorded = [c for c in loud["cases"] if c["name"].startswith("recorded:") and not c["name"].endswith("/shin")]
@@ -447,7 +447,7 @@ def test_a_budget_too_small_to_refine_for_recorded_cases_does_not_start(tmp_path
     real, starts = check.analyse_part, []
 
     def spy(*args, **kwargs):
-        starts.append(len(args) > 10 or kwargs.get("start_mesh") is not None)
+        starts.append(len(args) > 10 or kwargs.get("start") is not None)
         return real(*args, **kwargs)
 
     monkeypatch.setattr(check, "analyse_part", spy)

@@ -473,14 +473,15 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
                  key: str | None, orientation: str, time_budget_s: float,
                  progress: Callable[[str], None] | None = None, use_cache: bool = True,
                  settings: FeaSettings = FeaSettings(),
-                 start_mesh: tuple[np.ndarray, np.ndarray] | None = None,
+                 start: fea.UnitStresses | None = None,
                  max_elements: int = MAX_ELEMENTS) -> PartModel:
     """Solve (or load from the cache) the unit-load stresses of `bracket`, `shin` or `shin-refined`.
 
     The shin piece is solved in its own frame and placed into the part frame afterwards: `shin` on its
     level-0 mesh only (SHIN_UNIT_CASES, `convergence_cases` unused), `shin-refined` refined for
-    `convergence_cases` like the bracket. `start_mesh` (nodes, tets in the part's own frame) replaces the
-    level-0 mesh as the refinement's start (a mesh already refined for other cases). A cached entry whose
+    `convergence_cases` like the bracket. `start` (the bracket's unit stresses on a mesh already refined for
+    other cases, with the same supports) replaces the level-0 mesh as the refinement's start, and is not solved
+    again (`fea.converge`'s start: 34-51 s on the shipped bracket's 59 k-element corner mesh). A cached entry whose
     refinement stopped on the time budget or the element cap is solved again when `time_budget_s` or
     `max_elements` is larger than the one it stopped on (neither enters the key)."""
     part = setup.parts[BRACKET_PART if name == "bracket" else SHIN_PART]
@@ -525,10 +526,11 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
             governing = strength / (2.0 * settings.required_sf)
         else:
             cases, governing = SHIN_UNIT_CASES, math.inf  # level 0 only
-    build = (lambda: start_mesh) if start_mesh is not None else (lambda: fea.tet_mesh(surface, LEVEL0_MAX_EDGE_M))
-    res = fea.converge(build, mat.youngs_modulus_pa, mat.poisson_ratio,
+    if start is not None and name != "bracket":
+        raise ValueError("a refinement start is the bracket's (the shin is solved in its own frame)")
+    res = fea.converge(lambda: fea.tet_mesh(surface, LEVEL0_MAX_EDGE_M), mat.youngs_modulus_pa, mat.poisson_ratio,
                        fixed, loaded, cases, time_budget_s=time_budget_s, progress=say, surfaces=surfaces,
-                       governing_stress_pa=governing, max_elements=max_elements,
+                       governing_stress_pa=governing, max_elements=max_elements, start=start,
                        max_levels=0 if settings.screening or not math.isfinite(governing) else 4)
     levels = [{"elements": lv.elements, "dofs": lv.dofs, "max_peak_pa": max(lv.peaks_pa, default=0.0),
                "change": None if not math.isfinite(lv.change) else lv.change, "seconds": lv.seconds,
@@ -843,7 +845,7 @@ def _refine_for_recorded(model: PartModel, wanted: Sequence[tuple], factors: Seq
         return replace(model, converged=False, stopped="time"), [], False
     say(f"bracket: refining for {len(deciding)} recorded case(s) below {line:g} too")
     refined = analyse_part("bracket", setup, corner_loads + extra, key, orientation, time_budget_s, say, use_cache,
-                           settings, (model.unit.nodes_m, model.unit.tets), max_elements)
+                           settings, model.unit, max_elements)
     return refined, deciding, refined.converged
 
 

@@ -470,7 +470,7 @@ class ElasticModel:
     def __init__(self, nodes_m: np.ndarray, tets: np.ndarray, youngs_modulus_pa: float, poisson_ratio: float,
                  fixed: Sequence[Region], loaded: Sequence[Region], singular_radius_m: float = SINGULAR_RADIUS_M,
                  solver: str = "auto"):
-        from skfem import ElementTetP2, MeshTet
+        from skfem import ElementTetP2
 
         if not (youngs_modulus_pa > 0 and -1 < poisson_ratio < 0.5):
             raise ParameterError(f"material E={youngs_modulus_pa!r} Pa, nu={poisson_ratio!r}: need E > 0, -1 < nu < 0.5")
@@ -478,7 +478,7 @@ class ElasticModel:
         t0 = time.perf_counter()
         self.nodes_m = np.asarray(nodes_m, float)
         self.tets = _orient(self.nodes_m, np.asarray(tets, np.int64))
-        self.mesh = MeshTet(np.ascontiguousarray(self.nodes_m.T), np.ascontiguousarray(self.tets.T))
+        self.mesh = _skfem_mesh(self.nodes_m, self.tets)
         self.element = ElementTetP2()
         self.E, self.nu = float(youngs_modulus_pa), float(poisson_ratio)
         self.lam = self.E * self.nu / ((1 + self.nu) * (1 - 2 * self.nu))
@@ -934,7 +934,7 @@ class ConvergenceLevel:
 class Converged:
     """Result of `converge`: the finest model, its unit stresses and the refinement history."""
 
-    model: ElasticModel
+    model: ElasticModel | None  # None when the finest level is `converge`'s `start` (solved before)
     unit: UnitStresses
     levels: list[ConvergenceLevel] = field(default_factory=list)
     converged: bool = False
@@ -944,7 +944,7 @@ class Converged:
 
     @property
     def elements(self) -> int:
-        return self.model.n_elements
+        return self.unit.n_elements
 
 
 def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_pa: float, poisson_ratio: float,
@@ -955,7 +955,7 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
              progress: Callable[[str], None] | None = None, surfaces: Sequence[Cylinder] = (),
              solver: str = "auto", governing_stress_pa: float | None = None, settle_levels: int = 2,
              on_level: Callable[[ElasticModel, UnitStresses], None] | None = None,
-             max_elements: int | None = None) -> Converged:
+             max_elements: int | None = None, start: UnitStresses | None = None) -> Converged:
     """Refine the mesh around the stress peaks until they settle.
 
     Level 0 is the mesh `build()` returns. Each further level runs `bisections` rounds of conforming
@@ -979,7 +979,10 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
             on their facets are moved onto them, so the peaks converge to the part's, not the polygon's.
         time_budget_s: stop refining (unconverged) when the next level would likely exceed it [s].
         settle_levels: successive refinements whose change must be below `tol` (>= 1).
-        on_level: called with each level's model and unit stresses (diagnostics, tests).
+        on_level: called with each level's model and unit stresses (diagnostics, tests); not for a `start` level.
+        start: unit stresses already solved (with these supports and regions) on the level-0 mesh, e.g. a mesh
+            refined for other cases: level 0 is evaluated on them instead of solved again (`build` is not called;
+            the level's model is None), and refinement goes on from their mesh.
         max_elements: stop refining (unconverged, ``stopped="elements"``) rather than solve a level with more
             elements than this; memory grows with the elements (the factor and the unit stresses of every
             region). A level-0 mesh above it is still solved, and not refined.
@@ -992,19 +995,29 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
     if settle_levels < 1:
         raise ValueError(f"settle_levels must be >= 1, got {settle_levels}")
     t_start = time.perf_counter()
-    nodes, tets = build()
-    t_mesh = time.perf_counter() - t_start
-    nodes = _snap_boundary_nodes(np.asarray(nodes, float), np.asarray(tets), 0, surfaces)  # tetgen's Steiner points
+    if start is None:
+        nodes, tets = build()
+        t_mesh = time.perf_counter() - t_start
+        nodes = _snap_boundary_nodes(np.asarray(nodes, float), np.asarray(tets), 0, surfaces)  # tetgen's Steiner points
+    else:
+        nodes, tets, t_mesh = start.nodes_m, start.tets, 0.0
     levels: list[ConvergenceLevel] = []
     prev = prev_gov = None
     model = unit = None
     for level in range(max_levels + 1):
         t0 = time.perf_counter()
-        model = ElasticModel(nodes, tets, youngs_modulus_pa, poisson_ratio, fixed, loaded, singular_radius_m, solver)
-        t_eval = time.perf_counter()
-        unit = model.unit_stresses()
+        if level == 0 and start is not None:
+            model, unit, solved = None, start, dict.fromkeys(("mesh", "assemble", "factorise", "solve", "stress"), 0.0)
+            n_dofs = 3 * (len(start.nodes_m) + len(_edges(start.tets)))  # P2: a node per vertex and per edge
+            t_eval = time.perf_counter()
+        else:
+            model = ElasticModel(nodes, tets, youngs_modulus_pa, poisson_ratio, fixed, loaded, singular_radius_m,
+                                 solver)
+            solved, n_dofs = model.timings, model.n_dofs
+            t_eval = time.perf_counter()
+            unit = model.unit_stresses()
         C = np.array([unit.coefficients(c) for c in cases]).reshape(len(cases), -1)
-        vm = unit.von_mises_many(C) if len(C) else np.zeros((0, model.n_elements))  # (cases, m)
+        vm = unit.von_mises_many(C) if len(C) else np.zeros((0, unit.n_elements))  # (cases, m)
         kept = np.where(unit.excluded[None, :], -1.0, vm)
         peaks = kept.max(axis=1) if len(C) else np.zeros(0)
         top = float(peaks.max()) if peaks.size else 0.0
@@ -1018,15 +1031,15 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
         change = (float(np.max(np.abs(peaks[judged] - prev[judged]) / peaks[judged]))
                   if prev is not None and judged.any() else math.inf)
         dt = time.perf_counter() - t0
-        timings = dict(model.timings, evaluate=time.perf_counter() - t_eval)
+        timings = dict(solved, evaluate=time.perf_counter() - t_eval)
         timings["mesh"] += t_mesh
-        if on_level is not None:
+        if on_level is not None and model is not None:
             on_level(model, unit)
-        levels.append(ConvergenceLevel(model.n_elements, model.n_dofs, tuple(map(float, peaks)), change, dt + t_mesh,
+        levels.append(ConvergenceLevel(unit.n_elements, n_dofs, tuple(map(float, peaks)), change, dt + t_mesh,
                                        timings))
         if progress:
-            progress(f"level {level}: {model.n_elements} elements, {model.n_dofs} DOF, "
-                     f"peak {top / 1e6:.3g} MPa, change {change:.1%}, {dt:.1f} s")
+            progress(f"level {level}: {unit.n_elements} elements, {n_dofs} DOF, "
+                     f"peak {top / 1e6:.3g} MPa, change {change:.1%}, {dt:.1f} s{' (solved before)' if model is None else ''}")
         settled = len(levels) > settle_levels and all(lv.change < tol for lv in levels[-settle_levels:])
         if top == 0.0 or settled or not judged.any():  # (or no case near the required safety factor): done
             return Converged(model, unit, levels, True)
@@ -1034,17 +1047,17 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
             return Converged(model, unit, levels, False, "levels")
         if time_budget_s is not None and time.perf_counter() - t_start + 2.0 * dt > time_budget_s:
             return Converged(model, unit, levels, False, "time")
-        if max_elements is not None and model.n_elements >= max_elements:
+        if max_elements is not None and unit.n_elements >= max_elements:
             if progress:
-                progress(f"not refined further: {model.n_elements} elements, at or above the cap of {max_elements}")
+                progress(f"not refined further: {unit.n_elements} elements, at or above the cap of {max_elements}")
             return Converged(model, unit, levels, False, "elements")
         score = np.max(np.where(gov[:, None], kept / np.maximum(peaks, DIVIDE_GUARD)[:, None], -1.0), axis=0)
         hot = np.flatnonzero(score >= near_peak)
         hot = hot[np.argsort(-score[hot], kind="stable")[:max_zones]]
-        centers = model.nodes_m[model.tets[hot]].mean(axis=1)
-        radii = zone_sizes * np.cbrt(np.abs(_volumes(model.nodes_m, model.tets[hot])) * 6 * math.sqrt(2))
+        centers = unit.nodes_m[unit.tets[hot]].mean(axis=1)
+        radii = zone_sizes * np.cbrt(np.abs(_volumes(unit.nodes_m, unit.tets[hot])) * 6 * math.sqrt(2))
         t_refine = time.perf_counter()
-        mesh = model.mesh
+        mesh = model.mesh if model is not None else _skfem_mesh(unit.nodes_m, unit.tets)
         with _PROCESS_STATE:
             skfem_log = logging.getLogger("skfem")
             old_level = skfem_log.level
@@ -1108,6 +1121,19 @@ def _snap_boundary_nodes(nodes: np.ndarray, tets: np.ndarray, first: int, surfac
         keep = np.unique(tets[bad])
         q[keep] = nodes[keep]
     return q
+
+
+def _edges(tets: np.ndarray) -> np.ndarray:
+    """(e, 2) the distinct edges of `tets`, each as a sorted vertex pair."""
+    e = np.sort(np.asarray(tets)[:, [[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]].reshape(-1, 2), axis=1)
+    return np.unique(e, axis=0)
+
+
+def _skfem_mesh(nodes_m: np.ndarray, tets: np.ndarray):
+    """The scikit-fem MeshTet of (nodes, oriented tets), as an ElasticModel builds it."""
+    from skfem import MeshTet
+
+    return MeshTet(np.ascontiguousarray(np.asarray(nodes_m, float).T), np.ascontiguousarray(np.asarray(tets).T))
 
 
 def _volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
