@@ -918,6 +918,8 @@ def _block_csr_upper(element_nodes: np.ndarray, blocks: np.ndarray, n_nodes: int
 #: why `converge` stopped refining (Converged.stopped), and what each means to a reader
 STOP_REASONS = {"converged": "converged", "levels": "the level limit", "time": "the time budget",
                 "elements": "the element cap"}
+
+
 @dataclass(frozen=True)
 class ConvergenceLevel:
     elements: int
