@@ -380,7 +380,7 @@ def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_stat
                     xfrc: np.ndarray | None, nstep: int, period: int, controller: Controller, cases: Sequence,
                     io: RobotIO, gravity_unit: np.ndarray, command: np.ndarray, ground,
                     shared: SharedModel | None = None, sensor_stride: int = 1,
-                    records: dict | None = None) -> ClosedLoopRecord:
+                    records: dict | None = None, history: bool = True) -> ClosedLoopRecord:
     """Step B cases ``nstep`` steps under ``controller``, called every ``period`` steps (see module doc).
 
     With several lanes the batch is dealt round-robin into one sub-batch per lane, and each lane runs
@@ -412,10 +412,15 @@ def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_stat
         records: memory for ``states`` and ``sensordata``, reused from one call to the next (an empty
             dict the caller keeps and passes again, from one thread at a time; the next call overwrites
             them); None allocates anew. ``ctrl`` is always new.
+        history: False leaves the sensors' history (``mjSTATE_HISTORY``) out of ``states``, as the engine's
+            held records do (its scoring reads time, qpos and qvel): with the sensors computed at the sample
+            rate only (``load_model(sample_hz=...)``) it is most of a state row (499 of 537 values on the
+            paper design's traced model), which the lanes otherwise record and copy every step.
     """
     b_count = len(models)
     m0 = models[0]
-    nstate = mujoco.mj_stateSize(m0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    spec = record_spec(history)
+    nstate = mujoco.mj_stateSize(m0, spec)
     if sensor_stride < 1:
         raise ParameterError(f"sensor_stride={sensor_stride}: valid range >= 1")
     key = ("closed loop", b_count, nstep, nstate, m0.nsensordata)
@@ -431,7 +436,7 @@ def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_stat
     subsets = [slice(k, b_count, n_lanes) for k in range(n_lanes)]  # basic slices: the lanes' rows are views
     controllers = [controller] + [copy.deepcopy(controller) for _ in range(n_lanes - 1)]
     args = (models, initial_states, ctrl0, xfrc, nstep, period, cases, io, gravity_unit, command, ground, rec, shared,
-            int(sensor_stride))
+            int(sensor_stride), spec)
     if n_lanes == 1:
         _run_lane(lanes, 0, subsets[0], controllers[0], *args)
     else:
@@ -441,20 +446,20 @@ def run_closed_loop(lanes: Lanes, models: Sequence[mujoco.MjModel], initial_stat
 
 def _run_lane(lanes: Lanes, lane: int, idx: slice, controller: Controller, models, initial_states, ctrl0,
               xfrc, nstep: int, period: int, cases, io: RobotIO, gravity_unit, command, ground,
-              rec: ClosedLoopRecord, shared: SharedModel | None, sensor_stride: int) -> None:
-    """The closed loop of the cases ``idx`` (one lane): writes their rows of ``rec``."""
+              rec: ClosedLoopRecord, shared: SharedModel | None, sensor_stride: int, full: int) -> None:
+    """The closed loop of the cases ``idx`` (one lane): writes their rows of ``rec`` (states of the record spec
+    ``full``, :func:`record_spec`)."""
     ids = range(len(models))[idx]
     b_count = len(ids)
-    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
     spec = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED)
     states, sensordata, ctrl_log = rec.states, rec.sensordata, rec.ctrl
     t_lane = t = time.perf_counter()
     batch = lanes.batch(lane, [models[i] for i in ids],
                         None if shared is None else SharedModel(shared.base, tuple(shared.fields[i] for i in ids)))
     rows_ctrl = batch.bind("ctrl")  # live views of the simulations' state rows
-    current = np.array(initial_states[idx], float)  # a copy: idx is a slice, and the lane writes current
     ctrl = np.array(ctrl0[idx], float)
-    _load_rows(batch, models[ids[0]], current, ctrl)
+    _load_rows(batch, models[ids[0]], initial_states[idx], ctrl)
+    current = without_history(models[ids[0]], np.array(initial_states[idx], float), full)  # the record's layout
     act = io.joint_actuator
     kp = io.servo_kp_nm_rad
     targets = ctrl[:, act].copy()
@@ -501,7 +506,7 @@ def _run_lane(lanes: Lanes, lane: int, idx: slice, controller: Controller, model
                                       xfrc[idx, k0:k1].reshape(b_count, n, -1)], axis=2)
             control = control if live is None else control[live]
         t_native = time.perf_counter()
-        _step(batch, n, control, spec if xfrc is not None else 0, live, out)
+        _step(batch, n, control, spec if xfrc is not None else 0, live, out, full)
         t_native = time.perf_counter() - t_native
         st, sd = out[full], out["sensordata"]
         r0 = -(-k0 // sensor_stride) * sensor_stride  # the first recorded sensor row of this period
@@ -540,6 +545,22 @@ def _run_lane(lanes: Lanes, lane: int, idx: slice, controller: Controller, model
         rec.lane_s += time.perf_counter() - t_lane
 
 
+def record_spec(history: bool = True) -> int:
+    """The mjtState spec of recorded states: full physics, without the sensors' history unless ``history``."""
+    full = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    return full if history else full & ~int(mujoco.mjtState.mjSTATE_HISTORY)
+
+
+def without_history(model: mujoco.MjModel, states: np.ndarray, spec: int | None = None) -> np.ndarray:
+    """Full-physics state rows (..., nstate) in the layout of the record spec ``spec`` (default: without the
+    sensors' history, :func:`record_spec`): the history's columns dropped when the spec leaves it out."""
+    spec = record_spec(False) if spec is None else spec
+    if not model.nhistory or spec & int(mujoco.mjtState.mjSTATE_HISTORY):
+        return states
+    start = 1 + model.nq + model.nv + model.na  # time, qpos, qvel, act, then the history
+    return np.concatenate([states[..., :start], states[..., start + model.nhistory:]], axis=-1)
+
+
 def _load_rows(batch, model: mujoco.MjModel, states: np.ndarray, ctrl: np.ndarray) -> None:
     """Set the batch's state rows to the full physics ``states`` with ``ctrl``, zero warmstart and no applied
     forces: the start of an open-loop rollout (``initial_warmstart`` zero)."""
@@ -552,9 +573,9 @@ def _load_rows(batch, model: mujoco.MjModel, states: np.ndarray, ctrl: np.ndarra
         mujoco.mj_getState(model, data, batch.state[k], integration)
 
 
-def _step(batch, n: int, control, spec: int, live, out: dict) -> None:
-    """One control period of ``n`` steps of the simulations ``live`` (None: all), recorded into ``out``."""
-    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+def _step(batch, n: int, control, spec: int, live, out: dict, full: int) -> None:
+    """One control period of ``n`` steps of the simulations ``live`` (None: all), recorded into ``out`` (states
+    of the record spec ``full``)."""
     if live is not None:  # fewer simulations than the buffers hold: record into views of their first rows
         k = len(live)
         got = batch.rollout(n, control, control_spec=spec or mujoco.mjtState.mjSTATE_CTRL.value,

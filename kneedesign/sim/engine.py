@@ -77,7 +77,7 @@ from kneedesign.metrics import BY_NAME, VALUE_METRICS
 from kneedesign.names import LEGS
 from kneedesign.sim.commands import CommandDraw, check_command, command_schedule
 from kneedesign.sim.closedloop import (ClosedLoopRecord, Lanes, RobotIO, SharedModel, joint_torques, quat_to_mat,
-                                       robot_io, run_closed_loop, set_case_fields)
+                                       record_spec, robot_io, run_closed_loop, set_case_fields, without_history)
 from kneedesign.sim.contacts import (MAX_SENSED_CONTACTS, MAX_SENSED_TERRAIN_CONTACTS, SENSOR_PREFIX, SensorLayout,
                                      add_contact_sensors, classify_geoms,
                                      ground_contacts_from_sensors, limb_contacts_from_sensors, sensor_layout)
@@ -815,7 +815,7 @@ def _closed_loop(lanes: Lanes, base: mujoco.MjModel, group, nstep: int, period: 
     return run_closed_loop(lanes, models, np.stack([p[2] for p in group]), np.stack([p[3] for p in group]), xfrc,
                            nstep, period, controller, [cases[p[0]] for p in group], io, np.stack(gravity),
                            np.stack(command), info.ground, shared=SharedModel(base, tuple(p[5] for p in group)),
-                           sensor_stride=stride, records=records)
+                           sensor_stride=stride, records=records, history=False)
 
 
 def _batch_rollout(base: mujoco.MjModel, group, nstep: int, nthread: int,
@@ -839,7 +839,7 @@ def _batch_rollout(base: mujoco.MjModel, group, nstep: int, nthread: int,
         data.ctrl[:] = p[3]
         mujoco.mj_getState(base, data, batch.state[k], integration)
     # the records: full physics but the sensors' history (load_model(sample_hz=...)), which scoring never reads
-    record = int(full) & ~int(mujoco.mjtState.mjSTATE_HISTORY)
+    record = record_spec(history=False)
     key = (n, nstep, mujoco.mj_stateSize(base, record), base.nsensordata)
     reuse = records.get(key) if records is not None else None
     out = batch.rollout(nstep, record=(record, "sensordata"), out=reuse)
@@ -867,15 +867,7 @@ def _rollout(group, nstep: int, nthread: int) -> tuple[np.ndarray, np.ndarray]:
     with mujoco.rollout.Rollout(nthread=len(datas) if len(datas) > 1 else 0) as pool:
         states, sensordata = pool.rollout(models, datas, initial, control, control_spec=int(spec), nstep=nstep,
                                           initial_warmstart=warm)
-    return _without_history(models[0], states), sensordata
-
-
-def _without_history(model: mujoco.MjModel, states: np.ndarray) -> np.ndarray:
-    """Full-physics state rows without the sensors' history (as :func:`_batch_rollout` records them)."""
-    if not model.nhistory:
-        return states
-    start = 1 + model.nq + model.nv + model.na  # time, qpos, qvel, act, then the history
-    return np.concatenate([states[..., :start], states[..., start + model.nhistory:]], axis=-1)
+    return without_history(models[0], states), sensordata  # as _batch_rollout records them
 
 
 def _score(m: mujoco.MjModel, info: _ModelInfo, case: Case, traj: np.ndarray, sens: np.ndarray, stride: int,
