@@ -1006,6 +1006,12 @@ def _push_at(case: Case, t_s: np.ndarray) -> np.ndarray:
 
 def _first_bad_step(t_all: np.ndarray, traj: np.ndarray, qvel: np.ndarray) -> tuple[int | None, str]:
     """Index of the first diverged recorded step and why, or (None, "")."""
+    # the common case in three reductions: a non-finite value makes the sum non-finite (an overflow of finite
+    # values too, and then the full checks below decide), and with every state finite no row is fast if the
+    # largest |qvel| is not (the per-row checks took 20 % of a trotting case's scoring)
+    if (np.isfinite(traj.sum()) and not (np.diff(t_all) <= 0.0).any()
+            and not (len(qvel) and np.abs(qvel).max() > MAX_SPEED)):
+        return None, ""
     finite = np.all(np.isfinite(traj), axis=1)
     reset = np.zeros(len(t_all), bool)
     reset[1:] = np.diff(t_all) <= 0.0
