@@ -228,8 +228,10 @@ def margins_batch(contacts, com, gia) -> Margins:
 
 def _compact(pts: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Move the masked-in rows of each set first and trim to the largest count (at least 1)."""
-    order = np.argsort(~mask, axis=1, kind="stable")
     width = max(int(mask.sum(axis=1).max(initial=0)), 1)
+    if not (mask[:, 1:] & ~mask[:, :-1]).any():  # every set's rows already first (the contact sensors sort
+        return pts[:, :width], mask[:, :width]  # theirs; no merge): the stable order is the identity
+    order = np.argsort(~mask, axis=1, kind="stable")
     order = order[:, :width]
     return np.take_along_axis(pts, order[..., None], axis=1), np.take_along_axis(mask, order, axis=1)
 
