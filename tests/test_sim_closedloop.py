@@ -192,6 +192,32 @@ def test_the_closed_loop_leaves_its_inputs_alone_and_one_lane_data_changes_no_bi
         np.testing.assert_array_equal(st, rec.states[i])
 
 
+
+def test_records_without_the_sensors_history_are_the_full_rows_less_its_columns(robot):
+    """run_closed_loop(history=False), as the engine runs closed loops on a model whose sensors are sampled: the
+    states are the full-physics records with the history's columns dropped, bit for bit, on narrower rows;
+    the recorded sensor rows and the controls are the same."""
+    from kneedesign.sim.closedloop import Lanes, run_closed_loop, without_history
+    from kneedesign.sim.engine import prepare_cases
+    scene, postures = robot
+    model = load_model(scene, trace=True, sample_hz=50.0)
+    assert model.nhistory > 0
+    cases = [Case(name=f"c{i}", posture=postures["stand" if i % 2 else "crawl"], slope_rad=0.1 * i) for i in range(3)]
+    prep = prepare_cases(model, cases, trace=True)
+    g = np.zeros((len(cases), 6, 3))
+    g[..., 2] = -1.0
+    recs = {}
+    for history in (True, False):
+        with Lanes(2) as lanes:
+            recs[history] = run_closed_loop(lanes, prep.models, prep.states, prep.ctrls, None, 60, 10, HoldController(),
+                                            cases, prep.io, g, np.zeros_like(g), np.array([0.0, 0.0, 1.0]),
+                                            sensor_stride=10, history=history)
+    full, short = recs[True], recs[False]
+    assert short.states.shape[2] == full.states.shape[2] - model.nhistory
+    np.testing.assert_array_equal(short.states, without_history(model, full.states))
+    np.testing.assert_array_equal(short.sensordata[:, ::10], full.sensordata[:, ::10])
+    np.testing.assert_array_equal(short.ctrl, full.ctrl)
+
 def test_a_controller_that_declares_its_fields_gets_those_and_the_same_run(robot):
     """``observes`` makes the engine build only the declared Observation fields (others None), values
     unchanged: the trot (which declares its six) steps bit-identically with and without the declaration."""
