@@ -192,7 +192,6 @@ def test_the_closed_loop_leaves_its_inputs_alone_and_one_lane_data_changes_no_bi
         np.testing.assert_array_equal(st, rec.states[i])
 
 
-
 def test_records_without_the_sensors_history_are_the_full_rows_less_its_columns(robot):
     """run_closed_loop(history=False), as the engine runs closed loops on a model whose sensors are sampled: the
     states are the full-physics records with the history's columns dropped, bit for bit, on narrower rows;
@@ -217,6 +216,7 @@ def test_records_without_the_sensors_history_are_the_full_rows_less_its_columns(
     np.testing.assert_array_equal(short.states, without_history(model, full.states))
     np.testing.assert_array_equal(short.sensordata[:, ::10], full.sensordata[:, ::10])
     np.testing.assert_array_equal(short.ctrl, full.ctrl)
+
 
 def test_a_controller_that_declares_its_fields_gets_those_and_the_same_run(robot):
     """``observes`` makes the engine build only the declared Observation fields (others None), values

@@ -194,7 +194,6 @@ def test_batched_equals_per_sample():
     assert np.sum(batch.giim == -np.pi / 2) > 10 and np.sum(batch.giim > 0) > 10 and np.sum(batch.giim < -0.01) > 10
 
 
-
 def test_where_the_padding_rows_sit_changes_no_bit():
     """Sets padded at the end (the contact sensors' layout, which margins_batch takes without reordering) and
     the same sets with their padding scattered among the rows give the same margins to the bit."""
@@ -208,6 +207,7 @@ def test_where_the_padding_rows_sit_changes_no_bit():
     a, b = margins_batch(padded, coms, gias), margins_batch(scattered, coms, gias)
     for name in ("giim", "giam", "reward"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
 
 def test_batch_handles_all_padding_and_returns_arrays():
     m = margins_batch(np.full((3, 4, 3), np.nan), np.zeros((3, 3)), np.tile([0.0, 0.0, -G], (3, 1)))
