@@ -225,6 +225,10 @@ def test_refinement_stops_at_the_element_cap_and_says_so():
     at = converge(lambda: tet_mesh(_bar(), max_edge_m=0.008), E, NU, [ROOT], [TIP], case, tol=0.05,
                   max_levels=3, max_elements=counts[0], progress=said.append)
     assert (at.stopped, len(at.levels)) == ("elements", 1) and "at or above the cap" in said[-1]
+    # a level-0 mesh above the cap is not solved at all (it is the memory the cap guards)
+    with pytest.raises(GeometryError, match=rf"level-0 mesh has {counts[0]} elements, above the element cap of "
+                                            rf"{counts[0] - 1} \(--max-elements"):
+        converge(lambda: tet_mesh(_bar(), max_edge_m=0.008), E, NU, [ROOT], [TIP], case, max_elements=counts[0] - 1)
     # the other stops are named too
     assert converge(lambda: tet_mesh(_bar(), max_edge_m=0.008), E, NU, [ROOT], [TIP], case, tol=0.0,
                     max_levels=1).stopped == "levels"

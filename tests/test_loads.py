@@ -490,3 +490,18 @@ def test_the_wheel_load_takes_the_axles_whole_flats_between_the_wheel_faces(setu
     y_in = d.wheel_lateral_offset_m - d.wheel_width_m / 2
     assert y.min() > y_in + 0.003 and y.max() < y_in + d.wheel_width_m
     assert m.area_faces[wheel.select(m.triangles_center)].sum() > 0.9 * flats_m2 * (1 - 0.003 / d.wheel_width_m)
+
+
+def test_a_level0_mesh_above_the_element_cap_is_refused_naming_the_part_and_nothing_is_written(tmp_path, monkeypatch):
+    """The cap guards memory: a part whose level-0 mesh is already above it is not solved (two screening solves of
+    254 k-element meshes side by side were OOM-killed), and the check says which part, how many elements, and the
+    flag, before writing anything."""
+    from kneedesign.errors import GeometryError
+    from kneedesign.loads.check import check_design
+
+    monkeypatch.setenv("KNEEDESIGN_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "out"
+    with pytest.raises(GeometryError, match=r"^bracket: the level-0 mesh has \d+ elements, above the element cap of "
+                                            r"10000 \(--max-elements"):
+        check_design(load_design(), None, out, log=_random_log(5, seed=2), pictures=False, max_elements=10_000)
+    assert not out.exists()

@@ -50,7 +50,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from ..describe.urdf import robot_model
-from ..errors import InputFileError, ParameterError
+from ..errors import GeometryError, InputFileError, ParameterError
 from ..fsutil import read_text_input, write_bytes, write_text
 from ..geometry.assembly import assemble
 from ..geometry.bracket import bracket_cylinders
@@ -76,7 +76,9 @@ LEVEL0_MAX_EDGE_M = 0.008
 #: default element cap of a part's refinement (`fea.converge`'s max_elements; --max-elements). Memory grows with the
 #: elements: a check refined for a log's 11 deciding samples peaked at 10.1 GB with 106 k bracket elements (about
 #: 95 kB an element: the factor and the unit stresses of every region), one at 163 k at 15.5 GB, and one bracket_opt
-#: design whose level-0 mesh already had 257 k was OOM-killed past 24 GB; the cap keeps one check near 15 GB
+#: design whose level-0 mesh already had 254 k was OOM-killed past 24 GB; the cap keeps one check near 15 GB. A
+#: level-0 mesh above it is refused (GeometryError): two screening solves of such meshes side by side were
+#: OOM-killed too (a worker at 17 GB)
 MAX_ELEMENTS = 160_000
 #: the smallest cap accepted (a shin piece's level-0 mesh has 3-6 k elements)
 MIN_MAX_ELEMENTS = 10_000
@@ -528,10 +530,13 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
             cases, governing = SHIN_UNIT_CASES, math.inf  # level 0 only
     if start is not None and name != "bracket":
         raise ValueError("a refinement start is the bracket's (the shin is solved in its own frame)")
-    res = fea.converge(lambda: fea.tet_mesh(surface, LEVEL0_MAX_EDGE_M), mat.youngs_modulus_pa, mat.poisson_ratio,
-                       fixed, loaded, cases, time_budget_s=time_budget_s, progress=say, surfaces=surfaces,
-                       governing_stress_pa=governing, max_elements=max_elements, start=start,
-                       max_levels=0 if settings.screening or not math.isfinite(governing) else 4)
+    try:
+        res = fea.converge(lambda: fea.tet_mesh(surface, LEVEL0_MAX_EDGE_M), mat.youngs_modulus_pa,
+                           mat.poisson_ratio, fixed, loaded, cases, time_budget_s=time_budget_s, progress=say,
+                           surfaces=surfaces, governing_stress_pa=governing, max_elements=max_elements, start=start,
+                           max_levels=0 if settings.screening or not math.isfinite(governing) else 4)
+    except GeometryError as e:  # name the part (a mesh above the element cap, a region that selects nothing)
+        raise GeometryError(f"{name}: {e}") from None
     levels = [{"elements": lv.elements, "dofs": lv.dofs, "max_peak_pa": max(lv.peaks_pa, default=0.0),
                "change": None if not math.isfinite(lv.change) else lv.change, "seconds": lv.seconds,
                "timings": lv.timings} for lv in res.levels]

@@ -987,7 +987,9 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
             the level's model is None), and refinement goes on from their mesh.
         max_elements: stop refining (unconverged, ``stopped="elements"``) rather than solve a level with more
             elements than this; memory grows with the elements (the factor and the unit stresses of every
-            region). A level-0 mesh above it is still solved, and not refined.
+            region). A level-0 mesh above it is not solved: GeometryError (features far finer than the mesh
+            size, e.g. a 0.1 mm fillet, make tetgen's mesh that large; two such solves side by side were
+            OOM-killed on 24 GB).
 
     Returns:
         Converged with the finest model, history and flag.
@@ -1000,6 +1002,10 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
     if start is None:
         nodes, tets = build()
         t_mesh = time.perf_counter() - t_start
+        if max_elements is not None and len(tets) > max_elements:
+            raise GeometryError(f"the level-0 mesh has {len(tets)} elements, above the element cap of {max_elements} "
+                                "(--max-elements; memory grows with the elements): the part has features far finer "
+                                "than the mesh size, such as a fillet of a fraction of a millimetre")
         nodes = _snap_boundary_nodes(np.asarray(nodes, float), np.asarray(tets), 0, surfaces)  # tetgen's Steiner points
     else:
         nodes, tets, t_mesh = start.nodes_m, start.tets, 0.0
