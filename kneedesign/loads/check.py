@@ -501,10 +501,9 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
     say = (lambda s: progress(f"{name}: {s}")) if progress else None
     cached = load_cached(path) if use_cache and path is not None else None
     if cached is not None:  # a damaged entry gave a one-line warning and None: it is solved again
-        unit, converged, levels, meta = cached
-        stopped = meta.get("stopped", "converged" if converged else "time")  # (entries older than the element cap)
-        if not converged and ((stopped == "time" and time_budget_s > float(meta.get("time_budget_s", 0.0)))
-                              or (stopped == "elements" and max_elements > int(meta.get("max_elements", 0)))):
+        unit, converged, levels, (stopped, limits) = cached
+        asked = {"time": time_budget_s, "elements": max_elements}
+        if not converged and stopped in asked and asked[stopped] > limits[stopped]:
             if say:
                 say(f"the cached check stopped on {fea.STOP_REASONS[stopped]}, smaller than this one's: solving again")
         else:
@@ -552,10 +551,11 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
                      mat.name, False, time.perf_counter() - t0, res.stopped)
 
 
-def load_cached(path: Path) -> tuple[fea.UnitStresses, bool, list[dict], dict[str, str]] | None:
-    """(unit stresses, converged, levels, meta) from a load-check cache file; None when there is none, and
-    None with a one-line warning when it is damaged (truncated, not a zip, arrays that do not fit), so
-    the part is solved again and the file rewritten."""
+def load_cached(path: Path) -> tuple[fea.UnitStresses, bool, list[dict], tuple[str, dict]] | None:
+    """(unit stresses, converged, levels, (stopped, limits)) from a load-check cache file: why its refinement
+    stopped (a key of fea.STOP_REASONS) and the limits it ran under ({"time": budget [s], "elements": cap}).
+    None when there is none, and None with a one-line warning when it is damaged (truncated, not a zip, arrays
+    that do not fit), so the part is solved again and the file rewritten."""
     if not path.is_file():
         return None
     try:
@@ -564,10 +564,12 @@ def load_cached(path: Path) -> tuple[fea.UnitStresses, bool, list[dict], dict[st
         levels = json.loads(meta.get("levels", "[]"))
         if not isinstance(levels, list):
             raise ValueError("levels is not a list")
-        if meta.get("stopped", "converged") not in fea.STOP_REASONS:
-            raise ValueError(f"unknown stop reason {meta['stopped']!r}")
-        float(meta.get("time_budget_s", 0.0)), int(meta.get("max_elements", 0))  # (ValueError when damaged)
-        return unit, meta.get("converged") == "True", levels, meta
+        converged = meta.get("converged") == "True"
+        stopped = meta.get("stopped", "converged" if converged else "time")  # (entries older than the element cap)
+        if stopped not in fea.STOP_REASONS:
+            raise ValueError(f"unknown stop reason {stopped!r}")
+        limits = {"time": float(meta.get("time_budget_s", 0.0)), "elements": int(meta.get("max_elements", 0))}
+        return unit, converged, levels, (stopped, limits)
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
         sys.stderr.write(f"warning: load-check cache {path} is damaged ({type(e).__name__}: "
                          f"{str(e).splitlines()[0] if str(e) else ''}); recomputing\n")
@@ -854,9 +856,14 @@ def _refine_for_recorded(model: PartModel, wanted: Sequence[tuple], factors: Seq
     return refined, deciding, refined.converged
 
 
-#: what to raise when a refinement stopped on it (`unconverged_note`)
-STOP_REMEDIES = {"time": "the time budget (raise --time-budget)", "elements": "the element cap (raise --max-elements)",
-                 "levels": "the level limit"}
+#: the flag that raises the limit a refinement stopped on (`unconverged_note`)
+STOP_FLAGS = {"time": "--time-budget", "elements": "--max-elements"}
+
+
+def _stopped_on(reason: str) -> str:
+    """'the time budget (raise --time-budget)': a stop reason (fea.STOP_REASONS) and its remedy, if any."""
+    flag = STOP_FLAGS.get(reason)
+    return fea.STOP_REASONS[reason] + (f" (raise {flag})" if flag else "")
 
 
 def unconverged_note(names: Sequence[str], stopped: Mapping[str, str] | None = None) -> str:
@@ -866,8 +873,8 @@ def unconverged_note(names: Sequence[str], stopped: Mapping[str, str] | None = N
     if not names:
         return ""
     shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
-    why = [STOP_REMEDIES[r] for r in dict.fromkeys((stopped or {}).values()) if r in STOP_REMEDIES]
-    why = " and ".join(why) if why else "the time budget (raise --time-budget), the element cap (raise --max-elements)"
+    why = [_stopped_on(r) for r in dict.fromkeys((stopped or {}).values()) if r in fea.STOP_REASONS and r != "converged"]
+    why = " and ".join(why) if why else ", ".join(map(_stopped_on, STOP_FLAGS))
     return (f"{len(names)} recorded case(s) below twice the required safety factor ({shown}) are not converged: "
             f"their refinement stopped on {why}, or the check is a screening one")
 
