@@ -192,6 +192,43 @@ def test_a_space_with_a_quietly_defaulted_parameter_enqueues_the_baseline(tmp_pa
     assert trials[0].params["bracket_face_fillet_radius_m"] == 0.0
 
 
+
+AXLE_SPACE = """\
+    bracket_fillet_radius_m = {low = 0.0, high = 0.008}
+    bracket_bolt_count = {low = 6, high = 12}
+    bracket_clamp_length_m = {low = 0.03, high = 0.07}
+    bracket_axle_flats_ratio = {low = 0.5, high = 0.68}
+    bracket_axle_fillet_radius_m = {low = 0.0, high = 0.005}
+    """
+
+
+def test_an_enqueued_preset_is_evaluated_as_that_preset_s_design(tmp_path):
+    """`[study] enqueue = ["paper"]` puts the shipped design among the trials (after the baseline), as the preset
+    itself: its trial's design has the preset's hash; a preset the space cannot reproduce is refused."""
+    from kneedesign.params import load_design
+
+    space = CHEAP.replace("bracket_wall_thickness_m = {low = 0.003", "bracket_wall_thickness_m = {low = 0.010")
+    space = space.replace("high = 0.012}\n\n[objectives]", "high = 0.016}\n" + textwrap.dedent(AXLE_SPACE) + "\n[objectives]")
+    text = space.replace('finalists = 3', 'finalists = 3\nenqueue = ["paper"]')
+    spec = parse_spec(text, tmp_path / "e.toml")
+    ((name, params),) = spec.enqueue
+    assert name == "paper" and spec.design(dict(params)).hash == load_design("paper").hash
+    (tmp_path / "e.toml").write_text(text)
+    s = run_optimization(tmp_path / "e.toml", tmp_path / "out", trials=3, evaluator=cheap, progress=False,
+                         log=lambda m: None)
+    trials = _trials(tmp_path / "out")
+    first = [t for t in trials if not t.user_attrs.get("baseline")][0]  # the baseline, when in the space, is first
+    assert s.n_complete == 3 and first.user_attrs.get("enqueued") == "paper" and first.params == dict(params)
+    assert sum(bool(t.user_attrs.get("enqueued")) for t in trials) == 1
+    # without the axle fillet in the space the trial would be the paper preset on the first print's sharp axle
+    with pytest.raises(InputFileError, match=r"\[study\] enqueue: preset 'paper' differs from the baseline outside "
+                                             r"the \[space\] \(in bracket_axle_fillet_radius_m\)"):
+        parse_spec(text.replace("bracket_axle_fillet_radius_m = {low = 0.0, high = 0.005}", ""), tmp_path / "e.toml")
+    with pytest.raises(InputFileError, match=r"enqueue: preset 'paper' is outside the \[space\] in bracket_wall"):
+        parse_spec(text.replace("{low = 0.010, high = 0.015}", "{low = 0.013, high = 0.015}"), tmp_path / "e.toml")
+    with pytest.raises(InputFileError, match=r"enqueue: 'nope' is not valid: one of"):
+        parse_spec(text.replace('["paper"]', '["nope"]'), tmp_path / "e.toml")
+
 # ------------------------------------------------------------------------------------------ constraints
 N_RUN = 12
 

@@ -241,6 +241,8 @@ def _open_study(optuna, spec: OptimizeSpec, out: Path, resume: bool, log):
         params = {dim.name: getattr(base, dim.name) for dim in spec.space}
         if all(dim.contains(params[dim.name]) for dim in spec.space):
             study.enqueue_trial(params, user_attrs={"baseline": True})
+    for preset, params in spec.enqueue:  # `[study] enqueue`: shipped designs, checked to be theirs by the spec
+        study.enqueue_trial(dict(params), user_attrs={"enqueued": preset})
     return study
 
 

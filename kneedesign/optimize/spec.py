@@ -8,6 +8,8 @@
     trials = 200              # complete trials to reach (--trials overrides)
     sampler = "tpe"           # "tpe" (multi-objective TPE) or "nsga2"
     finalists = 5             # best feasible designs of the front re-checked with the converged FEA
+    enqueue = ["paper"]       # presets evaluated first, as trials (their values of the [space] on the baseline;
+                              # each must then be that preset's design: it differs from the baseline only there)
     screening = true          # trials use the level-0 screening FEA (false: converged in every trial)
     time_budget_s = 600       # converged FEA: wall time of the bracket's mesh refinement [s]
     duration_s = 2.0          # [cases] simulation settings, as in sweeps (sample_hz, settle_s, ...)
@@ -94,6 +96,8 @@ STUDY_KEYS: dict[str, tuple] = {
     "loads": (str, None, None, None, False),
     "orientation": (str, "z", None, None, False),
 }
+#: [study] key of the presets the study evaluates first (a list of preset names; `_enqueue`)
+ENQUEUE_KEY = "enqueue"
 #: [study] keys taken over from sweeps (simulation settings of the [cases]); validated by the sweep's table
 SIM_KEYS = ("duration_s", "sample_hz", "settle_s", "batch_size", "hold_kp_nm_rad")
 
@@ -172,6 +176,8 @@ class OptimizeSpec:
     min_wall_m: float | None
     cases: sweep_spec.StudySpec | None
     screening_calibrated: bool = False
+    #: (preset, its values of the space) evaluated first, in order (`[study] enqueue`)
+    enqueue: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
 
     @property
     def metrics(self) -> tuple[str, ...]:
@@ -214,7 +220,8 @@ class OptimizeSpec:
                 "objectives": self.objectives, "required_sf": self.required_sf,
                 "screening_sf": "calibrated" if self.screening_calibrated else self.screening_sf,
                 "checks": self.checks, "min_wall_m": self.min_wall_m,
-                "cases": self.cases.definition if self.cases is not None else None}
+                "cases": self.cases.definition if self.cases is not None else None,
+                **({"enqueue": [name for name, _ in self.enqueue]} if self.enqueue else {})}
 
     @property
     def definition_hash(self) -> str:
@@ -288,11 +295,37 @@ def parse_spec(text: str, path: Path | str = Path("<study>")) -> OptimizeSpec:
     except ParameterError as e:  # a cross-parameter rule; name the key it starts with
         key = next((k for k, _ in baseline[1] if str(e).startswith(k)), None)
         raise ctx.fail("baseline", key, str(e)) from None
-    return spec
+    return replace(spec, enqueue=_enqueue(ctx, study.get(ENQUEUE_KEY, []), spec))
 
 
 def _study_values(ctx, study: dict) -> dict:
-    return sweep_spec.table_values(ctx, "study", study, STUDY_KEYS, also_valid=SIM_KEYS)
+    return sweep_spec.table_values(ctx, "study", study, STUDY_KEYS, also_valid=SIM_KEYS + (ENQUEUE_KEY,))
+
+
+def _enqueue(ctx, raw, spec: "OptimizeSpec") -> tuple[tuple[str, tuple[tuple[str, Any], ...]], ...]:
+    """`[study] enqueue`: preset names whose designs the study evaluates first. Each preset's values of the
+    space's parameters, applied to the baseline, must give that preset's design (the same hash): inside the
+    space, and differing from the baseline nowhere else, so the trial is the shipped design itself."""
+    if not isinstance(raw, list) or not all(isinstance(x, str) for x in raw):
+        raise ctx.fail("study", ENQUEUE_KEY, f"{raw!r} is not valid: a list of preset names ({', '.join(preset_names())})")
+    out = []
+    for name in dict.fromkeys(raw):
+        if name not in preset_names():
+            raise ctx.fail("study", ENQUEUE_KEY, f"{name!r} is not valid: one of {', '.join(preset_names())}")
+        design = load_design(name)
+        params = {d.name: getattr(design, d.name) for d in spec.space}
+        outside = [d.name for d in spec.space if not d.contains(params[d.name])]
+        if outside:
+            raise ctx.fail("study", ENQUEUE_KEY, f"preset {name!r} is outside the [space] in {', '.join(outside)} "
+                                                 f"({', '.join(f'{k} = {params[k]!r}' for k in outside)})")
+        trial = spec.design(params)
+        if trial.hash != design.hash:
+            base = spec.baseline_design()
+            differ = sorted(k for k in PARAMS if k not in params and getattr(base, k) != getattr(design, k))
+            raise ctx.fail("study", ENQUEUE_KEY, f"preset {name!r} differs from the baseline outside the [space] "
+                                                 f"(in {', '.join(differ) or 'its hash'}): its trial would not be it")
+        out.append((name, tuple(sorted(params.items()))))
+    return tuple(out)
 
 
 def _baseline(ctx, raw: dict) -> tuple[str, tuple[tuple[str, Any], ...]]:
