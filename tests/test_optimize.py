@@ -7,6 +7,7 @@ converged check is CONVERGED_RATIO times the screening one, and the range of mot
 """
 
 import itertools
+import json
 import math
 import os
 import signal
@@ -428,6 +429,33 @@ def test_worker_processes_reach_the_same_count(cheap_study, tmp_path):
     assert s.n_complete == 6 and sum(t.state.name == "COMPLETE" for t in trials) == 6
     assert len({t.user_attrs["result"]["worker"] for t in trials}) <= 2
 
+
+
+def dying_verification(task) -> TrialResult:
+    """`cheap`, except that the first finalist's converged check kills its worker process (as the OOM killer
+    does: no exception, no result) - the baseline's number is -1, finalists have their trial numbers."""
+    if task.fea_level == "converged" and task.number >= 0 and os.environ.get("KD_TEST_DIE_AT") == str(task.number):
+        os._exit(9)
+    return cheap(task)
+
+
+def test_a_finalist_whose_worker_dies_is_reported_and_the_others_still_verified(cheap_study, tmp_path, monkeypatch):
+    """A worker killed during a converged check (the OOM killer, on a check refined for a log) broke the pool,
+    and the next finalist's submit raised BrokenProcessPool: a traceback, no finalists.json. Now that finalist is
+    dropped with the reason and the pool renewed for the rest."""
+    out = tmp_path / "out"
+    run_optimization(cheap_study, out, trials=8, workers=2, evaluator=cheap, progress=False, log=lambda m: None)
+    first = json.loads((out / "finalists.json").read_text())
+    victim = first["finalists"][0]["trial"]
+    monkeypatch.setenv("KD_TEST_DIE_AT", str(victim))
+    (out / "finalists.json").unlink()
+    run_optimization(cheap_study, out, trials=8, workers=2, evaluator=dying_verification, progress=False,
+                     log=lambda m: None)
+    summary = json.loads((out / "finalists.json").read_text())
+    (dead,) = [e for e in summary["dropped"] if e["trial"] == victim]
+    assert "worker process died during the converged check" in dead["reason"]
+    others = {e["trial"] for e in first["finalists"]} - {victim}
+    assert others and others == {e["trial"] for e in summary["finalists"]}  # verified after the death
 
 def test_dask_scheduler_path(cheap_study, tmp_path):
     distributed = pytest.importorskip("distributed")

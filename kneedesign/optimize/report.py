@@ -17,7 +17,7 @@ from __future__ import annotations
 import io
 import json
 import math
-from concurrent.futures import Future, wait
+from concurrent.futures import BrokenExecutor, Future, wait
 from pathlib import Path
 
 import numpy as np
@@ -164,6 +164,8 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
         if verify:
             for t in cands:
                 wait(list(futures.values()))
+                if any(isinstance(f.exception(), BrokenExecutor) for f in futures.values()):
+                    ex.renew()  # the last check's worker died (the OOM killer): the next one gets a new pool
                 futures[str(t.number)] = ex.submit(evaluator, _task(spec, out, t.number, dict(t.params), "converged",
                                                                     nthread, stages=("fea",), pictures=True))
     if futures:
@@ -172,6 +174,10 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
     for k, f in futures.items():
         try:
             got[k] = f.result()
+        except BrokenExecutor as e:  # killed, alone in its pool: most likely by the OOM killer
+            got[k] = TrialResult("error", f"worker process died during the converged check ({str(e).splitlines()[0]}): "
+                                          "one refined for a log's samples can take 13-15 GB, so other jobs' memory "
+                                          "may have run the machine out")
         except Exception as e:  # noqa: BLE001 - a lost worker
             got[k] = TrialResult("error", f"worker: {type(e).__name__}: {e}".splitlines()[0])
     verify_s = time.perf_counter() - t0
