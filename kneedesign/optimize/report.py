@@ -176,7 +176,7 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
             got[k] = f.result()
         except BrokenExecutor as e:  # killed, alone in its pool: most likely by the OOM killer
             got[k] = TrialResult("error", f"worker process died during the converged check ({str(e).splitlines()[0]}): "
-                                          "one refined for a log's samples can take 13-15 GB, so other jobs' memory "
+                                          "one refined for a log's samples can take 13-20 GB, so other jobs' memory "
                                           "may have run the machine out")
         except Exception as e:  # noqa: BLE001 - a lost worker
             got[k] = TrialResult("error", f"worker: {type(e).__name__}: {e}".splitlines()[0])
