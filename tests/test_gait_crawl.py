@@ -181,37 +181,104 @@ def test_sideways_wheel_targets_are_reachable_and_never_inwards(paper_model):
             assert np.all(outward > -0.003)                                           # ~2 mm is all it reaches in
 
 
-def test_sideways_and_yaw_commands_are_clipped_to_the_clearance_limited_sweep(paper_model):
-    lim = crawl_limits(paper_model)
-    # the paper design sweeps its wheels a few mm outwards before the KFE drives near the ground
-    assert 0.005 < lim.max_lateral_m_s < 0.05 and 0.0 < lim.max_yaw_rate_rad_s < 0.1
+def test_the_steering_reach_grows_with_the_base_height_and_bounds_the_commands(paper_model):
+    """The paper design reaches 0.3 rad/s only by raising its base (at the crawl's height its wheels sweep ~2.6 cm
+    a stance); commands are scaled as a whole, their direction kept, to the first limit they meet."""
+    from types import SimpleNamespace
+
+    from kneedesign.gaits.crawl import steer_height_m
+
+    p = load_gait("crawl")
+    lim = crawl_limits(paper_model, p)
+    heights, inward, outward = (np.array(c) for c in lim.steer_table_m)
+    assert heights[0] == p.base_height_m and heights[-1] == pytest.approx(p.steer_height_m)
+    assert lim.steer_limit == "steer_height_m" and np.all(np.diff(inward + outward) > 0)
+    assert lim.max_yaw_rate_rad_s >= 0.3 and lim.max_lateral_m_s >= 0.15
+    # no sideways or yaw command keeps the crawl's height; a wider sweep than the top one gets the top height
+    h, _, _ = steer_height_m(lim.steer_table_m, np.array([0.0, 1.0]))
+    np.testing.assert_allclose(h, [p.base_height_m, p.steer_height_m])
+    low = crawl_limits(paper_model, load_gait("crawl", {"steer_height_m": p.base_height_m}))
+    assert low.max_yaw_rate_rad_s < 0.1 and low.steer_limit == "steer_height_m"
+    # a steering height the thigh cannot reach ends the table and is named
+    assert crawl_limits(paper_model, load_gait("crawl", {"steer_height_m": 0.39})).steer_limit == "reach"
     ctl = CrawlController.from_model(paper_model)
+    cmd = np.array([[0.3, 0.0, 0.0], [0.0, 0.0, 0.3], [0.3, 0.2, 0.0], [0.2, 0.0, 0.5], [0.0, -0.5, -0.75]])
+    c = ctl._command(SimpleNamespace(command=cmd))
+    k = np.linalg.norm(c, axis=1) / np.linalg.norm(cmd, axis=1)
+    np.testing.assert_allclose(c, cmd * k[:, None], atol=1e-12)                        # the direction is kept
+    np.testing.assert_allclose(k[:2], 1.0)                                             # within the limits: as is
+    assert np.all(k[2:] < 1.0)
+    x_far, y_far = np.abs(ctl._xy).max(axis=0)
+    wheel = (np.abs(c[:, 0]) + np.abs(c[:, 2]) * y_far) / lim.max_speed_m_s
+    hip = (np.abs(c[:, 1]) + np.abs(c[:, 2]) * x_far) / lim.max_lateral_m_s
+    yaw = np.abs(c[:, 2]) / lim.max_yaw_rate_rad_s
+    speed = np.hypot(c[:, 0], c[:, 1]) / lim.max_speed_m_s
+    np.testing.assert_allclose(np.maximum.reduce([speed, wheel, hip, yaw])[2:], 1.0)   # a limit binds exactly
 
-    class Obs:
-        command = np.array([[0.2, 0.15, 0.0], [0.2, 0.0, 0.5], [0.0, -0.5, -0.75]])
 
-    c = ctl._command(Obs)
-    np.testing.assert_allclose(np.abs(c[:, 1]), [lim.max_lateral_m_s, 0.0, lim.max_lateral_m_s])
-    np.testing.assert_allclose(c[:, 2], [0.0, lim.max_yaw_rate_rad_s, -lim.max_yaw_rate_rad_s])
-    assert np.all(np.hypot(c[:, 0], c[:, 1]) <= lim.max_speed_m_s + 1e-12)
+def test_the_stance_holds_each_wheels_ground_point_while_the_base_turns(paper_model):
+    """Kinematic truth of the steering: in stance each wheel's ground point (a leaning wheel's rim) moves in the
+    base frame at minus its hip's sideways speed, and the shank rolls at the centre's fore-aft speed over the ground
+    (the hip's plus the centre's own, from its sideways move) / r: the base turns over wheels that neither skid nor
+    slide."""
+    from kneedesign.gaits.crawl import ground_lateral_m, nominal_wheel_xy_m, steer_height_m
+
+    p = load_gait("crawl")
+    geo = crawl_geometry(paper_model)
+    lim = crawl_limits(paper_model, p)
+    s_c, side = foot_contact_angle_rad(geo, p.foot_press_m)
+    xy = nominal_wheel_xy_m(geo, p)
+    cmd, dt, t_st = np.array([[0.1, 0.0, 0.3]]), 1e-5, p.duty * p.period_s
+    h, inward, outward = steer_height_m(lim.steer_table_m, np.abs(cmd[0, 2] * xy[:, 0]).max(keepdims=True) * t_st)
+    assert p.base_height_m < h[0] < p.steer_height_m
+
+    def at(t):
+        return crawl_targets(p, geo, np.array([t]), cmd, cmd[:, 2], s_c, side, lim.max_lateral_m_s, xy, h,
+                             (inward[:, None], outward[:, None]))
+
+    t = 0.3 * p.period_s                                  # LF and RH mid-stance
+    (c0, s0, st0), (c1, s1, _) = at(t), at(t + dt)
+    legs = [0, 3]
+    assert st0[0, legs].all()
+    nominal = geo.lateral_m[None, :]
+    g0 = ground_lateral_m(geo, p, c0[..., 1] - nominal, h)[0, legs]
+    g1 = ground_lateral_m(geo, p, c1[..., 1] - nominal, h)[0, legs]
+    np.testing.assert_allclose((g1 - g0) / dt, -(cmd[0, 2] * xy[legs, 0]), rtol=1e-3)
+    np.testing.assert_allclose(c1[0, legs, 2], c0[0, legs, 2], atol=1e-12)            # the height is kept
+    v_centre = cmd[0, 0] - cmd[0, 2] * xy[legs, 1] + (c1[0, legs, 0] - c0[0, legs, 0]) / dt
+    np.testing.assert_allclose((s1 - s0)[0, legs] / dt * geo.wheel_radius_m, v_centre, rtol=1e-3)
+    assert np.any(np.abs(c1[0, legs, 0] - c0[0, legs, 0]) / dt > 0.01)                 # the fore-aft part matters
 
 
-def test_sideways_and_yaw_commands_crawl_without_base_contact(paper_build, paper_model):
-    """Under any vy or yaw command the crawl touched its base 0.02-0.04 s after the start (the inward sweep was out
-    of reach: the IK rolled the leg 17 deg). Now it moves the commanded way, clipped, on knees, for 2 s."""
+def test_the_crawl_turns_and_crawls_sideways_at_the_command_without_base_contact(paper_build, paper_model):
+    """Before steering the crawl clipped yaw to 0.02 rad/s and vy to 0.014 m/s (its wheels' reach at its height).
+    (0, 0, 0.3), (0.2, 0, 0.3) and (0, 0.1, 0) lie within the limits (not scaled). The yaw rate is closed-loop (the
+    heading hold tracks the integral of the command): over 3 s it misses the command by the change of the heading
+    error, at most the command filter's lag (0.3 s x 0.3 rad/s = 0.09 rad, 10 % over 3 s) plus the hold's settling:
+    80-125 %. The sideways speed is open-loop (the ground points' sweep): 80-125 % for the rolling of a leaning wheel
+    that its rim profile does not match exactly. Scored from 2 s (1 s settle, 0.5 s start, the filter's rise)."""
+    from kneedesign.gaits import yaw_of
     from kneedesign.sim.control import make_controller
     from kneedesign.sim.postures import load_postures
 
     crawl = load_postures(paper_build.out_dir, paper_model)["crawl"]
-    cases = [Case(name=str(c), posture=crawl, command=c, settle_s=1.0) for c in [(0.2, 0.15, 0.0), (0.2, 0.0, 0.5)]]
-    results = run_cases(paper_model, cases, duration_s=2.0, controller=make_controller("crawl"), nthread=2,
-                        keep_trace=True)
-    for r in results:
-        m = r.metrics()
+    commands = [(0.0, 0.0, 0.3), (0.2, 0.0, 0.3), (0.0, 0.1, 0.0)]
+    cases = [Case(name=str(c), posture=crawl, command=c, settle_s=1.0) for c in commands]
+    results = run_cases(paper_model, cases, duration_s=5.0, controller=make_controller("crawl"), nthread=2,
+                        keep_trace=True, sample_hz=50.0)
+    for cmd, r in zip(commands, results):
+        m, tr = r.metrics(), r.trace
         assert m["status"] == "ok" and not m["base_contact"] and not m["tumbled"], m
-        assert not r.trace.base_contact.any()
-        assert m["progress_m_s"] > 0.1                                                # still crawls forward
-    lateral, turning = (r.trace for r in results)
-    assert lateral.base_pos_m[-1, 1] - lateral.base_pos_m[0, 1] > 0.01                # vy > 0: to the left
-    yaw = 2 * np.arctan2(turning.base_quat_wxyz[:, 3], turning.base_quat_wxyz[:, 0])
-    assert yaw[-1] - yaw[0] > np.radians(1.0)                                         # yaw > 0: to the left
+        s = tr.t_s >= 2.0
+        t, yaw = tr.t_s[s], np.unwrap(yaw_of(tr.base_quat_wxyz))[s]
+        rate = (yaw[-1] - yaw[0]) / (t[-1] - t[0])
+        v = np.diff(tr.base_pos_m[s, :2], axis=0) / np.diff(t)[:, None]
+        vx = np.mean(np.cos(yaw[:-1]) * v[:, 0] + np.sin(yaw[:-1]) * v[:, 1])
+        vy = np.mean(-np.sin(yaw[:-1]) * v[:, 0] + np.cos(yaw[:-1]) * v[:, 1])
+        if cmd[2]:
+            assert 0.8 * cmd[2] <= rate <= 1.25 * cmd[2], (cmd, rate)
+        else:
+            assert 0.8 * cmd[1] <= vy <= 1.25 * cmd[1] and abs(rate) < 0.03, (cmd, vy, rate)
+        if cmd[0]:
+            assert vx > 0.8 * cmd[0], (cmd, vx)                                       # still crawls forward
+        assert np.median(tr.base_pos_m[s, 2]) > 0.18                                   # on its steering height

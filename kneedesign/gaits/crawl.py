@@ -29,12 +29,28 @@ Limits (:func:`crawl_limits`): a design that cannot crawl says which limit binds
 legs down the paper design reaches 73 N m of 80, and 80 with 5 kg more) and, for speed only, ``kfe_speed`` (the
 swing's shank rate): commands are clipped to the fastest speed it allows.
 
-Sideways. At the crawl's height the hip is only ``h - r`` above the wheel centre, so a wheel centre cannot move
-sideways with its height kept: it reaches ~2 mm inwards of its nominal place, and outwards the HAA rolls the leg
-(5 mm: 6.5 deg) until the KFE drive meets the ground (2 cm). The lateral sweep of a stance (``vy`` and the yaw
-rate's sideways part) therefore lies outwards of the nominal place, and :func:`crawl_limits` bounds it by the
-clearance (``max_lateral_m_s``, ``max_yaw_rate_rad_s``: paper design 0.014 m/s and 0.02 rad/s): commands are
-clipped to them (the yaw rate the heading hold asks for too).
+Sideways and turning. A wheel cannot roll sideways, so ``vy`` and the yaw rate's sideways part (``yaw x`` at
+each hip) come from the stances sweeping each wheel sideways in the base frame (it stays put on the ground as the
+hip passes it) and the swings carrying it back. With its height kept, a wheel centre stays at least ``arm`` (HAA
+-> HFE -> KFE -> wheel, lateral: 0.244 m on the paper design) from the HAA axis, so at the crawl's height (the
+centre 3 cm below that axis) it reaches only 2 mm inwards of its nominal place, and outwards the HAA rolls the leg
+until the KFE drive nears the ground (14 mm). Two things widen that reach:
+
+- the ground point, not the centre, stays put: a leg rolled by the HAA by ``q`` leans its wheel on the rim
+  ``r sin q`` outwards of the centre, and turning the HAA rolls the wheel over its rim, so the targets place the
+  ground point (:func:`ground_lateral_m`; sweeping the centres overshot a 0.1 m/s command by half);
+- a steering height: the controller raises the base, up to ``steer_height_m``, to the lowest height whose reach
+  spans the stance's commanded sweep (:func:`steer_height_m`); a centre further below the HAA axis reaches
+  further in (``sqrt(arm^2 - dz^2)``). Zero ``vy`` and yaw commands keep ``base_height_m`` (the heading hold's
+  corrections do not raise it). Higher, the thigh is steeper: its HFE lever, hence the torque, is smaller.
+
+A sideways centre also moves fore-aft (two DoF): the stance rolls the wheel by that shift too. :func:`crawl_limits`
+tabulates the usable reach (``LATERAL_REACH_SHARE`` of the clearance- or IK-limited one, as ground points) over
+the heights (``steer_table_m``; ``steer_limit`` names what ends it: ``steer_height_m``, or ``reach`` / ``clearance``
+below it) and bounds the commands by the top height's (``max_lateral_m_s``, ``max_yaw_rate_rad_s``: the
+sweep over a stance, at the farthest hip). A command is scaled as a whole, its direction kept (a turn keeps its
+radius), to the largest share that keeps its speed, its fastest wheel's rolling speed (``|vx| + |yaw| y``: the
+swing's KFE rate), its farthest hip's sideways speed and its yaw rate within these limits.
 """
 
 from __future__ import annotations
@@ -189,15 +205,11 @@ def foot_contact_angle_rad(geo: CrawlGeometry, press_m: float = 0.0) -> tuple[np
     return s, np.sign(lift)
 
 
-def wheel_centre_m(geo: CrawlGeometry, p: CrawlParams, lift_m: np.ndarray, lateral_m: np.ndarray) -> np.ndarray:
-    """(B, 4, 3) wheel-centre targets in the base frame: ``lift_m`` (B, 4) above rolling height, ``lateral_m``
-    (B, 4) sideways of the nominal. Every target is reachable: a point on the KFE axis has two DoF (HAA, HFE), so
-    its height and lateral place fix the HAA, and the fore-aft place is the one the thigh then reaches. At the
-    crawl's height the hip is barely above the wheel centre, so a wheel reaches only ~2 mm inwards of its nominal
-    place (a target further in was clipped by the IK to a ~17 deg HAA roll that dropped the base on the ground
-    under any lateral or yaw command): inward targets are held at the reachable edge."""
+def _centre_and_haa(geo: CrawlGeometry, p: CrawlParams, lift_m, lateral_m, base_height_m):
+    """(B, 4, 3) wheel centres and (B, 4) HAA angles [rad] for centre targets (see :func:`wheel_centre_m`)."""
     c = geo.chain
-    z = geo.wheel_radius_m - p.base_height_m + lift_m                # base origin = the hip's height
+    h = p.base_height_m if base_height_m is None else np.asarray(base_height_m, float)[:, None]
+    z = geo.wheel_radius_m - h + lift_m                              # base origin = the hip's height
     side = np.sign(geo.lateral_m)
     y = geo.lateral_m[None, :] + side[None, :] * p.stance_width_m + lateral_m
     vy, vz = y - c.haa_origin_m[None, :, 1], z - c.haa_origin_m[None, :, 2]
@@ -207,7 +219,46 @@ def wheel_centre_m(geo: CrawlGeometry, p: CrawlParams, lift_m: np.ndarray, later
     dz = (np.cos(haa) * vz - np.sin(haa) * vy) - c.hfe_offset_m[None, :, 2]              # hip frame, below the HFE
     dx = np.sqrt(np.maximum(geo.thigh_m[None, :] ** 2 - dz ** 2, 0.0))
     x = geo.hip_xz_m[None, :, 0] + np.where(FRONT, 1.0, -1.0)[None, :] * dx
-    return np.stack([x, vy + c.haa_origin_m[None, :, 1], z], axis=-1)
+    return np.stack([x, vy + c.haa_origin_m[None, :, 1], np.broadcast_to(z, vy.shape)], axis=-1), haa
+
+
+def ground_lateral_m(geo: CrawlGeometry, p: CrawlParams, lateral_m, base_height_m=None) -> np.ndarray:
+    """(B, 4) sideways place [m] (from the nominal) of the ground point of wheels whose centres are ``lateral_m``
+    (B, 4) sideways of the nominal: a wheel rolled by the HAA by ``q`` leans on its rim ``r sin q`` outwards of
+    its centre, and turning the HAA rolls it over that rim (the centre moves ``r dq`` sideways over a fixed ground
+    point: sweeping the centres alone overshot a 0.1 m/s command by half)."""
+    centres, haa = _centre_and_haa(geo, p, 0.0, lateral_m, base_height_m)
+    nominal = geo.lateral_m + np.sign(geo.lateral_m) * p.stance_width_m
+    return centres[..., 1] - nominal[None, :] + geo.wheel_radius_m * np.sin(haa)
+
+
+def wheel_centre_m(geo: CrawlGeometry, p: CrawlParams, lift_m: np.ndarray, lateral_m: np.ndarray,
+                   base_height_m: np.ndarray | None = None, ground: bool = False) -> np.ndarray:
+    """(B, 4, 3) wheel-centre targets in the base frame: ``lift_m`` (B, 4) above rolling height, ``lateral_m``
+    (B, 4) sideways of the nominal. Every target is reachable: a point on the KFE axis has two DoF (HAA, HFE), so
+    its height and lateral place fix the HAA, and the fore-aft place is the one the thigh then reaches. At the
+    crawl's height the hip is barely above the wheel centre, so a wheel reaches only ~2 mm inwards of its nominal
+    place (a target further in was clipped by the IK to a ~17 deg HAA roll that dropped the base on the ground
+    under any lateral or yaw command): inward targets are held at the reachable edge. ``base_height_m`` (B,)
+    the base height of each robot (default ``p.base_height_m``; the steering height, :func:`steer_height_m`).
+    With ``ground``, ``lateral_m`` places the wheel's ground point instead (:func:`ground_lateral_m`, solved
+    for the centre by three secant steps from the centre's own place)."""
+    lateral_m = np.asarray(lateral_m, float)
+    if ground:
+        def miss(c):
+            return ground_lateral_m(geo, p, c, base_height_m) - lateral_m
+
+        a = lateral_m
+        fa = miss(a)
+        b = a - fa
+        fb = miss(b)
+        for _ in range(3):
+            den = fb - fa
+            step = np.where(np.abs(den) > ZERO_NORM, fb * (b - a) / np.where(np.abs(den) > ZERO_NORM, den, 1.0), 0.0)
+            a, fa, b = b, fb, b - step
+            fb = miss(b)
+        lateral_m = b
+    return _centre_and_haa(geo, p, lift_m, lateral_m, base_height_m)[0]
 
 
 def contact_jacobian(geo: CrawlGeometry, q: np.ndarray) -> np.ndarray:
@@ -252,13 +303,17 @@ def nominal_wheel_xy_m(geo: CrawlGeometry, p: CrawlParams) -> np.ndarray:
 
 def crawl_targets(p: CrawlParams, geo: CrawlGeometry, t_s: np.ndarray, command: np.ndarray,
                   yaw_rate: np.ndarray, s_contact: np.ndarray, lift_side: np.ndarray,
-                  max_lateral_m_s: float = np.inf, nominal_xy_m: np.ndarray | None = None):
+                  max_lateral_m_s: float | np.ndarray = np.inf, nominal_xy_m: np.ndarray | None = None,
+                  base_height_m: np.ndarray | None = None, reach_m: tuple | None = None):
     """Wheel-centre targets (B, 4, 3) [m] (base frame), shank angles (B, 4) [rad] and the stance mask (B, 4).
 
     ``command`` (B, 3) (vx, vy, yaw rate), ``yaw_rate`` (B,) the rate to track; ``s_contact``/``lift_side``
     from :func:`foot_contact_angle_rad` (on the branch the controller unwrapped them to); ``max_lateral_m_s``
-    caps each hip's sideways speed (:attr:`CrawlLimits.max_lateral_m_s`: its sweep's reach); ``nominal_xy_m``
-    (4, 2) the wheel centres' nominal places, :func:`nominal_wheel_xy_m` (computed here if None).
+    (scalar or (B, 1)) caps each hip's sideways speed (:attr:`CrawlLimits.max_lateral_m_s`: its sweep's reach);
+    ``nominal_xy_m`` (4, 2) the wheel centres' nominal places, :func:`nominal_wheel_xy_m` (computed here if
+    None); ``base_height_m`` (B,) each robot's base height (default ``p.base_height_m``) and ``reach_m`` its
+    wheels' usable (inward, outward) reach [m] from the nominal place, each (B, 1) (:func:`steer_height_m`;
+    None: no inward reach, any outward one).
     """
     phase = crawl_phase(p, t_s)
     stance = phase < p.duty
@@ -267,20 +322,33 @@ def crawl_targets(p: CrawlParams, geo: CrawlGeometry, t_s: np.ndarray, command: 
     v_hip = np.stack([command[:, None, 0] - yaw_rate[:, None] * xy[None, :, 1],
                       command[:, None, 1] + yaw_rate[:, None] * xy[None, :, 0]], axis=-1)      # (B, 4, 2)
     omega = v_hip[..., 0] / geo.wheel_radius_m                                                  # rolling rate
-    roll = omega * t_st
-    s_start = s_contact[None, :] + lift_side[None, :] * np.maximum(0.0, -lift_side[None, :] * roll)
     u_st = phase / p.duty
     u_sw = fast_clip((phase - p.duty) / (1.0 - p.duty), 0.0, 1.0)
-    s_sw = swing_shank_rad(u_sw, s_start + roll, s_start, omega, t_sw, p.roll_in)
-    s = np.where(stance, s_start + roll * u_st, s_sw)
-    # the lateral sweep (the wheel stays put on the ground as the hip passes it sideways) lies outwards of the
-    # nominal place: a wheel cannot reach inwards of it (wheel_centre_m)
+    # the lateral sweep: the wheel stays put on the ground as the hip passes it sideways, from +sweep / 2 to
+    # -sweep / 2 about a centre ``mid`` (outwards +) kept inside the wheel's reach [-inward, outward]
     sweep = fast_clip(v_hip[..., 1], -max_lateral_m_s, max_lateral_m_s) * t_st
+    half = 0.5 * np.abs(sweep)
+    inward, outward = (0.0, np.inf) if reach_m is None else reach_m
+    mid = np.minimum(np.maximum(0.0, half - inward), outward - half)
+    side = np.sign(geo.lateral_m)[None, :]
     blend = 0.5 - 0.5 * np.cos(np.pi * u_sw)
-    out = np.sign(geo.lateral_m)[None, :] * 0.5 * np.abs(sweep)
-    lateral = out + np.where(stance, sweep * (0.5 - u_st), sweep * (blend - 0.5))
+    lateral = side * mid + np.where(stance, sweep * (0.5 - u_st), sweep * (blend - 0.5))
     lift = np.where(stance, 0.0, p.step_height_m * np.sin(np.pi * u_sw) ** 2)
-    return wheel_centre_m(geo, p, lift, lateral), s, stance
+    B = len(lateral)
+    h = None if base_height_m is None else np.tile(np.asarray(base_height_m, float), 3)
+    both = wheel_centre_m(geo, p, np.concatenate([lift, np.zeros((2 * B, 4))]),
+                          np.concatenate([lateral, side * mid + 0.5 * sweep, side * mid - 0.5 * sweep]), h,
+                          ground=True)
+    centres, x_start, x_end = both[:B], both[B:2 * B, :, 0], both[2 * B:, :, 0]
+    # a sideways wheel centre also moves fore-aft in the base frame (a point on the KFE axis has two DoF): the
+    # stance rolls the wheel by that too, so that it does not skid; the foot's contact angle bounds the roll's
+    # both ends (the shift is monotonic over the stance)
+    shift = (centres[..., 0] - x_start) / geo.wheel_radius_m
+    roll = omega * t_st + (x_end - x_start) / geo.wheel_radius_m
+    s_start = s_contact[None, :] + lift_side[None, :] * np.maximum(0.0, -lift_side[None, :] * roll)
+    s_sw = swing_shank_rad(u_sw, s_start + roll, s_start, omega, t_sw, p.roll_in)
+    s = np.where(stance, s_start + omega * t_st * u_st + shift, s_sw)
+    return centres, s, stance
 
 
 def joint_targets(geo: CrawlGeometry, centres: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -315,10 +383,15 @@ class CrawlLimits:
     max_speed_m_s: float         # fastest command the swing's KFE rate allows (and max_speed_m_s)
     speed_limit: str             # "kfe_speed" or "max_speed_m_s"
     max_lateral_m_s: float       # fastest sideways hip speed (vy, and yaw rate x the hip's fore-aft place): the
-                                 # stance sweeps a wheel outwards by up to v T_stance, kept to min_clearance_m
+                                 # stance sweeps a wheel's ground point by v T_stance within its reach at the top
+                                 # steering height (steer_table_m), kept to min_clearance_m
     max_yaw_rate_rad_s: float    # fastest yaw command: max_lateral_m_s at the farthest hip (and max_yaw_rate_rad_s)
     binding: str | None
     detail: str
+    #: the steering heights (K,) [m] from base_height_m up and, at each, the wheels' usable (share applied)
+    #: inward and outward reach (K,) [m] from the nominal place: what :func:`steer_height_m` interpolates
+    steer_table_m: tuple = ((), (), ())
+    steer_limit: str = ""        # what bounds the sideways reach at the top steering height (see crawl_limits)
 
 
 def _min_stance_legs(p: CrawlParams) -> int:
@@ -352,17 +425,70 @@ def _stance_clearance(model: mujoco.MjModel, geo: CrawlGeometry, p: CrawlParams,
 
 
 def _max_outward_m(model: mujoco.MjModel, geo: CrawlGeometry, p: CrawlParams, s_contact: np.ndarray,
-                   upper_m: float = 0.1) -> float:
-    """Furthest outward place [m] of the wheels (all at once) that keeps ``min_clearance_m`` in the stance: an
-    outward wheel rolls the leg out by its HAA and lowers the KFE drive (paper design: 5 mm out rolls it 6.5 deg,
-    2 cm out puts the drive on the ground). Bisection to 0.1 mm."""
+                   upper_m: float = 0.1, direction: float = 1.0) -> float:
+    """Furthest outward (``direction`` -1: inward) place [m] of the wheels (all at once, at most ``upper_m``)
+    that keeps ``min_clearance_m`` in the stance: an outward wheel rolls the leg out by its HAA and lowers the KFE
+    drive (paper design at 0.13 m: 5 mm out rolls it 6.5 deg, 2 cm out puts the drive on the ground). Bisection
+    to 0.1 mm."""
     lo, hi = 0.0, upper_m
     if _stance_clearance(model, geo, p, s_contact, lo)[0] < p.min_clearance_m:
         return 0.0
+    if _stance_clearance(model, geo, p, s_contact, direction * hi)[0] >= p.min_clearance_m:
+        return hi
     while hi - lo > 1e-4:
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if _stance_clearance(model, geo, p, s_contact, mid)[0] >= p.min_clearance_m else (lo, mid)
+        ok = _stance_clearance(model, geo, p, s_contact, direction * mid)[0] >= p.min_clearance_m
+        lo, hi = (mid, hi) if ok else (lo, mid)
     return lo
+
+
+def _inward_reach_m(geo: CrawlGeometry, p: CrawlParams) -> float:
+    """How far [m] every wheel centre reaches inwards of its nominal place at ``p.base_height_m`` with its height
+    kept: the centre lies ``arm`` from the HAA axis at least (HAA -> HFE -> KFE -> wheel, lateral), so at a height
+    ``dz`` below that axis it reaches in to ``sqrt(arm^2 - dz^2)``: 2 mm at 0.13 m on the paper design, 5 cm at
+    0.25 m (:func:`wheel_centre_m`'s reachable edge)."""
+    side = np.sign(geo.lateral_m)
+    edge = wheel_centre_m(geo, p, np.zeros((1, 4)), -side[None, :])[0, :, 1]              # clipped to the edge
+    nominal = wheel_centre_m(geo, p, np.zeros((1, 4)), np.zeros((1, 4)))[0, :, 1]
+    return float(np.min(side * (nominal - edge)))
+
+
+def _steer_table(model: mujoco.MjModel, geo: CrawlGeometry, p: CrawlParams, s_contact: np.ndarray,
+                 count: int = 7) -> tuple[tuple, str]:
+    """((heights, inward, outward) (K,) [m], the name of what bounds the reach at the top height): the wheels'
+    usable sideways reach (``LATERAL_REACH_SHARE`` of the clearance- or IK-limited one) at base heights from
+    ``base_height_m`` up to ``steer_height_m``. A height whose thigh cannot reach the wheel (``reach``) or whose
+    nominal stance loses the clearance ends the table."""
+    from dataclasses import replace
+
+    rows, limit = [], "steer_height_m"
+    for h in np.linspace(p.base_height_m, max(p.steer_height_m, p.base_height_m), count):
+        q = replace(p, base_height_m=float(h))
+        if h - geo.wheel_radius_m >= 0.95 * float(geo.thigh_m.min()):
+            limit = "reach"
+            break
+        if _stance_clearance(model, geo, q, s_contact)[0] < p.min_clearance_m:
+            limit = "clearance"
+            break
+        kinematic = _inward_reach_m(geo, q)
+        inward = LATERAL_REACH_SHARE * _max_outward_m(model, geo, q, s_contact, upper_m=kinematic, direction=-1.0)
+        outward = LATERAL_REACH_SHARE * _max_outward_m(model, geo, q, s_contact)
+        side = np.sign(geo.lateral_m)[None, :]
+        reach = side * ground_lateral_m(geo, q, np.concatenate([-inward * side, outward * side]))   # ground points
+        rows.append((float(h), float(-reach[0].max()), float(reach[1].min())))
+        if p.steer_height_m <= p.base_height_m:
+            break
+    return (tuple(tuple(c) for c in zip(*rows)) if rows else ((), (), ())), limit
+
+
+def steer_height_m(table: tuple, sweep_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(base height, usable inward reach, outward reach) (B,) [m] for stances that sweep each robot's wheels
+    ``sweep_m`` (B,) [m] sideways: the lowest height of the table (:attr:`CrawlLimits.steer_table_m`) whose reach
+    spans the sweep (the base height for none; the top height beyond). Linear in between."""
+    h, inward, outward = (np.asarray(c, float) for c in table)
+    span = inward + outward
+    height = np.interp(sweep_m, span, h)
+    return height, np.interp(height, h, inward), np.interp(height, h, outward)
 
 
 def _swing_rate_per_speed(p: CrawlParams, geo: CrawlGeometry) -> float:
@@ -394,7 +520,7 @@ def crawl_limits(model: mujoco.MjModel, p: CrawlParams | None = None) -> CrawlLi
     v_kfe = p.kfe_speed_limit_rad_s / rate
     vmax, vname = (v_kfe, "kfe_speed") if v_kfe < p.max_speed_m_s else (p.max_speed_m_s, "max_speed_m_s")
     v_lat, yaw_max = 0.0, 0.0
-    binding, detail = None, ""
+    binding, detail, table, steer_limit = None, "", ((), (), ()), ""
     off = float(np.hypot(geo.wheel_m[:, 0], geo.wheel_m[:, 2]).max())
     if off > 1e-6:                                   # the KFE then swings the wheel centre instead of rolling it
         binding, detail = "wheel_offset", f"the wheel centre is {off * 1e3:.1f} mm off the KFE axis (the crawl rolls a centred wheel)"
@@ -405,8 +531,11 @@ def crawl_limits(model: mujoco.MjModel, p: CrawlParams | None = None) -> CrawlLi
         clear, cname = np.nan, ""
     else:
         clear, cname = _stance_clearance(model, geo, p, s_c)
-        v_lat = min(LATERAL_REACH_SHARE * _max_outward_m(model, geo, p, s_c) / (p.duty * p.period_s), vmax)
-        yaw_max = min(v_lat / float(np.abs(geo.hip_xz_m[:, 0]).max() + geo.thigh_m.max()), p.max_yaw_rate_rad_s)
+        table, steer_limit = _steer_table(model, geo, p, s_c)
+        if table[0]:
+            span = table[1][-1] + table[2][-1]
+            v_lat = min(span / (p.duty * p.period_s), vmax)
+            yaw_max = min(v_lat / float(np.abs(nominal_wheel_xy_m(geo, p)[:, 0]).max()), p.max_yaw_rate_rad_s)
         if clear < p.min_clearance_m:
             binding, detail = "clearance", (f"{cname} is {clear * 1e3:.1f} mm above the ground in the stance "
                                             f"(min_clearance_m {p.min_clearance_m:g}, base {p.base_height_m:g} m, "
@@ -416,7 +545,7 @@ def crawl_limits(model: mujoco.MjModel, p: CrawlParams | None = None) -> CrawlLi
                                              f"{lever:.3f} m thigh lever: {tau_mean:.1f} N m > torque_limit_nm "
                                              f"{p.torque_limit_nm:g}")
     return CrawlLimits(geo.wheel_radius_m, angle, clear, cname, n_min, tau, vmax, vname, v_lat, yaw_max, binding,
-                       detail)
+                       detail, table, steer_limit)
 
 
 # -------------------------------------------------------------------------------------------- controller
@@ -425,9 +554,10 @@ class CrawlController:
 
     State per robot: the gait clock's start, the start pose it blends from (``start_s``), the heading to hold
     and the filtered command. ``limits`` is the design's :class:`CrawlLimits`; ``from_model`` refuses a design
-    whose limit binds (:class:`CrawlLimitError`, naming it), and commands are clipped to ``limits.max_speed_m_s``
-    (speed), ``limits.max_lateral_m_s`` (vy) and ``limits.max_yaw_rate_rad_s`` (yaw, with the heading hold).
-    """
+    whose limit binds (:class:`CrawlLimitError`, naming it), and commands are scaled to ``limits.max_speed_m_s``
+    (speed and the fastest wheel), ``limits.max_lateral_m_s`` (vy and yaw at the farthest hip) and
+    ``limits.max_yaw_rate_rad_s`` (:meth:`_command`); the heading hold's yaw rate is clipped to what the robot's
+    steering height reaches."""
 
     #: the Observation fields ``__call__`` reads (the engine builds only these between periods; ``reset`` sees all)
     observes = frozenset({"time_s", "command", "base_quat_wxyz", "projected_gravity_b"})
@@ -442,6 +572,10 @@ class CrawlController:
         self.max_yaw_rate_rad_s = limits.max_yaw_rate_rad_s if limits is not None else params.max_yaw_rate_rad_s
         self._s_c, self._side = foot_contact_angle_rad(geo, params.foot_press_m)
         self._xy = nominal_wheel_xy_m(geo, params)
+        # the steering heights and their reach (without limits: the base height only, no inward reach)
+        self._table = limits.steer_table_m if limits is not None and limits.steer_table_m[0] else \
+            ((params.base_height_m,), (0.0,), (np.inf,))
+        self._x_far, self._y_far = (float(a) for a in np.abs(self._xy).max(axis=0))
 
     @staticmethod
     def default_control_hz() -> float:
@@ -463,12 +597,17 @@ class CrawlController:
                    limits, float(np.linalg.norm(model.opt.gravity)))
 
     def _command(self, obs) -> np.ndarray:
+        """(B, 3) the command scaled as a whole (its direction kept: a turn keeps its radius) by the largest factor
+        <= 1 that keeps the speed, the fastest wheel's rolling speed (``|vx| + |yaw| y``: the swing's KFE rate),
+        the farthest hip's sideways speed (``|vy| + |yaw| x``: the stances' reach at the top steering height) and
+        the yaw rate within the design's limits (:class:`CrawlLimits`)."""
         c = np.array(obs.command, float)
-        v = np.hypot(c[:, 0], c[:, 1])
-        c[:, :2] *= (np.minimum(v, self.max_speed_m_s) / np.maximum(v, ZERO_NORM))[:, None]
-        c[:, 1] = fast_clip(c[:, 1], -self.max_lateral_m_s, self.max_lateral_m_s)
-        c[:, 2] = fast_clip(c[:, 2], -self.max_yaw_rate_rad_s, self.max_yaw_rate_rad_s)
-        return c
+        vx, vy, yaw = np.abs(c[:, 0]), np.abs(c[:, 1]), np.abs(c[:, 2])
+        v_max = max(self.max_speed_m_s, ZERO_NORM)
+        demand = np.stack([np.hypot(vx, vy) / v_max, (vx + yaw * self._y_far) / v_max,
+                           (vy + yaw * self._x_far) / max(self.max_lateral_m_s, ZERO_NORM),
+                           yaw / max(self.max_yaw_rate_rad_s, ZERO_NORM)], axis=1).max(axis=1)
+        return c / np.maximum(demand, 1.0)[:, None]
 
     def reset(self, obs, cases=None) -> None:
         self._t0 = np.asarray(obs.time_s, float).copy()
@@ -489,12 +628,19 @@ class CrawlController:
         self._cmd = first_order(self._cmd, np.where(started[:, None], self._command(obs), 0.0), dt,
                                 p.command_filter_s)
         cmd = self._cmd
+        # the steering height: the lowest base height whose wheels reach the stance's commanded sideways sweep
+        t_st = p.duty * p.period_s
+        need = np.abs(cmd[:, 1:2] + cmd[:, 2:3] * self._xy[None, :, 0]).max(axis=1) * t_st
+        height, inward, outward = steer_height_m(self._table, need)
+        max_lat = np.minimum((inward + outward) / t_st, self.max_lateral_m_s)[:, None]        # (B, 1)
+        max_yaw = np.minimum(max_lat[:, 0] / self._x_far, self.max_yaw_rate_rad_s)
         yaw_rate = heading_yaw_rate(p, cmd, yaw_of(obs.base_quat_wxyz),
                                     self._yaw0 + t_gait * cmd[:, 2])
-        yaw_rate = np.where(started, fast_clip(yaw_rate, -self.max_yaw_rate_rad_s, self.max_yaw_rate_rad_s), 0.0)
+        yaw_rate = np.where(started, fast_clip(yaw_rate, -max_yaw, max_yaw), 0.0)
         # half a control period ahead: a held target then leads a rolling joint as much as it lags
         centres, s, stance = crawl_targets(p, self.geo, t_gait + 0.5 * dt * started, cmd, yaw_rate,
-                                           self._s_branch[0], self._side, self.max_lateral_m_s, self._xy)
+                                           self._s_branch[0], self._side, max_lat, self._xy, height,
+                                           (inward[:, None], outward[:, None]))
         s = s + (self._s_branch - self._s_branch[0:1])
         q = joint_targets(self.geo, centres, s)
         stance = stance | ~started[:, None]

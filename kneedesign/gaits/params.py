@@ -62,6 +62,7 @@ class CrawlParams:
     step_height_m: float
     roll_in: float
     base_height_m: float
+    steer_height_m: float
     stance_width_m: float
     foot_press_m: float
     heading_gain_1_s: float
@@ -93,8 +94,8 @@ RANGES: dict[str, dict[str, tuple[float, float]]] = {
     },
     "crawl": {
         "control_hz": (50.0, 500.0), "period_s": (0.2, 4.0), "duty": (0.5, 0.95), "diagonal_lag": (0.0, 0.5),
-        "step_height_m": (0.0, 0.15), "roll_in": (0.0, 0.6), "base_height_m": (0.05, 0.4), "stance_width_m": (-0.1, 0.2),
-        "foot_press_m": (-0.05, 0.05), "heading_gain_1_s": (0.0, 10.0), "max_yaw_rate_rad_s": (0.0, 5.0),
+        "step_height_m": (0.0, 0.15), "roll_in": (0.0, 0.6), "base_height_m": (0.05, 0.4), "steer_height_m": (0.05, 0.4),
+        "stance_width_m": (-0.1, 0.2), "foot_press_m": (-0.05, 0.05), "heading_gain_1_s": (0.0, 10.0), "max_yaw_rate_rad_s": (0.0, 5.0),
         "max_speed_m_s": (0.0, 2.0), "command_filter_s": (0.0, 5.0), "start_s": (0.0, 5.0), "min_clearance_m": (0.0, 0.1),
         "kfe_speed_limit_rad_s": (1.0, 50.0), "torque_limit_nm": (1.0, 500.0),
     },
