@@ -101,6 +101,17 @@ class CrawlGeometry:
         return c.haa_origin_m[:, 1] + c.hfe_offset_m[:, 1] + c.kfe_offset_m[:, 1] + self.wheel_m[:, 1]
 
     @cached_property
+    def side(self) -> np.ndarray:
+        """(4,) +1 for the left legs, -1 for the right (the sign of outwards in base y)."""
+        return np.sign(self.lateral_m)
+
+    @cached_property
+    def haa_arm_m(self) -> np.ndarray:
+        """(4,) the wheel centre's lateral offset from the HAA axis (signed, HAA -> HFE -> KFE -> wheel)."""
+        c = self.chain
+        return c.hfe_offset_m[:, 1] + c.kfe_offset_m[:, 1] + self.wheel_m[:, 1]
+
+    @cached_property
     def hip_xz_m(self) -> np.ndarray:
         """(4, 2) HFE origin x, z in the base frame at HAA = 0."""
         c = self.chain
@@ -205,21 +216,29 @@ def foot_contact_angle_rad(geo: CrawlGeometry, press_m: float = 0.0) -> tuple[np
     return s, np.sign(lift)
 
 
+def _haa_rad(geo: CrawlGeometry, vy: np.ndarray, vz) -> tuple[np.ndarray, np.ndarray]:
+    """(the centre's lateral place from the HAA axis held at the reachable edge, the HAA angle [rad]) of wheel
+    centres ``vy`` sideways of and ``vz`` above the HAA axes (B, 4): the closed form of :func:`wheel_centre_m`."""
+    side, arm = geo.side, geo.haa_arm_m
+    vy = side * np.maximum(side * vy, np.sqrt(np.maximum(arm * arm - vz * vz, 0.0)))     # the reachable edge
+    return vy, np.arctan2(vz, vy) + np.arccos(fast_clip(arm / np.maximum(np.hypot(vy, vz), DIVIDE_GUARD), -1.0, 1.0))
+
+
 def _centre_and_haa(geo: CrawlGeometry, p: CrawlParams, lift_m, lateral_m, base_height_m):
     """(B, 4, 3) wheel centres and (B, 4) HAA angles [rad] for centre targets (see :func:`wheel_centre_m`)."""
     c = geo.chain
     h = p.base_height_m if base_height_m is None else np.asarray(base_height_m, float)[:, None]
     z = geo.wheel_radius_m - h + lift_m                              # base origin = the hip's height
-    side = np.sign(geo.lateral_m)
-    y = geo.lateral_m[None, :] + side[None, :] * p.stance_width_m + lateral_m
-    vy, vz = y - c.haa_origin_m[None, :, 1], z - c.haa_origin_m[None, :, 2]
-    arm = (c.hfe_offset_m[:, 1] + c.kfe_offset_m[:, 1] + geo.wheel_m[:, 1])[None, :]   # HAA axis -> centre
-    vy = side * np.maximum(side * vy, np.sqrt(np.maximum(arm ** 2 - vz ** 2, 0.0)))     # the reachable edge
-    haa = np.arctan2(vz, vy) + np.arccos(fast_clip(arm / np.maximum(np.hypot(vy, vz), DIVIDE_GUARD), -1.0, 1.0))
+    y = (geo.lateral_m + geo.side * p.stance_width_m)[None, :] + lateral_m
+    vy, haa = _haa_rad(geo, y - c.haa_origin_m[None, :, 1], z - c.haa_origin_m[None, :, 2])
+    vz = z - c.haa_origin_m[None, :, 2]
     dz = (np.cos(haa) * vz - np.sin(haa) * vy) - c.hfe_offset_m[None, :, 2]              # hip frame, below the HFE
     dx = np.sqrt(np.maximum(geo.thigh_m[None, :] ** 2 - dz ** 2, 0.0))
-    x = geo.hip_xz_m[None, :, 0] + np.where(FRONT, 1.0, -1.0)[None, :] * dx
-    return np.stack([x, vy + c.haa_origin_m[None, :, 1], np.broadcast_to(z, vy.shape)], axis=-1), haa
+    out = np.empty(vy.shape + (3,))
+    out[..., 0] = geo.hip_xz_m[None, :, 0] + np.where(FRONT, 1.0, -1.0)[None, :] * dx
+    out[..., 1] = vy + c.haa_origin_m[None, :, 1]
+    out[..., 2] = z
+    return out, haa
 
 
 def ground_lateral_m(geo: CrawlGeometry, p: CrawlParams, lateral_m, base_height_m=None) -> np.ndarray:
@@ -228,7 +247,7 @@ def ground_lateral_m(geo: CrawlGeometry, p: CrawlParams, lateral_m, base_height_
     its centre, and turning the HAA rolls it over that rim (the centre moves ``r dq`` sideways over a fixed ground
     point: sweeping the centres alone overshot a 0.1 m/s command by half)."""
     centres, haa = _centre_and_haa(geo, p, 0.0, lateral_m, base_height_m)
-    nominal = geo.lateral_m + np.sign(geo.lateral_m) * p.stance_width_m
+    nominal = geo.lateral_m + geo.side * p.stance_width_m
     return centres[..., 1] - nominal[None, :] + geo.wheel_radius_m * np.sin(haa)
 
 
@@ -242,22 +261,28 @@ def wheel_centre_m(geo: CrawlGeometry, p: CrawlParams, lift_m: np.ndarray, later
     under any lateral or yaw command): inward targets are held at the reachable edge. ``base_height_m`` (B,)
     the base height of each robot (default ``p.base_height_m``; the steering height, :func:`steer_height_m`).
     With ``ground``, ``lateral_m`` places the wheel's ground point instead (:func:`ground_lateral_m`, solved
-    for the centre by three secant steps from the centre's own place)."""
+    for the centre at rolling height by three secant steps from the centre's own place)."""
     lateral_m = np.asarray(lateral_m, float)
     if ground:
-        def miss(c):
-            return ground_lateral_m(geo, p, c, base_height_m) - lateral_m
+        h = p.base_height_m if base_height_m is None else np.asarray(base_height_m, float)[:, None]
+        vz = geo.wheel_radius_m - h - geo.chain.haa_origin_m[None, :, 2]
+        y0 = (geo.lateral_m + geo.side * p.stance_width_m - geo.chain.haa_origin_m[:, 1])[None, :]
+        goal = y0 + lateral_m                                         # the ground point from the HAA axis
 
-        a = lateral_m
+        def miss(vy):
+            edge, haa = _haa_rad(geo, vy, vz)
+            return edge + geo.wheel_radius_m * np.sin(haa) - goal
+
+        a = goal
         fa = miss(a)
         b = a - fa
         fb = miss(b)
         for _ in range(3):
             den = fb - fa
-            step = np.where(np.abs(den) > ZERO_NORM, fb * (b - a) / np.where(np.abs(den) > ZERO_NORM, den, 1.0), 0.0)
-            a, fa, b = b, fb, b - step
+            ok = np.abs(den) > ZERO_NORM
+            a, fa, b = b, fb, b - np.where(ok, fb * (b - a) / np.where(ok, den, 1.0), 0.0)
             fb = miss(b)
-        lateral_m = b
+        lateral_m = b - y0
     return _centre_and_haa(geo, p, lift_m, lateral_m, base_height_m)[0]
 
 
@@ -604,9 +629,9 @@ class CrawlController:
         c = np.array(obs.command, float)
         vx, vy, yaw = np.abs(c[:, 0]), np.abs(c[:, 1]), np.abs(c[:, 2])
         v_max = max(self.max_speed_m_s, ZERO_NORM)
-        demand = np.stack([np.hypot(vx, vy) / v_max, (vx + yaw * self._y_far) / v_max,
-                           (vy + yaw * self._x_far) / max(self.max_lateral_m_s, ZERO_NORM),
-                           yaw / max(self.max_yaw_rate_rad_s, ZERO_NORM)], axis=1).max(axis=1)
+        demand = np.maximum(np.maximum(np.hypot(vx, vy), vx + yaw * self._y_far) / v_max,
+                            np.maximum((vy + yaw * self._x_far) / max(self.max_lateral_m_s, ZERO_NORM),
+                                       yaw / max(self.max_yaw_rate_rad_s, ZERO_NORM)))
         return c / np.maximum(demand, 1.0)[:, None]
 
     def reset(self, obs, cases=None) -> None:
