@@ -18,6 +18,13 @@ issue's): flat ``trot`` / ``crawl``: mean speed within 20 % of the command, head
 contact in >= 95 % of the robots; ``creep``: GIIM > 0 throughout; ``crawl20``: >= 50 % of the commanded
 progress without base contact. Prints one line per arm and writes ``<out>/<arm>.json`` (per-robot values
 and the summary; temp file then rename). Times are wall times on whatever load the machine has (printed).
+
+``--turn``: the crawl's steering instead (issue 15): the paper's knee design crawling on flat ground and straight
+up the 20 deg plane under the commands of ``TURN_COMMANDS`` (yaw 0.1 / 0.3 / 0.5 rad/s, alone and with 0.2 m/s
+forward; 0.1 m/s sideways), ``--robots`` randomised robots each (as above; default 8), ``--duration`` s (default
+6). Per command, scored from ``TURN_SCORED_S``: the mean yaw rate (and its share of the command and of the command
+the controller keeps after scaling it to the design's limits), the mean base-frame velocity, the share of robots and of samples
+with base contact, the uphill progress; one line each and ``<out>/turn.json``.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -47,6 +55,77 @@ ARMS = {  # name: (preset, posture, controller, slope [deg])
     "creep": ("paper", "stand", "creep", 0.0),
     "crawl20": ("paper", "crawl", "crawl", 20.0),
 }
+
+
+#: the steering runs' commands (vx [m/s], vy [m/s], yaw rate [rad/s]) and the start of their scoring [s]: after
+#: the 0.5 s settle, the crawl's 0.5 s start and 3 of its command filter's 0.3 s time constants
+TURN_COMMANDS = ((0.0, 0.0, 0.1), (0.0, 0.0, 0.3), (0.0, 0.0, 0.5), (0.2, 0.0, 0.1), (0.2, 0.0, 0.3),
+                 (0.2, 0.0, 0.5), (0.0, 0.1, 0.0))
+TURN_SCORED_S = 2.0
+
+
+def turn_values(trace, result) -> dict:
+    """Per-robot steering values from one traced case: mean yaw rate and mean base-frame velocity (the world
+    velocity turned by the yaw at each sample) over the samples from ``TURN_SCORED_S``; base contact (and its
+    share of the samples) over the whole run."""
+    s = trace.t_s >= TURN_SCORED_S - 1e-9
+    t, yaw = trace.t_s[s], np.unwrap(yaw_of(trace.base_quat_wxyz))[s]
+    v = np.diff(trace.base_pos_m[s, :2], axis=0) / np.diff(t)[:, None]
+    c, sn = np.cos(yaw[:-1]), np.sin(yaw[:-1])
+    return {"yaw_rate_rad_s": float((yaw[-1] - yaw[0]) / (t[-1] - t[0])),
+            "vx_b_m_s": float(np.mean(c * v[:, 0] + sn * v[:, 1])), "vy_b_m_s": float(np.mean(-sn * v[:, 0] + c * v[:, 1])),
+            "base_contact": bool(result.base_contact), "base_contact_sample_frac": float(np.mean(trace.base_contact)),
+            "progress_uphill_m": float(result.progress_uphill_m)}
+
+
+def run_turn(robots: int, duration_s: float, nthread: int) -> list[dict]:
+    """The steering runs (see the module docstring): one summary per (slope, command)."""
+    from kneedesign.build import build_design, default_out_dir
+    from kneedesign.gaits.crawl import CrawlController
+    from kneedesign.params import load_design
+    from kneedesign.sim.control import make_controller
+    from kneedesign.sim.engine import Case, load_model, run_cases
+    from kneedesign.sim.postures import load_postures
+    from kneedesign.sim.randomize import randomize_cases
+
+    design = load_design("paper")
+    out = build_design(design, default_out_dir(design), progress=False, render=False).out_dir
+    scene = Path(out) / "mjcf" / "scene.xml"
+    model = load_model(scene)
+    crawl = load_postures(out, model)["crawl"]
+    ctl = CrawlController.from_model(model)
+    cases, keys = [], []
+    for slope in (0.0, 20.0):
+        for cmd in TURN_COMMANDS:
+            base = Case(name=f"turn{slope:g}", slope_rad=math.radians(slope), posture=crawl, settle_s=SETTLE_S,
+                        command=cmd)
+            cases += randomize_cases(base, robots, SEED, friction_range=FRICTION, base_mass_delta_kg=MASS_DELTA_KG,
+                                     heading_range_rad=None, joint_noise_rad=JOINT_NOISE_RAD)
+            keys += [(slope, cmd)] * robots
+    t0 = time.perf_counter()
+    results = run_cases(scene, cases, sample_hz=50.0, duration_s=duration_s, nthread=nthread, keep_trace=True,
+                        controller=make_controller("crawl"))
+    wall = time.perf_counter() - t0
+    out_rows = []
+    for slope in (0.0, 20.0):
+        for cmd in TURN_COMMANDS:
+            rows = [turn_values(r.trace, r) for k, r in zip(keys, results) if k == (slope, cmd) and r.status == "ok"]
+            kept = ctl._command(SimpleNamespace(command=np.array([cmd], float)))[0]
+            f = lambda key: np.array([r[key] for r in rows], float)  # noqa: E731
+            summary = {"slope_deg": slope, "command": list(cmd), "command_kept": [round(float(x), 4) for x in kept],
+                       "robots": robots, "ok": len(rows), "wall_s_all": wall}
+            if rows:
+                summary.update(yaw_rate_mean_rad_s=float(f("yaw_rate_rad_s").mean()),
+                               yaw_rate_min_rad_s=float(f("yaw_rate_rad_s").min()),
+                               yaw_share_of_command=float(f("yaw_rate_rad_s").mean() / cmd[2]) if cmd[2] else math.nan,
+                               yaw_share_of_kept=float(f("yaw_rate_rad_s").mean() / kept[2]) if cmd[2] else math.nan,
+                               vx_b_mean_m_s=float(f("vx_b_m_s").mean()), vy_b_mean_m_s=float(f("vy_b_m_s").mean()),
+                               vy_b_min_m_s=float(f("vy_b_m_s").min()),
+                               base_contact_robot_frac=float(f("base_contact").mean()),
+                               base_contact_sample_frac=float(f("base_contact_sample_frac").mean()),
+                               progress_uphill_mean_m=float(f("progress_uphill_m").mean()))
+            out_rows.append(summary)
+    return out_rows
 
 
 def robot_values(trace, result, command_m_s: float) -> dict:
@@ -147,11 +226,30 @@ def run_arm(arm: str, robots: int, duration_s: float, nthread: int) -> tuple[lis
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--arms", default=",".join(ARMS))
-    ap.add_argument("--robots", type=int, default=128)
-    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--robots", type=int, default=None, help="robots per arm (default 128; --turn: per command, 8)")
+    ap.add_argument("--duration", type=float, default=None, help="seconds per run (default 10; --turn: 6)")
     ap.add_argument("--threads", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--out", type=Path, default=Path("runs/gait_acceptance"))
+    ap.add_argument("--turn", action="store_true", help="the crawl's steering runs instead (module docstring)")
     args = ap.parse_args(argv)
+    if args.turn:
+        from kneedesign.fsutil import write_text
+
+        robots = 8 if args.robots is None else args.robots
+        duration = 6.0 if args.duration is None else args.duration
+        if robots < 1 or not (TURN_SCORED_S < duration <= 600.0):
+            sys.stderr.write(f"error: --turn needs --robots >= 1 and --duration in ({TURN_SCORED_S}, 600]\n")
+            return 2
+        args.out.mkdir(parents=True, exist_ok=True)
+        load = os.getloadavg()[0]
+        rows = run_turn(robots, duration, args.threads)
+        for row in rows:
+            row.update(load_before=load, load_after=os.getloadavg()[0], duration_s=duration)
+            print(json.dumps(row), flush=True)
+        write_text(args.out / "turn.json", json.dumps(rows, indent=1))
+        return 0
+    args.robots = 128 if args.robots is None else args.robots
+    args.duration = 10.0 if args.duration is None else args.duration
     arms = args.arms.split(",")
     bad = [a for a in arms if a not in ARMS]
     if bad or args.robots < 1 or not (SETTLE_S < args.duration <= 600.0):

@@ -50,3 +50,23 @@ def test_heading_error_unwraps_through_pi(acc):
     tr = _trace(heading_rad=math.pi - 0.01, yaw_drift_rad=0.05, speed_m_s=0.3)
     res = SimpleNamespace(base_contact=False, tumbled=False, giim_mean_per_s=0.0, progress_uphill_m=0.0)
     assert acc.robot_values(tr, res, 0.3)["heading_err_deg"] == pytest.approx(math.degrees(0.05), abs=1e-6)
+
+
+def test_turn_values_read_the_yaw_rate_and_the_base_frame_velocity_of_a_circle(acc):
+    """A base driving a circle: 0.2 m/s forward and 0.05 m/s to its left in its own frame, turning at 0.3 rad/s."""
+    t = np.arange(0.0, 6.0 + 1e-9, 0.02)
+    yaw = 0.7 + 0.3 * t
+    vx, vy = 0.2, 0.05
+    # the world velocity is the base-frame one turned by the yaw; its integral in closed form
+    x = (vx * (np.sin(yaw) - np.sin(0.7)) + vy * (np.cos(yaw) - np.cos(0.7))) / 0.3
+    y = (-vx * (np.cos(yaw) - np.cos(0.7)) + vy * (np.sin(yaw) - np.sin(0.7))) / 0.3
+    quat = np.stack([np.cos(yaw / 2), 0 * t, 0 * t, np.sin(yaw / 2)], axis=1)
+    contact = t > 5.0
+    tr = SimpleNamespace(t_s=t, base_quat_wxyz=quat, base_pos_m=np.stack([x, y, 0 * t + 0.2], axis=1),
+                         base_contact=contact)
+    v = acc.turn_values(tr, SimpleNamespace(base_contact=True, progress_uphill_m=0.0))
+    assert v["yaw_rate_rad_s"] == pytest.approx(0.3, rel=1e-9)
+    # finite differences over 0.02 s chords, turned by the yaw at each chord's start: a chord's direction lags
+    # that by half its turn (0.003 rad), so the speeds are right to about 0.2 x 0.003 = 6e-4 m/s
+    assert v["vx_b_m_s"] == pytest.approx(vx, abs=1e-3) and v["vy_b_m_s"] == pytest.approx(vy, abs=1e-3)
+    assert v["base_contact"] and v["base_contact_sample_frac"] == pytest.approx(np.mean(contact))
