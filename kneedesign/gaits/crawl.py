@@ -72,10 +72,14 @@ from kneedesign.tolerances import DIVIDE_GUARD, ZERO_NORM
 #: Phase offsets of LF, RF, LH, RH before the hind lag: diagonal pairs (LF+RH, RF+LH) half a period apart.
 CRAWL_PHASE = np.array([0.0, 0.5, 0.5, 0.0])
 FRONT = np.array([True, True, False, False])
-#: Share of the wheels' clearance-limited outward reach (:func:`_max_outward_m`) a stance's lateral sweep may use.
-#: The kinematic reach is the level stance pose; the robot sags below it, and sweeping the whole reach (paper
-#: design: 14 mm, 0.027 m/s) touched the base after 1.2 s under a 0.2 m/s + 0.5 rad/s command (half: no contact).
+#: Share of the wheel centres' clearance- or IK-limited reach, outwards and inwards (:func:`_max_outward_m`), a
+#: stance's lateral sweep may use. The reach is the level stance pose's; the robot sags below it, and sweeping the
+#: whole outward reach at 0.13 m (paper design: 14 mm, 0.027 m/s) touched the base after 1.2 s under a 0.2 m/s +
+#: 0.5 rad/s command (half: no contact). Kept for the steering heights: no base contact in any turning run.
 LATERAL_REACH_SHARE = 0.5
+#: Highest steering height, as the share of a thigh the hip may be above the wheel centre: near a vertical thigh
+#: the knee's fore-aft place runs away with the height (d x / d h = -dz / dx).
+STEER_REACH_SHARE = 0.95
 
 
 class CrawlLimitError(ParameterError):
@@ -489,7 +493,7 @@ def _steer_table(model: mujoco.MjModel, geo: CrawlGeometry, p: CrawlParams, s_co
     rows, limit = [], "steer_height_m"
     for h in np.linspace(p.base_height_m, max(p.steer_height_m, p.base_height_m), count):
         q = replace(p, base_height_m=float(h))
-        if h - geo.wheel_radius_m >= 0.95 * float(geo.thigh_m.min()):
+        if h - geo.wheel_radius_m >= STEER_REACH_SHARE * float(geo.thigh_m.min()):
             limit = "reach"
             break
         if _stance_clearance(model, geo, q, s_contact)[0] < p.min_clearance_m:
