@@ -228,14 +228,23 @@ def _haa_rad(geo: CrawlGeometry, vy: np.ndarray, vz) -> tuple[np.ndarray, np.nda
     return vy, np.arctan2(vz, vy) + np.arccos(fast_clip(arm / np.maximum(np.hypot(vy, vz), DIVIDE_GUARD), -1.0, 1.0))
 
 
+def _nominal_lateral_m(geo: CrawlGeometry, p: CrawlParams) -> np.ndarray:
+    """(4,) the wheel centres' nominal lateral place [m] (base frame): the design's, ``stance_width_m`` outwards."""
+    return geo.lateral_m + geo.side * p.stance_width_m
+
+
+def _base_height(p: CrawlParams, base_height_m) -> float | np.ndarray:
+    """``p.base_height_m``, or each robot's ``base_height_m`` (B,) as a (B, 1) column."""
+    return p.base_height_m if base_height_m is None else np.asarray(base_height_m, float)[:, None]
+
+
 def _centre_and_haa(geo: CrawlGeometry, p: CrawlParams, lift_m, lateral_m, base_height_m):
     """(B, 4, 3) wheel centres and (B, 4) HAA angles [rad] for centre targets (see :func:`wheel_centre_m`)."""
     c = geo.chain
-    h = p.base_height_m if base_height_m is None else np.asarray(base_height_m, float)[:, None]
-    z = geo.wheel_radius_m - h + lift_m                              # base origin = the hip's height
-    y = (geo.lateral_m + geo.side * p.stance_width_m)[None, :] + lateral_m
-    vy, haa = _haa_rad(geo, y - c.haa_origin_m[None, :, 1], z - c.haa_origin_m[None, :, 2])
+    z = geo.wheel_radius_m - _base_height(p, base_height_m) + lift_m  # base origin = the hip's height
+    y = _nominal_lateral_m(geo, p)[None, :] + lateral_m
     vz = z - c.haa_origin_m[None, :, 2]
+    vy, haa = _haa_rad(geo, y - c.haa_origin_m[None, :, 1], vz)
     dz = (np.cos(haa) * vz - np.sin(haa) * vy) - c.hfe_offset_m[None, :, 2]              # hip frame, below the HFE
     dx = np.sqrt(np.maximum(geo.thigh_m[None, :] ** 2 - dz ** 2, 0.0))
     out = np.empty(vy.shape + (3,))
@@ -251,8 +260,7 @@ def ground_lateral_m(geo: CrawlGeometry, p: CrawlParams, lateral_m, base_height_
     its centre, and turning the HAA rolls it over that rim (the centre moves ``r dq`` sideways over a fixed ground
     point: sweeping the centres alone overshot a 0.1 m/s command by half)."""
     centres, haa = _centre_and_haa(geo, p, 0.0, lateral_m, base_height_m)
-    nominal = geo.lateral_m + geo.side * p.stance_width_m
-    return centres[..., 1] - nominal[None, :] + geo.wheel_radius_m * np.sin(haa)
+    return centres[..., 1] - _nominal_lateral_m(geo, p)[None, :] + geo.wheel_radius_m * np.sin(haa)
 
 
 def wheel_centre_m(geo: CrawlGeometry, p: CrawlParams, lift_m: np.ndarray, lateral_m: np.ndarray,
@@ -268,9 +276,8 @@ def wheel_centre_m(geo: CrawlGeometry, p: CrawlParams, lift_m: np.ndarray, later
     for the centre at rolling height by three secant steps from the centre's own place)."""
     lateral_m = np.asarray(lateral_m, float)
     if ground:
-        h = p.base_height_m if base_height_m is None else np.asarray(base_height_m, float)[:, None]
-        vz = geo.wheel_radius_m - h - geo.chain.haa_origin_m[None, :, 2]
-        y0 = (geo.lateral_m + geo.side * p.stance_width_m - geo.chain.haa_origin_m[:, 1])[None, :]
+        vz = geo.wheel_radius_m - _base_height(p, base_height_m) - geo.chain.haa_origin_m[None, :, 2]
+        y0 = (_nominal_lateral_m(geo, p) - geo.chain.haa_origin_m[:, 1])[None, :]
         goal = y0 + lateral_m                                         # the ground point from the HAA axis
 
         def miss(vy):
@@ -359,7 +366,7 @@ def crawl_targets(p: CrawlParams, geo: CrawlGeometry, t_s: np.ndarray, command: 
     half = 0.5 * np.abs(sweep)
     inward, outward = (0.0, np.inf) if reach_m is None else reach_m
     mid = np.minimum(np.maximum(0.0, half - inward), outward - half)
-    side = np.sign(geo.lateral_m)[None, :]
+    side = geo.side[None, :]
     blend = 0.5 - 0.5 * np.cos(np.pi * u_sw)
     lateral = side * mid + np.where(stance, sweep * (0.5 - u_st), sweep * (blend - 0.5))
     lift = np.where(stance, 0.0, p.step_height_m * np.sin(np.pi * u_sw) ** 2)
@@ -434,7 +441,7 @@ def _stance_clearance(model: mujoco.MjModel, geo: CrawlGeometry, p: CrawlParams,
     (the plane z = 0, whatever the model's terrain), the base level at the gait's height, every leg at its
     foot-contact stance, its wheel ``outward_m`` outwards of the nominal place."""
     classes = classify_geoms(model)
-    centres = wheel_centre_m(geo, p, np.zeros((1, 4)), outward_m * np.sign(geo.lateral_m)[None, :])
+    centres = wheel_centre_m(geo, p, np.zeros((1, 4)), outward_m * geo.side[None, :])
     q = joint_targets(geo, centres, s_contact[None, :])[0]
     data = mujoco.MjData(model)
     free = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0]
@@ -476,7 +483,7 @@ def _inward_reach_m(geo: CrawlGeometry, p: CrawlParams) -> float:
     kept: the centre lies ``arm`` from the HAA axis at least (HAA -> HFE -> KFE -> wheel, lateral), so at a height
     ``dz`` below that axis it reaches in to ``sqrt(arm^2 - dz^2)``: 2 mm at 0.13 m on the paper design, 5 cm at
     0.25 m (:func:`wheel_centre_m`'s reachable edge)."""
-    side = np.sign(geo.lateral_m)
+    side = geo.side
     edge = wheel_centre_m(geo, p, np.zeros((1, 4)), -side[None, :])[0, :, 1]              # clipped to the edge
     nominal = wheel_centre_m(geo, p, np.zeros((1, 4)), np.zeros((1, 4)))[0, :, 1]
     return float(np.min(side * (nominal - edge)))
@@ -502,7 +509,7 @@ def _steer_table(model: mujoco.MjModel, geo: CrawlGeometry, p: CrawlParams, s_co
         kinematic = _inward_reach_m(geo, q)
         inward = LATERAL_REACH_SHARE * _max_outward_m(model, geo, q, s_contact, upper_m=kinematic, direction=-1.0)
         outward = LATERAL_REACH_SHARE * _max_outward_m(model, geo, q, s_contact)
-        side = np.sign(geo.lateral_m)[None, :]
+        side = geo.side[None, :]
         reach = side * ground_lateral_m(geo, q, np.concatenate([-inward * side, outward * side]))   # ground points
         rows.append((float(h), float(-reach[0].max()), float(reach[1].min())))
         if p.steer_height_m <= p.base_height_m:
