@@ -163,9 +163,10 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
         futures["baseline"] = ex.submit(evaluator, _task(spec, out, -1, {}, "converged", nthread, pictures=True))
         if verify:
             for t in cands:
-                wait(list(futures.values()))
-                if any(isinstance(f.exception(), BrokenExecutor) for f in futures.values()):
-                    ex.renew()  # the last check's worker died (the OOM killer): the next one gets a new pool
+                last = next(reversed(futures.values()))  # the one check running (the others are done)
+                wait([last])
+                if isinstance(last.exception(), BrokenExecutor):
+                    ex.renew()  # its worker died (the OOM killer): the next check gets a new pool
                 futures[str(t.number)] = ex.submit(evaluator, _task(spec, out, t.number, dict(t.params), "converged",
                                                                     nthread, stages=("fea",), pictures=True))
     if futures:
