@@ -237,8 +237,7 @@ def _open_study(optuna, spec: OptimizeSpec, out: Path, resume: bool, log):
     study.set_user_attr("baseline", {"preset": spec.baseline[0], "overrides": dict(spec.baseline[1])})
     study.set_user_attr("fea_level", "screening" if spec.screening else "converged")
     if spec.baseline_trial:
-        base = spec.baseline_design()  # every value, also those as_dict leaves out at their default (quiet_default)
-        params = {dim.name: getattr(base, dim.name) for dim in spec.space}
+        params = spec.space_point(spec.baseline_design())
         if all(dim.contains(params[dim.name]) for dim in spec.space):
             study.enqueue_trial(params, user_attrs={"baseline": True})
     for preset, params in spec.enqueue:  # `[study] enqueue`: shipped designs, checked to be theirs by the spec

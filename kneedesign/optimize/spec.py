@@ -202,6 +202,11 @@ class OptimizeSpec:
         """The baseline Design."""
         return trial_design(self.baseline, {})
 
+    def space_point(self, design) -> dict[str, Any]:
+        """The design's values of the space's parameters (every value, also those as_dict leaves out at their
+        default: quiet_default), whether or not the space contains them (`Dimension.contains`)."""
+        return {dim.name: getattr(design, dim.name) for dim in self.space}
+
     def design(self, params: dict[str, Any]):
         """The Design of a trial: the baseline with the trial's parameters (ParameterError when invalid)."""
         return trial_design(self.baseline, params)
@@ -313,7 +318,7 @@ def _enqueue(ctx, raw, spec: "OptimizeSpec") -> tuple[tuple[str, tuple[tuple[str
         if name not in preset_names():
             raise ctx.fail("study", ENQUEUE_KEY, f"{name!r} is not valid: one of {', '.join(preset_names())}")
         design = load_design(name)
-        params = {d.name: getattr(design, d.name) for d in spec.space}
+        params = spec.space_point(design)
         outside = [d.name for d in spec.space if not d.contains(params[d.name])]
         if outside:
             raise ctx.fail("study", ENQUEUE_KEY, f"preset {name!r} is outside the [space] in {', '.join(outside)} "
