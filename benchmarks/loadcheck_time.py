@@ -85,13 +85,14 @@ def main() -> int:
     if not args.keep_cache:
         os.environ["KNEEDESIGN_CACHE"] = tempfile.mkdtemp(prefix="kneedesign-bench-")
     from kneedesign.loads.check import check_design, knee_setup
-    from kneedesign.loads.fea import SpdFactor
+    from kneedesign.loads.fea import DEFAULT_PRECISION, SpdFactor
     from kneedesign.loads.logs import read_log
     from kneedesign.params import load_design
 
     import scipy.sparse as sp
 
-    solver = SpdFactor(sp.identity(3, format="csr")).name
+    f = SpdFactor(sp.identity(3, format="csr"), precision=DEFAULT_PRECISION)
+    solver = f"{f.name} ({f.precision} precision" + (", then CG to the residual contract)" if f.precision == "single" else ")")
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; factorisation {solver}", flush=True)
     d = load_design()
     setup = knee_setup(d)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from kneedesign.errors import GeometryError
+from kneedesign.errors import GeometryError, ParameterError
 from kneedesign.loads.fea import (RESIDUAL_RTOL, STRESS_RTOL, ElasticModel, Region, RegionLoad, converge, tet_mesh,
                                   von_mises)
 
@@ -157,6 +157,30 @@ def test_solve_meets_its_accuracy_contract(solver):
     assert np.linalg.norm(r) <= RESIDUAL_RTOL * np.linalg.norm(f[model.free])
     err = model.stress_from_displacement(model.solve_rhs(r))[0]  # u solves f - r exactly: error = stress of r
     assert von_mises(err).max() <= STRESS_RTOL * von_mises(model.stress_from_displacement(U[:, None])[0]).max()
+
+
+def test_a_single_precision_factor_solves_to_the_contract_and_falls_back_to_double(monkeypatch):
+    """PARDISO factorises in float32 (half the factor's memory, 1.5-2x faster) and CG preconditioned by it
+    reaches the same residual contract: the unit stresses agree with a double factor's within STRESS_RTOL of
+    their peaks. A CG that cannot get there within MAX_PCG_STEPS (here: none allowed) has the stiffness
+    factorised again in double precision, and the solve still meets the contract."""
+    pytest.importorskip("pypardiso")
+    import kneedesign.loads.fea as fea
+
+    nodes, tets = tet_mesh(_bar(), max_edge_m=0.004)
+    single = ElasticModel(nodes, tets, E, NU, [ROOT], [TIP], precision="single")
+    double = ElasticModel(nodes, tets, E, NU, [ROOT], [TIP], precision="double")
+    assert single.factor.precision == "single" and double.factor.precision == "double"
+    assert single.pcg_steps >= 1 and single.last_residual.max() <= RESIDUAL_RTOL
+    a, b = single.unit_stress_pa, double.unit_stress_pa
+    peaks = von_mises(b).max(axis=(1, 2))
+    assert np.all(np.abs(a - b).max(axis=(1, 2, 3)) <= STRESS_RTOL * peaks)
+    monkeypatch.setattr(fea, "MAX_PCG_STEPS", 0)
+    fallback = ElasticModel(nodes, tets, E, NU, [ROOT], [TIP], precision="single")
+    assert fallback.factor.precision == "double" and fallback.last_residual.max() <= RESIDUAL_RTOL
+    assert np.all(np.abs(fallback.unit_stress_pa - b).max(axis=(1, 2, 3)) <= STRESS_RTOL * peaks)
+    with pytest.raises(ParameterError, match=r"precision='half' is not valid: one of single, double"):
+        ElasticModel(nodes, tets, E, NU, [ROOT], [TIP], precision="half")
 
 
 def test_thin_plate_solves_to_the_residual_contract():

@@ -12,14 +12,17 @@ distributed like a rigid bolted/pinned joint would spread it,
 
 with A, c, J the area, centroid and polar area-inertia tensor of the region and M_c the moment about c.
 Its resultant is exactly F and its moment exactly M. Fixed regions clamp every displacement component.
-The stiffness is factorised once in double precision (MKL PARDISO through `pypardiso` when it is installed,
-else SuperLU with a minimum-degree ordering in symmetric mode) and solved once per unit load component
+The stiffness is factorised once (MKL PARDISO through `pypardiso` when it is installed, in single precision,
+else SuperLU with a minimum-degree ordering in symmetric mode, in double) and solved once per unit load component
 (3 forces + 3 moments per region); any load case is then a superposition `sigma = sum_k c_k sigma_k`, so
 new load cases cost microseconds per element.
 
 Accuracy contract of the solve (`ElasticModel.solve_rhs`): every solved column u of a load f has a relative
-residual ||f - K u||_2 <= RESIDUAL_RTOL ||f||_2, checked after each solve; the solve refines in double
-precision (at most MAX_REFINEMENT_STEPS steps) and raises if it cannot get there. (1e-8 is what double
+residual ||f - K u||_2 <= RESIDUAL_RTOL ||f||_2, checked after each solve. On a single-precision factor the
+solve is conjugate gradients in double precision with that factor as the preconditioner (at most
+MAX_PCG_STEPS steps; 3 on the bracket: 8e-3, 7e-6, 1e-9); a column that does not get there has the stiffness
+factorised again in double precision. On a double factor the solve refines in double precision (at most
+MAX_REFINEMENT_STEPS steps) and raises if it cannot get there. (1e-8 is what double
 precision can promise: computing r = f - K u alone leaves about eps ||K|| ||u||, 3e-9 of ||f|| on a
 200 x 50 x 10 mm plate, 5e-11 on the bracket.) What that implies for
 the stress: u is the exact solution of the load f - r, so (linearity) the stress error is the stress of the
@@ -81,6 +84,12 @@ RESIDUAL_RTOL = 1e-8
 STRESS_RTOL = 1e-5
 #: double-precision refinement steps allowed to reach RESIDUAL_RTOL (a double factorisation needs 0 or 1)
 MAX_REFINEMENT_STEPS = 3
+#: preconditioned CG steps allowed on a single-precision factor before it is replaced by a double one
+MAX_PCG_STEPS = 8
+#: precision of the PARDISO factor ("single": half the factor's memory and 1.5-2x faster, then CG to the
+#: residual contract; "double"). SuperLU always factorises in double precision.
+PRECISIONS = ("single", "double")
+DEFAULT_PRECISION = "single"
 #: factorisations of the stiffness ("auto" = PARDISO when pypardiso is installed, else SuperLU)
 SOLVERS = ("auto", "pardiso", "superlu")
 #: MKL PARDISO's iparm (1-based) for the SPD stiffness. With iparm(1) = 0 MKL takes its defaults for every
@@ -462,6 +471,7 @@ class ElasticModel:
         loaded: regions that carry loads (6 unit components each).
         singular_radius_m: exclusion radius around singular edges for the peak stress [m].
         solver: factorisation, one of SOLVERS.
+        precision: of a PARDISO factorisation, one of PRECISIONS (the solve meets the same contract).
 
     Raises:
         GeometryError: a region selects no boundary triangle, or the model is not held (singular).
@@ -469,7 +479,7 @@ class ElasticModel:
 
     def __init__(self, nodes_m: np.ndarray, tets: np.ndarray, youngs_modulus_pa: float, poisson_ratio: float,
                  fixed: Sequence[Region], loaded: Sequence[Region], singular_radius_m: float = SINGULAR_RADIUS_M,
-                 solver: str = "auto"):
+                 solver: str = "auto", precision: str = DEFAULT_PRECISION):
         from skfem import ElementTetP2
 
         if not (youngs_modulus_pa > 0 and -1 < poisson_ratio < 0.5):
@@ -487,6 +497,9 @@ class ElasticModel:
         self.loaded = tuple(loaded)
         self.singular_radius_m = float(singular_radius_m)
         self.solver = solver
+        if precision not in PRECISIONS:
+            raise ParameterError(f"precision={precision!r} is not valid: one of {', '.join(PRECISIONS)}")
+        self.precision = precision
         self._boundary()
         self.timings["mesh"] = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -549,13 +562,17 @@ class ElasticModel:
         # T[e, a, i, b, j] = sum_q dx_q dphi_a/dx_i dphi_b/dx_j, one batched matrix product
         X = (G * np.asarray(b.dx)[:, :, None, None]).reshape(ne, nq, 3 * nb).transpose(0, 2, 1)
         T = np.matmul(X, G.reshape(ne, nq, 3 * nb)).reshape(ne, nb, 3, nb, 3)
+        # the node pairs a <= b of each element only (the matrix is symmetric): Tp[e, p, i, j] = T[e, a, i, b, j]
+        pa, pb = np.triu_indices(nb)
+        Tp = T.transpose(0, 1, 3, 2, 4)[:, pa, pb]  # (m, 55, 3, 3)
+        del T
         # K_(ai)(bj) = lam T_aibj + mu T_ajbi + mu delta_ij sum_k T_akbk
-        Ke = self.lam * T + self.mu * T.transpose(0, 1, 4, 3, 2)
-        trace = T[:, :, 0, :, 0] + T[:, :, 1, :, 1] + T[:, :, 2, :, 2]
+        Ke = self.lam * Tp + self.mu * Tp.swapaxes(-1, -2)
+        trace = Tp[..., 0, 0] + Tp[..., 1, 1] + Tp[..., 2, 2]
         for i in range(3):
-            Ke[:, :, i, :, i] += self.mu * trace
+            Ke[..., i, i] += self.mu * trace
         # the upper triangle only (what the Cholesky reads; products use `_symmetric_product`)
-        self.K_upper = _block_csr_upper(self.element_dofs, Ke.transpose(0, 1, 3, 2, 4), self.n_nodes)
+        self.K_upper = _block_csr_upper(self.element_dofs, Ke, self.n_nodes)
         n = self.n_dofs
         # fixed DOFs: every P2 node on a fixed facet
         fixed_nodes = []
@@ -592,7 +609,8 @@ class ElasticModel:
     def _factorise(self) -> None:
         self._Kff_upper = self.K_upper[self.free][:, self.free].tocsr()  # still upper: `free` is sorted
         self._check_held()
-        self.factor = SpdFactor(self._Kff_upper, self.solver, upper=True)
+        # a fixed node has all three DOFs fixed, so the free DOFs come in whole nodes
+        self.factor = SpdFactor(self._Kff_upper, self.solver, upper=True, precision=self.precision, node_dofs=3)
 
     @property
     def _Kff(self) -> sp.csr_matrix:
@@ -655,6 +673,14 @@ class ElasticModel:
         U = np.zeros_like(F)
         b = np.ascontiguousarray(F[self.free])
         scale = np.maximum(np.linalg.norm(b, axis=0), DIVIDE_GUARD)
+        if self.factor.precision == "single":
+            x, residual = self._pcg(b, scale)
+            if x is not None:
+                self.last_residual = residual
+                U[self.free] = x
+                return U
+            # not within MAX_PCG_STEPS: factorise in double precision and refine as below
+            self.factor = SpdFactor(self._Kff_upper, self.solver, upper=True, precision="double", node_dofs=3)
         x = self.factor.solve(b)
         previous = math.inf
         for step in range(MAX_REFINEMENT_STEPS + 1):
@@ -675,6 +701,40 @@ class ElasticModel:
         self.last_residual = residual
         U[self.free] = x
         return U
+
+    def _pcg(self, b: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
+        """Conjugate gradients on every column of b at once from x = 0, preconditioned by the single-precision
+        factor (flexible: the Polak-Ribiere step, as the float32 back-substitution is not exactly linear).
+        Returns (x, relative residuals), x None when a column misses RESIDUAL_RTOL after MAX_PCG_STEPS steps.
+        On the bracket: 8e-3, 7e-6, 5e-10 after 1, 2, 3 steps, one back-substitution each."""
+        K = self._Kff_upper
+        x = np.zeros_like(b)
+        r = b.copy()
+        z = self.factor.solve(r)
+        p = z.copy()
+        rz = np.einsum("ij,ij->j", r, z)
+        self.pcg_steps = 0
+        for _ in range(MAX_PCG_STEPS):
+            self.pcg_steps += 1
+            q = _symmetric_product(K, p)
+            pq = np.einsum("ij,ij->j", p, q)
+            alpha = np.where(pq > 0, rz / np.where(pq > 0, pq, 1.0), 0.0)
+            x += p * alpha
+            r_new = r - q * alpha
+            residual = np.linalg.norm(r_new, axis=0) / scale
+            # a tenth of the contract on the recurrence, so that the true residual below meets it with room
+            active = residual > 0.1 * RESIDUAL_RTOL
+            if not active.any():
+                break
+            z_new = self.factor.solve(r_new)
+            beta = np.einsum("ij,ij->j", z_new, r_new - r) / np.where(rz != 0, rz, 1.0)
+            r, z = r_new, z_new
+            p = (z + p * beta) * active  # a converged column stops moving
+            rz = np.einsum("ij,ij->j", r, z)
+        # the contract is on the true residual (the recurrence drifts from it by rounding)
+        residual = np.linalg.norm(b - _symmetric_product(K, x), axis=0) / scale
+        ok = bool(np.all(np.isfinite(x))) and float(residual.max(initial=0.0)) <= RESIDUAL_RTOL
+        return (x if ok else None), residual
 
     def _unit_solutions(self) -> None:
         self.unit_displacement = self.solve_rhs(self.unit_rhs())  # (n_dofs, 6 r)
@@ -810,21 +870,29 @@ def _locate_mkl_rt() -> None:
 
 
 class SpdFactor:
-    """Double-precision factorisation of a symmetric positive definite sparse matrix, reused per solve.
+    """Factorisation of a symmetric positive definite sparse matrix, reused per solve.
 
     MKL PARDISO (`pypardiso`, supernodal Cholesky with a nested-dissection ordering, about 4 times as fast
-    as SuperLU on the bracket) when it is installed, else SuperLU (minimum-degree ordering on A + A^T).
-    `name` says which.
+    as SuperLU on the bracket) when it is installed, in `precision` (a "single" factor solves to about 1e-2:
+    `ElasticModel.solve_rhs` iterates on it), else SuperLU (minimum-degree ordering on A + A^T) in double
+    precision. `name` and `precision` say which.
     """
 
-    def __init__(self, A: sp.csr_matrix, solver: str = "auto", upper: bool = False):
+    def __init__(self, A: sp.csr_matrix, solver: str = "auto", upper: bool = False, precision: str = "double",
+                 node_dofs: int = 1):
         """`upper`: A holds only the upper triangle of the symmetric matrix (else both, and only the upper
-        one is read by PARDISO)."""
+        one is read by PARDISO). `node_dofs`: rows come in consecutive groups of this many (a node's DOFs,
+        coupled as one block): PARDISO then orders the node graph, a ninth of the entries for 3 (0.6 + 0.7 s
+        for the analysis on the bracket's level 0 instead of 1.8 s, 1 % less fill), and factorises with
+        that ordering spread to the node's DOFs."""
         if solver not in SOLVERS:
             raise ParameterError(f"solver={solver!r} is not valid: one of {', '.join(SOLVERS)}")
+        if precision not in PRECISIONS:
+            raise ParameterError(f"precision={precision!r} is not valid: one of {', '.join(PRECISIONS)}")
         A = sp.csr_matrix(A, dtype=float)
         self.n = A.shape[0]
         self._pardiso = None
+        self.precision = "double"
         try:
             if solver == "superlu":
                 raise ImportError
@@ -852,8 +920,21 @@ class SpdFactor:
             solver.set_iparm(i, v)
         self._upper = A if upper else sp.triu(A, format="csr")
         self._upper.sort_indices()
+        if precision == "single":
+            # iparm(28) = 1: MKL reads the matrix and right-hand sides as float32 and factorises in float32;
+            # pypardiso's own checks insist on float64, so the factor calls its ctypes wrapper directly
+            solver.set_iparm(28, 1)
+            self._upper = self._upper.astype(np.float32)
+            self.precision = "single"
+        if node_dofs > 1 and self.n % node_dofs == 0 and self.n > 0:
+            solver.set_iparm(5, 1)  # the permutation in `perm` is the user's
+            solver.perm = _node_ordering(self._upper, node_dofs)
         try:
-            solver.factorize(self._upper)
+            if self.precision == "single":
+                solver.set_phase(12)  # analysis and numerical factorisation
+                solver._call_pardiso(self._upper, np.zeros((self.n, 1), np.float32))
+            else:
+                solver.factorize(self._upper)
         except PyPardisoError as err:
             solver.free_memory(everything=False)
             raise GeometryError(f"FEA stiffness is not positive definite (PARDISO: {err}); is the fixed region "
@@ -865,7 +946,31 @@ class SpdFactor:
         b = np.ascontiguousarray(b, float)
         if self._pardiso is None:
             return self._lu.solve(b)
+        if self.precision == "single":
+            self._pardiso.set_phase(33)
+            bf = np.asfortranarray(b.reshape(self.n, -1), np.float32)
+            return self._pardiso._call_pardiso(self._upper, bf).astype(float).reshape(b.shape)
         return self._pardiso.solve(self._upper, b).reshape(b.shape)
+
+
+def _node_ordering(upper: sp.csr_matrix, k: int) -> np.ndarray:
+    """PARDISO's nested-dissection ordering of the node graph (every k-th row and column of the upper
+    triangle: a node's block is dense) spread to the k DOFs of each node: a 1-based int32 permutation."""
+    from pypardiso import PyPardisoSolver
+
+    N = sp.csr_matrix(upper[0::k, 0::k], dtype=float)
+    N.sort_indices()
+    o = PyPardisoSolver(mtype=2)
+    for i, v in PARDISO_IPARM.items():
+        o.set_iparm(i, v)
+    o.set_iparm(5, 2)  # return the ordering it computes in `perm`
+    o.perm = np.zeros(N.shape[0], np.int32)
+    o.set_phase(11)  # analysis only
+    try:
+        o._call_pardiso(N, np.zeros((N.shape[0], 1)))
+    finally:
+        o.free_memory(everything=True)
+    return (k * (o.perm[:, None].astype(np.int64) - 1) + np.arange(k) + 1).ravel().astype(np.int32)
 
 
 def _triangle_edges(tris: np.ndarray) -> np.ndarray:
@@ -884,34 +989,40 @@ def _symmetric_product(U: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
     return U @ x + U.T @ x - (d[:, None] * x if x.ndim == 2 else d * x)
 
 
-def _block_csr_upper(element_nodes: np.ndarray, blocks: np.ndarray, n_nodes: int) -> sp.csr_matrix:
+def _block_csr_upper(element_nodes: np.ndarray, pair_blocks: np.ndarray, n_nodes: int) -> sp.csr_matrix:
     """Upper triangle (diagonal included) of the symmetric global matrix (3 n, 3 n) of element 3 x 3 node
     blocks, duplicates summed (half the pairs of the full matrix to sort and sum).
 
-    Each element's pairs a <= b are kept, placed at (min, max) of their global nodes (when that swaps them,
-    block (b, a) is taken: in a symmetric element matrix it is block (a, b) transposed); the node-diagonal
-    blocks are whole and their lower part is cut at the end.
+    Each element's pairs a <= b are given, placed at (min, max) of their global nodes (when that swaps them,
+    the block is transposed: in a symmetric element matrix block (b, a) is block (a, b) transposed); the
+    node-diagonal blocks are whole and their lower part is cut at the end.
 
     Args:
         element_nodes: (m, k) node numbers of each element.
-        blocks: (m, k, k, 3, 3) block (a, b) of each (symmetric) element matrix, coupling node a to node b.
+        pair_blocks: (m, P, 3, 3) block (a, b) of each (symmetric) element matrix, coupling node a to node b,
+            for the P = k (k + 1) / 2 pairs of ``np.triu_indices(k)`` in that order.
         n_nodes: node count; DOF 3 p + i is component i of node p.
     """
     m, k = element_nodes.shape
     a, b = np.triu_indices(k)
     na, nb = element_nodes[:, a], element_nodes[:, b]  # (m, P)
-    swap = na > nb  # take block (b, a) instead: it is block (a, b) transposed
-    la, lb = np.where(swap, b, a).ravel(), np.where(swap, a, b).ravel()
     key = (np.minimum(na, nb).astype(np.int64) * n_nodes + np.maximum(na, nb)).ravel()
     order = np.argsort(key)
     key = key[order]
     starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-    e = np.repeat(np.arange(m), len(a))[order]
-    summed = np.add.reduceat(blocks[e, la[order], lb[order]].reshape(-1, 9), starts, axis=0)
+    picked = pair_blocks.reshape(m * len(a), 3, 3)[order]
+    swap = (na > nb).ravel()[order]
+    picked[swap] = picked[swap].transpose(0, 2, 1)
+    summed = np.add.reduceat(picked.reshape(-1, 9), starts, axis=0)
     pairs = key[starts]
     indptr = np.r_[0, np.cumsum(np.bincount(pairs // n_nodes, minlength=n_nodes))]
     full = sp.bsr_matrix((summed.reshape(-1, 3, 3), pairs % n_nodes, indptr), shape=(3 * n_nodes, 3 * n_nodes))
-    return sp.triu(full.tocsr(), format="csr")
+    full = full.tocsr()
+    # cut the lower parts of the node-diagonal blocks (a mask: sp.triu goes through COO, 3x as long)
+    rows = np.repeat(np.arange(3 * n_nodes), np.diff(full.indptr))
+    keep = full.indices >= rows
+    indptr = np.r_[0, np.cumsum(np.bincount(rows[keep], minlength=3 * n_nodes))]
+    return sp.csr_matrix((full.data[keep], full.indices[keep], indptr), shape=full.shape)
 
 
 # ------------------------------------------------------------------------------------------- convergence
