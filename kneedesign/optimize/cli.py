@@ -76,9 +76,14 @@ def print_summary(s) -> None:
     for e in summary["finalists"]:
         m, g = e["converged"], e.get("gain_pct") or {}
         giim = m.get("giim_mean_rad")
-        tab.add_row(str(e["rank"]), str(e["trial"]), (e["design_hash"] or "")[:8],
+        tab.add_row(str(e["rank"]), str(e["trial"]) + (f" ({e['enqueued']})" if e.get("enqueued") else ""),
+                    (e["design_hash"] or "")[:8],
                     f(m.get("added_mass_kg") and 1000 * m["added_mass_kg"], "{:.1f}"),
                     f(m.get("min_safety_factor"), "{:.2f}"), f(giim and math.degrees(giim), "{:.1f}"),
                     f(g.get("added_mass_kg"), "{:+.1f} %"), f(g.get("min_safety_factor"), "{:+.1f} %"),
                     f(g.get("giim_mean_rad"), "{:+.1f} %"))
     c.print(tab)
+    rec = summary.get("recommended")
+    if rec:
+        c.print(f"  recommended: trial {rec['trial']}" + (f" (the {rec['enqueued']!r} preset)" if rec["enqueued"] else "")
+                + f", design {rec['design_hash'][:16]}: the best verified {rec['objective']}")

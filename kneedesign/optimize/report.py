@@ -151,11 +151,22 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
             cands.append(feas[i])
         if len(cands) >= spec.finalists:
             break
+    # the `[study] enqueue` presets' trials are verified too, feasible in screening or not: the designs a study
+    # compares against (the shipped one) compete as finalists on their converged checks, so a preset that the
+    # screening margin alone cannot decide is still ranked (and its screening error calibrates the margin)
     verify = spec.screening and spec.needs_fea
+    n_best = len(cands)
+    for t in complete if verify and spec.finalists > 0 else ():
+        h = t.user_attrs.get("design_hash")
+        others = [v for k, v in constraints(t, spec).items() if k != "min_safety_factor"]  # all but the screening SF
+        if t.user_attrs.get("enqueued") and h not in seen and all(v <= 0 for v in others):
+            seen.add(h)
+            cands.append(t)
     t0 = time.perf_counter()
     futures: dict[str, Future] = {}
     if spec.finalists > 0:
-        log(f"verifying: the baseline and {len(cands)} finalist(s) with the converged FEA" if verify else
+        extra = f" and {len(cands) - n_best} enqueued preset(s)" if len(cands) > n_best else ""
+        log(f"verifying: the baseline, {n_best} finalist(s){extra} with the converged FEA" if verify else
             "evaluating the baseline")
         # one converged check at a time: refined for a log's recorded cases too, one took 13-15 GB (its meshes grow
         # to 100-150 k P2 elements), and two at once were killed by the kernel's OOM killer on 24 GB
@@ -190,7 +201,8 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
         conv = dict(scr)
         res = got.get(str(t.number))
         entry = {"trial": t.number, "design_hash": t.user_attrs.get("design_hash"), "params": dict(t.params),
-                 "pareto_rank": rank_of.get(t.number), "screening": _clean(scr)}
+                 "pareto_rank": rank_of.get(t.number), "enqueued": t.user_attrs.get("enqueued"),
+                 "screening": _clean(scr)}
         if verify:
             if res is None or res.status != "ok":
                 entry["converged"] = None
@@ -233,6 +245,11 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
             "loadcheck": str(Path("designs") / base.design_hash[:16] / "loadcheck-converged" / "loadcheck.json")
             if base.design_hash and spec.needs_fea else None},
         "finalists": finalists, "dropped": dropped,
+        # the design the study recommends: the best finalist by the primary objective (converged values)
+        "recommended": None if not finalists else {
+            "trial": finalists[0]["trial"], "design_hash": finalists[0]["design_hash"],
+            "enqueued": finalists[0]["enqueued"], "objective": key,
+            "value": finalists[0]["converged"].get(key)},
         "screening_error": {"n": len(errors), "mean_abs": float(np.mean(np.abs(errors))) if errors else None,
                             "max": float(max(errors)) if errors else None,
                             "min": float(min(errors)) if errors else None,
@@ -285,7 +302,7 @@ def _write_tables(spec: OptimizeSpec, out: Path, rows: list[dict], summary: dict
     front = sorted((r for r in rows if r["feasible"] and r["pareto_rank"] == 0),
                    key=lambda r: _sort_key(r[key], direction))
     write_csv(front, out / "pareto.csv", cols)
-    fcols = (["rank", "kept", "trial", "design_hash"] + [d.name for d in spec.space]
+    fcols = (["rank", "kept", "trial", "enqueued", "design_hash"] + [d.name for d in spec.space]
              + ["screening_min_safety_factor", "converged_min_safety_factor", "sf_error_pct"]
              + [k for k in METRIC_COLUMNS if k != "min_safety_factor"]
              + [f"gain_{k}_pct" for k, _ in _gain_metrics(spec)] + ["reason", "loadcheck"])
@@ -293,7 +310,8 @@ def _write_tables(spec: OptimizeSpec, out: Path, rows: list[dict], summary: dict
     for e in summary["finalists"] + summary["dropped"]:
         conv = e.get("converged") or {}
         scr = e["screening"]
-        r = {"rank": e.get("rank"), "kept": "rank" in e, "trial": e["trial"], "design_hash": e["design_hash"],
+        r = {"rank": e.get("rank"), "kept": "rank" in e, "trial": e["trial"], "enqueued": e.get("enqueued") or "",
+             "design_hash": e["design_hash"],
              **e["params"], "screening_min_safety_factor": scr.get("min_safety_factor"),
              "converged_min_safety_factor": conv.get("min_safety_factor"),
              "sf_error_pct": None if e.get("sf_error") is None else 100 * e["sf_error"],

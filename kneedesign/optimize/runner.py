@@ -22,8 +22,10 @@ tells it under its own number, so no trial is lost or duplicated. The sampler is
 seed and the number of trials already in the store (a resumed random start-up does not repeat points).
 
 Screening then verification: trials run the screening FEA; the `finalists` best feasible trials (by
-Pareto rank, then the primary objective) and the baseline are checked converged. Finalists below the
-required safety factor are dropped; the rest are ranked by the primary objective with converged values.
+Pareto rank, then the primary objective), the trials of the `[study] enqueue` presets (feasible in
+screening or not) and the baseline are checked converged. Finalists below the required safety factor are
+dropped; the rest are ranked by the primary objective with converged values, and the first is the study's
+`recommended` design (finalists.json).
 """
 
 from __future__ import annotations
