@@ -263,6 +263,9 @@ def test_an_enqueued_preset_that_screening_cannot_decide_is_verified_and_can_be_
     assert all(f["converged"]["added_mass_kg"] > 0.19 for f in summary["finalists"][1:])
     rows = list(__import__("csv").DictReader((tmp_path / "out" / "finalists.csv").open()))
     assert [r["enqueued"] for r in rows if r["rank"] == "1"] == ["paper"]
+    assert main(["report", str(tmp_path / "out"), "--html"]) == 0
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert f"Recommended: trial {paper.number}, the <code>paper</code> preset" in html
 
 
 # ------------------------------------------------------------------------------------------ constraints

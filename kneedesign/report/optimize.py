@@ -169,7 +169,8 @@ def _finalists_table(summary: dict, space: list[str]) -> str:
         kept = "rank" in e
         sf = _num(conv.get("min_safety_factor"))
         req = summary.get("required_safety_factor")
-        row = [Cell(e["rank"] if kept else "dropped", "" if kept else "bad", e.get("reason", "")), e.get("trial"),
+        trial = f"{e.get('trial')} ({e['enqueued']})" if e.get("enqueued") else e.get("trial")
+        row = [Cell(e["rank"] if kept else "dropped", "" if kept else "bad", e.get("reason", "")), trial,
                Cell(str(e.get("design_hash") or "")[:8], "code")]
         row += [_fmt((e.get("params") or {}).get(k), ".4g") for k in space]
         row += [_fmt(scr.get("min_safety_factor"), ".2f"),
@@ -216,6 +217,12 @@ def optimization_sections(folder: Path) -> list[Section]:
                  f"{100 * _num(err.get('max')):+.1f} %; a screening SF of "
                  f"{esc(_fmt(err.get('needed_screening_safety_factor'), '.2f'))} would have guaranteed the required one "
                  f"on them.</p>")
+    rec = summary.get("recommended")
+    if rec:
+        text += (f"<p>Recommended: trial {esc(rec.get('trial'))}"
+                 + (f", the <code>{esc(rec['enqueued'])}</code> preset" if rec.get("enqueued") else "")
+                 + f" (design <code>{esc(str(rec.get('design_hash') or '')[:16])}</code>): the best verified "
+                 f"<code>{esc(rec.get('objective'))}</code>.</p>")
     tm = summary.get("timings") or {}
     if tm:
         text += ("<p>Time: " + ", ".join(f"{esc(k)} {_num(v):.0f} s" for k, v in tm.items() if math.isfinite(_num(v)))
