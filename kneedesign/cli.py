@@ -63,9 +63,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     b.add_argument("--no-cache", action="store_true", help="rebuild even if the design is cached")
     b.add_argument("--loads", type=Path, metavar="FILE",
                    help="with --strict: also run the load check on this joint-load log")
-    b.add_argument("--time-budget", type=float, default=600.0, metavar="S",
+    b.add_argument("--time-budget", type=float, default=loads.TIME_BUDGET_S, metavar="S",
                    help="with --loads: the load check's refinement budget per pass [s], as `kneedesign loadcheck "
-                        "--time-budget` (default 600)")
+                        f"--time-budget` (default {loads.TIME_BUDGET_S:g})")
     b.add_argument("--max-elements", type=int, default=None, metavar="N",
                    help="with --loads: the load check's element cap per part, as `kneedesign loadcheck "
                         "--max-elements`")

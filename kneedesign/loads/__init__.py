@@ -9,6 +9,11 @@
 
 from kneedesign.lazy import lazy_exports
 
+TIME_BUDGET_S = 600.0
+"""Default wall time of the bracket's mesh refinement per pass of the load check [s] (`check_design`, `kneedesign
+loadcheck` and `build --loads`, an optimisation's converged checks): a guard, refinement stops where the peaks
+settle. Here, not in `.check`, so that the command lines read it without importing the FEA."""
+
 # Imported on first use: the FEA and the load check pull in scipy.sparse, trimesh and the knee solids, which
 # made `import kneedesign.loads.cli` (the start of `kneedesign record` and `loadcheck`) 3.3 s instead of
 # 0.12 s (min of 3 runs, 2 shared cores under load 16); `kneedesign.loads.logs` is read by `build --loads`

@@ -60,7 +60,7 @@ from ..geometry.shin import shin_tube
 from ..geometry.wheel import HUB_FACETS, hub_bore_radius_m
 from ..materials import load_materials
 from ..paths import cache_dir, cad_dir
-from . import fea
+from . import TIME_BUDGET_S, fea
 from .logs import LEGS, LoadLog, read_log
 from .statics import PartLoads, contact_points, leg_kinematics, part_loads
 
@@ -653,7 +653,7 @@ def run_loadcheck(design, loads_path, out_dir, required_sf: float = 2.0, **kwarg
 def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientation: str = "z",
                  topic: str = "/joint_states", corner_path: Path | None = None,
                  progress: Callable[[str], None] | None = None, pictures: bool = True, use_cache: bool = True,
-                 time_budget_s: float = 600.0, log: LoadLog | None = None, supports: str = "washer",
+                 time_budget_s: float = TIME_BUDGET_S, log: LoadLog | None = None, supports: str = "washer",
                  screening: bool = False, max_elements: int = MAX_ELEMENTS) -> LoadCheckResult:
     """Check the knee bracket and the shin tube of `design` against a joint-load log and the corner cases.
 

@@ -9,6 +9,7 @@ from pathlib import Path
 from ..errors import InputFileError, ParameterError
 from ..fsutil import check_out_path
 from ..params import add_design_options, design_from_args
+from . import TIME_BUDGET_S
 from .logs import write_csv
 from .record import UPHILL_COMMAND, check_options, check_settle, default_settle_s, record_controlled, record_scenario
 
@@ -31,10 +32,10 @@ def register(subparsers) -> None:
                     help="SLS build orientation of the load path: z = weaker build direction (default), xy")
     lc.add_argument("--topic", default="/joint_states", help="JointState topic in a bag (default /joint_states)")
     lc.add_argument("--corner-cases", type=Path, metavar="FILE", help="corner cases TOML (default cad/load_cases.toml)")
-    lc.add_argument("--time-budget", type=float, default=600.0, metavar="S",
+    lc.add_argument("--time-budget", type=float, default=TIME_BUDGET_S, metavar="S",
                     help="wall time for the bracket's mesh refinement [s] per pass (the corner cases; then, when a "
                          "recorded case is below twice the required SF, the recorded cases), the shin gets 40 %% "
-                         "(default 600, a guard: refinement stops where the peaks settle)")
+                         f"(default {TIME_BUDGET_S:g}, a guard: refinement stops where the peaks settle)")
     lc.add_argument("--max-elements", type=int, default=None, metavar="N",
                     help="element cap of each part's refinement, an integer >= 10000: memory grows with the "
                          "elements; a part refined up to it stops unconverged and loadcheck.json's mesh "

@@ -30,6 +30,7 @@ from typing import Any
 
 from kneedesign.errors import DesignCheckError, GeometryError, KneedesignError, ParameterError
 from kneedesign.fsutil import read_text_input, temp_dir_beside, write_text
+from kneedesign.loads import TIME_BUDGET_S
 from kneedesign.optimize.spec import trial_cases, trial_design
 from kneedesign.paths import cache_dir
 
@@ -69,7 +70,7 @@ class TrialTask:
     designs_dir: str = ""
     cases: Any = None
     required_sf: float = 2.0
-    time_budget_s: float = 90.0
+    time_budget_s: float = TIME_BUDGET_S
     orientation: str = "z"
     loads: str | None = None
     nthread: int = 1
@@ -143,7 +144,7 @@ def no_load_log():
     return LoadLog(time_s=[0.0], pos_rad=np.zeros((1, 4, 3)), tau_Nm=np.zeros((1, 4, 3)), source="corner cases only")
 
 
-def load_check(design, fea_level: str, out_dir: Path, required_sf: float = 2.0, *, time_budget_s: float = 90.0,
+def load_check(design, fea_level: str, out_dir: Path, required_sf: float = 2.0, *, time_budget_s: float = TIME_BUDGET_S,
                orientation: str = "z", loads: Path | None = None, pictures: bool = False) -> dict:
     """The load check of `design` at an FEA level (the seam where the screening FEA plugs in).
 

@@ -52,6 +52,7 @@ from typing import Any
 
 from kneedesign.errors import ParameterError
 from kneedesign.fsutil import read_text_input
+from kneedesign.loads import TIME_BUDGET_S
 from kneedesign.params import PARAMS, above_bound, below_bound, coerce, load_design, preset_names, range_text
 from kneedesign.studies import spec as sweep_spec
 
@@ -92,7 +93,7 @@ STUDY_KEYS: dict[str, tuple] = {
     "finalists": (int, 5, 0, 1000, False),
     "screening": (bool, True, None, None, False),
     "baseline_trial": (bool, True, None, None, False),
-    "time_budget_s": (float, 600.0, 0.0, 86_400.0, True),
+    "time_budget_s": (float, TIME_BUDGET_S, 0.0, 86_400.0, True),
     "loads": (str, None, None, None, False),
     "orientation": (str, "z", None, None, False),
 }
