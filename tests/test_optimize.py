@@ -495,6 +495,25 @@ def test_a_finalist_whose_worker_dies_is_reported_and_the_others_still_verified(
     others = {e["trial"] for e in first["finalists"]} - {victim}
     assert others and others == {e["trial"] for e in summary["finalists"]}  # verified after the death
 
+def pid_recording(task) -> TrialResult:
+    """`cheap`, noting "<fea level> <pid>" of every evaluation in the file $KD_TEST_PIDS."""
+    with open(os.environ["KD_TEST_PIDS"], "a") as f:
+        f.write(f"{task.fea_level} {os.getpid()}\n")
+    return cheap(task)
+
+
+def test_verification_runs_in_new_worker_processes(cheap_study, tmp_path, monkeypatch):
+    """The search's workers keep the heap of their largest trial (7.8 and 8.8 GB resident after the 200-trial run),
+    and a converged check beside such an idle worker died for memory: the checks get new processes."""
+    monkeypatch.setenv("KD_TEST_PIDS", str(tmp_path / "pids"))
+    run_optimization(cheap_study, tmp_path / "out", trials=6, workers=2, evaluator=pid_recording, progress=False,
+                     log=lambda m: None)
+    seen = [line.split() for line in (tmp_path / "pids").read_text().splitlines()]
+    search = {pid for level, pid in seen if level == "screening"}
+    verify = {pid for level, pid in seen if level == "converged"}
+    assert search and verify and not search & verify
+
+
 def test_dask_scheduler_path(cheap_study, tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None,

@@ -170,7 +170,10 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
             "evaluating the baseline")
         # one converged check at a time: refined for a log's recorded cases too, one took 13-15 GB (its meshes grow
         # to 100-150 k P2 elements), and two at once were killed by the kernel's OOM killer on 24 GB
-        # (BrokenProcessPool: no finalist verified)
+        # (BrokenProcessPool: no finalist verified). And in new worker processes: a search worker keeps the heap
+        # of its largest trial (7.8 and 8.8 GB resident after the 200-trial search), and a check beside such an
+        # idle worker had that much less; one died.
+        ex.renew()
         futures["baseline"] = ex.submit(evaluator, _task(spec, out, -1, {}, "converged", nthread, pictures=True))
         if verify:
             for t in cands:
