@@ -20,7 +20,7 @@ new load cases cost microseconds per element.
 Accuracy contract of the solve (`ElasticModel.solve_rhs`): every solved column u of a load f has a relative
 residual ||f - K u||_2 <= RESIDUAL_RTOL ||f||_2, checked after each solve. On a single-precision factor the
 solve is conjugate gradients in double precision with that factor as the preconditioner (at most
-MAX_PCG_STEPS steps; 3 on the bracket: 8e-3, 7e-6, 1e-9); a column that does not get there has the stiffness
+MAX_PCG_STEPS steps; 3 on the bracket: 8e-3, 7e-6, 5e-10); a column that does not get there has the stiffness
 factorised again in double precision. On a double factor the solve refines in double precision (at most
 MAX_REFINEMENT_STEPS steps) and raises if it cannot get there. (1e-8 is what double
 precision can promise: computing r = f - K u alone leaves about eps ||K|| ||u||, 3e-9 of ||f|| on a
@@ -89,6 +89,7 @@ MAX_PCG_STEPS = 8
 #: precision of the PARDISO factor ("single": half the factor's memory and 1.5-2x faster, then CG to the
 #: residual contract; "double"). SuperLU always factorises in double precision.
 PRECISIONS = ("single", "double")
+#: ... and the one `ElasticModel` asks for
 DEFAULT_PRECISION = "single"
 #: factorisations of the stiffness ("auto" = PARDISO when pypardiso is installed, else SuperLU)
 SOLVERS = ("auto", "pardiso", "superlu")
@@ -926,10 +927,10 @@ class SpdFactor:
             solver.set_iparm(28, 1)
             self._upper = self._upper.astype(np.float32)
             self.precision = "single"
-        if node_dofs > 1 and self.n % node_dofs == 0 and self.n > 0:
-            solver.set_iparm(5, 1)  # the permutation in `perm` is the user's
-            solver.perm = _node_ordering(self._upper, node_dofs)
         try:
+            if node_dofs > 1 and self.n % node_dofs == 0 and self.n > 0:
+                solver.set_iparm(5, 1)  # the permutation in `perm` is the user's
+                solver.perm = _node_ordering(self._upper, node_dofs)
             if self.precision == "single":
                 solver.set_phase(12)  # analysis and numerical factorisation
                 solver._call_pardiso(self._upper, np.zeros((self.n, 1), np.float32))
