@@ -912,13 +912,10 @@ class SpdFactor:
             return
         import weakref
 
-        from pypardiso import PyPardisoSolver
         from pypardiso.pardiso_wrapper import PyPardisoError
 
         self.name = "PARDISO"
-        solver = PyPardisoSolver(mtype=2)  # real symmetric positive definite: upper triangle in CSR
-        for i, v in PARDISO_IPARM.items():  # 1-based, as pypardiso and MKL's documentation number them
-            solver.set_iparm(i, v)
+        solver = _pardiso_solver()
         self._upper = A if upper else sp.triu(A, format="csr")
         self._upper.sort_indices()
         if precision == "single":
@@ -954,16 +951,22 @@ class SpdFactor:
         return self._pardiso.solve(self._upper, b).reshape(b.shape)
 
 
+def _pardiso_solver():
+    """A pypardiso solver for a real SPD matrix (upper triangle in CSR) with PARDISO_IPARM set."""
+    from pypardiso import PyPardisoSolver
+
+    solver = PyPardisoSolver(mtype=2)
+    for i, v in PARDISO_IPARM.items():  # 1-based, as pypardiso and MKL's documentation number them
+        solver.set_iparm(i, v)
+    return solver
+
+
 def _node_ordering(upper: sp.csr_matrix, k: int) -> np.ndarray:
     """PARDISO's nested-dissection ordering of the node graph (every k-th row and column of the upper
     triangle: a node's block is dense) spread to the k DOFs of each node: a 1-based int32 permutation."""
-    from pypardiso import PyPardisoSolver
-
     N = sp.csr_matrix(upper[0::k, 0::k], dtype=float)
     N.sort_indices()
-    o = PyPardisoSolver(mtype=2)
-    for i, v in PARDISO_IPARM.items():
-        o.set_iparm(i, v)
+    o = _pardiso_solver()
     o.set_iparm(5, 2)  # return the ordering it computes in `perm`
     o.perm = np.zeros(N.shape[0], np.int32)
     o.set_phase(11)  # analysis only

@@ -156,10 +156,11 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
     # screening margin alone cannot decide is still ranked (and its screening error calibrates the margin)
     verify = spec.screening and spec.needs_fea
     n_best = len(cands)
-    for t in complete if verify and spec.finalists > 0 else ():
+    enqueued = [t for t in complete if t.user_attrs.get("enqueued")] if verify and spec.finalists > 0 else []
+    for t in enqueued:
         h = t.user_attrs.get("design_hash")
         others = [v for k, v in constraints(t, spec).items() if k != "min_safety_factor"]  # all but the screening SF
-        if t.user_attrs.get("enqueued") and h not in seen and all(v <= 0 for v in others):
+        if h not in seen and all(v <= 0 for v in others):
             seen.add(h)
             cands.append(t)
     t0 = time.perf_counter()
