@@ -334,14 +334,11 @@ def _cross_checks(d: Design) -> None:
         bad("wheel_lateral_offset_m", f"is out of range: the wheel must sit outboard of the flange, valid "
             f"[{d.bracket_flange_thickness_m + d.wheel_width_m / 2:.4g}, 0.2] m")
     if d.bracket_fillet_radius_m > 0:
-        # the fillet's ball touches the arm's side (x = r_c) and the flange rim (r_f) from outside; its tangent
-        # point on the side must stay above the arm slab's lower edge (z = -r_f)
         r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
-        r_f = d.bracket_flange_radius_m
-        if r_c >= r_f:
+        if r_c >= d.bracket_flange_radius_m:
             bad("bracket_fillet_radius_m", "is out of range: valid 0 here (the arm is as wide as the flange, "
                 "so there is no edge to fillet)")
-        r_max = r_c ** 2 / (2 * (r_f - r_c))
+        r_max = arm_fillet_max_m(d)
         if above_bound(d.bracket_fillet_radius_m, r_max):
             bad("bracket_fillet_radius_m", f"is out of range: valid [0, {min(r_max, 0.01):.4g}] m (the fillet "
                 "must end on the arm's side, above its lower edge)")
@@ -355,6 +352,20 @@ def _cross_checks(d: Design) -> None:
     if not above_bound(d.wheel_radius_m - d.wheel_radial_offset_m, KFE_DRIVE_RADIUS_M):
         bad("wheel_radial_offset_m", f"is out of range: the wheel must still cover the KFE drive, valid "
             f"[0, {d.wheel_radius_m - KFE_DRIVE_RADIUS_M:.4g}) m")
+
+
+def arm_fillet_max_m(d: Design) -> float:
+    """Largest arm-flange fillet (`geometry.bracket.ArmFilletFrame`) [m]: its ball touches the arm's side
+    (x = r_c) and a facet of the flange's faceted rim from outside, at most r / cos(2 pi / n) from the
+    nearest rim vertex (the ball stands over a vertex at worst), so its centre lies within
+    R = r_f + k r of the flange's centre, k = 1 / cos(2 pi / n) at the coarsest faceting. Its tangent point
+    on the arm's side, at z = -sqrt(R^2 - (r_c + r)^2), must stay above the arm slab's lower edge z = -r_f:
+    (k^2 - 1) r^2 + 2 (k r_f - r_c) r - r_c^2 <= 0."""
+    r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
+    r_f = d.bracket_flange_radius_m
+    k = 1.0 / math.cos(2 * math.pi / _COARSEST_SEGMENTS)
+    a, b = k * k - 1.0, 2.0 * (k * r_f - r_c)
+    return 2.0 * r_c ** 2 / (b + math.sqrt(b * b + 4.0 * a * r_c ** 2))  # the positive root, stable form
 
 
 def _check_face_fillet(d: Design, bad) -> None:

@@ -19,26 +19,114 @@ def brackets():
 
 def test_fillet_radius_is_validated_against_the_arm():
     load_design("paper_first_print", overrides={"bracket_fillet_radius_m": 0.004})
-    with pytest.raises(ParameterError, match=r"bracket_fillet_radius_m=0\.005 is out of range: valid \[0, 0\.00477"):
+    with pytest.raises(ParameterError, match=r"bracket_fillet_radius_m=0\.005 is out of range: valid \[0, 0\.00418"):
         load_design("paper_first_print", overrides={"bracket_fillet_radius_m": 0.005})  # the ball would end below the arm's side
     with pytest.raises(ParameterError, match=r"bracket_fillet_radius_m=-0\.001 is out of range"):
         load_design("paper_first_print", overrides={"bracket_fillet_radius_m": -0.001})
 
 
+def _rim_polygon(d):
+    from kneedesign.geometry.bracket import rim_vertex_angles_rad
+
+    a = rim_vertex_angles_rad(d.mesh_segments)
+    return d.bracket_flange_radius_m * np.stack([np.cos(a), np.sin(a)], axis=1)
+
+
+def _distance_to_polygon(p, poly):
+    a, b = poly, np.roll(poly, -1, axis=0)
+    t = np.clip(np.einsum("ij,ij->i", p - a, b - a) / np.einsum("ij,ij->i", b - a, b - a), 0.0, 1.0)
+    return float(np.min(np.linalg.norm(p - (a + t[:, None] * (b - a)), axis=1)))
+
+
+def test_rim_vertices_are_where_the_flange_mesh_has_them():
+    from kneedesign.geometry.bracket import Y_AXIS, rim_vertex_angles_rad
+    from kneedesign.geometry.mesh import cylinder
+
+    for n in (16, 30, 32, 96):
+        v = np.asarray(cylinder((0, 0, 0), Y_AXIS, 1.0, 1.0, n).to_mesh().vert_properties)[:, :3]
+        got = np.sort(np.unique(np.round(np.mod(np.arctan2(v[:, 2], v[:, 0]), 2 * np.pi), 6)))
+        assert np.allclose(got, rim_vertex_angles_rad(n), atol=1e-5)
+
+
+def test_fillet_ball_runs_into_a_rim_facet_without_a_crease():
+    """Over walls, radii and facetings the ball touches the arm's side and the line of a rim facet, clears the
+    rim, and either touches the facet itself or (over a vertex) meets the facet's line short of that vertex,
+    which the gap piece reaches straight on: in both cases the arc leaves tangent to what follows it."""
+    from kneedesign.geometry.bracket import arm_fillet_frame
+
+    gaps = touching = 0
+    for n in (16, 32, 48):
+        for wall in np.arange(0.006, 0.0161, 0.0005):
+            for r in np.arange(0.001, 0.008, 0.0005):
+                try:
+                    d = load_design("paper", overrides={"bracket_wall_thickness_m": float(wall),
+                                                        "bracket_fillet_radius_m": float(r), "mesh_segments": n})
+                except ParameterError:
+                    continue
+                f = arm_fillet_frame(d)
+                c, foot, poly = np.array(f.centre_m), np.array(f.foot_m), _rim_polygon(d)
+                normal = (c - foot) / r
+                assert np.linalg.norm(c - foot) == pytest.approx(r, rel=1e-12)
+                assert c[0] == pytest.approx(f.half_width_m + r, rel=1e-12)  # on the arm's side
+                rim_in = d.bracket_flange_radius_m * np.cos(np.pi / n)
+                assert foot @ normal == pytest.approx(rim_in, rel=1e-12)  # on a facet's line ...
+                mids = np.arctan2(poly[:, 1] + np.roll(poly[:, 1], -1), poly[:, 0] + np.roll(poly[:, 0], -1))
+                assert np.min(np.abs(np.angle(np.exp(1j * (mids - np.arctan2(*normal[::-1])))))) < 1e-9  # ... its own
+                clearance = _distance_to_polygon(c, poly)
+                assert clearance >= r * (1 - 1e-9)
+                if f.gap_vertex_m is None:
+                    touching += 1
+                    assert clearance == pytest.approx(r, rel=1e-9)
+                else:
+                    gaps += 1
+                    v = np.array(f.gap_vertex_m)
+                    assert np.min(np.linalg.norm(poly - v, axis=1)) < 1e-12  # a rim vertex
+                    assert (v - foot) @ normal == pytest.approx(0.0, abs=1e-12)  # straight on along the tangent
+                    assert (v - foot) @ np.array([-normal[1], normal[0]]) > 0  # away from the arm
+    assert gaps > 10 and touching > 100
+
+
 def test_filleted_bracket_is_watertight_and_adds_the_fillet_area(brackets):
+    """The fillet adds the region between the arm's side, the rim and the arc: the polygon (centre, arm
+    tangent point, arm-rim corner, the rim vertices up to the foot, foot) less the ball's sector. The cove
+    is a polygon inscribed in the ball, which adds (2 pi / n)^2 / 6 of the sector's area at most."""
+    from kneedesign.geometry.bracket import arm_fillet_frame
+
     sharp, filleted = brackets[0.0].mesh, brackets[0.004].mesh
     assert filleted.is_watertight and filleted.is_winding_consistent and filleted.volume > 0
-    # a fillet of radius r in a notch of opening angle phi fills r^2 (cot(phi / 2) - (pi - phi) / 2) of the
-    # section; here per side along the flange thickness (the rim's curvature, r / r_f = 0.09, trims a little)
     d = load_design("paper_first_print", overrides={"bracket_fillet_radius_m": 0.004})
-    r, r_f = 0.004, d.bracket_flange_radius_m
-    r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
-    corner = np.array([r_c, -np.sqrt(r_f ** 2 - r_c ** 2)])
-    along_rim = np.array([-corner[1], corner[0]]) / r_f  # tangent at the corner, away from the arm
-    phi = np.arccos(along_rim @ np.array([0.0, -1.0]))  # against the arm's side, running down
-    area = r ** 2 * (1 / np.tan(phi / 2) - (np.pi - phi) / 2)
-    added = filleted.volume - sharp.volume
-    assert added == pytest.approx(2 * area * d.bracket_flange_thickness_m, rel=0.2)
+    f, poly = arm_fillet_frame(d), _rim_polygon(d)
+    c, tangent, foot, r = np.array(f.centre_m), np.array(f.arm_tangent_m), np.array(f.foot_m), f.radius_m
+    i = next(i for i in range(len(poly)) if poly[i, 1] < 0 and (poly[i, 0] - f.half_width_m)
+             * (poly[(i + 1) % len(poly), 0] - f.half_width_m) <= 0)
+    a, b = poly[i], poly[(i + 1) % len(poly)]
+    corner = a + (f.half_width_m - a[0]) / (b[0] - a[0]) * (b - a)
+    angle = np.arctan2(poly[:, 1], poly[:, 0])
+    between = poly[(angle > np.arctan2(corner[1], corner[0])) & (angle < np.arctan2(foot[1], foot[0]))]
+    ring = np.array([c, tangent, corner, *between, foot])
+    shoelace = 0.5 * abs(ring[:, 0] @ np.roll(ring[:, 1], -1) - ring[:, 1] @ np.roll(ring[:, 0], -1))
+    sector = r * r * np.arccos((tangent - c) @ (foot - c) / r ** 2) / 2
+    area = shoelace - sector
+    facets = (2 * np.pi / d.mesh_segments) ** 2 / 6 * sector
+    added = (filleted.volume - sharp.volume) / (2 * d.bracket_flange_thickness_m)
+    assert area < added <= area + facets * 1.05
+
+
+def test_fillet_over_a_rim_vertex_builds_and_gets_exact_hulls():
+    """A ball over a rim vertex (wall 11 mm, 3.5 mm fillet, 32 facets) adds its gap piece: the part is
+    watertight and its hulls stay exact."""
+    from kneedesign.decompose.hulls import convex_decomposition
+    from kneedesign.geometry.assembly import build_parts
+    from kneedesign.geometry.bracket import arm_fillet_frame
+
+    d = load_design("paper", overrides={"bracket_wall_thickness_m": 0.011, "bracket_fillet_radius_m": 0.0035,
+                                        "mesh_segments": 32})
+    assert arm_fillet_frame(d).gap_vertex_m is not None
+    part = build_parts(d)["knee_bracket"]
+    assert part.mesh.is_watertight and part.mesh.is_winding_consistent
+    result = convex_decomposition(part.mesh, "knee_bracket", list(part.primitives), use_cache=False)
+    assert result.method == "exact" and result.excess_volume_ratio <= 0.05
+    _assert_hulls_cover(part.mesh, result.hulls)
 
 
 def test_filleted_bracket_gets_exact_hulls_within_5_percent(brackets):

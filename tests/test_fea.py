@@ -343,7 +343,7 @@ def test_refinement_converges_to_the_hole_not_to_its_facets():
     assert on_wall.sum() > 1000 and np.all(np.abs(r[on_wall] - d / 2) < 1e-12)
 
 
-def _t_piece(fillet_radius_m: float):
+def _t_piece(fillet_radius_m: float, segments: int):
     """The bracket's flange disc with its arm (a flat strip down to z = -90 mm) and the bracket's own arm
     fillets, its curved faces, the clamp at the top of the disc, the load at the arm's end, the corner."""
     from kneedesign.geometry.bracket import Y_AXIS, arm_fillets, fillet_cylinders
@@ -351,10 +351,10 @@ def _t_piece(fillet_radius_m: float):
     from kneedesign.loads.fea import Cylinder
     from kneedesign.params import load_design
 
-    d = load_design("paper_first_print", overrides={"bracket_fillet_radius_m": fillet_radius_m, "mesh_segments": 24})
+    d = load_design("paper_first_print", overrides={"bracket_fillet_radius_m": fillet_radius_m, "mesh_segments": segments})
     r_f, t_f = d.bracket_flange_radius_m, d.bracket_flange_thickness_m
     r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
-    body = cylinder((0, 0, 0), Y_AXIS, t_f, r_f, 24) + box((-r_c, 0, -0.09), (r_c, t_f, -0.3 * r_f))
+    body = cylinder((0, 0, 0), Y_AXIS, t_f, r_f, segments) + box((-r_c, 0, -0.09), (r_c, t_f, -0.3 * r_f))
     for wedge, cove in arm_fillets(d):
         body = body + (wedge - cove)
     corner = np.array([r_c, -np.sqrt(r_f ** 2 - r_c ** 2)])  # (x, z) of the sharp edge
@@ -364,8 +364,12 @@ def _t_piece(fillet_radius_m: float):
 @pytest.mark.parametrize("radius", [0.0, 0.004])
 def test_fillet_lowers_the_reentrant_peak_and_it_stops_growing(radius):
     """Where the arm's side meets the flange rim the sharp edge is a re-entrant corner: its stress grows
-    without bound under refinement (7.9 -> 10.2 -> 13.3 MPa). A 4 mm fillet holds it near 9 MPa."""
-    surface, coves, corner = _t_piece(radius)
+    without bound under refinement (24 facets: 7.9 -> 10.2 -> 13.3 MPa). A 4 mm fillet holds it near 9 MPa, at
+    the load check's faceting (`FEA_SEGMENTS`; at 24 facets its cove keeps 15 deg kinks that refinement resolves
+    slowly: +2.5 %, +5.7 % over levels 1-2)."""
+    from kneedesign.loads.check import FEA_SEGMENTS
+
+    surface, coves, corner = _t_piece(radius, 24 if radius == 0.0 else FEA_SEGMENTS)
     load = {"end": RegionLoad((100.0, 0.0, 0.0))}
     near_corner = []
 

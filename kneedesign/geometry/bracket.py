@@ -6,6 +6,7 @@ Shank frame of a left leg (see `layout`). Units: metres.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import manifold3d as mf
 import numpy as np
@@ -79,51 +80,108 @@ def _rim_inradius_m(d: Design) -> float:
     return d.bracket_flange_radius_m * math.cos(math.pi / d.mesh_segments)
 
 
-def _fillet_frame(d: Design) -> tuple[float, float, float, float, float] | None:
-    """(r, r_c, r_rim, ball x, ball z) of the arm-flange fillet in the x-z plane, or None without a fillet.
+@dataclass(frozen=True)
+class ArmFilletFrame:
+    """The arm-flange fillet of side x > 0 in the x-z plane (the other side mirrors it) [m].
 
-    The rolling ball touches the arm's side x = r_c and, from outside, the circle inscribed in the flange's
-    polygon (radius r_rim = r_f cos(pi / segments)): so its arc meets the faceted rim at a shallow crossing
-    (less than a segment angle) instead of standing proud of it.
+    The rolling ball (radius `radius_m`, centre `centre_m`) touches the arm's side x = r_c at
+    `arm_tangent_m` and, from outside, the line of one facet of the flange's faceted rim at `foot_m`: so its
+    arc runs into that facet without a crease. Usually the foot lies on the facet. Where it does not (the
+    ball sits over a rim vertex), it lies on the facet's line a little short of the facet, on the arm's
+    side of `gap_vertex_m`, the facet's end: the straight gap from the foot to that vertex is filled, so
+    the surface runs arc, straight on, facet. `inside_m` is a point inside both flange and arm.
+    """
+
+    radius_m: float
+    half_width_m: float
+    centre_m: tuple[float, float]
+    foot_m: tuple[float, float]
+    gap_vertex_m: tuple[float, float] | None
+    inside_m: tuple[float, float]
+
+    @property
+    def arm_tangent_m(self) -> tuple[float, float]:
+        return self.half_width_m, self.centre_m[1]
+
+
+def rim_vertex_angles_rad(segments: int) -> np.ndarray:
+    """Angles atan2(z, x) of the flange rim's vertices (`mesh.cylinder` along y): 2 pi k / segments [rad]."""
+    return 2 * np.pi * np.arange(segments) / segments
+
+
+def arm_fillet_frame(d: Design) -> ArmFilletFrame | None:
+    """The arm-flange fillet's frame (see `ArmFilletFrame`), or None without a fillet.
+
+    For each lower facet k (outward normal n_k at mid-angle phi_k, its line at the inradius r_rim) the
+    ball on x = r_c + r tangent to that line has z_k = (r_rim + r - x n_kx) / n_kz and foot c - r n_k. The
+    rim is convex, so every such ball clears it, and the one that touches it is the highest (largest
+    z_k) whose foot is not past its facet's far end (counter-clockwise, away from the arm): past it, the
+    ball would stand over the next vertex and the next facet's ball is the one to take.
     """
     r = d.bracket_fillet_radius_m
     r_c, r_rim = _arm_half_width_m(d), _rim_inradius_m(d)
     if r <= 0 or r_c >= r_rim:
         return None
+    n = d.mesh_segments
+    half_facet = d.bracket_flange_radius_m * math.sin(math.pi / n)
+    phi = rim_vertex_angles_rad(n) + math.pi / n
+    phi = phi[np.sin(phi) < -1e-9]  # the lower facets: the arm hangs below the flange's centre
     x_b = r_c + r
-    return r, r_c, r_rim, x_b, -math.sqrt((r_rim + r) ** 2 - x_b ** 2)
+    z = (r_rim + r - x_b * np.cos(phi)) / np.sin(phi)
+    foot = np.stack([x_b - r * np.cos(phi), z - r * np.sin(phi)], axis=1)
+    s = foot[:, 0] * -np.sin(phi) + foot[:, 1] * np.cos(phi)  # along the facet, counter-clockwise, 0 at its middle
+    ok = s <= half_facet * (1 + 1e-9)
+    k = int(np.flatnonzero(ok)[np.argmax(z[ok])])
+    c, sn = math.cos(phi[k]), math.sin(phi[k])
+    gap = None
+    if s[k] < -half_facet * (1 + 1e-9):
+        gap = (r_rim * c + half_facet * sn, r_rim * sn - half_facet * c)  # the facet's clockwise end
+    inset = 0.25 * r
+    inside = (r_c - inset, -math.sqrt((r_rim - inset) ** 2 - (r_c - inset) ** 2))
+    return ArmFilletFrame(r, r_c, (x_b, float(z[k])), (float(foot[k, 0]), float(foot[k, 1])), gap, inside)
 
 
 def arm_fillets(d: Design) -> list[tuple[mf.Manifold, mf.Manifold]]:
-    """(wedge, cove) per side: the fillet where the arm's flat sides (x = +-r_c) meet the flange rim.
+    """(wedge, cove) pieces of the fillet where the arm's flat sides (x = +-r_c) meet the flange rim.
 
-    The fillet is the wedge minus the cove, both convex prisms along y over the flange thickness: the wedge
+    The fillet is the wedges minus the coves, convex prisms along y over the flange thickness: the wedge
     is the triangle of the ball's two tangent points and a point inside both flange and arm, the cove the
-    rolling ball's cylinder. The wedge is an exact decomposition piece: the part's material inside it is the
-    wedge less the lens the cove takes from it (a small excess).
+    rolling ball's cylinder; where the ball stands over a rim vertex a second wedge (no cove) fills the gap
+    from its foot to the vertex (`ArmFilletFrame`). Each wedge is an exact decomposition piece: the part's
+    material inside it is the wedge less the lens the cove takes from it (a small excess).
     """
-    frame = _fillet_frame(d)
+    frame = arm_fillet_frame(d)
     if frame is None:
         return []
-    r, r_c, r_rim, x_b, z_b = frame
     t_f, seg = d.bracket_flange_thickness_m, d.mesh_segments
     out = []
     for sx in (1.0, -1.0):
-        wedge = _arm_fillet_wedge(frame, sx, 0.0, t_f)
-        cove = cylinder((sx * x_b, -1e-3, z_b), Y_AXIS, t_f + 2e-3, r, seg)
-        out.append((wedge, cove))
+        cove = _arm_fillet_cove(frame, sx, -1e-3, t_f + 1e-3, seg)
+        out += [(wedge, cove) for wedge in _arm_fillet_wedges(frame, sx, 0.0, t_f)]
     return out
 
 
-def _arm_fillet_wedge(frame: tuple[float, float, float, float, float], sx: float, y0: float, y1: float) -> mf.Manifold:
-    """The wedge of `arm_fillets` on side sx (+-1) as a prism over y in [y0, y1]: the triangle of the ball's
-    tangent points on the arm's side and the rim and a point inside both flange and arm."""
-    r, r_c, r_rim, x_b, z_b = frame
-    inset = 0.25 * r
-    inside = (r_c - inset, -math.sqrt((r_rim - inset) ** 2 - (r_c - inset) ** 2))  # in the flange and the arm
-    scale = r_rim / (r_rim + r)
-    pts2 = [(r_c, z_b), (x_b * scale, z_b * scale), inside]
-    return mf.Manifold.hull_points([(sx * x, y, z) for x, z in pts2 for y in (y0, y1)])
+def _arm_fillet_cove(frame: ArmFilletFrame, sx: float, y0: float, y1: float, segments: int) -> mf.Manifold:
+    """The cove of `arm_fillets` on side sx (+-1) as a prism over y in [y0, y1]: the ball's sector from the
+    arm tangent point to the foot, its arc a polygon through both (steps of at most 2 pi / segments). A
+    polygon of the whole ball would meet the arm's side or the facet with one of its chords a sagitta apart
+    and parallel (1.4 mm fillet, 32 facets: 7 um over 0.27 mm), a sliver that tetgen fills with tiny elements."""
+    (x_c, z_c), r = frame.centre_m, frame.radius_m
+    a_foot = math.atan2(frame.foot_m[1] - z_c, frame.foot_m[0] - x_c)
+    steps = max(1, math.ceil((math.pi - a_foot) / (2 * math.pi / segments) - 1e-9))
+    arc = [(x_c + r * math.cos(a), z_c + r * math.sin(a)) for a in np.linspace(a_foot, math.pi, steps + 1)]
+    arc[0], arc[-1] = frame.foot_m, frame.arm_tangent_m  # exactly the wedge's corners
+    return mf.Manifold.hull_points([(sx * x, y, z) for x, z in [frame.centre_m, *arc] for y in (y0, y1)])
+
+
+def _arm_fillet_wedges(frame: ArmFilletFrame, sx: float, y0: float, y1: float) -> list[mf.Manifold]:
+    """The wedges of `arm_fillets` on side sx (+-1) as prisms over y in [y0, y1]: the triangle of the ball's
+    tangent points and the inside point, and where the ball stands over a vertex the gap triangle (foot,
+    vertex, inside point)."""
+    tris = [[frame.arm_tangent_m, frame.foot_m, frame.inside_m]]
+    if frame.gap_vertex_m is not None:
+        tris.append([frame.foot_m, frame.gap_vertex_m, frame.inside_m])
+    return [mf.Manifold.hull_points([(sx * x, y, z) for x, z in tri for y in (y0, y1)]) for tri in tris]
 
 
 def bracket_cylinders(d: Design, lay: KneeLayout) -> list[tuple[tuple, tuple, float, int, float]]:
@@ -149,12 +207,12 @@ def bracket_cylinders(d: Design, lay: KneeLayout) -> list[tuple[tuple, tuple, fl
 
 def fillet_cylinders(d: Design) -> list[tuple[tuple, tuple, float, int, float]]:
     """The coves of `arm_fillets` as (axis point, axis, radius, segments, half length) [m]."""
-    frame = _fillet_frame(d)
+    frame = arm_fillet_frame(d)
     if frame is None:
         return []
-    r, _, _, x_b, z_b = frame
+    x_b, z_b = frame.centre_m
     t_f = d.bracket_flange_thickness_m
-    return [((sx * x_b, t_f / 2, z_b), Y_AXIS, r, d.mesh_segments, t_f / 2) for sx in (1.0, -1.0)]
+    return [((sx * x_b, t_f / 2, z_b), Y_AXIS, frame.radius_m, d.mesh_segments, t_f / 2) for sx in (1.0, -1.0)]
 
 
 #: the face fillet's collar: the arm rises straight-sided from the flange face this many fillet radii, so the
@@ -183,8 +241,8 @@ def _face_fillet_span(d: Design) -> tuple[float, float, float, float, float] | N
     if r <= 0:
         return None
     r_c, r_rim = _arm_half_width_m(d), _rim_inradius_m(d)
-    frame = _fillet_frame(d)
-    z_lo = frame[4] if frame is not None else -math.sqrt(max(r_rim ** 2 - r_c ** 2, 0.0))
+    frame = arm_fillet_frame(d)
+    z_lo = frame.centre_m[1] if frame is not None else -math.sqrt(max(r_rim ** 2 - r_c ** 2, 0.0))
     return r, r_c, d.bracket_flange_thickness_m, z_lo, -0.3 * d.bracket_flange_radius_m
 
 
@@ -224,7 +282,7 @@ def face_fillets(d: Design, top_slope: float) -> list[tuple[mf.Manifold, mf.Mani
     z0, z1 = -r_f - 1e-3, z_t + inset
     disc = cylinder((0, t_f - 2 * inset, 0), Y_AXIS, 2 * inset + 2 * r, r_f, seg)  # the flange's own polygon
     norm = math.hypot(top_slope, 1.0)
-    first = _fillet_frame(d)
+    first = arm_fillet_frame(d)
     out = []
     for sx in (1.0, -1.0):
         tri = [(r_c + r, t_f), (r_c, t_f + r), (r_c - inset, t_f - inset)]
@@ -234,10 +292,9 @@ def face_fillets(d: Design, top_slope: float) -> list[tuple[mf.Manifold, mf.Mani
         cove = cylinder((sx * (r_c + r), t_f + r, z0 - 1e-3), (0.0, 0.0, 1.0), z1 - z0 + 2e-3, r, seg)
         out.append((wedge ^ disc, cove))
         if first is not None:
-            r1, _, _, x_b, z_b = first
-            ledge = _arm_fillet_wedge(first, sx, t_f - 2 * inset, t_f + 2 * r)
-            cove1 = cylinder((sx * x_b, t_f - 3 * inset, z_b), Y_AXIS, 3 * inset + 3 * r, r1, seg)
-            out.append((wedge ^ ledge, cove + cove1))
+            cove1 = _arm_fillet_cove(first, sx, t_f - 3 * inset, t_f + 3 * r, seg)
+            out += [(wedge ^ ledge, cove + cove1) for ledge in _arm_fillet_wedges(first, sx, t_f - 2 * inset,
+                                                                                    t_f + 2 * r)]
     return out
 
 
@@ -251,8 +308,8 @@ def face_fillet_cylinders(d: Design) -> list[tuple[tuple, tuple, float, int, flo
     r, r_c, t_f, z_lo, z_t = span
     out = [((sx * (r_c + r), t_f + r, (z_lo + z_t) / 2), (0.0, 0.0, 1.0), r, d.mesh_segments, (z_t - z_lo) / 2)
            for sx in (1.0, -1.0)]
-    first = _fillet_frame(d)
+    first = arm_fillet_frame(d)
     if first is not None:  # the arm-flange fillet's cove, extended outboard through the face fillet's ledge piece
-        r1, _, _, x_b, z_b = first
-        out += [((sx * x_b, t_f + r, z_b), Y_AXIS, r1, d.mesh_segments, r) for sx in (1.0, -1.0)]
+        x_b, z_b = first.centre_m
+        out += [((sx * x_b, t_f + r, z_b), Y_AXIS, first.radius_m, d.mesh_segments, r) for sx in (1.0, -1.0)]
     return out
