@@ -110,10 +110,11 @@ class Design:
                                   group="wheel", choices=MATERIAL_CHOICES, option="tread_ring")
     # --- knee bracket (SLS printed) ---------------------------------------------------------------
     # defaults: the bracket of issue 18 that passes the corner cases and the crawl's own walking loads up 20 deg
-    # (studies/loads/crawl_uphill20.csv), converged: the optimiser's design (trial 28 of studies/bracket_opt.toml,
-    # wall 12.0, fillet 1.4 mm, 8 bolts) with a 13.5 mm flange, a 42 mm clamp and the hex axle widened (flats 0.6
-    # of the hub) and filleted 3 mm at its root, found by hand from the search's figures (README, *The crawl's own
-    # loads*); the first print is cad/presets/paper_first_print.toml
+    # (studies/loads/crawl_uphill20.csv), converged: the optimiser's earlier design (trial 28 of
+    # studies/bracket_opt.toml) with a 13.5 mm flange, a 42 mm clamp and the hex axle widened (flats 0.6 of the hub)
+    # and filleted 3 mm at its root, then (MODEL_VERSION 4, when the FEA first saw the arm-flange fillet) the wall
+    # 12 -> 14 mm and that fillet 1.4 -> 8 mm, found by hand (README, *The shipped bracket*); the first print is
+    # cad/presets/paper_first_print.toml
     bracket_flange_radius_m: float = _p(0.045, "m", 0.02, 0.08, "flange radius on the KFE drive output",
                                         group="bracket")
     bracket_flange_thickness_m: float = _p(0.0135, "m", SLS_MIN_WALL_M, 0.03, "flange thickness", group="bracket")
@@ -121,9 +122,9 @@ class Design:
     bracket_bolt_count: int = _p(8, "-", 3, 16, "bolts on the bolt circle", group="bracket")
     bracket_bolt_diameter_m: float = _p(0.004, "m", 0.002, 0.01, "bolt clearance-hole diameter (M4)",
                                         group="bracket")
-    bracket_wall_thickness_m: float = _p(0.012, "m", SLS_MIN_WALL_M, 0.02,
+    bracket_wall_thickness_m: float = _p(0.014, "m", SLS_MIN_WALL_M, 0.02,
                                          "wall thickness of arm and clamp (SLS minimum 0.8 mm)", group="bracket")
-    bracket_fillet_radius_m: float = _p(0.0014, "m", 0.0, 0.01,
+    bracket_fillet_radius_m: float = _p(0.008, "m", 0.0, 0.01,
                                         "fillet where the arm's sides meet the flange rim (0 = sharp edge)",
                                         group="bracket")
     bracket_face_fillet_radius_m: float = _p(0.0, "m", 0.0, 0.006,

@@ -226,23 +226,23 @@ def test_an_enqueued_preset_is_evaluated_as_that_preset_s_design(tmp_path):
                                              r"the \[space\] \(in bracket_axle_fillet_radius_m\)"):
         parse_spec(text.replace("bracket_axle_fillet_radius_m = {low = 0.0, high = 0.005}", ""), tmp_path / "e.toml")
     with pytest.raises(InputFileError, match=r"enqueue: preset 'paper' is outside the \[space\] in bracket_wall"):
-        parse_spec(text.replace("{low = 0.010, high = 0.015}", "{low = 0.013, high = 0.015}"), tmp_path / "e.toml")
+        parse_spec(text.replace("{low = 0.010, high = 0.015}", "{low = 0.0145, high = 0.015}"), tmp_path / "e.toml")
     with pytest.raises(InputFileError, match=r"enqueue: 'nope' is not valid: one of"):
         parse_spec(text.replace('["paper"]', '["nope"]'), tmp_path / "e.toml")
 
 def understating(task) -> TrialResult:
-    """A screening that understates: SF 100 w + 80 t, converged 1.1 x that; mass 10 w + 5 t; ROM always."""
+    """A screening that understates: SF 90 w + 80 t, converged 1.1 x that; mass 10 w + 5 t; ROM always."""
     p = dict(task.params)
     w, t = p.get("bracket_wall_thickness_m", 0.004), p.get("bracket_flange_thickness_m", 0.006)
-    sf = (100 * w + 80 * t) * (1.1 if task.fea_level == "converged" else 1.0)
+    sf = (90 * w + 80 * t) * (1.1 if task.fea_level == "converged" else 1.0)
     return TrialResult("ok", design_hash=f"u-{sorted(p.items())}", metrics={"added_mass_kg": 10 * w + 5 * t,
                        "min_safety_factor": sf}, checks={"kfe_full_rom": True}, seconds={"fea_s": 0.0})
 
 
 def test_an_enqueued_preset_that_screening_cannot_decide_is_verified_and_can_be_recommended(tmp_path):
-    """The shipped design (12 mm wall, 13.5 mm flange) screens at 2.28, below the 2.4 margin, so it is not on
-    the feasible front; verified converged (2.51 >= 2.0) it is a finalist, and at 187.5 g it is lighter than
-    any design the margin admits (100 w + 80 t >= 2.4 costs at least 192 g): the study recommends it."""
+    """The shipped design (14 mm wall, 13.5 mm flange) screens at 2.34, below the 2.4 margin, so it is not on
+    the feasible front; verified converged (2.57 >= 2.0) it is a finalist, and at 207.5 g it is lighter than
+    any design the margin admits (90 w + 80 t >= 2.4 costs at least 220 g): the study recommends it."""
     space = CHEAP.replace("bracket_wall_thickness_m = {low = 0.003", "bracket_wall_thickness_m = {low = 0.010")
     space = space.replace("high = 0.012}\n\n[objectives]", "high = 0.016}\n" + textwrap.dedent(AXLE_SPACE) + "\n[objectives]")
     text = space.replace('finalists = 3', 'finalists = 2\nenqueue = ["paper"]')
@@ -251,15 +251,15 @@ def test_an_enqueued_preset_that_screening_cannot_decide_is_verified_and_can_be_
                      log=lambda m: None)
     summary = json.loads((tmp_path / "out" / "finalists.json").read_text())
     paper = [t for t in _trials(tmp_path / "out") if t.user_attrs.get("enqueued") == "paper"][0]
-    assert paper.user_attrs["metrics"]["min_safety_factor"] == pytest.approx(2.28)
+    assert paper.user_attrs["metrics"]["min_safety_factor"] == pytest.approx(2.34)
     entries = {e["trial"]: e for e in summary["finalists"] + summary["dropped"]}
     e = entries[paper.number]
     assert e["enqueued"] == "paper" and e["pareto_rank"] is None and e["rank"] == 1
-    assert e["converged"]["min_safety_factor"] == pytest.approx(2.508)
+    assert e["converged"]["min_safety_factor"] == pytest.approx(2.574)
     assert len(entries) == 3  # the 2 best of the front and the preset
     assert summary["recommended"] == {"trial": paper.number, "design_hash": paper.user_attrs["design_hash"],
                                       "enqueued": "paper", "objective": "added_mass_kg",
-                                      "value": pytest.approx(0.1875)}
+                                      "value": pytest.approx(0.2075)}
     assert all(f["converged"]["added_mass_kg"] > 0.19 for f in summary["finalists"][1:])
     rows = list(__import__("csv").DictReader((tmp_path / "out" / "finalists.csv").open()))
     assert [r["enqueued"] for r in rows if r["rank"] == "1"] == ["paper"]
