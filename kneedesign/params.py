@@ -27,6 +27,11 @@ from .tolerances import BOUND_TOL
 KFE_DRIVE_RADIUS_M = 0.05
 #: SLS design-guide minimum wall [m] (cad/materials.toml, [pa12_sls] min_wall_thickness_m).
 SLS_MIN_WALL_M = 0.8e-3
+#: smallest fillet a design may have, other than none [m]: below it a fillet is within the SLS print's tolerance,
+#: and its facets (edges to 1e-7 m at a 0.01 mm axle fillet) stall tetgen's FEA mesh without end
+MIN_FILLET_M = 0.5e-3
+#: the fillet radii that MIN_FILLET_M bounds
+FILLET_PARAMS = ("bracket_fillet_radius_m", "bracket_face_fillet_radius_m", "bracket_axle_fillet_radius_m")
 #: ANYmal C KFE-to-foot vector of a front leg in its shank frame, sagittal components [m]
 #: (robot_description/sources/anymal_c_lumped.yaml, joints.LF.FOOT.xyz_A: forward 0.08795, down 0.33797;
 #: hind legs mirror x).
@@ -334,6 +339,10 @@ def _cross_checks(d: Design) -> None:
     if below_bound(d.wheel_lateral_offset_m, d.bracket_flange_thickness_m + d.wheel_width_m / 2):
         bad("wheel_lateral_offset_m", f"is out of range: the wheel must sit outboard of the flange, valid "
             f"[{d.bracket_flange_thickness_m + d.wheel_width_m / 2:.4g}, 0.2] m")
+    for name in FILLET_PARAMS:
+        if 0 < getattr(d, name) and below_bound(getattr(d, name), MIN_FILLET_M):
+            bad(name, f"is out of range: valid 0 (none) or at least {MIN_FILLET_M:g} m (a smaller fillet is within "
+                "the SLS print's tolerance, and its tiny facets stall the FEA mesher)")
     if d.bracket_fillet_radius_m > 0:
         r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
         if r_c >= d.bracket_flange_radius_m:

@@ -163,7 +163,8 @@ def face_filleted():
 
 def test_face_fillet_radius_is_validated_against_the_ledge():
     load_design("paper", overrides={"bracket_face_fillet_radius_m": 0.006})
-    narrow = {"bracket_flange_radius_m": 0.027, "bracket_bolt_circle_radius_m": 0.02}  # 1.2 mm ledge beside the arm
+    narrow = {"bracket_flange_radius_m": 0.027, "bracket_bolt_circle_radius_m": 0.02,  # 1.2 mm ledge beside the arm
+              "bracket_wall_thickness_m": 0.012, "bracket_fillet_radius_m": 0.0014}  # of a 12 mm wall
     load_design("paper", overrides={**narrow, "bracket_face_fillet_radius_m": 0.0012})
     with pytest.raises(ParameterError, match=r"bracket_face_fillet_radius_m=0\.002 is out of range: valid \[0, 0\.00124"
                                              r"\d*\] m \(the ledge beside the arm"):
@@ -387,3 +388,16 @@ def test_wider_filleted_axle_keys_the_wheel_without_interference():
     # rounded corners through the wheel's sharp bore (0.2 g)
     moved = [asm.parts[n].mass.mass_kg - base[n].mass.mass_kg for n in ("knee_bracket", "knee_wheel")]
     assert moved[0] > 0.01 and -3e-4 < sum(moved) < 0
+
+
+@pytest.mark.parametrize("name", ["bracket_fillet_radius_m", "bracket_face_fillet_radius_m",
+                                  "bracket_axle_fillet_radius_m"])
+def test_a_fillet_is_none_or_at_least_the_printable_minimum(name):
+    """A 0.01 mm axle fillet's facets (edges to 1e-7 m) left tetgen meshing without end in an optimiser trial:
+    every fillet is 0 or at least MIN_FILLET_M."""
+    from kneedesign.params import MIN_FILLET_M
+
+    load_design("paper", overrides={name: 0.0})
+    load_design("paper", overrides={name: MIN_FILLET_M})
+    with pytest.raises(ParameterError, match=rf"{name}=0\.0003 is out of range: valid 0 \(none\) or at least 0\.0005 m"):
+        load_design("paper", overrides={name: 0.0003})
