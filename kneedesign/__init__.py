@@ -7,7 +7,9 @@ package sets nothing (MUJOCO_GL is chosen where rendering starts: kneedesign.off
 """
 
 __version__ = "0.1.0"
-MODEL_VERSION = "4"  # 4: the arm-flange fillet's ball touches a rim facet (not the inscribed circle); 3: stock KFE-to-foot vector (shin pitch), FOOT inertials; 2: faceted rim, hex hub bore
+# 4: the arm-flange fillet's ball touches a rim facet (not the inscribed circle), its cove a sector;
+# 3: stock KFE-to-foot vector (shin pitch), FOOT inertials; 2: faceted rim, hex hub bore
+MODEL_VERSION = "4"
 
 from kneedesign.lazy import lazy_exports  # noqa: E402
 

@@ -583,3 +583,31 @@ def test_unit_stress_cache_writes_through_pid_named_temporaries(tmp_path, cantil
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([alive.name, mine.name, "x-bracket.npz"])
     back, meta = UnitStresses.load(tmp_path / "x-bracket.npz")
     assert meta == {"converged": "True"} and np.array_equal(back.tets, unit.tets)
+
+
+def test_a_surface_with_a_micron_edge_is_refused_before_tetgen():
+    """Edges far below a micron (a fillet of a few um) stalled tetgen for 10+ min in an optimiser trial: tet_mesh
+    refuses them at once and names the edge; the same box with the extra vertex 10 um in meshes."""
+    import time
+
+    from kneedesign.loads.fea import MIN_SURFACE_EDGE_M
+
+    def box_with_a_vertex(offset_m):
+        box = trimesh.creation.box((0.02, 0.01, 0.01))
+        v, f = box.vertices.copy(), box.faces.copy()
+        a, b, c = f[0]
+        toward = v[[a, b, c]].mean(axis=0) - v[a]
+        p = v[a] + offset_m * toward / np.linalg.norm(toward)  # in face 0, offset_m from its corner a
+        v = np.vstack([v, p])
+        k = len(v) - 1
+        f = np.vstack([f[1:], [[a, b, k], [b, c, k], [c, a, k]]])
+        mesh = trimesh.Trimesh(v, f, process=False)
+        assert mesh.is_watertight
+        return mesh
+
+    t = time.perf_counter()
+    with pytest.raises(GeometryError, match=r"FEA surface has an edge of 2e-07 m, below 1e-06 m"):
+        tet_mesh(box_with_a_vertex(2e-7), max_edge_m=0.004)
+    assert time.perf_counter() - t < 5.0
+    nodes, tets = tet_mesh(box_with_a_vertex(10 * MIN_SURFACE_EDGE_M), max_edge_m=0.004)
+    assert len(tets) > 0

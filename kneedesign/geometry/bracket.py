@@ -144,11 +144,11 @@ def arm_fillet_frame(d: Design) -> ArmFilletFrame | None:
 def arm_fillets(d: Design) -> list[tuple[mf.Manifold, mf.Manifold]]:
     """(wedge, cove) pieces of the fillet where the arm's flat sides (x = +-r_c) meet the flange rim.
 
-    The fillet is the wedges minus the coves, convex prisms along y over the flange thickness: the wedge
-    is the triangle of the ball's two tangent points and a point inside both flange and arm, the cove the
-    rolling ball's cylinder; where the ball stands over a rim vertex a second wedge (no cove) fills the gap
-    from its foot to the vertex (`ArmFilletFrame`). Each wedge is an exact decomposition piece: the part's
-    material inside it is the wedge less the lens the cove takes from it (a small excess).
+    The fillet is the wedges minus the cove, convex prisms along y over the flange thickness: the wedge is
+    the triangle of the ball's two tangent points and a point inside both flange and arm, the cove the ball's
+    sector (`_arm_fillet_cove`); where the ball stands over a rim vertex a second wedge fills the gap from its
+    foot to the vertex (`ArmFilletFrame`; the cove does not reach it). Each wedge is an exact decomposition
+    piece: the part's material inside it is the wedge less the lens the cove takes from it (a small excess).
     """
     frame = arm_fillet_frame(d)
     if frame is None:

@@ -73,6 +73,9 @@ from ..tolerances import DIVIDE_GUARD
 #: free concave surface edges whose dihedral turn exceeds this are singular (the polygon edges of a
 #: free bore of 24+ segments turn by 15 deg or less and are not; edges inside a region are not tested)
 SHARP_EDGE_DEG = 20.0
+#: shortest surface edge tet_mesh accepts [m]: tetgen ran 10+ min without end on a bracket whose 0.01 mm axle
+#: fillet left edges of 1.3e-7 m (its designs' shortest edges are 6e-6 m at a 0.5 mm fillet, 2e-5 m without)
+MIN_SURFACE_EDGE_M = 1e-6
 #: default exclusion radius around singular edges and fixed surfaces [m] (half the default 4 mm wall)
 SINGULAR_RADIUS_M = 2.0e-3
 #: voigt order of the stored stress components
@@ -134,6 +137,10 @@ def tet_mesh(surface: trimesh.Trimesh, max_edge_m: float | None = None, radius_e
 
     if not surface.is_watertight:
         raise GeometryError("FEA surface mesh is not watertight")
+    shortest = float(surface.edges_unique_length.min())
+    if shortest < MIN_SURFACE_EDGE_M:
+        raise GeometryError(f"FEA surface has an edge of {shortest:.2g} m, below {MIN_SURFACE_EDGE_M:g} m: features "
+                            "this small (e.g. a fillet of a few um) stall tetgen without end")
     # F (no face output): on a self-intersecting surface tetgen otherwise writes tetgen-tmpfile_skipped.face and
     # .node into the working directory (tetgen 0.8.4; nothing on success); with F it writes no file at all, and
     # the nodes and tets it returns are the same, so no chdir (process-wide, unsafe beside threaded workers)
