@@ -344,8 +344,7 @@ def _cross_checks(d: Design) -> None:
             bad(name, f"is out of range: valid 0 (none) or at least {MIN_FILLET_M:g} m (a smaller fillet is within "
                 "the SLS print's tolerance, and its tiny facets stall the FEA mesher)")
     if d.bracket_fillet_radius_m > 0:
-        r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
-        if r_c >= d.bracket_flange_radius_m:
+        if arm_half_width_m(d) >= d.bracket_flange_radius_m:
             bad("bracket_fillet_radius_m", "is out of range: valid 0 here (the arm is as wide as the flange, "
                 "so there is no edge to fillet)")
         r_max = arm_fillet_max_m(d)
@@ -364,6 +363,16 @@ def _cross_checks(d: Design) -> None:
             f"[0, {d.wheel_radius_m - KFE_DRIVE_RADIUS_M:.4g}) m")
 
 
+def arm_half_width_m(d: Design) -> float:
+    """r_c: half the bracket arm's width, the shin's outer radius plus the wall [m]."""
+    return d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
+
+
+def rim_inradius_m(d: Design) -> float:
+    """Radius of the circle inscribed in the flange's faceted rim (mesh_segments sides) [m]."""
+    return d.bracket_flange_radius_m * math.cos(math.pi / d.mesh_segments)
+
+
 def arm_fillet_max_m(d: Design) -> float:
     """Largest arm-flange fillet (`geometry.bracket.ArmFilletFrame`) [m]: its ball touches the arm's side
     (x = r_c) and a facet of the flange's faceted rim from outside, at most r / cos(2 pi / n) from the
@@ -371,7 +380,7 @@ def arm_fillet_max_m(d: Design) -> float:
     R = r_f + k r of the flange's centre, k = 1 / cos(2 pi / n) at the coarsest faceting. Its tangent point
     on the arm's side, at z = -sqrt(R^2 - (r_c + r)^2), must stay above the arm slab's lower edge z = -r_f:
     (k^2 - 1) r^2 + 2 (k r_f - r_c) r - r_c^2 <= 0."""
-    r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
+    r_c = arm_half_width_m(d)
     r_f = d.bracket_flange_radius_m
     k = 1.0 / math.cos(2 * math.pi / _COARSEST_SEGMENTS)
     a, b = k * k - 1.0, 2.0 * (k * r_f - r_c)
@@ -384,8 +393,8 @@ def _check_face_fillet(d: Design, bad) -> None:
     rises its collar's height (r) outboard of the face. (The shin axis never leans in x in the shank
     frame, see `geometry.layout`, so the arm's sides are x = +-r_c for any shin_forward_offset_m.)"""
     r = d.bracket_face_fillet_radius_m
-    r_c = d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
-    r_rim = d.bracket_flange_radius_m * math.cos(math.pi / d.mesh_segments)
+    r_c = arm_half_width_m(d)
+    r_rim = rim_inradius_m(d)
     ledge = math.sqrt(1.0 - 0.3 ** 2) * r_rim - r_c  # flange beside the arm's top corner
     if ledge <= 0:
         bad("bracket_face_fillet_radius_m", "is out of range: valid 0 here (the arm is as wide as the flange "

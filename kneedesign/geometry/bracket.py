@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import manifold3d as mf
 import numpy as np
 
-from ..params import KFE_DRIVE_RADIUS_M, Design
+from ..params import KFE_DRIVE_RADIUS_M, Design, arm_half_width_m, rim_inradius_m
 from .layout import DRIVE_GAP_M, KneeLayout
 from .mesh import Primitive, box, cylinder, to_trimesh
 from .wheel import axle_fillet_frustums, axle_prism
@@ -26,7 +26,7 @@ def bracket_solid(d: Design, lay: KneeLayout) -> tuple[mf.Manifold, list[Primiti
     t_f, r_f = d.bracket_flange_thickness_m, d.bracket_flange_radius_m
     wall = d.bracket_wall_thickness_m
     r_o = d.shin_outer_diameter_m / 2
-    r_c = r_o + wall
+    r_c = arm_half_width_m(d)
     wc = lay.wheel_center_m
     y_in = d.wheel_lateral_offset_m - d.wheel_width_m / 2
     y_out = d.wheel_lateral_offset_m + d.wheel_width_m / 2
@@ -70,16 +70,6 @@ def bracket_solid(d: Design, lay: KneeLayout) -> tuple[mf.Manifold, list[Primiti
     return body, pieces
 
 
-def _arm_half_width_m(d: Design) -> float:
-    """r_c: half the arm's width, the shin's outer radius plus the wall [m]."""
-    return d.shin_outer_diameter_m / 2 + d.bracket_wall_thickness_m
-
-
-def _rim_inradius_m(d: Design) -> float:
-    """Radius of the circle inscribed in the flange's faceted rim (mesh_segments sides) [m]."""
-    return d.bracket_flange_radius_m * math.cos(math.pi / d.mesh_segments)
-
-
 @dataclass(frozen=True)
 class ArmFilletFrame:
     """The arm-flange fillet of side x > 0 in the x-z plane (the other side mirrors it) [m].
@@ -119,7 +109,7 @@ def arm_fillet_frame(d: Design) -> ArmFilletFrame | None:
     ball would stand over the next vertex and the next facet's ball is the one to take.
     """
     r = d.bracket_fillet_radius_m
-    r_c, r_rim = _arm_half_width_m(d), _rim_inradius_m(d)
+    r_c, r_rim = arm_half_width_m(d), rim_inradius_m(d)
     if r <= 0 or r_c >= r_rim:
         return None
     n = d.mesh_segments
@@ -240,7 +230,7 @@ def _face_fillet_span(d: Design) -> tuple[float, float, float, float, float] | N
     r = d.bracket_face_fillet_radius_m
     if r <= 0:
         return None
-    r_c, r_rim = _arm_half_width_m(d), _rim_inradius_m(d)
+    r_c, r_rim = arm_half_width_m(d), rim_inradius_m(d)
     frame = arm_fillet_frame(d)
     z_lo = frame.centre_m[1] if frame is not None else -math.sqrt(max(r_rim ** 2 - r_c ** 2, 0.0))
     return r, r_c, d.bracket_flange_thickness_m, z_lo, -0.3 * d.bracket_flange_radius_m
@@ -292,9 +282,8 @@ def face_fillets(d: Design, top_slope: float) -> list[tuple[mf.Manifold, mf.Mani
         cove = cylinder((sx * (r_c + r), t_f + r, z0 - 1e-3), (0.0, 0.0, 1.0), z1 - z0 + 2e-3, r, seg)
         out.append((wedge ^ disc, cove))
         if first is not None:
-            cove1 = _arm_fillet_cove(first, sx, t_f - 3 * inset, t_f + 3 * r, seg)
-            out += [(wedge ^ ledge, cove + cove1) for ledge in _arm_fillet_wedges(first, sx, t_f - 2 * inset,
-                                                                                    t_f + 2 * r)]
+            cut = cove + _arm_fillet_cove(first, sx, t_f - 3 * inset, t_f + 3 * r, seg)
+            out += [(wedge ^ ledge, cut) for ledge in _arm_fillet_wedges(first, sx, t_f - 2 * inset, t_f + 2 * r)]
     return out
 
 
