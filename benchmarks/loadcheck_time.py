@@ -3,7 +3,10 @@ warm (an unchanged design with a new log: the cached unit-load stresses are reus
 (mesh, assembly, factorisation, solves, stresses, evaluation) summed over the parts' levels; and, with
 --variants, the screening check's error against the converged one on the default design and 5 variants.
 
-Goals (issue 17): converged cold <= 15 s, screening <= 3 s, new loads on a cached design <= 1 s (wall).
+Goals (issue 17): converged cold <= 15 s, screening <= 3 s, new loads on a cached design <= 1 s (wall). The new
+loads come twice: the first log scaled by 1.1 (a heavier robot on the same gait: its samples peak where the cold
+check refined, so the cached levels settle them, `fea.settled_on`) and another log (seed 2, x 1.3: some of its
+samples peak where the mesh was not refined, and it is refined for them).
 
     python benchmarks/loadcheck_time.py [--loads FILE] [--keep-cache] [--variants]
 
@@ -105,6 +108,8 @@ def main() -> int:
     kw = dict(progress=say, time_budget_s=args.time_budget)
     runs = [("screening cold", lambda: check_design(d, None, out / "screen", log=log1, screening=True, **kw), 3),
             ("converged cold", lambda: check_design(d, None, out / "cold", log=log1, **kw), 15),
+            ("new loads of the same gait, cached",
+             lambda: check_design(d, None, out / "same", log=log1.scaled(1.1), pictures=False, **kw), 1),
             ("new loads, cached", lambda: check_design(d, None, out / "warm", log=log2, pictures=False, **kw), 1)]
     results = {}
     for label, fn, goal in runs:

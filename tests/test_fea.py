@@ -611,3 +611,32 @@ def test_a_surface_with_a_micron_edge_is_refused_before_tetgen():
     assert time.perf_counter() - t < 5.0
     nodes, tets = tet_mesh(box_with_a_vertex(10 * MIN_SURFACE_EDGE_M), max_edge_m=0.004)
     assert len(tets) > 0
+
+
+def test_a_new_case_is_settled_on_the_levels_only_where_they_refined():
+    """Two cantilevers side by side in one mesh, each clamped at its root and loaded at its own tip. Refined for
+    bar a's tip load, the levels settle a's load scaled (same spot, same relative changes) without a solve, but
+    not bar b's: its peak lies where the mesh never changed, so an unchanged peak there says nothing. Refined for
+    b, b is settled too."""
+    from kneedesign.loads.fea import settled_on
+
+    gap = 0.02
+    a, b = _bar(), _bar()
+    b.apply_translation((0, gap, 0))
+    two = trimesh.util.concatenate([a, b])
+    tips = [Region.ball("tip_a", (L, 0, 0), 0.008), Region.ball("tip_b", (L, gap, 0), 0.008)]
+    load_a = {"tip_a": RegionLoad((0.0, 0.0, -10.0))}
+    load_b = {"tip_b": RegionLoad((0.0, 0.0, -10.0))}
+    build = lambda: tet_mesh(two, max_edge_m=0.008)  # noqa: E731
+    res = converge(build, E, NU, [ROOT], tips, [load_a], max_levels=4)
+    assert res.converged and len(res.previous) == 2 and len(res.levels) >= 3
+    levels = [res.unit, *res.previous]
+    assert [u.n_elements for u in levels] == [lv.elements for lv in res.levels[::-1][:3]]
+    scaled = {"tip_a": RegionLoad((0.0, 0.0, -25.0))}
+    assert list(settled_on(levels, [load_a, scaled, load_b])) == [True, True, False]
+    # b's peak did not move between the levels (its bar was never refined): the change alone would pass it
+    vm = [[p.von_mises_pa for p in u.peaks(np.array([u.coefficients(load_b)]))] for u in levels]
+    assert abs(vm[0][0] - vm[1][0]) / vm[0][0] < 0.05
+    both = converge(build, E, NU, [ROOT], tips, [load_a, load_b], max_levels=4)
+    assert both.converged and list(settled_on([both.unit, *both.previous], [load_a, load_b])) == [True, True]
+    assert not settled_on(levels[:1], [load_a]).any()  # one level settles nothing

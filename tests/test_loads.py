@@ -388,7 +388,7 @@ def test_recorded_cases_below_twice_the_required_factor_are_refined_for(tmp_path
     real, corner, calls, verdict = check.analyse_part, {}, [], {"converged": True}
 
     def spy(name, setup, conv, key, orientation, budget, progress=None, use_cache=True, settings=check.FeaSettings(),
-            start=None, max_elements=check.MAX_ELEMENTS):
+            start=None, max_elements=check.MAX_ELEMENTS, alias_key=None, max_levels=check.MAX_LEVELS):
         if start is None:  # the corner cases' pass, on the level-0 mesh (a tight budget)
             m = real(name, setup, conv, key, orientation, 0.5, progress, use_cache, settings)
             corner[name] = (m, conv, key)
@@ -400,6 +400,8 @@ def test_recorded_cases_below_twice_the_required_factor_are_refined_for(tmp_path
     monkeypatch.setattr(check, "analyse_part", spy)
     log = _random_log(20, seed=5)
     kw = dict(pictures=False, time_budget_s=1e4)
+    for sf in (2.0, 5.0):  # the corner cases' meshes (a log without loads has no recorded case)
+        check.check_design(load_design(), None, tmp_path / "z", log=log.scaled(0.0), required_sf=sf, **kw)
     quiet = check.check_design(load_design(), None, tmp_path / "q", log=log.scaled(0.02), **kw).report
     assert not calls and quiet["mesh"]["refined_for_recorded"] == [] == quiet["mesh"]["recorded_unconverged"]
     assert min(min(c["safety_factor"], c["fatigue_safety_factor"] or float("inf")) for c in quiet["cases"]
@@ -437,6 +439,92 @@ def test_recorded_cases_below_twice_the_required_factor_are_refined_for(tmp_path
     assert capped["mesh"]["converged"] is False  # (the optimiser reads it as the check's verdict on convergence)
     assert "element cap (raise --max-elements)" in check.unconverged_note(capped["mesh"]["recorded_unconverged"],
                                                                           capped["mesh"]["stopped"])
+
+
+def test_a_cold_check_refines_for_corner_and_recorded_cases_in_one_pass(tmp_path, monkeypatch):
+    """Without the corner cases' mesh in the cache, the bracket is refined once, for the corner cases and every
+    recorded case (as its fatigue equivalent) together, within both passes' budgets; converged, that entry is the
+    corner cases' entry too (one file), so a check of another log starts from it. At a required factor of 0.5
+    no case governs: the level-0 mesh is converged (its verdict stands on that mesh), so this runs in seconds."""
+    import os
+
+    from kneedesign.loads import check
+
+    monkeypatch.setenv("KNEEDESIGN_CACHE", str(tmp_path / "cache"))
+    real, calls = check.analyse_part, []
+
+    def spy(name, setup, conv, key, orientation, budget, *args, **kwargs):
+        calls.append({"name": name, "conv": conv, "key": key, "budget": budget, "start": kwargs.get("start"),
+                      "alias": kwargs.get("alias_key"), "levels": kwargs.get("max_levels")})
+        return real(name, setup, conv, key, orientation, budget, *args, **kwargs)
+
+    monkeypatch.setattr(check, "analyse_part", spy)
+    log = _random_log(20, seed=5)
+    kw = dict(pictures=False, time_budget_s=30.0, required_sf=0.5)
+    first = check.check_design(load_design(), None, tmp_path / "a", log=log, **kw).report
+    (call,) = [c for c in calls if c["name"] == "bracket"]
+    setup = check.knee_setup(load_design())
+    corners = [v.bracket for c in check.load_corner_cases() for v in check.corner_variants(c, setup) if v.bracket]
+    recorded = [c for c in first["cases"] if c["name"].startswith("recorded:") and not c["name"].endswith("/shin")]
+    assert recorded and call["start"] is None and call["budget"] == 60.0 and call["levels"] == 2 * check.MAX_LEVELS
+    assert call["conv"][:len(corners)] == corners and len(call["conv"]) == len(corners) + len(recorded)
+    entry, alias = check.cache_path(call["key"], "bracket"), check.cache_path(call["alias"], "bracket")
+    assert call["key"] != call["alias"] and os.path.samefile(entry, alias)
+    assert first["mesh"]["converged"] is True and first["mesh"]["refined_for_recorded"] == []
+    calls.clear()
+    second = check.check_design(load_design(), None, tmp_path / "b", log=log.scaled(0.5), **kw).report
+    (call2,) = [c for c in calls if c["name"] == "bracket"]  # the corner cases' entry, nothing to refine
+    assert call2["key"] == call["alias"] and call2["alias"] is None and len(call2["conv"]) == len(corners)
+    corner_cases = lambda r: [c for c in r["cases"] if c["name"].startswith("corner:")]  # noqa: E731
+    assert corner_cases(second) == corner_cases(first)
+
+
+def test_recorded_cases_the_cached_levels_settle_are_not_refined_again(tmp_path, monkeypatch):
+    """On a converged corner-case mesh from the cache, the deciding recorded cases (as fatigue equivalents) are
+    judged by `fea.settled_on` on that mesh and the coarser levels kept beside it: settled, the check is done,
+    converged, without a solve; not settled, the bracket is refined for them as before. (`settled_on` itself is
+    tested in test_fea.py on two cantilevers; here the cached levels are the level-0 mesh written as converged.)"""
+    from kneedesign.loads import check, fea
+
+    monkeypatch.setenv("KNEEDESIGN_CACHE", str(tmp_path / "cache"))
+    log = _random_log(20, seed=5)
+    kw = dict(pictures=False, time_budget_s=1e4, required_sf=5.0)
+    check.check_design(load_design(), None, tmp_path / "z", log=log.scaled(0.0), time_budget_s=0.5, pictures=False,
+                       required_sf=5.0)  # the corner cases' level-0 mesh, then written as converged, two levels kept
+    setup = check.knee_setup(load_design())
+    key = check.cache_key(load_design(), "bracket", check.corner_cases_path().read_text(),
+                          check.FeaSettings(required_sf=5.0), setup)
+    path = check.cache_path(key, "bracket")
+    unit, _ = fea.UnitStresses.load(path)
+    unit.save(path, [unit, unit], converged=True, levels="[]", stopped="converged", time_budget_s="1e4",
+              max_elements=check.MAX_ELEMENTS)
+    real, refined, judged = check.analyse_part, [], []
+
+    def spy(*args, **kwargs):
+        if kwargs.get("start") is not None or len(args) > 9:
+            refined.append(args[3])
+            raise AssertionError("refined")
+        return real(*args, **kwargs)
+
+    def verdict(answer):
+        def settled(levels, cases, tol=fea.CONVERGENCE_TOL):
+            judged.append((len(levels), len(cases)))
+            assert [u.n_elements for u in levels] == [unit.n_elements] * 3
+            return np.full(len(cases), answer)
+        return settled
+
+    monkeypatch.setattr(check, "analyse_part", spy)
+    monkeypatch.setattr(check.fea, "settled_on", verdict(True))
+    r = check.check_design(load_design(), None, tmp_path / "a", log=log, **kw).report
+    deciding = [c["name"] for c in r["cases"] if c["name"].startswith("recorded:") and not c["name"].endswith("/shin")
+                and min(c["safety_factor"], c["fatigue_safety_factor"]) < 10.0]
+    assert deciding and judged == [(3, len(deciding))] and not refined
+    assert r["mesh"]["refined_for_recorded"] == [] and not [n for n in r["mesh"]["recorded_unconverged"]
+                                                            if not n.endswith("/shin")]
+    monkeypatch.setattr(check.fea, "settled_on", verdict(False))
+    with pytest.raises(AssertionError, match="refined"):
+        check.check_design(load_design(), None, tmp_path / "b", log=log, **kw)
+    assert len(refined) == 1 and len(judged) == 2
 
 
 def test_a_budget_too_small_to_refine_for_recorded_cases_does_not_start(tmp_path, monkeypatch):

@@ -38,6 +38,9 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
+import secrets
+import shutil
 import sys
 import time
 import tomllib
@@ -51,7 +54,7 @@ import numpy as np
 
 from ..describe.urdf import robot_model
 from ..errors import GeometryError, InputFileError, ParameterError
-from ..fsutil import read_text_input, write_bytes, write_text
+from ..fsutil import read_text_input, temp_prefix, write_bytes, write_text
 from ..geometry.assembly import assemble
 from ..geometry.bracket import bracket_cylinders
 from ..geometry.mesh import rotation_z_to, to_trimesh
@@ -80,6 +83,8 @@ LEVEL0_MAX_EDGE_M = 0.008
 #: level-0 mesh above it is refused (GeometryError): two screening solves of such meshes side by side were
 #: OOM-killed too (a worker at 17 GB)
 MAX_ELEMENTS = 160_000
+#: refinements per pass of a part's mesh (`fea.converge`'s max_levels; a one-pass check has twice as many)
+MAX_LEVELS = 4
 #: the smallest cap accepted (a shin piece's level-0 mesh has 3-6 k elements)
 MIN_MAX_ELEMENTS = 10_000
 GRAVITY_M_S2 = 9.81
@@ -476,7 +481,8 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
                  progress: Callable[[str], None] | None = None, use_cache: bool = True,
                  settings: FeaSettings = FeaSettings(),
                  start: fea.UnitStresses | None = None,
-                 max_elements: int = MAX_ELEMENTS) -> PartModel:
+                 max_elements: int = MAX_ELEMENTS, alias_key: str | None = None,
+                 max_levels: int = MAX_LEVELS) -> PartModel:
     """Solve (or load from the cache) the unit-load stresses of `bracket`, `shin` or `shin-refined`.
 
     The shin piece is solved in its own frame and placed into the part frame afterwards: `shin` on its
@@ -485,7 +491,10 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
     other cases, with the same supports) replaces the level-0 mesh as the refinement's start, and is not solved
     again (`fea.converge`'s start: 34-51 s on the shipped bracket's 59 k-element corner mesh). A cached entry whose
     refinement stopped on the time budget or the element cap is solved again when `time_budget_s` or
-    `max_elements` is larger than the one it stopped on (neither enters the key)."""
+    `max_elements` is larger than the one it stopped on (neither enters the key). `max_levels`: refinements
+    at most (a one-pass check's twice MAX_LEVELS). `alias_key`: a converged
+    result is stored under that key too (the same file, linked: a bracket refined for the corner cases and
+    a log's recorded cases in one pass is a converged corner-case mesh as well, see `check_design`)."""
     part = setup.parts[BRACKET_PART if name == "bracket" else SHIN_PART]
     refined_shin = name == "shin-refined"
     path = cache_path(key, name) if key else None
@@ -533,7 +542,7 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
         res = fea.converge(lambda: fea.tet_mesh(surface, LEVEL0_MAX_EDGE_M), mat.youngs_modulus_pa,
                            mat.poisson_ratio, fixed, loaded, cases, time_budget_s=time_budget_s, progress=say,
                            surfaces=surfaces, governing_stress_pa=governing, max_elements=max_elements, start=start,
-                           max_levels=0 if settings.screening or not math.isfinite(governing) else 4)
+                           max_levels=0 if settings.screening or not math.isfinite(governing) else max_levels)
     except GeometryError as e:  # name the part (a mesh above the element cap, a region that selects nothing)
         raise GeometryError(f"{name}: {e}") from None
     levels = [{"elements": lv.elements, "dofs": lv.dofs, "max_peak_pa": max(lv.peaks_pa, default=0.0),
@@ -543,12 +552,25 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
     converged = res.converged and not settings.screening
     if path is not None:
         try:
-            res.unit.save(path, converged=converged, levels=json.dumps(levels), stopped=res.stopped,
+            res.unit.save(path, res.previous, converged=converged, levels=json.dumps(levels), stopped=res.stopped,
                           time_budget_s=repr(float(time_budget_s)), max_elements=int(max_elements))
+            if alias_key is not None and converged:
+                _link_entry(path, cache_path(alias_key, name))
         except OSError:
             pass  # a read-only cache must not fail the check
     return PartModel(name, placed(res.unit.rounded()), converged, levels, strength, mat.fatigue_endurance_pa,
                      mat.name, False, time.perf_counter() - t0, res.stopped)
+
+
+def _link_entry(path: Path, alias: Path) -> None:
+    """Make the cache entry `alias` the file `path` (a hard link renamed into place: atomic, no copy; a copy
+    where the file system has no links)."""
+    tmp = alias.with_name(temp_prefix(alias.name) + secrets.token_hex(4))  # (a dead process's: clean_stale_temps)
+    try:
+        os.link(path, tmp)
+    except OSError:
+        shutil.copyfile(path, tmp)
+    os.replace(tmp, alias)
 
 
 def load_cached(path: Path) -> tuple[fea.UnitStresses, bool, list[dict], tuple[str, dict]] | None:
@@ -667,8 +689,10 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         out_dir: output folder.
         required_sf: required static and fatigue safety factor.
         orientation: SLS build orientation of the load path, "z" (weaker, default) or "xy".
-        time_budget_s: wall-time budget of the bracket's mesh refinement [s] per pass (corner cases; then recorded cases
-            below twice the required factor, see `_refine_for_recorded`), > 0; the shin gets 40 % of it.
+        time_budget_s: wall-time budget of the bracket's mesh refinement [s] per pass, > 0: the corner cases', then,
+            from their mesh, the recorded cases' below twice the required factor (`_refine_for_recorded`); a check
+            without the corner cases' mesh in the cache refines for both in one pass of twice this budget (and
+            twice the refinements). The shin gets 40 % of it.
         supports: bolt supports of the bracket flange, one of SUPPORTS ("washer" default, "bores").
         screening: level-0 meshes only (see FeaSettings); the report says "converged": false.
         max_elements: element cap of each part's refinement (>= MIN_MAX_ELEMENTS): a part refined up to it stops
@@ -700,14 +724,27 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
     text = read_text_input(corner_file, "corner-case file")
     br_conv = [v.bracket for vs in variants.values() for v in vs if v.bracket]
     sh_conv = [v.shin for vs in variants.values() for v in vs if v.shin]
-    jobs = {"bracket": (br_conv, time_budget_s)}
+    br_key = cache_key(design, "bracket", text, settings, setup)
+    # every recorded case of the bracket, watched as its fatigue equivalent when the bracket is refined for them
+    br_mat = load_materials()[setup.parts[BRACKET_PART].material]
+    br_recorded = [fatigue_equivalent(r.bracket, material_strength_pa(br_mat, orientation), br_mat.fatigue_endurance_pa)
+                   for r in recorded if r.bracket]
+    rec_key = cache_key(design, "bracket", text, settings, setup, recorded=br_recorded) if br_recorded else None
+    # one pass: without the corner cases' mesh in the cache, the bracket is refined for the corner cases and the
+    # recorded ones together from level 0 on, within both passes' budgets (the corner cases' pass and then a second
+    # one from its mesh refine the same spots twice over: see benchmarks/loadcheck_time.py); converged, it is stored
+    # as the corner cases' mesh too, so a later log starts from it
+    one_pass = not screening and rec_key is not None and not (use_cache and cache_path(br_key, "bracket").is_file())
+    jobs = {"bracket": (br_conv + br_recorded, 2.0 * time_budget_s, rec_key, br_key, 2 * MAX_LEVELS) if one_pass
+            else (br_conv, time_budget_s, br_key, None, MAX_LEVELS)}
     if sh_conv or any(r.shin for r in recorded):
-        jobs["shin"] = (sh_conv, 0.4 * time_budget_s)
+        jobs["shin"] = (sh_conv, 0.4 * time_budget_s, cache_key(design, "shin", text, settings, setup), None,
+                        MAX_LEVELS)
     # the parts are independent: solve them side by side (SuperLU and numpy release the GIL)
     with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
-        futures = {name: pool.submit(analyse_part, name, setup, conv, cache_key(design, name, text, settings, setup),
-                                     orientation, budget, say, use_cache, settings, max_elements=max_elements)
-                   for name, (conv, budget) in jobs.items()}
+        futures = {name: pool.submit(analyse_part, name, setup, conv, key, orientation, budget, say, use_cache,
+                                     settings, max_elements=max_elements, alias_key=alias, max_levels=levels)
+                   for name, (conv, budget, key, alias, levels) in jobs.items()}
         models = {name: f.result() for name, f in futures.items()}
     if "shin" in models and not screening:
         shin_loads = sh_conv + [r.shin for r in recorded if r.shin]
@@ -735,14 +772,20 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
                 wanted.append((r.name + ("" if part == "bracket" else "/shin"), part, [loads], True))
     cases, worst_loads, factors = _evaluate(wanted, models, required_sf)
     refined_for, recorded_converged = [], {part: m.converged for part, m in models.items()}
-    if not screening:
+    if one_pass:  # refined for them from level 0 on: those below the line on the final mesh (if it was refined)
+        line = 2.0 * required_sf
+        refined_for = [name for (name, part, _, cyclic), f in zip(wanted, factors)
+                       if part == "bracket" and cyclic and f < line] if len(models["bracket"].levels) > 1 else []
+    elif not screening:
         # the meshes were refined for the corner cases (their cache follows the design, not the log): a recorded case
         # below twice the required factor is read on them away from their hot spots, so refine on it too, from the
-        # corner cases' mesh on, under a key that adds its loads
+        # corner cases' mesh on, under a key that adds its loads (unless that mesh's last levels settle it already)
         if "bracket" in models:
+            t_refine = time.perf_counter()
             models["bracket"], refined_for, recorded_converged["bracket"] = _refine_for_recorded(
                 models["bracket"], wanted, factors, setup, design, text, settings, orientation, time_budget_s, say,
                 use_cache, br_conv, max_elements)
+            t_eval += time.perf_counter() - t_refine  # (the refinement's levels carry their own timings)
         if refined_for:
             cases, worst_loads, factors = _evaluate(wanted, models, required_sf)
     min_sf = min(factors) if factors else math.inf
@@ -827,22 +870,39 @@ def _refine_for_recorded(model: PartModel, wanted: Sequence[tuple], factors: Seq
     """(model, names, converged): the bracket refined for its recorded cases and corner cases together, from its
     corner-case mesh on, when a recorded case is below twice the required factor on that mesh (else `model` as
     it is), the names of those recorded cases it was refined for, and whether it converged for them. Every recorded
-    case of the bracket is watched, so one that falls below the line under refinement is followed too.
+    case of the bracket is watched, so one that falls below the line under refinement is followed too. A converged
+    mesh from the cache whose last levels settle every deciding case (`fea.settled_on`: its peak where those levels
+    refined, its changes below the tolerance) comes back as it is, converged, with no case named: not solved again.
 
     When the budget cannot hold a refined level (the start mesh's solve plus one of twice its cost, as
     `fea.converge` judges), or the corner cases' mesh is already at the element cap, the refinement is not
     started (it could only solve the start mesh again): the model comes back unconverged, with the reason as its
     `stopped`, so loadcheck.json's mesh says "converged": false."""
     line = 2.0 * settings.required_sf
-    mine = [vs[0] for (_, part, vs, cyclic) in wanted if part == "bracket" and cyclic]
+    mine = [(name, vs[0]) for (name, part, vs, cyclic) in wanted if part == "bracket" and cyclic]
     deciding = [name for (name, part, _, cyclic), f in zip(wanted, factors) if part == "bracket" and cyclic and f < line]
     if not deciding:
         return model, [], True
+    extra = [fatigue_equivalent(ld, model.strength_pa, model.endurance_pa) for _, ld in mine]
+    if model.from_cache and model.converged:
+        # the corner cases' refinement may have settled these cases already: where it refined round their peaks
+        # and their peaks changed by less than the tolerance over its last levels, refining again would only
+        # show that (a new log of the same gait peaks where the last one did)
+        try:
+            previous = model.unit.load_previous(cache_path(cache_key(design, "bracket", corner_text, settings, setup),
+                                                           "bracket"))
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+            previous = []  # (an entry without them, or a damaged one: refined as before)
+        watched = [e for (name, _), e in zip(mine, extra) if name in deciding]
+        if previous and fea.settled_on([model.unit, *previous], watched).all():
+            say(f"bracket: {len(deciding)} recorded case(s) below {line:g} settled on the cached mesh's last "
+                f"{len(previous) + 1} levels (refined round their peaks, changes below {fea.CONVERGENCE_TOL:.0%}): "
+                "not refined again")
+            return model, [], True
     if model.stopped == "elements" or model.elements >= max_elements:
         say(f"bracket: {len(deciding)} recorded case(s) below {line:g}; the corner cases' mesh ({model.elements} "
             f"elements) is at the element cap of {max_elements}: not refined for them")
         return replace(model, converged=False, stopped="elements"), [], False
-    extra = [fatigue_equivalent(ld, model.strength_pa, model.endurance_pa) for ld in mine]
     key = cache_key(design, "bracket", corner_text, settings, setup, recorded=extra)
     start_s = model.levels[-1]["seconds"] if model.levels else 0.0
     cached = use_cache and cache_path(key, "bracket").is_file()

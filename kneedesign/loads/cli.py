@@ -34,7 +34,8 @@ def register(subparsers) -> None:
     lc.add_argument("--corner-cases", type=Path, metavar="FILE", help="corner cases TOML (default cad/load_cases.toml)")
     lc.add_argument("--time-budget", type=float, default=TIME_BUDGET_S, metavar="S",
                     help="wall time for the bracket's mesh refinement [s] per pass (the corner cases; then, when a "
-                         "recorded case is below twice the required SF, the recorded cases), the shin gets 40 %% "
+                         "recorded case is below twice the required SF, the recorded cases; both in one pass of twice "
+                         "it when the corner cases' mesh is not cached), the shin gets 40 %% "
                          f"(default {TIME_BUDGET_S:g}, a guard: refinement stops where the peaks settle)")
     lc.add_argument("--max-elements", type=int, default=None, metavar="N",
                     help="element cap of each part's refinement, an integer >= 10000: memory grows with the "

@@ -425,15 +425,23 @@ class UnitStresses:
                             self.unit_stress_pa.astype(np.float32).astype(float), self.excluded,
                             self.singular_radius_m)
 
-    def save(self, path, **meta) -> None:
-        """Write to an .npz (stress as float32) atomically; `meta` entries are stored as strings."""
+    def save(self, path, previous: Sequence["UnitStresses"] = (), **meta) -> None:
+        """Write to an .npz (stress as float32) atomically; `meta` entries are stored as strings. `previous`: the
+        coarser levels of the same refinement (`Converged.previous`), kept beside it for `load_previous`."""
         # a pid-named temporary (fsutil): a killed load check's leftover is removed by the next save here
         clean_stale_temps(Path(path).parent)
+        levels = {}
+        for i, u in enumerate(previous):
+            if u.region_names != self.region_names:
+                raise ValueError("a previous level has other load regions")
+            levels.update({f"previous{i}_nodes_m": u.nodes_m, f"previous{i}_tets": u.tets,
+                           f"previous{i}_unit_stress_pa": u.unit_stress_pa.astype(np.float32),
+                           f"previous{i}_excluded": u.excluded})
         with replacing(path, ".tmp.npz") as tmp:
             np.savez(tmp, nodes_m=self.nodes_m, tets=self.tets, region_names=np.array(self.region_names),
                      region_centroids_m=self.region_centroids_m,
                      unit_stress_pa=self.unit_stress_pa.astype(np.float32), excluded=self.excluded,
-                     singular_radius_m=self.singular_radius_m,
+                     singular_radius_m=self.singular_radius_m, **levels,
                      **{f"meta_{k}": np.array(str(v)) for k, v in meta.items()})
 
     @staticmethod
@@ -444,6 +452,17 @@ class UnitStresses:
                               float(z["singular_radius_m"]))
             meta = {k[5:]: str(z[k]) for k in z.files if k.startswith("meta_")}
         return us, meta
+
+    def load_previous(self, path) -> list["UnitStresses"]:
+        """The coarser levels `save` kept beside this one in `path` (newest first; [] for none)."""
+        out = []
+        with np.load(path, allow_pickle=False) as z:
+            while f"previous{len(out)}_tets" in z.files:
+                k = f"previous{len(out)}"
+                out.append(UnitStresses(z[f"{k}_nodes_m"], z[f"{k}_tets"], self.region_names, self.region_centroids_m,
+                                        z[f"{k}_unit_stress_pa"].astype(float), z[f"{k}_excluded"],
+                                        self.singular_radius_m))
+        return out
 
 
 def _voigt_to_tensor(v: np.ndarray) -> np.ndarray:
@@ -1037,6 +1056,8 @@ def _block_csr_upper(element_nodes: np.ndarray, pair_blocks: np.ndarray, n_nodes
 
 
 # ------------------------------------------------------------------------------------------- convergence
+#: largest relative change of a governing peak between two levels that counts as settled (`converge`'s tol)
+CONVERGENCE_TOL = 0.05
 #: why `converge` stopped refining (Converged.stopped), and what each means to a reader
 STOP_REASONS = {"converged": "converged", "levels": "the level limit", "time": "the time budget",
                 "elements": "the element cap"}
@@ -1065,6 +1086,9 @@ class Converged:
     #: why refinement stopped: one of STOP_REASONS ("converged", "levels": max_levels reached, "time": the
     #: time budget, "elements": the next level would have exceeded max_elements)
     stopped: str = "converged"
+    #: the unit stresses of the levels before the finest, newest first, as many as the verdict compared
+    #: (`settle_levels`): what `settled_on` judges a new load case by, without solving again
+    previous: list[UnitStresses] = field(default_factory=list)
 
     @property
     def elements(self) -> int:
@@ -1073,7 +1097,7 @@ class Converged:
 
 def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_pa: float, poisson_ratio: float,
              fixed: Sequence[Region], loaded: Sequence[Region], cases: Sequence[Mapping[str, RegionLoad]],
-             tol: float = 0.05, max_levels: int = 4, near_peak: float = 0.97, zone_sizes: float = 0.75,
+             tol: float = CONVERGENCE_TOL, max_levels: int = 4, near_peak: float = 0.97, zone_sizes: float = 0.75,
              max_zones: int = 32, governing_fraction: float = 0.5,
              bisections: int = 3, singular_radius_m: float = SINGULAR_RADIUS_M, time_budget_s: float | None = None,
              progress: Callable[[str], None] | None = None, surfaces: Sequence[Cylinder] = (),
@@ -1134,7 +1158,15 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
     levels: list[ConvergenceLevel] = []
     prev = prev_gov = None
     model = unit = None
+    previous: list[UnitStresses] = []  # the levels before this one, newest first (at most settle_levels)
+
+    def done(converged: bool, stopped: str = "converged") -> Converged:
+        return Converged(model, unit, levels, converged, stopped, previous[:settle_levels])
+
     for level in range(max_levels + 1):
+        if unit is not None:
+            previous.insert(0, unit)
+            del previous[settle_levels:]
         t0 = time.perf_counter()
         if level == 0 and start is not None:
             model, unit, solved = None, start, dict.fromkeys(("mesh", "assemble", "factorise", "solve", "stress"), 0.0)
@@ -1172,15 +1204,15 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
                      f"peak {top / 1e6:.3g} MPa, change {change:.1%}, {dt:.1f} s{' (solved before)' if model is None else ''}")
         settled = len(levels) > settle_levels and all(lv.change < tol for lv in levels[-settle_levels:])
         if top == 0.0 or settled or not judged.any():  # (or no case near the required safety factor): done
-            return Converged(model, unit, levels, True)
+            return done(True)
         if level == max_levels:
-            return Converged(model, unit, levels, False, "levels")
+            return done(False, "levels")
         if time_budget_s is not None and time.perf_counter() - t_start + 2.0 * dt > time_budget_s:
-            return Converged(model, unit, levels, False, "time")
+            return done(False, "time")
         if max_elements is not None and unit.n_elements >= max_elements:
             if progress:
                 progress(f"not refined further: {unit.n_elements} elements, at or above the cap of {max_elements}")
-            return Converged(model, unit, levels, False, "elements")
+            return done(False, "elements")
         score = np.max(np.where(gov[:, None], kept / np.maximum(peaks, DIVIDE_GUARD)[:, None], -1.0), axis=0)
         hot = np.flatnonzero(score >= near_peak)
         hot = hot[np.argsort(-score[hot], kind="stable")[:max_zones]]
@@ -1208,11 +1240,62 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
             if progress:
                 progress(f"not refined further: level {level + 1} would have {mesh.t.shape[1]} elements, above the "
                          f"cap of {max_elements}")
-            return Converged(model, unit, levels, False, "elements")
+            return done(False, "elements")
         nodes, tets = mesh.p.T.copy(), mesh.t.T.astype(np.int64).copy()
         prev, prev_gov = peaks, gov
         t_mesh = time.perf_counter() - t_refine
-    return Converged(model, unit, levels, False, "levels")
+    return done(False, "levels")
+
+
+def settled_on(levels: Sequence[UnitStresses], cases: Sequence[Mapping[str, RegionLoad]],
+               tol: float = CONVERGENCE_TOL) -> np.ndarray:
+    """(k,) bool: which `cases` a refinement already settled, judged on its levels without solving again.
+
+    `levels` are the unit stresses of one refinement, finest first (`Converged.unit`, then `Converged.previous`).
+    A case is settled when its peak changed by less than `tol` between every two successive levels (the
+    verdict `converge` gives a governing case, over as many levels) *and* the spot of its peak on each coarser
+    level was refined in the next finer one (the finer element there has at most half the coarse one's
+    volume), as `converge` refines round a governing case's peak: where the mesh did not change, neither does
+    the peak, and that says nothing. So a mesh converged for some cases settles a new one whose peak lies where
+    those were refined (a new log of a similar gait), and sends one that peaks elsewhere back to refinement.
+    With fewer than two levels nothing is settled.
+    """
+    n = len(cases)
+    if len(levels) < 2 or n == 0:
+        return np.zeros(n, bool)
+    C = [np.array([u.coefficients(c) for c in cases]) for u in levels]
+    peaks = [u.peaks(c) for u, c in zip(levels, C)]
+    vm = np.array([[p.von_mises_pa for p in ps] for ps in peaks])  # (levels, k)
+    change = np.abs(vm[:-1] - vm[1:]) / np.maximum(vm[:-1], DIVIDE_GUARD)
+    ok = np.all(change < tol, axis=0) & (vm[0] > 0)
+    for j in range(1, len(levels)):  # each coarser level's peak spot was refined in the next finer level
+        idx = np.flatnonzero(ok)
+        if not len(idx):
+            break
+        coarse, finer = levels[j], levels[j - 1]
+        x = np.array([coarse.nodes_m[coarse.tets[peaks[j][k].element]].mean(axis=0) for k in idx])
+        v_coarse = np.abs(_volumes(coarse.nodes_m, coarse.tets[[peaks[j][k].element for k in idx]]))
+        p = finer.nodes_m[finer.tets]
+        tree = cKDTree(p.mean(axis=1))
+        v_finer = np.abs(_volumes(finer.nodes_m, finer.tets[[_element_at(p, tree, xi) for xi in x]]))
+        ok[idx] = v_coarse >= 2.0 * v_finer
+    return ok
+
+
+def _element_at(p: np.ndarray, tree: cKDTree, x: np.ndarray, k: int = 16) -> int:
+    """The element of the (m, 4, 3) vertex array `p` that holds the point x (the nearest centroid's when none of
+    the k nearest, by `tree` of the centroids, does)."""
+    _, near = tree.query(x, k=min(k, len(p)))
+    near = np.atleast_1d(near)
+    for e in near:
+        T = (p[e, 1:] - p[e, 0]).T
+        try:
+            lam = np.linalg.solve(T, x - p[e, 0])
+        except np.linalg.LinAlgError:
+            continue
+        if lam.min() >= -1e-9 and lam.sum() <= 1 + 1e-9:
+            return int(e)
+    return int(near[0])
 
 
 def _snap_boundary_nodes(nodes: np.ndarray, tets: np.ndarray, first: int, surfaces: Sequence[Cylinder]) -> np.ndarray:
