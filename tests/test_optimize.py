@@ -498,20 +498,28 @@ def test_a_finalist_whose_worker_dies_is_reported_and_the_others_still_verified(
 def pid_recording(task) -> TrialResult:
     """`cheap`, noting "<fea level> <pid>" of every evaluation in the file $KD_TEST_PIDS."""
     with open(os.environ["KD_TEST_PIDS"], "a") as f:
-        f.write(f"{task.fea_level} {os.getpid()}\n")
+        f.write(f"{task.fea_level} {os.getpid()} {os.environ.get('MKL_NUM_THREADS')}\n")
     return cheap(task)
 
 
 def test_verification_runs_in_new_worker_processes(cheap_study, tmp_path, monkeypatch):
     """The search's workers keep the heap of their largest trial (7.8 and 8.8 GB resident after the 200-trial run),
-    and a converged check beside such an idle worker died for memory: the checks get new processes."""
+    and a converged check beside such an idle worker died for memory: each check gets a new process of its own
+    (one that ran five in turn reached 21.5 GB, the largest alone 12.7 GB), one at a time, and its MKL gets every
+    core (with a search worker's share, one core stood idle)."""
+    from kneedesign.studies.runner import cpu_count
+
     monkeypatch.setenv("KD_TEST_PIDS", str(tmp_path / "pids"))
+    monkeypatch.delenv("MKL_NUM_THREADS", raising=False)
     run_optimization(cheap_study, tmp_path / "out", trials=6, workers=2, evaluator=pid_recording, progress=False,
                      log=lambda m: None)
     seen = [line.split() for line in (tmp_path / "pids").read_text().splitlines()]
-    search = {pid for level, pid in seen if level == "screening"}
-    verify = {pid for level, pid in seen if level == "converged"}
-    assert search and verify and not search & verify
+    search = {pid for level, pid, _ in seen if level == "screening"}
+    verify = {pid for level, pid, _ in seen if level == "converged"}
+    checks = [pid for level, pid, _ in seen if level == "converged"]
+    assert search and verify and not search & verify and len(checks) >= 2 and len(verify) == len(checks)
+    assert {mkl for level, _, mkl in seen if level == "screening"} == {str(max(1, cpu_count() // 2))}
+    assert {mkl for level, _, mkl in seen if level == "converged"} == {str(cpu_count())}
 
 
 def test_dask_scheduler_path(cheap_study, tmp_path):

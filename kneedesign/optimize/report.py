@@ -173,15 +173,17 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
         # to 100-150 k P2 elements), and two at once were killed by the kernel's OOM killer on 24 GB
         # (BrokenProcessPool: no finalist verified). And in new worker processes: a search worker keeps the heap
         # of its largest trial (7.8 and 8.8 GB resident after the 200-trial search), and a check beside such an
-        # idle worker had that much less; one died.
-        ex.renew()
+        # idle worker had that much less; one died. Each check gets a process of its own, with every core (MKL's
+        # factorisation; with a search worker's share one core stood idle: 106 s per check of the 200-trial study's
+        # finalists): one worker that ran the five checks in turn reached 21.5 GB resident, where the largest of
+        # them alone peaks at 12.7 GB (148 k elements)
+        ex.solo()
         futures["baseline"] = ex.submit(evaluator, _task(spec, out, -1, {}, "converged", nthread, pictures=True))
         if verify:
             for t in cands:
                 last = next(reversed(futures.values()))  # the one check running (the others are done)
                 wait([last])
-                if isinstance(last.exception(), BrokenExecutor):
-                    ex.renew()  # its worker died (the OOM killer): the next check gets a new pool
+                ex.renew()  # a new process (also for one the OOM killer took: BrokenExecutor)
                 futures[str(t.number)] = ex.submit(evaluator, _task(spec, out, t.number, dict(t.params), "converged",
                                                                     nthread, stages=("fea",), pictures=True))
     if futures:

@@ -145,6 +145,9 @@ class _Inline:
     def renew(self) -> None:
         pass
 
+    def solo(self) -> None:
+        pass
+
     def close(self) -> None:
         pass
 

@@ -132,6 +132,7 @@ class Executor:
         self.scheduler = scheduler
         self.client = None
         self.closed_nthread = None  # rollout threads per closed-loop batch, when not nthread
+        self.processes = False  # a local process pool
         cpus = cpu_count()
         if scheduler:
             try:
@@ -154,6 +155,7 @@ class Executor:
             self.slots = workers
             self.nthread = threads or max(1, cpus // workers)
             self.kind = f"{workers} worker processes x {self.nthread} rollout threads"
+            self.processes = True
             self._make = lambda: ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
                                                      initializer=init_process, initargs=(self.nthread,))
         else:
@@ -186,6 +188,20 @@ class Executor:
         except TypeError:
             self.ex.shutdown(wait=False)
         self.ex = self._make()
+
+    def solo(self) -> None:
+        """From here on (and after a `renew`) a local pool is one new worker process whose MKL takes every core:
+        for tasks run one at a time (an optimisation's converged checks; with a worker's share of the cores, one
+        core stood idle). Other executors stay as they are."""
+        if self.processes:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            cpus = cpu_count()
+            self.slots, self.kind = 1, f"1 worker process x {cpus} threads"
+            self._make = lambda: ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"), initializer=init_process,
+                                                     initargs=(cpus,))
+        self.renew()
 
     def close(self) -> None:
         try:
