@@ -239,10 +239,12 @@ def understating(task) -> TrialResult:
                        "min_safety_factor": sf}, checks={"kfe_full_rom": True}, seconds={"fea_s": 0.0})
 
 
-def test_an_enqueued_preset_that_screening_cannot_decide_is_verified_and_can_be_recommended(tmp_path):
-    """The shipped design (14 mm wall, 13.5 mm flange) screens at 2.34, below the 2.4 margin, so it is not on
-    the feasible front; verified converged (2.57 >= 2.0) it is a finalist, and at 207.5 g it is lighter than
-    any design the margin admits (90 w + 80 t >= 2.4 costs at least 220 g): the study recommends it."""
+def test_designs_screening_cannot_decide_are_verified_and_can_be_recommended(tmp_path):
+    """The shipped design (14 mm wall, 13.5 mm flange) screens at 2.34, below the 2.4 margin, so it is not on the
+    feasible front; verified converged (2.57 >= 2.0) it is a finalist, lighter (207.5 g) than any design the margin
+    admits (90 w + 80 t >= 2.4 costs at least 220 g). Trials lighter still that screen between the required 2.0 and
+    the margin are verified too (the 2 lightest, as `finalists` = 2): converged 1.1 x their screening SF, they pass,
+    and the lightest is recommended (as trial 177 of the 200-trial study was, 29.5 g below the shipped design)."""
     space = CHEAP.replace("bracket_wall_thickness_m = {low = 0.003", "bracket_wall_thickness_m = {low = 0.010")
     space = space.replace("high = 0.012}\n\n[objectives]", "high = 0.016}\n" + textwrap.dedent(AXLE_SPACE) + "\n[objectives]")
     text = space.replace('finalists = 3', 'finalists = 2\nenqueue = ["paper"]')
@@ -250,22 +252,30 @@ def test_an_enqueued_preset_that_screening_cannot_decide_is_verified_and_can_be_
     run_optimization(tmp_path / "e.toml", tmp_path / "out", trials=12, evaluator=understating, progress=False,
                      log=lambda m: None)
     summary = json.loads((tmp_path / "out" / "finalists.json").read_text())
-    paper = [t for t in _trials(tmp_path / "out") if t.user_attrs.get("enqueued") == "paper"][0]
+    trials = _trials(tmp_path / "out")
+    paper = [t for t in trials if t.user_attrs.get("enqueued") == "paper"][0]
     assert paper.user_attrs["metrics"]["min_safety_factor"] == pytest.approx(2.34)
     entries = {e["trial"]: e for e in summary["finalists"] + summary["dropped"]}
     e = entries[paper.number]
-    assert e["enqueued"] == "paper" and e["pareto_rank"] is None and e["rank"] == 1
+    assert e["enqueued"] == "paper" and e["pareto_rank"] is None and not e["below_screening_margin"]
     assert e["converged"]["min_safety_factor"] == pytest.approx(2.574)
-    assert len(entries) == 3  # the 2 best of the front and the preset
-    assert summary["recommended"] == {"trial": paper.number, "design_hash": paper.user_attrs["design_hash"],
-                                      "enqueued": "paper", "objective": "added_mass_kg",
-                                      "value": pytest.approx(0.2075)}
-    assert all(f["converged"]["added_mass_kg"] > 0.19 for f in summary["finalists"][1:])
+    sf = lambda t: t.user_attrs["metrics"]["min_safety_factor"]  # noqa: E731
+    mass = lambda t: t.user_attrs["metrics"]["added_mass_kg"]  # noqa: E731
+    near = sorted((t for t in trials if t.state.name == "COMPLETE" and not t.user_attrs.get("baseline")
+                   and 2.0 <= sf(t) < 2.4 and mass(t) < mass(paper)), key=mass)[:2]
+    assert near  # (the seeded run has them)
+    assert {n for n, x in entries.items() if x["below_screening_margin"]} == {t.number for t in near}
+    assert len(entries) == 3 + len(near)  # the 2 best of the front, the preset and those below the margin
+    ranked = [t.number for t in near] + [paper.number]
+    assert [x["trial"] for x in summary["finalists"]][:len(ranked)] == ranked  # all pass: lightest first
+    assert summary["recommended"] == {"trial": near[0].number, "design_hash": near[0].user_attrs["design_hash"],
+                                      "enqueued": None, "objective": "added_mass_kg",
+                                      "value": pytest.approx(mass(near[0]))}
     rows = list(__import__("csv").DictReader((tmp_path / "out" / "finalists.csv").open()))
-    assert [r["enqueued"] for r in rows if r["rank"] == "1"] == ["paper"]
+    assert [r["enqueued"] for r in rows if r["rank"] == str(len(near) + 1)] == ["paper"]
     assert main(["report", str(tmp_path / "out"), "--html"]) == 0
     html = (tmp_path / "out" / "report.html").read_text()
-    assert f"Recommended: trial {paper.number}, the <code>paper</code> preset" in html
+    assert f"Recommended: trial {near[0].number}" in html
 
 
 # ------------------------------------------------------------------------------------------ constraints
@@ -324,7 +334,9 @@ def test_screening_then_verification_drops_what_fails_converged(cheap_run):
     _, out = cheap_run
     summary = json.loads((out / "finalists.json").read_text())
     verified = summary["finalists"] + summary["dropped"]
-    assert len(verified) == 3
+    assert len([e for e in verified if not e["below_screening_margin"]]) == 3
+    # the lighter trials that screened between 2.0 and the margin are verified too, and fail (0.8 x < 2.4)
+    assert all(e in summary["dropped"] for e in verified if e["below_screening_margin"])
     for e in verified:
         assert e["sf_error"] == pytest.approx(1 / CONVERGED_RATIO - 1)
         assert e["converged"]["min_safety_factor"] == pytest.approx(CONVERGED_RATIO * e["screening"]["min_safety_factor"])
@@ -342,7 +354,8 @@ def test_screening_then_verification_drops_what_fails_converged(cheap_run):
 def test_calibrated_screening_margin_is_written_and_the_next_run_uses_it(tmp_path):
     """`screening_safety_factor = "calibrated"`: the first run uses the default 1.2 x 2.0 = 2.4; its finalists
     (converged = 0.8 x screening: every ratio 1.25, spread 0) calibrate the margin 1.25 into finalists.json;
-    the resumed run screens at 2.5, re-judges the earlier trials by it, and then no finalist fails converged."""
+    the resumed run screens at 2.5, re-judges the earlier trials by it, and then no finalist fails converged (but
+    the lighter trials below the margin, verified too, do)."""
     import csv
     import json
 
@@ -356,13 +369,15 @@ def test_calibrated_screening_margin_is_written_and_the_next_run_uses_it(tmp_pat
     first = json.loads((out / "finalists.json").read_text())
     assert first["screening_safety_factor"] == pytest.approx(2.4) and any("default margin" in m for m in msgs)
     cal = first["screening_calibration"]
-    assert cal["n"] == 3 and cal["ratio_spread"] == pytest.approx(0.0, abs=1e-12)
+    n_cal = 3 + sum(e["below_screening_margin"] for e in first["finalists"] + first["dropped"])  # (those verified too)
+    assert cal["n"] == n_cal and cal["ratio_spread"] == pytest.approx(0.0, abs=1e-12)
     assert cal["margin"] == pytest.approx(1 / CONVERGED_RATIO) and cal["screening_safety_factor"] == pytest.approx(2.5)
     msgs.clear()
     run_optimization(study, out, trials=16, evaluator=cheap, progress=False, log=msgs.append)
-    assert any(m.startswith("screening safety factor 2.5: calibrated on 3 verified finalist(s)") for m in msgs)
+    assert any(m.startswith(f"screening safety factor 2.5: calibrated on {n_cal} verified finalist(s)") for m in msgs)
     second = json.loads((out / "finalists.json").read_text())
-    assert second["screening_safety_factor"] == pytest.approx(2.5) and not second["dropped"]
+    assert second["screening_safety_factor"] == pytest.approx(2.5)
+    assert all(e["below_screening_margin"] for e in second["dropped"])  # (those below the margin fail: 0.8 x)
     assert all(e["converged"]["min_safety_factor"] >= 2.0 - 1e-9 for e in second["finalists"])
     rows = list(csv.DictReader((out / "trials.csv").open()))
     assert len(rows) == 16

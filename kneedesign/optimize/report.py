@@ -163,10 +163,21 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
         if h not in seen and all(v <= 0 for v in others):
             seen.add(h)
             cands.append(t)
+    n_listed = len(cands)
+    # the margin cuts both ways: a trial it left out that meets every other constraint, screens at least at the
+    # required factor itself and is better on the primary objective than every candidate may pass converged (the
+    # 200-trial study's trial 177: screened 2.28 < 2.4, converged 2.38, 29.5 g lighter than the shipped design it
+    # recommended), so the best `finalists` of those are verified too
+    near = near_feasible(complete, cands, spec, seen) if verify and spec.finalists > 0 else []
+    for t in near:
+        seen.add(t.user_attrs.get("design_hash"))
+        cands.append(t)
+    near_numbers = {t.number for t in near}
     t0 = time.perf_counter()
     futures: dict[str, Future] = {}
     if spec.finalists > 0:
-        extra = f" and {len(cands) - n_best} enqueued preset(s)" if len(cands) > n_best else ""
+        extra = f" and {n_listed - n_best} enqueued preset(s)" if n_listed > n_best else ""
+        extra += f" and {len(near)} trial(s) below the screening margin" if near else ""
         log(f"verifying: the baseline, {n_best} finalist(s){extra} with the converged FEA" if verify else
             "evaluating the baseline")
         # one converged check at a time: refined for a log's recorded cases too, one took 13-15 GB (its meshes grow
@@ -208,6 +219,7 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
         res = got.get(str(t.number))
         entry = {"trial": t.number, "design_hash": t.user_attrs.get("design_hash"), "params": dict(t.params),
                  "pareto_rank": rank_of.get(t.number), "enqueued": t.user_attrs.get("enqueued"),
+                 "below_screening_margin": t.number in near_numbers,
                  "screening": _clean(scr)}
         if verify:
             if res is None or res.status != "ok":
@@ -268,6 +280,29 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
     _write_tables(spec, out, rows, summary)
     _write_plots(spec, out, trials, rank_of, summary)
     return summary
+
+
+def near_feasible(complete, cands, spec: OptimizeSpec, seen: set) -> list:
+    """The trials the screening margin left out that may still pass converged, best first, at most
+    `spec.finalists`: every constraint but the screening SF met, a screening SF of at least the required one, better
+    on the primary objective than every candidate in `cands` (so only a lighter design than any the study would
+    verify), one per design hash not in `seen`."""
+    if spec.required_sf is None:
+        return []
+    direction = spec.objectives[0][1]
+    bound = min((_sort_key(t.values[0], direction) for t in cands if t.values), default=math.inf)
+    out, hashes = [], set(seen)
+    for t in sorted(complete, key=lambda t: (_sort_key(t.values[0] if t.values else None, direction), t.number)):
+        if _sort_key(t.values[0] if t.values else None, direction) >= bound or len(out) >= spec.finalists:
+            break
+        h = t.user_attrs.get("design_hash")
+        sf = _num((t.user_attrs.get("metrics") or {}).get("min_safety_factor"))
+        others = [v for k, v in constraints(t, spec).items() if k != "min_safety_factor"]
+        if h in hashes or feasible(t, spec) or not (sf >= spec.required_sf) or not all(v <= 0 for v in others):
+            continue
+        hashes.add(h)
+        out.append(t)
+    return out
 
 
 def _sort_key(v, direction: str) -> float:
