@@ -51,9 +51,9 @@ def synthetic_log(setup, seed: int, n: int = 400):
 
 
 PHASES = ("mesh", "assemble", "factorise", "solve", "stress", "evaluate")
-#: the variants of the screening-error table (the default design first; the shipped default has 8 bolts,
-#: so the bolt variant is the first print's 6; the thinner walls take smaller fillets, as params.py's bound
-#: for the arm-flange fillet requires: 5.6 mm at a 6 mm wall, 7.3 mm at 8 mm)
+#: the variants of the screening-error table (the default design first; the bolt variant is the first print's
+#: 6, against the shipped default's 12 (8 until the second change of 2026-12-18); the thinner walls take smaller
+#: fillets, as params.py's bound for the arm-flange fillet requires: 5.6 mm at a 6 mm wall, 7.3 mm at 8 mm)
 VARIANTS = ({}, {"bracket_wall_thickness_m": 0.006, "bracket_fillet_radius_m": 0.004},
             {"bracket_wall_thickness_m": 0.008, "bracket_fillet_radius_m": 0.006},
             {"bracket_flange_thickness_m": 0.008}, {"bracket_bolt_count": 6}, {"bracket_fillet_radius_m": 0.003})

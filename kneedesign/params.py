@@ -118,32 +118,33 @@ class Design:
     # (studies/loads/crawl_uphill20.csv), converged: the optimiser's earlier design (trial 28 of
     # studies/bracket_opt.toml) with a 13.5 mm flange, a 42 mm clamp and the hex axle widened (flats 0.6 of the hub)
     # and filleted 3 mm at its root, then (MODEL_VERSION 4, when the FEA first saw the arm-flange fillet) the wall
-    # 12 -> 14 mm and that fillet 1.4 -> 8 mm, found by hand (README, *The shipped bracket*); the first print is
-    # cad/presets/paper_first_print.toml
-    bracket_flange_radius_m: float = _p(0.045, "m", 0.02, 0.08, "flange radius on the KFE drive output",
+    # 12 -> 14 mm and that fillet 1.4 -> 8 mm, found by hand; now the optimiser's recommendation, trial 177 of the
+    # 200-trial studies/bracket_opt.toml run, rounded to 0.1 mm (README, *The shipped bracket*); the first print
+    # is cad/presets/paper_first_print.toml
+    bracket_flange_radius_m: float = _p(0.0454, "m", 0.02, 0.08, "flange radius on the KFE drive output",
                                         group="bracket")
-    bracket_flange_thickness_m: float = _p(0.0135, "m", SLS_MIN_WALL_M, 0.03, "flange thickness", group="bracket")
+    bracket_flange_thickness_m: float = _p(0.0143, "m", SLS_MIN_WALL_M, 0.03, "flange thickness", group="bracket")
     bracket_bolt_circle_radius_m: float = _p(0.033, "m", 0.005, 0.075, "bolt-circle radius", group="bracket")
-    bracket_bolt_count: int = _p(8, "-", 3, 16, "bolts on the bolt circle", group="bracket")
+    bracket_bolt_count: int = _p(12, "-", 3, 16, "bolts on the bolt circle", group="bracket")
     bracket_bolt_diameter_m: float = _p(0.004, "m", 0.002, 0.01, "bolt clearance-hole diameter (M4)",
                                         group="bracket")
-    bracket_wall_thickness_m: float = _p(0.014, "m", SLS_MIN_WALL_M, 0.02,
+    bracket_wall_thickness_m: float = _p(0.0146, "m", SLS_MIN_WALL_M, 0.02,
                                          "wall thickness of arm and clamp (SLS minimum 0.8 mm)", group="bracket")
     bracket_fillet_radius_m: float = _p(0.008, "m", 0.0, 0.01,
                                         "fillet where the arm's sides meet the flange rim (0 = sharp edge)",
                                         group="bracket")
-    bracket_face_fillet_radius_m: float = _p(0.0, "m", 0.0, 0.006,
+    bracket_face_fillet_radius_m: float = _p(0.003, "m", 0.0, 0.006,
                                              "fillet where the arm's sides rise from the flange's outer face "
                                              "(0 = sharp edge)", group="bracket", quiet_default=True)
-    bracket_axle_flats_ratio: float = _p(0.6, "-", 0.3, 0.75,
+    bracket_axle_flats_ratio: float = _p(0.635, "-", 0.3, 0.75,
                                          "the hex axle's (and the wheel's hub bore's) across-flats width over the "
                                          "hub diameter", group="bracket")
-    bracket_axle_fillet_radius_m: float = _p(0.003, "m", 0.0, 0.01,
+    bracket_axle_fillet_radius_m: float = _p(0.0033, "m", 0.0, 0.01,
                                              "fillet where the hex axle rises from the spacer face, the wheel's "
                                              "hub bore relieved to match (0 = sharp edge)", group="bracket")
     bracket_clamp_offset_m: float = _p(0.06, "m", KFE_DRIVE_RADIUS_M, 0.20,
                                        "KFE axis to the top of the shin clamp, along the shin", group="bracket")
-    bracket_clamp_length_m: float = _p(0.042, "m", 0.01, 0.10, "shin clamp length", group="bracket")
+    bracket_clamp_length_m: float = _p(0.0312, "m", 0.01, 0.10, "shin clamp length", group="bracket")
     bracket_material: str = _p("pa12_sls", "-", doc="bracket material (cad/materials.toml)", group="bracket",
                                choices=MATERIAL_CHOICES)
     # --- shin and foot ----------------------------------------------------------------------------

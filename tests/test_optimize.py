@@ -196,6 +196,8 @@ def test_a_space_with_a_quietly_defaulted_parameter_enqueues_the_baseline(tmp_pa
 
 AXLE_SPACE = """\
     bracket_fillet_radius_m = {low = 0.0, high = 0.008}
+    bracket_face_fillet_radius_m = {low = 0.0, high = 0.004}
+    bracket_flange_radius_m = {low = 0.045, high = 0.065}
     bracket_bolt_count = {low = 6, high = 12}
     bracket_clamp_length_m = {low = 0.03, high = 0.07}
     bracket_axle_flats_ratio = {low = 0.5, high = 0.68}
@@ -226,25 +228,25 @@ def test_an_enqueued_preset_is_evaluated_as_that_preset_s_design(tmp_path):
                                              r"the \[space\] \(in bracket_axle_fillet_radius_m\)"):
         parse_spec(text.replace("bracket_axle_fillet_radius_m = {low = 0.0, high = 0.005}", ""), tmp_path / "e.toml")
     with pytest.raises(InputFileError, match=r"enqueue: preset 'paper' is outside the \[space\] in bracket_wall"):
-        parse_spec(text.replace("{low = 0.010, high = 0.015}", "{low = 0.0145, high = 0.015}"), tmp_path / "e.toml")
+        parse_spec(text.replace("{low = 0.010, high = 0.015}", "{low = 0.0147, high = 0.015}"), tmp_path / "e.toml")
     with pytest.raises(InputFileError, match=r"enqueue: 'nope' is not valid: one of"):
         parse_spec(text.replace('["paper"]', '["nope"]'), tmp_path / "e.toml")
 
 def understating(task) -> TrialResult:
-    """A screening that understates: SF 90 w + 80 t, converged 1.1 x that; mass 10 w + 5 t; ROM always."""
+    """A screening that understates: SF 85 w + 80 t, converged 1.1 x that; mass 10 w + 5 t; ROM always."""
     p = dict(task.params)
     w, t = p.get("bracket_wall_thickness_m", 0.004), p.get("bracket_flange_thickness_m", 0.006)
-    sf = (90 * w + 80 * t) * (1.1 if task.fea_level == "converged" else 1.0)
+    sf = (85 * w + 80 * t) * (1.1 if task.fea_level == "converged" else 1.0)
     return TrialResult("ok", design_hash=f"u-{sorted(p.items())}", metrics={"added_mass_kg": 10 * w + 5 * t,
                        "min_safety_factor": sf}, checks={"kfe_full_rom": True}, seconds={"fea_s": 0.0})
 
 
 def test_designs_screening_cannot_decide_are_verified_and_can_be_recommended(tmp_path):
-    """The shipped design (14 mm wall, 13.5 mm flange) screens at 2.34, below the 2.4 margin, so it is not on the
-    feasible front; verified converged (2.57 >= 2.0) it is a finalist, lighter (207.5 g) than any design the margin
-    admits (90 w + 80 t >= 2.4 costs at least 220 g). Trials lighter still that screen between the required 2.0 and
-    the margin are verified too (the 2 lightest, as `finalists` = 2): converged 1.1 x their screening SF, they pass,
-    and the lightest is recommended (as trial 177 of the 200-trial study was, 29.5 g below the shipped design)."""
+    """The shipped design (14.6 mm wall, 14.3 mm flange) screens at 2.385, below the 2.4 margin, so it is not on
+    the feasible front; verified converged (2.62 >= 2.0) it is a finalist. Trials lighter than every candidate that
+    screen between the required 2.0 and the margin are verified too (the 2 lightest, as `finalists` = 2): converged
+    1.1 x their screening SF, they pass, and the lightest is recommended (as trial 177 of the 200-trial study was,
+    29.5 g below the shipped design it had recommended)."""
     space = CHEAP.replace("bracket_wall_thickness_m = {low = 0.003", "bracket_wall_thickness_m = {low = 0.010")
     space = space.replace("high = 0.012}\n\n[objectives]", "high = 0.016}\n" + textwrap.dedent(AXLE_SPACE) + "\n[objectives]")
     text = space.replace('finalists = 3', 'finalists = 2\nenqueue = ["paper"]')
@@ -254,11 +256,11 @@ def test_designs_screening_cannot_decide_are_verified_and_can_be_recommended(tmp
     summary = json.loads((tmp_path / "out" / "finalists.json").read_text())
     trials = _trials(tmp_path / "out")
     paper = [t for t in trials if t.user_attrs.get("enqueued") == "paper"][0]
-    assert paper.user_attrs["metrics"]["min_safety_factor"] == pytest.approx(2.34)
+    assert paper.user_attrs["metrics"]["min_safety_factor"] == pytest.approx(2.385)
     entries = {e["trial"]: e for e in summary["finalists"] + summary["dropped"]}
     e = entries[paper.number]
     assert e["enqueued"] == "paper" and e["pareto_rank"] is None and not e["below_screening_margin"]
-    assert e["converged"]["min_safety_factor"] == pytest.approx(2.574)
+    assert e["converged"]["min_safety_factor"] == pytest.approx(2.6235) and "rank" in e
     sf = lambda t: t.user_attrs["metrics"]["min_safety_factor"]  # noqa: E731
     mass = lambda t: t.user_attrs["metrics"]["added_mass_kg"]  # noqa: E731
     near = sorted((t for t in trials if t.state.name == "COMPLETE" and not t.user_attrs.get("baseline")
@@ -266,13 +268,12 @@ def test_designs_screening_cannot_decide_are_verified_and_can_be_recommended(tmp
     assert near  # (the seeded run has them)
     assert {n for n, x in entries.items() if x["below_screening_margin"]} == {t.number for t in near}
     assert len(entries) == 3 + len(near)  # the 2 best of the front, the preset and those below the margin
-    ranked = [t.number for t in near] + [paper.number]
-    assert [x["trial"] for x in summary["finalists"]][:len(ranked)] == ranked  # all pass: lightest first
+    assert [x["trial"] for x in summary["finalists"]][:len(near)] == [t.number for t in near]  # pass, lightest first
     assert summary["recommended"] == {"trial": near[0].number, "design_hash": near[0].user_attrs["design_hash"],
                                       "enqueued": None, "objective": "added_mass_kg",
                                       "value": pytest.approx(mass(near[0]))}
     rows = list(__import__("csv").DictReader((tmp_path / "out" / "finalists.csv").open()))
-    assert [r["enqueued"] for r in rows if r["rank"] == str(len(near) + 1)] == ["paper"]
+    assert [r["enqueued"] for r in rows if r["rank"] == str(e["rank"])] == ["paper"]
     assert main(["report", str(tmp_path / "out"), "--html"]) == 0
     html = (tmp_path / "out" / "report.html").read_text()
     assert f"Recommended: trial {near[0].number}" in html
