@@ -105,6 +105,23 @@ def replacing(path: Path, suffix: str = ".tmp"):
         raise
 
 
+def link_file(src: Path, dst: Path) -> None:
+    """Make `dst` the file `src` (one the caller wrote): a hard link beside `dst` renamed onto it, atomic and
+    without a copy; a copy where the file system has no links. A temporary left by a killed process is a
+    `clean_stale_temps` name."""
+    dst = Path(dst)
+    tmp = dst.with_name(temp_prefix(dst.name) + secrets.token_hex(4))
+    try:
+        try:
+            os.link(src, tmp)
+        except OSError:
+            shutil.copyfile(src, tmp)
+        os.replace(tmp, dst)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def temp_dir_beside(path: Path) -> Path:
     """A fresh temporary folder next to `path` (same file system, so a rename is atomic)."""
     path = Path(path)

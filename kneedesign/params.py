@@ -135,7 +135,7 @@ class Design:
                                         group="bracket")
     bracket_face_fillet_radius_m: float = _p(0.003, "m", 0.0, 0.006,
                                              "fillet where the arm's sides rise from the flange's outer face "
-                                             "(0 = sharp edge)", group="bracket", quiet_default=True)
+                                             "(0 = sharp edge)", group="bracket")
     bracket_axle_flats_ratio: float = _p(0.635, "-", 0.3, 0.75,
                                          "the hex axle's (and the wheel's hub bore's) across-flats width over the "
                                          "hub diameter", group="bracket")

@@ -120,7 +120,7 @@ def test_fillet_over_a_rim_vertex_builds_and_gets_exact_hulls():
     from kneedesign.geometry.bracket import arm_fillet_frame
 
     d = load_design("paper", overrides={"bracket_wall_thickness_m": 0.011, "bracket_fillet_radius_m": 0.0035,
-                                        "mesh_segments": 32})
+                                        "bracket_face_fillet_radius_m": 0.0, "mesh_segments": 32})
     assert arm_fillet_frame(d).gap_vertex_m is not None
     part = build_parts(d)["knee_bracket"]
     assert part.mesh.is_watertight and part.mesh.is_winding_consistent
@@ -173,20 +173,22 @@ def test_face_fillet_radius_is_validated_against_the_ledge():
         load_design("paper", overrides={"bracket_face_fillet_radius_m": -0.001})
 
 
-def test_fillet_at_its_default_leaves_the_design_unchanged():
+def test_the_face_fillet_is_in_every_knee_designs_hash_and_the_first_print_has_none():
+    """Its default (3 mm: the shipped bracket) is not the geometry it was added with (none), so it is not quiet:
+    a design that differs from another only by it must not share its hash (and cache). The first print pins 0."""
     name = "bracket_face_fillet_radius_m"
-    d = load_design("paper")
-    assert getattr(d, name) == 0.0
-    assert name not in d.hashed_dict() and name not in d.as_dict()
-    assert name in load_design("paper", overrides={name: 0.001}).hashed_dict()
+    d, first = load_design("paper"), load_design("paper_first_print")
+    assert (getattr(d, name), getattr(first, name)) == (0.003, 0.0)
+    assert name in d.hashed_dict() and name in first.hashed_dict() and name in d.as_dict()
+    assert load_design("paper", overrides={name: 0.0}).hash != d.hash
 
 
 def test_the_axle_parameters_are_in_every_knee_designs_hash_and_the_first_print_keeps_its_axle():
-    """Their defaults (0.6, 3 mm: the shipped bracket) are not the geometry they were added to, so they are no
-    longer quiet: a design file written before them (the 0.5 sharp hex) must not share a hash with today's
+    """Their defaults (0.635, 3.3 mm: the shipped bracket) are not the geometry they were added to, so they are
+    no longer quiet: a design file written before them (the 0.5 sharp hex) must not share a hash with today's
     default axle. The first print pins the old axle."""
     d, first = load_design("paper"), load_design("paper_first_print")
-    for name, shipped, old in (("bracket_axle_flats_ratio", 0.6, 0.5), ("bracket_axle_fillet_radius_m", 0.003, 0.0)):
+    for name, shipped, old in (("bracket_axle_flats_ratio", 0.635, 0.5), ("bracket_axle_fillet_radius_m", 0.0033, 0.0)):
         assert (getattr(d, name), getattr(first, name)) == (shipped, old)
         assert name in d.hashed_dict() and name in first.hashed_dict() and name in d.as_dict()
 
@@ -208,7 +210,8 @@ def test_face_filleted_bracket_is_watertight_and_rounds_the_edge(face_filleted):
         on = np.all((np.abs(np.abs(e[..., 0]) - r_c) < 1e-6) & (np.abs(e[..., 1] - t_f) < 1e-6), axis=1)
         return float(np.linalg.norm(e[on, 1] - e[on, 0], axis=1).sum())
 
-    assert sharp_along_edge(build_parts(load_design("paper"))["knee_bracket"].mesh) > 0.04  # both sides, sharp
+    sharp = load_design("paper", overrides={"bracket_face_fillet_radius_m": 0.0})
+    assert sharp_along_edge(build_parts(sharp)["knee_bracket"].mesh) > 0.04  # both sides, sharp
     assert sharp_along_edge(m) == 0.0
 
 
@@ -227,7 +230,7 @@ def test_face_fillet_coves_are_refinement_surfaces():
     from kneedesign.geometry.layout import knee_layout
 
     d = load_design("paper", overrides={"bracket_face_fillet_radius_m": 0.002})
-    sharp = load_design("paper")
+    sharp = load_design("paper", overrides={"bracket_face_fillet_radius_m": 0.0})
     added = bracket_cylinders(d, knee_layout(d))[len(bracket_cylinders(sharp, knee_layout(sharp))):]
     extra, extended = added[:2], added[2:]
     # the arm-flange fillet's coves continue outboard of the flange face through the face fillet's ledge pieces
@@ -238,8 +241,9 @@ def test_face_fillet_coves_are_refinement_surfaces():
     assert [(round(c[0], 6), round(c[1], 6)) for c, a, r, n, h in extra] == \
         [(round(r_c + 0.002, 6), round(d.bracket_flange_thickness_m + 0.002, 6)),
          (round(-r_c - 0.002, 6), round(d.bracket_flange_thickness_m + 0.002, 6))]
-    assert all(a == (0.0, 0.0, 1.0) and r == 0.002 and c[2] - h < -0.035 and c[2] + h == pytest.approx(-0.0135)
-               for c, a, r, n, h in extra)
+    # ... up to where the arm's upper face leaves the flange face (z = -0.3 r_f)
+    assert all(a == (0.0, 0.0, 1.0) and r == 0.002 and c[2] - h < -0.035
+               and c[2] + h == pytest.approx(-0.3 * d.bracket_flange_radius_m) for c, a, r, n, h in extra)
 
 
 # --- the axle fillet (`bracket_axle_fillet_radius_m`): where the hex axle rises from the spacer face, the wheel's

@@ -38,9 +38,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
-import secrets
-import shutil
 import sys
 import time
 import tomllib
@@ -54,7 +51,7 @@ import numpy as np
 
 from ..describe.urdf import robot_model
 from ..errors import GeometryError, InputFileError, ParameterError
-from ..fsutil import read_text_input, temp_prefix, write_bytes, write_text
+from ..fsutil import link_file, read_text_input, write_bytes, write_text
 from ..geometry.assembly import assemble
 from ..geometry.bracket import bracket_cylinders
 from ..geometry.mesh import rotation_z_to, to_trimesh
@@ -555,22 +552,11 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
             res.unit.save(path, res.previous, converged=converged, levels=json.dumps(levels), stopped=res.stopped,
                           time_budget_s=repr(float(time_budget_s)), max_elements=int(max_elements))
             if alias_key is not None and converged:
-                _link_entry(path, cache_path(alias_key, name))
+                link_file(path, cache_path(alias_key, name))
         except OSError:
             pass  # a read-only cache must not fail the check
     return PartModel(name, placed(res.unit.rounded()), converged, levels, strength, mat.fatigue_endurance_pa,
                      mat.name, False, time.perf_counter() - t0, res.stopped)
-
-
-def _link_entry(path: Path, alias: Path) -> None:
-    """Make the cache entry `alias` the file `path` (a hard link renamed into place: atomic, no copy; a copy
-    where the file system has no links)."""
-    tmp = alias.with_name(temp_prefix(alias.name) + secrets.token_hex(4))  # (a dead process's: clean_stale_temps)
-    try:
-        os.link(path, tmp)
-    except OSError:
-        shutil.copyfile(path, tmp)
-    os.replace(tmp, alias)
 
 
 def load_cached(path: Path) -> tuple[fea.UnitStresses, bool, list[dict], tuple[str, dict]] | None:
@@ -784,7 +770,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
             t_refine = time.perf_counter()
             models["bracket"], refined_for, recorded_converged["bracket"] = _refine_for_recorded(
                 models["bracket"], wanted, factors, setup, design, text, settings, orientation, time_budget_s, say,
-                use_cache, br_conv, max_elements)
+                use_cache, br_conv, br_recorded, max_elements)
             t_eval += time.perf_counter() - t_refine  # (the refinement's levels carry their own timings)
         if refined_for:
             cases, worst_loads, factors = _evaluate(wanted, models, required_sf)
@@ -865,7 +851,7 @@ def fatigue_equivalent(loads: Mapping[str, fea.RegionLoad], strength_pa: float, 
 
 def _refine_for_recorded(model: PartModel, wanted: Sequence[tuple], factors: Sequence[float], setup: KneeSetup,
                          design, corner_text: str, settings: FeaSettings, orientation: str, time_budget_s: float,
-                         say: Callable[[str], None], use_cache: bool, corner_loads: list,
+                         say: Callable[[str], None], use_cache: bool, corner_loads: list, extra: list,
                          max_elements: int = MAX_ELEMENTS) -> tuple[PartModel, list[str], bool]:
     """(model, names, converged): the bracket refined for its recorded cases and corner cases together, from its
     corner-case mesh on, when a recorded case is below twice the required factor on that mesh (else `model` as
@@ -877,13 +863,15 @@ def _refine_for_recorded(model: PartModel, wanted: Sequence[tuple], factors: Seq
     When the budget cannot hold a refined level (the start mesh's solve plus one of twice its cost, as
     `fea.converge` judges), or the corner cases' mesh is already at the element cap, the refinement is not
     started (it could only solve the start mesh again): the model comes back unconverged, with the reason as its
-    `stopped`, so loadcheck.json's mesh says "converged": false."""
+    `stopped`, so loadcheck.json's mesh says "converged": false. `extra`: the fatigue equivalents of the bracket's
+    recorded cases (`fatigue_equivalent`), in `wanted`'s order."""
     line = 2.0 * settings.required_sf
-    mine = [(name, vs[0]) for (name, part, vs, cyclic) in wanted if part == "bracket" and cyclic]
+    names = [name for (name, part, _, cyclic) in wanted if part == "bracket" and cyclic]
     deciding = [name for (name, part, _, cyclic), f in zip(wanted, factors) if part == "bracket" and cyclic and f < line]
     if not deciding:
         return model, [], True
-    extra = [fatigue_equivalent(ld, model.strength_pa, model.endurance_pa) for _, ld in mine]
+    if len(extra) != len(names):
+        raise ValueError(f"{len(extra)} fatigue equivalents for {len(names)} recorded bracket cases")
     if model.from_cache and model.converged:
         # the corner cases' refinement may have settled these cases already: where it refined round their peaks
         # and their peaks changed by less than the tolerance over its last levels, refining again would only
@@ -893,7 +881,7 @@ def _refine_for_recorded(model: PartModel, wanted: Sequence[tuple], factors: Seq
                                                            "bracket"))
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
             previous = []  # (an entry without them, or a damaged one: refined as before)
-        watched = [e for (name, _), e in zip(mine, extra) if name in deciding]
+        watched = [e for name, e in zip(names, extra) if name in deciding]
         if previous and fea.settled_on([model.unit, *previous], watched).all():
             say(f"bracket: {len(deciding)} recorded case(s) below {line:g} settled on the cached mesh's last "
                 f"{len(previous) + 1} levels (refined round their peaks, changes below {fea.CONVERGENCE_TOL:.0%}): "
