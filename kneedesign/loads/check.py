@@ -769,7 +769,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         if "bracket" in models:
             t_refine = time.perf_counter()
             models["bracket"], refined_for, recorded_converged["bracket"] = _refine_for_recorded(
-                models["bracket"], wanted, factors, setup, design, text, settings, orientation, time_budget_s, say,
+                models["bracket"], wanted, factors, setup, br_key, rec_key, settings, orientation, time_budget_s, say,
                 use_cache, br_conv, br_recorded, max_elements)
             t_eval += time.perf_counter() - t_refine  # (the refinement's levels carry their own timings)
         if refined_for:
@@ -850,7 +850,7 @@ def fatigue_equivalent(loads: Mapping[str, fea.RegionLoad], strength_pa: float, 
 
 
 def _refine_for_recorded(model: PartModel, wanted: Sequence[tuple], factors: Sequence[float], setup: KneeSetup,
-                         design, corner_text: str, settings: FeaSettings, orientation: str, time_budget_s: float,
+                         corner_key: str, key: str | None, settings: FeaSettings, orientation: str, time_budget_s: float,
                          say: Callable[[str], None], use_cache: bool, corner_loads: list, extra: list,
                          max_elements: int = MAX_ELEMENTS) -> tuple[PartModel, list[str], bool]:
     """(model, names, converged): the bracket refined for its recorded cases and corner cases together, from its
@@ -864,7 +864,8 @@ def _refine_for_recorded(model: PartModel, wanted: Sequence[tuple], factors: Seq
     `fea.converge` judges), or the corner cases' mesh is already at the element cap, the refinement is not
     started (it could only solve the start mesh again): the model comes back unconverged, with the reason as its
     `stopped`, so loadcheck.json's mesh says "converged": false. `extra`: the fatigue equivalents of the bracket's
-    recorded cases (`fatigue_equivalent`), in `wanted`'s order."""
+    recorded cases (`fatigue_equivalent`), in `wanted`'s order; `corner_key`: the cache key of `model` (the corner
+    cases' mesh); `key`: the one of the bracket refined for `extra` too (`cache_key` with them as `recorded`)."""
     line = 2.0 * settings.required_sf
     names = [name for (name, part, _, cyclic) in wanted if part == "bracket" and cyclic]
     deciding = [name for (name, part, _, cyclic), f in zip(wanted, factors) if part == "bracket" and cyclic and f < line]
@@ -877,8 +878,7 @@ def _refine_for_recorded(model: PartModel, wanted: Sequence[tuple], factors: Seq
         # and their peaks changed by less than the tolerance over its last levels, refining again would only
         # show that (a new log of the same gait peaks where the last one did)
         try:
-            previous = model.unit.load_previous(cache_path(cache_key(design, "bracket", corner_text, settings, setup),
-                                                           "bracket"))
+            previous = model.unit.load_previous(cache_path(corner_key, "bracket"))
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
             previous = []  # (an entry without them, or a damaged one: refined as before)
         watched = [e for name, e in zip(names, extra) if name in deciding]
@@ -891,7 +891,6 @@ def _refine_for_recorded(model: PartModel, wanted: Sequence[tuple], factors: Seq
         say(f"bracket: {len(deciding)} recorded case(s) below {line:g}; the corner cases' mesh ({model.elements} "
             f"elements) is at the element cap of {max_elements}: not refined for them")
         return replace(model, converged=False, stopped="elements"), [], False
-    key = cache_key(design, "bracket", corner_text, settings, setup, recorded=extra)
     start_s = model.levels[-1]["seconds"] if model.levels else 0.0
     cached = use_cache and cache_path(key, "bracket").is_file()
     if not cached and time_budget_s < 3.0 * start_s:

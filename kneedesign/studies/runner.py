@@ -149,15 +149,11 @@ class Executor:
             self.kind = f"dask {scheduler} ({self.slots} worker threads)"
             self._make = self.client.get_executor
         elif workers > 1:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
-
             self.slots = workers
             self.nthread = threads or max(1, cpus // workers)
             self.kind = f"{workers} worker processes x {self.nthread} rollout threads"
             self.processes = True
-            self._make = lambda: ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
-                                                     initializer=init_process, initargs=(self.nthread,))
+            self._make = _process_pool(workers, self.nthread)
         else:
             from concurrent.futures import ThreadPoolExecutor
 
@@ -194,13 +190,9 @@ class Executor:
         for tasks run one at a time (an optimisation's converged checks; with a worker's share of the cores, one
         core stood idle). Other executors stay as they are."""
         if self.processes:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
-
             cpus = cpu_count()
             self.slots, self.kind = 1, f"1 worker process x {cpus} threads"
-            self._make = lambda: ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"), initializer=init_process,
-                                                     initargs=(cpus,))
+            self._make = _process_pool(1, cpus)
         self.renew()
 
     def close(self) -> None:
@@ -209,6 +201,16 @@ class Executor:
         finally:
             if self.client is not None:
                 self.client.close()
+
+
+def _process_pool(workers: int, mkl_threads: int | None):
+    """A maker of pools of `workers` spawned worker processes (`init_process`: they die with this one; MKL gets
+    `mkl_threads` threads each, None: its default)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    return lambda: ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=init_process,
+                                       initargs=(mkl_threads,))
 
 
 def _probe_tcp(address: str) -> None:
@@ -246,11 +248,7 @@ def _build_designs(plan: Plan, out: Path, need: list[int], ex: Executor | None, 
         futs = {i: ex.submit(build_one, *jobs[i]) for i in need}
         return {i: f.result() for i, f in futs.items()}
     if len(todo) > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(min(len(todo), cpu_count()), mp_context=mp.get_context("spawn"),
-                                 initializer=init_process) as pool:
+        with _process_pool(min(len(todo), cpu_count()), None)() as pool:
             futs = {i: pool.submit(build_one, *jobs[i]) for i in todo}
             built.update({i: f.result() for i, f in futs.items()})
     for i in need:  # the rest: already built (or a single one), quick in this process
