@@ -5,6 +5,7 @@ import pytest
 import trimesh
 
 from kneedesign.errors import GeometryError, ParameterError
+from kneedesign.loads import fea
 from kneedesign.loads.fea import (RESIDUAL_RTOL, STRESS_RTOL, ElasticModel, Region, RegionLoad, converge, tet_mesh,
                                   von_mises)
 
@@ -541,6 +542,32 @@ def test_convergence_is_judged_on_the_cases_near_the_required_factor():
     assert old.levels[1].change == pytest.approx(abs(q1[0] - q0[0]) / q1[0], rel=1e-9)  # the top case only
     far = converge(build, E, NU, [ROOT], [TIP], [tip, small], max_levels=3, governing_stress_pa=1e12)
     assert far.converged and len(far.levels) == 1
+
+
+def test_a_dropped_pardiso_factor_gives_its_memory_back():
+    """MKL keeps a PARDISO factor and its analysis outside Python's heap. The factor's finalizer freed the factor
+    only (phase 0): the rest leaked, ~0.3 GB a screening trial, until a 200-trial search's worker reached 12 GB
+    and the OOM killer took it. Five factorisations of the same matrix, each dropped: the resident size stays
+    (the leak was ~40 MB each on this 24 k-DOF matrix)."""
+    pytest.importorskip("pypardiso")
+    psutil = pytest.importorskip("psutil")
+    import gc
+
+    import scipy.sparse as sp
+
+    n = 20  # a 20^3-node grid Laplacian with 3 DOFs a node, shifted to be definite
+    I1, e = sp.identity(n), np.ones(n)
+    T = sp.diags([-e[:-1], 2 * e, -e[:-1]], [-1, 0, 1])
+    A = sp.kron(sp.kron(T, I1), I1) + sp.kron(sp.kron(I1, T), I1) + sp.kron(sp.kron(I1, I1), T)
+    upper = sp.triu(sp.kron(A, sp.identity(3)) + 0.1 * sp.identity(3 * n ** 3), format="csr")
+    rss = []
+    for _ in range(5):
+        factor = fea.SpdFactor(upper, "pardiso", upper=True, precision="single", node_dofs=3)
+        assert factor.name == "PARDISO"
+        del factor
+        gc.collect()
+        rss.append(psutil.Process().memory_info().rss)
+    assert rss[-1] - rss[0] < 20e6, [f"{r / 1e6:.0f} MB" for r in rss]
 
 
 def test_pardiso_is_told_where_mkl_is_so_it_does_not_walk_the_prefix():

@@ -960,11 +960,13 @@ class SpdFactor:
             else:
                 solver.factorize(self._upper)
         except PyPardisoError as err:
-            solver.free_memory(everything=False)
+            solver.free_memory(everything=True)
             raise GeometryError(f"FEA stiffness is not positive definite (PARDISO: {err}); is the fixed region "
                                 "holding the part?") from None
         self._pardiso = solver
-        weakref.finalize(self, solver.free_memory, False)  # MKL keeps the factor outside Python's heap
+        # MKL keeps the factor and the analysis outside Python's heap: phase -1 (everything) frees both, phase 0
+        # the factor only, which leaked ~0.3 GB a screening trial (a search worker reached 12 GB and was OOM-killed)
+        weakref.finalize(self, solver.free_memory, True)
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         b = np.ascontiguousarray(b, float)
