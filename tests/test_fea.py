@@ -1,5 +1,10 @@
 """Finite-element validation against beam and bar theory, load distribution and linearity."""
 
+import os
+import signal
+import sys
+import time
+
 import numpy as np
 import pytest
 import trimesh
@@ -315,6 +320,52 @@ def test_loose_second_body_is_found_before_factorising():
     root = Region.ball("root", (0.0, 0.0, 0.0), 0.009)  # the first bar's root face only
     with pytest.raises(GeometryError, match=r"no fixed region touches piece \d of 2"):
         ElasticModel(nodes, tets, E, NU, [root], [TIP])
+
+
+_LINUX = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="tetgen runs watched in a forked child on Linux")
+
+
+@_LINUX
+def test_watched_tetgen_gives_the_same_mesh_as_tetgen_in_this_process():
+    box = _bar()
+    v, f = np.ascontiguousarray(box.vertices, float), np.ascontiguousarray(box.faces, np.int32)
+    here = fea._tetgen_here(v, f, "pq2QFa1e-8", fea._tetgen_work, GeometryError)
+    watched = fea._tetrahedralize(v, f, "pq2QFa1e-8")
+    assert len(here[1]) > 100
+    np.testing.assert_array_equal(watched[0], here[0])
+    np.testing.assert_array_equal(watched[1], here[1])
+
+
+@_LINUX
+def test_a_stalled_tetgen_is_stopped_and_named():
+    """A mesher that never returns (tetgen ran 10+ min on a 0.01 mm fillet) is killed at its time limit: a
+    GeometryError naming it, within about that limit, and no child left behind."""
+    def stall(*_):
+        time.sleep(60)
+
+    psutil = pytest.importorskip("psutil")
+    before = {c.pid for c in psutil.Process().children()}
+    box = _bar()
+    t0 = time.monotonic()
+    with pytest.raises(GeometryError, match=r"tetgen did not finish within 0.5 s on the FEA surface"):
+        fea._tetrahedralize(box.vertices, box.faces.astype(np.int32), "pq2QF", timeout_s=0.5, work=stall)
+    assert time.monotonic() - t0 < 10.0
+    assert {c.pid for c in psutil.Process().children()} <= before  # killed and reaped: no child left behind
+
+
+@_LINUX
+def test_a_crashing_tetgen_is_contained_and_named():
+    def crash(*_):
+        os.kill(os.getpid(), signal.SIGSEGV)
+
+    def fail(*_):
+        raise RuntimeError("Failed to tetrahedralize")
+
+    box = _bar()
+    with pytest.raises(GeometryError, match=r"tetgen crashed on the FEA surface \(SIGSEGV\)"):
+        fea._tetrahedralize(box.vertices, box.faces.astype(np.int32), "pq2QF", work=crash)
+    with pytest.raises(GeometryError, match="tetgen failed on the FEA surface: Failed to tetrahedralize"):
+        fea._tetrahedralize(box.vertices, box.faces.astype(np.int32), "pq2QF", work=fail)
 
 
 def test_refinement_converges_to_the_hole_not_to_its_facets():

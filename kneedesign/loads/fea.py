@@ -53,6 +53,11 @@ from __future__ import annotations
 
 import logging
 import math
+import os
+import pickle
+import select
+import signal
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -76,6 +81,10 @@ SHARP_EDGE_DEG = 20.0
 #: shortest surface edge tet_mesh accepts [m]: tetgen ran 10+ min without end on a bracket whose 0.01 mm axle
 #: fillet left edges of 1.3e-7 m (its designs' shortest edges are 6e-6 m at a 0.5 mm fillet, 2e-5 m without)
 MIN_SURFACE_EDGE_M = 1e-6
+#: wall time tetgen gets for one mesh before it is killed [s] (Linux: it runs in a forked child, so a stall or a
+#: crash is a GeometryError, not a hung or dead worker). The level-0 meshes take 0.4-0.7 s, a 254 k-element
+#: one (the element cap refuses it) about 9 s; the stalls seen ran 10+ min
+TETGEN_TIMEOUT_S = 120.0
 #: default exclusion radius around singular edges and fixed surfaces [m] (half the default 4 mm wall)
 SINGULAR_RADIUS_M = 2.0e-3
 #: voigt order of the stored stress components
@@ -131,10 +140,9 @@ def tet_mesh(surface: trimesh.Trimesh, max_edge_m: float | None = None, radius_e
         nodes (n, 3) [m], tets (m, 4) vertex indices, positively oriented.
 
     Raises:
-        GeometryError: the surface is not watertight or tetgen fails on it.
+        GeometryError: the surface is not watertight, or tetgen fails, crashes or stalls on it
+            (`TETGEN_TIMEOUT_S`).
     """
-    import tetgen
-
     if not surface.is_watertight:
         raise GeometryError("FEA surface mesh is not watertight")
     shortest = float(surface.edges_unique_length.min())
@@ -149,23 +157,8 @@ def tet_mesh(surface: trimesh.Trimesh, max_edge_m: float | None = None, radius_e
         if not max_edge_m > 0:
             raise ParameterError(f"max_edge_m={max_edge_m!r} must be > 0")
         switches += f"a{max_edge_m ** 3 / (6 * math.sqrt(2)):.6e}"
-    import os
-    import sys
-
-    tg = tetgen.TetGen(np.ascontiguousarray(surface.vertices, float), np.ascontiguousarray(surface.faces, np.int32))
-    with _PROCESS_STATE:
-        # tetgen prints "parsing switches"/"success" from C on fd 1: keep the terminal table clean
-        sys.stdout.flush()
-        saved, devnull = os.dup(1), os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, 1)
-        try:
-            nodes, tets, *_ = tg.tetrahedralize(switches=switches)
-        except RuntimeError as err:
-            raise GeometryError(f"tetgen failed on the FEA surface: {err}") from None
-        finally:
-            os.dup2(saved, 1)
-            os.close(saved)
-            os.close(devnull)
+    nodes, tets = _tetrahedralize(np.ascontiguousarray(surface.vertices, float),
+                                  np.ascontiguousarray(surface.faces, np.int32), switches)
     nodes = np.asarray(nodes, float)
     tets = np.asarray(tets, np.int64)
     used = np.unique(tets)
@@ -174,6 +167,110 @@ def tet_mesh(surface: trimesh.Trimesh, max_edge_m: float | None = None, radius_e
         remap[used] = np.arange(used.size)
         nodes, tets = nodes[used], remap[tets]
     return nodes, _orient(nodes, tets)
+
+
+def _tetgen_work(vertices: np.ndarray, faces: np.ndarray, switches: str) -> tuple[np.ndarray, np.ndarray]:
+    """tetgen's nodes and tets of a closed surface (raises tetgen's RuntimeError)."""
+    import tetgen
+
+    nodes, tets, *_ = tetgen.TetGen(vertices, faces).tetrahedralize(switches=switches)
+    return np.asarray(nodes, float), np.asarray(tets, np.int64)
+
+
+def _tetrahedralize(vertices: np.ndarray, faces: np.ndarray, switches: str, timeout_s: float = TETGEN_TIMEOUT_S,
+                    work: Callable = _tetgen_work) -> tuple[np.ndarray, np.ndarray]:
+    """`work` (tetgen) on a surface, watched: on Linux in a forked child that gets `timeout_s` of wall time, so a
+    stall or a crash of the native mesher is a one-line GeometryError naming it, and its C-level prints on fd 1
+    stay out of the terminal table. Elsewhere, or when the fork fails, in this process (no watchdog).
+
+    Raises:
+        GeometryError: tetgen failed, crashed or did not finish within `timeout_s`.
+    """
+    import tetgen  # noqa: F401  imported before the fork: the child only runs it
+
+    def failed(err: BaseException | str):
+        return GeometryError(f"tetgen failed on the FEA surface: {err}")
+
+    if not sys.platform.startswith("linux"):
+        return _tetgen_here(vertices, faces, switches, work, failed)
+    r, w = os.pipe()
+    try:
+        pid = os.fork()
+    except OSError:  # e.g. no memory for the child's page tables: unwatched
+        os.close(r)
+        os.close(w)
+        return _tetgen_here(vertices, faces, switches, work, failed)
+    if pid == 0:  # the child: tetgen, its answer down the pipe, and out without running the parent's exit code
+        try:
+            # only the pipe and fds 0-2: a copy of another meshing thread's pipe end would hold back its EOF
+            os.closerange(3, w)
+            os.closerange(w + 1, os.sysconf("SC_OPEN_MAX"))
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 1)
+            try:
+                msg = pickle.dumps(("ok", *work(vertices, faces, switches)), protocol=pickle.HIGHEST_PROTOCOL)
+            except RuntimeError as err:
+                msg = pickle.dumps(("error", str(err)))
+            except BaseException as err:  # noqa: BLE001 - reported by the parent
+                msg = pickle.dumps(("error", f"{type(err).__name__}: {err}"))
+            view = memoryview(msg)
+            while view:
+                view = view[os.write(w, view):]
+        finally:
+            os._exit(0)
+    os.close(w)
+    chunks, status = [], None
+    deadline = time.monotonic() + timeout_s
+    poll = select.poll()
+    poll.register(r, select.POLLIN)
+    try:
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise GeometryError(f"tetgen did not finish within {timeout_s:g} s on the FEA surface (stopped): a "
+                                    "surface with features far smaller than the part can stall it")
+            if poll.poll(max(1, math.ceil(1000 * left))):
+                chunk = os.read(r, 1 << 20)
+                if not chunk:
+                    break
+                chunks.append(chunk)
+        status = os.waitpid(pid, 0)[1]
+    finally:
+        os.close(r)
+        if status is None:  # timed out or interrupted: the child goes too
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            os.waitpid(pid, 0)
+    if os.WIFSIGNALED(status):
+        name = signal.Signals(os.WTERMSIG(status)).name
+        raise GeometryError(f"tetgen crashed on the FEA surface ({name})")
+    try:
+        kind, *answer = pickle.loads(b"".join(chunks))
+    except Exception as err:  # noqa: BLE001 - a child that exited without its answer
+        raise failed(f"no answer from its process (exit status {os.WEXITSTATUS(status)}; {type(err).__name__})"
+                     ) from None
+    if kind != "ok":
+        raise failed(answer[0])
+    return answer[0], answer[1]
+
+
+def _tetgen_here(vertices, faces, switches: str, work: Callable, failed: Callable) -> tuple[np.ndarray, np.ndarray]:
+    """`work` in this process, with fd 1 sent to /dev/null for it (tetgen prints "parsing switches" and "success"
+    from C)."""
+    with _PROCESS_STATE:
+        sys.stdout.flush()
+        saved, devnull = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 1)
+        try:
+            return work(vertices, faces, switches)
+        except RuntimeError as err:
+            raise failed(err) from None
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+            os.close(devnull)
 
 
 def _orient(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
@@ -870,8 +967,6 @@ def _locate_mkl_rt() -> None:
     The `mkl` distribution lists its files, so the path is found without a walk. An environment value that is
     already set is kept.
     """
-    import os
-
     with _PROCESS_STATE:
         if _MKL_LOCATED:
             return
