@@ -485,6 +485,54 @@ def test_worker_processes_reach_the_same_count(cheap_study, tmp_path):
 
 
 
+
+def dying_search(task) -> TrialResult:
+    """`cheap`, except that the first evaluation of trial $KD_TEST_DIE_AT kills its worker process (the OOM
+    killer: no exception, no result); the marker file $KD_TEST_DIED says it happened."""
+    marker = Path(os.environ["KD_TEST_DIED"])
+    if task.fea_level == "screening" and str(task.number) == os.environ["KD_TEST_DIE_AT"] and not marker.exists():
+        marker.write_text("died")
+        os._exit(9)
+    return cheap(task)
+
+
+def test_a_search_worker_killed_mid_trial_costs_no_trial(cheap_study, tmp_path, monkeypatch):
+    """A screening worker killed by the OOM killer (trial 142 of a 200-trial search): its trial and the dead pool's
+    other trials run again in a new pool, and the search reaches its count with every trial complete."""
+    monkeypatch.setenv("KD_TEST_DIE_AT", "3")
+    monkeypatch.setenv("KD_TEST_DIED", str(tmp_path / "died"))
+    out = tmp_path / "out"
+    s = run_optimization(cheap_study, out, trials=8, workers=2, evaluator=dying_search, progress=False,
+                         log=lambda m: None)
+    trials = _trials(out)
+    assert (tmp_path / "died").exists()
+    assert s.n_complete == 8 and [t.state.name for t in trials] == ["COMPLETE"] * 8
+    assert len({tuple(sorted(t.params.items())) for t in trials}) == 8
+
+
+def _die():
+    os._exit(9)
+
+
+def test_submit_to_a_pool_whose_worker_died_gives_a_broken_future_not_an_exception():
+    """A worker that died between the caller's wait and its next submit made ProcessPoolExecutor.submit raise
+    BrokenProcessPool in the search loop: a traceback, and the 200-trial run stopped at trial 142. The executor now
+    hands back a future that holds it, which the loop's dead-worker path re-queues (and renews the pool for)."""
+    from concurrent.futures import BrokenExecutor
+
+    from kneedesign.studies.runner import Executor
+
+    ex = Executor(workers=2, threads=1, scheduler=None, lanes=None)
+    try:
+        with pytest.raises(BrokenExecutor):
+            ex.submit(_die).result(timeout=60)
+        fut = ex.submit(abs, -1)  # the pool is broken now: raised here before
+        assert isinstance(fut.exception(timeout=5), BrokenExecutor)
+        ex.renew()
+        assert ex.submit(abs, -2).result(timeout=60) == 2
+    finally:
+        ex.close()
+
 def dying_verification(task) -> TrialResult:
     """`cheap`, except that the first finalist's converged check kills its worker process (as the OOM killer
     does: no exception, no result) - the baseline's number is -1, finalists have their trial numbers."""

@@ -23,7 +23,7 @@ import math
 import os
 import time
 from collections import deque
-from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, Future, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -175,7 +175,15 @@ class Executor:
         return self.closed_nthread if closed_loop and self.closed_nthread else self.nthread
 
     def submit(self, fn, *args):
-        return self.ex.submit(fn, *args)
+        """The executor's future; when a worker died since the caller last waited (the OOM killer), a future
+        that already holds the BrokenExecutor instead of that exception here: the callers re-queue it with the
+        dead pool's other futures and renew the pool (a 200-trial search died of it at trial 142)."""
+        try:
+            return self.ex.submit(fn, *args)
+        except BrokenExecutor as e:
+            fut = Future()
+            fut.set_exception(e)
+            return fut
 
     def renew(self) -> None:
         """Replace a broken executor (a worker process died)."""
