@@ -43,7 +43,7 @@ import time
 import tomllib
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
@@ -84,6 +84,9 @@ MAX_ELEMENTS = 160_000
 MAX_LEVELS = 4
 #: the smallest cap accepted (a shin piece's level-0 mesh has 3-6 k elements)
 MIN_MAX_ELEMENTS = 10_000
+#: a case whose safety factor is below this many times the required one governs: refinement watches its peak until
+#: it settles, and a recorded case below it gets the mesh refined for it (issue 17: not a fraction of the top peak)
+GOVERNING_RATIO = 2.0
 GRAVITY_M_S2 = 9.81
 #: recorded cases kept: the extreme sample of every contact-force component (both signs) and of the magnitudes
 MAX_RECORDED_CASES = 16
@@ -519,7 +522,7 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
         surface = part.mesh
         fixed, loaded = bracket_regions(setup, settings.supports)
         surfaces = bracket_surfaces(setup)
-        cases, governing = convergence_cases, strength / (2.0 * settings.required_sf)
+        cases, governing = convergence_cases, strength / (GOVERNING_RATIO * settings.required_sf)
     else:
         length = shin_piece_length_m(setup)
         surface = shin_piece(setup.design, length)
@@ -530,7 +533,7 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
             cases = [{k: fea.RegionLoad(tuple(R.T @ np.asarray(v.force_N)), tuple(R.T @ np.asarray(v.moment_Nm)),
                                         None if v.point_m is None else tuple(R.T @ (np.asarray(v.point_m) - p0)))
                       for k, v in c.items()} for c in convergence_cases]
-            governing = strength / (2.0 * settings.required_sf)
+            governing = strength / (GOVERNING_RATIO * settings.required_sf)
         else:
             cases, governing = SHIN_UNIT_CASES, math.inf  # level 0 only
     if start is not None and name != "bracket":
@@ -737,7 +740,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         unit = models["shin"].unit
         peaks = unit.peaks(np.array([unit.coefficients(ld) for ld in shin_loads])) if shin_loads else []
         worst = min((_case_factor(_entry("", p, models["shin"], True, required_sf)) for p in peaks), default=math.inf)
-        if worst < 2.0 * required_sf:  # the level-0 shin is not enough to decide: refine it for this design and log
+        if worst < GOVERNING_RATIO * required_sf:  # the level-0 shin cannot decide: refine it for this design and log
             sh = models["shin"]
             extra = [fatigue_equivalent(r.shin, sh.strength_pa, sh.endurance_pa) for r in recorded if r.shin]
             models["shin"] = analyse_part("shin-refined", setup, sh_conv + extra,
@@ -759,9 +762,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
     cases, worst_loads, factors = _evaluate(wanted, models, required_sf)
     refined_for, recorded_converged = [], {part: m.converged for part, m in models.items()}
     if one_pass:  # refined for them from level 0 on: those below the line on the final mesh (if it was refined)
-        line = 2.0 * required_sf
-        refined_for = [name for (name, part, _, cyclic), f in zip(wanted, factors)
-                       if part == "bracket" and cyclic and f < line] if len(models["bracket"].levels) > 1 else []
+        refined_for = _deciding(wanted, factors, required_sf) if len(models["bracket"].levels) > 1 else []
     elif not screening:
         # the meshes were refined for the corner cases (their cache follows the design, not the log): a recorded case
         # below twice the required factor is read on them away from their hot spots, so refine on it too, from the
@@ -777,7 +778,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
     min_sf = min(factors) if factors else math.inf
     # a recorded case below twice the required factor whose part was not converged for it (budget, screening) is named
     unconverged = [c["name"] for c, f, (_, part, _, cyclic) in zip(cases, factors, wanted)
-                   if cyclic and f < 2.0 * required_sf and (screening or not recorded_converged[part])]
+                   if cyclic and f < GOVERNING_RATIO * required_sf and (screening or not recorded_converged[part])]
     report = {
         "cases": cases,
         "min_safety_factor": float(min_sf) if math.isfinite(min_sf) else None,
@@ -849,6 +850,12 @@ def fatigue_equivalent(loads: Mapping[str, fea.RegionLoad], strength_pa: float, 
                               ld.point_m) for n, ld in loads.items()}
 
 
+def _deciding(wanted: Sequence[tuple], factors: Sequence[float], required_sf: float) -> list[str]:
+    """The names of the bracket's recorded (cyclic) cases in `wanted` whose factor is below the governing line."""
+    line = GOVERNING_RATIO * required_sf
+    return [name for (name, part, _, cyclic), f in zip(wanted, factors) if part == "bracket" and cyclic and f < line]
+
+
 def _refine_for_recorded(model: PartModel, wanted: Sequence[tuple], factors: Sequence[float], setup: KneeSetup,
                          corner_key: str, key: str | None, settings: FeaSettings, orientation: str, time_budget_s: float,
                          say: Callable[[str], None], use_cache: bool, corner_loads: list, extra: list,
@@ -866,9 +873,9 @@ def _refine_for_recorded(model: PartModel, wanted: Sequence[tuple], factors: Seq
     `stopped`, so loadcheck.json's mesh says "converged": false. `extra`: the fatigue equivalents of the bracket's
     recorded cases (`fatigue_equivalent`), in `wanted`'s order; `corner_key`: the cache key of `model` (the corner
     cases' mesh); `key`: the one of the bracket refined for `extra` too (`cache_key` with them as `recorded`)."""
-    line = 2.0 * settings.required_sf
+    line = GOVERNING_RATIO * settings.required_sf
     names = [name for (name, part, _, cyclic) in wanted if part == "bracket" and cyclic]
-    deciding = [name for (name, part, _, cyclic), f in zip(wanted, factors) if part == "bracket" and cyclic and f < line]
+    deciding = _deciding(wanted, factors, settings.required_sf)
     if not deciding:
         return model, [], True
     if len(extra) != len(names):
