@@ -187,7 +187,9 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
         # idle worker had that much less; one died. Each check gets a process of its own, with every core (MKL's
         # factorisation; with a search worker's share one core stood idle: 106 s per check of the 200-trial study's
         # finalists): one worker that ran the five checks in turn reached 21.5 GB resident, where the largest of
-        # them alone peaks at 12.7 GB (148 k elements)
+        # them alone peaks at 12.7 GB (148 k elements). Those figures carried a PARDISO leak (every factorisation's
+        # analysis stayed in MKL's memory, fixed 2026-12-18): since, a whole 200-trial study's largest process
+        # peaked at 9.1 GB; one check at a time stays, as the figure is not yet measured for two at once
         ex.solo()
         futures["baseline"] = ex.submit(evaluator, _task(spec, out, -1, {}, "converged", nthread, pictures=True))
         if verify:
@@ -205,7 +207,7 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
             got[k] = f.result()
         except BrokenExecutor as e:  # killed, alone in its pool: most likely by the OOM killer
             got[k] = TrialResult("error", f"worker process died during the converged check ({str(e).splitlines()[0]}): "
-                                          "one refined for a log's samples can take 13-20 GB, so other jobs' memory "
+                                          "one refined for a log's samples can take 9 GB or more, so other jobs' memory "
                                           "may have run the machine out")
         except Exception as e:  # noqa: BLE001 - a lost worker
             got[k] = TrialResult("error", f"worker: {type(e).__name__}: {e}".splitlines()[0])
