@@ -82,8 +82,8 @@ SHARP_EDGE_DEG = 20.0
 #: fillet left edges of 1.3e-7 m (its designs' shortest edges are 6e-6 m at a 0.5 mm fillet, 2e-5 m without)
 MIN_SURFACE_EDGE_M = 1e-6
 #: wall time tetgen gets for one mesh before it is killed [s] (Linux: it runs in a forked child, so a stall or a
-#: crash is a GeometryError, not a hung or dead worker). The level-0 meshes take 0.4-0.7 s, a 254 k-element
-#: one (the element cap refuses it) about 9 s; the stalls seen ran 10+ min
+#: crash is a GeometryError, not a hung or dead worker). The level-0 meshes take 0.4-0.7 s, and a design whose
+#: level-0 mesh has 254 k elements was meshed and refused (the element cap) in 9 s in all; the stalls seen ran 10+ min
 TETGEN_TIMEOUT_S = 120.0
 #: default exclusion radius around singular edges and fixed surfaces [m] (half the default 4 mm wall)
 SINGULAR_RADIUS_M = 2.0e-3
