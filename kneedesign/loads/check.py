@@ -78,7 +78,8 @@ LEVEL0_MAX_EDGE_M = 0.008
 #: 95 kB an element: the factor and the unit stresses of every region), one at 163 k at 15.5 GB, and one bracket_opt
 #: design whose level-0 mesh already had 254 k was OOM-killed past 24 GB; the cap keeps one check near 15 GB. A
 #: level-0 mesh above it is refused (GeometryError): two screening solves of such meshes side by side were
-#: OOM-killed too (a worker at 17 GB)
+#: OOM-killed too (a worker at 17 GB). Those figures carried a PARDISO leak (each level's analysis stayed in MKL's
+#: memory; fixed 2026-12-18): since, the strict build's check (101 k elements) peaks at 5.7 GB, not 6.7
 MAX_ELEMENTS = 160_000
 #: refinements per pass of a part's mesh (`fea.converge`'s max_levels; a one-pass check has twice as many)
 MAX_LEVELS = 4
