@@ -159,8 +159,6 @@ def tet_mesh(surface: trimesh.Trimesh, max_edge_m: float | None = None, radius_e
         switches += f"a{max_edge_m ** 3 / (6 * math.sqrt(2)):.6e}"
     nodes, tets = _tetrahedralize(np.ascontiguousarray(surface.vertices, float),
                                   np.ascontiguousarray(surface.faces, np.int32), switches)
-    nodes = np.asarray(nodes, float)
-    tets = np.asarray(tets, np.int64)
     used = np.unique(tets)
     if used.size != len(nodes):  # drop unused input points
         remap = np.full(len(nodes), -1)
