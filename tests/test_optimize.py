@@ -537,7 +537,12 @@ def dying_verification(task) -> TrialResult:
     """`cheap`, except that the first finalist's converged check kills its worker process (as the OOM killer
     does: no exception, no result) - the baseline's number is -1, finalists have their trial numbers."""
     if task.fea_level == "converged" and task.number >= 0 and os.environ.get("KD_TEST_DIE_AT") == str(task.number):
-        os._exit(9)
+        flag = os.environ.get("KD_TEST_DIED")
+        if flag is None:
+            os._exit(9)
+        if not os.path.exists(flag):  # the first time only
+            open(flag, "w").close()
+            os._exit(9)
     return cheap(task)
 
 
@@ -560,30 +565,69 @@ def test_a_finalist_whose_worker_dies_is_reported_and_the_others_still_verified(
     assert others and others == {e["trial"] for e in summary["finalists"]}  # verified after the death
 
 def pid_recording(task) -> TrialResult:
-    """`cheap`, noting "<fea level> <pid>" of every evaluation in the file $KD_TEST_PIDS."""
+    """`cheap`, noting "<fea level> <pid> <MKL threads> <start> <end>" of every evaluation in the file
+    $KD_TEST_PIDS (a converged check takes 1 s, so that two at once overlap)."""
+    t0 = time.time()
+    res = cheap(task)
+    if task.fea_level == "converged":
+        time.sleep(1.0)
     with open(os.environ["KD_TEST_PIDS"], "a") as f:
-        f.write(f"{task.fea_level} {os.getpid()} {os.environ.get('MKL_NUM_THREADS')}\n")
-    return cheap(task)
+        f.write(f"{task.fea_level} {os.getpid()} {os.environ.get('MKL_NUM_THREADS')} {t0} {time.time()}\n")
+    return res
 
 
-def test_verification_runs_in_new_worker_processes(cheap_study, tmp_path, monkeypatch):
+@pytest.mark.parametrize("room", [2, 1])
+def test_verification_runs_in_new_worker_processes(cheap_study, tmp_path, monkeypatch, room):
     """The search's workers keep the heap of their largest trial (7.8 and 8.8 GB resident after the 200-trial run),
-    and a converged check beside such an idle worker died for memory: each check gets a new process of its own
-    (one that ran five in turn reached 21.5 GB, the largest alone 12.7 GB), one at a time, and its MKL gets every
-    core (with a search worker's share, one core stood idle)."""
-    from kneedesign.studies.runner import cpu_count
+    and a converged check beside such an idle worker died for memory: each check gets a new process of its own, as
+    many at once as the available memory holds at VERIFY_CHECK_BYTES each (up to --workers), their MKL sharing the
+    cores (one alone gets every core: with a search worker's share, one core stood idle)."""
+    from kneedesign.optimize import report
+    from kneedesign.studies.runner import _available_memory_bytes, cpu_count
 
+    # room for `room` checks (and not one more) in what the machine has free now
+    monkeypatch.setattr(report, "VERIFY_CHECK_BYTES", _available_memory_bytes() / (room + 0.5))
     monkeypatch.setenv("KD_TEST_PIDS", str(tmp_path / "pids"))
     monkeypatch.delenv("MKL_NUM_THREADS", raising=False)
+    logged = []
     run_optimization(cheap_study, tmp_path / "out", trials=6, workers=2, evaluator=pid_recording, progress=False,
-                     log=lambda m: None)
+                     log=logged.append)
     seen = [line.split() for line in (tmp_path / "pids").read_text().splitlines()]
-    search = {pid for level, pid, _ in seen if level == "screening"}
-    verify = {pid for level, pid, _ in seen if level == "converged"}
-    checks = [pid for level, pid, _ in seen if level == "converged"]
-    assert search and verify and not search & verify and len(checks) >= 2 and len(verify) == len(checks)
-    assert {mkl for level, _, mkl in seen if level == "screening"} == {str(max(1, cpu_count() // 2))}
-    assert {mkl for level, _, mkl in seen if level == "converged"} == {str(cpu_count())}
+    search = {pid for level, pid, *_ in seen if level == "screening"}
+    verify = {pid for level, pid, *_ in seen if level == "converged"}
+    checks = [pid for level, pid, *_ in seen if level == "converged"]
+    assert search and verify and not search & verify and len(checks) >= 3 and len(verify) == len(checks)
+    assert {mkl for level, _, mkl, *_ in seen if level == "screening"} == {str(max(1, cpu_count() // 2))}
+    assert {mkl for level, _, mkl, *_ in seen if level == "converged"} == {str(max(1, cpu_count() // room))}
+    spans = sorted((float(t0), float(t1)) for level, _, _, t0, t1 in seen if level == "converged")
+    overlapping = any(b0 < a1 for (_, a1), (b0, _) in zip(spans, spans[1:]))
+    assert overlapping == (room == 2)  # two at once, or strictly one after the other
+    assert any("2 at a time" in m for m in logged) == (room == 2)
+
+
+def test_a_check_killed_beside_another_runs_again_alone(cheap_study, tmp_path, monkeypatch):
+    """Two checks at once can outgrow the memory MemAvailable promised (another job's): a check whose worker is
+    killed while two run runs again, and the checks left run one at a time; it is then verified."""
+    from kneedesign.optimize import report
+    from kneedesign.studies.runner import _available_memory_bytes
+
+    out = tmp_path / "out"
+    run_optimization(cheap_study, out, trials=8, workers=2, evaluator=cheap, progress=False, log=lambda m: None)
+    first = json.loads((out / "finalists.json").read_text())
+    victim = first["finalists"][0]["trial"]
+    monkeypatch.setattr(report, "VERIFY_CHECK_BYTES", _available_memory_bytes() / 2.5)
+    monkeypatch.setenv("KD_TEST_DIE_AT", str(victim))
+    monkeypatch.setenv("KD_TEST_DIED", str(tmp_path / "died"))  # dies the first time only
+    (out / "finalists.json").unlink()
+    logged = []
+    run_optimization(cheap_study, out, trials=8, workers=2, evaluator=dying_verification, progress=False,
+                     log=logged.append)
+    summary = json.loads((out / "finalists.json").read_text())
+    assert (tmp_path / "died").exists()
+    assert any(f"trial {victim}'s converged check died" in m and "runs again" in m for m in logged)
+    for group in ("finalists", "dropped"):  # as without the death
+        assert [(e["trial"], e.get("reason")) for e in summary[group]] == [(e["trial"], e.get("reason"))
+                                                                          for e in first[group]]
 
 
 def test_dask_scheduler_path(cheap_study, tmp_path):

@@ -17,7 +17,8 @@ from __future__ import annotations
 import io
 import json
 import math
-from concurrent.futures import BrokenExecutor, Future, wait
+import time
+from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, Future, wait
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +30,10 @@ from kneedesign.optimize.runner import VALID, _task
 from kneedesign.optimize.spec import CHECKS, OptimizeSpec
 from kneedesign.studies.store import write_csv
 
+#: memory a converged check may take (`_run_checks` runs as many at once as the available memory holds): the first
+#: print's, refined to 133 k elements, peaked at 8.3 GB, and the element cap (loads.check.MAX_ELEMENTS, 160 k) at
+#: that 62 kB per element is 10 GB
+VERIFY_CHECK_BYTES = 10.5e9
 #: metrics in every table, in this order (SI)
 METRIC_COLUMNS = ("added_mass_kg", "total_mass_kg", "min_safety_factor", "giim_mean_rad", "giim_min_rad",
                   "cog_height_crawl_m", "min_wall_m", "cases_failed", "cases_fell", "fea_elements", "fea_converged")
@@ -131,10 +136,44 @@ def _metrics_of(res: TrialResult | None, trial=None) -> dict:
     return {k: _num(v) for k, v in (trial.user_attrs.get("metrics") or {}).items()}
 
 
+def _run_checks(ex, evaluator, jobs: list[tuple[str, object]], log) -> dict[str, Future]:
+    """Run the converged checks `jobs` ((key, task) pairs), each in a new process, as many at once as the memory
+    holds at VERIFY_CHECK_BYTES each (`Executor.heavy`); the futures by key, in the jobs' order. A check whose
+    worker died while they ran two or more at a time (most likely the OOM killer) runs again, it and the rest one
+    at a time; one that died one at a time keeps its BrokenExecutor (reported as such).
+
+    Each in a new process: a search worker keeps the heap of its largest trial (7.8 and 8.8 GB resident after the
+    200-trial search) and a check beside such an idle worker had that much less; one died. Two at once were
+    OOM-killed on 24 GB before the PARDISO leak's fix (2026-12-18: 13-15 GB a check then, 5.7-8.3 GB since)."""
+    at_once = ex.heavy(len(jobs), VERIFY_CHECK_BYTES)
+    if at_once > 1:
+        log(f"verifying {ex.kind}")
+    pending, running, done = list(jobs), {}, {}
+    while pending or running:
+        while pending and len(running) < at_once:
+            key, task = pending.pop(0)
+            running[ex.submit(evaluator, task)] = (key, task, time.perf_counter())
+        finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
+        for f in [f for f in running if f in finished]:  # in the order they started
+            key, task, t0 = running.pop(f)
+            what = "the baseline" if key == "baseline" else f"trial {key}"
+            err = f.exception()
+            if at_once > 1 and isinstance(err, BrokenExecutor):
+                log(f"the worker of {what}'s converged check died with checks running {at_once} at a time (most "
+                    "likely the OOM killer): it runs again, and the checks left one at a time")
+                at_once = ex.heavy(1, VERIFY_CHECK_BYTES)
+                pending.insert(0, (key, task))
+                continue
+            done[key] = f
+            res = None if err is not None else f.result()
+            ok = res is not None and res.status == "ok"
+            got = f"min SF {res.metrics.get('min_safety_factor', math.nan):.2f}" if ok else "failed"
+            log(f"  checked {what} ({len(done)}/{len(jobs)}): {got}, {time.perf_counter() - t0:.0f} s")
+    return {key: done[key] for key, _ in jobs}
+
+
 def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread: int, log) -> dict:
     """Front, verification, baseline and output files; returns the finalists.json content."""
-    import time
-
     trials = study.get_trials(deepcopy=False)
     complete = [t for t in trials if t.state.name == "COMPLETE"]
     feas = [t for t in complete if feasible(t, spec)]
@@ -180,27 +219,11 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
         extra += f" and {len(near)} trial(s) below the screening margin" if near else ""
         log(f"verifying: the baseline, {n_best} finalist(s){extra} with the converged FEA" if verify else
             "evaluating the baseline")
-        # one converged check at a time: refined for a log's recorded cases too, one took 13-15 GB (its meshes grow
-        # to 100-150 k P2 elements), and two at once were killed by the kernel's OOM killer on 24 GB
-        # (BrokenProcessPool: no finalist verified). And in new worker processes: a search worker keeps the heap
-        # of its largest trial (7.8 and 8.8 GB resident after the 200-trial search), and a check beside such an
-        # idle worker had that much less; one died. Each check gets a process of its own, with every core (MKL's
-        # factorisation; with a search worker's share one core stood idle: 106 s per check of the 200-trial study's
-        # finalists): one worker that ran the five checks in turn reached 21.5 GB resident, where the largest of
-        # them alone peaks at 12.7 GB (148 k elements). Those figures carried a PARDISO leak (every factorisation's
-        # analysis stayed in MKL's memory, fixed 2026-12-18): since, a whole 200-trial study's largest process
-        # peaked at 9.1 GB; one check at a time stays, as the figure is not yet measured for two at once
-        ex.solo()
-        futures["baseline"] = ex.submit(evaluator, _task(spec, out, -1, {}, "converged", nthread, pictures=True))
+        jobs = [("baseline", _task(spec, out, -1, {}, "converged", nthread, pictures=True))]
         if verify:
-            for t in cands:
-                last = next(reversed(futures.values()))  # the one check running (the others are done)
-                wait([last])
-                ex.renew()  # a new process (also for one the OOM killer took: BrokenExecutor)
-                futures[str(t.number)] = ex.submit(evaluator, _task(spec, out, t.number, dict(t.params), "converged",
-                                                                    nthread, stages=("fea",), pictures=True))
-    if futures:
-        wait(list(futures.values()))
+            jobs += [(str(t.number), _task(spec, out, t.number, dict(t.params), "converged", nthread, stages=("fea",),
+                                           pictures=True)) for t in cands]
+        futures = _run_checks(ex, evaluator, jobs, log)
     got = {}
     for k, f in futures.items():
         try:

@@ -145,8 +145,8 @@ class _Inline:
     def renew(self) -> None:
         pass
 
-    def solo(self) -> None:
-        pass
+    def heavy(self, most: int, task_bytes: float) -> int:
+        return 1
 
     def close(self) -> None:
         pass

@@ -133,6 +133,8 @@ class Executor:
         self.client = None
         self.closed_nthread = None  # rollout threads per closed-loop batch, when not nthread
         self.processes = False  # a local process pool
+        self._task_pool = None  # after `heavy`: a maker of one-process pools, one for each task
+        self._task_pools: list = []  # (pool, future) of those
         cpus = cpu_count()
         if scheduler:
             try:
@@ -178,6 +180,12 @@ class Executor:
         """The executor's future; when a worker died since the caller last waited (the OOM killer), a future
         that already holds the BrokenExecutor instead of that exception here: the callers re-queue it with the
         dead pool's other futures and renew the pool (a 200-trial search died of it at trial 142)."""
+        if self._task_pool is not None:  # `heavy`: a pool of its own
+            self._reap()
+            pool = self._task_pool()
+            fut = pool.submit(fn, *args)
+            self._task_pools.append((pool, fut))
+            return fut
         try:
             return self.ex.submit(fn, *args)
         except BrokenExecutor as e:
@@ -193,18 +201,34 @@ class Executor:
             self.ex.shutdown(wait=False)
         self.ex = self._make()
 
-    def solo(self) -> None:
-        """From here on (and after a `renew`) a local pool is one new worker process whose MKL takes every core:
-        for tasks run one at a time (an optimisation's converged checks; with a worker's share of the cores, one
-        core stood idle). Other executors stay as they are."""
-        if self.processes:
-            cpus = cpu_count()
-            self.slots, self.kind = 1, f"1 worker process x {cpus} threads"
-            self._make = _process_pool(1, cpus)
-        self.renew()
+    def heavy(self, most: int, task_bytes: float) -> int:
+        """From here on, for up to `most` heavy tasks (an optimisation's converged checks, each needing up to
+        `task_bytes` of memory): on a local pool every task gets a new worker process of its own (a process keeps
+        the heap of its largest task, and one killed by the OOM killer takes no other task with it), with MKL on
+        cores // k threads, for k = min(workers, most, available memory // task_bytes), at least one: returned, as
+        how many to run at once. Other executors keep their slots (a cluster's memory is its own)."""
+        if not self.processes:
+            return max(1, min(self.slots, most))
+        cpus = cpu_count()
+        avail = _available_memory_bytes()
+        k = max(1, min(self.slots, most, int(avail // task_bytes)))
+        self._task_pool = _process_pool(1, max(1, cpus // k))
+        self.kind = (f"{k} at a time, a new worker process x {max(1, cpus // k)} threads each ({avail / 1e9:.1f} GB "
+                     f"available, {task_bytes / 1e9:.1f} GB for each)")
+        self.ex.shutdown(wait=False)  # the search's workers (idle by now) give their memory back
+        return k
+
+    def _reap(self) -> None:
+        """Shut down the pools of `heavy` tasks that are done (their one worker exits)."""
+        for pool, fut in [pf for pf in self._task_pools if pf[1].done()]:
+            pool.shutdown(wait=True)
+            self._task_pools.remove((pool, fut))
 
     def close(self) -> None:
         try:
+            for pool, _ in self._task_pools:
+                pool.shutdown(wait=True)
+            self._task_pools.clear()
             self.ex.shutdown(wait=True)
         finally:
             if self.client is not None:
@@ -219,6 +243,22 @@ def _process_pool(workers: int, mkl_threads: int | None):
 
     return lambda: ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=init_process,
                                        initargs=(mkl_threads,))
+
+
+def _available_memory_bytes() -> float:
+    """Memory the kernel could give new processes without swapping (Linux's MemAvailable), else the free
+    physical pages; infinity when neither can be read."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return float(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return math.inf
 
 
 def _probe_tcp(address: str) -> None:
