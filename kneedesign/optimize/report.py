@@ -18,7 +18,7 @@ import io
 import json
 import math
 import time
-from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, Future, wait
+from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, CancelledError, Future, wait
 from pathlib import Path
 
 import numpy as np
@@ -157,7 +157,10 @@ def _run_checks(ex, evaluator, jobs: list[tuple[str, object]], log) -> dict[str,
         for f in [f for f in running if f in finished]:  # in the order they started
             key, task, t0 = running.pop(f)
             what = "the baseline" if key == "baseline" else f"trial {key}"
-            err = f.exception()
+            try:
+                err = f.exception()
+            except CancelledError as e:  # a cluster's (Dask) future; reported with the others below
+                err = e
             if at_once > 1 and isinstance(err, BrokenExecutor):
                 log(f"the worker of {what}'s converged check died with checks running {at_once} at a time (most "
                     "likely the OOM killer): it runs again, and the checks left one at a time")
