@@ -23,6 +23,7 @@ import shutil
 import socket
 import stat
 import tempfile
+import threading
 import uuid
 from pathlib import Path
 
@@ -33,6 +34,23 @@ HOST_TAG = hashlib.sha256(socket.gethostname().encode()).hexdigest()[:8]
 #: a temporary's name; the suffix (``.tmp``, or ``.tmp.npz`` for writers that add or need an extension) is optional
 _TEMP_RE = re.compile(r"^\.(?P<name>.+)\.(?P<kind>tmp|old)-(?P<pid>\d+)-(?P<host>[0-9a-f]{8})-[A-Za-z0-9_]+"
                       r"(\.tmp(\.[A-Za-z0-9]+)?)?$")
+
+
+#: CPython 3.11 keeps the AST constructor's recursion depth in interpreter-wide state (gh-106905), and numpy parses
+#: every .npy header of an .npz with ast.literal_eval: two threads reading .npz files at once (the load check's two
+#: parts, the decomposition's cache writers) can get a spurious "SystemError: AST constructor recursion depth
+#: mismatch" (seen in tests/test_decompose_hulls.py's concurrent writers, Python 3.11.7). `open_npz` holds this.
+_NPZ_LOCK = threading.RLock()
+
+
+@contextlib.contextmanager
+def open_npz(path):
+    """``np.load(path, allow_pickle=False)`` as a context manager, one thread of the process at a time (see
+    _NPZ_LOCK): read what you need inside the ``with``; its members are parsed when indexed."""
+    import numpy as np  # lazy: +0.07-0.17 s on import (min of 3: 0.07, load 2); fsutil needs none elsewhere
+
+    with _NPZ_LOCK, np.load(path, allow_pickle=False) as z:
+        yield z
 
 
 def _umask() -> int:

@@ -203,8 +203,8 @@ def test_concurrent_cache_writers_never_corrupt_an_entry():
                 cache.store(key, arrays, {"method": "exact"})
                 hit = cache.load(key)
                 assert hit is not None and np.array_equal(hit[0]["v0"], arrays["v0"])
-        except AssertionError as exc:  # pragma: no cover - reported below
-            errors.append(exc)
+        except Exception as exc:  # noqa: BLE001 - any error of a writer thread fails the test below (a SystemError
+            errors.append(exc)  # once went unseen as a thread warning: see the next test)
 
     threads = [threading.Thread(target=writer) for _ in range(4)]
     for t in threads:
@@ -213,6 +213,37 @@ def test_concurrent_cache_writers_never_corrupt_an_entry():
         t.join()
     assert not errors
     assert not [p for p in cache.cache_dir().iterdir() if p.suffix == ".tmp"]
+
+
+def test_npz_reads_are_one_thread_at_a_time(tmp_path):
+    """CPython 3.11's AST constructor keeps its recursion depth interpreter-wide (gh-106905) and numpy parses each
+    .npy header with ast.literal_eval: a writer thread of the test above once raised a spurious "SystemError: AST
+    constructor recursion depth mismatch" in cache.load. Every cache reader opens .npz files through
+    fsutil.open_npz, which lets one thread of the process read at a time: four threads never overlap."""
+    import time
+
+    from kneedesign.fsutil import open_npz
+
+    path = tmp_path / "a.npz"
+    np.savez(path, x=np.arange(5.0))
+    inside, peak, guard = [0], [0], threading.Lock()
+
+    def reader():
+        with open_npz(path) as z:
+            with guard:
+                inside[0] += 1
+                peak[0] = max(peak[0], inside[0])
+            time.sleep(0.05)
+            assert np.array_equal(z["x"], np.arange(5.0))
+            with guard:
+                inside[0] -= 1
+
+    threads = [threading.Thread(target=reader) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert peak[0] == 1
 
 
 def test_a_corrupt_cache_entry_is_a_miss(bracket):

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kneedesign.fsutil import replacing
+from kneedesign.fsutil import open_npz, replacing
 
 CACHE_VERSION = "decompose-2"
 
@@ -37,7 +37,7 @@ def load(key: str) -> tuple[dict[str, np.ndarray], dict] | None:
     """Arrays and JSON metadata of an entry, or None on a miss (absent or unreadable)."""
     path = cache_dir() / f"{key}.npz"
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with open_npz(path) as data:
             arrays = {name: data[name] for name in data.files if name != "__meta__"}
             meta = json.loads(str(data["__meta__"]))
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):

@@ -34,6 +34,7 @@ from scipy.spatial import ConvexHull, QhullError
 from kneedesign.decompose import cache
 from kneedesign.decompose.meshutil import from_manifold, mesh_digest, to_manifold, validate_mesh
 from kneedesign.errors import ParameterError
+from kneedesign.fsutil import open_npz
 from kneedesign.tolerances import WEIGHT_FLOOR
 
 _CONVEX_TOL = 1e-3  # a primitive whose volume is within 0.1 % of its hull's is convex
@@ -570,7 +571,7 @@ def coacd_pieces(part: trimesh.Trimesh, name: str, options: HullOptions) -> list
             tail = (proc.stderr or "").strip().splitlines()[-1:] or ["no message"]
             raise CoacdError(f"part {name!r}: CoACD child exited with code {proc.returncode} ({tail[0][:200]})")
         try:
-            with np.load(dst, allow_pickle=False) as data:
+            with open_npz(dst) as data:
                 count = len([k for k in data.files if k.startswith("v")])
                 raw = [(data[f"v{k}"], data[f"f{k}"]) for k in range(count)]
         except (OSError, KeyError, ValueError) as exc:

@@ -51,7 +51,7 @@ import numpy as np
 
 from ..describe.urdf import robot_model
 from ..errors import GeometryError, InputFileError, ParameterError
-from ..fsutil import link_file, read_text_input, write_bytes, write_text
+from ..fsutil import link_file, open_npz, read_text_input, write_bytes, write_text
 from ..geometry.assembly import assemble
 from ..geometry.bracket import bracket_cylinders
 from ..geometry.mesh import rotation_z_to, to_trimesh
@@ -1000,7 +1000,7 @@ def read_stress_field(path: Path) -> dict:
 
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with open_npz(path) as z:
             f = {k: z[k] for k in z.files}
     except FileNotFoundError:
         raise InputFileError(f"{path}: not found") from None

@@ -72,7 +72,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import splu
 
 from ..errors import GeometryError, ParameterError
-from ..fsutil import clean_stale_temps, replacing
+from ..fsutil import clean_stale_temps, open_npz, replacing
 from ..tolerances import DIVIDE_GUARD
 
 #: free concave surface edges whose dihedral turn exceeds this are singular (the polygon edges of a
@@ -541,7 +541,7 @@ class UnitStresses:
 
     @staticmethod
     def load(path) -> tuple["UnitStresses", dict[str, str]]:
-        with np.load(path, allow_pickle=False) as z:
+        with open_npz(path) as z:
             us = UnitStresses(z["nodes_m"], z["tets"], tuple(str(x) for x in z["region_names"]),
                               z["region_centroids_m"], z["unit_stress_pa"].astype(float), z["excluded"],
                               float(z["singular_radius_m"]))
@@ -551,7 +551,7 @@ class UnitStresses:
     def load_previous(self, path) -> list["UnitStresses"]:
         """The coarser levels `save` kept beside this one in `path` (newest first; [] for none)."""
         out = []
-        with np.load(path, allow_pickle=False) as z:
+        with open_npz(path) as z:
             while f"previous{len(out)}_tets" in z.files:
                 k = f"previous{len(out)}"
                 out.append(UnitStresses(z[f"{k}_nodes_m"], z[f"{k}_tets"], self.region_names, self.region_centroids_m,
