@@ -158,9 +158,15 @@ def main() -> None:
           f"{args.target}")
     per_trial = max(0.0, search_wall - t_n) / max(n, 1)
     est = per_trial * args.target + t_s
-    print(f"\nestimate for {args.target} trials with {workers} workers: {est:.0f} s = {est / 60:.1f} min "
-          f"(goal {GOAL_S / 60:.0f} min: {'met' if est <= GOAL_S else 'NOT met'})"
-          + (f" + converged verification {verify_wall:.0f} s" if math.isfinite(verify_wall) else ""))
+    # the goal is the whole study's: the search and the converged verification of its finalists
+    if math.isfinite(verify_wall):
+        study = est + verify_wall
+        print(f"\nestimate for {args.target} trials with {workers} workers: search {est:.0f} s + converged "
+              f"verification {verify_wall:.0f} s = {study / 60:.1f} min (goal {GOAL_S / 60:.0f} min for the study: "
+              f"{'met' if study <= GOAL_S else 'NOT met'})")
+    else:
+        print(f"\nestimate for {args.target} trials with {workers} workers: search {est:.0f} s = {est / 60:.1f} min, "
+              f"without the converged verification (not run here; the goal, {GOAL_S / 60:.0f} min, is the study's)")
     cpu = [ph[k][1] for k in CPU_PHASES]
     if all(math.isfinite(c) for c in cpu):
         cores = os.cpu_count() or 1
@@ -168,8 +174,7 @@ def main() -> None:
         est_cpu = sum(cpu) * args.target / min(workers, cores) + t_s
         print(f"CPU per trial: build {cpu[0]:.1f} + FEA {cpu[1]:.1f} + simulation {cpu[2]:.1f} = {sum(cpu):.1f} s; "
               f"on an idle {cores}-core machine with {workers} workers, {args.target} trials take about "
-              f"{est_cpu / 60:.1f} min (goal {GOAL_S / 60:.0f} min: {'met' if est_cpu <= GOAL_S else 'NOT met'}; "
-              "an estimate from CPU time, not a measurement)")
+              f"{est_cpu / 60:.1f} min of search (an estimate from CPU time, not a measurement)")
     print(load_line())
     if tmp is not None:
         tmp.cleanup()
