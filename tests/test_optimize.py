@@ -605,6 +605,20 @@ def test_verification_runs_in_new_worker_processes(cheap_study, tmp_path, monkey
     assert any("2 at a time" in m for m in logged) == (room == 2)
 
 
+def test_heavy_tasks_at_once_by_the_memory_and_unknown_memory_bounds_nothing(monkeypatch):
+    """`Executor.heavy` runs min(workers, tasks, available memory // a task's) at once, at least one; where the
+    memory cannot be read (`_available_memory_bytes` gives infinity) it raised ValueError (int(inf // x), a nan)."""
+    from kneedesign.studies import runner
+
+    ex = runner.Executor(workers=2, threads=1, scheduler=None, lanes=None)
+    try:
+        for avail, most, k in [(math.inf, 5, 2), (math.inf, 1, 1), (25e9, 5, 2), (15e9, 5, 1), (1e9, 5, 1)]:
+            monkeypatch.setattr(runner, "_available_memory_bytes", lambda a=avail: a)
+            assert ex.heavy(most, 10e9) == k
+    finally:
+        ex.close()
+
+
 def test_a_check_killed_beside_another_runs_again_alone(cheap_study, tmp_path, monkeypatch):
     """Two checks at once can outgrow the memory MemAvailable promised (another job's): a check whose worker is
     killed while two run runs again, and the checks left run one at a time; it is then verified."""

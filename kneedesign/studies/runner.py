@@ -209,11 +209,11 @@ class Executor:
         how many to run at once. Other executors keep their slots (a cluster's memory is its own)."""
         if not self.processes:
             return max(1, min(self.slots, most))
-        cpus = cpu_count()
         avail = _available_memory_bytes()
-        k = max(1, min(self.slots, most, int(avail // task_bytes)))
-        self._task_pool = _process_pool(1, max(1, cpus // k))
-        self.kind = (f"{k} at a time, a new worker process x {max(1, cpus // k)} threads each ({avail / 1e9:.1f} GB "
+        k = max(1, int(min(self.slots, most, avail / task_bytes)))  # unknown memory (inf) bounds nothing (inf // x: nan)
+        threads = max(1, cpu_count() // k)
+        self._task_pool = _process_pool(1, threads)
+        self.kind = (f"{k} at a time, a new worker process x {threads} threads each ({avail / 1e9:.1f} GB "
                      f"available, {task_bytes / 1e9:.1f} GB for each)")
         self.ex.shutdown(wait=False)  # the search's workers (idle by now) give their memory back
         return k
