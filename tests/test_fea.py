@@ -211,6 +211,19 @@ def test_von_mises_of_known_states():
     np.testing.assert_allclose(von_mises(s), [100.0, 50.0 * np.sqrt(3), 0.0], atol=1e-9)
 
 
+def test_batched_von_mises_is_von_mises_of_the_summed_stress(cantilever):
+    """The batch path (unit stresses projected on a rank-5 basis, then a norm) gives the von Mises stress of
+    the superposed Voigt stress at every vertex, and its peaks are the element maxima's."""
+    _, unit = cantilever
+    c = np.random.default_rng(3).normal(size=(5, len(unit.unit_stress_pa)))
+    direct = np.stack([von_mises(unit.stress(ck)) for ck in c])  # (5, m, 4)
+    np.testing.assert_allclose(unit.von_mises_many(c), direct.max(axis=2), rtol=1e-10, atol=1e-12 * direct.max())
+    keep = ~unit.excluded
+    for k, pk in enumerate(unit.peaks(c, batch=2)):
+        assert pk.von_mises_pa == pytest.approx(direct[k][keep].max(), rel=1e-10)
+        assert pk.raw_von_mises_pa == pytest.approx(direct[k].max(), rel=1e-10)
+
+
 def test_singular_zone_is_at_the_root_edges(cantilever):
     model, unit = cantilever
     X = model.nodes_m[model.tets]

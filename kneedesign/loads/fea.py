@@ -51,6 +51,7 @@ Frames and units: whatever frame the surface mesh is in (for the knee parts the 
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import os
@@ -417,6 +418,25 @@ def von_mises(s: np.ndarray) -> np.ndarray:
                               + 3.0 * (yz ** 2 + xz ** 2 + xy ** 2), 0.0))
 
 
+def _von_mises_basis() -> np.ndarray:
+    """(5, 6) A with von_mises(s) = |A s| for Voigt s: A^T A is the quadratic form of von Mises squared
+    (rank 5: a hydrostatic stress has none), so a stress known by its projections A s needs only their norm."""
+    Q = np.zeros((6, 6))
+    Q[:3, :3] = -0.5
+    np.fill_diagonal(Q, [1.0, 1.0, 1.0, 3.0, 3.0, 3.0])
+    w, V = np.linalg.eigh(Q)
+    keep = w > 1e-12
+    return (V[:, keep] * np.sqrt(w[keep])).T
+
+
+#: (5, 6) see `_von_mises_basis`
+VON_MISES_BASIS = _von_mises_basis()
+
+
+def _norm_last(x: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.einsum("...i,...i->...", x, x))
+
+
 # ------------------------------------------------------------------------------------------- unit stresses
 @dataclass(frozen=True, eq=False)
 class UnitStresses:
@@ -444,6 +464,13 @@ class UnitStresses:
     @property
     def n_elements(self) -> int:
         return int(len(self.tets))
+
+    @functools.cached_property
+    def _deviatoric(self) -> np.ndarray:
+        """(6 r, m 4 5) the unit stresses projected by `VON_MISES_BASIS`: a case's von Mises stress is the norm
+        of its weighted sum, half the work of forming the stress and von Mises of it (computed once, on use)."""
+        u = self.unit_stress_pa
+        return np.matmul(u.reshape(len(u), -1, 6), VON_MISES_BASIS.T).reshape(len(u), -1)
 
     def coefficients(self, loads: Mapping[str, RegionLoad]) -> np.ndarray:
         """Unit-component weights (6 r,) of a load case {region name: RegionLoad}."""
@@ -474,9 +501,7 @@ class UnitStresses:
     def von_mises_many(self, coeffs: np.ndarray) -> np.ndarray:
         """(n_cases, m) element-maximum von Mises stress for a batch of weight vectors (n_cases, 6 r)."""
         c = np.atleast_2d(np.asarray(coeffs, float))
-        flat = self.unit_stress_pa.reshape(len(self.unit_stress_pa), -1)
-        s = (c @ flat).reshape(len(c), self.n_elements, 4, 6)
-        return von_mises(s).max(axis=2)
+        return _norm_last((c @ self._deviatoric).reshape(len(c), self.n_elements, 4, 5)).max(axis=2)
 
     def peak(self, coeffs: np.ndarray) -> "Peak":
         """Peak von Mises away from singular edges, its location, and the raw peak."""
@@ -485,11 +510,10 @@ class UnitStresses:
     def peaks(self, coeffs: np.ndarray, batch: int = 8) -> list["Peak"]:
         """`peak` of each weight vector of a batch (n_cases, 6 r): one matrix product per `batch` cases."""
         C = np.atleast_2d(np.asarray(coeffs, float))
-        flat = self.unit_stress_pa.reshape(len(self.unit_stress_pa), -1)
         drop = self.excluded if np.any(~self.excluded) else np.zeros_like(self.excluded)
         out = []
         for lo in range(0, len(C), batch):
-            vm = von_mises((C[lo:lo + batch] @ flat).reshape(-1, self.n_elements, 4, 6))  # (k, m, 4)
+            vm = _norm_last((C[lo:lo + batch] @ self._deviatoric).reshape(-1, self.n_elements, 4, 5))  # (k, m, 4)
             raw = vm.reshape(len(vm), -1).max(axis=1, initial=0.0)
             vm[:, drop] = -1.0
             best = np.argmax(vm.reshape(len(vm), -1), axis=1)
@@ -666,35 +690,40 @@ class ElasticModel:
                 raise GeometryError(f"region {r.name!r} selects no surface of the FEA mesh")
             self.region_facets[r.name] = np.flatnonzero(mask)
 
-    def _scalar_basis(self, quadrature=None, intorder: int = 2):
+    def _scalar_basis(self):
+        """The scalar P2 basis: its DOF numbering, facet DOFs and probes (one quadrature point: the
+        stiffness and the stresses do not integrate through it)."""
         from skfem import Basis
 
-        if quadrature is None:
-            return Basis(self.mesh, self.element, intorder=intorder)
-        return Basis(self.mesh, self.element, quadrature=quadrature)
+        return Basis(self.mesh, self.element, intorder=1)
 
     def _assemble(self) -> None:
-        b = self._scalar_basis(intorder=2)
+        b = self._scalar_basis()
         self.basis = b
         self.n_nodes = int(b.N)
         self.element_dofs = np.asarray(b.element_dofs.T, np.int64)  # (m, 10) scalar P2 node numbers
-        G = np.stack([b.basis[i][0].grad for i in range(b.Nbfun)])  # (10, 3, m, q)
-        G = np.ascontiguousarray(G.transpose(2, 3, 0, 1))           # (m, q, 10, 3)
-        ne, nq, nb, _ = G.shape
-        # T[e, a, i, b, j] = sum_q dx_q dphi_a/dx_i dphi_b/dx_j, one batched matrix product
-        X = (G * np.asarray(b.dx)[:, :, None, None]).reshape(ne, nq, 3 * nb).transpose(0, 2, 1)
-        T = np.matmul(X, G.reshape(ne, nq, 3 * nb)).reshape(ne, nb, 3, nb, 3)
-        # the node pairs a <= b of each element only (the matrix is symmetric): Tp[e, p, i, j] = T[e, a, i, b, j]
-        pa, pb = np.triu_indices(nb)
-        Tp = T.transpose(0, 1, 3, 2, 4)[:, pa, pb]  # (m, 55, 3, 3)
-        del T
-        # K_(ai)(bj) = lam T_aibj + mu T_ajbi + mu delta_ij sum_k T_akbk
-        Ke = self.lam * Tp + self.mu * Tp.swapaxes(-1, -2)
-        trace = Tp[..., 0, 0] + Tp[..., 1, 1] + Tp[..., 2, 2]
+        # affine tetrahedra: grad_x phi_a = J^-T grad_X phi_a, and the reference products of the (linear) P2
+        # gradients integrate exactly, so T[e, p, i, j] = int dphi_a/dx_i dphi_b/dx_j dV over the node pairs
+        # p = (a <= b) is det J_e sum_kl R[p, k, l] Jinv_e[k, i] Jinv_e[l, j]: one small product per element
+        R, _ = _p2_reference_tables()
+        Jinv, det = _affine_inverse(self.nodes_m, self.tets)
+        self._Jinv = Jinv
+        ne, P = len(self.tets), len(R)
+        H = ((Jinv[:, :, None, :, None] * Jinv[:, None, :, None, :]) * det[:, None, None, None, None]).reshape(ne, 9, 9)
+        # K_(ai)(bj) = lam T_aibj + mu T_ajbi + mu delta_ij sum_k T_akbk; T_ajbi takes R's transpose (k <-> l).
+        # Each block goes to its global (min, max) node pair; where that swaps a and b the block is the
+        # transpose, i.e. lam and mu trade places: both are one product, and the swapped pairs take the second
+        RT = R.transpose(0, 2, 1)
+        Ke = np.matmul((self.lam * R + self.mu * RT).reshape(P, 9), H)  # (m, P, 9)
+        pa, pb = np.triu_indices(self.element_dofs.shape[1])
+        swap = self.element_dofs[:, pa] > self.element_dofs[:, pb]
+        np.copyto(Ke, np.matmul((self.lam * RT + self.mu * R).reshape(P, 9), H), where=swap[..., None])
+        Ke = Ke.reshape(ne, P, 3, 3)
+        trace = self.mu * (H[:, :, [0, 4, 8]].sum(axis=2) @ R.reshape(P, 9).T)  # mu sum_k T_akbk, (m, P)
+        del H
         for i in range(3):
-            Ke[..., i, i] += self.mu * trace
-        # the upper triangle only (what the Cholesky reads; products use `_symmetric_product`)
-        self.K_upper = _block_csr_upper(self.element_dofs, Ke, self.n_nodes)
+            Ke[..., i, i] += trace
+        self.K_upper = _block_csr_upper(self.element_dofs, Ke, self.n_nodes, oriented=True)
         n = self.n_dofs
         # fixed DOFs: every P2 node on a fixed facet
         fixed_nodes = []
@@ -861,11 +890,9 @@ class ElasticModel:
     def _unit_solutions(self) -> None:
         self.unit_displacement = self.solve_rhs(self.unit_rhs())  # (n_dofs, 6 r)
         t0 = time.perf_counter()
-        # gradients of the P2 basis at the reference vertices (0,0,0), (1,0,0), (0,1,0), (0,0,1)
-        Xv = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
-        bv = self._scalar_basis(quadrature=(Xv, np.full(4, 1.0 / 24)))
-        Gv = np.stack([bv.basis[i][0].grad for i in range(bv.Nbfun)])  # (10, 3, m, 4)
-        self._grad_vertices = np.ascontiguousarray(Gv.transpose(2, 3, 0, 1))  # (m, 4, 10, 3)
+        # gradients of the P2 basis at the element's vertices: grad_x phi_a = J^-T grad_X phi_a
+        _, Dv = _p2_reference_tables()
+        self._grad_vertices = np.matmul(Dv.reshape(40, 3), self._Jinv).reshape(-1, 4, 10, 3)  # (m, 4, 10, 3)
         self.unit_stress_pa = self.stress_from_displacement(self.unit_displacement)
         self.excluded = self._singular_elements()
         self.timings["stress"] = time.perf_counter() - t0
@@ -1098,6 +1125,35 @@ def _node_ordering(upper: sp.csr_matrix, k: int) -> np.ndarray:
     return (k * (o.perm[:, None].astype(np.int64) - 1) + np.arange(k) + 1).ravel().astype(np.int32)
 
 
+@functools.cache
+def _p2_reference_tables() -> tuple[np.ndarray, np.ndarray]:
+    """Constants of scikit-fem's P2 tetrahedron on the reference element (X in the unit tetrahedron):
+    R (55, 3, 3), R[p, k, l] = int dphi_a/dX_k dphi_b/dX_l dX for the node pairs p = (a, b) of
+    ``np.triu_indices(10)`` (the gradients are linear: the degree-2 rule is exact), and Dv (4, 10, 3), the
+    gradients at the four reference vertices (0,0,0), (1,0,0), (0,1,0), (0,0,1)."""
+    from skfem import ElementTetP2
+    from skfem.quadrature import get_quadrature
+
+    e = ElementTetP2()
+    X, w = get_quadrature(e.refdom, 2)
+    Xv = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+    dq = np.stack([e.lbasis(X, i)[1] for i in range(10)])   # (10, 3, q)
+    dv = np.stack([e.lbasis(Xv, i)[1] for i in range(10)])  # (10, 3, 4)
+    pa, pb = np.triu_indices(10)
+    R = np.einsum("akq,blq,q->abkl", dq, dq, w)[pa, pb]
+    Dv = np.ascontiguousarray(dv.transpose(2, 0, 1))
+    R.flags.writeable = Dv.flags.writeable = False  # shared by every model of the process
+    return R, Dv
+
+
+def _affine_inverse(nodes: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per tetrahedron, the inverse Jacobian Jinv[e, k, i] = dX_k/dx_i of the affine map from the reference
+    element (x = p0 + J X, the columns of J the edges p_k - p0) and |det J| (six times the volume)."""
+    p = nodes[tets]
+    J = (p[:, 1:] - p[:, :1]).transpose(0, 2, 1)  # (m, 3, 3): J[e, i, k] = (p_k - p_0)_i
+    return np.linalg.inv(J), np.abs(np.linalg.det(J))
+
+
 def _triangle_edges(tris: np.ndarray) -> np.ndarray:
     """(3 n, 2) vertex pairs of the three edges of each of the (n, 3) triangles (shared edges repeated)."""
     return np.vstack([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
@@ -1114,7 +1170,8 @@ def _symmetric_product(U: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
     return U @ x + U.T @ x - (d[:, None] * x if x.ndim == 2 else d * x)
 
 
-def _block_csr_upper(element_nodes: np.ndarray, pair_blocks: np.ndarray, n_nodes: int) -> sp.csr_matrix:
+def _block_csr_upper(element_nodes: np.ndarray, pair_blocks: np.ndarray, n_nodes: int,
+                     oriented: bool = False) -> sp.csr_matrix:
     """Upper triangle (diagonal included) of the symmetric global matrix (3 n, 3 n) of element 3 x 3 node
     blocks, duplicates summed (half the pairs of the full matrix to sort and sum).
 
@@ -1127,6 +1184,8 @@ def _block_csr_upper(element_nodes: np.ndarray, pair_blocks: np.ndarray, n_nodes
         pair_blocks: (m, P, 3, 3) block (a, b) of each (symmetric) element matrix, coupling node a to node b,
             for the P = k (k + 1) / 2 pairs of ``np.triu_indices(k)`` in that order.
         n_nodes: node count; DOF 3 p + i is component i of node p.
+        oriented: the blocks of the pairs whose global nodes are swapped (a's above b's) are given transposed
+            already (the assembly builds them so, which saves a gather and a scatter of the swapped ones).
     """
     m, k = element_nodes.shape
     a, b = np.triu_indices(k)
@@ -1136,8 +1195,9 @@ def _block_csr_upper(element_nodes: np.ndarray, pair_blocks: np.ndarray, n_nodes
     key = key[order]
     starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
     picked = pair_blocks.reshape(m * len(a), 3, 3)[order]
-    swap = (na > nb).ravel()[order]
-    picked[swap] = picked[swap].transpose(0, 2, 1)
+    if not oriented:
+        swap = (na > nb).ravel()[order]
+        picked[swap] = picked[swap].transpose(0, 2, 1)
     summed = np.add.reduceat(picked.reshape(-1, 9), starts, axis=0)
     pairs = key[starts]
     indptr = np.r_[0, np.cumsum(np.bincount(pairs // n_nodes, minlength=n_nodes))]
