@@ -392,6 +392,35 @@ def test_calibrated_screening_margin_is_written_and_the_next_run_uses_it(tmp_pat
     assert screening_calibration([], 2.0)["margin"] is None
 
 
+def test_the_margin_is_calibrated_on_the_checks_that_converged(tmp_path):
+    """A converged check that stopped unconverged (fea_converged 0: the element cap, or a crease whose peak grows
+    at every level) has no converged SF to measure the screening against: it is listed, not calibrated on. Here
+    the odd trials' checks stop unconverged at half the screening SF (ratio 2), the others converge at 0.8 x."""
+    import json
+
+    def evaluator(task):
+        r = cheap(task)
+        if task.fea_level != "converged" or task.number < 0:
+            return r
+        odd = task.number % 2 == 1
+        _, sf = cheap_metrics(dict(task.params), "screening")
+        return TrialResult("ok", design_hash=r.design_hash, checks=r.checks, seconds=r.seconds,
+                           metrics={**r.metrics, "min_safety_factor": sf * (0.5 if odd else CONVERGED_RATIO),
+                                    "fea_converged": 0.0 if odd else 1.0})
+
+    study = tmp_path / "cal.toml"
+    study.write_text(CHEAP.replace("screening_safety_factor = 2.4", 'screening_safety_factor = "calibrated"'))
+    run_optimization(study, tmp_path / "out", trials=10, evaluator=evaluator, progress=False, log=lambda m: None)
+    summary = json.loads((tmp_path / "out" / "finalists.json").read_text())
+    checked = [e for e in summary["finalists"] + summary["dropped"] if e.get("sf_error") is not None]
+    odd = sorted(e["trial"] for e in checked if e["trial"] % 2 == 1)
+    assert odd and len(odd) < len(checked)  # both kinds were verified
+    cal = summary["screening_calibration"]
+    assert sorted(cal["left_out_unconverged"]) == odd and cal["n"] == len(checked) - len(odd)
+    assert cal["ratio_max"] == pytest.approx(1 / CONVERGED_RATIO) and cal["ratio_spread"] == pytest.approx(0.0, abs=1e-12)
+    assert summary["screening_error"]["max"] == pytest.approx(1.0)  # the report still shows every check's error
+
+
 def test_invalid_design_is_an_infeasible_trial_with_its_reason(tmp_path):
     """Every point of this space puts the bolt circle through the 45 mm flange's edge: params.py refuses it,
     and the real evaluator records it as infeasible without building anything."""

@@ -62,6 +62,12 @@ def print_summary(s) -> None:
         c.print(f"  [yellow]warning[/]: the converged check of trial(s) {', '.join(unconverged)} stopped refining "
                 "unconverged (time_budget_s, or the load check's element cap: see their loadcheck.json's mesh "
                 "\"stopped\"); their SF is not a converged figure")
+    cal = summary.get("screening_calibration") or {}
+    if cal.get("margin") is not None:
+        left = cal.get("left_out_unconverged") or []
+        c.print(f"  calibrated margin for a next run: {cal['margin']:.3f} (screening SF "
+                f"{cal['screening_safety_factor']:.2f}) on {cal['n']} converged check(s)"
+                + (f", trial(s) {', '.join(map(str, left))} left out (unconverged)" if left else ""))
     if not summary["finalists"]:
         c.print("  [red]no finalist[/] (no feasible trial, or none passed the converged check)")
         return

@@ -6,7 +6,8 @@ Gains over the baseline are in per cent of the baseline's value, signed so that 
 The screening error of a finalist is ``(SF_screening - SF_converged) / SF_converged``; the safety factor
 a screening trial would have needed to guarantee the required converged one on these finalists is
 ``required x max(SF_screening / SF_converged)``. The calibrated margin (:func:`screening_calibration`, written
-into finalists.json for ``screening_safety_factor = "calibrated"`` in the next run) adds the ratios' spread.
+into finalists.json for ``screening_safety_factor = "calibrated"`` in the next run) adds the ratios' spread; it
+is calibrated on the checks that converged only (those stopped unconverged are listed, ``left_out_unconverged``).
 
 Feasibility is judged with the run's own screening threshold (:func:`feasible` with the spec): a resumed run
 whose calibrated threshold moved re-judges the earlier trials by their stored safety factors.
@@ -278,6 +279,14 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
         e["rank"] = i
     errors = [e["sf_error"] for e in finalists + dropped if e.get("sf_error") is not None]
     ratios = [1 + x for x in errors]
+    # the margin is calibrated on the checks that converged: a check stopped on the element cap or the budget
+    # has no converged SF to measure the screening against (on a re-entrant crease its peak grows at every
+    # level: the 200-trial run's trial 152, 15.0 -> 23.9 MPa over 7 levels, SF 2.80 screened, 1.76 at the cap,
+    # would have put the margin at 1.87, screening SF 3.75, above the shipped default's own 2.31)
+    unsettled = [e["trial"] for e in finalists + dropped
+                 if e.get("sf_error") is not None and (e.get("converged") or {}).get("fea_converged") == 0.0]
+    settled = [1 + e["sf_error"] for e in finalists + dropped
+               if e.get("sf_error") is not None and e["trial"] not in unsettled]
     summary = {
         "study": spec.name, "definition_hash": spec.definition_hash,
         "objectives": [list(o) for o in spec.objectives],
@@ -301,7 +310,7 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
                             "min": float(min(errors)) if errors else None,
                             "needed_screening_safety_factor": float(spec.required_sf * max(ratios))
                             if errors and spec.required_sf else None},
-        "screening_calibration": screening_calibration(ratios, spec.required_sf),
+        "screening_calibration": {**screening_calibration(settled, spec.required_sf), "left_out_unconverged": unsettled},
         "timings": _timings(trials, verify_s),
     }
     rows = [trial_row(spec, t, rank_of.get(t.number)) for t in trials]
