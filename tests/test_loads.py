@@ -309,7 +309,8 @@ def test_doubling_every_recorded_load_halves_every_safety_factor(tmp_path, monke
     assert not [c for c in zero["cases"] if c["name"].startswith("recorded:")]  # no load, no recorded case
     assert set(one) == {"cases", "min_safety_factor", "required_safety_factor", "pass", "mesh"}
     assert set(one["mesh"]) == {"elements", "converged", "recorded_unconverged", "refined_for_recorded", "stopped",
-                                "max_elements"}
+                                "max_elements", "peak_growing"}
+    assert one["mesh"]["peak_growing"] == {"bracket": False, "shin": False}  # (one level: nothing to judge)
     # the recorded cases that decide (below twice the required factor) are named: the mesh is not refined for them
     deciding = {c["name"] for c in one["cases"] if c["name"].startswith("recorded:")
                 and min(c["safety_factor"], c["fatigue_safety_factor"] or float("inf")) < 2.0 * one["required_safety_factor"]}
@@ -593,3 +594,24 @@ def test_a_level0_mesh_above_the_element_cap_is_refused_naming_the_part_and_noth
                                             r"10000 \(--max-elements"):
         check_design(load_design(), None, out, log=_random_log(5, seed=2), pictures=False, max_elements=10_000)
     assert not out.exists()
+
+
+def test_a_peak_that_rises_at_every_refinement_is_marked_growing():
+    """`peak_growing`: a part stopped unconverged whose largest peak rose by more than the convergence tolerance
+    at each of its last three refinements (the 200-trial study's trial 152, 15.0 -> 23.9 MPa over 7 levels);
+    not a part that converged, one whose rise slows below the tolerance, or one with too few levels."""
+    from kneedesign.loads.check import GROWING_LEVELS, growing_note, peak_growing
+
+    def lv(*mpa):
+        return [{"max_peak_pa": x * 1e6} for x in mpa]
+
+    trial152 = lv(15.0, 15.7, 16.6, 18.0, 20.1, 21.5, 23.9)
+    assert peak_growing(trial152, "elements") and peak_growing(trial152, "time")
+    assert not peak_growing(trial152, "converged")
+    assert not peak_growing(lv(25.8, 26.1, 25.5, 25.4, 25.3), "elements")  # the shipped bracket's, settling
+    assert not peak_growing(lv(15.0, 16.0, 17.0, 17.5), "elements")  # the last rise, 2.9 %, is below 5 %
+    assert not peak_growing(trial152[-GROWING_LEVELS:], "elements")  # three levels are two rises
+    note = growing_note({"bracket": True, "shin": False})
+    assert "bracket" in note and "shin" not in note and "upper bound" in note
+    assert growing_note({"bracket": False}) == "" and growing_note(None) == ""
+

@@ -940,3 +940,19 @@ def test_readme_shows_both_designs_with_their_parameters_and_masses(paper_build)
     assert set(first) == set(parts)
     differ = 1000 * sum(parts[k]["mass_kg"] - first[k].mass_kg for k in parts)  # per knee
     assert float(rows["paper_first_print"][8].split()[0]) == pytest.approx(added_g - 4 * differ, abs=0.5)
+
+
+def test_the_summary_finds_a_finalists_growing_peak(tmp_path):
+    """The optimiser's summary warns of a finalist whose loadcheck.json marks a growing peak; a missing or
+    unreadable file is no warning."""
+    import json
+
+    from kneedesign.optimize.cli import _peak_growing
+
+    lc = tmp_path / "loadcheck.json"
+    lc.write_text(json.dumps({"mesh": {"peak_growing": {"bracket": True, "shin": False}}}))
+    assert _peak_growing(lc)
+    lc.write_text(json.dumps({"mesh": {"peak_growing": {"bracket": False, "shin": False}}}))
+    assert not _peak_growing(lc)
+    lc.write_text("{not json")
+    assert not _peak_growing(lc) and not _peak_growing(tmp_path / "absent.json")

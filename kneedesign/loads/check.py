@@ -788,7 +788,8 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         "mesh": {"elements": int(sum(m.elements for m in models.values())),
                  "converged": bool(all(m.converged for m in models.values())),
                  "recorded_unconverged": unconverged, "refined_for_recorded": refined_for,
-                 "stopped": {k: m.stopped for k, m in models.items()}, "max_elements": int(max_elements)},
+                 "stopped": {k: m.stopped for k, m in models.items()}, "max_elements": int(max_elements),
+                 "peak_growing": {k: peak_growing(m.levels, m.stopped) for k, m in models.items()}},
     }
     if not recorded:
         report["recorded"] = NO_LOAD
@@ -919,6 +920,33 @@ def _stopped_on(reason: str) -> str:
     """'the time budget (raise --time-budget)': a stop reason (fea.STOP_REASONS) and its remedy, if any."""
     flag = STOP_FLAGS.get(reason)
     return fea.STOP_REASONS[reason] + (f" (raise {flag})" if flag else "")
+
+
+#: refinements in a row whose largest peak rose by more than fea.CONVERGENCE_TOL that mark an unconverged part's
+#: peak as growing (`peak_growing`)
+GROWING_LEVELS = 3
+
+
+def peak_growing(levels: Sequence[Mapping], stopped: str) -> bool:
+    """Whether a part that stopped refining unconverged saw its largest peak rise by more than
+    fea.CONVERGENCE_TOL at each of its last GROWING_LEVELS refinements (`levels`: loadcheck levels with
+    ``max_peak_pa``): the mark of a singular feature the exclusion zones do not cover, e.g. a shallow re-entrant
+    crease (the 200-trial study's trial 152: 5-11 % a level over 7 levels, not slowing). Its safety factor falls
+    with refinement: the figure is an upper bound, not a converged value."""
+    if stopped == "converged" or len(levels) <= GROWING_LEVELS:
+        return False
+    p = [float(lv["max_peak_pa"]) for lv in levels[-(GROWING_LEVELS + 1):]]
+    return all(b > a * (1.0 + fea.CONVERGENCE_TOL) for a, b in zip(p, p[1:]))
+
+
+def growing_note(growing: Mapping[str, bool] | None) -> str:
+    """The sentence that names the parts of loadcheck.json's mesh ``peak_growing`` ("" for none)."""
+    parts = [k for k, v in (growing or {}).items() if v]
+    if not parts:
+        return ""
+    return (f"the peak of {', '.join(parts)} rose by more than {fea.CONVERGENCE_TOL:.0%} at each of its last "
+            f"{GROWING_LEVELS} refinements: a singular feature (a re-entrant edge or crease) is likely, and its "
+            "safety factor is an upper bound that falls with refinement, not a converged value")
 
 
 def unconverged_note(names: Sequence[str], stopped: Mapping[str, str] | None = None) -> str:
@@ -1093,3 +1121,6 @@ def print_table(report: dict, details: dict | None = None, console=None) -> None
     note = unconverged_note(m.get("recorded_unconverged") or [], m.get("stopped"))
     if note:
         console.print(f"note: {note}")
+    note = growing_note(m.get("peak_growing"))
+    if note:
+        console.print(f"[yellow]warning[/]: {note}")

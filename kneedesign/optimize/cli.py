@@ -56,12 +56,17 @@ def print_summary(s) -> None:
         c.print(f"  screening vs converged SF on {err['n']} finalist(s): error {100 * err['min']:+.1f} % to "
                 f"{100 * err['max']:+.1f} %; a screening SF of {err['needed_screening_safety_factor']:.2f} would "
                 f"have guaranteed {summary['required_safety_factor']:g} on them")
-    unconverged = [str(e["trial"]) for e in summary["finalists"] + summary["dropped"]
+    unconverged = [e for e in summary["finalists"] + summary["dropped"]
                    if e.get("verified") and (e.get("converged") or {}).get("fea_converged") == 0.0]
     if unconverged:
-        c.print(f"  [yellow]warning[/]: the converged check of trial(s) {', '.join(unconverged)} stopped refining "
-                "unconverged (time_budget_s, or the load check's element cap: see their loadcheck.json's mesh "
-                "\"stopped\"); their SF is not a converged figure")
+        c.print(f"  [yellow]warning[/]: the converged check of trial(s) {', '.join(str(e['trial']) for e in unconverged)} "
+                "stopped refining unconverged (time_budget_s, or the load check's element cap: see their "
+                "loadcheck.json's mesh \"stopped\"); their SF is not a converged figure")
+        growing = [str(e["trial"]) for e in unconverged if _peak_growing(s.out_dir / str(e.get("loadcheck") or ""))]
+        if growing:
+            c.print(f"  [yellow]warning[/]: in trial(s) {', '.join(growing)} the peak rose at each of the last "
+                    "refinements (loadcheck.json's mesh \"peak_growing\"): a singular feature is likely, their SF "
+                    "is an upper bound")
     cal = summary.get("screening_calibration") or {}
     if cal.get("margin") is not None:
         left = cal.get("left_out_unconverged") or []
@@ -93,3 +98,13 @@ def print_summary(s) -> None:
     if rec:
         c.print(f"  recommended: trial {rec['trial']}" + (f" (the {rec['enqueued']!r} preset)" if rec["enqueued"] else "")
                 + f", design {rec['design_hash'][:16]}: the best verified {rec['objective']}")
+
+
+def _peak_growing(path: Path) -> bool:
+    """Whether a finalist's loadcheck.json marks a part's peak as growing (False when it cannot be read)."""
+    import json
+
+    try:
+        return any((json.loads(path.read_text()).get("mesh") or {}).get("peak_growing", {}).values())
+    except (OSError, ValueError, AttributeError):
+        return False
