@@ -418,19 +418,15 @@ def von_mises(s: np.ndarray) -> np.ndarray:
                               + 3.0 * (yz ** 2 + xz ** 2 + xy ** 2), 0.0))
 
 
-def _von_mises_basis() -> np.ndarray:
-    """(5, 6) A with von_mises(s) = |A s| for Voigt s: A^T A is the quadratic form of von Mises squared
-    (rank 5: a hydrostatic stress has none), so a stress known by its projections A s needs only their norm."""
-    Q = np.zeros((6, 6))
-    Q[:3, :3] = -0.5
-    np.fill_diagonal(Q, [1.0, 1.0, 1.0, 3.0, 3.0, 3.0])
-    w, V = np.linalg.eigh(Q)
-    keep = w > 1e-12
-    return (V[:, keep] * np.sqrt(w[keep])).T
-
-
-#: (5, 6) see `_von_mises_basis`
-VON_MISES_BASIS = _von_mises_basis()
+#: (5, 6) A with von_mises(s) = |A s| for Voigt s (xx, yy, zz, yz, xz, xy): von Mises squared is 3/2 |dev s|^2
+#: over the normal stresses (the deviatoric plane's orthonormal basis (1, -1, 0)/sqrt 2 and (1, 1, -2)/sqrt 6,
+#: scaled by sqrt(3/2)) plus 3 times each shear squared, so a stress known by its projections needs only their norm
+VON_MISES_BASIS = np.array([[math.sqrt(3) / 2, -math.sqrt(3) / 2, 0.0, 0.0, 0.0, 0.0],
+                            [0.5, 0.5, -1.0, 0.0, 0.0, 0.0],
+                            [0.0, 0.0, 0.0, math.sqrt(3), 0.0, 0.0],
+                            [0.0, 0.0, 0.0, 0.0, math.sqrt(3), 0.0],
+                            [0.0, 0.0, 0.0, 0.0, 0.0, math.sqrt(3)]])
+VON_MISES_BASIS.flags.writeable = False
 
 
 def _norm_last(x: np.ndarray) -> np.ndarray:
