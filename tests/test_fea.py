@@ -731,3 +731,12 @@ def test_a_new_case_is_settled_on_the_levels_only_where_they_refined():
     both = converge(build, E, NU, [ROOT], tips, [load_a, load_b], max_levels=4)
     assert both.converged and list(settled_on([both.unit, *both.previous], [load_a, load_b])) == [True, True]
     assert not settled_on(levels[:1], [load_a]).any()  # one level settles nothing
+
+
+def test_a_flat_tetrahedron_is_named_not_a_linear_algebra_error():
+    """The closed-form assembly inverts each element's Jacobian: a zero-volume tetrahedron (all four vertices in
+    one plane) is a GeometryError that says so, not numpy's LinAlgError."""
+    nodes = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0]], float) * 0.01
+    fea._affine_inverse(nodes, np.array([[0, 1, 2, 3]]))  # a proper one inverts
+    with pytest.raises(GeometryError, match="flat"):
+        fea._affine_inverse(nodes, np.array([[0, 1, 2, 3], [0, 1, 2, 4]]))

@@ -719,7 +719,7 @@ class ElasticModel:
         del H
         for i in range(3):
             Ke[..., i, i] += trace
-        self.K_upper = _block_csr_upper(self.element_dofs, Ke, self.n_nodes, oriented=True)
+        self.K_upper = _block_csr_upper(self.element_dofs, Ke, self.n_nodes)
         n = self.n_dofs
         # fixed DOFs: every P2 node on a fixed facet
         fixed_nodes = []
@@ -1147,7 +1147,11 @@ def _affine_inverse(nodes: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np
     element (x = p0 + J X, the columns of J the edges p_k - p0) and |det J| (six times the volume)."""
     p = nodes[tets]
     J = (p[:, 1:] - p[:, :1]).transpose(0, 2, 1)  # (m, 3, 3): J[e, i, k] = (p_k - p_0)_i
-    return np.linalg.inv(J), np.abs(np.linalg.det(J))
+    try:
+        inv = np.linalg.inv(J)
+    except np.linalg.LinAlgError:  # one J exactly singular: a flat tetrahedron
+        raise GeometryError("FEA mesh has a flat (zero-volume) tetrahedron") from None
+    return inv, np.abs(np.linalg.det(J))
 
 
 def _triangle_edges(tris: np.ndarray) -> np.ndarray:
@@ -1166,22 +1170,20 @@ def _symmetric_product(U: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
     return U @ x + U.T @ x - (d[:, None] * x if x.ndim == 2 else d * x)
 
 
-def _block_csr_upper(element_nodes: np.ndarray, pair_blocks: np.ndarray, n_nodes: int,
-                     oriented: bool = False) -> sp.csr_matrix:
+def _block_csr_upper(element_nodes: np.ndarray, pair_blocks: np.ndarray, n_nodes: int) -> sp.csr_matrix:
     """Upper triangle (diagonal included) of the symmetric global matrix (3 n, 3 n) of element 3 x 3 node
     blocks, duplicates summed (half the pairs of the full matrix to sort and sum).
 
-    Each element's pairs a <= b are given, placed at (min, max) of their global nodes (when that swaps them,
-    the block is transposed: in a symmetric element matrix block (b, a) is block (a, b) transposed); the
-    node-diagonal blocks are whole and their lower part is cut at the end.
+    Each element's pairs a <= b are placed at (min, max) of their global nodes, so a pair whose global nodes
+    are swapped must come with the transposed block (in a symmetric element matrix block (b, a) is block
+    (a, b) transposed; `ElasticModel._assemble` builds them so); the node-diagonal blocks are whole and their
+    lower part is cut at the end.
 
     Args:
         element_nodes: (m, k) node numbers of each element.
-        pair_blocks: (m, P, 3, 3) block (a, b) of each (symmetric) element matrix, coupling node a to node b,
-            for the P = k (k + 1) / 2 pairs of ``np.triu_indices(k)`` in that order.
+        pair_blocks: (m, P, 3, 3) the block of each element pair, coupling node min(a, b) to node max(a, b) by
+            global number, for the P = k (k + 1) / 2 pairs of ``np.triu_indices(k)`` in that order.
         n_nodes: node count; DOF 3 p + i is component i of node p.
-        oriented: the blocks of the pairs whose global nodes are swapped (a's above b's) are given transposed
-            already (the assembly builds them so, which saves a gather and a scatter of the swapped ones).
     """
     m, k = element_nodes.shape
     a, b = np.triu_indices(k)
@@ -1190,11 +1192,8 @@ def _block_csr_upper(element_nodes: np.ndarray, pair_blocks: np.ndarray, n_nodes
     order = np.argsort(key)
     key = key[order]
     starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-    picked = pair_blocks.reshape(m * len(a), 3, 3)[order]
-    if not oriented:
-        swap = (na > nb).ravel()[order]
-        picked[swap] = picked[swap].transpose(0, 2, 1)
-    summed = np.add.reduceat(picked.reshape(-1, 9), starts, axis=0)
+    picked = pair_blocks.reshape(m * len(a), 9)[order]
+    summed = np.add.reduceat(picked, starts, axis=0)
     pairs = key[starts]
     indptr = np.r_[0, np.cumsum(np.bincount(pairs // n_nodes, minlength=n_nodes))]
     full = sp.bsr_matrix((summed.reshape(-1, 3, 3), pairs % n_nodes, indptr), shape=(3 * n_nodes, 3 * n_nodes))
