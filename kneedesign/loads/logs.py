@@ -25,7 +25,7 @@ from typing import Mapping
 import numpy as np
 
 from ..errors import InputFileError, ParameterError
-from ..fsutil import read_text_input, replacing
+from ..fsutil import open_npz, read_text_input, replacing
 from ..names import JOINT_NAMES, JOINTS, LEGS
 from ..tolerances import ROUNDING_REL
 AXES: tuple[str, ...] = ("x", "y", "z")
@@ -333,7 +333,7 @@ def read_npz(path: str | os.PathLike) -> LoadLog:
     """
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with open_npz(path) as z:
             raw = {k: z[k] for k in z.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as err:
         raise InputFileError(f"{path}: not a readable .npz file ({err})") from None
