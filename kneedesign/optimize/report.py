@@ -277,16 +277,16 @@ def finish(optuna, spec: OptimizeSpec, study, out: Path, ex, evaluator, nthread:
     finalists.sort(key=lambda e: _sort_key(e["converged"].get(key), direction))
     for i, e in enumerate(finalists, 1):
         e["rank"] = i
-    errors = [e["sf_error"] for e in finalists + dropped if e.get("sf_error") is not None]
+    checked = [e for e in finalists + dropped if e.get("sf_error") is not None]
+    errors = [e["sf_error"] for e in checked]
     ratios = [1 + x for x in errors]
     # the margin is calibrated on the checks that converged: a check stopped on the element cap or the budget
     # has no converged SF to measure the screening against (on a re-entrant crease its peak grows at every
     # level: the 200-trial run's trial 152, 15.0 -> 23.9 MPa over 7 levels, SF 2.80 screened, 1.76 at the cap,
     # would have put the margin at 1.87, screening SF 3.75, above the shipped default's own 2.31)
-    unsettled = [e["trial"] for e in finalists + dropped
-                 if e.get("sf_error") is not None and (e.get("converged") or {}).get("fea_converged") == 0.0]
-    settled = [1 + e["sf_error"] for e in finalists + dropped
-               if e.get("sf_error") is not None and e["trial"] not in unsettled]
+    stopped_short = [e["converged"].get("fea_converged") == 0.0 for e in checked]
+    unsettled = [e["trial"] for e, short in zip(checked, stopped_short) if short]
+    settled = [1 + e["sf_error"] for e, short in zip(checked, stopped_short) if not short]
     summary = {
         "study": spec.name, "definition_hash": spec.definition_hash,
         "objectives": [list(o) for o in spec.objectives],
