@@ -8,7 +8,11 @@ loads come twice: the first log scaled by 1.1 (a heavier robot on the same gait:
 check refined, so the cached levels settle them, `fea.settled_on`) and another log (seed 2, x 1.3: some of its
 samples peak where the mesh was not refined, and it is refined for them).
 
-    python benchmarks/loadcheck_time.py [--loads FILE] [--keep-cache] [--variants]
+    python benchmarks/loadcheck_time.py [--loads FILE] [--keep-cache] [--variants] [--whole-levels]
+
+--whole-levels also runs the converged cold check with each refinement level solved on the whole part (the
+default solves it on the elements within `check.SUBMODEL_BUFFER_M` of the refined ones) and prints the largest
+difference of a case's peak between the two.
 
 Uses a fresh temporary $KNEEDESIGN_CACHE unless --keep-cache. The default log is synthetic: the stance of
 legged_gym with foot forces swinging around a quarter of the weight, torques from statics. The bracket and
@@ -83,6 +87,9 @@ def main() -> int:
     ap.add_argument("--keep-cache", action="store_true", help="use the normal $KNEEDESIGN_CACHE")
     ap.add_argument("--time-budget", type=float, default=90.0, help="bracket refinement budget [s]")
     ap.add_argument("--variants", action="store_true", help="also measure the screening error on 6 designs")
+    ap.add_argument("--whole-levels", action="store_true",
+                    help="also run the converged cold check with every refinement level solved whole, and print "
+                         "its time and each case's difference from the submodel levels' result")
     ap.add_argument("--supports-levels", type=int, default=0, metavar="N",
                     help="also refine the default bracket N levels with each bolt-support model and print the "
                          "governing corner cases' safety factors per level (mesh independence)")
@@ -108,6 +115,9 @@ def main() -> int:
     kw = dict(progress=say, time_budget_s=args.time_budget)
     runs = [("screening cold", lambda: check_design(d, None, out / "screen", log=log1, screening=True, **kw), 3),
             ("converged cold", lambda: check_design(d, None, out / "cold", log=log1, **kw), 15),
+            *([("converged cold, every level whole",
+                lambda: check_design(d, None, out / "whole", log=log1, whole_levels=True, **kw), 15)]
+              if args.whole_levels else []),
             ("new loads of the same gait, cached",
              lambda: check_design(d, None, out / "same", log=log1.scaled(1.1), pictures=False, **kw), 1),
             ("new loads, cached", lambda: check_design(d, None, out / "warm", log=log2, pictures=False, **kw), 1)]
@@ -121,6 +131,16 @@ def main() -> int:
         print(f"{label}: {dt:.1f} s wall, {cpu:.1f} s CPU (goal {goal} s wall), load {os.getloadavg()[0]:.1f} | "
               f"{m['elements']} elements, converged {m['converged']} | min SF {r.report['min_safety_factor']:.2f} | "
               f"{parts}\n    phases: {phase_split(r.details)}", flush=True)
+    if args.whole_levels:
+        sub = {c["name"]: c for c in results["converged cold"].report["cases"]}
+        whole = results["converged cold, every level whole"].report
+        # the cases the refinement watched: below twice the required factor
+        diff = [(sub[c["name"]]["max_von_mises_pa"] / c["max_von_mises_pa"] - 1.0, c["name"]) for c in whole["cases"]
+                if min(c["safety_factor"], c["fatigue_safety_factor"] or np.inf) < 2 * whole["required_safety_factor"]]
+        diff = diff or [(0.0, "none")]
+        worst_diff = max(diff, key=lambda x: abs(x[0]))
+        print(f"submodel levels against whole levels: peaks differ by {worst_diff[0]:+.2%} at most ({worst_diff[1]}) "
+              f"over the {len(diff)} cases below twice the required factor", flush=True)
     worst = sorted(results["converged cold"].report["cases"], key=lambda c: c["safety_factor"])[:5]
     for c in worst:
         f = c["fatigue_safety_factor"]

@@ -408,6 +408,56 @@ def test_refinement_converges_to_the_hole_not_to_its_facets():
     assert on_wall.sum() > 1000 and np.all(np.abs(r[on_wall] - d / 2) < 1e-12)
 
 
+def test_a_submodel_with_the_whole_solution_on_its_kept_nodes_reproduces_the_whole_solve(cantilever):
+    """The algebra of `Prescribed`: solving only the elements near the root, with every other node given the
+    whole model's own displacement, gives back the whole model's displacement and stress (each solve meets the
+    residual contract, so each stress is within STRESS_RTOL of its peak), and the kept nodes exactly."""
+    from kneedesign.loads.fea import Prescribed
+
+    whole, _ = cantilever
+    near_root = whole.nodes_m[whole.tets].mean(axis=1)[:, 0] < 0.03
+    sub = ElasticModel(whole.nodes_m, whole.tets, E, NU, [ROOT], [TIP],
+                       prescribed=Prescribed(near_root, whole.basis.doflocs.T, whole.unit_displacement))
+    assert 0 < len(sub.free) < len(whole.free) / 2
+    kept = np.setdiff1d(np.arange(sub.n_dofs), sub.free)
+    assert np.array_equal(sub.unit_displacement[kept], whole.unit_displacement[kept])
+    s_sub, s_whole = sub.unit_stress_pa, whole.unit_stress_pa
+    peak = np.abs(s_whole).max(axis=(1, 2, 3))
+    assert np.all(np.abs(s_sub - s_whole).max(axis=(1, 2, 3)) <= 2 * STRESS_RTOL * peak)
+    with pytest.raises(ValueError, match="not nodes of the previous model"):  # a kept node the old model lacks
+        moved = whole.basis.doflocs.T + 1e-4
+        ElasticModel(whole.nodes_m, whole.tets, E, NU, [ROOT], [TIP],
+                     prescribed=Prescribed(near_root, moved, whole.unit_displacement))
+
+
+def test_submodel_levels_match_whole_levels_at_the_hole():
+    """Refinement levels solved as submodels (the elements within 8 mm of the refined ones; the rest keep the
+    previous level's displacement) against the same levels solved whole, on the plate with the hole above: every
+    level's peak within 0.5 % of the whole solve's (the kept nodes are the only approximation: measured 0.01-0.03 %
+    at buffers of 2-8 mm; on the shipped bracket, where the last level's refinement differs, the converged peaks of
+    the cases below SF 4 differ by up to 1.1 %), and still within 5 % of Heywood's Kt."""
+    import manifold3d as mf
+
+    from kneedesign.geometry.mesh import cylinder, to_trimesh
+    from kneedesign.loads.fea import Cylinder
+
+    length, width, thick, d = 0.12, 0.05, 0.005, 0.01
+    plate = mf.Manifold.cube((length, width, thick)).translate((0.0, -width / 2, -thick / 2))
+    plate -= cylinder((length / 2, 0.0, -thick), (0, 0, 1), 2 * thick, d / 2, 96)
+    surface = to_trimesh(plate, "plate")
+    tip = Region.slab("tip", (length, 0, 0), (1, 0, 0), 1e-7)
+    kw = dict(tol=0.0, max_levels=2, surfaces=[Cylinder((length / 2, 0.0, 0.0), (0, 0, 1), d / 2, 96)])
+    runs = [converge(lambda: tet_mesh(surface, 0.004), E, 0.0, [ROOT], [tip], [{"tip": RegionLoad((1000.0, 0, 0))}],
+                     submodel_buffer_m=buffer, **kw) for buffer in (None, 0.008)]
+    whole, sub = ([lv.peaks_pa[0] for lv in r.levels] for r in runs)
+    assert [lv.elements for lv in runs[0].levels] == [lv.elements for lv in runs[1].levels]
+    assert all(0 < lv.solved_elements < lv.elements for lv in runs[1].levels[1:])  # the levels were submodels
+    assert runs[1].levels[0].solved_elements == runs[1].levels[0].elements
+    assert sub == pytest.approx(whole, rel=0.005)
+    heywood = (2 + (1 - d / width) ** 3) * 1000.0 / ((width - d) * thick)
+    assert sub[-1] == pytest.approx(heywood, rel=0.05)
+
+
 def _t_piece(fillet_radius_m: float, segments: int):
     """The bracket's flange disc with its arm (a flat strip down to z = -90 mm) and the bracket's own arm
     fillets, its curved faces, the clamp at the top of the disc, the load at the arm's end, the corner."""

@@ -309,7 +309,7 @@ def test_doubling_every_recorded_load_halves_every_safety_factor(tmp_path, monke
     assert not [c for c in zero["cases"] if c["name"].startswith("recorded:")]  # no load, no recorded case
     assert set(one) == {"cases", "min_safety_factor", "required_safety_factor", "pass", "mesh"}
     assert set(one["mesh"]) == {"elements", "converged", "recorded_unconverged", "refined_for_recorded", "stopped",
-                                "max_elements", "peak_growing"}
+                                "max_elements", "peak_growing", "submodel_buffer_m"}
     assert one["mesh"]["peak_growing"] == {"bracket": False, "shin": False}  # (one level: nothing to judge)
     # the recorded cases that decide (below twice the required factor) are named: the mesh is not refined for them
     deciding = {c["name"] for c in one["cases"] if c["name"].startswith("recorded:")
@@ -336,6 +336,7 @@ def test_shin_cache_is_keyed_on_the_shin_alone(setup):
     assert key(other, "bracket") != key(d, "bracket")
     assert key(d, "bracket", FeaSettings(supports="bores")) != key(d, "bracket")
     assert key(d, "shin", FeaSettings(supports="bores")) == key(d, "shin")  # the shin has no bolts
+    assert key(d, "bracket", FeaSettings(whole_levels=True)) != key(d, "bracket")  # (its levels are solved otherwise)
 
 
 def test_loadcheck_cli_rejects_unknown_supports(tmp_path):

@@ -64,8 +64,8 @@ from . import TIME_BUDGET_S, fea
 from .logs import LEGS, LoadLog, read_log
 from .statics import PartLoads, contact_points, leg_kinematics, part_loads
 
-#: bump when anything that changes cached FEA results changes (6: the wheel load on the axle's whole flats)
-FEA_VERSION = "6"
+#: bump when anything that changes cached FEA results changes (7: refinement levels solved as submodels)
+FEA_VERSION = "7"
 #: a load region along an axis stops this far short of the faces normal to it that bound it [m]: a face's triangle
 #: centroids lie on it to rounding, a flat's at least a third of a triangle's height from its edge
 FACE_CLEARANCE_M = 1e-6
@@ -81,6 +81,10 @@ LEVEL0_MAX_EDGE_M = 0.008
 #: OOM-killed too (a worker at 17 GB). Those figures carried a PARDISO leak (each level's analysis stayed in MKL's
 #: memory; fixed 2026-12-18): since, the strict build's check (101 k elements) peaks at 5.7 GB, not 6.7
 MAX_ELEMENTS = 160_000
+#: a refinement level is solved on the elements within this distance of the ones it refined, every other node kept
+#: where the previous level left it (`fea.converge`'s submodel_buffer_m; `--whole-levels` solves them whole): a
+#: level-0 element's size, so at least one unrefined element lies between the refined ones and the kept nodes
+SUBMODEL_BUFFER_M = LEVEL0_MAX_EDGE_M
 #: refinements per pass of a part's mesh (`fea.converge`'s max_levels; a one-pass check has twice as many)
 MAX_LEVELS = 4
 #: the smallest cap accepted (a shin piece's level-0 mesh has 3-6 k elements)
@@ -435,16 +439,20 @@ class FeaSettings:
         screening: level-0 mesh only (no refinement): fast, with the error `benchmarks/loadcheck_time.py`
             measures against the converged check.
         required_sf: the required safety factor; cases below twice it govern the convergence.
+        whole_levels: solve every refinement level on the whole part, not as a submodel of the elements within
+            SUBMODEL_BUFFER_M of the refined ones (slower; what the submodel is checked against).
     """
 
     supports: str = "washer"
     screening: bool = False
     required_sf: float = 2.0
+    whole_levels: bool = False
 
 
 def _common_key(settings: FeaSettings) -> dict:
     return {"fea": FEA_VERSION, "segments": FEA_SEGMENTS, "edge": LEVEL0_MAX_EDGE_M, "radius": fea.SINGULAR_RADIUS_M,
-            "settings": [settings.supports, settings.screening, settings.required_sf]}
+            "settings": [settings.supports, settings.screening, settings.required_sf, settings.whole_levels],
+            "submodel": SUBMODEL_BUFFER_M}
 
 
 def _digest(blob: dict) -> str:
@@ -543,12 +551,13 @@ def analyse_part(name: str, setup: KneeSetup, convergence_cases: Sequence[Mappin
         res = fea.converge(lambda: fea.tet_mesh(surface, LEVEL0_MAX_EDGE_M), mat.youngs_modulus_pa,
                            mat.poisson_ratio, fixed, loaded, cases, time_budget_s=time_budget_s, progress=say,
                            surfaces=surfaces, governing_stress_pa=governing, max_elements=max_elements, start=start,
+                           submodel_buffer_m=None if settings.whole_levels else SUBMODEL_BUFFER_M,
                            max_levels=0 if settings.screening or not math.isfinite(governing) else max_levels)
     except GeometryError as e:  # name the part (a mesh above the element cap, a region that selects nothing)
         raise GeometryError(f"{name}: {e}") from None
     levels = [{"elements": lv.elements, "dofs": lv.dofs, "max_peak_pa": max(lv.peaks_pa, default=0.0),
                "change": None if not math.isfinite(lv.change) else lv.change, "seconds": lv.seconds,
-               "timings": lv.timings} for lv in res.levels]
+               "timings": lv.timings, "solved_elements": lv.solved_elements} for lv in res.levels]
     # a level-0 shin is "converged" when every case of it passes twice the required factor (check_design)
     converged = res.converged and not settings.screening
     if path is not None:
@@ -666,7 +675,8 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
                  topic: str = "/joint_states", corner_path: Path | None = None,
                  progress: Callable[[str], None] | None = None, pictures: bool = True, use_cache: bool = True,
                  time_budget_s: float = TIME_BUDGET_S, log: LoadLog | None = None, supports: str = "washer",
-                 screening: bool = False, max_elements: int = MAX_ELEMENTS) -> LoadCheckResult:
+                 screening: bool = False, max_elements: int = MAX_ELEMENTS,
+                 whole_levels: bool = False) -> LoadCheckResult:
     """Check the knee bracket and the shin tube of `design` against a joint-load log and the corner cases.
 
     Writes OUT/loadcheck.json and, with `pictures`, OUT/stress_<case>.png (worst cases) and
@@ -687,6 +697,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         screening: level-0 meshes only (see FeaSettings); the report says "converged": false.
         max_elements: element cap of each part's refinement (>= MIN_MAX_ELEMENTS): a part refined up to it stops
             unconverged, and loadcheck.json's mesh ``stopped`` says so.
+        whole_levels: solve each refinement level on the whole part (see FeaSettings).
 
     Returns:
         LoadCheckResult (report = the loadcheck.json content). A log without any load adds
@@ -700,7 +711,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
         raise ParameterError(f"build orientation {orientation!r} is not valid: one of {', '.join(ORIENTATIONS)}")
     if supports not in SUPPORTS:
         raise ParameterError(f"supports={supports!r} is not valid: one of {', '.join(SUPPORTS)}")
-    settings = FeaSettings(supports, bool(screening), float(required_sf))
+    settings = FeaSettings(supports, bool(screening), float(required_sf), bool(whole_levels))
     say = progress or (lambda s: None)
     t_start = time.perf_counter()
     log = log if log is not None else read_log(loads_path, topic)
@@ -789,7 +800,9 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
                  "converged": bool(all(m.converged for m in models.values())),
                  "recorded_unconverged": unconverged, "refined_for_recorded": refined_for,
                  "stopped": {k: m.stopped for k, m in models.items()}, "max_elements": int(max_elements),
-                 "peak_growing": {k: peak_growing(m.levels, m.stopped) for k, m in models.items()}},
+                 "peak_growing": {k: peak_growing(m.levels, m.stopped) for k, m in models.items()},
+                 # a refinement level solved on the elements within this distance of its refined ones [m]
+                 "submodel_buffer_m": None if whole_levels else SUBMODEL_BUFFER_M},
     }
     if not recorded:
         report["recorded"] = NO_LOAD

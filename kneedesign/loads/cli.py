@@ -46,6 +46,9 @@ def register(subparsers) -> None:
                          "(default), or clamped bore walls")
     lc.add_argument("--screening", action="store_true",
                     help="level-0 meshes only (fast; see benchmarks/loadcheck_time.py for its error)")
+    lc.add_argument("--whole-levels", action="store_true",
+                    help="solve every refinement level on the whole part, not only round the refined elements "
+                         "(slower; to check the submodel levels against)")
     lc.add_argument("--no-cache", action="store_true", help="re-solve even if the design's FEA is cached")
     lc.add_argument("--no-pictures", action="store_true", help="skip the stress_<case>.png pictures and stress_bracket.npz")
     lc.add_argument("--quiet", action="store_true", help="no progress and no table")
@@ -92,7 +95,7 @@ def cmd_loadcheck(args: argparse.Namespace) -> int:
     res = check_design(d, args.loads, out, args.required_sf, orientation=args.orientation, topic=args.topic,
                        corner_path=args.corner_cases, progress=progress, pictures=not args.no_pictures,
                        use_cache=not args.no_cache, time_budget_s=args.time_budget, supports=args.supports,
-                       screening=args.screening,
+                       screening=args.screening, whole_levels=args.whole_levels,
                        **({} if args.max_elements is None else {"max_elements": args.max_elements}))
     if not args.quiet:
         from rich.console import Console

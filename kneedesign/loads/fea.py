@@ -95,6 +95,8 @@ COMPONENTS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 RESIDUAL_RTOL = 1e-8
 #: ... and the stress error it implies, relative to the peak von Mises stress of the solved load
 STRESS_RTOL = 1e-5
+#: a submodel's kept nodes are the previous model's own: found by position within this fraction of the part's size
+NODE_MATCH_RTOL = 1e-9
 #: double-precision refinement steps allowed to reach RESIDUAL_RTOL (a double factorisation needs 0 or 1)
 MAX_REFINEMENT_STEPS = 3
 #: preconditioned CG steps allowed on a single-precision factor before it is replaced by a double one
@@ -600,6 +602,20 @@ class Peak:
 
 
 # ------------------------------------------------------------------------------------------- model
+@dataclass(frozen=True)
+class Prescribed:
+    """A local solve of an `ElasticModel` (a submodel): only the stiffness of `elements` is assembled, only
+    the P2 nodes all of whose elements are among them are solved for, and every other node keeps the
+    displacement of a previous model of the same part at the same place (its unit-load columns, in
+    `ElasticModel.unit_rhs`'s order). Exact on the nodes it solves for, given the others: the equations of
+    those nodes involve only their own elements. `converge` uses it on a refinement level, where the nodes away
+    from the refined elements are the previous level's own."""
+
+    elements: np.ndarray            # (m,) bool over the new model's elements
+    dof_locations_m: np.ndarray     # (n, 3) the previous model's P2 node positions
+    displacement: np.ndarray        # (3 n, 6 r) the previous model's unit displacements
+
+
 class ElasticModel:
     """P2 linear-elastic model of one part with clamped and loaded boundary regions.
 
@@ -614,6 +630,7 @@ class ElasticModel:
         singular_radius_m: exclusion radius around singular edges for the peak stress [m].
         solver: factorisation, one of SOLVERS.
         precision: of a PARDISO factorisation, one of PRECISIONS (the solve meets the same contract).
+        prescribed: solve only part of the mesh, the rest as a previous model left it (see `Prescribed`).
 
     Raises:
         GeometryError: a region selects no boundary triangle, or the model is not held (singular).
@@ -621,7 +638,7 @@ class ElasticModel:
 
     def __init__(self, nodes_m: np.ndarray, tets: np.ndarray, youngs_modulus_pa: float, poisson_ratio: float,
                  fixed: Sequence[Region], loaded: Sequence[Region], singular_radius_m: float = SINGULAR_RADIUS_M,
-                 solver: str = "auto", precision: str = DEFAULT_PRECISION):
+                 solver: str = "auto", precision: str = DEFAULT_PRECISION, prescribed: Prescribed | None = None):
         from skfem import ElementTetP2
 
         if not (youngs_modulus_pa > 0 and -1 < poisson_ratio < 0.5):
@@ -642,6 +659,9 @@ class ElasticModel:
         if precision not in PRECISIONS:
             raise ParameterError(f"precision={precision!r} is not valid: one of {', '.join(PRECISIONS)}")
         self.precision = precision
+        self.prescribed = prescribed
+        if prescribed is not None and np.shape(prescribed.elements) != (len(self.tets),):
+            raise ValueError(f"prescribed.elements has shape {np.shape(prescribed.elements)}, not ({len(self.tets)},)")
         self._boundary()
         self.timings["mesh"] = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -703,23 +723,27 @@ class ElasticModel:
         # p = (a <= b) is det J_e sum_kl R[p, k, l] Jinv_e[k, i] Jinv_e[l, j]: one small product per element
         R, _ = _p2_reference_tables()
         Jinv, det = _affine_inverse(self.nodes_m, self.tets)
-        self._Jinv = Jinv
-        ne, P = len(self.tets), len(R)
+        self._Jinv = Jinv  # every element's (the stresses), the stiffness of the solved ones only
+        dofs = self.element_dofs
+        if self.prescribed is not None:
+            solved = np.flatnonzero(self.prescribed.elements)
+            Jinv, det, dofs = Jinv[solved], det[solved], dofs[solved]
+        ne, P = len(dofs), len(R)
         H = ((Jinv[:, :, None, :, None] * Jinv[:, None, :, None, :]) * det[:, None, None, None, None]).reshape(ne, 9, 9)
         # K_(ai)(bj) = lam T_aibj + mu T_ajbi + mu delta_ij sum_k T_akbk; T_ajbi takes R's transpose (k <-> l).
         # Each block goes to its global (min, max) node pair; where that swaps a and b the block is the
         # transpose, i.e. lam and mu trade places: both are one product, and the swapped pairs take the second
         RT = R.transpose(0, 2, 1)
         Ke = np.matmul((self.lam * R + self.mu * RT).reshape(P, 9), H)  # (m, P, 9)
-        pa, pb = np.triu_indices(self.element_dofs.shape[1])
-        swap = self.element_dofs[:, pa] > self.element_dofs[:, pb]
+        pa, pb = np.triu_indices(dofs.shape[1])
+        swap = dofs[:, pa] > dofs[:, pb]
         np.copyto(Ke, np.matmul((self.lam * RT + self.mu * R).reshape(P, 9), H), where=swap[..., None])
         Ke = Ke.reshape(ne, P, 3, 3)
         trace = self.mu * (H[:, :, [0, 4, 8]].sum(axis=2) @ R.reshape(P, 9).T)  # mu sum_k T_akbk, (m, P)
         del H
         for i in range(3):
             Ke[..., i, i] += trace
-        self.K_upper = _block_csr_upper(self.element_dofs, Ke, self.n_nodes)
+        self.K_upper = _block_csr_upper(dofs, Ke, self.n_nodes)
         n = self.n_dofs
         # fixed DOFs: every P2 node on a fixed facet
         fixed_nodes = []
@@ -728,8 +752,10 @@ class ElasticModel:
         fixed_nodes = np.unique(np.concatenate(fixed_nodes)) if fixed_nodes else np.zeros(0, int)
         is_fixed = np.zeros(n, bool)
         is_fixed[(3 * fixed_nodes[:, None] + np.arange(3)).ravel()] = True
-        self.free = np.flatnonzero(~is_fixed)
         self.fixed_nodes = fixed_nodes
+        if self.prescribed is not None:
+            is_fixed |= self._prescribe()
+        self.free = np.flatnonzero(~is_fixed)
         # load moments per region: m0 = int phi dA, m1_j = int phi x_j dA (scalar P2 node vectors)
         from skfem import FacetBasis, LinearForm, asm
 
@@ -753,9 +779,34 @@ class ElasticModel:
             J = np.trace(S) * np.eye(3) - S
             self.region_props[r.name] = {"area_m2": A, "centroid_m": c, "J_m4": J, "m0": m0, "m1": m1}
 
+    def _prescribe(self) -> np.ndarray:
+        """Set `_prescribed_u` (n_dofs, 6 r): the previous model's unit displacements at every node of an element
+        not solved for (found by position: they are that model's nodes), zero elsewhere; return those DOFs."""
+        p = self.prescribed
+        kept = np.zeros(self.n_nodes, bool)
+        kept[self.element_dofs[~np.asarray(p.elements, bool)].ravel()] = True
+        idx = np.flatnonzero(kept)
+        old = np.asarray(p.dof_locations_m, float).reshape(-1, 3)
+        U_old = np.asarray(p.displacement, float)
+        if U_old.shape != (3 * len(old), 6 * len(self.loaded)):
+            raise ValueError(f"prescribed.displacement has shape {U_old.shape}, not ({3 * len(old)}, "
+                             f"{6 * len(self.loaded)}): one column per unit component of each loaded region")
+        d, j = cKDTree(old).query(self.basis.doflocs.T[idx]) if len(idx) else (np.zeros(0), np.zeros(0, int))
+        tol = NODE_MATCH_RTOL * float(np.ptp(old, axis=0).max())
+        if len(idx) and float(d.max()) > tol:
+            raise ValueError(f"prescribed: {int(np.sum(d > tol))} nodes of the elements not solved for are not "
+                             f"nodes of the previous model (up to {float(d.max()):.3g} m away)")
+        P = np.zeros((self.n_nodes, 3, U_old.shape[1]))
+        P[idx] = U_old.reshape(len(old), 3, -1)[j]
+        self._prescribed_u = P.reshape(self.n_dofs, -1)
+        out = np.zeros(self.n_dofs, bool)
+        out[(3 * idx[:, None] + np.arange(3)).ravel()] = True
+        return out
+
     def _factorise(self) -> None:
         self._Kff_upper = self.K_upper[self.free][:, self.free].tocsr()  # still upper: `free` is sorted
-        self._check_held()
+        if self.prescribed is None:  # (a submodel is held by its prescribed nodes)
+            self._check_held()
         # a fixed node has all three DOFs fixed, so the free DOFs come in whole nodes
         self.factor = SpdFactor(self._Kff_upper, self.solver, upper=True, precision=self.precision, node_dofs=3)
 
@@ -771,8 +822,7 @@ class ElasticModel:
         one line; otherwise the stiffness is singular (a rigid motion costs no energy).
         """
         t = self.tets
-        faces = np.sort(np.concatenate([t[:, [0, 1, 2]], t[:, [0, 1, 3]], t[:, [0, 2, 3]], t[:, [1, 2, 3]]]), axis=1)
-        _, inv = np.unique(faces, axis=0, return_inverse=True)
+        _, inv = np.unique(_face_keys(_tet_faces(t), len(self.nodes_m)), return_inverse=True)
         m = len(t)
         owner = np.tile(np.arange(m), 4)
         # elements sharing a face are connected: element -> face incidence, then element-element graph
@@ -884,7 +934,11 @@ class ElasticModel:
         return (x if ok else None), residual
 
     def _unit_solutions(self) -> None:
-        self.unit_displacement = self.solve_rhs(self.unit_rhs())  # (n_dofs, 6 r)
+        if self.prescribed is None:
+            self.unit_displacement = self.solve_rhs(self.unit_rhs())  # (n_dofs, 6 r)
+        else:  # the solved nodes' equations with the prescribed ones moved to the right-hand side
+            P = self._prescribed_u
+            self.unit_displacement = self.solve_rhs(self.unit_rhs() - _symmetric_product(self.K_upper, P)) + P
         t0 = time.perf_counter()
         # gradients of the P2 basis at the element's vertices: grad_x phi_a = J^-T grad_X phi_a
         _, Dv = _p2_reference_tables()
@@ -1223,6 +1277,9 @@ class ConvergenceLevel:
     #: wall time [s] of each phase: mesh (tetgen or refinement, and the model's mesh set-up), assemble,
     #: factorise, solve (unit loads), stress (unit stresses, singular zones), evaluate (the cases' peaks)
     timings: dict = field(default_factory=dict)
+    #: elements solved at this level: all of them, fewer on a submodel level (`converge`'s submodel_buffer_m),
+    #: 0 on a level taken from unit stresses solved before
+    solved_elements: int | None = None
 
 
 @dataclass
@@ -1253,7 +1310,8 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
              progress: Callable[[str], None] | None = None, surfaces: Sequence[Cylinder] = (),
              solver: str = "auto", governing_stress_pa: float | None = None, settle_levels: int = 2,
              on_level: Callable[[ElasticModel, UnitStresses], None] | None = None,
-             max_elements: int | None = None, start: UnitStresses | None = None) -> Converged:
+             max_elements: int | None = None, start: UnitStresses | None = None,
+             submodel_buffer_m: float | None = None) -> Converged:
     """Refine the mesh around the stress peaks until they settle.
 
     Level 0 is the mesh `build()` returns. Each further level runs `bisections` rounds of conforming
@@ -1286,6 +1344,11 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
             region). A level-0 mesh above it is not solved: GeometryError (features far finer than the mesh
             size, e.g. a 0.1 mm fillet, make tetgen's mesh that large; two such solves side by side were
             OOM-killed on 24 GB).
+        submodel_buffer_m: solve a refined level only on the elements within this distance [m] of the ones
+            this level's refinement changed, every other node keeping the previous level's displacement (a
+            displacement-driven submodel, `Prescribed`; None: solve every level whole). The elements outside
+            are the previous level's, so the only approximation is that the change of stiffness inside does
+            not move the nodes `submodel_buffer_m` away from it; the level-0 solve is always whole.
 
     Returns:
         Converged with the finest model, history and flag.
@@ -1321,11 +1384,18 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
         if level == 0 and start is not None:
             model, unit, solved = None, start, dict.fromkeys(("mesh", "assemble", "factorise", "solve", "stress"), 0.0)
             n_dofs = 3 * (len(start.nodes_m) + len(_edges(start.tets)))  # P2: a node per vertex and per edge
+            n_solved = 0
             t_eval = time.perf_counter()
         else:
+            prescribed = None
+            if submodel_buffer_m is not None and model is not None:  # the previous level's model, solved here
+                sub = _submodel_elements(nodes, tets, len(model.nodes_m), submodel_buffer_m)
+                if sub is not None:
+                    prescribed = Prescribed(sub, model.basis.doflocs.T, model.unit_displacement)
             model = ElasticModel(nodes, tets, youngs_modulus_pa, poisson_ratio, fixed, loaded, singular_radius_m,
-                                 solver)
+                                 solver, prescribed=prescribed)
             solved, n_dofs = model.timings, model.n_dofs
+            n_solved = len(tets) if prescribed is None else int(np.count_nonzero(prescribed.elements))
             t_eval = time.perf_counter()
             unit = model.unit_stresses()
         C = np.array([unit.coefficients(c) for c in cases]).reshape(len(cases), -1)
@@ -1348,9 +1418,10 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
         if on_level is not None and model is not None:
             on_level(model, unit)
         levels.append(ConvergenceLevel(unit.n_elements, n_dofs, tuple(map(float, peaks)), change, dt + t_mesh,
-                                       timings))
+                                       timings, n_solved))
         if progress:
-            progress(f"level {level}: {unit.n_elements} elements, {n_dofs} DOF, "
+            local = f" ({n_solved} solved)" if 0 < n_solved < unit.n_elements else ""
+            progress(f"level {level}: {unit.n_elements} elements{local}, {n_dofs} DOF, "
                      f"peak {top / 1e6:.3g} MPa, change {change:.1%}, {dt:.1f} s{' (solved before)' if model is None else ''}")
         settled = len(levels) > settle_levels and all(lv.change < tol for lv in levels[-settle_levels:])
         if top == 0.0 or settled or not judged.any():  # (or no case near the required safety factor): done
@@ -1432,6 +1503,19 @@ def settled_on(levels: Sequence[UnitStresses], cases: Sequence[Mapping[str, Regi
     return ok
 
 
+def _submodel_elements(nodes: np.ndarray, tets: np.ndarray, n_old: int, buffer_m: float) -> np.ndarray | None:
+    """(m,) bool: the elements with a vertex within `buffer_m` of a vertex of an element that refinement changed
+    (one with a vertex numbered `n_old` or above: bisection numbers the new vertices after the old ones, and
+    every child has one); None when that is every element, or none changed (solve the level whole)."""
+    changed = (np.asarray(tets) >= n_old).any(axis=1)
+    if not changed.any():
+        return None
+    d, _ = cKDTree(nodes[np.unique(tets[changed])]).query(nodes, distance_upper_bound=buffer_m)
+    near = np.isfinite(d)
+    sub = near[tets].any(axis=1)
+    return None if sub.all() else sub
+
+
 def _element_at(p: np.ndarray, tree: cKDTree, x: np.ndarray, k: int = 16) -> int:
     """The element of the (m, 4, 3) vertex array `p` that holds the point x (the nearest centroid's when none of
     the k nearest, by `tree` of the centroids, does)."""
@@ -1457,10 +1541,9 @@ def _snap_boundary_nodes(nodes: np.ndarray, tets: np.ndarray, first: int, surfac
     """
     if not surfaces or len(nodes) == first:
         return nodes
-    faces = np.sort(np.concatenate([tets[:, [0, 1, 2]], tets[:, [0, 1, 3]], tets[:, [0, 2, 3]], tets[:, [1, 2, 3]]]),
-                    axis=1)
-    uniq, counts = np.unique(faces, axis=0, return_counts=True)
-    tri = uniq[counts == 1]
+    faces = _tet_faces(tets)
+    _, where, counts = np.unique(_face_keys(faces, len(nodes)), return_index=True, return_counts=True)
+    tri = faces[where[counts == 1]]
     candidate = np.zeros(len(nodes), bool)
     candidate[tri.ravel()] = True
     candidate[:first] = False
@@ -1484,6 +1567,22 @@ def _snap_boundary_nodes(nodes: np.ndarray, tets: np.ndarray, first: int, surfac
         keep = np.unique(tets[bad])
         q[keep] = nodes[keep]
     return q
+
+
+def _tet_faces(tets: np.ndarray) -> np.ndarray:
+    """(4 m, 3) the four faces of each tetrahedron, each as a sorted vertex triple (faces 0-3 of all elements in turn)."""
+    t = np.asarray(tets)
+    return np.sort(np.concatenate([t[:, [0, 1, 2]], t[:, [0, 1, 3]], t[:, [0, 2, 3]], t[:, [1, 2, 3]]]), axis=1)
+
+
+def _face_keys(faces: np.ndarray, n_nodes: int) -> np.ndarray:
+    """One integer per sorted vertex triple (equal exactly for equal triples): np.unique of these is several times
+    as fast as np.unique(faces, axis=0), which compares rows as raw bytes after a structured view."""
+    n = int(n_nodes)
+    if n ** 3 >= 2 ** 63:  # (never at these meshes' sizes: 2 million nodes)
+        return np.unique(faces, axis=0, return_inverse=True)[1].ravel()
+    f = np.asarray(faces, np.int64)
+    return (f[:, 0] * n + f[:, 1]) * n + f[:, 2]
 
 
 def _edges(tets: np.ndarray) -> np.ndarray:
