@@ -505,6 +505,26 @@ def test_fillet_lowers_the_reentrant_peak_and_it_stops_growing(radius):
         assert max(near_corner) < 10e6
 
 
+def test_a_peak_on_the_rim_of_a_sharp_edges_zone_is_marked():
+    """At a sharp re-entrant edge the stress rises without bound into the zone the peak leaves out, so the peak
+    lands on that zone's rim, and it is lower than the same part's with the edge rounded (the zone hides the
+    corner): the t-piece's level-0 peak is 4.5 MPa on the rim with the sharp edge, 9.2 MPa on a 4 mm fillet,
+    and only the first is marked `at_sharp_edge_zone` (the clamp's and the load's rims are excluded zones too,
+    but not a corner of the part: they do not mark a peak)."""
+    from kneedesign.loads.check import FEA_SEGMENTS
+
+    load = {"end": RegionLoad((100.0, 0.0, 0.0))}
+    peaks = []
+    for radius, segments in ((0.0, 24), (0.004, FEA_SEGMENTS)):
+        surface, coves, _ = _t_piece(radius, segments)
+        res = converge(lambda: tet_mesh(surface, 0.008), E, NU, [Region.ball("top", (0, 0, 0.035), 0.02)],
+                       [Region.slab("end", (0, 0, -0.09), (0, 0, 1), 1e-7)], [load], max_levels=0, surfaces=coves)
+        peaks.append(res.unit.peak(res.unit.coefficients(load)))
+    sharp, rounded = peaks
+    assert sharp.at_sharp_edge_zone and not rounded.at_sharp_edge_zone
+    assert sharp.von_mises_pa < 0.6 * rounded.von_mises_pa
+
+
 def _face_t_piece(face_radius_m: float, arm_height_m: float = 0.03):
     """The bracket's flange disc (first print, 24 segments) cut flush with the top of a straight-sided strip arm
     standing out of its outer face (x in +-r_c, y to t_f + 30 mm, z in [-r_f, -0.3 r_f]: no top corner), with

@@ -309,7 +309,7 @@ def test_doubling_every_recorded_load_halves_every_safety_factor(tmp_path, monke
     assert not [c for c in zero["cases"] if c["name"].startswith("recorded:")]  # no load, no recorded case
     assert set(one) == {"cases", "min_safety_factor", "required_safety_factor", "pass", "mesh"}
     assert set(one["mesh"]) == {"elements", "converged", "recorded_unconverged", "refined_for_recorded", "stopped",
-                                "max_elements", "peak_growing", "submodel_buffer_m"}
+                                "max_elements", "peak_growing", "submodel_buffer_m", "at_sharp_edge_zone"}
     assert one["mesh"]["peak_growing"] == {"bracket": False, "shin": False}  # (one level: nothing to judge)
     # the recorded cases that decide (below twice the required factor) are named: the mesh is not refined for them
     deciding = {c["name"] for c in one["cases"] if c["name"].startswith("recorded:")
@@ -319,7 +319,8 @@ def test_doubling_every_recorded_load_halves_every_safety_factor(tmp_path, monke
     assert one["mesh"]["stopped"]["bracket"] == "time" and one["mesh"]["max_elements"] == MAX_ELEMENTS
     assert zero["mesh"]["recorded_unconverged"] == []
     for c in one["cases"]:
-        assert set(c) == {"name", "max_von_mises_pa", "safety_factor", "fatigue_safety_factor", "pass", "location_m"}
+        assert set(c) == {"name", "max_von_mises_pa", "safety_factor", "fatigue_safety_factor", "pass", "location_m",
+                          "at_sharp_edge_zone"}
 
 
 def test_shin_cache_is_keyed_on_the_shin_alone(setup):

@@ -20,7 +20,7 @@ settle. Here, not in `.check`, so that the command lines read it without importi
 # before the build starts.
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "check": ("STRESS_FIELD_FILE", "LoadCheckResult", "check_design", "check_max_elements", "check_time_budget",
-              "corner_cases_path",
+              "corner_cases_path", "sharp_edge_note",
               "growing_note", "knee_setup", "read_stress_field", "run_loadcheck", "safe_name", "unconverged_note"),
     "logs": ("LoadLog", "read_log", "write_csv"),
     "record": ("record_controlled", "record_scenario"),

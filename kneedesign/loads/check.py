@@ -604,6 +604,7 @@ def _check_cached(u: fea.UnitStresses) -> None:
     ok = (u.nodes_m.shape == (n, 3) and u.tets.shape == (m, 4) and m > 0 and r > 0
           and u.region_centroids_m.shape == (r, 3) and u.unit_stress_pa.shape == (6 * r, m, 4, 6)
           and u.excluded.shape == (m,) and int(u.tets.min()) >= 0 and int(u.tets.max()) < n
+          and (u.edge_zone is None or np.shape(u.edge_zone) == (m,))
           and bool(np.isfinite(u.unit_stress_pa).all()) and bool(np.isfinite(u.nodes_m).all()))
     if not ok:
         raise ValueError("arrays of inconsistent shape or value")
@@ -632,7 +633,7 @@ def _entry(name: str, peak: fea.Peak, model: PartModel, cyclic: bool, required_s
     ok = sf >= required_sf and (fsf is None or fsf >= required_sf)
     return {"name": name, "max_von_mises_pa": float(sigma), "safety_factor": float(sf),
             "fatigue_safety_factor": None if fsf is None else float(fsf), "pass": bool(ok),
-            "location_m": [float(x) for x in peak.location_m]}
+            "location_m": [float(x) for x in peak.location_m], "at_sharp_edge_zone": bool(peak.at_sharp_edge_zone)}
 
 
 def _case_factor(entry: dict) -> float:
@@ -801,6 +802,9 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
                  "recorded_unconverged": unconverged, "refined_for_recorded": refined_for,
                  "stopped": {k: m.stopped for k, m in models.items()}, "max_elements": int(max_elements),
                  "peak_growing": {k: peak_growing(m.levels, m.stopped) for k, m in models.items()},
+                 # the cases below twice the required factor whose peak is on the rim of an excluded zone
+                 "at_sharp_edge_zone": [c["name"] for c, f in zip(cases, factors)
+                                      if c["at_sharp_edge_zone"] and f < GOVERNING_RATIO * required_sf],
                  # a refinement level solved on the elements within this distance of its refined ones [m]
                  "submodel_buffer_m": None if whole_levels else SUBMODEL_BUFFER_M},
     }
@@ -960,6 +964,16 @@ def growing_note(growing: Mapping[str, bool] | None) -> str:
     return (f"the peak of {', '.join(parts)} rose by more than {fea.CONVERGENCE_TOL:.0%} at each of its last "
             f"{GROWING_LEVELS} refinements: a singular feature (a re-entrant edge or crease) is likely, and its "
             "safety factor is an upper bound that falls with refinement, not a converged value")
+
+
+def sharp_edge_note(names: Sequence[str] | None) -> str:
+    """The sentence that names loadcheck.json's mesh ``at_sharp_edge_zone`` cases ("" for none)."""
+    if not names:
+        return ""
+    shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+    return (f"the peak of {len(names)} case(s) below twice the required safety factor ({shown}) is on the rim of the "
+            f"zone the check leaves out round a sharp concave edge ({fea.SINGULAR_RADIUS_M * 1e3:g} mm): the stress "
+            "rises into it, so the part's true peak at that re-entrant corner is not checked; round the edge")
 
 
 def unconverged_note(names: Sequence[str], stopped: Mapping[str, str] | None = None) -> str:
@@ -1135,5 +1149,8 @@ def print_table(report: dict, details: dict | None = None, console=None) -> None
     if note:
         console.print(f"note: {note}")
     note = growing_note(m.get("peak_growing"))
+    if note:
+        console.print(f"[yellow]warning[/]: {note}")
+    note = sharp_edge_note(m.get("at_sharp_edge_zone"))
     if note:
         console.print(f"[yellow]warning[/]: {note}")

@@ -449,6 +449,8 @@ class UnitStresses:
             force [1 N] / moment [1 N m] component, components ordered Fx Fy Fz Mx My Mz per region.
         excluded: (m,) elements near singular edges, left out of the peak.
         singular_radius_m: exclusion radius used.
+        edge_zone: (m,) the excluded elements near a free sharp concave edge (a re-entrant corner of the part's
+            own geometry, not a region's rim), or None when not known.
     """
 
     nodes_m: np.ndarray
@@ -458,10 +460,20 @@ class UnitStresses:
     unit_stress_pa: np.ndarray
     excluded: np.ndarray
     singular_radius_m: float
+    edge_zone: np.ndarray | None = None
 
     @property
     def n_elements(self) -> int:
         return int(len(self.tets))
+
+    @functools.cached_property
+    def _rim_vertices(self) -> np.ndarray:
+        """(n,) bool: the vertices of an element excluded round a sharp concave edge (`edge_zone`): a peak on one
+        is on the rim of that zone."""
+        rim = np.zeros(len(self.nodes_m), bool)
+        if self.edge_zone is not None:
+            rim[self.tets[np.asarray(self.edge_zone, bool)].ravel()] = True
+        return rim
 
     @functools.cached_property
     def _deviatoric(self) -> np.ndarray:
@@ -517,7 +529,8 @@ class UnitStresses:
             best = np.argmax(vm.reshape(len(vm), -1), axis=1)
             for k, i in enumerate(best):
                 e, q = divmod(int(i), 4)
-                out.append(Peak(float(vm[k, e, q]), self.nodes_m[self.tets[e, q]].copy(), float(raw[k]), e))
+                out.append(Peak(float(vm[k, e, q]), self.nodes_m[self.tets[e, q]].copy(), float(raw[k]), e,
+                                bool(self._rim_vertices[self.tets[e, q]])))
         return out
 
     def transformed(self, rotation: np.ndarray, offset_m: np.ndarray) -> "UnitStresses":
@@ -532,7 +545,7 @@ class UnitStresses:
         T = np.einsum("ia,...ab,jb->...ij", R, T, R)
         return UnitStresses(self.nodes_m @ R.T + t, self.tets, self.region_names, self.region_centroids_m @ R.T + t,
                             _tensor_to_voigt(T).reshape(self.unit_stress_pa.shape), self.excluded,
-                            self.singular_radius_m)
+                            self.singular_radius_m, self.edge_zone)
 
     # --- cache -------------------------------------------------------------------------------
     def rounded(self) -> "UnitStresses":
@@ -540,7 +553,7 @@ class UnitStresses:
         cached result agree to the last digit)."""
         return UnitStresses(self.nodes_m, self.tets, self.region_names, self.region_centroids_m,
                             self.unit_stress_pa.astype(np.float32).astype(float), self.excluded,
-                            self.singular_radius_m)
+                            self.singular_radius_m, self.edge_zone)
 
     def save(self, path, previous: Sequence["UnitStresses"] = (), **meta) -> None:
         """Write to an .npz (stress as float32) atomically; `meta` entries are stored as strings. `previous`: the
@@ -553,12 +566,14 @@ class UnitStresses:
                 raise ValueError("a previous level has other load regions")
             levels.update({f"previous{i}_nodes_m": u.nodes_m, f"previous{i}_tets": u.tets,
                            f"previous{i}_unit_stress_pa": u.unit_stress_pa.astype(np.float32),
-                           f"previous{i}_excluded": u.excluded})
+                           f"previous{i}_excluded": u.excluded,
+                           **({} if u.edge_zone is None else {f"previous{i}_edge_zone": u.edge_zone})})
         with replacing(path, ".tmp.npz") as tmp:
             np.savez(tmp, nodes_m=self.nodes_m, tets=self.tets, region_names=np.array(self.region_names),
                      region_centroids_m=self.region_centroids_m,
                      unit_stress_pa=self.unit_stress_pa.astype(np.float32), excluded=self.excluded,
                      singular_radius_m=self.singular_radius_m, **levels,
+                     **({} if self.edge_zone is None else {"edge_zone": self.edge_zone}),
                      **{f"meta_{k}": np.array(str(v)) for k, v in meta.items()})
 
     @staticmethod
@@ -566,7 +581,7 @@ class UnitStresses:
         with open_npz(path) as z:
             us = UnitStresses(z["nodes_m"], z["tets"], tuple(str(x) for x in z["region_names"]),
                               z["region_centroids_m"], z["unit_stress_pa"].astype(float), z["excluded"],
-                              float(z["singular_radius_m"]))
+                              float(z["singular_radius_m"]), z["edge_zone"] if "edge_zone" in z.files else None)
             meta = {k[5:]: str(z[k]) for k in z.files if k.startswith("meta_")}
         return us, meta
 
@@ -578,7 +593,8 @@ class UnitStresses:
                 k = f"previous{len(out)}"
                 out.append(UnitStresses(z[f"{k}_nodes_m"], z[f"{k}_tets"], self.region_names, self.region_centroids_m,
                                         z[f"{k}_unit_stress_pa"].astype(float), z[f"{k}_excluded"],
-                                        self.singular_radius_m))
+                                        self.singular_radius_m,
+                                        z[f"{k}_edge_zone"] if f"{k}_edge_zone" in z.files else None))
         return out
 
 
@@ -599,6 +615,9 @@ class Peak:
     location_m: np.ndarray       # where (a mesh vertex) [m]
     raw_von_mises_pa: float      # over every element
     element: int
+    #: the peak is at a vertex of an element excluded round a sharp concave edge of the part (UnitStresses.edge_zone):
+    #: on that zone's rim, so the stress rises into it and the re-entrant corner's own peak is not checked
+    at_sharp_edge_zone: bool = False
 
 
 # ------------------------------------------------------------------------------------------- model
@@ -972,16 +991,18 @@ class ElasticModel:
     def _singular_elements(self) -> np.ndarray:
         """Elements with a vertex within `singular_radius_m` of a singular surface edge, or within a fixed
         region's own `exclusion_m` of its surface."""
-        out = self._near_segments(self._singular_segments(), self.singular_radius_m)
+        seg, sharp = self._singular_segments()
+        out = self._near_segments(seg, self.singular_radius_m)
+        self.edge_zone = self._near_segments(seg[sharp], self.singular_radius_m) & out
         for r in self.fixed:
             if r.exclusion_m is not None and r.exclusion_m > self.singular_radius_m:
                 t = self.boundary_tris[self.region_facets[r.name]]
                 out |= self._near_segments(_triangle_edges(t), r.exclusion_m)
         return out
 
-    def _singular_segments(self) -> np.ndarray:
+    def _singular_segments(self) -> tuple[np.ndarray, np.ndarray]:
         """(k, 2) vertex pairs of the singular surface edges: rims of regions, sharp free concave edges, every
-        edge of a fixed surface."""
+        edge of a fixed surface; and (k,) which of them are sharp free concave edges (the part's own corners)."""
         tri = self.boundary_tris
         surf = trimesh.Trimesh(self.nodes_m, tri, process=False)
         adj = surf.face_adjacency
@@ -993,11 +1014,13 @@ class ElasticModel:
             in_region[self.region_facets[r.name], i] = True
         rim = np.any(in_region[adj[:, 0]] != in_region[adj[:, 1]], axis=1)
         free = ~in_region[adj[:, 0]].any(axis=1) & ~in_region[adj[:, 1]].any(axis=1)
-        seg = edges[(sharp & free) | rim]
+        keep = (sharp & free) | rim
+        seg, corner = edges[keep], (sharp & free)[keep]
         if self.fixed:  # every edge of a fixed surface
             fixed_tris = tri[np.concatenate([self.region_facets[r.name] for r in self.fixed])]
             seg = np.vstack([seg, _triangle_edges(fixed_tris)])
-        return seg
+            corner = np.r_[corner, np.zeros(len(seg) - len(corner), bool)]
+        return seg, corner
 
     def _near_segments(self, seg: np.ndarray, radius_m: float) -> np.ndarray:
         """Elements with a vertex within `radius_m` of one of the segments (vertex pairs)."""
@@ -1018,7 +1041,7 @@ class ElasticModel:
         names = tuple(r.name for r in self.loaded)
         cen = np.array([self.region_props[n]["centroid_m"] for n in names]).reshape(-1, 3)
         return UnitStresses(self.nodes_m, self.tets, names, cen, self.unit_stress_pa, self.excluded,
-                            self.singular_radius_m)
+                            self.singular_radius_m, self.edge_zone)
 
     def displacement(self, coeffs: np.ndarray) -> np.ndarray:
         """(n_p2_nodes, 3) displacement [m] for unit weights `coeffs` (6 r,)."""

@@ -28,7 +28,7 @@ def _governing(c: dict) -> float:
 
 
 def loadcheck_section(folder: Path) -> Section:
-    from ..loads.check import growing_note, safe_name, unconverged_note  # lazy: trimesh, +4.0 s (see design.stress_field_for)
+    from ..loads.check import sharp_edge_note, growing_note, safe_name, unconverged_note  # lazy: trimesh, +4.0 s (see design.stress_field_for)
 
     folder = Path(folder)
     lc = read_loadcheck(folder)
@@ -57,9 +57,9 @@ def loadcheck_section(folder: Path) -> Section:
     note = unconverged_note(mesh.get("recorded_unconverged") or [], mesh.get("stopped"))
     if note:
         summary += f'<p class="note">{esc(note)}.</p>'
-    note = growing_note(mesh.get("peak_growing"))
-    if note:
-        summary += f'<p class="note"><b>Warning</b>: {esc(note)}.</p>'
+    for note in (growing_note(mesh.get("peak_growing")), sharp_edge_note(mesh.get("at_sharp_edge_zone"))):
+        if note:
+            summary += f'<p class="note"><b>Warning</b>: {esc(note)}.</p>'
     body = [summary, '<p class="note">Worst first. Corner cases come from <code>cad/load_cases.toml</code>, '
             "recorded cases from the joint-load log; location of the peak in the shank frame.</p>",
             table(("case", "part", "von Mises [MPa]", "SF", "fatigue SF", "result", "peak at x y z [mm]"), rows,
