@@ -25,13 +25,16 @@ from .tolerances import BOUND_TOL
 #: Radius of the ANYmal C KFE drive housing [m] (robot_description/sources/anymal_c_lumped.yaml,
 #: collisions.LF.thigh: the LF_KFE cylinder, radius 0.05).
 KFE_DRIVE_RADIUS_M = 0.05
+#: Radial gap kept between the bracket and the KFE drive housing [m] (the drive-face fillet fits inside it).
+DRIVE_GAP_M = 0.002
 #: SLS design-guide minimum wall [m] (cad/materials.toml, [pa12_sls] min_wall_thickness_m).
 SLS_MIN_WALL_M = 0.8e-3
 #: smallest fillet a design may have, other than none [m]: below it a fillet is within the SLS print's tolerance,
 #: and its facets (edges to 1e-7 m at a 0.01 mm axle fillet) stall tetgen's FEA mesh without end
 MIN_FILLET_M = 0.5e-3
 #: the fillet radii that MIN_FILLET_M bounds
-FILLET_PARAMS = ("bracket_fillet_radius_m", "bracket_face_fillet_radius_m", "bracket_axle_fillet_radius_m")
+FILLET_PARAMS = ("bracket_fillet_radius_m", "bracket_face_fillet_radius_m", "bracket_axle_fillet_radius_m",
+                 "bracket_drive_fillet_radius_m")
 #: ANYmal C KFE-to-foot vector of a front leg in its shank frame, sagittal components [m]
 #: (robot_description/sources/anymal_c_lumped.yaml, joints.LF.FOOT.xyz_A: forward 0.08795, down 0.33797;
 #: hind legs mirror x).
@@ -136,6 +139,10 @@ class Design:
     bracket_face_fillet_radius_m: float = _p(0.003, "m", 0.0, 0.006,
                                              "fillet where the arm's sides rise from the flange's outer face "
                                              "(0 = sharp edge)", group="bracket")
+    bracket_drive_fillet_radius_m: float = _p(0.0, "m", 0.0, DRIVE_GAP_M,
+                                              "fillet where the arm, reaching behind the flange beside the drive, "
+                                              "meets the drive face at the drive's clearance cut (0 = sharp edge; at "
+                                              "most the gap to the drive housing)", group="bracket")
     bracket_axle_flats_ratio: float = _p(0.635, "-", 0.3, 0.75,
                                          "the hex axle's (and the wheel's hub bore's) across-flats width over the "
                                          "hub diameter", group="bracket")

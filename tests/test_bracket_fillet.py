@@ -405,3 +405,52 @@ def test_a_fillet_is_none_or_at_least_the_printable_minimum(name):
     load_design("paper", overrides={name: MIN_FILLET_M})
     with pytest.raises(ParameterError, match=rf"{name}=0\.0003 is out of range: valid 0 \(none\) or at least 0\.0005 m"):
         load_design("paper", overrides={name: 0.0003})
+
+
+# --- the drive-face fillet (`bracket_drive_fillet_radius_m`): where the arm, behind the flange beside the drive,
+# meets the drive face at the drive's clearance cut
+def _drive_corner_edges(mesh: trimesh.Trimesh, reach_m: float) -> np.ndarray:
+    """Dihedral turns [deg] of the concave edges within `reach_m` of the drive cut's rim (r = 52 mm, y = 0)."""
+    from kneedesign.params import DRIVE_GAP_M, KFE_DRIVE_RADIUS_M
+
+    mid = mesh.vertices[mesh.face_adjacency_edges].mean(axis=1)
+    r = np.hypot(mid[:, 0], mid[:, 2])
+    near = np.hypot(r - (KFE_DRIVE_RADIUS_M + DRIVE_GAP_M), mid[:, 1]) < reach_m
+    return np.degrees(mesh.face_adjacency_angles[near & ~mesh.face_adjacency_convex])
+
+
+def test_the_drive_face_fillet_rounds_the_drive_cuts_rim():
+    """The shipped arm reaches behind the flange (y < 0) beside the drive, and the drive's clearance cut leaves it a
+    90 deg re-entrant edge on the drive face; a 2 mm fillet (the gap to the drive housing) turns it into kinks of one
+    facet angle, its vertices on the true torus, the part watertight and 0.05 g heavier; it stays inside the gap."""
+    from kneedesign.geometry.assembly import build_parts
+    from kneedesign.geometry.bracket import drive_fillet_torus
+    from kneedesign.loads.fea import SHARP_EDGE_DEG
+
+    sharp, rounded = (build_parts(load_design("paper", overrides={"bracket_drive_fillet_radius_m": r}))["knee_bracket"]
+                      for r in (0.0, 0.002))
+    assert _drive_corner_edges(sharp.mesh, 0.001).max() == pytest.approx(90.0, abs=0.5)
+    turns = _drive_corner_edges(rounded.mesh, 0.003)
+    assert rounded.mesh.is_watertight and turns.max() < SHARP_EDGE_DEG
+    assert 0 < rounded.mass_kg - sharp.mass_kg < 1e-4
+    point, axis, major, rho, seg, arc = drive_fillet_torus(load_design("paper", overrides={
+        "bracket_drive_fillet_radius_m": 0.002}))
+    v = rounded.mesh.vertices
+    on = (v[:, 1] < 1e-9) & (v[:, 1] > -rho - 1e-9) & (np.hypot(v[:, 0], v[:, 2]) < major + rho + 1e-9) \
+        & (np.hypot(v[:, 0], v[:, 2]) > major - 1e-9)
+    dist = np.hypot(np.hypot(v[on, 0], v[on, 2]) - major, v[on, 1] - point[1])
+    # the revolved profile's vertices are on the torus (to manifold3d's 10 nm), where the arm's faces cut its facets
+    # within their sagitta
+    sagitta = (major + rho) * (1 - np.cos(np.pi / seg)) + rho * (1 - np.cos(np.pi / (4 * arc)))
+    assert on.sum() > 20 and np.all((dist <= rho + 1e-8) & (dist >= rho - sagitta))
+    assert np.mean(np.abs(dist - rho) < 1e-8) > 0.5
+    assert np.all(np.hypot(v[:, 0], v[:, 2])[v[:, 1] < -1e-9] >= major - 1e-9)  # no material inside the drive's 50 mm
+    assert major == pytest.approx(0.05)
+    assert drive_fillet_torus(load_design("paper")) is None
+
+
+def test_the_drive_face_fillet_is_validated():
+    with pytest.raises(ParameterError, match=r"bracket_drive_fillet_radius_m=0\.0025 is out of range: valid \[0, 0\.002\]"):
+        load_design("paper", overrides={"bracket_drive_fillet_radius_m": 0.0025})
+    with pytest.raises(ParameterError, match=r"bracket_drive_fillet_radius_m=0\.0003 is out of range: valid 0 \(none\)"):
+        load_design("paper", overrides={"bracket_drive_fillet_radius_m": 0.0003})

@@ -810,3 +810,31 @@ def test_a_flat_tetrahedron_is_named_not_a_linear_algebra_error():
     fea._affine_inverse(nodes, np.array([[0, 1, 2, 3]]))  # a proper one inverts
     with pytest.raises(GeometryError, match="flat"):
         fea._affine_inverse(nodes, np.array([[0, 1, 2, 3], [0, 1, 2, 4]]))
+
+
+def test_a_torus_moves_its_facets_points_onto_the_fillet():
+    """`Torus`, the drive-face fillet's true surface: points on its facets (centroids of the faceted quarter torus
+    the geometry revolves) are recognised and moved along the tube's radius onto it, by at most the two polygons'
+    sagittas; points on the faces it runs into (the drive face beyond it, the cut's wall below it) are not."""
+    from kneedesign.geometry.bracket import drive_cut, drive_fillet_torus
+    from kneedesign.geometry.mesh import to_trimesh
+    from kneedesign.loads.fea import Torus
+    from kneedesign.params import load_design
+
+    d = load_design("paper", overrides={"bracket_drive_fillet_radius_m": 0.002})
+    torus = Torus(*drive_fillet_torus(d))
+    cut = to_trimesh(drive_cut(d), "drive cut")
+    c, n = cut.triangles_center, cut.face_normals
+    r, y = np.hypot(c[:, 0], c[:, 2]), c[:, 1]
+    fillet = (y > -torus.radius_m + 1e-6) & (y < -1e-6) & (r > torus.major_m)
+    assert fillet.sum() >= torus.segments * torus.arc_segments
+    assert torus.on_facets(c[fillet]).all() and torus.facet_like(c[fillet], n[fillet]).all()
+    moved = torus.project(c[fillet])
+    tube = np.hypot(np.hypot(moved[:, 0], moved[:, 2]) - torus.major_m, moved[:, 1] - torus.point_m[1])
+    np.testing.assert_allclose(tube, torus.radius_m, atol=1e-12)
+    sagitta = ((torus.major_m + torus.radius_m) * (1 - np.cos(np.pi / torus.segments))
+               + torus.radius_m * (1 - np.cos(np.pi / (4 * torus.arc_segments))))
+    assert np.linalg.norm(moved - c[fillet], axis=1).max() <= sagitta
+    face = np.array([[0.045, 0.0, 0.0], [0.0, 0.0, -0.03]])  # the drive face short of the fillet
+    wall = np.array([[0.052, -0.01, 0.0], [0.0, -0.1, 0.052]])  # the cut's wall below it
+    assert not torus.on_facets(face).any() and not torus.on_facets(wall).any()

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import manifold3d as mf
 import numpy as np
 
-from ..params import KFE_DRIVE_RADIUS_M, Design, arm_half_width_m, rim_inradius_m
-from .layout import DRIVE_GAP_M, KneeLayout
+from ..params import DRIVE_GAP_M, KFE_DRIVE_RADIUS_M, Design, arm_half_width_m, rim_inradius_m
+from .layout import KneeLayout
 from .mesh import Primitive, box, cylinder, to_trimesh
 from .wheel import axle_fillet_frustums, axle_prism
 
@@ -62,7 +62,7 @@ def bracket_solid(d: Design, lay: KneeLayout) -> tuple[mf.Manifold, list[Primiti
     bore = cylinder(lay.point_on_shin(lay.clamp_top_s_m), a, d.bracket_clamp_length_m + 0.01, r_o, seg)
     holes = [cylinder((p[0], -0.01, p[2]), Y_AXIS, t_f + 0.02, d.bracket_bolt_diameter_m / 2, max(16, seg // 4))
              for p in lay.bolt_positions_m]
-    drive = cylinder((0, -0.3, 0), Y_AXIS, 0.3, KFE_DRIVE_RADIUS_M + DRIVE_GAP_M, seg)
+    drive = drive_cut(d)
     body = body - mf.Manifold.batch_boolean([bore, drive] + holes, mf.OpType.Add)
     pieces = [Primitive(to_trimesh(p, "knee_bracket primitive"), kind,
                         tuple(lay.shin_pivot_m) if kind == "ring" else (0.0, 0.0, 0.0),
@@ -174,6 +174,43 @@ def _arm_fillet_wedges(frame: ArmFilletFrame, sx: float, y0: float, y1: float) -
     return [mf.Manifold.hull_points([(sx * x, y, z) for x, z in tri for y in (y0, y1)]) for tri in tris]
 
 
+#: how far the drive's clearance cut reaches behind the drive face (y < 0) [m]: past anything the arm holds there
+DRIVE_CUT_DEPTH_M = 0.3
+
+
+def drive_cut(d: Design) -> mf.Manifold:
+    """The drive's clearance cut: a cylinder of the drive housing's radius plus the gap behind the drive face
+    (y < 0), its rim where it meets the face rounded by `bracket_drive_fillet_radius_m` (a quarter circle revolved
+    about the drive axis, a quarter of `mesh_segments` facets along it): the arm reaches behind the flange beside
+    the drive, and without the fillet its side meets the face at a sharp 90 deg re-entrant edge."""
+    seg = d.mesh_segments
+    r_cut = KFE_DRIVE_RADIUS_M + DRIVE_GAP_M
+    rho = d.bracket_drive_fillet_radius_m
+    if rho <= 0:
+        return cylinder((0, -DRIVE_CUT_DEPTH_M, 0), Y_AXIS, DRIVE_CUT_DEPTH_M, r_cut, seg)
+    n = drive_fillet_arc_segments(d)
+    th = np.linspace(0.0, math.pi / 2, n + 1)
+    arc = [(r_cut - rho + rho * math.cos(t), -rho + rho * math.sin(t)) for t in th]
+    profile = [(0.0, -DRIVE_CUT_DEPTH_M), (r_cut, -DRIVE_CUT_DEPTH_M)] + arc + [(0.0, 0.0)]
+    # revolve about the section's y axis (which becomes z), then turn z onto the drive axis y
+    return mf.Manifold.revolve(mf.CrossSection([profile]), seg).rotate((-90.0, 0.0, 0.0))
+
+
+def drive_fillet_arc_segments(d: Design) -> int:
+    """Facets along the drive-face fillet's quarter circle."""
+    return max(2, d.mesh_segments // 4)
+
+
+def drive_fillet_torus(d: Design) -> tuple[tuple, tuple, float, float, int, int] | None:
+    """The drive-face fillet as (tube-circle centre on the axis, axis, major radius, tube radius, segments, arc
+    segments) [m], the quarter r >= major, y >= -tube radius of that torus (`fea.Torus`); None without one."""
+    rho = d.bracket_drive_fillet_radius_m
+    if rho <= 0:
+        return None
+    return ((0.0, -rho, 0.0), Y_AXIS, KFE_DRIVE_RADIUS_M + DRIVE_GAP_M - rho, rho, d.mesh_segments,
+            drive_fillet_arc_segments(d))
+
+
 def bracket_cylinders(d: Design, lay: KneeLayout) -> list[tuple[tuple, tuple, float, int, float]]:
     """The true concave cylindrical faces of `bracket_solid` (bores, bolt holes, fillet coves) as (axis point,
     axis, radius, segments, half length), the axis point at mid-length [m]: what the faceted primitives stand
@@ -189,7 +226,9 @@ def bracket_cylinders(d: Design, lay: KneeLayout) -> list[tuple[tuple, tuple, fl
     # concave faces only: a convex faceted face's polygon corners relieve stress; a concave one's raise it
     out = [(on_shin(top + d.bracket_clamp_length_m / 2), a, d.shin_outer_diameter_m / 2, seg,
             d.bracket_clamp_length_m / 2),
-           ((0.0, -0.15, 0.0), Y_AXIS, KFE_DRIVE_RADIUS_M + DRIVE_GAP_M, seg, 0.15)]
+           # the drive cut's wall, short of its fillet (`drive_fillet_torus`)
+           ((0.0, -(DRIVE_CUT_DEPTH_M + d.bracket_drive_fillet_radius_m) / 2, 0.0), Y_AXIS,
+            KFE_DRIVE_RADIUS_M + DRIVE_GAP_M, seg, (DRIVE_CUT_DEPTH_M - d.bracket_drive_fillet_radius_m) / 2)]
     out += [((float(p[0]), t_f / 2, float(p[2])), Y_AXIS, d.bracket_bolt_diameter_m / 2, max(16, seg // 4), t_f / 2)
             for p in lay.bolt_positions_m]
     return out + fillet_cylinders(d) + face_fillet_cylinders(d)

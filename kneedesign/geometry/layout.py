@@ -27,8 +27,6 @@ from ..params import Design
 #: ANYmal C: the foot-sphere centre sits 0.0225 m above the foot frame
 #: (robot_description/sources/anymal_c_facts.yaml, foot_contact.sphere_centre_above_foot_frame).
 FOOT_SPHERE_ABOVE_FRAME_M = 0.0225
-#: Radial gap kept between the bracket and the KFE drive housing [m].
-DRIVE_GAP_M = 0.002
 
 
 @dataclass(frozen=True)

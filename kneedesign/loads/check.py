@@ -53,7 +53,7 @@ from ..describe.urdf import robot_model
 from ..errors import GeometryError, InputFileError, ParameterError
 from ..fsutil import link_file, open_npz, read_text_input, write_bytes, write_text
 from ..geometry.assembly import assemble
-from ..geometry.bracket import bracket_cylinders
+from ..geometry.bracket import bracket_cylinders, drive_fillet_torus
 from ..geometry.mesh import rotation_z_to, to_trimesh
 from ..geometry.parts import BRACKET_PART, SHIN_PART
 from ..geometry.shin import shin_tube
@@ -247,9 +247,13 @@ def bracket_regions(setup: KneeSetup, supports: str = "washer") -> tuple[list[fe
     return [bolts], [wheel, clamp]
 
 
-def bracket_surfaces(setup: KneeSetup) -> list[fea.Cylinder]:
-    """The bracket's true cylindrical faces (as `geometry.bracket` builds them), for refinement to land on."""
-    return [fea.Cylinder(tuple(c), tuple(a), r, n, h) for c, a, r, n, h in bracket_cylinders(setup.design, setup.layout)]
+def bracket_surfaces(setup: KneeSetup) -> list[fea.Cylinder | fea.Torus]:
+    """The bracket's true curved concave faces (as `geometry.bracket` builds them), for refinement to land on:
+    its cylinders and the drive-face fillet's torus."""
+    out: list[fea.Cylinder | fea.Torus] = [fea.Cylinder(tuple(c), tuple(a), r, n, h)
+                                           for c, a, r, n, h in bracket_cylinders(setup.design, setup.layout)]
+    torus = drive_fillet_torus(setup.design)
+    return out if torus is None else out + [fea.Torus(*torus)]
 
 
 def shin_cut_s_m(setup: KneeSetup) -> float:

@@ -361,6 +361,16 @@ class RegionLoad:
     point_m: tuple[float, float, float] | None = None
 
 
+def _axial_frame(point_m, axis, points_m: np.ndarray):
+    """(unit axis, axial coordinates s from `point_m`, radial vectors, their lengths) of points about an axis."""
+    a = np.asarray(axis, float)
+    a = a / np.linalg.norm(a)
+    d = np.asarray(points_m, float) - np.asarray(point_m, float)
+    s = d @ a
+    radial = d - s[:, None] * a
+    return a, s, radial, np.linalg.norm(radial, axis=1)
+
+
 @dataclass(frozen=True)
 class Cylinder:
     """The true (parametric) surface of a faceted cylindrical face, for refinement to land nodes on.
@@ -386,12 +396,7 @@ class Cylinder:
     half_length_m: float = math.inf
 
     def _frame(self, points_m: np.ndarray):
-        a = np.asarray(self.axis, float)
-        a = a / np.linalg.norm(a)
-        d = np.asarray(points_m, float) - np.asarray(self.point_m, float)
-        s = d @ a
-        radial = d - s[:, None] * a
-        return a, s, radial, np.linalg.norm(radial, axis=1)
+        return _axial_frame(self.point_m, self.axis, points_m)
 
     def on_facets(self, points_m: np.ndarray, tol_m: float = 1e-7) -> np.ndarray:
         """Mask of the points between the polygon's chords and the circle, within the axial extent."""
@@ -411,6 +416,62 @@ class Cylinder:
         """The points moved radially onto the circle."""
         _, _, radial, r = self._frame(points_m)
         return np.asarray(points_m, float) + radial * (self.radius_m / np.maximum(r, DIVIDE_GUARD) - 1.0)[:, None]
+
+
+@dataclass(frozen=True)
+class Torus:
+    """The true surface of a faceted quarter-torus fillet (a quarter circle revolved about an axis), for refinement
+    to land nodes on, like `Cylinder`.
+
+    The tube circle's centre runs round the axis at `major_m` from it, through `point_m`; the fillet is the
+    quarter of the tube with r >= major_m and s >= 0 (s: along `axis` from `point_m`). Its facets are
+    `segments` per turn round the axis and `arc_segments` along the quarter: a point on them lies inside the
+    tube circle by at most both polygons' sagittas, and moves onto it along the tube circle's radius.
+
+    Attributes:
+        point_m: the tube circle's centre on the axis [m].
+        axis: axis direction.
+        major_m: distance of the tube circle's centre from the axis [m].
+        radius_m: the fillet (tube) radius [m].
+        segments: facets per turn round the axis.
+        arc_segments: facets along the quarter circle.
+    """
+
+    point_m: tuple[float, float, float]
+    axis: tuple[float, float, float]
+    major_m: float
+    radius_m: float
+    segments: int
+    arc_segments: int
+
+    def _frame(self, points_m: np.ndarray):
+        """(axis, radial unit vectors, tube-plane offsets (dr, ds) from the tube circle's centre, their length)."""
+        a, s, radial, r = _axial_frame(self.point_m, self.axis, points_m)
+        u = radial / np.maximum(r, DIVIDE_GUARD)[:, None]
+        dr, ds = r - self.major_m, s
+        return a, u, dr, ds, np.hypot(dr, ds)
+
+    def on_facets(self, points_m: np.ndarray, tol_m: float = 1e-7) -> np.ndarray:
+        """Mask of the points of the fillet's quarter between its facets and the true surface."""
+        _, _, dr, ds, rho = self._frame(points_m)
+        sagitta = ((self.major_m + self.radius_m) * (1.0 - math.cos(math.pi / self.segments))
+                   + self.radius_m * (1.0 - math.cos(math.pi / (4 * self.arc_segments))))
+        return ((rho >= self.radius_m - sagitta - tol_m) & (rho <= self.radius_m + tol_m)
+                & (dr >= -tol_m) & (ds >= -tol_m))
+
+    def facet_like(self, centroids_m: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """Mask of the surface triangles that a move along the tube's radius keeps on their face: facets of the
+        fillet (normal within two facet angles of the tube's) and faces normal to the axis (the face it runs into)."""
+        a, u, dr, ds, rho = self._frame(centroids_m)
+        tube = (dr / np.maximum(rho, DIVIDE_GUARD))[:, None] * u + (ds / np.maximum(rho, DIVIDE_GUARD))[:, None] * a
+        angle = 2.0 * max(math.pi / self.segments, math.pi / (2 * self.arc_segments))
+        return (np.abs(normals @ a) > 0.999) | (np.abs(np.einsum("ij,ij->i", normals, tube)) >= math.cos(angle))
+
+    def project(self, points_m: np.ndarray) -> np.ndarray:
+        """The points moved along the tube circle's radius onto the torus."""
+        a, u, dr, ds, rho = self._frame(points_m)
+        k = self.radius_m / np.maximum(rho, DIVIDE_GUARD)
+        return (np.asarray(self.point_m, float) + (ds * k)[:, None] * a + (self.major_m + dr * k)[:, None] * u)
 
 
 def von_mises(s: np.ndarray) -> np.ndarray:
