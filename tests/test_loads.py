@@ -617,3 +617,24 @@ def test_a_peak_that_rises_at_every_refinement_is_marked_growing():
     assert "bracket" in note and "shin" not in note and "upper bound" in note
     assert growing_note({"bracket": False}) == "" and growing_note(None) == ""
 
+
+
+def test_a_peak_at_a_sharp_edges_zone_is_named_and_its_zone_kept_in_the_cache(tmp_path):
+    """`sharp_edge_note` names the cases loadcheck.json's mesh marks (none: ""); the zone round sharp concave edges
+    (`UnitStresses.edge_zone`) survives the cache, for the finest level and the ones kept beside it."""
+    from kneedesign.loads import fea
+    from kneedesign.loads.check import sharp_edge_note
+
+    note = sharp_edge_note(["recorded:7.116", "corner:x"])
+    assert "2 case(s)" in note and "recorded:7.116" in note and "round the edge" in note
+    assert sharp_edge_note([]) == "" and sharp_edge_note(None) == ""
+    nodes = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], float)
+    tets = np.array([[0, 1, 2, 3], [1, 2, 3, 4]])
+    unit = np.zeros((6, 2, 4, 6))
+    zone = np.array([True, False])
+    us = fea.UnitStresses(nodes, tets, ("r",), np.zeros((1, 3)), unit, zone.copy(), 0.002, zone)
+    us.save(tmp_path / "u.npz", [us])
+    back, _ = fea.UnitStresses.load(tmp_path / "u.npz")
+    np.testing.assert_array_equal(back.edge_zone, zone)
+    np.testing.assert_array_equal(back.load_previous(tmp_path / "u.npz")[0].edge_zone, zone)
+    assert back.peak(np.eye(6)[0]).at_sharp_edge_zone  # every vertex but the far one is on the zone's element
