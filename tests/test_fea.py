@@ -838,24 +838,3 @@ def test_a_torus_moves_its_facets_points_onto_the_fillet():
     face = np.array([[0.045, 0.0, 0.0], [0.0, 0.0, -0.03]])  # the drive face short of the fillet
     wall = np.array([[0.052, -0.01, 0.0], [0.0, -0.1, 0.052]])  # the cut's wall below it
     assert not torus.on_facets(face).any() and not torus.on_facets(wall).any()
-
-
-def test_the_faceting_of_a_true_curved_face_is_not_a_sharp_edge():
-    """A 4 mm hole faceted as a 16-gon turns by 22.5 deg at each polygon edge, past SHARP_EDGE_DEG: without its
-    true surface the check leaves out 2 mm round every one of them (the hole's whole wall), with it (`surfaces`,
-    as `converge` passes them) none, since two facets of one true curved face are its faceting, not an edge;
-    the plate's sharp outer edges are convex and never count."""
-    import manifold3d as mf
-
-    from kneedesign.geometry.mesh import cylinder, to_trimesh
-    from kneedesign.loads.fea import Cylinder
-
-    plate = mf.Manifold.cube((0.06, 0.03, 0.005)).translate((0.0, -0.015, -0.0025))
-    plate -= cylinder((0.03, 0.0, -0.005), (0, 0, 1), 0.01, 0.002, 16)
-    nodes, tets = tet_mesh(to_trimesh(plate, "plate"), 0.004)
-    tip = Region.slab("tip", (0.06, 0, 0), (1, 0, 0), 1e-7)
-    hole = Cylinder((0.03, 0.0, 0.0), (0, 0, 1), 0.002, 16, 0.0025)
-    bare, true = (ElasticModel(nodes, tets, E, NU, [ROOT], [tip], surfaces=s) for s in ((), (hole,)))
-    near_hole = np.hypot(*(bare.nodes_m[bare.tets].mean(axis=1)[:, :2] - (0.03, 0.0)).T) < 0.0035
-    assert bare.edge_zone[near_hole].mean() > 0.9
-    assert not true.edge_zone[near_hole].any()

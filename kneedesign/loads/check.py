@@ -64,8 +64,8 @@ from . import TIME_BUDGET_S, fea
 from .logs import LEGS, LoadLog, read_log
 from .statics import PartLoads, contact_points, leg_kinematics, part_loads
 
-#: bump when anything that changes cached FEA results changes (8: snapped moves shortened, not dropped, where they would flatten an element; 7: submodel levels)
-FEA_VERSION = "8"
+#: bump when anything that changes cached FEA results changes (7: refinement levels solved as submodels)
+FEA_VERSION = "7"
 #: a load region along an axis stops this far short of the faces normal to it that bound it [m]: a face's triangle
 #: centroids lie on it to rounding, a flat's at least a third of a triangle's height from its edge
 FACE_CLEARANCE_M = 1e-6

@@ -95,12 +95,6 @@ COMPONENTS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 RESIDUAL_RTOL = 1e-8
 #: ... and the stress error it implies, relative to the peak von Mises stress of the solved load
 STRESS_RTOL = 1e-5
-#: halvings of a node's move onto a true surface before it is left where it was (`_snap_boundary_nodes`)
-SNAP_HALVINGS = 4
-#: alternating projections that move a node onto where a true surface meets a flat face (`_snap_boundary_nodes`)
-EDGE_SNAP_STEPS = 6
-#: triangles whose unit normals agree to this cosine (0.5 deg) are one plane (`_snap_boundary_nodes`)
-PLANE_COS = math.cos(math.radians(0.5))
 #: a submodel's kept nodes are the previous model's own: found by position within this fraction of the part's size
 NODE_MATCH_RTOL = 1e-9
 #: double-precision refinement steps allowed to reach RESIDUAL_RTOL (a double factorisation needs 0 or 1)
@@ -413,16 +407,10 @@ class Cylinder:
     def facet_like(self, centroids_m: np.ndarray, normals: np.ndarray) -> np.ndarray:
         """Mask of the surface triangles that a radial move keeps on their face: facets of this cylinder
         (normal within 1.5 segment angles of radial) and faces normal to its axis (end faces)."""
-        a, _, _, _ = self._frame(centroids_m)
-        return (np.abs(normals @ a) > 0.999) | self.tangent_like(centroids_m, normals)
-
-    def tangent_like(self, centroids_m: np.ndarray, normals: np.ndarray) -> np.ndarray:
-        """Mask of the surface triangles that are facets of this cylinder (normal within 1.5 segment angles of
-        radial): two of them side by side are its faceting, not an edge."""
         a, _, radial, r = self._frame(centroids_m)
         along = np.abs(normals @ a)
         radial_cos = np.abs(np.einsum("ij,ij->i", normals, radial)) / np.maximum(r, DIVIDE_GUARD)
-        return (along < 0.05) & (radial_cos >= math.cos(1.5 * math.pi / self.segments))
+        return (along > 0.999) | ((along < 0.05) & (radial_cos >= math.cos(1.5 * math.pi / self.segments)))
 
     def project(self, points_m: np.ndarray) -> np.ndarray:
         """The points moved radially onto the circle."""
@@ -464,46 +452,26 @@ class Torus:
         return a, u, dr, ds, np.hypot(dr, ds)
 
     def on_facets(self, points_m: np.ndarray, tol_m: float = 1e-7) -> np.ndarray:
-        """Mask of the points of the fillet's quarter between its facets and the true surface, and of its edge on
-        the face it runs into (s = radius_m, on the polygon of its tangent circle r = major_m)."""
+        """Mask of the points of the fillet's quarter between its facets and the true surface."""
         _, _, dr, ds, rho = self._frame(points_m)
         sagitta = ((self.major_m + self.radius_m) * (1.0 - math.cos(math.pi / self.segments))
                    + self.radius_m * (1.0 - math.cos(math.pi / (4 * self.arc_segments))))
-        quarter = ((rho >= self.radius_m - sagitta - tol_m) & (rho <= self.radius_m + tol_m)
-                   & (dr >= -tol_m) & (ds >= -tol_m))
-        edge = ((np.abs(ds - self.radius_m) <= tol_m) & (dr < 0)
-                & (dr >= -self.major_m * (1.0 - math.cos(math.pi / self.segments)) - tol_m))
-        return quarter | edge
+        return ((rho >= self.radius_m - sagitta - tol_m) & (rho <= self.radius_m + tol_m)
+                & (dr >= -tol_m) & (ds >= -tol_m))
 
     def facet_like(self, centroids_m: np.ndarray, normals: np.ndarray) -> np.ndarray:
         """Mask of the surface triangles that a move along the tube's radius keeps on their face: facets of the
-        fillet (normal within two facet angles of the tube's), and the two faces it is tangent to, normal to the
-        axis (the face it runs into) and radial (the cylinder it leaves, where the move is radial too)."""
-        a, u, _, _, _ = self._frame(centroids_m)
-        angle = self._facet_angle()
-        along = np.abs(normals @ a)
-        radial = (along < math.sin(angle)) & (np.abs(np.einsum("ij,ij->i", normals, u)) >= math.cos(angle))
-        return (along > 0.999) | radial | self.tangent_like(centroids_m, normals)
-
-    def _facet_angle(self) -> float:
-        return 2.0 * max(math.pi / self.segments, math.pi / (2 * self.arc_segments))
-
-    def tangent_like(self, centroids_m: np.ndarray, normals: np.ndarray) -> np.ndarray:
-        """Mask of the surface triangles that are facets of the fillet (normal within two facet angles of the
-        tube's): two of them side by side are its faceting, not an edge."""
+        fillet (normal within two facet angles of the tube's) and faces normal to the axis (the face it runs into)."""
         a, u, dr, ds, rho = self._frame(centroids_m)
         tube = (dr / np.maximum(rho, DIVIDE_GUARD))[:, None] * u + (ds / np.maximum(rho, DIVIDE_GUARD))[:, None] * a
-        return np.abs(np.einsum("ij,ij->i", normals, tube)) >= math.cos(self._facet_angle())
+        angle = 2.0 * max(math.pi / self.segments, math.pi / (2 * self.arc_segments))
+        return (np.abs(normals @ a) > 0.999) | (np.abs(np.einsum("ij,ij->i", normals, tube)) >= math.cos(angle))
 
     def project(self, points_m: np.ndarray) -> np.ndarray:
-        """The points moved along the tube circle's radius onto the torus (those on the face it runs into, inside
-        its tangent circle: radially, in that face, onto the circle)."""
+        """The points moved along the tube circle's radius onto the torus."""
         a, u, dr, ds, rho = self._frame(points_m)
         k = self.radius_m / np.maximum(rho, DIVIDE_GUARD)
-        inside = dr < 0
-        s_new = np.where(inside, ds, ds * k)
-        r_new = np.where(inside, self.major_m, self.major_m + dr * k)
-        return np.asarray(self.point_m, float) + s_new[:, None] * a + r_new[:, None] * u
+        return (np.asarray(self.point_m, float) + (ds * k)[:, None] * a + (self.major_m + dr * k)[:, None] * u)
 
 
 def von_mises(s: np.ndarray) -> np.ndarray:
@@ -743,9 +711,6 @@ class ElasticModel:
         solver: factorisation, one of SOLVERS.
         precision: of a PARDISO factorisation, one of PRECISIONS (the solve meets the same contract).
         prescribed: solve only part of the mesh, the rest as a previous model left it (see `Prescribed`).
-        surfaces: the part's true curved faces (`converge`'s): an edge between two triangles of one of them is
-            the faceting of a smooth face, not a sharp edge, however far it turns (a 2 mm fillet's triangles of
-            0.5-1 mm turn by 15-28 deg, past SHARP_EDGE_DEG, and a zone of 2 mm round them hid the whole fillet).
 
     Raises:
         GeometryError: a region selects no boundary triangle, or the model is not held (singular).
@@ -753,8 +718,7 @@ class ElasticModel:
 
     def __init__(self, nodes_m: np.ndarray, tets: np.ndarray, youngs_modulus_pa: float, poisson_ratio: float,
                  fixed: Sequence[Region], loaded: Sequence[Region], singular_radius_m: float = SINGULAR_RADIUS_M,
-                 solver: str = "auto", precision: str = DEFAULT_PRECISION, prescribed: Prescribed | None = None,
-                 surfaces: Sequence["Cylinder | Torus"] = ()):
+                 solver: str = "auto", precision: str = DEFAULT_PRECISION, prescribed: Prescribed | None = None):
         from skfem import ElementTetP2
 
         if not (youngs_modulus_pa > 0 and -1 < poisson_ratio < 0.5):
@@ -776,7 +740,6 @@ class ElasticModel:
             raise ParameterError(f"precision={precision!r} is not valid: one of {', '.join(PRECISIONS)}")
         self.precision = precision
         self.prescribed = prescribed
-        self.surfaces = tuple(surfaces)
         if prescribed is not None and np.shape(prescribed.elements) != (len(self.tets),):
             raise ValueError(f"prescribed.elements has shape {np.shape(prescribed.elements)}, not ({len(self.tets)},)")
         self._boundary()
@@ -1106,13 +1069,6 @@ class ElasticModel:
         adj = surf.face_adjacency
         edges = surf.face_adjacency_edges
         sharp = (~surf.face_adjacency_convex) & (surf.face_adjacency_angles > math.radians(SHARP_EDGE_DEG))
-        if self.surfaces and sharp.any():  # the faceting of a true curved face is smooth
-            cen = self.nodes_m[tri].mean(axis=1)
-            nrm = surf.face_normals
-            for s in self.surfaces:
-                on = s.tangent_like(cen, nrm)
-                on[on] = s.on_facets(self.nodes_m[tri[on]].reshape(-1, 3)).reshape(-1, 3).all(axis=1)
-                sharp &= ~(on[adj[:, 0]] & on[adj[:, 1]])
         regions = self.fixed + self.loaded
         in_region = np.zeros((len(tri), len(regions)), bool)
         for i, r in enumerate(regions):
@@ -1521,7 +1477,7 @@ def converge(build: Callable[[], tuple[np.ndarray, np.ndarray]], youngs_modulus_
                 if sub is not None:
                     prescribed = Prescribed(sub, model.basis.doflocs.T, model.unit_displacement)
             model = ElasticModel(nodes, tets, youngs_modulus_pa, poisson_ratio, fixed, loaded, singular_radius_m,
-                                 solver, prescribed=prescribed, surfaces=surfaces)
+                                 solver, prescribed=prescribed)
             solved, n_dofs = model.timings, model.n_dofs
             n_solved = len(tets) if prescribed is None else int(np.count_nonzero(prescribed.elements))
             t_eval = time.perf_counter()
@@ -1660,14 +1616,12 @@ def _element_at(p: np.ndarray, tree: cKDTree, x: np.ndarray, k: int = 16) -> int
     return int(near[0])
 
 
-def _snap_boundary_nodes(nodes: np.ndarray, tets: np.ndarray, first: int,
-                         surfaces: Sequence["Cylinder | Torus"]) -> np.ndarray:
-    """`nodes` with the boundary nodes numbered `first` or above moved onto `surfaces` (see `Cylinder`, `Torus`).
+def _snap_boundary_nodes(nodes: np.ndarray, tets: np.ndarray, first: int, surfaces: Sequence[Cylinder]) -> np.ndarray:
+    """`nodes` with the boundary nodes numbered `first` or above moved onto `surfaces` (see `Cylinder`).
 
-    Only nodes whose every surface triangle is a facet of that surface or a face it meets squarely (`facet_like`)
-    move (so a flat face that crosses the surface's band keeps its nodes), and those where it meets one other flat
-    face, onto the intersection within that face. A move that would invert or flatten an element is shortened for
-    that element's nodes (halved up to SNAP_HALVINGS times, then dropped).
+    Only nodes whose every surface triangle is a facet of that cylinder or normal to its axis move (so a
+    flat face that crosses the cylinder's band keeps its nodes). A move that would invert or flatten an
+    element (not expected: the moves are the polygon's sagitta) is skipped for that element's nodes.
     """
     if not surfaces or len(nodes) == first:
         return nodes
@@ -1684,55 +1638,19 @@ def _snap_boundary_nodes(nodes: np.ndarray, tets: np.ndarray, first: int,
     normal /= np.maximum(np.linalg.norm(normal, axis=1), DIVIDE_GUARD)[:, None]
     centroid = pt.mean(axis=1)
     q = nodes.copy()
-    for surf in surfaces:
-        like = surf.facet_like(centroid, normal)
+    for cyl in surfaces:
         ok = np.ones(len(nodes), bool)
-        np.logical_and.at(ok, tri.ravel(), np.repeat(like, 3))
+        np.logical_and.at(ok, tri.ravel(), np.repeat(cyl.facet_like(centroid, normal), 3))
         move = np.flatnonzero(candidate & ok)
-        move = move[surf.on_facets(q[move])]
-        q[move] = surf.project(q[move])
+        move = move[cyl.on_facets(q[move])]
+        q[move] = cyl.project(q[move])
         candidate[move] = False
-        # a node where the surface meets one flat face (its other triangles all in one plane, e.g. where the arm's
-        # side cuts the drive-face fillet) moves onto their intersection: onto the surface and back into the plane,
-        # in turn (they cross, so this converges); left on the polygon, it made a crease there
-        on_plane = _one_plane_nodes(tri[~like], normal[~like], len(nodes))
-        edge = np.flatnonzero(candidate & ~ok & on_plane[0])
-        edge = edge[surf.on_facets(q[edge])]
-        if len(edge):
-            x0, n_p = q[edge], on_plane[1][edge]
-            x = x0
-            for _ in range(EDGE_SNAP_STEPS):
-                x = surf.project(x)
-                x = x - np.einsum("ij,ij->i", x - x0, n_p)[:, None] * n_p
-            q[edge] = x
-            candidate[edge] = False
-    # a move that would invert or flatten an element is shortened for that element's nodes, halving it up to
-    # SNAP_HALVINGS times before they stay where they were: a node left on the polygon while its neighbours move
-    # onto the true surface makes a crease that the check takes for a sharp edge (a 2 mm fillet on the drive
-    # cut's 32-gon: 68 of its 761 level-0 nodes stayed 0.25 mm inside, 80 creases sharper than SHARP_EDGE_DEG)
-    before = _volumes(nodes, tets)
-    frac = np.ones(len(nodes))
-    for halving in range(SNAP_HALVINGS + 1):
-        after = _volumes(nodes + frac[:, None] * (q - nodes), tets)
-        bad = (np.sign(after) != np.sign(before)) | (np.abs(after) < 0.1 * np.abs(before))
-        if not bad.any():
-            break
-        shorten = np.unique(tets[bad])
-        frac[shorten] = 0.0 if halving == SNAP_HALVINGS else 0.5 * frac[shorten]
-    return nodes + frac[:, None] * (q - nodes)
-
-
-def _one_plane_nodes(tri: np.ndarray, normals: np.ndarray, n_nodes: int) -> tuple[np.ndarray, np.ndarray]:
-    """((n,) bool, (n, 3)): the nodes all of whose triangles among `tri` (with unit `normals`) lie in one plane
-    (normals within PLANE_COS of each other), and that plane's normal; nodes in no triangle are False."""
-    count = np.zeros(n_nodes)
-    np.add.at(count, tri.ravel(), 1.0)
-    total = np.zeros((n_nodes, 3))
-    np.add.at(total, tri.ravel(), np.repeat(normals, 3, axis=0))
-    unit = total / np.maximum(np.linalg.norm(total, axis=1), DIVIDE_GUARD)[:, None]
-    worst = np.ones(n_nodes)
-    np.minimum.at(worst, tri.ravel(), np.einsum("ij,ij->i", np.repeat(normals, 3, axis=0), unit[tri.ravel()]))
-    return (count > 0) & (worst >= PLANE_COS), unit
+    before, after = _volumes(nodes, tets), _volumes(q, tets)
+    bad = (np.sign(after) != np.sign(before)) | (np.abs(after) < 0.1 * np.abs(before))
+    if bad.any():  # keep those nodes where they were
+        keep = np.unique(tets[bad])
+        q[keep] = nodes[keep]
+    return q
 
 
 def _tet_faces(tets: np.ndarray) -> np.ndarray:
