@@ -43,7 +43,11 @@ safety factor leaves out every element with a vertex within `singular_radius_m` 
 (rims of loaded regions, and free concave surface edges sharper than `SHARP_EDGE_DEG`) or of a fixed
 surface: a rigid clamp is not a model of the bolted joint's bearing stresses, which this check does not
 claim to resolve. A fixed region may widen its own zone (`Region.exclusion_m`): a rigid washer's rim is
-singular over a zone that scales with the washer, not with the mesh. The raw peak is reported beside it.
+singular over a zone that scales with the washer, not with the mesh. The raw peak is reported beside it, and
+a peak on the rim of a sharp edge's zone is marked (`Peak.at_sharp_edge_zone`): the corner itself is not checked.
+
+Refinement (`converge`) bisects the elements round the peaks and, given `submodel_buffer_m`, solves a refined
+level only near them, every other node keeping the previous level's displacement (`Prescribed`).
 
 Frames and units: whatever frame the surface mesh is in (for the knee parts the shank frame), SI units
 (m, N, Pa).
@@ -1616,8 +1620,9 @@ def _element_at(p: np.ndarray, tree: cKDTree, x: np.ndarray, k: int = 16) -> int
     return int(near[0])
 
 
-def _snap_boundary_nodes(nodes: np.ndarray, tets: np.ndarray, first: int, surfaces: Sequence[Cylinder]) -> np.ndarray:
-    """`nodes` with the boundary nodes numbered `first` or above moved onto `surfaces` (see `Cylinder`).
+def _snap_boundary_nodes(nodes: np.ndarray, tets: np.ndarray, first: int,
+                         surfaces: Sequence["Cylinder | Torus"]) -> np.ndarray:
+    """`nodes` with the boundary nodes numbered `first` or above moved onto `surfaces` (see `Cylinder`, `Torus`).
 
     Only nodes whose every surface triangle is a facet of that cylinder or normal to its axis move (so a
     flat face that crosses the cylinder's band keeps its nodes). A move that would invert or flatten an
