@@ -381,24 +381,34 @@ def test_a_crashing_tetgen_is_contained_and_named():
         fea._tetrahedralize(box.vertices, box.faces.astype(np.int32), "pq2QF", work=fail)
 
 
-def test_refinement_converges_to_the_hole_not_to_its_facets():
-    """Plate 120 x 50 x 5 mm, central 10 mm hole (96-gon), clamped at one end (nu = 0: the clamp is exact),
-    pulled with 1 kN: Heywood's net-section Kt = 2 + (1 - d/W)^3 gives 2.512 x 5 MPa = 12.56 MPa. Without
-    moving new boundary nodes onto the cylinder, refinement resolves the polygon's corners and the peak
-    climbs past +10 % (12.8 -> 13.7 -> 14.3 MPa)."""
+HOLE_PLATE_LENGTH_M = 0.12
+
+
+def _plate_with_a_hole():
+    """Plate 120 x 50 x 5 mm along x from the root (x = 0), a central 10 mm hole (96-gon), pulled at its tip end:
+    (surface, the tip region, the hole's Cylinder, Heywood's peak for 1 kN [Pa])."""
     import manifold3d as mf
 
     from kneedesign.geometry.mesh import cylinder, to_trimesh
     from kneedesign.loads.fea import Cylinder
 
-    length, width, thick, d = 0.12, 0.05, 0.005, 0.01
+    length, width, thick, d = HOLE_PLATE_LENGTH_M, 0.05, 0.005, 0.01
     plate = mf.Manifold.cube((length, width, thick)).translate((0.0, -width / 2, -thick / 2))
     plate -= cylinder((length / 2, 0.0, -thick), (0, 0, 1), 2 * thick, d / 2, 96)
-    tip = Region.slab("tip", (length, 0, 0), (1, 0, 0), 1e-7)
-    res = converge(lambda: tet_mesh(to_trimesh(plate, "plate"), 0.004), E, 0.0, [ROOT], [tip],
-                   [{"tip": RegionLoad((1000.0, 0.0, 0.0))}], tol=0.05, max_levels=2,
-                   surfaces=[Cylinder((length / 2, 0.0, 0.0), (0, 0, 1), d / 2, 96)])
     heywood = (2 + (1 - d / width) ** 3) * 1000.0 / ((width - d) * thick)
+    return (to_trimesh(plate, "plate"), Region.slab("tip", (length, 0, 0), (1, 0, 0), 1e-7),
+            Cylinder((length / 2, 0.0, 0.0), (0, 0, 1), d / 2, 96), heywood)
+
+
+def test_refinement_converges_to_the_hole_not_to_its_facets():
+    """Plate 120 x 50 x 5 mm, central 10 mm hole (96-gon), clamped at one end (nu = 0: the clamp is exact),
+    pulled with 1 kN: Heywood's net-section Kt = 2 + (1 - d/W)^3 gives 2.512 x 5 MPa = 12.56 MPa. Without
+    moving new boundary nodes onto the cylinder, refinement resolves the polygon's corners and the peak
+    climbs past +10 % (12.8 -> 13.7 -> 14.3 MPa)."""
+    surface, tip, hole, heywood = _plate_with_a_hole()
+    length, d = HOLE_PLATE_LENGTH_M, 2 * hole.radius_m
+    res = converge(lambda: tet_mesh(surface, 0.004), E, 0.0, [ROOT], [tip],
+                   [{"tip": RegionLoad((1000.0, 0.0, 0.0))}], tol=0.05, max_levels=2, surfaces=[hole])
     assert res.converged
     assert res.levels[-1].peaks_pa[0] == pytest.approx(heywood, rel=0.05)
     # the refined hole wall is the cylinder: no boundary node is left inside the true radius (on a chord)
@@ -436,17 +446,8 @@ def test_submodel_levels_match_whole_levels_at_the_hole():
     level's peak within 0.5 % of the whole solve's (the kept nodes are the only approximation: measured 0.01-0.03 %
     at buffers of 2-8 mm; on the shipped bracket, where the last level's refinement differs, the converged peaks of
     the cases below SF 4 differ by up to 1.1 %), and still within 5 % of Heywood's Kt."""
-    import manifold3d as mf
-
-    from kneedesign.geometry.mesh import cylinder, to_trimesh
-    from kneedesign.loads.fea import Cylinder
-
-    length, width, thick, d = 0.12, 0.05, 0.005, 0.01
-    plate = mf.Manifold.cube((length, width, thick)).translate((0.0, -width / 2, -thick / 2))
-    plate -= cylinder((length / 2, 0.0, -thick), (0, 0, 1), 2 * thick, d / 2, 96)
-    surface = to_trimesh(plate, "plate")
-    tip = Region.slab("tip", (length, 0, 0), (1, 0, 0), 1e-7)
-    kw = dict(tol=0.0, max_levels=2, surfaces=[Cylinder((length / 2, 0.0, 0.0), (0, 0, 1), d / 2, 96)])
+    surface, tip, hole, heywood = _plate_with_a_hole()
+    kw = dict(tol=0.0, max_levels=2, surfaces=[hole])
     runs = [converge(lambda: tet_mesh(surface, 0.004), E, 0.0, [ROOT], [tip], [{"tip": RegionLoad((1000.0, 0, 0))}],
                      submodel_buffer_m=buffer, **kw) for buffer in (None, 0.008)]
     whole, sub = ([lv.peaks_pa[0] for lv in r.levels] for r in runs)
@@ -454,7 +455,6 @@ def test_submodel_levels_match_whole_levels_at_the_hole():
     assert all(0 < lv.solved_elements < lv.elements for lv in runs[1].levels[1:])  # the levels were submodels
     assert runs[1].levels[0].solved_elements == runs[1].levels[0].elements
     assert sub == pytest.approx(whole, rel=0.005)
-    heywood = (2 + (1 - d / width) ** 3) * 1000.0 / ((width - d) * thick)
     assert sub[-1] == pytest.approx(heywood, rel=0.05)
 
 

@@ -806,7 +806,7 @@ def check_design(design, loads_path, out_dir, required_sf: float = 2.0, orientat
                  "recorded_unconverged": unconverged, "refined_for_recorded": refined_for,
                  "stopped": {k: m.stopped for k, m in models.items()}, "max_elements": int(max_elements),
                  "peak_growing": {k: peak_growing(m.levels, m.stopped) for k, m in models.items()},
-                 # the cases below twice the required factor whose peak is on the rim of an excluded zone
+                 # the cases below twice the required factor whose peak is on the rim of a sharp edge's zone
                  "at_sharp_edge_zone": [c["name"] for c, f in zip(cases, factors)
                                       if c["at_sharp_edge_zone"] and f < GOVERNING_RATIO * required_sf],
                  # a refinement level solved on the elements within this distance of its refined ones [m]
@@ -970,14 +970,19 @@ def growing_note(growing: Mapping[str, bool] | None) -> str:
             "safety factor is an upper bound that falls with refinement, not a converged value")
 
 
+def _first_names(names: Sequence[str]) -> str:
+    """The first three case names of a note, "..." after them when there are more."""
+    return ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+
+
 def sharp_edge_note(names: Sequence[str] | None) -> str:
     """The sentence that names loadcheck.json's mesh ``at_sharp_edge_zone`` cases ("" for none)."""
     if not names:
         return ""
-    shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
-    return (f"the peak of {len(names)} case(s) below twice the required safety factor ({shown}) is on the rim of the "
-            f"zone the check leaves out round a sharp concave edge ({fea.SINGULAR_RADIUS_M * 1e3:g} mm): the stress "
-            "rises into it, so the part's true peak at that re-entrant corner is not checked; round the edge")
+    return (f"the peak of {len(names)} case(s) below twice the required safety factor ({_first_names(names)}) is on "
+            f"the rim of the zone the check leaves out round a sharp concave edge ({fea.SINGULAR_RADIUS_M * 1e3:g} "
+            "mm): the stress rises into it, so the part's true peak at that re-entrant corner is not checked; round "
+            "the edge")
 
 
 def unconverged_note(names: Sequence[str], stopped: Mapping[str, str] | None = None) -> str:
@@ -986,7 +991,7 @@ def unconverged_note(names: Sequence[str], stopped: Mapping[str, str] | None = N
     (without it, or when no part stopped short, the possible reasons are listed)."""
     if not names:
         return ""
-    shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+    shown = _first_names(names)
     why = [_stopped_on(r) for r in dict.fromkeys((stopped or {}).values()) if r in fea.STOP_REASONS and r != "converged"]
     why = " and ".join(why) if why else ", ".join(map(_stopped_on, STOP_FLAGS))
     return (f"{len(names)} recorded case(s) below twice the required safety factor ({shown}) are not converged: "
@@ -1152,9 +1157,6 @@ def print_table(report: dict, details: dict | None = None, console=None) -> None
     note = unconverged_note(m.get("recorded_unconverged") or [], m.get("stopped"))
     if note:
         console.print(f"note: {note}")
-    note = growing_note(m.get("peak_growing"))
-    if note:
-        console.print(f"[yellow]warning[/]: {note}")
-    note = sharp_edge_note(m.get("at_sharp_edge_zone"))
-    if note:
-        console.print(f"[yellow]warning[/]: {note}")
+    for note in (growing_note(m.get("peak_growing")), sharp_edge_note(m.get("at_sharp_edge_zone"))):
+        if note:
+            console.print(f"[yellow]warning[/]: {note}")

@@ -1057,8 +1057,9 @@ class ElasticModel:
         """Elements with a vertex within `singular_radius_m` of a singular surface edge, or within a fixed
         region's own `exclusion_m` of its surface."""
         seg, sharp = self._singular_segments()
-        out = self._near_segments(seg, self.singular_radius_m)
-        self.edge_zone = self._near_segments(seg[sharp], self.singular_radius_m) & out
+        # the zones of the part's own corners and of the other singular edges, each segment sampled once
+        self.edge_zone = self._near_segments(seg[sharp], self.singular_radius_m)
+        out = self.edge_zone | self._near_segments(seg[~sharp], self.singular_radius_m)
         for r in self.fixed:
             if r.exclusion_m is not None and r.exclusion_m > self.singular_radius_m:
                 t = self.boundary_tris[self.region_facets[r.name]]

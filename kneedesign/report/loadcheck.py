@@ -28,7 +28,8 @@ def _governing(c: dict) -> float:
 
 
 def loadcheck_section(folder: Path) -> Section:
-    from ..loads.check import sharp_edge_note, growing_note, safe_name, unconverged_note  # lazy: trimesh, +4.0 s (see design.stress_field_for)
+    # lazy: trimesh, +4.0 s (see design.stress_field_for)
+    from ..loads.check import growing_note, safe_name, sharp_edge_note, unconverged_note
 
     folder = Path(folder)
     lc = read_loadcheck(folder)
